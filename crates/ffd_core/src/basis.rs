@@ -1,0 +1,292 @@
+//! The univariate bases along one lattice axis: Bernstein polynomials (the paper's eq. 3)
+//! and clamped uniform B-splines.
+//!
+//! These scalar functions are the readable reference; the batch kernel in `kernel.rs`
+//! evaluates the same recurrences for eight points at a time.
+
+/// The most divisions (l, m or n) one axis may have. Blender caps its lattice at 64
+/// points per axis; 64 divisions (65 points) is a degree-64 polynomial, still accurate
+/// with the recurrences used here, while the control grid is already 274 625 points.
+pub const MAX_DIVISIONS: u32 = 64;
+
+/// The highest B-spline degree offered per axis.
+pub const MAX_BSPLINE_DEGREE: u32 = 5;
+
+/// The basis used along one lattice axis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+pub enum AxisBasis {
+    /// Bernstein polynomials of degree l (the paper's eq. 3): every control point on the
+    /// axis influences every point in the lattice (global control). Rest points sit at
+    /// i/l (eq. 2).
+    #[default]
+    Bernstein,
+    /// A clamped B-spline of the given degree with uniform interior knots: local control,
+    /// C^(degree−1) smooth. Rest points sit at the Greville abscissae of the knot vector,
+    /// which makes an undeformed lattice the exact identity (linear precision), keeps the
+    /// boundary control points on the lattice faces, and makes `degree == l` coincide with
+    /// Bernstein exactly. The price is that rest points near the ends are closer together
+    /// than i/l; Blender's alternative (a uniform grid with phantom end points) keeps
+    /// spacing regular but lets no control point sit on the boundary.
+    BSpline {
+        /// Polynomial degree, 1..=[`MAX_BSPLINE_DEGREE`] and at most the axis' divisions.
+        degree: u32,
+    },
+}
+
+impl AxisBasis {
+    /// A cubic B-spline, the usual choice for local control.
+    pub const CUBIC_BSPLINE: Self = Self::BSpline { degree: 3 };
+
+    /// Polynomial degree along an axis with `divisions` segments.
+    #[inline]
+    pub fn degree(self, divisions: u32) -> u32 {
+        match self {
+            Self::Bernstein => divisions,
+            Self::BSpline { degree } => degree,
+        }
+    }
+
+    /// Number of polynomial pieces (knot spans) along the axis: 1 for Bernstein.
+    #[inline]
+    pub fn span_count(self, divisions: u32) -> u32 {
+        divisions + 1 - self.degree(divisions)
+    }
+
+    /// Checks the degree against the divisions.
+    pub fn validate(self, axis: usize, divisions: u32) -> Result<(), crate::FfdError> {
+        match self {
+            Self::Bernstein => Ok(()),
+            Self::BSpline { degree } => {
+                if degree == 0 || degree > MAX_BSPLINE_DEGREE || degree > divisions {
+                    Err(crate::FfdError::InvalidDegree {
+                        axis,
+                        degree,
+                        divisions,
+                    })
+                } else {
+                    Ok(())
+                }
+            }
+        }
+    }
+
+    /// Knot `index` of the clamped uniform knot vector (degree + 1 zeros, evenly spaced
+    /// interior knots, degree + 1 ones; divisions + degree + 2 knots in all).
+    #[inline]
+    pub fn knot(self, divisions: u32, index: u32) -> f32 {
+        let p = self.degree(divisions) as f32;
+        let spans = self.span_count(divisions) as f32;
+        ((index as f32 - p) / spans).clamp(0.0, 1.0)
+    }
+
+    /// The parameter of rest control point `i`: i/l for Bernstein (eq. 2), the Greville
+    /// abscissa (t_{i+1} + … + t_{i+p}) / p for B-splines. With these, Σ_i ξ_i N_i(s) = s,
+    /// so the rest lattice maps every point to itself.
+    pub fn rest_parameter(self, divisions: u32, i: u32) -> f32 {
+        match self {
+            Self::Bernstein => i as f32 / divisions as f32,
+            Self::BSpline { degree } => {
+                let sum: f32 = (1..=degree).map(|r| self.knot(divisions, i + r)).sum();
+                sum / degree as f32
+            }
+        }
+    }
+
+    /// The knot span (cell) that contains `s`, clamped into [0, 1]: 0 for Bernstein.
+    #[inline]
+    pub fn cell(self, divisions: u32, s: f32) -> u32 {
+        let spans = self.span_count(divisions);
+        // s = 1 belongs to the last span, not one past it.
+        ((s.clamp(0.0, 1.0) * spans as f32) as u32).min(spans - 1)
+    }
+
+    /// All `divisions + 1` basis values at `s` (zeros outside the support) and, if asked,
+    /// their derivatives d/ds. `s` is clamped into [0, 1].
+    pub fn evaluate(self, divisions: u32, s: f32, values: &mut [f32], derivs: Option<&mut [f32]>) {
+        let count = divisions as usize + 1;
+        let values = &mut values[..count];
+        values.fill(0.0);
+        let s = s.clamp(0.0, 1.0);
+        let p = self.degree(divisions) as usize;
+        let first = self.cell(divisions, s) as usize;
+        let mut v = [0.0f32; MAX_DIVISIONS as usize + 1];
+        let mut d = [0.0f32; MAX_DIVISIONS as usize + 1];
+        match self {
+            Self::Bernstein => bernstein_all(divisions, s, &mut v, Some(&mut d)),
+            Self::BSpline { .. } => bspline_nonzero(self, divisions, s, &mut v, Some(&mut d)),
+        }
+        values[first..first + p + 1].copy_from_slice(&v[..p + 1]);
+        if let Some(derivs) = derivs {
+            let derivs = &mut derivs[..count];
+            derivs.fill(0.0);
+            derivs[first..first + p + 1].copy_from_slice(&d[..p + 1]);
+        }
+    }
+}
+
+/// All Bernstein polynomials B_i^n(t), i = 0..=n, by the de Casteljau triangle
+/// B_i^k = (1−t)·B_i^(k−1) + t·B_(i−1)^(k−1). No factorials, so degree 64 is as accurate
+/// as degree 3. Derivatives use B_i^n' = n·(B_(i−1)^(n−1) − B_i^(n−1)).
+pub fn bernstein_all(n: u32, t: f32, values: &mut [f32], derivs: Option<&mut [f32]>) {
+    let n = n as usize;
+    let (t1, b) = (1.0 - t, &mut values[..n + 1]);
+    b[0] = 1.0;
+    let mut derivs = derivs;
+    for j in 1..=n {
+        if j == n
+            && let Some(d) = derivs.as_deref_mut()
+        {
+            // Row n−1 is complete: B_i^n' = n·(B_(i−1)^(n−1) − B_i^(n−1)).
+            let nf = n as f32;
+            for i in 0..=n {
+                let left = if i > 0 { b[i - 1] } else { 0.0 };
+                let right = if i < n { b[i] } else { 0.0 };
+                d[i] = nf * (left - right);
+            }
+        }
+        let mut saved = 0.0;
+        for k in 0..j {
+            let tmp = b[k];
+            b[k] = saved + t1 * tmp;
+            saved = t * tmp;
+        }
+        b[j] = saved;
+    }
+    if n == 0
+        && let Some(d) = derivs
+    {
+        d[0] = 0.0;
+    }
+}
+
+/// One Bernstein polynomial B_i^n(t) = C(n, i) t^i (1−t)^(n−i), through the same stable
+/// triangle as [`bernstein_all`].
+pub fn bernstein(n: u32, i: u32, t: f32) -> f32 {
+    let mut v = [0.0f32; MAX_DIVISIONS as usize + 1];
+    bernstein_all(n, t, &mut v, None);
+    v[i as usize]
+}
+
+/// The degree + 1 B-spline basis functions that are non-zero at `s` (Cox–de Boor, in the
+/// triangular form of Piegl & Tiller's *The NURBS Book*, A2.2), first one = the cell
+/// index, and their derivatives from the degree − 1 row.
+pub fn bspline_nonzero(
+    basis: AxisBasis,
+    divisions: u32,
+    s: f32,
+    values: &mut [f32],
+    derivs: Option<&mut [f32]>,
+) {
+    let p = basis.degree(divisions) as usize;
+    let s = s.clamp(0.0, 1.0);
+    let span = basis.cell(divisions, s) as usize + p;
+    let knot = |i: usize| basis.knot(divisions, i as u32);
+    let mut left = [0.0f32; MAX_BSPLINE_DEGREE as usize + 1];
+    let mut right = [0.0f32; MAX_BSPLINE_DEGREE as usize + 1];
+    let n = &mut values[..p + 1];
+    n[0] = 1.0;
+    let mut derivs = derivs;
+    for j in 1..=p {
+        if j == p
+            && let Some(d) = derivs.as_deref_mut()
+        {
+            bspline_derivs_from_lower(p, span, &knot, n, d);
+        }
+        left[j] = s - knot(span + 1 - j);
+        right[j] = knot(span + j) - s;
+        let mut saved = 0.0;
+        for r in 0..j {
+            let tmp = n[r] / (right[r + 1] + left[j - r]);
+            n[r] = saved + right[r + 1] * tmp;
+            saved = left[j - r] * tmp;
+        }
+        n[j] = saved;
+    }
+}
+
+/// N_i,p' = p/(t_(i+p) − t_i)·N_i,(p−1) − p/(t_(i+p+1) − t_(i+1))·N_(i+1),(p−1), from the
+/// p non-zero degree p−1 values `lower` at knot span `span`.
+fn bspline_derivs_from_lower(
+    p: usize,
+    span: usize,
+    knot: &impl Fn(usize) -> f32,
+    lower: &[f32],
+    d: &mut [f32],
+) {
+    let pf = p as f32;
+    for r in 0..=p {
+        let mut v = 0.0;
+        if r > 0 {
+            let den = knot(span + r) - knot(span + r - p);
+            if den > 0.0 {
+                v += pf * lower[r - 1] / den;
+            }
+        }
+        if r < p {
+            let den = knot(span + r + 1) - knot(span + r + 1 - p);
+            if den > 0.0 {
+                v -= pf * lower[r] / den;
+            }
+        }
+        d[r] = v;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn binomial(n: u32, k: u32) -> f64 {
+        (0..k).fold(1.0, |acc, i| acc * (n - i) as f64 / (i + 1) as f64)
+    }
+
+    #[test]
+    fn bernstein_matches_closed_form_up_to_degree_64() {
+        for n in [1u32, 3, 7, 20, 64] {
+            for &t in &[0.0f32, 0.1, 0.37, 0.5, 0.9, 1.0] {
+                for i in 0..=n {
+                    let exact = binomial(n, i)
+                        * (t as f64).powi(i as i32)
+                        * (1.0 - t as f64).powi((n - i) as i32);
+                    let got = bernstein(n, i, t) as f64;
+                    assert!((got - exact).abs() < 2e-6, "n={n} i={i} t={t}: {got} vs {exact}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn bspline_of_full_degree_is_bernstein() {
+        for l in 1..=5u32 {
+            let b = AxisBasis::BSpline { degree: l };
+            for &s in &[0.0f32, 0.2, 0.5, 0.77, 1.0] {
+                let (mut v1, mut d1) = ([0.0; 65], [0.0; 65]);
+                let (mut v2, mut d2) = ([0.0; 65], [0.0; 65]);
+                b.evaluate(l, s, &mut v1, Some(&mut d1));
+                AxisBasis::Bernstein.evaluate(l, s, &mut v2, Some(&mut d2));
+                for i in 0..=l as usize {
+                    assert!((v1[i] - v2[i]).abs() < 1e-6);
+                    assert!((d1[i] - d2[i]).abs() < 1e-4, "l={l} s={s} i={i}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn greville_points_of_cubic_on_seven_divisions() {
+        let b = AxisBasis::CUBIC_BSPLINE;
+        let xi: Vec<f32> = (0..=7).map(|i| b.rest_parameter(7, i)).collect();
+        let expect = [0.0, 1.0 / 15.0, 0.2, 0.4, 0.6, 0.8, 14.0 / 15.0, 1.0];
+        for (a, e) in xi.iter().zip(expect) {
+            assert!((a - e).abs() < 1e-6, "{xi:?}");
+        }
+    }
+
+    #[test]
+    fn degree_validation() {
+        assert!(AxisBasis::BSpline { degree: 4 }.validate(0, 3).is_err());
+        assert!(AxisBasis::BSpline { degree: 0 }.validate(0, 3).is_err());
+        assert!(AxisBasis::BSpline { degree: 6 }.validate(0, 9).is_err());
+        assert!(AxisBasis::BSpline { degree: 3 }.validate(0, 3).is_ok());
+    }
+}

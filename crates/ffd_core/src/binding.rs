@@ -1,0 +1,409 @@
+//! Precomputed per-point data, so that re-deforming after a control point moves does only
+//! the sum of eq. (3).
+
+use glam::{Mat3, Vec3, Vec4};
+
+use crate::kernel::{self, Arith, LANES, Lane, Plan, Scratch};
+use crate::{FfdError, Frame, Lattice};
+
+/// Batches smaller than this run on the calling thread; rayon's hand-off costs more than
+/// it saves below it.
+#[cfg(feature = "parallel")]
+const PARALLEL_THRESHOLD: usize = 32 * 1024;
+/// Points per parallel task.
+#[cfg(feature = "parallel")]
+const TASK_POINTS: usize = 16 * 1024;
+
+/// What a set of points needs for fast re-deformation: local coordinates (eq. 1), rest
+/// positions, and the points grouped by B-spline cell, chunked eight at a time.
+///
+/// A binding depends on the lattice's frame, divisions and bases, not on where its
+/// control points are: moving control points needs no re-bind. It costs 24 bytes per
+/// point, plus 4 for the sort order when points were reordered by cell, plus 8 per chunk
+/// of up to eight points ([`Binding::heap_bytes`]).
+#[derive(Debug, Clone)]
+pub struct Binding {
+    frame: Frame,
+    divisions: glam::UVec3,
+    bases: [crate::AxisBasis; 3],
+    len: usize,
+    /// Local coordinates, in sorted order, one array per axis (SIMD-friendly).
+    stu: [Vec<f32>; 3],
+    /// Rest positions, in sorted order, one array per axis.
+    rest: [Vec<f32>; 3],
+    /// Sorted position → caller's index; `None` when that is the identity.
+    order: Option<Vec<u32>>,
+    /// Start of each chunk in sorted order, plus `len` at the end.
+    chunk_starts: Vec<u32>,
+    /// The B-spline cell shared by every point of each chunk.
+    chunk_cells: Vec<[u8; 4]>,
+}
+
+/// Where [`Binding::deform`] reads rest attributes and writes deformed ones. Every slice
+/// has one entry per bound point, in the order the points were bound.
+pub struct DeformTargets<'a> {
+    /// Deformed positions (required).
+    pub positions: &'a mut [Vec3],
+    /// Rest normals in, deformed unit normals out (cofactor transform, n' ∝ cof(J)·n).
+    pub normals: Option<(&'a [Vec3], &'a mut [Vec3])>,
+    /// Rest tangents in, deformed unit tangents out (t' ∝ J·t); w, the handedness sign,
+    /// is kept.
+    pub tangents: Option<(&'a [Vec4], &'a mut [Vec4])>,
+    /// det(J), the local volume ratio (1: volume kept, below 0: turned inside out).
+    pub volume_ratios: Option<&'a mut [f32]>,
+    /// The full Jacobian J = ∂X_ffd/∂X.
+    pub jacobians: Option<&'a mut [Mat3]>,
+}
+
+impl<'a> DeformTargets<'a> {
+    /// Positions only.
+    pub fn positions(positions: &'a mut [Vec3]) -> Self {
+        Self {
+            positions,
+            normals: None,
+            tangents: None,
+            volume_ratios: None,
+            jacobians: None,
+        }
+    }
+
+    /// Positions and normals.
+    pub fn with_normals(
+        positions: &'a mut [Vec3],
+        rest_normals: &'a [Vec3],
+        normals: &'a mut [Vec3],
+    ) -> Self {
+        Self {
+            normals: Some((rest_normals, normals)),
+            ..Self::positions(positions)
+        }
+    }
+
+    fn needs_jacobian(&self) -> bool {
+        self.normals.is_some()
+            || self.tangents.is_some()
+            || self.volume_ratios.is_some()
+            || self.jacobians.is_some()
+    }
+}
+
+impl Binding {
+    /// Binds `points` to `lattice`'s layout. Fails on a non-finite point.
+    pub fn new(lattice: &Lattice, points: &[Vec3]) -> Result<Self, FfdError> {
+        if points.len() >= u32::MAX as usize {
+            return Err(FfdError::TooManyPoints {
+                count: points.len(),
+            });
+        }
+        let plan_axes = Plan::new(lattice).axes().clone();
+        let frame = *lattice.frame();
+        let bases = lattice.bases();
+        let d = lattice.divisions();
+        let spans = [0, 1, 2].map(|a| bases[a].span_count(d[a]));
+        let cell_count = spans.iter().product::<u32>() as usize;
+
+        // Eq. (1) inverted for every point, and its cell (flat index).
+        let mut local = Vec::with_capacity(points.len());
+        let mut cells = Vec::with_capacity(if cell_count > 1 { points.len() } else { 0 });
+        for (index, p) in points.iter().enumerate() {
+            if !p.is_finite() {
+                return Err(FfdError::NonFinite {
+                    what: "point",
+                    index,
+                });
+            }
+            let stu = frame.local(*p);
+            if cell_count > 1 {
+                let c = [0, 1, 2].map(|a| plan_axes[a].cell(stu[a]));
+                cells.push((c[0] * spans[1] + c[1]) * spans[2] + c[2]);
+            }
+            local.push(stu);
+        }
+
+        // Counting sort by cell (stable, so each cell keeps the caller's order and writes
+        // stay close to sequential).
+        let order: Option<Vec<u32>> = if cell_count > 1 && !cells.is_sorted() {
+            let mut offsets = vec![0u32; cell_count + 1];
+            for &c in &cells {
+                offsets[c as usize + 1] += 1;
+            }
+            for i in 0..cell_count {
+                offsets[i + 1] += offsets[i];
+            }
+            let mut order = vec![0u32; points.len()];
+            for (i, &c) in cells.iter().enumerate() {
+                let slot = &mut offsets[c as usize];
+                order[*slot as usize] = i as u32;
+                *slot += 1;
+            }
+            Some(order)
+        } else {
+            None
+        };
+        let source = |k: usize| order.as_ref().map_or(k, |o| o[k] as usize);
+        let cell_of = |k: usize| if cell_count > 1 { cells[source(k)] } else { 0 };
+
+        let n = points.len();
+        let mut stu: [Vec<f32>; 3] = std::array::from_fn(|_| Vec::with_capacity(n));
+        let mut rest: [Vec<f32>; 3] = std::array::from_fn(|_| Vec::with_capacity(n));
+        let mut chunk_starts = Vec::with_capacity(n / LANES + 2);
+        let mut chunk_cells = Vec::with_capacity(n / LANES + 2);
+        let mut run = 0;
+        for k in 0..n {
+            let src = source(k);
+            let cell = cell_of(k);
+            if run == 0 || run == LANES || cell != cell_of(k - 1) {
+                chunk_starts.push(k as u32);
+                let c = [
+                    cell / (spans[1] * spans[2]),
+                    (cell / spans[2]) % spans[1],
+                    cell % spans[2],
+                ];
+                // Cells per axis are at most MAX_DIVISIONS = 64, so they fit a byte.
+                chunk_cells.push([c[0] as u8, c[1] as u8, c[2] as u8, 0]);
+                run = 0;
+            }
+            run += 1;
+            for a in 0..3 {
+                stu[a].push(local[src][a]);
+                rest[a].push(points[src][a]);
+            }
+        }
+        chunk_starts.push(n as u32);
+        Ok(Self {
+            frame,
+            divisions: d,
+            bases,
+            len: n,
+            stu,
+            rest,
+            order,
+            chunk_starts,
+            chunk_cells,
+        })
+    }
+
+    /// Number of bound points.
+    #[inline]
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True if no points are bound.
+    #[inline]
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Heap memory held, in bytes.
+    pub fn heap_bytes(&self) -> usize {
+        let f = std::mem::size_of::<f32>();
+        6 * self.len * f
+            + self.order.as_ref().map_or(0, |o| o.len() * 4)
+            + self.chunk_starts.len() * 4
+            + self.chunk_cells.len() * 4
+    }
+
+    /// True if this binding was made for `lattice`'s frame, divisions and bases.
+    pub fn fits(&self, lattice: &Lattice) -> bool {
+        self.frame == *lattice.frame()
+            && self.divisions == lattice.divisions()
+            && self.bases == lattice.bases()
+    }
+
+    /// Writes the deformed position of every bound point into `out` (eq. 3).
+    pub fn deform_positions(&self, lattice: &Lattice, out: &mut [Vec3]) -> Result<(), FfdError> {
+        self.deform(lattice, DeformTargets::positions(out))
+    }
+
+    /// Deformed positions and, where asked, normals, tangents and volume ratios.
+    ///
+    /// Large batches run on all cores (feature `parallel`), small ones on this thread.
+    pub fn deform(&self, lattice: &Lattice, targets: DeformTargets<'_>) -> Result<(), FfdError> {
+        if !self.fits(lattice) {
+            return Err(FfdError::LatticeMismatch);
+        }
+        lattice.validate()?;
+        let check = |what, actual| {
+            if actual == self.len {
+                Ok(())
+            } else {
+                Err(FfdError::LengthMismatch {
+                    what,
+                    expected: self.len,
+                    actual,
+                })
+            }
+        };
+        check("positions", targets.positions.len())?;
+        if let Some((rest, out)) = &targets.normals {
+            check("rest normals", rest.len())?;
+            check("normals", out.len())?;
+        }
+        if let Some((rest, out)) = &targets.tangents {
+            check("rest tangents", rest.len())?;
+            check("tangents", out.len())?;
+        }
+        if let Some(out) = &targets.volume_ratios {
+            check("volume ratios", out.len())?;
+        }
+        if let Some(out) = &targets.jacobians {
+            check("jacobians", out.len())?;
+        }
+        let plan = Plan::new(lattice);
+        let derivs = targets.needs_jacobian();
+        let io = Io::new(targets);
+        let chunks = self.chunk_starts.len() - 1;
+        #[cfg(feature = "parallel")]
+        if self.len >= PARALLEL_THRESHOLD {
+            use rayon::prelude::*;
+            let per_task = TASK_POINTS / LANES;
+            let tasks = chunks.div_ceil(per_task);
+            (0..tasks).into_par_iter().for_each(|t| {
+                let range = t * per_task..((t + 1) * per_task).min(chunks);
+                self.run(&plan, &io, range, derivs);
+            });
+            return Ok(());
+        }
+        self.run(&plan, &io, 0..chunks, derivs);
+        Ok(())
+    }
+
+    /// Deforms chunks `range`, choosing the FMA build of the kernel where the CPU has it.
+    fn run(&self, plan: &Plan, io: &Io, range: std::ops::Range<usize>, derivs: bool) {
+        #[cfg(target_arch = "x86_64")]
+        if kernel::has_fma() {
+            // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+            unsafe {
+                if derivs {
+                    self.run_fma::<true>(plan, io, range)
+                } else {
+                    self.run_fma::<false>(plan, io, range)
+                }
+            }
+            return;
+        }
+        if derivs {
+            self.run_chunks::<kernel::Plain, true>(plan, io, range)
+        } else {
+            self.run_chunks::<kernel::Plain, false>(plan, io, range)
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn run_fma<const D: bool>(&self, plan: &Plan, io: &Io, range: std::ops::Range<usize>) {
+        self.run_chunks::<kernel::Fused, D>(plan, io, range)
+    }
+
+    #[inline(always)]
+    fn run_chunks<A: Arith, const D: bool>(
+        &self,
+        plan: &Plan,
+        io: &Io,
+        range: std::ops::Range<usize>,
+    ) {
+        let mut scratch = Scratch::new();
+        for ch in range {
+            let start = self.chunk_starts[ch] as usize;
+            let count = self.chunk_starts[ch + 1] as usize - start;
+            let c = self.chunk_cells[ch];
+            let load = |v: &[Vec<f32>; 3]| -> [Lane; 3] {
+                std::array::from_fn(|a| {
+                    let src = &v[a][start..start + count];
+                    std::array::from_fn(|l| src[l.min(count - 1)])
+                })
+            };
+            let stu = load(&self.stu);
+            let rest = load(&self.rest);
+            let r = plan.evaluate::<A, D>(
+                &mut scratch,
+                [c[0] as u32, c[1] as u32, c[2] as u32],
+                &stu,
+                &rest,
+            );
+            let dst = |l: usize| {
+                let k = start + l;
+                self.order.as_ref().map_or(k, |o| o[k] as usize)
+            };
+            for l in 0..count {
+                // SAFETY: `order` is a permutation of 0..len (or the identity), so every
+                // index is in bounds and written by exactly one chunk of one task.
+                unsafe { io.positions.add(dst(l)).write(lane_vec3(&r.pos, l)) };
+            }
+            if D {
+                if let Some((rest_n, out_n)) = io.normals {
+                    // SAFETY: as above; rest slices have `len` entries (checked in `deform`).
+                    let n = kernel::lanes_from_vec3(|l| unsafe { *rest_n.add(dst(l)) }, count);
+                    let n = kernel::transform_normals(&r.jac, &n);
+                    for l in 0..count {
+                        unsafe { out_n.add(dst(l)).write(lane_vec3(&n, l)) };
+                    }
+                }
+                if let Some((rest_t, out_t)) = io.tangents {
+                    // SAFETY: as above.
+                    let t4 = |l: usize| unsafe { *rest_t.add(dst(l)) };
+                    let t = kernel::lanes_from_vec3(|l| t4(l).truncate(), count);
+                    let t = kernel::transform_tangents(&r.jac, &t);
+                    for l in 0..count {
+                        let v = lane_vec3(&t, l).extend(t4(l).w);
+                        unsafe { out_t.add(dst(l)).write(v) };
+                    }
+                }
+                if let Some(out_d) = io.volume_ratios {
+                    for l in 0..count {
+                        let det = kernel::jacobian_of_lane(&r.jac, l).determinant();
+                        // SAFETY: as above.
+                        unsafe { out_d.add(dst(l)).write(det) };
+                    }
+                }
+                if let Some(out_j) = io.jacobians {
+                    for l in 0..count {
+                        // SAFETY: as above.
+                        unsafe { out_j.add(dst(l)).write(kernel::jacobian_of_lane(&r.jac, l)) };
+                    }
+                }
+            }
+        }
+    }
+
+    /// The Jacobian J = ∂X_ffd/∂X at every bound point, for callers that transform
+    /// attributes of their own.
+    pub fn jacobians(&self, lattice: &Lattice, out: &mut [Mat3]) -> Result<(), FfdError> {
+        let mut positions = vec![Vec3::ZERO; self.len];
+        let mut targets = DeformTargets::positions(&mut positions);
+        targets.jacobians = Some(out);
+        self.deform(lattice, targets)
+    }
+}
+
+#[inline(always)]
+fn lane_vec3(v: &[Lane; 3], l: usize) -> Vec3 {
+    Vec3::new(v[0][l], v[1][l], v[2][l])
+}
+
+/// Raw views of the caller's slices, shared by the parallel tasks.
+struct Io {
+    positions: *mut Vec3,
+    normals: Option<(*const Vec3, *mut Vec3)>,
+    tangents: Option<(*const Vec4, *mut Vec4)>,
+    volume_ratios: Option<*mut f32>,
+    jacobians: Option<*mut Mat3>,
+}
+
+// SAFETY: the pointers come from slices borrowed for the whole `deform` call, and tasks
+// write disjoint indices (see `run_chunks`).
+unsafe impl Send for Io {}
+unsafe impl Sync for Io {}
+
+impl Io {
+    fn new(t: DeformTargets<'_>) -> Self {
+        Self {
+            positions: t.positions.as_mut_ptr(),
+            normals: t.normals.map(|(r, o)| (r.as_ptr(), o.as_mut_ptr())),
+            tangents: t.tangents.map(|(r, o)| (r.as_ptr(), o.as_mut_ptr())),
+            volume_ratios: t.volume_ratios.map(|o| o.as_mut_ptr()),
+            jacobians: t.jacobians.map(|o| o.as_mut_ptr()),
+        }
+    }
+}

@@ -1,0 +1,113 @@
+//! The one error type of this crate.
+
+use core::fmt;
+
+/// Why a lattice, a binding or a batch deformation was refused.
+///
+/// Every fallible entry point returns this instead of panicking, so that a game can log
+/// the problem once and keep the mesh as it was.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FfdError {
+    /// The frame's axes are zero-length, parallel or coplanar (for example the bounding box
+    /// of a flat mesh). [`Frame::from_aabb_padded`](crate::Frame::from_aabb_padded) pads such boxes.
+    DegenerateFrame {
+        /// (T×U)·S, the signed volume of the parallelepiped.
+        volume: f32,
+    },
+    /// A frame origin, axis or box corner is NaN or infinite.
+    NonFiniteFrame,
+    /// A division count is 0 or above [`MAX_DIVISIONS`](crate::MAX_DIVISIONS).
+    InvalidDivisions {
+        /// The divisions that were asked for, (l, m, n).
+        divisions: [u32; 3],
+    },
+    /// A B-spline degree is 0, above [`MAX_BSPLINE_DEGREE`](crate::MAX_BSPLINE_DEGREE),
+    /// or above that axis' division count.
+    InvalidDegree {
+        /// Axis 0 = s, 1 = t, 2 = u.
+        axis: usize,
+        /// The degree that was asked for.
+        degree: u32,
+        /// That axis' division count.
+        divisions: u32,
+    },
+    /// A point to bind, a control point or a weight is NaN or infinite.
+    NonFinite {
+        /// What was not finite.
+        what: &'static str,
+        /// Its index in the slice it came from.
+        index: usize,
+    },
+    /// A NURBS weight is zero or negative.
+    InvalidWeight {
+        /// The control point's flat index.
+        index: usize,
+        /// The weight given.
+        weight: f32,
+    },
+    /// Two slices that must have one entry per bound point differ in length.
+    LengthMismatch {
+        /// What slice.
+        what: &'static str,
+        /// The length required.
+        expected: usize,
+        /// The length given.
+        actual: usize,
+    },
+    /// A binding was used with a lattice of another layout (frame, divisions or bases)
+    /// than the one it was made for. Moving control points is fine; re-bind after
+    /// changing anything else.
+    LatticeMismatch,
+    /// More points than a binding can index (2³² − 1).
+    TooManyPoints {
+        /// The number of points given.
+        count: usize,
+    },
+}
+
+impl fmt::Display for FfdError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::DegenerateFrame { volume } => write!(
+                f,
+                "degenerate lattice frame: the axes span no volume ((T×U)·S = {volume}); \
+                 pad a flat bounding box with Frame::from_aabb_padded"
+            ),
+            Self::NonFiniteFrame => write!(f, "lattice frame has a NaN or infinite component"),
+            Self::InvalidDivisions { divisions } => write!(
+                f,
+                "lattice divisions {divisions:?} are out of range: each must be 1..={}",
+                crate::MAX_DIVISIONS
+            ),
+            Self::InvalidDegree {
+                axis,
+                degree,
+                divisions,
+            } => write!(
+                f,
+                "B-spline degree {degree} on axis {axis} is out of range: it must be \
+                 1..={} and at most that axis' divisions ({divisions})",
+                crate::MAX_BSPLINE_DEGREE
+            ),
+            Self::NonFinite { what, index } => write!(f, "{what} {index} is NaN or infinite"),
+            Self::InvalidWeight { index, weight } => write!(
+                f,
+                "NURBS weight {weight} of control point {index} must be finite and positive"
+            ),
+            Self::LengthMismatch {
+                what,
+                expected,
+                actual,
+            } => write!(f, "{what} has {actual} entries, expected {expected}"),
+            Self::LatticeMismatch => write!(
+                f,
+                "binding was made for a lattice with another frame, divisions or bases; re-bind"
+            ),
+            Self::TooManyPoints { count } => {
+                write!(f, "{count} points are more than a binding can index")
+            }
+        }
+    }
+}
+
+impl std::error::Error for FfdError {}

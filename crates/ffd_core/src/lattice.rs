@@ -1,0 +1,382 @@
+//! The control lattice: the rest grid of eq. (2), the moved control points, and the
+//! single-point evaluation of eq. (3) with its Jacobian.
+
+use glam::{Mat3, UVec3, Vec3};
+
+use crate::basis::{AxisBasis, MAX_DIVISIONS};
+use crate::kernel::{self, Plan, Scratch};
+use crate::{FfdError, Frame};
+
+/// What happens to points outside the lattice's parallelepiped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+pub enum OutsidePolicy {
+    /// Points outside stay exactly where they are. A mesh that sticks out of the box tears
+    /// at the boundary once a boundary control point moves.
+    Unaffected,
+    /// A point outside moves with the displacement of the nearest boundary point in
+    /// lattice coordinates (s, t, u clamped to [0, 1]), so the deformation is continuous
+    /// across the boundary and a protruding mesh never tears. Inside the box both policies
+    /// are the same.
+    #[default]
+    FollowBoundary,
+}
+
+/// A free-form deformation lattice: a [`Frame`], (l+1)(m+1)(n+1) control points, a basis
+/// per axis, optional NURBS weights and an [`OutsidePolicy`].
+///
+/// Control point (i, j, k) has flat index (i·(m+1) + j)·(n+1) + k.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Lattice {
+    frame: Frame,
+    divisions: UVec3,
+    bases: [AxisBasis; 3],
+    outside: OutsidePolicy,
+    points: Vec<Vec3>,
+    rest: Vec<Vec3>,
+    weights: Option<Vec<f32>>,
+}
+
+impl Lattice {
+    /// A Bernstein lattice over `frame` with `divisions` = (l, m, n), every control point
+    /// at its rest position (eq. 2).
+    pub fn new(frame: Frame, divisions: UVec3) -> Result<Self, FfdError> {
+        Self::with_bases(frame, divisions, [AxisBasis::Bernstein; 3])
+    }
+
+    /// A lattice with a basis per axis (s, t, u).
+    pub fn with_bases(
+        frame: Frame,
+        divisions: UVec3,
+        bases: [AxisBasis; 3],
+    ) -> Result<Self, FfdError> {
+        if divisions.min_element() == 0 || divisions.max_element() > MAX_DIVISIONS {
+            return Err(FfdError::InvalidDivisions {
+                divisions: divisions.to_array(),
+            });
+        }
+        for (axis, basis) in bases.iter().enumerate() {
+            basis.validate(axis, divisions[axis])?;
+        }
+        let rest = rest_grid(&frame, divisions, &bases);
+        Ok(Self {
+            frame,
+            divisions,
+            bases,
+            outside: OutsidePolicy::default(),
+            points: rest.clone(),
+            rest,
+            weights: None,
+        })
+    }
+
+    /// A Bernstein lattice on the axis-aligned box `min..max`.
+    pub fn from_aabb(min: Vec3, max: Vec3, divisions: UVec3) -> Result<Self, FfdError> {
+        Self::new(Frame::from_aabb(min, max)?, divisions)
+    }
+
+    /// Sets the policy for points outside the box (builder form).
+    pub fn with_outside_policy(mut self, policy: OutsidePolicy) -> Self {
+        self.outside = policy;
+        self
+    }
+
+    /// Sets the policy for points outside the box.
+    pub fn set_outside_policy(&mut self, policy: OutsidePolicy) {
+        self.outside = policy;
+    }
+
+    /// The policy for points outside the box.
+    #[inline]
+    pub fn outside_policy(&self) -> OutsidePolicy {
+        self.outside
+    }
+
+    /// The lattice frame (eq. 1).
+    #[inline]
+    pub fn frame(&self) -> &Frame {
+        &self.frame
+    }
+
+    /// (l, m, n).
+    #[inline]
+    pub fn divisions(&self) -> UVec3 {
+        self.divisions
+    }
+
+    /// The basis along s, t and u.
+    #[inline]
+    pub fn bases(&self) -> [AxisBasis; 3] {
+        self.bases
+    }
+
+    /// (l+1)(m+1)(n+1).
+    #[inline]
+    pub fn point_count(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Control points per axis, (l+1, m+1, n+1).
+    #[inline]
+    pub fn point_dims(&self) -> UVec3 {
+        self.divisions + UVec3::ONE
+    }
+
+    /// The flat index of control point `ijk`, or `None` if it is out of range.
+    #[inline]
+    pub fn index_of(&self, ijk: UVec3) -> Option<usize> {
+        let d = self.point_dims();
+        (ijk.x < d.x && ijk.y < d.y && ijk.z < d.z)
+            .then(|| ((ijk.x * d.y + ijk.y) * d.z + ijk.z) as usize)
+    }
+
+    /// The (i, j, k) of a flat index.
+    #[inline]
+    pub fn ijk_of(&self, index: usize) -> UVec3 {
+        let d = self.point_dims();
+        let index = index as u32;
+        UVec3::new(index / (d.y * d.z), (index / d.z) % d.y, index % d.z)
+    }
+
+    fn expect_index(&self, ijk: UVec3) -> usize {
+        self.index_of(ijk).unwrap_or_else(|| {
+            panic!(
+                "control point {ijk} is outside a lattice of {} points",
+                self.point_dims()
+            )
+        })
+    }
+
+    /// Current position of control point `ijk`.
+    ///
+    /// # Panics
+    /// If `ijk` is out of range, like slice indexing; see [`Lattice::index_of`].
+    #[inline]
+    pub fn point(&self, ijk: UVec3) -> Vec3 {
+        self.points[self.expect_index(ijk)]
+    }
+
+    /// Moves control point `ijk` to `p`.
+    ///
+    /// # Panics
+    /// If `ijk` is out of range, like slice indexing; see [`Lattice::index_of`].
+    #[inline]
+    pub fn set_point(&mut self, ijk: UVec3, p: Vec3) {
+        let i = self.expect_index(ijk);
+        self.points[i] = p;
+    }
+
+    /// Rest position of control point `ijk`: eq. (2), P_ijk = X0 + (i/l)S + (j/m)T + (k/n)U
+    /// for Bernstein axes, the Greville abscissae for B-spline axes.
+    ///
+    /// # Panics
+    /// If `ijk` is out of range.
+    #[inline]
+    pub fn rest_point(&self, ijk: UVec3) -> Vec3 {
+        self.rest[self.expect_index(ijk)]
+    }
+
+    /// All control points, by flat index.
+    #[inline]
+    pub fn points(&self) -> &[Vec3] {
+        &self.points
+    }
+
+    /// All control points, mutable, by flat index.
+    #[inline]
+    pub fn points_mut(&mut self) -> &mut [Vec3] {
+        &mut self.points
+    }
+
+    /// All rest positions, by flat index.
+    #[inline]
+    pub fn rest_points(&self) -> &[Vec3] {
+        &self.rest
+    }
+
+    /// Puts every control point back at its rest position.
+    pub fn reset(&mut self) {
+        self.points.copy_from_slice(&self.rest);
+    }
+
+    /// True when every control point is at rest and no weight differs from 1.
+    pub fn is_undeformed(&self) -> bool {
+        self.points == self.rest
+            && self
+                .weights
+                .as_ref()
+                .is_none_or(|w| w.iter().all(|&w| w == 1.0))
+    }
+
+    /// NURBS weights by flat index, or `None` for a non-rational lattice.
+    #[inline]
+    pub fn weights(&self) -> Option<&[f32]> {
+        self.weights.as_deref()
+    }
+
+    /// Weight of control point `ijk` (1 for a non-rational lattice).
+    pub fn weight(&self, ijk: UVec3) -> f32 {
+        let i = self.expect_index(ijk);
+        self.weights.as_ref().map_or(1.0, |w| w[i])
+    }
+
+    /// Sets one NURBS weight, making the lattice rational. Weights must be finite and
+    /// positive. X = Σ w·B·P / Σ w·B (rational eq. 3): a larger weight pulls the volume
+    /// towards its control point, even with every point at rest.
+    pub fn set_weight(&mut self, ijk: UVec3, weight: f32) -> Result<(), FfdError> {
+        let i = self.expect_index(ijk);
+        check_weight(i, weight)?;
+        let n = self.points.len();
+        self.weights.get_or_insert_with(|| vec![1.0; n])[i] = weight;
+        Ok(())
+    }
+
+    /// Replaces all weights; `None` makes the lattice non-rational again.
+    pub fn set_weights(&mut self, weights: Option<Vec<f32>>) -> Result<(), FfdError> {
+        if let Some(w) = &weights {
+            if w.len() != self.points.len() {
+                return Err(FfdError::LengthMismatch {
+                    what: "weights",
+                    expected: self.points.len(),
+                    actual: w.len(),
+                });
+            }
+            for (i, &wi) in w.iter().enumerate() {
+                check_weight(i, wi)?;
+            }
+        }
+        self.weights = weights;
+        Ok(())
+    }
+
+    /// Checks that every control point is finite (a NaN would spread to every point).
+    pub fn validate(&self) -> Result<(), FfdError> {
+        match self.points.iter().position(|p| !p.is_finite()) {
+            Some(index) => Err(FfdError::NonFinite {
+                what: "control point",
+                index,
+            }),
+            None => Ok(()),
+        }
+    }
+
+    /// True if `other` has the same frame, divisions and bases, so that a
+    /// [`Binding`](crate::Binding) made for one serves the other.
+    pub fn same_layout(&self, other: &Lattice) -> bool {
+        self.frame == other.frame && self.divisions == other.divisions && self.bases == other.bases
+    }
+
+    /// Local coordinates (s, t, u) of a point (eq. 1 inverted).
+    #[inline]
+    pub fn local(&self, x: Vec3) -> Vec3 {
+        self.frame.local(x)
+    }
+
+    /// The deformed position of `x` (eq. 3).
+    pub fn deform_point(&self, x: Vec3) -> Vec3 {
+        self.evaluate_one::<false>(x).0
+    }
+
+    /// J = ∂X_ffd/∂X at `x`, from the basis derivatives (exact, not finite differences).
+    pub fn jacobian(&self, x: Vec3) -> Mat3 {
+        self.evaluate_one::<true>(x).1
+    }
+
+    /// The deformed position and the Jacobian at `x` together.
+    pub fn deform_point_with_jacobian(&self, x: Vec3) -> (Vec3, Mat3) {
+        self.evaluate_one::<true>(x)
+    }
+
+    /// Evaluates one point through the batch kernel (all lanes the same point), so single
+    /// points and bindings give identical results.
+    fn evaluate_one<const D: bool>(&self, x: Vec3) -> (Vec3, Mat3) {
+        let plan = Plan::new(self);
+        let mut scratch = Scratch::new();
+        let stu = self.frame.local(x);
+        let cell = std::array::from_fn(|a| plan.axes()[a].cell(stu[a]));
+        let stu = kernel::lanes_from_vec3(|_| stu, 1);
+        let xl = kernel::lanes_from_vec3(|_| x, 1);
+        let r = if kernel::has_fma() {
+            plan.evaluate::<kernel::Fused, D>(&mut scratch, cell, &stu, &xl)
+        } else {
+            plan.evaluate::<kernel::Plain, D>(&mut scratch, cell, &stu, &xl)
+        };
+        (
+            Vec3::new(r.pos[0][0], r.pos[1][0], r.pos[2][0]),
+            kernel::jacobian_of_lane(&r.jac, 0),
+        )
+    }
+}
+
+fn check_weight(index: usize, weight: f32) -> Result<(), FfdError> {
+    if weight.is_finite() && weight > 0.0 {
+        Ok(())
+    } else {
+        Err(FfdError::InvalidWeight { index, weight })
+    }
+}
+
+/// Eq. (2): P_ijk = X0 + (i/l)S + (j/m)T + (k/n)U, with i/l replaced by the Greville
+/// abscissa on B-spline axes.
+fn rest_grid(frame: &Frame, d: UVec3, bases: &[AxisBasis; 3]) -> Vec<Vec3> {
+    let params = |a: usize| -> Vec<f32> {
+        (0..=d[a])
+            .map(|i| bases[a].rest_parameter(d[a], i))
+            .collect()
+    };
+    let (ps, pt, pu) = (params(0), params(1), params(2));
+    let mut out = Vec::with_capacity(ps.len() * pt.len() * pu.len());
+    for &s in &ps {
+        for &t in &pt {
+            for &u in &pu {
+                out.push(frame.world(Vec3::new(s, t, u)));
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_are_checked() {
+        let f = Frame::from_aabb(Vec3::ZERO, Vec3::ONE).unwrap();
+        assert!(Lattice::new(f, UVec3::new(0, 1, 1)).is_err());
+        assert!(Lattice::new(f, UVec3::new(1, 65, 1)).is_err());
+        assert!(Lattice::new(f, UVec3::new(64, 1, 1)).is_ok());
+        let bad = [AxisBasis::BSpline { degree: 3 }; 3];
+        assert!(matches!(
+            Lattice::with_bases(f, UVec3::new(2, 3, 3), bad),
+            Err(FfdError::InvalidDegree { axis: 0, .. })
+        ));
+    }
+
+    #[test]
+    fn rest_grid_is_eq2() {
+        let l = Lattice::from_aabb(Vec3::ZERO, Vec3::new(1.0, 2.0, 3.0), UVec3::new(1, 2, 3))
+            .unwrap();
+        assert_eq!(l.point_count(), 2 * 3 * 4);
+        assert_eq!(l.point(UVec3::new(1, 1, 2)), Vec3::new(1.0, 1.0, 2.0));
+        assert_eq!(l.ijk_of(l.index_of(UVec3::new(1, 2, 3)).unwrap()), UVec3::new(1, 2, 3));
+        assert_eq!(l.index_of(UVec3::new(2, 0, 0)), None);
+    }
+
+    #[test]
+    fn weights_are_checked() {
+        let mut l = Lattice::from_aabb(Vec3::ZERO, Vec3::ONE, UVec3::ONE).unwrap();
+        assert!(l.set_weight(UVec3::ZERO, 0.0).is_err());
+        assert!(l.set_weight(UVec3::ZERO, f32::NAN).is_err());
+        assert!(l.weights().is_none());
+        l.set_weight(UVec3::ZERO, 2.0).unwrap();
+        assert_eq!(l.weight(UVec3::ZERO), 2.0);
+        assert_eq!(l.weight(UVec3::ONE), 1.0);
+    }
+
+    #[test]
+    fn nan_control_point_is_reported() {
+        let mut l = Lattice::from_aabb(Vec3::ZERO, Vec3::ONE, UVec3::ONE).unwrap();
+        l.set_point(UVec3::ONE, Vec3::NAN);
+        assert!(matches!(l.validate(), Err(FfdError::NonFinite { index: 7, .. })));
+    }
+}

@@ -1,0 +1,70 @@
+//! Free-Form Deformation of solid geometric models (Sederberg & Parry, SIGGRAPH 1986),
+//! engine-free, on [`glam`].
+//!
+//! FFD embeds an object in a lattice of control points and bends space itself: move the
+//! control points and every point inside follows smoothly. It takes three steps.
+//!
+//! 1. **Frame** (eq. 1). The lattice spans a parallelepiped X = X0 + sS + tT + uU. Every
+//!    point X gets local coordinates (s, t, u) in [0, 1]³, from the cross-product formulas
+//!    s = (T×U)·(X−X0) / ((T×U)·S) and cyclically ([`Frame::local`]).
+//! 2. **Rest grid** (eq. 2). l+1, m+1, n+1 control points per axis sit at
+//!    P_ijk = X0 + (i/l)S + (j/m)T + (k/n)U ([`Lattice::rest_point`]).
+//! 3. **Deformation** (eq. 3). After the P_ijk move, a point goes to
+//!    X_ffd = Σ_i B_i^l(s) Σ_j B_j^m(t) Σ_k B_k^n(u) P_ijk, with the Bernstein polynomials
+//!    B_i^l(s) = C(l, i)(1−s)^(l−i) s^i ([`Lattice::deform_point`]).
+//!
+//! A worked example: on the unit cube with l = m = n = 1 (the eight corners), the point
+//! (0.5, 0.5, 0.5) has s = t = u = ½ and every weight B_i(s)B_j(t)B_k(u) = ⅛. Lift the
+//! corner P_111 by 1 and the centre rises by ⅛:
+//!
+//! ```
+//! use ffd_core::{Binding, Lattice};
+//! use glam::{UVec3, Vec3};
+//!
+//! let mut lattice = Lattice::from_aabb(Vec3::ZERO, Vec3::ONE, UVec3::ONE)?;
+//! lattice.set_point(UVec3::ONE, Vec3::new(1.0, 1.0, 2.0));
+//! let centre = lattice.deform_point(Vec3::splat(0.5));
+//! assert!((centre - Vec3::new(0.5, 0.5, 0.625)).length() < 1e-6);
+//!
+//! // For meshes, bind the vertices once and re-deform after every move.
+//! let vertices = vec![Vec3::splat(0.5), Vec3::new(1.0, 1.0, 1.0)];
+//! let binding = Binding::new(&lattice, &vertices)?;
+//! let mut out = vec![Vec3::ZERO; vertices.len()];
+//! binding.deform_positions(&lattice, &mut out)?;
+//! assert_eq!(out[1], Vec3::new(1.0, 1.0, 2.0)); // the corner follows its control point
+//! # Ok::<(), ffd_core::FfdError>(())
+//! ```
+//!
+//! Beyond the paper: per-axis clamped B-spline bases ([`AxisBasis::BSpline`], local
+//! control), NURBS weights ([`Lattice::set_weight`]), exact Jacobians
+//! ([`Lattice::jacobian`]) that transform normals by the cofactor matrix, a policy for
+//! points outside the box ([`OutsidePolicy`]), and [`Binding`], a precomputed batch
+//! evaluator that runs eight points per SIMD instruction on all cores.
+#![warn(missing_docs)]
+
+mod basis;
+mod binding;
+mod error;
+mod frame;
+mod kernel;
+mod lattice;
+pub mod reference;
+mod resample;
+
+pub use basis::{
+    AxisBasis, MAX_BSPLINE_DEGREE, MAX_DIVISIONS, bernstein, bernstein_all, bspline_nonzero,
+};
+pub use binding::{Binding, DeformTargets};
+pub use error::FfdError;
+pub use frame::Frame;
+pub use lattice::{Lattice, OutsidePolicy};
+
+/// n' ∝ cof(J)·n: how a normal transforms under a deformation with Jacobian `j`,
+/// normalized. Unlike J·n it stays perpendicular to the deformed surface under
+/// non-uniform stretch. Returns `n` unchanged where J is singular.
+pub fn transform_normal(j: glam::Mat3, n: glam::Vec3) -> glam::Vec3 {
+    let (c0, c1, c2) = (j.x_axis, j.y_axis, j.z_axis);
+    // cof(J) = det(J)·J^(−T) has columns J₁×J₂, J₂×J₀, J₀×J₁.
+    let v = c1.cross(c2) * n.x + c2.cross(c0) * n.y + c0.cross(c1) * n.z;
+    v.try_normalize().unwrap_or(n)
+}

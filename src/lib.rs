@@ -1,0 +1,1 @@
+//! Workspace root: hosts examples and integration tests.
