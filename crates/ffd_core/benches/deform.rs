@@ -1,1 +1,129 @@
-fn main(){}
+//! Batch deformation throughput against the literal eq. (3), side by side in one run.
+//!
+//! `cargo bench -p ffd_core`; filter with e.g. `cargo bench -p ffd_core -- 1000000`.
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use ffd_core::{AxisBasis, Binding, DeformTargets, Frame, Lattice, reference};
+use glam::{UVec3, Vec3};
+use std::hint::black_box;
+use std::time::Duration;
+
+/// Points scattered through the unit cube (a low-discrepancy sequence, so that every
+/// run sees the same set) with unit normals.
+fn cloud(n: usize) -> (Vec<Vec3>, Vec<Vec3>) {
+    let pts: Vec<Vec3> = (0..n)
+        .map(|i| {
+            let f = i as f32 + 0.5;
+            Vec3::new(
+                (f * 0.618_034).fract(),
+                (f * 0.754_877_7).fract(),
+                (f * 0.569_840_3).fract(),
+            )
+        })
+        .collect();
+    let normals = pts
+        .iter()
+        .map(|p| (*p - Vec3::splat(0.5)).normalize_or(Vec3::Y))
+        .collect();
+    (pts, normals)
+}
+
+fn lattice(points: u32, bases: [AxisBasis; 3]) -> Lattice {
+    let f = Frame::from_aabb(Vec3::ZERO, Vec3::ONE).unwrap();
+    let d = UVec3::splat(points - 1);
+    let mut l = Lattice::with_bases(f, d, bases).unwrap();
+    for (i, p) in l.points_mut().iter_mut().enumerate() {
+        let f = i as f32;
+        *p += Vec3::new((f * 0.37).sin(), (f * 0.71).cos(), (f * 1.13).sin()) * 0.1;
+    }
+    l
+}
+
+fn lattice_234() -> Lattice {
+    let f = Frame::from_aabb(Vec3::ZERO, Vec3::ONE).unwrap();
+    let mut l = Lattice::new(f, UVec3::new(1, 2, 3)).unwrap();
+    l.set_point(UVec3::new(1, 2, 3), Vec3::splat(1.3));
+    l
+}
+
+fn bench(c: &mut Criterion) {
+    let bern = [AxisBasis::Bernstein; 3];
+    let cubic = [AxisBasis::CUBIC_BSPLINE; 3];
+    let cases = [
+        ("bernstein_2x3x4", lattice_234()),
+        ("bernstein_4x4x4", lattice(4, bern)),
+        ("bspline3_4x4x4", lattice(4, cubic)),
+        ("bspline3_8x8x8", lattice(8, cubic)),
+    ];
+    let one_thread = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    for n in [10_000usize, 100_000, 1_000_000] {
+        let (pts, rest_n) = cloud(n);
+        let mut out = vec![Vec3::ZERO; n];
+        let mut normals = vec![Vec3::ZERO; n];
+        for (name, lat) in &cases {
+            let binding = Binding::new(lat, &pts).unwrap();
+            let bernstein = lat.bases() == bern;
+
+            let mut g = c.benchmark_group(format!("positions/{name}"));
+            g.throughput(Throughput::Elements(n as u64));
+            g.bench_function(BenchmarkId::new("binding", n), |b| {
+                b.iter(|| binding.deform_positions(lat, black_box(&mut out)).unwrap())
+            });
+            g.bench_function(BenchmarkId::new("binding_1_thread", n), |b| {
+                one_thread.install(|| {
+                    b.iter(|| binding.deform_positions(lat, black_box(&mut out)).unwrap())
+                })
+            });
+            g.bench_function(BenchmarkId::new("baseline_1_thread", n), |b| {
+                b.iter(|| {
+                    for (o, p) in out.iter_mut().zip(&pts) {
+                        *o = if bernstein {
+                            reference::deform_point_eq3(lat, *p)
+                        } else {
+                            reference::deform_point_direct(lat, *p)
+                        };
+                    }
+                    black_box(&out);
+                })
+            });
+            g.finish();
+
+            let mut g = c.benchmark_group(format!("positions_normals/{name}"));
+            g.throughput(Throughput::Elements(n as u64));
+            g.bench_function(BenchmarkId::new("binding", n), |b| {
+                b.iter(|| {
+                    let t = DeformTargets::with_normals(&mut out, &rest_n, &mut normals);
+                    binding.deform(lat, t).unwrap()
+                })
+            });
+            g.bench_function(BenchmarkId::new("binding_1_thread", n), |b| {
+                one_thread.install(|| {
+                    b.iter(|| {
+                        let t = DeformTargets::with_normals(&mut out, &rest_n, &mut normals);
+                        binding.deform(lat, t).unwrap()
+                    })
+                })
+            });
+            g.bench_function(BenchmarkId::new("baseline_1_thread", n), |b| {
+                b.iter(|| {
+                    for i in 0..n {
+                        (out[i], normals[i]) =
+                            reference::deform_with_normal_direct(lat, pts[i], rest_n[i]);
+                    }
+                    black_box(&out);
+                })
+            });
+            g.finish();
+        }
+    }
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default()
+        .sample_size(10)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(1));
+    targets = bench
+}
+criterion_main!(benches);

@@ -135,7 +135,12 @@ impl Plan {
         let (m1, n1) = (d.y as usize + 1, d.z as usize + 1);
         let points = lattice.points();
         let rest = lattice.rest_points();
-        let (displacements, homogeneous) = match lattice.weights() {
+        // Equal weights cancel in Σ w·B·P / Σ w·B, so such a lattice takes the
+        // non-rational path and gives exactly the non-rational result.
+        let weights = lattice
+            .weights()
+            .filter(|w| w.iter().any(|&x| x != w[0]));
+        let (displacements, homogeneous) = match weights {
             None => (
                 points
                     .iter()

@@ -60,3 +60,53 @@ pub fn deform_points_eq3(lattice: &Lattice, points: &[Vec3], out: &mut [Vec3]) {
         *o = deform_point_eq3(lattice, *p);
     }
 }
+
+/// Eq. (3) for any bases, as a plain triple sum over every control point with the full
+/// basis vectors (zeros included): the direct baseline for B-spline lattices.
+pub fn deform_point_direct(lattice: &Lattice, x: Vec3) -> Vec3 {
+    let stu = lattice.local(x);
+    let d = lattice.divisions();
+    let bases = lattice.bases();
+    let mut b = [[0.0f32; crate::MAX_DIVISIONS as usize + 1]; 3];
+    for a in 0..3 {
+        bases[a].evaluate(d[a], stu[a], &mut b[a], None);
+    }
+    let mut sum = Vec3::ZERO;
+    for i in 0..=d.x {
+        for j in 0..=d.y {
+            for k in 0..=d.z {
+                let p = lattice.point(glam::UVec3::new(i, j, k));
+                sum += b[0][i as usize] * b[1][j as usize] * b[2][k as usize] * p;
+            }
+        }
+    }
+    sum
+}
+
+/// The deformed position and unit normal of `x`, evaluated literally: eq. (3) and its
+/// three partial derivatives as plain triple sums, the Jacobian J = [∂X/∂s ∂X/∂t ∂X/∂u]·∇(s,t,u),
+/// and n' ∝ cof(J)·n. The baseline for normal-transforming benchmarks.
+pub fn deform_with_normal_direct(lattice: &Lattice, x: Vec3, n: Vec3) -> (Vec3, Vec3) {
+    let stu = lattice.local(x);
+    let d = lattice.divisions();
+    let bases = lattice.bases();
+    let mut b = [[0.0f32; crate::MAX_DIVISIONS as usize + 1]; 3];
+    let mut db = [[0.0f32; crate::MAX_DIVISIONS as usize + 1]; 3];
+    for a in 0..3 {
+        bases[a].evaluate(d[a], stu[a], &mut b[a], Some(&mut db[a]));
+    }
+    let (mut sum, mut ds, mut dt, mut du) = (Vec3::ZERO, Vec3::ZERO, Vec3::ZERO, Vec3::ZERO);
+    for i in 0..=d.x as usize {
+        for j in 0..=d.y as usize {
+            for k in 0..=d.z as usize {
+                let p = lattice.point(glam::UVec3::new(i as u32, j as u32, k as u32));
+                sum += b[0][i] * b[1][j] * b[2][k] * p;
+                ds += db[0][i] * b[1][j] * b[2][k] * p;
+                dt += b[0][i] * db[1][j] * b[2][k] * p;
+                du += b[0][i] * b[1][j] * db[2][k] * p;
+            }
+        }
+    }
+    let j = glam::Mat3::from_cols(ds, dt, du) * lattice.frame().inverse_axes();
+    (sum, crate::transform_normal(j, n))
+}
