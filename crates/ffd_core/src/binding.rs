@@ -3,7 +3,7 @@
 
 use glam::{Mat3, Vec3, Vec4};
 
-use crate::kernel::{self, Arith, LANES, Lane, Plan, Scratch};
+use crate::kernel::{self, LANES, Lane, Plan, Scratch, Simd};
 use crate::{FfdError, Frame, Lattice};
 
 /// Batches smaller than this run on the calling thread; rayon's hand-off costs more than
@@ -284,20 +284,20 @@ impl Binding {
             return;
         }
         if derivs {
-            self.run_chunks::<kernel::Plain, true>(plan, io, range)
+            self.run_chunks::<kernel::Portable, true>(plan, io, range)
         } else {
-            self.run_chunks::<kernel::Plain, false>(plan, io, range)
+            self.run_chunks::<kernel::Portable, false>(plan, io, range)
         }
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn run_fma<const D: bool>(&self, plan: &Plan, io: &Io, range: std::ops::Range<usize>) {
-        self.run_chunks::<kernel::Fused, D>(plan, io, range)
+        self.run_chunks::<kernel::Avx2, D>(plan, io, range)
     }
 
     #[inline(always)]
-    fn run_chunks<A: Arith, const D: bool>(
+    fn run_chunks<S: Simd, const D: bool>(
         &self,
         plan: &Plan,
         io: &Io,
@@ -308,59 +308,74 @@ impl Binding {
             let start = self.chunk_starts[ch] as usize;
             let count = self.chunk_starts[ch + 1] as usize - start;
             let c = self.chunk_cells[ch];
-            let load = |v: &[Vec<f32>; 3]| -> [Lane; 3] {
-                std::array::from_fn(|a| {
-                    let src = &v[a][start..start + count];
-                    std::array::from_fn(|l| src[l.min(count - 1)])
-                })
-            };
-            let stu = load(&self.stu);
-            let rest = load(&self.rest);
-            let r = plan.evaluate::<A, D>(
+            // Where each lane goes in the caller's slices; a short chunk repeats its last
+            // point, and those extra lanes are never written.
+            let mut dst = [0usize; LANES];
+            for (l, d) in dst.iter_mut().enumerate() {
+                let k = start + l.min(count - 1);
+                *d = self.order.as_ref().map_or(k, |o| o[k] as usize);
+            }
+            let stu = load_chunk(&self.stu, start, count);
+            let rest = load_chunk(&self.rest, start, count);
+            let r = plan.evaluate::<S, D>(
                 &mut scratch,
                 [c[0] as u32, c[1] as u32, c[2] as u32],
                 &stu,
                 &rest,
             );
-            let dst = |l: usize| {
-                let k = start + l;
-                self.order.as_ref().map_or(k, |o| o[k] as usize)
-            };
-            for l in 0..count {
-                // SAFETY: `order` is a permutation of 0..len (or the identity), so every
-                // index is in bounds and written by exactly one chunk of one task.
-                unsafe { io.positions.add(dst(l)).write(lane_vec3(&r.pos, l)) };
+            // A full chunk in the caller's order is eight consecutive Vec3s: move it with
+            // SIMD shuffles instead of 24 scalar stores.
+            let contiguous = self.order.is_none() && count == LANES;
+            // SAFETY (all accesses below): `order` is a permutation of 0..len (or the
+            // identity), so every index is in bounds and written by exactly one chunk of
+            // one task; the rest slices have `len` entries (checked in `deform`). Vec3 is
+            // three packed f32s, so eight in a row are 24.
+            unsafe {
+                if contiguous {
+                    S::store_xyz(&r.pos, &mut *(io.positions.add(start) as *mut [f32; 24]));
+                } else {
+                    let pos = kernel::arr3(|i| S::store(r.pos[i]));
+                    scatter_vec3(io.positions, &dst[..count], &pos);
+                }
             }
-            if D {
-                if let Some((rest_n, out_n)) = io.normals {
-                    // SAFETY: as above; rest slices have `len` entries (checked in `deform`).
-                    let n = kernel::lanes_from_vec3(|l| unsafe { *rest_n.add(dst(l)) }, count);
-                    let n = kernel::transform_normals(&r.jac, &n);
-                    for l in 0..count {
-                        unsafe { out_n.add(dst(l)).write(lane_vec3(&n, l)) };
+            if !D {
+                continue;
+            }
+            if let Some((rest_n, out_n)) = io.normals {
+                unsafe {
+                    if contiguous {
+                        let n = S::load_xyz(&*(rest_n.add(start) as *const [f32; 24]));
+                        let n = kernel::transform_normals_v::<S>(&r.jac, n);
+                        S::store_xyz(&n, &mut *(out_n.add(start) as *mut [f32; 24]));
+                    } else {
+                        let n = gather_vec3(rest_n, &dst);
+                        let n = kernel::transform_normals::<S>(&r.jac, &n);
+                        scatter_vec3(out_n, &dst[..count], &n);
                     }
                 }
-                if let Some((rest_t, out_t)) = io.tangents {
-                    // SAFETY: as above.
-                    let t4 = |l: usize| unsafe { *rest_t.add(dst(l)) };
-                    let t = kernel::lanes_from_vec3(|l| t4(l).truncate(), count);
-                    let t = kernel::transform_tangents(&r.jac, &t);
-                    for l in 0..count {
-                        let v = lane_vec3(&t, l).extend(t4(l).w);
-                        unsafe { out_t.add(dst(l)).write(v) };
-                    }
+            }
+            if let Some((rest_t, out_t)) = io.tangents {
+                let mut t = [[0.0; LANES]; 3];
+                let mut w = [0.0; LANES];
+                for l in 0..LANES {
+                    let v = unsafe { *rest_t.add(dst[l]) };
+                    (t[0][l], t[1][l], t[2][l], w[l]) = (v.x, v.y, v.z, v.w);
                 }
-                if let Some(out_d) = io.volume_ratios {
-                    for l in 0..count {
-                        let det = kernel::jacobian_of_lane(&r.jac, l).determinant();
-                        // SAFETY: as above.
-                        unsafe { out_d.add(dst(l)).write(det) };
-                    }
+                let t = kernel::transform_tangents::<S>(&r.jac, &t);
+                for (l, &d) in dst[..count].iter().enumerate() {
+                    let v = Vec4::new(t[0][l], t[1][l], t[2][l], w[l]);
+                    unsafe { out_t.add(d).write(v) };
                 }
-                if let Some(out_j) = io.jacobians {
-                    for l in 0..count {
-                        // SAFETY: as above.
-                        unsafe { out_j.add(dst(l)).write(kernel::jacobian_of_lane(&r.jac, l)) };
+            }
+            if io.volume_ratios.is_some() || io.jacobians.is_some() {
+                let jac = kernel::arr33(|c, i| S::store(r.jac[c][i]));
+                for (l, &d) in dst[..count].iter().enumerate() {
+                    let j = kernel::jacobian_of_lane(&jac, l);
+                    if let Some(out_d) = io.volume_ratios {
+                        unsafe { out_d.add(d).write(j.determinant()) };
+                    }
+                    if let Some(out_j) = io.jacobians {
+                        unsafe { out_j.add(d).write(j) };
                     }
                 }
             }
@@ -377,9 +392,46 @@ impl Binding {
     }
 }
 
+/// Points `start..start + count` of three SoA arrays as lanes, the last repeated.
 #[inline(always)]
-fn lane_vec3(v: &[Lane; 3], l: usize) -> Vec3 {
-    Vec3::new(v[0][l], v[1][l], v[2][l])
+fn load_chunk(v: &[Vec<f32>; 3], start: usize, count: usize) -> [Lane; 3] {
+    kernel::arr3(|a| {
+        let src = &v[a][start..start + count];
+        if let Ok(full) = <&Lane>::try_from(src) {
+            *full
+        } else {
+            let mut lane = [src[count - 1]; LANES];
+            lane[..count].copy_from_slice(src);
+            lane
+        }
+    })
+}
+
+/// Reads `src[idx[l]]` into lane `l`.
+///
+/// # Safety
+/// Every index must be in bounds of the allocation behind `src`.
+#[inline(always)]
+unsafe fn gather_vec3(src: *const Vec3, idx: &[usize; LANES]) -> [Lane; 3] {
+    let mut out = [[0.0; LANES]; 3];
+    for (l, &i) in idx.iter().enumerate() {
+        // SAFETY: guaranteed by the caller.
+        let v = unsafe { *src.add(i) };
+        (out[0][l], out[1][l], out[2][l]) = (v.x, v.y, v.z);
+    }
+    out
+}
+
+/// Writes lane `l` to `dst[idx[l]]` for each index given.
+///
+/// # Safety
+/// Every index must be in bounds, and no other thread may access those elements.
+#[inline(always)]
+unsafe fn scatter_vec3(dst: *mut Vec3, idx: &[usize], v: &[Lane; 3]) {
+    for (l, &i) in idx.iter().enumerate() {
+        // SAFETY: guaranteed by the caller.
+        unsafe { dst.add(i).write(Vec3::new(v[0][l], v[1][l], v[2][l])) };
+    }
 }
 
 /// Raw views of the caller's slices, shared by the parallel tasks.
