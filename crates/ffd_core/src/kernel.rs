@@ -604,7 +604,15 @@ fn eval_axis<S: Simd, const D: bool>(
     match plan.basis {
         AxisBasis::Bernstein => {
             out.first = 0;
-            bernstein_lanes::<S, D>(plan, s, pow, &mut out.val, &mut out.der);
+            // Low degrees (the common case) keep every power in registers.
+            match p {
+                1 => bernstein_fixed::<S, D, 2>(plan, s, &mut out.val, &mut out.der),
+                2 => bernstein_fixed::<S, D, 3>(plan, s, &mut out.val, &mut out.der),
+                3 => bernstein_fixed::<S, D, 4>(plan, s, &mut out.val, &mut out.der),
+                4 => bernstein_fixed::<S, D, 5>(plan, s, &mut out.val, &mut out.der),
+                5 => bernstein_fixed::<S, D, 6>(plan, s, &mut out.val, &mut out.der),
+                _ => bernstein_lanes::<S, D>(plan, s, pow, &mut out.val, &mut out.der),
+            }
         }
         AxisBasis::BSpline { .. } => {
             out.first = cell as usize;
@@ -647,6 +655,38 @@ fn bernstein_lanes<S: Simd, const D: bool>(
         if D {
             let left = if i > 0 { term(plan.binomial_lower[i - 1], i - 1, n - i) } else { S::splat(0.0) };
             let right = if i < n { term(plan.binomial_lower[i], i, n - 1 - i) } else { S::splat(0.0) };
+            d[i] = S::store(S::mul(S::splat(n as f32), S::sub(left, right)));
+        }
+    }
+}
+
+/// [`bernstein_lanes`] for degree `N1 − 1`, known at compile time.
+#[inline(always)]
+fn bernstein_fixed<S: Simd, const D: bool, const N1: usize>(
+    plan: &AxisPlan,
+    t: &Lane,
+    b: &mut [Lane; MAX_TERMS],
+    d: &mut [Lane; MAX_TERMS],
+) {
+    let n = N1 - 1;
+    let t = S::load(t);
+    let t1 = S::sub(S::splat(1.0), t);
+    let mut pt = [S::splat(1.0); N1];
+    let mut pu = [S::splat(1.0); N1];
+    for i in 1..N1 {
+        pt[i] = S::mul(pt[i - 1], t);
+        pu[i] = S::mul(pu[i - 1], t1);
+    }
+    for i in 0..N1 {
+        // B_i^n = C(n, i) t^i (1−t)^(n−i).
+        b[i] = S::store(S::mul(S::splat(plan.binomial[i]), S::mul(pt[i], pu[n - i])));
+        if D {
+            // B_i^n' = n·(B_(i−1)^(n−1) − B_i^(n−1)).
+            let lower = |k: usize| {
+                S::mul(S::splat(plan.binomial_lower[k]), S::mul(pt[k], pu[n - 1 - k]))
+            };
+            let left = if i > 0 { lower(i - 1) } else { S::splat(0.0) };
+            let right = if i < n { lower(i) } else { S::splat(0.0) };
             d[i] = S::store(S::mul(S::splat(n as f32), S::sub(left, right)));
         }
     }
