@@ -55,7 +55,10 @@ fn bench(c: &mut Criterion) {
         ("bspline3_4x4x4", lattice(4, cubic)),
         ("bspline3_8x8x8", lattice(8, cubic)),
     ];
-    let one_thread = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let one_thread = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
     for n in [10_000usize, 100_000, 1_000_000] {
         let (pts, rest_n) = cloud(n);
         let mut out = vec![Vec3::ZERO; n];

@@ -249,7 +249,10 @@ mod tests {
                         * (t as f64).powi(i as i32)
                         * (1.0 - t as f64).powi((n - i) as i32);
                     let got = bernstein(n, i, t) as f64;
-                    assert!((got - exact).abs() < 2e-6, "n={n} i={i} t={t}: {got} vs {exact}");
+                    assert!(
+                        (got - exact).abs() < 2e-6,
+                        "n={n} i={i} t={t}: {got} vs {exact}"
+                    );
                 }
             }
         }

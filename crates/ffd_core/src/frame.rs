@@ -36,8 +36,8 @@ impl Frame {
         }
         // Eq. (1) inverted: s = (T×U)·(X−X0) / ((T×U)·S), and cyclically for t and u.
         // All three denominators equal the same triple product.
-        let inverse = Mat3::from_cols(txu / volume, u.cross(s) / volume, s.cross(t) / volume)
-            .transpose();
+        let inverse =
+            Mat3::from_cols(txu / volume, u.cross(s) / volume, s.cross(t) / volume).transpose();
         Ok(Self {
             origin,
             axes: Mat3::from_cols(s, t, u),

@@ -246,15 +246,24 @@ impl Simd for Avx2 {
             let perm = perm8;
             let (x, y, z) = (v[0], v[1], v[2]);
             let o0 = _mm256_blend_ps::<0b0010_0100>(
-                _mm256_blend_ps::<0b1001_0010>(perm(x, [0, 0, 0, 1, 0, 0, 2, 0]), perm(y, [0, 0, 0, 0, 1, 0, 0, 2])),
+                _mm256_blend_ps::<0b1001_0010>(
+                    perm(x, [0, 0, 0, 1, 0, 0, 2, 0]),
+                    perm(y, [0, 0, 0, 0, 1, 0, 0, 2]),
+                ),
                 perm(z, [0, 0, 0, 0, 0, 1, 0, 0]),
             );
             let o1 = _mm256_blend_ps::<0b0010_0100>(
-                _mm256_blend_ps::<0b1001_0010>(perm(z, [2, 0, 0, 3, 0, 0, 4, 0]), perm(x, [0, 3, 0, 0, 4, 0, 0, 5])),
+                _mm256_blend_ps::<0b1001_0010>(
+                    perm(z, [2, 0, 0, 3, 0, 0, 4, 0]),
+                    perm(x, [0, 3, 0, 0, 4, 0, 0, 5]),
+                ),
                 perm(y, [0, 0, 3, 0, 0, 4, 0, 0]),
             );
             let o2 = _mm256_blend_ps::<0b0010_0100>(
-                _mm256_blend_ps::<0b1001_0010>(perm(y, [5, 0, 0, 6, 0, 0, 7, 0]), perm(z, [0, 5, 0, 0, 6, 0, 0, 7])),
+                _mm256_blend_ps::<0b1001_0010>(
+                    perm(y, [5, 0, 0, 6, 0, 0, 7, 0]),
+                    perm(z, [0, 5, 0, 0, 6, 0, 0, 7]),
+                ),
                 perm(x, [0, 0, 6, 0, 0, 7, 0, 0]),
             );
             let p = out.as_mut_ptr();
@@ -270,7 +279,11 @@ impl Simd for Avx2 {
         // registers, then permute them into order.
         unsafe {
             let p = src.as_ptr();
-            let (r0, r1, r2) = (_mm256_loadu_ps(p), _mm256_loadu_ps(p.add(8)), _mm256_loadu_ps(p.add(16)));
+            let (r0, r1, r2) = (
+                _mm256_loadu_ps(p),
+                _mm256_loadu_ps(p.add(8)),
+                _mm256_loadu_ps(p.add(16)),
+            );
             // x sits at slots 0,3,6 of r0, 1,4,7 of r1, 2,5 of r2.
             let x = _mm256_blend_ps::<0b0010_0100>(_mm256_blend_ps::<0b1001_0010>(r0, r1), r2);
             // y: 1,4,7 of r0, 2,5 of r1, 0,3,6 of r2.
@@ -293,7 +306,9 @@ fn perm8(x: core::arch::x86_64::__m256, idx: [i32; 8]) -> core::arch::x86_64::__
     use core::arch::x86_64::*;
     // SAFETY: only reached from `Avx2`, see its docs.
     unsafe {
-        let i = _mm256_setr_epi32(idx[0], idx[1], idx[2], idx[3], idx[4], idx[5], idx[6], idx[7]);
+        let i = _mm256_setr_epi32(
+            idx[0], idx[1], idx[2], idx[3], idx[4], idx[5], idx[6], idx[7],
+        );
         _mm256_permutevar8x32_ps(x, i)
     }
 }
@@ -423,9 +438,7 @@ impl Plan {
         let rest = lattice.rest_points();
         // Equal weights cancel in Σ w·B·P / Σ w·B, so such a lattice takes the
         // non-rational path and gives exactly the non-rational result.
-        let weights = lattice
-            .weights()
-            .filter(|w| w.iter().any(|&x| x != w[0]));
+        let weights = lattice.weights().filter(|w| w.iter().any(|&x| x != w[0]));
         let (displacements, homogeneous) = match weights {
             None => (
                 points
@@ -494,7 +507,13 @@ impl Plan {
         };
         for a in 0..3 {
             let c = S::store(c[a]);
-            eval_axis::<S, D>(&self.axes[a], cell[a], &c, &mut scratch.pow, &mut scratch.axes[a]);
+            eval_axis::<S, D>(
+                &self.axes[a],
+                cell[a],
+                &c,
+                &mut scratch.pow,
+                &mut scratch.axes[a],
+            );
         }
 
         // Eq. (3), then the columns M_a = ∂(X_ffd − X)/∂a for a = s, t, u.
@@ -616,7 +635,14 @@ fn eval_axis<S: Simd, const D: bool>(
         }
         AxisBasis::BSpline { .. } => {
             out.first = cell as usize;
-            bspline_lanes::<S, D>(p, cell as usize + p, &plan.knots, s, &mut out.val, &mut out.der);
+            bspline_lanes::<S, D>(
+                p,
+                cell as usize + p,
+                &plan.knots,
+                s,
+                &mut out.val,
+                &mut out.der,
+            );
         }
     }
 }
@@ -653,8 +679,16 @@ fn bernstein_lanes<S: Simd, const D: bool>(
     for i in 0..=n {
         b[i] = S::store(term(plan.binomial[i], i, n - i));
         if D {
-            let left = if i > 0 { term(plan.binomial_lower[i - 1], i - 1, n - i) } else { S::splat(0.0) };
-            let right = if i < n { term(plan.binomial_lower[i], i, n - 1 - i) } else { S::splat(0.0) };
+            let left = if i > 0 {
+                term(plan.binomial_lower[i - 1], i - 1, n - i)
+            } else {
+                S::splat(0.0)
+            };
+            let right = if i < n {
+                term(plan.binomial_lower[i], i, n - 1 - i)
+            } else {
+                S::splat(0.0)
+            };
             d[i] = S::store(S::mul(S::splat(n as f32), S::sub(left, right)));
         }
     }
@@ -683,7 +717,10 @@ fn bernstein_fixed<S: Simd, const D: bool, const N1: usize>(
         if D {
             // B_i^n' = n·(B_(i−1)^(n−1) − B_i^(n−1)).
             let lower = |k: usize| {
-                S::mul(S::splat(plan.binomial_lower[k]), S::mul(pt[k], pu[n - 1 - k]))
+                S::mul(
+                    S::splat(plan.binomial_lower[k]),
+                    S::mul(pt[k], pu[n - 1 - k]),
+                )
             };
             let left = if i > 0 { lower(i - 1) } else { S::splat(0.0) };
             let right = if i < n { lower(i) } else { S::splat(0.0) };
@@ -714,8 +751,16 @@ fn bspline_lanes<S: Simd, const D: bool>(
             // N_i,p' = p/(t_(i+p) − t_i)·N_i,(p−1) − p/(t_(i+p+1) − t_(i+1))·N_(i+1),(p−1).
             let pf = p as f32;
             for r in 0..=p {
-                let den_l = if r > 0 { knots[span + r] - knots[span + r - p] } else { 0.0 };
-                let den_r = if r < p { knots[span + r + 1] - knots[span + r + 1 - p] } else { 0.0 };
+                let den_l = if r > 0 {
+                    knots[span + r] - knots[span + r - p]
+                } else {
+                    0.0
+                };
+                let den_r = if r < p {
+                    knots[span + r + 1] - knots[span + r + 1 - p]
+                } else {
+                    0.0
+                };
                 let cl = if den_l > 0.0 { pf / den_l } else { 0.0 };
                 let cr = if den_r > 0.0 { pf / den_r } else { 0.0 };
                 let lo = if r > 0 { S::load(&n[r - 1]) } else { zero };
@@ -863,7 +908,11 @@ pub(crate) fn transform_normals<S: Simd>(jac: &[[S::V; 3]; 3], n: &[Lane; 3]) ->
 /// [`transform_normals`] on registers.
 #[inline(always)]
 pub(crate) fn transform_normals_v<S: Simd>(jac: &[[S::V; 3]; 3], nv: [S::V; 3]) -> [S::V; 3] {
-    let (c0, c1, c2) = (cross::<S>(&jac[1], &jac[2]), cross::<S>(&jac[2], &jac[0]), cross::<S>(&jac[0], &jac[1]));
+    let (c0, c1, c2) = (
+        cross::<S>(&jac[1], &jac[2]),
+        cross::<S>(&jac[2], &jac[0]),
+        cross::<S>(&jac[0], &jac[1]),
+    );
     let v = arr3(|r| S::fma(c0[r], nv[0], S::fma(c1[r], nv[1], S::mul(c2[r], nv[2]))));
     normalize_v::<S>(v, nv)
 }
@@ -872,7 +921,13 @@ pub(crate) fn transform_normals_v<S: Simd>(jac: &[[S::V; 3]; 3], nv: [S::V; 3]) 
 #[inline(always)]
 pub(crate) fn transform_tangents<S: Simd>(jac: &[[S::V; 3]; 3], t: &[Lane; 3]) -> [Lane; 3] {
     let tv = arr3(|a| S::load(&t[a]));
-    let v = arr3(|r| S::fma(jac[0][r], tv[0], S::fma(jac[1][r], tv[1], S::mul(jac[2][r], tv[2]))));
+    let v = arr3(|r| {
+        S::fma(
+            jac[0][r],
+            tv[0],
+            S::fma(jac[1][r], tv[1], S::mul(jac[2][r], tv[2])),
+        )
+    });
     normalize::<S>(v, t)
 }
 

@@ -368,11 +368,14 @@ mod tests {
 
     #[test]
     fn rest_grid_is_eq2() {
-        let l = Lattice::from_aabb(Vec3::ZERO, Vec3::new(1.0, 2.0, 3.0), UVec3::new(1, 2, 3))
-            .unwrap();
+        let l =
+            Lattice::from_aabb(Vec3::ZERO, Vec3::new(1.0, 2.0, 3.0), UVec3::new(1, 2, 3)).unwrap();
         assert_eq!(l.point_count(), 2 * 3 * 4);
         assert_eq!(l.point(UVec3::new(1, 1, 2)), Vec3::new(1.0, 1.0, 2.0));
-        assert_eq!(l.ijk_of(l.index_of(UVec3::new(1, 2, 3)).unwrap()), UVec3::new(1, 2, 3));
+        assert_eq!(
+            l.ijk_of(l.index_of(UVec3::new(1, 2, 3)).unwrap()),
+            UVec3::new(1, 2, 3)
+        );
         assert_eq!(l.index_of(UVec3::new(2, 0, 0)), None);
     }
 
@@ -391,6 +394,9 @@ mod tests {
     fn nan_control_point_is_reported() {
         let mut l = Lattice::from_aabb(Vec3::ZERO, Vec3::ONE, UVec3::ONE).unwrap();
         l.set_point(UVec3::ONE, Vec3::NAN);
-        assert!(matches!(l.validate(), Err(FfdError::NonFinite { index: 7, .. })));
+        assert!(matches!(
+            l.validate(),
+            Err(FfdError::NonFinite { index: 7, .. })
+        ));
     }
 }

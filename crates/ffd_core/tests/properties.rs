@@ -18,9 +18,23 @@ fn unit() -> impl Strategy<Value = Vec3> {
 
 /// A well-conditioned, possibly skewed, frame.
 fn frame() -> impl Strategy<Value = Frame> {
-    (vec3(5.0), 0.5f32..4.0, 0.5f32..4.0, 0.5f32..4.0, vec3(0.3), vec3(0.3), vec3(0.3))
+    (
+        vec3(5.0),
+        0.5f32..4.0,
+        0.5f32..4.0,
+        0.5f32..4.0,
+        vec3(0.3),
+        vec3(0.3),
+        vec3(0.3),
+    )
         .prop_map(|(o, a, b, c, ds, dt, du)| {
-            Frame::new(o, (Vec3::X + ds) * a, (Vec3::Y + dt) * b, (Vec3::Z + du) * c).unwrap()
+            Frame::new(
+                o,
+                (Vec3::X + ds) * a,
+                (Vec3::Y + dt) * b,
+                (Vec3::Z + du) * c,
+            )
+            .unwrap()
         })
 }
 
@@ -35,7 +49,13 @@ fn basis(divisions: u32) -> impl Strategy<Value = AxisBasis> {
 fn lattice() -> impl Strategy<Value = Lattice> {
     (frame(), 1u32..=6, 1u32..=6, 1u32..=6)
         .prop_flat_map(|(f, l, m, n)| {
-            (Just(f), Just(UVec3::new(l, m, n)), basis(l), basis(m), basis(n))
+            (
+                Just(f),
+                Just(UVec3::new(l, m, n)),
+                basis(l),
+                basis(m),
+                basis(n),
+            )
         })
         .prop_map(|(f, d, a, b, c)| Lattice::with_bases(f, d, [a, b, c]).unwrap())
 }
@@ -75,9 +95,9 @@ fn stencil_in_one_cell(lat: &Lattice, x: Vec3, h: f32, dirs: &[Vec3]) -> bool {
         [0, 1, 2].map(|a| lat.bases()[a].cell(d[a], stu[a]))
     };
     let c = cells(x);
-    [-1.0f32, 1.0].iter().all(|sign| {
-        dirs.iter().all(|e| cells(x + *e * h * *sign) == c)
-    })
+    [-1.0f32, 1.0]
+        .iter()
+        .all(|sign| dirs.iter().all(|e| cells(x + *e * h * *sign) == c))
 }
 
 fn close(a: Vec3, b: Vec3, tol: f32) -> bool {
@@ -264,7 +284,11 @@ fn degree_twenty_matches_a_double_precision_eq3() {
         let c = (0..i).fold(1.0, |c, r| c * (n - r) as f64 / (r + 1) as f64);
         c * (1.0 - t).powi((n - i) as i32) * t.powi(i as i32)
     }
-    for stu in [Vec3::new(0.3, 0.6, 0.5), Vec3::new(0.01, 0.99, 0.2), Vec3::splat(0.5)] {
+    for stu in [
+        Vec3::new(0.3, 0.6, 0.5),
+        Vec3::new(0.01, 0.99, 0.2),
+        Vec3::splat(0.5),
+    ] {
         let mut exact = [0.0f64; 3];
         for i in 0..=20 {
             for j in 0..=20 {
@@ -279,25 +303,42 @@ fn degree_twenty_matches_a_double_precision_eq3() {
         }
         let got = lat.deform_point(stu);
         for c in 0..3 {
-            assert!((got[c] as f64 - exact[c]).abs() < 1e-5, "{got} vs {exact:?}");
+            assert!(
+                (got[c] as f64 - exact[c]).abs() < 1e-5,
+                "{got} vs {exact:?}"
+            );
         }
     }
 }
 
 #[test]
 fn points_on_faces_edges_and_corners_are_inside() {
-    let mut lat = Lattice::from_aabb(Vec3::splat(-1.3), Vec3::new(2.1, 0.7, 5.9), UVec3::new(2, 3, 1))
-        .unwrap()
-        .with_outside_policy(OutsidePolicy::Unaffected);
+    let mut lat = Lattice::from_aabb(
+        Vec3::splat(-1.3),
+        Vec3::new(2.1, 0.7, 5.9),
+        UVec3::new(2, 3, 1),
+    )
+    .unwrap()
+    .with_outside_policy(OutsidePolicy::Unaffected);
     displace(&mut lat, 3, 0.5);
     let f = *lat.frame();
-    for stu in [Vec3::ZERO, Vec3::ONE, Vec3::new(1.0, 0.5, 0.0), Vec3::new(0.3, 1.0, 0.7), Vec3::new(1.0, 1.0, 0.4)] {
+    for stu in [
+        Vec3::ZERO,
+        Vec3::ONE,
+        Vec3::new(1.0, 0.5, 0.0),
+        Vec3::new(0.3, 1.0, 0.7),
+        Vec3::new(1.0, 1.0, 0.4),
+    ] {
         let x = f.world(stu);
         let expect = reference::deform_point_eq3(&lat, x);
         assert!(close(lat.deform_point(x), expect, 1e-4), "{stu}");
     }
     // Corners interpolate their control points.
-    assert!(close(lat.deform_point(f.world(Vec3::ONE)), lat.point(UVec3::new(2, 3, 1)), 1e-5));
+    assert!(close(
+        lat.deform_point(f.world(Vec3::ONE)),
+        lat.point(UVec3::new(2, 3, 1)),
+        1e-5
+    ));
 }
 
 #[test]
@@ -314,9 +355,15 @@ fn unaffected_points_outside_stay_bit_for_bit() {
 #[test]
 fn follow_boundary_is_continuous_across_the_face() {
     let mut lat = Lattice::from_aabb(Vec3::ZERO, Vec3::ONE, UVec3::splat(3)).unwrap();
-    lat.set_point(UVec3::new(3, 1, 1), lat.point(UVec3::new(3, 1, 1)) + Vec3::new(0.5, 0.2, 0.0));
+    lat.set_point(
+        UVec3::new(3, 1, 1),
+        lat.point(UVec3::new(3, 1, 1)) + Vec3::new(0.5, 0.2, 0.0),
+    );
     let x = Vec3::new(1.0, 0.4, 0.4);
-    let (a, b) = (lat.deform_point(x - Vec3::X * 1e-4), lat.deform_point(x + Vec3::X * 1e-4));
+    let (a, b) = (
+        lat.deform_point(x - Vec3::X * 1e-4),
+        lat.deform_point(x + Vec3::X * 1e-4),
+    );
     assert!((a - b).length() < 1e-3);
     // Far outside, the point keeps its offset from the face: it moves like the face.
     let far = Vec3::new(3.0, 0.4, 0.4);
@@ -353,14 +400,24 @@ fn bad_input_is_an_error_not_a_panic() {
     let mut short = vec![Vec3::ZERO; 2];
     assert!(matches!(
         b.deform_positions(&lat, &mut short),
-        Err(FfdError::LengthMismatch { expected: 3, actual: 2, .. })
+        Err(FfdError::LengthMismatch {
+            expected: 3,
+            actual: 2,
+            ..
+        })
     ));
     let other = Lattice::from_aabb(Vec3::ZERO, Vec3::ONE, UVec3::splat(3)).unwrap();
     let mut out = vec![Vec3::ZERO; 3];
-    assert_eq!(b.deform_positions(&other, &mut out), Err(FfdError::LatticeMismatch));
+    assert_eq!(
+        b.deform_positions(&other, &mut out),
+        Err(FfdError::LatticeMismatch)
+    );
     let mut nan = lat.clone();
     nan.set_point(UVec3::ZERO, Vec3::NAN);
-    assert!(matches!(b.deform_positions(&nan, &mut out), Err(FfdError::NonFinite { .. })));
+    assert!(matches!(
+        b.deform_positions(&nan, &mut out),
+        Err(FfdError::NonFinite { .. })
+    ));
     assert!(matches!(
         Lattice::from_aabb(Vec3::ZERO, Vec3::new(1.0, 0.0, 1.0), UVec3::ONE),
         Err(FfdError::DegenerateFrame { .. })
@@ -376,7 +433,11 @@ fn a_binding_costs_at_most_48_bytes_per_point() {
     let pts: Vec<Vec3> = (0..10_000)
         .map(|i| {
             let f = i as f32;
-            Vec3::new((f * 0.618).fract(), (f * 0.414).fract(), (f * 0.732).fract())
+            Vec3::new(
+                (f * 0.618).fract(),
+                (f * 0.414).fract(),
+                (f * 0.732).fract(),
+            )
         })
         .collect();
     for bases in [[AxisBasis::Bernstein; 3], [AxisBasis::CUBIC_BSPLINE; 3]] {
@@ -393,14 +454,23 @@ fn large_batches_match_small_ones() {
     let mut lat = Lattice::with_bases(
         Frame::from_aabb(Vec3::ZERO, Vec3::ONE).unwrap(),
         UVec3::new(4, 5, 6),
-        [AxisBasis::CUBIC_BSPLINE, AxisBasis::Bernstein, AxisBasis::BSpline { degree: 2 }],
+        [
+            AxisBasis::CUBIC_BSPLINE,
+            AxisBasis::Bernstein,
+            AxisBasis::BSpline { degree: 2 },
+        ],
     )
     .unwrap();
     displace(&mut lat, 9, 0.2);
     let pts: Vec<Vec3> = (0..100_000)
         .map(|i| {
             let f = i as f32;
-            Vec3::new((f * 0.618).fract(), (f * 0.414).fract(), (f * 0.732).fract()) * 1.2 - Vec3::splat(0.1)
+            Vec3::new(
+                (f * 0.618).fract(),
+                (f * 0.414).fract(),
+                (f * 0.732).fract(),
+            ) * 1.2
+                - Vec3::splat(0.1)
         })
         .collect();
     let b = Binding::new(&lat, &pts).unwrap();

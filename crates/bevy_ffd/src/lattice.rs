@@ -1,0 +1,142 @@
+//! The lattice component and its settings.
+
+use bevy::prelude::*;
+
+use crate::state::FfdLatticeState;
+
+/// A free-form deformation lattice. Put it on an entity; the plugin spawns its
+/// (l+1)(m+1)(n+1) control points ([`FfdControlPoint`](crate::FfdControlPoint)) and
+/// deforms every mesh bound to it with [`FfdTarget`](crate::FfdTarget).
+///
+/// Every field may be changed at runtime. Changing `divisions` or `bases` rebuilds the
+/// control points without losing the current shape: exactly where the new basis
+/// contains the old one (more Bernstein divisions: degree elevation), else as a
+/// least-squares fit.
+#[derive(Component, Reflect, Clone, Debug, PartialEq)]
+#[reflect(Component, Default, Debug, Clone)]
+#[require(Transform, FfdLatticeState)]
+pub struct FfdLattice {
+    /// Divisions (l, m, n) along s, t, u: l+1 control points along s, and so on.
+    /// Each must be 1..=64 ([`ffd_core::MAX_DIVISIONS`]).
+    pub divisions: UVec3,
+    /// The basis along s, t and u.
+    pub bases: [FfdBasis; 3],
+    /// What happens to vertices outside the lattice box.
+    pub outside: FfdOutside,
+    /// Blend between the rest shape (0) and the full deformation (1), like Blender's
+    /// modifier strength.
+    pub strength: f32,
+    /// Where the lattice sits.
+    pub frame: FfdFrame,
+    /// Draw the lattice edges with gizmos (cargo feature `draw`).
+    pub draw: bool,
+}
+
+impl Default for FfdLattice {
+    fn default() -> Self {
+        Self::new(UVec3::splat(3))
+    }
+}
+
+impl FfdLattice {
+    /// A Bernstein lattice with `divisions` (l, m, n), fitted to its meshes.
+    pub fn new(divisions: UVec3) -> Self {
+        Self {
+            divisions,
+            bases: [FfdBasis::Bernstein; 3],
+            outside: FfdOutside::default(),
+            strength: 1.0,
+            frame: FfdFrame::default(),
+            draw: true,
+        }
+    }
+
+    /// The same basis on all three axes (builder form).
+    pub fn with_basis(mut self, basis: FfdBasis) -> Self {
+        self.bases = [basis; 3];
+        self
+    }
+
+    /// An explicit frame (builder form).
+    pub fn with_frame(mut self, frame: FfdFrame) -> Self {
+        self.frame = frame;
+        self
+    }
+}
+
+/// The basis along one lattice axis (see [`ffd_core::AxisBasis`]). NURBS weights live on
+/// the control points ([`FfdWeight`](crate::FfdWeight)) and apply with either basis.
+#[derive(Reflect, Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[reflect(Default, Debug, Clone, PartialEq)]
+pub enum FfdBasis {
+    /// Bernstein polynomials of degree l: the paper's FFD, global control.
+    #[default]
+    Bernstein,
+    /// A clamped uniform B-spline: local control.
+    BSpline {
+        /// 1..=5, and at most that axis' divisions.
+        degree: u32,
+    },
+}
+
+impl From<FfdBasis> for ffd_core::AxisBasis {
+    fn from(b: FfdBasis) -> Self {
+        match b {
+            FfdBasis::Bernstein => Self::Bernstein,
+            FfdBasis::BSpline { degree } => Self::BSpline { degree },
+        }
+    }
+}
+
+/// What happens to vertices outside the lattice box (see [`ffd_core::OutsidePolicy`]).
+#[derive(Reflect, Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[reflect(Default, Debug, Clone, PartialEq)]
+pub enum FfdOutside {
+    /// They stay where they are; a mesh sticking out tears at the boundary.
+    Unaffected,
+    /// They move with the nearest point of the boundary: no tearing.
+    #[default]
+    FollowBoundary,
+}
+
+impl From<FfdOutside> for ffd_core::OutsidePolicy {
+    fn from(o: FfdOutside) -> Self {
+        match o {
+            FfdOutside::Unaffected => Self::Unaffected,
+            FfdOutside::FollowBoundary => Self::FollowBoundary,
+        }
+    }
+}
+
+/// Where the lattice's parallelepiped sits, in world space.
+#[derive(Reflect, Clone, Copy, Debug, PartialEq)]
+#[reflect(Default, Debug, Clone, PartialEq)]
+pub enum FfdFrame {
+    /// The world-space bounding box of the bound meshes' rest shapes, grown on every side
+    /// by `padding` times its largest extent (so flat meshes work). Refitted when the set
+    /// of bound meshes or their assets change, not when they move.
+    Fit {
+        /// Fraction of the largest extent added on each side.
+        padding: f32,
+    },
+    /// The cube [−½, ½]³ placed by the lattice entity's `GlobalTransform`: move, rotate or
+    /// scale the entity (non-uniformly too) to place the lattice.
+    EntityTransform,
+    /// An explicit parallelepiped X0 + sS + tT + uU (eq. 1), in world space.
+    Explicit {
+        /// X0.
+        origin: Vec3,
+        /// S.
+        s: Vec3,
+        /// T.
+        t: Vec3,
+        /// U.
+        u: Vec3,
+    },
+}
+
+impl Default for FfdFrame {
+    fn default() -> Self {
+        Self::Fit { padding: 0.05 }
+    }
+}

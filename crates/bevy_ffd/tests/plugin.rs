@@ -1,0 +1,548 @@
+//! Headless tests of the plugin: MinimalPlugins + assets + meshes + transforms, no window,
+//! no GPU.
+
+use bevy::asset::{AssetEvent, AssetEventSystems};
+use bevy::camera::primitives::Aabb;
+use bevy::mesh::{Mesh3d, MeshPlugin, VertexAttributeValues};
+use bevy::prelude::*;
+use bevy_ffd::prelude::*;
+use bevy_ffd::{FfdMeshState, FfdStats};
+
+/// Counts `AssetEvent::Modified` for meshes, to observe re-uploads.
+#[derive(Resource, Default)]
+struct Modified(usize);
+
+fn app() -> App {
+    let mut app = App::new();
+    app.add_plugins((
+        MinimalPlugins,
+        AssetPlugin::default(),
+        MeshPlugin,
+        TransformPlugin,
+        FfdPlugin::default(),
+    ));
+    app.init_resource::<Modified>();
+    app.add_systems(
+        PostUpdate,
+        bevy::camera::visibility::calculate_bounds.after(AssetEventSystems),
+    );
+    app.add_systems(
+        Last,
+        |mut r: MessageReader<AssetEvent<Mesh>>, mut m: ResMut<Modified>| {
+            m.0 += r
+                .read()
+                .filter(|e| matches!(e, AssetEvent::Modified { .. }))
+                .count();
+        },
+    );
+    app.finish();
+    app.cleanup();
+    app
+}
+
+/// A UV sphere with normals and (simple, per-vertex orthogonal) tangents.
+fn sphere() -> Mesh {
+    let mut mesh = Sphere::new(1.0).mesh().uv(24, 12);
+    let tangents: Vec<[f32; 4]> = match mesh.attribute(Mesh::ATTRIBUTE_NORMAL).unwrap() {
+        VertexAttributeValues::Float32x3(n) => n
+            .iter()
+            .map(|n| {
+                Vec3::from(*n)
+                    .any_orthonormal_vector()
+                    .extend(1.0)
+                    .to_array()
+            })
+            .collect(),
+        _ => unreachable!(),
+    };
+    mesh.insert_attribute(Mesh::ATTRIBUTE_TANGENT, tangents);
+    mesh
+}
+
+fn add_mesh(app: &mut App, mesh: Mesh) -> Handle<Mesh> {
+    app.world_mut().resource_mut::<Assets<Mesh>>().add(mesh)
+}
+
+fn positions(app: &App, handle: &Handle<Mesh>) -> Vec<Vec3> {
+    let mesh = app.world().resource::<Assets<Mesh>>().get(handle).unwrap();
+    match mesh.attribute(Mesh::ATTRIBUTE_POSITION).unwrap() {
+        VertexAttributeValues::Float32x3(p) => p.iter().map(|p| Vec3::from(*p)).collect(),
+        _ => unreachable!(),
+    }
+}
+
+fn normals(app: &App, handle: &Handle<Mesh>) -> Vec<Vec3> {
+    let mesh = app.world().resource::<Assets<Mesh>>().get(handle).unwrap();
+    match mesh.attribute(Mesh::ATTRIBUTE_NORMAL).unwrap() {
+        VertexAttributeValues::Float32x3(p) => p.iter().map(|p| Vec3::from(*p)).collect(),
+        _ => unreachable!(),
+    }
+}
+
+fn mesh_handle(app: &App, e: Entity) -> Handle<Mesh> {
+    app.world().get::<Mesh3d>(e).unwrap().0.clone()
+}
+
+/// Moves control point `ijk` of `lattice` by `delta`.
+fn move_point(app: &mut App, lattice: Entity, ijk: UVec3, delta: Vec3) {
+    let mut q = app
+        .world_mut()
+        .query::<(&FfdControlPoint, &mut Transform)>();
+    let mut found = false;
+    for (p, mut t) in q.iter_mut(app.world_mut()) {
+        if p.lattice == lattice && p.index == ijk {
+            t.translation += delta;
+            found = true;
+        }
+    }
+    assert!(found, "no control point {ijk}");
+}
+
+fn control_point(app: &mut App, lattice: Entity, ijk: UVec3) -> Entity {
+    let mut q = app.world_mut().query::<(Entity, &FfdControlPoint)>();
+    q.iter(app.world())
+        .find(|(_, p)| p.lattice == lattice && p.index == ijk)
+        .unwrap()
+        .0
+}
+
+/// A lattice with a bound sphere at a moved, rotated, non-uniformly scaled transform.
+fn scene(app: &mut App, divisions: UVec3) -> (Entity, Entity, Handle<Mesh>) {
+    let source = add_mesh(app, sphere());
+    let lattice = app
+        .world_mut()
+        .spawn((FfdLattice::new(divisions), Transform::default()))
+        .id();
+    let transform = Transform::from_xyz(1.0, 2.0, -0.5)
+        .with_rotation(Quat::from_euler(EulerRot::XYZ, 0.3, -0.7, 0.2))
+        .with_scale(Vec3::new(1.5, 0.75, 1.0));
+    let mesh = app
+        .world_mut()
+        .spawn((Mesh3d(source.clone()), transform, FfdTarget(lattice)))
+        .id();
+    app.update();
+    app.update();
+    (lattice, mesh, source)
+}
+
+fn lattice_state(app: &App, lattice: Entity) -> &FfdLatticeState {
+    app.world().get::<FfdLatticeState>(lattice).unwrap()
+}
+
+#[test]
+fn spawning_a_lattice_spawns_its_control_points_at_the_rest_grid() {
+    let mut app = app();
+    let lattice = app
+        .world_mut()
+        .spawn((
+            FfdLattice::new(UVec3::new(1, 2, 3)).with_frame(FfdFrame::Explicit {
+                origin: Vec3::new(-1.0, 0.0, 2.0),
+                s: Vec3::X * 2.0,
+                t: Vec3::Y * 3.0,
+                u: Vec3::Z * 6.0,
+            }),
+            Transform::default(),
+        ))
+        .id();
+    app.update();
+    let mut q = app.world_mut().query::<(&FfdControlPoint, &Transform)>();
+    let points: Vec<_> = q
+        .iter(app.world())
+        .map(|(p, t)| (*p, t.translation))
+        .collect();
+    assert_eq!(points.len(), 2 * 3 * 4);
+    for (p, at) in points {
+        assert_eq!(p.lattice, lattice);
+        // Eq. (2): X0 + (i/l)S + (j/m)T + (k/n)U.
+        let i = p.index.as_vec3() / Vec3::new(1.0, 2.0, 3.0);
+        let expect = Vec3::new(-1.0, 0.0, 2.0) + Vec3::new(2.0 * i.x, 3.0 * i.y, 6.0 * i.z);
+        assert!(
+            (at - expect).length() < 1e-5,
+            "{p:?} at {at}, expected {expect}"
+        );
+    }
+}
+
+#[test]
+fn moving_a_control_point_deforms_the_mesh_as_ffd_core_predicts() {
+    let mut app = app();
+    let (lattice, mesh, source) = scene(&mut app, UVec3::new(1, 2, 3));
+    let rest = positions(&app, &source);
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(1, 2, 3),
+        Vec3::new(0.5, 1.0, -0.3),
+    );
+    app.update();
+    let handle = mesh_handle(&app, mesh);
+    assert_ne!(handle, source, "the entity gets its own copy");
+    let got = positions(&app, &handle);
+    let world = lattice_state(&app, lattice).lattice().unwrap().clone();
+    let to_world = app.world().get::<GlobalTransform>(mesh).unwrap().affine();
+    let mut moved = 0;
+    for (r, g) in rest.iter().zip(&got) {
+        let expect = to_world
+            .inverse()
+            .transform_point3(world.deform_point(to_world.transform_point3(*r)));
+        assert!((expect - *g).length() < 1e-4, "{g} vs {expect}");
+        moved += usize::from((*g - *r).length() > 1e-3);
+    }
+    assert!(moved > rest.len() / 2, "only {moved} vertices moved");
+}
+
+#[test]
+fn normals_stay_unit_length_and_follow_the_surface() {
+    let mut app = app();
+    let (lattice, mesh, _) = scene(&mut app, UVec3::splat(2));
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(2, 2, 2),
+        Vec3::new(1.0, 1.0, 0.0),
+    );
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(0, 1, 0),
+        Vec3::new(0.0, -0.8, 0.4),
+    );
+    app.update();
+    let handle = mesh_handle(&app, mesh);
+    let n = normals(&app, &handle);
+    assert!(n.iter().all(|n| (n.length() - 1.0).abs() < 1e-4));
+    // Each normal is perpendicular to the deformed edges around its vertex.
+    let p = positions(&app, &handle);
+    let m = app.world().resource::<Assets<Mesh>>().get(&handle).unwrap();
+    let idx: Vec<usize> = m.indices().unwrap().iter().collect();
+    let mut worst = 0.0f32;
+    for tri in idx.chunks(3) {
+        let face = (p[tri[1]] - p[tri[0]]).cross(p[tri[2]] - p[tri[0]]);
+        if face.length() < 1e-4 {
+            continue; // degenerate triangles at the poles
+        }
+        worst = worst.max(1.0 - face.normalize().dot(n[tri[0]]).abs());
+    }
+    assert!(worst < 0.05, "normal deviates from the faces by {worst}");
+}
+
+#[test]
+fn nothing_is_recomputed_when_nothing_moved() {
+    let mut app = app();
+    let (lattice, _, _) = scene(&mut app, UVec3::splat(3));
+    move_point(&mut app, lattice, UVec3::ZERO, Vec3::ONE * 0.2);
+    app.update();
+    let version = lattice_state(&app, lattice).version();
+    app.world_mut().resource_mut::<Modified>().0 = 0;
+    app.world_mut().resource_mut::<FfdStats>().meshes_deformed = 0;
+    for _ in 0..5 {
+        app.update();
+    }
+    assert_eq!(
+        app.world().resource::<Modified>().0,
+        0,
+        "a mesh asset was touched"
+    );
+    assert_eq!(app.world().resource::<FfdStats>().meshes_deformed, 0);
+    assert_eq!(lattice_state(&app, lattice).version(), version);
+    // And one move is exactly one rewrite.
+    move_point(&mut app, lattice, UVec3::ZERO, Vec3::ONE * 0.1);
+    app.update();
+    assert_eq!(app.world().resource::<Modified>().0, 1);
+}
+
+#[test]
+fn reset_restores_the_original_positions() {
+    let mut app = app();
+    let (lattice, mesh, source) = scene(&mut app, UVec3::splat(3));
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(3, 1, 2),
+        Vec3::new(0.7, -0.2, 0.4),
+    );
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(0, 0, 0),
+        Vec3::new(-0.3, 0.5, 0.0),
+    );
+    app.update();
+    let handle = mesh_handle(&app, mesh);
+    assert_ne!(positions(&app, &handle), positions(&app, &source));
+    app.world_mut().trigger(FfdReset { entity: lattice });
+    app.update();
+    assert_eq!(
+        positions(&app, &handle),
+        positions(&app, &source),
+        "bit for bit"
+    );
+    // Normals are renormalized, so they come back to within rounding.
+    for (a, b) in normals(&app, &handle).iter().zip(normals(&app, &source)) {
+        assert!((*a - b).length() < 1e-6);
+    }
+}
+
+#[test]
+fn a_shared_source_asset_is_untouched() {
+    let mut app = app();
+    let (lattice, _, source) = scene(&mut app, UVec3::splat(2));
+    let other = app.world_mut().spawn(Mesh3d(source.clone())).id();
+    let before = positions(&app, &source);
+    move_point(&mut app, lattice, UVec3::splat(2), Vec3::splat(0.5));
+    app.update();
+    assert_eq!(positions(&app, &source), before);
+    assert_eq!(mesh_handle(&app, other), source);
+}
+
+#[test]
+fn despawning_the_lattice_restores_the_original_mesh() {
+    let mut app = app();
+    let (lattice, mesh, source) = scene(&mut app, UVec3::splat(2));
+    move_point(&mut app, lattice, UVec3::splat(2), Vec3::splat(0.5));
+    app.update();
+    app.world_mut().entity_mut(lattice).despawn();
+    app.update();
+    assert_eq!(mesh_handle(&app, mesh), source);
+    assert!(app.world().get::<FfdMeshState>(mesh).is_none());
+    let mut cps = app.world_mut().query::<&FfdControlPoint>();
+    assert_eq!(
+        cps.iter(app.world()).count(),
+        0,
+        "control points go with their lattice"
+    );
+    // Removing the binding does the same.
+    let (lattice, mesh, source) = scene(&mut app, UVec3::splat(2));
+    move_point(&mut app, lattice, UVec3::ONE, Vec3::splat(0.5));
+    app.update();
+    app.world_mut().entity_mut(mesh).remove::<FfdTarget>();
+    app.update();
+    assert_eq!(mesh_handle(&app, mesh), source);
+}
+
+#[test]
+fn the_aabb_covers_the_deformed_positions_in_the_same_frame() {
+    let mut app = app();
+    let (lattice, mesh, _) = scene(&mut app, UVec3::splat(2));
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(2, 2, 2),
+        Vec3::new(3.0, 2.0, 1.0),
+    );
+    app.update();
+    let handle = mesh_handle(&app, mesh);
+    let aabb = *app.world().get::<Aabb>(mesh).unwrap();
+    let (lo, hi) = (Vec3::from(aabb.min()), Vec3::from(aabb.max()));
+    for p in positions(&app, &handle) {
+        assert!(
+            p.cmpge(lo - 1e-4).all() && p.cmple(hi + 1e-4).all(),
+            "{p} outside {lo}..{hi}"
+        );
+    }
+}
+
+/// Moves a control point from an `Update` system: the mesh must show it after that same
+/// frame, not the next.
+#[test]
+fn a_move_in_update_reaches_the_mesh_in_the_same_frame() {
+    #[derive(Resource)]
+    struct Target(Entity);
+    let mut app = app();
+    let (lattice, mesh, source) = scene(&mut app, UVec3::splat(2));
+    let cp = control_point(&mut app, lattice, UVec3::splat(2));
+    app.insert_resource(Target(cp));
+    app.add_systems(
+        Update,
+        |t: Res<Target>, mut q: Query<&mut Transform>, mut once: Local<bool>| {
+            if !*once {
+                *once = true;
+                q.get_mut(t.0).unwrap().translation += Vec3::splat(1.0);
+            }
+        },
+    );
+    app.update();
+    let handle = mesh_handle(&app, mesh);
+    assert_ne!(positions(&app, &handle), positions(&app, &source));
+}
+
+#[test]
+fn changing_divisions_keeps_the_shape() {
+    let mut app = app();
+    let (lattice, mesh, _) = scene(&mut app, UVec3::new(1, 2, 2));
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(1, 2, 2),
+        Vec3::new(0.6, 0.3, -0.4),
+    );
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(0, 1, 0),
+        Vec3::new(-0.2, 0.5, 0.1),
+    );
+    app.update();
+    let handle = mesh_handle(&app, mesh);
+    let before = positions(&app, &handle);
+    app.world_mut()
+        .get_mut::<FfdLattice>(lattice)
+        .unwrap()
+        .divisions = UVec3::new(3, 4, 5);
+    app.update();
+    app.update();
+    let mut q = app.world_mut().query::<&FfdControlPoint>();
+    assert_eq!(q.iter(app.world()).count(), 4 * 5 * 6);
+    let after = positions(&app, &handle);
+    let worst = before
+        .iter()
+        .zip(&after)
+        .map(|(a, b)| (*a - *b).length())
+        .fold(0.0, f32::max);
+    assert!(worst < 1e-5, "shape moved by {worst}");
+}
+
+#[test]
+fn strength_blends_towards_the_rest_shape() {
+    let mut app = app();
+    let (lattice, mesh, source) = scene(&mut app, UVec3::splat(2));
+    move_point(&mut app, lattice, UVec3::splat(2), Vec3::splat(0.8));
+    app.update();
+    app.world_mut()
+        .get_mut::<FfdLattice>(lattice)
+        .unwrap()
+        .strength = 0.0;
+    app.update();
+    let handle = mesh_handle(&app, mesh);
+    assert_eq!(positions(&app, &handle), positions(&app, &source));
+}
+
+#[test]
+fn meshes_in_children_are_deformed() {
+    let mut app = app();
+    let source = add_mesh(&mut app, sphere());
+    let lattice = app.world_mut().spawn(FfdLattice::new(UVec3::splat(2))).id();
+    let root = app
+        .world_mut()
+        .spawn((Transform::from_xyz(0.0, 1.0, 0.0), FfdTarget(lattice)))
+        .id();
+    let child = app
+        .world_mut()
+        .spawn((
+            Mesh3d(source.clone()),
+            Transform::from_xyz(1.0, 0.0, 0.0),
+            ChildOf(root),
+        ))
+        .id();
+    app.update();
+    app.update();
+    move_point(&mut app, lattice, UVec3::splat(2), Vec3::splat(0.5));
+    app.update();
+    let handle = mesh_handle(&app, child);
+    assert_ne!(handle, source);
+    assert_ne!(positions(&app, &handle), positions(&app, &source));
+}
+
+#[test]
+fn a_mesh_without_normals_gets_positions() {
+    let mut app = app();
+    let mut mesh = sphere();
+    mesh.remove_attribute(Mesh::ATTRIBUTE_NORMAL);
+    mesh.remove_attribute(Mesh::ATTRIBUTE_TANGENT);
+    let source = add_mesh(&mut app, mesh);
+    let lattice = app.world_mut().spawn(FfdLattice::new(UVec3::splat(2))).id();
+    let e = app
+        .world_mut()
+        .spawn((Mesh3d(source.clone()), FfdTarget(lattice)))
+        .id();
+    app.update();
+    app.update();
+    move_point(&mut app, lattice, UVec3::splat(2), Vec3::splat(0.5));
+    app.update();
+    let handle = mesh_handle(&app, e);
+    assert_ne!(positions(&app, &handle), positions(&app, &source));
+    let m = app.world().resource::<Assets<Mesh>>().get(&handle).unwrap();
+    assert!(m.attribute(Mesh::ATTRIBUTE_NORMAL).is_none());
+}
+
+#[test]
+fn bad_input_never_panics_and_leaves_the_mesh() {
+    let mut app = app();
+    let (lattice, mesh, _) = scene(&mut app, UVec3::splat(2));
+    move_point(&mut app, lattice, UVec3::splat(2), Vec3::splat(0.5));
+    app.update();
+    let handle = mesh_handle(&app, mesh);
+    let good = positions(&app, &handle);
+
+    // NaN control point: the last good shape stays.
+    let cp = control_point(&mut app, lattice, UVec3::ZERO);
+    app.world_mut()
+        .get_mut::<Transform>(cp)
+        .unwrap()
+        .translation = Vec3::NAN;
+    app.update();
+    app.update();
+    assert_eq!(positions(&app, &handle), good);
+    // A despawned control point: its last position is kept, no panic.
+    app.world_mut().entity_mut(cp).despawn();
+    app.update();
+    move_point(&mut app, lattice, UVec3::splat(2), Vec3::splat(0.1));
+    app.update();
+    assert!(positions(&app, &handle).iter().all(|p| p.is_finite()));
+
+    // A mesh bound to an entity that is not a lattice.
+    let src = add_mesh(&mut app, sphere());
+    let not_lattice = app.world_mut().spawn_empty().id();
+    let e = app
+        .world_mut()
+        .spawn((Mesh3d(src.clone()), FfdTarget(not_lattice)))
+        .id();
+    // Positions that are not Float32x3, and no positions at all.
+    let mut m2 = Mesh::new(
+        bevy::mesh::PrimitiveTopology::TriangleList,
+        bevy::asset::RenderAssetUsages::default(),
+    );
+    m2.insert_attribute(Mesh::ATTRIBUTE_UV_0, vec![[0.0f32, 0.0]; 3]);
+    let no_pos = add_mesh(&mut app, m2);
+    let e2 = app
+        .world_mut()
+        .spawn((Mesh3d(no_pos.clone()), FfdTarget(lattice)))
+        .id();
+    // A mesh with a NaN vertex.
+    let mut m3 = sphere();
+    if let Some(VertexAttributeValues::Float32x3(p)) = m3.attribute_mut(Mesh::ATTRIBUTE_POSITION) {
+        p[3] = [f32::NAN, 0.0, 0.0];
+    }
+    let nan = add_mesh(&mut app, m3);
+    let e3 = app
+        .world_mut()
+        .spawn((Mesh3d(nan.clone()), FfdTarget(lattice)))
+        .id();
+    // A handle whose asset never arrives.
+    let pending = app
+        .world_mut()
+        .resource_mut::<Assets<Mesh>>()
+        .reserve_handle();
+    let e4 = app
+        .world_mut()
+        .spawn((Mesh3d(pending.clone()), FfdTarget(lattice)))
+        .id();
+    for _ in 0..3 {
+        app.update();
+    }
+    assert_eq!(mesh_handle(&app, e), src);
+    assert_eq!(mesh_handle(&app, e2), no_pos);
+    assert_eq!(mesh_handle(&app, e3), nan);
+    assert_eq!(mesh_handle(&app, e4), pending);
+    // Absurd divisions are refused, and the lattice keeps working.
+    app.world_mut()
+        .get_mut::<FfdLattice>(lattice)
+        .unwrap()
+        .divisions = UVec3::new(1000, 1, 1);
+    app.update();
+    app.world_mut()
+        .get_mut::<FfdLattice>(lattice)
+        .unwrap()
+        .bases = [FfdBasis::BSpline { degree: 5 }; 3];
+    app.update();
+}
