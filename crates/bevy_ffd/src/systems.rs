@@ -463,7 +463,7 @@ pub(crate) fn sync_control_points(
             let Some(i) = next.index_of(point.index) else {
                 continue;
             };
-            if !t.translation.is_finite() || !(w.0.is_finite() && w.0 > 0.0) {
+            if !(t.translation.is_finite() && w.0.is_finite() && w.0 > 0.0) {
                 bad = Some(cp);
                 continue;
             }

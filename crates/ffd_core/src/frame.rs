@@ -31,7 +31,7 @@ impl Frame {
         let txu = t.cross(u);
         let volume = txu.dot(s);
         let scale = s.length() * t.length() * u.length();
-        if !(volume.abs() > MIN_RELATIVE_VOLUME * scale && scale > 0.0) || !volume.is_normal() {
+        if !(volume.abs() > MIN_RELATIVE_VOLUME * scale && scale > 0.0 && volume.is_normal()) {
             return Err(FfdError::DegenerateFrame { volume });
         }
         // Eq. (1) inverted: s = (T×U)·(X−X0) / ((T×U)·S), and cyclically for t and u.

@@ -41,6 +41,8 @@
 //! points outside the box ([`OutsidePolicy`]), and [`Binding`], a precomputed batch
 //! evaluator that runs eight points per SIMD instruction on all cores.
 #![warn(missing_docs)]
+// Index loops mirror the subscripts of the formulas (B_i, P_ijk, lane l).
+#![allow(clippy::needless_range_loop)]
 
 mod basis;
 mod binding;
