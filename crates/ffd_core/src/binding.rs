@@ -253,6 +253,119 @@ impl Binding {
         let plan = Plan::new(lattice);
         let derivs = targets.needs_jacobian();
         let io = Io::new(targets);
+        self.for_each_task(|range| self.run(&plan, &io, range, derivs));
+        Ok(())
+    }
+
+    /// Adds control point `ijk`'s influence, B_i(s)·B_j(t)·B_k(u)·`delta`, to `positions`.
+    ///
+    /// Eq. (3) is linear in the control points, so after moving one point by `delta`
+    /// this updates positions from the previous result at a fraction of the cost of
+    /// [`Binding::deform_positions`] (one weight per point instead of the whole sum, and
+    /// for B-splines only the points in that control point's support). Rounding
+    /// accumulates over many updates: re-deform fully now and then (for example when a
+    /// drag ends). Normals are not updated. Fails on a rational lattice.
+    pub fn add_point_influence(
+        &self,
+        lattice: &Lattice,
+        ijk: glam::UVec3,
+        delta: Vec3,
+        positions: &mut [Vec3],
+    ) -> Result<(), FfdError> {
+        if !self.fits(lattice) {
+            return Err(FfdError::LatticeMismatch);
+        }
+        if positions.len() != self.len {
+            return Err(FfdError::LengthMismatch {
+                what: "positions",
+                expected: self.len,
+                actual: positions.len(),
+            });
+        }
+        if !delta.is_finite() {
+            return Err(FfdError::NonFinite {
+                what: "delta",
+                index: 0,
+            });
+        }
+        let Some(_) = lattice.index_of(ijk) else {
+            return Err(FfdError::InvalidDivisions {
+                divisions: ijk.to_array(),
+            });
+        };
+        let plan = Plan::new(lattice);
+        if plan.is_rational() {
+            return Err(FfdError::RationalLattice);
+        }
+        let ijk = [ijk.x as usize, ijk.y as usize, ijk.z as usize];
+        let io = Io::new(DeformTargets::positions(positions));
+        self.for_each_task(|range| {
+            #[cfg(target_arch = "x86_64")]
+            if kernel::has_fma() {
+                // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+                unsafe { self.delta_fma(&plan, &io, range, ijk, delta) };
+                return;
+            }
+            self.delta_chunks::<kernel::Portable>(&plan, &io, range, ijk, delta);
+        });
+        Ok(())
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn delta_fma(
+        &self,
+        plan: &Plan,
+        io: &Io,
+        range: std::ops::Range<usize>,
+        ijk: [usize; 3],
+        delta: Vec3,
+    ) {
+        self.delta_chunks::<kernel::Avx2>(plan, io, range, ijk, delta)
+    }
+
+    #[inline(always)]
+    fn delta_chunks<S: Simd>(
+        &self,
+        plan: &Plan,
+        io: &Io,
+        range: std::ops::Range<usize>,
+        ijk: [usize; 3],
+        delta: Vec3,
+    ) {
+        let mut scratch = Scratch::new();
+        let d = [S::splat(delta.x), S::splat(delta.y), S::splat(delta.z)];
+        for ch in range {
+            let c = self.chunk_cells[ch];
+            let cell = [c[0] as u32, c[1] as u32, c[2] as u32];
+            if !plan.influences(cell, ijk) {
+                continue;
+            }
+            let start = self.chunk_starts[ch] as usize;
+            let count = self.chunk_starts[ch + 1] as usize - start;
+            let stu = load_chunk(&self.stu, start, count);
+            let w = plan.weight::<S>(&mut scratch, cell, &stu, ijk);
+            // SAFETY: as in `run_chunks`: every index is in bounds and owned by one chunk.
+            unsafe {
+                if self.order.is_none() && count == LANES {
+                    let p = &mut *(io.positions.add(start) as *mut [f32; 24]);
+                    let v = S::load_xyz(p);
+                    let v = kernel::arr3(|a| S::fma(w, d[a], v[a]));
+                    S::store_xyz(&v, p);
+                } else {
+                    let w = S::store(w);
+                    for l in 0..count {
+                        let k = start + l;
+                        let i = self.order.as_ref().map_or(k, |o| o[k] as usize);
+                        *io.positions.add(i) += delta * w[l];
+                    }
+                }
+            }
+        }
+    }
+
+    /// Runs `f` over ranges of chunks: on all cores for large bindings.
+    fn for_each_task(&self, f: impl Fn(std::ops::Range<usize>) + Sync) {
         let chunks = self.chunk_starts.len() - 1;
         #[cfg(feature = "parallel")]
         if self.len >= PARALLEL_THRESHOLD {
@@ -260,13 +373,11 @@ impl Binding {
             let per_task = TASK_POINTS / LANES;
             let tasks = chunks.div_ceil(per_task);
             (0..tasks).into_par_iter().for_each(|t| {
-                let range = t * per_task..((t + 1) * per_task).min(chunks);
-                self.run(&plan, &io, range, derivs);
+                f(t * per_task..((t + 1) * per_task).min(chunks));
             });
-            return Ok(());
+            return;
         }
-        self.run(&plan, &io, 0..chunks, derivs);
-        Ok(())
+        f(0..chunks)
     }
 
     /// Deforms chunks `range`, choosing the FMA build of the kernel where the CPU has it.

@@ -58,6 +58,9 @@ pub enum FfdError {
     /// than the one it was made for. Moving control points is fine; re-bind after
     /// changing anything else.
     LatticeMismatch,
+    /// An incremental update was asked of a rational (NURBS) lattice, whose map is not
+    /// linear in the control points; deform it fully instead.
+    RationalLattice,
     /// More points than a binding can index (2³² − 1).
     TooManyPoints {
         /// The number of points given.
@@ -102,6 +105,11 @@ impl fmt::Display for FfdError {
             Self::LatticeMismatch => write!(
                 f,
                 "binding was made for a lattice with another frame, divisions or bases; re-bind"
+            ),
+            Self::RationalLattice => write!(
+                f,
+                "incremental updates need a non-rational lattice (unequal NURBS weights make \
+                 the map non-linear in the control points)"
             ),
             Self::TooManyPoints { count } => {
                 write!(f, "{count} points are more than a binding can index")

@@ -603,6 +603,59 @@ impl Plan {
         ChunkResult { pos, jac }
     }
 
+    /// The weight B_i(s)·B_j(t)·B_k(u) of control point `ijk` for one chunk (eq. 3's
+    /// coefficient of P_ijk), zero where the point lies outside its support or is left
+    /// alone by [`OutsidePolicy::Unaffected`].
+    #[inline(always)]
+    pub(crate) fn weight<S: Simd>(
+        &self,
+        scratch: &mut Scratch,
+        cell: [u32; 3],
+        stu: &[Lane; 3],
+        ijk: [usize; 3],
+    ) -> S::V {
+        let mut w = S::splat(1.0);
+        let mut any_outside = false;
+        let mut offset = [[0.0; LANES]; 3];
+        for a in 0..3 {
+            let s = S::load(&stu[a]);
+            let c = S::clamp01(s);
+            let off = S::sub(s, c);
+            if S::any_nonzero(off) {
+                any_outside = true;
+                offset[a] = S::store(off);
+            }
+            let c = S::store(c);
+            let axis = &mut scratch.axes[a];
+            eval_axis::<S, false>(&self.axes[a], cell[a], &c, &mut scratch.pow, axis);
+            let Some(r) = ijk[a].checked_sub(axis.first).filter(|r| *r < axis.count) else {
+                return S::splat(0.0);
+            };
+            w = S::mul(w, S::load(&axis.val[r]));
+        }
+        if any_outside && self.outside == OutsidePolicy::Unaffected {
+            let mut wl = S::store(w);
+            for l in 0..LANES {
+                if offset.iter().any(|o| o[l].abs() > INSIDE_TOLERANCE) {
+                    wl[l] = 0.0;
+                }
+            }
+            w = S::load(&wl);
+        }
+        w
+    }
+
+    /// True if control point `ijk` can influence B-spline cell `cell` (its support is
+    /// the cells i−p..=i on each axis).
+    #[inline]
+    pub(crate) fn influences(&self, cell: [u32; 3], ijk: [usize; 3]) -> bool {
+        (0..3).all(|a| {
+            let p = self.axes[a].degree;
+            let c = cell[a] as usize;
+            c <= ijk[a] && ijk[a] <= c + p
+        })
+    }
+
     #[inline(always)]
     fn strides(&self) -> [usize; 2] {
         [self.stride_i, self.stride_j]

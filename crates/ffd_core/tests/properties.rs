@@ -247,7 +247,9 @@ proptest! {
             prop_assert_eq!(out[i], p);
             prop_assert_eq!(only[i], p);
             let n = transform_normal(j, rest_n[i]);
-            prop_assert!(close(normals[i], n, 1e-5), "{} vs {n}", normals[i]);
+            // Two implementations of the cofactor (SIMD with FMA, and glam): rounding
+            // differs, and is amplified where J is nearly singular.
+            prop_assert!(close(normals[i], n, 1e-4), "{} vs {n}", normals[i]);
             prop_assert!((normals[i].length() - 1.0).abs() < 1e-5);
             prop_assert!((tangents[i].truncate().length() - 1.0).abs() < 1e-5);
             prop_assert_eq!(tangents[i].w, -1.0);
@@ -479,4 +481,44 @@ fn large_batches_match_small_ones() {
     for i in (0..pts.len()).step_by(97) {
         assert_eq!(out[i], lat.deform_point(pts[i]));
     }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(100))]
+
+    #[test]
+    fn adding_one_points_influence_equals_a_full_re_deform(
+        mut lat in lattice(), pts in prop::collection::vec(vec3(1.5), 1..300), seed in any::<u64>(),
+        pick in any::<prop::sample::Index>(), delta in vec3(1.0), unaffected in any::<bool>(),
+    ) {
+        displace(&mut lat, seed, 0.3);
+        if unaffected {
+            lat.set_outside_policy(OutsidePolicy::Unaffected);
+        }
+        let pts: Vec<Vec3> = pts.iter().map(|p| inside(&lat, *p * 0.5 + Vec3::splat(0.5))).collect();
+        let binding = Binding::new(&lat, &pts).unwrap();
+        let mut incremental = vec![Vec3::ZERO; pts.len()];
+        binding.deform_positions(&lat, &mut incremental).unwrap();
+        let ijk = lat.ijk_of(pick.index(lat.point_count()));
+        lat.set_point(ijk, lat.point(ijk) + delta);
+        binding.add_point_influence(&lat, ijk, delta, &mut incremental).unwrap();
+        let mut full = vec![Vec3::ZERO; pts.len()];
+        binding.deform_positions(&lat, &mut full).unwrap();
+        let tol = 1e-5 * (1.0 + lat.frame().size() + lat.frame().origin().length());
+        for (a, b) in incremental.iter().zip(&full) {
+            prop_assert!(close(*a, *b, tol), "{a} vs {b}");
+        }
+    }
+}
+
+#[test]
+fn incremental_updates_refuse_rational_lattices() {
+    let mut lat = Lattice::from_aabb(Vec3::ZERO, Vec3::ONE, UVec3::splat(2)).unwrap();
+    lat.set_weight(UVec3::ONE, 2.0).unwrap();
+    let b = Binding::new(&lat, &[Vec3::splat(0.5)]).unwrap();
+    let mut out = vec![Vec3::ZERO];
+    assert_eq!(
+        b.add_point_influence(&lat, UVec3::ONE, Vec3::X, &mut out),
+        Err(FfdError::RationalLattice)
+    );
 }
