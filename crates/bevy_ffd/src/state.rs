@@ -22,6 +22,9 @@ pub struct FfdLatticeState {
     pub(crate) version: u64,
     /// Set when bound meshes appear, disappear or change, so a fitted frame refits.
     pub(crate) targets_changed: bool,
+    /// When exactly one control point moved to make `version`: (version, its index, its
+    /// effective world-space displacement). Lets meshes update incrementally.
+    pub(crate) single_move: Option<(u64, UVec3, Vec3)>,
 }
 
 impl FfdLatticeState {
@@ -60,6 +63,9 @@ pub struct FfdMeshState {
     pub(crate) bound_transform: Affine3A,
     /// Lattice version last written to the mesh copy.
     pub(crate) applied_version: Option<u64>,
+    /// The copy was last updated incrementally (positions only, rounding accumulates):
+    /// re-sum exactly once the lattice stops changing.
+    pub(crate) needs_exact: bool,
 }
 
 impl FfdMeshState {

@@ -100,6 +100,7 @@ pub(crate) fn track_targets(
                         bound_layout: 0,
                         bound_transform: Affine3A::IDENTITY,
                         applied_version: None,
+                        needs_exact: false,
                     };
                     state.apply_rest(source, copy.clone(), rest);
                     commands.entity(entity).insert((state, Mesh3d(copy)));
@@ -484,12 +485,29 @@ pub(crate) fn sync_control_points(
         if next.set_weights(rational.then_some(weights)).is_err() {
             continue;
         }
-        if Some(&next) == state.raw.as_ref() {
+        let Some(prev) = state.raw.as_ref() else {
+            continue;
+        };
+        if &next == prev {
             continue;
         }
+        // One point moved and the map is linear in it: meshes may update incrementally.
+        let moved: Vec<usize> = (0..next.point_count())
+            .filter(|&i| next.points()[i] != prev.points()[i])
+            .collect();
+        // At rest the full sum is exact to the bit (X + 0), so a reset never goes the
+        // incremental way.
+        let at_rest = next.points() == next.rest_points();
+        let linear = next.weights() == prev.weights() && !rational && !at_rest;
+        let single = (moved.len() == 1 && linear).then(|| {
+            let i = moved[0];
+            let delta = (next.points()[i] - prev.points()[i]) * settings.strength.clamp(0.0, 1.0);
+            (next.ijk_of(i), delta)
+        });
         state.effective = Some(apply_strength(&next, settings.strength));
         state.raw = Some(next);
         state.version += 1;
+        state.single_move = single.map(|(ijk, d)| (state.version, ijk, d));
     }
 }
 
@@ -536,15 +554,33 @@ pub(crate) fn deform_meshes(
                 }
             }
         }
-        if state.applied_version == Some(lattice_state.version) {
+        let current = state.applied_version == Some(lattice_state.version);
+        if current && !state.needs_exact {
             continue;
         }
+        // One control point moved since the version this mesh shows: add its influence
+        // instead of re-summing everything. The exact re-sum follows once it stops.
+        let incremental = lattice_state
+            .single_move
+            .filter(|(v, _, _)| {
+                !current && *v == lattice_state.version && state.applied_version == Some(v - 1)
+            })
+            .map(|(_, ijk, d)| (ijk, mesh_to_world.inverse().transform_vector3(d)));
         let Some(mesh) = meshes.get_mut(&state.copy) else {
             continue;
         };
         let state = &mut *state;
         let (binding, local) = state.binding.as_mut().expect("bound above");
         to_mesh_space(world, mesh_to_world, local);
+        if let Some((ijk, delta)) = incremental
+            && add_influence(binding, local, ijk, delta, mesh).is_ok()
+        {
+            state.applied_version = Some(lattice_state.version);
+            state.needs_exact = true;
+            deformed += 1;
+            vertices += state.rest_positions.len();
+            continue;
+        }
         let rest = RestAttributes {
             count: state.rest_positions.len(),
             normals: state.rest_normals.as_deref(),
@@ -553,6 +589,7 @@ pub(crate) fn deform_meshes(
         match write_mesh(binding, local, rest, mesh) {
             Ok(()) => {
                 state.applied_version = Some(lattice_state.version);
+                state.needs_exact = false;
                 deformed += 1;
                 vertices += state.rest_positions.len();
                 warnings.resolve(entity, Problem::BadMesh);
@@ -614,6 +651,23 @@ fn to_mesh_space(world: &Lattice, mesh_to_world: Affine3A, local: &mut Lattice) 
     // Weights were validated when they entered the world lattice.
     let _ = local.set_weights(world.weights().map(<[f32]>::to_vec));
     local.set_outside_policy(world.outside_policy());
+}
+
+/// Adds one control point's displacement to the copy's positions (normals wait for the
+/// exact re-sum).
+fn add_influence(
+    binding: &Binding,
+    lattice: &Lattice,
+    ijk: UVec3,
+    delta: Vec3,
+    mesh: &mut Mesh,
+) -> Result<(), ffd_core::FfdError> {
+    match mesh.try_attribute_mut(Mesh::ATTRIBUTE_POSITION) {
+        Ok(VertexAttributeValues::Float32x3(p)) => {
+            binding.add_point_influence(lattice, ijk, delta, bytemuck::cast_slice_mut(p))
+        }
+        _ => Err(ffd_core::FfdError::LatticeMismatch),
+    }
 }
 
 /// What a mesh had before deformation.

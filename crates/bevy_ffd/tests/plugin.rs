@@ -232,6 +232,9 @@ fn nothing_is_recomputed_when_nothing_moved() {
     let (lattice, _, _) = scene(&mut app, UVec3::splat(3));
     move_point(&mut app, lattice, UVec3::ZERO, Vec3::ONE * 0.2);
     app.update();
+    // A single-point move updates positions incrementally; the frame after it (the end
+    // of the "drag") re-sums exactly, once.
+    app.update();
     let version = lattice_state(&app, lattice).version();
     app.world_mut().resource_mut::<Modified>().0 = 0;
     app.world_mut().resource_mut::<FfdStats>().meshes_deformed = 0;
@@ -245,10 +248,60 @@ fn nothing_is_recomputed_when_nothing_moved() {
     );
     assert_eq!(app.world().resource::<FfdStats>().meshes_deformed, 0);
     assert_eq!(lattice_state(&app, lattice).version(), version);
-    // And one move is exactly one rewrite.
+    // And one move is exactly one rewrite, plus the exact re-sum when it stops.
     move_point(&mut app, lattice, UVec3::ZERO, Vec3::ONE * 0.1);
     app.update();
     assert_eq!(app.world().resource::<Modified>().0, 1);
+    app.update();
+    app.update();
+    assert_eq!(app.world().resource::<Modified>().0, 2);
+}
+
+#[test]
+fn a_drag_updates_incrementally_and_ends_exact() {
+    let mut app = app();
+    let (lattice, mesh, source) = scene(&mut app, UVec3::splat(3));
+    let rest = positions(&app, &source);
+    let to_world = app.world().get::<GlobalTransform>(mesh).unwrap().affine();
+    for step in 0..20 {
+        move_point(
+            &mut app,
+            lattice,
+            UVec3::new(3, 1, 2),
+            Vec3::new(0.03, -0.02, 0.05),
+        );
+        app.update();
+        let world = lattice_state(&app, lattice).lattice().unwrap().clone();
+        let got = positions(&app, &mesh_handle(&app, mesh));
+        for (r, g) in rest.iter().zip(&got) {
+            let expect = to_world
+                .inverse()
+                .transform_point3(world.deform_point(to_world.transform_point3(*r)));
+            assert!(
+                (expect - *g).length() < 1e-4,
+                "step {step}: {g} vs {expect}"
+            );
+        }
+    }
+    // The drag stops: the next frame re-sums, and normals are exact and unit again.
+    app.update();
+    let handle = mesh_handle(&app, mesh);
+    let world = lattice_state(&app, lattice).lattice().unwrap().clone();
+    for (r, g) in rest.iter().zip(positions(&app, &handle)) {
+        let expect = to_world
+            .inverse()
+            .transform_point3(world.deform_point(to_world.transform_point3(*r)));
+        assert!((expect - g).length() < 1e-5);
+    }
+    assert!(
+        normals(&app, &handle)
+            .iter()
+            .all(|n| (n.length() - 1.0).abs() < 1e-4)
+    );
+    // Reset after a drag is still bit for bit.
+    app.world_mut().trigger(FfdReset { entity: lattice });
+    app.update();
+    assert_eq!(positions(&app, &handle), rest);
 }
 
 #[test]
@@ -471,6 +524,7 @@ fn bad_input_never_panics_and_leaves_the_mesh() {
     let (lattice, mesh, _) = scene(&mut app, UVec3::splat(2));
     move_point(&mut app, lattice, UVec3::splat(2), Vec3::splat(0.5));
     app.update();
+    app.update(); // the exact re-sum after the move
     let handle = mesh_handle(&app, mesh);
     let good = positions(&app, &handle);
 
