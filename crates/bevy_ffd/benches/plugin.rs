@@ -61,39 +61,66 @@ fn app_with_mesh(n: usize) -> (App, Entity) {
 
 fn bench(c: &mut Criterion) {
     for n in [10_000usize, 100_000, 1_000_000] {
-        let mut g = c.benchmark_group("frame_one_point_moved/bernstein_4x4x4");
+        let mut g = c.benchmark_group("frame/bernstein_4x4x4");
         g.throughput(Throughput::Elements(n as u64));
 
+        // A drag: one point moves a little every frame and never returns to rest (where
+        // the plugin re-sums exactly instead): the incremental path.
         let (mut app, cp) = app_with_mesh(n);
-        let mut sign = 1.0;
-        g.bench_function(BenchmarkId::new("plugin_update", n), |b| {
+        g.bench_function(BenchmarkId::new("plugin_drag_one_point", n), |b| {
             b.iter(|| {
-                sign = -sign;
-                app.world_mut()
-                    .get_mut::<Transform>(cp)
-                    .unwrap()
-                    .translation += Vec3::Y * 0.01 * sign;
+                let mut t = app.world_mut().get_mut::<Transform>(cp).unwrap();
+                t.translation += Vec3::Y * 1e-4;
                 app.update();
             })
         });
-        g.bench_function(BenchmarkId::new("plugin_idle_update", n), |b| {
+        g.bench_function(BenchmarkId::new("plugin_idle", n), |b| {
             b.iter(|| app.update())
         });
 
-        // The same work through ffd_core alone: positions and normals of n points.
+        // Two points move per frame: the full re-sum of positions and normals.
+        let (mut app, _) = app_with_mesh(n);
+        let mut sign = 1.0;
+        g.bench_function(BenchmarkId::new("plugin_full_resum", n), |b| {
+            b.iter(|| {
+                sign = -sign;
+                let mut q = app
+                    .world_mut()
+                    .query::<(&FfdControlPoint, &mut Transform)>();
+                for (p, mut t) in q.iter_mut(app.world_mut()) {
+                    if p.index == UVec3::new(3, 2, 1) || p.index == UVec3::ZERO {
+                        t.translation += Vec3::Y * 0.01 * sign;
+                    }
+                }
+                app.update();
+            })
+        });
+
+        // The same full work through ffd_core alone: positions and normals of n points.
         let (p, nrm) = cloud(n);
         let mut lat =
             ffd_core::Lattice::from_aabb(Vec3::splat(-1.1), Vec3::splat(1.1), UVec3::splat(3))
                 .unwrap();
         let binding = ffd_core::Binding::new(&lat, &p).unwrap();
         let (mut out_p, mut out_n) = (vec![Vec3::ZERO; n], vec![Vec3::ZERO; n]);
-        g.bench_function(BenchmarkId::new("ffd_core_batch", n), |b| {
+        g.bench_function(BenchmarkId::new("ffd_core_full_batch", n), |b| {
             b.iter(|| {
                 sign = -sign;
                 let ijk = UVec3::new(3, 2, 1);
                 lat.set_point(ijk, lat.point(ijk) + Vec3::Y * 0.01 * sign);
                 let t = ffd_core::DeformTargets::with_normals(&mut out_p, &nrm, &mut out_n);
                 binding.deform(&lat, t).unwrap();
+            })
+        });
+        // And the incremental update alone.
+        g.bench_function(BenchmarkId::new("ffd_core_add_point_influence", n), |b| {
+            b.iter(|| {
+                let ijk = UVec3::new(3, 2, 1);
+                let d = Vec3::Y * 1e-4;
+                lat.set_point(ijk, lat.point(ijk) + d);
+                binding
+                    .add_point_influence(&lat, ijk, d, &mut out_p)
+                    .unwrap();
             })
         });
         g.finish();
