@@ -71,7 +71,8 @@ use bevy::transform::TransformSystems;
 /// The usual imports.
 pub mod prelude {
     pub use crate::{
-        FfdBasis, FfdControlPoint, FfdFrame, FfdLattice, FfdLatticeState, FfdOutside, FfdPlugin,
+        FfdBasis, FfdControlPoint, FfdControlPoints, FfdFrame, FfdLattice, FfdLatticeState,
+        FfdOutside, FfdPlugin,
         FfdReset, FfdSystems, FfdTarget, FfdWeight,
     };
 }

@@ -1,0 +1,78 @@
+//! Command-line flags of the ball demo.
+
+use crate::demo::presets::Preset;
+
+/// What the demo was asked to do.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Args {
+    /// Save a screenshot here after `frames` frames, then exit.
+    pub screenshot: Option<std::path::PathBuf>,
+    /// Frames to render before the screenshot.
+    pub frames: u32,
+    /// A preset to apply at start.
+    pub preset: Option<Preset>,
+}
+
+/// The usage text printed for `--help` and bad flags.
+pub const USAGE: &str = "usage: ball [--screenshot PATH] [--frames N] [--preset twist|taper|bend|bulge|paper]
+
+  --screenshot PATH  render, save a PNG screenshot to PATH and exit
+  --frames N         frames to render before the screenshot (default 90)
+  --preset NAME      apply a deformation preset at start";
+
+/// Parses flags (without the program name). `Err` carries the message to print before
+/// [`USAGE`]; `--help` gives `Err` with an empty message.
+pub fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
+    let mut out = Args {
+        frames: 90,
+        ..Default::default()
+    };
+    let mut it = args.into_iter();
+    while let Some(flag) = it.next() {
+        let mut value = |name: &str| it.next().ok_or_else(|| format!("{name} needs a value"));
+        match flag.as_str() {
+            "--screenshot" => out.screenshot = Some(value("--screenshot")?.into()),
+            "--frames" => {
+                let v = value("--frames")?;
+                out.frames = v
+                    .parse()
+                    .ok()
+                    .filter(|n| *n > 0)
+                    .ok_or_else(|| format!("--frames takes a positive whole number, not {v:?}"))?;
+            }
+            "--preset" => {
+                let v = value("--preset")?;
+                out.preset = Some(Preset::from_name(&v).ok_or_else(|| format!("unknown preset {v:?}"))?);
+            }
+            "-h" | "--help" => return Err(String::new()),
+            other => return Err(format!("unknown flag {other:?}")),
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(s: &str) -> Result<Args, String> {
+        parse(s.split_whitespace().map(String::from))
+    }
+
+    #[test]
+    fn the_automated_check_flags_parse() {
+        let a = args("--screenshot out.png --frames 90 --preset twist").unwrap();
+        assert_eq!(a.screenshot.unwrap().to_str(), Some("out.png"));
+        assert_eq!(a.frames, 90);
+        assert_eq!(a.preset, Some(Preset::Twist));
+    }
+
+    #[test]
+    fn bad_flags_are_refused() {
+        assert!(args("--preset spin").is_err());
+        assert!(args("--frames -3").is_err());
+        assert!(args("--frames").is_err());
+        assert!(args("--fast").is_err());
+        assert_eq!(args(""), Ok(Args { frames: 90, ..Default::default() }));
+    }
+}
