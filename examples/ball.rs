@@ -6,8 +6,8 @@
 //! `cargo run --release --example ball [-- --screenshot out.png --frames 90 --preset twist]`
 
 use bevy::input::mouse::{AccumulatedMouseMotion, AccumulatedMouseScroll};
-use bevy::picking::mesh_picking::MeshPickingPlugin;
 use bevy::picking::Pickable;
+use bevy::picking::mesh_picking::MeshPickingPlugin;
 use bevy::prelude::*;
 use bevy::render::view::screenshot::{Screenshot, save_to_disk};
 use bevy::window::WindowResolution;
@@ -19,7 +19,9 @@ use bevy_ffd_examples::demo::{
     DemoCommand, DemoLattice, DemoModel, DemoPlugin, DemoState, History, PresetPlayer, Selected,
     cli, obj,
 };
-use transform_gizmo_bevy::{GizmoCamera, GizmoMode, GizmoOptions, GizmoTarget, TransformGizmoPlugin};
+use transform_gizmo_bevy::{
+    GizmoCamera, GizmoMode, GizmoOptions, GizmoTarget, TransformGizmoPlugin,
+};
 
 fn main() -> AppExit {
     let args = match cli::parse(std::env::args().skip(1)) {
@@ -46,7 +48,7 @@ fn main() -> AppExit {
         MeshPickingPlugin,
         TransformGizmoPlugin,
         EguiPlugin::default(),
-        bevy_obj::ObjPlugin::default(),
+        bevy_obj::ObjPlugin,
         bevy::diagnostic::FrameTimeDiagnosticsPlugin::default(),
         FfdPlugin::default(),
         DemoPlugin,
@@ -66,8 +68,12 @@ fn main() -> AppExit {
     .add_observer(on_select)
     .add_observer(on_deselect);
     if let Some(path) = args.screenshot.clone() {
-        app.insert_resource(Unattended { path, frames: args.frames, frame: 0 })
-            .add_systems(Update, unattended);
+        app.insert_resource(Unattended {
+            path,
+            frames: args.frames,
+            frame: 0,
+        })
+        .add_systems(Update, unattended);
     }
     if let Some(preset) = args.preset {
         app.world_mut().resource_mut::<PresetPlayer>().play(preset);
@@ -93,7 +99,11 @@ struct Panel {
 
 impl Default for Panel {
     fn default() -> Self {
-        Self { show_points: true, obj_path: "assets/ball.obj".into(), plot_axis: 0 }
+        Self {
+            show_points: true,
+            obj_path: "assets/ball.obj".into(),
+            plot_axis: 0,
+        }
     }
 }
 
@@ -111,14 +121,32 @@ fn setup(
     assets: Res<AssetServer>,
     mut meshes: ResMut<Assets<Mesh>>,
     mut materials: ResMut<Assets<StandardMaterial>>,
+    mut images: ResMut<Assets<Image>>,
 ) {
-    let orbit = Orbit { focus: Vec3::ZERO, yaw: 0.6, pitch: 0.35, distance: 5.5 };
-    commands.spawn((Camera3d::default(), orbit_transform(&orbit), orbit, GizmoCamera));
+    let orbit = Orbit {
+        focus: Vec3::ZERO,
+        yaw: 0.6,
+        pitch: 0.35,
+        distance: 5.5,
+    };
     commands.spawn((
-        DirectionalLight { illuminance: 9000.0, shadows_enabled: true, ..default() },
+        Camera3d::default(),
+        orbit_transform(&orbit),
+        orbit,
+        GizmoCamera,
+    ));
+    commands.spawn((
+        DirectionalLight {
+            illuminance: 9000.0,
+            shadows_enabled: true,
+            ..default()
+        },
         Transform::from_xyz(3.0, 6.0, 4.0).looking_at(Vec3::ZERO, Vec3::Y),
     ));
-    commands.insert_resource(GlobalAmbientLight { brightness: 250.0, ..default() });
+    commands.insert_resource(GlobalAmbientLight {
+        brightness: 250.0,
+        ..default()
+    });
     commands.spawn((
         Mesh3d(meshes.add(Plane3d::default().mesh().size(12.0, 12.0))),
         MeshMaterial3d(materials.add(StandardMaterial {
@@ -131,18 +159,28 @@ fn setup(
     ));
     commands.insert_resource(PointLook {
         mesh: meshes.add(Sphere::new(0.055).mesh().ico(2).unwrap()),
-        red: materials.add(StandardMaterial { base_color: Color::srgb(0.9, 0.1, 0.1), unlit: true, ..default() }),
-        selected: materials.add(StandardMaterial { base_color: Color::srgb(1.0, 0.85, 0.1), unlit: true, ..default() }),
+        red: materials.add(StandardMaterial {
+            base_color: Color::srgb(0.9, 0.1, 0.1),
+            unlit: true,
+            ..default()
+        }),
+        selected: materials.add(StandardMaterial {
+            base_color: Color::srgb(1.0, 0.85, 0.1),
+            unlit: true,
+            ..default()
+        }),
     });
     let lattice = commands
-        .spawn((FfdLattice::new(UVec3::splat(3)).with_frame(FfdFrame::Fit { padding: 0.08 }), DemoLattice))
+        .spawn((
+            FfdLattice::new(UVec3::splat(3)).with_frame(FfdFrame::Fit { padding: 0.08 }),
+            DemoLattice,
+        ))
         .id();
     commands.spawn((
         Mesh3d(assets.load("ball.obj")),
         MeshMaterial3d(materials.add(StandardMaterial {
-            base_color: Color::srgb(0.2, 0.55, 0.95),
-            perceptual_roughness: 0.35,
-            metallic: 0.1,
+            base_color_texture: Some(images.add(checker())),
+            perceptual_roughness: 0.4,
             ..default()
         })),
         Transform::default(),
@@ -151,6 +189,35 @@ fn setup(
         FfdTarget(lattice),
         DemoModel,
     ));
+}
+
+/// A checker texture (16 × 8 squares over the UVs), so twisting and stretching show.
+fn checker() -> Image {
+    use bevy::asset::RenderAssetUsages;
+    use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
+    let (w, h) = (512u32, 256u32);
+    let mut data = Vec::with_capacity((w * h * 4) as usize);
+    for y in 0..h {
+        for x in 0..w {
+            let dark = ((x / 32) + (y / 32)) % 2 == 0;
+            data.extend_from_slice(if dark {
+                &[35, 90, 200, 255]
+            } else {
+                &[235, 235, 240, 255]
+            });
+        }
+    }
+    Image::new(
+        Extent3d {
+            width: w,
+            height: h,
+            depth_or_array_layers: 1,
+        },
+        TextureDimension::D2,
+        data,
+        TextureFormat::Rgba8UnormSrgb,
+        RenderAssetUsages::default(),
+    )
 }
 
 fn orbit_transform(o: &Orbit) -> Transform {
@@ -166,9 +233,10 @@ fn decorate_point(add: On<Add, FfdControlPoint>, look: Res<PointLook>, mut comma
 }
 
 fn on_select(add: On<Add, Selected>, look: Res<PointLook>, mut commands: Commands) {
-    commands
-        .entity(add.entity)
-        .insert((GizmoTarget::default(), MeshMaterial3d(look.selected.clone())));
+    commands.entity(add.entity).insert((
+        GizmoTarget::default(),
+        MeshMaterial3d(look.selected.clone()),
+    ));
 }
 
 fn on_deselect(remove: On<Remove, Selected>, look: Res<PointLook>, mut commands: Commands) {
@@ -200,7 +268,9 @@ fn orbit_camera(
     if state.pointer_over_ui || gizmos.iter().any(|g| g.is_focused() || g.is_active()) {
         return;
     }
-    let Ok((mut o, mut t)) = cams.single_mut() else { return };
+    let Ok((mut o, mut t)) = cams.single_mut() else {
+        return;
+    };
     let d = motion.delta;
     if buttons.pressed(MouseButton::Right) {
         o.yaw -= d.x * 0.006;
@@ -223,7 +293,11 @@ fn show_points(panel: Res<Panel>, mut points: Query<&mut Visibility, With<FfdCon
         return;
     }
     for mut v in &mut points {
-        *v = if panel.show_points { Visibility::Inherited } else { Visibility::Hidden };
+        *v = if panel.show_points {
+            Visibility::Inherited
+        } else {
+            Visibility::Hidden
+        };
     }
 }
 
@@ -245,176 +319,209 @@ fn panel(
     mut commands: Commands,
 ) -> Result {
     let ctx = contexts.ctx_mut()?;
-    let Ok((mut lattice, lstate)) = lattices.single_mut() else { return Ok(()) };
-    egui::SidePanel::left("ffd").default_width(290.0).show(ctx, |ui| {
-        ui.heading("Free-form deformation");
-        ui.label("Click a red point, drag the arrows. R resets, Ctrl+Z undoes.");
-        ui.separator();
+    let Ok((mut lattice, lstate)) = lattices.single_mut() else {
+        return Ok(());
+    };
+    egui::SidePanel::left("ffd")
+        .default_width(290.0)
+        .show(ctx, |ui| {
+            ui.heading("Free-form deformation");
+            ui.label("Click a red point, drag the arrows. R resets, Ctrl+Z undoes.");
+            ui.separator();
 
-        ui.strong("Lattice");
-        let mut d = lattice.divisions;
-        for (axis, name) in ["l (s)", "m (t)", "n (u)"].iter().enumerate() {
-            ui.add(egui::Slider::new(&mut d[axis], 1..=8).text(*name));
-        }
-        if d != lattice.divisions {
-            lattice.divisions = d;
-            for a in 0..3 {
-                if let FfdBasis::BSpline { degree } = &mut lattice.bases[a] {
-                    *degree = (*degree).min(d[a]);
+            ui.strong("Lattice");
+            let mut d = lattice.divisions;
+            for (axis, name) in ["l (s)", "m (t)", "n (u)"].iter().enumerate() {
+                ui.add(egui::Slider::new(&mut d[axis], 1..=8).text(*name));
+            }
+            if d != lattice.divisions {
+                lattice.divisions = d;
+                for a in 0..3 {
+                    if let FfdBasis::BSpline { degree } = &mut lattice.bases[a] {
+                        *degree = (*degree).min(d[a]);
+                    }
                 }
             }
-        }
-        if ui.button("Paper's figure: l = 1, m = 2, n = 3").clicked() {
-            lattice.divisions = UVec3::new(1, 2, 3);
-            lattice.bases = [FfdBasis::Bernstein; 3];
-        }
+            if ui.button("Paper's figure: l = 1, m = 2, n = 3").clicked() {
+                lattice.divisions = UVec3::new(1, 2, 3);
+                lattice.bases = [FfdBasis::Bernstein; 3];
+            }
 
-        ui.strong("Basis per axis");
-        for (a, name) in ["s", "t", "u"].iter().enumerate() {
-            ui.horizontal(|ui| {
-                ui.label(*name);
-                let mut b = lattice.bases[a];
-                let mut spline = matches!(b, FfdBasis::BSpline { .. });
-                ui.radio_value(&mut spline, false, "Bernstein");
-                ui.radio_value(&mut spline, true, "B-spline");
-                b = match (spline, b) {
-                    (false, _) => FfdBasis::Bernstein,
-                    (true, FfdBasis::BSpline { degree }) => FfdBasis::BSpline { degree },
-                    (true, FfdBasis::Bernstein) => FfdBasis::BSpline { degree: lattice.divisions[a].min(3) },
-                };
-                if let FfdBasis::BSpline { degree } = &mut b {
-                    ui.add(egui::Slider::new(degree, 1..=lattice.divisions[a].min(5)).text("degree"));
-                }
-                if b != lattice.bases[a] {
-                    lattice.bases[a] = b;
-                }
-            });
-        }
-        let mut w: Vec<_> = weights.iter_mut().collect();
-        if let Some(first) = w.first() {
-            let mut v = first.0;
-            ui.add(egui::Slider::new(&mut v, 0.1..=5.0).logarithmic(true).text("NURBS weight (selected)"));
-            if v != first.0 {
-                for wi in &mut w {
-                    wi.0 = v;
-                }
-            }
-        } else {
-            ui.weak("Select a point to set its NURBS weight.");
-        }
-        ui.horizontal(|ui| {
-            ui.label("Outside");
-            let mut o = lattice.outside;
-            ui.radio_value(&mut o, FfdOutside::FollowBoundary, "follow boundary");
-            ui.radio_value(&mut o, FfdOutside::Unaffected, "unaffected");
-            if o != lattice.outside {
-                lattice.outside = o;
-            }
-        });
-        let mut strength = lattice.strength;
-        ui.add(egui::Slider::new(&mut strength, 0.0..=1.0).text("strength"));
-        if strength != lattice.strength {
-            lattice.strength = strength;
-        }
-
-        ui.separator();
-        ui.strong("Presets");
-        ui.horizontal_wrapped(|ui| {
-            for p in Preset::ALL {
-                if ui.button(p.name()).clicked() {
-                    player.play(p);
-                }
-            }
-        });
-
-        ui.separator();
-        ui.horizontal(|ui| {
-            let mut draw = lattice.draw;
-            ui.checkbox(&mut draw, "lattice");
-            if draw != lattice.draw {
-                lattice.draw = draw;
-            }
-            let mut show = panel.show_points;
-            ui.checkbox(&mut show, "control points");
-            if show != panel.show_points {
-                panel.show_points = show;
-            }
-        });
-        ui.horizontal(|ui| {
-            if ui.button("Reset (R)").clicked() {
-                commands_out.write(DemoCommand::Reset);
-            }
-            if ui.add_enabled(history.undo_steps() > 0, egui::Button::new("Undo")).clicked() {
-                commands_out.write(DemoCommand::Undo);
-            }
-            if ui.add_enabled(history.redo_steps() > 0, egui::Button::new("Redo")).clicked() {
-                commands_out.write(DemoCommand::Redo);
-            }
-            if ui.button("Export OBJ").clicked()
-                && let Ok((mesh3d, _)) = models.single_mut()
-            {
-                state.message = Some(match meshes.get(&mesh3d.0) {
-                    Some(m) => match obj::export(m, std::path::Path::new("ffd_export.obj")) {
-                        Ok(p) => format!("Exported to {}", p.display()),
-                        Err(e) => e,
-                    },
-                    None => "The model is not loaded yet.".into(),
+            ui.strong("Basis per axis");
+            for (a, name) in ["s", "t", "u"].iter().enumerate() {
+                ui.horizontal(|ui| {
+                    ui.label(*name);
+                    let mut b = lattice.bases[a];
+                    let mut spline = matches!(b, FfdBasis::BSpline { .. });
+                    ui.radio_value(&mut spline, false, "Bernstein");
+                    ui.radio_value(&mut spline, true, "B-spline");
+                    b = match (spline, b) {
+                        (false, _) => FfdBasis::Bernstein,
+                        (true, FfdBasis::BSpline { degree }) => FfdBasis::BSpline { degree },
+                        (true, FfdBasis::Bernstein) => FfdBasis::BSpline {
+                            degree: lattice.divisions[a].min(3),
+                        },
+                    };
+                    if let FfdBasis::BSpline { degree } = &mut b {
+                        ui.add(
+                            egui::Slider::new(degree, 1..=lattice.divisions[a].min(5))
+                                .text("degree"),
+                        );
+                    }
+                    if b != lattice.bases[a] {
+                        lattice.bases[a] = b;
+                    }
                 });
             }
-        });
-        ui.horizontal(|ui| {
-            ui.add(egui::TextEdit::singleline(&mut panel.obj_path).desired_width(180.0));
-            if ui.button("Open OBJ").clicked() {
-                match obj::load(std::path::Path::new(&panel.obj_path)) {
-                    Ok(m) => {
-                        let h = meshes.add(m);
-                        if let Ok(e) = model_entity.single() {
-                            commands.entity(e).insert(Mesh3d(h));
-                        }
-                        state.message = Some(format!("Opened {}", panel.obj_path));
+            let mut w: Vec<_> = weights.iter_mut().collect();
+            if let Some(first) = w.first() {
+                let mut v = first.0;
+                ui.add(
+                    egui::Slider::new(&mut v, 0.1..=5.0)
+                        .logarithmic(true)
+                        .text("NURBS weight (selected)"),
+                );
+                if v != first.0 {
+                    for wi in &mut w {
+                        wi.0 = v;
                     }
-                    Err(e) => state.message = Some(e),
                 }
+            } else {
+                ui.weak("Select a point to set its NURBS weight.");
             }
-        });
-        if let Some(m) = &state.message {
-            ui.colored_label(egui::Color32::LIGHT_YELLOW, m);
-        }
+            ui.horizontal(|ui| {
+                ui.label("Outside");
+                let mut o = lattice.outside;
+                ui.radio_value(&mut o, FfdOutside::FollowBoundary, "follow boundary");
+                ui.radio_value(&mut o, FfdOutside::Unaffected, "unaffected");
+                if o != lattice.outside {
+                    lattice.outside = o;
+                }
+            });
+            let mut strength = lattice.strength;
+            ui.add(egui::Slider::new(&mut strength, 0.0..=1.0).text("strength"));
+            if strength != lattice.strength {
+                lattice.strength = strength;
+            }
 
-        ui.separator();
-        ui.strong("Basis functions");
-        ui.horizontal(|ui| {
-            for (a, n) in ["s", "t", "u"].iter().enumerate() {
-                ui.radio_value(&mut panel.plot_axis, a, *n);
-            }
-        });
-        let a = panel.plot_axis;
-        let basis: ffd_core::AxisBasis = lattice.bases[a].into();
-        let div = lattice.divisions[a];
-        let samples: Vec<(f64, Vec<f32>)> = (0..=120)
-            .map(|k| {
-                let s = k as f32 / 120.0;
-                let mut v = vec![0.0; div as usize + 1];
-                basis.evaluate(div, s, &mut v, None);
-                (s as f64, v)
-            })
-            .collect();
-        egui_plot::Plot::new("basis").height(120.0).allow_drag(false).allow_zoom(false).show(ui, |plot| {
-            for i in 0..=div as usize {
-                let pts: Vec<[f64; 2]> = samples.iter().map(|(s, v)| [*s, v[i] as f64]).collect();
-                plot.line(egui_plot::Line::new(format!("B{i}"), pts));
-            }
-        });
+            ui.separator();
+            ui.strong("Presets");
+            ui.horizontal_wrapped(|ui| {
+                for p in Preset::ALL {
+                    if ui.button(p.name()).clicked() {
+                        player.play(p);
+                    }
+                }
+            });
 
-        ui.separator();
-        let fps = diagnostics
-            .get(&bevy::diagnostic::FrameTimeDiagnosticsPlugin::FPS)
-            .and_then(|d| d.smoothed())
-            .unwrap_or(0.0);
-        let verts = models.iter().filter_map(|(_, s)| s.map(|s| s.vertex_count())).sum::<usize>();
-        ui.label(format!("{verts} vertices, {} control points", lstate.control_lattice().map_or(0, |l| l.point_count())));
-        ui.label(format!("deform: {:.2} ms (last change), {fps:.0} fps", stats.deform_time.as_secs_f64() * 1e3));
-    });
+            ui.separator();
+            ui.horizontal(|ui| {
+                let mut draw = lattice.draw;
+                ui.checkbox(&mut draw, "lattice");
+                if draw != lattice.draw {
+                    lattice.draw = draw;
+                }
+                let mut show = panel.show_points;
+                ui.checkbox(&mut show, "control points");
+                if show != panel.show_points {
+                    panel.show_points = show;
+                }
+            });
+            ui.horizontal(|ui| {
+                if ui.button("Reset (R)").clicked() {
+                    commands_out.write(DemoCommand::Reset);
+                }
+                if ui
+                    .add_enabled(history.undo_steps() > 0, egui::Button::new("Undo"))
+                    .clicked()
+                {
+                    commands_out.write(DemoCommand::Undo);
+                }
+                if ui
+                    .add_enabled(history.redo_steps() > 0, egui::Button::new("Redo"))
+                    .clicked()
+                {
+                    commands_out.write(DemoCommand::Redo);
+                }
+                if ui.button("Export OBJ").clicked()
+                    && let Ok((mesh3d, _)) = models.single_mut()
+                {
+                    state.message = Some(match meshes.get(&mesh3d.0) {
+                        Some(m) => match obj::export(m, std::path::Path::new("ffd_export.obj")) {
+                            Ok(p) => format!("Exported to {}", p.display()),
+                            Err(e) => e,
+                        },
+                        None => "The model is not loaded yet.".into(),
+                    });
+                }
+            });
+            ui.horizontal(|ui| {
+                ui.add(egui::TextEdit::singleline(&mut panel.obj_path).desired_width(180.0));
+                if ui.button("Open OBJ").clicked() {
+                    match obj::load(std::path::Path::new(&panel.obj_path)) {
+                        Ok(m) => {
+                            let h = meshes.add(m);
+                            if let Ok(e) = model_entity.single() {
+                                commands.entity(e).insert(Mesh3d(h));
+                            }
+                            state.message = Some(format!("Opened {}", panel.obj_path));
+                        }
+                        Err(e) => state.message = Some(e),
+                    }
+                }
+            });
+            if let Some(m) = &state.message {
+                ui.colored_label(egui::Color32::LIGHT_YELLOW, m);
+            }
+
+            ui.separator();
+            ui.strong("Basis functions");
+            ui.horizontal(|ui| {
+                for (a, n) in ["s", "t", "u"].iter().enumerate() {
+                    ui.radio_value(&mut panel.plot_axis, a, *n);
+                }
+            });
+            let a = panel.plot_axis;
+            let basis: ffd_core::AxisBasis = lattice.bases[a].into();
+            let div = lattice.divisions[a];
+            let samples: Vec<(f64, Vec<f32>)> = (0..=120)
+                .map(|k| {
+                    let s = k as f32 / 120.0;
+                    let mut v = vec![0.0; div as usize + 1];
+                    basis.evaluate(div, s, &mut v, None);
+                    (s as f64, v)
+                })
+                .collect();
+            egui_plot::Plot::new("basis")
+                .height(120.0)
+                .allow_drag(false)
+                .allow_zoom(false)
+                .show(ui, |plot| {
+                    for i in 0..=div as usize {
+                        let pts: Vec<[f64; 2]> =
+                            samples.iter().map(|(s, v)| [*s, v[i] as f64]).collect();
+                        plot.line(egui_plot::Line::new(format!("B{i}"), pts));
+                    }
+                });
+
+            ui.separator();
+            let fps = diagnostics
+                .get(&bevy::diagnostic::FrameTimeDiagnosticsPlugin::FPS)
+                .and_then(|d| d.smoothed())
+                .unwrap_or(0.0);
+            let verts = models
+                .iter()
+                .filter_map(|(_, s)| s.map(|s| s.vertex_count()))
+                .sum::<usize>();
+            ui.label(format!(
+                "{verts} vertices, {} control points",
+                lstate.control_lattice().map_or(0, |l| l.point_count())
+            ));
+            ui.label(format!(
+                "deform: {:.2} ms (last change), {fps:.0} fps",
+                stats.deform_time.as_secs_f64() * 1e3
+            ));
+        });
     Ok(())
 }
 
@@ -426,12 +533,19 @@ struct Unattended {
     frame: u32,
 }
 
-fn unattended(mut u: ResMut<Unattended>, mut player: ResMut<PresetPlayer>, mut commands: Commands, mut exit: MessageWriter<AppExit>) {
+fn unattended(
+    mut u: ResMut<Unattended>,
+    mut player: ResMut<PresetPlayer>,
+    mut commands: Commands,
+    mut exit: MessageWriter<AppExit>,
+) {
     u.frame += 1;
     // Presets finish well before the shot however slow the renderer is.
     player.duration = 0.0;
     if u.frame == u.frames {
-        commands.spawn(Screenshot::primary_window()).observe(save_to_disk(u.path.clone()));
+        commands
+            .spawn(Screenshot::primary_window())
+            .observe(save_to_disk(u.path.clone()));
     }
     // The capture is asynchronous: give it some frames, then leave.
     if u.frame == u.frames + 15 {

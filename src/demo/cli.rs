@@ -14,7 +14,8 @@ pub struct Args {
 }
 
 /// The usage text printed for `--help` and bad flags.
-pub const USAGE: &str = "usage: ball [--screenshot PATH] [--frames N] [--preset twist|taper|bend|bulge|paper]
+pub const USAGE: &str =
+    "usage: ball [--screenshot PATH] [--frames N] [--preset twist|taper|bend|bulge|paper]
 
   --screenshot PATH  render, save a PNG screenshot to PATH and exit
   --frames N         frames to render before the screenshot (default 90)
@@ -34,15 +35,15 @@ pub fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
             "--screenshot" => out.screenshot = Some(value("--screenshot")?.into()),
             "--frames" => {
                 let v = value("--frames")?;
-                out.frames = v
-                    .parse()
-                    .ok()
-                    .filter(|n| *n > 0)
-                    .ok_or_else(|| format!("--frames takes a positive whole number, not {v:?}"))?;
+                out.frames =
+                    v.parse().ok().filter(|n| *n > 0).ok_or_else(|| {
+                        format!("--frames takes a positive whole number, not {v:?}")
+                    })?;
             }
             "--preset" => {
                 let v = value("--preset")?;
-                out.preset = Some(Preset::from_name(&v).ok_or_else(|| format!("unknown preset {v:?}"))?);
+                out.preset =
+                    Some(Preset::from_name(&v).ok_or_else(|| format!("unknown preset {v:?}"))?);
             }
             "-h" | "--help" => return Err(String::new()),
             other => return Err(format!("unknown flag {other:?}")),
@@ -73,6 +74,12 @@ mod tests {
         assert!(args("--frames -3").is_err());
         assert!(args("--frames").is_err());
         assert!(args("--fast").is_err());
-        assert_eq!(args(""), Ok(Args { frames: 90, ..Default::default() }));
+        assert_eq!(
+            args(""),
+            Ok(Args {
+                frames: 90,
+                ..Default::default()
+            })
+        );
     }
 }

@@ -164,7 +164,11 @@ fn keyboard(
         out.write(DemoCommand::Reset);
     }
     if keys.just_pressed(KeyCode::KeyZ) && ctrl {
-        out.write(if shift { DemoCommand::Redo } else { DemoCommand::Undo });
+        out.write(if shift {
+            DemoCommand::Redo
+        } else {
+            DemoCommand::Undo
+        });
     }
 }
 
@@ -189,7 +193,9 @@ fn set_positions(
     entities: &[Entity],
     positions: &[Vec3],
 ) {
-    let Some(l) = lattice.control_lattice() else { return };
+    let Some(l) = lattice.control_lattice() else {
+        return;
+    };
     for &e in entities {
         if let Ok((p, mut t)) = points.get_mut(e)
             && let Some(i) = l.index_of(p.index)
@@ -200,7 +206,8 @@ fn set_positions(
     }
 }
 
-type LatticeQuery<'w, 's> = Query<'w, 's, (Entity, &'static FfdLatticeState, &'static FfdControlPoints), With<DemoLattice>>;
+type LatticeQuery<'w, 's> =
+    Query<'w, 's, (Entity, &'static FfdLatticeState, &'static FfdControlPoints), With<DemoLattice>>;
 
 fn run_commands(
     mut commands_in: MessageReader<DemoCommand>,
@@ -250,8 +257,12 @@ fn record_history(
     if state.dragging || player.is_playing() {
         return;
     }
-    let Ok((_, lattice, cps)) = lattices.single() else { return };
-    let Some(now) = positions_by_index(lattice, &points, cps.entities()) else { return };
+    let Ok((_, lattice, cps)) = lattices.single() else {
+        return;
+    };
+    let Some(now) = positions_by_index(lattice, &points, cps.entities()) else {
+        return;
+    };
     if history.restoring.take().is_some_and(|r| r == now) {
         return;
     }
@@ -282,8 +293,12 @@ fn play_presets(
     mut lattices: Query<(&mut FfdLattice, &FfdLatticeState, &FfdControlPoints), With<DemoLattice>>,
     mut points: Query<(&FfdControlPoint, &mut Transform)>,
 ) {
-    let Ok((mut settings, state, cps)) = lattices.single_mut() else { return };
-    let Some(lattice) = state.control_lattice() else { return };
+    let Ok((mut settings, state, cps)) = lattices.single_mut() else {
+        return;
+    };
+    let Some(lattice) = state.control_lattice() else {
+        return;
+    };
     if let Some(preset) = player.pending {
         if let Some(d) = preset.divisions()
             && (settings.divisions != d || lattice.divisions() != d)
@@ -304,10 +319,16 @@ fn play_presets(
         player.pending = None;
     }
     let duration = player.duration.max(1e-3);
-    let Some((_, from, to, t)) = player.active.as_mut() else { return };
+    let Some((_, from, to, t)) = player.active.as_mut() else {
+        return;
+    };
     *t = (*t + time.delta_secs() / duration).min(1.0);
     let k = *t * *t * (3.0 - 2.0 * *t); // smoothstep
-    let blend: Vec<Vec3> = from.iter().zip(to.iter()).map(|(a, b)| a.lerp(*b, k)).collect();
+    let blend: Vec<Vec3> = from
+        .iter()
+        .zip(to.iter())
+        .map(|(a, b)| a.lerp(*b, k))
+        .collect();
     let done = *t >= 1.0;
     set_positions(state, &mut points, cps.entities(), &blend);
     if done {

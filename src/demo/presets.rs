@@ -21,7 +21,13 @@ pub enum Preset {
 
 impl Preset {
     /// All presets, in menu order.
-    pub const ALL: [Preset; 5] = [Self::Twist, Self::Taper, Self::Bend, Self::Bulge, Self::Paper];
+    pub const ALL: [Preset; 5] = [
+        Self::Twist,
+        Self::Taper,
+        Self::Bend,
+        Self::Bulge,
+        Self::Paper,
+    ];
 
     /// The lower-case name used on the command line.
     pub fn name(self) -> &'static str {
@@ -97,11 +103,17 @@ mod tests {
 
     #[test]
     fn every_preset_moves_some_points_and_keeps_the_count() {
-        let l = Lattice::from_aabb(Vec3::splat(-1.0), Vec3::splat(1.0), UVec3::new(1, 2, 3)).unwrap();
+        let l =
+            Lattice::from_aabb(Vec3::splat(-1.0), Vec3::splat(1.0), UVec3::new(1, 2, 3)).unwrap();
         for p in Preset::ALL {
             let t = p.targets(&l);
             assert_eq!(t.len(), l.point_count());
-            assert!(t.iter().zip(l.rest_points()).any(|(a, b)| (*a - *b).length() > 0.05), "{p:?}");
+            assert!(
+                t.iter()
+                    .zip(l.rest_points())
+                    .any(|(a, b)| (*a - *b).length() > 0.05),
+                "{p:?}"
+            );
             assert_eq!(Preset::from_name(p.name()), Some(p));
         }
     }

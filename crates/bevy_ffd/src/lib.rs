@@ -72,8 +72,7 @@ use bevy::transform::TransformSystems;
 pub mod prelude {
     pub use crate::{
         FfdBasis, FfdControlPoint, FfdControlPoints, FfdFrame, FfdLattice, FfdLatticeState,
-        FfdOutside, FfdPlugin,
-        FfdReset, FfdSystems, FfdTarget, FfdWeight,
+        FfdOutside, FfdPlugin, FfdReset, FfdSystems, FfdTarget, FfdWeight,
     };
 }
 
@@ -97,10 +96,11 @@ pub struct FfdReset {
 pub enum FfdSystems {
     /// Finds bound meshes and gives each its own copy of its mesh asset.
     Track,
-    /// Places lattices and spawns or moves their control points.
-    Layout,
     /// Reads control-point transforms into the lattices.
     Sync,
+    /// Places lattices and spawns or moves their control points (after `Sync`, so that a
+    /// refit or a change of divisions carries this frame's moves along).
+    Layout,
     /// Rewrites the deformed meshes.
     Deform,
 }
@@ -138,8 +138,8 @@ impl Plugin for FfdPlugin {
                 PostUpdate,
                 (
                     FfdSystems::Track,
-                    FfdSystems::Layout,
                     FfdSystems::Sync,
+                    FfdSystems::Layout,
                     FfdSystems::Deform,
                 )
                     .chain()
@@ -172,7 +172,7 @@ impl Plugin for FfdPlugin {
             .world()
             .contains_resource::<bevy::gizmos::config::GizmoConfigStore>()
         {
-            app.add_systems(PostUpdate, draw::draw_lattices.after(FfdSystems::Sync));
+            app.add_systems(PostUpdate, draw::draw_lattices.after(FfdSystems::Layout));
         }
     }
 }

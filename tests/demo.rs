@@ -1,0 +1,192 @@
+//! Headless tests of the ball demo's logic: picking a control point with a pointer event,
+//! moving it, `R`, undo/redo, and the OBJ loader. No window, no GPU.
+
+use std::time::Duration;
+
+use bevy::camera::NormalizedRenderTarget;
+use bevy::mesh::{Mesh3d, MeshPlugin, VertexAttributeValues};
+use bevy::picking::backend::HitData;
+use bevy::picking::events::{Click, Pointer};
+use bevy::picking::pointer::{Location, PointerButton, PointerId};
+use bevy::prelude::*;
+use bevy_ffd::prelude::*;
+use bevy_ffd_examples::demo::{DemoLattice, DemoModel, DemoPlugin, History, Selected, obj};
+
+fn app() -> App {
+    let mut app = App::new();
+    app.add_plugins((
+        MinimalPlugins,
+        AssetPlugin::default(),
+        MeshPlugin,
+        TransformPlugin,
+        FfdPlugin::default(),
+        DemoPlugin,
+    ));
+    // Keys without InputPlugin, whose frame start would clear presses made between
+    // updates before the demo sees them.
+    app.init_resource::<ButtonInput<KeyCode>>();
+    app.finish();
+    app
+}
+
+/// The demo scene without rendering: the lattice and the ball from assets/ball.obj.
+fn scene(app: &mut App) -> (Entity, Entity) {
+    let ball = obj::load(std::path::Path::new("assets/ball.obj")).unwrap();
+    let handle = app.world_mut().resource_mut::<Assets<Mesh>>().add(ball);
+    let lattice = app
+        .world_mut()
+        .spawn((FfdLattice::new(UVec3::splat(3)), DemoLattice))
+        .id();
+    let model = app
+        .world_mut()
+        .spawn((Mesh3d(handle), FfdTarget(lattice), DemoModel))
+        .id();
+    for _ in 0..3 {
+        app.update();
+    }
+    (lattice, model)
+}
+
+fn point(app: &mut App, ijk: UVec3) -> Entity {
+    let mut q = app.world_mut().query::<(Entity, &FfdControlPoint)>();
+    q.iter(app.world()).find(|(_, p)| p.index == ijk).unwrap().0
+}
+
+fn click(app: &mut App, target: Entity) {
+    let location = Location {
+        target: NormalizedRenderTarget::None {
+            width: 1,
+            height: 1,
+        },
+        position: Vec2::ZERO,
+    };
+    let hit = HitData::new(Entity::PLACEHOLDER, 0.0, None, None);
+    let event = Click {
+        button: PointerButton::Primary,
+        hit,
+        duration: Duration::from_millis(80),
+    };
+    app.world_mut()
+        .trigger(Pointer::new(PointerId::Mouse, location, event, target));
+    app.update();
+}
+
+fn positions(app: &App, model: Entity) -> Vec<Vec3> {
+    let h = &app.world().get::<Mesh3d>(model).unwrap().0;
+    match app
+        .world()
+        .resource::<Assets<Mesh>>()
+        .get(h)
+        .unwrap()
+        .attribute(Mesh::ATTRIBUTE_POSITION)
+    {
+        Some(VertexAttributeValues::Float32x3(p)) => p.iter().map(|p| Vec3::from(*p)).collect(),
+        _ => panic!("no positions"),
+    }
+}
+
+fn press(app: &mut App, keys: &[KeyCode]) {
+    let mut input = app.world_mut().resource_mut::<ButtonInput<KeyCode>>();
+    for k in keys {
+        input.press(*k);
+    }
+    app.update();
+    let mut input = app.world_mut().resource_mut::<ButtonInput<KeyCode>>();
+    for k in keys {
+        input.release(*k);
+    }
+    input.clear();
+    app.update();
+    app.update();
+}
+
+fn selected(app: &mut App) -> Vec<Entity> {
+    let mut q = app.world_mut().query_filtered::<Entity, With<Selected>>();
+    q.iter(app.world()).collect()
+}
+
+#[test]
+fn clicking_selects_and_moving_deforms_and_r_resets() {
+    let mut app = app();
+    let (_, model) = scene(&mut app);
+    let rest = positions(&app, model);
+    let cp = point(&mut app, UVec3::new(3, 3, 3));
+    click(&mut app, cp);
+    assert_eq!(selected(&mut app), vec![cp]);
+    // Shift+click adds, a click on something else clears.
+    let other = point(&mut app, UVec3::ZERO);
+    app.world_mut()
+        .resource_mut::<ButtonInput<KeyCode>>()
+        .press(KeyCode::ShiftLeft);
+    click(&mut app, other);
+    assert_eq!(selected(&mut app).len(), 2);
+    app.world_mut()
+        .resource_mut::<ButtonInput<KeyCode>>()
+        .release(KeyCode::ShiftLeft);
+    let ground = app.world_mut().spawn_empty().id();
+    click(&mut app, ground);
+    assert!(selected(&mut app).is_empty());
+
+    // Move the point (as the gizmo would) and the ball deforms.
+    app.world_mut()
+        .get_mut::<Transform>(cp)
+        .unwrap()
+        .translation += Vec3::new(0.8, 0.6, 0.0);
+    app.update();
+    app.update();
+    assert_ne!(positions(&app, model), rest);
+    press(&mut app, &[KeyCode::KeyR]);
+    assert_eq!(positions(&app, model), rest);
+}
+
+#[test]
+fn undo_and_redo_step_through_moves() {
+    let mut app = app();
+    let (_, model) = scene(&mut app);
+    let rest = positions(&app, model);
+    let cp = point(&mut app, UVec3::new(3, 1, 2));
+    app.world_mut()
+        .get_mut::<Transform>(cp)
+        .unwrap()
+        .translation += Vec3::X;
+    app.update();
+    app.update();
+    let moved = positions(&app, model);
+    assert_ne!(moved, rest);
+    assert_eq!(app.world().resource::<History>().undo_steps(), 1);
+    press(&mut app, &[KeyCode::ControlLeft, KeyCode::KeyZ]);
+    assert_eq!(positions(&app, model), rest);
+    press(
+        &mut app,
+        &[KeyCode::ControlLeft, KeyCode::ShiftLeft, KeyCode::KeyZ],
+    );
+    let redone = positions(&app, model);
+    let worst = redone
+        .iter()
+        .zip(&moved)
+        .map(|(a, b)| (*a - *b).length())
+        .fold(0.0, f32::max);
+    assert!(worst < 1e-5, "{worst}");
+}
+
+#[test]
+fn the_obj_loader_takes_good_files_and_reports_bad_ones() {
+    let ball = obj::load(std::path::Path::new("assets/ball.obj")).unwrap();
+    assert!(ball.count_vertices() > 2000);
+    assert!(ball.attribute(Mesh::ATTRIBUTE_NORMAL).is_some());
+    assert!(ball.attribute(Mesh::ATTRIBUTE_UV_0).is_some());
+    // No normals: they are computed.
+    let flat = obj::parse(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    assert!(flat.attribute(Mesh::ATTRIBUTE_NORMAL).is_some());
+    // Broken and missing files give messages, not panics.
+    let err = obj::parse(b"v 0 0 zero\nf 1 2 3\n").unwrap_err();
+    assert!(err.contains("not a valid OBJ"), "{err}");
+    let err = obj::load(std::path::Path::new("assets/no_such.obj")).unwrap_err();
+    assert!(err.contains("cannot read"), "{err}");
+    // Export and load again.
+    let dir = std::env::temp_dir().join(format!("ffd_export_{}.obj", std::process::id()));
+    let path = obj::export(&ball, &dir).unwrap();
+    let again = obj::load(&path).unwrap();
+    assert_eq!(again.count_vertices(), ball.count_vertices());
+    let _ = std::fs::remove_file(path);
+}
