@@ -144,6 +144,8 @@ fn undo_and_redo_step_through_moves() {
     let mut app = app();
     let (_, model) = scene(&mut app);
     let rest = positions(&app, model);
+    // Fitting the lattice to the ball is not an undo step.
+    assert_eq!(app.world().resource::<History>().undo_steps(), 0);
     let cp = point(&mut app, UVec3::new(3, 1, 2));
     app.world_mut()
         .get_mut::<Transform>(cp)

@@ -45,6 +45,8 @@ pub struct History {
     cursor: usize,
     /// Set by undo/redo so that the positions they restore are not recorded again.
     restoring: Option<Vec<Vec3>>,
+    /// The lattice layout the states belong to.
+    layout: Option<u64>,
 }
 
 impl History {
@@ -158,8 +160,11 @@ fn keyboard(
     if state.keyboard_over_ui {
         return; // typing a path into the panel
     }
-    let ctrl = keys.any_pressed([KeyCode::ControlLeft, KeyCode::ControlRight]);
-    let shift = keys.any_pressed([KeyCode::ShiftLeft, KeyCode::ShiftRight]);
+    // A modifier released in the same frame as the key still counts (fast typing, or a
+    // slow frame).
+    let held = |a, b| keys.any_pressed([a, b]) || keys.any_just_released([a, b]);
+    let ctrl = held(KeyCode::ControlLeft, KeyCode::ControlRight);
+    let shift = held(KeyCode::ShiftLeft, KeyCode::ShiftRight);
     if keys.just_pressed(KeyCode::KeyR) && !ctrl {
         out.write(DemoCommand::Reset);
     }
@@ -266,14 +271,17 @@ fn record_history(
     if history.restoring.take().is_some_and(|r| r == now) {
         return;
     }
+    // A lattice laid out anew (fitted to a newly loaded mesh, other divisions): its
+    // points are not comparable with the old ones, so history starts again.
+    if history.layout != Some(lattice.layout_version()) {
+        history.layout = Some(lattice.layout_version());
+        history.states = vec![now];
+        history.cursor = 0;
+        return;
+    }
     let cursor = history.cursor;
     match history.states.get(cursor) {
         Some(cur) if *cur == now => {}
-        // A new lattice (divisions changed): history starts again.
-        Some(cur) if cur.len() != now.len() => {
-            history.states = vec![now];
-            history.cursor = 0;
-        }
         None => {
             history.states = vec![now];
             history.cursor = 0;

@@ -42,6 +42,12 @@ impl FfdLatticeState {
     pub fn version(&self) -> u64 {
         self.version
     }
+
+    /// Increases whenever the frame, divisions or bases change (the control points were
+    /// laid out anew).
+    pub fn layout_version(&self) -> u64 {
+        self.layout_version
+    }
 }
 
 /// A mesh entity being deformed: its original asset, its own deformed copy, and the
