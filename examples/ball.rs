@@ -62,7 +62,10 @@ fn main() -> AppExit {
     .insert_resource(ClearColor(Color::srgb(0.11, 0.12, 0.14)))
     .insert_resource(Panel::default())
     .add_systems(Startup, setup)
-    .add_systems(Update, (interaction_state, orbit_camera, show_points))
+    .add_systems(
+        Update,
+        (interaction_state, orbit_camera, show_points, draw_wireframe),
+    )
     .add_systems(EguiPrimaryContextPass, panel)
     .add_observer(decorate_point)
     .add_observer(on_select)
@@ -93,6 +96,7 @@ struct PointLook {
 #[derive(Resource)]
 struct Panel {
     show_points: bool,
+    wireframe: bool,
     obj_path: String,
     plot_axis: usize,
 }
@@ -101,6 +105,7 @@ impl Default for Panel {
     fn default() -> Self {
         Self {
             show_points: true,
+            wireframe: false,
             obj_path: "assets/ball.obj".into(),
             plot_axis: 0,
         }
@@ -288,6 +293,41 @@ fn orbit_camera(
     *t = orbit_transform(&o);
 }
 
+/// The deformed mesh's triangle edges, drawn with gizmos (works on every GPU, unlike a
+/// polygon-mode wireframe).
+fn draw_wireframe(
+    panel: Res<Panel>,
+    models: Query<(&Mesh3d, &GlobalTransform), With<DemoModel>>,
+    meshes: Res<Assets<Mesh>>,
+    mut gizmos: Gizmos,
+) {
+    if !panel.wireframe {
+        return;
+    }
+    let color = Color::srgba(0.05, 0.05, 0.08, 0.8);
+    for (mesh3d, transform) in &models {
+        let Some(mesh) = meshes.get(&mesh3d.0) else {
+            continue;
+        };
+        let Some(bevy::mesh::VertexAttributeValues::Float32x3(p)) =
+            mesh.attribute(Mesh::ATTRIBUTE_POSITION)
+        else {
+            continue;
+        };
+        let Some(indices) = mesh.indices() else {
+            continue;
+        };
+        let at = |i: usize| transform.transform_point(Vec3::from(p[i]) * 1.002);
+        let idx: Vec<usize> = indices.iter().collect();
+        for tri in idx.chunks_exact(3) {
+            let (a, b, c) = (at(tri[0]), at(tri[1]), at(tri[2]));
+            gizmos.line(a, b, color);
+            gizmos.line(b, c, color);
+            gizmos.line(c, a, color);
+        }
+    }
+}
+
 fn show_points(panel: Res<Panel>, mut points: Query<&mut Visibility, With<FfdControlPoint>>) {
     if !panel.is_changed() {
         return;
@@ -425,6 +465,11 @@ fn panel(
                 ui.checkbox(&mut show, "control points");
                 if show != panel.show_points {
                     panel.show_points = show;
+                }
+                let mut wire = panel.wireframe;
+                ui.checkbox(&mut wire, "wireframe");
+                if wire != panel.wireframe {
+                    panel.wireframe = wire;
                 }
             });
             ui.horizontal(|ui| {
