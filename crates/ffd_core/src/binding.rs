@@ -288,11 +288,11 @@ impl Binding {
                 index: 0,
             });
         }
-        let Some(_) = lattice.index_of(ijk) else {
-            return Err(FfdError::InvalidDivisions {
-                divisions: ijk.to_array(),
+        if lattice.index_of(ijk).is_none() {
+            return Err(FfdError::IndexOutOfRange {
+                ijk: ijk.to_array(),
             });
-        };
+        }
         let plan = Plan::new(lattice);
         if plan.is_rational() {
             return Err(FfdError::RationalLattice);

@@ -58,6 +58,11 @@ pub enum FfdError {
     /// than the one it was made for. Moving control points is fine; re-bind after
     /// changing anything else.
     LatticeMismatch,
+    /// A control-point index beyond the lattice's (l+1, m+1, n+1) points.
+    IndexOutOfRange {
+        /// The index given.
+        ijk: [u32; 3],
+    },
     /// An incremental update was asked of a rational (NURBS) lattice, whose map is not
     /// linear in the control points; deform it fully instead.
     RationalLattice,
@@ -106,6 +111,9 @@ impl fmt::Display for FfdError {
                 f,
                 "binding was made for a lattice with another frame, divisions or bases; re-bind"
             ),
+            Self::IndexOutOfRange { ijk } => {
+                write!(f, "control point {ijk:?} is outside the lattice")
+            }
             Self::RationalLattice => write!(
                 f,
                 "incremental updates need a non-rational lattice (unequal NURBS weights make \

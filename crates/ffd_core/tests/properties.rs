@@ -522,3 +522,14 @@ fn incremental_updates_refuse_rational_lattices() {
         Err(FfdError::RationalLattice)
     );
 }
+
+#[test]
+fn incremental_updates_check_the_index() {
+    let lat = Lattice::from_aabb(Vec3::ZERO, Vec3::ONE, UVec3::splat(2)).unwrap();
+    let b = Binding::new(&lat, &[Vec3::splat(0.5)]).unwrap();
+    let mut out = vec![Vec3::ZERO];
+    assert_eq!(
+        b.add_point_influence(&lat, UVec3::new(3, 0, 0), Vec3::X, &mut out),
+        Err(FfdError::IndexOutOfRange { ijk: [3, 0, 0] })
+    );
+}
