@@ -81,6 +81,10 @@ fn main() -> AppExit {
     if let Some(preset) = args.preset {
         app.world_mut().resource_mut::<PresetPlayer>().play(preset);
     }
+    if let Some(basis) = args.basis {
+        app.insert_resource(StartBasis(basis))
+            .add_systems(Update, start_basis);
+    }
     app.run()
 }
 
@@ -568,6 +572,42 @@ fn panel(
             ));
         });
     Ok(())
+}
+
+/// `--basis`: set once the lattice exists.
+#[derive(Resource)]
+struct StartBasis(cli::BasisChoice);
+
+fn start_basis(
+    basis: Res<StartBasis>,
+    mut done: Local<u8>,
+    mut lattices: Query<(&mut FfdLattice, &FfdLatticeState), With<DemoLattice>>,
+    mut weights: Query<(&FfdControlPoint, &mut FfdWeight)>,
+) {
+    let Ok((mut lattice, state)) = lattices.single_mut() else {
+        return;
+    };
+    if *done == 0 {
+        *done = 1;
+        if basis.0 == cli::BasisChoice::BSpline {
+            lattice.divisions = UVec3::splat(5);
+            lattice.bases = [FfdBasis::BSpline { degree: 3 }; 3];
+        }
+    }
+    // NURBS: weight the top layer once the control points exist.
+    if *done == 1 && basis.0 == cli::BasisChoice::Nurbs && state.control_lattice().is_some() {
+        let top = lattice.divisions.y;
+        let mut any = false;
+        for (p, mut w) in &mut weights {
+            if p.index.y == top {
+                w.0 = 3.0;
+                any = true;
+            }
+        }
+        if any {
+            *done = 2;
+        }
+    }
 }
 
 /// `--screenshot`: render, save, exit.

@@ -11,6 +11,19 @@ pub struct Args {
     pub frames: u32,
     /// A preset to apply at start.
     pub preset: Option<Preset>,
+    /// The lattice's basis at start.
+    pub basis: Option<BasisChoice>,
+}
+
+/// `--basis`: the same preset under different bases, for side-by-side pictures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BasisChoice {
+    /// Bernstein, 4×4×4 control points (the default).
+    Bernstein,
+    /// Cubic B-spline on 6×6×6 control points (at 4×4×4 it would equal Bernstein).
+    BSpline,
+    /// Bernstein with weight 3 on the top layer of control points.
+    Nurbs,
 }
 
 /// The usage text printed for `--help` and bad flags.
@@ -19,7 +32,8 @@ pub const USAGE: &str =
 
   --screenshot PATH  render, save a PNG screenshot to PATH and exit
   --frames N         frames to render before the screenshot (default 90)
-  --preset NAME      apply a deformation preset at start";
+  --preset NAME      apply a deformation preset at start
+  --basis NAME       start with Bernstein (4x4x4), cubic B-spline (6x6x6) or NURBS weights";
 
 /// Parses flags (without the program name). `Err` carries the message to print before
 /// [`USAGE`]; `--help` gives `Err` with an empty message.
@@ -44,6 +58,15 @@ pub fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
                 let v = value("--preset")?;
                 out.preset =
                     Some(Preset::from_name(&v).ok_or_else(|| format!("unknown preset {v:?}"))?);
+            }
+            "--basis" => {
+                let v = value("--basis")?;
+                out.basis = Some(match v.as_str() {
+                    "bernstein" => BasisChoice::Bernstein,
+                    "bspline" => BasisChoice::BSpline,
+                    "nurbs" => BasisChoice::Nurbs,
+                    _ => return Err(format!("unknown basis {v:?}")),
+                });
             }
             "-h" | "--help" => return Err(String::new()),
             other => return Err(format!("unknown flag {other:?}")),
