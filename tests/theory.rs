@@ -84,3 +84,39 @@ fn volume_change_range() {
     quoted(lo, 2);
     quoted(hi, 2);
 }
+
+/// Section 5: weights 1, √2/2, 1 on a quadratic make an exact quarter circle.
+#[test]
+fn a_rational_quadratic_is_a_quarter_circle() {
+    let f = Frame::from_aabb(Vec3::ZERO, Vec3::ONE).unwrap();
+    let mut l = Lattice::new(f, UVec3::new(2, 1, 1)).unwrap();
+    let arc = [
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(1.0, 1.0, 0.0),
+        Vec3::new(0.0, 1.0, 0.0),
+    ];
+    for i in 0..3 {
+        for j in 0..2 {
+            for k in 0..2 {
+                let ijk = UVec3::new(i, j, k);
+                // Every (j, k) copy of the arc, offset in z so the lattice keeps its volume.
+                l.set_point(ijk, arc[i as usize] + Vec3::new(0.0, 0.0, k as f32));
+                let w = if i == 1 {
+                    std::f32::consts::FRAC_1_SQRT_2
+                } else {
+                    1.0
+                };
+                l.set_weight(ijk, w).unwrap();
+            }
+        }
+    }
+    for n in 0..=20 {
+        let p = l.deform_point(Vec3::new(n as f32 / 20.0, 0.5, 0.5));
+        let r = (p.x * p.x + p.y * p.y).sqrt();
+        assert!(
+            (r - 1.0).abs() < 1e-6,
+            "radius {r} at s = {}",
+            n as f32 / 20.0
+        );
+    }
+}
