@@ -129,6 +129,17 @@ fn lattice_state(app: &App, lattice: Entity) -> &FfdLatticeState {
     app.world().get::<FfdLatticeState>(lattice).unwrap()
 }
 
+/// Where `ffd_core` puts each rest vertex of `mesh` (in mesh space) for the lattice as it
+/// is now: rest → world, eq. (3) in world space, → mesh.
+fn predicted(app: &App, lattice: Entity, mesh: Entity, rest: &[Vec3]) -> Vec<Vec3> {
+    let world = lattice_state(app, lattice).lattice().unwrap();
+    let to_world = app.world().get::<GlobalTransform>(mesh).unwrap().affine();
+    let to_mesh = to_world.inverse();
+    rest.iter()
+        .map(|r| to_mesh.transform_point3(world.deform_point(to_world.transform_point3(*r))))
+        .collect()
+}
+
 #[test]
 fn spawning_a_lattice_spawns_its_control_points_at_the_rest_grid() {
     let mut app = app();
@@ -178,13 +189,9 @@ fn moving_a_control_point_deforms_the_mesh_as_ffd_core_predicts() {
     let handle = mesh_handle(&app, mesh);
     assert_ne!(handle, source, "the entity gets its own copy");
     let got = positions(&app, &handle);
-    let world = lattice_state(&app, lattice).lattice().unwrap().clone();
-    let to_world = app.world().get::<GlobalTransform>(mesh).unwrap().affine();
+    let expected = predicted(&app, lattice, mesh, &rest);
     let mut moved = 0;
-    for (r, g) in rest.iter().zip(&got) {
-        let expect = to_world
-            .inverse()
-            .transform_point3(world.deform_point(to_world.transform_point3(*r)));
+    for ((r, g), expect) in rest.iter().zip(&got).zip(expected) {
         assert!((expect - *g).length() < 1e-4, "{g} vs {expect}");
         moved += usize::from((*g - *r).length() > 1e-3);
     }
@@ -262,7 +269,6 @@ fn a_drag_updates_incrementally_and_ends_exact() {
     let mut app = app();
     let (lattice, mesh, source) = scene(&mut app, UVec3::splat(3));
     let rest = positions(&app, &source);
-    let to_world = app.world().get::<GlobalTransform>(mesh).unwrap().affine();
     for step in 0..20 {
         move_point(
             &mut app,
@@ -271,12 +277,8 @@ fn a_drag_updates_incrementally_and_ends_exact() {
             Vec3::new(0.03, -0.02, 0.05),
         );
         app.update();
-        let world = lattice_state(&app, lattice).lattice().unwrap().clone();
         let got = positions(&app, &mesh_handle(&app, mesh));
-        for (r, g) in rest.iter().zip(&got) {
-            let expect = to_world
-                .inverse()
-                .transform_point3(world.deform_point(to_world.transform_point3(*r)));
+        for (g, expect) in got.iter().zip(predicted(&app, lattice, mesh, &rest)) {
             assert!(
                 (expect - *g).length() < 1e-4,
                 "step {step}: {g} vs {expect}"
@@ -286,12 +288,11 @@ fn a_drag_updates_incrementally_and_ends_exact() {
     // The drag stops: the next frame re-sums, and normals are exact and unit again.
     app.update();
     let handle = mesh_handle(&app, mesh);
-    let world = lattice_state(&app, lattice).lattice().unwrap().clone();
-    for (r, g) in rest.iter().zip(positions(&app, &handle)) {
-        let expect = to_world
-            .inverse()
-            .transform_point3(world.deform_point(to_world.transform_point3(*r)));
-        assert!((expect - g).length() < 1e-5);
+    for (g, expect) in positions(&app, &handle)
+        .iter()
+        .zip(predicted(&app, lattice, mesh, &rest))
+    {
+        assert!((expect - *g).length() < 1e-5);
     }
     assert!(
         normals(&app, &handle)
