@@ -95,7 +95,6 @@ impl Binding {
                 count: points.len(),
             });
         }
-        let plan_axes = Plan::new(lattice).axes().clone();
         let frame = *lattice.frame();
         let bases = lattice.bases();
         let d = lattice.divisions();
@@ -114,7 +113,7 @@ impl Binding {
             }
             let stu = frame.local(*p);
             if cell_count > 1 {
-                let c = [0, 1, 2].map(|a| plan_axes[a].cell(stu[a]));
+                let c = [0, 1, 2].map(|a| bases[a].cell(d[a], stu[a]));
                 cells.push((c[0] * spans[1] + c[1]) * spans[2] + c[2]);
             }
             local.push(stu);

@@ -327,7 +327,6 @@ pub(crate) fn arr33<T>(mut f: impl FnMut(usize, usize) -> T) -> [[T; 3]; 3] {
 }
 
 /// What one axis needs to evaluate its basis.
-#[derive(Clone)]
 pub(crate) struct AxisPlan {
     basis: AxisBasis,
     divisions: u32,
