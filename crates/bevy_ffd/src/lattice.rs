@@ -2,11 +2,17 @@
 
 use bevy::prelude::*;
 
-use crate::state::FfdLatticeState;
+use crate::protocol::FfdLatticeState;
 
 /// A free-form deformation lattice. Put it on an entity; the plugin spawns its
-/// (l+1)(m+1)(n+1) control points ([`FfdControlPoint`](crate::FfdControlPoint)) and
-/// deforms every mesh bound to it with [`FfdTarget`](crate::FfdTarget).
+/// (l+1)(m+1)(n+1) control points ([`FfdControlPoint`](crate::FfdControlPoint)) as
+/// children of that entity and deforms every mesh bound to it with
+/// [`FfdTarget`](crate::FfdTarget).
+///
+/// Everything about a lattice lives in its entity's local space: its frame and its
+/// control points. Move, rotate or scale the entity (or a parent) and the deformation
+/// moves with it; a mesh carried along with it stays deformed the same way at no cost,
+/// and a mesh the lattice moves through deforms by where it now sits in the lattice.
 ///
 /// Every field may be changed at runtime. Changing `divisions` or `bases` rebuilds the
 /// control points without losing the current shape: exactly where the new basis
@@ -26,10 +32,8 @@ pub struct FfdLattice {
     /// Blend between the rest shape (0) and the full deformation (1), like Blender's
     /// modifier strength.
     pub strength: f32,
-    /// Where the lattice sits.
+    /// Where the lattice sits, in the lattice entity's local space.
     pub frame: FfdFrame,
-    /// Draw the lattice edges with gizmos (cargo feature `draw`).
-    pub draw: bool,
 }
 
 impl Default for FfdLattice {
@@ -47,7 +51,6 @@ impl FfdLattice {
             outside: FfdOutside::default(),
             strength: 1.0,
             frame: FfdFrame::default(),
-            draw: true,
         }
     }
 
@@ -108,21 +111,23 @@ impl From<FfdOutside> for ffd_core::OutsidePolicy {
     }
 }
 
-/// Where the lattice's parallelepiped sits, in world space.
+/// Where the lattice's parallelepiped sits, in the lattice entity's local space.
 #[derive(Reflect, Clone, Copy, Debug, PartialEq)]
 #[reflect(Default, Debug, Clone, PartialEq)]
 pub enum FfdFrame {
-    /// The world-space bounding box of the bound meshes' rest shapes, grown on every side
-    /// by `padding` times its largest extent (so flat meshes work). Refitted when the set
-    /// of bound meshes or their assets change, not when they move.
+    /// The bounding box of the bound meshes' rest shapes, seen from the lattice entity,
+    /// grown on every side by `padding` times its largest extent (so flat meshes work).
+    /// Refitted when the set of bound meshes or their assets change, not when they or the
+    /// lattice move. With nothing bound yet it is the `EntityTransform` cube.
     Fit {
         /// Fraction of the largest extent added on each side.
         padding: f32,
     },
-    /// The cube [−½, ½]³ placed by the lattice entity's `GlobalTransform`: move, rotate or
-    /// scale the entity (non-uniformly too) to place the lattice.
+    /// The cube [−½, ½]³ of the lattice entity's local space: move, rotate or scale the
+    /// entity (non-uniformly too) to place the lattice.
     EntityTransform,
-    /// An explicit parallelepiped X0 + sS + tT + uU (eq. 1), in world space.
+    /// An explicit parallelepiped X0 + sS + tT + uU (eq. 1), in the lattice entity's
+    /// local space.
     Explicit {
         /// X0.
         origin: Vec3,

@@ -1,11 +1,10 @@
 //! Free-Form Deformation lattices for Bevy (Sederberg & Parry 1986), on [`ffd_core`].
 //!
 //! Add [`FfdPlugin`], spawn an [`FfdLattice`], and bind meshes to it with [`FfdTarget`].
-//! The plugin spawns the lattice's control points as ordinary entities
-//! ([`FfdControlPoint`]); move their `Transform` (world space) and every bound mesh
-//! deforms: positions, normals and tangents (through the exact Jacobian, so hard edges
-//! stay hard), and, through Bevy, its `Aabb`. Work happens only in frames where
-//! something changed.
+//! The plugin spawns the lattice's control points as **children** of the lattice entity
+//! ([`FfdControlPoint`], named `P[i,j,k]`); move their `Transform` (in the lattice's
+//! local space) and every bound mesh deforms: positions, normals and tangents (through
+//! the exact Jacobian, so hard edges stay hard), and, through Bevy, its `Aabb`.
 //!
 //! ```
 //! use bevy::prelude::*;
@@ -24,23 +23,36 @@
 //!     .world_mut()
 //!     .resource_mut::<Assets<Mesh>>()
 //!     .add(Cuboid::new(1.0, 1.0, 1.0));
+//! // A lattice placed in the world like any entity; its frame is fitted to the cube.
 //! let lattice = app
 //!     .world_mut()
-//!     .spawn((FfdLattice::new(UVec3::new(1, 2, 3)), Transform::default()))
+//!     .spawn((FfdLattice::new(UVec3::new(1, 2, 3)), Transform::from_xyz(0.0, 1.0, 0.0)))
 //!     .id();
-//! app.world_mut().spawn((Mesh3d(cube), FfdTarget(lattice)));
+//! // The cube moves with the lattice: a child of it (or of the same parent).
+//! app.world_mut()
+//!     .spawn((Mesh3d(cube), FfdTarget(lattice), ChildOf(lattice)));
 //! app.update();
 //!
-//! // (1+1)(2+1)(3+1) control points, each an entity with a world-space Transform.
-//! let mut points = app.world_mut().query::<(&FfdControlPoint, &mut Transform)>();
+//! // (1+1)(2+1)(3+1) control points, children of the lattice.
+//! let mut points = app.world_mut().query::<(&FfdControlPoint, &ChildOf, &mut Transform)>();
 //! assert_eq!(points.iter(app.world()).count(), 24);
-//! for (point, mut transform) in points.iter_mut(app.world_mut()) {
+//! for (point, parent, mut transform) in points.iter_mut(app.world_mut()) {
+//!     assert_eq!(parent.parent(), lattice);
 //!     if point.index == UVec3::new(1, 2, 3) {
-//!         transform.translation += Vec3::Y; // pull one corner up
+//!         transform.translation += Vec3::Y; // pull one corner up, in lattice space
 //!     }
 //! }
 //! app.update(); // the cube's own copy of its mesh is now deformed
 //! ```
+//!
+//! Moving the lattice entity (or an ancestor) moves the deformation with it; a mesh moved
+//! together with it costs nothing, and a mesh the lattice moves through deforms by where
+//! it now sits in the lattice. Work happens only in frames where something changed: see
+//! [`protocol`] for the order of the [`FfdSystems`] and what each hands to the next.
+//!
+//! Also here: [`FfdPose`] (poses as values and `.pose.ron` assets), [`FfdSpring`]
+//! (jelly-like secondary motion), [`FfdGizmoPlugin`] (feature `draw`), and
+//! [`testing`] (the headless app the workspace's tests share).
 //!
 //! The plugin needs `Assets<Mesh>` (from `DefaultPlugins` or `MeshPlugin`) and transform
 //! propagation; it logs an error if the mesh assets are missing. It does not touch the
@@ -48,20 +60,33 @@
 #![warn(missing_docs)]
 
 mod control_point;
+mod deform;
 #[cfg(feature = "draw")]
-mod draw;
+mod gizmo;
 mod lattice;
-mod state;
-mod systems;
-mod target;
+mod layout;
+mod mesh_io;
+mod pose;
+pub mod protocol;
+mod space;
+mod spring;
+mod sync;
+pub mod testing;
+mod track;
+mod warnings;
 
-pub use control_point::{FfdControlPoint, FfdControlPoints, FfdWeight};
-#[cfg(feature = "draw")]
-pub use draw::FfdDrawSettings;
+pub use control_point::{FfdControlPoint, FfdWeight};
+pub use deform::{FfdSettings, FfdStats};
 pub use ffd_core;
+#[cfg(feature = "draw")]
+pub use gizmo::{FfdGizmoPlugin, FfdGizmoSystems, FfdGizmos, ShowFfdLattice};
 pub use lattice::{FfdBasis, FfdFrame, FfdLattice, FfdOutside};
-pub use state::{FfdLatticeState, FfdMeshState, FfdStats};
+pub use pose::{FfdApplyPose, FfdPose, FfdPoseLoader, PoseMismatch};
+pub use protocol::{FfdLatticeState, FfdMeshState};
+pub use spring::FfdSpring;
 pub use target::{FfdTarget, FfdTargets};
+
+mod target;
 
 use bevy::asset::AssetEventSystems;
 use bevy::diagnostic::{Diagnostic, DiagnosticPath, RegisterDiagnostic};
@@ -71,13 +96,15 @@ use bevy::transform::TransformSystems;
 /// The usual imports.
 pub mod prelude {
     pub use crate::{
-        FfdBasis, FfdControlPoint, FfdControlPoints, FfdFrame, FfdLattice, FfdLatticeState,
-        FfdOutside, FfdPlugin, FfdReset, FfdSystems, FfdTarget, FfdWeight,
+        FfdApplyPose, FfdBasis, FfdControlPoint, FfdFrame, FfdLattice, FfdLatticeState, FfdOutside,
+        FfdPlugin, FfdPose, FfdReset, FfdSpring, FfdSystems, FfdTarget, FfdWeight,
     };
+    #[cfg(feature = "draw")]
+    pub use crate::{FfdGizmoPlugin, ShowFfdLattice};
 }
 
-/// Trigger on a lattice entity to put every control point back at its rest position;
-/// its meshes return to their original shape.
+/// Trigger on a lattice entity to put every control point back at its rest position
+/// (respawning despawned ones); its meshes return exactly to their original shape.
 ///
 /// ```ignore
 /// commands.trigger(FfdReset { entity: lattice });
@@ -89,18 +116,21 @@ pub struct FfdReset {
 }
 
 /// The plugin's system sets, all in `PostUpdate`, chained in this order after transform
-/// propagation and before `AssetEventSystems`, so that a control point moved in `Update`
-/// (or earlier) reshapes the mesh, its `Aabb` (`VisibilitySystems::CalculateBounds`) and
-/// what is rendered in the same frame.
+/// propagation (so after animation) and before `AssetEventSystems`, so that a control
+/// point moved in `Update`, or by a clip, reshapes the mesh, its `Aabb`
+/// (`VisibilitySystems::CalculateBounds`) and what is rendered in the same frame. See
+/// [`protocol`] for what each set hands to the next.
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum FfdSystems {
-    /// Finds bound meshes and gives each its own copy of its mesh asset.
+    /// Binds and unbinds meshes; gives each its own copy of its mesh asset.
     Track,
     /// Reads control-point transforms into the lattices.
     Sync,
     /// Places lattices and spawns or moves their control points (after `Sync`, so that a
     /// refit or a change of divisions carries this frame's moves along).
     Layout,
+    /// Steps [`FfdSpring`]s.
+    Simulate,
     /// Rewrites the deformed meshes.
     Deform,
 }
@@ -108,9 +138,8 @@ pub enum FfdSystems {
 /// Adds free-form deformation. Needs `Assets<Mesh>` (`DefaultPlugins` or `MeshPlugin`).
 #[derive(Default)]
 pub struct FfdPlugin {
-    /// How lattices are drawn (feature `draw`, needs Bevy's gizmo plugin).
-    #[cfg(feature = "draw")]
-    pub draw: FfdDrawSettings,
+    /// The initial [`FfdSettings`] resource.
+    pub settings: FfdSettings,
 }
 
 impl FfdPlugin {
@@ -120,18 +149,22 @@ impl FfdPlugin {
 
 impl Plugin for FfdPlugin {
     fn build(&self, app: &mut App) {
-        app.init_resource::<state::Warnings>()
+        app.init_resource::<warnings::Warnings>()
+            .init_resource::<track::Pending>()
             .init_resource::<FfdStats>()
+            .insert_resource(self.settings.clone())
             .register_type::<FfdLattice>()
             .register_type::<FfdBasis>()
             .register_type::<FfdFrame>()
             .register_type::<FfdOutside>()
             .register_type::<FfdControlPoint>()
-            .register_type::<FfdControlPoints>()
             .register_type::<FfdWeight>()
             .register_type::<FfdTarget>()
             .register_type::<FfdTargets>()
+            .register_type::<FfdSpring>()
+            .register_type::<FfdPose>()
             .register_type::<FfdStats>()
+            .register_type::<FfdSettings>()
             .register_diagnostic(Diagnostic::new(Self::DEFORM_TIME).with_suffix("ms"))
             .add_message::<AssetEvent<Mesh>>()
             .configure_sets(
@@ -140,6 +173,7 @@ impl Plugin for FfdPlugin {
                     FfdSystems::Track,
                     FfdSystems::Sync,
                     FfdSystems::Layout,
+                    FfdSystems::Simulate,
                     FfdSystems::Deform,
                 )
                     .chain()
@@ -149,30 +183,28 @@ impl Plugin for FfdPlugin {
             .add_systems(
                 PostUpdate,
                 (
-                    systems::track_targets.in_set(FfdSystems::Track),
-                    systems::layout_lattices.in_set(FfdSystems::Layout),
-                    systems::sync_control_points.in_set(FfdSystems::Sync),
-                    systems::deform_meshes.in_set(FfdSystems::Deform),
+                    (track::track_targets, warnings::forget_despawned)
+                        .chain()
+                        .in_set(FfdSystems::Track),
+                    sync::sync_control_points.in_set(FfdSystems::Sync),
+                    layout::layout_lattices.in_set(FfdSystems::Layout),
+                    spring::simulate_springs.in_set(FfdSystems::Simulate),
+                    deform::deform_meshes.in_set(FfdSystems::Deform),
                 ),
             )
-            .add_observer(systems::restore_on_unbind)
-            .add_observer(systems::reset_lattice);
-        #[cfg(feature = "draw")]
-        app.insert_resource(self.draw.clone())
-            .register_type::<FfdDrawSettings>();
+            .add_observer(track::unbind_on_replace)
+            .add_observer(sync::reset_lattice)
+            .add_observer(pose::apply_pose);
+        // Pose files need the asset server (absent in the most minimal apps).
+        if app.world().contains_resource::<AssetServer>() {
+            app.init_asset::<FfdPose>()
+                .init_asset_loader::<FfdPoseLoader>();
+        }
     }
 
     fn finish(&self, app: &mut App) {
         if !app.world().contains_resource::<Assets<Mesh>>() {
             error!("bevy_ffd: FfdPlugin needs Assets<Mesh>: add DefaultPlugins or MeshPlugin");
-        }
-        // Drawing needs Bevy's gizmo plugin; headless apps without it simply do not draw.
-        #[cfg(feature = "draw")]
-        if app
-            .world()
-            .contains_resource::<bevy::gizmos::config::GizmoConfigStore>()
-        {
-            app.add_systems(PostUpdate, draw::draw_lattices.after(FfdSystems::Layout));
         }
     }
 }

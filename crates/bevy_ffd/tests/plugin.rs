@@ -1,109 +1,16 @@
-//! Headless tests of the plugin: MinimalPlugins + assets + meshes + transforms, no window,
-//! no GPU.
+//! Headless tests of the plugin's deformation: MinimalPlugins + assets + meshes +
+//! transforms, no window, no GPU. Every expectation comes from `ffd_core` evaluated on
+//! its own (see `bevy_ffd::testing::predicted`).
 
-use bevy::asset::{AssetEvent, AssetEventSystems};
 use bevy::camera::primitives::Aabb;
-use bevy::mesh::{Mesh3d, MeshPlugin, VertexAttributeValues};
+use bevy::mesh::{Mesh3d, VertexAttributeValues};
 use bevy::prelude::*;
 use bevy_ffd::prelude::*;
+use bevy_ffd::testing::*;
 use bevy_ffd::{FfdMeshState, FfdStats};
 
-/// Counts `AssetEvent::Modified` for meshes, to observe re-uploads.
-#[derive(Resource, Default)]
-struct Modified(usize);
-
 fn app() -> App {
-    let mut app = App::new();
-    app.add_plugins((
-        MinimalPlugins,
-        AssetPlugin::default(),
-        MeshPlugin,
-        TransformPlugin,
-        FfdPlugin::default(),
-    ));
-    app.init_resource::<Modified>();
-    app.add_systems(
-        PostUpdate,
-        bevy::camera::visibility::calculate_bounds.after(AssetEventSystems),
-    );
-    app.add_systems(
-        Last,
-        |mut r: MessageReader<AssetEvent<Mesh>>, mut m: ResMut<Modified>| {
-            m.0 += r
-                .read()
-                .filter(|e| matches!(e, AssetEvent::Modified { .. }))
-                .count();
-        },
-    );
-    app.finish();
-    app.cleanup();
-    app
-}
-
-/// A UV sphere with normals and (simple, per-vertex orthogonal) tangents.
-fn sphere() -> Mesh {
-    let mut mesh = Sphere::new(1.0).mesh().uv(24, 12);
-    let tangents: Vec<[f32; 4]> = match mesh.attribute(Mesh::ATTRIBUTE_NORMAL).unwrap() {
-        VertexAttributeValues::Float32x3(n) => n
-            .iter()
-            .map(|n| {
-                Vec3::from(*n)
-                    .any_orthonormal_vector()
-                    .extend(1.0)
-                    .to_array()
-            })
-            .collect(),
-        _ => unreachable!(),
-    };
-    mesh.insert_attribute(Mesh::ATTRIBUTE_TANGENT, tangents);
-    mesh
-}
-
-fn add_mesh(app: &mut App, mesh: Mesh) -> Handle<Mesh> {
-    app.world_mut().resource_mut::<Assets<Mesh>>().add(mesh)
-}
-
-fn positions(app: &App, handle: &Handle<Mesh>) -> Vec<Vec3> {
-    let mesh = app.world().resource::<Assets<Mesh>>().get(handle).unwrap();
-    match mesh.attribute(Mesh::ATTRIBUTE_POSITION).unwrap() {
-        VertexAttributeValues::Float32x3(p) => p.iter().map(|p| Vec3::from(*p)).collect(),
-        _ => unreachable!(),
-    }
-}
-
-fn normals(app: &App, handle: &Handle<Mesh>) -> Vec<Vec3> {
-    let mesh = app.world().resource::<Assets<Mesh>>().get(handle).unwrap();
-    match mesh.attribute(Mesh::ATTRIBUTE_NORMAL).unwrap() {
-        VertexAttributeValues::Float32x3(p) => p.iter().map(|p| Vec3::from(*p)).collect(),
-        _ => unreachable!(),
-    }
-}
-
-fn mesh_handle(app: &App, e: Entity) -> Handle<Mesh> {
-    app.world().get::<Mesh3d>(e).unwrap().0.clone()
-}
-
-/// Moves control point `ijk` of `lattice` by `delta`.
-fn move_point(app: &mut App, lattice: Entity, ijk: UVec3, delta: Vec3) {
-    let mut q = app
-        .world_mut()
-        .query::<(&FfdControlPoint, &mut Transform)>();
-    let mut found = false;
-    for (p, mut t) in q.iter_mut(app.world_mut()) {
-        if p.lattice == lattice && p.index == ijk {
-            t.translation += delta;
-            found = true;
-        }
-    }
-    assert!(found, "no control point {ijk}");
-}
-
-fn control_point(app: &mut App, lattice: Entity, ijk: UVec3) -> Entity {
-    let mut q = app.world_mut().query::<(Entity, &FfdControlPoint)>();
-    q.iter(app.world())
-        .find(|(_, p)| p.lattice == lattice && p.index == ijk)
-        .unwrap()
-        .0
+    headless_app()
 }
 
 /// A lattice with a bound sphere at a moved, rotated, non-uniformly scaled transform.
@@ -125,21 +32,6 @@ fn scene(app: &mut App, divisions: UVec3) -> (Entity, Entity, Handle<Mesh>) {
     (lattice, mesh, source)
 }
 
-fn lattice_state(app: &App, lattice: Entity) -> &FfdLatticeState {
-    app.world().get::<FfdLatticeState>(lattice).unwrap()
-}
-
-/// Where `ffd_core` puts each rest vertex of `mesh` (in mesh space) for the lattice as it
-/// is now: rest → world, eq. (3) in world space, → mesh.
-fn predicted(app: &App, lattice: Entity, mesh: Entity, rest: &[Vec3]) -> Vec<Vec3> {
-    let world = lattice_state(app, lattice).lattice().unwrap();
-    let to_world = app.world().get::<GlobalTransform>(mesh).unwrap().affine();
-    let to_mesh = to_world.inverse();
-    rest.iter()
-        .map(|r| to_mesh.transform_point3(world.deform_point(to_world.transform_point3(*r))))
-        .collect()
-}
-
 #[test]
 fn spawning_a_lattice_spawns_its_control_points_at_the_rest_grid() {
     let mut app = app();
@@ -156,14 +48,18 @@ fn spawning_a_lattice_spawns_its_control_points_at_the_rest_grid() {
         ))
         .id();
     app.update();
-    let mut q = app.world_mut().query::<(&FfdControlPoint, &Transform)>();
+    let mut q = app
+        .world_mut()
+        .query::<(&FfdControlPoint, &Transform, &ChildOf, &Name)>();
     let points: Vec<_> = q
         .iter(app.world())
-        .map(|(p, t)| (*p, t.translation))
+        .map(|(p, t, c, n)| (*p, t.translation, c.parent(), n.as_str().to_owned()))
         .collect();
     assert_eq!(points.len(), 2 * 3 * 4);
-    for (p, at) in points {
-        assert_eq!(p.lattice, lattice);
+    for (p, at, parent, name) in points {
+        assert_eq!(parent, lattice);
+        let ijk = p.index;
+        assert_eq!(name, format!("P[{},{},{}]", ijk.x, ijk.y, ijk.z));
         // Eq. (2): X0 + (i/l)S + (j/m)T + (k/n)U.
         let i = p.index.as_vec3() / Vec3::new(1.0, 2.0, 3.0);
         let expect = Vec3::new(-1.0, 0.0, 2.0) + Vec3::new(2.0 * i.x, 3.0 * i.y, 6.0 * i.z);
@@ -239,70 +135,91 @@ fn nothing_is_recomputed_when_nothing_moved() {
     let (lattice, _, _) = scene(&mut app, UVec3::splat(3));
     move_point(&mut app, lattice, UVec3::ZERO, Vec3::ONE * 0.2);
     app.update();
-    // A single-point move updates positions incrementally; the frame after it (the end
-    // of the "drag") re-sums exactly, once.
-    app.update();
     let version = lattice_state(&app, lattice).version();
-    app.world_mut().resource_mut::<Modified>().0 = 0;
-    app.world_mut().resource_mut::<FfdStats>().meshes_deformed = 0;
+    app.world_mut().resource_mut::<ModifiedMeshes>().0 = 0;
+    let stats_tick = app.world().resource_ref::<FfdStats>().last_changed();
     for _ in 0..5 {
         app.update();
     }
     assert_eq!(
-        app.world().resource::<Modified>().0,
+        app.world().resource::<ModifiedMeshes>().0,
         0,
         "a mesh asset was touched"
     );
-    assert_eq!(app.world().resource::<FfdStats>().meshes_deformed, 0);
+    assert_eq!(
+        app.world().resource_ref::<FfdStats>().last_changed(),
+        stats_tick,
+        "FfdStats was rewritten in idle frames"
+    );
     assert_eq!(lattice_state(&app, lattice).version(), version);
-    // And one move is exactly one rewrite, plus the exact re-sum when it stops.
+    // One move is exactly one rewrite (exact normals fit the budget: no re-sum later).
     move_point(&mut app, lattice, UVec3::ZERO, Vec3::ONE * 0.1);
     app.update();
-    assert_eq!(app.world().resource::<Modified>().0, 1);
+    assert_eq!(app.world().resource::<ModifiedMeshes>().0, 1);
     app.update();
     app.update();
-    assert_eq!(app.world().resource::<Modified>().0, 2);
+    assert_eq!(app.world().resource::<ModifiedMeshes>().0, 1);
 }
 
-#[test]
-fn a_drag_updates_incrementally_and_ends_exact() {
-    let mut app = app();
-    let (lattice, mesh, source) = scene(&mut app, UVec3::splat(3));
-    let rest = positions(&app, &source);
+/// Drags one point for 20 frames and checks positions and normals every frame.
+fn drag(app: &mut App, lattice: Entity, mesh: Entity, source: &Handle<Mesh>, exact: bool) {
+    let rest = positions(app, source);
+    let rest_normals = normals(app, source);
     for step in 0..20 {
         move_point(
-            &mut app,
+            app,
             lattice,
             UVec3::new(3, 1, 2),
             Vec3::new(0.03, -0.02, 0.05),
         );
         app.update();
-        let got = positions(&app, &mesh_handle(&app, mesh));
-        for (g, expect) in got.iter().zip(predicted(&app, lattice, mesh, &rest)) {
-            assert!(
-                (expect - *g).length() < 1e-4,
-                "step {step}: {g} vs {expect}"
-            );
+        let handle = mesh_handle(app, mesh);
+        let got = positions(app, &handle);
+        let d = max_distance(&got, &predicted(app, lattice, mesh, &rest));
+        assert!(d < 1e-4, "step {step}: positions off by {d}");
+        let expected_normals = predicted_normals(app, lattice, mesh, &rest, &rest_normals);
+        let dn = max_distance(&normals(app, &handle), &expected_normals);
+        let state = app.world().get::<FfdMeshState>(mesh).unwrap();
+        if exact {
+            assert!(state.is_exact(), "step {step}: normals lag");
+            assert!(dn < 1e-4, "step {step}: normals off by {dn}");
+        } else if step > 0 {
+            assert!(!state.is_exact(), "step {step}: a full update over budget");
         }
     }
-    // The drag stops: the next frame re-sums, and normals are exact and unit again.
+    // The drag stops: the next frame re-sums; normals are exact.
     app.update();
-    let handle = mesh_handle(&app, mesh);
-    for (g, expect) in positions(&app, &handle)
-        .iter()
-        .zip(predicted(&app, lattice, mesh, &rest))
-    {
-        assert!((expect - *g).length() < 1e-5);
-    }
-    assert!(
-        normals(&app, &handle)
-            .iter()
-            .all(|n| (n.length() - 1.0).abs() < 1e-4)
+    let handle = mesh_handle(app, mesh);
+    let d = max_distance(
+        &positions(app, &handle),
+        &predicted(app, lattice, mesh, &rest),
     );
+    assert!(d < 1e-5, "positions off by {d} after the drag");
+    let expected_normals = predicted_normals(app, lattice, mesh, &rest, &rest_normals);
+    let dn = max_distance(&normals(app, &handle), &expected_normals);
+    assert!(dn < 1e-4, "normals off by {dn} after the drag");
+    assert!(app.world().get::<FfdMeshState>(mesh).unwrap().is_exact());
     // Reset after a drag is still bit for bit.
     app.world_mut().trigger(FfdReset { entity: lattice });
     app.update();
-    assert_eq!(positions(&app, &handle), rest);
+    assert_eq!(positions(app, &handle), rest);
+}
+
+#[test]
+fn a_drag_within_the_budget_keeps_normals_exact_every_frame() {
+    let mut app = app();
+    let (lattice, mesh, source) = scene(&mut app, UVec3::splat(3));
+    drag(&mut app, lattice, mesh, &source, true);
+}
+
+#[test]
+fn a_drag_over_the_budget_updates_incrementally_and_ends_exact() {
+    let mut app = app();
+    app.world_mut()
+        .resource_mut::<bevy_ffd::FfdSettings>()
+        .exact_budget = std::time::Duration::ZERO;
+    let (lattice, mesh, source) = scene(&mut app, UVec3::splat(3));
+    drag(&mut app, lattice, mesh, &source, false);
 }
 
 #[test]
@@ -415,9 +332,15 @@ fn a_move_in_update_reaches_the_mesh_in_the_same_frame() {
             }
         },
     );
+    let rest = positions(&app, &source);
     app.update();
     let handle = mesh_handle(&app, mesh);
-    assert_ne!(positions(&app, &handle), positions(&app, &source));
+    let d = max_distance(
+        &positions(&app, &handle),
+        &predicted(&app, lattice, mesh, &rest),
+    );
+    assert!(d < 1e-4, "off by {d}");
+    assert!(positions(&app, &handle)[0].distance(rest[0]) > 0.01);
 }
 
 #[test]
@@ -494,7 +417,13 @@ fn meshes_in_children_are_deformed() {
     app.update();
     let handle = mesh_handle(&app, child);
     assert_ne!(handle, source);
-    assert_ne!(positions(&app, &handle), positions(&app, &source));
+    let rest = positions(&app, &source);
+    let d = max_distance(
+        &positions(&app, &handle),
+        &predicted(&app, lattice, child, &rest),
+    );
+    assert!(d < 1e-4, "off by {d}");
+    assert!(max_distance(&positions(&app, &handle), &rest) > 0.1);
 }
 
 #[test]
@@ -514,7 +443,13 @@ fn a_mesh_without_normals_gets_positions() {
     move_point(&mut app, lattice, UVec3::splat(2), Vec3::splat(0.5));
     app.update();
     let handle = mesh_handle(&app, e);
-    assert_ne!(positions(&app, &handle), positions(&app, &source));
+    let rest = positions(&app, &source);
+    let d = max_distance(
+        &positions(&app, &handle),
+        &predicted(&app, lattice, e, &rest),
+    );
+    assert!(d < 1e-4, "off by {d}");
+    assert!(max_distance(&positions(&app, &handle), &rest) > 0.1);
     let m = app.world().resource::<Assets<Mesh>>().get(&handle).unwrap();
     assert!(m.attribute(Mesh::ATTRIBUTE_NORMAL).is_none());
 }
@@ -538,12 +473,10 @@ fn bad_input_never_panics_and_leaves_the_mesh() {
     app.update();
     app.update();
     assert_eq!(positions(&app, &handle), good);
-    // A despawned control point: its last position is kept, no panic.
+    // A despawned control point: the lattice uses its last good position.
     app.world_mut().entity_mut(cp).despawn();
     app.update();
-    move_point(&mut app, lattice, UVec3::splat(2), Vec3::splat(0.1));
-    app.update();
-    assert!(positions(&app, &handle).iter().all(|p| p.is_finite()));
+    assert_eq!(positions(&app, &handle), good);
 
     // A mesh bound to an entity that is not a lattice.
     let src = add_mesh(&mut app, sphere());
@@ -589,15 +522,44 @@ fn bad_input_never_panics_and_leaves_the_mesh() {
     assert_eq!(mesh_handle(&app, e2), no_pos);
     assert_eq!(mesh_handle(&app, e3), nan);
     assert_eq!(mesh_handle(&app, e4), pending);
-    // Absurd divisions are refused, and the lattice keeps working.
+    // Absurd divisions are refused: the meshes keep their shape.
+    let before = positions(&app, &handle);
     app.world_mut()
         .get_mut::<FfdLattice>(lattice)
         .unwrap()
         .divisions = UVec3::new(1000, 1, 1);
     app.update();
+    assert_eq!(positions(&app, &handle), before);
+    // So is a degree above the divisions.
+    app.world_mut()
+        .get_mut::<FfdLattice>(lattice)
+        .unwrap()
+        .divisions = UVec3::splat(2);
     app.world_mut()
         .get_mut::<FfdLattice>(lattice)
         .unwrap()
         .bases = [FfdBasis::BSpline { degree: 5 }; 3];
     app.update();
+    assert_eq!(positions(&app, &handle), before);
+    // Valid settings again: the lattice deforms exactly as predicted.
+    app.world_mut()
+        .get_mut::<FfdLattice>(lattice)
+        .unwrap()
+        .bases = [FfdBasis::BSpline { degree: 2 }; 3];
+    app.update();
+    move_point(&mut app, lattice, UVec3::splat(1), Vec3::new(0.0, 0.3, 0.0));
+    app.update();
+    let rest = positions(
+        &app,
+        &app.world()
+            .get::<FfdMeshState>(mesh)
+            .unwrap()
+            .source()
+            .clone(),
+    );
+    let d = max_distance(
+        &positions(&app, &handle),
+        &predicted(&app, lattice, mesh, &rest),
+    );
+    assert!(d < 1e-4, "off by {d}");
 }

@@ -1,0 +1,298 @@
+//! `FfdSystems::Deform`: rewriting the deformed copies.
+//!
+//! Reads: each lattice's `LatticeShape`, the mesh's place in its lattice (only when a
+//! `GlobalTransform` of the two changed), [`FfdSettings`].
+//! Writes: the copies in `Assets<Mesh>` (only those whose version is behind),
+//! `FfdMeshState::{bound, shown, full_cost}`, [`FfdStats`].
+//!
+//! A mesh is re-bound when its lattice was laid out anew or the map from mesh space to
+//! lattice space changed (the lattice moved through the mesh); it is rewritten when the
+//! version it shows is older than its lattice's. Normals are exact every frame while the
+//! frame's full updates fit [`FfdSettings::exact_budget`]; beyond it, a mesh whose lattice
+//! moved one control point gets that point's influence added to its positions, and is
+//! re-summed exactly in the first frame the lattice holds still.
+
+use std::time::{Duration, Instant};
+
+use bevy::diagnostic::Diagnostics;
+use bevy::math::Affine3A;
+use bevy::mesh::Mesh3d;
+use bevy::prelude::*;
+use ffd_core::{Binding, Frame, Lattice};
+
+use crate::mesh_io::{add_influence, make_copy, write_full};
+use crate::protocol::{
+    FfdLatticeState, FfdMeshState, LatticeShape, MeshBinding, ShapeChange, Shown,
+};
+use crate::space::Spaces;
+use crate::warnings::{Problem, Warnings};
+
+/// Settings of the deformation, changeable at run time.
+#[derive(Resource, Reflect, Clone, Debug, PartialEq)]
+#[reflect(Resource, Default, Debug, Clone)]
+pub struct FfdSettings {
+    /// Per frame, the time full updates (positions, normals, tangents) may take while a
+    /// single control point is dragged. Meshes beyond it update their positions
+    /// incrementally during the drag (normals and tangents lag until it stops). The
+    /// default, 4 ms, covers meshes of about 200k vertices on two cores.
+    pub exact_budget: Duration,
+}
+
+impl Default for FfdSettings {
+    fn default() -> Self {
+        Self {
+            exact_budget: Duration::from_millis(4),
+        }
+    }
+}
+
+/// Per-frame numbers from the deformation system, also published as diagnostics
+/// ([`FfdPlugin::DEFORM_TIME`](crate::FfdPlugin::DEFORM_TIME)). Written only in frames
+/// that deform something or change the number of bound meshes.
+#[derive(Resource, Reflect, Default, Debug, Clone, PartialEq)]
+#[reflect(Resource, Default, Debug)]
+pub struct FfdStats {
+    /// Wall time of the deformation system in the last frame that deformed anything.
+    pub deform_time: Duration,
+    /// Meshes rewritten in that frame.
+    pub meshes_deformed: usize,
+    /// Of those, meshes updated incrementally (positions only).
+    pub meshes_incremental: usize,
+    /// Vertices rewritten in that frame.
+    pub vertices_deformed: usize,
+    /// Meshes currently bound, over all lattices.
+    pub meshes_bound: usize,
+}
+
+/// What one frame of deformation did.
+#[derive(Default)]
+struct Tally {
+    meshes: usize,
+    incremental: usize,
+    vertices: usize,
+    /// Time spent on full updates while a point was being dragged.
+    budget_used: Duration,
+}
+
+/// Brings every bound mesh up to date with its lattice.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn deform_meshes(
+    mut commands: Commands,
+    lattices: Query<(&FfdLatticeState, Ref<GlobalTransform>)>,
+    mut targets: Query<(Entity, &mut FfdMeshState, Ref<GlobalTransform>)>,
+    spaces: Spaces,
+    meshes: Option<ResMut<Assets<Mesh>>>,
+    settings: Res<FfdSettings>,
+    mut warnings: ResMut<Warnings>,
+    mut stats: ResMut<FfdStats>,
+    mut diagnostics: Diagnostics,
+) {
+    let Some(mut meshes) = meshes else {
+        return;
+    };
+    let start = Instant::now();
+    let mut tally = Tally::default();
+    let mut bound_count = 0;
+    for (entity, mut state, transform) in &mut targets {
+        bound_count += 1;
+        let Ok((lattice_state, lattice_transform)) = lattices.get(state.lattice) else {
+            continue;
+        };
+        let Some(shape) = lattice_state.shape.as_ref() else {
+            continue;
+        };
+        let moved = transform.is_changed() || lattice_transform.is_changed();
+        if !rebind_if_needed(entity, &mut state, shape, moved, &spaces, &mut warnings) {
+            continue;
+        }
+        let up_to_date = state.shown == Shown::Exact(shape.version);
+        if up_to_date {
+            continue;
+        }
+        if meshes.get(&state.copy).is_none()
+            && !recreate_copy(
+                entity,
+                &mut state,
+                &mut meshes,
+                &mut commands,
+                &mut warnings,
+            )
+        {
+            continue;
+        }
+        let state = &mut *state;
+        let mesh = meshes
+            .get_mut(&state.copy)
+            .expect("present or re-created above");
+        let bound = state.bound.as_mut().expect("bound above");
+        refresh_mesh_lattice(&shape.effective, bound);
+
+        // While one point is dragged, add its influence if a full update would not fit.
+        let previous = shape.previous_version();
+        let follows =
+            state.shown == Shown::Exact(previous) || state.shown == Shown::Positions(previous);
+        let dragging = matches!(shape.change, ShapeChange::OnePoint { .. }) && follows;
+        let over_budget = state
+            .full_cost
+            .is_some_and(|c| tally.budget_used + c > settings.exact_budget);
+        if dragging
+            && over_budget
+            && let ShapeChange::OnePoint { index, delta } = shape.change
+        {
+            let delta = state_delta(bound, delta);
+            if add_influence(&bound.binding, &bound.lattice, index, delta, mesh).is_ok() {
+                state.shown = Shown::Positions(shape.version);
+                tally.meshes += 1;
+                tally.incremental += 1;
+                tally.vertices += state.rest.positions.len();
+                continue;
+            }
+        }
+        let t0 = Instant::now();
+        match write_full(&bound.binding, &bound.lattice, &state.rest, mesh) {
+            Ok(()) => {
+                let cost = t0.elapsed();
+                state.full_cost = Some(cost);
+                if dragging {
+                    tally.budget_used += cost;
+                }
+                state.shown = Shown::Exact(shape.version);
+                tally.meshes += 1;
+                tally.vertices += state.rest.positions.len();
+                warnings.resolve(entity, Problem::BadMesh);
+            }
+            Err(e) => warnings.warn(entity, Problem::BadMesh, || e),
+        }
+    }
+    if stats.meshes_bound != bound_count {
+        stats.meshes_bound = bound_count;
+    }
+    if tally.meshes > 0 {
+        let elapsed = start.elapsed();
+        stats.deform_time = elapsed;
+        stats.meshes_deformed = tally.meshes;
+        stats.meshes_incremental = tally.incremental;
+        stats.vertices_deformed = tally.vertices;
+        diagnostics.add_measurement(&crate::FfdPlugin::DEFORM_TIME, || {
+            elapsed.as_secs_f64() * 1000.0
+        });
+    }
+}
+
+/// A lattice-space displacement seen from mesh space.
+fn state_delta(bound: &MeshBinding, delta: Vec3) -> Vec3 {
+    bound.mesh_to_lattice.inverse().transform_vector3(delta)
+}
+
+/// Re-binds when the layout changed or the mesh moved in its lattice. False when the mesh
+/// cannot be bound (warned once).
+fn rebind_if_needed(
+    entity: Entity,
+    state: &mut FfdMeshState,
+    shape: &LatticeShape,
+    moved: bool,
+    spaces: &Spaces,
+    warnings: &mut Warnings,
+) -> bool {
+    let current = state.bound.as_ref();
+    let layout_same = current.is_some_and(|b| b.layout == shape.layout);
+    if layout_same && !moved {
+        return true;
+    }
+    let mesh_to_lattice = spaces.mesh_to_lattice(entity, state.lattice);
+    if layout_same && current.is_some_and(|b| b.mesh_to_lattice == mesh_to_lattice) {
+        return true; // moved together with its lattice: nothing to do
+    }
+    match bind(&shape.effective, mesh_to_lattice, &state.rest.positions) {
+        Ok((binding, lattice)) => {
+            state.bound = Some(MeshBinding {
+                binding,
+                lattice,
+                layout: shape.layout,
+                mesh_to_lattice,
+            });
+            state.shown = Shown::Stale;
+            warnings.resolve(entity, Problem::BadTransform);
+            true
+        }
+        Err(e) => {
+            warnings.warn(entity, Problem::BadTransform, || {
+                format!("cannot bind mesh to its lattice: {e}; mesh left as it is")
+            });
+            false
+        }
+    }
+}
+
+/// The copy was removed from `Assets<Mesh>`: make a new one from the source.
+fn recreate_copy(
+    entity: Entity,
+    state: &mut FfdMeshState,
+    meshes: &mut Assets<Mesh>,
+    commands: &mut Commands,
+    warnings: &mut Warnings,
+) -> bool {
+    let Some(source) = meshes.get(&state.source) else {
+        warnings.warn(entity, Problem::CopyLost, || {
+            "the deformed copy and the source mesh were both removed from Assets<Mesh>; \
+             nothing to deform"
+                .into()
+        });
+        return false;
+    };
+    let copy = meshes.add(make_copy(source));
+    commands.entity(entity).try_insert(Mesh3d(copy.clone()));
+    state.copy = copy;
+    state.shown = Shown::Stale;
+    warnings.resolve(entity, Problem::CopyLost);
+    true
+}
+
+/// The lattice seen from the mesh's own space, and the binding of its rest vertices.
+///
+/// FFD commutes with affine maps (partition of unity), so deforming in mesh space with
+/// the lattice mapped by lattice→mesh equals deforming in lattice space and mapping back,
+/// and normals and tangents come out in mesh space directly.
+fn bind(
+    lattice: &Lattice,
+    mesh_to_lattice: Affine3A,
+    rest: &[Vec3],
+) -> Result<(Binding, Lattice), ffd_core::FfdError> {
+    let inv = mesh_to_lattice.inverse();
+    if !inv.is_finite() {
+        return Err(ffd_core::FfdError::NonFiniteFrame);
+    }
+    let f = lattice.frame();
+    let axes = f.axes();
+    let frame = Frame::new(
+        inv.transform_point3(f.origin()),
+        inv.transform_vector3(axes.x_axis),
+        inv.transform_vector3(axes.y_axis),
+        inv.transform_vector3(axes.z_axis),
+    )?;
+    let in_mesh = Lattice::with_bases(frame, lattice.divisions(), lattice.bases())?;
+    let binding = Binding::new(&in_mesh, rest)?;
+    let mut bound = MeshBinding {
+        binding,
+        lattice: in_mesh,
+        layout: Default::default(),
+        mesh_to_lattice,
+    };
+    refresh_mesh_lattice(lattice, &mut bound);
+    Ok((bound.binding, bound.lattice))
+}
+
+/// Copies control points, weights and policy from the lattice into its mesh-space image.
+fn refresh_mesh_lattice(lattice: &Lattice, bound: &mut MeshBinding) {
+    let to_mesh = bound.mesh_to_lattice.inverse();
+    let local = &mut bound.lattice;
+    // Map displacements, not points: a control point at rest stays exactly at rest, so a
+    // reset lattice gives back the original vertices bit for bit.
+    for i in 0..local.point_count() {
+        let d = lattice.points()[i] - lattice.rest_points()[i];
+        local.points_mut()[i] = local.rest_points()[i] + to_mesh.transform_vector3(d);
+    }
+    // Weights were validated when they entered the lattice.
+    let _ = local.set_weights(lattice.weights().map(<[f32]>::to_vec));
+    local.set_outside_policy(lattice.outside_policy());
+}

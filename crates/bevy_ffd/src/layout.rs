@@ -1,0 +1,259 @@
+//! `FfdSystems::Layout`: placing lattices and their control points.
+//!
+//! Reads: `FfdLattice` settings, `FfdLatticeState::refit`, bound meshes' rest bounds
+//! (for fitted frames), the lattice's control-point children.
+//! Writes: `FfdLatticeState::shape` (a new `LayoutId`, or a new version when only
+//! strength or the outside policy changed); spawns, moves or despawns control points.
+//!
+//! Runs for a lattice only when its settings changed, when it has never been laid out, or
+//! when its bound meshes changed and its frame is fitted to them.
+
+use bevy::prelude::*;
+use ffd_core::{AxisBasis, Frame, Lattice};
+
+use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape, LayoutId, ShapeChange};
+use crate::warnings::{Problem, Warnings};
+use crate::{FfdControlPoint, FfdFrame, FfdLattice, FfdWeight};
+
+/// The cube [−½, ½]³ of the lattice entity's space.
+fn unit_cube() -> Result<Frame, ffd_core::FfdError> {
+    Frame::new(Vec3::splat(-0.5), Vec3::X, Vec3::Y, Vec3::Z)
+}
+
+/// The frame a lattice asks for, in its entity's space.
+fn desired_frame(
+    lattice: Entity,
+    settings: &FfdLattice,
+    current: Option<&LatticeShape>,
+    meshes: &Query<(&FfdMeshState, &GlobalTransform)>,
+    lattice_to_world: &GlobalTransform,
+) -> Result<Frame, ffd_core::FfdError> {
+    match settings.frame {
+        FfdFrame::EntityTransform => unit_cube(),
+        FfdFrame::Explicit { origin, s, t, u } => Frame::new(origin, s, t, u),
+        FfdFrame::Fit { padding } => {
+            let mut lo = Vec3::INFINITY;
+            let mut hi = Vec3::NEG_INFINITY;
+            // Fitting is rare (when bound meshes change): the global transforms will do.
+            let to_lattice_space = lattice_to_world.affine().inverse();
+            for (m, mesh_to_world) in meshes.iter().filter(|(m, _)| m.lattice == lattice) {
+                if m.rest.positions.is_empty() {
+                    continue;
+                }
+                let to_lattice = to_lattice_space * mesh_to_world.affine();
+                let (a, b) = (m.rest.min, m.rest.max);
+                for i in 0..8 {
+                    let corner = Vec3::new(
+                        if i & 1 == 0 { a.x } else { b.x },
+                        if i & 2 == 0 { a.y } else { b.y },
+                        if i & 4 == 0 { a.z } else { b.z },
+                    );
+                    let p = to_lattice.transform_point3(corner);
+                    lo = lo.min(p);
+                    hi = hi.max(p);
+                }
+            }
+            if lo.x > hi.x {
+                // Nothing bound yet: keep the current frame, or use the entity's cube.
+                return match current {
+                    Some(shape) => Ok(*shape.control.frame()),
+                    None => unit_cube(),
+                };
+            }
+            Frame::from_aabb_padded(lo, hi, padding)
+        }
+    }
+}
+
+/// `strength` clamped to [0, 1]; `None` when it is NaN.
+pub(crate) fn strength(settings: &FfdLattice) -> Option<f32> {
+    (!settings.strength.is_nan()).then(|| settings.strength.clamp(0.0, 1.0))
+}
+
+/// P_rest + strength·(P − P_rest), for control points `points` of `control`.
+pub(crate) fn effective(control: &Lattice, points: &[Vec3], strength: f32) -> Lattice {
+    let mut out = control.clone();
+    for ((p, r), q) in out
+        .points_mut()
+        .iter_mut()
+        .zip(control.rest_points())
+        .zip(points)
+    {
+        *p = if strength == 1.0 {
+            *q
+        } else {
+            *r + (*q - *r) * strength
+        };
+    }
+    out
+}
+
+/// Places lattices: computes each frame, and spawns, moves or rebuilds control points
+/// when the frame, divisions or bases change (keeping the current shape).
+pub(crate) fn layout_lattices(
+    mut commands: Commands,
+    mut lattices: Query<(
+        Entity,
+        Ref<FfdLattice>,
+        &mut FfdLatticeState,
+        Option<&Children>,
+        &GlobalTransform,
+    )>,
+    meshes: Query<(&FfdMeshState, &GlobalTransform)>,
+    mut points: Query<(&FfdControlPoint, &mut Transform, &mut FfdWeight)>,
+    mut warnings: ResMut<Warnings>,
+) {
+    for (entity, settings, mut state, children, lattice_to_world) in &mut lattices {
+        let first = state.shape.is_none();
+        let fitting = matches!(settings.frame, FfdFrame::Fit { .. });
+        let refit = state.refit && fitting;
+        if state.refit {
+            state.refit = false;
+        }
+        if !(first || settings.is_changed() || refit) {
+            continue;
+        }
+        let Some(strength) = strength(&settings) else {
+            warnings.warn(entity, Problem::BadStrength, || {
+                "FfdLattice::strength is NaN; the meshes keep their last shape".into()
+            });
+            continue;
+        };
+        warnings.resolve(entity, Problem::BadStrength);
+        let frame = match desired_frame(
+            entity,
+            &settings,
+            state.shape.as_ref(),
+            &meshes,
+            lattice_to_world,
+        ) {
+            Ok(f) => f,
+            Err(e) => {
+                warnings.warn(entity, Problem::BadLattice, || {
+                    format!("{e}; lattice not updated")
+                });
+                continue;
+            }
+        };
+        let bases = settings.bases.map(AxisBasis::from);
+        let outside = settings.outside.into();
+
+        if let Some(shape) = state.shape.as_mut()
+            && *shape.control.frame() == frame
+            && shape.control.divisions() == settings.divisions
+            && shape.control.bases() == bases
+        {
+            // Same layout: only strength or the outside policy changed.
+            shape.control.set_outside_policy(outside);
+            let eff = effective(&shape.control, shape.control.points(), strength);
+            shape.publish(eff, ShapeChange::Other);
+            warnings.resolve(entity, Problem::BadLattice);
+            continue;
+        }
+        let old = state.shape.as_ref().map(|s| &s.control);
+        let mut new = match relayout(old, frame, settings.divisions, bases) {
+            Ok(l) => l,
+            Err(e) => {
+                warnings.warn(entity, Problem::BadLattice, || {
+                    format!("{e}; lattice not updated")
+                });
+                continue;
+            }
+        };
+        new.set_outside_policy(outside);
+        warnings.resolve(entity, Problem::BadLattice);
+
+        // The lattice's control-point children, by flat index.
+        let existing: Vec<(Entity, usize)> = children
+            .into_iter()
+            .flatten()
+            .filter_map(|&c| {
+                let (p, _, _) = points.get(c).ok()?;
+                Some((c, new.index_of(p.index)?))
+            })
+            .collect();
+        let mut covered = vec![false; new.point_count()];
+        for (_, i) in &existing {
+            covered[*i] = true;
+        }
+        let complete = existing.len() == new.point_count() && covered.iter().all(|c| *c);
+        if first && complete {
+            // Points that came with the lattice (a loaded scene, or spawned by the user):
+            // they say where the control points are.
+            let mut weights = vec![1.0; new.point_count()];
+            for &(c, i) in &existing {
+                let (_, t, w) = points.get(c).expect("found above");
+                new.points_mut()[i] = t.translation;
+                weights[i] = w.0;
+            }
+            let rational = weights.iter().any(|w| *w != 1.0);
+            if new.set_weights(rational.then_some(weights)).is_err() || new.validate().is_err() {
+                // Sync reports bad points; start from rest.
+                new.reset();
+                let _ = new.set_weights(None);
+            }
+        } else if complete && old.is_some_and(|o| o.divisions() == new.divisions()) {
+            for &(c, i) in &existing {
+                if let Ok((_, mut t, mut w)) = points.get_mut(c) {
+                    t.translation = new.points()[i];
+                    w.0 = new.weights().map_or(1.0, |ws| ws[i]);
+                }
+            }
+        } else {
+            for &(c, _) in &existing {
+                commands.entity(c).try_despawn();
+            }
+            for i in 0..new.point_count() {
+                let index = new.ijk_of(i);
+                commands.spawn((
+                    FfdControlPoint::name(index),
+                    FfdControlPoint { index },
+                    Transform::from_translation(new.points()[i]),
+                    FfdWeight(new.weights().map_or(1.0, |ws| ws[i])),
+                    ChildOf(entity),
+                ));
+            }
+        }
+        state.layouts += 1;
+        let layout = LayoutId(state.layouts);
+        let version = state.shape.as_ref().map(|s| s.version).unwrap_or_default();
+        let eff = effective(&new, new.points(), strength);
+        let mut shape = LatticeShape {
+            control: new,
+            effective: eff.clone(),
+            layout,
+            version,
+            change: ShapeChange::Other,
+        };
+        shape.publish(eff, ShapeChange::Other);
+        state.shape = Some(shape);
+    }
+}
+
+/// The lattice for a new frame, divisions and bases, carrying the old shape over: the
+/// old lattice is resampled (exact for degree elevation), then moved with its frame.
+fn relayout(
+    old: Option<&Lattice>,
+    frame: Frame,
+    divisions: UVec3,
+    bases: [AxisBasis; 3],
+) -> Result<Lattice, ffd_core::FfdError> {
+    let Some(old) = old else {
+        return Lattice::with_bases(frame, divisions, bases);
+    };
+    let resampled = if old.divisions() == divisions && old.bases() == bases {
+        old.clone()
+    } else {
+        old.resampled(divisions, bases)?
+    };
+    // The affine map taking the old frame onto the new one carries the displacements
+    // along (a point at rest stays exactly at rest).
+    let to_new = frame.axes() * old.frame().inverse_axes();
+    let mut out = Lattice::with_bases(frame, divisions, bases)?;
+    let displaced = resampled.points().iter().zip(resampled.rest_points());
+    for (dst, (p, r)) in out.points_mut().iter_mut().zip(displaced) {
+        *dst += to_new * (*p - *r);
+    }
+    out.set_weights(resampled.weights().map(<[f32]>::to_vec))?;
+    Ok(out)
+}

@@ -1,0 +1,220 @@
+//! Lattice poses: control-point offsets from rest, as values and as asset files.
+
+use bevy::asset::io::Reader;
+use bevy::asset::{AssetLoader, LoadContext};
+use bevy::prelude::*;
+use ffd_core::Lattice;
+use serde::{Deserialize, Serialize};
+
+use crate::protocol::FfdLatticeState;
+use crate::{FfdControlPoint, FfdWeight};
+
+/// A lattice pose: every control point's offset from its rest position, in the lattice's
+/// normalized coordinates (s, t, u): an offset of (0.5, 0, 0) moves a point half the
+/// lattice's width along S. A pose therefore survives moving, rotating and rescaling the
+/// lattice, and applies to any lattice with the same divisions.
+///
+/// Capture one with [`FfdPose::capture`], blend two with [`FfdPose::lerp`], put one on a
+/// lattice with the [`FfdApplyPose`] event, and save or load it as a `.pose.ron` file
+/// ([`FfdPose::to_ron`]; the plugin registers the asset loader).
+#[derive(Asset, Reflect, Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[reflect(Debug, Clone, PartialEq)]
+pub struct FfdPose {
+    /// (l, m, n).
+    pub divisions: [u32; 3],
+    /// Offsets (Δs, Δt, Δu) from rest, by flat index (i, then j, then k fastest).
+    pub offsets: Vec<[f32; 3]>,
+    /// NURBS weights by flat index, if any differs from 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights: Option<Vec<f32>>,
+}
+
+/// Why a pose does not fit a lattice.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PoseMismatch {
+    /// The pose's divisions.
+    pub pose: UVec3,
+    /// The lattice's divisions.
+    pub lattice: UVec3,
+}
+
+impl std::fmt::Display for PoseMismatch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "a pose for divisions {} does not fit a lattice with divisions {}",
+            self.pose, self.lattice
+        )
+    }
+}
+
+impl std::error::Error for PoseMismatch {}
+
+impl FfdPose {
+    /// The pose of `lattice` (for example [`FfdLatticeState::control_lattice`]).
+    pub fn capture(lattice: &Lattice) -> Self {
+        let to_stu = lattice.frame().inverse_axes();
+        Self {
+            divisions: lattice.divisions().to_array(),
+            offsets: lattice
+                .points()
+                .iter()
+                .zip(lattice.rest_points())
+                .map(|(p, r)| (to_stu * (*p - *r)).to_array())
+                .collect(),
+            weights: lattice.weights().map(<[f32]>::to_vec),
+        }
+    }
+
+    /// The rest pose (every offset zero) for `divisions`.
+    pub fn rest(divisions: UVec3) -> Self {
+        let n = ((divisions.x + 1) * (divisions.y + 1) * (divisions.z + 1)) as usize;
+        Self {
+            divisions: divisions.to_array(),
+            offsets: vec![[0.0; 3]; n],
+            weights: None,
+        }
+    }
+
+    /// Control-point positions (in the lattice entity's space) that put `lattice` in this
+    /// pose, by flat index.
+    pub fn positions(&self, lattice: &Lattice) -> Result<Vec<Vec3>, PoseMismatch> {
+        let d = lattice.divisions();
+        if UVec3::from_array(self.divisions) != d || self.offsets.len() != lattice.point_count() {
+            return Err(PoseMismatch {
+                pose: UVec3::from_array(self.divisions),
+                lattice: d,
+            });
+        }
+        let axes = lattice.frame().axes();
+        Ok(lattice
+            .rest_points()
+            .iter()
+            .zip(&self.offsets)
+            .map(|(r, o)| *r + axes * Vec3::from_array(*o))
+            .collect())
+    }
+
+    /// The pose `t` of the way from `self` to `other` (offsets and weights linearly).
+    pub fn lerp(&self, other: &Self, t: f32) -> Result<Self, PoseMismatch> {
+        if self.divisions != other.divisions || self.offsets.len() != other.offsets.len() {
+            return Err(PoseMismatch {
+                pose: UVec3::from_array(other.divisions),
+                lattice: UVec3::from_array(self.divisions),
+            });
+        }
+        let offsets = self
+            .offsets
+            .iter()
+            .zip(&other.offsets)
+            .map(|(a, b)| {
+                Vec3::from_array(*a)
+                    .lerp(Vec3::from_array(*b), t)
+                    .to_array()
+            })
+            .collect();
+        let n = self.offsets.len();
+        let weights = match (&self.weights, &other.weights) {
+            (None, None) => None,
+            (a, b) => {
+                let one = vec![1.0; n];
+                let (a, b) = (a.as_ref().unwrap_or(&one), b.as_ref().unwrap_or(&one));
+                Some(a.iter().zip(b).map(|(a, b)| a + (b - a) * t).collect())
+            }
+        };
+        Ok(Self {
+            divisions: self.divisions,
+            offsets,
+            weights,
+        })
+    }
+
+    /// The pose as RON text, the format of `.pose.ron` files.
+    pub fn to_ron(&self) -> String {
+        ron::ser::to_string_pretty(self, ron::ser::PrettyConfig::default())
+            .expect("a pose is plain data")
+    }
+
+    /// Reads a pose from RON text.
+    pub fn from_ron(text: &str) -> Result<Self, ron::error::SpannedError> {
+        ron::de::from_str(text)
+    }
+}
+
+/// Trigger on a lattice entity to put it in `pose` (its control points' `Transform`s and
+/// weights are set, so undo, animation and scenes see an ordinary move). A pose for other
+/// divisions is refused with a warning.
+#[derive(EntityEvent, Clone, Debug)]
+pub struct FfdApplyPose {
+    /// The lattice.
+    pub entity: Entity,
+    /// The pose.
+    pub pose: FfdPose,
+}
+
+pub(crate) fn apply_pose(
+    event: On<FfdApplyPose>,
+    lattices: Query<(&FfdLatticeState, Option<&Children>)>,
+    mut points: Query<(&FfdControlPoint, &mut Transform, &mut FfdWeight)>,
+) {
+    let Ok((state, children)) = lattices.get(event.entity) else {
+        return;
+    };
+    let Some(control) = state.control_lattice() else {
+        warn!(
+            "bevy_ffd: {}: FfdApplyPose before the lattice was laid out",
+            event.entity
+        );
+        return;
+    };
+    let positions = match event.pose.positions(control) {
+        Ok(p) => p,
+        Err(e) => {
+            warn!("bevy_ffd: {}: {e}; pose not applied", event.entity);
+            return;
+        }
+    };
+    for &c in children.into_iter().flatten() {
+        if let Ok((point, mut t, mut w)) = points.get_mut(c)
+            && let Some(i) = control.index_of(point.index)
+        {
+            t.translation = positions[i];
+            let weight = event
+                .pose
+                .weights
+                .as_ref()
+                .and_then(|ws| ws.get(i))
+                .copied();
+            let weight = weight.unwrap_or(1.0);
+            if w.0 != weight {
+                w.0 = weight;
+            }
+        }
+    }
+}
+
+/// Loads `.pose.ron` files as [`FfdPose`] assets.
+#[derive(Default, TypePath)]
+pub struct FfdPoseLoader;
+
+impl AssetLoader for FfdPoseLoader {
+    type Asset = FfdPose;
+    type Settings = ();
+    type Error = std::io::Error;
+
+    async fn load(
+        &self,
+        reader: &mut dyn Reader,
+        _settings: &(),
+        _context: &mut LoadContext<'_>,
+    ) -> Result<FfdPose, Self::Error> {
+        let mut bytes = Vec::new();
+        reader.read_to_end(&mut bytes).await?;
+        let text = std::str::from_utf8(&bytes).map_err(std::io::Error::other)?;
+        FfdPose::from_ron(text).map_err(std::io::Error::other)
+    }
+
+    fn extensions(&self) -> &[&str] {
+        &["pose.ron"]
+    }
+}

@@ -1,0 +1,208 @@
+//! The state the system sets hand to each other, and the protocol between them.
+//!
+//! Each frame, in `PostUpdate` after transform propagation:
+//!
+//! 1. **Track** ([`crate::track`]) binds new targets: a mesh entity under an
+//!    [`FfdTarget`](crate::FfdTarget) gets an [`FfdMeshState`] holding its rest data and
+//!    its own copy of the mesh. It sets [`FfdLatticeState::refit`] when the set of bound
+//!    meshes changes. It does nothing in a frame where no target, hierarchy, mesh handle
+//!    or mesh asset changed.
+//! 2. **Sync** ([`crate::sync`]) reads moved control points into
+//!    [`LatticeShape::control`] and publishes a new [`ShapeVersion`], with a
+//!    [`ShapeChange`] saying how it differs from the one before.
+//! 3. **Layout** ([`crate::layout`]) computes the lattice frame and spawns or moves the
+//!    control points when the frame, divisions or bases change (a new [`LayoutId`]),
+//!    keeping the current shape; strength and outside policy also publish a new version.
+//! 4. **Simulate** ([`crate::spring`]) moves spring-driven lattices towards their control
+//!    points and publishes a version per step.
+//! 5. **Deform** ([`crate::deform`]) brings every [`FfdMeshState`] up to date: it
+//!    re-binds when the layout or the mesh's place in the lattice changed, and rewrites the
+//!    copy when the version it [`Shown`]s is older than the lattice's.
+//!
+//! Versions only grow, and a mesh is rewritten only when its version is behind: a frame
+//! where nothing moved costs no per-vertex work. Moving a lattice and its meshes together
+//! changes neither a version nor the mesh's place in the lattice, so it costs nothing.
+
+use std::time::Duration;
+
+use bevy::math::Affine3A;
+use bevy::prelude::*;
+use ffd_core::{Binding, Lattice};
+
+/// Identifies a lattice layout (frame, divisions, bases): bindings are valid for one.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
+pub struct LayoutId(pub(crate) u64);
+
+/// Identifies a deformation of a lattice: it grows whenever the deformation changes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
+pub struct ShapeVersion(pub(crate) u64);
+
+impl ShapeVersion {
+    pub(crate) fn next(self) -> Self {
+        Self(self.0 + 1)
+    }
+}
+
+/// How a lattice's newest [`ShapeVersion`] differs from the one before it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum ShapeChange {
+    /// Exactly one control point moved, by `delta` (lattice space, strength applied), and
+    /// the lattice is polynomial: meshes may add that point's influence instead of
+    /// re-summing (eq. 3 is linear in the control points).
+    OnePoint { index: UVec3, delta: Vec3 },
+    /// Anything else: meshes re-sum.
+    Other,
+}
+
+/// A laid-out lattice: what meshes are deformed with.
+#[derive(Clone, Debug)]
+pub(crate) struct LatticeShape {
+    /// The control points where their entities put them (lattice space), their weights,
+    /// the outside policy. Strength and springs not applied.
+    pub(crate) control: Lattice,
+    /// What meshes are deformed with: `control`, or the spring simulation's points, with
+    /// strength applied.
+    pub(crate) effective: Lattice,
+    pub(crate) layout: LayoutId,
+    pub(crate) version: ShapeVersion,
+    pub(crate) change: ShapeChange,
+}
+
+impl LatticeShape {
+    /// The version `change` is relative to.
+    pub(crate) fn previous_version(&self) -> ShapeVersion {
+        ShapeVersion(self.version.0.saturating_sub(1))
+    }
+
+    /// Publishes `effective` as the next version.
+    pub(crate) fn publish(&mut self, effective: Lattice, change: ShapeChange) {
+        self.effective = effective;
+        self.version = self.version.next();
+        self.change = change;
+    }
+}
+
+/// The plugin's view of a lattice (added with [`FfdLattice`](crate::FfdLattice)).
+/// Read it to get the evaluated [`ffd_core::Lattice`], for example to predict where a
+/// vertex goes.
+#[derive(Component, Default)]
+pub struct FfdLatticeState {
+    pub(crate) shape: Option<LatticeShape>,
+    /// The bound meshes changed: a fitted frame must be fitted again.
+    pub(crate) refit: bool,
+    /// The layout counter, kept across a lattice's lifetime.
+    pub(crate) layouts: u64,
+}
+
+impl FfdLatticeState {
+    /// The lattice meshes are deformed with, in the lattice entity's local space (strength
+    /// and springs applied), once laid out.
+    pub fn lattice(&self) -> Option<&Lattice> {
+        self.shape.as_ref().map(|s| &s.effective)
+    }
+
+    /// The lattice with control points exactly where their entities are (lattice space).
+    pub fn control_lattice(&self) -> Option<&Lattice> {
+        self.shape.as_ref().map(|s| &s.control)
+    }
+
+    /// Grows whenever the deformation changes.
+    pub fn version(&self) -> u64 {
+        self.shape.as_ref().map_or(0, |s| s.version.0)
+    }
+
+    /// Grows whenever the frame, divisions or bases change (the control points were laid
+    /// out anew).
+    pub fn layout_version(&self) -> u64 {
+        self.shape.as_ref().map_or(0, |s| s.layout.0)
+    }
+}
+
+/// What a mesh had before deformation, in mesh space.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct RestMesh {
+    pub(crate) positions: Vec<Vec3>,
+    /// Float32x3 normals, if the mesh has them.
+    pub(crate) normals: Option<Vec<Vec3>>,
+    /// Float32x4 tangents, if the mesh has them.
+    pub(crate) tangents: Option<Vec<Vec4>>,
+    /// Bounds of `positions`.
+    pub(crate) min: Vec3,
+    pub(crate) max: Vec3,
+}
+
+/// A mesh's rest vertices bound to its lattice, seen from mesh space.
+pub(crate) struct MeshBinding {
+    pub(crate) binding: Binding,
+    /// The lattice mapped into mesh space (control points refreshed before each use).
+    pub(crate) lattice: Lattice,
+    pub(crate) layout: LayoutId,
+    /// Mesh space → lattice space when bound.
+    pub(crate) mesh_to_lattice: Affine3A,
+}
+
+/// What a mesh's deformed copy shows now.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Shown {
+    /// Not written for the current binding: needs a full update.
+    Stale,
+    /// Positions, normals and tangents exactly for this version.
+    Exact(ShapeVersion),
+    /// Positions for this version, updated incrementally (normals and tangents lag, and
+    /// rounding accumulates): re-summed exactly once the lattice stops changing.
+    Positions(ShapeVersion),
+}
+
+/// A mesh entity being deformed: the user's mesh, its own deformed copy, and the
+/// binding of its rest vertices.
+#[derive(Component)]
+pub struct FfdMeshState {
+    pub(crate) lattice: Entity,
+    /// The entity with the [`FfdTarget`](crate::FfdTarget) (this one or an ancestor).
+    pub(crate) root: Entity,
+    /// The user's handle, put back when the binding ends.
+    pub(crate) source: Handle<Mesh>,
+    pub(crate) copy: Handle<Mesh>,
+    pub(crate) rest: RestMesh,
+    pub(crate) bound: Option<MeshBinding>,
+    pub(crate) shown: Shown,
+    /// How long the last full update of this mesh took.
+    pub(crate) full_cost: Option<Duration>,
+}
+
+impl FfdMeshState {
+    /// The user's mesh asset (put back when the binding ends).
+    pub fn source(&self) -> &Handle<Mesh> {
+        &self.source
+    }
+
+    /// This entity's deformed copy.
+    pub fn deformed(&self) -> &Handle<Mesh> {
+        &self.copy
+    }
+
+    /// The lattice deforming this mesh.
+    pub fn lattice(&self) -> Entity {
+        self.lattice
+    }
+
+    /// The entity carrying the [`FfdTarget`](crate::FfdTarget).
+    pub fn root(&self) -> Entity {
+        self.root
+    }
+
+    /// Number of vertices deformed.
+    pub fn vertex_count(&self) -> usize {
+        self.rest.positions.len()
+    }
+
+    /// Rest positions (mesh space), as read from the source mesh.
+    pub fn rest_positions(&self) -> &[Vec3] {
+        &self.rest.positions
+    }
+
+    /// True when the copy shows the lattice's current shape with exact normals.
+    pub fn is_exact(&self) -> bool {
+        matches!(self.shown, Shown::Exact(_))
+    }
+}

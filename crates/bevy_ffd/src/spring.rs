@@ -1,0 +1,157 @@
+//! `FfdSystems::Simulate`: secondary motion. A lattice with [`FfdSpring`] deforms its
+//! meshes with points that follow the control points through damped springs in world
+//! space, so a lattice that moves, lands or is dragged wobbles like jelly and settles.
+//!
+//! Reads: `LatticeShape::control`, the lattice's `GlobalTransform`, `Time`.
+//! Writes: `LatticeShape::effective` and a new version per frame while not at rest.
+
+use bevy::math::Affine3A;
+use bevy::prelude::*;
+
+use crate::FfdLattice;
+use crate::layout::{effective, strength};
+use crate::protocol::{FfdLatticeState, LayoutId, ShapeChange};
+
+/// Put on a lattice entity: each control point's effect follows the point through a
+/// damped spring (per unit mass: acceleration = stiffness·(target − x) − damping·v).
+///
+/// Integrated in fixed substeps of 1/240 s (semi-implicit Euler), so the motion is the
+/// same at any frame rate and stable for stiffness up to about 200 000. At rest (every
+/// point within 10⁻⁴ of the lattice size of its target and slower than 10⁻³ sizes/s) the
+/// springs snap to their targets and cost nothing until the lattice or a point moves.
+#[derive(Component, Reflect, Clone, Debug)]
+#[reflect(Component, Default, Debug, Clone)]
+pub struct FfdSpring {
+    /// Stiffness in 1/s² (higher: faster, tighter).
+    pub stiffness: f32,
+    /// Damping in 1/s (critical damping is 2·√stiffness).
+    pub damping: f32,
+    #[reflect(ignore)]
+    sim: Sim,
+}
+
+impl Default for FfdSpring {
+    /// Jelly: stiffness 150/s², damping 6/s (a third of critical).
+    fn default() -> Self {
+        Self::new(150.0, 6.0)
+    }
+}
+
+impl FfdSpring {
+    /// Springs with this stiffness (1/s²) and damping (1/s).
+    pub fn new(stiffness: f32, damping: f32) -> Self {
+        Self {
+            stiffness,
+            damping,
+            sim: Sim::default(),
+        }
+    }
+
+    /// True while the springs are moving.
+    pub fn is_moving(&self) -> bool {
+        !self.sim.at_rest
+    }
+}
+
+/// The simulated points, in world space.
+#[derive(Clone, Debug, Default)]
+struct Sim {
+    layout: Option<LayoutId>,
+    x: Vec<Vec3>,
+    v: Vec<Vec3>,
+    /// Unsimulated time, below one substep.
+    carry: f32,
+    at_rest: bool,
+}
+
+/// One substep, in seconds.
+const STEP: f32 = 1.0 / 240.0;
+/// At most this many substeps per frame (a quarter second); a longer stall is dropped.
+const MAX_STEPS: u32 = 60;
+
+/// Advances every spring-driven lattice that is not at rest.
+pub(crate) fn simulate_springs(
+    time: Res<Time>,
+    mut lattices: Query<(
+        &FfdLattice,
+        &mut FfdLatticeState,
+        &mut FfdSpring,
+        Ref<GlobalTransform>,
+    )>,
+) {
+    for (settings, mut state, mut spring, transform) in &mut lattices {
+        let (Some(shape), Some(strength)) = (state.shape.as_ref(), strength(settings)) else {
+            continue;
+        };
+        let to_world: Affine3A = transform.affine();
+        let targets: Vec<Vec3> = shape
+            .control
+            .points()
+            .iter()
+            .map(|p| to_world.transform_point3(*p))
+            .collect();
+        let spring = &mut *spring;
+        if spring.sim.layout != Some(shape.layout) || spring.sim.x.len() != targets.len() {
+            spring.sim = Sim {
+                layout: Some(shape.layout),
+                x: targets.clone(),
+                v: vec![Vec3::ZERO; targets.len()],
+                carry: 0.0,
+                at_rest: true,
+            };
+            continue;
+        }
+        let woken = transform.is_changed() || state.is_changed();
+        if spring.sim.at_rest && !woken {
+            continue;
+        }
+        let sim = &mut spring.sim;
+        sim.carry += time.delta_secs();
+        let steps = ((sim.carry / STEP) as u32).min(MAX_STEPS);
+        sim.carry = (sim.carry - steps as f32 * STEP).clamp(0.0, STEP);
+        let (k, c) = (spring.stiffness.max(0.0), spring.damping.max(0.0));
+        for _ in 0..steps {
+            for ((x, v), y) in sim.x.iter_mut().zip(&mut sim.v).zip(&targets) {
+                *v += (k * (*y - *x) - c * *v) * STEP;
+                *x += *v * STEP;
+            }
+        }
+        let size = shape.control.frame().size() * to_world.matrix3.determinant().abs().cbrt();
+        let settled = sim
+            .x
+            .iter()
+            .zip(&sim.v)
+            .zip(&targets)
+            .all(|((x, v), y)| x.distance(*y) < 1e-4 * size && v.length() < 1e-3 * size);
+        let finite = sim.x.iter().all(|x| x.is_finite());
+        let shape = state.shape.as_mut().expect("checked above");
+        if settled || !finite {
+            sim.x.clone_from(&targets);
+            sim.v.iter_mut().for_each(|v| *v = Vec3::ZERO);
+            let was_at_rest = sim.at_rest;
+            sim.at_rest = true;
+            if !was_at_rest
+                || shape.effective.points() != effective_points(&shape.control, strength).as_slice()
+            {
+                let eff = effective(&shape.control, shape.control.points(), strength);
+                shape.publish(eff, ShapeChange::Other);
+            }
+            continue;
+        }
+        sim.at_rest = false;
+        let to_lattice = to_world.inverse();
+        let local: Vec<Vec3> = sim
+            .x
+            .iter()
+            .map(|x| to_lattice.transform_point3(*x))
+            .collect();
+        let eff = effective(&shape.control, &local, strength);
+        shape.publish(eff, ShapeChange::Other);
+    }
+}
+
+fn effective_points(control: &ffd_core::Lattice, strength: f32) -> Vec<Vec3> {
+    effective(control, control.points(), strength)
+        .points()
+        .to_vec()
+}

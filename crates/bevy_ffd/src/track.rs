@@ -1,0 +1,277 @@
+//! `FfdSystems::Track`: binding and unbinding meshes.
+//!
+//! Reads: `FfdTarget`s, the hierarchy below them, `Mesh3d` handles, mesh asset events.
+//! Writes: `FfdMeshState` and `Mesh3d` on bound entities (through commands that check,
+//! when applied, that the binding is still wanted), `FfdLatticeState::refit`.
+//!
+//! It looks only at what changed: new or changed targets, changed `Children`, new or
+//! replaced `Mesh3d`s, re-parented entities, and meshes it is waiting for. A frame where
+//! none of these happened costs a few empty queries.
+
+use bevy::asset::AssetEvent;
+use bevy::mesh::Mesh3d;
+use bevy::platform::collections::{HashMap, HashSet};
+use bevy::prelude::*;
+
+use crate::mesh_io::{make_copy, read_rest};
+use crate::protocol::{FfdLatticeState, FfdMeshState, RestMesh, Shown};
+use crate::warnings::{Problem, Warnings};
+use crate::{FfdLattice, FfdTarget};
+
+/// Entities whose mesh asset is not loaded yet, by asset.
+#[derive(Resource, Default)]
+pub(crate) struct Pending(HashMap<AssetId<Mesh>, HashSet<Entity>>);
+
+/// Mesh entities to consider, found from what changed this frame.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn track_targets(
+    mut commands: Commands,
+    changed_targets: Query<Entity, Changed<FfdTarget>>,
+    changed_children: Query<Entity, Changed<Children>>,
+    new_meshes: Query<Entity, (Changed<Mesh3d>, Without<FfdMeshState>)>,
+    reparented: Query<Entity, Changed<ChildOf>>,
+    mut orphaned: RemovedComponents<ChildOf>,
+    targets: Query<&FfdTarget>,
+    lattices: Query<(), With<FfdLattice>>,
+    parents: Query<&ChildOf>,
+    children: Query<&Children>,
+    unbound: Query<&Mesh3d, Without<FfdMeshState>>,
+    mut bound: Query<(Entity, &mut FfdMeshState, Ref<Mesh3d>)>,
+    meshes: Option<ResMut<Assets<Mesh>>>,
+    mut events: MessageReader<AssetEvent<Mesh>>,
+    mut pending: ResMut<Pending>,
+    mut warnings: ResMut<Warnings>,
+) {
+    let Some(mut meshes) = meshes else {
+        return; // reported once by the plugin's `finish`
+    };
+    let mut loaded = HashSet::new();
+    let mut modified = HashSet::new();
+    for e in events.read() {
+        match e {
+            AssetEvent::Added { id } | AssetEvent::LoadedWithDependencies { id } => {
+                loaded.insert(*id);
+            }
+            AssetEvent::Modified { id } => {
+                loaded.insert(*id);
+                modified.insert(*id);
+            }
+            _ => {}
+        }
+    }
+    // The target root above (or at) an entity.
+    let root_of = |e: Entity| -> Option<Entity> {
+        std::iter::once(e)
+            .chain(parents.iter_ancestors(e))
+            .find(|a| targets.contains(*a))
+    };
+
+    // 1. Bound meshes whose handle was replaced or whose source asset was edited.
+    for (entity, mut state, mesh3d) in &mut bound {
+        let replaced = mesh3d.is_changed() && mesh3d.0 != state.copy;
+        if replaced {
+            // The user's new handle is the source from now on, whatever becomes of it.
+            state.source = mesh3d.0.clone();
+        }
+        if !(replaced || modified.contains(&state.source.id())) {
+            continue;
+        }
+        let Some(source) = meshes.get(&state.source) else {
+            // Still loading: unbind now (the user's handle stays), bind when it arrives.
+            pending
+                .0
+                .entry(state.source.id())
+                .or_default()
+                .insert(entity);
+            unbind(&mut commands, entity, false);
+            continue;
+        };
+        match read_rest(source).map(|read| (read, make_copy(source))) {
+            Ok((read, copy)) => {
+                warnings.resolve(entity, Problem::BadMesh);
+                warnings.resolve(entity, Problem::NonFiniteVertex);
+                if let Some(note) = read.skipped {
+                    warnings.warn(entity, Problem::BadAttribute, || note);
+                }
+                let copy = meshes.add(copy);
+                commands.entity(entity).try_insert(Mesh3d(copy.clone()));
+                state.copy = copy;
+                state.rest = read.rest;
+                state.bound = None;
+                state.shown = Shown::Stale;
+                state.full_cost = None;
+                refit(&mut commands, state.lattice);
+            }
+            Err((problem, why)) => {
+                warnings.warn(entity, problem, || why);
+                unbind(&mut commands, entity, false);
+            }
+        }
+    }
+
+    // 2. Bound entities moved away from their target root.
+    let moved: Vec<Entity> = reparented.iter().chain(orphaned.read()).collect();
+    for top in moved {
+        for e in std::iter::once(top).chain(children.iter_descendants(top)) {
+            if let Ok((_, state, _)) = bound.get(e)
+                && state.root != e
+                && !parents.iter_ancestors(e).any(|a| a == state.root)
+            {
+                unbind(&mut commands, e, true);
+            }
+        }
+    }
+
+    // 3. Roots to scan for meshes to bind.
+    let mut roots: HashSet<Entity> = changed_targets.iter().collect();
+    roots.extend(changed_children.iter().filter_map(root_of));
+    roots.extend(new_meshes.iter().filter_map(root_of));
+    let mut retry = Vec::new();
+    for id in &loaded {
+        if let Some(waiting) = pending.0.remove(id) {
+            retry.extend(waiting);
+        }
+    }
+    roots.extend(retry.into_iter().filter_map(root_of));
+
+    for root in roots {
+        let Ok(&FfdTarget(lattice)) = targets.get(root) else {
+            continue;
+        };
+        if !lattices.contains(lattice) {
+            warnings.warn(root, Problem::NotALattice, || {
+                format!("FfdTarget names {lattice}, which has no FfdLattice; mesh left as it is")
+            });
+            continue;
+        }
+        warnings.resolve(root, Problem::NotALattice);
+        for entity in std::iter::once(root).chain(children.iter_descendants(root)) {
+            // A nested target binds its own hierarchy.
+            if entity != root && targets.contains(entity) {
+                continue;
+            }
+            let Ok(mesh3d) = unbound.get(entity) else {
+                continue;
+            };
+            let Some(source) = meshes.get(&mesh3d.0) else {
+                pending.0.entry(mesh3d.0.id()).or_default().insert(entity);
+                continue;
+            };
+            match read_rest(source).map(|read| (read, make_copy(source))) {
+                Ok((read, copy)) => {
+                    warnings.resolve(entity, Problem::BadMesh);
+                    warnings.resolve(entity, Problem::NonFiniteVertex);
+                    if let Some(note) = read.skipped {
+                        warnings.warn(entity, Problem::BadAttribute, || note);
+                    }
+                    let copy = meshes.add(copy);
+                    bind(
+                        &mut commands,
+                        Binding {
+                            entity,
+                            root,
+                            lattice,
+                            source: mesh3d.0.clone(),
+                            copy,
+                            rest: read.rest,
+                        },
+                    );
+                }
+                Err((problem, why)) => {
+                    warnings.warn(entity, problem, || why);
+                    // Try again if the user fixes the asset.
+                    pending.0.entry(mesh3d.0.id()).or_default().insert(entity);
+                }
+            }
+        }
+    }
+}
+
+/// A binding about to be made.
+struct Binding {
+    entity: Entity,
+    root: Entity,
+    lattice: Entity,
+    source: Handle<Mesh>,
+    copy: Handle<Mesh>,
+    rest: RestMesh,
+}
+
+/// Binds when the command is applied, if it is still wanted then: the entity still shows
+/// the source, its root still targets the lattice, and the lattice still exists (a user
+/// system may have changed any of these in the same frame).
+fn bind(commands: &mut Commands, b: Binding) {
+    commands.queue(move |world: &mut World| {
+        let wanted = world
+            .get::<FfdTarget>(b.root)
+            .is_some_and(|t| t.0 == b.lattice)
+            && world.get::<FfdLattice>(b.lattice).is_some()
+            && world.get::<FfdMeshState>(b.entity).is_none()
+            && world
+                .get::<Mesh3d>(b.entity)
+                .is_some_and(|m| m.0 == b.source);
+        if !wanted {
+            return; // the copy's handle drops here, and the asset with it
+        }
+        world.entity_mut(b.entity).insert((
+            FfdMeshState {
+                lattice: b.lattice,
+                root: b.root,
+                source: b.source,
+                copy: b.copy.clone(),
+                rest: b.rest,
+                bound: None,
+                shown: Shown::Stale,
+                full_cost: None,
+            },
+            Mesh3d(b.copy),
+        ));
+        if let Some(mut ls) = world.get_mut::<FfdLatticeState>(b.lattice) {
+            ls.refit = true;
+        }
+    });
+}
+
+/// Ends a binding when the command is applied: the state goes, and if the entity still
+/// shows the deformed copy (and `restore`), the user's handle goes back.
+pub(crate) fn unbind(commands: &mut Commands, entity: Entity, restore: bool) {
+    commands.queue(move |world: &mut World| {
+        let Ok(mut e) = world.get_entity_mut(entity) else {
+            return;
+        };
+        let Some(state) = e.take::<FfdMeshState>() else {
+            return;
+        };
+        if restore && e.get::<Mesh3d>().is_some_and(|m| m.0 == state.copy) {
+            e.insert(Mesh3d(state.source.clone()));
+        }
+        if let Some(mut ls) = world.get_mut::<FfdLatticeState>(state.lattice) {
+            ls.refit = true;
+        }
+    });
+}
+
+/// Asks a lattice to fit its frame again (its meshes changed).
+fn refit(commands: &mut Commands, lattice: Entity) {
+    commands.queue(move |world: &mut World| {
+        if let Some(mut ls) = world.get_mut::<FfdLatticeState>(lattice) {
+            ls.refit = true;
+        }
+    });
+}
+
+/// Ends the bindings below a target whose `FfdTarget` is removed or replaced (this also
+/// runs when the target or its lattice is despawned).
+pub(crate) fn unbind_on_replace(
+    event: On<Replace, FfdTarget>,
+    mut commands: Commands,
+    children: Query<&Children>,
+    states: Query<&FfdMeshState>,
+) {
+    let root = event.entity;
+    for entity in std::iter::once(root).chain(children.iter_descendants(root)) {
+        if states.get(entity).is_ok_and(|s| s.root == root) {
+            unbind(&mut commands, entity, true);
+        }
+    }
+}
