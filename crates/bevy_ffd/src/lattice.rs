@@ -60,6 +60,12 @@ impl FfdLattice {
         self
     }
 
+    /// An outside policy (builder form).
+    pub fn with_outside(mut self, outside: FfdOutside) -> Self {
+        self.outside = outside;
+        self
+    }
+
     /// An explicit frame (builder form).
     pub fn with_frame(mut self, frame: FfdFrame) -> Self {
         self.frame = frame;

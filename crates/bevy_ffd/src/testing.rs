@@ -17,6 +17,11 @@ pub struct ModifiedMeshes(pub usize);
 /// `MinimalPlugins` + assets + meshes + transforms + [`FfdPlugin`], no window, no GPU;
 /// with `Aabb`s computed as in a full app, and [`ModifiedMeshes`] counting re-uploads.
 pub fn headless_app() -> App {
+    headless_app_with(())
+}
+
+/// [`headless_app`] with more plugins (for example Bevy's `AnimationPlugin`).
+pub fn headless_app_with<M>(extra: impl bevy::app::Plugins<M>) -> App {
     let mut app = App::new();
     app.add_plugins((
         MinimalPlugins,
@@ -24,7 +29,8 @@ pub fn headless_app() -> App {
         MeshPlugin,
         TransformPlugin,
         FfdPlugin::default(),
-    ));
+    ))
+    .add_plugins(extra);
     app.init_resource::<ModifiedMeshes>();
     app.add_systems(
         PostUpdate,
