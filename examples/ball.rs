@@ -9,12 +9,13 @@ use bevy::input::mouse::{AccumulatedMouseMotion, AccumulatedMouseScroll};
 use bevy::picking::Pickable;
 use bevy::picking::mesh_picking::MeshPickingPlugin;
 use bevy::prelude::*;
-use bevy::render::view::screenshot::{Screenshot, save_to_disk};
 use bevy::window::WindowResolution;
 use bevy_egui::{EguiContexts, EguiPlugin, EguiPrimaryContextPass, egui};
 use bevy_ffd::prelude::*;
 use bevy_ffd::{FfdMeshState, FfdStats};
 use bevy_ffd_examples::demo::presets::Preset;
+use bevy_ffd_examples::demo::proxy::{GizmoProxy, point_world_position};
+use bevy_ffd_examples::demo::startup::{StartBasis, Unattended, start_basis, unattended};
 use bevy_ffd_examples::demo::{
     DemoCommand, DemoLattice, DemoModel, DemoPlugin, DemoState, History, PresetPlayer, Selected,
     cli, obj,
@@ -51,6 +52,7 @@ fn main() -> AppExit {
         bevy_obj::ObjPlugin,
         bevy::diagnostic::FrameTimeDiagnosticsPlugin::default(),
         FfdPlugin::default(),
+        FfdGizmoPlugin,
         DemoPlugin,
     ))
     .insert_resource(GizmoOptions {
@@ -61,6 +63,7 @@ fn main() -> AppExit {
     })
     .insert_resource(ClearColor(Color::srgb(0.11, 0.12, 0.14)))
     .insert_resource(Panel::default())
+    .insert_resource(PanelInputs::default())
     .add_systems(Startup, setup)
     .add_systems(
         Update,
@@ -71,18 +74,14 @@ fn main() -> AppExit {
     .add_observer(on_select)
     .add_observer(on_deselect);
     if let Some(path) = args.screenshot.clone() {
-        app.insert_resource(Unattended {
-            path,
-            frames: args.frames,
-            frame: 0,
-        })
-        .add_systems(Update, unattended);
+        app.insert_resource(Unattended::new(path, args.frames))
+            .add_systems(Update, unattended);
     }
     if let Some(preset) = args.preset {
         app.world_mut().resource_mut::<PresetPlayer>().play(preset);
     }
     if let Some(basis) = args.basis {
-        app.insert_resource(StartBasis(basis))
+        app.insert_resource(StartBasis::new(basis))
             .add_systems(Update, start_basis);
     }
     app.run()
@@ -96,13 +95,11 @@ struct PointLook {
     selected: Handle<StandardMaterial>,
 }
 
-/// Panel state that is not in the ECS.
+/// Panel state that other systems react to (they watch it for changes).
 #[derive(Resource)]
 struct Panel {
     show_points: bool,
     wireframe: bool,
-    obj_path: String,
-    plot_axis: usize,
 }
 
 impl Default for Panel {
@@ -110,8 +107,28 @@ impl Default for Panel {
         Self {
             show_points: true,
             wireframe: false,
+        }
+    }
+}
+
+/// Panel inputs that only the panel reads. Kept apart from [`Panel`] because egui edits
+/// them through `&mut` every frame, which would mark `Panel` changed every frame.
+#[derive(Resource)]
+struct PanelInputs {
+    obj_path: String,
+    plot_axis: usize,
+    /// The lattice's rotation, degrees about Y and X.
+    yaw: f32,
+    pitch: f32,
+}
+
+impl Default for PanelInputs {
+    fn default() -> Self {
+        Self {
             obj_path: "assets/ball.obj".into(),
             plot_axis: 0,
+            yaw: 0.0,
+            pitch: 0.0,
         }
     }
 }
@@ -127,7 +144,7 @@ struct Orbit {
 
 fn setup(
     mut commands: Commands,
-    assets: Res<AssetServer>,
+    mut state: ResMut<DemoState>,
     mut meshes: ResMut<Assets<Mesh>>,
     mut materials: ResMut<Assets<StandardMaterial>>,
     mut images: ResMut<Assets<Image>>,
@@ -182,11 +199,20 @@ fn setup(
     let lattice = commands
         .spawn((
             FfdLattice::new(UVec3::splat(3)).with_frame(FfdFrame::Fit { padding: 0.08 }),
+            ShowFfdLattice::default(),
             DemoLattice,
         ))
         .id();
+    // The ball is built into the binary, so the demo works wherever it is started.
+    let ball = match obj::parse(include_bytes!("../assets/ball.obj")) {
+        Ok(m) => meshes.add(m),
+        Err(e) => {
+            state.message = Some(format!("The built-in ball: {e}"));
+            meshes.add(Sphere::new(1.0).mesh().uv(48, 24))
+        }
+    };
     commands.spawn((
-        Mesh3d(assets.load("ball.obj")),
+        Mesh3d(ball),
         MeshMaterial3d(materials.add(StandardMaterial {
             base_color_texture: Some(images.add(checker())),
             perceptual_roughness: 0.4,
@@ -241,17 +267,36 @@ fn decorate_point(add: On<Add, FfdControlPoint>, look: Res<PointLook>, mut comma
         .insert((Mesh3d(look.mesh.clone()), MeshMaterial3d(look.red.clone())));
 }
 
-fn on_select(add: On<Add, Selected>, look: Res<PointLook>, mut commands: Commands) {
-    commands.entity(add.entity).insert((
-        GizmoTarget::default(),
-        MeshMaterial3d(look.selected.clone()),
-    ));
+/// A selected point gets a root-level proxy for the gizmo to move (see
+/// `demo::proxy`): the gizmo treats its target's local transform as world space.
+fn on_select(
+    add: On<Add, Selected>,
+    look: Res<PointLook>,
+    points: Query<(&ChildOf, &mut Transform), (With<FfdControlPoint>, Without<GizmoProxy>)>,
+    lattices: Query<&GlobalTransform, With<FfdLattice>>,
+    mut commands: Commands,
+) {
+    let point = add.entity;
+    commands
+        .entity(point)
+        .insert(MeshMaterial3d(look.selected.clone()));
+    let world = point_world_position(point, &points, &lattices).unwrap_or_default();
+    commands.spawn((GizmoProxy::new(point, world), GizmoTarget::default()));
 }
 
-fn on_deselect(remove: On<Remove, Selected>, look: Res<PointLook>, mut commands: Commands) {
+fn on_deselect(
+    remove: On<Remove, Selected>,
+    look: Res<PointLook>,
+    proxies: Query<(Entity, &GizmoProxy)>,
+    mut commands: Commands,
+) {
     if let Ok(mut e) = commands.get_entity(remove.entity) {
-        e.try_remove::<GizmoTarget>();
         e.try_insert(MeshMaterial3d(look.red.clone()));
+    }
+    for (proxy, p) in &proxies {
+        if p.point == remove.entity {
+            commands.entity(proxy).try_despawn();
+        }
     }
 }
 
@@ -349,7 +394,17 @@ fn show_points(panel: Res<Panel>, mut points: Query<&mut Visibility, With<FfdCon
 fn panel(
     mut contexts: EguiContexts,
     mut panel: ResMut<Panel>,
-    mut lattices: Query<(&mut FfdLattice, &FfdLatticeState), With<DemoLattice>>,
+    mut inputs: ResMut<PanelInputs>,
+    mut lattices: Query<
+        (
+            Entity,
+            &mut FfdLattice,
+            &FfdLatticeState,
+            &mut Transform,
+            Has<ShowFfdLattice>,
+        ),
+        With<DemoLattice>,
+    >,
     mut weights: Query<&mut FfdWeight, With<Selected>>,
     mut models: Query<(&Mesh3d, Option<&FfdMeshState>), With<DemoModel>>,
     model_entity: Query<Entity, With<DemoModel>>,
@@ -363,7 +418,9 @@ fn panel(
     mut commands: Commands,
 ) -> Result {
     let ctx = contexts.ctx_mut()?;
-    let Ok((mut lattice, lstate)) = lattices.single_mut() else {
+    let Ok((lattice_entity, mut lattice, lstate, mut lattice_transform, drawn)) =
+        lattices.single_mut()
+    else {
         return Ok(());
     };
     egui::SidePanel::left("ffd")
@@ -390,6 +447,29 @@ fn panel(
                 lattice.divisions = UVec3::new(1, 2, 3);
                 lattice.bases = [FfdBasis::Bernstein; 3];
             }
+
+            ui.horizontal(|ui| {
+                ui.label("Rotate lattice");
+                let (yaw, pitch) = (inputs.yaw, inputs.pitch);
+                ui.add(
+                    egui::DragValue::new(&mut inputs.yaw)
+                        .suffix("° yaw")
+                        .speed(1.0),
+                );
+                ui.add(
+                    egui::DragValue::new(&mut inputs.pitch)
+                        .suffix("° pitch")
+                        .speed(1.0),
+                );
+                if (yaw, pitch) != (inputs.yaw, inputs.pitch) {
+                    lattice_transform.rotation = Quat::from_euler(
+                        EulerRot::YXZ,
+                        inputs.yaw.to_radians(),
+                        inputs.pitch.to_radians(),
+                        0.0,
+                    );
+                }
+            });
 
             ui.strong("Basis per axis");
             for (a, name) in ["s", "t", "u"].iter().enumerate() {
@@ -460,10 +540,16 @@ fn panel(
 
             ui.separator();
             ui.horizontal(|ui| {
-                let mut draw = lattice.draw;
+                let mut draw = drawn;
                 ui.checkbox(&mut draw, "lattice");
-                if draw != lattice.draw {
-                    lattice.draw = draw;
+                if draw != drawn {
+                    if draw {
+                        commands
+                            .entity(lattice_entity)
+                            .insert(ShowFfdLattice::default());
+                    } else {
+                        commands.entity(lattice_entity).remove::<ShowFfdLattice>();
+                    }
                 }
                 let mut show = panel.show_points;
                 ui.checkbox(&mut show, "control points");
@@ -505,15 +591,15 @@ fn panel(
                 }
             });
             ui.horizontal(|ui| {
-                ui.add(egui::TextEdit::singleline(&mut panel.obj_path).desired_width(180.0));
+                ui.add(egui::TextEdit::singleline(&mut inputs.obj_path).desired_width(180.0));
                 if ui.button("Open OBJ").clicked() {
-                    match obj::load(std::path::Path::new(&panel.obj_path)) {
+                    match obj::load(std::path::Path::new(&inputs.obj_path)) {
                         Ok(m) => {
                             let h = meshes.add(m);
                             if let Ok(e) = model_entity.single() {
                                 commands.entity(e).insert(Mesh3d(h));
                             }
-                            state.message = Some(format!("Opened {}", panel.obj_path));
+                            state.message = Some(format!("Opened {}", inputs.obj_path));
                         }
                         Err(e) => state.message = Some(e),
                     }
@@ -527,10 +613,10 @@ fn panel(
             ui.strong("Basis functions");
             ui.horizontal(|ui| {
                 for (a, n) in ["s", "t", "u"].iter().enumerate() {
-                    ui.radio_value(&mut panel.plot_axis, a, *n);
+                    ui.radio_value(&mut inputs.plot_axis, a, *n);
                 }
             });
-            let a = panel.plot_axis;
+            let a = inputs.plot_axis;
             let basis: ffd_core::AxisBasis = lattice.bases[a].into();
             let div = lattice.divisions[a];
             let samples: Vec<(f64, Vec<f32>)> = (0..=120)
@@ -572,73 +658,4 @@ fn panel(
             ));
         });
     Ok(())
-}
-
-/// `--basis`: set once the lattice exists.
-#[derive(Resource)]
-struct StartBasis(cli::BasisChoice);
-
-fn start_basis(
-    basis: Res<StartBasis>,
-    mut done: Local<u8>,
-    mut lattices: Query<(&mut FfdLattice, &FfdLatticeState), With<DemoLattice>>,
-    mut weights: Query<(&FfdControlPoint, &mut FfdWeight)>,
-) {
-    let Ok((mut lattice, state)) = lattices.single_mut() else {
-        return;
-    };
-    if *done == 0 {
-        *done = 1;
-        if basis.0 == cli::BasisChoice::BSpline {
-            lattice.divisions = UVec3::splat(5);
-            lattice.bases = [FfdBasis::BSpline { degree: 3 }; 3];
-        }
-    }
-    // NURBS: weight the top layer once the control points exist.
-    if *done == 1 && basis.0 == cli::BasisChoice::Nurbs && state.control_lattice().is_some() {
-        let top = lattice.divisions.y;
-        let mut any = false;
-        for (p, mut w) in &mut weights {
-            if p.index.y == top {
-                w.0 = 3.0;
-                any = true;
-            }
-        }
-        if any {
-            *done = 2;
-        }
-    }
-}
-
-/// `--screenshot`: render, save, exit.
-#[derive(Resource)]
-struct Unattended {
-    path: std::path::PathBuf,
-    frames: u32,
-    frame: u32,
-}
-
-fn unattended(
-    mut u: ResMut<Unattended>,
-    mut player: ResMut<PresetPlayer>,
-    mut commands: Commands,
-    mut exit: MessageWriter<AppExit>,
-) {
-    u.frame += 1;
-    // Presets finish well before the shot however slow the renderer is.
-    player.duration = 0.0;
-    if u.frame == u.frames {
-        commands
-            .spawn(Screenshot::primary_window())
-            .observe(save_to_disk(u.path.clone()));
-    }
-    // The capture is asynchronous: give it some frames, then leave.
-    if u.frame == u.frames + 15 {
-        if u.path.exists() {
-            exit.write(AppExit::Success);
-        } else {
-            error!("the screenshot was not written to {}", u.path.display());
-            exit.write(AppExit::from_code(1));
-        }
-    }
 }

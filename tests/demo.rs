@@ -4,7 +4,7 @@
 use std::time::Duration;
 
 use bevy::camera::NormalizedRenderTarget;
-use bevy::mesh::{Mesh3d, MeshPlugin, VertexAttributeValues};
+use bevy::mesh::{Mesh3d, VertexAttributeValues};
 use bevy::picking::backend::HitData;
 use bevy::picking::events::{Click, Pointer};
 use bevy::picking::pointer::{Location, PointerButton, PointerId};
@@ -13,19 +13,10 @@ use bevy_ffd::prelude::*;
 use bevy_ffd_examples::demo::{DemoLattice, DemoModel, DemoPlugin, History, Selected, obj};
 
 fn app() -> App {
-    let mut app = App::new();
-    app.add_plugins((
-        MinimalPlugins,
-        AssetPlugin::default(),
-        MeshPlugin,
-        TransformPlugin,
-        FfdPlugin::default(),
-        DemoPlugin,
-    ));
+    let mut app = bevy_ffd::testing::headless_app_with(DemoPlugin);
     // Keys without InputPlugin, whose frame start would clear presses made between
     // updates before the demo sees them.
     app.init_resource::<ButtonInput<KeyCode>>();
-    app.finish();
     app
 }
 
@@ -191,4 +182,63 @@ fn the_obj_loader_takes_good_files_and_reports_bad_ones() {
     let again = obj::load(&path).unwrap();
     assert_eq!(again.count_vertices(), ball.count_vertices());
     let _ = std::fs::remove_file(path);
+}
+
+/// The gizmo moves a root-level proxy in world space; the point it stands for must land
+/// exactly there, in its rotated, non-uniformly scaled lattice's space.
+#[test]
+fn a_gizmo_proxy_moves_its_point_in_a_rotated_and_scaled_lattice() {
+    use bevy_ffd_examples::demo::proxy::GizmoProxy;
+    let mut app = app();
+    let (lattice, _) = scene(&mut app);
+    let placed = Transform::from_xyz(0.3, -0.2, 0.5)
+        .with_rotation(Quat::from_euler(EulerRot::YXZ, 0.7, -0.4, 0.2))
+        .with_scale(Vec3::new(1.5, 0.5, 2.0));
+    *app.world_mut().get_mut::<Transform>(lattice).unwrap() = placed;
+    app.update();
+    let p = point(&mut app, UVec3::new(3, 2, 1));
+    let world_of = |app: &App| {
+        let local = app.world().get::<Transform>(p).unwrap().translation;
+        placed.compute_affine().transform_point3(local)
+    };
+    let start = world_of(&app);
+    let (proxy, t) = GizmoProxy::new(p, start);
+    let proxy = app.world_mut().spawn((proxy, t)).id();
+    app.update();
+    assert_eq!(
+        app.world().get::<Transform>(proxy).unwrap().translation,
+        start
+    );
+    // The gizmo drags the proxy by a world-space delta.
+    let delta = Vec3::new(0.25, 0.4, -0.1);
+    app.world_mut()
+        .get_mut::<Transform>(proxy)
+        .unwrap()
+        .translation += delta;
+    app.update();
+    let d = world_of(&app).distance(start + delta);
+    assert!(d < 1e-5, "the point is {d} away from the proxy");
+    // An undo moves the point back: the proxy follows it.
+    press(&mut app, &[KeyCode::ControlLeft, KeyCode::KeyZ]);
+    app.update();
+    let back = app.world().get::<Transform>(proxy).unwrap().translation;
+    assert!(back.distance(world_of(&app)) < 1e-5);
+}
+
+#[test]
+fn start_basis_weights_the_top_layer_once_the_points_exist() {
+    use bevy_ffd_examples::demo::cli::BasisChoice;
+    use bevy_ffd_examples::demo::startup::{BasisStep, StartBasis, start_basis};
+    let mut app = app();
+    app.insert_resource(StartBasis::new(BasisChoice::Nurbs))
+        .add_systems(Update, start_basis);
+    let (lattice, _) = scene(&mut app);
+    assert_eq!(app.world().resource::<StartBasis>().step, BasisStep::Done);
+    let mut q = app
+        .world_mut()
+        .query::<(&FfdControlPoint, &FfdWeight, &ChildOf)>();
+    for (p, w, c) in q.iter(app.world()) {
+        assert_eq!(c.parent(), lattice);
+        assert_eq!(w.0, if p.index.y == 3 { 3.0 } else { 1.0 }, "{:?}", p.index);
+    }
 }

@@ -72,11 +72,15 @@ fn plugin_and_core_agree_on_a_cuboid() {
     for (r, d) in rest.iter().zip(&deformed) {
         assert!((core.deform_point(*r) - *d).length() < 1e-5);
     }
-    // The corner vertex follows its control point exactly.
-    assert!(
-        deformed
-            .iter()
-            .any(|d| (*d - Vec3::splat(1.0)).length() < 1e-5
-                || (*d - Vec3::new(1.5, 1.0, 1.0)).length() < 1e-5)
-    );
+    // The corner vertex (1, 0.5, 0.5) follows its control point P_123 exactly, to
+    // (1.5, 1.0, 1.0); the opposite corner stays.
+    for (r, d) in rest.iter().zip(&deformed) {
+        if *r == Vec3::new(1.0, 0.5, 0.5) {
+            assert!((*d - Vec3::new(1.5, 1.0, 1.0)).length() < 1e-6, "{d}");
+        }
+        if *r == Vec3::new(-1.0, -0.5, -0.5) {
+            assert_eq!(*d, *r);
+        }
+    }
+    assert!(rest.contains(&Vec3::new(1.0, 0.5, 0.5)));
 }

@@ -5,6 +5,8 @@
 pub mod cli;
 pub mod obj;
 pub mod presets;
+pub mod proxy;
+pub mod startup;
 
 use bevy::picking::events::{Click, Pointer};
 use bevy::picking::pointer::PointerButton;
@@ -110,7 +112,14 @@ impl Plugin for DemoPlugin {
             .add_observer(select_on_click)
             .add_systems(
                 Update,
-                (keyboard, run_commands, play_presets, record_history).chain(),
+                (
+                    proxy::sync_proxies,
+                    keyboard,
+                    run_commands,
+                    play_presets,
+                    record_history,
+                )
+                    .chain(),
             );
     }
 }
@@ -122,10 +131,15 @@ pub fn select_on_click(
     keys: Option<Res<ButtonInput<KeyCode>>>,
     state: Res<DemoState>,
     points: Query<(), With<FfdControlPoint>>,
+    proxies: Query<(), With<proxy::GizmoProxy>>,
     selected: Query<Entity, With<Selected>>,
     mut commands: Commands,
 ) {
-    if click.button != PointerButton::Primary || state.pointer_over_ui {
+    // A click on a gizmo handle is a click on its proxy: the selection stays.
+    if click.button != PointerButton::Primary
+        || state.pointer_over_ui
+        || proxies.contains(click.entity)
+    {
         return;
     }
     let target = click.entity;
@@ -186,8 +200,10 @@ fn positions_by_index(
     let l = lattice.control_lattice()?;
     let mut out = l.points().to_vec();
     for &e in entities {
-        let (p, t) = points.get(e).ok()?;
-        out[l.index_of(p.index)?] = t.translation;
+        // Other children of the lattice (none in the demo) are not control points.
+        if let Ok((p, t)) = points.get(e) {
+            out[l.index_of(p.index)?] = t.translation;
+        }
     }
     Some(out)
 }
@@ -212,7 +228,7 @@ fn set_positions(
 }
 
 type LatticeQuery<'w, 's> =
-    Query<'w, 's, (Entity, &'static FfdLatticeState, &'static FfdControlPoints), With<DemoLattice>>;
+    Query<'w, 's, (Entity, &'static FfdLatticeState, &'static Children), With<DemoLattice>>;
 
 fn run_commands(
     mut commands_in: MessageReader<DemoCommand>,
@@ -242,7 +258,7 @@ fn run_commands(
                 if let Some(i) = to {
                     history.cursor = i;
                     let target = history.states[i].clone();
-                    set_positions(state, &mut points, cps.entities(), &target);
+                    set_positions(state, &mut points, cps, &target);
                     history.restoring = Some(target);
                 }
             }
@@ -265,7 +281,7 @@ fn record_history(
     let Ok((_, lattice, cps)) = lattices.single() else {
         return;
     };
-    let Some(now) = positions_by_index(lattice, &points, cps.entities()) else {
+    let Some(now) = positions_by_index(lattice, &points, cps) else {
         return;
     };
     if history.restoring.take().is_some_and(|r| r == now) {
@@ -298,7 +314,7 @@ fn record_history(
 fn play_presets(
     time: Res<Time>,
     mut player: ResMut<PresetPlayer>,
-    mut lattices: Query<(&mut FfdLattice, &FfdLatticeState, &FfdControlPoints), With<DemoLattice>>,
+    mut lattices: Query<(&mut FfdLattice, &FfdLatticeState, &Children), With<DemoLattice>>,
     mut points: Query<(&FfdControlPoint, &mut Transform)>,
 ) {
     let Ok((mut settings, state, cps)) = lattices.single_mut() else {
@@ -318,7 +334,7 @@ fn play_presets(
             }
             return;
         }
-        if cps.entities().len() != lattice.point_count() {
+        if cps.iter().filter(|e| points.contains(*e)).count() != lattice.point_count() {
             return;
         }
         let from = lattice.points().to_vec();
@@ -338,7 +354,7 @@ fn play_presets(
         .map(|(a, b)| a.lerp(*b, k))
         .collect();
     let done = *t >= 1.0;
-    set_positions(state, &mut points, cps.entities(), &blend);
+    set_positions(state, &mut points, cps, &blend);
     if done {
         player.active = None;
     }

@@ -19,9 +19,9 @@ use bevy::prelude::*;
 pub struct FfdTarget(pub Entity);
 
 /// The entities bound to a lattice (on the lattice entity), kept by Bevy's relationships.
-/// Not saved in scenes: it is rebuilt from the [`FfdTarget`]s.
+/// Save it in scenes with the [`FfdTarget`]s: scenes write both sides of a relationship.
 #[derive(Component, Reflect, Debug, Default)]
-#[reflect(Debug)]
+#[reflect(Component, Debug)]
 #[relationship_target(relationship = FfdTarget)]
 pub struct FfdTargets(Vec<Entity>);
 

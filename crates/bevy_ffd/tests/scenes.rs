@@ -1,0 +1,112 @@
+//! A deformed lattice and its target saved as a `DynamicScene` (RON) and loaded into a
+//! fresh app deform the mesh identically.
+
+use bevy::ecs::entity::EntityHashMap;
+use bevy::mesh::Mesh3d;
+use bevy::prelude::*;
+use bevy::scene::serde::SceneDeserializer;
+use bevy::scene::{DynamicScene, DynamicSceneBuilder, ScenePlugin};
+use bevy_ffd::FfdTargets;
+use bevy_ffd::prelude::*;
+use bevy_ffd::testing::*;
+use serde::de::DeserializeSeed;
+
+fn scene_app() -> App {
+    let mut app = headless_app_with(ScenePlugin);
+    app.register_type::<Name>()
+        .register_type::<ChildOf>()
+        .register_type::<Children>()
+        // Full apps register it through `reflect_auto_register`.
+        .register_type::<Transform>();
+    app
+}
+
+#[test]
+fn a_deformed_lattice_round_trips_through_a_dynamic_scene() {
+    let mut app = scene_app();
+    let source = add_mesh(&mut app, sphere());
+    let lattice = app
+        .world_mut()
+        .spawn((
+            FfdLattice::new(UVec3::new(2, 3, 2)),
+            Transform::from_xyz(1.0, 0.0, 0.5).with_rotation(Quat::from_rotation_y(0.5)),
+        ))
+        .id();
+    let mesh = app
+        .world_mut()
+        .spawn((
+            Mesh3d(source.clone()),
+            Transform::from_xyz(1.2, 0.1, 0.4),
+            FfdTarget(lattice),
+        ))
+        .id();
+    app.update();
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(2, 3, 1),
+        Vec3::new(0.4, 0.3, 0.0),
+    );
+    let cp = control_point(&mut app, lattice, UVec3::new(1, 1, 1));
+    app.world_mut().get_mut::<FfdWeight>(cp).unwrap().0 = 2.5;
+    app.update();
+    let deformed = positions(&app, &mesh_handle(&app, mesh));
+
+    // Save: the lattice, its control points, the target.
+    let mut entities = vec![lattice, mesh];
+    entities.extend(app.world().get::<Children>(lattice).unwrap().iter());
+    let scene = DynamicSceneBuilder::from_world(app.world())
+        .deny_all()
+        .allow_component::<FfdLattice>()
+        .allow_component::<FfdControlPoint>()
+        .allow_component::<FfdWeight>()
+        .allow_component::<FfdTarget>()
+        .allow_component::<Transform>()
+        .allow_component::<Name>()
+        .allow_component::<ChildOf>()
+        // Scenes write both sides of a relationship (hooks are skipped on load).
+        .allow_component::<Children>()
+        .allow_component::<FfdTargets>()
+        .extract_entities(entities.into_iter())
+        .build();
+    let registry = app.world().resource::<AppTypeRegistry>().clone();
+    let text = scene.serialize(&registry.read()).unwrap();
+    assert!(
+        text.contains("P[2,3,1]"),
+        "control points are saved by name"
+    );
+
+    // Load into a fresh app; live handles do not serialise, so the mesh is re-added.
+    let mut fresh = scene_app();
+    let source2 = add_mesh(&mut fresh, sphere());
+    let registry2 = fresh.world().resource::<AppTypeRegistry>().clone();
+    let loaded: DynamicScene = SceneDeserializer {
+        type_registry: &registry2.read(),
+    }
+    .deserialize(&mut ron::Deserializer::from_str(&text).unwrap())
+    .unwrap();
+    let mut map = EntityHashMap::default();
+    loaded.write_to_world(fresh.world_mut(), &mut map).unwrap();
+    let new_mesh = map[&mesh];
+    let new_lattice = map[&lattice];
+    assert_eq!(
+        fresh.world().get::<FfdTarget>(new_mesh),
+        Some(&FfdTarget(new_lattice)),
+        "the target's entity is mapped"
+    );
+    fresh
+        .world_mut()
+        .entity_mut(new_mesh)
+        .insert(Mesh3d(source2));
+    fresh.update();
+    fresh.update();
+    let mut q = fresh.world_mut().query::<&FfdControlPoint>();
+    assert_eq!(
+        q.iter(fresh.world()).count(),
+        3 * 4 * 3,
+        "no duplicate points"
+    );
+    let again = positions(&fresh, &mesh_handle(&fresh, new_mesh));
+    let d = max_distance(&again, &deformed);
+    assert!(d < 1e-6, "the loaded scene deforms differently (by {d})");
+}

@@ -1,0 +1,121 @@
+//! What the demo does by itself at start-up: `--basis` (set once the lattice exists) and
+//! `--screenshot` (render, save, exit), as small state machines tests can drive.
+
+use bevy::prelude::*;
+use bevy::render::view::screenshot::{Screenshot, save_to_disk};
+use bevy_ffd::prelude::*;
+
+use super::{DemoLattice, PresetPlayer, cli};
+
+/// Where `--basis` is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BasisStep {
+    /// Nothing done yet.
+    Start,
+    /// Divisions and bases set; NURBS still waits for the control points to weight them.
+    WaitingForPoints,
+    /// Done.
+    Done,
+}
+
+/// `--basis`: the basis to set once the lattice exists.
+#[derive(Resource, Debug)]
+pub struct StartBasis {
+    /// The choice on the command line.
+    pub basis: cli::BasisChoice,
+    /// How far it got.
+    pub step: BasisStep,
+}
+
+impl StartBasis {
+    /// Starts setting `basis`.
+    pub fn new(basis: cli::BasisChoice) -> Self {
+        Self {
+            basis,
+            step: BasisStep::Start,
+        }
+    }
+}
+
+/// B-spline: a cubic 5×5×5 lattice. NURBS: weight 3 on the top layer of control points.
+pub fn start_basis(
+    mut start: ResMut<StartBasis>,
+    mut lattices: Query<(&mut FfdLattice, &FfdLatticeState), With<DemoLattice>>,
+    mut weights: Query<(&FfdControlPoint, &mut FfdWeight)>,
+) {
+    let Ok((mut lattice, state)) = lattices.single_mut() else {
+        return;
+    };
+    if start.step == BasisStep::Start {
+        if start.basis == cli::BasisChoice::BSpline {
+            lattice.divisions = UVec3::splat(5);
+            lattice.bases = [FfdBasis::BSpline { degree: 3 }; 3];
+        }
+        start.step = if start.basis == cli::BasisChoice::Nurbs {
+            BasisStep::WaitingForPoints
+        } else {
+            BasisStep::Done
+        };
+    }
+    if start.step == BasisStep::WaitingForPoints && state.control_lattice().is_some() {
+        let top = lattice.divisions.y;
+        let mut any = false;
+        for (p, mut w) in &mut weights {
+            if p.index.y == top {
+                w.0 = 3.0;
+                any = true;
+            }
+        }
+        if any {
+            start.step = BasisStep::Done;
+        }
+    }
+}
+
+/// `--screenshot`: render `frames` frames, save, exit.
+#[derive(Resource, Debug)]
+pub struct Unattended {
+    /// Where the PNG goes.
+    pub path: std::path::PathBuf,
+    /// Frames to render before the shot.
+    pub frames: u32,
+    /// Frames rendered so far.
+    pub frame: u32,
+}
+
+impl Unattended {
+    /// A run that saves `path` after `frames` frames.
+    pub fn new(path: std::path::PathBuf, frames: u32) -> Self {
+        Self {
+            path,
+            frames,
+            frame: 0,
+        }
+    }
+}
+
+/// Counts frames, takes the screenshot, and exits once it is written (1 if it never is).
+pub fn unattended(
+    mut u: ResMut<Unattended>,
+    mut player: ResMut<PresetPlayer>,
+    mut commands: Commands,
+    mut exit: MessageWriter<AppExit>,
+) {
+    u.frame += 1;
+    // Presets finish well before the shot however slow the renderer is.
+    player.duration = 0.0;
+    if u.frame == u.frames {
+        commands
+            .spawn(Screenshot::primary_window())
+            .observe(save_to_disk(u.path.clone()));
+    }
+    // The capture is asynchronous: give it some frames, then leave.
+    if u.frame == u.frames + 15 {
+        if u.path.exists() {
+            exit.write(AppExit::Success);
+        } else {
+            error!("the screenshot was not written to {}", u.path.display());
+            exit.write(AppExit::from_code(1));
+        }
+    }
+}
