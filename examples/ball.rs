@@ -10,16 +10,17 @@ use bevy::picking::Pickable;
 use bevy::picking::mesh_picking::MeshPickingPlugin;
 use bevy::prelude::*;
 use bevy::window::WindowResolution;
-use bevy_egui::{EguiContexts, EguiPlugin, EguiPrimaryContextPass, egui};
+use bevy_egui::{EguiPlugin, EguiPrimaryContextPass};
 use bevy_ffd::prelude::*;
-use bevy_ffd::{FfdMeshState, FfdStats};
-use bevy_ffd_examples::demo::presets::Preset;
-use bevy_ffd_examples::demo::proxy::{GizmoProxy, point_world_position};
+use bevy_ffd_examples::demo::proxy::{GizmoProxy, ProxiedPoints, point_world_position};
 use bevy_ffd_examples::demo::startup::{StartBasis, Unattended, start_basis, unattended};
 use bevy_ffd_examples::demo::{
-    DemoCommand, DemoLattice, DemoModel, DemoPlugin, DemoState, History, PresetPlayer, Selected,
-    cli, obj,
+    DemoLattice, DemoModel, DemoPlugin, DemoState, PresetPlayer, Selected, cli, obj,
 };
+#[path = "ball/panel.rs"]
+mod panel;
+use panel::{Panel, PanelInputs, panel};
+
 use transform_gizmo_bevy::{
     GizmoCamera, GizmoMode, GizmoOptions, GizmoTarget, TransformGizmoPlugin,
 };
@@ -93,44 +94,6 @@ struct PointLook {
     mesh: Handle<Mesh>,
     red: Handle<StandardMaterial>,
     selected: Handle<StandardMaterial>,
-}
-
-/// Panel state that other systems react to (they watch it for changes).
-#[derive(Resource)]
-struct Panel {
-    show_points: bool,
-    wireframe: bool,
-}
-
-impl Default for Panel {
-    fn default() -> Self {
-        Self {
-            show_points: true,
-            wireframe: false,
-        }
-    }
-}
-
-/// Panel inputs that only the panel reads. Kept apart from [`Panel`] because egui edits
-/// them through `&mut` every frame, which would mark `Panel` changed every frame.
-#[derive(Resource)]
-struct PanelInputs {
-    obj_path: String,
-    plot_axis: usize,
-    /// The lattice's rotation, degrees about Y and X.
-    yaw: f32,
-    pitch: f32,
-}
-
-impl Default for PanelInputs {
-    fn default() -> Self {
-        Self {
-            obj_path: "assets/ball.obj".into(),
-            plot_axis: 0,
-            yaw: 0.0,
-            pitch: 0.0,
-        }
-    }
 }
 
 /// Right-drag orbits, middle-drag pans, the wheel zooms.
@@ -272,7 +235,7 @@ fn decorate_point(add: On<Add, FfdControlPoint>, look: Res<PointLook>, mut comma
 fn on_select(
     add: On<Add, Selected>,
     look: Res<PointLook>,
-    points: Query<(&ChildOf, &mut Transform), (With<FfdControlPoint>, Without<GizmoProxy>)>,
+    points: ProxiedPoints,
     lattices: Query<&GlobalTransform, With<FfdLattice>>,
     mut commands: Commands,
 ) {
@@ -388,274 +351,4 @@ fn show_points(panel: Res<Panel>, mut points: Query<&mut Visibility, With<FfdCon
             Visibility::Hidden
         };
     }
-}
-
-#[allow(clippy::too_many_arguments)]
-fn panel(
-    mut contexts: EguiContexts,
-    mut panel: ResMut<Panel>,
-    mut inputs: ResMut<PanelInputs>,
-    mut lattices: Query<
-        (
-            Entity,
-            &mut FfdLattice,
-            &FfdLatticeState,
-            &mut Transform,
-            Has<ShowFfdLattice>,
-        ),
-        With<DemoLattice>,
-    >,
-    mut weights: Query<&mut FfdWeight, With<Selected>>,
-    mut models: Query<(&Mesh3d, Option<&FfdMeshState>), With<DemoModel>>,
-    model_entity: Query<Entity, With<DemoModel>>,
-    mut player: ResMut<PresetPlayer>,
-    mut commands_out: MessageWriter<DemoCommand>,
-    mut state: ResMut<DemoState>,
-    history: Res<History>,
-    stats: Res<FfdStats>,
-    diagnostics: Res<bevy::diagnostic::DiagnosticsStore>,
-    mut meshes: ResMut<Assets<Mesh>>,
-    mut commands: Commands,
-) -> Result {
-    let ctx = contexts.ctx_mut()?;
-    let Ok((lattice_entity, mut lattice, lstate, mut lattice_transform, drawn)) =
-        lattices.single_mut()
-    else {
-        return Ok(());
-    };
-    egui::SidePanel::left("ffd")
-        .default_width(290.0)
-        .show(ctx, |ui| {
-            ui.heading("Free-form deformation");
-            ui.label("Click a red point, drag the arrows. R resets, Ctrl+Z undoes.");
-            ui.separator();
-
-            ui.strong("Lattice");
-            let mut d = lattice.divisions;
-            for (axis, name) in ["l (s)", "m (t)", "n (u)"].iter().enumerate() {
-                ui.add(egui::Slider::new(&mut d[axis], 1..=8).text(*name));
-            }
-            if d != lattice.divisions {
-                lattice.divisions = d;
-                for a in 0..3 {
-                    if let FfdBasis::BSpline { degree } = &mut lattice.bases[a] {
-                        *degree = (*degree).min(d[a]);
-                    }
-                }
-            }
-            if ui.button("Paper's figure: l = 1, m = 2, n = 3").clicked() {
-                lattice.divisions = UVec3::new(1, 2, 3);
-                lattice.bases = [FfdBasis::Bernstein; 3];
-            }
-
-            ui.horizontal(|ui| {
-                ui.label("Rotate lattice");
-                let (yaw, pitch) = (inputs.yaw, inputs.pitch);
-                ui.add(
-                    egui::DragValue::new(&mut inputs.yaw)
-                        .suffix("° yaw")
-                        .speed(1.0),
-                );
-                ui.add(
-                    egui::DragValue::new(&mut inputs.pitch)
-                        .suffix("° pitch")
-                        .speed(1.0),
-                );
-                if (yaw, pitch) != (inputs.yaw, inputs.pitch) {
-                    lattice_transform.rotation = Quat::from_euler(
-                        EulerRot::YXZ,
-                        inputs.yaw.to_radians(),
-                        inputs.pitch.to_radians(),
-                        0.0,
-                    );
-                }
-            });
-
-            ui.strong("Basis per axis");
-            for (a, name) in ["s", "t", "u"].iter().enumerate() {
-                ui.horizontal(|ui| {
-                    ui.label(*name);
-                    let mut b = lattice.bases[a];
-                    let mut spline = matches!(b, FfdBasis::BSpline { .. });
-                    ui.radio_value(&mut spline, false, "Bernstein");
-                    ui.radio_value(&mut spline, true, "B-spline");
-                    b = match (spline, b) {
-                        (false, _) => FfdBasis::Bernstein,
-                        (true, FfdBasis::BSpline { degree }) => FfdBasis::BSpline { degree },
-                        (true, FfdBasis::Bernstein) => FfdBasis::BSpline {
-                            degree: lattice.divisions[a].min(3),
-                        },
-                    };
-                    if let FfdBasis::BSpline { degree } = &mut b {
-                        ui.add(
-                            egui::Slider::new(degree, 1..=lattice.divisions[a].min(5))
-                                .text("degree"),
-                        );
-                    }
-                    if b != lattice.bases[a] {
-                        lattice.bases[a] = b;
-                    }
-                });
-            }
-            let mut w: Vec<_> = weights.iter_mut().collect();
-            if let Some(first) = w.first() {
-                let mut v = first.0;
-                ui.add(
-                    egui::Slider::new(&mut v, 0.1..=5.0)
-                        .logarithmic(true)
-                        .text("NURBS weight (selected)"),
-                );
-                if v != first.0 {
-                    for wi in &mut w {
-                        wi.0 = v;
-                    }
-                }
-            } else {
-                ui.weak("Select a point to set its NURBS weight.");
-            }
-            ui.horizontal(|ui| {
-                ui.label("Outside");
-                let mut o = lattice.outside;
-                ui.radio_value(&mut o, FfdOutside::FollowBoundary, "follow boundary");
-                ui.radio_value(&mut o, FfdOutside::Unaffected, "unaffected");
-                if o != lattice.outside {
-                    lattice.outside = o;
-                }
-            });
-            let mut strength = lattice.strength;
-            ui.add(egui::Slider::new(&mut strength, 0.0..=1.0).text("strength"));
-            if strength != lattice.strength {
-                lattice.strength = strength;
-            }
-
-            ui.separator();
-            ui.strong("Presets");
-            ui.horizontal_wrapped(|ui| {
-                for p in Preset::ALL {
-                    if ui.button(p.name()).clicked() {
-                        player.play(p);
-                    }
-                }
-            });
-
-            ui.separator();
-            ui.horizontal(|ui| {
-                let mut draw = drawn;
-                ui.checkbox(&mut draw, "lattice");
-                if draw != drawn {
-                    if draw {
-                        commands
-                            .entity(lattice_entity)
-                            .insert(ShowFfdLattice::default());
-                    } else {
-                        commands.entity(lattice_entity).remove::<ShowFfdLattice>();
-                    }
-                }
-                let mut show = panel.show_points;
-                ui.checkbox(&mut show, "control points");
-                if show != panel.show_points {
-                    panel.show_points = show;
-                }
-                let mut wire = panel.wireframe;
-                ui.checkbox(&mut wire, "wireframe");
-                if wire != panel.wireframe {
-                    panel.wireframe = wire;
-                }
-            });
-            ui.horizontal(|ui| {
-                if ui.button("Reset (R)").clicked() {
-                    commands_out.write(DemoCommand::Reset);
-                }
-                if ui
-                    .add_enabled(history.undo_steps() > 0, egui::Button::new("Undo"))
-                    .clicked()
-                {
-                    commands_out.write(DemoCommand::Undo);
-                }
-                if ui
-                    .add_enabled(history.redo_steps() > 0, egui::Button::new("Redo"))
-                    .clicked()
-                {
-                    commands_out.write(DemoCommand::Redo);
-                }
-                if ui.button("Export OBJ").clicked()
-                    && let Ok((mesh3d, _)) = models.single_mut()
-                {
-                    state.message = Some(match meshes.get(&mesh3d.0) {
-                        Some(m) => match obj::export(m, std::path::Path::new("ffd_export.obj")) {
-                            Ok(p) => format!("Exported to {}", p.display()),
-                            Err(e) => e,
-                        },
-                        None => "The model is not loaded yet.".into(),
-                    });
-                }
-            });
-            ui.horizontal(|ui| {
-                ui.add(egui::TextEdit::singleline(&mut inputs.obj_path).desired_width(180.0));
-                if ui.button("Open OBJ").clicked() {
-                    match obj::load(std::path::Path::new(&inputs.obj_path)) {
-                        Ok(m) => {
-                            let h = meshes.add(m);
-                            if let Ok(e) = model_entity.single() {
-                                commands.entity(e).insert(Mesh3d(h));
-                            }
-                            state.message = Some(format!("Opened {}", inputs.obj_path));
-                        }
-                        Err(e) => state.message = Some(e),
-                    }
-                }
-            });
-            if let Some(m) = &state.message {
-                ui.colored_label(egui::Color32::LIGHT_YELLOW, m);
-            }
-
-            ui.separator();
-            ui.strong("Basis functions");
-            ui.horizontal(|ui| {
-                for (a, n) in ["s", "t", "u"].iter().enumerate() {
-                    ui.radio_value(&mut inputs.plot_axis, a, *n);
-                }
-            });
-            let a = inputs.plot_axis;
-            let basis: ffd_core::AxisBasis = lattice.bases[a].into();
-            let div = lattice.divisions[a];
-            let samples: Vec<(f64, Vec<f32>)> = (0..=120)
-                .map(|k| {
-                    let s = k as f32 / 120.0;
-                    let mut v = vec![0.0; div as usize + 1];
-                    basis.evaluate(div, s, &mut v, None);
-                    (s as f64, v)
-                })
-                .collect();
-            egui_plot::Plot::new("basis")
-                .height(120.0)
-                .allow_drag(false)
-                .allow_zoom(false)
-                .show(ui, |plot| {
-                    for i in 0..=div as usize {
-                        let pts: Vec<[f64; 2]> =
-                            samples.iter().map(|(s, v)| [*s, v[i] as f64]).collect();
-                        plot.line(egui_plot::Line::new(format!("B{i}"), pts));
-                    }
-                });
-
-            ui.separator();
-            let fps = diagnostics
-                .get(&bevy::diagnostic::FrameTimeDiagnosticsPlugin::FPS)
-                .and_then(|d| d.smoothed())
-                .unwrap_or(0.0);
-            let verts = models
-                .iter()
-                .filter_map(|(_, s)| s.map(|s| s.vertex_count()))
-                .sum::<usize>();
-            ui.label(format!(
-                "{verts} vertices, {} control points",
-                lstate.control_lattice().map_or(0, |l| l.point_count())
-            ));
-            ui.label(format!(
-                "deform: {:.2} ms (last change), {fps:.0} fps",
-                stats.deform_time.as_secs_f64() * 1e3
-            ));
-        });
-    Ok(())
 }

@@ -242,3 +242,47 @@ fn start_basis_weights_the_top_layer_once_the_points_exist() {
         assert_eq!(w.0, if p.index.y == 3 { 3.0 } else { 1.0 }, "{:?}", p.index);
     }
 }
+
+#[test]
+fn poses_save_and_load_through_file_commands() {
+    use bevy_ffd_examples::demo::DemoState;
+    use bevy_ffd_examples::demo::files::FileCommand;
+    let mut app = app();
+    let (lattice, model) = scene(&mut app);
+    let dir = std::env::temp_dir().join(format!("bevy_ffd_pose_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("bent.pose.ron");
+    let p = point(&mut app, UVec3::new(3, 3, 3));
+    app.world_mut().get_mut::<Transform>(p).unwrap().translation += Vec3::new(0.3, 0.2, 0.1);
+    app.update();
+    let bent = positions(&app, model);
+    let moved_to = app.world().get::<Transform>(p).unwrap().translation;
+    app.world_mut()
+        .write_message(FileCommand::SavePose(file.clone()));
+    app.update();
+    let message = app.world().resource::<DemoState>().message.clone().unwrap();
+    assert!(message.starts_with("Saved the pose"), "{message}");
+    app.world_mut().trigger(FfdReset { entity: lattice });
+    app.update();
+    assert_ne!(positions(&app, model), bent);
+    app.world_mut()
+        .write_message(FileCommand::LoadPose(file.clone()));
+    app.update();
+    app.update();
+    let at = app.world().get::<Transform>(p).unwrap().translation;
+    assert!(at.distance(moved_to) < 1e-5, "{at} vs {moved_to}");
+    let d = positions(&app, model)
+        .iter()
+        .zip(&bent)
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0, f32::max);
+    assert!(d < 1e-5, "the loaded pose deforms differently by {d}");
+    // A file that is not there: a message, nothing moves.
+    app.world_mut()
+        .write_message(FileCommand::LoadPose(dir.join("missing.pose.ron")));
+    app.update();
+    let message = app.world().resource::<DemoState>().message.clone().unwrap();
+    assert!(message.starts_with("cannot read"), "{message}");
+    assert_eq!(app.world().get::<Transform>(p).unwrap().translation, at);
+    std::fs::remove_dir_all(dir).ok();
+}

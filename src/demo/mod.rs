@@ -3,6 +3,7 @@
 //! and OBJ loading and export. `examples/ball.rs` adds the window, the gizmo and the panel.
 
 pub mod cli;
+pub mod files;
 pub mod obj;
 pub mod presets;
 pub mod proxy;
@@ -109,6 +110,7 @@ impl Plugin for DemoPlugin {
                 ..default()
             })
             .add_message::<DemoCommand>()
+            .add_message::<files::FileCommand>()
             .add_observer(select_on_click)
             .add_systems(
                 Update,
@@ -118,6 +120,7 @@ impl Plugin for DemoPlugin {
                     run_commands,
                     play_presets,
                     record_history,
+                    files::run_file_commands,
                 )
                     .chain(),
             );

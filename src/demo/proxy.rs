@@ -32,12 +32,20 @@ impl GizmoProxy {
     }
 }
 
+/// Control points as the proxies see them: their lattice and their lattice-space place.
+pub type ProxiedPoints<'w, 's> = Query<
+    'w,
+    's,
+    (&'static ChildOf, &'static mut Transform),
+    (With<FfdControlPoint>, Without<GizmoProxy>),
+>;
+
 /// Where a control point is in the world: its lattice's transform applied to its
 /// lattice-space translation (current this frame, unlike its `GlobalTransform` in
 /// `Update`).
 pub fn point_world_position(
     point: Entity,
-    points: &Query<(&ChildOf, &mut Transform), (With<FfdControlPoint>, Without<GizmoProxy>)>,
+    points: &ProxiedPoints,
     lattices: &Query<&GlobalTransform, With<FfdLattice>>,
 ) -> Option<Vec3> {
     let (parent, t) = points.get(point).ok()?;
@@ -49,7 +57,7 @@ pub fn point_world_position(
 /// follows its point (undo, presets, a rotated lattice).
 pub fn sync_proxies(
     mut proxies: Query<(&mut GizmoProxy, &mut Transform), Without<FfdControlPoint>>,
-    mut points: Query<(&ChildOf, &mut Transform), (With<FfdControlPoint>, Without<GizmoProxy>)>,
+    mut points: ProxiedPoints,
     lattices: Query<&GlobalTransform, With<FfdLattice>>,
 ) {
     for (mut proxy, mut t) in &mut proxies {

@@ -88,17 +88,20 @@ pub(crate) fn effective(control: &Lattice, points: &[Vec3], strength: f32) -> La
     out
 }
 
+/// What `layout_lattices` reads and writes of a lattice entity.
+type LatticeEntity<'a> = (
+    Entity,
+    Ref<'a, FfdLattice>,
+    &'a mut FfdLatticeState,
+    Option<&'a Children>,
+    &'a GlobalTransform,
+);
+
 /// Places lattices: computes each frame, and spawns, moves or rebuilds control points
 /// when the frame, divisions or bases change (keeping the current shape).
 pub(crate) fn layout_lattices(
     mut commands: Commands,
-    mut lattices: Query<(
-        Entity,
-        Ref<FfdLattice>,
-        &mut FfdLatticeState,
-        Option<&Children>,
-        &GlobalTransform,
-    )>,
+    mut lattices: Query<LatticeEntity>,
     meshes: Query<(&FfdMeshState, &GlobalTransform)>,
     mut points: Query<(&FfdControlPoint, &mut Transform, &mut FfdWeight)>,
     mut warnings: ResMut<Warnings>,

@@ -133,10 +133,10 @@ fn buffers(mesh: &mut Mesh, n: usize) -> Buffers<'_> {
                     out.normals = Some(v);
                 }
             }
-            VertexAttributeValues::Float32x4(v) if v.len() == n => {
-                if id == Mesh::ATTRIBUTE_TANGENT.id {
-                    out.tangents = Some(v);
-                }
+            VertexAttributeValues::Float32x4(v)
+                if v.len() == n && id == Mesh::ATTRIBUTE_TANGENT.id =>
+            {
+                out.tangents = Some(v);
             }
             _ => {}
         }

@@ -2,22 +2,22 @@
 //!
 //! Each frame, in `PostUpdate` after transform propagation:
 //!
-//! 1. **Track** ([`crate::track`]) binds new targets: a mesh entity under an
+//! 1. **Track** (`track.rs`) binds new targets: a mesh entity under an
 //!    [`FfdTarget`](crate::FfdTarget) gets an [`FfdMeshState`] holding its rest data and
-//!    its own copy of the mesh. It sets [`FfdLatticeState::refit`] when the set of bound
+//!    its own copy of the mesh. It sets `FfdLatticeState::refit` when the set of bound
 //!    meshes changes. It does nothing in a frame where no target, hierarchy, mesh handle
 //!    or mesh asset changed.
-//! 2. **Sync** ([`crate::sync`]) reads moved control points into
-//!    [`LatticeShape::control`] and publishes a new [`ShapeVersion`], with a
-//!    [`ShapeChange`] saying how it differs from the one before.
-//! 3. **Layout** ([`crate::layout`]) computes the lattice frame and spawns or moves the
+//! 2. **Sync** (`sync.rs`) reads moved control points into `LatticeShape::control` and
+//!    publishes a new [`ShapeVersion`], with a `ShapeChange` saying how it differs from
+//!    the one before (one point moved by a known delta, or anything else).
+//! 3. **Layout** (`layout.rs`) computes the lattice frame and spawns or moves the
 //!    control points when the frame, divisions or bases change (a new [`LayoutId`]),
 //!    keeping the current shape; strength and outside policy also publish a new version.
-//! 4. **Simulate** ([`crate::spring`]) moves spring-driven lattices towards their control
+//! 4. **Simulate** (`spring.rs`) moves spring-driven lattices towards their control
 //!    points and publishes a version per step.
-//! 5. **Deform** ([`crate::deform`]) brings every [`FfdMeshState`] up to date: it
-//!    re-binds when the layout or the mesh's place in the lattice changed, and rewrites the
-//!    copy when the version it [`Shown`]s is older than the lattice's.
+//! 5. **Deform** (`deform.rs`) brings every [`FfdMeshState`] up to date: it re-binds
+//!    when the layout or the mesh's place in the lattice changed, and rewrites the copy
+//!    when the version it shows (`Shown`) is older than the lattice's.
 //!
 //! Versions only grow, and a mesh is rewritten only when its version is behind: a frame
 //! where nothing moved costs no per-vertex work. Moving a lattice and its meshes together

@@ -1,0 +1,82 @@
+//! The panel's file actions as messages, so that no file is touched inside a UI closure
+//! and tests can drive them: export the deformed model as OBJ, open an OBJ, save and load
+//! a lattice pose (`.pose.ron`).
+
+use std::path::PathBuf;
+
+use bevy::prelude::*;
+use bevy_ffd::prelude::*;
+
+use super::{DemoLattice, DemoModel, DemoState, obj};
+
+/// A file action; the outcome goes to [`DemoState::message`].
+#[derive(Message, Clone, Debug, PartialEq, Eq)]
+pub enum FileCommand {
+    /// Writes the deformed model to this OBJ file.
+    Export(PathBuf),
+    /// Replaces the model by this OBJ file.
+    Open(PathBuf),
+    /// Writes the lattice's pose to this `.pose.ron` file.
+    SavePose(PathBuf),
+    /// Puts the lattice in the pose saved in this file.
+    LoadPose(PathBuf),
+}
+
+/// Carries out file commands.
+pub fn run_file_commands(
+    mut commands_in: MessageReader<FileCommand>,
+    mut commands: Commands,
+    models: Query<(Entity, &Mesh3d), With<DemoModel>>,
+    lattices: Query<(Entity, &FfdLatticeState), With<DemoLattice>>,
+    mut meshes: ResMut<Assets<Mesh>>,
+    mut state: ResMut<DemoState>,
+) {
+    for c in commands_in.read() {
+        let message = match c {
+            FileCommand::Export(path) => match models.single() {
+                Ok((_, mesh3d)) => match meshes.get(&mesh3d.0) {
+                    Some(m) => obj::export(m, path).map(|p| format!("Exported to {}", p.display())),
+                    None => Err("The model is not loaded yet.".into()),
+                },
+                Err(_) => Err("There is no model to export.".into()),
+            },
+            FileCommand::Open(path) => obj::load(path).and_then(|m| {
+                let (e, _) = models
+                    .single()
+                    .map_err(|_| "There is no model.".to_string())?;
+                commands.entity(e).insert(Mesh3d(meshes.add(m)));
+                Ok(format!("Opened {}", path.display()))
+            }),
+            FileCommand::SavePose(path) => match lattices.single() {
+                Ok((_, s)) => match s.control_lattice() {
+                    Some(l) => std::fs::write(path, FfdPose::capture(l).to_ron())
+                        .map(|()| format!("Saved the pose to {}", path.display()))
+                        .map_err(|e| format!("cannot write {}: {e}", path.display())),
+                    None => Err("The lattice is not laid out yet.".into()),
+                },
+                Err(_) => Err("There is no lattice.".into()),
+            },
+            FileCommand::LoadPose(path) => std::fs::read_to_string(path)
+                .map_err(|e| format!("cannot read {}: {e}", path.display()))
+                .and_then(|text| {
+                    FfdPose::from_ron(&text)
+                        .map_err(|e| format!("{}: not a pose ({e})", path.display()))
+                })
+                .and_then(|pose| {
+                    let (lattice, s) = lattices
+                        .single()
+                        .map_err(|_| "There is no lattice.".to_string())?;
+                    let l = s
+                        .control_lattice()
+                        .ok_or("The lattice is not laid out yet.")?;
+                    pose.positions(l).map_err(|e| e.to_string())?;
+                    commands.trigger(FfdApplyPose {
+                        entity: lattice,
+                        pose,
+                    });
+                    Ok(format!("Loaded the pose from {}", path.display()))
+                }),
+        };
+        state.message = Some(message.unwrap_or_else(|e| e));
+    }
+}
