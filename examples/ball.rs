@@ -50,7 +50,6 @@ fn main() -> AppExit {
         MeshPickingPlugin,
         TransformGizmoPlugin,
         EguiPlugin::default(),
-        bevy_obj::ObjPlugin,
         bevy::diagnostic::FrameTimeDiagnosticsPlugin::default(),
         FfdPlugin::default(),
         FfdGizmoPlugin,
@@ -167,14 +166,14 @@ fn setup(
         ))
         .id();
     // The ball is built into the binary, so the demo works wherever it is started.
-    let ball = match obj::parse(include_bytes!("../assets/ball.obj")) {
-        Ok(m) => meshes.add(m),
+    let (ball, source) = match obj::parse(include_bytes!("../assets/ball.obj")) {
+        Ok((m, src)) => (meshes.add(m), Some(src)),
         Err(e) => {
             state.message = Some(format!("The built-in ball: {e}"));
-            meshes.add(Sphere::new(1.0).mesh().uv(48, 24))
+            (meshes.add(Sphere::new(1.0).mesh().uv(48, 24)), None)
         }
     };
-    commands.spawn((
+    let mut model = commands.spawn((
         Mesh3d(ball),
         MeshMaterial3d(materials.add(StandardMaterial {
             base_color_texture: Some(images.add(checker())),
@@ -187,6 +186,9 @@ fn setup(
         FfdTarget(lattice),
         DemoModel,
     ));
+    if let Some(src) = source {
+        model.insert(src);
+    }
 }
 
 /// A checker texture (16 × 8 squares over the UVs), so twisting and stretching show.

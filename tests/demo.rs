@@ -22,7 +22,7 @@ fn app() -> App {
 
 /// The demo scene without rendering: the lattice and the ball from assets/ball.obj.
 fn scene(app: &mut App) -> (Entity, Entity) {
-    let ball = obj::load(std::path::Path::new("assets/ball.obj")).unwrap();
+    let (ball, _) = obj::load(std::path::Path::new("assets/ball.obj")).unwrap();
     let handle = app.world_mut().resource_mut::<Assets<Mesh>>().add(ball);
     let lattice = app
         .world_mut()
@@ -164,24 +164,133 @@ fn undo_and_redo_step_through_moves() {
 
 #[test]
 fn the_obj_loader_takes_good_files_and_reports_bad_ones() {
-    let ball = obj::load(std::path::Path::new("assets/ball.obj")).unwrap();
-    assert!(ball.count_vertices() > 2000);
+    let (ball, source) = obj::load(std::path::Path::new("assets/ball.obj")).unwrap();
+    // One render vertex per distinct v/vt/vn corner of the file.
+    let text = std::fs::read_to_string("assets/ball.obj").unwrap();
+    let corners: std::collections::HashSet<&str> = text
+        .lines()
+        .filter(|l| l.starts_with("f "))
+        .flat_map(|l| l[2..].split_whitespace())
+        .collect();
+    assert_eq!(ball.count_vertices(), corners.len());
+    assert_eq!(source.position_count(), 2665);
     assert!(ball.attribute(Mesh::ATTRIBUTE_NORMAL).is_some());
     assert!(ball.attribute(Mesh::ATTRIBUTE_UV_0).is_some());
     // No normals: they are computed.
-    let flat = obj::parse(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    let (flat, _) = obj::parse(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
     assert!(flat.attribute(Mesh::ATTRIBUTE_NORMAL).is_some());
     // Broken and missing files give messages, not panics.
     let err = obj::parse(b"v 0 0 zero\nf 1 2 3\n").unwrap_err();
     assert!(err.contains("not a valid OBJ"), "{err}");
+    let err = obj::parse(b"v 0 0 0\nf 1 2 3\n").unwrap_err();
+    assert!(err.contains("out of range"), "{err}");
     let err = obj::load(std::path::Path::new("assets/no_such.obj")).unwrap_err();
     assert!(err.contains("cannot read"), "{err}");
-    // Export and load again.
-    let dir = std::env::temp_dir().join(format!("ffd_export_{}.obj", std::process::id()));
-    let path = obj::export(&ball, &dir).unwrap();
-    let again = obj::load(&path).unwrap();
-    assert_eq!(again.count_vertices(), ball.count_vertices());
-    let _ = std::fs::remove_file(path);
+}
+
+/// A cube with a UV seam on every edge and split normals, as modelling tools write it:
+/// 8 positions, 6 quads, 24 render vertices.
+const SEAMED_CUBE: &str = "o cube
+v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1
+vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1
+vn 0 0 -1\nvn 0 0 1\nvn 0 -1 0\nvn 0 1 0\nvn -1 0 0\nvn 1 0 0
+f 1/1/1 4/4/1 3/3/1 2/2/1
+f 5/1/2 6/2/2 7/3/2 8/4/2
+f 1/1/3 2/2/3 6/3/3 5/4/3
+f 4/1/4 8/2/4 7/3/4 3/4/4
+f 1/1/5 5/2/5 8/3/5 4/4/5
+f 2/1/6 3/2/6 7/3/6 6/4/6
+";
+
+/// Counts `v` lines, `f` lines, and edges used by one face only (open edges).
+fn topology(text: &str) -> (usize, usize, usize) {
+    let vs = text.lines().filter(|l| l.starts_with("v ")).count();
+    let mut edges = std::collections::HashMap::<(u32, u32), u32>::new();
+    let mut faces = 0;
+    for l in text.lines().filter(|l| l.starts_with("f ")) {
+        faces += 1;
+        let v: Vec<u32> = l[2..]
+            .split_whitespace()
+            .map(|c| c.split('/').next().unwrap().parse().unwrap())
+            .collect();
+        for k in 0..v.len() {
+            let (a, b) = (v[k], v[(k + 1) % v.len()]);
+            *edges.entry((a.min(b), a.max(b))).or_default() += 1;
+        }
+    }
+    (vs, faces, edges.values().filter(|n| **n == 1).count())
+}
+
+#[test]
+fn a_deformed_mesh_exports_with_the_files_own_indexing() {
+    let (mesh, source) = obj::parse(SEAMED_CUBE.as_bytes()).unwrap();
+    assert_eq!(
+        mesh.count_vertices(),
+        24,
+        "split at every seam for rendering"
+    );
+    assert_eq!((source.position_count(), source.face_count()), (8, 6));
+    // Deform it through the plugin, then export.
+    let mut app = app();
+    let handle = app.world_mut().resource_mut::<Assets<Mesh>>().add(mesh);
+    let lattice = app
+        .world_mut()
+        .spawn((FfdLattice::new(UVec3::splat(1)), DemoLattice))
+        .id();
+    let model = app
+        .world_mut()
+        .spawn((
+            Mesh3d(handle),
+            FfdTarget(lattice),
+            DemoModel,
+            source.clone(),
+        ))
+        .id();
+    app.update();
+    let corner = point(&mut app, UVec3::splat(1));
+    app.world_mut()
+        .get_mut::<Transform>(corner)
+        .unwrap()
+        .translation += Vec3::splat(0.5);
+    app.update();
+    let out = std::env::temp_dir().join(format!("ffd_seamed_{}.obj", std::process::id()));
+    app.world_mut()
+        .write_message(bevy_ffd_examples::demo::files::FileCommand::Export(
+            out.clone(),
+        ));
+    app.update();
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert_eq!(
+        topology(&text),
+        (8, 6, 0),
+        "8 positions, 6 quads, watertight"
+    );
+    assert_eq!(topology(SEAMED_CUBE), (8, 6, 0));
+    // The corner vertex moved with its control point, and re-imports as 24 vertices again.
+    let moved = positions(&app, model);
+    let (again, again_src) = obj::parse(text.as_bytes()).unwrap();
+    assert_eq!(again.count_vertices(), 24);
+    assert_eq!(again_src.position_count(), 8);
+    let far = moved.iter().map(|p| p.length()).fold(0.0, f32::max);
+    let far_again = match again.attribute(Mesh::ATTRIBUTE_POSITION) {
+        Some(VertexAttributeValues::Float32x3(p)) => p
+            .iter()
+            .map(|p| Vec3::from(*p).length())
+            .fold(0.0, f32::max),
+        _ => panic!("no positions"),
+    };
+    assert!(
+        (far - far_again).abs() < 1e-5 && far > 2.0,
+        "{far} vs {far_again}"
+    );
+    // The plain exporter would have written one `v` per render vertex: 24, torn.
+    let plain = std::env::temp_dir().join(format!("ffd_plain_{}.obj", std::process::id()));
+    let (m, _) = obj::parse(SEAMED_CUBE.as_bytes()).unwrap();
+    obj::export(&m, &plain).unwrap();
+    let (v, _, open) = topology(&std::fs::read_to_string(&plain).unwrap());
+    assert_eq!((v, open), (24, 24));
+    let _ = std::fs::remove_file(out);
+    let _ = std::fs::remove_file(plain);
 }
 
 /// The gizmo moves a root-level proxy in world space; the point it stands for must land

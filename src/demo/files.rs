@@ -26,7 +26,7 @@ pub enum FileCommand {
 pub fn run_file_commands(
     mut commands_in: MessageReader<FileCommand>,
     mut commands: Commands,
-    models: Query<(Entity, &Mesh3d), With<DemoModel>>,
+    models: Query<(Entity, &Mesh3d, Option<&obj::ObjSource>), With<DemoModel>>,
     lattices: Query<(Entity, &FfdLatticeState), With<DemoLattice>>,
     mut meshes: ResMut<Assets<Mesh>>,
     mut state: ResMut<DemoState>,
@@ -34,17 +34,20 @@ pub fn run_file_commands(
     for c in commands_in.read() {
         let message = match c {
             FileCommand::Export(path) => match models.single() {
-                Ok((_, mesh3d)) => match meshes.get(&mesh3d.0) {
-                    Some(m) => obj::export(m, path).map(|p| format!("Exported to {}", p.display())),
-                    None => Err("The model is not loaded yet.".into()),
-                },
+                Ok((_, mesh3d, source)) => match (meshes.get(&mesh3d.0), source) {
+                    // Read from an OBJ file: written back with its own indexing.
+                    (Some(m), Some(src)) => obj::export_like_source(m, src, path),
+                    (Some(m), None) => obj::export(m, path),
+                    (None, _) => Err("The model is not loaded yet.".into()),
+                }
+                .map(|p| format!("Exported to {}", p.display())),
                 Err(_) => Err("There is no model to export.".into()),
             },
-            FileCommand::Open(path) => obj::load(path).and_then(|m| {
-                let (e, _) = models
+            FileCommand::Open(path) => obj::load(path).and_then(|(m, src)| {
+                let (e, _, _) = models
                     .single()
                     .map_err(|_| "There is no model.".to_string())?;
-                commands.entity(e).insert(Mesh3d(meshes.add(m)));
+                commands.entity(e).insert((Mesh3d(meshes.add(m)), src));
                 Ok(format!("Opened {}", path.display()))
             }),
             FileCommand::SavePose(path) => match lattices.single() {

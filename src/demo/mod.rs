@@ -5,6 +5,7 @@
 pub mod cli;
 pub mod files;
 pub mod obj;
+mod obj_topology;
 pub mod presets;
 pub mod proxy;
 pub mod startup;

@@ -3,27 +3,32 @@
 use std::path::{Path, PathBuf};
 
 use bevy::mesh::{Indices, Mesh, VertexAttributeValues};
-use bevy_obj::ObjSettings;
 
-/// Reads an OBJ file into a mesh (through `bevy_obj`, the same loader the asset server
-/// uses). Missing files, parse errors and files without vertices are errors.
-pub fn load(path: &Path) -> Result<Mesh, String> {
+pub use super::obj_topology::ObjSource;
+
+/// Reads an OBJ file into a mesh, with the file's indexing for [`export_like_source`].
+/// Missing files, parse errors and files without faces are errors.
+pub fn load(path: &Path) -> Result<(Mesh, ObjSource), String> {
     let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
     parse(&bytes).map_err(|e| format!("{}: {e}", path.display()))
 }
 
-/// Parses OBJ bytes into a mesh; normals are computed if the file has none.
-pub fn parse(bytes: &[u8]) -> Result<Mesh, String> {
-    let mesh = bevy_obj::mesh::load_obj_as_mesh(bytes, &ObjSettings::default())
-        .map_err(|e| format!("not a valid OBJ file ({e})"))?;
-    if mesh.count_vertices() == 0 {
-        return Err("the OBJ file has no faces to show".into());
-    }
-    Ok(mesh)
+/// Parses OBJ bytes into a mesh (normals computed if the file has none) and the file's
+/// indexing.
+pub fn parse(bytes: &[u8]) -> Result<(Mesh, ObjSource), String> {
+    let text = std::str::from_utf8(bytes).map_err(|_| "not a valid OBJ file (not text)")?;
+    super::obj_topology::parse(text).map_err(|e| format!("not a valid OBJ file ({e})"))
 }
 
-/// Writes `mesh` (positions, normals, UVs, triangles) as an OBJ file at `path` and returns
-/// its absolute path.
+/// Writes a deformed mesh with the indexing of the file it was read from (see
+/// [`ObjSource`]): same `v` count, same faces, so it re-imports without seams.
+pub fn export_like_source(mesh: &Mesh, source: &ObjSource, path: &Path) -> Result<PathBuf, String> {
+    super::obj_topology::export(mesh, source, path)
+}
+
+/// Writes `mesh` (positions, normals, UVs, triangles) as an OBJ file at `path`, one `v`
+/// per render vertex (for meshes that did not come from an OBJ file), and returns its
+/// absolute path.
 pub fn export(mesh: &Mesh, path: &Path) -> Result<PathBuf, String> {
     use std::fmt::Write;
     let f3 = |id| match mesh.attribute(id) {
@@ -43,7 +48,7 @@ pub fn export(mesh: &Mesh, path: &Path) -> Result<PathBuf, String> {
     for n in normals.iter().flatten() {
         let _ = writeln!(s, "vn {} {} {}", n[0], n[1], n[2]);
     }
-    // bevy_obj flips v on load; flip back so a round trip is the identity.
+    // OBJ's v runs the other way: flip back so a round trip is the identity.
     for t in uvs.iter().flatten() {
         let _ = writeln!(s, "vt {} {}", t[0], 1.0 - t[1]);
     }

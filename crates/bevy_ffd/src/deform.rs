@@ -22,7 +22,7 @@ use ffd_core::{Binding, Frame, Lattice};
 
 use crate::mesh_io::{add_influence, make_copy, write_full};
 use crate::protocol::{
-    FfdLatticeState, FfdMeshState, LatticeShape, MeshBinding, ShapeChange, Shown,
+    FfdLatticeState, FfdMeshState, FullCost, LatticeShape, MeshBinding, ShapeChange, Shown,
 };
 use crate::space::Spaces;
 use crate::warnings::{Problem, Warnings};
@@ -132,9 +132,8 @@ pub(crate) fn deform_meshes(
         let follows =
             state.shown == Shown::Exact(previous) || state.shown == Shown::Positions(previous);
         let dragging = matches!(shape.change, ShapeChange::OnePoint { .. }) && follows;
-        let over_budget = state
-            .full_cost
-            .is_some_and(|c| tally.budget_used + c > settings.exact_budget);
+        let over_budget = matches!(state.full_cost,
+            FullCost::Measured(c) if tally.budget_used + c > settings.exact_budget);
         if dragging
             && over_budget
             && let ShapeChange::OnePoint { index, delta } = shape.change
@@ -152,7 +151,7 @@ pub(crate) fn deform_meshes(
         match write_full(&bound.binding, &bound.lattice, &state.rest, mesh) {
             Ok(()) => {
                 let cost = t0.elapsed();
-                state.full_cost = Some(cost);
+                state.full_cost = state.full_cost.after(cost);
                 if dragging {
                     tally.budget_used += cost;
                 }

@@ -97,11 +97,14 @@ type LatticeEntity<'a> = (
     &'a GlobalTransform,
 );
 
+/// Lattices worth a look: settings changed, or state (a refit request, a first layout).
+type NeedsLook = Or<(Changed<FfdLattice>, Changed<FfdLatticeState>)>;
+
 /// Places lattices: computes each frame, and spawns, moves or rebuilds control points
 /// when the frame, divisions or bases change (keeping the current shape).
 pub(crate) fn layout_lattices(
     mut commands: Commands,
-    mut lattices: Query<LatticeEntity>,
+    mut lattices: Query<LatticeEntity, NeedsLook>,
     meshes: Query<(&FfdMeshState, &GlobalTransform)>,
     mut points: Query<(&FfdControlPoint, &mut Transform, &mut FfdWeight)>,
     mut warnings: ResMut<Warnings>,

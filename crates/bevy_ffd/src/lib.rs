@@ -151,6 +151,7 @@ impl Plugin for FfdPlugin {
     fn build(&self, app: &mut App) {
         app.init_resource::<warnings::Warnings>()
             .init_resource::<track::Pending>()
+            .init_resource::<track::Reparented>()
             .init_resource::<FfdStats>()
             .insert_resource(self.settings.clone())
             .register_type::<FfdLattice>()
@@ -193,6 +194,8 @@ impl Plugin for FfdPlugin {
                 ),
             )
             .add_observer(track::unbind_on_replace)
+            .add_observer(track::record_reparenting)
+            .add_observer(track::record_orphaning)
             .add_observer(sync::reset_lattice)
             .add_observer(pose::apply_pose);
         // Pose files need the asset server (absent in the most minimal apps).

@@ -153,6 +153,29 @@ pub(crate) enum Shown {
     Positions(ShapeVersion),
 }
 
+/// How long a full update (positions, normals, tangents) of a mesh takes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub(crate) enum FullCost {
+    /// Never updated in full.
+    #[default]
+    Unknown,
+    /// Updated once: that update paid for warm-up (the thread pool's start, the first
+    /// touch of the copy) and says nothing about the next.
+    WarmingUp,
+    /// The last full update took this long.
+    Measured(Duration),
+}
+
+impl FullCost {
+    /// The cost after a full update that took `elapsed`.
+    pub(crate) fn after(self, elapsed: Duration) -> Self {
+        match self {
+            Self::Unknown => Self::WarmingUp,
+            Self::WarmingUp | Self::Measured(_) => Self::Measured(elapsed),
+        }
+    }
+}
+
 /// A mesh entity being deformed: the user's mesh, its own deformed copy, and the
 /// binding of its rest vertices.
 #[derive(Component)]
@@ -166,8 +189,8 @@ pub struct FfdMeshState {
     pub(crate) rest: RestMesh,
     pub(crate) bound: Option<MeshBinding>,
     pub(crate) shown: Shown,
-    /// How long the last full update of this mesh took.
-    pub(crate) full_cost: Option<Duration>,
+    /// How long a full update of this mesh takes.
+    pub(crate) full_cost: FullCost,
 }
 
 impl FfdMeshState {

@@ -4,9 +4,9 @@
 //! Writes: `FfdMeshState` and `Mesh3d` on bound entities (through commands that check,
 //! when applied, that the binding is still wanted), `FfdLatticeState::refit`.
 //!
-//! It looks only at what changed: new or changed targets, changed `Children`, new or
-//! replaced `Mesh3d`s, re-parented entities, and meshes it is waiting for. A frame where
-//! none of these happened costs a few empty queries.
+//! It looks only at what changed: new or changed targets, new or replaced `Mesh3d`s,
+//! re-parented entities (recorded by observers), and meshes it is waiting for. A frame
+//! where none of these happened costs a few empty queries.
 
 use bevy::asset::AssetEvent;
 use bevy::mesh::Mesh3d;
@@ -14,7 +14,7 @@ use bevy::platform::collections::{HashMap, HashSet};
 use bevy::prelude::*;
 
 use crate::mesh_io::{make_copy, read_rest};
-use crate::protocol::{FfdLatticeState, FfdMeshState, RestMesh, Shown};
+use crate::protocol::{FfdLatticeState, FfdMeshState, FullCost, RestMesh, Shown};
 use crate::warnings::{Problem, Warnings};
 use crate::{FfdLattice, FfdTarget};
 
@@ -22,15 +22,40 @@ use crate::{FfdLattice, FfdTarget};
 #[derive(Resource, Default)]
 pub(crate) struct Pending(HashMap<AssetId<Mesh>, HashSet<Entity>>);
 
+/// Entities that got, changed or lost a parent since the last frame (recorded by
+/// observers, so that idle frames scan nothing).
+#[derive(Resource, Default)]
+pub(crate) struct Reparented(Vec<Entity>);
+
+/// Records hierarchy changes, except of control points (their lattice is no target).
+pub(crate) fn record_reparenting(
+    event: On<Insert, ChildOf>,
+    points: Query<(), With<crate::FfdControlPoint>>,
+    mut reparented: ResMut<Reparented>,
+) {
+    if !points.contains(event.entity) {
+        reparented.0.push(event.entity);
+    }
+}
+
+/// Records an entity losing its parent.
+pub(crate) fn record_orphaning(
+    event: On<Replace, ChildOf>,
+    points: Query<(), With<crate::FfdControlPoint>>,
+    mut reparented: ResMut<Reparented>,
+) {
+    if !points.contains(event.entity) {
+        reparented.0.push(event.entity);
+    }
+}
+
 /// Mesh entities to consider, found from what changed this frame.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn track_targets(
     mut commands: Commands,
     changed_targets: Query<Entity, Changed<FfdTarget>>,
-    changed_children: Query<Entity, Changed<Children>>,
     new_meshes: Query<Entity, (Changed<Mesh3d>, Without<FfdMeshState>)>,
-    reparented: Query<Entity, Changed<ChildOf>>,
-    mut orphaned: RemovedComponents<ChildOf>,
+    mut reparented: ResMut<Reparented>,
     targets: Query<&FfdTarget>,
     lattices: Query<(), With<FfdLattice>>,
     parents: Query<&ChildOf>,
@@ -99,7 +124,7 @@ pub(crate) fn track_targets(
                 state.rest = read.rest;
                 state.bound = None;
                 state.shown = Shown::Stale;
-                state.full_cost = None;
+                state.full_cost = FullCost::Unknown;
                 refit(&mut commands, state.lattice);
             }
             Err((problem, why)) => {
@@ -110,8 +135,12 @@ pub(crate) fn track_targets(
     }
 
     // 2. Bound entities moved away from their target root.
-    let moved: Vec<Entity> = reparented.iter().chain(orphaned.read()).collect();
-    for top in moved {
+    let moved = if reparented.0.is_empty() {
+        Vec::new()
+    } else {
+        std::mem::take(&mut reparented.0)
+    };
+    for &top in &moved {
         for e in std::iter::once(top).chain(children.iter_descendants(top)) {
             if let Ok((_, state, _)) = bound.get(e)
                 && state.root != e
@@ -124,7 +153,7 @@ pub(crate) fn track_targets(
 
     // 3. Roots to scan for meshes to bind.
     let mut roots: HashSet<Entity> = changed_targets.iter().collect();
-    roots.extend(changed_children.iter().filter_map(root_of));
+    roots.extend(moved.iter().copied().filter_map(root_of));
     roots.extend(new_meshes.iter().filter_map(root_of));
     let mut retry = Vec::new();
     for id in &loaded {
@@ -222,7 +251,7 @@ fn bind(commands: &mut Commands, b: Binding) {
                 rest: b.rest,
                 bound: None,
                 shown: Shown::Stale,
-                full_cost: None,
+                full_cost: FullCost::Unknown,
             },
             Mesh3d(b.copy),
         ));
