@@ -134,7 +134,7 @@ fn setup(
     let jelly = commands
         .spawn((
             FfdLattice::new(DIVISIONS),
-            FfdSpring::new(120.0, 4.0),
+            FfdSpring::new(120.0, 4.0).standing(),
             Transform::from_xyz(2.2, 0.0, 0.0),
             Jelly,
         ))

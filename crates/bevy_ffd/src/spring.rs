@@ -26,6 +26,10 @@ pub struct FfdSpring {
     pub stiffness: f32,
     /// Damping in 1/s (critical damping is 2·√stiffness).
     pub damping: f32,
+    /// The bottom layer of points (j = 0, the lowest t) follows exactly: the lattice
+    /// stands on it, so a hop stretches it and a landing squashes it. Without this, all
+    /// points lag alike and the shape only trails its lattice.
+    pub pinned_bottom: bool,
     #[reflect(ignore)]
     sim: Sim,
 }
@@ -43,8 +47,15 @@ impl FfdSpring {
         Self {
             stiffness,
             damping,
+            pinned_bottom: false,
             sim: Sim::default(),
         }
+    }
+
+    /// The same springs standing on their bottom layer (see [`FfdSpring::pinned_bottom`]).
+    pub fn standing(mut self) -> Self {
+        self.pinned_bottom = true;
+        self
     }
 
     /// True while the springs are moving.
@@ -110,8 +121,15 @@ pub(crate) fn simulate_springs(
         let steps = ((sim.carry / STEP) as u32).min(MAX_STEPS);
         sim.carry = (sim.carry - steps as f32 * STEP).clamp(0.0, STEP);
         let (k, c) = (spring.stiffness.max(0.0), spring.damping.max(0.0));
+        let pinned: Vec<bool> = (0..targets.len())
+            .map(|i| spring.pinned_bottom && shape.control.ijk_of(i).y == 0)
+            .collect();
         for _ in 0..steps {
-            for ((x, v), y) in sim.x.iter_mut().zip(&mut sim.v).zip(&targets) {
+            for (i, ((x, v), y)) in sim.x.iter_mut().zip(&mut sim.v).zip(&targets).enumerate() {
+                if pinned[i] {
+                    (*x, *v) = (*y, Vec3::ZERO);
+                    continue;
+                }
                 *v += (k * (*y - *x) - c * *v) * STEP;
                 *x += *v * STEP;
             }
@@ -140,10 +158,19 @@ pub(crate) fn simulate_springs(
         }
         sim.at_rest = false;
         let to_lattice = to_world.inverse();
+        // Pinned points are exactly their control points (no round trip through the world).
         let local: Vec<Vec3> = sim
             .x
             .iter()
-            .map(|x| to_lattice.transform_point3(*x))
+            .zip(shape.control.points())
+            .zip(&pinned)
+            .map(|((x, p), pin)| {
+                if *pin {
+                    *p
+                } else {
+                    to_lattice.transform_point3(*x)
+                }
+            })
             .collect();
         let eff = effective(&shape.control, &local, strength);
         shape.publish(eff, ShapeChange::Other);

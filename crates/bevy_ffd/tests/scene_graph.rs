@@ -210,7 +210,7 @@ fn a_spring_lattice_wobbles_when_its_entity_jumps_and_settles_exactly() {
         .world_mut()
         .spawn((
             FfdLattice::new(UVec3::splat(2)),
-            FfdSpring::new(200.0, 8.0),
+            FfdSpring::new(200.0, 8.0).standing(),
             Transform::default(),
         ))
         .id();
@@ -233,6 +233,12 @@ fn a_spring_lattice_wobbles_when_its_entity_jumps_and_settles_exactly() {
     for _ in 0..600 {
         app.update();
         max_stretch = max_stretch.max(max_distance(&positions(&app, &handle), &rest));
+        // It stands on its bottom layer: those points follow exactly.
+        let state = lattice_state(&app, lattice);
+        let (eff, control) = (state.lattice().unwrap(), state.control_lattice().unwrap());
+        for i in (0..eff.point_count()).filter(|i| eff.ijk_of(*i).y == 0) {
+            assert_eq!(eff.points()[i], control.points()[i]);
+        }
     }
     assert!(max_stretch > 0.2, "no wobble: {max_stretch}");
     assert!(!app.world().get::<FfdSpring>(lattice).unwrap().is_moving());
