@@ -1,21 +1,13 @@
 //! Workspace-level check that the two crates agree: the plugin deforms a mesh exactly as
 //! `ffd_core` evaluates eq. (3) for the same control points.
 
-use bevy::mesh::{Mesh3d, MeshPlugin, VertexAttributeValues};
+use bevy::mesh::{Mesh3d, VertexAttributeValues};
 use bevy::prelude::*;
 use bevy_ffd::prelude::*;
 
 #[test]
 fn plugin_and_core_agree_on_a_cuboid() {
-    let mut app = App::new();
-    app.add_plugins((
-        MinimalPlugins,
-        AssetPlugin::default(),
-        MeshPlugin,
-        TransformPlugin,
-        FfdPlugin::default(),
-    ));
-    app.finish();
+    let mut app = bevy_ffd::testing::headless_app();
     let cube = app
         .world_mut()
         .resource_mut::<Assets<Mesh>>()

@@ -302,3 +302,28 @@ fn entity_transform_frames_weights_outside_policies_and_bsplines_match_ffd_core(
         );
     }
 }
+
+#[test]
+fn positions_in_another_format_are_refused_and_the_mesh_is_left_alone() {
+    let mut app = headless_app();
+    let mut mesh = Mesh::new(
+        bevy::mesh::PrimitiveTopology::TriangleList,
+        RenderAssetUsages::default(),
+    );
+    let flat_positions = MeshVertexAttribute::new("Vertex_Position", 0, VertexFormat::Float32x2);
+    mesh.insert_attribute(flat_positions, vec![[0.0f32, 0.0], [1.0, 0.0], [0.0, 1.0]]);
+    let (lattice, e, source) = bound(&mut app, FfdLattice::new(UVec3::splat(1)), mesh);
+    move_point(&mut app, lattice, UVec3::splat(1), Vec3::splat(0.4));
+    app.update();
+    assert!(app.world().get::<FfdMeshState>(e).is_none());
+    assert_eq!(mesh_handle(&app, e), source);
+    let m = app.world().resource::<Assets<Mesh>>().get(&source).unwrap();
+    assert_eq!(
+        m.attribute(Mesh::ATTRIBUTE_POSITION),
+        Some(&VertexAttributeValues::Float32x2(vec![
+            [0.0, 0.0],
+            [1.0, 0.0],
+            [0.0, 1.0]
+        ]))
+    );
+}

@@ -312,3 +312,69 @@ fn a_clip_moves_control_points_and_the_mesh_shows_it_in_the_same_frame() {
     assert!(at.y > 0.55, "the clip did not play: {at}");
     let _ = app.world().get::<FfdMeshState>(mesh).unwrap();
 }
+
+#[test]
+fn a_pose_file_loads_through_the_asset_server() {
+    let dir = std::env::temp_dir().join(format!("bevy_ffd_poses_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut pose = FfdPose::rest(UVec3::splat(1));
+    pose.offsets[7] = [0.25, -0.5, 0.125];
+    std::fs::write(dir.join("corner.pose.ron"), pose.to_ron()).unwrap();
+    let mut app = App::new();
+    app.add_plugins((
+        MinimalPlugins,
+        AssetPlugin {
+            file_path: dir.to_string_lossy().into_owned(),
+            ..default()
+        },
+        bevy::mesh::MeshPlugin,
+        TransformPlugin,
+        FfdPlugin::default(),
+    ));
+    app.finish();
+    let handle: Handle<FfdPose> = app
+        .world()
+        .resource::<AssetServer>()
+        .load("corner.pose.ron");
+    for _ in 0..200 {
+        app.update();
+        if app.world().resource::<Assets<FfdPose>>().contains(&handle) {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let loaded = app
+        .world()
+        .resource::<Assets<FfdPose>>()
+        .get(&handle)
+        .cloned();
+    assert_eq!(loaded, Some(pose));
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn drawing_a_lattice_never_touches_its_meshes() {
+    let mut app = headless_app_with((bevy::gizmos::GizmoPlugin, FfdGizmoPlugin));
+    let source = add_mesh(&mut app, sphere());
+    let lattice = app.world_mut().spawn(FfdLattice::new(UVec3::splat(2))).id();
+    app.world_mut().spawn((Mesh3d(source), FfdTarget(lattice)));
+    app.update();
+    move_point(&mut app, lattice, UVec3::splat(2), Vec3::splat(0.3));
+    app.update();
+    app.world_mut().resource_mut::<ModifiedMeshes>().0 = 0;
+    let version = lattice_state(&app, lattice).version();
+    for on in [true, false, true] {
+        if on {
+            app.world_mut()
+                .entity_mut(lattice)
+                .insert(ShowFfdLattice::default());
+        } else {
+            app.world_mut()
+                .entity_mut(lattice)
+                .remove::<ShowFfdLattice>();
+        }
+        app.update();
+    }
+    assert_eq!(app.world().resource::<ModifiedMeshes>().0, 0);
+    assert_eq!(lattice_state(&app, lattice).version(), version);
+}
