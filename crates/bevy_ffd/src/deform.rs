@@ -34,7 +34,8 @@ pub struct FfdSettings {
     /// Per frame, the time full updates (positions, normals, tangents) may take while a
     /// single control point is dragged. Meshes beyond it update their positions
     /// incrementally during the drag (normals and tangents lag until it stops). The
-    /// default, 4 ms, covers meshes of about 200k vertices on two cores.
+    /// default, 4 ms, covers meshes of about 300k vertices (Bernstein 4×4×4, two
+    /// cores: 1.1 ms for 100k vertices with normals).
     pub exact_budget: Duration,
 }
 

@@ -169,20 +169,22 @@ pub(crate) fn layout_lattices(
         new.set_outside_policy(outside);
         warnings.resolve(entity, Problem::BadLattice);
 
-        // The lattice's control-point children, by flat index.
-        let existing: Vec<(Entity, usize)> = children
+        // The lattice's control-point children, and their flat indices in the new grid.
+        let all: Vec<(Entity, Option<usize>)> = children
             .into_iter()
             .flatten()
             .filter_map(|&c| {
                 let (p, _, _) = points.get(c).ok()?;
-                Some((c, new.index_of(p.index)?))
+                Some((c, new.index_of(p.index)))
             })
             .collect();
+        let existing: Vec<(Entity, usize)> =
+            all.iter().filter_map(|(c, i)| Some((*c, (*i)?))).collect();
         let mut covered = vec![false; new.point_count()];
         for (_, i) in &existing {
             covered[*i] = true;
         }
-        let complete = existing.len() == new.point_count() && covered.iter().all(|c| *c);
+        let complete = all.len() == new.point_count() && covered.iter().all(|c| *c);
         if first && complete {
             // Points that came with the lattice (a loaded scene, or spawned by the user):
             // they say where the control points are.
@@ -206,7 +208,7 @@ pub(crate) fn layout_lattices(
                 }
             }
         } else {
-            for &(c, _) in &existing {
+            for &(c, _) in &all {
                 commands.entity(c).try_despawn();
             }
             for i in 0..new.point_count() {

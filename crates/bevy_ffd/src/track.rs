@@ -67,6 +67,12 @@ pub(crate) fn track_targets(
     mut pending: ResMut<Pending>,
     mut warnings: ResMut<Warnings>,
 ) {
+    // Taken every frame, so the list never grows, even without mesh assets.
+    let moved = if reparented.0.is_empty() {
+        Vec::new()
+    } else {
+        std::mem::take(&mut reparented.0)
+    };
     let Some(mut meshes) = meshes else {
         return; // reported once by the plugin's `finish`
     };
@@ -135,11 +141,6 @@ pub(crate) fn track_targets(
     }
 
     // 2. Bound entities moved away from their target root.
-    let moved = if reparented.0.is_empty() {
-        Vec::new()
-    } else {
-        std::mem::take(&mut reparented.0)
-    };
     for &top in &moved {
         for e in std::iter::once(top).chain(children.iter_descendants(top)) {
             if let Ok((_, state, _)) = bound.get(e)

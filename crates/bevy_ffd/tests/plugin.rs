@@ -370,6 +370,23 @@ fn changing_divisions_keeps_the_shape() {
     app.update();
     let mut q = app.world_mut().query::<&FfdControlPoint>();
     assert_eq!(q.iter(app.world()).count(), 4 * 5 * 6);
+    // And back down: no control point of the bigger grid is left over.
+    app.world_mut()
+        .get_mut::<FfdLattice>(lattice)
+        .unwrap()
+        .divisions = UVec3::new(2, 2, 2);
+    app.update();
+    app.update();
+    let mut q = app.world_mut().query::<(&FfdControlPoint, &ChildOf)>();
+    let left: Vec<UVec3> = q.iter(app.world()).map(|(p, _)| p.index).collect();
+    assert_eq!(left.len(), 27, "{left:?}");
+    assert!(left.iter().all(|i| i.cmple(UVec3::splat(2)).all()));
+    app.world_mut()
+        .get_mut::<FfdLattice>(lattice)
+        .unwrap()
+        .divisions = UVec3::new(3, 4, 5);
+    app.update();
+    app.update();
     let after = positions(&app, &handle);
     let worst = before
         .iter()
