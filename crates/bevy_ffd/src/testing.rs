@@ -134,18 +134,24 @@ pub fn lattice_state(app: &App, lattice: Entity) -> &FfdLatticeState {
     app.world().get::<FfdLatticeState>(lattice).unwrap()
 }
 
-/// Where `ffd_core` puts each rest vertex of `mesh` (mesh space) for the lattice as it is
-/// now, computed from the two `GlobalTransform`s: mesh → lattice space, eq. (3) there,
-/// and back.
-pub fn predicted(app: &App, lattice: Entity, mesh: Entity, rest: &[Vec3]) -> Vec<Vec3> {
-    let l = lattice_state(app, lattice).lattice().unwrap();
+/// Mesh space → lattice space, from the two `GlobalTransform`s (independently of the
+/// plugin's own composition of local transforms).
+fn mesh_to_lattice(app: &App, lattice: Entity, mesh: Entity) -> bevy::math::Affine3A {
     let mesh_to_world = app.world().get::<GlobalTransform>(mesh).unwrap().affine();
     let lattice_to_world = app
         .world()
         .get::<GlobalTransform>(lattice)
         .unwrap()
         .affine();
-    let to_lattice = lattice_to_world.inverse() * mesh_to_world;
+    lattice_to_world.inverse() * mesh_to_world
+}
+
+/// Where `ffd_core` puts each rest vertex of `mesh` (mesh space) for the lattice as it is
+/// now, computed from the two `GlobalTransform`s: mesh → lattice space, eq. (3) there,
+/// and back.
+pub fn predicted(app: &App, lattice: Entity, mesh: Entity, rest: &[Vec3]) -> Vec<Vec3> {
+    let l = lattice_state(app, lattice).lattice().unwrap();
+    let to_lattice = mesh_to_lattice(app, lattice, mesh);
     let to_mesh = to_lattice.inverse();
     rest.iter()
         .map(|r| to_mesh.transform_point3(l.deform_point(to_lattice.transform_point3(*r))))
@@ -162,13 +168,7 @@ pub fn predicted_normals(
     normals: &[Vec3],
 ) -> Vec<Vec3> {
     let l = lattice_state(app, lattice).lattice().unwrap();
-    let mesh_to_world = app.world().get::<GlobalTransform>(mesh).unwrap().affine();
-    let lattice_to_world = app
-        .world()
-        .get::<GlobalTransform>(lattice)
-        .unwrap()
-        .affine();
-    let to_lattice = lattice_to_world.inverse() * mesh_to_world;
+    let to_lattice = mesh_to_lattice(app, lattice, mesh);
     let a = Mat3::from(to_lattice.matrix3);
     rest.iter()
         .zip(normals)

@@ -18,9 +18,16 @@ use crate::protocol::{FfdLatticeState, FfdMeshState, FullCost, RestMesh, Shown};
 use crate::warnings::{Problem, Warnings};
 use crate::{FfdLattice, FfdTarget};
 
-/// Entities whose mesh asset is not loaded yet, by asset.
+/// Entities whose mesh asset is not loaded yet (or cannot be deformed yet), by asset.
 #[derive(Resource, Default)]
 pub(crate) struct Pending(HashMap<AssetId<Mesh>, HashSet<Entity>>);
+
+impl Pending {
+    /// Looks at `entity` again when `handle`'s asset is added or modified.
+    fn wait(&mut self, handle: &Handle<Mesh>, entity: Entity) {
+        self.0.entry(handle.id()).or_default().insert(entity);
+    }
+}
 
 /// Entities that got, changed or lost a parent since the last frame (recorded by
 /// observers, so that idle frames scan nothing).
@@ -107,34 +114,20 @@ pub(crate) fn track_targets(
         if !(replaced || modified.contains(&state.source.id())) {
             continue;
         }
-        let Some(source) = meshes.get(&state.source) else {
-            // Still loading: unbind now (the user's handle stays), bind when it arrives.
-            pending
-                .0
-                .entry(state.source.id())
-                .or_default()
-                .insert(entity);
-            unbind(&mut commands, entity, false);
-            continue;
-        };
-        match read_rest(source).map(|read| (read, make_copy(source))) {
-            Ok((read, copy)) => {
-                warnings.resolve(entity, Problem::BadMesh);
-                warnings.resolve(entity, Problem::NonFiniteVertex);
-                if let Some(note) = read.skipped {
-                    warnings.warn(entity, Problem::BadAttribute, || note);
-                }
-                let copy = meshes.add(copy);
+        match snapshot(entity, &state.source, &mut meshes, &mut warnings) {
+            Some((rest, copy)) => {
                 commands.entity(entity).try_insert(Mesh3d(copy.clone()));
                 state.copy = copy;
-                state.rest = read.rest;
+                state.rest = rest;
                 state.bound = None;
                 state.shown = Shown::Stale;
                 state.full_cost = FullCost::Unknown;
                 refit(&mut commands, state.lattice);
             }
-            Err((problem, why)) => {
-                warnings.warn(entity, problem, || why);
+            None => {
+                // Loading or refused: unbind now (the user's handle stays), bind when it
+                // arrives or is fixed.
+                pending.wait(&state.source, entity);
                 unbind(&mut commands, entity, false);
             }
         }
@@ -183,36 +176,46 @@ pub(crate) fn track_targets(
             let Ok(mesh3d) = unbound.get(entity) else {
                 continue;
             };
-            let Some(source) = meshes.get(&mesh3d.0) else {
-                pending.0.entry(mesh3d.0.id()).or_default().insert(entity);
-                continue;
-            };
-            match read_rest(source).map(|read| (read, make_copy(source))) {
-                Ok((read, copy)) => {
-                    warnings.resolve(entity, Problem::BadMesh);
-                    warnings.resolve(entity, Problem::NonFiniteVertex);
-                    if let Some(note) = read.skipped {
-                        warnings.warn(entity, Problem::BadAttribute, || note);
-                    }
-                    let copy = meshes.add(copy);
-                    bind(
-                        &mut commands,
-                        Binding {
-                            entity,
-                            root,
-                            lattice,
-                            source: mesh3d.0.clone(),
-                            copy,
-                            rest: read.rest,
-                        },
-                    );
-                }
-                Err((problem, why)) => {
-                    warnings.warn(entity, problem, || why);
-                    // Try again if the user fixes the asset.
-                    pending.0.entry(mesh3d.0.id()).or_default().insert(entity);
-                }
+            match snapshot(entity, &mesh3d.0, &mut meshes, &mut warnings) {
+                Some((rest, copy)) => bind(
+                    &mut commands,
+                    Binding {
+                        entity,
+                        root,
+                        lattice,
+                        source: mesh3d.0.clone(),
+                        copy,
+                        rest,
+                    },
+                ),
+                // Loading, or refused: try again when it arrives or the user fixes it.
+                None => pending.wait(&mesh3d.0, entity),
             }
+        }
+    }
+}
+
+/// The rest data of `handle`'s mesh and a deformed copy of it, added to the assets;
+/// `None` while it is loading or when it cannot be deformed (reported once).
+fn snapshot(
+    entity: Entity,
+    handle: &Handle<Mesh>,
+    meshes: &mut Assets<Mesh>,
+    warnings: &mut Warnings,
+) -> Option<(RestMesh, Handle<Mesh>)> {
+    let source = meshes.get(handle)?;
+    match read_rest(source).map(|read| (read, make_copy(source))) {
+        Ok((read, copy)) => {
+            warnings.resolve(entity, Problem::BadMesh);
+            warnings.resolve(entity, Problem::NonFiniteVertex);
+            if let Some(note) = read.skipped {
+                warnings.warn(entity, Problem::BadAttribute, || note);
+            }
+            Some((read.rest, meshes.add(copy)))
+        }
+        Err((problem, why)) => {
+            warnings.warn(entity, problem, || why);
+            None
         }
     }
 }
