@@ -71,6 +71,23 @@ pub enum FfdError {
         /// The number of points given.
         count: usize,
     },
+    /// More direct-manipulation handles than free (unpinned) control points: the handles
+    /// cannot all be met.
+    TooManyHandles {
+        /// Handles given.
+        handles: usize,
+        /// Control points free to move.
+        free: usize,
+    },
+    /// A triangle names a vertex beyond the positions, or the index list is not a whole
+    /// number of triangles.
+    InvalidTriangles {
+        /// The first bad entry of the index list.
+        index: usize,
+    },
+    /// The free control points cannot change the enclosed volume (all pinned, or the mesh
+    /// encloses nothing they influence).
+    VolumeUnreachable,
 }
 
 impl fmt::Display for FfdError {
@@ -122,6 +139,19 @@ impl fmt::Display for FfdError {
             Self::TooManyPoints { count } => {
                 write!(f, "{count} points are more than a binding can index")
             }
+            Self::TooManyHandles { handles, free } => write!(
+                f,
+                "{handles} handles are more than the {free} free control points can meet"
+            ),
+            Self::InvalidTriangles { index } => write!(
+                f,
+                "triangle index list entry {index} is out of range (or the list is not a \
+                 whole number of triangles)"
+            ),
+            Self::VolumeUnreachable => write!(
+                f,
+                "the free control points cannot change the enclosed volume"
+            ),
         }
     }
 }

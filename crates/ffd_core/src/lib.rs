@@ -46,12 +46,14 @@
 
 mod basis;
 mod binding;
+pub mod direct;
 mod error;
 mod frame;
 mod kernel;
 mod lattice;
 pub mod reference;
 mod resample;
+mod volume;
 
 pub use basis::{
     AxisBasis, MAX_BSPLINE_DEGREE, MAX_DIVISIONS, bernstein, bernstein_all, bspline_nonzero,
@@ -60,6 +62,7 @@ pub use binding::{Binding, DeformTargets};
 pub use error::FfdError;
 pub use frame::Frame;
 pub use lattice::{Lattice, OutsidePolicy};
+pub use volume::mesh_volume;
 
 /// n' ∝ cof(J)·n: how a normal transforms under a deformation with Jacobian `j`,
 /// normalized. Unlike J·n it stays perpendicular to the deformed surface under

@@ -1,0 +1,202 @@
+//! Direct manipulation (Hsu, Hughes & Kaufman, *Direct Manipulation of Free-Form
+//! Deformations*, SIGGRAPH 1992): move points *of the object* and solve for the smallest
+//! change of the control points that puts them there.
+//!
+//! Eq. (3) is linear in the control points (with NURBS weights held fixed):
+//! X(p) = X_rest(p) + Σ_a R_a(p)·ΔP_a, where R_a(p) = B_i(s)·B_j(t)·B_k(u) (times
+//! w_a / Σ w·B for a rational lattice). For handles c = 1..m, B_ca = R_a(p_c), and the
+//! minimum-norm ΔP with B·ΔP = q − X(p) is ΔP = Bᵀ (B Bᵀ)⁻¹ (q − X(p)), the same B for
+//! x, y and z.
+
+use glam::{DVec3, UVec3, Vec3};
+
+use crate::{FfdError, Lattice, OutsidePolicy};
+
+/// Relative Tikhonov term: (B Bᵀ + λ I) with λ = `REGULARISATION` × mean diagonal of B Bᵀ.
+/// Small enough that well-posed handles land within ~1e-6 of their targets, large enough
+/// that coincident or conflicting handles give their least-squares compromise instead of
+/// a singular solve.
+pub const REGULARISATION: f64 = 1e-9;
+
+impl Lattice {
+    /// R_a(x) for every control point a (flat index): the coefficient of P_a in eq. (3) at
+    /// rest-space point `x`, in f64. They sum to 1 inside the box. Outside it, they are
+    /// those of the nearest boundary point (`FollowBoundary`) or all zero (`Unaffected`).
+    pub fn influence(&self, x: Vec3, out: &mut [f64]) -> Result<(), FfdError> {
+        let n = self.point_count();
+        if out.len() != n {
+            return Err(FfdError::LengthMismatch {
+                what: "influence",
+                expected: n,
+                actual: out.len(),
+            });
+        }
+        out.fill(0.0);
+        let stu = self.local(x);
+        if !stu.is_finite() {
+            return Err(FfdError::NonFinite {
+                what: "point",
+                index: 0,
+            });
+        }
+        let inside =
+            stu.cmpge(Vec3::splat(-1e-5)).all() && stu.cmple(Vec3::splat(1.0 + 1e-5)).all();
+        if !inside && self.outside_policy() == OutsidePolicy::Unaffected {
+            return Ok(());
+        }
+        let d = self.divisions();
+        let mut b = [[0.0f32; crate::MAX_DIVISIONS as usize + 1]; 3];
+        for a in 0..3 {
+            self.bases()[a].evaluate(d[a], stu[a].clamp(0.0, 1.0), &mut b[a], None);
+        }
+        let (ny, nz) = (d.y as usize + 1, d.z as usize + 1);
+        for i in 0..=d.x as usize {
+            for j in 0..ny {
+                let bij = b[0][i] as f64 * b[1][j] as f64;
+                if bij == 0.0 {
+                    continue;
+                }
+                for k in 0..nz {
+                    out[(i * ny + j) * nz + k] = bij * b[2][k] as f64;
+                }
+            }
+        }
+        // Rational: R_a = w_a·B_a / Σ w·B.
+        if let Some(w) = self.weights() {
+            let total: f64 = out.iter().zip(w).map(|(r, w)| r * *w as f64).sum();
+            if total > 0.0 {
+                for (r, w) in out.iter_mut().zip(w) {
+                    *r *= *w as f64 / total;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Moves the control points by the smallest change (least norm, pinned points
+    /// excluded) that takes each handle's rest-space point `handles[c].0` to its target
+    /// `handles[c].1`: afterwards `deform_point(p_c) == q_c` for well-posed handles.
+    ///
+    /// Coincident or conflicting handles get the regularised least-squares compromise
+    /// (see [`REGULARISATION`]); never NaN. A handle that no free control point influences
+    /// (outside the box with [`OutsidePolicy::Unaffected`]) is ignored. Errors, leaving the lattice as it was: more
+    /// handles than free control points, a pinned index out of range, non-finite input.
+    pub fn drag_points(
+        &mut self,
+        handles: &[(Vec3, Vec3)],
+        pinned: &[UVec3],
+    ) -> Result<(), FfdError> {
+        let n = self.point_count();
+        let mut free = vec![true; n];
+        for p in pinned {
+            let i = self
+                .index_of(*p)
+                .ok_or(FfdError::IndexOutOfRange { ijk: p.to_array() })?;
+            free[i] = false;
+        }
+        let free: Vec<usize> = (0..n).filter(|i| free[*i]).collect();
+        if handles.len() > free.len() {
+            return Err(FfdError::TooManyHandles {
+                handles: handles.len(),
+                free: free.len(),
+            });
+        }
+        if let Some(index) = handles
+            .iter()
+            .position(|(p, q)| !(p.is_finite() && q.is_finite()))
+        {
+            return Err(FfdError::NonFinite {
+                what: "handle",
+                index,
+            });
+        }
+        // B (m × free) and the residuals r = q − X(p). A handle no free point influences
+        // (outside the box with `Unaffected`, or only near pinned points) cannot move and
+        // is left out.
+        let mut row = vec![0.0; n];
+        let mut b = Vec::with_capacity(handles.len() * free.len());
+        let mut r = Vec::with_capacity(handles.len());
+        for (p, q) in handles {
+            self.influence(*p, &mut row)?;
+            if free.iter().all(|&a| row[a] == 0.0) {
+                continue;
+            }
+            b.extend(free.iter().map(|&a| row[a]));
+            r.push(q.as_dvec3() - self.deform_point(*p).as_dvec3());
+        }
+        let m = r.len();
+        if m == 0 {
+            return Ok(());
+        }
+        // (B Bᵀ + λ I) y = r, then ΔP = Bᵀ y.
+        let nf = free.len();
+        let mut g = vec![0.0f64; m * m];
+        for c in 0..m {
+            for e in 0..=c {
+                let dot: f64 = (0..nf).map(|f| b[c * nf + f] * b[e * nf + f]).sum();
+                g[c * m + e] = dot;
+                g[e * m + c] = dot;
+            }
+        }
+        let mean_diag = (0..m).map(|c| g[c * m + c]).sum::<f64>() / m as f64;
+        let lambda = REGULARISATION * mean_diag.max(f64::MIN_POSITIVE);
+        for c in 0..m {
+            g[c * m + c] += lambda;
+        }
+        let y = cholesky_solve(&mut g, m, &r).ok_or(FfdError::NonFinite {
+            what: "handle system",
+            index: 0,
+        })?;
+        let mut points = self.points().to_vec();
+        for (f, &a) in free.iter().enumerate() {
+            let dp: DVec3 = (0..m).map(|c| y[c] * b[c * nf + f]).sum();
+            points[a] += dp.as_vec3();
+        }
+        if points.iter().any(|p| !p.is_finite()) {
+            return Err(FfdError::NonFinite {
+                what: "control point",
+                index: points.iter().position(|p| !p.is_finite()).unwrap_or(0),
+            });
+        }
+        self.points_mut().copy_from_slice(&points);
+        Ok(())
+    }
+}
+
+/// Solves G·y = r for symmetric positive definite G (m × m, row-major, overwritten by its
+/// Cholesky factor), three right-hand sides at once. `None` if G is not positive definite.
+fn cholesky_solve(g: &mut [f64], m: usize, r: &[DVec3]) -> Option<Vec<DVec3>> {
+    for j in 0..m {
+        let mut d = g[j * m + j];
+        for k in 0..j {
+            d -= g[j * m + k] * g[j * m + k];
+        }
+        if d.is_nan() || d <= 0.0 {
+            return None;
+        }
+        let d = d.sqrt();
+        g[j * m + j] = d;
+        for i in j + 1..m {
+            let mut s = g[i * m + j];
+            for k in 0..j {
+                s -= g[i * m + k] * g[j * m + k];
+            }
+            g[i * m + j] = s / d;
+        }
+    }
+    // L z = r, then Lᵀ y = z.
+    let mut z = r.to_vec();
+    for i in 0..m {
+        for k in 0..i {
+            z[i] = z[i] - z[k] * g[i * m + k];
+        }
+        z[i] /= g[i * m + i];
+    }
+    for i in (0..m).rev() {
+        for k in i + 1..m {
+            z[i] = z[i] - z[k] * g[k * m + i];
+        }
+        z[i] /= g[i * m + i];
+    }
+    z.iter().all(|v| v.is_finite()).then_some(z)
+}

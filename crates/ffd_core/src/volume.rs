@@ -1,0 +1,145 @@
+//! Enclosed volume and its preservation (after Hahmann et al., *Volume-preserving FFD*,
+//! 2012).
+//!
+//! The signed volume of a closed triangle mesh is V = ⅙ Σ X_a·(X_b × X_c). Every term
+//! has one x, one y and one z factor, so V is linear in all the x coordinates together
+//! (y and z held fixed), and so on; the deformed vertices are linear in the control
+//! points. Hence moving the free control points along x only changes V linearly, and one
+//! step along ∂V/∂P_x meets a target exactly. [`Lattice::preserve_volume`] spreads the
+//! correction over the three axes, a third each, each step exact.
+
+use glam::{DVec3, UVec3, Vec3};
+
+use crate::{Binding, FfdError, Lattice};
+
+/// Checks a triangle list against a vertex count.
+fn check_triangles(vertex_count: usize, triangles: &[u32]) -> Result<(), FfdError> {
+    if !triangles.len().is_multiple_of(3) {
+        return Err(FfdError::InvalidTriangles {
+            index: triangles.len(),
+        });
+    }
+    match triangles.iter().position(|&i| i as usize >= vertex_count) {
+        Some(index) => Err(FfdError::InvalidTriangles { index }),
+        None => Ok(()),
+    }
+}
+
+/// ⅙ Σ X_a·(X_b × X_c) over the triangles (a, b, c), in f64.
+fn volume_f64(positions: &[Vec3], triangles: &[u32]) -> f64 {
+    triangles
+        .chunks_exact(3)
+        .map(|t| {
+            let [a, b, c] = [t[0], t[1], t[2]].map(|i| positions[i as usize].as_dvec3());
+            a.dot(b.cross(c))
+        })
+        .sum::<f64>()
+        / 6.0
+}
+
+/// The signed volume enclosed by a closed triangle mesh (counter-clockwise faces seen
+/// from outside give a positive volume): ⅙ Σ X_a·(X_b × X_c), summed in f64. Triangle
+/// indices out of range count as no triangle; use [`Lattice::preserve_volume`]'s checks
+/// where input is untrusted.
+pub fn mesh_volume(positions: &[Vec3], triangles: &[u32]) -> f32 {
+    let valid: Vec<u32> = triangles
+        .chunks_exact(3)
+        .filter(|t| t.iter().all(|&i| (i as usize) < positions.len()))
+        .flatten()
+        .copied()
+        .collect();
+    volume_f64(positions, &valid) as f32
+}
+
+impl Lattice {
+    /// Moves the free control points (all but `pinned`) so that the mesh with rest
+    /// vertices `rest_positions` and `triangles`, deformed by this lattice, encloses
+    /// `target_volume` (to 1e-6 relative, a few steps at most). The change is spread over
+    /// every free point, in proportion to how much it changes the volume, and over the
+    /// three axes.
+    ///
+    /// Errors leave the lattice as it was: bad triangles, non-finite input, a pinned index
+    /// out of range, or free points that cannot change the volume.
+    pub fn preserve_volume(
+        &mut self,
+        rest_positions: &[Vec3],
+        triangles: &[u32],
+        target_volume: f32,
+        pinned: &[UVec3],
+    ) -> Result<(), FfdError> {
+        check_triangles(rest_positions.len(), triangles)?;
+        if !target_volume.is_finite() {
+            return Err(FfdError::NonFinite {
+                what: "target volume",
+                index: 0,
+            });
+        }
+        let n = self.point_count();
+        let mut free = vec![true; n];
+        for p in pinned {
+            let i = self
+                .index_of(*p)
+                .ok_or(FfdError::IndexOutOfRange { ijk: p.to_array() })?;
+            free[i] = false;
+        }
+        let binding = Binding::new(self, rest_positions)?;
+        // R_a(v) for every vertex, computed once: the layout does not change.
+        let mut influence = vec![0.0f64; rest_positions.len() * n];
+        for (v, p) in rest_positions.iter().enumerate() {
+            self.influence(*p, &mut influence[v * n..(v + 1) * n])?;
+        }
+        let target = target_volume as f64;
+        let mut work = self.clone();
+        let mut deformed = vec![Vec3::ZERO; rest_positions.len()];
+        let mut step = 0;
+        loop {
+            binding.deform_positions(&work, &mut deformed)?;
+            let volume = volume_f64(&deformed, triangles);
+            let deficit = target - volume;
+            if deficit.abs() <= 1e-6 * target.abs().max(f64::MIN_POSITIVE) {
+                break;
+            }
+            if step == 12 {
+                break; // rounding: as close as f32 control points get
+            }
+            // ∂V/∂X_v = ⅙ Σ over v's triangles of the cross product of the other two.
+            let mut dv = vec![DVec3::ZERO; deformed.len()];
+            for t in triangles.chunks_exact(3) {
+                let [a, b, c] = [t[0], t[1], t[2]].map(|i| i as usize);
+                let [xa, xb, xc] = [a, b, c].map(|i| deformed[i].as_dvec3());
+                dv[a] += xb.cross(xc) / 6.0;
+                dv[b] += xc.cross(xa) / 6.0;
+                dv[c] += xa.cross(xb) / 6.0;
+            }
+            // ∂V/∂P_a = Σ_v R_a(v) ∂V/∂X_v, for the free points.
+            let mut grad = vec![DVec3::ZERO; n];
+            for (v, d) in dv.iter().enumerate() {
+                for (a, r) in influence[v * n..(v + 1) * n].iter().enumerate() {
+                    if *r != 0.0 && free[a] {
+                        grad[a] += *d * *r;
+                    }
+                }
+            }
+            // One axis per step, a third of the deficit then half the rest then all of it.
+            let axis = step % 3;
+            let share = deficit / (3 - axis) as f64;
+            let norm2: f64 = grad.iter().map(|g| g[axis] * g[axis]).sum();
+            step += 1;
+            if norm2 == 0.0 {
+                if grad.iter().all(|g| *g == DVec3::ZERO) {
+                    return Err(FfdError::VolumeUnreachable);
+                }
+                continue;
+            }
+            let alpha = share / norm2;
+            for (p, g) in work.points_mut().iter_mut().zip(&grad) {
+                p[axis] += (alpha * g[axis]) as f32;
+            }
+            if work.points().iter().any(|p| !p.is_finite()) {
+                return Err(FfdError::VolumeUnreachable);
+            }
+        }
+        *self = work;
+        Ok(())
+    }
+}

@@ -1,0 +1,430 @@
+//! Direct manipulation and volume preservation against plain, independent computations:
+//! basis values by the binomial formula and the Cox–de Boor recurrence as they read, the
+//! minimum-norm solution by Gauss–Jordan elimination in f64, volumes summed by hand.
+
+use ffd_core::{AxisBasis, FfdError, Frame, Lattice, OutsidePolicy, mesh_volume};
+use glam::{DVec3, UVec3, Vec3};
+
+/// A small deterministic generator (xorshift), so failures reproduce.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> f32 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        (self.0 >> 40) as f32 / (1u64 << 24) as f32
+    }
+    fn range(&mut self, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * self.next()
+    }
+    fn vec(&mut self, lo: f32, hi: f32) -> Vec3 {
+        Vec3::new(self.range(lo, hi), self.range(lo, hi), self.range(lo, hi))
+    }
+}
+
+fn binomial(n: u32, k: u32) -> f64 {
+    (0..k).fold(1.0, |acc, i| acc * (n - i) as f64 / (i + 1) as f64)
+}
+
+/// N_{i,p}(s) by Cox–de Boor, 0/0 := 0, the last interval closed at s = 1.
+fn cox_de_boor(knots: &[f64], i: usize, p: usize, s: f64) -> f64 {
+    if p == 0 {
+        let last = knots[i + 1] == 1.0 && s == 1.0 && knots[i] < 1.0;
+        return if (knots[i] <= s && s < knots[i + 1]) || last {
+            1.0
+        } else {
+            0.0
+        };
+    }
+    let left = knots[i + p] - knots[i];
+    let right = knots[i + p + 1] - knots[i + 1];
+    let a = if left > 0.0 {
+        (s - knots[i]) / left * cox_de_boor(knots, i, p - 1, s)
+    } else {
+        0.0
+    };
+    let b = if right > 0.0 {
+        (knots[i + p + 1] - s) / right * cox_de_boor(knots, i + 1, p - 1, s)
+    } else {
+        0.0
+    };
+    a + b
+}
+
+/// All basis values of one axis at s, written as the textbook formulas read.
+fn literal_basis(basis: AxisBasis, divisions: u32, s: f64) -> Vec<f64> {
+    let n = divisions;
+    match basis {
+        AxisBasis::Bernstein => (0..=n)
+            .map(|i| binomial(n, i) * s.powi(i as i32) * (1.0 - s).powi((n - i) as i32))
+            .collect(),
+        AxisBasis::BSpline { degree } => {
+            let p = degree as usize;
+            let spans = (n as usize + 1 - p) as f64;
+            // Clamped uniform: p + 1 zeros, interior knots k/spans, p + 1 ones.
+            let knots: Vec<f64> = (0..n as usize + p + 2)
+                .map(|k| ((k as f64 - p as f64) / spans).clamp(0.0, 1.0))
+                .collect();
+            (0..=n as usize)
+                .map(|i| cox_de_boor(&knots, i, p, s))
+                .collect()
+        }
+    }
+}
+
+/// R_a(x) for every control point, from the literal bases and the textbook rational map.
+fn literal_influence(l: &Lattice, x: Vec3) -> Vec<f64> {
+    let stu = l.local(x).as_dvec3().clamp(DVec3::ZERO, DVec3::ONE);
+    let d = l.divisions();
+    let b: Vec<Vec<f64>> = (0..3)
+        .map(|a| literal_basis(l.bases()[a], d[a], stu[a]))
+        .collect();
+    let mut r = Vec::new();
+    for i in 0..=d.x as usize {
+        for j in 0..=d.y as usize {
+            for k in 0..=d.z as usize {
+                r.push(b[0][i] * b[1][j] * b[2][k]);
+            }
+        }
+    }
+    if let Some(w) = l.weights() {
+        let total: f64 = r.iter().zip(w).map(|(r, w)| r * *w as f64).sum();
+        for (r, w) in r.iter_mut().zip(w) {
+            *r *= *w as f64 / total;
+        }
+    }
+    r
+}
+
+/// Inverts a small dense matrix by Gauss–Jordan elimination with partial pivoting.
+fn inverse(mut a: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
+    let m = a.len();
+    let mut inv: Vec<Vec<f64>> = (0..m)
+        .map(|i| (0..m).map(|j| f64::from(u8::from(i == j))).collect())
+        .collect();
+    for col in 0..m {
+        let pivot = (col..m)
+            .max_by(|x, y| a[*x][col].abs().total_cmp(&a[*y][col].abs()))
+            .unwrap();
+        a.swap(col, pivot);
+        inv.swap(col, pivot);
+        let d = a[col][col];
+        for j in 0..m {
+            a[col][j] /= d;
+            inv[col][j] /= d;
+        }
+        for i in (0..m).filter(|i| *i != col) {
+            let f = a[i][col];
+            for j in 0..m {
+                a[i][j] -= f * a[col][j];
+                inv[i][j] -= f * inv[col][j];
+            }
+        }
+    }
+    inv
+}
+
+/// A random lattice on a skewed frame: basis, divisions, moved points, maybe weights.
+fn random_lattice(rng: &mut Rng, case: usize) -> Lattice {
+    let frame = Frame::new(
+        Vec3::new(-1.0, -0.5, 0.3),
+        Vec3::new(2.0, 0.2, 0.0),
+        Vec3::new(0.3, 1.5, 0.1),
+        Vec3::new(0.0, -0.2, 1.8),
+    )
+    .unwrap();
+    let (divisions, basis) = match case % 4 {
+        0 => (UVec3::new(1, 2, 3), AxisBasis::Bernstein),
+        1 => (UVec3::splat(3), AxisBasis::Bernstein),
+        2 => (UVec3::new(4, 5, 3), AxisBasis::BSpline { degree: 2 }),
+        _ => (UVec3::splat(5), AxisBasis::BSpline { degree: 3 }),
+    };
+    let mut l = Lattice::with_bases(frame, divisions, [basis; 3]).unwrap();
+    for p in l.points_mut() {
+        *p += rng.vec(-0.15, 0.15);
+    }
+    if case.is_multiple_of(3) {
+        let w: Vec<f32> = (0..l.point_count()).map(|_| rng.range(0.5, 2.0)).collect();
+        l.set_weights(Some(w)).unwrap();
+    }
+    l
+}
+
+fn rest_point_inside(l: &Lattice, rng: &mut Rng) -> Vec3 {
+    l.frame().world(rng.vec(0.05, 0.95))
+}
+
+#[test]
+fn drag_points_is_the_minimum_norm_solution_and_lands_on_the_targets() {
+    let mut rng = Rng(0x9e3779b97f4a7c15);
+    for case in 0..48 {
+        let mut l = random_lattice(&mut rng, case);
+        let m = 1 + case % 8;
+        let handles: Vec<(Vec3, Vec3)> = (0..m)
+            .map(|_| {
+                let p = rest_point_inside(&l, &mut rng);
+                (p, l.deform_point(p) + rng.vec(-0.3, 0.3))
+            })
+            .collect();
+        let pinned: Vec<UVec3> = if case % 2 == 0 {
+            vec![UVec3::ZERO, l.divisions()]
+        } else {
+            vec![]
+        };
+        let before = l.clone();
+        l.drag_points(&handles, &pinned).unwrap();
+        // The plain solve: B over the free points, ΔP = Bᵀ (B Bᵀ)⁻¹ r.
+        let n = before.point_count();
+        let free: Vec<usize> = (0..n)
+            .filter(|a| !pinned.iter().any(|p| before.index_of(*p) == Some(*a)))
+            .collect();
+        let b: Vec<Vec<f64>> = handles
+            .iter()
+            .map(|(p, _)| {
+                let r = literal_influence(&before, *p);
+                free.iter().map(|a| r[*a]).collect()
+            })
+            .collect();
+        let r: Vec<DVec3> = handles
+            .iter()
+            .map(|(p, q)| q.as_dvec3() - before.deform_point(*p).as_dvec3())
+            .collect();
+        let g: Vec<Vec<f64>> = (0..m)
+            .map(|c| {
+                (0..m)
+                    .map(|e| (0..free.len()).map(|f| b[c][f] * b[e][f]).sum())
+                    .collect()
+            })
+            .collect();
+        let gi = inverse(g);
+        let y: Vec<DVec3> = (0..m)
+            .map(|c| (0..m).map(|e| r[e] * gi[c][e]).sum())
+            .collect();
+        for (f, &a) in free.iter().enumerate() {
+            let expected: DVec3 = (0..m).map(|c| y[c] * b[c][f]).sum();
+            let got = (l.points()[a] - before.points()[a]).as_dvec3();
+            assert!(
+                (got - expected).length() < 2e-4 * (1.0 + expected.length()),
+                "case {case}, point {a}: {got} vs {expected}"
+            );
+        }
+        for p in &pinned {
+            assert_eq!(
+                l.point(*p),
+                before.point(*p),
+                "case {case}: pinned point moved"
+            );
+        }
+        for (c, (p, q)) in handles.iter().enumerate() {
+            let d = l.deform_point(*p).distance(*q);
+            assert!(d < 1e-3, "case {case}, handle {c}: {d} from its target");
+        }
+    }
+}
+
+#[test]
+fn two_drags_equal_one_to_the_final_targets() {
+    let mut rng = Rng(12345);
+    for case in 0..8 {
+        let start = random_lattice(&mut rng, case);
+        let points: Vec<Vec3> = (0..3)
+            .map(|_| rest_point_inside(&start, &mut rng))
+            .collect();
+        let first: Vec<(Vec3, Vec3)> = points
+            .iter()
+            .map(|p| (*p, *p + rng.vec(-0.2, 0.2)))
+            .collect();
+        let last: Vec<(Vec3, Vec3)> = points
+            .iter()
+            .map(|p| (*p, *p + rng.vec(-0.2, 0.2)))
+            .collect();
+        let mut twice = start.clone();
+        twice.drag_points(&first, &[]).unwrap();
+        twice.drag_points(&last, &[]).unwrap();
+        let mut once = start.clone();
+        once.drag_points(&last, &[]).unwrap();
+        for (a, b) in twice.points().iter().zip(once.points()) {
+            assert!(a.distance(*b) < 1e-4, "case {case}: {a} vs {b}");
+        }
+    }
+}
+
+#[test]
+fn influence_matches_the_literal_bases() {
+    let mut rng = Rng(777);
+    for case in 0..16 {
+        let l = random_lattice(&mut rng, case);
+        let p = rest_point_inside(&l, &mut rng);
+        let mut got = vec![0.0; l.point_count()];
+        l.influence(p, &mut got).unwrap();
+        for (a, (g, e)) in got.iter().zip(literal_influence(&l, p)).enumerate() {
+            assert!((g - e).abs() < 1e-6, "case {case}, point {a}: {g} vs {e}");
+        }
+    }
+}
+
+#[test]
+fn bad_handles_are_errors_and_leave_the_lattice() {
+    let mut l = Lattice::from_aabb(Vec3::ZERO, Vec3::ONE, UVec3::splat(1)).unwrap();
+    let before = l.clone();
+    let h = (Vec3::splat(0.5), Vec3::splat(0.6));
+    let all: Vec<UVec3> = (0..8).map(|i| l.ijk_of(i)).collect();
+    assert_eq!(
+        l.drag_points(&[h], &all),
+        Err(FfdError::TooManyHandles {
+            handles: 1,
+            free: 0
+        })
+    );
+    assert_eq!(
+        l.drag_points(&[h], &[UVec3::new(2, 0, 0)]),
+        Err(FfdError::IndexOutOfRange { ijk: [2, 0, 0] })
+    );
+    assert!(matches!(
+        l.drag_points(&[(Vec3::NAN, Vec3::ONE)], &[]),
+        Err(FfdError::NonFinite {
+            what: "handle",
+            index: 0
+        })
+    ));
+    assert_eq!(l, before);
+    // One point pulled two ways: the compromise, halfway, and nothing NaN.
+    let p = Vec3::splat(0.5);
+    l.drag_points(&[(p, p + Vec3::X * 0.2), (p, p - Vec3::X * 0.2)], &[])
+        .unwrap();
+    assert!(l.points().iter().all(|q| q.is_finite()));
+    assert!(l.deform_point(p).distance(p) < 1e-4);
+    // Unaffected and outside: the handle cannot move anything.
+    let mut u = before.clone();
+    u.set_outside_policy(OutsidePolicy::Unaffected);
+    u.drag_points(&[(Vec3::splat(2.0), Vec3::splat(3.0))], &[])
+        .unwrap();
+    assert_eq!(u.points(), before.points());
+}
+
+/// A closed UV sphere (radius `r`), outward-facing triangles.
+fn sphere(r: f32, rings: u32, segments: u32) -> (Vec<Vec3>, Vec<u32>) {
+    let mut p = vec![Vec3::Y * r];
+    for i in 1..rings {
+        let theta = std::f32::consts::PI * i as f32 / rings as f32;
+        for j in 0..segments {
+            let phi = std::f32::consts::TAU * j as f32 / segments as f32;
+            p.push(
+                Vec3::new(
+                    theta.sin() * phi.cos(),
+                    theta.cos(),
+                    theta.sin() * phi.sin(),
+                ) * r,
+            );
+        }
+    }
+    p.push(-Vec3::Y * r);
+    let ring = |i: u32, j: u32| 1 + (i - 1) * segments + j % segments;
+    let mut t = Vec::new();
+    for j in 0..segments {
+        t.extend([0, ring(1, j + 1), ring(1, j)]);
+        let last = p.len() as u32 - 1;
+        t.extend([last, ring(rings - 1, j), ring(rings - 1, j + 1)]);
+    }
+    for i in 1..rings - 1 {
+        for j in 0..segments {
+            let (a, b, c, d) = (
+                ring(i, j),
+                ring(i, j + 1),
+                ring(i + 1, j),
+                ring(i + 1, j + 1),
+            );
+            t.extend([a, b, d, a, d, c]);
+        }
+    }
+    (p, t)
+}
+
+/// The unit cube [0, 1]³, twelve outward triangles.
+fn cube() -> (Vec<Vec3>, Vec<u32>) {
+    let p: Vec<Vec3> = (0..8)
+        .map(|i| Vec3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32))
+        .collect();
+    let t = vec![
+        0, 2, 3, 0, 3, 1, // z = 0
+        4, 5, 7, 4, 7, 6, // z = 1
+        0, 1, 5, 0, 5, 4, // y = 0
+        2, 6, 7, 2, 7, 3, // y = 1
+        0, 4, 6, 0, 6, 2, // x = 0
+        1, 3, 7, 1, 7, 5, // x = 1
+    ];
+    (p, t)
+}
+
+#[test]
+fn mesh_volume_of_a_cube_and_a_sphere() {
+    let (p, t) = cube();
+    assert!((mesh_volume(&p, &t) - 1.0).abs() < 1e-6);
+    let (p, t) = sphere(1.0, 64, 128);
+    let exact = 4.0 / 3.0 * std::f32::consts::PI;
+    assert!((mesh_volume(&p, &t) - exact).abs() / exact < 2e-3);
+}
+
+#[test]
+fn preserve_volume_restores_the_rest_volume_with_pins_fixed() {
+    let mut rng = Rng(4242);
+    for (name, (p, t)) in [("sphere", sphere(0.9, 24, 48)), ("cube", cube())] {
+        for case in 0..6 {
+            let mut l = Lattice::with_bases(
+                Frame::from_aabb(Vec3::splat(-1.0), Vec3::splat(1.2)).unwrap(),
+                UVec3::splat(3),
+                [if case % 2 == 0 {
+                    AxisBasis::Bernstein
+                } else {
+                    AxisBasis::BSpline { degree: 2 }
+                }; 3],
+            )
+            .unwrap();
+            let rest = mesh_volume(&p, &t);
+            for q in l.points_mut() {
+                *q += rng.vec(-0.25, 0.25);
+            }
+            let pinned = [UVec3::new(3, 3, 3), UVec3::new(1, 2, 0)];
+            let before = l.clone();
+            l.preserve_volume(&p, &t, rest, &pinned).unwrap();
+            let binding = ffd_core::Binding::new(&l, &p).unwrap();
+            let mut out = vec![Vec3::ZERO; p.len()];
+            binding.deform_positions(&l, &mut out).unwrap();
+            let v = mesh_volume(&out, &t);
+            assert!(
+                (v - rest).abs() / rest < 1e-4,
+                "{name} {case}: {v} vs {rest}"
+            );
+            for pin in pinned {
+                assert_eq!(l.point(pin), before.point(pin));
+            }
+            // Spread over the lattice: more than one point moved.
+            let moved = l
+                .points()
+                .iter()
+                .zip(before.points())
+                .filter(|(a, b)| a.distance(**b) > 1e-6)
+                .count();
+            assert!(moved > 8, "{name} {case}: only {moved} points moved");
+        }
+    }
+    // Bad input: an error, and the lattice as it was.
+    let (p, t) = cube();
+    let mut l = Lattice::from_aabb(Vec3::ZERO, Vec3::ONE, UVec3::splat(1)).unwrap();
+    let before = l.clone();
+    assert_eq!(
+        l.preserve_volume(&p, &t[..5], 1.0, &[]),
+        Err(FfdError::InvalidTriangles { index: 5 })
+    );
+    assert_eq!(
+        l.preserve_volume(&p, &[0, 1, 99], 1.0, &[]),
+        Err(FfdError::InvalidTriangles { index: 2 })
+    );
+    let all: Vec<UVec3> = (0..8).map(|i| l.ijk_of(i)).collect();
+    assert_eq!(
+        l.preserve_volume(&p, &t, 2.0, &all),
+        Err(FfdError::VolumeUnreachable)
+    );
+    assert_eq!(l, before);
+}
