@@ -19,6 +19,19 @@ use crate::{FfdError, Lattice, OutsidePolicy};
 pub const REGULARISATION: f64 = 1e-9;
 
 impl Lattice {
+    /// By flat index: true for the control points not in `pinned`. Fails on a pinned
+    /// index outside the lattice.
+    pub(crate) fn free_mask(&self, pinned: &[UVec3]) -> Result<Vec<bool>, FfdError> {
+        let mut free = vec![true; self.point_count()];
+        for p in pinned {
+            let i = self
+                .index_of(*p)
+                .ok_or(FfdError::IndexOutOfRange { ijk: p.to_array() })?;
+            free[i] = false;
+        }
+        Ok(free)
+    }
+
     /// R_a(x) for every control point a (flat index): the coefficient of P_a in eq. (3) at
     /// rest-space point `x`, in f64. They sum to 1 inside the box. Outside it, they are
     /// those of the nearest boundary point (`FollowBoundary`) or all zero (`Unaffected`).
@@ -87,13 +100,7 @@ impl Lattice {
         pinned: &[UVec3],
     ) -> Result<(), FfdError> {
         let n = self.point_count();
-        let mut free = vec![true; n];
-        for p in pinned {
-            let i = self
-                .index_of(*p)
-                .ok_or(FfdError::IndexOutOfRange { ijk: p.to_array() })?;
-            free[i] = false;
-        }
+        let free = self.free_mask(pinned)?;
         let free: Vec<usize> = (0..n).filter(|i| free[*i]).collect();
         if handles.len() > free.len() {
             return Err(FfdError::TooManyHandles {

@@ -75,13 +75,7 @@ impl Lattice {
             });
         }
         let n = self.point_count();
-        let mut free = vec![true; n];
-        for p in pinned {
-            let i = self
-                .index_of(*p)
-                .ok_or(FfdError::IndexOutOfRange { ijk: p.to_array() })?;
-            free[i] = false;
-        }
+        let free = self.free_mask(pinned)?;
         let binding = Binding::new(self, rest_positions)?;
         // R_a(v) for every vertex, computed once: the layout does not change.
         let mut influence = vec![0.0f64; rest_positions.len() * n];
