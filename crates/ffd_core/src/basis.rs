@@ -46,10 +46,14 @@ impl AxisBasis {
         }
     }
 
-    /// Number of polynomial pieces (knot spans) along the axis: 1 for Bernstein.
+    /// Number of polynomial pieces (knot spans) along the axis: 1 for Bernstein. A degree
+    /// above the divisions (which [`AxisBasis::validate`] refuses) counts as one span
+    /// rather than underflowing.
     #[inline]
     pub fn span_count(self, divisions: u32) -> u32 {
-        divisions + 1 - self.degree(divisions)
+        (divisions + 1)
+            .saturating_sub(self.degree(divisions))
+            .max(1)
     }
 
     /// Checks the degree against the divisions.
@@ -291,5 +295,15 @@ mod tests {
         assert!(AxisBasis::BSpline { degree: 0 }.validate(0, 3).is_err());
         assert!(AxisBasis::BSpline { degree: 6 }.validate(0, 9).is_err());
         assert!(AxisBasis::BSpline { degree: 3 }.validate(0, 3).is_ok());
+    }
+
+    #[test]
+    fn a_degree_above_the_divisions_does_not_underflow() {
+        let b = AxisBasis::BSpline { degree: 4 };
+        assert!(b.validate(0, 2).is_err());
+        assert_eq!(b.span_count(2), 1);
+        assert_eq!(b.cell(2, 0.7), 0);
+        assert_eq!(b.knot(2, 0), 0.0);
+        assert_eq!(b.knot(2, 8), 1.0);
     }
 }

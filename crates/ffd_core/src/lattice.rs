@@ -214,6 +214,9 @@ impl Lattice {
     }
 
     /// Weight of control point `ijk` (1 for a non-rational lattice).
+    ///
+    /// # Panics
+    /// If `ijk` is out of range.
     pub fn weight(&self, ijk: UVec3) -> f32 {
         let i = self.expect_index(ijk);
         self.weights.as_ref().map_or(1.0, |w| w[i])
@@ -221,9 +224,12 @@ impl Lattice {
 
     /// Sets one NURBS weight, making the lattice rational. Weights must be finite and
     /// positive. X = Σ w·B·P / Σ w·B (rational eq. 3): a larger weight pulls the volume
-    /// towards its control point, even with every point at rest.
+    /// towards its control point, even with every point at rest. An index out of range is
+    /// an error, like a bad weight, and changes nothing.
     pub fn set_weight(&mut self, ijk: UVec3, weight: f32) -> Result<(), FfdError> {
-        let i = self.expect_index(ijk);
+        let i = self.index_of(ijk).ok_or(FfdError::IndexOutOfRange {
+            ijk: ijk.to_array(),
+        })?;
         check_weight(i, weight)?;
         let n = self.points.len();
         self.weights.get_or_insert_with(|| vec![1.0; n])[i] = weight;
@@ -383,6 +389,11 @@ mod tests {
     fn weights_are_checked() {
         let mut l = Lattice::from_aabb(Vec3::ZERO, Vec3::ONE, UVec3::ONE).unwrap();
         assert!(l.set_weight(UVec3::ZERO, 0.0).is_err());
+        assert_eq!(
+            l.set_weight(UVec3::new(9, 0, 0), 2.0),
+            Err(FfdError::IndexOutOfRange { ijk: [9, 0, 0] })
+        );
+        assert!(l.weights().is_none(), "a refused weight changes nothing");
         assert!(l.set_weight(UVec3::ZERO, f32::NAN).is_err());
         assert!(l.weights().is_none());
         l.set_weight(UVec3::ZERO, 2.0).unwrap();
