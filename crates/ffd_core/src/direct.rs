@@ -52,8 +52,8 @@ impl Lattice {
                 index: 0,
             });
         }
-        let inside =
-            stu.cmpge(Vec3::splat(-1e-5)).all() && stu.cmple(Vec3::splat(1.0 + 1e-5)).all();
+        let tol = self.frame().inside_tolerance();
+        let inside = stu.cmpge(Vec3::splat(-tol)).all() && stu.cmple(Vec3::splat(1.0 + tol)).all();
         if !inside && self.outside_policy() == OutsidePolicy::Unaffected {
             return Ok(());
         }

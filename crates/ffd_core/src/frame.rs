@@ -113,6 +113,23 @@ impl Frame {
         self.axes.determinant()
     }
 
+    /// How far local coordinates may leave [0, 1] and still count as inside the box, so
+    /// that points on faces, edges and corners are inside despite rounding: 10⁻⁵, plus the
+    /// f32 rounding of eq. (1) inverted for a point of this box, which grows with the
+    /// distance from the world origin and shrinks with the box's size.
+    pub fn inside_tolerance(&self) -> f32 {
+        let span = 2.0 * self.origin.abs().element_sum()
+            + self.axes.x_axis.abs().element_sum()
+            + self.axes.y_axis.abs().element_sum()
+            + self.axes.z_axis.abs().element_sum();
+        let inv = self.inverse;
+        // ‖A⁻¹‖∞, the largest row sum: how much a world error grows in (s, t, u).
+        let norm = (0..3)
+            .map(|r| inv.x_axis[r].abs() + inv.y_axis[r].abs() + inv.z_axis[r].abs())
+            .fold(0.0, f32::max);
+        1e-5 + 4.0 * f32::EPSILON * span * norm
+    }
+
     /// The length of the longest diagonal-ish measure |S| + |T| + |U|, a size scale for
     /// tolerances.
     #[inline]

@@ -18,10 +18,6 @@ pub(crate) const LANES: usize = 8;
 pub(crate) type Lane = [f32; LANES];
 const MAX_TERMS: usize = MAX_DIVISIONS as usize + 1;
 const MAX_KNOTS: usize = (MAX_DIVISIONS + MAX_BSPLINE_DEGREE + 2) as usize;
-/// Points whose local coordinates leave [0, 1] by less than this count as inside, so
-/// that points on faces, edges and corners are deformed despite rounding.
-pub(crate) const INSIDE_TOLERANCE: f32 = 1e-5;
-
 /// Eight `f32`s in one register, and the handful of operations the kernel needs.
 ///
 /// Two implementations: AVX2 + FMA intrinsics, and plain arrays for other CPUs. The
@@ -419,6 +415,9 @@ pub(crate) struct Plan {
     axes_matrix: Mat3,
     gradients: Mat3,
     outside: OutsidePolicy,
+    /// Local coordinates this far outside [0, 1] still count as inside
+    /// ([`Frame::inside_tolerance`](crate::Frame::inside_tolerance)).
+    inside_tolerance: f32,
 }
 
 /// Positions and Jacobian columns of a chunk.
@@ -470,6 +469,7 @@ impl Plan {
             axes_matrix: frame.axes(),
             gradients: frame.inverse_axes(),
             outside: lattice.outside_policy(),
+            inside_tolerance: lattice.frame().inside_tolerance(),
         }
     }
 
@@ -568,7 +568,7 @@ impl Plan {
             let mut p = arr3(|r| S::store(pos[r]));
             let mut mm = arr33(|a, r| S::store(m[a][r]));
             for l in 0..LANES {
-                let out = offset.iter().any(|o| o[l].abs() > INSIDE_TOLERANCE);
+                let out = offset.iter().any(|o| o[l].abs() > self.inside_tolerance);
                 for a in 0..3 {
                     // A clamped axis does not vary with X, so its column drops out.
                     if offset[a][l] != 0.0 || (unaffected && out) {
@@ -635,7 +635,7 @@ impl Plan {
         if any_outside && self.outside == OutsidePolicy::Unaffected {
             let mut wl = S::store(w);
             for l in 0..LANES {
-                if offset.iter().any(|o| o[l].abs() > INSIDE_TOLERANCE) {
+                if offset.iter().any(|o| o[l].abs() > self.inside_tolerance) {
                     wl[l] = 0.0;
                 }
             }

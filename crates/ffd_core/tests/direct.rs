@@ -428,3 +428,51 @@ fn preserve_volume_restores_the_rest_volume_with_pins_fixed() {
     );
     assert_eq!(l, before);
 }
+
+/// A sheared lattice far from the origin: points exactly on its faces, edges and corners
+/// are inside, so with `Unaffected` they follow a translation of the whole lattice.
+#[test]
+fn faces_of_a_far_sheared_lattice_are_inside() {
+    let frame = Frame::new(
+        Vec3::new(1000.0, -700.0, 400.0),
+        Vec3::new(2.0, 0.3, 0.0),
+        Vec3::new(0.4, 1.9, 0.2),
+        Vec3::new(0.1, -0.3, 2.1),
+    )
+    .unwrap();
+    let mut l = Lattice::with_bases(frame, UVec3::new(2, 3, 2), [AxisBasis::Bernstein; 3])
+        .unwrap()
+        .with_outside_policy(OutsidePolicy::Unaffected);
+    let d = Vec3::new(0.3, -0.2, 0.5);
+    for p in l.points_mut() {
+        *p += d;
+    }
+    let mut on_boundary = Vec::new();
+    for &s in &[0.0f32, 0.5, 1.0] {
+        for &t in &[0.0f32, 0.3, 1.0] {
+            for &u in &[0.0f32, 1.0] {
+                on_boundary.push(frame.world(Vec3::new(s, t, u)));
+            }
+        }
+    }
+    for x in &on_boundary {
+        let moved = l.deform_point(*x) - *x;
+        assert!(
+            (moved - d).length() < 2e-3,
+            "{x}: moved by {moved}, expected {d}"
+        );
+    }
+    let binding = ffd_core::Binding::new(&l, &on_boundary).unwrap();
+    let mut out = vec![Vec3::ZERO; on_boundary.len()];
+    binding.deform_positions(&l, &mut out).unwrap();
+    for (x, o) in on_boundary.iter().zip(&out) {
+        assert!(
+            (*o - *x - d).length() < 2e-3,
+            "{x}: batch moved by {}",
+            *o - *x
+        );
+    }
+    // Clearly outside (a tenth of the box away) stays exactly put.
+    let outside = frame.world(Vec3::new(1.1, 0.5, 0.5));
+    assert_eq!(l.deform_point(outside), outside);
+}
