@@ -22,7 +22,8 @@ use ffd_core::{Binding, Frame, Lattice};
 
 use crate::mesh_io::{add_influence, make_copy, write_full};
 use crate::protocol::{
-    FfdLatticeState, FfdMeshState, FullCost, LatticeShape, MeshBinding, ShapeChange, Shown,
+    FfdLatticeState, FfdMeshState, FullCost, LatticeShape, LayoutId, MeshBinding, ShapeChange,
+    Shown,
 };
 use crate::space::Spaces;
 use crate::warnings::{Problem, Warnings};
@@ -203,14 +204,14 @@ fn rebind_if_needed(
     if layout_same && current.is_some_and(|b| b.mesh_to_lattice == mesh_to_lattice) {
         return true; // moved together with its lattice: nothing to do
     }
-    match bind(&shape.effective, mesh_to_lattice, &state.rest.positions) {
-        Ok((binding, lattice)) => {
-            state.bound = Some(MeshBinding {
-                binding,
-                lattice,
-                layout: shape.layout,
-                mesh_to_lattice,
-            });
+    match bind(
+        &shape.effective,
+        shape.layout,
+        mesh_to_lattice,
+        &state.rest.positions,
+    ) {
+        Ok(bound) => {
+            state.bound = Some(bound);
             state.shown = Shown::Stale;
             warnings.resolve(entity, Problem::BadTransform);
             true
@@ -255,9 +256,10 @@ fn recreate_copy(
 /// and normals and tangents come out in mesh space directly.
 fn bind(
     lattice: &Lattice,
+    layout: LayoutId,
     mesh_to_lattice: Affine3A,
     rest: &[Vec3],
-) -> Result<(Binding, Lattice), ffd_core::FfdError> {
+) -> Result<MeshBinding, ffd_core::FfdError> {
     let inv = mesh_to_lattice.inverse();
     if !inv.is_finite() {
         return Err(ffd_core::FfdError::NonFiniteFrame);
@@ -270,16 +272,15 @@ fn bind(
         inv.transform_vector3(axes.y_axis),
         inv.transform_vector3(axes.z_axis),
     )?;
+    // A binding depends on the layout only; the control points are copied in by
+    // `refresh_mesh_lattice` before every write.
     let in_mesh = Lattice::with_bases(frame, lattice.divisions(), lattice.bases())?;
-    let binding = Binding::new(&in_mesh, rest)?;
-    let mut bound = MeshBinding {
-        binding,
+    Ok(MeshBinding {
+        binding: Binding::new(&in_mesh, rest)?,
         lattice: in_mesh,
-        layout: Default::default(),
+        layout,
         mesh_to_lattice,
-    };
-    refresh_mesh_lattice(lattice, &mut bound);
-    Ok((bound.binding, bound.lattice))
+    })
 }
 
 /// Copies control points, weights and policy from the lattice into its mesh-space image.

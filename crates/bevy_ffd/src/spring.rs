@@ -146,12 +146,9 @@ pub(crate) fn simulate_springs(
         if settled || !finite {
             sim.x.clone_from(&targets);
             sim.v.iter_mut().for_each(|v| *v = Vec3::ZERO);
-            let was_at_rest = sim.at_rest;
-            sim.at_rest = true;
-            if !was_at_rest
-                || shape.effective.points() != effective_points(&shape.control, strength).as_slice()
-            {
-                let eff = effective(&shape.control, shape.control.points(), strength);
+            let was_at_rest = std::mem::replace(&mut sim.at_rest, true);
+            let eff = effective(&shape.control, shape.control.points(), strength);
+            if !was_at_rest || shape.effective.points() != eff.points() {
                 shape.publish(eff, ShapeChange::Other);
             }
             continue;
@@ -175,10 +172,4 @@ pub(crate) fn simulate_springs(
         let eff = effective(&shape.control, &local, strength);
         shape.publish(eff, ShapeChange::Other);
     }
-}
-
-fn effective_points(control: &ffd_core::Lattice, strength: f32) -> Vec<Vec3> {
-    effective(control, control.points(), strength)
-        .points()
-        .to_vec()
 }
