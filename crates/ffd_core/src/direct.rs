@@ -120,40 +120,25 @@ impl Lattice {
         // B (m × free) and the residuals r = q − X(p). A handle no free point influences
         // (outside the box with `Unaffected`, or only near pinned points) cannot move and
         // is left out.
-        let mut row = vec![0.0; n];
-        let mut b = Vec::with_capacity(handles.len() * free.len());
-        let mut r = Vec::with_capacity(handles.len());
-        for (p, q) in handles {
-            self.influence(*p, &mut row)?;
-            if free.iter().all(|&a| row[a] == 0.0) {
-                continue;
-            }
-            b.extend(free.iter().map(|&a| row[a]));
-            r.push(q.as_dvec3() - self.deform_point(*p).as_dvec3());
-        }
-        let m = r.len();
-        if m == 0 {
+        let rows = self.handle_rows(handles.iter().map(|h| h.0), &free)?;
+        if rows.m == 0 {
             return Ok(());
         }
+        let r: Vec<DVec3> = rows
+            .used
+            .iter()
+            .map(|&c| {
+                let (p, q) = handles[c];
+                q.as_dvec3() - self.deform_point(p).as_dvec3()
+            })
+            .collect();
         // (B Bᵀ + λ I) y = r, then ΔP = Bᵀ y.
-        let nf = free.len();
-        let mut g = vec![0.0f64; m * m];
-        for c in 0..m {
-            for e in 0..=c {
-                let dot: f64 = (0..nf).map(|f| b[c * nf + f] * b[e * nf + f]).sum();
-                g[c * m + e] = dot;
-                g[e * m + c] = dot;
-            }
-        }
-        let mean_diag = (0..m).map(|c| g[c * m + c]).sum::<f64>() / m as f64;
-        let lambda = REGULARISATION * mean_diag.max(f64::MIN_POSITIVE);
-        for c in 0..m {
-            g[c * m + c] += lambda;
-        }
-        let y = cholesky_solve(&mut g, m, &r).ok_or(FfdError::NonFinite {
+        let y = rows.solve(&r).ok_or(FfdError::NonFinite {
             what: "handle system",
             index: 0,
         })?;
+        let nf = free.len();
+        let (b, m) = (&rows.b, rows.m);
         let mut points = self.points().to_vec();
         for (f, &a) in free.iter().enumerate() {
             let dp: DVec3 = (0..m).map(|c| y[c] * b[c * nf + f]).sum();
@@ -167,6 +152,85 @@ impl Lattice {
         }
         self.points_mut().copy_from_slice(&points);
         Ok(())
+    }
+}
+
+/// The handle matrix B restricted to the free control points (Hsu et al.'s system).
+pub(crate) struct HandleRows {
+    /// B, m × free.len(), row-major: B_ca = R_a(p_c).
+    pub(crate) b: Vec<f64>,
+    /// Rows kept (handles some free point influences).
+    pub(crate) m: usize,
+    /// For each row, the index of its handle.
+    pub(crate) used: Vec<usize>,
+    /// Free control points (flat indices), the columns of B.
+    pub(crate) free: Vec<usize>,
+}
+
+impl Lattice {
+    /// B for rest-space points `points` over the `free` control points, leaving out points
+    /// that no free control point influences.
+    pub(crate) fn handle_rows(
+        &self,
+        points: impl Iterator<Item = Vec3>,
+        free: &[usize],
+    ) -> Result<HandleRows, FfdError> {
+        let mut row = vec![0.0; self.point_count()];
+        let mut rows = HandleRows {
+            b: Vec::new(),
+            m: 0,
+            used: Vec::new(),
+            free: free.to_vec(),
+        };
+        for (c, p) in points.enumerate() {
+            self.influence(p, &mut row)?;
+            if free.iter().all(|&a| row[a] == 0.0) {
+                continue;
+            }
+            rows.b.extend(free.iter().map(|&a| row[a]));
+            rows.m += 1;
+            rows.used.push(c);
+        }
+        Ok(rows)
+    }
+}
+
+impl HandleRows {
+    /// y = (B Bᵀ + λ I)⁻¹ r, with λ = [`REGULARISATION`] × mean diagonal of B Bᵀ.
+    pub(crate) fn solve(&self, r: &[DVec3]) -> Option<Vec<DVec3>> {
+        let (m, nf, b) = (self.m, self.free.len(), &self.b);
+        let mut g = vec![0.0f64; m * m];
+        for c in 0..m {
+            for e in 0..=c {
+                let dot: f64 = (0..nf).map(|f| b[c * nf + f] * b[e * nf + f]).sum();
+                g[c * m + e] = dot;
+                g[e * m + c] = dot;
+            }
+        }
+        let mean_diag = (0..m).map(|c| g[c * m + c]).sum::<f64>() / m.max(1) as f64;
+        let lambda = REGULARISATION * mean_diag.max(f64::MIN_POSITIVE);
+        for c in 0..m {
+            g[c * m + c] += lambda;
+        }
+        cholesky_solve(&mut g, m, r)
+    }
+
+    /// Removes from `v` (one vector per free point) its part that moves the handle points:
+    /// v − Bᵀ (B Bᵀ)⁻¹ B v, per axis. Moving the free points along the result leaves
+    /// every handle point where it is (to the regularisation).
+    pub(crate) fn project_out(&self, v: &mut [DVec3]) -> Option<()> {
+        if self.m == 0 {
+            return Some(());
+        }
+        let nf = self.free.len();
+        let bv: Vec<DVec3> = (0..self.m)
+            .map(|c| (0..nf).map(|f| v[f] * self.b[c * nf + f]).sum())
+            .collect();
+        let y = self.solve(&bv)?;
+        for (f, vf) in v.iter_mut().enumerate() {
+            *vf -= (0..self.m).map(|c| y[c] * self.b[c * nf + f]).sum::<DVec3>();
+        }
+        Some(())
     }
 }
 

@@ -67,6 +67,29 @@ impl Lattice {
         target_volume: f32,
         pinned: &[UVec3],
     ) -> Result<(), FfdError> {
+        self.preserve_volume_holding(rest_positions, triangles, target_volume, pinned, &[])
+    }
+
+    /// [`preserve_volume`](Self::preserve_volume) that also keeps the deformed positions
+    /// of the rest-space points `held` where they are: the volume gradient is projected
+    /// onto the changes that leave them fixed (per axis, Bᵀ(BBᵀ)⁻¹B removed, with B the
+    /// handle matrix of [`drag_points`](Self::drag_points)), so each per-axis step stays
+    /// exact. Used to drag the surface and keep the volume at once: `drag_points`, then
+    /// this with the handles' points held.
+    pub fn preserve_volume_holding(
+        &mut self,
+        rest_positions: &[Vec3],
+        triangles: &[u32],
+        target_volume: f32,
+        pinned: &[UVec3],
+        held: &[Vec3],
+    ) -> Result<(), FfdError> {
+        if let Some(index) = held.iter().position(|p| !p.is_finite()) {
+            return Err(FfdError::NonFinite {
+                what: "held point",
+                index,
+            });
+        }
         check_triangles(rest_positions.len(), triangles)?;
         if !target_volume.is_finite() {
             return Err(FfdError::NonFinite {
@@ -76,6 +99,8 @@ impl Lattice {
         }
         let n = self.point_count();
         let free = self.free_mask(pinned)?;
+        let free_list: Vec<usize> = (0..n).filter(|a| free[*a]).collect();
+        let holding = self.handle_rows(held.iter().copied(), &free_list)?;
         let binding = Binding::new(self, rest_positions)?;
         // R_a(v) for every vertex, computed once: the layout does not change.
         let mut influence = vec![0.0f64; rest_positions.len() * n];
@@ -114,20 +139,33 @@ impl Lattice {
                     }
                 }
             }
+            // The direction to move in: the gradient, less what would move a held point.
+            let mut dir: Vec<DVec3> = free_list.iter().map(|&a| grad[a]).collect();
+            holding
+                .project_out(&mut dir)
+                .ok_or(FfdError::VolumeUnreachable)?;
             // One axis per step, a third of the deficit then half the rest then all of it.
+            // V is linear in the axis' coordinates, so dV = α Σ ∂V/∂P·dir exactly.
             let axis = step % 3;
             let share = deficit / (3 - axis) as f64;
-            let norm2: f64 = grad.iter().map(|g| g[axis] * g[axis]).sum();
+            let rate: f64 = free_list
+                .iter()
+                .zip(&dir)
+                .map(|(&a, d)| grad[a][axis] * d[axis])
+                .sum();
+            let unheld: f64 = free_list.iter().map(|&a| grad[a][axis].powi(2)).sum();
             step += 1;
-            if norm2 == 0.0 {
-                if grad.iter().all(|g| *g == DVec3::ZERO) {
+            // Nothing free moves the volume along this axis (or only what the held points
+            // forbid): try the next axis.
+            if rate.is_nan() || rate <= 1e-12 * unheld {
+                if dir.iter().all(|d| d.length_squared() == 0.0) {
                     return Err(FfdError::VolumeUnreachable);
                 }
                 continue;
             }
-            let alpha = share / norm2;
-            for (p, g) in work.points_mut().iter_mut().zip(&grad) {
-                p[axis] += (alpha * g[axis]) as f32;
+            let alpha = share / rate;
+            for (&a, d) in free_list.iter().zip(&dir) {
+                work.points_mut()[a][axis] += (alpha * d[axis]) as f32;
             }
             if work.points().iter().any(|p| !p.is_finite()) {
                 return Err(FfdError::VolumeUnreachable);

@@ -429,6 +429,67 @@ fn preserve_volume_restores_the_rest_volume_with_pins_fixed() {
     assert_eq!(l, before);
 }
 
+/// Dragging the surface and keeping the volume at once: the handles stay exactly on their
+/// targets while the volume returns to its rest value, pinned points fixed.
+#[test]
+fn preserve_volume_holding_keeps_the_dragged_points_on_their_targets() {
+    let mut rng = Rng(77);
+    let (p, t) = sphere(0.9, 24, 48);
+    let rest = mesh_volume(&p, &t);
+    for case in 0..6 {
+        let basis = if case % 2 == 0 {
+            AxisBasis::Bernstein
+        } else {
+            AxisBasis::BSpline { degree: 3 }
+        };
+        let divisions = UVec3::splat(if case % 2 == 0 { 3 } else { 5 });
+        let mut l = Lattice::with_bases(
+            Frame::from_aabb(Vec3::splat(-1.0), Vec3::splat(1.0)).unwrap(),
+            divisions,
+            [basis; 3],
+        )
+        .unwrap();
+        // 1–3 handles on the sphere, each pulled outwards by up to 0.3.
+        let handles: Vec<(Vec3, Vec3)> = (0..1 + case % 3)
+            .map(|c| {
+                let x = p[(c * 397 + case * 61) % p.len()];
+                (x, x + x.normalize() * rng.range(0.1, 0.3))
+            })
+            .collect();
+        let pinned = [UVec3::ZERO];
+        l.drag_points(&handles, &pinned).unwrap();
+        let held: Vec<Vec3> = handles.iter().map(|h| h.0).collect();
+        let before = l.clone();
+        l.preserve_volume_holding(&p, &t, rest, &pinned, &held)
+            .unwrap();
+        let binding = ffd_core::Binding::new(&l, &p).unwrap();
+        let mut out = vec![Vec3::ZERO; p.len()];
+        binding.deform_positions(&l, &mut out).unwrap();
+        let v = mesh_volume(&out, &t);
+        assert!((v - rest).abs() / rest < 1e-4, "case {case}: {v} vs {rest}");
+        for (x, q) in &handles {
+            let d = l.deform_point(*x).distance(*q);
+            assert!(d < 1e-4, "case {case}: handle {x} is {d} from its target");
+        }
+        assert_eq!(l.point(UVec3::ZERO), before.point(UVec3::ZERO));
+        // The volume really had to change: the drag inflated the sphere.
+        let mut dragged = vec![Vec3::ZERO; p.len()];
+        binding.deform_positions(&before, &mut dragged).unwrap();
+        assert!(mesh_volume(&dragged, &t) > rest * 1.001, "case {case}");
+    }
+    // Bad held points: an error, the lattice as it was.
+    let mut l = Lattice::from_aabb(Vec3::splat(-1.0), Vec3::ONE, UVec3::splat(2)).unwrap();
+    let before = l.clone();
+    assert_eq!(
+        l.preserve_volume_holding(&p, &t, rest, &[], &[Vec3::NAN]),
+        Err(FfdError::NonFinite {
+            what: "held point",
+            index: 0
+        })
+    );
+    assert_eq!(l, before);
+}
+
 /// A sheared lattice far from the origin: points exactly on its faces, edges and corners
 /// are inside, so with `Unaffected` they follow a translation of the whole lattice.
 #[test]
