@@ -20,7 +20,8 @@ use bevy::mesh::Mesh3d;
 use bevy::prelude::*;
 use ffd_core::{Binding, Frame, Lattice};
 
-use crate::mesh_io::{add_influence, make_copy, write_full};
+use crate::FfdVolumeRatio;
+use crate::mesh_io::{add_influence, make_copy, set_volume_ratio_attribute, write_full};
 use crate::protocol::{
     FfdLatticeState, FfdMeshState, FullCost, LatticeShape, LayoutId, MeshBinding, ShapeChange,
     Shown,
@@ -81,7 +82,13 @@ struct Tally {
 pub(crate) fn deform_meshes(
     mut commands: Commands,
     lattices: Query<(&FfdLatticeState, Ref<GlobalTransform>)>,
-    mut targets: Query<(Entity, &mut FfdMeshState, Ref<GlobalTransform>)>,
+    mut targets: Query<(
+        Entity,
+        &mut FfdMeshState,
+        Ref<GlobalTransform>,
+        Has<FfdVolumeRatio>,
+    )>,
+    ratio_roots: Query<(), With<FfdVolumeRatio>>,
     spaces: Spaces,
     meshes: Option<ResMut<Assets<Mesh>>>,
     settings: Res<FfdSettings>,
@@ -95,7 +102,9 @@ pub(crate) fn deform_meshes(
     let start = Instant::now();
     let mut tally = Tally::default();
     let mut bound_count = 0;
-    for (entity, mut state, transform) in &mut targets {
+    // Lattices whose ratio-writing meshes were updated, and whether one of them folded.
+    let mut folds: Vec<(Entity, bool)> = Vec::new();
+    for (entity, mut state, transform, wants_ratio) in &mut targets {
         bound_count += 1;
         let Ok((lattice_state, lattice_transform)) = lattices.get(state.lattice) else {
             continue;
@@ -106,6 +115,11 @@ pub(crate) fn deform_meshes(
         let moved = transform.is_changed() || lattice_transform.is_changed();
         if !rebind_if_needed(entity, &mut state, shape, moved, &spaces, &mut warnings) {
             continue;
+        }
+        let wants_ratio = wants_ratio || ratio_roots.contains(state.root);
+        if wants_ratio != state.writes_ratio {
+            state.writes_ratio = wants_ratio;
+            state.shown = Shown::Stale;
         }
         let up_to_date = state.shown == Shown::Exact(shape.version);
         if up_to_date {
@@ -150,8 +164,13 @@ pub(crate) fn deform_meshes(
             }
         }
         let t0 = Instant::now();
+        set_volume_ratio_attribute(mesh, state.rest.positions.len(), state.writes_ratio);
         match write_full(&bound.binding, &bound.lattice, &state.rest, mesh) {
-            Ok(()) => {
+            Ok(folded) => {
+                if let Some(folded) = folded {
+                    state.folded = folded;
+                    folds.push((state.lattice, folded));
+                }
                 let cost = t0.elapsed();
                 state.full_cost = state.full_cost.after(cost);
                 if dragging {
@@ -165,6 +184,7 @@ pub(crate) fn deform_meshes(
             Err(e) => warnings.warn(entity, Problem::BadMesh, || e),
         }
     }
+    report_folds(&mut folds, &mut warnings);
     if stats.meshes_bound != bound_count {
         stats.meshes_bound = bound_count;
     }
@@ -177,6 +197,23 @@ pub(crate) fn deform_meshes(
         diagnostics.add_measurement(&crate::FfdPlugin::DEFORM_TIME, || {
             elapsed.as_secs_f64() * 1000.0
         });
+    }
+}
+
+/// Warns once per lattice while one of its meshes is folded (det J ≤ 0).
+fn report_folds(folds: &mut Vec<(Entity, bool)>, warnings: &mut Warnings) {
+    folds.sort_unstable_by_key(|(lattice, folded)| (*lattice, !*folded));
+    folds.dedup_by_key(|(lattice, _)| *lattice); // keeps a fold where there is one
+    for &(lattice, folded) in folds.iter() {
+        if folded {
+            warnings.warn(lattice, Problem::Folded, || {
+                "a mesh folded through itself (det J ≤ 0 at some vertices): the lattice \
+                 crosses over itself"
+                    .into()
+            });
+        } else {
+            warnings.resolve(lattice, Problem::Folded);
+        }
     }
 }
 

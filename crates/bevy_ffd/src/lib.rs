@@ -50,7 +50,9 @@
 //! it now sits in the lattice. Work happens only in frames where something changed: see
 //! [`protocol`] for the order of the [`FfdSystems`] and what each hands to the next.
 //!
-//! Also here: [`FfdPose`] (poses as values and `.pose.ron` assets), [`FfdSpring`]
+//! Also here: [`FfdDragSurface`] (grab the surface: direct manipulation),
+//! [`FfdKeepVolume`] and [`FfdVolumeRatio`] (volume preservation, det J for shaders),
+//! [`FfdPose`] (poses as values and `.pose.ron` assets), [`FfdSpring`]
 //! (jelly-like secondary motion), [`FfdGizmoPlugin`] (feature `draw`), and
 //! [`testing`] (the headless app the workspace's tests share).
 //!
@@ -65,6 +67,7 @@ mod deform;
 mod gizmo;
 mod lattice;
 mod layout;
+mod manipulate;
 mod mesh_io;
 mod pose;
 pub mod protocol;
@@ -73,6 +76,7 @@ mod spring;
 mod sync;
 pub mod testing;
 mod track;
+mod volume;
 mod warnings;
 
 pub use control_point::{FfdControlPoint, FfdWeight};
@@ -81,10 +85,12 @@ pub use ffd_core;
 #[cfg(feature = "draw")]
 pub use gizmo::{FfdGizmoPlugin, FfdGizmoSystems, FfdGizmos, ShowFfdLattice};
 pub use lattice::{FfdBasis, FfdFrame, FfdLattice, FfdOutside};
+pub use manipulate::{FfdDragSurface, FfdHandle, FfdPinned};
 pub use pose::{FfdApplyPose, FfdPose, FfdPoseLoader, PoseMismatch};
 pub use protocol::{FfdLatticeState, FfdMeshState};
 pub use spring::FfdSpring;
 pub use target::{FfdTarget, FfdTargets};
+pub use volume::{ATTRIBUTE_FFD_VOLUME_RATIO, FfdKeepVolume, FfdVolumeRatio};
 
 mod target;
 
@@ -96,8 +102,9 @@ use bevy::transform::TransformSystems;
 /// The usual imports.
 pub mod prelude {
     pub use crate::{
-        FfdApplyPose, FfdBasis, FfdControlPoint, FfdFrame, FfdLattice, FfdLatticeState, FfdOutside,
-        FfdPlugin, FfdPose, FfdReset, FfdSpring, FfdSystems, FfdTarget, FfdWeight,
+        FfdApplyPose, FfdBasis, FfdControlPoint, FfdDragSurface, FfdFrame, FfdHandle,
+        FfdKeepVolume, FfdLattice, FfdLatticeState, FfdOutside, FfdPinned, FfdPlugin, FfdPose,
+        FfdReset, FfdSpring, FfdSystems, FfdTarget, FfdVolumeRatio, FfdWeight,
     };
     #[cfg(feature = "draw")]
     pub use crate::{FfdGizmoPlugin, ShowFfdLattice};
@@ -124,7 +131,8 @@ pub struct FfdReset {
 pub enum FfdSystems {
     /// Binds and unbinds meshes; gives each its own copy of its mesh asset.
     Track,
-    /// Reads control-point transforms into the lattices.
+    /// Reads control-point transforms into the lattices, then keeps the volume of
+    /// [`FfdKeepVolume`] lattices.
     Sync,
     /// Places lattices and spawns or moves their control points (after `Sync`, so that a
     /// refit or a change of divisions carries this frame's moves along).
@@ -163,6 +171,9 @@ impl Plugin for FfdPlugin {
             .register_type::<FfdTarget>()
             .register_type::<FfdTargets>()
             .register_type::<FfdSpring>()
+            .register_type::<FfdPinned>()
+            .register_type::<FfdKeepVolume>()
+            .register_type::<FfdVolumeRatio>()
             .register_type::<FfdPose>()
             .register_type::<FfdStats>()
             .register_type::<FfdSettings>()
@@ -187,7 +198,9 @@ impl Plugin for FfdPlugin {
                     (track::track_targets, warnings::forget_despawned)
                         .chain()
                         .in_set(FfdSystems::Track),
-                    sync::sync_control_points.in_set(FfdSystems::Sync),
+                    (sync::sync_control_points, volume::keep_volume)
+                        .chain()
+                        .in_set(FfdSystems::Sync),
                     layout::layout_lattices.in_set(FfdSystems::Layout),
                     spring::simulate_springs.in_set(FfdSystems::Simulate),
                     deform::deform_meshes.in_set(FfdSystems::Deform),
@@ -197,7 +210,8 @@ impl Plugin for FfdPlugin {
             .add_observer(track::record_reparenting)
             .add_observer(track::record_orphaning)
             .add_observer(sync::reset_lattice)
-            .add_observer(pose::apply_pose);
+            .add_observer(pose::apply_pose)
+            .add_observer(manipulate::drag_surface);
         // Pose files need the asset server (absent in the most minimal apps).
         if app.world().contains_resource::<AssetServer>() {
             app.init_asset::<FfdPose>()

@@ -5,6 +5,7 @@ use bevy::mesh::VertexAttributeValues;
 use bevy::prelude::*;
 use ffd_core::{Binding, DeformTargets, FfdError, Lattice};
 
+use crate::ATTRIBUTE_FFD_VOLUME_RATIO;
 use crate::protocol::RestMesh;
 use crate::warnings::Problem;
 
@@ -110,6 +111,7 @@ pub(crate) fn make_copy(source: &Mesh) -> Mesh {
 /// The copy's vertex buffers the plugin writes, borrowed together.
 struct Buffers<'a> {
     positions: Option<&'a mut Vec<[f32; 3]>>,
+    ratios: Option<&'a mut Vec<f32>>,
     normals: Option<&'a mut Vec<[f32; 3]>>,
     tangents: Option<&'a mut Vec<[f32; 4]>>,
 }
@@ -117,6 +119,7 @@ struct Buffers<'a> {
 fn buffers(mesh: &mut Mesh, n: usize) -> Buffers<'_> {
     let mut out = Buffers {
         positions: None,
+        ratios: None,
         normals: None,
         tangents: None,
     };
@@ -138,21 +141,39 @@ fn buffers(mesh: &mut Mesh, n: usize) -> Buffers<'_> {
             {
                 out.tangents = Some(v);
             }
+            VertexAttributeValues::Float32(v)
+                if v.len() == n && id == ATTRIBUTE_FFD_VOLUME_RATIO.id =>
+            {
+                out.ratios = Some(v);
+            }
             _ => {}
         }
     }
     out
 }
 
-/// Deforms positions, and normals and tangents where the rest mesh has them, straight
+/// Adds or removes the det(J) attribute so that the copy has it exactly when `wanted`
+/// (filled with 1, the rest value, until the next full write).
+pub(crate) fn set_volume_ratio_attribute(mesh: &mut Mesh, n: usize, wanted: bool) {
+    let has = mesh.contains_attribute(ATTRIBUTE_FFD_VOLUME_RATIO);
+    if wanted && !has {
+        mesh.insert_attribute(ATTRIBUTE_FFD_VOLUME_RATIO, vec![1.0f32; n]);
+    } else if !wanted && has {
+        mesh.remove_attribute(ATTRIBUTE_FFD_VOLUME_RATIO);
+    }
+}
+
+/// Deforms positions, and normals, tangents and det(J) where the copy has them, straight
 /// into the copy's vertex buffers (in place: no attribute is removed or re-inserted).
+/// Returns whether det(J) ≤ 0 somewhere (a fold), when it was written.
 pub(crate) fn write_full(
     binding: &Binding,
     lattice: &Lattice,
     rest: &RestMesh,
     mesh: &mut Mesh,
-) -> Result<(), String> {
+) -> Result<Option<bool>, String> {
     let b = buffers(mesh, rest.positions.len());
+    let mut ratios = b.ratios;
     let Some(positions) = b.positions else {
         return Err("the deformed copy lost its positions; mesh left as it is".into());
     };
@@ -171,11 +192,12 @@ pub(crate) fn write_full(
                 positions: bytemuck::cast_slice_mut(positions.as_mut_slice()),
                 normals,
                 tangents,
-                volume_ratios: None,
+                volume_ratios: ratios.as_deref_mut().map(Vec::as_mut_slice),
                 jacobians: None,
             },
         )
-        .map_err(|e| format!("{e}; mesh keeps its last shape"))
+        .map_err(|e| format!("{e}; mesh keeps its last shape"))?;
+    Ok(ratios.map(|r| r.iter().any(|d| *d <= 0.0)))
 }
 
 /// Adds one control point's displacement to the copy's positions (normals wait for the

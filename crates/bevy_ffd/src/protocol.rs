@@ -92,6 +92,17 @@ pub struct FfdLatticeState {
     pub(crate) refit: bool,
     /// The layout counter, kept across a lattice's lifetime.
     pub(crate) layouts: u64,
+    /// With [`FfdKeepVolume`](crate::FfdKeepVolume): what the volume step must hold still
+    /// after this frame's change (left by `Sync` or a surface drag, taken by the step).
+    pub(crate) hold: Option<Hold>,
+}
+
+/// What a volume correction must not move: control points, and rest-space points whose
+/// deformed positions stay (a surface drag's handles). Lattice space.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub(crate) struct Hold {
+    pub(crate) pinned: Vec<UVec3>,
+    pub(crate) held: Vec<Vec3>,
 }
 
 impl FfdLatticeState {
@@ -191,6 +202,11 @@ pub struct FfdMeshState {
     pub(crate) shown: Shown,
     /// How long a full update of this mesh takes.
     pub(crate) full_cost: FullCost,
+    /// det(J) ≤ 0 at some vertex in the last update that computed it (see
+    /// [`FfdVolumeRatio`](crate::FfdVolumeRatio)).
+    pub(crate) folded: bool,
+    /// The copy carries the det(J) attribute.
+    pub(crate) writes_ratio: bool,
 }
 
 impl FfdMeshState {
@@ -227,5 +243,42 @@ impl FfdMeshState {
     /// True when the copy shows the lattice's current shape with exact normals.
     pub fn is_exact(&self) -> bool {
         matches!(self.shown, Shown::Exact(_))
+    }
+
+    /// True when the last update that wrote [`FfdVolumeRatio`](crate::FfdVolumeRatio)
+    /// found det(J) ≤ 0 somewhere: the mesh folded through itself there.
+    pub fn is_folded(&self) -> bool {
+        self.folded
+    }
+
+    /// The rest position (mesh space) of the point with barycentric coordinates
+    /// `barycentric` in triangle `triangle` of `deformed` (this entity's deformed copy,
+    /// whose triangles are the source's): `b.x·A + b.y·B + b.z·C` over the triangle's
+    /// vertices in index order, the convention of bevy_picking's `RayMeshHit`. So a ray
+    /// hit on the deformed surface gives the point to grab:
+    ///
+    /// ```ignore
+    /// let rest = state.rest_point(meshes.get(state.deformed())?, hit.triangle_index?,
+    ///     hit.barycentric_coords)?;
+    /// let handle = FfdHandle { rest: mesh_global.transform_point(rest), target };
+    /// ```
+    ///
+    /// `None` for a triangle or vertex index out of range or coordinates that are not
+    /// finite.
+    pub fn rest_point(&self, deformed: &Mesh, triangle: usize, barycentric: Vec3) -> Option<Vec3> {
+        if !barycentric.is_finite() {
+            return None;
+        }
+        let corner = |k: usize| -> Option<Vec3> {
+            let n = triangle.checked_mul(3)? + k;
+            let i = match deformed.indices() {
+                Some(bevy::mesh::Indices::U16(v)) => *v.get(n)? as usize,
+                Some(bevy::mesh::Indices::U32(v)) => *v.get(n)? as usize,
+                None => n,
+            };
+            self.rest.positions.get(i).copied()
+        };
+        let [a, b, c] = [corner(0)?, corner(1)?, corner(2)?];
+        Some(a * barycentric.x + b * barycentric.y + c * barycentric.z)
     }
 }

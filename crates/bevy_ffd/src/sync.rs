@@ -11,14 +11,20 @@ use bevy::platform::collections::HashSet;
 use bevy::prelude::*;
 
 use crate::layout::{effective, strength};
-use crate::protocol::{FfdLatticeState, ShapeChange};
+use crate::protocol::{FfdLatticeState, Hold, ShapeChange};
 use crate::warnings::{Problem, Warnings};
-use crate::{FfdControlPoint, FfdLattice, FfdWeight};
+use crate::{FfdControlPoint, FfdKeepVolume, FfdLattice, FfdWeight};
 
 /// Reads moved control points (and weights) into their lattice.
 #[allow(clippy::type_complexity)]
 pub(crate) fn sync_control_points(
-    mut lattices: Query<(Entity, &FfdLattice, &mut FfdLatticeState, Option<&Children>)>,
+    mut lattices: Query<(
+        Entity,
+        &FfdLattice,
+        &mut FfdLatticeState,
+        Option<&Children>,
+        Has<FfdKeepVolume>,
+    )>,
     changed: Query<
         &ChildOf,
         (
@@ -35,7 +41,7 @@ pub(crate) fn sync_control_points(
     if dirty.is_empty() && !any_removed {
         return;
     }
-    for (entity, settings, mut state, children) in &mut lattices {
+    for (entity, settings, mut state, children, keep_volume) in &mut lattices {
         let Some(shape) = state.shape.as_ref() else {
             continue;
         };
@@ -103,6 +109,20 @@ pub(crate) fn sync_control_points(
         };
         let change = one_point_change(control, &next, strength);
         let eff = effective(&next, next.points(), strength);
+        // The volume step must not undo what the user just did (a surface drag leaves
+        // its own hold).
+        let moved: Option<Vec<UVec3>> = (keep_volume && state.hold.is_none()).then(|| {
+            (0..next.point_count())
+                .filter(|&i| next.points()[i] != control.points()[i])
+                .map(|i| next.ijk_of(i))
+                .collect()
+        });
+        if let Some(pinned) = moved {
+            state.hold = Some(Hold {
+                pinned,
+                held: Vec::new(),
+            });
+        }
         let shape = state.shape.as_mut().expect("checked above");
         shape.control = next;
         shape.publish(eff, change);

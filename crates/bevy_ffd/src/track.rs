@@ -256,6 +256,8 @@ fn bind(commands: &mut Commands, b: Binding) {
                 bound: None,
                 shown: Shown::Stale,
                 full_cost: FullCost::Unknown,
+                folded: false,
+                writes_ratio: false,
             },
             Mesh3d(b.copy),
         ));

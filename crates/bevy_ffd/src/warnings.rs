@@ -27,6 +27,14 @@ pub(crate) enum Problem {
     BadTransform,
     /// The deformed copy was removed from `Assets<Mesh>` and the source is gone too.
     CopyLost,
+    /// A surface drag could not be solved.
+    BadDrag,
+    /// Keep volume on a mesh that is not closed.
+    OpenMesh,
+    /// Keep volume failed (nothing free can change the volume).
+    VolumeUnreachable,
+    /// A mesh of the lattice folded through itself (det J ≤ 0).
+    Folded,
 }
 
 /// Problems already logged, so that a broken input warns once, not every frame.

@@ -228,7 +228,9 @@ impl HandleRows {
             .collect();
         let y = self.solve(&bv)?;
         for (f, vf) in v.iter_mut().enumerate() {
-            *vf -= (0..self.m).map(|c| y[c] * self.b[c * nf + f]).sum::<DVec3>();
+            *vf -= (0..self.m)
+                .map(|c| y[c] * self.b[c * nf + f])
+                .sum::<DVec3>();
         }
         Some(())
     }

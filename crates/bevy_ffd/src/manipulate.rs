@@ -1,0 +1,170 @@
+//! Direct manipulation: "put this point of the surface there", solved in lattice space
+//! (Hsu, Hughes & Kaufman 1992, [`ffd_core::Lattice::drag_points`]).
+//!
+//! Reads: the lattice's `GlobalTransform` (as of the last propagation), its control-point
+//! entities, [`FfdPinned`]. Writes: the control points' `Transform`s only, so the result
+//! goes through `Sync` like any other move: animation, undo and scenes see ordinary
+//! control points. When the lattice has [`FfdKeepVolume`](crate::FfdKeepVolume), it also
+//! leaves the handles for the volume step to hold (see `volume.rs`).
+
+use bevy::prelude::*;
+
+use crate::protocol::{FfdLatticeState, Hold};
+use crate::warnings::{Problem, Warnings};
+use crate::{FfdControlPoint, FfdKeepVolume, FfdLattice};
+
+/// A point of a bound mesh and where it should go, both in **world space**.
+///
+/// `rest` is where the point is on the *rest* mesh: the mesh's `GlobalTransform` applied
+/// to a rest position, for example from [`FfdMeshState::rest_point`](crate::FfdMeshState::rest_point)
+/// and a ray hit on the deformed mesh.
+#[derive(Clone, Copy, Debug, PartialEq, Reflect)]
+pub struct FfdHandle {
+    /// The point on the rest mesh (world space).
+    pub rest: Vec3,
+    /// Where its deformed image should be (world space).
+    pub target: Vec3,
+}
+
+/// Trigger on a lattice entity to move its control points by the smallest change that
+/// takes each handle's rest point to its target (pinned points and [`FfdPinned`] points
+/// stay). The solution is written into the control points' `Transform`s and shows in the
+/// same frame when triggered before `PostUpdate`.
+///
+/// ```ignore
+/// commands.trigger(FfdDragSurface {
+///     entity: lattice,
+///     handles: vec![FfdHandle { rest: grabbed_rest_world, target: cursor_world }],
+///     pinned: vec![],
+/// });
+/// ```
+///
+/// Drags compose: dragging again from the result with the same handles equals one drag
+/// to the final targets. A drag that cannot be solved (more handles than free points,
+/// non-finite input, strength 0) is logged once and changes nothing.
+#[derive(EntityEvent, Clone, Debug, PartialEq)]
+pub struct FfdDragSurface {
+    /// The lattice.
+    pub entity: Entity,
+    /// Points to move (at most one per free control point).
+    pub handles: Vec<FfdHandle>,
+    /// Control points (i, j, k) that must not move, besides those marked [`FfdPinned`].
+    pub pinned: Vec<UVec3>,
+}
+
+/// Marks a control point that surface drags and volume keeping must not move.
+#[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[reflect(Component, Default, Debug)]
+pub struct FfdPinned;
+
+pub(crate) type PointQuery<'w, 's> = Query<
+    'w,
+    's,
+    (
+        &'static FfdControlPoint,
+        &'static mut Transform,
+        Has<FfdPinned>,
+    ),
+>;
+
+/// The lattice with its control points where their entities are now (this frame's moves
+/// included, before `Sync` reads them), and the indices of the [`FfdPinned`] ones.
+pub(crate) fn current_control(
+    state: &FfdLatticeState,
+    children: Option<&Children>,
+    points: &PointQuery,
+) -> Option<(ffd_core::Lattice, Vec<UVec3>)> {
+    let mut lattice = state.control_lattice()?.clone();
+    let mut pinned = Vec::new();
+    for &c in children.into_iter().flatten() {
+        let Ok((point, t, is_pinned)) = points.get(c) else {
+            continue;
+        };
+        let Some(i) = lattice.index_of(point.index) else {
+            continue;
+        };
+        if t.translation.is_finite() {
+            lattice.points_mut()[i] = t.translation;
+        }
+        if is_pinned {
+            pinned.push(point.index);
+        }
+    }
+    Some((lattice, pinned))
+}
+
+/// Writes a solved lattice into the control points whose position changed.
+pub(crate) fn write_points(
+    solved: &ffd_core::Lattice,
+    children: Option<&Children>,
+    points: &mut PointQuery,
+) {
+    for &c in children.into_iter().flatten() {
+        if let Ok((point, mut t, _)) = points.get_mut(c)
+            && let Some(i) = solved.index_of(point.index)
+            && t.translation != solved.points()[i]
+        {
+            t.translation = solved.points()[i];
+        }
+    }
+}
+
+/// Solves an [`FfdDragSurface`].
+#[allow(clippy::type_complexity)]
+pub(crate) fn drag_surface(
+    event: On<FfdDragSurface>,
+    mut lattices: Query<(
+        &FfdLattice,
+        &mut FfdLatticeState,
+        &GlobalTransform,
+        Option<&Children>,
+        Has<FfdKeepVolume>,
+    )>,
+    mut points: PointQuery,
+    mut warnings: ResMut<Warnings>,
+) {
+    let entity = event.event_target();
+    let Ok((settings, mut state, global, children, keep_volume)) = lattices.get_mut(entity) else {
+        return;
+    };
+    let Some((mut lattice, mut pinned)) = current_control(&state, children, &points) else {
+        return; // not laid out yet
+    };
+    pinned.extend_from_slice(&event.pinned);
+    let strength = crate::layout::strength(settings).unwrap_or(0.0);
+    if strength == 0.0 {
+        warnings.warn(entity, Problem::BadDrag, || {
+            "surface drag on a lattice with strength 0 (or NaN): it cannot move the mesh".into()
+        });
+        return;
+    }
+    // World → lattice space. With strength s the mesh shows X_rest + s·(X − X_rest), so the
+    // control lattice must put p at X_rest(p) + (q − X_rest(p)) / s.
+    let to_lattice = global.affine().inverse();
+    let mut at_rest = lattice.clone();
+    at_rest.reset();
+    let handles: Vec<(Vec3, Vec3)> = event
+        .handles
+        .iter()
+        .map(|h| {
+            let p = to_lattice.transform_point3(h.rest);
+            let q = to_lattice.transform_point3(h.target);
+            let r = at_rest.deform_point(p);
+            (p, r + (q - r) / strength)
+        })
+        .collect();
+    if let Err(e) = lattice.drag_points(&handles, &pinned) {
+        warnings.warn(entity, Problem::BadDrag, || {
+            format!("surface drag refused: {e}; control points left as they are")
+        });
+        return;
+    }
+    warnings.resolve(entity, Problem::BadDrag);
+    write_points(&lattice, children, &mut points);
+    if keep_volume {
+        state.hold = Some(Hold {
+            pinned,
+            held: handles.iter().map(|h| h.0).collect(),
+        });
+    }
+}

@@ -1,0 +1,260 @@
+//! Volume: keeping it ([`FfdKeepVolume`]) and showing how it changes ([`FfdVolumeRatio`]).
+//!
+//! The keep-volume step runs in `FfdSystems::Sync`, after the control points are read.
+//! Reads: the `Hold` that `Sync` (the points the user moved) or a surface drag (its
+//! handles and pins) left on the lattice, [`FfdPinned`](crate::FfdPinned) points, the
+//! rest data of the lattice's bound meshes. Writes: the corrected control points, into
+//! `LatticeShape::control`, a new version, and the control points' `Transform`s (which
+//! `Sync` then finds equal to the lattice and ignores).
+
+use bevy::math::Affine3A;
+use bevy::mesh::{Indices, MeshVertexAttribute, VertexFormat};
+use bevy::platform::collections::HashMap;
+use bevy::prelude::*;
+
+use crate::FfdLattice;
+use crate::layout::{effective, strength};
+use crate::manipulate::{PointQuery, current_control, write_points};
+use crate::protocol::{FfdLatticeState, FfdMeshState, LayoutId, ShapeChange};
+use crate::warnings::{Problem, Warnings};
+
+/// On a lattice: after any change of its control points, the lattice is corrected so that
+/// each bound closed mesh encloses its rest volume again (to 1e-4 relative). The points
+/// the user moved in that frame (or a surface drag's handles and pins) and the
+/// [`FfdPinned`](crate::FfdPinned) points do not move; the correction is spread over the
+/// others ([`ffd_core::Lattice::preserve_volume`]) and written into their `Transform`s.
+///
+/// Open meshes have no enclosed volume: they are skipped, with a warning. Several meshes
+/// on one lattice are corrected in turn, a few rounds, so each ends close to its volume.
+/// The volume kept is that of the control lattice (strength 1, before springs).
+#[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[reflect(Component, Default, Debug)]
+pub struct FfdKeepVolume;
+
+/// On a mesh entity (or the entity with its [`FfdTarget`](crate::FfdTarget)): its deformed
+/// copy gets the vertex attribute [`ATTRIBUTE_FFD_VOLUME_RATIO`], det(J) at each vertex,
+/// for shaders (squash-and-stretch shading, fold highlighting). det(J) > 1 where the mesh
+/// is stretched, < 1 where squashed, ≤ 0 where it folded through itself; a lattice with
+/// a folded mesh logs a warning once while the fold lasts.
+#[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[reflect(Component, Default, Debug)]
+pub struct FfdVolumeRatio;
+
+/// det(J) per vertex (Float32), written into deformed copies of meshes with
+/// [`FfdVolumeRatio`]. Like normals, it lags behind positions while a large mesh is
+/// dragged incrementally (see [`FfdSettings`](crate::FfdSettings)).
+pub const ATTRIBUTE_FFD_VOLUME_RATIO: MeshVertexAttribute =
+    MeshVertexAttribute::new("Ffd_VolumeRatio", 0x0ffd_0001, VertexFormat::Float32);
+
+/// A bound mesh's rest data in lattice space, for the volume step.
+#[derive(Component)]
+pub(crate) struct VolumeRest {
+    layout: LayoutId,
+    mesh_to_lattice: Affine3A,
+    positions: Vec<Vec3>,
+    triangles: Vec<u32>,
+    volume: f32,
+}
+
+/// Corrects the lattices whose change asked for it.
+#[allow(clippy::type_complexity)]
+pub(crate) fn keep_volume(
+    mut commands: Commands,
+    mut lattices: Query<
+        (Entity, &FfdLattice, &mut FfdLatticeState, Option<&Children>),
+        With<FfdKeepVolume>,
+    >,
+    mut points: PointQuery,
+    bound: Query<(Entity, &FfdMeshState, Option<&VolumeRest>)>,
+    meshes: Option<Res<Assets<Mesh>>>,
+    mut warnings: ResMut<Warnings>,
+) {
+    let Some(meshes) = meshes else {
+        return;
+    };
+    for (entity, settings, mut state, children) in &mut lattices {
+        let Some(hold) = state.hold.take() else {
+            continue;
+        };
+        let Some((mut lattice, mut pinned)) = current_control(&state, children, &points) else {
+            continue;
+        };
+        pinned.extend_from_slice(&hold.pinned);
+        let layout = state.shape.as_ref().expect("laid out").layout;
+        // The lattice's closed meshes, in lattice space.
+        let mut rests = Vec::new();
+        for (mesh_entity, mesh_state, cached) in &bound {
+            if mesh_state.lattice != entity {
+                continue;
+            }
+            let Some(b) = mesh_state.bound.as_ref().filter(|b| b.layout == layout) else {
+                continue; // bound in Deform, later this frame
+            };
+            match cached {
+                Some(c) if c.layout == layout && c.mesh_to_lattice == b.mesh_to_lattice => {
+                    rests.push((mesh_entity, None));
+                }
+                _ => match volume_rest(mesh_state, b.mesh_to_lattice, layout, &meshes) {
+                    Ok(rest) => rests.push((mesh_entity, Some(rest))),
+                    Err(why) => warnings.warn(mesh_entity, Problem::OpenMesh, || why),
+                },
+            }
+        }
+        let rounds = if rests.len() > 1 { 4 } else { 1 };
+        let mut result = Ok(());
+        'rounds: for _ in 0..rounds {
+            for (mesh_entity, fresh) in &rests {
+                let Some(rest) = fresh
+                    .as_ref()
+                    .or_else(|| bound.get(*mesh_entity).ok().and_then(|(_, _, c)| c))
+                else {
+                    continue;
+                };
+                result = lattice.preserve_volume_holding(
+                    &rest.positions,
+                    &rest.triangles,
+                    rest.volume,
+                    &pinned,
+                    &hold.held,
+                );
+                if result.is_err() {
+                    break 'rounds;
+                }
+            }
+        }
+        for (mesh_entity, fresh) in rests {
+            if let Some(rest) = fresh {
+                commands.entity(mesh_entity).try_insert(rest);
+            }
+        }
+        if let Err(e) = result {
+            warnings.warn(entity, Problem::VolumeUnreachable, || {
+                format!("cannot keep the volume: {e}; the lattice is left as the user put it")
+            });
+            continue;
+        }
+        warnings.resolve(entity, Problem::VolumeUnreachable);
+        let shape = state.shape.as_mut().expect("laid out");
+        if lattice.points() == shape.control.points() {
+            continue;
+        }
+        write_points(&lattice, children, &mut points);
+        if let Some(s) = strength(settings) {
+            let eff = effective(&lattice, lattice.points(), s);
+            shape.publish(eff, ShapeChange::Other);
+        }
+        shape.control = lattice;
+    }
+}
+
+/// A mesh's rest positions and triangles in lattice space, with their volume; an error
+/// when the mesh is not closed.
+fn volume_rest(
+    state: &FfdMeshState,
+    mesh_to_lattice: Affine3A,
+    layout: LayoutId,
+    meshes: &Assets<Mesh>,
+) -> Result<VolumeRest, String> {
+    let mesh = meshes
+        .get(state.deformed())
+        .ok_or_else(|| "keep volume: the deformed copy is missing".to_string())?;
+    let n = state.rest.positions.len() as u32;
+    let triangles: Vec<u32> = match mesh.indices() {
+        Some(Indices::U16(v)) => v.iter().map(|&i| i as u32).collect(),
+        Some(Indices::U32(v)) => v.clone(),
+        None => (0..n).collect(),
+    };
+    if !is_closed(&state.rest.positions, &triangles) {
+        return Err(
+            "keep volume: the mesh is not closed (some edge does not have exactly one \
+                    opposite edge), so it encloses no volume; it is skipped"
+                .into(),
+        );
+    }
+    let positions: Vec<Vec3> = state
+        .rest
+        .positions
+        .iter()
+        .map(|p| mesh_to_lattice.transform_point3(*p))
+        .collect();
+    let volume = ffd_core::mesh_volume(&positions, &triangles);
+    Ok(VolumeRest {
+        layout,
+        mesh_to_lattice,
+        positions,
+        triangles,
+        volume,
+    })
+}
+
+/// True when the triangles form a closed, consistently oriented surface, with vertices
+/// closer than 1e-5 of the mesh's size counted as one (meshes split vertices along UV
+/// seams and hard edges, and a seam's two copies may differ by rounding): every edge a→b
+/// has exactly one b→a.
+pub(crate) fn is_closed(positions: &[Vec3], triangles: &[u32]) -> bool {
+    if triangles.is_empty() || !triangles.len().is_multiple_of(3) {
+        return false;
+    }
+    let id = weld(positions);
+    // +1 for a→b, −1 for b→a, keyed by the unordered pair.
+    let mut edges: HashMap<(u32, u32), i32> = HashMap::default();
+    for t in triangles.chunks_exact(3) {
+        let Some(v) = t
+            .iter()
+            .map(|&i| id.get(i as usize).copied())
+            .collect::<Option<Vec<u32>>>()
+        else {
+            return false;
+        };
+        for (a, b) in [(v[0], v[1]), (v[1], v[2]), (v[2], v[0])] {
+            if a == b {
+                continue; // a degenerate triangle's collapsed edge
+            }
+            let key = (a.min(b), a.max(b));
+            *edges.entry(key).or_default() += if a < b { 1 } else { -1 };
+        }
+    }
+    edges.values().all(|&c| c == 0)
+}
+
+/// For each vertex, the index of the first vertex within 1e-5 × the bounding box's
+/// diagonal of it (itself if none): a grid of that cell size, searched 3×3×3 around.
+fn weld(positions: &[Vec3]) -> Vec<u32> {
+    let (lo, hi) = positions
+        .iter()
+        .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(*p), hi.max(*p))
+        });
+    let eps = (1e-5 * (hi - lo).length()).max(f32::MIN_POSITIVE);
+    let cell = |p: Vec3| ((p - lo) / eps).floor().as_ivec3();
+    let mut grid: HashMap<IVec3, Vec<u32>> = HashMap::default();
+    let mut id = Vec::with_capacity(positions.len());
+    for (i, p) in positions.iter().enumerate() {
+        let c = cell(*p);
+        let mut found = None;
+        'search: for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    let Some(list) = grid.get(&(c + IVec3::new(dx, dy, dz))) else {
+                        continue;
+                    };
+                    if let Some(&j) = list
+                        .iter()
+                        .find(|&&j| positions[j as usize].distance(*p) <= eps)
+                    {
+                        found = Some(j);
+                        break 'search;
+                    }
+                }
+            }
+        }
+        match found {
+            Some(j) => id.push(j),
+            None => {
+                grid.entry(c).or_default().push(i as u32);
+                id.push(i as u32);
+            }
+        }
+    }
+    id
+}
