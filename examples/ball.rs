@@ -1,7 +1,9 @@
 //! The classic FFD teaching demo: a ball inside a lattice. Left-click a red control point
 //! to select it (Shift+click adds), drag the gizmo to deform, `R` resets, Ctrl+Z / Ctrl+Shift+Z
-//! undo and redo. Right mouse orbits, middle pans, the wheel zooms. The panel on the left
-//! changes the lattice.
+//! undo and redo. Alt+left-drag on the ball (or a plain drag in surface mode) grabs the
+//! surface itself and keeps the grabbed point under the cursor; Shift+click pins points
+//! for it (blue). Right mouse orbits, middle pans, the wheel zooms. The panel on the left
+//! changes the lattice, keeps the volume and colours the ball by det(J).
 //!
 //! `cargo run --release --example ball [-- --screenshot out.png --frames 90 --preset twist]`
 
@@ -14,6 +16,7 @@ use bevy_egui::{EguiPlugin, EguiPrimaryContextPass};
 use bevy_ffd::prelude::*;
 use bevy_ffd_examples::demo::proxy::{GizmoProxy, ProxiedPoints, point_world_position};
 use bevy_ffd_examples::demo::startup::{StartBasis, Unattended, start_basis, unattended};
+use bevy_ffd_examples::demo::surface::{SurfacePointer, surface_drag};
 use bevy_ffd_examples::demo::{
     DemoLattice, DemoModel, DemoPlugin, DemoState, PresetPlayer, Selected, cli, obj,
 };
@@ -67,12 +70,22 @@ fn main() -> AppExit {
     .add_systems(Startup, setup)
     .add_systems(
         Update,
-        (interaction_state, orbit_camera, show_points, draw_wireframe),
+        (
+            (interaction_state, pointer_input)
+                .chain()
+                .before(surface_drag),
+            orbit_camera,
+            show_points,
+            draw_wireframe,
+            volume_view,
+        ),
     )
     .add_systems(EguiPrimaryContextPass, panel)
     .add_observer(decorate_point)
     .add_observer(on_select)
-    .add_observer(on_deselect);
+    .add_observer(on_deselect)
+    .add_observer(on_pin)
+    .add_observer(on_unpin);
     if let Some(path) = args.screenshot.clone() {
         app.insert_resource(Unattended::new(path, args.frames))
             .add_systems(Update, unattended);
@@ -93,6 +106,14 @@ struct PointLook {
     mesh: Handle<Mesh>,
     red: Handle<StandardMaterial>,
     selected: Handle<StandardMaterial>,
+    pinned: Handle<StandardMaterial>,
+}
+
+/// The ball's materials: checkered, and plain white for the volume view's vertex colours.
+#[derive(Resource)]
+struct ModelLook {
+    checker: Handle<StandardMaterial>,
+    plain: Handle<StandardMaterial>,
 }
 
 /// Right-drag orbits, middle-drag pans, the wheel zooms.
@@ -157,7 +178,23 @@ fn setup(
             unlit: true,
             ..default()
         }),
+        pinned: materials.add(StandardMaterial {
+            base_color: Color::srgb(0.15, 0.45, 1.0),
+            unlit: true,
+            ..default()
+        }),
     });
+    let look = ModelLook {
+        checker: materials.add(StandardMaterial {
+            base_color_texture: Some(images.add(checker())),
+            perceptual_roughness: 0.4,
+            ..default()
+        }),
+        plain: materials.add(StandardMaterial {
+            perceptual_roughness: 0.6,
+            ..default()
+        }),
+    };
     let lattice = commands
         .spawn((
             FfdLattice::new(UVec3::splat(3)).with_frame(FfdFrame::Fit { padding: 0.08 }),
@@ -175,11 +212,7 @@ fn setup(
     };
     let mut model = commands.spawn((
         Mesh3d(ball),
-        MeshMaterial3d(materials.add(StandardMaterial {
-            base_color_texture: Some(images.add(checker())),
-            perceptual_roughness: 0.4,
-            ..default()
-        })),
+        MeshMaterial3d(look.checker.clone()),
         Transform::default(),
         // Clicks go through the ball to the control points inside and behind it.
         Pickable::IGNORE,
@@ -189,6 +222,7 @@ fn setup(
     if let Some(src) = source {
         model.insert(src);
     }
+    commands.insert_resource(look);
 }
 
 /// A checker texture (16 × 8 squares over the UVs), so twisting and stretching show.
@@ -253,14 +287,94 @@ fn on_deselect(
     remove: On<Remove, Selected>,
     look: Res<PointLook>,
     proxies: Query<(Entity, &GizmoProxy)>,
+    pinned: Query<(), With<FfdPinned>>,
     mut commands: Commands,
 ) {
+    let color = if pinned.contains(remove.entity) {
+        &look.pinned
+    } else {
+        &look.red
+    };
     if let Ok(mut e) = commands.get_entity(remove.entity) {
-        e.try_insert(MeshMaterial3d(look.red.clone()));
+        e.try_insert(MeshMaterial3d(color.clone()));
     }
     for (proxy, p) in &proxies {
         if p.point == remove.entity {
             commands.entity(proxy).try_despawn();
+        }
+    }
+}
+
+/// Pinned points are blue (unless selected, which shows yellow).
+fn on_pin(
+    add: On<Add, FfdPinned>,
+    look: Res<PointLook>,
+    selected: Query<(), With<Selected>>,
+    mut commands: Commands,
+) {
+    if !selected.contains(add.entity) {
+        commands
+            .entity(add.entity)
+            .try_insert(MeshMaterial3d(look.pinned.clone()));
+    }
+}
+
+fn on_unpin(
+    remove: On<Remove, FfdPinned>,
+    look: Res<PointLook>,
+    selected: Query<(), With<Selected>>,
+    mut commands: Commands,
+) {
+    if !selected.contains(remove.entity)
+        && let Ok(mut e) = commands.get_entity(remove.entity)
+    {
+        e.try_insert(MeshMaterial3d(look.red.clone()));
+    }
+}
+
+/// The window's cursor and the camera, in the world terms the surface drag works in.
+fn pointer_input(
+    windows: Query<&Window>,
+    cams: Query<(&Camera, &GlobalTransform)>,
+    buttons: Res<ButtonInput<MouseButton>>,
+    keys: Res<ButtonInput<KeyCode>>,
+    mut pointer: ResMut<SurfacePointer>,
+) {
+    let (Ok(window), Ok((camera, transform))) = (windows.single(), cams.single()) else {
+        return;
+    };
+    let cursor = window.cursor_position();
+    let view = transform.affine().inverse();
+    *pointer = SurfacePointer {
+        ray: cursor.and_then(|c| camera.viewport_to_world(transform, c).ok()),
+        cursor: cursor.unwrap_or(pointer.cursor),
+        pressed: buttons.pressed(MouseButton::Left),
+        just_pressed: buttons.just_pressed(MouseButton::Left),
+        alt: keys.any_pressed([KeyCode::AltLeft, KeyCode::AltRight]),
+        forward: transform.forward().as_vec3(),
+        view_projection: camera.clip_from_view() * Mat4::from(view),
+        viewport: camera.logical_viewport_size().unwrap_or(window.size()),
+    };
+}
+
+/// The panel's volume view: det(J) written by the plugin, vertex colours on a plain
+/// material (see `demo::volume`).
+fn volume_view(
+    panel: Res<Panel>,
+    look: Res<ModelLook>,
+    models: Query<Entity, With<DemoModel>>,
+    mut commands: Commands,
+) {
+    if !panel.is_changed() {
+        return;
+    }
+    for model in &models {
+        let mut e = commands.entity(model);
+        if panel.volume_view {
+            e.insert((FfdVolumeRatio, MeshMaterial3d(look.plain.clone())));
+        } else {
+            e.remove::<FfdVolumeRatio>()
+                .insert(MeshMaterial3d(look.checker.clone()));
         }
     }
 }

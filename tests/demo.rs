@@ -10,33 +10,10 @@ use bevy::picking::events::{Click, Pointer};
 use bevy::picking::pointer::{Location, PointerButton, PointerId};
 use bevy::prelude::*;
 use bevy_ffd::prelude::*;
-use bevy_ffd_examples::demo::{DemoLattice, DemoModel, DemoPlugin, History, Selected, obj};
+use bevy_ffd_examples::demo::{DemoLattice, DemoModel, History, Selected, obj};
 
-fn app() -> App {
-    let mut app = bevy_ffd::testing::headless_app_with(DemoPlugin);
-    // Keys without InputPlugin, whose frame start would clear presses made between
-    // updates before the demo sees them.
-    app.init_resource::<ButtonInput<KeyCode>>();
-    app
-}
-
-/// The demo scene without rendering: the lattice and the ball from assets/ball.obj.
-fn scene(app: &mut App) -> (Entity, Entity) {
-    let (ball, _) = obj::load(std::path::Path::new("assets/ball.obj")).unwrap();
-    let handle = app.world_mut().resource_mut::<Assets<Mesh>>().add(ball);
-    let lattice = app
-        .world_mut()
-        .spawn((FfdLattice::new(UVec3::splat(3)), DemoLattice))
-        .id();
-    let model = app
-        .world_mut()
-        .spawn((Mesh3d(handle), FfdTarget(lattice), DemoModel))
-        .id();
-    for _ in 0..3 {
-        app.update();
-    }
-    (lattice, model)
-}
+mod support;
+use support::{app, scene};
 
 fn point(app: &mut App, ijk: UVec3) -> Entity {
     let mut q = app.world_mut().query::<(Entity, &FfdControlPoint)>();

@@ -10,6 +10,8 @@ use bevy_ffd::prelude::*;
 use bevy_ffd::{FfdMeshState, FfdStats};
 use bevy_ffd_examples::demo::files::FileCommand;
 use bevy_ffd_examples::demo::presets::Preset;
+use bevy_ffd_examples::demo::surface::SurfaceDrag;
+use bevy_ffd_examples::demo::volume::VolumeReadout;
 use bevy_ffd_examples::demo::{
     DemoCommand, DemoLattice, DemoModel, DemoState, History, PresetPlayer, Selected,
 };
@@ -19,6 +21,8 @@ use bevy_ffd_examples::demo::{
 pub struct Panel {
     pub show_points: bool,
     pub wireframe: bool,
+    /// The ball coloured by det(J).
+    pub volume_view: bool,
 }
 
 impl Default for Panel {
@@ -26,6 +30,7 @@ impl Default for Panel {
         Self {
             show_points: true,
             wireframe: false,
+            volume_view: false,
         }
     }
 }
@@ -60,6 +65,7 @@ type DemoLatticeItem = (
     &'static FfdLatticeState,
     &'static mut Transform,
     Has<ShowFfdLattice>,
+    Has<FfdKeepVolume>,
 );
 
 /// Everything the panel touches.
@@ -76,6 +82,9 @@ pub struct PanelParams<'w, 's> {
     state: Res<'w, DemoState>,
     history: Res<'w, History>,
     stats: Res<'w, FfdStats>,
+    surface: ResMut<'w, SurfaceDrag>,
+    volume: Res<'w, VolumeReadout>,
+    pins: Query<'w, 's, Entity, With<FfdPinned>>,
     diagnostics: Res<'w, DiagnosticsStore>,
     commands: Commands<'w, 's>,
 }
@@ -87,12 +96,14 @@ pub fn panel(mut contexts: EguiContexts, mut p: PanelParams) -> Result {
         .default_width(290.0)
         .show(ctx, |ui| {
             ui.heading("Free-form deformation");
-            ui.label("Click a red point, drag the arrows. R resets, Ctrl+Z undoes.");
+            ui.label("Click a red point, drag the arrows; Alt+drag the ball itself. R resets, Ctrl+Z undoes.");
             ui.separator();
             lattice_section(ui, &mut p);
             basis_section(ui, &mut p);
             ui.separator();
             presets_section(ui, &mut p);
+            ui.separator();
+            surface_section(ui, &mut p);
             ui.separator();
             view_section(ui, &mut p);
             history_section(ui, &mut p);
@@ -107,7 +118,7 @@ pub fn panel(mut contexts: EguiContexts, mut p: PanelParams) -> Result {
 
 /// Divisions, the paper's figure, the lattice's rotation.
 fn lattice_section(ui: &mut egui::Ui, p: &mut PanelParams) {
-    let Ok((_, mut lattice, _, mut transform, _)) = p.lattices.single_mut() else {
+    let Ok((_, mut lattice, _, mut transform, _, _)) = p.lattices.single_mut() else {
         return;
     };
     ui.strong("Lattice");
@@ -146,7 +157,7 @@ fn lattice_section(ui: &mut egui::Ui, p: &mut PanelParams) {
 
 /// The basis per axis, the NURBS weight of the selection, outside policy, strength.
 fn basis_section(ui: &mut egui::Ui, p: &mut PanelParams) {
-    let Ok((_, mut lattice, _, _, _)) = p.lattices.single_mut() else {
+    let Ok((_, mut lattice, _, _, _, _)) = p.lattices.single_mut() else {
         return;
     };
     ui.strong("Basis per axis");
@@ -201,6 +212,63 @@ fn basis_section(ui: &mut egui::Ui, p: &mut PanelParams) {
     }
 }
 
+/// Grabbing the surface, pins, keep volume, the volume readout and view.
+fn surface_section(ui: &mut egui::Ui, p: &mut PanelParams) {
+    let Ok((entity, _, _, _, _, kept)) = p.lattices.single() else {
+        return;
+    };
+    ui.strong("Surface and volume");
+    let mut mode = p.surface.mode;
+    ui.checkbox(
+        &mut mode,
+        "surface mode (or hold Alt): drag the ball itself",
+    );
+    if mode != p.surface.mode {
+        p.surface.mode = mode;
+    }
+    let pins = p.pins.iter().count();
+    ui.horizontal(|ui| {
+        ui.label(format!(
+            "{pins} pinned (Shift+click a point in surface mode)"
+        ));
+        if pins > 0 && ui.button("Unpin all").clicked() {
+            for e in &p.pins {
+                p.commands.entity(e).remove::<FfdPinned>();
+            }
+        }
+    });
+    if let Some(e) = p.surface.last_error_px {
+        ui.label(format!(
+            "grab: {e:.2} px from the cursor (max {:.2} px over {} frames)",
+            p.surface.max_error_px, p.surface.frames
+        ));
+    }
+    ui.horizontal(|ui| {
+        let mut keep = kept;
+        ui.checkbox(&mut keep, "keep volume");
+        if keep && !kept {
+            p.commands.entity(entity).insert(FfdKeepVolume);
+        } else if !keep && kept {
+            p.commands.entity(entity).remove::<FfdKeepVolume>();
+        }
+        ui.label(format!("volume {:.1} % of rest", p.volume.percent()));
+    });
+    let mut view = p.panel.volume_view;
+    ui.checkbox(
+        &mut view,
+        "volume view: det J (blue < 1 < red, black = fold)",
+    );
+    if view != p.panel.volume_view {
+        p.panel.volume_view = view;
+    }
+    if p.models.iter().flatten().any(|s| s.is_folded()) {
+        ui.colored_label(
+            egui::Color32::LIGHT_RED,
+            "The ball folded through itself (det J ≤ 0).",
+        );
+    }
+}
+
 fn presets_section(ui: &mut egui::Ui, p: &mut PanelParams) {
     ui.strong("Presets");
     ui.horizontal_wrapped(|ui| {
@@ -214,7 +282,7 @@ fn presets_section(ui: &mut egui::Ui, p: &mut PanelParams) {
 
 /// What is drawn: the lattice, the control points, the wireframe.
 fn view_section(ui: &mut egui::Ui, p: &mut PanelParams) {
-    let Ok((entity, _, _, _, drawn)) = p.lattices.single() else {
+    let Ok((entity, _, _, _, drawn, _)) = p.lattices.single() else {
         return;
     };
     ui.horizontal(|ui| {
@@ -285,7 +353,7 @@ fn files_section(ui: &mut egui::Ui, p: &mut PanelParams) {
 
 /// The basis functions of one axis, live.
 fn plot_section(ui: &mut egui::Ui, p: &mut PanelParams) {
-    let Ok((_, lattice, _, _, _)) = p.lattices.single() else {
+    let Ok((_, lattice, _, _, _, _)) = p.lattices.single() else {
         return;
     };
     ui.strong("Basis functions");
@@ -319,7 +387,7 @@ fn plot_section(ui: &mut egui::Ui, p: &mut PanelParams) {
 
 /// Vertex and point counts, deformation time, frame rate.
 fn stats_section(ui: &mut egui::Ui, p: &PanelParams) {
-    let Ok((_, _, state, _, _)) = p.lattices.single() else {
+    let Ok((_, _, state, _, _, _)) = p.lattices.single() else {
         return;
     };
     let fps = p

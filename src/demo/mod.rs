@@ -9,6 +9,8 @@ mod obj_topology;
 pub mod presets;
 pub mod proxy;
 pub mod startup;
+pub mod surface;
+pub mod volume;
 
 use bevy::picking::events::{Click, Pointer};
 use bevy::picking::pointer::PointerButton;
@@ -112,11 +114,21 @@ impl Plugin for DemoPlugin {
             })
             .add_message::<DemoCommand>()
             .add_message::<files::FileCommand>()
+            .init_resource::<surface::SurfacePointer>()
+            .init_resource::<surface::SurfaceDrag>()
+            .init_resource::<volume::VolumeReadout>()
             .add_observer(select_on_click)
+            .add_systems(
+                PostUpdate,
+                (volume::color_by_volume, volume::measure_volume)
+                    .after(FfdSystems::Deform)
+                    .before(bevy::asset::AssetEventSystems),
+            )
             .add_systems(
                 Update,
                 (
                     proxy::sync_proxies,
+                    surface::surface_drag,
                     keyboard,
                     run_commands,
                     play_presets,
@@ -128,12 +140,16 @@ impl Plugin for DemoPlugin {
     }
 }
 
-/// Left click on a control point selects it (Shift adds to the selection); a click on
-/// anything else (the window, the ground) clears the selection.
+/// Left click on a control point selects it (Shift adds to the selection; in surface
+/// mode, or with Alt, Shift+click pins or unpins it instead); a click on anything else
+/// (the window, the ground) clears the selection.
+#[allow(clippy::too_many_arguments)]
 pub fn select_on_click(
     click: On<Pointer<Click>>,
     keys: Option<Res<ButtonInput<KeyCode>>>,
     state: Res<DemoState>,
+    surface: Res<surface::SurfaceDrag>,
+    pinned: Query<(), With<FfdPinned>>,
     points: Query<(), With<FfdControlPoint>>,
     proxies: Query<(), With<proxy::GizmoProxy>>,
     selected: Query<Entity, With<Selected>>,
@@ -147,8 +163,16 @@ pub fn select_on_click(
         return;
     }
     let target = click.entity;
-    let shift = keys.is_some_and(|k| k.any_pressed([KeyCode::ShiftLeft, KeyCode::ShiftRight]));
-    if points.contains(target) {
+    let held = |a, b| keys.as_ref().is_some_and(|k| k.any_pressed([a, b]));
+    let shift = held(KeyCode::ShiftLeft, KeyCode::ShiftRight);
+    let alt = held(KeyCode::AltLeft, KeyCode::AltRight);
+    if points.contains(target) && shift && (surface.mode || alt) {
+        if pinned.contains(target) {
+            commands.entity(target).remove::<FfdPinned>();
+        } else {
+            commands.entity(target).insert(FfdPinned);
+        }
+    } else if points.contains(target) {
         if shift {
             if selected.contains(target) {
                 commands.entity(target).remove::<Selected>();
@@ -162,7 +186,7 @@ pub fn select_on_click(
             }
             commands.entity(target).insert(Selected);
         }
-    } else if !state.dragging {
+    } else if !state.dragging && !surface.is_grabbing() {
         for e in &selected {
             commands.entity(e).remove::<Selected>();
         }
@@ -276,10 +300,11 @@ fn record_history(
     lattices: LatticeQuery,
     points: Query<(&FfdControlPoint, &mut Transform)>,
     state: Res<DemoState>,
+    surface: Res<surface::SurfaceDrag>,
     player: Res<PresetPlayer>,
     mut history: ResMut<History>,
 ) {
-    if state.dragging || player.is_playing() {
+    if state.dragging || surface.is_grabbing() || player.is_playing() {
         return;
     }
     let Ok((_, lattice, cps)) = lattices.single() else {
