@@ -163,11 +163,15 @@ fn ray_hit_finds_the_nearest_triangle_with_bevy_barycentrics() {
 #[test]
 fn volume_colours_are_white_at_one_blue_squashed_red_stretched_black_folded() {
     assert_eq!(volume_color(1.0), [1.0, 1.0, 1.0, 1.0]);
+    assert_eq!(
+        volume_color(std::f32::consts::SQRT_2),
+        [1.0, 0.08, 0.05, 1.0]
+    );
     assert_eq!(volume_color(0.5), [0.05, 0.2, 1.0, 1.0]);
     assert_eq!(volume_color(0.1), [0.05, 0.2, 1.0, 1.0]);
     assert_eq!(volume_color(2.0), [1.0, 0.08, 0.05, 1.0]);
     assert_eq!(volume_color(0.0), [0.0, 0.0, 0.0, 1.0]);
     assert_eq!(volume_color(-0.3), [0.0, 0.0, 0.0, 1.0]);
-    let mid = volume_color(2f32.sqrt());
+    let mid = volume_color(2f32.powf(0.25));
     assert!((mid[1] - (1.0 + 0.08) / 2.0).abs() < 1e-6, "{mid:?}");
 }

@@ -95,25 +95,30 @@ pub fn panel(mut contexts: EguiContexts, mut p: PanelParams) -> Result {
     egui::SidePanel::left("ffd")
         .default_width(290.0)
         .show(ctx, |ui| {
-            ui.heading("Free-form deformation");
-            ui.label("Click a red point, drag the arrows; Alt+drag the ball itself. R resets, Ctrl+Z undoes.");
-            ui.separator();
-            lattice_section(ui, &mut p);
-            basis_section(ui, &mut p);
-            ui.separator();
-            presets_section(ui, &mut p);
-            ui.separator();
-            surface_section(ui, &mut p);
-            ui.separator();
-            view_section(ui, &mut p);
-            history_section(ui, &mut p);
-            files_section(ui, &mut p);
-            ui.separator();
-            plot_section(ui, &mut p);
-            ui.separator();
-            stats_section(ui, &p);
+            egui::ScrollArea::vertical().show(ui, |ui| sections(ui, &mut p));
         });
     Ok(())
+}
+
+/// The panel's sections, top to bottom (scrolled when the window is short).
+fn sections(ui: &mut egui::Ui, p: &mut PanelParams) {
+    ui.heading("Free-form deformation");
+    ui.label("Click a red point and drag the arrows, or Alt+drag the ball itself. R resets, Ctrl+Z undoes.");
+    ui.separator();
+    lattice_section(ui, p);
+    basis_section(ui, p);
+    ui.separator();
+    presets_section(ui, p);
+    ui.separator();
+    surface_section(ui, p);
+    ui.separator();
+    view_section(ui, p);
+    history_section(ui, p);
+    files_section(ui, p);
+    ui.separator();
+    plot_section(ui, p);
+    ui.separator();
+    stats_section(ui, p);
 }
 
 /// Divisions, the paper's figure, the lattice's rotation.

@@ -66,13 +66,14 @@ pub fn measure_volume(
     }
 }
 
-/// The volume view's colour for det(J) (linear RGBA): white at 1, towards blue as it
-/// halves, towards red as it doubles (log scale), black at or below 0 (a fold).
+/// The volume view's colour for det(J) (linear RGBA): white at 1, fully blue at 1/√2 and
+/// below, fully red at √2 and above (log scale, so squash and stretch look alike), black
+/// at or below 0 (a fold).
 pub fn volume_color(det: f32) -> [f32; 4] {
     if det.is_nan() || det <= 0.0 {
         return [0.0, 0.0, 0.0, 1.0];
     }
-    let t = det.log2().clamp(-1.0, 1.0);
+    let t = (2.0 * det.log2()).clamp(-1.0, 1.0);
     let white = Vec3::ONE;
     let c = if t < 0.0 {
         white.lerp(Vec3::new(0.05, 0.2, 1.0), -t)
