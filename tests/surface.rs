@@ -162,16 +162,27 @@ fn ray_hit_finds_the_nearest_triangle_with_bevy_barycentrics() {
 
 #[test]
 fn volume_colours_are_white_at_one_blue_squashed_red_stretched_black_folded() {
-    assert_eq!(volume_color(1.0), [1.0, 1.0, 1.0, 1.0]);
-    assert_eq!(
-        volume_color(std::f32::consts::SQRT_2),
-        [1.0, 0.08, 0.05, 1.0]
+    let near = |det: f32, want: [f32; 4]| {
+        let got = volume_color(det);
+        assert!(
+            got.iter().zip(want).all(|(g, w)| (g - w).abs() < 1e-6),
+            "det {det}: {got:?}, expected {want:?}"
+        );
+    };
+    let (white, blue, red, black) = (
+        [1.0, 1.0, 1.0, 1.0],
+        [0.05, 0.2, 1.0, 1.0],
+        [1.0, 0.08, 0.05, 1.0],
+        [0.0, 0.0, 0.0, 1.0],
     );
-    assert_eq!(volume_color(0.5), [0.05, 0.2, 1.0, 1.0]);
-    assert_eq!(volume_color(0.1), [0.05, 0.2, 1.0, 1.0]);
-    assert_eq!(volume_color(2.0), [1.0, 0.08, 0.05, 1.0]);
-    assert_eq!(volume_color(0.0), [0.0, 0.0, 0.0, 1.0]);
-    assert_eq!(volume_color(-0.3), [0.0, 0.0, 0.0, 1.0]);
-    let mid = volume_color(2f32.powf(0.25));
-    assert!((mid[1] - (1.0 + 0.08) / 2.0).abs() < 1e-6, "{mid:?}");
+    near(1.0, white);
+    near(0.5, blue);
+    near(0.1, blue);
+    near(1.5, red);
+    near(2.0, red);
+    near(0.0, black);
+    near(-0.3, black);
+    near(f32::NAN, black);
+    // Halfway (in log2, ×2^¼) is halfway between white and red.
+    near(2f32.powf(0.25), [1.0, 0.54, 0.525, 1.0]);
 }
