@@ -1,119 +1,27 @@
 //! Draws the figures of `docs/theory.md` from `ffd_core` itself, so the pictures cannot
-//! drift from the code: `cargo run --example figures` writes `docs/figures/*.png`.
+//! drift from the code: `cargo run --example figures` writes `docs/figures/*.png`. The
+//! worked examples live in `figures/scenes.rs`, which `tests/theory.rs` shares.
+
+#[path = "figures/canvas.rs"]
+mod canvas;
+#[path = "figures/scenes.rs"]
+mod scenes;
 
 use bevy::math::{UVec3, Vec2, Vec3};
-use ffd_core::{AxisBasis, Frame, Lattice};
+use canvas::{BLACK, Canvas, GREY, PALETTE, Rgb};
+use ffd_core::{AxisBasis, Lattice};
 
-/// A white RGB canvas with a plot area mapping `lo..hi` to pixels.
-struct Canvas {
-    w: u32,
-    h: u32,
-    px: Vec<[u8; 3]>,
-    lo: Vec2,
-    hi: Vec2,
-}
+const TICKS: [f32; 6] = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0];
+const BLUE: Rgb = [31, 119, 180];
+const RED: Rgb = [214, 39, 40];
 
-const PALETTE: [[u8; 3]; 8] = [
-    [214, 39, 40],
-    [31, 119, 180],
-    [44, 160, 44],
-    [148, 103, 189],
-    [255, 127, 14],
-    [140, 86, 75],
-    [227, 119, 194],
-    [23, 190, 207],
-];
-
-impl Canvas {
-    fn new(w: u32, h: u32, lo: Vec2, hi: Vec2) -> Self {
-        Self {
-            w,
-            h,
-            px: vec![[255; 3]; (w * h) as usize],
-            lo,
-            hi,
-        }
-    }
-
-    /// Plot coordinates to pixels (y up), with a margin.
-    fn to_px(&self, p: Vec2) -> Vec2 {
-        let m = 30.0;
-        let t = (p - self.lo) / (self.hi - self.lo);
-        Vec2::new(
-            m + t.x * (self.w as f32 - 2.0 * m),
-            self.h as f32 - m - t.y * (self.h as f32 - 2.0 * m),
-        )
-    }
-
-    fn dot(&mut self, c: Vec2, r: f32, color: [u8; 3]) {
-        let (x0, x1) = ((c.x - r).floor() as i32, (c.x + r).ceil() as i32);
-        let (y0, y1) = ((c.y - r).floor() as i32, (c.y + r).ceil() as i32);
-        for y in y0..=y1 {
-            for x in x0..=x1 {
-                if x < 0 || y < 0 || x >= self.w as i32 || y >= self.h as i32 {
-                    continue;
-                }
-                let d = (Vec2::new(x as f32, y as f32) - c).length();
-                // Soft edge: blend by coverage.
-                let a = (r + 0.5 - d).clamp(0.0, 1.0);
-                if a > 0.0 {
-                    let p = &mut self.px[(y as u32 * self.w + x as u32) as usize];
-                    for k in 0..3 {
-                        p[k] = (p[k] as f32 * (1.0 - a) + color[k] as f32 * a) as u8;
-                    }
-                }
-            }
-        }
-    }
-
-    fn line(&mut self, a: Vec2, b: Vec2, width: f32, color: [u8; 3]) {
-        let (pa, pb) = (self.to_px(a), self.to_px(b));
-        let steps = ((pb - pa).length() * 2.0).ceil().max(1.0) as usize;
-        for i in 0..=steps {
-            self.dot(pa.lerp(pb, i as f32 / steps as f32), width * 0.5, color);
-        }
-    }
-
-    fn polyline(&mut self, pts: &[Vec2], width: f32, color: [u8; 3]) {
-        for w in pts.windows(2) {
-            self.line(w[0], w[1], width, color);
-        }
-    }
-
-    fn axes(&mut self) {
-        let (lo, hi) = (self.lo, self.hi);
-        let grey = [170, 170, 170];
-        self.line(Vec2::new(lo.x, 0.0), Vec2::new(hi.x, 0.0), 1.0, grey);
-        self.line(Vec2::new(0.0, lo.y), Vec2::new(0.0, hi.y), 1.0, grey);
-        self.line(
-            Vec2::new(lo.x, 1.0),
-            Vec2::new(hi.x, 1.0),
-            1.0,
-            [225, 225, 225],
-        );
-        self.line(
-            Vec2::new(1.0, lo.y),
-            Vec2::new(1.0, hi.y),
-            1.0,
-            [225, 225, 225],
-        );
-    }
-
-    fn save(&self, name: &str) {
-        let mut img = image::RgbImage::new(self.w, self.h);
-        for (i, p) in self.px.iter().enumerate() {
-            img.put_pixel(i as u32 % self.w, i as u32 / self.w, image::Rgb(*p));
-        }
-        let path = format!("docs/figures/{name}.png");
-        img.save(&path).expect("write figure");
-        println!("wrote {path}");
-    }
-}
-
-/// Every basis function of one axis, sampled on [0, 1].
-fn plot_basis(name: &str, basis: AxisBasis, divisions: u32) {
-    let mut c = Canvas::new(640, 320, Vec2::new(0.0, 0.0), Vec2::new(1.0, 1.05));
-    c.axes();
+/// Every basis function of one axis on [0, 1], with the rest parameters and (B-splines)
+/// the knots.
+fn plot_basis(name: &str, basis: AxisBasis, divisions: u32, title: &str) {
+    let mut c = Canvas::new(700, 360, Vec2::new(0.0, 0.0), Vec2::new(1.0, 1.05))
+        .with_right_margin(90.0);
+    let spline = matches!(basis, AxisBasis::BSpline { .. });
+    c.grid(&TICKS, &[0.25, 0.5, 0.75, 1.0]);
     let n = divisions as usize + 1;
     let samples: Vec<(f32, Vec<f32>)> = (0..=400)
         .map(|k| {
@@ -123,23 +31,94 @@ fn plot_basis(name: &str, basis: AxisBasis, divisions: u32) {
             (s, v)
         })
         .collect();
+    let mut legend = Vec::new();
     for i in 0..n {
+        let color = PALETTE[i % PALETTE.len()];
         let pts: Vec<Vec2> = samples.iter().map(|(s, v)| Vec2::new(*s, v[i])).collect();
-        c.polyline(&pts, 2.5, PALETTE[i % PALETTE.len()]);
+        c.polyline(&pts, 2.5, color);
+        let f = if spline { "N" } else { "B" };
+        legend.push((format!("{f}{i}"), color));
     }
-    // Knots (B-splines) or control parameters i/l (Bernstein) along the bottom.
+    // Rest parameters: i/l (Bernstein) or the Greville abscissae (B-splines).
     for i in 0..n {
         let x = basis.rest_parameter(divisions, i as u32);
-        c.dot(c.to_px(Vec2::new(x, 0.0)), 4.0, [0, 0, 0]);
+        c.ring(Vec2::new(x, 0.0), 4.5, BLACK);
     }
+    if spline {
+        // Knots: a tick up from the axis, with the multiplicity at the clamped ends.
+        let p = basis.degree(divisions);
+        let count = divisions + p + 2;
+        let knots: Vec<f32> = (0..count).map(|k| basis.knot(divisions, k)).collect();
+        let mut k = 0;
+        while k < knots.len() {
+            let t = knots[k];
+            let mult = knots[k..].iter().take_while(|x| **x == t).count();
+            let px = c.to_px(Vec2::new(t, 0.0));
+            c.line_px(px, px - Vec2::new(0.0, 14.0), 3.0, BLACK);
+            if mult > 1 {
+                c.text(
+                    px - Vec2::new(0.0, 16.0),
+                    &format!("×{mult}"),
+                    13.0,
+                    Vec2::new(0.5, 1.0),
+                    BLACK,
+                );
+            }
+            k += mult;
+        }
+    }
+    let ylabel = if spline { "N_i,p(s)" } else { "B_i(s)" };
+    c.axes(&TICKS, &[0.0, 0.25, 0.5, 0.75, 1.0], "s", ylabel, title);
+    let at = c.beside(Vec2::new(86.0, 0.0));
+    c.legend(at, &legend);
     c.save(name);
 }
 
-/// The slice u = ½ of a 4 × 4 × 2 lattice with one interior point pulled, drawn as the
-/// image of a fine grid, with the control net.
-fn deformed_grid(name: &str, lattice: &Lattice) {
+/// The influence of the corner control point along the diagonal (s, s, s) of two
+/// 8 × 8 × 8 lattices: the weight B₇(s)³ (Bernstein) against N₇,₃(s)³ (cubic B-spline).
+fn plot_corner_influence(name: &str) {
+    let mut c = Canvas::new(680, 360, Vec2::new(0.0, 0.0), Vec2::new(1.0, 1.05));
+    c.grid(&TICKS, &[0.25, 0.5, 0.75, 1.0]);
+    for (basis, color) in [
+        (AxisBasis::Bernstein, BLUE),
+        (AxisBasis::CUBIC_BSPLINE, RED),
+    ] {
+        let mut l = scenes::cube(7, basis);
+        let corner = UVec3::splat(7);
+        l.set_point(corner, l.point(corner) + Vec3::Z);
+        let pts: Vec<Vec2> = (0..=400)
+            .map(|k| {
+                let s = k as f32 / 400.0;
+                Vec2::new(s, (l.deform_point(Vec3::splat(s)) - Vec3::splat(s)).z)
+            })
+            .collect();
+        c.polyline(&pts, 2.5, color);
+    }
+    for s in [0.5, 0.9] {
+        c.dashed(Vec2::new(s, 0.0), Vec2::new(s, 1.05), 1.0, GREY);
+    }
+    c.axes(
+        &TICKS,
+        &[0.0, 0.25, 0.5, 0.75, 1.0],
+        "s: the point (s, s, s)",
+        "lift",
+        "Lifting corner P777 by 1: how far (s, s, s) rises, l = m = n = 7",
+    );
+    let at = c.to_px(Vec2::new(0.0, 1.05)) + Vec2::new(230.0, 4.0);
+    c.legend(
+        at,
+        &[
+            ("Bernstein, degree 7".into(), BLUE),
+            ("cubic B-spline".into(), RED),
+        ],
+    );
+    c.save(name);
+}
+
+/// Draws the slice u = ½ of a lattice: the image of a regular 20 × 20 grid (blue), the
+/// control net (grey lines between the red control points).
+fn slice(c: &mut Canvas, lattice: &Lattice) {
     let f = lattice.frame();
-    let mut c = Canvas::new(480, 480, Vec2::splat(-0.25), Vec2::splat(1.25));
     let to2 = |p: Vec3| Vec2::new(p.x, p.y);
     let lines = 20;
     for k in 0..=lines {
@@ -150,90 +129,279 @@ fn deformed_grid(name: &str, lattice: &Lattice) {
         let col: Vec<Vec2> = (0..=100)
             .map(|i| to2(lattice.deform_point(f.world(Vec3::new(a, i as f32 / 100.0, 0.5)))))
             .collect();
-        c.polyline(&row, 1.5, [31, 119, 180]);
-        c.polyline(&col, 1.5, [31, 119, 180]);
+        c.polyline(&row, 1.3, [120, 170, 215]);
+        c.polyline(&col, 1.3, [120, 170, 215]);
     }
     let d = lattice.point_dims();
     for i in 0..d.x {
         for j in 0..d.y {
             let p = to2(lattice.point(UVec3::new(i, j, 0)));
             if i + 1 < d.x {
-                c.line(
-                    p,
-                    to2(lattice.point(UVec3::new(i + 1, j, 0))),
-                    1.0,
-                    [120, 120, 120],
-                );
+                c.line(p, to2(lattice.point(UVec3::new(i + 1, j, 0))), 1.5, GREY);
             }
             if j + 1 < d.y {
-                c.line(
-                    p,
-                    to2(lattice.point(UVec3::new(i, j + 1, 0))),
-                    1.0,
-                    [120, 120, 120],
-                );
+                c.line(p, to2(lattice.point(UVec3::new(i, j + 1, 0))), 1.5, GREY);
             }
-            c.dot(c.to_px(p), 5.0, [214, 39, 40]);
         }
     }
+    for i in 0..d.x {
+        for j in 0..d.y {
+            c.dot(to2(lattice.point(UVec3::new(i, j, 0))), 4.5, RED);
+        }
+    }
+}
+
+/// A slice figure: the deformed grid and net, the pulled point's rest position (ring)
+/// and move (arrow), the weight if any.
+fn deformed_grid(name: &str, lattice: &Lattice, pulled: UVec3, title: &str, weight: Option<f32>) {
+    let mut c = Canvas::new(520, 560, Vec2::splat(-0.2), Vec2::splat(1.3));
+    slice(&mut c, lattice);
+    let to2 = |p: Vec3| Vec2::new(p.x, p.y);
+    let rest = to2(lattice.rest_point(pulled));
+    let moved = to2(lattice.point(pulled));
+    c.ring(rest, 7.0, BLACK);
+    c.arrow(rest, moved, 2.0, BLACK);
+    if let Some(w) = weight {
+        c.ring(moved, 10.0, [148, 103, 189]);
+        c.label(
+            moved + Vec2::new(0.06, 0.0),
+            &format!("w = {w}"),
+            15.0,
+            Vec2::new(0.0, 0.5),
+            [148, 103, 189],
+        );
+    }
+    let ticks = [0.0, 0.25, 0.5, 0.75, 1.0];
+    c.axes(&ticks, &ticks, "x", "y", title);
+    let at = c.beside(Vec2::new(-4.0, 4.0));
+    c.legend(
+        at,
+        &[
+            ("control net".into(), GREY),
+            ("image of a regular grid".into(), [120, 170, 215]),
+            (
+                format!("P{}{}: rest (ring) → moved", pulled.x, pulled.y),
+                BLACK,
+            ),
+        ],
+    );
     c.save(name);
 }
 
-/// det(J) over the slice u = ½: blue below 1 (compressed), red above (expanded).
+/// The volume view's colours: white at 1, blue below, red above (log2 scale, full at
+/// ×0.59 and ×1.68), black at or below 0.
+fn det_color(det: f32) -> Rgb {
+    if det <= 0.0 {
+        return [0, 0, 0];
+    }
+    let t = (det.log2() / 0.75).clamp(-1.0, 1.0);
+    if t < 0.0 {
+        [(255.0 * (1.0 + t)) as u8, (255.0 * (1.0 + t)) as u8, 255]
+    } else {
+        [255, (255.0 * (1.0 - t)) as u8, (255.0 * (1.0 - t)) as u8]
+    }
+}
+
+/// det(J) over the slice u = ½ of the rest domain, with a colour bar.
 fn det_heat_map(name: &str, lattice: &Lattice) {
+    let mut c = Canvas::new(600, 520, Vec2::splat(0.0), Vec2::splat(1.0)).with_right_margin(80.0);
     let f = lattice.frame();
-    let mut c = Canvas::new(480, 480, Vec2::splat(0.0), Vec2::splat(1.0));
-    let n = 240;
+    let n = 220;
     for y in 0..n {
         for x in 0..n {
-            let stu = Vec3::new(
-                (x as f32 + 0.5) / n as f32,
-                (y as f32 + 0.5) / n as f32,
-                0.5,
-            );
+            let lo = Vec2::new(x as f32, y as f32) / n as f32;
+            let stu = Vec3::new(lo.x + 0.5 / n as f32, lo.y + 0.5 / n as f32, 0.5);
             let det = lattice.jacobian(f.world(stu)).determinant();
-            // log2 scale: det ≤ 0.59 → full blue, ≥ 1.68 → full red, 1 → white.
-            let t = (det.max(1e-6).log2() / 0.75).clamp(-1.0, 1.0);
-            let color = if t < 0.0 {
-                [(255.0 * (1.0 + t)) as u8, (255.0 * (1.0 + t)) as u8, 255]
-            } else {
-                [255, (255.0 * (1.0 - t)) as u8, (255.0 * (1.0 - t)) as u8]
-            };
-            let p = c.to_px(Vec2::new(stu.x, stu.y));
-            c.dot(p, 1.2, color);
+            c.fill(lo, lo + Vec2::splat(1.0 / n as f32), det_color(det));
         }
     }
+    let rest = lattice.rest_point(scenes::PULLED);
+    c.ring(Vec2::new(rest.x, rest.y), 7.0, BLACK);
+    c.label(
+        Vec2::new(rest.x + 0.04, rest.y - 0.04),
+        "P21 at rest",
+        13.0,
+        Vec2::new(0.0, 0.0),
+        BLACK,
+    );
+    let ticks = [0.0, 0.25, 0.5, 0.75, 1.0];
+    c.axes(
+        &ticks,
+        &ticks,
+        "s",
+        "t",
+        "det J over the rest slice u = 1/2 (P21 pulled)",
+    );
+    let top = c.beside(Vec2::ZERO);
+    c.colorbar(
+        top + Vec2::new(14.0, 20.0),
+        top + Vec2::new(30.0, 300.0),
+        (0.5, 1.6),
+        &[0.6, 0.8, 1.0, 1.2, 1.4],
+        det_color,
+    );
     c.save(name);
 }
 
-/// The shared example deformation: a 4 × 4 × 2 lattice on the unit square, one interior
-/// control point (2, 1) pulled up and right.
-pub fn example_lattice(bases: [AxisBasis; 3], weight: Option<f32>) -> Lattice {
-    let f = Frame::from_aabb(Vec3::ZERO, Vec3::ONE).unwrap();
-    let mut l = Lattice::with_bases(f, UVec3::new(3, 3, 1), bases).unwrap();
-    for k in 0..2 {
-        let ijk = UVec3::new(2, 1, k);
-        l.set_point(ijk, l.point(ijk) + Vec3::new(0.25, 0.35, 0.0));
-        if let Some(w) = weight {
-            l.set_weight(ijk, w).unwrap();
+/// Direct manipulation: the object (a circle), the grabbed point and its target, the
+/// least-norm control-point moves, with and without the left column pinned.
+fn direct_manipulation(name: &str, pinned: bool) {
+    let lattice = scenes::dragged(pinned);
+    let rest = scenes::slice_lattice(scenes::BERNSTEIN, None, false);
+    let mut c = Canvas::new(560, 560, Vec2::new(-0.2, -0.2), Vec2::new(1.45, 1.3));
+    slice(&mut c, &lattice);
+    let circle = |l: &Lattice| -> Vec<Vec2> {
+        (0..=200)
+            .map(|k| {
+                let a = k as f32 / 200.0 * std::f32::consts::TAU;
+                let p = l.deform_point(Vec3::new(0.5 + 0.3 * a.cos(), 0.5 + 0.3 * a.sin(), 0.5));
+                Vec2::new(p.x, p.y)
+            })
+            .collect()
+    };
+    c.polyline(&circle(&rest), 1.5, GREY);
+    c.polyline(&circle(&lattice), 3.0, [44, 160, 44]);
+    for i in 0..lattice.point_count() {
+        let ijk = lattice.ijk_of(i);
+        if ijk.z != 0 {
+            continue;
+        }
+        let (a, b) = (rest.points()[i], lattice.points()[i]);
+        if a.distance(b) > 1e-3 {
+            c.arrow(Vec2::new(a.x, a.y), Vec2::new(b.x, b.y), 1.5, RED);
+        }
+        if pinned && ijk.x == 0 {
+            c.ring(Vec2::new(a.x, a.y), 8.0, BLUE);
         }
     }
-    l
+    let (p, q) = (scenes::GRAB, scenes::GRAB_TARGET);
+    c.ring(Vec2::new(p.x, p.y), 6.0, BLACK);
+    c.arrow(Vec2::new(p.x, p.y), Vec2::new(q.x, q.y), 2.0, BLACK);
+    let title = if pinned {
+        "Drag p to q, left column pinned (blue)"
+    } else {
+        "Drag p to q: least-norm control-point moves"
+    };
+    let ticks = [0.0, 0.25, 0.5, 0.75, 1.0];
+    c.axes(&ticks, &ticks, "x", "y", title);
+    let at = c.beside(Vec2::new(-4.0, 4.0));
+    c.legend(
+        at,
+        &[
+            ("object at rest".into(), GREY),
+            ("object deformed".into(), [44, 160, 44]),
+            ("p → q (grabbed point)".into(), BLACK),
+            ("control-point moves".into(), RED),
+        ],
+    );
+    c.save(name);
+}
+
+/// The sphere's enclosed volume as its lattice corner is pulled, free and with
+/// `preserve_volume` (the pulled corner pinned).
+fn volume_plot(name: &str) {
+    let (p, t) = scenes::sphere(24, 48);
+    let rest = ffd_core::mesh_volume(&p, &t);
+    let mut c = Canvas::new(680, 360, Vec2::new(0.0, 97.5), Vec2::new(1.0, 120.0));
+    let xt = TICKS;
+    let yt = [100.0, 105.0, 110.0, 115.0, 120.0];
+    c.grid(&xt, &yt);
+    let mut free = Vec::new();
+    let mut kept = Vec::new();
+    for k in 0..=40 {
+        let d = k as f32 * 0.025;
+        let mut l = scenes::sphere_lattice(d);
+        free.push(Vec2::new(
+            d,
+            scenes::deformed_volume(&l, &p, &t) / rest * 100.0,
+        ));
+        l.preserve_volume(&p, &t, rest, &scenes::bulged()).unwrap();
+        kept.push(Vec2::new(
+            d,
+            scenes::deformed_volume(&l, &p, &t) / rest * 100.0,
+        ));
+    }
+    c.polyline(&free, 2.5, RED);
+    c.polyline(&kept, 2.5, BLUE);
+    c.axes(
+        &xt,
+        &yt,
+        "d: the 8 interior points pushed out by the factor 1 + d",
+        "volume, % of rest",
+        "Unit sphere in a 4x4x4 lattice: enclosed volume",
+    );
+    let at = c.to_px(Vec2::new(0.0, 120.0)) + Vec2::new(300.0, 4.0);
+    c.legend(
+        at,
+        &[
+            ("free".into(), RED),
+            ("preserve_volume (those 8 pinned)".into(), BLUE),
+        ],
+    );
+    c.save(name);
 }
 
 fn main() {
     std::fs::create_dir_all("docs/figures").expect("docs/figures");
-    plot_basis("bernstein_basis_3", AxisBasis::Bernstein, 3);
-    plot_basis("bernstein_basis_6", AxisBasis::Bernstein, 6);
-    plot_basis("bspline_basis_cubic_7", AxisBasis::CUBIC_BSPLINE, 7);
-    let bern = [AxisBasis::Bernstein; 3];
-    let quad = [
-        AxisBasis::BSpline { degree: 2 },
-        AxisBasis::BSpline { degree: 2 },
+    plot_basis(
+        "bernstein_basis_3",
         AxisBasis::Bernstein,
-    ];
-    deformed_grid("grid_bernstein", &example_lattice(bern, None));
-    deformed_grid("grid_bspline", &example_lattice(quad, None));
-    deformed_grid("grid_nurbs", &example_lattice(bern, Some(4.0)));
-    det_heat_map("det_bernstein", &example_lattice(bern, None));
+        3,
+        "Bernstein basis, degree 3 (rings: rest parameters i/3)",
+    );
+    plot_basis(
+        "bernstein_basis_6",
+        AxisBasis::Bernstein,
+        6,
+        "Bernstein basis, degree 6 (rings: i/6)",
+    );
+    plot_basis(
+        "bspline_basis_cubic_7",
+        AxisBasis::CUBIC_BSPLINE,
+        7,
+        "Cubic B-spline, 8 functions (bars: knots; rings: Greville)",
+    );
+    plot_corner_influence("corner_influence_7");
+    deformed_grid(
+        "grid_bernstein",
+        &scenes::slice_lattice(scenes::BERNSTEIN, None, true),
+        scenes::PULLED,
+        "Bernstein 4x4",
+        None,
+    );
+    deformed_grid(
+        "grid_bspline",
+        &scenes::slice_lattice(scenes::QUADRATIC, None, true),
+        scenes::PULLED,
+        "Quadratic B-spline 4x4",
+        None,
+    );
+    deformed_grid(
+        "grid_nurbs",
+        &scenes::slice_lattice(scenes::BERNSTEIN, Some(4.0), true),
+        scenes::PULLED,
+        "Rational Bernstein, w = 4",
+        Some(4.0),
+    );
+    deformed_grid(
+        "grid_local_bernstein",
+        &scenes::local_lattice(AxisBasis::Bernstein),
+        UVec3::new(2, 2, 0),
+        "Bernstein 8x8: P22 moves everything",
+        None,
+    );
+    deformed_grid(
+        "grid_local_bspline",
+        &scenes::local_lattice(AxisBasis::CUBIC_BSPLINE),
+        UVec3::new(2, 2, 0),
+        "Cubic B-spline 8x8: only near P22",
+        None,
+    );
+    det_heat_map(
+        "det_bernstein",
+        &scenes::slice_lattice(scenes::BERNSTEIN, None, true),
+    );
+    direct_manipulation("direct_free", false);
+    direct_manipulation("direct_pinned", true);
+    volume_plot("volume_sphere");
 }

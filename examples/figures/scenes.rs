@@ -1,0 +1,137 @@
+//! The worked examples of docs/theory.md, shared by the figures (`examples/figures.rs`)
+//! and the checks of the numbers the guide quotes (`tests/theory.rs`): one source for both.
+
+#![allow(dead_code)] // each user takes what it needs
+
+use bevy::math::{UVec3, Vec3};
+use ffd_core::{AxisBasis, Frame, Lattice};
+
+/// The unit cube with `divisions` on every axis and one basis.
+pub fn cube(divisions: u32, basis: AxisBasis) -> Lattice {
+    let f = Frame::from_aabb(Vec3::ZERO, Vec3::ONE).unwrap();
+    Lattice::with_bases(f, UVec3::splat(divisions), [basis; 3]).unwrap()
+}
+
+/// The pulled point of the slice examples and its displacement.
+pub const PULLED: UVec3 = UVec3::new(2, 1, 0);
+pub const PULL: Vec3 = Vec3::new(0.25, 0.35, 0.0);
+
+/// The slice examples: a 4 × 4 × 2 lattice on the unit cube (l = m = 3, n = 1), the
+/// control point (2, 1) (both its k copies) pulled by [`PULL`], and optionally given a
+/// NURBS weight. Seen in the slice u = ½.
+pub fn slice_lattice(bases: [AxisBasis; 3], weight: Option<f32>, pulled: bool) -> Lattice {
+    let f = Frame::from_aabb(Vec3::ZERO, Vec3::ONE).unwrap();
+    let mut l = Lattice::with_bases(f, UVec3::new(3, 3, 1), bases).unwrap();
+    for k in 0..2 {
+        let ijk = UVec3::new(PULLED.x, PULLED.y, k);
+        if pulled {
+            l.set_point(ijk, l.point(ijk) + PULL);
+        }
+        if let Some(w) = weight {
+            l.set_weight(ijk, w).unwrap();
+        }
+    }
+    l
+}
+
+pub const BERNSTEIN: [AxisBasis; 3] = [AxisBasis::Bernstein; 3];
+/// Quadratic B-splines in the slice, Bernstein (linear) across it.
+pub const QUADRATIC: [AxisBasis; 3] = [
+    AxisBasis::BSpline { degree: 2 },
+    AxisBasis::BSpline { degree: 2 },
+    AxisBasis::Bernstein,
+];
+
+/// The locality example: an 8 × 8 × 2 lattice (l = m = 7, n = 1) with the interior point
+/// (2, 2) pulled by (0.12, 0.12, 0): a cubic B-spline moves only the region near it, a
+/// Bernstein lattice of the same size moves all of it.
+pub fn local_lattice(basis: AxisBasis) -> Lattice {
+    let f = Frame::from_aabb(Vec3::ZERO, Vec3::ONE).unwrap();
+    let mut l =
+        Lattice::with_bases(f, UVec3::new(7, 7, 1), [basis, basis, AxisBasis::Bernstein]).unwrap();
+    for k in 0..2 {
+        let ijk = UVec3::new(2, 2, k);
+        l.set_point(ijk, l.point(ijk) + Vec3::new(0.12, 0.12, 0.0));
+    }
+    l
+}
+
+/// The direct-manipulation example: the Bernstein slice lattice, a point of a circle
+/// (centre (½, ½), radius 0.3) grabbed at [`GRAB`] and dragged to [`GRAB_TARGET`], with
+/// the left column of control points pinned when `pinned`.
+pub const GRAB: Vec3 = Vec3::new(0.8, 0.5, 0.5);
+pub const GRAB_TARGET: Vec3 = Vec3::new(1.0, 0.6, 0.5);
+
+pub fn pinned_column() -> Vec<UVec3> {
+    (0..4)
+        .flat_map(|j| (0..2).map(move |k| UVec3::new(0, j, k)))
+        .collect()
+}
+
+pub fn dragged(pinned: bool) -> Lattice {
+    let mut l = slice_lattice(BERNSTEIN, None, false);
+    let pins = if pinned { pinned_column() } else { Vec::new() };
+    l.drag_points(&[(GRAB, GRAB_TARGET)], &pins).unwrap();
+    l
+}
+
+/// The volume example: a 4 × 4 × 4 Bernstein lattice around the unit sphere (padding
+/// 0.08 of its size, as the demo fits it), its 8 interior control points pushed outwards
+/// from the centre by the factor 1 + d (a bulge).
+pub fn sphere_lattice(d: f32) -> Lattice {
+    let f = Frame::from_aabb_padded(Vec3::splat(-1.0), Vec3::splat(1.0), 0.08).unwrap();
+    let mut l = Lattice::new(f, UVec3::splat(3)).unwrap();
+    for ijk in bulged() {
+        l.set_point(ijk, l.point(ijk) * (1.0 + d));
+    }
+    l
+}
+
+/// The interior points the bulge moves (pinned when the volume is restored).
+pub fn bulged() -> Vec<UVec3> {
+    (0..8)
+        .map(|n| UVec3::new(1 + (n & 1), 1 + ((n >> 1) & 1), 1 + ((n >> 2) & 1)))
+        .collect()
+}
+
+/// A UV sphere of radius 1 (closed, counter-clockwise outside): positions and triangles.
+pub fn sphere(rings: u32, segments: u32) -> (Vec<Vec3>, Vec<u32>) {
+    let mut p = vec![Vec3::Y];
+    for r in 1..rings {
+        let theta = std::f32::consts::PI * r as f32 / rings as f32;
+        for s in 0..segments {
+            let phi = std::f32::consts::TAU * s as f32 / segments as f32;
+            p.push(Vec3::new(
+                theta.sin() * phi.cos(),
+                theta.cos(),
+                -theta.sin() * phi.sin(),
+            ));
+        }
+    }
+    p.push(Vec3::NEG_Y);
+    let ring = |r: u32, s: u32| 1 + (r - 1) * segments + s % segments;
+    let mut t = Vec::new();
+    let last = p.len() as u32 - 1;
+    for s in 0..segments {
+        t.extend([0, ring(1, s), ring(1, s + 1)]);
+        t.extend([last, ring(rings - 1, s + 1), ring(rings - 1, s)]);
+    }
+    for r in 1..rings - 1 {
+        for s in 0..segments {
+            let (a, b, c, d) = (
+                ring(r, s),
+                ring(r, s + 1),
+                ring(r + 1, s),
+                ring(r + 1, s + 1),
+            );
+            t.extend([a, c, b, b, c, d]);
+        }
+    }
+    (p, t)
+}
+
+/// The enclosed volume of the sphere deformed by `l`.
+pub fn deformed_volume(l: &Lattice, p: &[Vec3], t: &[u32]) -> f32 {
+    let moved: Vec<Vec3> = p.iter().map(|x| l.deform_point(*x)).collect();
+    ffd_core::mesh_volume(&moved, t)
+}
