@@ -18,8 +18,8 @@ const RED: Rgb = [214, 39, 40];
 /// Every basis function of one axis on [0, 1], with the rest parameters and (B-splines)
 /// the knots.
 fn plot_basis(name: &str, basis: AxisBasis, divisions: u32, title: &str) {
-    let mut c = Canvas::new(700, 360, Vec2::new(0.0, 0.0), Vec2::new(1.0, 1.05))
-        .with_right_margin(90.0);
+    let mut c =
+        Canvas::new(700, 360, Vec2::new(0.0, 0.0), Vec2::new(1.0, 1.05)).with_right_margin(90.0);
     let spline = matches!(basis, AxisBasis::BSpline { .. });
     c.grid(&TICKS, &[0.25, 0.5, 0.75, 1.0]);
     let n = divisions as usize + 1;

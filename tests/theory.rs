@@ -1,76 +1,146 @@
-//! Every number quoted in docs/theory.md, computed here from ffd_core, and checked to be
-//! the one the guide prints: the guide cannot drift from the code.
+//! Every number docs/theory.md quotes, computed here from ffd_core and checked **at its
+//! place**: the guide writes `<!--#name-->` right before each number, and
+//! `every_marked_number_is_the_codes` compares the text after each marker with the value
+//! computed under that name. A marker without a computation, or a computation without a
+//! marker, fails too. The worked examples are the figures' (`examples/figures/scenes.rs`).
+
+#[path = "../examples/figures/scenes.rs"]
+mod scenes;
+
+use std::collections::BTreeMap;
 
 use bevy::math::{UVec3, Vec3};
-use ffd_core::{AxisBasis, Frame, Lattice};
+use ffd_core::{AxisBasis, Frame, Lattice, bernstein};
 
 const GUIDE: &str = include_str!("../docs/theory.md");
 
-fn quoted(value: f32, decimals: usize) {
-    let s = format!("{value:.decimals$}");
-    assert!(GUIDE.contains(&s), "docs/theory.md should quote {s}");
-}
-
-fn cube(divisions: u32, basis: AxisBasis) -> Lattice {
-    let f = Frame::from_aabb(Vec3::ZERO, Vec3::ONE).unwrap();
-    Lattice::with_bases(f, UVec3::splat(divisions), [basis; 3]).unwrap()
-}
-
-/// Moving the corner P_333 of a 4×4×4 Bernstein cube up by 1.
-#[test]
-fn corner_influence_bernstein() {
-    let mut l = cube(3, AxisBasis::Bernstein);
-    let corner = UVec3::splat(3);
+/// How far (s, s, s) rises when the corner of a unit cube lattice is lifted by 1.
+fn corner_lift(divisions: u32, basis: AxisBasis, s: f32) -> f32 {
+    let mut l = scenes::cube(divisions, basis);
+    let corner = UVec3::splat(divisions);
     l.set_point(corner, l.point(corner) + Vec3::Z);
-    let centre = l.deform_point(Vec3::splat(0.5)) - Vec3::splat(0.5);
-    let near = l.deform_point(Vec3::splat(0.9)) - Vec3::splat(0.9);
-    quoted(centre.z, 6); // (1/8)³
-    quoted(near.z, 4); // 0.729³
+    (l.deform_point(Vec3::splat(s)) - Vec3::splat(s)).z
 }
 
-/// The same move on an 8×8×8 cubic B-spline cube: local control.
-#[test]
-fn corner_influence_bspline() {
-    let mut l = cube(7, AxisBasis::CUBIC_BSPLINE);
-    let corner = UVec3::splat(7);
-    l.set_point(corner, l.point(corner) + Vec3::Z);
-    let centre = l.deform_point(Vec3::splat(0.5)) - Vec3::splat(0.5);
-    let near = l.deform_point(Vec3::splat(0.9)) - Vec3::splat(0.9);
-    assert_eq!(centre.z, 0.0);
-    quoted(near.z, 4);
+/// The peak of the middle basis function of degree n, B_{⌊n/2⌋}(⌊n/2⌋/n): the most a
+/// middle control point ever weighs along one axis.
+fn bernstein_peak(n: u32) -> f32 {
+    let i = n / 2;
+    bernstein(n, i, i as f32 / n as f32)
 }
 
-/// Raising the weight of the pulled point pulls harder (NURBS).
-#[test]
-fn weight_pulls() {
-    let f = Frame::from_aabb(Vec3::ZERO, Vec3::ONE).unwrap();
-    let make = |w: f32| {
-        let mut l = Lattice::new(f, UVec3::new(3, 3, 1)).unwrap();
-        for k in 0..2 {
-            let ijk = UVec3::new(2, 1, k);
-            l.set_point(ijk, l.point(ijk) + Vec3::new(0.25, 0.35, 0.0));
-            if w != 1.0 {
-                l.set_weight(ijk, w).unwrap();
-            }
-        }
-        l
+fn angle_deg(a: Vec3, b: Vec3) -> f32 {
+    a.angle_between(b).to_degrees()
+}
+
+/// Max |ΔP| between two lattices of the same layout.
+fn max_move(a: &Lattice, b: &Lattice) -> f32 {
+    a.points()
+        .iter()
+        .zip(b.points())
+        .map(|(p, q)| p.distance(*q))
+        .fold(0.0, f32::max)
+}
+
+/// The demo's `bend` preset on a lattice around the ball (as the demo fits it): the
+/// largest distance between a control point and the image of its rest position, i.e. how
+/// far the deformed object lags behind its control net.
+fn bend_gap(divisions: u32, basis: AxisBasis) -> f32 {
+    let f = Frame::from_aabb_padded(Vec3::splat(-1.0), Vec3::splat(1.0), 0.08).unwrap();
+    let mut l = Lattice::with_bases(f, UVec3::splat(divisions), [basis; 3]).unwrap();
+    let targets = bevy_ffd_examples::demo::presets::Preset::Bend.targets(&l);
+    l.points_mut().copy_from_slice(&targets);
+    (0..l.point_count())
+        .map(|i| l.deform_point(l.rest_points()[i]).distance(l.points()[i]))
+        .fold(0.0, f32::max)
+}
+
+/// Every quoted number, by marker name, formatted as the guide prints it.
+fn numbers() -> BTreeMap<&'static str, String> {
+    let mut n = BTreeMap::new();
+    let mut put = |name: &'static str, text: String| {
+        assert!(n.insert(name, text).is_none(), "{name} twice");
     };
-    let x = Vec3::new(0.5, 0.5, 0.5);
-    let d1 = (make(1.0).deform_point(x) - x).length();
-    let d4 = (make(4.0).deform_point(x) - x).length();
-    quoted(d1, 4);
-    quoted(d4, 4);
-}
-
-/// The range of det(J) in the heat-map example.
-#[test]
-fn volume_change_range() {
-    let f = Frame::from_aabb(Vec3::ZERO, Vec3::ONE).unwrap();
-    let mut l = Lattice::new(f, UVec3::new(3, 3, 1)).unwrap();
-    for k in 0..2 {
-        let ijk = UVec3::new(2, 1, k);
-        l.set_point(ijk, l.point(ijk) + Vec3::new(0.25, 0.35, 0.0));
-    }
+    // §1: one control point's weight is its influence field.
+    put(
+        "lift_centre",
+        format!("{:.6}", corner_lift(3, AxisBasis::Bernstein, 0.5)),
+    );
+    put(
+        "lift_near",
+        format!("{:.4}", corner_lift(3, AxisBasis::Bernstein, 0.9)),
+    );
+    // §2: peak influence per axis.
+    put("peak_3", format!("{:.2}", bernstein_peak(3)));
+    put("peak_20", format!("{:.2}", bernstein_peak(20)));
+    // §4: locality at equal divisions (l = m = n = 7).
+    put(
+        "lift7_bern_centre",
+        format!("{:.1e}", corner_lift(7, AxisBasis::Bernstein, 0.5)),
+    );
+    put(
+        "lift7_bern_near",
+        format!("{:.3}", corner_lift(7, AxisBasis::Bernstein, 0.9)),
+    );
+    put(
+        "lift7_spline_centre",
+        format!("{}", corner_lift(7, AxisBasis::CUBIC_BSPLINE, 0.5)),
+    );
+    put(
+        "lift7_spline_near",
+        format!("{:.4}", corner_lift(7, AxisBasis::CUBIC_BSPLINE, 0.9)),
+    );
+    let far = Vec3::new(0.65, 0.65, 0.5);
+    let local = |b| {
+        let l = scenes::local_lattice(b);
+        (l.deform_point(far) - far).length()
+    };
+    put(
+        "local_bern_far",
+        format!("{:.1e}", local(AxisBasis::Bernstein)),
+    );
+    put(
+        "local_spline_far",
+        format!("{}", local(AxisBasis::CUBIC_BSPLINE)),
+    );
+    // §5: weights.
+    let x = Vec3::splat(0.5);
+    let shift = |bases, w, pulled| scenes::slice_lattice(bases, w, pulled).deform_point(x) - x;
+    // The heavy point's two copies (k = 0, 1) weigh the same at u = ½: their midpoint.
+    let at_rest = scenes::slice_lattice(scenes::BERNSTEIN, None, false);
+    let heavy_rest =
+        (at_rest.rest_point(scenes::PULLED) + at_rest.rest_point(scenes::PULLED + UVec3::Z)) / 2.0;
+    let w_rest = shift(scenes::BERNSTEIN, Some(4.0), false);
+    put("weight_rest_shift", format!("{:.3}", w_rest.length()));
+    put(
+        "weight_rest_angle",
+        format!("{:.1}", angle_deg(w_rest, heavy_rest - x)),
+    );
+    put(
+        "shift_w1",
+        format!("{:.4}", shift(scenes::BERNSTEIN, None, true).length()),
+    );
+    let w4 = shift(scenes::BERNSTEIN, Some(4.0), true);
+    put("shift_w4", format!("{:.4}", w4.length()));
+    put(
+        "shift_w4_angle",
+        format!("{:.1}", angle_deg(w4, scenes::PULL)),
+    );
+    put(
+        "spline_weight_rest_shift",
+        format!("{:.3}", shift(scenes::QUADRATIC, Some(4.0), false).length()),
+    );
+    // §5: the demo's bend: how far the deformed rest grid stays from its control net.
+    put(
+        "bend_gap_bernstein",
+        format!("{:.3}", bend_gap(3, AxisBasis::Bernstein)),
+    );
+    put(
+        "bend_gap_bspline",
+        format!("{:.3}", bend_gap(5, AxisBasis::CUBIC_BSPLINE)),
+    );
+    // §6: det J over the slice.
+    let l = scenes::slice_lattice(scenes::BERNSTEIN, None, true);
     let (mut lo, mut hi) = (f32::MAX, f32::MIN);
     for y in 0..=50 {
         for x in 0..=50 {
@@ -81,42 +151,197 @@ fn volume_change_range() {
             hi = hi.max(d);
         }
     }
-    quoted(lo, 2);
-    quoted(hi, 2);
+    put("det_lo", format!("{lo:.2}"));
+    put("det_hi", format!("{hi:.2}"));
+    // §7: direct manipulation.
+    let rest = scenes::slice_lattice(scenes::BERNSTEIN, None, false);
+    let mut r = vec![0.0f64; rest.point_count()];
+    rest.influence(scenes::GRAB, &mut r).unwrap();
+    let sum_r2: f64 = r.iter().map(|v| v * v).sum();
+    let r_max = r.iter().cloned().fold(0.0, f64::max);
+    let delta = scenes::GRAB_TARGET.distance(scenes::GRAB);
+    put("grab_delta", format!("{delta:.4}"));
+    put("grab_sum_r2", format!("{sum_r2:.4}"));
+    put("grab_r_max", format!("{r_max:.4}"));
+    put(
+        "grab_max_move",
+        format!("{:.5}", max_move(&rest, &scenes::dragged(false))),
+    );
+    put(
+        "grab_pinned_max_move",
+        format!("{:.5}", max_move(&rest, &scenes::dragged(true))),
+    );
+    // §8: volume.
+    let (p, t) = scenes::sphere(24, 48);
+    let v0 = ffd_core::mesh_volume(&p, &t);
+    put("sphere_volume", format!("{v0:.4}"));
+    let mut bulged = scenes::sphere_lattice(1.0);
+    put(
+        "bulge_volume",
+        format!(
+            "{:.2}",
+            scenes::deformed_volume(&bulged, &p, &t) / v0 * 100.0
+        ),
+    );
+    let before = bulged.clone();
+    bulged
+        .preserve_volume(&p, &t, v0, &scenes::bulged())
+        .unwrap();
+    put(
+        "kept_volume",
+        format!(
+            "{:.4}",
+            scenes::deformed_volume(&bulged, &p, &t) / v0 * 100.0
+        ),
+    );
+    put(
+        "kept_max_move",
+        format!("{:.4}", max_move(&before, &bulged)),
+    );
+    n
 }
 
-/// Section 5: weights 1, √2/2, 1 on a quadratic make an exact quarter circle.
+/// The markers in the guide with the text that follows each (up to a space or a
+/// character that cannot be part of a number).
+fn marked() -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    let mut rest = GUIDE;
+    while let Some(at) = rest.find("<!--#") {
+        rest = &rest[at + 5..];
+        let end = rest.find("-->").expect("unclosed marker");
+        let name = rest[..end].to_string();
+        rest = &rest[end + 3..];
+        let value: String = rest
+            .chars()
+            .take_while(|c| c.is_ascii_digit() || matches!(c, '.' | '-' | 'e'))
+            .collect();
+        out.push((name, value.trim_end_matches('.').to_string()));
+    }
+    out
+}
+
 #[test]
-fn a_rational_quadratic_is_a_quarter_circle() {
-    let f = Frame::from_aabb(Vec3::ZERO, Vec3::ONE).unwrap();
-    let mut l = Lattice::new(f, UVec3::new(2, 1, 1)).unwrap();
-    let arc = [
-        Vec3::new(1.0, 0.0, 0.0),
-        Vec3::new(1.0, 1.0, 0.0),
-        Vec3::new(0.0, 1.0, 0.0),
-    ];
-    for i in 0..3 {
-        for j in 0..2 {
-            for k in 0..2 {
-                let ijk = UVec3::new(i, j, k);
-                // Every (j, k) copy of the arc, offset in z so the lattice keeps its volume.
-                l.set_point(ijk, arc[i as usize] + Vec3::new(0.0, 0.0, k as f32));
-                let w = if i == 1 {
-                    std::f32::consts::FRAC_1_SQRT_2
-                } else {
-                    1.0
-                };
-                l.set_weight(ijk, w).unwrap();
+fn every_marked_number_is_the_codes() {
+    let numbers = numbers();
+    let marked = marked();
+    for (name, text) in &marked {
+        let want = numbers
+            .get(name.as_str())
+            .unwrap_or_else(|| panic!("docs/theory.md marks {name}, which nothing computes"));
+        assert_eq!(
+            text, want,
+            "docs/theory.md quotes {name} as {text}; the code gives {want}"
+        );
+    }
+    for name in numbers.keys() {
+        assert!(
+            marked.iter().any(|(m, _)| m == name),
+            "{name} = {} is computed but not quoted (marked) in docs/theory.md",
+            numbers[name]
+        );
+    }
+}
+
+/// Prints the numbers, for writing the guide: `cargo test --test theory -- --nocapture`.
+#[test]
+fn print_numbers() {
+    for (k, v) in numbers() {
+        println!("{k} = {v}");
+    }
+}
+
+/// §1: the undeformed lattice is the identity to the bit (the plugin computes
+/// X + Σ w (P − P_rest)), with equal weights; unequal weights move space by themselves.
+#[test]
+fn rest_is_the_identity_only_with_equal_weights() {
+    let l = scenes::slice_lattice(scenes::BERNSTEIN, None, false);
+    for x in [Vec3::new(0.3, 0.7, 0.2), Vec3::splat(0.5), Vec3::ONE] {
+        assert_eq!(l.deform_point(x), x);
+    }
+    let w = scenes::slice_lattice(scenes::BERNSTEIN, Some(4.0), false);
+    assert!(w.deform_point(Vec3::splat(0.5)).distance(Vec3::splat(0.5)) > 0.05);
+}
+
+/// §4: with B-splines the pulled point of the locality example moves nothing far away,
+/// exactly.
+#[test]
+fn cubic_bspline_support_is_local() {
+    let l = scenes::local_lattice(AxisBasis::CUBIC_BSPLINE);
+    for x in [
+        Vec3::new(0.8, 0.8, 0.5),
+        Vec3::new(0.9, 0.1, 0.3),
+        Vec3::new(0.1, 0.9, 0.9),
+    ] {
+        assert_eq!(l.deform_point(x), x);
+    }
+}
+
+/// §5: weights 1, cos(θ/2), 1 on a quadratic make an exact circular arc of angle θ.
+#[test]
+fn a_rational_quadratic_is_a_circular_arc() {
+    for theta in [std::f32::consts::FRAC_PI_2, 1.0, 2.0] {
+        let f = Frame::from_aabb(Vec3::ZERO, Vec3::ONE).unwrap();
+        let mut l = Lattice::new(f, UVec3::new(2, 1, 1)).unwrap();
+        // P0 = (1, 0), P2 at angle θ, P1 where the end tangents meet.
+        let half = theta / 2.0;
+        let arc = [
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(1.0, half.tan(), 0.0),
+            Vec3::new(theta.cos(), theta.sin(), 0.0),
+        ];
+        for i in 0..3 {
+            for j in 0..2 {
+                for k in 0..2 {
+                    let ijk = UVec3::new(i, j, k);
+                    l.set_point(ijk, arc[i as usize] + Vec3::new(0.0, 0.0, k as f32));
+                    let w = if i == 1 { half.cos() } else { 1.0 };
+                    l.set_weight(ijk, w).unwrap();
+                }
             }
         }
+        for n in 0..=20 {
+            let p = l.deform_point(Vec3::new(n as f32 / 20.0, 0.5, 0.5));
+            let r = (p.x * p.x + p.y * p.y).sqrt();
+            assert!(
+                (r - 1.0).abs() < 1e-6,
+                "θ = {theta}: radius {r} at s = {}",
+                n as f32 / 20.0
+            );
+        }
     }
-    for n in 0..=20 {
-        let p = l.deform_point(Vec3::new(n as f32 / 20.0, 0.5, 0.5));
-        let r = (p.x * p.x + p.y * p.y).sqrt();
-        assert!(
-            (r - 1.0).abs() < 1e-6,
-            "radius {r} at s = {}",
-            n as f32 / 20.0
-        );
+    // The quarter circle of the guide: P1 = (1, 1), weight √2/2.
+    assert!((std::f32::consts::FRAC_PI_4.tan() - 1.0).abs() < 1e-6);
+}
+
+/// §7: one handle's least-norm solution is ΔP_a = R_a Δ / Σ R², and the grabbed point
+/// lands on its target.
+#[test]
+fn one_handle_moves_points_by_their_weight_over_the_sum_of_squares() {
+    let rest = scenes::slice_lattice(scenes::BERNSTEIN, None, false);
+    let dragged = scenes::dragged(false);
+    let mut r = vec![0.0f64; rest.point_count()];
+    rest.influence(scenes::GRAB, &mut r).unwrap();
+    let sum_r2: f64 = r.iter().map(|v| v * v).sum();
+    let delta = (scenes::GRAB_TARGET - scenes::GRAB).as_dvec3();
+    for a in 0..rest.point_count() {
+        let want = delta * (r[a] / sum_r2);
+        let got = (dragged.points()[a] - rest.points()[a]).as_dvec3();
+        assert!((got - want).length() < 1e-5, "point {a}: {got} vs {want}");
+    }
+    assert!(
+        dragged
+            .deform_point(scenes::GRAB)
+            .distance(scenes::GRAB_TARGET)
+            < 1e-5
+    );
+    let pinned = scenes::dragged(true);
+    assert!(
+        pinned
+            .deform_point(scenes::GRAB)
+            .distance(scenes::GRAB_TARGET)
+            < 1e-5
+    );
+    for ijk in scenes::pinned_column() {
+        assert_eq!(pinned.point(ijk), rest.point(ijk));
     }
 }

@@ -580,3 +580,53 @@ fn bad_input_never_panics_and_leaves_the_mesh() {
     );
     assert!(d < 1e-4, "off by {d}");
 }
+
+/// A flat-shaded cube has three vertices at each corner, one per face, each with its
+/// face's normal: after deformation each keeps its own cofactor normal, so the edges stay
+/// hard (the three normals at a corner stay far apart) instead of being averaged.
+#[test]
+fn split_vertices_keep_their_own_normals() {
+    let mut app = app();
+    let source = add_mesh(&mut app, Cuboid::new(1.0, 1.0, 1.0).mesh().build());
+    let lattice = app.world_mut().spawn(FfdLattice::new(UVec3::splat(2))).id();
+    let mesh = app
+        .world_mut()
+        .spawn((Mesh3d(source.clone()), FfdTarget(lattice)))
+        .id();
+    app.update();
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(2, 2, 2),
+        Vec3::new(0.3, 0.4, -0.2),
+    );
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(1, 1, 2),
+        Vec3::new(0.0, 0.0, 0.3),
+    );
+    app.update();
+    let src = app.world().resource::<Assets<Mesh>>().get(&source).unwrap();
+    let (rest, rest_n) = (
+        read_vec3(src, Mesh::ATTRIBUTE_POSITION),
+        read_vec3(src, Mesh::ATTRIBUTE_NORMAL),
+    );
+    let got = normals(&app, &mesh_handle(&app, mesh));
+    let want = predicted_normals(&app, lattice, mesh, &rest, &rest_n);
+    assert_eq!(rest.len(), 24, "the cuboid splits its corners");
+    for (g, w) in got.iter().zip(&want) {
+        assert!(g.distance(*w) < 1e-5, "{g} vs {w}");
+    }
+    // At every corner, the three face normals are still at least 60° apart.
+    let mut corners = 0;
+    for a in 0..rest.len() {
+        for b in a + 1..rest.len() {
+            if rest[a] == rest[b] {
+                corners += 1;
+                assert!(got[a].dot(got[b]) < 0.5, "{} · {}", got[a], got[b]);
+            }
+        }
+    }
+    assert_eq!(corners, 24, "3 pairs at each of 8 corners");
+}
