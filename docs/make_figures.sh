@@ -2,10 +2,14 @@
 # Regenerates every figure of docs/theory.md: the plots (drawn by ffd_core, no display
 # needed) and the demo screenshots (need a display; headless, run this under
 # `xvfb-run -s "-screen 0 1280x720x24"` with WGPU_BACKEND=vulkan and mesa-vulkan-drivers).
+#
+# FFD_PROFILE=dev uses the debug build (already there after `cargo test --workspace`)
+# instead of a release build.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo run --release --example figures
+profile="${FFD_PROFILE:-release}"
+cargo run --profile "$profile" --example figures
 for basis in bernstein bspline nurbs; do
-  cargo run --release --example ball -- \
+  cargo run --profile "$profile" --example ball -- \
     --screenshot "docs/figures/demo_bend_$basis.png" --frames 60 --preset bend --basis "$basis"
 done

@@ -10,6 +10,7 @@ use bevy_ffd::prelude::*;
 use bevy_ffd::{FfdMeshState, FfdStats};
 use bevy_ffd_examples::demo::files::FileCommand;
 use bevy_ffd_examples::demo::presets::Preset;
+use bevy_ffd_examples::demo::startup::Unattended;
 use bevy_ffd_examples::demo::surface::SurfaceDrag;
 use bevy_ffd_examples::demo::volume::VolumeReadout;
 use bevy_ffd_examples::demo::{
@@ -86,6 +87,8 @@ pub struct PanelParams<'w, 's> {
     volume: Res<'w, VolumeReadout>,
     pins: Query<'w, 's, Entity, With<FfdPinned>>,
     diagnostics: Res<'w, DiagnosticsStore>,
+    /// Present for `--screenshot` runs: pictures for documentation show no frame rate.
+    unattended: Option<Res<'w, Unattended>>,
     commands: Commands<'w, 's>,
 }
 
@@ -93,7 +96,8 @@ pub struct PanelParams<'w, 's> {
 pub fn panel(mut contexts: EguiContexts, mut p: PanelParams) -> Result {
     let ctx = contexts.ctx_mut()?;
     egui::SidePanel::left("ffd")
-        .default_width(290.0)
+        .default_width(330.0)
+        .min_width(330.0)
         .show(ctx, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| sections(ui, &mut p));
         });
@@ -103,7 +107,9 @@ pub fn panel(mut contexts: EguiContexts, mut p: PanelParams) -> Result {
 /// The panel's sections, top to bottom (scrolled when the window is short).
 fn sections(ui: &mut egui::Ui, p: &mut PanelParams) {
     ui.heading("Free-form deformation");
-    ui.label("Click a red point and drag the arrows, or Alt+drag the ball itself. R resets, Ctrl+Z undoes.");
+    ui.label(
+        "Click a red point and drag its arrows, or Alt+drag the ball. R resets, Ctrl+Z undoes.",
+    );
     ui.separator();
     lattice_section(ui, p);
     basis_section(ui, p);
@@ -114,7 +120,7 @@ fn sections(ui: &mut egui::Ui, p: &mut PanelParams) {
     ui.separator();
     view_section(ui, p);
     history_section(ui, p);
-    files_section(ui, p);
+    egui::CollapsingHeader::new("Files: OBJ and poses").show(ui, |ui| files_section(ui, p));
     ui.separator();
     plot_section(ui, p);
     ui.separator();
@@ -139,10 +145,6 @@ fn lattice_section(ui: &mut egui::Ui, p: &mut PanelParams) {
             }
         }
     }
-    if ui.button("Paper's figure: l = 1, m = 2, n = 3").clicked() {
-        lattice.divisions = UVec3::new(1, 2, 3);
-        lattice.bases = [FfdBasis::Bernstein; 3];
-    }
     ui.horizontal(|ui| {
         ui.label("Rotate lattice");
         let inputs = &mut *p.inputs;
@@ -162,7 +164,7 @@ fn lattice_section(ui: &mut egui::Ui, p: &mut PanelParams) {
 
 /// The basis per axis, the NURBS weight of the selection, outside policy, strength.
 fn basis_section(ui: &mut egui::Ui, p: &mut PanelParams) {
-    let Ok((_, mut lattice, _, _, _, _)) = p.lattices.single_mut() else {
+    let Ok((_, mut lattice, state, _, _, _)) = p.lattices.single_mut() else {
         return;
     };
     ui.strong("Basis per axis");
@@ -187,6 +189,16 @@ fn basis_section(ui: &mut egui::Ui, p: &mut PanelParams) {
                 lattice.bases[a] = b;
             }
         });
+    }
+    // The weights in use, selected or not: a rational lattice says so.
+    if let Some(w) = state.control_lattice().and_then(|l| l.weights()) {
+        let (lo, hi) = w
+            .iter()
+            .fold((f32::MAX, f32::MIN), |(a, b), w| (a.min(*w), b.max(*w)));
+        let heavy = w.iter().filter(|x| **x != 1.0).count();
+        ui.label(format!(
+            "NURBS: {heavy} points weighted, weights {lo:.2} to {hi:.2} (rational)"
+        ));
     }
     let mut w: Vec<_> = p.weights.iter_mut().collect();
     if let Some(first) = w.first() {
@@ -226,22 +238,23 @@ fn surface_section(ui: &mut egui::Ui, p: &mut PanelParams) {
     let mut mode = p.surface.mode;
     ui.checkbox(
         &mut mode,
-        "surface mode (or hold Alt): drag the ball itself",
+        "surface mode: drag the ball itself (or hold Alt)",
     );
     if mode != p.surface.mode {
         p.surface.mode = mode;
     }
+    // Pins matter in surface mode (Shift+click) or once some exist.
     let pins = p.pins.iter().count();
-    ui.horizontal(|ui| {
-        ui.label(format!(
-            "{pins} pinned (Shift+click a point in surface mode)"
-        ));
-        if pins > 0 && ui.button("Unpin all").clicked() {
-            for e in &p.pins {
-                p.commands.entity(e).remove::<FfdPinned>();
+    if pins > 0 || p.surface.mode {
+        ui.horizontal(|ui| {
+            ui.label(format!("{pins} pinned (Shift+click a point)"));
+            if pins > 0 && ui.button("Unpin all").clicked() {
+                for e in &p.pins {
+                    p.commands.entity(e).remove::<FfdPinned>();
+                }
             }
-        }
-    });
+        });
+    }
     if let Some(e) = p.surface.last_error_px {
         ui.label(format!(
             "grab: {e:.2} px from the cursor (max {:.2} px over {} frames)",
@@ -379,7 +392,7 @@ fn plot_section(ui: &mut egui::Ui, p: &mut PanelParams) {
         })
         .collect();
     egui_plot::Plot::new("basis")
-        .height(120.0)
+        .height(80.0)
         .allow_drag(false)
         .allow_zoom(false)
         .show(ui, |plot| {
@@ -402,9 +415,11 @@ fn stats_section(ui: &mut egui::Ui, p: &PanelParams) {
         .unwrap_or(0.0);
     let verts: usize = p.models.iter().flatten().map(|s| s.vertex_count()).sum();
     let points = state.control_lattice().map_or(0, |l| l.point_count());
-    ui.label(format!("{verts} vertices, {points} control points"));
-    ui.label(format!(
-        "deform: {:.2} ms (last change), {fps:.0} fps",
-        p.stats.deform_time.as_secs_f64() * 1e3
-    ));
+    let deform = p.stats.deform_time.as_secs_f64() * 1e3;
+    let counts = format!("{verts} vertices, {points} points, deform {deform:.2} ms");
+    if p.unattended.is_some() {
+        ui.label(counts);
+    } else {
+        ui.label(format!("{counts}, {fps:.0} fps"));
+    }
 }
