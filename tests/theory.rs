@@ -323,8 +323,8 @@ fn one_handle_moves_points_by_their_weight_over_the_sum_of_squares() {
     rest.influence(scenes::GRAB, &mut r).unwrap();
     let sum_r2: f64 = r.iter().map(|v| v * v).sum();
     let delta = (scenes::GRAB_TARGET - scenes::GRAB).as_dvec3();
-    for a in 0..rest.point_count() {
-        let want = delta * (r[a] / sum_r2);
+    for (a, ra) in r.iter().enumerate() {
+        let want = delta * (ra / sum_r2);
         let got = (dragged.points()[a] - rest.points()[a]).as_dvec3();
         assert!((got - want).length() < 1e-5, "point {a}: {got} vs {want}");
     }
