@@ -32,18 +32,13 @@ impl Lattice {
         Ok(free)
     }
 
-    /// R_a(x) for every control point a (flat index): the coefficient of P_a in eq. (3) at
-    /// rest-space point `x`, in f64. They sum to 1 inside the box. Outside it, they are
-    /// those of the nearest boundary point (`FollowBoundary`) or all zero (`Unaffected`).
-    pub fn influence(&self, x: Vec3, out: &mut [f64]) -> Result<(), FfdError> {
-        let n = self.point_count();
-        if out.len() != n {
-            return Err(FfdError::LengthMismatch {
-                what: "influence",
-                expected: n,
-                actual: out.len(),
-            });
-        }
+    /// The per-axis basis values at rest-space point `x`: `out` holds l+1 values for s,
+    /// then m+1 for t, then n+1 for u, so that the polynomial R_a(x) = B_i(s)·B_j(t)·B_k(u).
+    /// Outside the box they are those of the nearest boundary point (`FollowBoundary`)
+    /// or all zero (`Unaffected`).
+    pub(crate) fn axis_weights(&self, x: Vec3, out: &mut [f64]) -> Result<(), FfdError> {
+        let d = self.divisions();
+        debug_assert_eq!(out.len(), (d.x + d.y + d.z + 3) as usize);
         out.fill(0.0);
         let stu = self.local(x);
         if !stu.is_finite() {
@@ -57,20 +52,44 @@ impl Lattice {
         if !inside && self.outside_policy() == OutsidePolicy::Unaffected {
             return Ok(());
         }
-        let d = self.divisions();
-        let mut b = [[0.0f32; crate::MAX_DIVISIONS as usize + 1]; 3];
+        let mut b = [0.0f32; crate::MAX_DIVISIONS as usize + 1];
+        let mut at = 0;
         for a in 0..3 {
-            self.bases()[a].evaluate(d[a], stu[a].clamp(0.0, 1.0), &mut b[a], None);
+            let count = d[a] as usize + 1;
+            self.bases()[a].evaluate(d[a], stu[a].clamp(0.0, 1.0), &mut b[..count], None);
+            for (o, v) in out[at..at + count].iter_mut().zip(&b[..count]) {
+                *o = *v as f64;
+            }
+            at += count;
         }
-        let (ny, nz) = (d.y as usize + 1, d.z as usize + 1);
-        for i in 0..=d.x as usize {
+        Ok(())
+    }
+
+    /// R_a(x) for every control point a (flat index): the coefficient of P_a in eq. (3) at
+    /// rest-space point `x`, in f64. They sum to 1 inside the box. Outside it, they are
+    /// those of the nearest boundary point (`FollowBoundary`) or all zero (`Unaffected`).
+    pub fn influence(&self, x: Vec3, out: &mut [f64]) -> Result<(), FfdError> {
+        let n = self.point_count();
+        if out.len() != n {
+            return Err(FfdError::LengthMismatch {
+                what: "influence",
+                expected: n,
+                actual: out.len(),
+            });
+        }
+        let d = self.divisions();
+        let mut axes = [0.0f64; 3 * (crate::MAX_DIVISIONS as usize + 1)];
+        let axes = &mut axes[..(d.x + d.y + d.z + 3) as usize];
+        self.axis_weights(x, axes)?;
+        let (nx, ny, nz) = (d.x as usize + 1, d.y as usize + 1, d.z as usize + 1);
+        let (bs, rest) = axes.split_at(nx);
+        let (bt, bu) = rest.split_at(ny);
+        // R_a = B_i(s)·B_j(t)·B_k(u), a = (i·(m+1) + j)·(n+1) + k.
+        for i in 0..nx {
             for j in 0..ny {
-                let bij = b[0][i] as f64 * b[1][j] as f64;
-                if bij == 0.0 {
-                    continue;
-                }
+                let bij = bs[i] * bt[j];
                 for k in 0..nz {
-                    out[(i * ny + j) * nz + k] = bij * b[2][k] as f64;
+                    out[(i * ny + j) * nz + k] = bij * bu[k];
                 }
             }
         }

@@ -103,14 +103,12 @@ impl Lattice {
         let holding = self.handle_rows(held.iter().copied(), &free_list)?;
         let binding = Binding::new(self, rest_positions)?;
         // R_a(v) for every vertex, computed once: the layout does not change.
-        let mut influence = vec![0.0f64; rest_positions.len() * n];
-        for (v, p) in rest_positions.iter().enumerate() {
-            self.influence(*p, &mut influence[v * n..(v + 1) * n])?;
-        }
+        let influence = Influence::new(self, rest_positions)?;
         let target = target_volume as f64;
         let mut work = self.clone();
         let mut deformed = vec![Vec3::ZERO; rest_positions.len()];
         let mut step = 0;
+        let mut skipped = 0;
         loop {
             binding.deform_positions(&work, &mut deformed)?;
             let volume = volume_f64(&deformed, triangles);
@@ -130,42 +128,41 @@ impl Lattice {
                 dv[b] += xc.cross(xa) / 6.0;
                 dv[c] += xa.cross(xb) / 6.0;
             }
-            // ∂V/∂P_a = Σ_v R_a(v) ∂V/∂X_v, for the free points.
-            let mut grad = vec![DVec3::ZERO; n];
-            for (v, d) in dv.iter().enumerate() {
-                for (a, r) in influence[v * n..(v + 1) * n].iter().enumerate() {
-                    if *r != 0.0 && free[a] {
-                        grad[a] += *d * *r;
-                    }
-                }
-            }
+            // One axis per step, a third of the deficit then half the rest then all of it.
+            let axis = step % 3;
+            step += 1;
+            // ∂V/∂P_a (this axis) = Σ_v R_a(v) ∂V/∂X_v, for the free points.
+            let dv_axis: Vec<f64> = dv.iter().map(|d| d[axis]).collect();
+            let grad = influence.transpose_times(&dv_axis);
             // The direction to move in: the gradient, less what would move a held point.
-            let mut dir: Vec<DVec3> = free_list.iter().map(|&a| grad[a]).collect();
+            let mut dir: Vec<DVec3> = free_list
+                .iter()
+                .map(|&a| DVec3::ZERO.with_x(grad[a]))
+                .collect();
             holding
                 .project_out(&mut dir)
                 .ok_or(FfdError::VolumeUnreachable)?;
-            // One axis per step, a third of the deficit then half the rest then all of it.
-            // V is linear in the axis' coordinates, so dV = α Σ ∂V/∂P·dir exactly.
-            let axis = step % 3;
+            // V is linear in this axis' coordinates, so dV = α Σ ∂V/∂P·dir exactly.
             let share = deficit / (3 - axis) as f64;
             let rate: f64 = free_list
                 .iter()
                 .zip(&dir)
-                .map(|(&a, d)| grad[a][axis] * d[axis])
+                .map(|(&a, d)| grad[a] * d.x)
                 .sum();
-            let unheld: f64 = free_list.iter().map(|&a| grad[a][axis].powi(2)).sum();
-            step += 1;
+            let unheld: f64 = free_list.iter().map(|&a| grad[a] * grad[a]).sum();
             // Nothing free moves the volume along this axis (or only what the held points
-            // forbid): try the next axis.
-            if rate.is_nan() || rate <= 1e-12 * unheld {
-                if dir.iter().all(|d| d.length_squared() == 0.0) {
+            // forbid): try the next axis; three in a row means it cannot be done.
+            if rate.is_nan() || rate <= 1e-12 * unheld || unheld == 0.0 {
+                skipped += 1;
+                if skipped == 3 {
                     return Err(FfdError::VolumeUnreachable);
                 }
                 continue;
             }
+            skipped = 0;
             let alpha = share / rate;
             for (&a, d) in free_list.iter().zip(&dir) {
-                work.points_mut()[a][axis] += (alpha * d[axis]) as f32;
+                work.points_mut()[a][axis] += (alpha * d.x) as f32;
             }
             if work.points().iter().any(|p| !p.is_finite()) {
                 return Err(FfdError::VolumeUnreachable);
@@ -173,5 +170,103 @@ impl Lattice {
         }
         *self = work;
         Ok(())
+    }
+}
+
+/// R_a(v) for every rest vertex: per-axis basis values for a polynomial lattice
+/// (R_a = B_i(s)·B_j(t)·B_k(u), l + m + n + 3 numbers a vertex), the full row for a
+/// rational one.
+enum Influence {
+    Separable { dims: [usize; 3], rows: Vec<f64> },
+    Dense { n: usize, rows: Vec<f64> },
+}
+
+impl Influence {
+    fn new(lattice: &Lattice, rest: &[Vec3]) -> Result<Self, FfdError> {
+        let d = lattice.divisions();
+        let dims = [d.x as usize + 1, d.y as usize + 1, d.z as usize + 1];
+        if lattice.weights().is_some() {
+            let n = lattice.point_count();
+            let mut rows = vec![0.0; rest.len() * n];
+            for (row, p) in rows.chunks_exact_mut(n).zip(rest) {
+                lattice.influence(*p, row)?;
+            }
+            return Ok(Self::Dense { n, rows });
+        }
+        let per = dims.iter().sum::<usize>();
+        let mut rows = vec![0.0; rest.len() * per];
+        for (row, p) in rows.chunks_exact_mut(per).zip(rest) {
+            lattice.axis_weights(*p, row)?;
+        }
+        Ok(Self::Separable { dims, rows })
+    }
+
+    /// g_a = Σ_v R_a(v)·x_v for every control point a (Rᵀx), on all cores with the
+    /// `parallel` feature.
+    fn transpose_times(&self, x: &[f64]) -> Vec<f64> {
+        let (per, n) = match self {
+            Self::Separable { dims, .. } => (dims.iter().sum(), dims.iter().product()),
+            Self::Dense { n, .. } => (*n, *n),
+        };
+        let rows = match self {
+            Self::Separable { rows, .. } | Self::Dense { rows, .. } => rows,
+        };
+        let add = |mut g: Vec<f64>, (row, xv): (&[f64], &f64)| {
+            self.add_row(&mut g, row, *xv);
+            g
+        };
+        #[cfg(feature = "parallel")]
+        {
+            use rayon::prelude::*;
+            rows.par_chunks_exact(per)
+                .zip(x.par_iter())
+                .fold(|| vec![0.0; n], add)
+                .reduce(
+                    || vec![0.0; n],
+                    |mut a, b| {
+                        a.iter_mut().zip(b).for_each(|(a, b)| *a += b);
+                        a
+                    },
+                )
+        }
+        #[cfg(not(feature = "parallel"))]
+        {
+            rows.chunks_exact(per).zip(x).fold(vec![0.0; n], add)
+        }
+    }
+
+    /// g += R(v)·x for one vertex's row.
+    fn add_row(&self, g: &mut [f64], row: &[f64], x: f64) {
+        if x == 0.0 {
+            return;
+        }
+        match self {
+            Self::Separable {
+                dims: [nx, ny, nz], ..
+            } => {
+                let (bs, rest) = row.split_at(*nx);
+                let (bt, bu) = rest.split_at(*ny);
+                for (i, bi) in bs.iter().enumerate() {
+                    if *bi == 0.0 {
+                        continue;
+                    }
+                    for (j, bj) in bt.iter().enumerate() {
+                        let w = bi * bj * x;
+                        if w == 0.0 {
+                            continue;
+                        }
+                        let at = (i * ny + j) * nz;
+                        for (gk, bk) in g[at..at + nz].iter_mut().zip(bu) {
+                            *gk += w * bk;
+                        }
+                    }
+                }
+            }
+            Self::Dense { .. } => {
+                for (ga, r) in g.iter_mut().zip(row) {
+                    *ga += r * x;
+                }
+            }
+        }
     }
 }

@@ -385,6 +385,11 @@ fn preserve_volume_restores_the_rest_volume_with_pins_fixed() {
             for q in l.points_mut() {
                 *q += rng.vec(-0.25, 0.25);
             }
+            if case >= 4 {
+                // Rational lattices too (the dense influence path).
+                l.set_weight(UVec3::new(1, 1, 1), 3.0).unwrap();
+                l.set_weight(UVec3::new(2, 0, 1), 0.5).unwrap();
+            }
             let pinned = [UVec3::new(3, 3, 3), UVec3::new(1, 2, 0)];
             let before = l.clone();
             l.preserve_volume(&p, &t, rest, &pinned).unwrap();
