@@ -570,8 +570,9 @@ impl Plan {
             for l in 0..LANES {
                 let out = offset.iter().any(|o| o[l].abs() > self.inside_tolerance);
                 for a in 0..3 {
-                    // A clamped axis does not vary with X, so its column drops out.
-                    if offset[a][l] != 0.0 || (unaffected && out) {
+                    // A clamped axis does not vary with X, so its column drops out; within
+                    // the inside tolerance the point is on the (closed) box and keeps it.
+                    if offset[a][l].abs() > self.inside_tolerance || (unaffected && out) {
                         for r in 0..3 {
                             mm[a][r][l] = 0.0;
                         }

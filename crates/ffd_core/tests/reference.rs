@@ -1,0 +1,173 @@
+//! `deform_point`, `jacobian` and the batch binding against eq. (1)–(3) written as they
+//! read, in f64 (`support`): Bernstein degrees 1..=64, B-spline degrees 1..=5, mixed axes,
+//! with and without NURBS weights, on a skewed frame away from the origin, at interior
+//! points and exactly on faces, edges and corners.
+
+use ffd_core::{AxisBasis, Binding, DeformTargets, Frame, Lattice};
+use glam::{Mat3, UVec3, Vec3};
+
+mod support;
+use support::{Rng, literal_jacobian, literal_local, literal_map};
+
+/// A skewed frame with its origin away from the origin.
+fn skewed() -> Frame {
+    Frame::new(
+        Vec3::new(3.0, -2.0, 1.5),
+        Vec3::new(2.0, 0.3, -0.1),
+        Vec3::new(0.4, 1.5, 0.2),
+        Vec3::new(-0.2, 0.3, 1.7),
+    )
+    .unwrap()
+}
+
+/// The lattices under test: (divisions, bases).
+fn cases() -> Vec<(UVec3, [AxisBasis; 3])> {
+    let b = AxisBasis::Bernstein;
+    let mut out = Vec::new();
+    // Bernstein degrees 1..=64 along s (the other axes small, so the sums stay cheap).
+    for n in [1, 2, 3, 4, 5, 7, 8, 12, 16, 20, 24, 32, 40, 48, 56, 63, 64] {
+        out.push((UVec3::new(n, 1, 2), [b; 3]));
+    }
+    out.push((UVec3::new(3, 5, 2), [b; 3]));
+    // B-spline degrees 1..=5, one to four spans, all axes.
+    for p in 1..=5 {
+        for extra in 0..4 {
+            let s = AxisBasis::BSpline { degree: p };
+            out.push((UVec3::new(p + extra, p + (extra + 1) % 4, p), [s; 3]));
+        }
+    }
+    // Mixed axes.
+    out.push((
+        UVec3::new(6, 3, 4),
+        [
+            AxisBasis::BSpline { degree: 3 },
+            b,
+            AxisBasis::BSpline { degree: 2 },
+        ],
+    ));
+    out.push((
+        UVec3::new(16, 7, 1),
+        [b, AxisBasis::BSpline { degree: 5 }, b],
+    ));
+    out
+}
+
+/// Interior points, and points exactly on faces, edges and corners, in (s, t, u).
+fn samples(rng: &mut Rng) -> Vec<Vec3> {
+    let mut out: Vec<Vec3> = (0..24).map(|_| rng.vec(0.0, 1.0)).collect();
+    for n in 0..24 {
+        let mut p = rng.vec(0.0, 1.0);
+        // n % 3 + 1 coordinates pinned to 0 or 1: faces, edges, corners.
+        for a in 0..(n % 3 + 1) {
+            p[(a + n) % 3] = if rng.next() < 0.5 { 0.0 } else { 1.0 };
+        }
+        out.push(p);
+    }
+    out
+}
+
+fn lattice(rng: &mut Rng, divisions: UVec3, bases: [AxisBasis; 3], rational: bool) -> Lattice {
+    let mut l = Lattice::with_bases(skewed(), divisions, bases).unwrap();
+    for p in l.points_mut() {
+        *p += rng.vec(-0.2, 0.2);
+    }
+    if rational {
+        let w = (0..l.point_count()).map(|_| rng.range(0.5, 2.0)).collect();
+        l.set_weights(Some(w)).unwrap();
+    }
+    l
+}
+
+/// Largest |a − b| over the lattice's cases, reported with the case that hit it.
+fn check(what: &str, err: f64, tol: f64, case: &str) {
+    assert!(err <= tol, "{what}: error {err:e} > {tol:e} for {case}");
+}
+
+#[test]
+fn deform_point_and_batches_match_the_literal_map() {
+    let mut rng = Rng(0x5eed_1234_abcd_0001);
+    let mut worst = [0.0f64; 3];
+    for (divisions, bases) in cases() {
+        // f32 sums of n + 1 terms per axis: the error grows with the largest degree.
+        let degree = (0..3).map(|a| bases[a].degree(divisions[a])).max().unwrap() as f64;
+        let (pos_tol, jac_tol) = (2e-6 * (1.0 + degree), 1e-5 * (1.0 + degree));
+        let mut case_worst = [0.0f64; 2];
+        for rational in [false, true] {
+            let l = lattice(&mut rng, divisions, bases, rational);
+            let case = format!("{divisions} {bases:?} rational={rational}");
+            let stu = samples(&mut rng);
+            let points: Vec<Vec3> = stu.iter().map(|p| l.frame().world(*p)).collect();
+            let binding = Binding::new(&l, &points).unwrap();
+            let mut batch = vec![Vec3::ZERO; points.len()];
+            let mut jac = vec![Mat3::ZERO; points.len()];
+            let mut targets = DeformTargets::positions(&mut batch);
+            targets.jacobians = Some(&mut jac);
+            binding.deform(&l, targets).unwrap();
+            for (i, x) in points.iter().enumerate() {
+                // The world point really sits where the sample says (eq. 1).
+                let local = literal_local(&l, *x);
+                assert!(
+                    (local - stu[i].as_dvec3()).abs().max_element() < 1e-5,
+                    "{case}"
+                );
+                let want = literal_map(&l, *x);
+                let one = (l.deform_point(*x).as_dvec3() - want).length();
+                let many = (batch[i].as_dvec3() - want).length();
+                check("deform_point", one, pos_tol, &case);
+                check("batch", many, pos_tol, &case);
+                worst[0] = worst[0].max(one.max(many));
+                case_worst[0] = case_worst[0].max(one.max(many));
+                // Jacobians, relative to their size.
+                let jw = literal_jacobian(&l, *x);
+                let scale = jw
+                    .x_axis
+                    .length()
+                    .max(jw.y_axis.length())
+                    .max(jw.z_axis.length());
+                for j in [l.jacobian(*x), jac[i]] {
+                    let d = j.as_dmat3() - jw;
+                    let e = d
+                        .x_axis
+                        .length()
+                        .max(d.y_axis.length())
+                        .max(d.z_axis.length());
+                    check("jacobian", e / scale, jac_tol, &case);
+                    worst[1] = worst[1].max(e / scale);
+                    case_worst[1] = case_worst[1].max(e / scale);
+                }
+            }
+        }
+        println!(
+            "{divisions} {bases:?}: position {:.1e}, Jacobian {:.1e}",
+            case_worst[0], case_worst[1]
+        );
+    }
+    println!(
+        "worst position error {:e}, worst relative Jacobian error {:e}",
+        worst[0], worst[1]
+    );
+}
+
+/// The literal reference itself: at rest (equal weights) the map is the identity, so the
+/// references cannot be wrong in the same way as the kernel without this failing.
+#[test]
+fn the_literal_map_is_the_identity_at_rest() {
+    let mut rng = Rng(77);
+    for (divisions, bases) in cases() {
+        let l = Lattice::with_bases(skewed(), divisions, bases).unwrap();
+        for stu in samples(&mut rng) {
+            let x = l.frame().world(stu);
+            let e = (literal_map(&l, x) - x.as_dvec3()).length();
+            assert!(e < 1e-5, "{divisions} {bases:?}: {e}");
+        }
+    }
+    // And a literal Jacobian of the identity is I.
+    let l = Lattice::with_bases(skewed(), UVec3::new(4, 3, 5), [AxisBasis::CUBIC_BSPLINE; 3]);
+    let l = l.unwrap();
+    let j = literal_jacobian(&l, l.frame().world(Vec3::new(0.3, 0.0, 1.0)));
+    let d = j - glam::DMat3::IDENTITY;
+    // Rest points are f32: the rest map is the identity to about 1e-7 per unit of knot
+    // spacing.
+    let e = d.x_axis.length() + d.y_axis.length() + d.z_axis.length();
+    assert!(e < 1e-5, "{e}");
+}
