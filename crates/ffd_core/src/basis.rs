@@ -106,6 +106,11 @@ impl AxisBasis {
 
     /// All `divisions + 1` basis values at `s` (zeros outside the support) and, if asked,
     /// their derivatives d/ds. `s` is clamped into [0, 1].
+    ///
+    /// # Panics
+    /// If `values` (or `derivs`) holds fewer than `divisions + 1` numbers, if `divisions`
+    /// exceeds [`MAX_DIVISIONS`], or if the basis is not valid for `divisions` (see
+    /// [`AxisBasis::validate`]; a [`Lattice`](crate::Lattice) never holds such a basis).
     pub fn evaluate(self, divisions: u32, s: f32, values: &mut [f32], derivs: Option<&mut [f32]>) {
         let count = divisions as usize + 1;
         let values = &mut values[..count];
@@ -131,6 +136,9 @@ impl AxisBasis {
 /// All Bernstein polynomials B_i^n(t), i = 0..=n, by the de Casteljau triangle
 /// B_i^k = (1−t)·B_i^(k−1) + t·B_(i−1)^(k−1). No factorials, so degree 64 is as accurate
 /// as degree 3. Derivatives use B_i^n' = n·(B_(i−1)^(n−1) − B_i^(n−1)).
+///
+/// # Panics
+/// If `values` (or `derivs`) holds fewer than `n + 1` numbers.
 pub fn bernstein_all(n: u32, t: f32, values: &mut [f32], derivs: Option<&mut [f32]>) {
     let n = n as usize;
     let (t1, b) = (1.0 - t, &mut values[..n + 1]);
@@ -164,8 +172,18 @@ pub fn bernstein_all(n: u32, t: f32, values: &mut [f32], derivs: Option<&mut [f3
 }
 
 /// One Bernstein polynomial B_i^n(t) = C(n, i) t^i (1−t)^(n−i), through the same stable
-/// triangle as [`bernstein_all`].
+/// triangle as [`bernstein_all`]; 0 for i > n.
+///
+/// # Panics
+/// If `n` exceeds [`MAX_DIVISIONS`] (64).
 pub fn bernstein(n: u32, i: u32, t: f32) -> f32 {
+    assert!(
+        n <= MAX_DIVISIONS,
+        "bernstein: degree {n} exceeds MAX_DIVISIONS ({MAX_DIVISIONS})"
+    );
+    if i > n {
+        return 0.0;
+    }
     let mut v = [0.0f32; MAX_DIVISIONS as usize + 1];
     bernstein_all(n, t, &mut v, None);
     v[i as usize]
@@ -174,6 +192,11 @@ pub fn bernstein(n: u32, i: u32, t: f32) -> f32 {
 /// The degree + 1 B-spline basis functions that are non-zero at `s` (Cox–de Boor, in the
 /// triangular form of Piegl & Tiller's *The NURBS Book*, A2.2), first one = the cell
 /// index, and their derivatives from the degree − 1 row.
+///
+/// # Panics
+/// If `values` (or `derivs`) holds fewer than degree + 1 numbers, or if the degree
+/// exceeds [`MAX_BSPLINE_DEGREE`]. A degree above `divisions`, which
+/// [`AxisBasis::validate`] refuses, gives meaningless values.
 pub fn bspline_nonzero(
     basis: AxisBasis,
     divisions: u32,

@@ -88,6 +88,15 @@ pub enum FfdError {
     /// The free control points cannot change the enclosed volume (all pinned, or the mesh
     /// encloses nothing they influence).
     VolumeUnreachable,
+    /// The largest NURBS weight is more than [`MAX_WEIGHT_RATIO`](crate::MAX_WEIGHT_RATIO)
+    /// times the smallest: in f32, the light points' terms would vanish next to the heavy
+    /// one's.
+    WeightRange {
+        /// The smallest weight.
+        min: f32,
+        /// The largest weight.
+        max: f32,
+    },
 }
 
 impl fmt::Display for FfdError {
@@ -115,6 +124,12 @@ impl fmt::Display for FfdError {
                 crate::MAX_BSPLINE_DEGREE
             ),
             Self::NonFinite { what, index } => write!(f, "{what} {index} is NaN or infinite"),
+            Self::WeightRange { min, max } => write!(
+                f,
+                "NURBS weights from {min} to {max} span more than {:e}: the light points would \
+                 vanish in single precision; keep max/min below that",
+                crate::MAX_WEIGHT_RATIO
+            ),
             Self::InvalidWeight { index, weight } => write!(
                 f,
                 "NURBS weight {weight} of control point {index} must be finite and positive"

@@ -446,14 +446,22 @@ impl Plan {
                     .collect(),
                 Vec::new(),
             ),
-            Some(w) => (
-                Vec::new(),
-                points
-                    .iter()
-                    .zip(w)
-                    .map(|(p, w)| [p.x * w, p.y * w, p.z * w, *w])
-                    .collect(),
-            ),
+            Some(w) => {
+                // Only ratios matter: divide by the largest weight so w·P cannot overflow
+                // and tiny weights (1e-39) are not subnormal.
+                let max = w.iter().fold(0.0f32, |m, w| m.max(*w));
+                (
+                    Vec::new(),
+                    points
+                        .iter()
+                        .zip(w)
+                        .map(|(p, w)| {
+                            let w = w / max;
+                            [p.x * w, p.y * w, p.z * w, w]
+                        })
+                        .collect(),
+                )
+            }
         };
         let frame = lattice.frame();
         Self {

@@ -223,7 +223,8 @@ impl Lattice {
     }
 
     /// Sets one NURBS weight, making the lattice rational. Weights must be finite and
-    /// positive. X = Σ w·B·P / Σ w·B (rational eq. 3): a larger weight pulls the volume
+    /// positive, and the largest at most [`MAX_WEIGHT_RATIO`](MAX_WEIGHT_RATIO)
+    /// times the smallest (their overall scale does not matter: 1e-39 everywhere works). X = Σ w·B·P / Σ w·B (rational eq. 3): a larger weight pulls the volume
     /// towards its control point, even with every point at rest. An index out of range is
     /// an error, like a bad weight, and changes nothing.
     pub fn set_weight(&mut self, ijk: UVec3, weight: f32) -> Result<(), FfdError> {
@@ -232,7 +233,10 @@ impl Lattice {
         })?;
         check_weight(i, weight)?;
         let n = self.points.len();
-        self.weights.get_or_insert_with(|| vec![1.0; n])[i] = weight;
+        let mut weights = self.weights.clone().unwrap_or_else(|| vec![1.0; n]);
+        weights[i] = weight;
+        check_range(&weights)?;
+        self.weights = Some(weights);
         Ok(())
     }
 
@@ -249,6 +253,7 @@ impl Lattice {
             for (i, &wi) in w.iter().enumerate() {
                 check_weight(i, wi)?;
             }
+            check_range(w)?;
         }
         self.weights = weights;
         Ok(())
@@ -324,6 +329,24 @@ impl Lattice {
             Vec3::new(pos[0][0], pos[1][0], pos[2][0]),
             kernel::jacobian_of_lane(&jac, 0),
         )
+    }
+}
+
+/// The largest ratio between a lattice's largest and smallest NURBS weight. Beyond it the
+/// light points' terms would vanish in single precision (their sum stays above ~1e-26
+/// after the weights are divided by the largest).
+pub const MAX_WEIGHT_RATIO: f32 = 1e20;
+
+/// Refuses weights whose ratio max/min exceeds [`MAX_WEIGHT_RATIO`]. Any scale
+/// below that works: evaluation divides the weights by the largest first.
+fn check_range(weights: &[f32]) -> Result<(), FfdError> {
+    let (min, max) = weights
+        .iter()
+        .fold((f32::MAX, 0.0f32), |(lo, hi), w| (lo.min(*w), hi.max(*w)));
+    if max > min * MAX_WEIGHT_RATIO {
+        Err(FfdError::WeightRange { min, max })
+    } else {
+        Ok(())
     }
 }
 

@@ -61,7 +61,7 @@ pub use basis::{
 pub use binding::{Binding, DeformTargets};
 pub use error::FfdError;
 pub use frame::Frame;
-pub use lattice::{Lattice, OutsidePolicy};
+pub use lattice::{Lattice, MAX_WEIGHT_RATIO, OutsidePolicy};
 pub use volume::mesh_volume;
 
 /// n' ∝ cof(J)·n: how a normal transforms under a deformation with Jacobian `j`,

@@ -54,7 +54,11 @@ pub fn deform_point_eq3(lattice: &Lattice, x: Vec3) -> Vec3 {
     sum
 }
 
-/// [`deform_point_eq3`] for every point of `points`, on this thread.
+/// [`deform_point_eq3`] for every point of `points`, on this thread (pairs them up to the
+/// shorter slice).
+///
+/// # Panics
+/// If an axis of `lattice` is not [`AxisBasis::Bernstein`].
 pub fn deform_points_eq3(lattice: &Lattice, points: &[Vec3], out: &mut [Vec3]) {
     for (o, p) in out.iter_mut().zip(points) {
         *o = deform_point_eq3(lattice, *p);
