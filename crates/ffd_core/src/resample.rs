@@ -34,20 +34,21 @@ impl Lattice {
             })
             .collect();
         let new = apply_tensor(&old, old_dims, out.point_dims(), &maps);
+        // A least-squares fit can push a weight to ≤ 0 (or near it): clamp the weight
+        // first, to a thousandth of the largest, then divide by the clamped weight, so that
+        // each point and its weight stay one homogeneous pair (w·P = the fitted numerator).
+        let floor = new.iter().map(|h| h[3]).fold(0.0f64, f64::max) * 1e-3;
         let mut new_weights = Vec::with_capacity(new.len());
         for (p, h) in out.points_mut().iter_mut().zip(&new) {
-            *p = Vec3::new(
-                (h[0] / h[3]) as f32,
-                (h[1] / h[3]) as f32,
-                (h[2] / h[3]) as f32,
-            );
-            new_weights.push(h[3] as f32);
+            let w = if weights.is_some() {
+                h[3].max(floor)
+            } else {
+                h[3]
+            };
+            *p = Vec3::new((h[0] / w) as f32, (h[1] / w) as f32, (h[2] / w) as f32);
+            new_weights.push(w as f32);
         }
         if weights.is_some() {
-            // A least-squares fit can push a weight to ≤ 0; clamp so the lattice stays valid.
-            for w in &mut new_weights {
-                *w = w.max(1e-3);
-            }
             out.set_weights(Some(new_weights))?;
         }
         Ok(out)
@@ -322,6 +323,68 @@ mod tests {
             .unwrap();
         let err = max_difference(&l, &down);
         assert!(err > 1e-4 && err < 0.5, "{err}");
+    }
+
+    /// A weight bump fitted by fewer points: some fitted weights come out ≤ 0 and are
+    /// clamped, and each point is the fitted numerator over its own clamped weight (not
+    /// over the weight before clamping), so point and weight stay one homogeneous pair.
+    #[test]
+    fn clamped_weights_keep_their_points_consistent() {
+        let mut l = Lattice::from_aabb(Vec3::ZERO, Vec3::ONE, UVec3::new(7, 1, 1)).unwrap();
+        let w: Vec<f32> = (0..l.point_count())
+            .map(|i| {
+                if (3..=4).contains(&(i / 4)) {
+                    100.0
+                } else {
+                    0.01
+                }
+            })
+            .collect();
+        l.set_weights(Some(w)).unwrap();
+        for (i, p) in l.points_mut().iter_mut().enumerate() {
+            p.y += if (i / 4) % 2 == 0 { 0.3 } else { -0.3 };
+        }
+        let r = l
+            .resampled(UVec3::new(2, 1, 1), [AxisBasis::Bernstein; 3])
+            .unwrap();
+        let w = r.weights().unwrap();
+        let max = w.iter().cloned().fold(0.0, f32::max);
+        let clamped = w.iter().filter(|x| **x <= max * 1.001e-3).count();
+        assert!(clamped > 0, "the example must clamp a weight: {w:?}");
+        // Each point with its weight is exactly the fitted homogeneous numerator.
+        let maps: [Vec<Vec<f64>>; 3] = std::array::from_fn(|a| {
+            axis_map(
+                l.bases()[a],
+                l.divisions()[a],
+                r.bases()[a],
+                r.divisions()[a],
+            )
+        });
+        let old: Vec<[f64; 4]> = l
+            .points()
+            .iter()
+            .zip(l.weights().unwrap())
+            .map(|(p, w)| {
+                let w = *w as f64;
+                [p.x as f64 * w, p.y as f64 * w, p.z as f64 * w, w]
+            })
+            .collect();
+        let fitted = apply_tensor(&old, l.point_dims(), r.point_dims(), &maps);
+        for ((p, w), h) in r.points().iter().zip(w).zip(&fitted) {
+            assert!(p.is_finite());
+            for c in 0..3 {
+                let got = p[c] as f64 * *w as f64;
+                assert!(
+                    (got - h[c]).abs() <= 1e-5 * h[c].abs().max(1.0),
+                    "{got} vs {}",
+                    h[c]
+                );
+            }
+        }
+        for k in 0..=10 {
+            let x = Vec3::new(k as f32 / 10.0, 0.5, 0.5);
+            assert!(r.deform_point(x).is_finite());
+        }
     }
 
     #[test]
