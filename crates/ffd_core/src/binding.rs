@@ -194,13 +194,15 @@ impl Binding {
         self.len == 0
     }
 
-    /// Heap memory held, in bytes.
+    /// Heap memory held, in bytes (what its buffers have allocated, spare capacity
+    /// included; `tests/allocation.rs` checks it against a counting allocator).
     pub fn heap_bytes(&self) -> usize {
         let f = std::mem::size_of::<f32>();
-        6 * self.len * f
-            + self.order.as_ref().map_or(0, |o| o.len() * 4)
-            + self.chunk_starts.len() * 4
-            + self.chunk_cells.len() * 4
+        let axes: usize = self.stu.iter().chain(&self.rest).map(Vec::capacity).sum();
+        axes * f
+            + self.order.as_ref().map_or(0, |o| o.capacity() * 4)
+            + self.chunk_starts.capacity() * 4
+            + self.chunk_cells.capacity() * 4
     }
 
     /// True if this binding was made for `lattice`'s frame, divisions and bases.

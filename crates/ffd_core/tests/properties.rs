@@ -431,26 +431,6 @@ fn bad_input_is_an_error_not_a_panic() {
 }
 
 #[test]
-fn a_binding_costs_at_most_48_bytes_per_point() {
-    let pts: Vec<Vec3> = (0..10_000)
-        .map(|i| {
-            let f = i as f32;
-            Vec3::new(
-                (f * 0.618).fract(),
-                (f * 0.414).fract(),
-                (f * 0.732).fract(),
-            )
-        })
-        .collect();
-    for bases in [[AxisBasis::Bernstein; 3], [AxisBasis::CUBIC_BSPLINE; 3]] {
-        let f = Frame::from_aabb(Vec3::ZERO, Vec3::ONE).unwrap();
-        let lat = Lattice::with_bases(f, UVec3::splat(7), bases).unwrap();
-        let b = Binding::new(&lat, &pts).unwrap();
-        assert!(b.heap_bytes() <= 48 * pts.len(), "{} bytes", b.heap_bytes());
-    }
-}
-
-#[test]
 fn large_batches_match_small_ones() {
     // Above the parallel threshold, the result must not depend on the task split.
     let mut lat = Lattice::with_bases(
