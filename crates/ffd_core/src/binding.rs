@@ -251,7 +251,7 @@ impl Binding {
         if let Some(out) = &targets.jacobians {
             check("jacobians", out.len())?;
         }
-        let plan = Plan::new(lattice);
+        let plan = lattice.plan();
         let derivs = targets.needs_jacobian();
         let io = Io::new(targets);
         self.for_each_task(|range| self.run(&plan, &io, range, derivs));
@@ -294,35 +294,23 @@ impl Binding {
                 ijk: ijk.to_array(),
             });
         }
-        let plan = Plan::new(lattice);
+        let plan = lattice.plan();
         if plan.is_rational() {
             return Err(FfdError::RationalLattice);
         }
         let ijk = [ijk.x as usize, ijk.y as usize, ijk.z as usize];
         let io = Io::new(DeformTargets::positions(positions));
         self.for_each_task(|range| {
-            #[cfg(target_arch = "x86_64")]
-            if kernel::has_fma() {
-                // SAFETY: the CPU supports AVX2 and FMA, checked just above.
-                unsafe { self.delta_fma(&plan, &io, range, ijk, delta) };
-                return;
-            }
-            self.delta_chunks::<kernel::Portable>(&plan, &io, range, ijk, delta);
+            kernel::dispatch(AddInfluence {
+                binding: self,
+                plan: &plan,
+                io: &io,
+                range,
+                ijk,
+                delta,
+            })
         });
         Ok(())
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn delta_fma(
-        &self,
-        plan: &Plan,
-        io: &Io,
-        range: std::ops::Range<usize>,
-        ijk: [usize; 3],
-        delta: Vec3,
-    ) {
-        self.delta_chunks::<kernel::Avx2>(plan, io, range, ijk, delta)
     }
 
     #[inline(always)]
@@ -381,35 +369,19 @@ impl Binding {
         f(0..chunks)
     }
 
-    /// Deforms chunks `range`, choosing the FMA build of the kernel where the CPU has it.
+    /// Deforms chunks `range` with the best kernel this CPU has.
     fn run(&self, plan: &Plan, io: &Io, range: std::ops::Range<usize>, derivs: bool) {
-        #[cfg(target_arch = "x86_64")]
-        if kernel::has_fma() {
-            // SAFETY: the CPU supports AVX2 and FMA, checked just above.
-            unsafe {
-                if derivs {
-                    self.run_fma::<true>(plan, io, range)
-                } else {
-                    self.run_fma::<false>(plan, io, range)
-                }
-            }
-            return;
-        }
-        if derivs {
-            self.run_chunks::<kernel::Portable, true>(plan, io, range)
-        } else {
-            self.run_chunks::<kernel::Portable, false>(plan, io, range)
-        }
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn run_fma<const D: bool>(&self, plan: &Plan, io: &Io, range: std::ops::Range<usize>) {
-        self.run_chunks::<kernel::Avx2, D>(plan, io, range)
+        kernel::dispatch(Deform {
+            binding: self,
+            plan,
+            io,
+            range,
+            derivs,
+        })
     }
 
     #[inline(always)]
-    fn run_chunks<S: Simd, const D: bool>(
+    fn run_chunks<S: Simd, const DERIVS: bool>(
         &self,
         plan: &Plan,
         io: &Io,
@@ -429,7 +401,7 @@ impl Binding {
             }
             let stu = load_chunk(&self.stu, start, count);
             let rest = load_chunk(&self.rest, start, count);
-            let r = plan.evaluate::<S, D>(
+            let r = plan.evaluate::<S, DERIVS>(
                 &mut scratch,
                 [c[0] as u32, c[1] as u32, c[2] as u32],
                 &stu,
@@ -450,7 +422,7 @@ impl Binding {
                     scatter_vec3(io.positions, &dst[..count], &pos);
                 }
             }
-            if !D {
+            if !DERIVS {
                 continue;
             }
             if let Some((rest_n, out_n)) = io.normals {
@@ -569,5 +541,54 @@ impl Io {
             volume_ratios: t.volume_ratios.map(|o| o.as_mut_ptr()),
             jacobians: t.jacobians.map(|o| o.as_mut_ptr()),
         }
+    }
+}
+
+/// [`Binding::deform`] on one task's chunks, for [`kernel::dispatch`].
+struct Deform<'a> {
+    binding: &'a Binding,
+    plan: &'a Plan,
+    io: &'a Io,
+    range: std::ops::Range<usize>,
+    derivs: bool,
+}
+
+impl kernel::WithSimd for Deform<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn run<S: Simd>(self) {
+        let Self {
+            binding,
+            plan,
+            io,
+            range,
+            derivs,
+        } = self;
+        if derivs {
+            binding.run_chunks::<S, true>(plan, io, range)
+        } else {
+            binding.run_chunks::<S, false>(plan, io, range)
+        }
+    }
+}
+
+/// [`Binding::add_point_influence`] on one task's chunks, for [`kernel::dispatch`].
+struct AddInfluence<'a> {
+    binding: &'a Binding,
+    plan: &'a Plan,
+    io: &'a Io,
+    range: std::ops::Range<usize>,
+    ijk: [usize; 3],
+    delta: Vec3,
+}
+
+impl kernel::WithSimd for AddInfluence<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn run<S: Simd>(self) {
+        self.binding
+            .delta_chunks::<S>(self.plan, self.io, self.range, self.ijk, self.delta)
     }
 }

@@ -1,10 +1,9 @@
 //! The control lattice: the rest grid of eq. (2), the moved control points, and the
 //! single-point evaluation of eq. (3) with its Jacobian.
 
-use glam::{Mat3, UVec3, Vec3};
+use glam::{UVec3, Vec3};
 
 use crate::basis::{AxisBasis, MAX_DIVISIONS};
-use crate::kernel::{self, Plan, Scratch};
 use crate::{FfdError, Frame};
 
 /// What happens to points outside the lattice's parallelepiped.
@@ -280,55 +279,6 @@ impl Lattice {
     #[inline]
     pub fn local(&self, x: Vec3) -> Vec3 {
         self.frame.local(x)
-    }
-
-    /// The deformed position of `x` (eq. 3).
-    pub fn deform_point(&self, x: Vec3) -> Vec3 {
-        self.evaluate_one::<false>(x).0
-    }
-
-    /// J = ∂X_ffd/∂X at `x`, from the basis derivatives (exact, not finite differences).
-    pub fn jacobian(&self, x: Vec3) -> Mat3 {
-        self.evaluate_one::<true>(x).1
-    }
-
-    /// The deformed position and the Jacobian at `x` together.
-    pub fn deform_point_with_jacobian(&self, x: Vec3) -> (Vec3, Mat3) {
-        self.evaluate_one::<true>(x)
-    }
-
-    /// Evaluates one point through the batch kernel (all lanes the same point), so single
-    /// points and bindings give identical results.
-    fn evaluate_one<const D: bool>(&self, x: Vec3) -> (Vec3, Mat3) {
-        #[cfg(target_arch = "x86_64")]
-        if kernel::has_fma() {
-            // SAFETY: the CPU has AVX2 and FMA, checked just above.
-            return unsafe { self.evaluate_one_avx2::<D>(x) };
-        }
-        self.evaluate_one_with::<kernel::Portable, D>(x)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn evaluate_one_avx2<const D: bool>(&self, x: Vec3) -> (Vec3, Mat3) {
-        self.evaluate_one_with::<kernel::Avx2, D>(x)
-    }
-
-    #[inline(always)]
-    fn evaluate_one_with<S: kernel::Simd, const D: bool>(&self, x: Vec3) -> (Vec3, Mat3) {
-        let plan = Plan::new(self);
-        let mut scratch = Scratch::new();
-        let stu = self.frame.local(x);
-        let cell = std::array::from_fn(|a| plan.axes()[a].cell(stu[a]));
-        let stu = kernel::lanes_from_vec3(|_| stu, 1);
-        let xl = kernel::lanes_from_vec3(|_| x, 1);
-        let r = plan.evaluate::<S, D>(&mut scratch, cell, &stu, &xl);
-        let pos = kernel::arr3(|i| S::store(r.pos[i]));
-        let jac = kernel::arr33(|c, i| S::store(r.jac[c][i]));
-        (
-            Vec3::new(pos[0][0], pos[1][0], pos[2][0]),
-            kernel::jacobian_of_lane(&jac, 0),
-        )
     }
 }
 

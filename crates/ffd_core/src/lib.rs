@@ -48,6 +48,7 @@ mod basis;
 mod binding;
 pub mod direct;
 mod error;
+mod eval;
 mod frame;
 mod kernel;
 mod lattice;

@@ -1,0 +1,126 @@
+//! The sums of eq. (3), one axis at a time:
+//! X = Σ_i B_i(s) [Σ_j B_j(t) [Σ_k B_k(u) Q_ijk]], innermost first.
+//!
+//! `Q_ijk` has `COORDS` components: the displacement P_ijk − P_rest (3) or the
+//! homogeneous point (w·P, w) of a rational lattice (4). With `DERIVS`, the three partial
+//! derivatives ∂/∂s, ∂/∂t, ∂/∂u come along, from the basis derivatives of each axis.
+
+use super::MAX_TERMS;
+use super::plan::AxisLanes;
+use super::simd::Simd;
+
+/// Σ_ijk B_i(s) B_j(t) B_k(u) Q_ijk for a chunk and, with `DERIVS`, its partial
+/// derivatives along s, t and u.
+pub(super) struct Eq3Sums<S: Simd, const COORDS: usize> {
+    pub(super) value: [S::V; COORDS],
+    pub(super) partials: [[S::V; COORDS]; 3],
+}
+
+/// Eq. (3) summed one axis at a time: over k (innermost), then j, then i. `strides` are
+/// those of the flat index i·stride_i + j·stride_j + k.
+///
+/// `ROWS` values of j are summed over k together: each sum is a chain of dependent
+/// multiply-adds, and interleaving several keeps the FMA units busy instead of waiting
+/// out each one's latency.
+#[inline(always)]
+pub(super) fn sum_eq3<S: Simd, const COORDS: usize, const DERIVS: bool, const ROWS: usize>(
+    axes: &[AxisLanes; 3],
+    q: &[[f32; COORDS]],
+    [stride_i, stride_j]: [usize; 2],
+) -> Eq3Sums<S, COORDS> {
+    let zero = [S::splat(0.0); COORDS];
+    let mut out = Eq3Sums::<S, COORDS> {
+        value: zero,
+        partials: [zero; 3],
+    };
+    let (along_s, along_t, along_u) = (&axes[0], &axes[1], &axes[2]);
+    for i in 0..along_s.count {
+        // [Σ_j B_j Σ_k B_k Q, its ∂/∂t, its ∂/∂u] for this i.
+        let mut over_jk = [zero; 3];
+        let first = (along_s.first + i) * stride_i + along_t.first * stride_j + along_u.first;
+        let mut j = 0;
+        while j + ROWS <= along_t.count {
+            let (over_k, over_k_du) =
+                sum_over_k::<S, COORDS, DERIVS, ROWS>(along_u, q, first + j * stride_j, stride_j);
+            add_over_j::<S, COORDS, DERIVS>(along_t, j, &over_k, &over_k_du, &mut over_jk);
+            j += ROWS;
+        }
+        while j < along_t.count {
+            let (over_k, over_k_du) =
+                sum_over_k::<S, COORDS, DERIVS, 1>(along_u, q, first + j * stride_j, stride_j);
+            add_over_j::<S, COORDS, DERIVS>(along_t, j, &over_k, &over_k_du, &mut over_jk);
+            j += 1;
+        }
+        let [over_jk, over_jk_dt, over_jk_du] = over_jk;
+        // Σ_i B_i(s) (…), and all three derivatives.
+        let b = S::load(&along_s.val[i]);
+        let db = if DERIVS { S::load(&along_s.der[i]) } else { b };
+        for c in 0..COORDS {
+            out.value[c] = S::fma(b, over_jk[c], out.value[c]);
+            if DERIVS {
+                out.partials[0][c] = S::fma(db, over_jk[c], out.partials[0][c]);
+                out.partials[1][c] = S::fma(b, over_jk_dt[c], out.partials[1][c]);
+                out.partials[2][c] = S::fma(b, over_jk_du[c], out.partials[2][c]);
+            }
+        }
+    }
+    out
+}
+
+/// Adds rows j.. of Σ_j B_j(t) (Σ_k B_k(u) Q_ijk) into `over_jk` = [sum, ∂/∂t, ∂/∂u].
+#[inline(always)]
+fn add_over_j<S: Simd, const COORDS: usize, const DERIVS: bool>(
+    along_t: &AxisLanes,
+    j: usize,
+    over_k: &[[S::V; COORDS]],
+    over_k_du: &[[S::V; COORDS]],
+    over_jk: &mut [[S::V; COORDS]; 3],
+) {
+    for (r, (row, row_du)) in over_k.iter().zip(over_k_du).enumerate() {
+        let b = S::load(&along_t.val[j + r]);
+        let db = if DERIVS {
+            S::load(&along_t.der[j + r])
+        } else {
+            b
+        };
+        for c in 0..COORDS {
+            over_jk[0][c] = S::fma(b, row[c], over_jk[0][c]);
+            if DERIVS {
+                over_jk[1][c] = S::fma(db, row[c], over_jk[1][c]);
+                over_jk[2][c] = S::fma(b, row_du[c], over_jk[2][c]);
+            }
+        }
+    }
+}
+
+/// Σ_k B_k(u) Q_ijk for `ROWS` consecutive rows j starting at flat index `start` (the
+/// innermost sum of eq. 3), and its u-derivative with `DERIVS`.
+#[allow(clippy::type_complexity)]
+#[inline(always)]
+fn sum_over_k<S: Simd, const COORDS: usize, const DERIVS: bool, const ROWS: usize>(
+    along_u: &AxisLanes,
+    q: &[[f32; COORDS]],
+    start: usize,
+    stride_j: usize,
+) -> ([[S::V; COORDS]; ROWS], [[S::V; COORDS]; ROWS]) {
+    let zero = [[S::splat(0.0); COORDS]; ROWS];
+    let (mut over_k, mut over_k_du) = (zero, zero);
+    let count = along_u.count.min(MAX_TERMS);
+    // One bounds check for the whole block, none in the loop.
+    let rows = &q[start..start + (ROWS - 1) * stride_j + count];
+    for k in 0..count {
+        let b = S::load(&along_u.val[k]);
+        let db = if DERIVS { S::load(&along_u.der[k]) } else { b };
+        for r in 0..ROWS {
+            let qk = rows[r * stride_j + k];
+            for c in 0..COORDS {
+                let qc = S::splat(qk[c]);
+                over_k[r][c] = S::fma(b, qc, over_k[r][c]);
+                if DERIVS {
+                    over_k_du[r][c] = S::fma(db, qc, over_k_du[r][c]);
+                }
+            }
+        }
+    }
+    (over_k, over_k_du)
+}

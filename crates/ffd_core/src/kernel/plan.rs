@@ -1,0 +1,365 @@
+//! A lattice flattened for evaluation, and eq. (3) for one chunk of eight points.
+
+use glam::{Mat3, Vec3};
+
+use super::basis_lanes::eval_axis;
+use super::contract::sum_eq3;
+use super::simd::Simd;
+use super::{LANES, Lane, MAX_KNOTS, MAX_TERMS, arr3, arr33};
+use crate::Frame;
+use crate::basis::AxisBasis;
+use crate::lattice::OutsidePolicy;
+
+/// What one axis needs to evaluate its basis.
+pub(crate) struct AxisPlan {
+    pub(super) basis: AxisBasis,
+    pub(super) divisions: u32,
+    pub(super) degree: usize,
+    pub(super) knots: [f32; MAX_KNOTS],
+    /// C(n, i) and C(n−1, i) for the Bernstein basis of degree n.
+    pub(super) binomial: [f32; MAX_TERMS],
+    pub(super) binomial_lower: [f32; MAX_TERMS],
+}
+
+impl AxisPlan {
+    fn new(basis: AxisBasis, divisions: u32) -> Self {
+        let mut knots = [0.0; MAX_KNOTS];
+        let count = (divisions + basis.degree(divisions) + 2) as usize;
+        for (i, k) in knots.iter_mut().enumerate().take(count) {
+            *k = basis.knot(divisions, i as u32);
+        }
+        let degree = basis.degree(divisions) as usize;
+        // Computed in f64: C(64, 32) ≈ 1.8·10¹⁸ is exact enough there and fits an f32.
+        let binom = |n: usize, i: usize| -> f32 {
+            (0..i).fold(1.0f64, |c, r| c * (n - r) as f64 / (r + 1) as f64) as f32
+        };
+        let mut binomial = [0.0; MAX_TERMS];
+        let mut binomial_lower = [0.0; MAX_TERMS];
+        for i in 0..=degree {
+            binomial[i] = binom(degree, i);
+            if i < degree {
+                binomial_lower[i] = binom(degree - 1, i);
+            }
+        }
+        Self {
+            basis,
+            divisions,
+            degree,
+            knots,
+            binomial,
+            binomial_lower,
+        }
+    }
+
+    #[inline(always)]
+    pub(crate) fn cell(&self, s: f32) -> u32 {
+        self.basis.cell(self.divisions, s)
+    }
+}
+
+/// Basis values and derivatives along one axis for a chunk: entry `r` belongs to control
+/// index `first + r`.
+pub(crate) struct AxisLanes {
+    pub(super) first: usize,
+    pub(super) count: usize,
+    pub(super) val: [Lane; MAX_TERMS],
+    pub(super) der: [Lane; MAX_TERMS],
+}
+
+/// Reusable per-thread buffers (about 12 KiB, too big to rebuild per chunk).
+pub(crate) struct Scratch {
+    axes: [AxisLanes; 3],
+    /// Powers t^i and (1−t)^i for the Bernstein basis.
+    pow: [[Lane; MAX_TERMS]; 2],
+}
+
+impl Scratch {
+    pub(crate) fn new() -> Box<Self> {
+        let axis = || AxisLanes {
+            first: 0,
+            count: 0,
+            val: [[0.0; LANES]; MAX_TERMS],
+            der: [[0.0; LANES]; MAX_TERMS],
+        };
+        Box::new(Self {
+            axes: [axis(), axis(), axis()],
+            pow: [[[0.0; LANES]; MAX_TERMS]; 2],
+        })
+    }
+}
+
+/// A lattice flattened for evaluation: the control net as displacements from the rest
+/// grid (non-rational) or as homogeneous points (w·P, w) (NURBS).
+pub(crate) struct Plan {
+    axes: [AxisPlan; 3],
+    /// Flat index of control point (i, j, k) is i·stride_i + j·stride_j + k.
+    stride_i: usize,
+    stride_j: usize,
+    /// P_ijk − rest_ijk. Σ B·P_rest = X exactly (linear precision), so
+    /// X_ffd = X + Σ B·(P − P_rest): an undeformed lattice moves nothing, bit for bit.
+    displacements: Vec<[f32; 3]>,
+    /// (w·P, w) for rational lattices, empty otherwise.
+    homogeneous: Vec<[f32; 4]>,
+    axes_matrix: Mat3,
+    gradients: Mat3,
+    outside: OutsidePolicy,
+    /// Local coordinates this far outside [0, 1] still count as inside
+    /// ([`Frame::inside_tolerance`](crate::Frame::inside_tolerance)).
+    inside_tolerance: f32,
+}
+
+/// Positions and Jacobian columns of a chunk.
+pub(crate) struct ChunkResult<S: Simd> {
+    pub(crate) pos: [S::V; 3],
+    /// Columns of J = dX_ffd/dX (only computed when derivatives were asked for).
+    pub(crate) jac: [[S::V; 3]; 3],
+}
+
+impl Plan {
+    /// Flattens a lattice: its frame, divisions, bases, control and rest points, weights
+    /// and outside policy.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn new(
+        frame: &Frame,
+        d: glam::UVec3,
+        bases: [AxisBasis; 3],
+        points: &[Vec3],
+        rest: &[Vec3],
+        weights: Option<&[f32]>,
+        outside: OutsidePolicy,
+    ) -> Self {
+        let (m1, n1) = (d.y as usize + 1, d.z as usize + 1);
+        // Equal weights cancel in Σ w·B·P / Σ w·B, so such a lattice takes the
+        // non-rational path and gives exactly the non-rational result.
+        let weights = weights.filter(|w| w.iter().any(|&x| x != w[0]));
+        let (displacements, homogeneous) = match weights {
+            None => (
+                points
+                    .iter()
+                    .zip(rest)
+                    .map(|(p, r)| (*p - *r).to_array())
+                    .collect(),
+                Vec::new(),
+            ),
+            Some(w) => {
+                // Only ratios matter: divide by the largest weight so w·P cannot overflow
+                // and tiny weights (1e-39) are not subnormal.
+                let max = w.iter().fold(0.0f32, |m, w| m.max(*w));
+                (
+                    Vec::new(),
+                    points
+                        .iter()
+                        .zip(w)
+                        .map(|(p, w)| {
+                            let w = w / max;
+                            [p.x * w, p.y * w, p.z * w, w]
+                        })
+                        .collect(),
+                )
+            }
+        };
+        Self {
+            axes: [
+                AxisPlan::new(bases[0], d.x),
+                AxisPlan::new(bases[1], d.y),
+                AxisPlan::new(bases[2], d.z),
+            ],
+            stride_i: m1 * n1,
+            stride_j: n1,
+            displacements,
+            homogeneous,
+            axes_matrix: frame.axes(),
+            gradients: frame.inverse_axes(),
+            outside,
+            inside_tolerance: frame.inside_tolerance(),
+        }
+    }
+
+    #[inline]
+    pub(crate) fn axes(&self) -> &[AxisPlan; 3] {
+        &self.axes
+    }
+
+    #[inline]
+    pub(crate) fn is_rational(&self) -> bool {
+        !self.homogeneous.is_empty()
+    }
+
+    /// Evaluates eq. (3) for one chunk whose points all lie in B-spline cell `cell`.
+    /// `stu` are the raw local coordinates (eq. 1), `x` the rest positions.
+    #[inline(always)]
+    pub(crate) fn evaluate<S: Simd, const DERIVS: bool>(
+        &self,
+        scratch: &mut Scratch,
+        cell: [u32; 3],
+        stu: &[Lane; 3],
+        x: &[Lane; 3],
+    ) -> ChunkResult<S> {
+        // Points outside [0,1]³ are evaluated at the nearest parameter on the boundary.
+        let stu_v = arr3(|a| S::load(&stu[a]));
+        let c = arr3(|a| S::clamp01(stu_v[a]));
+        let off_v = arr3(|a| S::sub(stu_v[a], c[a]));
+        let any_outside =
+            S::any_nonzero(off_v[0]) || S::any_nonzero(off_v[1]) || S::any_nonzero(off_v[2]);
+        let offset = if any_outside {
+            arr3(|a| S::store(off_v[a]))
+        } else {
+            [[0.0; LANES]; 3]
+        };
+        for a in 0..3 {
+            let c = S::store(c[a]);
+            eval_axis::<S, DERIVS>(
+                &self.axes[a],
+                cell[a],
+                &c,
+                &mut scratch.pow,
+                &mut scratch.axes[a],
+            );
+        }
+
+        // Eq. (3), then the columns M_a = ∂(X_ffd − X)/∂a for a = s, t, u.
+        let zero = S::splat(0.0);
+        let mut pos;
+        let mut m = [[zero; 3]; 3];
+        if self.is_rational() {
+            let sums = if DERIVS {
+                sum_eq3::<S, 4, DERIVS, 2>(&scratch.axes, &self.homogeneous, self.strides())
+            } else {
+                sum_eq3::<S, 4, DERIVS, 3>(&scratch.axes, &self.homogeneous, self.strides())
+            };
+            // Rational eq. (3): X = Σ w·B·P / Σ w·B.
+            let inv_w = S::div(S::splat(1.0), sums.value[3]);
+            let f = arr3(|r| S::mul(sums.value[r], inv_w));
+            pos = f;
+            if any_outside {
+                // Points outside keep their offset from the boundary: X' = F(c) + A·(stu − c).
+                for (a, off) in offset.iter().enumerate() {
+                    let col = self.axes_matrix.col(a);
+                    let off = S::load(off);
+                    for r in 0..3 {
+                        pos[r] = S::fma(S::splat(col[r]), off, pos[r]);
+                    }
+                }
+            }
+            if DERIVS {
+                for (a, ds) in sums.partials.iter().enumerate() {
+                    let col = self.axes_matrix.col(a);
+                    for r in 0..3 {
+                        // Quotient rule: ∂F/∂a = (∂N/∂a − F·∂W/∂a) / W, minus the rest map's A.
+                        let df = S::mul(S::sub(ds[r], S::mul(f[r], ds[3])), inv_w);
+                        m[a][r] = S::sub(df, S::splat(col[r]));
+                    }
+                }
+            }
+        } else {
+            let sums = if DERIVS {
+                sum_eq3::<S, 3, DERIVS, 2>(&scratch.axes, &self.displacements, self.strides())
+            } else {
+                sum_eq3::<S, 3, DERIVS, 4>(&scratch.axes, &self.displacements, self.strides())
+            };
+            // X_ffd = X + Σ B·(P − P_rest); outside, the boundary point's displacement.
+            pos = arr3(|r| S::add(S::load(&x[r]), sums.value[r]));
+            if DERIVS {
+                m = sums.partials;
+            }
+        }
+
+        let unaffected = self.outside == OutsidePolicy::Unaffected;
+        if any_outside {
+            // Per-lane fix-ups, rare enough to do on arrays.
+            let mut p = arr3(|r| S::store(pos[r]));
+            let mut mm = arr33(|a, r| S::store(m[a][r]));
+            for l in 0..LANES {
+                let out = offset.iter().any(|o| o[l].abs() > self.inside_tolerance);
+                for a in 0..3 {
+                    // A clamped axis does not vary with X, so its column drops out; within
+                    // the inside tolerance the point is on the (closed) box and keeps it.
+                    if offset[a][l].abs() > self.inside_tolerance || (unaffected && out) {
+                        for r in 0..3 {
+                            mm[a][r][l] = 0.0;
+                        }
+                    }
+                }
+                if unaffected && out {
+                    for r in 0..3 {
+                        p[r][l] = x[r][l];
+                    }
+                }
+            }
+            pos = arr3(|r| S::load(&p[r]));
+            m = arr33(|a, r| S::load(&mm[a][r]));
+        }
+        let mut jac = [[zero; 3]; 3];
+        if DERIVS {
+            // J = I + Σ_a M_a ⊗ ∇a, with ∇s = (T×U)/((T×U)·S) etc. (rows of the inverse frame).
+            for (col, jc) in jac.iter_mut().enumerate() {
+                for r in 0..3 {
+                    let mut v = S::splat(if r == col { 1.0 } else { 0.0 });
+                    for (a, ma) in m.iter().enumerate() {
+                        v = S::fma(ma[r], S::splat(self.gradients.row(a)[col]), v);
+                    }
+                    jc[r] = v;
+                }
+            }
+        }
+        ChunkResult { pos, jac }
+    }
+
+    /// The weight B_i(s)·B_j(t)·B_k(u) of control point `ijk` for one chunk (eq. 3's
+    /// coefficient of P_ijk), zero where the point lies outside its support or is left
+    /// alone by [`OutsidePolicy::Unaffected`].
+    #[inline(always)]
+    pub(crate) fn weight<S: Simd>(
+        &self,
+        scratch: &mut Scratch,
+        cell: [u32; 3],
+        stu: &[Lane; 3],
+        ijk: [usize; 3],
+    ) -> S::V {
+        let mut w = S::splat(1.0);
+        let mut any_outside = false;
+        let mut offset = [[0.0; LANES]; 3];
+        for a in 0..3 {
+            let s = S::load(&stu[a]);
+            let c = S::clamp01(s);
+            let off = S::sub(s, c);
+            if S::any_nonzero(off) {
+                any_outside = true;
+                offset[a] = S::store(off);
+            }
+            let c = S::store(c);
+            let axis = &mut scratch.axes[a];
+            eval_axis::<S, false>(&self.axes[a], cell[a], &c, &mut scratch.pow, axis);
+            let Some(r) = ijk[a].checked_sub(axis.first).filter(|r| *r < axis.count) else {
+                return S::splat(0.0);
+            };
+            w = S::mul(w, S::load(&axis.val[r]));
+        }
+        if any_outside && self.outside == OutsidePolicy::Unaffected {
+            let mut wl = S::store(w);
+            for l in 0..LANES {
+                if offset.iter().any(|o| o[l].abs() > self.inside_tolerance) {
+                    wl[l] = 0.0;
+                }
+            }
+            w = S::load(&wl);
+        }
+        w
+    }
+
+    /// True if control point `ijk` can influence B-spline cell `cell` (its support is
+    /// the cells i−p..=i on each axis).
+    #[inline]
+    pub(crate) fn influences(&self, cell: [u32; 3], ijk: [usize; 3]) -> bool {
+        (0..3).all(|a| {
+            let p = self.axes[a].degree;
+            let c = cell[a] as usize;
+            c <= ijk[a] && ijk[a] <= c + p
+        })
+    }
+
+    #[inline(always)]
+    fn strides(&self) -> [usize; 2] {
+        [self.stride_i, self.stride_j]
+    }
+}
