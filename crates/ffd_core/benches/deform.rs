@@ -1,5 +1,9 @@
 //! Batch deformation throughput against the literal eq. (3), side by side in one run.
 //!
+//! Two point orders: a low-discrepancy cloud (`positions/…`, random order as far as
+//! B-spline cells go) and, at 1M points, the vertices of a UV sphere in their natural
+//! mesh order (`positions_mesh/…`).
+//!
 //! `cargo bench -p ffd_core`; filter with e.g. `cargo bench -p ffd_core -- 1000000`.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
@@ -25,6 +29,28 @@ fn cloud(n: usize) -> (Vec<Vec3>, Vec<Vec3>) {
         .iter()
         .map(|p| (*p - Vec3::splat(0.5)).normalize_or(Vec3::Y))
         .collect();
+    (pts, normals)
+}
+
+/// The vertices of a UV sphere of 1000 rings × 1000 segments (1M points), ring by ring as
+/// a mesh stores them, inside the unit cube, with their normals.
+fn sphere_mesh() -> (Vec<Vec3>, Vec<Vec3>) {
+    let (rings, segments) = (1000, 1000);
+    let mut pts = Vec::with_capacity(rings * segments);
+    let mut normals = Vec::with_capacity(rings * segments);
+    for r in 0..rings {
+        let theta = std::f32::consts::PI * (r as f32 + 0.5) / rings as f32;
+        for s in 0..segments {
+            let phi = std::f32::consts::TAU * s as f32 / segments as f32;
+            let n = Vec3::new(
+                theta.sin() * phi.cos(),
+                theta.cos(),
+                theta.sin() * phi.sin(),
+            );
+            pts.push(Vec3::splat(0.5) + n * 0.45);
+            normals.push(n);
+        }
+    }
     (pts, normals)
 }
 
@@ -54,20 +80,31 @@ fn bench(c: &mut Criterion) {
         ("bernstein_4x4x4", lattice(4, bern)),
         ("bspline3_4x4x4", lattice(4, cubic)),
         ("bspline3_8x8x8", lattice(8, cubic)),
+        ("bspline3_16x16x16", lattice(16, cubic)),
     ];
     let one_thread = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()
         .unwrap();
-    for n in [10_000usize, 100_000, 1_000_000] {
-        let (pts, rest_n) = cloud(n);
+    let mesh = sphere_mesh();
+    for (order, n) in [
+        ("", 10_000usize),
+        ("", 100_000),
+        ("", 1_000_000),
+        ("_mesh", 1_000_000),
+    ] {
+        let (pts, rest_n) = if order.is_empty() {
+            cloud(n)
+        } else {
+            mesh.clone()
+        };
         let mut out = vec![Vec3::ZERO; n];
         let mut normals = vec![Vec3::ZERO; n];
         for (name, lat) in &cases {
             let binding = Binding::new(lat, &pts).unwrap();
             let bernstein = lat.bases() == bern;
 
-            let mut g = c.benchmark_group(format!("positions/{name}"));
+            let mut g = c.benchmark_group(format!("positions{order}/{name}"));
             g.throughput(Throughput::Elements(n as u64));
             g.bench_function(BenchmarkId::new("binding", n), |b| {
                 b.iter(|| binding.deform_positions(lat, black_box(&mut out)).unwrap())
@@ -77,21 +114,24 @@ fn bench(c: &mut Criterion) {
                     b.iter(|| binding.deform_positions(lat, black_box(&mut out)).unwrap())
                 })
             });
-            g.bench_function(BenchmarkId::new("baseline_1_thread", n), |b| {
-                b.iter(|| {
-                    for (o, p) in out.iter_mut().zip(&pts) {
-                        *o = if bernstein {
-                            reference::deform_point_eq3(lat, *p)
-                        } else {
-                            reference::deform_point_direct(lat, *p)
-                        };
-                    }
-                    black_box(&out);
-                })
-            });
+            // The literal baseline does not depend on the order: measured once.
+            if order.is_empty() {
+                g.bench_function(BenchmarkId::new("baseline_1_thread", n), |b| {
+                    b.iter(|| {
+                        for (o, p) in out.iter_mut().zip(&pts) {
+                            *o = if bernstein {
+                                reference::deform_point_eq3(lat, *p)
+                            } else {
+                                reference::deform_point_direct(lat, *p)
+                            };
+                        }
+                        black_box(&out);
+                    })
+                });
+            }
             g.finish();
 
-            let mut g = c.benchmark_group(format!("positions_normals/{name}"));
+            let mut g = c.benchmark_group(format!("positions_normals{order}/{name}"));
             g.throughput(Throughput::Elements(n as u64));
             g.bench_function(BenchmarkId::new("binding", n), |b| {
                 b.iter(|| {
@@ -107,15 +147,17 @@ fn bench(c: &mut Criterion) {
                     })
                 })
             });
-            g.bench_function(BenchmarkId::new("baseline_1_thread", n), |b| {
-                b.iter(|| {
-                    for i in 0..n {
-                        (out[i], normals[i]) =
-                            reference::deform_with_normal_direct(lat, pts[i], rest_n[i]);
-                    }
-                    black_box(&out);
-                })
-            });
+            if order.is_empty() {
+                g.bench_function(BenchmarkId::new("baseline_1_thread", n), |b| {
+                    b.iter(|| {
+                        for i in 0..n {
+                            (out[i], normals[i]) =
+                                reference::deform_with_normal_direct(lat, pts[i], rest_n[i]);
+                        }
+                        black_box(&out);
+                    })
+                });
+            }
             g.finish();
         }
     }
