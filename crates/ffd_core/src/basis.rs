@@ -1,7 +1,8 @@
 //! The univariate bases along one lattice axis: Bernstein polynomials (the paper's eq. 3)
 //! and clamped uniform B-splines.
 //!
-//! These scalar functions are the readable reference; the batch kernel in `kernel.rs`
+//! These scalar functions are the readable reference (the recurrences themselves live in
+//! `recurrence.rs`, shared with the f64 refitting); the batch kernel in `kernel/`
 //! evaluates the same recurrences for eight points at a time.
 
 /// The most divisions (l, m or n) one axis may have. Blender caps its lattice at 64
@@ -140,35 +141,7 @@ impl AxisBasis {
 /// # Panics
 /// If `values` (or `derivs`) holds fewer than `n + 1` numbers.
 pub fn bernstein_all(n: u32, t: f32, values: &mut [f32], derivs: Option<&mut [f32]>) {
-    let n = n as usize;
-    let (t1, b) = (1.0 - t, &mut values[..n + 1]);
-    b[0] = 1.0;
-    let mut derivs = derivs;
-    for j in 1..=n {
-        if j == n
-            && let Some(d) = derivs.as_deref_mut()
-        {
-            // Row n−1 is complete: B_i^n' = n·(B_(i−1)^(n−1) − B_i^(n−1)).
-            let nf = n as f32;
-            for i in 0..=n {
-                let left = if i > 0 { b[i - 1] } else { 0.0 };
-                let right = if i < n { b[i] } else { 0.0 };
-                d[i] = nf * (left - right);
-            }
-        }
-        let mut saved = 0.0;
-        for k in 0..j {
-            let tmp = b[k];
-            b[k] = saved + t1 * tmp;
-            saved = t * tmp;
-        }
-        b[j] = saved;
-    }
-    if n == 0
-        && let Some(d) = derivs
-    {
-        d[0] = 0.0;
-    }
+    crate::recurrence::bernstein_triangle(n as usize, t, values, derivs);
 }
 
 /// One Bernstein polynomial B_i^n(t) = C(n, i) t^i (1−t)^(n−i), through the same stable
@@ -205,58 +178,14 @@ pub fn bspline_nonzero(
     derivs: Option<&mut [f32]>,
 ) {
     let p = basis.degree(divisions) as usize;
+    assert!(
+        p <= MAX_BSPLINE_DEGREE as usize,
+        "bspline_nonzero: degree {p} exceeds MAX_BSPLINE_DEGREE ({MAX_BSPLINE_DEGREE})"
+    );
     let s = s.clamp(0.0, 1.0);
     let span = basis.cell(divisions, s) as usize + p;
     let knot = |i: usize| basis.knot(divisions, i as u32);
-    let mut left = [0.0f32; MAX_BSPLINE_DEGREE as usize + 1];
-    let mut right = [0.0f32; MAX_BSPLINE_DEGREE as usize + 1];
-    let n = &mut values[..p + 1];
-    n[0] = 1.0;
-    let mut derivs = derivs;
-    for j in 1..=p {
-        if j == p
-            && let Some(d) = derivs.as_deref_mut()
-        {
-            bspline_derivs_from_lower(p, span, &knot, n, d);
-        }
-        left[j] = s - knot(span + 1 - j);
-        right[j] = knot(span + j) - s;
-        let mut saved = 0.0;
-        for r in 0..j {
-            let tmp = n[r] / (right[r + 1] + left[j - r]);
-            n[r] = saved + right[r + 1] * tmp;
-            saved = left[j - r] * tmp;
-        }
-        n[j] = saved;
-    }
-}
-
-/// N_i,p' = p/(t_(i+p) − t_i)·N_i,(p−1) − p/(t_(i+p+1) − t_(i+1))·N_(i+1),(p−1), from the
-/// p non-zero degree p−1 values `lower` at knot span `span`.
-fn bspline_derivs_from_lower(
-    p: usize,
-    span: usize,
-    knot: &impl Fn(usize) -> f32,
-    lower: &[f32],
-    d: &mut [f32],
-) {
-    let pf = p as f32;
-    for r in 0..=p {
-        let mut v = 0.0;
-        if r > 0 {
-            let den = knot(span + r) - knot(span + r - p);
-            if den > 0.0 {
-                v += pf * lower[r - 1] / den;
-            }
-        }
-        if r < p {
-            let den = knot(span + r + 1) - knot(span + r + 1 - p);
-            if den > 0.0 {
-                v -= pf * lower[r] / den;
-            }
-        }
-        d[r] = v;
-    }
+    crate::recurrence::cox_de_boor(p, span, knot, s, values, derivs);
 }
 
 #[cfg(test)]

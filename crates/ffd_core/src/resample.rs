@@ -207,18 +207,10 @@ fn basis_f64(basis: AxisBasis, divisions: u32, s: f64) -> Vec<f64> {
     let span = cell + p;
     // Cox–de Boor (Bernstein is the B-spline without interior knots).
     let mut n = vec![0.0; p + 1];
-    let (mut left, mut right) = (vec![0.0; p + 1], vec![0.0; p + 1]);
-    n[0] = 1.0;
-    for j in 1..=p {
-        left[j] = s - knot(span + 1 - j);
-        right[j] = knot(span + j) - s;
-        let mut saved = 0.0;
-        for r in 0..j {
-            let tmp = n[r] / (right[r + 1] + left[j - r]);
-            n[r] = saved + right[r + 1] * tmp;
-            saved = left[j - r] * tmp;
-        }
-        n[j] = saved;
+    if p <= crate::MAX_BSPLINE_DEGREE as usize {
+        crate::recurrence::cox_de_boor(p, span, knot, s, &mut n, None);
+    } else {
+        crate::recurrence::bernstein_triangle(p, s.clamp(0.0, 1.0), &mut n, None);
     }
     let mut out = vec![0.0; count];
     out[cell..cell + p + 1].copy_from_slice(&n);
