@@ -41,7 +41,7 @@
 //! points outside the box ([`OutsidePolicy`]), and [`Binding`], a precomputed batch
 //! evaluator that runs eight points per SIMD instruction on all cores.
 //!
-//! **Reading the code.** Start with [`reference`]: eq. (1)–(3) written exactly as the
+//! **Reading the code.** Start with [`reference`](mod@reference): eq. (1)–(3) written exactly as the
 //! paper reads, one formula per line. Then `basis.rs` and `recurrence.rs` (the Bernstein
 //! triangle and Cox–de Boor, once for f32 and f64), `frame.rs` (eq. 1) and `lattice.rs`
 //! (eq. 2). The fast path is that reference made fast: `binding.rs` precomputes (s, t, u)
