@@ -7,7 +7,7 @@
 //! `cargo bench -p ffd_core`; filter with e.g. `cargo bench -p ffd_core -- 1000000`.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use ffd_core::{AxisBasis, Binding, DeformTargets, Frame, Lattice, reference};
+use ffd_core::{AxisBasis, Binding, DeformTargets, Frame, Lattice, SimdLevel, reference};
 use glam::{UVec3, Vec3};
 use std::hint::black_box;
 use std::time::Duration;
@@ -72,6 +72,15 @@ fn lattice_234() -> Lattice {
     l
 }
 
+/// At 1M points, the SIMD levels below the best this CPU has (AVX2 beside AVX-512).
+fn narrower_levels(n: usize) -> Vec<SimdLevel> {
+    let best = ffd_core::simd_level();
+    [SimdLevel::Avx2]
+        .into_iter()
+        .filter(|l| n == 1_000_000 && *l < best)
+        .collect()
+}
+
 fn bench(c: &mut Criterion) {
     let bern = [AxisBasis::Bernstein; 3];
     let cubic = [AxisBasis::CUBIC_BSPLINE; 3];
@@ -114,6 +123,14 @@ fn bench(c: &mut Criterion) {
                     b.iter(|| binding.deform_positions(lat, black_box(&mut out)).unwrap())
                 })
             });
+            // The narrower paths on the same input, where this CPU has wider ones.
+            for level in narrower_levels(n) {
+                ffd_core::set_simd_limit(level);
+                g.bench_function(BenchmarkId::new(format!("binding_{level:?}"), n), |b| {
+                    b.iter(|| binding.deform_positions(lat, black_box(&mut out)).unwrap())
+                });
+                ffd_core::set_simd_limit(SimdLevel::Avx512);
+            }
             // The literal baseline does not depend on the order: measured once.
             if order.is_empty() {
                 g.bench_function(BenchmarkId::new("baseline_1_thread", n), |b| {
@@ -147,6 +164,16 @@ fn bench(c: &mut Criterion) {
                     })
                 })
             });
+            for level in narrower_levels(n) {
+                ffd_core::set_simd_limit(level);
+                g.bench_function(BenchmarkId::new(format!("binding_{level:?}"), n), |b| {
+                    b.iter(|| {
+                        let t = DeformTargets::with_normals(&mut out, &rest_n, &mut normals);
+                        binding.deform(lat, t).unwrap()
+                    })
+                });
+                ffd_core::set_simd_limit(SimdLevel::Avx512);
+            }
             if order.is_empty() {
                 g.bench_function(BenchmarkId::new("baseline_1_thread", n), |b| {
                     b.iter(|| {

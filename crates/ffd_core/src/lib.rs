@@ -72,6 +72,7 @@ pub use basis::{
 pub use binding::{Binding, DeformTargets};
 pub use error::FfdError;
 pub use frame::Frame;
+pub use kernel::{SimdLevel, set_simd_limit, simd_level};
 pub use lattice::{Lattice, MAX_WEIGHT_RATIO, OutsidePolicy};
 pub use volume::mesh_volume;
 

@@ -21,6 +21,7 @@ mod vectors;
 
 pub(crate) use plan::{Plan, Scratch};
 pub(crate) use simd::{Simd, WithSimd, dispatch};
+pub use simd::{SimdLevel, set_simd_limit, simd_level};
 pub(crate) use vectors::{
     jacobian_of_lane, lanes_from_vec3, transform_normals, transform_normals_v, transform_tangents,
 };

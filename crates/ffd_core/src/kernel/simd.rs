@@ -1,6 +1,8 @@
 //! The SIMD layer: eight `f32`s in one register and the few operations the kernel needs,
 //! as AVX2 + FMA intrinsics or plain arrays, and the one place that picks between them.
 
+use std::sync::atomic::{AtomicU8, Ordering};
+
 use super::{LANES, Lane};
 
 /// Eight `f32`s in one register, and the handful of operations the kernel needs.
@@ -307,16 +309,72 @@ pub(crate) trait WithSimd {
     fn run<S: Simd>(self) -> Self::Output;
 }
 
-/// Runs `task` with AVX2 + FMA where this CPU has them (checked at run time), else with
-/// plain arrays: the one place that chooses, for every kernel entry point.
-#[inline]
-pub(crate) fn dispatch<W: WithSimd>(task: W) -> W::Output {
+/// The instruction sets the batch kernel can run with, narrowest first.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum SimdLevel {
+    /// Plain arrays (any CPU).
+    Portable,
+    /// AVX2 + FMA, eight lanes.
+    Avx2,
+    /// The AVX2 kernel compiled for AVX-512F/VL: eight lanes with 32 vector registers.
+    Avx512,
+}
+
+/// The widest level [`dispatch`] may use, as a `SimdLevel` discriminant.
+static LIMIT: AtomicU8 = AtomicU8::new(SimdLevel::Avx512 as u8);
+
+/// Caps the instruction set of the batch kernel at `level` for the whole process (the
+/// default is the best this CPU has), so that tests and benchmarks can run every path on
+/// the same inputs. Results agree across levels to rounding (FMA versus separate
+/// multiply and add).
+pub fn set_simd_limit(level: SimdLevel) {
+    LIMIT.store(level as u8, Ordering::Relaxed);
+}
+
+/// The level the batch kernel runs with now: the best this CPU has, within
+/// [`set_simd_limit`].
+pub fn simd_level() -> SimdLevel {
+    let limit = LIMIT.load(Ordering::Relaxed);
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-        // SAFETY: the CPU has AVX2 and FMA, checked just above.
-        return unsafe { run_avx2(task) };
+        let avx512 =
+            std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("avx512vl");
+        if avx512 && limit >= SimdLevel::Avx512 as u8 {
+            return SimdLevel::Avx512;
+        }
+        if limit >= SimdLevel::Avx2 as u8 {
+            return SimdLevel::Avx2;
+        }
     }
-    task.run::<Portable>()
+    let _ = limit;
+    SimdLevel::Portable
+}
+
+/// Runs `task` with the best instruction set this CPU has (checked at run time, see
+/// [`simd_level`]): the one place that chooses, for every kernel entry point.
+#[inline]
+pub(crate) fn dispatch<W: WithSimd>(task: W) -> W::Output {
+    match simd_level() {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `simd_level` returns Avx512 only where the CPU has AVX2, FMA,
+        // AVX-512F and AVX-512VL.
+        SimdLevel::Avx512 => unsafe { run_avx512(task) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `simd_level` returns Avx2 only where the CPU has AVX2 and FMA.
+        SimdLevel::Avx2 => unsafe { run_avx2(task) },
+        _ => task.run::<Portable>(),
+    }
+}
+
+/// [`WithSimd::run`] with [`Avx2`], compiled for AVX-512VL as well: the same 8-lane code
+/// with 32 vector registers instead of 16, so the sums of eq. (3) spill less.
+///
+/// # Safety
+/// The CPU must support AVX2, FMA, AVX-512F and AVX-512VL.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma,avx512f,avx512vl")]
+unsafe fn run_avx512<W: WithSimd>(task: W) -> W::Output {
+    task.run::<Avx2>()
 }
 
 /// [`WithSimd::run`] with [`Avx2`], compiled for AVX2 + FMA.
