@@ -136,7 +136,7 @@ pub fn lattice_state(app: &App, lattice: Entity) -> &FfdLatticeState {
 
 /// Mesh space → lattice space, from the two `GlobalTransform`s (independently of the
 /// plugin's own composition of local transforms).
-fn mesh_to_lattice(app: &App, lattice: Entity, mesh: Entity) -> bevy::math::Affine3A {
+pub fn mesh_to_lattice(app: &App, lattice: Entity, mesh: Entity) -> bevy::math::Affine3A {
     let mesh_to_world = app.world().get::<GlobalTransform>(mesh).unwrap().affine();
     let lattice_to_world = app
         .world()

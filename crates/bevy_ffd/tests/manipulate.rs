@@ -196,13 +196,7 @@ fn keep_volume_restores_the_rest_volume_and_keeps_the_moved_point() {
     free.reset();
     free.set_point(corner, moved_to);
     let state = app.world().get::<FfdMeshState>(mesh).unwrap();
-    let to_lattice = app
-        .world()
-        .get::<GlobalTransform>(lattice)
-        .unwrap()
-        .affine()
-        .inverse()
-        * app.world().get::<GlobalTransform>(mesh).unwrap().affine();
+    let to_lattice = mesh_to_lattice(&app, lattice, mesh);
     let rest_l: Vec<Vec3> = state
         .rest_positions()
         .iter()
@@ -308,13 +302,7 @@ fn volume_ratio_attribute_is_det_j_and_reports_folds() {
     };
     let l = lattice_state(&app, lattice).lattice().unwrap().clone();
     let state = app.world().get::<FfdMeshState>(mesh).unwrap();
-    let to_lattice = app
-        .world()
-        .get::<GlobalTransform>(lattice)
-        .unwrap()
-        .affine()
-        .inverse()
-        * app.world().get::<GlobalTransform>(mesh).unwrap().affine();
+    let to_lattice = mesh_to_lattice(&app, lattice, mesh);
     let got = ratios(&app);
     assert_eq!(got.len(), state.vertex_count());
     let mut biggest = 0.0f32;
