@@ -73,6 +73,11 @@ pub(crate) fn keep_volume(
         return;
     };
     for (entity, settings, mut state, children) in &mut lattices {
+        // Read before taking: taking through `Mut` marks the state changed, and Layout
+        // looks at changed lattices.
+        if state.hold.is_none() {
+            continue;
+        }
         let Some(hold) = state.hold.take() else {
             continue;
         };

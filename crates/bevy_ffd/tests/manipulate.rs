@@ -214,11 +214,26 @@ fn keep_volume_restores_the_rest_volume_and_keeps_the_moved_point() {
         (uncorrected - rest).abs() / rest > 0.01,
         "{uncorrected} vs {rest}"
     );
-    // Still frames republish nothing: the written transforms are not read as new moves.
+    // Still frames republish nothing: the written transforms are not read as new moves,
+    // and the lattice's state is not even touched (Layout would look at it again).
     let version = lattice_state(&app, lattice).version();
+    app.update();
+    let touched = app
+        .world()
+        .entity(lattice)
+        .get_ref::<FfdLatticeState>()
+        .unwrap()
+        .last_changed();
     app.update();
     app.update();
     assert_eq!(lattice_state(&app, lattice).version(), version);
+    let now = app
+        .world()
+        .entity(lattice)
+        .get_ref::<FfdLatticeState>()
+        .unwrap()
+        .last_changed();
+    assert_eq!(now, touched, "idle frames leave the lattice state untouched");
 }
 
 #[test]
