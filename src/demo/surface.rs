@@ -130,6 +130,23 @@ fn blend([a, b, c]: [Vec3; 3], w: Vec3) -> Vec3 {
     a * w.x + b * w.y + c * w.z
 }
 
+/// Triangle `t`'s corners in `mesh`, looked up without copying its index list.
+fn mesh_corners(mesh: &Mesh, t: usize) -> Option<[Vec3; 3]> {
+    let Some(VertexAttributeValues::Float32x3(p)) = mesh.attribute(Mesh::ATTRIBUTE_POSITION) else {
+        return None;
+    };
+    let at = |k: usize| -> Option<Vec3> {
+        let n = t.checked_mul(3)? + k;
+        let i = match mesh.indices() {
+            Some(Indices::U16(v)) => *v.get(n)? as usize,
+            Some(Indices::U32(v)) => *v.get(n)? as usize,
+            None => n,
+        };
+        p.get(i).map(|p| Vec3::from(*p))
+    };
+    Some([at(0)?, at(1)?, at(2)?])
+}
+
 /// The mesh's positions and triangle list (a list without indices is 0, 1, 2, …).
 fn triangles(mesh: &Mesh) -> Option<(&[[f32; 3]], Vec<u32>)> {
     let Some(VertexAttributeValues::Float32x3(p)) = mesh.attribute(Mesh::ATTRIBUTE_POSITION) else {
@@ -167,8 +184,9 @@ pub fn surface_drag(
     // Measure last frame's solve against the cursor it was asked for.
     if let Some(g) = &drag.grab
         && let Ok((_, _, transform, mesh3d)) = models.get(g.model)
-        && let Some((p, idx)) = meshes.get(&mesh3d.0).and_then(triangles)
-        && let Some(tri) = corners(&idx, g.triangle, p)
+        && let Some(tri) = meshes
+            .get(&mesh3d.0)
+            .and_then(|m| mesh_corners(m, g.triangle))
         && let Some(seen) = pointer.project(transform.transform_point(blend(tri, g.barycentric)))
     {
         let e = seen.distance(g.asked);

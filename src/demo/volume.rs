@@ -42,6 +42,7 @@ pub fn measure_volume(
     models: Query<(Ref<FfdMeshState>, &Mesh3d), With<DemoModel>>,
     meshes: Res<Assets<Mesh>>,
     mut readout: ResMut<VolumeReadout>,
+    mut rest_of: Local<Option<(AssetId<Mesh>, f32)>>,
 ) {
     let Ok((state, mesh3d)) = models.single() else {
         return;
@@ -57,8 +58,18 @@ pub fn measure_volume(
     };
     let now: Vec<Vec3> = p.iter().map(|p| Vec3::from(*p)).collect();
     let tris = triangle_list(mesh, now.len());
+    // The rest volume changes only with the mesh: once per copy.
+    let id = mesh3d.0.id();
+    let rest = match *rest_of {
+        Some((of, v)) if of == id => v,
+        _ => {
+            let v = ffd_core::mesh_volume(state.rest_positions(), &tris);
+            *rest_of = Some((id, v));
+            v
+        }
+    };
     let next = VolumeReadout {
-        rest: ffd_core::mesh_volume(state.rest_positions(), &tris),
+        rest,
         now: ffd_core::mesh_volume(&now, &tris),
     };
     if *readout != next {

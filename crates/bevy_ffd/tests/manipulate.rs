@@ -233,7 +233,10 @@ fn keep_volume_restores_the_rest_volume_and_keeps_the_moved_point() {
         .get_ref::<FfdLatticeState>()
         .unwrap()
         .last_changed();
-    assert_eq!(now, touched, "idle frames leave the lattice state untouched");
+    assert_eq!(
+        now, touched,
+        "idle frames leave the lattice state untouched"
+    );
 }
 
 #[test]
