@@ -388,7 +388,23 @@ impl Binding {
         range: std::ops::Range<usize>,
     ) {
         let mut scratch = Scratch::new();
+        let end = range.end;
         for ch in range {
+            // Points sorted by cell land all over the caller's slices: ask for the cache
+            // lines of a chunk a few ahead, so its writes (and normal reads) do not wait.
+            if let Some(order) = &self.order
+                && ch + PREFETCH_AHEAD < end
+            {
+                let ahead = self.chunk_starts[ch + PREFETCH_AHEAD] as usize;
+                let stop = self.chunk_starts[ch + PREFETCH_AHEAD + 1] as usize;
+                for &d in &order[ahead..stop] {
+                    prefetch(io.positions.wrapping_add(d as usize) as *const u8);
+                    if let Some((rest_n, out_n)) = io.normals {
+                        prefetch(rest_n.wrapping_add(d as usize) as *const u8);
+                        prefetch(out_n.wrapping_add(d as usize) as *const u8);
+                    }
+                }
+            }
             let start = self.chunk_starts[ch] as usize;
             let count = self.chunk_starts[ch + 1] as usize - start;
             let c = self.chunk_cells[ch];
@@ -591,4 +607,19 @@ impl kernel::WithSimd for AddInfluence<'_> {
         self.binding
             .delta_chunks::<S>(self.plan, self.io, self.range, self.ijk, self.delta)
     }
+}
+
+/// Chunks between a prefetch and the chunk that uses it.
+const PREFETCH_AHEAD: usize = 4;
+
+/// A hint to bring `p`'s cache line closer; no effect on results, never faults.
+#[inline(always)]
+fn prefetch(p: *const u8) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch never faults, whatever the address (SSE is baseline on x86_64).
+    unsafe {
+        core::arch::x86_64::_mm_prefetch::<{ core::arch::x86_64::_MM_HINT_T0 }>(p as *const i8)
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
 }
