@@ -52,20 +52,28 @@ fn a_binding_keeps_at_most_48_bytes_per_point() {
         let lattice = Lattice::with_bases(f, UVec3::splat(7), bases).unwrap();
         // Warm up: the thread pool's own allocations are not the binding's.
         drop(Binding::new(&lattice, &points[..20_000]).unwrap());
-        let before = LIVE.load(Ordering::SeqCst);
-        let binding = Binding::new(&lattice, &points).unwrap();
-        let kept = (LIVE.load(Ordering::SeqCst) - before) as usize;
-        let per_point = kept as f64 / points.len() as f64;
-        assert!(
-            kept <= 48 * points.len(),
-            "{bases:?}: {per_point:.1} bytes a point"
-        );
-        assert_eq!(
-            kept,
-            binding.heap_bytes(),
-            "{bases:?}: heap_bytes is what is kept"
-        );
-        println!("{bases:?}: {per_point:.2} bytes a point");
-        drop(binding);
+        // Other threads may allocate or free meanwhile (rayon's deferred frees): retry,
+        // and ask that one measurement is exactly `heap_bytes` and every one within 48 B.
+        let mut exact = false;
+        for _ in 0..5 {
+            let before = LIVE.load(Ordering::SeqCst);
+            let binding = Binding::new(&lattice, &points).unwrap();
+            let kept = (LIVE.load(Ordering::SeqCst) - before) as usize;
+            let per_point = kept as f64 / points.len() as f64;
+            assert!(
+                kept <= 48 * points.len(),
+                "{bases:?}: {per_point:.1} bytes a point"
+            );
+            println!(
+                "{bases:?}: {per_point:.2} bytes a point (heap_bytes {})",
+                binding.heap_bytes()
+            );
+            exact |= kept == binding.heap_bytes();
+            drop(binding);
+            if exact {
+                break;
+            }
+        }
+        assert!(exact, "{bases:?}: heap_bytes is not what a binding keeps");
     }
 }
