@@ -65,6 +65,7 @@ mod control_point;
 mod deform;
 #[cfg(feature = "draw")]
 mod gizmo;
+pub mod gpu;
 mod lattice;
 mod layout;
 mod manipulate;

@@ -1,0 +1,177 @@
+// Free-form deformation (Sederberg & Parry 1986) in WGSL: the same map as ffd_core
+// (eq. 1-3, clamped uniform B-spline or Bernstein bases per axis, NURBS weights, the two
+// outside policies), with the exact Jacobian for normals and tangents.
+//
+// The lattice comes as `FfdLattice` (a uniform) and one vec4 per control point (a
+// storage buffer, flat index (i·(m+1) + j)·(n+1) + k):
+// - non-rational: (P − P_rest, 0), and X_ffd = X + Σ B·(P − P_rest), as on the CPU, so a
+//   lattice at rest moves nothing;
+// - rational: (w·P, w) with the weights divided by the largest, and X_ffd = Σ w·B·P / Σ w·B.
+// Strength is applied to the control points before upload. The including shader declares
+// `var<storage, read> ffd_control: array<vec4<f32>>` (WGSL functions cannot take a
+// runtime-sized array). `bevy_ffd::gpu::GpuLattice` packs both from an `ffd_core::Lattice`,
+// and `tests/wgsl.rs` checks this file against ffd_core point by point.
+
+struct FfdLattice {
+    // X0 of eq. (1).
+    origin: vec4<f32>,
+    // The frame's axes S, T, U (columns) and their inverse (rows ∇s, ∇t, ∇u).
+    axes: mat3x3<f32>,
+    inverse_axes: mat3x3<f32>,
+    // l, m, n, and 1 for a rational lattice.
+    divisions: vec4<u32>,
+    // The degree per axis (Bernstein: the divisions), and 1 for OutsidePolicy::Unaffected.
+    degrees: vec4<u32>,
+    // Knot spans per axis (Bernstein: 1).
+    spans: vec4<u32>,
+    // x: local coordinates this far outside [0, 1] still count as inside.
+    tolerance: vec4<f32>,
+}
+
+const FFD_MAX_TERMS: u32 = 65u;
+
+// The basis functions of one axis that are non-zero at s: entry r belongs to control
+// index first + r.
+struct FfdAxis {
+    first: u32,
+    count: u32,
+    value: array<f32, 65>,
+    derivative: array<f32, 65>,
+}
+
+// Knot i of the clamped uniform knot vector: p + 1 zeros, even interior knots, p + 1 ones.
+fn ffd_knot(p: u32, spans: u32, i: u32) -> f32 {
+    return clamp((f32(i) - f32(p)) / f32(spans), 0.0, 1.0);
+}
+
+// Cox–de Boor (Bernstein is the B-spline with one span), and the derivatives from the
+// degree p − 1 row: N'_i,p = p/(t_(i+p) − t_i)·N_i,(p−1) − p/(t_(i+p+1) − t_(i+1))·N_(i+1),(p−1).
+fn ffd_axis(p: u32, spans: u32, s: f32) -> FfdAxis {
+    var a: FfdAxis;
+    let cell = min(u32(s * f32(spans)), spans - 1u);
+    let span = cell + p;
+    a.first = cell;
+    a.count = p + 1u;
+    var left: array<f32, 65>;
+    var right: array<f32, 65>;
+    a.value[0] = 1.0;
+    for (var j = 1u; j <= p; j++) {
+        if j == p {
+            let pf = f32(p);
+            for (var r = 0u; r <= p; r++) {
+                var d = 0.0;
+                if r > 0u {
+                    let den = ffd_knot(p, spans, span + r) - ffd_knot(p, spans, span + r - p);
+                    if den > 0.0 {
+                        d += pf * a.value[r - 1u] / den;
+                    }
+                }
+                if r < p {
+                    let den = ffd_knot(p, spans, span + r + 1u) - ffd_knot(p, spans, span + r + 1u - p);
+                    if den > 0.0 {
+                        d -= pf * a.value[r] / den;
+                    }
+                }
+                a.derivative[r] = d;
+            }
+        }
+        left[j] = s - ffd_knot(p, spans, span + 1u - j);
+        right[j] = ffd_knot(p, spans, span + j) - s;
+        var saved = 0.0;
+        for (var r = 0u; r < j; r++) {
+            let tmp = a.value[r] / (right[r + 1u] + left[j - r]);
+            a.value[r] = saved + right[r + 1u] * tmp;
+            saved = left[j - r] * tmp;
+        }
+        a.value[j] = saved;
+    }
+    return a;
+}
+
+struct FfdPoint {
+    position: vec3<f32>,
+    // J = ∂X_ffd/∂X.
+    jacobian: mat3x3<f32>,
+}
+
+// Eq. (3) at rest position x, with the Jacobian.
+fn ffd_deform(lattice: FfdLattice, x: vec3<f32>) -> FfdPoint {
+    // Eq. (1): (s, t, u) = [S T U]⁻¹ (X − X0).
+    let stu = lattice.inverse_axes * (x - lattice.origin.xyz);
+    let c = clamp(stu, vec3(0.0), vec3(1.0));
+    let offset = stu - c;
+    let tol = lattice.tolerance.x;
+    let outside = any(abs(offset) > vec3(tol));
+    var out: FfdPoint;
+    if outside && lattice.degrees.w == 1u {
+        // OutsidePolicy::Unaffected.
+        out.position = x;
+        out.jacobian = mat3x3<f32>(vec3(1.0, 0.0, 0.0), vec3(0.0, 1.0, 0.0), vec3(0.0, 0.0, 1.0));
+        return out;
+    }
+    let bs = ffd_axis(lattice.degrees.x, lattice.spans.x, c.x);
+    let bt = ffd_axis(lattice.degrees.y, lattice.spans.y, c.y);
+    let bu = ffd_axis(lattice.degrees.z, lattice.spans.z, c.z);
+    let stride_j = lattice.divisions.z + 1u;
+    let stride_i = (lattice.divisions.y + 1u) * stride_j;
+    // Σ B·Q and its partial derivatives along s, t, u.
+    var sum = vec4(0.0);
+    var ds = vec4(0.0);
+    var dt = vec4(0.0);
+    var du = vec4(0.0);
+    for (var i = 0u; i < bs.count; i++) {
+        for (var j = 0u; j < bt.count; j++) {
+            let row = (bs.first + i) * stride_i + (bt.first + j) * stride_j + bu.first;
+            for (var k = 0u; k < bu.count; k++) {
+                let q = ffd_control[row + k];
+                let b = bs.value[i] * bt.value[j];
+                sum += b * bu.value[k] * q;
+                ds += bs.derivative[i] * bt.value[j] * bu.value[k] * q;
+                dt += bs.value[i] * bt.derivative[j] * bu.value[k] * q;
+                du += b * bu.derivative[k] * q;
+            }
+        }
+    }
+    // M_a = ∂(X_ffd − X)/∂a, a = s, t, u.
+    var m = array<vec3<f32>, 3>(ds.xyz, dt.xyz, du.xyz);
+    if lattice.divisions.w == 1u {
+        // Rational: X = A/W, ∂X = (∂A − X ∂W)/W, less the rest map's axis.
+        let f = sum.xyz / sum.w;
+        out.position = f + lattice.axes * offset;
+        var parts = array<vec4<f32>, 3>(ds, dt, du);
+        for (var a = 0u; a < 3u; a++) {
+            m[a] = (parts[a].xyz - f * parts[a].w) / sum.w - lattice.axes[a];
+        }
+    } else {
+        // X_ffd = X + Σ B·(P − P_rest); outside, the boundary point's displacement.
+        out.position = x + sum.xyz;
+    }
+    // A clamped axis does not vary with X (within the tolerance the point is on the box).
+    for (var a = 0u; a < 3u; a++) {
+        if abs(offset[a]) > tol {
+            m[a] = vec3(0.0);
+        }
+    }
+    // J = I + Σ_a M_a ⊗ ∇a, with ∇a the rows of [S T U]⁻¹.
+    let g = transpose(lattice.inverse_axes);
+    var jac = mat3x3<f32>(vec3(1.0, 0.0, 0.0), vec3(0.0, 1.0, 0.0), vec3(0.0, 0.0, 1.0));
+    for (var col = 0u; col < 3u; col++) {
+        jac[col] += m[0] * g[0][col] + m[1] * g[1][col] + m[2] * g[2][col];
+    }
+    out.jacobian = jac;
+    return out;
+}
+
+// n' ∝ cof(J)·n, the columns of cof(J) being c1×c2, c2×c0, c0×c1: normals stay normal to
+// the deformed surface.
+fn ffd_normal(jacobian: mat3x3<f32>, n: vec3<f32>) -> vec3<f32> {
+    let c0 = jacobian[0];
+    let c1 = jacobian[1];
+    let c2 = jacobian[2];
+    let v = cross(c1, c2) * n.x + cross(c2, c0) * n.y + cross(c0, c1) * n.z;
+    let len = length(v);
+    if len > 1e-20 {
+        return v / len;
+    }
+    return n;
+}

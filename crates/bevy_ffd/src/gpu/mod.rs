@@ -1,0 +1,87 @@
+//! The lattice as a GPU reads it: [`FFD_WGSL`], eq. (1)–(3) with the exact Jacobian in
+//! WGSL, and [`GpuLattice`], the uniform and control-point buffer it reads, packed from an
+//! [`ffd_core::Lattice`]. Plain bytes: nothing here needs the renderer.
+
+use ffd_core::{Lattice, OutsidePolicy};
+
+/// The WGSL functions `ffd_deform(lattice, x) -> FfdPoint` (position and Jacobian) and
+/// `ffd_normal(jacobian, n)` (the cofactor transform), with the `FfdLattice` struct. The
+/// including shader declares `ffd_control: array<vec4<f32>>` as a storage buffer.
+pub const FFD_WGSL: &str = include_str!("ffd.wgsl");
+
+/// A lattice packed for [`FFD_WGSL`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct GpuLattice {
+    /// The `FfdLattice` uniform, in WGSL's uniform layout (176 bytes).
+    pub uniform: Vec<u8>,
+    /// One vec4 per control point: (P − P_rest, 0), or (w·P, w) with the weights divided by
+    /// the largest for a rational lattice (as the CPU kernel does).
+    pub control: Vec<[f32; 4]>,
+}
+
+impl GpuLattice {
+    /// Packs `lattice` (control points as they are: apply strength first).
+    pub fn new(lattice: &Lattice) -> Self {
+        let frame = lattice.frame();
+        let (axes, inverse) = (frame.axes(), frame.inverse_axes());
+        let d = lattice.divisions();
+        let bases = lattice.bases();
+        // Equal weights cancel: the non-rational map, exactly (as on the CPU).
+        let weights = lattice.weights().filter(|w| w.iter().any(|&x| x != w[0]));
+        let mut u = Vec::with_capacity(176);
+        let f = |u: &mut Vec<u8>, v: [f32; 4]| v.iter().for_each(|x| u.extend(x.to_le_bytes()));
+        let n = |u: &mut Vec<u8>, v: [u32; 4]| v.iter().for_each(|x| u.extend(x.to_le_bytes()));
+        f(&mut u, frame.origin().extend(1.0).to_array());
+        // mat3x3<f32> in a uniform: three columns, each padded to 16 bytes.
+        for m in [axes, inverse] {
+            for c in [m.x_axis, m.y_axis, m.z_axis] {
+                f(&mut u, c.extend(0.0).to_array());
+            }
+        }
+        n(&mut u, [d.x, d.y, d.z, u32::from(weights.is_some())]);
+        let unaffected = lattice.outside_policy() == OutsidePolicy::Unaffected;
+        n(
+            &mut u,
+            [
+                bases[0].degree(d.x),
+                bases[1].degree(d.y),
+                bases[2].degree(d.z),
+                u32::from(unaffected),
+            ],
+        );
+        n(
+            &mut u,
+            [
+                bases[0].span_count(d.x),
+                bases[1].span_count(d.y),
+                bases[2].span_count(d.z),
+                0,
+            ],
+        );
+        f(&mut u, [frame.inside_tolerance(), 0.0, 0.0, 0.0]);
+        let control = match weights {
+            None => lattice
+                .points()
+                .iter()
+                .zip(lattice.rest_points())
+                .map(|(p, r)| (*p - *r).extend(0.0).to_array())
+                .collect(),
+            Some(w) => {
+                let max = w.iter().fold(0.0f32, |m, w| m.max(*w));
+                lattice
+                    .points()
+                    .iter()
+                    .zip(w)
+                    .map(|(p, w)| {
+                        let w = w / max;
+                        (*p * w).extend(w).to_array()
+                    })
+                    .collect()
+            }
+        };
+        Self {
+            uniform: u,
+            control,
+        }
+    }
+}
