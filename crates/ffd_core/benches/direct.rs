@@ -7,43 +7,8 @@ use ffd_core::{AxisBasis, Lattice};
 use glam::{UVec3, Vec3};
 use std::time::Duration;
 
-/// A closed UV sphere of radius 0.9 with 2·segments·(rings − 1) triangles.
-fn sphere(rings: u32, segments: u32) -> (Vec<Vec3>, Vec<u32>) {
-    let mut p = vec![Vec3::Y * 0.9];
-    for i in 1..rings {
-        let theta = std::f32::consts::PI * i as f32 / rings as f32;
-        for j in 0..segments {
-            let phi = std::f32::consts::TAU * j as f32 / segments as f32;
-            p.push(
-                Vec3::new(
-                    theta.sin() * phi.cos(),
-                    theta.cos(),
-                    theta.sin() * phi.sin(),
-                ) * 0.9,
-            );
-        }
-    }
-    p.push(-Vec3::Y * 0.9);
-    let ring = |i: u32, j: u32| 1 + (i - 1) * segments + j % segments;
-    let last = p.len() as u32 - 1;
-    let mut t = Vec::new();
-    for j in 0..segments {
-        t.extend([0, ring(1, j + 1), ring(1, j)]);
-        t.extend([last, ring(rings - 1, j), ring(rings - 1, j + 1)]);
-    }
-    for i in 1..rings - 1 {
-        for j in 0..segments {
-            let (a, b, c, d) = (
-                ring(i, j),
-                ring(i, j + 1),
-                ring(i + 1, j),
-                ring(i + 1, j + 1),
-            );
-            t.extend([a, b, d, a, d, c]);
-        }
-    }
-    (p, t)
-}
+#[path = "../tests/support/mod.rs"]
+mod support;
 
 fn lattice(divisions: u32, basis: AxisBasis) -> Lattice {
     let frame = ffd_core::Frame::from_aabb(Vec3::splat(-1.0), Vec3::splat(1.0)).unwrap();
@@ -78,7 +43,7 @@ fn bench(c: &mut Criterion) {
     }
     g.finish();
 
-    let (p, t) = sphere(224, 224); // 99,904 triangles
+    let (p, t) = support::sphere(0.9, 224, 224); // 99,904 triangles
     let mut g = c.benchmark_group("preserve_volume");
     g.sample_size(10);
     let mut bent = lattice(3, AxisBasis::Bernstein);

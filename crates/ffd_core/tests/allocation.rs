@@ -8,6 +8,8 @@ use std::sync::atomic::{AtomicIsize, Ordering};
 use ffd_core::{AxisBasis, Binding, Frame, Lattice};
 use glam::{UVec3, Vec3};
 
+mod support;
+
 /// Counts the bytes currently allocated through it.
 struct Counting;
 
@@ -36,16 +38,7 @@ static ALLOCATOR: Counting = Counting;
 
 #[test]
 fn a_binding_keeps_at_most_48_bytes_per_point() {
-    let points: Vec<Vec3> = (0..100_000)
-        .map(|i| {
-            let f = i as f32;
-            Vec3::new(
-                (f * 0.618).fract(),
-                (f * 0.414).fract(),
-                (f * 0.732).fract(),
-            )
-        })
-        .collect();
+    let points = support::cloud(100_000);
     let f = Frame::from_aabb(Vec3::ZERO, Vec3::ONE).unwrap();
     // Random order makes the B-spline binding sort by cell (the 4-byte order array).
     for bases in [[AxisBasis::Bernstein; 3], [AxisBasis::CUBIC_BSPLINE; 3]] {

@@ -6,7 +6,7 @@ use ffd_core::{AxisBasis, FfdError, Frame, Lattice, OutsidePolicy, mesh_volume};
 use glam::{DVec3, UVec3, Vec3};
 
 mod support;
-use support::{Rng, literal_influence};
+use support::{Rng, literal_influence, sphere};
 
 /// Inverts a small dense matrix by Gauss–Jordan elimination with partial pivoting.
 fn inverse(mut a: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
@@ -212,44 +212,6 @@ fn bad_handles_are_errors_and_leave_the_lattice() {
     u.drag_points(&[(Vec3::splat(2.0), Vec3::splat(3.0))], &[])
         .unwrap();
     assert_eq!(u.points(), before.points());
-}
-
-/// A closed UV sphere (radius `r`), outward-facing triangles.
-fn sphere(r: f32, rings: u32, segments: u32) -> (Vec<Vec3>, Vec<u32>) {
-    let mut p = vec![Vec3::Y * r];
-    for i in 1..rings {
-        let theta = std::f32::consts::PI * i as f32 / rings as f32;
-        for j in 0..segments {
-            let phi = std::f32::consts::TAU * j as f32 / segments as f32;
-            p.push(
-                Vec3::new(
-                    theta.sin() * phi.cos(),
-                    theta.cos(),
-                    theta.sin() * phi.sin(),
-                ) * r,
-            );
-        }
-    }
-    p.push(-Vec3::Y * r);
-    let ring = |i: u32, j: u32| 1 + (i - 1) * segments + j % segments;
-    let mut t = Vec::new();
-    for j in 0..segments {
-        t.extend([0, ring(1, j + 1), ring(1, j)]);
-        let last = p.len() as u32 - 1;
-        t.extend([last, ring(rings - 1, j), ring(rings - 1, j + 1)]);
-    }
-    for i in 1..rings - 1 {
-        for j in 0..segments {
-            let (a, b, c, d) = (
-                ring(i, j),
-                ring(i, j + 1),
-                ring(i + 1, j),
-                ring(i + 1, j + 1),
-            );
-            t.extend([a, b, d, a, d, c]);
-        }
-    }
-    (p, t)
 }
 
 /// The unit cube [0, 1]³, twelve outward triangles.

@@ -165,3 +165,55 @@ pub fn literal_jacobian(l: &Lattice, x: Vec3) -> glam::DMat3 {
         )
         .inverse()
 }
+
+/// A closed UV sphere (radius `r`), outward-facing triangles.
+pub fn sphere(r: f32, rings: u32, segments: u32) -> (Vec<Vec3>, Vec<u32>) {
+    let mut p = vec![Vec3::Y * r];
+    for i in 1..rings {
+        let theta = std::f32::consts::PI * i as f32 / rings as f32;
+        for j in 0..segments {
+            let phi = std::f32::consts::TAU * j as f32 / segments as f32;
+            p.push(
+                Vec3::new(
+                    theta.sin() * phi.cos(),
+                    theta.cos(),
+                    theta.sin() * phi.sin(),
+                ) * r,
+            );
+        }
+    }
+    p.push(-Vec3::Y * r);
+    let ring = |i: u32, j: u32| 1 + (i - 1) * segments + j % segments;
+    let mut t = Vec::new();
+    for j in 0..segments {
+        t.extend([0, ring(1, j + 1), ring(1, j)]);
+        let last = p.len() as u32 - 1;
+        t.extend([last, ring(rings - 1, j), ring(rings - 1, j + 1)]);
+    }
+    for i in 1..rings - 1 {
+        for j in 0..segments {
+            let (a, b, c, d) = (
+                ring(i, j),
+                ring(i, j + 1),
+                ring(i + 1, j),
+                ring(i + 1, j + 1),
+            );
+            t.extend([a, b, d, a, d, c]);
+        }
+    }
+    (p, t)
+}
+
+/// `n` points of a low-discrepancy sequence in the unit cube.
+pub fn cloud(n: usize) -> Vec<Vec3> {
+    (0..n)
+        .map(|i| {
+            let f = i as f32;
+            Vec3::new(
+                (f * 0.618).fract(),
+                (f * 0.414).fract(),
+                (f * 0.732).fract(),
+            )
+        })
+        .collect()
+}
