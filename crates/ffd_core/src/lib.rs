@@ -55,6 +55,7 @@
 
 mod basis;
 mod binding;
+mod bounds;
 pub mod direct;
 mod error;
 mod eval;

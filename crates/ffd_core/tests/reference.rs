@@ -171,3 +171,43 @@ fn the_literal_map_is_the_identity_at_rest() {
     let e = d.x_axis.length() + d.y_axis.length() + d.z_axis.length();
     assert!(e < 1e-5, "{e}");
 }
+
+/// `deformed_bounds` holds every deformed point of the rest box, for every basis, with and
+/// without weights, both outside policies, and a rest box sticking out of the lattice.
+#[test]
+fn deformed_bounds_contain_every_deformed_point() {
+    let mut rng = Rng(4040);
+    for (divisions, bases) in cases().into_iter().step_by(3) {
+        for rational in [false, true] {
+            for outside in [
+                ffd_core::OutsidePolicy::FollowBoundary,
+                ffd_core::OutsidePolicy::Unaffected,
+            ] {
+                let l = lattice(&mut rng, divisions, bases, rational).with_outside_policy(outside);
+                // A rest box around part of the lattice, sticking out of it.
+                let (lo, hi) = (
+                    l.frame().world(Vec3::splat(-0.2)),
+                    l.frame().world(Vec3::splat(0.9)),
+                );
+                let (rest_min, rest_max) = (lo.min(hi), lo.max(hi));
+                let (b_lo, b_hi) = l.deformed_bounds(rest_min, rest_max);
+                let mut reached = Vec3::NEG_INFINITY;
+                for _ in 0..400 {
+                    let t = rng.vec(0.0, 1.0);
+                    let x = rest_min + (rest_max - rest_min) * t;
+                    let y = l.deform_point(x);
+                    let slack = Vec3::splat(1e-4);
+                    assert!(
+                        y.cmpge(b_lo - slack).all() && y.cmple(b_hi + slack).all(),
+                        "{divisions} {bases:?} rational={rational} {outside:?}: {y} outside {b_lo}..{b_hi}"
+                    );
+                    reached = reached.max(y);
+                }
+                // Not a vacuous bound: non-rational, within the displacements' range of
+                // what points reach; rational (looser outside the box), within a few units.
+                let gap = if rational { 5.0 } else { 0.5 };
+                assert!((b_hi - reached).max_element() < gap, "{b_hi} vs {reached}");
+            }
+        }
+    }
+}
