@@ -1,9 +1,10 @@
 //! The classic FFD teaching demo: a ball inside a lattice. Left-click a red control point
-//! to select it (Shift+click adds), drag the gizmo to deform, `R` resets, Ctrl+Z / Ctrl+Shift+Z
-//! undo and redo. Alt+left-drag on the ball (or a plain drag in surface mode) grabs the
-//! surface itself and keeps the grabbed point under the cursor; Shift+click pins points
-//! for it (blue). Right mouse orbits, middle pans, the wheel zooms. The panel on the left
-//! changes the lattice, keeps the volume and colours the ball by det(J).
+//! to select it (Shift+click adds), drag the gizmo to deform, `R` resets, Ctrl+Z /
+//! Ctrl+Shift+Z undo and redo. Alt+left-drag on the ball (or a plain drag in surface mode)
+//! grabs the surface itself and keeps the grabbed point under the cursor; in surface mode
+//! (or with Alt), Shift+click pins points for it (blue). Right mouse orbits, middle pans,
+//! the wheel zooms. The panel on the left changes the lattice, keeps the volume and colours
+//! the ball by det(J).
 //!
 //! `cargo run --release --example ball [-- --screenshot out.png --frames 90 --preset twist]`
 
