@@ -152,12 +152,7 @@ fn triangles(mesh: &Mesh) -> Option<(&[[f32; 3]], Vec<u32>)> {
     let Some(VertexAttributeValues::Float32x3(p)) = mesh.attribute(Mesh::ATTRIBUTE_POSITION) else {
         return None;
     };
-    let indices = match mesh.indices() {
-        Some(Indices::U16(v)) => v.iter().map(|&i| i as u32).collect(),
-        Some(Indices::U32(v)) => v.clone(),
-        None => (0..p.len() as u32).collect(),
-    };
-    Some((p.as_slice(), indices))
+    Some((p.as_slice(), super::volume::triangle_list(mesh, p.len())))
 }
 
 /// Starts, continues and ends surface grabs.

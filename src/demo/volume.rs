@@ -29,7 +29,8 @@ impl VolumeReadout {
     }
 }
 
-fn triangle_list(mesh: &Mesh, n: usize) -> Vec<u32> {
+/// The mesh's triangle list: its indices as u32, or 0, 1, 2, … for `n` unindexed vertices.
+pub(crate) fn triangle_list(mesh: &Mesh, n: usize) -> Vec<u32> {
     match mesh.indices() {
         Some(Indices::U16(v)) => v.iter().map(|&i| i as u32).collect(),
         Some(Indices::U32(v)) => v.clone(),

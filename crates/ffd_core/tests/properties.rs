@@ -8,6 +8,8 @@ use ffd_core::{
 use glam::{Affine3A, Mat3, UVec3, Vec3, Vec4};
 use proptest::prelude::*;
 
+mod support;
+
 fn vec3(range: f32) -> impl Strategy<Value = Vec3> {
     (-range..range, -range..range, -range..range).prop_map(|(x, y, z)| Vec3::new(x, y, z))
 }
@@ -444,16 +446,10 @@ fn large_batches_match_small_ones() {
     )
     .unwrap();
     displace(&mut lat, 9, 0.2);
-    let pts: Vec<Vec3> = (0..100_000)
-        .map(|i| {
-            let f = i as f32;
-            Vec3::new(
-                (f * 0.618).fract(),
-                (f * 0.414).fract(),
-                (f * 0.732).fract(),
-            ) * 1.2
-                - Vec3::splat(0.1)
-        })
+    // Some points outside the box too.
+    let pts: Vec<Vec3> = support::cloud(100_000)
+        .into_iter()
+        .map(|p| p * 1.2 - Vec3::splat(0.1))
         .collect();
     let b = Binding::new(&lat, &pts).unwrap();
     let mut out = vec![Vec3::ZERO; pts.len()];
