@@ -4,13 +4,15 @@
 //! grabs the surface itself and keeps the grabbed point under the cursor; in surface mode
 //! (or with Alt), Shift+click pins points for it (blue). Right mouse orbits, middle pans,
 //! the wheel zooms. The panel on the left changes the lattice, keeps the volume and colours
-//! the ball by det(J).
+//! the ball by det(J); "deform on the GPU" (or `--gpu`) moves the deformation into the
+//! vertex shader.
 //!
 //! `cargo run --release --example ball [-- --screenshot out.png --frames 90 --preset twist]`
 
 use bevy::input::mouse::{AccumulatedMouseMotion, AccumulatedMouseScroll};
 use bevy::picking::Pickable;
 use bevy::picking::mesh_picking::MeshPickingPlugin;
+use bevy::picking::mesh_picking::ray_cast::SimplifiedMesh;
 use bevy::prelude::*;
 use bevy::window::WindowResolution;
 use bevy_egui::{EguiPlugin, EguiPrimaryContextPass};
@@ -19,7 +21,7 @@ use bevy_ffd_examples::demo::proxy::{GizmoProxy, ProxiedPoints, point_world_posi
 use bevy_ffd_examples::demo::startup::{StartBasis, Unattended, start_basis, unattended};
 use bevy_ffd_examples::demo::surface::{SurfacePointer, surface_drag};
 use bevy_ffd_examples::demo::{
-    DemoLattice, DemoModel, DemoPlugin, DemoState, PresetPlayer, Selected, cli, obj,
+    DemoLattice, DemoModel, DemoPlugin, DemoState, PresetPlayer, Selected, cli, obj, shown_mesh,
 };
 #[path = "ball/panel.rs"]
 mod panel;
@@ -56,6 +58,7 @@ fn main() -> AppExit {
         EguiPlugin::default(),
         bevy::diagnostic::FrameTimeDiagnosticsPlugin::default(),
         FfdPlugin::default(),
+        FfdGpuPlugin,
         FfdGizmoPlugin,
         DemoPlugin,
     ))
@@ -66,7 +69,10 @@ fn main() -> AppExit {
         ..default()
     })
     .insert_resource(ClearColor(Color::srgb(0.11, 0.12, 0.14)))
-    .insert_resource(Panel::default())
+    .insert_resource(Panel {
+        gpu: args.gpu,
+        ..default()
+    })
     .insert_resource(PanelInputs::default())
     .add_systems(Startup, setup)
     .add_systems(
@@ -78,7 +84,7 @@ fn main() -> AppExit {
             orbit_camera,
             show_points,
             draw_wireframe,
-            volume_view,
+            (deform_device, volume_view).chain(),
         ),
     )
     .add_systems(EguiPrimaryContextPass, panel)
@@ -358,15 +364,53 @@ fn pointer_input(
     };
 }
 
+/// `--gpu` and the panel's GPU switch: where the lattice deforms the ball. On the GPU the
+/// ball keeps a CPU image for the demo's tools (surface grabs, wireframe, volume, export).
+fn deform_device(
+    panel: Res<Panel>,
+    look: Res<ModelLook>,
+    lattices: Query<(Entity, Option<&FfdDeformOn>), With<DemoLattice>>,
+    models: Query<(Entity, Has<FfdVolumeRatio>), With<DemoModel>>,
+    mut commands: Commands,
+) {
+    if !panel.is_changed() {
+        return;
+    }
+    let wanted = if panel.gpu {
+        FfdDeformOn::Gpu
+    } else {
+        FfdDeformOn::Cpu
+    };
+    for (lattice, now) in &lattices {
+        if now.copied().unwrap_or_default() != wanted {
+            commands.entity(lattice).insert(wanted);
+        }
+    }
+    for (model, ratio) in &models {
+        let mut e = commands.entity(model);
+        if panel.gpu {
+            // The volume view is the CPU path's: leave it with its material.
+            if ratio {
+                e.remove::<FfdVolumeRatio>()
+                    .insert(MeshMaterial3d(look.checker.clone()));
+            }
+            e.insert(FfdCpuImage);
+        } else {
+            e.remove::<FfdCpuImage>();
+        }
+    }
+}
+
 /// The panel's volume view: det(J) written by the plugin, vertex colours on a plain
-/// material (see `demo::volume`).
+/// material (see `demo::volume`). The CPU path's only.
 fn volume_view(
     panel: Res<Panel>,
     look: Res<ModelLook>,
     models: Query<Entity, With<DemoModel>>,
     mut commands: Commands,
 ) {
-    if !panel.is_changed() {
+    // On the GPU the ball's material is the plugin's (made from the checker).
+    if !panel.is_changed() || panel.gpu {
         return;
     }
     for model in &models {
@@ -426,7 +470,7 @@ fn orbit_camera(
 /// polygon-mode wireframe).
 fn draw_wireframe(
     panel: Res<Panel>,
-    models: Query<(&Mesh3d, &GlobalTransform), With<DemoModel>>,
+    models: Query<(&Mesh3d, Option<&SimplifiedMesh>, &GlobalTransform), With<DemoModel>>,
     meshes: Res<Assets<Mesh>>,
     mut gizmos: Gizmos,
 ) {
@@ -434,8 +478,8 @@ fn draw_wireframe(
         return;
     }
     let color = Color::srgba(0.05, 0.05, 0.08, 0.8);
-    for (mesh3d, transform) in &models {
-        let Some(mesh) = meshes.get(&mesh3d.0) else {
+    for (mesh3d, image, transform) in &models {
+        let Some(mesh) = meshes.get(shown_mesh(mesh3d, image)) else {
             continue;
         };
         let Some(bevy::mesh::VertexAttributeValues::Float32x3(p)) =

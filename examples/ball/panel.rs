@@ -24,6 +24,8 @@ pub struct Panel {
     pub wireframe: bool,
     /// The ball coloured by det(J).
     pub volume_view: bool,
+    /// The ball deformed in the vertex shader (`FfdDeformOn::Gpu`).
+    pub gpu: bool,
 }
 
 impl Default for Panel {
@@ -32,6 +34,7 @@ impl Default for Panel {
             show_points: true,
             wireframe: false,
             volume_view: false,
+            gpu: false,
         }
     }
 }
@@ -272,9 +275,13 @@ fn surface_section(ui: &mut egui::Ui, p: &mut PanelParams) {
         ui.label(format!("volume {:.1} % of rest", p.volume.percent()));
     });
     let mut view = p.panel.volume_view;
-    ui.checkbox(
-        &mut view,
-        "volume view: det J (blue < 1 < red, black = fold)",
+    // det J per vertex is written by the CPU path.
+    ui.add_enabled(
+        !p.panel.gpu,
+        egui::Checkbox::new(
+            &mut view,
+            "volume view: det J (blue < 1 < red, black = fold)",
+        ),
     );
     if view != p.panel.volume_view {
         p.panel.volume_view = view;
@@ -322,6 +329,15 @@ fn view_section(ui: &mut egui::Ui, p: &mut PanelParams) {
             p.panel.wireframe = wire;
         }
     });
+    let mut gpu = p.panel.gpu;
+    ui.checkbox(&mut gpu, "deform on the GPU (vertex shader)")
+        .on_hover_text("FfdDeformOn::Gpu: only the control points are uploaded");
+    if gpu != p.panel.gpu {
+        p.panel.gpu = gpu;
+        if gpu {
+            p.panel.volume_view = false;
+        }
+    }
 }
 
 fn history_section(ui: &mut egui::Ui, p: &mut PanelParams) {

@@ -13,6 +13,8 @@ pub struct Args {
     pub preset: Option<Preset>,
     /// The lattice's basis at start.
     pub basis: Option<BasisChoice>,
+    /// Deform in the vertex shader (`FfdDeformOn::Gpu`) instead of on the CPU.
+    pub gpu: bool,
 }
 
 /// `--basis`: the same preset under different bases, for side-by-side pictures.
@@ -29,11 +31,13 @@ pub enum BasisChoice {
 /// The usage text printed for `--help` and bad flags.
 pub const USAGE: &str =
     "usage: ball [--screenshot PATH] [--frames N] [--preset twist|taper|bend|bulge|paper]
+            [--basis bernstein|bspline|nurbs] [--gpu]
 
   --screenshot PATH  render, save a PNG screenshot to PATH and exit
   --frames N         frames to render before the screenshot (default 90)
   --preset NAME      apply a deformation preset at start
-  --basis NAME       start with Bernstein (4x4x4), cubic B-spline (6x6x6) or NURBS weights";
+  --basis NAME       start with Bernstein (4x4x4), cubic B-spline (6x6x6) or NURBS weights
+  --gpu              deform in the vertex shader instead of on the CPU";
 
 /// Parses flags (without the program name). `Err` carries the message to print before
 /// [`USAGE`]; `--help` gives `Err` with an empty message.
@@ -68,6 +72,7 @@ pub fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
                     _ => return Err(format!("unknown basis {v:?}")),
                 });
             }
+            "--gpu" => out.gpu = true,
             "-h" | "--help" => return Err(String::new()),
             other => return Err(format!("unknown flag {other:?}")),
         }
@@ -89,6 +94,8 @@ mod tests {
         assert_eq!(a.screenshot.unwrap().to_str(), Some("out.png"));
         assert_eq!(a.frames, 90);
         assert_eq!(a.preset, Some(Preset::Twist));
+        assert!(!a.gpu);
+        assert!(args("--gpu --preset twist").unwrap().gpu);
     }
 
     #[test]

@@ -4,6 +4,7 @@
 
 use std::path::PathBuf;
 
+use bevy::picking::mesh_picking::ray_cast::SimplifiedMesh;
 use bevy::prelude::*;
 use bevy_ffd::prelude::*;
 
@@ -26,7 +27,15 @@ pub enum FileCommand {
 pub fn run_file_commands(
     mut commands_in: MessageReader<FileCommand>,
     mut commands: Commands,
-    models: Query<(Entity, &Mesh3d, Option<&obj::ObjSource>), With<DemoModel>>,
+    models: Query<
+        (
+            Entity,
+            &Mesh3d,
+            Option<&obj::ObjSource>,
+            Option<&SimplifiedMesh>,
+        ),
+        With<DemoModel>,
+    >,
     lattices: Query<(Entity, &FfdLatticeState), With<DemoLattice>>,
     mut meshes: ResMut<Assets<Mesh>>,
     mut state: ResMut<DemoState>,
@@ -34,17 +43,19 @@ pub fn run_file_commands(
     for c in commands_in.read() {
         let message = match c {
             FileCommand::Export(path) => match models.single() {
-                Ok((_, mesh3d, source)) => match (meshes.get(&mesh3d.0), source) {
-                    // Read from an OBJ file: written back with its own indexing.
-                    (Some(m), Some(src)) => obj::export_like_source(m, src, path),
-                    (Some(m), None) => obj::export(m, path),
-                    (None, _) => Err("The model is not loaded yet.".into()),
+                Ok((_, mesh3d, source, image)) => {
+                    match (meshes.get(super::shown_mesh(mesh3d, image)), source) {
+                        // Read from an OBJ file: written back with its own indexing.
+                        (Some(m), Some(src)) => obj::export_like_source(m, src, path),
+                        (Some(m), None) => obj::export(m, path),
+                        (None, _) => Err("The model is not loaded yet.".into()),
+                    }
+                    .map(|p| format!("Exported to {}", p.display()))
                 }
-                .map(|p| format!("Exported to {}", p.display())),
                 Err(_) => Err("There is no model to export.".into()),
             },
             FileCommand::Open(path) => obj::load(path).and_then(|(m, src)| {
-                let (e, _, _) = models
+                let (e, ..) = models
                     .single()
                     .map_err(|_| "There is no model.".to_string())?;
                 commands.entity(e).insert((Mesh3d(meshes.add(m)), src));

@@ -13,6 +13,7 @@ pub mod surface;
 pub mod volume;
 
 use bevy::picking::events::{Click, Pointer};
+use bevy::picking::mesh_picking::ray_cast::SimplifiedMesh;
 use bevy::picking::pointer::PointerButton;
 use bevy::prelude::*;
 use bevy_ffd::prelude::*;
@@ -26,6 +27,12 @@ pub struct DemoLattice;
 /// The mesh being deformed.
 #[derive(Component)]
 pub struct DemoModel;
+
+/// The mesh that holds the model's deformed shape on the CPU: the plugin's copy, or, for
+/// a GPU-deformed model, the image ray casts read (kept current by `FfdCpuImage`).
+pub fn shown_mesh<'a>(mesh3d: &'a Mesh3d, image: Option<&'a SimplifiedMesh>) -> &'a Handle<Mesh> {
+    image.map_or(&mesh3d.0, |i| &i.0)
+}
 
 /// A selected control point (the example puts the transform gizmo on these).
 #[derive(Component)]

@@ -9,6 +9,7 @@
 
 use bevy::math::Ray3d;
 use bevy::mesh::{Indices, Mesh3d, VertexAttributeValues};
+use bevy::picking::mesh_picking::ray_cast::SimplifiedMesh;
 use bevy::prelude::*;
 use bevy_ffd::FfdMeshState;
 use bevy_ffd::prelude::*;
@@ -155,12 +156,21 @@ fn triangles(mesh: &Mesh) -> Option<(&[[f32; 3]], Vec<u32>)> {
     Some((p.as_slice(), super::volume::triangle_list(mesh, p.len())))
 }
 
+/// The ball as a surface grab sees it.
+type ModelItem = (
+    Entity,
+    &'static FfdMeshState,
+    &'static GlobalTransform,
+    &'static Mesh3d,
+    Option<&'static SimplifiedMesh>,
+);
+
 /// Starts, continues and ends surface grabs.
 pub fn surface_drag(
     pointer: Res<SurfacePointer>,
     state: Res<DemoState>,
     mut drag: ResMut<SurfaceDrag>,
-    models: Query<(Entity, &FfdMeshState, &GlobalTransform, &Mesh3d), With<DemoModel>>,
+    models: Query<ModelItem, With<DemoModel>>,
     lattices: Query<(Entity, &FfdLatticeState, &GlobalTransform), With<DemoLattice>>,
     meshes: Res<Assets<Mesh>>,
     mut commands: Commands,
@@ -178,9 +188,9 @@ pub fn surface_drag(
     }
     // Measure last frame's solve against the cursor it was asked for.
     if let Some(g) = &drag.grab
-        && let Ok((_, _, transform, mesh3d)) = models.get(g.model)
+        && let Ok((_, _, transform, mesh3d, image)) = models.get(g.model)
         && let Some(tri) = meshes
-            .get(&mesh3d.0)
+            .get(super::shown_mesh(mesh3d, image))
             .and_then(|m| mesh_corners(m, g.triangle))
         && let Some(seen) = pointer.project(transform.transform_point(blend(tri, g.barycentric)))
     {
@@ -243,12 +253,12 @@ pub fn surface_drag(
 fn grab(
     ray: Ray3d,
     pointer: &SurfacePointer,
-    models: &Query<(Entity, &FfdMeshState, &GlobalTransform, &Mesh3d), With<DemoModel>>,
+    models: &Query<ModelItem, With<DemoModel>>,
     meshes: &Assets<Mesh>,
 ) -> Option<Grab> {
     let mut best: Option<(f32, Grab)> = None;
-    for (entity, state, transform, mesh3d) in models {
-        let mesh = meshes.get(&mesh3d.0)?;
+    for (entity, state, transform, mesh3d, image) in models {
+        let mesh = meshes.get(super::shown_mesh(mesh3d, image))?;
         let (p, idx) = triangles(mesh)?;
         // Cast in mesh space; compare distances in world space.
         let to_mesh = transform.affine().inverse();

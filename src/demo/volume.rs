@@ -4,6 +4,7 @@
 //! black where folded). Both run after the plugin's `Deform`, on what it just wrote.
 
 use bevy::mesh::{Indices, Mesh3d, VertexAttributeValues};
+use bevy::picking::mesh_picking::ray_cast::SimplifiedMesh;
 use bevy::prelude::*;
 use bevy_ffd::{ATTRIBUTE_FFD_VOLUME_RATIO, FfdMeshState, FfdVolumeRatio};
 
@@ -40,18 +41,20 @@ pub(crate) fn triangle_list(mesh: &Mesh, n: usize) -> Vec<u32> {
 
 /// Measures the ball's volume whenever the plugin rewrote it (its state changes then).
 pub fn measure_volume(
-    models: Query<(Ref<FfdMeshState>, &Mesh3d), With<DemoModel>>,
+    models: Query<(Ref<FfdMeshState>, &Mesh3d, Option<&SimplifiedMesh>), With<DemoModel>>,
     meshes: Res<Assets<Mesh>>,
     mut readout: ResMut<VolumeReadout>,
     mut rest_of: Local<Option<(AssetId<Mesh>, f32)>>,
 ) {
-    let Ok((state, mesh3d)) = models.single() else {
+    let Ok((state, mesh3d, image)) = models.single() else {
         return;
     };
-    if !state.is_changed() && readout.rest != 0.0 {
+    // A GPU-deformed ball's CPU image changes without its state: measure every frame.
+    if !state.is_changed() && readout.rest != 0.0 && image.is_none() {
         return;
     }
-    let Some(mesh) = meshes.get(&mesh3d.0) else {
+    let shown = super::shown_mesh(mesh3d, image);
+    let Some(mesh) = meshes.get(shown) else {
         return;
     };
     let Some(VertexAttributeValues::Float32x3(p)) = mesh.attribute(Mesh::ATTRIBUTE_POSITION) else {
@@ -60,7 +63,7 @@ pub fn measure_volume(
     let now: Vec<Vec3> = p.iter().map(|p| Vec3::from(*p)).collect();
     let tris = triangle_list(mesh, now.len());
     // The rest volume changes only with the mesh: once per copy.
-    let id = mesh3d.0.id();
+    let id = shown.id();
     let rest = match *rest_of {
         Some((of, v)) if of == id => v,
         _ => {

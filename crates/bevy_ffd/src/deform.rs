@@ -77,17 +77,26 @@ struct Tally {
     budget_used: Duration,
 }
 
-/// Brings every bound mesh up to date with its lattice.
+/// Meshes the CPU deforms: all, or those not handed to the GPU (feature `gpu`).
+#[cfg(feature = "gpu")]
+type OnCpu = Without<crate::gpu::GpuTarget>;
+#[cfg(not(feature = "gpu"))]
+type OnCpu = ();
+
+/// Brings every bound mesh up to date with its lattice (those the CPU deforms).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn deform_meshes(
     mut commands: Commands,
     lattices: Query<(&FfdLatticeState, Ref<GlobalTransform>)>,
-    mut targets: Query<(
-        Entity,
-        &mut FfdMeshState,
-        Ref<GlobalTransform>,
-        Has<FfdVolumeRatio>,
-    )>,
+    mut targets: Query<
+        (
+            Entity,
+            &mut FfdMeshState,
+            Ref<GlobalTransform>,
+            Has<FfdVolumeRatio>,
+        ),
+        OnCpu,
+    >,
     ratio_roots: Query<(), With<FfdVolumeRatio>>,
     spaces: Spaces,
     meshes: Option<ResMut<Assets<Mesh>>>,
@@ -141,7 +150,7 @@ pub(crate) fn deform_meshes(
             .get_mut(&state.copy)
             .expect("present or re-created above");
         let bound = state.bound.as_mut().expect("bound above");
-        refresh_mesh_lattice(&shape.effective, bound);
+        refresh_mesh_lattice(&shape.effective, bound.mesh_to_lattice, &mut bound.lattice);
 
         // While one point is dragged, add its influence if a full update would not fit.
         let previous = shape.previous_version();
@@ -287,16 +296,31 @@ fn recreate_copy(
 }
 
 /// The lattice seen from the mesh's own space, and the binding of its rest vertices.
-///
-/// FFD commutes with affine maps (partition of unity), so deforming in mesh space with
-/// the lattice mapped by lattice→mesh equals deforming in lattice space and mapping back,
-/// and normals and tangents come out in mesh space directly.
 fn bind(
     lattice: &Lattice,
     layout: LayoutId,
     mesh_to_lattice: Affine3A,
     rest: &[Vec3],
 ) -> Result<MeshBinding, ffd_core::FfdError> {
+    let in_mesh = mesh_space_lattice(lattice, mesh_to_lattice)?;
+    Ok(MeshBinding {
+        binding: Binding::new(&in_mesh, rest)?,
+        lattice: in_mesh,
+        layout,
+        mesh_to_lattice,
+    })
+}
+
+/// The lattice's layout mapped into mesh space, at rest: its frame is the lattice's frame
+/// under lattice→mesh.
+///
+/// FFD commutes with affine maps (partition of unity), so deforming in mesh space with
+/// the lattice mapped by lattice→mesh equals deforming in lattice space and mapping back,
+/// and normals and tangents come out in mesh space directly.
+pub(crate) fn mesh_space_lattice(
+    lattice: &Lattice,
+    mesh_to_lattice: Affine3A,
+) -> Result<Lattice, ffd_core::FfdError> {
     let inv = mesh_to_lattice.inverse();
     if !inv.is_finite() {
         return Err(ffd_core::FfdError::NonFiniteFrame);
@@ -309,21 +333,19 @@ fn bind(
         inv.transform_vector3(axes.y_axis),
         inv.transform_vector3(axes.z_axis),
     )?;
-    // A binding depends on the layout only; the control points are copied in by
-    // `refresh_mesh_lattice` before every write.
-    let in_mesh = Lattice::with_bases(frame, lattice.divisions(), lattice.bases())?;
-    Ok(MeshBinding {
-        binding: Binding::new(&in_mesh, rest)?,
-        lattice: in_mesh,
-        layout,
-        mesh_to_lattice,
-    })
+    // It depends on the layout only; the control points are copied in by
+    // `refresh_mesh_lattice` before every use.
+    Lattice::with_bases(frame, lattice.divisions(), lattice.bases())
 }
 
-/// Copies control points, weights and policy from the lattice into its mesh-space image.
-fn refresh_mesh_lattice(lattice: &Lattice, bound: &mut MeshBinding) {
-    let to_mesh = bound.mesh_to_lattice.inverse();
-    let local = &mut bound.lattice;
+/// Copies control points, weights and policy from the lattice into its mesh-space image
+/// `local` (made by [`mesh_space_lattice`] for the same `mesh_to_lattice`).
+pub(crate) fn refresh_mesh_lattice(
+    lattice: &Lattice,
+    mesh_to_lattice: Affine3A,
+    local: &mut Lattice,
+) {
+    let to_mesh = mesh_to_lattice.inverse();
     // Map displacements, not points: a control point at rest stays exactly at rest, so a
     // reset lattice gives back the original vertices bit for bit.
     for i in 0..local.point_count() {

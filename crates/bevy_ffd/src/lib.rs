@@ -53,12 +53,13 @@
 //! Also here: [`FfdDragSurface`] (grab the surface: direct manipulation),
 //! [`FfdKeepVolume`] and [`FfdVolumeRatio`] (volume preservation, det J for shaders),
 //! [`FfdPose`] (poses as values and `.pose.ron` assets), [`FfdSpring`]
-//! (jelly-like secondary motion), [`FfdGizmoPlugin`] (feature `draw`), and
-//! [`testing`] (the headless app the workspace's tests share).
+//! (jelly-like secondary motion), [`FfdGizmoPlugin`] (feature `draw`),
+//! [`FfdDeformOn`] and the [`gpu`] module (feature `gpu`: deformation in the vertex
+//! shader), and [`testing`] (the headless app the workspace's tests share).
 //!
 //! The plugin needs `Assets<Mesh>` (from `DefaultPlugins` or `MeshPlugin`) and transform
-//! propagation; it logs an error if the mesh assets are missing. It does not touch the
-//! renderer and builds without a window.
+//! propagation; it logs an error if the mesh assets are missing. With its default
+//! features it does not touch the renderer and builds without a window.
 #![warn(missing_docs)]
 
 mod control_point;
@@ -85,6 +86,9 @@ pub use deform::{FfdSettings, FfdStats};
 pub use ffd_core;
 #[cfg(feature = "draw")]
 pub use gizmo::{FfdGizmoPlugin, FfdGizmoSystems, FfdGizmos, ShowFfdLattice};
+pub use gpu::FfdDeformOn;
+#[cfg(feature = "gpu")]
+pub use gpu::{FfdCpuImage, FfdGpuPlugin, FfdGpuSystems, FfdMaterial};
 pub use lattice::{FfdBasis, FfdFrame, FfdLattice, FfdOutside};
 pub use manipulate::{FfdDragSurface, FfdHandle, FfdPinned};
 pub use pose::{FfdApplyPose, FfdPose, FfdPoseLoader, PoseMismatch};
@@ -103,10 +107,12 @@ use bevy::transform::TransformSystems;
 /// The usual imports.
 pub mod prelude {
     pub use crate::{
-        FfdApplyPose, FfdBasis, FfdControlPoint, FfdDragSurface, FfdFrame, FfdHandle,
+        FfdApplyPose, FfdBasis, FfdControlPoint, FfdDeformOn, FfdDragSurface, FfdFrame, FfdHandle,
         FfdKeepVolume, FfdLattice, FfdLatticeState, FfdOutside, FfdPinned, FfdPlugin, FfdPose,
         FfdReset, FfdSpring, FfdSystems, FfdTarget, FfdVolumeRatio, FfdWeight,
     };
+    #[cfg(feature = "gpu")]
+    pub use crate::{FfdCpuImage, FfdGpuPlugin, FfdMaterial};
     #[cfg(feature = "draw")]
     pub use crate::{FfdGizmoPlugin, ShowFfdLattice};
 }
@@ -175,6 +181,7 @@ impl Plugin for FfdPlugin {
             .register_type::<FfdPinned>()
             .register_type::<FfdKeepVolume>()
             .register_type::<FfdVolumeRatio>()
+            .register_type::<FfdDeformOn>()
             .register_type::<FfdPose>()
             .register_type::<FfdStats>()
             .register_type::<FfdSettings>()

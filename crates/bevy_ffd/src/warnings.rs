@@ -35,6 +35,8 @@ pub(crate) enum Problem {
     VolumeUnreachable,
     /// A mesh of the lattice folded through itself (det J ≤ 0).
     Folded,
+    /// `FfdDeformOn::Gpu` on a mesh without a usable `StandardMaterial`.
+    GpuMaterial,
 }
 
 /// Problems already logged, so that a broken input warns once, not every frame.

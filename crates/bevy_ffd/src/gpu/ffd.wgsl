@@ -175,3 +175,13 @@ fn ffd_normal(jacobian: mat3x3<f32>, n: vec3<f32>) -> vec3<f32> {
     }
     return n;
 }
+
+// t' ∝ J·t, the handedness w kept; the rest tangent where J·t vanishes.
+fn ffd_tangent(jacobian: mat3x3<f32>, t: vec4<f32>) -> vec4<f32> {
+    let v = jacobian * t.xyz;
+    let len = length(v);
+    if len > 1e-20 {
+        return vec4<f32>(v / len, t.w);
+    }
+    return t;
+}

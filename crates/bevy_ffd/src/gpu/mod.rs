@@ -1,8 +1,49 @@
-//! The lattice as a GPU reads it: [`FFD_WGSL`], eq. (1)–(3) with the exact Jacobian in
-//! WGSL, and [`GpuLattice`], the uniform and control-point buffer it reads, packed from an
-//! [`ffd_core::Lattice`]. Plain bytes: nothing here needs the renderer.
+//! Deformation on the GPU.
+//!
+//! Always here (plain data, no renderer): [`FfdDeformOn`], the per-lattice or per-mesh
+//! choice of CPU or GPU; [`FFD_WGSL`], eq. (1)–(3) with the exact Jacobian in WGSL; and
+//! [`GpuLattice`], the buffers it reads, packed from an [`ffd_core::Lattice`].
+//!
+//! With the feature `gpu`: [`FfdGpuPlugin`], which deforms [`FfdDeformOn::Gpu`] meshes
+//! in the vertex shader of [`FfdMaterial`] (an extension of `StandardMaterial`), bounds
+//! them from the control points and gives mesh picking a CPU image of them when a ray
+//! reaches them. See the README's "CPU or GPU?" for the trade-offs.
 
+use bevy::prelude::*;
 use ffd_core::{Lattice, OutsidePolicy};
+
+#[cfg(feature = "gpu")]
+mod material;
+#[cfg(feature = "gpu")]
+mod pick;
+#[cfg(feature = "gpu")]
+mod plugin;
+
+#[cfg(feature = "gpu")]
+pub use material::{FfdExtension, FfdMaterial};
+#[cfg(feature = "gpu")]
+pub use pick::FfdCpuImage;
+#[cfg(feature = "gpu")]
+pub(crate) use plugin::GpuTarget;
+#[cfg(feature = "gpu")]
+pub use plugin::{FfdGpuPlugin, FfdGpuSystems};
+
+/// Where meshes are deformed: on a lattice, for all its meshes; on a mesh entity or an
+/// [`FfdTarget`](crate::FfdTarget), for that mesh (it overrides the lattice's).
+///
+/// `Gpu` takes effect with [`FfdGpuPlugin`] (feature `gpu`) and a `StandardMaterial` on
+/// the mesh; otherwise the mesh stays on the CPU (and the plugin says why, once).
+#[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[reflect(Component, Default, Debug, Clone)]
+pub enum FfdDeformOn {
+    /// The CPU rewrites the mesh's own copy (positions, normals, tangents) when the
+    /// lattice changes: exact `Aabb`, picking and exports for free, cost O(vertices).
+    #[default]
+    Cpu,
+    /// The vertex shader deforms the rest mesh: the CPU uploads the control points
+    /// only, O(control points) per change.
+    Gpu,
+}
 
 /// The WGSL functions `ffd_deform(lattice, x) -> FfdPoint` (position and Jacobian) and
 /// `ffd_normal(jacobian, n)` (the cofactor transform), with the `FfdLattice` struct. The

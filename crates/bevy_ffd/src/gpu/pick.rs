@@ -1,0 +1,148 @@
+//! `FfdGpuSystems::Pick`: what ray casts see of a GPU-deformed mesh.
+//!
+//! Bevy's `MeshRayCast` (and so `MeshPickingPlugin`) reads vertex data on the CPU, where a
+//! GPU mesh is at rest. So each GPU mesh gets a `SimplifiedMesh`: a main-world-only mesh
+//! (never uploaded) with the source's indices and deformed positions. It is deformed
+//! lazily: only in a frame where a picking ray (`RayMap`) passes through the mesh's
+//! `Aabb` and the lattice changed since it was last deformed. A lattice wobbling far
+//! from every pointer costs nothing; one under the cursor costs one position-only
+//! deformation per change, as the CPU path would.
+//!
+//! A mesh with [`FfdCpuImage`] has its image deformed after every change, rays or not,
+//! for tools that read positions (exports, wireframes, physics).
+//!
+//! Reads: `RayMap`, each GPU mesh's `Aabb`, `GlobalTransform` and uploaded lattice.
+//! Writes: the `SimplifiedMesh` asset and component.
+
+use bevy::asset::RenderAssetUsages;
+use bevy::camera::primitives::Aabb;
+use bevy::math::Affine3A;
+use bevy::math::bounding::Aabb3d;
+use bevy::mesh::Indices;
+use bevy::picking::backend::ray::RayMap;
+use bevy::picking::mesh_picking::ray_cast::{SimplifiedMesh, ray_aabb_intersection_3d};
+use bevy::prelude::*;
+use ffd_core::Binding;
+
+use super::plugin::GpuTarget;
+use crate::protocol::{FfdMeshState, LayoutId, ShapeVersion};
+use crate::warnings::{Problem, Warnings};
+
+/// On a GPU-deformed mesh: keep its `SimplifiedMesh` (the CPU image ray casts read)
+/// deformed after every change of the lattice, whether or not a ray reaches it. For
+/// tools that read the deformed positions; it costs what the CPU path's positions cost.
+#[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[reflect(Component, Default, Debug, Clone)]
+pub struct FfdCpuImage;
+
+/// A GPU mesh's CPU image for ray casts.
+#[derive(Default)]
+pub(crate) struct PickMesh {
+    /// Main world only: the source's indices and the deformed positions, and the source
+    /// it was made from.
+    mesh: Option<(Handle<Mesh>, AssetId<Mesh>)>,
+    /// The rest vertices bound to the mesh-space lattice it was made for.
+    binding: Option<(LayoutId, Affine3A, Binding)>,
+    /// The lattice version its positions show.
+    shows: Option<ShapeVersion>,
+}
+
+/// Deforms the CPU image of every GPU mesh a picking ray reaches, if it is behind.
+pub(crate) fn refresh_pick_meshes(
+    rays: Option<Res<RayMap>>,
+    mut targets: Query<(
+        Entity,
+        &FfdMeshState,
+        &mut GpuTarget,
+        &GlobalTransform,
+        &Aabb,
+        Has<FfdCpuImage>,
+    )>,
+    mut meshes: ResMut<Assets<Mesh>>,
+    mut commands: Commands,
+    mut warnings: ResMut<Warnings>,
+) {
+    let rays = rays.as_deref().map(|r| &r.map);
+    for (entity, state, mut gpu, transform, aabb, always) in &mut targets {
+        let gpu = &mut *gpu;
+        let (Some(local), Some(version)) = (gpu.local.as_ref(), gpu.uploaded) else {
+            continue;
+        };
+        if gpu.pick.shows == Some(version) {
+            continue;
+        }
+        let bounds = Aabb3d::new(aabb.center, aabb.half_extents);
+        let affine = transform.affine();
+        let reached = || {
+            rays.into_iter()
+                .flatten()
+                .any(|(_, ray)| ray_aabb_intersection_3d(*ray, &bounds, &affine).is_some())
+        };
+        if !(always || reached()) {
+            continue;
+        }
+        let key = (local.layout, local.mesh_to_lattice);
+        let vertices = state.rest.positions.len();
+        if gpu
+            .pick
+            .binding
+            .as_ref()
+            .is_none_or(|(l, m, b)| (*l, *m) != key || b.len() != vertices)
+        {
+            match Binding::new(&local.lattice, &state.rest.positions) {
+                Ok(b) => gpu.pick.binding = Some((key.0, key.1, b)),
+                Err(e) => {
+                    warnings.warn(entity, Problem::BadMesh, || {
+                        format!("cannot bind the picking image of a GPU mesh: {e}")
+                    });
+                    continue;
+                }
+            }
+        }
+        let source = state.source.id();
+        let handle = match &gpu.pick.mesh {
+            Some((h, of)) if *of == source && meshes.contains(h) => h.clone(),
+            _ => {
+                let Some(image) = meshes.get(source).map(pick_image) else {
+                    continue;
+                };
+                let h = meshes.add(image);
+                commands
+                    .entity(entity)
+                    .try_insert(SimplifiedMesh(h.clone()));
+                gpu.pick.mesh = Some((h.clone(), source));
+                h
+            }
+        };
+        let Some(binding) = gpu.pick.binding.as_ref().map(|(_, _, b)| b) else {
+            continue;
+        };
+        let Some(mesh) = meshes.get_mut(&handle) else {
+            continue;
+        };
+        let mut positions = vec![Vec3::ZERO; binding.len()];
+        if binding
+            .deform_positions(&local.lattice, &mut positions)
+            .is_err()
+        {
+            continue;
+        }
+        mesh.insert_attribute(
+            Mesh::ATTRIBUTE_POSITION,
+            bytemuck::cast_slice::<Vec3, [f32; 3]>(&positions).to_vec(),
+        );
+        gpu.pick.shows = Some(version);
+    }
+}
+
+/// The source's triangles with positions only, kept in the main world.
+fn pick_image(source: &Mesh) -> Mesh {
+    let mut mesh = Mesh::new(source.primitive_topology(), RenderAssetUsages::MAIN_WORLD);
+    if let Some(indices) = source.indices() {
+        mesh.insert_indices(match indices {
+            Indices::U16(v) => Indices::U16(v.clone()),
+            Indices::U32(v) => Indices::U32(v.clone()),
+        });
+    }
+    mesh
+}
