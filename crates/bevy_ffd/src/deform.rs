@@ -84,7 +84,7 @@ type OnCpu = Without<crate::gpu::GpuTarget>;
 type OnCpu = ();
 
 /// Brings every bound mesh up to date with its lattice (those the CPU deforms).
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, clippy::type_complexity)]
 pub(crate) fn deform_meshes(
     mut commands: Commands,
     lattices: Query<(&FfdLatticeState, Ref<GlobalTransform>)>,

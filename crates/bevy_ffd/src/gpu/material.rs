@@ -52,7 +52,7 @@ pub(crate) fn add_shaders(shaders: &mut Assets<Shader>) {
         (
             &DEFORM_SHADER,
             Shader::from_wgsl(
-                concat!(include_str!("bindings.wgsl"), include_str!("ffd.wgsl")),
+                concat!(include_str!("bindings.wgsl"), include_str!("ffd.wgsl")), // = MATERIAL_BINDINGS_WGSL + FFD_WGSL
                 "bevy_ffd/gpu/deform.wgsl",
             ),
         ),

@@ -50,10 +50,17 @@ pub enum FfdDeformOn {
 /// including shader declares `ffd_control: array<vec4<f32>>` as a storage buffer.
 pub const FFD_WGSL: &str = include_str!("ffd.wgsl");
 
+/// The bindings [`FfdMaterial`](self) declares for [`FFD_WGSL`] (`ffd_lattice` at 100,
+/// `ffd_control` at 101, both storage buffers in the material's bind group
+/// `#{MATERIAL_BIND_GROUP}`), with the module's `#define_import_path bevy_ffd::deform`.
+/// Prepended to `FFD_WGSL`, they make the module the vertex shaders import.
+pub const MATERIAL_BINDINGS_WGSL: &str = include_str!("bindings.wgsl");
+
 /// A lattice packed for [`FFD_WGSL`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct GpuLattice {
-    /// The `FfdLattice` uniform, in WGSL's uniform layout (176 bytes).
+    /// The `FfdLattice` struct, in WGSL's uniform layout (176 bytes; the storage layout
+    /// is the same for this struct).
     pub uniform: Vec<u8>,
     /// One vec4 per control point: (P − P_rest, 0), or (w·P, w) with the weights divided by
     /// the largest for a rational lattice (as the CPU kernel does).

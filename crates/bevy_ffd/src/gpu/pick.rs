@@ -48,6 +48,7 @@ pub(crate) struct PickMesh {
 }
 
 /// Deforms the CPU image of every GPU mesh a picking ray reaches, if it is behind.
+#[allow(clippy::type_complexity)]
 pub(crate) fn refresh_pick_meshes(
     rays: Option<Res<RayMap>>,
     mut targets: Query<(

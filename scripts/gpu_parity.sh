@@ -1,0 +1,75 @@
+#!/usr/bin/env bash
+# The GPU path against the CPU path, as pictures: the ball demo rendered with and without
+# `--gpu` (same preset, basis, camera and frame count) under Xvfb with Mesa's software
+# Vulkan driver (lavapipe runs the WGSL vertex and prepass shaders), compared pixel by
+# pixel over the 3D view, shadows included. The panel is left out: its "deform on the
+# GPU" checkbox differs by design.
+#
+#   scripts/gpu_parity.sh [BALL]   BALL: the demo binary (default: the debug build that
+#                                  `cargo test --workspace` leaves in the target folder)
+#
+# Prints, per case, the mean and largest per-channel difference (0-255 levels) and the
+# number of pixels that differ at all. Exit 0: every case within the limits below; 1: a
+# case beyond them or a run that failed; 77: Xvfb, the Vulkan driver or ImageMagick is
+# missing (nothing was compared).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+target="${CARGO_TARGET_DIR:-target}"
+ball="${1:-$target/debug/examples/ball}"
+# Limits: no visible difference. Measured on lavapipe: mean ≈ 1e-5 levels, 19 to 70
+# pixels of 684,000 differ, by 1 level (7 at one silhouette pixel): rounding in another
+# order of operations.
+max_mean=0.05   # levels, over the view
+max_peak=24     # levels, at any pixel
+max_pixels=2000 # of 950 × 720
+
+for tool in Xvfb xvfb-run convert compare; do
+  if ! command -v "$tool" >/dev/null; then
+    echo "gpu_parity: $tool is missing (apt-get install -y xvfb xauth mesa-vulkan-drivers imagemagick): skipped"
+    exit 77
+  fi
+done
+if ! ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1; then
+  echo "gpu_parity: Mesa's lavapipe Vulkan driver is missing (mesa-vulkan-drivers): skipped"
+  exit 77
+fi
+if [ ! -x "$ball" ]; then
+  echo "gpu_parity: no demo binary at $ball (run cargo test --workspace or cargo build --example ball)"
+  exit 1
+fi
+
+out="$(mktemp -d)"
+trap 'rm -rf "$out"' EXIT
+status=0
+# Window 1280 × 720; the 3D view is right of the 330-pixel panel.
+view="950x720+330+0"
+for case in "twist bernstein" "paper bernstein" "bend bspline" "bulge nurbs"; do
+  set -- $case
+  preset="$1" basis="$2"
+  for path in cpu gpu; do
+    flag=()
+    [ "$path" = gpu ] && flag=(--gpu)
+    if ! WGPU_BACKEND=vulkan xvfb-run -a -s "-screen 0 1280x720x24" \
+      "$ball" --screenshot "$out/$path.png" --frames 30 --preset "$preset" --basis "$basis" \
+      "${flag[@]}" >"$out/$path.log" 2>&1; then
+      echo "gpu_parity: the $path run of $preset/$basis failed:"
+      tail -n 20 "$out/$path.log"
+      exit 1
+    fi
+    convert "$out/$path.png" -crop "$view" +repage "$out/$path-view.png"
+  done
+  # ImageMagick prints "raw (normalised)" and exits 1 when the pictures differ at all;
+  # the normalised value times 255 is in levels.
+  metric() { compare -metric "$1" "$out/cpu-view.png" "$out/gpu-view.png" null: 2>&1 || true; }
+  mean=$(metric MAE | sed -E 's/.*\((.*)\).*/\1/')
+  peak=$(metric PAE | sed -E 's/.*\((.*)\).*/\1/')
+  pixels=$(metric AE | cut -d' ' -f1)
+  verdict=$(awk -v m="$mean" -v p="$peak" -v n="$pixels" -v mm="$max_mean" -v mp="$max_peak" \
+    -v mn="$max_pixels" 'BEGIN {
+      printf "mean %.1e, max %.0f levels, %d pixels differ: ", m * 255, p * 255, n
+      if (m * 255 <= mm && p * 255 <= mp && n <= mn) print "ok"; else print "TOO DIFFERENT"
+    }')
+  echo "gpu_parity: $preset/$basis: $verdict"
+  case "$verdict" in *"TOO DIFFERENT"*) status=1 ;; esac
+done
+exit $status

@@ -1,0 +1,475 @@
+//! The GPU path without a window: what `FfdGpuPlugin` hands the vertex shader (its
+//! material and buffers), bounds, picking, and switching back and forth. The shader
+//! itself runs here as a compute shader on the plugin's own buffers where a Vulkan
+//! adapter exists; `scripts/gpu_parity.sh` compares rendered pictures.
+
+use bevy::camera::primitives::{Aabb, MeshAabb};
+use bevy::ecs::system::RunSystemOnce;
+use bevy::math::Affine3A;
+use bevy::mesh::Mesh3d;
+use bevy::picking::backend::ray::{RayId, RayMap};
+use bevy::picking::mesh_picking::ray_cast::{MeshRayCast, MeshRayCastSettings, SimplifiedMesh};
+use bevy::picking::pointer::PointerId;
+use bevy::prelude::*;
+use bevy::render::storage::ShaderStorageBuffer;
+use bevy_ffd::FfdMeshState;
+use bevy_ffd::prelude::*;
+use bevy_ffd::testing::{
+    ModifiedMeshes, headless_app_with, mesh_handle, mesh_to_lattice, move_point, positions,
+    predicted, predicted_normals, sphere,
+};
+
+#[path = "support/compute.rs"]
+mod compute;
+
+const RED: Color = Color::srgb(0.9, 0.1, 0.1);
+
+/// A headless app with the GPU plugin (no renderer: everything but the drawing).
+fn app() -> App {
+    headless_app_with(FfdGpuPlugin)
+}
+
+/// A GPU lattice and a sphere in it with a red `StandardMaterial`, placed by `place`
+/// (a child of the lattice).
+fn scene(app: &mut App, place: Transform) -> (Entity, Entity, Handle<Mesh>) {
+    let source = app.world_mut().resource_mut::<Assets<Mesh>>().add(sphere());
+    let red = app
+        .world_mut()
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial::from_color(RED));
+    let lattice = app
+        .world_mut()
+        .spawn((
+            FfdLattice::new(UVec3::splat(3)),
+            FfdDeformOn::Gpu,
+            Transform::from_xyz(0.5, -1.0, 2.0),
+        ))
+        .id();
+    let mesh = app
+        .world_mut()
+        .spawn((
+            Mesh3d(source.clone()),
+            MeshMaterial3d(red),
+            FfdTarget(lattice),
+            place,
+            // Ray casts look at visibility (a full app adds it with the renderer).
+            Visibility::default(),
+            ChildOf(lattice),
+        ))
+        .id();
+    for _ in 0..2 {
+        app.update();
+    }
+    (lattice, mesh, source)
+}
+
+/// The mesh's `FfdMaterial` and its two buffers' bytes.
+fn shader_inputs(app: &App, mesh: Entity) -> (FfdMaterial, Vec<u8>, Vec<u8>) {
+    let handle = &app
+        .world()
+        .get::<MeshMaterial3d<FfdMaterial>>(mesh)
+        .unwrap()
+        .0;
+    let material = app
+        .world()
+        .resource::<Assets<FfdMaterial>>()
+        .get(handle)
+        .unwrap()
+        .clone();
+    let buffers = app.world().resource::<Assets<ShaderStorageBuffer>>();
+    let bytes = |h: &Handle<ShaderStorageBuffer>| buffers.get(h).unwrap().data.clone().unwrap();
+    let (lattice, control) = (
+        bytes(&material.extension.lattice),
+        bytes(&material.extension.control),
+    );
+    (material, lattice, control)
+}
+
+/// A transform with rotation and non-uniform scale, so mesh space ≠ lattice space.
+fn skewed() -> Transform {
+    Transform::from_xyz(0.2, 0.1, -0.3)
+        .with_rotation(Quat::from_euler(EulerRot::XYZ, 0.4, -0.7, 0.2))
+        .with_scale(Vec3::new(1.3, 0.8, 1.1))
+}
+
+#[test]
+fn a_gpu_mesh_is_drawn_at_rest_with_the_plugins_material() {
+    let mut app = app();
+    let (lattice, mesh, source) = scene(&mut app, Transform::default());
+    let rest = positions(&app, &source);
+    let (material, ..) = shader_inputs(&app, mesh);
+    assert_eq!(material.base.base_color, RED);
+    assert!(
+        app.world()
+            .get::<MeshMaterial3d<StandardMaterial>>(mesh)
+            .is_none()
+    );
+
+    let uploads_before = app.world().resource::<ModifiedMeshes>().0;
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(3, 3, 3),
+        Vec3::new(0.0, 0.7, 0.0),
+    );
+    app.update();
+    // The drawn mesh keeps its rest vertices, and no mesh asset is re-uploaded.
+    assert_eq!(positions(&app, &mesh_handle(&app, mesh)), rest);
+    assert_eq!(app.world().resource::<ModifiedMeshes>().0, uploads_before);
+}
+
+#[test]
+fn the_buffers_hold_the_lattice_in_mesh_space() {
+    let mut app = app();
+    let (lattice, mesh, _) = scene(&mut app, skewed());
+    let delta = Vec3::new(0.3, -0.2, 0.5);
+    move_point(&mut app, lattice, UVec3::new(1, 2, 3), delta);
+    app.update();
+    let (_, uniform, control) = shader_inputs(&app, mesh);
+    let control: &[[f32; 4]] = bytemuck::cast_slice(&control);
+    let to_mesh: Affine3A = mesh_to_lattice(&app, lattice, mesh).inverse();
+    // P − P_rest of the moved point (flat index (i·4 + j)·4 + k), seen from mesh space;
+    // every other point at rest.
+    let moved = (4 + 2) * 4 + 3;
+    let want = to_mesh.transform_vector3(delta);
+    for (i, c) in control.iter().enumerate() {
+        let got = Vec3::new(c[0], c[1], c[2]);
+        let expected = if i == moved { want } else { Vec3::ZERO };
+        assert!(
+            got.distance(expected) < 1e-6,
+            "point {i}: {got} vs {expected}"
+        );
+        assert_eq!(c[3], 0.0);
+    }
+    // X0 of eq. (1), mesh space.
+    let origin_lattice = app
+        .world()
+        .get::<FfdLatticeState>(lattice)
+        .unwrap()
+        .lattice()
+        .unwrap()
+        .frame()
+        .origin();
+    let origin: &[f32] = bytemuck::cast_slice(&uniform[..12]);
+    let want_origin = to_mesh.transform_point3(origin_lattice);
+    assert!(Vec3::from_slice(origin).distance(want_origin) < 1e-5);
+}
+
+#[test]
+fn the_shader_on_the_plugins_buffers_gives_the_cpu_paths_mesh() {
+    let mut app = app();
+    let (lattice, mesh, source) = scene(&mut app, skewed());
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(3, 3, 3),
+        Vec3::new(0.4, 0.6, -0.2),
+    );
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(0, 1, 2),
+        Vec3::new(-0.3, 0.1, 0.2),
+    );
+    app.update();
+    let (_, uniform, control) = shader_inputs(&app, mesh);
+    let rest = positions(&app, &source);
+    let want = predicted(&app, lattice, mesh, &rest);
+    let n = vec![compute::normal(); rest.len()];
+    let want_n = predicted_normals(&app, lattice, mesh, &rest, &n);
+    let Some(gpu) = compute::run(&uniform, &control, &rest) else {
+        println!("no Vulkan adapter: the compute readback is skipped");
+        return;
+    };
+    let (mut worst, mut worst_n) = (0.0f32, 0.0f32);
+    for i in 0..rest.len() {
+        let got = Vec3::new(gpu[3 * i][0], gpu[3 * i][1], gpu[3 * i][2]);
+        let got_n = Vec3::new(gpu[3 * i + 1][0], gpu[3 * i + 1][1], gpu[3 * i + 1][2]);
+        worst = worst.max(got.distance(want[i]));
+        worst_n = worst_n.max(got_n.distance(want_n[i]));
+    }
+    println!(
+        "shader on the plugin's buffers vs ffd_core: position {worst:.1e}, normal {worst_n:.1e}"
+    );
+    assert!(worst < 1e-5 && worst_n < 1e-4, "{worst} {worst_n}");
+
+    // And the CPU path, switched to, writes the same mesh into its copy.
+    app.world_mut().entity_mut(lattice).insert(FfdDeformOn::Cpu);
+    app.update();
+    let cpu = positions(&app, &mesh_handle(&app, mesh));
+    for i in 0..rest.len() {
+        let got = Vec3::new(gpu[3 * i][0], gpu[3 * i][1], gpu[3 * i][2]);
+        assert!(
+            got.distance(cpu[i]) < 1e-5,
+            "vertex {i}: {got} vs {}",
+            cpu[i]
+        );
+    }
+}
+
+#[test]
+fn the_bounds_are_the_rest_box_widened_by_the_displacements() {
+    let mut app = app();
+    let (lattice, mesh, _) = scene(&mut app, Transform::default());
+    let rest = *app.world().get::<Aabb>(mesh).unwrap();
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(3, 3, 3),
+        Vec3::new(0.0, 0.7, 0.0),
+    );
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(0, 0, 0),
+        Vec3::new(-0.25, 0.0, 0.0),
+    );
+    app.update();
+    let aabb = app.world().get::<Aabb>(mesh).unwrap();
+    let (min, max) = (Vec3::from(aabb.min()), Vec3::from(aabb.max()));
+    // Σ B = 1, B ≥ 0: every vertex moves by a convex mix of the displacements.
+    let want_min = Vec3::from(rest.min()) + Vec3::new(-0.25, 0.0, 0.0);
+    let want_max = Vec3::from(rest.max()) + Vec3::new(0.0, 0.7, 0.0);
+    assert!(
+        min.distance(want_min) < 1e-5 && max.distance(want_max) < 1e-5,
+        "{min} {max}"
+    );
+    let source = app
+        .world()
+        .get::<FfdMeshState>(mesh)
+        .unwrap()
+        .source()
+        .clone();
+    let deformed = predicted(&app, lattice, mesh, &positions(&app, &source));
+    assert!(
+        deformed
+            .iter()
+            .all(|p| p.cmpge(min - 1e-5).all() && p.cmple(max + 1e-5).all())
+    );
+}
+
+#[test]
+fn back_on_the_cpu_the_material_returns_and_the_copy_deforms() {
+    let mut app = app();
+    let (lattice, mesh, source) = scene(&mut app, skewed());
+    let red = app
+        .world()
+        .get::<MeshMaterial3d<FfdMaterial>>(mesh)
+        .map(|_| ());
+    assert!(red.is_some());
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(2, 3, 1),
+        Vec3::new(0.1, 0.5, 0.0),
+    );
+    app.update();
+    app.world_mut().entity_mut(lattice).remove::<FfdDeformOn>();
+    app.update();
+    let base = &app
+        .world()
+        .get::<MeshMaterial3d<StandardMaterial>>(mesh)
+        .unwrap()
+        .0;
+    let color = app
+        .world()
+        .resource::<Assets<StandardMaterial>>()
+        .get(base)
+        .unwrap()
+        .base_color;
+    assert_eq!(color, RED);
+    assert!(
+        app.world()
+            .get::<MeshMaterial3d<FfdMaterial>>(mesh)
+            .is_none()
+    );
+    let rest = positions(&app, &source);
+    let copy = mesh_handle(&app, mesh);
+    let want = predicted(&app, lattice, mesh, &rest);
+    let got = positions(&app, &copy);
+    assert!(bevy_ffd::testing::max_distance(&got, &want) < 1e-5);
+    // Bevy bounds the copy again.
+    let aabb = app.world().get::<Aabb>(mesh).unwrap();
+    let from_copy = app
+        .world()
+        .resource::<Assets<Mesh>>()
+        .get(&copy)
+        .unwrap()
+        .compute_aabb()
+        .unwrap();
+    assert_eq!(*aabb, from_copy);
+
+    // And to the GPU once more: the copy goes back to rest.
+    app.world_mut().entity_mut(mesh).insert(FfdDeformOn::Gpu);
+    app.update();
+    assert_eq!(positions(&app, &mesh_handle(&app, mesh)), rest);
+    assert!(
+        app.world()
+            .get::<MeshMaterial3d<FfdMaterial>>(mesh)
+            .is_some()
+    );
+}
+
+#[test]
+fn an_unbound_gpu_mesh_gets_its_mesh_and_material_back() {
+    let mut app = app();
+    let (_, mesh, source) = scene(&mut app, Transform::default());
+    app.world_mut().entity_mut(mesh).remove::<FfdTarget>();
+    app.update();
+    let e = app.world().entity(mesh);
+    assert_eq!(e.get::<Mesh3d>().unwrap().0, source);
+    assert!(e.get::<MeshMaterial3d<StandardMaterial>>().is_some());
+    assert!(e.get::<MeshMaterial3d<FfdMaterial>>().is_none());
+    assert!(e.get::<SimplifiedMesh>().is_none());
+}
+
+#[test]
+fn a_mesh_without_a_standard_material_stays_on_the_cpu() {
+    let mut app = app();
+    let source = app.world_mut().resource_mut::<Assets<Mesh>>().add(sphere());
+    let lattice = app
+        .world_mut()
+        .spawn((FfdLattice::new(UVec3::splat(2)), FfdDeformOn::Gpu))
+        .id();
+    let mesh = app
+        .world_mut()
+        .spawn((Mesh3d(source.clone()), FfdTarget(lattice)))
+        .id();
+    app.update();
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(2, 2, 2),
+        Vec3::new(0.0, 0.5, 0.0),
+    );
+    app.update();
+    assert!(
+        app.world()
+            .get::<MeshMaterial3d<FfdMaterial>>(mesh)
+            .is_none()
+    );
+    let want = predicted(&app, lattice, mesh, &positions(&app, &source));
+    let got = positions(&app, &mesh_handle(&app, mesh));
+    assert!(bevy_ffd::testing::max_distance(&got, &want) < 1e-5);
+}
+
+#[test]
+fn the_material_follows_edits_of_the_standard_material() {
+    let mut app = app();
+    let (_, mesh, _) = scene(&mut app, Transform::default());
+    let blue = Color::srgb(0.1, 0.2, 0.9);
+    let world = app.world_mut();
+    let ids: Vec<AssetId<StandardMaterial>> =
+        world.resource::<Assets<StandardMaterial>>().ids().collect();
+    for id in ids {
+        world
+            .resource_mut::<Assets<StandardMaterial>>()
+            .get_mut(id)
+            .unwrap()
+            .base_color = blue;
+    }
+    // Asset events are sent at the end of the frame: the next one copies the edit.
+    app.update();
+    app.update();
+    assert_eq!(shader_inputs(&app, mesh).0.base.base_color, blue);
+}
+
+/// A ray straight down through the lattice's top, in world space.
+fn ray_down(app: &mut App, mesh: Entity, camera: Entity) -> Ray3d {
+    let centre = app
+        .world()
+        .get::<GlobalTransform>(mesh)
+        .unwrap()
+        .translation();
+    let ray = Ray3d::new(centre + Vec3::new(0.0, 5.0, 0.0), Dir3::NEG_Y);
+    let mut map = RayMap::default();
+    map.map.insert(RayId::new(camera, PointerId::Mouse), ray);
+    app.insert_resource(map);
+    ray
+}
+
+#[test]
+fn rays_hit_the_deformed_surface() {
+    let mut app = app();
+    let (lattice, mesh, source) = scene(&mut app, Transform::default());
+    // Raise the whole top layer: the pole goes up.
+    for i in 0..4 {
+        for k in 0..4 {
+            move_point(
+                &mut app,
+                lattice,
+                UVec3::new(i, 3, k),
+                Vec3::new(0.0, 0.6, 0.0),
+            );
+        }
+    }
+    app.update();
+    assert!(
+        app.world().get::<SimplifiedMesh>(mesh).is_none(),
+        "no ray yet, no image"
+    );
+    let camera = app.world_mut().spawn_empty().id();
+    let ray = ray_down(&mut app, mesh, camera);
+    app.update();
+    assert!(app.world().get::<SimplifiedMesh>(mesh).is_some());
+    let hits = app
+        .world_mut()
+        .run_system_once(move |mut cast: MeshRayCast| {
+            cast.cast_ray(
+                ray,
+                &MeshRayCastSettings::default()
+                    .with_visibility(bevy::picking::mesh_picking::ray_cast::RayCastVisibility::Any),
+            )
+            .to_vec()
+        })
+        .unwrap();
+    let (entity, hit) = hits.first().expect("a hit");
+    assert_eq!(*entity, mesh);
+    // The sphere's north pole (a vertex on the ray), where the lattice put it.
+    let rest = positions(&app, &source);
+    let pole = rest
+        .iter()
+        .position(|p| p.distance(Vec3::Y) < 1e-6)
+        .unwrap();
+    let global = *app.world().get::<GlobalTransform>(mesh).unwrap();
+    let want = global.transform_point(predicted(&app, lattice, mesh, &rest)[pole]);
+    assert!(hit.point.distance(want) < 1e-4, "{} vs {want}", hit.point);
+    let at_rest = global.transform_point(Vec3::Y);
+    assert!(
+        want.y > at_rest.y + 0.5,
+        "the pole moved up: {want} vs {at_rest}"
+    );
+}
+
+#[test]
+fn the_image_is_deformed_only_when_a_ray_reaches_the_mesh_or_it_asks() {
+    let mut app = app();
+    let (lattice, mesh, _) = scene(&mut app, Transform::default());
+    let camera = app.world_mut().spawn_empty().id();
+    let mut map = RayMap::default();
+    // Far to the side of the lattice: misses the box.
+    let miss = Ray3d::new(Vec3::new(50.0, 0.0, 0.0), Dir3::Y);
+    map.map.insert(RayId::new(camera, PointerId::Mouse), miss);
+    app.insert_resource(map);
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(1, 1, 1),
+        Vec3::new(0.0, 0.2, 0.0),
+    );
+    app.update();
+    app.update();
+    assert!(app.world().get::<SimplifiedMesh>(mesh).is_none());
+    // With FfdCpuImage the image follows every change, rays or not.
+    app.world_mut().entity_mut(mesh).insert(FfdCpuImage);
+    app.update();
+    let image = app.world().get::<SimplifiedMesh>(mesh).unwrap().0.clone();
+    let source = app
+        .world()
+        .get::<FfdMeshState>(mesh)
+        .unwrap()
+        .source()
+        .clone();
+    let want = predicted(&app, lattice, mesh, &positions(&app, &source));
+    assert!(bevy_ffd::testing::max_distance(&positions(&app, &image), &want) < 1e-5);
+}

@@ -1,0 +1,133 @@
+//! `FFD_WGSL` run point by point in a compute shader, with the lattice bound exactly as
+//! `FfdMaterial` binds it (`MATERIAL_BINDINGS_WGSL`: two storage buffers). Needs a Vulkan
+//! adapter (Mesa's software driver is enough); without one, `run` says so with `None`.
+
+use bevy::math::Vec3;
+use bevy_ffd::gpu::{FFD_WGSL, MATERIAL_BINDINGS_WGSL};
+
+/// Per point: the deformed position with det(J), the cofactor normal of `NORMAL`, and
+/// J·TANGENT normalised (`ffd_tangent`).
+const ENTRY: &str = r#"
+@group(0) @binding(0) var<storage, read> points: array<vec4<f32>>;
+@group(0) @binding(1) var<storage, read_write> result: array<vec4<f32>>;
+
+@compute @workgroup_size(64)
+fn main(@builtin(global_invocation_id) id: vec3<u32>) {
+    let i = id.x;
+    if i >= arrayLength(&points) {
+        return;
+    }
+    let p = ffd_deform(ffd_lattice, points[i].xyz);
+    result[3u * i] = vec4(p.position, determinant(p.jacobian));
+    result[3u * i + 1u] = vec4(ffd_normal(p.jacobian, normalize(vec3(1.0, 2.0, 3.0))), 0.0);
+    result[3u * i + 2u] = ffd_tangent(p.jacobian, vec4(normalize(vec3(-2.0, 1.0, 0.5)), -1.0));
+}
+"#;
+
+/// The rest normal the entry point transforms.
+pub fn normal() -> Vec3 {
+    Vec3::new(1.0, 2.0, 3.0).normalize()
+}
+
+/// The rest tangent (w = −1) the entry point transforms.
+#[allow(dead_code)] // tests/wgsl.rs checks tangents, tests/gpu.rs does not
+pub fn tangent() -> Vec3 {
+    Vec3::new(-2.0, 1.0, 0.5).normalize()
+}
+
+/// The whole module: the material's bindings in group 0, the library, the entry point.
+pub fn source() -> String {
+    let bindings = MATERIAL_BINDINGS_WGSL
+        .lines()
+        .filter(|l| !l.starts_with("#define_import_path"))
+        .collect::<Vec<_>>()
+        .join("\n")
+        .replace("#{MATERIAL_BIND_GROUP}", "0");
+    // The entry point's own buffers go in group 0 beside the material's 100 and 101.
+    format!("{bindings}\n{FFD_WGSL}\n{ENTRY}")
+}
+
+/// Deforms `points` with the lattice in `lattice` (the 176-byte struct) and `control`
+/// (one vec4 per control point): three vec4s per point (see `ENTRY`). `None` without a
+/// Vulkan adapter.
+pub fn run(lattice: &[u8], control: &[u8], points: &[Vec3]) -> Option<Vec<[f32; 4]>> {
+    use wgpu::util::DeviceExt;
+    let instance = wgpu::Instance::new(&wgpu::InstanceDescriptor {
+        backends: wgpu::Backends::VULKAN,
+        ..Default::default()
+    });
+    let adapter = bevy::tasks::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+        force_fallback_adapter: false,
+        ..Default::default()
+    }))
+    .ok()?;
+    let (device, queue) =
+        bevy::tasks::block_on(adapter.request_device(&wgpu::DeviceDescriptor::default())).ok()?;
+    let buffer = |contents: &[u8], usage| {
+        device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: None,
+            contents,
+            usage,
+        })
+    };
+    let lattice = buffer(lattice, wgpu::BufferUsages::STORAGE);
+    let control = buffer(control, wgpu::BufferUsages::STORAGE);
+    let pts: Vec<[f32; 4]> = points.iter().map(|p| p.extend(1.0).to_array()).collect();
+    let input = buffer(bytemuck::cast_slice(&pts), wgpu::BufferUsages::STORAGE);
+    let size = (points.len() * 3 * 16) as u64;
+    let output = device.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size,
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        mapped_at_creation: false,
+    });
+    let readback = device.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("ffd"),
+        source: wgpu::ShaderSource::Wgsl(source().into()),
+    });
+    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: None,
+        layout: None,
+        module: &module,
+        entry_point: Some("main"),
+        compilation_options: Default::default(),
+        cache: None,
+    });
+    let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: None,
+        layout: &pipeline.get_bind_group_layout(0),
+        entries: &[
+            entry(0, &input),
+            entry(1, &output),
+            entry(100, &lattice),
+            entry(101, &control),
+        ],
+    });
+    let mut encoder = device.create_command_encoder(&Default::default());
+    {
+        let mut pass = encoder.begin_compute_pass(&Default::default());
+        pass.set_pipeline(&pipeline);
+        pass.set_bind_group(0, &bind, &[]);
+        pass.dispatch_workgroups(points.len().div_ceil(64) as u32, 1, 1);
+    }
+    encoder.copy_buffer_to_buffer(&output, 0, &readback, 0, size);
+    queue.submit([encoder.finish()]);
+    let slice = readback.slice(..);
+    slice.map_async(wgpu::MapMode::Read, |r| r.unwrap());
+    device.poll(wgpu::PollType::wait_indefinitely()).unwrap();
+    let data: Vec<[f32; 4]> = bytemuck::cast_slice(&slice.get_mapped_range()).to_vec();
+    Some(data)
+}
+
+fn entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
+    wgpu::BindGroupEntry {
+        binding,
+        resource: buffer.as_entire_binding(),
+    }
+}
