@@ -104,7 +104,9 @@ pub(crate) fn deform_meshes(
     mut warnings: ResMut<Warnings>,
     mut stats: ResMut<FfdStats>,
     mut diagnostics: Diagnostics,
+    mut clock: ResMut<crate::clock::Clock>,
 ) {
+    let _timed = clock.start();
     let Some(mut meshes) = meshes else {
         return;
     };

@@ -108,7 +108,9 @@ pub(crate) fn layout_lattices(
     meshes: Query<(&FfdMeshState, &GlobalTransform)>,
     mut points: Query<(&FfdControlPoint, &mut Transform, &mut FfdWeight)>,
     mut warnings: ResMut<Warnings>,
+    mut clock: ResMut<crate::clock::Clock>,
 ) {
+    let _timed = clock.start();
     for (entity, settings, mut state, children, lattice_to_world) in &mut lattices {
         let first = state.shape.is_none();
         let fitting = matches!(settings.frame, FfdFrame::Fit { .. });

@@ -62,6 +62,7 @@
 //! features it does not touch the renderer and builds without a window.
 #![warn(missing_docs)]
 
+mod clock;
 mod control_point;
 mod deform;
 #[cfg(feature = "draw")]
@@ -81,6 +82,7 @@ mod track;
 mod volume;
 mod warnings;
 
+pub use clock::FfdCpuTime;
 pub use control_point::{FfdControlPoint, FfdWeight};
 pub use deform::{FfdSettings, FfdStats};
 pub use ffd_core;
@@ -168,6 +170,8 @@ impl Plugin for FfdPlugin {
             .init_resource::<track::Pending>()
             .init_resource::<track::Reparented>()
             .init_resource::<FfdStats>()
+            .init_resource::<FfdCpuTime>()
+            .init_resource::<clock::Clock>()
             .insert_resource(self.settings.clone())
             .register_type::<FfdLattice>()
             .register_type::<FfdBasis>()
@@ -184,6 +188,7 @@ impl Plugin for FfdPlugin {
             .register_type::<FfdDeformOn>()
             .register_type::<FfdPose>()
             .register_type::<FfdStats>()
+            .register_type::<FfdCpuTime>()
             .register_type::<FfdSettings>()
             .register_diagnostic(Diagnostic::new(Self::DEFORM_TIME).with_suffix("ms"))
             .add_message::<AssetEvent<Mesh>>()
@@ -200,6 +205,7 @@ impl Plugin for FfdPlugin {
                     .after(TransformSystems::Propagate)
                     .before(AssetEventSystems),
             )
+            .add_systems(First, clock::publish)
             .add_systems(
                 PostUpdate,
                 (

@@ -89,7 +89,9 @@ pub(crate) fn simulate_springs(
         &mut FfdSpring,
         Ref<GlobalTransform>,
     )>,
+    mut clock: ResMut<crate::clock::Clock>,
 ) {
+    let _timed = clock.start();
     for (settings, mut state, mut spring, transform) in &mut lattices {
         let (Some(shape), Some(strength)) = (state.shape.as_ref(), strength(settings)) else {
             continue;

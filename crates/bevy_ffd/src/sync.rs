@@ -35,7 +35,9 @@ pub(crate) fn sync_control_points(
     points: Query<(Entity, &FfdControlPoint, &Transform, &FfdWeight)>,
     mut removed: RemovedComponents<FfdControlPoint>,
     mut warnings: ResMut<Warnings>,
+    mut clock: ResMut<crate::clock::Clock>,
 ) {
+    let _timed = clock.start();
     let dirty: HashSet<Entity> = changed.iter().map(ChildOf::parent).collect();
     let any_removed = removed.read().count() > 0;
     if dirty.is_empty() && !any_removed {

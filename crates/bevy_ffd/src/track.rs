@@ -73,7 +73,9 @@ pub(crate) fn track_targets(
     mut events: MessageReader<AssetEvent<Mesh>>,
     mut pending: ResMut<Pending>,
     mut warnings: ResMut<Warnings>,
+    mut clock: ResMut<crate::clock::Clock>,
 ) {
+    let _timed = clock.start();
     // Taken every frame, so the list never grows, even without mesh assets.
     let moved = if reparented.0.is_empty() {
         Vec::new()

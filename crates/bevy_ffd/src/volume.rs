@@ -68,7 +68,9 @@ pub(crate) fn keep_volume(
     bound: Query<(Entity, &FfdMeshState, Option<&VolumeRest>)>,
     meshes: Option<Res<Assets<Mesh>>>,
     mut warnings: ResMut<Warnings>,
+    mut clock: ResMut<crate::clock::Clock>,
 ) {
+    let _timed = clock.start();
     let Some(meshes) = meshes else {
         return;
     };

@@ -35,7 +35,8 @@ pub(crate) enum Problem {
     VolumeUnreachable,
     /// A mesh of the lattice folded through itself (det J ≤ 0).
     Folded,
-    /// `FfdDeformOn::Gpu` on a mesh without a usable `StandardMaterial`.
+    /// `FfdDeformOn::Gpu` on a mesh without a usable `StandardMaterial`, or skinned or
+    /// morphed.
     GpuMaterial,
 }
 

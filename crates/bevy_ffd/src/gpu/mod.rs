@@ -18,6 +18,8 @@ mod material;
 mod pick;
 #[cfg(feature = "gpu")]
 mod plugin;
+#[cfg(feature = "gpu")]
+mod render;
 
 #[cfg(feature = "gpu")]
 pub use material::{FfdExtension, FfdMaterial};

@@ -62,7 +62,9 @@ pub(crate) fn refresh_pick_meshes(
     mut meshes: ResMut<Assets<Mesh>>,
     mut commands: Commands,
     mut warnings: ResMut<Warnings>,
+    mut clock: ResMut<crate::clock::Clock>,
 ) {
+    let _timed = clock.start();
     let rays = rays.as_deref().map(|r| &r.map);
     for (entity, state, mut gpu, transform, aabb, always) in &mut targets {
         let gpu = &mut *gpu;

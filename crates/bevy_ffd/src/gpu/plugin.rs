@@ -3,8 +3,9 @@
 //! Reads: [`FfdDeformOn`] on meshes, targets and lattices; each lattice's shape and the
 //! mesh's place in it (as `FfdSystems::Deform` does); the mesh's `StandardMaterial`.
 //! Writes: per GPU mesh, its [`FfdMaterial`] and two storage buffers (only when the
-//! lattice's version or the mesh's place changed), its `Aabb` (from the control points),
-//! and [`FfdMeshState`]'s copy, put back at rest while the GPU draws it.
+//! lattice's version or the mesh's place changed: written into the renderer's buffers,
+//! see `render.rs`), its `Aabb` (from the control points), and [`FfdMeshState`]'s copy,
+//! put back at rest while the GPU draws it.
 
 use bevy::asset::AssetEvent;
 use bevy::asset::RenderAssetUsages;
@@ -15,11 +16,13 @@ use bevy::picking::PickingSystems;
 use bevy::picking::mesh_picking::ray_cast::SimplifiedMesh;
 use bevy::prelude::*;
 use bevy::render::RenderApp;
+use bevy::render::render_resource::BufferUsages;
 use bevy::render::storage::ShaderStorageBuffer;
 use ffd_core::Lattice;
 
 use super::material::{FfdExtension, FfdMaterial, add_shaders};
 use super::pick::{PickMesh, refresh_pick_meshes};
+use super::render::GpuUploads;
 use super::{FfdDeformOn, GpuLattice};
 use crate::FfdSystems;
 use crate::deform::{mesh_space_lattice, refresh_mesh_lattice};
@@ -57,7 +60,8 @@ pub enum FfdGpuSystems {
 
 impl Plugin for FfdGpuPlugin {
     fn build(&self, app: &mut App) {
-        app.register_type::<FfdDeformOn>()
+        app.init_resource::<GpuUploads>()
+            .register_type::<FfdDeformOn>()
             .register_type::<super::FfdCpuImage>()
             .init_asset::<ShaderStorageBuffer>()
             .init_asset::<StandardMaterial>()
@@ -86,6 +90,7 @@ impl Plugin for FfdGpuPlugin {
             .add_observer(return_on_unbind);
         if app.get_sub_app(RenderApp).is_some() {
             app.add_plugins(MaterialPlugin::<FfdMaterial>::default());
+            super::render::build(app);
             if let Some(mut shaders) = app.world_mut().get_resource_mut::<Assets<Shader>>() {
                 add_shaders(&mut shaders);
             }
@@ -107,9 +112,12 @@ pub(crate) struct GpuTarget {
     pub(super) local: Option<LocalLattice>,
     /// The lattice version last uploaded.
     pub(super) uploaded: Option<ShapeVersion>,
-    /// The buffers were replaced last frame: prepare the material again now. (The
+    /// The sizes of the two buffers as the renderer last made them: writes of the same
+    /// sizes go into those buffers, others make new ones.
+    buffer_sizes: (usize, usize),
+    /// The buffers were made anew last frame: prepare the material again now. (The
     /// renderer prepares materials and buffers in no set order, so a material prepared
-    /// in the frame of an upload may still bind the old buffer.)
+    /// in the frame of a new buffer may still bind the old one.)
     rebind: bool,
     pub(super) pick: PickMesh,
 }
@@ -143,7 +151,9 @@ fn switch_devices(
     mut materials: ResMut<Assets<FfdMaterial>>,
     mut buffers: ResMut<Assets<ShaderStorageBuffer>>,
     mut warnings: ResMut<Warnings>,
+    mut clock: ResMut<crate::clock::Clock>,
 ) {
+    let _timed = clock.start();
     let mut touched: Vec<Entity> = changed.iter().chain(removed.read()).collect();
     touched.sort_unstable();
     for (entity, mut state, gpu) in &mut states {
@@ -172,6 +182,18 @@ fn switch_devices(
                     });
                     continue;
                 };
+                // The vertex shaders do not skin or morph (the CPU path's copy does both).
+                let animated = meshes.get(&state.source).is_some_and(|m| {
+                    m.contains_attribute(Mesh::ATTRIBUTE_JOINT_INDEX) || m.has_morph_targets()
+                });
+                if animated {
+                    warnings.warn(entity, Problem::GpuMaterial, || {
+                        "skinned and morphed meshes are deformed on the CPU only; this one \
+                         stays there"
+                            .into()
+                    });
+                    continue;
+                }
                 warnings.resolve(entity, Problem::GpuMaterial);
                 // The GPU deforms the rest shape: put the copy back at rest.
                 if state.shown != Shown::Stale
@@ -181,9 +203,8 @@ fn switch_devices(
                 }
                 state.shown = Shown::Stale;
                 // Filled by `upload_lattices` in this frame; never bound empty.
-                let usage = RenderAssetUsages::default();
-                let lattice_buffer = buffers.add(ShaderStorageBuffer::new(&[0; 176], usage));
-                let control_buffer = buffers.add(ShaderStorageBuffer::new(&[0; 16], usage));
+                let lattice_buffer = buffers.add(new_buffer(176));
+                let control_buffer = buffers.add(new_buffer(16));
                 let material = materials.add(FfdMaterial {
                     base: base_material,
                     extension: FfdExtension {
@@ -204,6 +225,7 @@ fn switch_devices(
                             control_buffer,
                             local: None,
                             uploaded: None,
+                            buffer_sizes: (0, 0),
                             rebind: false,
                             pick: PickMesh::default(),
                         },
@@ -217,6 +239,13 @@ fn switch_devices(
             _ => {}
         }
     }
+}
+
+/// A storage buffer of `len` zero bytes that the renderer can also write into (`render`).
+fn new_buffer(len: usize) -> ShaderStorageBuffer {
+    let mut buffer = ShaderStorageBuffer::new(&vec![0; len], RenderAssetUsages::default());
+    buffer.buffer_description.usage |= BufferUsages::COPY_DST;
+    buffer
 }
 
 /// Takes the GPU path's components off `entity` and gives it back its material.
@@ -252,7 +281,9 @@ fn follow_base_materials(
     targets: Query<&GpuTarget>,
     std_materials: Res<Assets<StandardMaterial>>,
     mut materials: ResMut<Assets<FfdMaterial>>,
+    mut clock: ResMut<crate::clock::Clock>,
 ) {
+    let _timed = clock.start();
     let modified: Vec<AssetId<StandardMaterial>> = events
         .read()
         .filter_map(|e| match e {
@@ -289,8 +320,14 @@ fn upload_lattices(
     spaces: Spaces,
     mut buffers: ResMut<Assets<ShaderStorageBuffer>>,
     mut materials: ResMut<Assets<FfdMaterial>>,
+    mut uploads: ResMut<GpuUploads>,
     mut warnings: ResMut<Warnings>,
+    mut clock: ResMut<crate::clock::Clock>,
 ) {
+    let _timed = clock.start();
+    if !uploads.0.is_empty() {
+        uploads.0.clear();
+    }
     for (entity, state, mut gpu, transform, aabb) in &mut targets {
         let Ok((lattice_state, lattice_transform)) = lattices.get(state.lattice) else {
             continue;
@@ -339,16 +376,31 @@ fn upload_lattices(
         };
         refresh_mesh_lattice(&shape.effective, local.mesh_to_lattice, &mut local.lattice);
         let packed = GpuLattice::new(&local.lattice);
-        if let Some(b) = buffers.get_mut(&gpu.lattice_buffer) {
-            b.data = Some(packed.uniform);
+        let control = bytemuck::cast_slice(&packed.control).to_vec();
+        let sizes = (packed.uniform.len(), control.len());
+        for (handle, bytes) in [
+            (&gpu.lattice_buffer, packed.uniform),
+            (&gpu.control_buffer, control),
+        ] {
+            // Always listed: also supersedes a write still waiting in the render world.
+            uploads.0.push((handle.id(), bytes.clone()));
+            let asset = if sizes == gpu.buffer_sizes {
+                // Same sizes: the renderer writes into its buffers (see `render`).
+                buffers.get_mut_untracked(handle)
+            } else {
+                buffers.get_mut(handle)
+            };
+            if let Some(b) = asset {
+                b.data = Some(bytes);
+            }
         }
-        if let Some(b) = buffers.get_mut(&gpu.control_buffer) {
-            b.data = Some(bytemuck::cast_slice(&packed.control).to_vec());
+        if sizes != gpu.buffer_sizes {
+            // New buffers: the material is prepared again (and once more in the next
+            // frame: see `rebind`).
+            gpu.buffer_sizes = sizes;
+            let _ = materials.get_mut(&gpu.material);
+            gpu.rebind = true;
         }
-        // A modified material is prepared again, with the new buffers (and once more in
-        // the next frame: see `rebind`).
-        let _ = materials.get_mut(&gpu.material);
-        gpu.rebind = true;
         let (min, max) = local
             .lattice
             .deformed_bounds(state.rest.min, state.rest.max);

@@ -1,8 +1,8 @@
 // The forward vertex shader of bevy_ffd's StandardMaterial extension: Bevy's mesh vertex
 // shader (bevy_pbr/render/mesh.wgsl) with the free-form deformation applied to the rest
 // vertex in mesh space, before the model matrix, exactly as the CPU path writes it into
-// its copy: X' by eq. (3), n' ∝ cof(J)·n, t' ∝ J·t. Skinned and morphed meshes are not
-// deformed on the GPU (the CPU path handles them).
+// its copy: X' by eq. (3), n' ∝ cof(J)·n, t' ∝ J·t. Skinned and morphed meshes stay on
+// the CPU path (FfdGpuPlugin does not hand them over), so neither is handled here.
 #import bevy_pbr::{
     mesh_functions,
     forward_io::{Vertex, VertexOutput},

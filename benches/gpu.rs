@@ -1,0 +1,145 @@
+//! The CPU cost of the GPU path beside the CPU path's, in one run: whole frames of a
+//! headless app (`app.update()`, no renderer: what the plugin does on the CPU, without
+//! the drawing), when one control point moves.
+//!
+//! - one 1M-vertex mesh in a Bernstein 4×4×4 lattice: the CPU path re-deforms it
+//!   (incrementally: 1M is over the exact budget), the GPU path packs 64 control points;
+//! - 1,000 lattices each with a 325-vertex sphere, one point of each moving;
+//! - the idle frame of each scene, the floor every frame pays.
+//!
+//! Each case is timed twice: the whole frame (`frame`), and the plugin's own systems
+//! (`plugin_systems`: `FfdCpuTime`, the sum of what each of its systems measured around
+//! its own work).
+//!
+//! `cargo bench --bench gpu`
+
+use std::time::Duration;
+
+use bevy::ecs::schedule::{ExecutorKind, ScheduleLabel};
+use bevy::prelude::*;
+use bevy_ffd::FfdCpuTime;
+use bevy_ffd::prelude::*;
+use bevy_ffd::testing::{add_mesh, control_point, headless_app_with, point_cloud, sphere};
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+
+/// A headless app with both plugins, `lattices` lattices of `vertices`-vertex meshes, each
+/// deformed on `on`; the control point of each lattice that moves.
+fn scene(on: FfdDeformOn, lattices: usize, mesh: Mesh) -> (App, Vec<Entity>) {
+    let mut app = headless_app_with(FfdGpuPlugin);
+    // One thread: on two cores the multi-threaded executor's own overhead (≈0.5 ms a
+    // frame here) would hide what the frames differ by.
+    for label in [PreUpdate.intern(), Update.intern(), PostUpdate.intern()] {
+        app.edit_schedule(label, |s| {
+            s.set_executor_kind(ExecutorKind::SingleThreaded);
+        });
+    }
+    let handle = add_mesh(&mut app, mesh);
+    let material = app
+        .world_mut()
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial::default());
+    let mut roots = Vec::new();
+    for i in 0..lattices {
+        let at = Vec3::new((i % 32) as f32 * 3.0, 0.0, (i / 32) as f32 * 3.0);
+        let lattice = app
+            .world_mut()
+            .spawn((
+                FfdLattice::new(UVec3::splat(3)),
+                on,
+                Transform::from_translation(at),
+            ))
+            .id();
+        app.world_mut().spawn((
+            Mesh3d(handle.clone()),
+            MeshMaterial3d(material.clone()),
+            FfdTarget(lattice),
+            ChildOf(lattice),
+        ));
+        roots.push(lattice);
+    }
+    for _ in 0..3 {
+        app.update();
+    }
+    let points = roots
+        .into_iter()
+        .map(|l| control_point(&mut app, l, UVec3::new(3, 2, 1)))
+        .collect();
+    (app, points)
+}
+
+fn nudge(app: &mut App, points: &[Entity]) {
+    for &p in points {
+        app.world_mut()
+            .get_mut::<Transform>(p)
+            .unwrap()
+            .translation
+            .y += 1e-4;
+    }
+    app.update();
+}
+
+/// The plugin's own time (`FfdCpuTime`) over `iters` frames of `frame`.
+fn plugin_time(app: &mut App, iters: u64, mut frame: impl FnMut(&mut App)) -> Duration {
+    let mut total = Duration::ZERO;
+    for _ in 0..iters {
+        frame(app);
+        // Published at the start of the next frame.
+        app.world_mut().run_schedule(First);
+        total += app.world().resource::<FfdCpuTime>().last_frame;
+    }
+    total
+}
+
+fn one_big_mesh(c: &mut Criterion) {
+    let n = 1_000_000;
+    let mut g = c.benchmark_group("frame/1M_vertices");
+    g.throughput(Throughput::Elements(n as u64));
+    for (name, on) in [("cpu", FfdDeformOn::Cpu), ("gpu", FfdDeformOn::Gpu)] {
+        let (mut app, points) = scene(on, 1, point_cloud(n));
+        g.bench_function(BenchmarkId::new("one_point_moves/frame", name), |b| {
+            b.iter(|| nudge(&mut app, &points))
+        });
+        g.bench_function(
+            BenchmarkId::new("one_point_moves/plugin_systems", name),
+            |b| b.iter_custom(|iters| plugin_time(&mut app, iters, |app| nudge(app, &points))),
+        );
+        g.bench_function(BenchmarkId::new("idle/frame", name), |b| {
+            b.iter(|| app.update())
+        });
+        g.bench_function(BenchmarkId::new("idle/plugin_systems", name), |b| {
+            b.iter_custom(|iters| plugin_time(&mut app, iters, App::update))
+        });
+    }
+    g.finish();
+}
+
+fn many_lattices(c: &mut Criterion) {
+    let mut g = c.benchmark_group("frame/1000_lattices");
+    for (name, on) in [("cpu", FfdDeformOn::Cpu), ("gpu", FfdDeformOn::Gpu)] {
+        let (mut app, points) = scene(on, 1000, sphere());
+        g.bench_function(BenchmarkId::new("one_point_each_moves/frame", name), |b| {
+            b.iter(|| nudge(&mut app, &points))
+        });
+        g.bench_function(
+            BenchmarkId::new("one_point_each_moves/plugin_systems", name),
+            |b| b.iter_custom(|iters| plugin_time(&mut app, iters, |app| nudge(app, &points))),
+        );
+        g.bench_function(BenchmarkId::new("idle/frame", name), |b| {
+            b.iter(|| app.update())
+        });
+        g.bench_function(BenchmarkId::new("idle/plugin_systems", name), |b| {
+            b.iter_custom(|iters| plugin_time(&mut app, iters, App::update))
+        });
+    }
+    g.finish();
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default()
+        .sample_size(20)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(3));
+    targets = one_big_mesh, many_lattices
+}
+criterion_main!(benches);
