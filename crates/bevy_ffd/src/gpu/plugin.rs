@@ -306,7 +306,7 @@ fn follow_base_materials(
 
 /// Uploads the lattice of every GPU mesh whose lattice changed or that moved in it, and
 /// bounds the mesh.
-#[allow(clippy::type_complexity)]
+#[allow(clippy::type_complexity, clippy::too_many_arguments)]
 fn upload_lattices(
     mut commands: Commands,
     mut targets: Query<(
