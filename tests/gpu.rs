@@ -473,3 +473,25 @@ fn the_image_is_deformed_only_when_a_ray_reaches_the_mesh_or_it_asks() {
     let want = predicted(&app, lattice, mesh, &positions(&app, &source));
     assert!(bevy_ffd::testing::max_distance(&positions(&app, &image), &want) < 1e-5);
 }
+
+#[test]
+fn new_divisions_give_buffers_of_the_new_size() {
+    let mut app = app();
+    let (lattice, mesh, _) = scene(&mut app, Transform::default());
+    app.world_mut()
+        .get_mut::<FfdLattice>(lattice)
+        .unwrap()
+        .divisions = UVec3::new(1, 2, 3);
+    app.update();
+    let delta = Vec3::new(0.0, 0.3, -0.1);
+    move_point(&mut app, lattice, UVec3::new(1, 2, 3), delta);
+    app.update();
+    let (_, uniform, control) = shader_inputs(&app, mesh);
+    // (l, m, n, rational) after X0 and the two 3×3 matrices (16 + 48 + 48 bytes).
+    let divisions: &[u32] = bytemuck::cast_slice(&uniform[112..128]);
+    assert_eq!(divisions, [1, 2, 3, 0]);
+    let control: &[[f32; 4]] = bytemuck::cast_slice(&control);
+    assert_eq!(control.len(), 2 * 3 * 4);
+    let moved = control[(3 + 2) * 4 + 3];
+    assert!(Vec3::new(moved[0], moved[1], moved[2]).distance(delta) < 1e-6);
+}

@@ -17,6 +17,7 @@ use bevy::picking::mesh_picking::ray_cast::SimplifiedMesh;
 use bevy::prelude::*;
 use bevy::render::RenderApp;
 use bevy::render::render_resource::BufferUsages;
+use bevy::render::renderer::RenderDevice;
 use bevy::render::storage::ShaderStorageBuffer;
 use ffd_core::Lattice;
 
@@ -98,7 +99,29 @@ impl Plugin for FfdGpuPlugin {
             app.init_asset::<FfdMaterial>();
         }
     }
+
+    fn finish(&self, app: &mut App) {
+        let Some(render_app) = app.get_sub_app(RenderApp) else {
+            return;
+        };
+        let Some(device) = render_app.world().get_resource::<RenderDevice>() else {
+            return;
+        };
+        // The material binds two storage buffers to the vertex stage.
+        if device.limits().max_storage_buffers_per_shader_stage < 2 {
+            warn!(
+                "bevy_ffd: this renderer has no storage buffers in vertex shaders (WebGL2?): \
+                 FfdDeformOn::Gpu meshes are deformed on the CPU"
+            );
+            app.insert_resource(NoStorageInVertex);
+        }
+    }
 }
+
+/// The renderer cannot read storage buffers in vertex shaders (WebGL2): every mesh stays
+/// on the CPU.
+#[derive(Resource)]
+struct NoStorageInVertex;
 
 /// A mesh drawn by the GPU path.
 #[derive(Component)]
@@ -150,10 +173,14 @@ fn switch_devices(
     std_materials: Res<Assets<StandardMaterial>>,
     mut materials: ResMut<Assets<FfdMaterial>>,
     mut buffers: ResMut<Assets<ShaderStorageBuffer>>,
+    no_storage: Option<Res<NoStorageInVertex>>,
     mut warnings: ResMut<Warnings>,
     mut clock: ResMut<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
+    if no_storage.is_some() {
+        return; // said once, in `finish`
+    }
     let mut touched: Vec<Entity> = changed.iter().chain(removed.read()).collect();
     touched.sort_unstable();
     for (entity, mut state, gpu) in &mut states {
