@@ -172,12 +172,14 @@ fn the_shader_on_the_plugins_buffers_gives_the_cpu_paths_mesh() {
         Vec3::new(-0.3, 0.1, 0.2),
     );
     app.update();
-    let (_, uniform, control) = shader_inputs(&app, mesh);
+    let (material, uniform, control) = shader_inputs(&app, mesh);
+    // A Bernstein 4×4×4 lattice: cubic on every axis, 4 terms.
+    assert_eq!(material.extension.terms, 4);
     let rest = positions(&app, &source);
     let want = predicted(&app, lattice, mesh, &rest);
     let n = vec![compute::normal(); rest.len()];
     let want_n = predicted_normals(&app, lattice, mesh, &rest, &n);
-    let Some(gpu) = compute::run(&uniform, &control, &rest) else {
+    let Some(gpu) = compute::run(material.extension.terms, &uniform, &control, &rest) else {
         println!("no Vulkan adapter: the compute readback is skipped");
         return;
     };
@@ -494,4 +496,69 @@ fn new_divisions_give_buffers_of_the_new_size() {
     assert_eq!(control.len(), 2 * 3 * 4);
     let moved = control[(3 + 2) * 4 + 3];
     assert!(Vec3::new(moved[0], moved[1], moved[2]).distance(delta) < 1e-6);
+}
+
+#[test]
+fn a_new_standard_material_on_a_gpu_mesh_is_drawn_with_it() {
+    let mut app = app();
+    let (lattice, mesh, _) = scene(&mut app, Transform::default());
+    let blue = Color::srgb(0.1, 0.2, 0.9);
+    let handle = app
+        .world_mut()
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial::from_color(blue));
+    app.world_mut()
+        .entity_mut(mesh)
+        .insert(MeshMaterial3d(handle.clone()));
+    app.update();
+    assert!(
+        app.world()
+            .get::<MeshMaterial3d<StandardMaterial>>(mesh)
+            .is_none()
+    );
+    assert_eq!(shader_inputs(&app, mesh).0.base.base_color, blue);
+    // Back on the CPU, that material is the mesh's.
+    app.world_mut().entity_mut(lattice).insert(FfdDeformOn::Cpu);
+    app.update();
+    let now = &app
+        .world()
+        .get::<MeshMaterial3d<StandardMaterial>>(mesh)
+        .unwrap()
+        .0;
+    assert_eq!(*now, handle);
+}
+
+#[test]
+fn a_mesh_whose_material_is_loading_goes_to_the_gpu_when_it_arrives() {
+    let mut app = app();
+    let source = app.world_mut().resource_mut::<Assets<Mesh>>().add(sphere());
+    let handle = app
+        .world_mut()
+        .resource_mut::<Assets<StandardMaterial>>()
+        .reserve_handle();
+    let lattice = app
+        .world_mut()
+        .spawn((FfdLattice::new(UVec3::splat(2)), FfdDeformOn::Gpu))
+        .id();
+    let mesh = app
+        .world_mut()
+        .spawn((
+            Mesh3d(source),
+            MeshMaterial3d(handle.clone()),
+            FfdTarget(lattice),
+        ))
+        .id();
+    app.update();
+    app.update();
+    assert!(
+        app.world()
+            .get::<MeshMaterial3d<FfdMaterial>>(mesh)
+            .is_none()
+    );
+    app.world_mut()
+        .resource_mut::<Assets<StandardMaterial>>()
+        .insert(&handle, StandardMaterial::from_color(RED))
+        .unwrap();
+    app.update();
+    assert_eq!(shader_inputs(&app, mesh).0.base.base_color, RED);
 }

@@ -12,16 +12,18 @@ mod compute;
 
 #[test]
 fn the_wgsl_parses_and_validates() {
-    let source = compute::source();
-    let module = naga::front::wgsl::parse_str(&source).unwrap_or_else(|e| {
-        panic!("{}", e.emit_to_string(&source));
-    });
-    naga::valid::Validator::new(
-        naga::valid::ValidationFlags::all(),
-        naga::valid::Capabilities::all(),
-    )
-    .validate(&module)
-    .unwrap_or_else(|e| panic!("{}", e.emit_to_string(&source)));
+    for terms in [4, 8, 16, 65] {
+        let source = compute::source(terms);
+        let module = naga::front::wgsl::parse_str(&source).unwrap_or_else(|e| {
+            panic!("{}", e.emit_to_string(&source));
+        });
+        naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::all(),
+        )
+        .validate(&module)
+        .unwrap_or_else(|e| panic!("{}", e.emit_to_string(&source)));
+    }
 }
 
 /// Lattices covering the bases, a rational one, and both outside policies.
@@ -114,7 +116,8 @@ fn the_wgsl_deforms_like_ffd_core() {
             .collect();
         let packed = GpuLattice::new(lattice);
         let control = bytemuck::cast_slice(&packed.control);
-        let Some(gpu) = compute::run(&packed.uniform, control, &points) else {
+        // Arrays as short as the lattice allows, as the material has them.
+        let Some(gpu) = compute::run(packed.terms, &packed.uniform, control, &points) else {
             println!("no Vulkan adapter: the compute readback is skipped (naga still validates)");
             return;
         };

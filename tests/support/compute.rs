@@ -35,22 +35,24 @@ pub fn tangent() -> Vec3 {
     Vec3::new(-2.0, 1.0, 0.5).normalize()
 }
 
-/// The whole module: the material's bindings in group 0, the library, the entry point.
-pub fn source() -> String {
+/// The whole module for arrays of `terms` entries (`GpuLattice::terms`, or 65 for any
+/// lattice): the material's bindings in group 0, the library, the entry point.
+pub fn source(terms: u32) -> String {
     let bindings = MATERIAL_BINDINGS_WGSL
         .lines()
         .filter(|l| !l.starts_with("#define_import_path"))
         .collect::<Vec<_>>()
         .join("\n")
-        .replace("#{MATERIAL_BIND_GROUP}", "0");
+        .replace("#{MATERIAL_BIND_GROUP}", "0")
+        .replace("#{FFD_MAX_TERMS}", &terms.to_string());
     // The entry point's own buffers go in group 0 beside the material's 100 and 101.
     format!("{bindings}\n{FFD_WGSL}\n{ENTRY}")
 }
 
 /// Deforms `points` with the lattice in `lattice` (the 176-byte struct) and `control`
-/// (one vec4 per control point): three vec4s per point (see `ENTRY`). `None` without a
-/// Vulkan adapter.
-pub fn run(lattice: &[u8], control: &[u8], points: &[Vec3]) -> Option<Vec<[f32; 4]>> {
+/// (one vec4 per control point), with arrays of `terms` entries: three vec4s per point
+/// (see `ENTRY`). `None` without a Vulkan adapter.
+pub fn run(terms: u32, lattice: &[u8], control: &[u8], points: &[Vec3]) -> Option<Vec<[f32; 4]>> {
     use wgpu::util::DeviceExt;
     let instance = wgpu::Instance::new(&wgpu::InstanceDescriptor {
         backends: wgpu::Backends::VULKAN,
@@ -89,7 +91,7 @@ pub fn run(lattice: &[u8], control: &[u8], points: &[Vec3]) -> Option<Vec<[f32; 
     });
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some("ffd"),
-        source: wgpu::ShaderSource::Wgsl(source().into()),
+        source: wgpu::ShaderSource::Wgsl(source(terms).into()),
     });
     let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
         label: None,

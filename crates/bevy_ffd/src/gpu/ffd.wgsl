@@ -9,7 +9,9 @@
 // - rational: (w·P, w) with the weights divided by the largest, and X_ffd = Σ w·B·P / Σ w·B.
 // Strength is applied to the control points before upload. The including shader declares
 // `var<storage, read> ffd_control: array<vec4<f32>>` (WGSL functions cannot take a
-// runtime-sized array). `bevy_ffd::gpu::GpuLattice` packs both from an `ffd_core::Lattice`,
+// runtime-sized array) and `const FFD_MAX_TERMS: u32`, the most basis functions non-zero
+// on one axis (degree + 1; 65 covers every lattice): the per-axis arrays are that long,
+// so a cubic lattice's shader keeps 4 entries an axis, not 65. `bevy_ffd::gpu::GpuLattice` packs both from an `ffd_core::Lattice`,
 // and `tests/wgsl.rs` checks this file against ffd_core point by point.
 
 struct FfdLattice {
@@ -28,15 +30,13 @@ struct FfdLattice {
     tolerance: vec4<f32>,
 }
 
-const FFD_MAX_TERMS: u32 = 65u;
-
 // The basis functions of one axis that are non-zero at s: entry r belongs to control
 // index first + r.
 struct FfdAxis {
     first: u32,
     count: u32,
-    value: array<f32, 65>,
-    derivative: array<f32, 65>,
+    value: array<f32, FFD_MAX_TERMS>,
+    derivative: array<f32, FFD_MAX_TERMS>,
 }
 
 // Knot i of the clamped uniform knot vector: p + 1 zeros, even interior knots, p + 1 ones.
@@ -52,8 +52,8 @@ fn ffd_axis(p: u32, spans: u32, s: f32) -> FfdAxis {
     let span = cell + p;
     a.first = cell;
     a.count = p + 1u;
-    var left: array<f32, 65>;
-    var right: array<f32, 65>;
+    var left: array<f32, FFD_MAX_TERMS>;
+    var right: array<f32, FFD_MAX_TERMS>;
     a.value[0] = 1.0;
     for (var j = 1u; j <= p; j++) {
         if j == p {

@@ -2,11 +2,16 @@
 //! whose vertex and prepass shaders apply the lattice (`vertex.wgsl`, `prepass.wgsl`).
 
 use bevy::asset::uuid_handle;
-use bevy::pbr::{ExtendedMaterial, MaterialExtension};
+use bevy::mesh::MeshVertexBufferLayoutRef;
+use bevy::pbr::{
+    ExtendedMaterial, MaterialExtension, MaterialExtensionKey, MaterialExtensionPipeline,
+};
 use bevy::prelude::*;
-use bevy::render::render_resource::AsBindGroup;
+use bevy::render::render_resource::{
+    AsBindGroup, RenderPipelineDescriptor, SpecializedMeshPipelineError,
+};
 use bevy::render::storage::ShaderStorageBuffer;
-use bevy::shader::ShaderRef;
+use bevy::shader::{ShaderDefVal, ShaderRef};
 
 /// A `StandardMaterial` drawn on a mesh deformed by its lattice in the vertex shader.
 /// [`FfdGpuPlugin`](super::FfdGpuPlugin) makes one per GPU-deformed mesh from the
@@ -14,8 +19,10 @@ use bevy::shader::ShaderRef;
 pub type FfdMaterial = ExtendedMaterial<StandardMaterial, FfdExtension>;
 
 /// The lattice of one mesh, as the vertex shader reads it: the two buffers of
-/// [`GpuLattice`](super::GpuLattice), in the mesh's own space.
-#[derive(Asset, AsBindGroup, Reflect, Debug, Clone, Default)]
+/// [`GpuLattice`](super::GpuLattice), in the mesh's own space, and the length of the
+/// shader's per-axis arrays.
+#[derive(Asset, AsBindGroup, Reflect, Debug, Clone)]
+#[bind_group_data(FfdExtensionKey)]
 pub struct FfdExtension {
     /// The `FfdLattice` struct of `ffd.wgsl` (176 bytes).
     #[storage(100, read_only, visibility(vertex))]
@@ -23,6 +30,35 @@ pub struct FfdExtension {
     /// One vec4 per control point.
     #[storage(101, read_only, visibility(vertex))]
     pub control: Handle<ShaderStorageBuffer>,
+    /// `FFD_MAX_TERMS` ([`GpuLattice::terms`](super::GpuLattice::terms)): each value is
+    /// its own pipeline.
+    pub terms: u32,
+}
+
+impl Default for FfdExtension {
+    fn default() -> Self {
+        Self {
+            lattice: Handle::default(),
+            control: Handle::default(),
+            terms: 65, // every lattice fits
+        }
+    }
+}
+
+/// What an [`FfdExtension`]'s pipelines are specialised on.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct FfdExtensionKey {
+    /// `FFD_MAX_TERMS`.
+    pub terms: u32,
+}
+
+impl From<&FfdExtension> for FfdExtensionKey {
+    fn from(extension: &FfdExtension) -> Self {
+        Self {
+            terms: extension.terms,
+        }
+    }
 }
 
 /// `bevy_ffd::deform`: the material's lattice bindings and `ffd.wgsl`.
@@ -42,6 +78,20 @@ impl MaterialExtension for FfdExtension {
 
     fn deferred_vertex_shader() -> ShaderRef {
         PREPASS_SHADER.into()
+    }
+
+    fn specialize(
+        _pipeline: &MaterialExtensionPipeline,
+        descriptor: &mut RenderPipelineDescriptor,
+        _layout: &MeshVertexBufferLayoutRef,
+        key: MaterialExtensionKey<Self>,
+    ) -> Result<(), SpecializedMeshPipelineError> {
+        // The forward, prepass and shadow pipelines all import bevy_ffd::deform.
+        descriptor.vertex.shader_defs.push(ShaderDefVal::UInt(
+            "FFD_MAX_TERMS".into(),
+            key.bind_group_data.terms,
+        ));
+        Ok(())
     }
 }
 

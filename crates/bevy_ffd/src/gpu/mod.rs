@@ -20,6 +20,8 @@ mod pick;
 mod plugin;
 #[cfg(feature = "gpu")]
 mod render;
+#[cfg(feature = "gpu")]
+mod switch;
 
 #[cfg(feature = "gpu")]
 pub use material::{FfdExtension, FfdMaterial};
@@ -54,7 +56,8 @@ pub const FFD_WGSL: &str = include_str!("ffd.wgsl");
 
 /// The bindings [`FfdMaterial`](self) declares for [`FFD_WGSL`] (`ffd_lattice` at 100,
 /// `ffd_control` at 101, both storage buffers in the material's bind group
-/// `#{MATERIAL_BIND_GROUP}`), with the module's `#define_import_path bevy_ffd::deform`.
+/// `#{MATERIAL_BIND_GROUP}`) and its `FFD_MAX_TERMS` (the shader def `#{FFD_MAX_TERMS}`,
+/// [`GpuLattice::terms`]), with the module's `#define_import_path bevy_ffd::deform`.
 /// Prepended to `FFD_WGSL`, they make the module the vertex shaders import.
 pub const MATERIAL_BINDINGS_WGSL: &str = include_str!("bindings.wgsl");
 
@@ -67,6 +70,9 @@ pub struct GpuLattice {
     /// One vec4 per control point: (P − P_rest, 0), or (w·P, w) with the weights divided by
     /// the largest for a rational lattice (as the CPU kernel does).
     pub control: Vec<[f32; 4]>,
+    /// The `FFD_MAX_TERMS` this lattice needs: the largest degree + 1 over the axes,
+    /// rounded up to 4, 8, 16 or 65 (few shader variants, none too short).
+    pub terms: u32,
 }
 
 impl GpuLattice {
@@ -129,9 +135,15 @@ impl GpuLattice {
                     .collect()
             }
         };
+        let most = (0..3).map(|a| bases[a].degree(d[a]) + 1).max().unwrap_or(1);
+        let terms = [4, 8, 16, 65]
+            .into_iter()
+            .find(|t| *t >= most)
+            .unwrap_or(65);
         Self {
             uniform: u,
             control,
+            terms,
         }
     }
 }

@@ -1,34 +1,30 @@
-//! `FfdGpuPlugin`: handing meshes to the vertex shader and back, and uploading lattices.
+//! `FfdGpuPlugin`, and `FfdGpuSystems::Upload`: uploading lattices. (Switching is in
+//! `switch.rs`, picking in `pick.rs`, the render world's writes in `render.rs`.)
 //!
-//! Reads: [`FfdDeformOn`] on meshes, targets and lattices; each lattice's shape and the
-//! mesh's place in it (as `FfdSystems::Deform` does); the mesh's `StandardMaterial`.
+//! Reads: each GPU mesh's lattice shape and its place in it (as `FfdSystems::Deform`
+//! does); the `StandardMaterial` it was made from.
 //! Writes: per GPU mesh, its [`FfdMaterial`] and two storage buffers (only when the
 //! lattice's version or the mesh's place changed: written into the renderer's buffers,
-//! see `render.rs`), its `Aabb` (from the control points), and [`FfdMeshState`]'s copy,
-//! put back at rest while the GPU draws it.
+//! see `render.rs`), and its `Aabb` (from the control points).
 
 use bevy::asset::AssetEvent;
-use bevy::asset::RenderAssetUsages;
 use bevy::camera::primitives::Aabb;
-use bevy::camera::visibility::NoAutoAabb;
 use bevy::math::Affine3A;
 use bevy::picking::PickingSystems;
-use bevy::picking::mesh_picking::ray_cast::SimplifiedMesh;
 use bevy::prelude::*;
 use bevy::render::RenderApp;
-use bevy::render::render_resource::BufferUsages;
 use bevy::render::renderer::RenderDevice;
 use bevy::render::storage::ShaderStorageBuffer;
 use ffd_core::Lattice;
 
-use super::material::{FfdExtension, FfdMaterial, add_shaders};
+use super::material::{FfdMaterial, add_shaders};
 use super::pick::{PickMesh, refresh_pick_meshes};
 use super::render::GpuUploads;
+use super::switch::{NewMeshStates, record_new_state, return_on_unbind, switch_devices};
 use super::{FfdDeformOn, GpuLattice};
 use crate::FfdSystems;
 use crate::deform::{mesh_space_lattice, refresh_mesh_lattice};
-use crate::mesh_io::make_copy;
-use crate::protocol::{FfdLatticeState, FfdMeshState, LayoutId, ShapeVersion, Shown};
+use crate::protocol::{FfdLatticeState, FfdMeshState, LayoutId, ShapeVersion};
 use crate::space::Spaces;
 use crate::warnings::{Problem, Warnings};
 
@@ -62,6 +58,7 @@ pub enum FfdGpuSystems {
 impl Plugin for FfdGpuPlugin {
     fn build(&self, app: &mut App) {
         app.init_resource::<GpuUploads>()
+            .init_resource::<NewMeshStates>()
             .register_type::<FfdDeformOn>()
             .register_type::<super::FfdCpuImage>()
             .init_asset::<ShaderStorageBuffer>()
@@ -88,7 +85,8 @@ impl Plugin for FfdGpuPlugin {
                 ),
             )
             .add_systems(PreUpdate, refresh_pick_meshes.in_set(FfdGpuSystems::Pick))
-            .add_observer(return_on_unbind);
+            .add_observer(return_on_unbind)
+            .add_observer(record_new_state);
         if app.get_sub_app(RenderApp).is_some() {
             app.add_plugins(MaterialPlugin::<FfdMaterial>::default());
             super::render::build(app);
@@ -121,27 +119,27 @@ impl Plugin for FfdGpuPlugin {
 /// The renderer cannot read storage buffers in vertex shaders (WebGL2): every mesh stays
 /// on the CPU.
 #[derive(Resource)]
-struct NoStorageInVertex;
+pub(super) struct NoStorageInVertex;
 
 /// A mesh drawn by the GPU path.
 #[derive(Component)]
 pub(crate) struct GpuTarget {
     /// The user's material, put back when the mesh returns to the CPU.
-    base: Handle<StandardMaterial>,
-    material: Handle<FfdMaterial>,
-    lattice_buffer: Handle<ShaderStorageBuffer>,
-    control_buffer: Handle<ShaderStorageBuffer>,
+    pub(super) base: Handle<StandardMaterial>,
+    pub(super) material: Handle<FfdMaterial>,
+    pub(super) lattice_buffer: Handle<ShaderStorageBuffer>,
+    pub(super) control_buffer: Handle<ShaderStorageBuffer>,
     /// The lattice in mesh space, for the layout and place it was made for.
     pub(super) local: Option<LocalLattice>,
     /// The lattice version last uploaded.
     pub(super) uploaded: Option<ShapeVersion>,
     /// The sizes of the two buffers as the renderer last made them: writes of the same
     /// sizes go into those buffers, others make new ones.
-    buffer_sizes: (usize, usize),
+    pub(super) buffer_sizes: (usize, usize),
     /// The buffers were made anew last frame: prepare the material again now. (The
     /// renderer prepares materials and buffers in no set order, so a material prepared
     /// in the frame of a new buffer may still bind the old one.)
-    rebind: bool,
+    pub(super) rebind: bool,
     pub(super) pick: PickMesh,
 }
 
@@ -150,156 +148,6 @@ pub(super) struct LocalLattice {
     pub(super) layout: LayoutId,
     pub(super) mesh_to_lattice: Affine3A,
     pub(super) lattice: Lattice,
-}
-
-/// What a mesh should be deformed on: its own setting, its target's, its lattice's.
-fn wanted(state: &FfdMeshState, entity: Entity, modes: &Query<&FfdDeformOn>) -> FfdDeformOn {
-    [entity, state.root, state.lattice]
-        .into_iter()
-        .find_map(|e| modes.get(e).ok().copied())
-        .unwrap_or_default()
-}
-
-/// Hands meshes whose wanted device changed to the GPU or back to the CPU.
-#[allow(clippy::too_many_arguments)]
-fn switch_devices(
-    mut commands: Commands,
-    mut states: Query<(Entity, &mut FfdMeshState, Option<&GpuTarget>)>,
-    changed: Query<Entity, Changed<FfdDeformOn>>,
-    mut removed: RemovedComponents<FfdDeformOn>,
-    modes: Query<&FfdDeformOn>,
-    standard: Query<&MeshMaterial3d<StandardMaterial>>,
-    mut meshes: ResMut<Assets<Mesh>>,
-    std_materials: Res<Assets<StandardMaterial>>,
-    mut materials: ResMut<Assets<FfdMaterial>>,
-    mut buffers: ResMut<Assets<ShaderStorageBuffer>>,
-    no_storage: Option<Res<NoStorageInVertex>>,
-    mut warnings: ResMut<Warnings>,
-    mut clock: ResMut<crate::clock::Clock>,
-) {
-    let _timed = clock.start();
-    if no_storage.is_some() {
-        return; // said once, in `finish`
-    }
-    let mut touched: Vec<Entity> = changed.iter().chain(removed.read()).collect();
-    touched.sort_unstable();
-    for (entity, mut state, gpu) in &mut states {
-        let relevant = state.is_added()
-            || [entity, state.root, state.lattice]
-                .iter()
-                .any(|e| touched.binary_search(e).is_ok());
-        if !relevant {
-            continue;
-        }
-        match (wanted(&state, entity, &modes), gpu) {
-            (FfdDeformOn::Gpu, None) => {
-                let Some(base) = standard.get(entity).ok().map(|m| m.0.clone()) else {
-                    warnings.warn(entity, Problem::GpuMaterial, || {
-                        "FfdDeformOn::Gpu needs a MeshMaterial3d<StandardMaterial> on the \
-                         mesh; it stays on the CPU"
-                            .into()
-                    });
-                    continue;
-                };
-                let Some(base_material) = std_materials.get(&base).cloned() else {
-                    warnings.warn(entity, Problem::GpuMaterial, || {
-                        "the mesh's StandardMaterial is not in Assets<StandardMaterial>; \
-                         it stays on the CPU"
-                            .into()
-                    });
-                    continue;
-                };
-                // The vertex shaders do not skin or morph (the CPU path's copy does both).
-                let animated = meshes.get(&state.source).is_some_and(|m| {
-                    m.contains_attribute(Mesh::ATTRIBUTE_JOINT_INDEX) || m.has_morph_targets()
-                });
-                if animated {
-                    warnings.warn(entity, Problem::GpuMaterial, || {
-                        "skinned and morphed meshes are deformed on the CPU only; this one \
-                         stays there"
-                            .into()
-                    });
-                    continue;
-                }
-                warnings.resolve(entity, Problem::GpuMaterial);
-                // The GPU deforms the rest shape: put the copy back at rest.
-                if state.shown != Shown::Stale
-                    && let Some(source) = meshes.get(&state.source).map(make_copy)
-                {
-                    let _ = meshes.insert(&state.copy, source);
-                }
-                state.shown = Shown::Stale;
-                // Filled by `upload_lattices` in this frame; never bound empty.
-                let lattice_buffer = buffers.add(new_buffer(176));
-                let control_buffer = buffers.add(new_buffer(16));
-                let material = materials.add(FfdMaterial {
-                    base: base_material,
-                    extension: FfdExtension {
-                        lattice: lattice_buffer.clone(),
-                        control: control_buffer.clone(),
-                    },
-                });
-                commands
-                    .entity(entity)
-                    .remove::<MeshMaterial3d<StandardMaterial>>()
-                    .insert((
-                        MeshMaterial3d(material.clone()),
-                        NoAutoAabb,
-                        GpuTarget {
-                            base,
-                            material,
-                            lattice_buffer,
-                            control_buffer,
-                            local: None,
-                            uploaded: None,
-                            buffer_sizes: (0, 0),
-                            rebind: false,
-                            pick: PickMesh::default(),
-                        },
-                    ));
-            }
-            (FfdDeformOn::Cpu, Some(gpu)) => {
-                // The CPU rewrites the copy in this frame, and Bevy bounds it again.
-                state.shown = Shown::Stale;
-                return_to_cpu(&mut commands, entity, gpu.base.clone());
-            }
-            _ => {}
-        }
-    }
-}
-
-/// A storage buffer of `len` zero bytes that the renderer can also write into (`render`).
-fn new_buffer(len: usize) -> ShaderStorageBuffer {
-    let mut buffer = ShaderStorageBuffer::new(&vec![0; len], RenderAssetUsages::default());
-    buffer.buffer_description.usage |= BufferUsages::COPY_DST;
-    buffer
-}
-
-/// Takes the GPU path's components off `entity` and gives it back its material.
-fn return_to_cpu(commands: &mut Commands, entity: Entity, base: Handle<StandardMaterial>) {
-    commands.queue(move |world: &mut World| {
-        let Ok(mut e) = world.get_entity_mut(entity) else {
-            return;
-        };
-        e.remove::<(
-            GpuTarget,
-            NoAutoAabb,
-            SimplifiedMesh,
-            MeshMaterial3d<FfdMaterial>,
-        )>()
-        .insert(MeshMaterial3d(base));
-    });
-}
-
-/// A GPU mesh that is unbound gets its own material back.
-fn return_on_unbind(
-    event: On<Remove, FfdMeshState>,
-    gpu: Query<&GpuTarget>,
-    mut commands: Commands,
-) {
-    if let Ok(target) = gpu.get(event.entity) {
-        return_to_cpu(&mut commands, event.entity, target.base.clone());
-    }
 }
 
 /// Keeps each GPU mesh's material in step with the `StandardMaterial` it was made from.
@@ -420,6 +268,13 @@ fn upload_lattices(
             if let Some(b) = asset {
                 b.data = Some(bytes);
             }
+        }
+        if let Some(m) = materials.get(&gpu.material)
+            && m.extension.terms != packed.terms
+            && let Some(m) = materials.get_mut(&gpu.material)
+        {
+            // Another pipeline, with arrays as long as this lattice needs.
+            m.extension.terms = packed.terms;
         }
         if sizes != gpu.buffer_sizes {
             // New buffers: the material is prepared again (and once more in the next

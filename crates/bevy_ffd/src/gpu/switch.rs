@@ -1,0 +1,247 @@
+//! `FfdGpuSystems::Switch`: handing meshes to the GPU and back.
+//!
+//! Reads: [`FfdDeformOn`] on meshes, targets and lattices (a mesh's own setting wins, then
+//! its target's, then its lattice's), newly bound meshes, new `StandardMaterial`s.
+//! Writes: the GPU path's components on the mesh ([`GpuTarget`], its [`FfdMaterial`],
+//! `NoAutoAabb`) or, back on the CPU, its own material; the copy, put back at rest.
+
+use bevy::asset::RenderAssetUsages;
+use bevy::camera::visibility::NoAutoAabb;
+use bevy::ecs::system::SystemParam;
+use bevy::picking::mesh_picking::ray_cast::SimplifiedMesh;
+use bevy::prelude::*;
+use bevy::render::render_resource::BufferUsages;
+use bevy::render::storage::ShaderStorageBuffer;
+
+use super::FfdDeformOn;
+use super::material::{FfdExtension, FfdMaterial};
+use super::pick::PickMesh;
+use super::plugin::{GpuTarget, NoStorageInVertex};
+use crate::mesh_io::make_copy;
+use crate::protocol::{FfdMeshState, Shown};
+use crate::warnings::{Problem, Warnings};
+
+/// What a mesh should be deformed on: its own setting, its target's, its lattice's.
+fn wanted(state: &FfdMeshState, entity: Entity, modes: &Query<&FfdDeformOn>) -> FfdDeformOn {
+    [entity, state.root, state.lattice]
+        .into_iter()
+        .find_map(|e| modes.get(e).ok().copied())
+        .unwrap_or_default()
+}
+
+/// Meshes bound since the last switch (recorded by an observer, so that frames without
+/// news look at nothing).
+#[derive(Resource, Default)]
+pub(super) struct NewMeshStates(Vec<Entity>);
+
+/// Records a newly bound mesh.
+pub(super) fn record_new_state(event: On<Add, FfdMeshState>, mut new: ResMut<NewMeshStates>) {
+    new.0.push(event.entity);
+}
+
+/// The asset stores a switch writes to.
+#[derive(SystemParam)]
+pub(super) struct SwitchAssets<'w> {
+    meshes: ResMut<'w, Assets<Mesh>>,
+    std_materials: Res<'w, Assets<StandardMaterial>>,
+    materials: ResMut<'w, Assets<FfdMaterial>>,
+    buffers: ResMut<'w, Assets<ShaderStorageBuffer>>,
+}
+
+/// Hands meshes whose wanted device changed to the GPU or back to the CPU, and gives a
+/// GPU mesh that got a new `StandardMaterial` that material.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn switch_devices(
+    mut commands: Commands,
+    mut states: Query<(Entity, &mut FfdMeshState, Option<&mut GpuTarget>)>,
+    changed: Query<Entity, Changed<FfdDeformOn>>,
+    mut removed: RemovedComponents<FfdDeformOn>,
+    new_materials: Query<
+        Entity,
+        (
+            Changed<MeshMaterial3d<StandardMaterial>>,
+            With<FfdMeshState>,
+        ),
+    >,
+    mut new_states: ResMut<NewMeshStates>,
+    // Meshes whose material is still loading: looked at again every frame.
+    mut waiting: Local<Vec<Entity>>,
+    modes: Query<&FfdDeformOn>,
+    standard: Query<&MeshMaterial3d<StandardMaterial>>,
+    mut assets: SwitchAssets,
+    no_storage: Option<Res<NoStorageInVertex>>,
+    mut warnings: ResMut<Warnings>,
+    mut clock: ResMut<crate::clock::Clock>,
+) {
+    let _timed = clock.start();
+    let mut touched: Vec<Entity> = changed
+        .iter()
+        .chain(removed.read())
+        .chain(new_materials.iter())
+        .chain(new_states.0.drain(..))
+        .chain(waiting.drain(..))
+        .collect();
+    if touched.is_empty() || no_storage.is_some() {
+        return; // (no storage: said once, in `finish`)
+    }
+    touched.sort_unstable();
+    for (entity, mut state, gpu) in &mut states {
+        let relevant = [entity, state.root, state.lattice]
+            .iter()
+            .any(|e| touched.binary_search(e).is_ok());
+        if !relevant {
+            continue;
+        }
+        let base = standard.get(entity).ok().map(|m| m.0.clone());
+        let outcome = match (wanted(&state, entity, &modes), gpu, base) {
+            (FfdDeformOn::Gpu, None, base) => {
+                hand_to_gpu(entity, &mut state, base, &mut assets, &mut commands)
+            }
+            (FfdDeformOn::Gpu, Some(mut gpu), Some(base)) => {
+                adopt_material(entity, &mut gpu, base, &mut assets, &mut commands)
+            }
+            (FfdDeformOn::Cpu, Some(gpu), _) => {
+                // The CPU rewrites the copy in this frame, and Bevy bounds it again.
+                state.shown = Shown::Stale;
+                return_to_cpu(&mut commands, entity, gpu.base.clone());
+                Ok(())
+            }
+            _ => Ok(()),
+        };
+        match outcome {
+            Ok(()) => warnings.resolve(entity, Problem::GpuMaterial),
+            Err(Refused::Loading) => waiting.push(entity),
+            Err(Refused::Because(why)) => {
+                warnings.warn(entity, Problem::GpuMaterial, || why.into());
+            }
+        }
+    }
+}
+
+/// Why a mesh is not on the GPU (yet).
+enum Refused {
+    /// Its material is loading: try again next frame.
+    Loading,
+    /// It stays on the CPU, for this reason.
+    Because(&'static str),
+}
+
+/// Gives `entity` an [`FfdMaterial`] made from its `StandardMaterial` `base`.
+fn hand_to_gpu(
+    entity: Entity,
+    state: &mut FfdMeshState,
+    base: Option<Handle<StandardMaterial>>,
+    assets: &mut SwitchAssets,
+    commands: &mut Commands,
+) -> Result<(), Refused> {
+    let Some(base) = base else {
+        return Err(Refused::Because(
+            "FfdDeformOn::Gpu needs a MeshMaterial3d<StandardMaterial> on the mesh; it stays \
+             on the CPU",
+        ));
+    };
+    let Some(base_material) = assets.std_materials.get(&base).cloned() else {
+        return Err(Refused::Loading);
+    };
+    // The vertex shaders do not skin or morph (the CPU path's copy does both).
+    let animated = assets.meshes.get(&state.source).is_some_and(|m| {
+        m.contains_attribute(Mesh::ATTRIBUTE_JOINT_INDEX) || m.has_morph_targets()
+    });
+    if animated {
+        return Err(Refused::Because(
+            "skinned and morphed meshes are deformed on the CPU only; this one stays there",
+        ));
+    }
+    // The GPU deforms the rest shape: put the copy back at rest.
+    if state.shown != Shown::Stale
+        && let Some(source) = assets.meshes.get(&state.source).map(make_copy)
+    {
+        let _ = assets.meshes.insert(&state.copy, source);
+    }
+    state.shown = Shown::Stale;
+    // Filled by `upload_lattices` in this frame; never bound empty.
+    let lattice_buffer = assets.buffers.add(new_buffer(176));
+    let control_buffer = assets.buffers.add(new_buffer(16));
+    let material = assets.materials.add(FfdMaterial {
+        base: base_material,
+        extension: FfdExtension {
+            lattice: lattice_buffer.clone(),
+            control: control_buffer.clone(),
+            terms: 65, // set by the first upload
+        },
+    });
+    commands
+        .entity(entity)
+        .remove::<MeshMaterial3d<StandardMaterial>>()
+        .insert((
+            MeshMaterial3d(material.clone()),
+            NoAutoAabb,
+            GpuTarget {
+                base,
+                material,
+                lattice_buffer,
+                control_buffer,
+                local: None,
+                uploaded: None,
+                buffer_sizes: (0, 0),
+                rebind: false,
+                pick: PickMesh::default(),
+            },
+        ));
+    Ok(())
+}
+
+/// A GPU mesh was given a `StandardMaterial`: draw with it from now on.
+fn adopt_material(
+    entity: Entity,
+    gpu: &mut GpuTarget,
+    base: Handle<StandardMaterial>,
+    assets: &mut SwitchAssets,
+    commands: &mut Commands,
+) -> Result<(), Refused> {
+    let Some(base_material) = assets.std_materials.get(&base).cloned() else {
+        return Err(Refused::Loading);
+    };
+    if let Some(material) = assets.materials.get_mut(&gpu.material) {
+        material.base = base_material;
+    }
+    gpu.base = base;
+    commands
+        .entity(entity)
+        .remove::<MeshMaterial3d<StandardMaterial>>();
+    Ok(())
+}
+
+/// A storage buffer of `len` zero bytes that the renderer can also write into (`render`).
+fn new_buffer(len: usize) -> ShaderStorageBuffer {
+    let mut buffer = ShaderStorageBuffer::new(&vec![0; len], RenderAssetUsages::default());
+    buffer.buffer_description.usage |= BufferUsages::COPY_DST;
+    buffer
+}
+
+/// Takes the GPU path's components off `entity` and gives it back its material.
+fn return_to_cpu(commands: &mut Commands, entity: Entity, base: Handle<StandardMaterial>) {
+    commands.queue(move |world: &mut World| {
+        let Ok(mut e) = world.get_entity_mut(entity) else {
+            return;
+        };
+        e.remove::<(
+            GpuTarget,
+            NoAutoAabb,
+            SimplifiedMesh,
+            MeshMaterial3d<FfdMaterial>,
+        )>()
+        .insert(MeshMaterial3d(base));
+    });
+}
+
+/// A GPU mesh that is unbound gets its own material back.
+pub(super) fn return_on_unbind(
+    event: On<Remove, FfdMeshState>,
+    gpu: Query<&GpuTarget>,
+    mut commands: Commands,
+) {
+    if let Ok(target) = gpu.get(event.entity) {
+        return_to_cpu(&mut commands, event.entity, target.base.clone());
+    }
+}
