@@ -431,8 +431,13 @@ fn stats_section(ui: &mut egui::Ui, p: &PanelParams) {
         .unwrap_or(0.0);
     let verts: usize = p.models.iter().flatten().map(|s| s.vertex_count()).sum();
     let points = state.control_lattice().map_or(0, |l| l.point_count());
-    let deform = p.stats.deform_time.as_secs_f64() * 1e3;
-    let counts = format!("{verts} vertices, {points} points, deform {deform:.2} ms");
+    let counts = if p.panel.gpu {
+        // The CPU's share is the control points' upload (`FfdCpuTime`), not per vertex.
+        format!("{verts} vertices, {points} points, deformed on the GPU")
+    } else {
+        let deform = p.stats.deform_time.as_secs_f64() * 1e3;
+        format!("{verts} vertices, {points} points, deform {deform:.2} ms")
+    };
     if p.unattended.is_some() {
         ui.label(counts);
     } else {
