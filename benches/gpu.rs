@@ -90,17 +90,19 @@ fn plugin_time(app: &mut App, iters: u64, mut frame: impl FnMut(&mut App)) -> Du
     total
 }
 
-fn one_big_mesh(c: &mut Criterion) {
-    let n = 1_000_000;
-    let mut g = c.benchmark_group("frame/1M_vertices");
-    g.throughput(Throughput::Elements(n as u64));
+/// The four timings of one scene (`lattices` copies of `mesh`), on both paths.
+fn frames(c: &mut Criterion, group: &str, moves: &str, lattices: usize, mesh: impl Fn() -> Mesh) {
+    let mut g = c.benchmark_group(group);
+    if lattices == 1 {
+        g.throughput(Throughput::Elements(mesh().count_vertices() as u64));
+    }
     for (name, on) in [("cpu", FfdDeformOn::Cpu), ("gpu", FfdDeformOn::Gpu)] {
-        let (mut app, points) = scene(on, 1, point_cloud(n));
-        g.bench_function(BenchmarkId::new("one_point_moves/frame", name), |b| {
+        let (mut app, points) = scene(on, lattices, mesh());
+        g.bench_function(BenchmarkId::new(format!("{moves}/frame"), name), |b| {
             b.iter(|| nudge(&mut app, &points))
         });
         g.bench_function(
-            BenchmarkId::new("one_point_moves/plugin_systems", name),
+            BenchmarkId::new(format!("{moves}/plugin_systems"), name),
             |b| b.iter_custom(|iters| plugin_time(&mut app, iters, |app| nudge(app, &points))),
         );
         g.bench_function(BenchmarkId::new("idle/frame", name), |b| {
@@ -113,25 +115,20 @@ fn one_big_mesh(c: &mut Criterion) {
     g.finish();
 }
 
+fn one_big_mesh(c: &mut Criterion) {
+    frames(c, "frame/1M_vertices", "one_point_moves", 1, || {
+        point_cloud(1_000_000)
+    });
+}
+
 fn many_lattices(c: &mut Criterion) {
-    let mut g = c.benchmark_group("frame/1000_lattices");
-    for (name, on) in [("cpu", FfdDeformOn::Cpu), ("gpu", FfdDeformOn::Gpu)] {
-        let (mut app, points) = scene(on, 1000, sphere());
-        g.bench_function(BenchmarkId::new("one_point_each_moves/frame", name), |b| {
-            b.iter(|| nudge(&mut app, &points))
-        });
-        g.bench_function(
-            BenchmarkId::new("one_point_each_moves/plugin_systems", name),
-            |b| b.iter_custom(|iters| plugin_time(&mut app, iters, |app| nudge(app, &points))),
-        );
-        g.bench_function(BenchmarkId::new("idle/frame", name), |b| {
-            b.iter(|| app.update())
-        });
-        g.bench_function(BenchmarkId::new("idle/plugin_systems", name), |b| {
-            b.iter_custom(|iters| plugin_time(&mut app, iters, App::update))
-        });
-    }
-    g.finish();
+    frames(
+        c,
+        "frame/1000_lattices",
+        "one_point_each_moves",
+        1000,
+        sphere,
+    );
 }
 
 criterion_group! {

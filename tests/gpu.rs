@@ -63,19 +63,15 @@ fn scene(app: &mut App, place: Transform) -> (Entity, Entity, Handle<Mesh>) {
     (lattice, mesh, source)
 }
 
+/// The `M` the mesh is drawn with.
+fn material_of<M: Material>(app: &App, mesh: Entity) -> &M {
+    let handle = &app.world().get::<MeshMaterial3d<M>>(mesh).unwrap().0;
+    app.world().resource::<Assets<M>>().get(handle).unwrap()
+}
+
 /// The mesh's `FfdMaterial` and its two buffers' bytes.
 fn shader_inputs(app: &App, mesh: Entity) -> (FfdMaterial, Vec<u8>, Vec<u8>) {
-    let handle = &app
-        .world()
-        .get::<MeshMaterial3d<FfdMaterial>>(mesh)
-        .unwrap()
-        .0;
-    let material = app
-        .world()
-        .resource::<Assets<FfdMaterial>>()
-        .get(handle)
-        .unwrap()
-        .clone();
+    let material = material_of::<FfdMaterial>(app, mesh).clone();
     let buffers = app.world().resource::<Assets<ShaderStorageBuffer>>();
     let bytes = |h: &Handle<ShaderStorageBuffer>| buffers.get(h).unwrap().data.clone().unwrap();
     let (lattice, control) = (
@@ -268,18 +264,7 @@ fn back_on_the_cpu_the_material_returns_and_the_copy_deforms() {
     app.update();
     app.world_mut().entity_mut(lattice).remove::<FfdDeformOn>();
     app.update();
-    let base = &app
-        .world()
-        .get::<MeshMaterial3d<StandardMaterial>>(mesh)
-        .unwrap()
-        .0;
-    let color = app
-        .world()
-        .resource::<Assets<StandardMaterial>>()
-        .get(base)
-        .unwrap()
-        .base_color;
-    assert_eq!(color, RED);
+    assert_eq!(material_of::<StandardMaterial>(&app, mesh).base_color, RED);
     assert!(
         app.world()
             .get::<MeshMaterial3d<FfdMaterial>>(mesh)
