@@ -250,11 +250,11 @@ fn the_bounds_are_the_rest_box_widened_by_the_displacements() {
 fn back_on_the_cpu_the_material_returns_and_the_copy_deforms() {
     let mut app = app();
     let (lattice, mesh, source) = scene(&mut app, skewed());
-    let red = app
-        .world()
-        .get::<MeshMaterial3d<FfdMaterial>>(mesh)
-        .map(|_| ());
-    assert!(red.is_some());
+    assert!(
+        app.world()
+            .get::<MeshMaterial3d<FfdMaterial>>(mesh)
+            .is_some()
+    );
     move_point(
         &mut app,
         lattice,

@@ -243,15 +243,12 @@ fn rebind_if_needed(
     spaces: &Spaces,
     warnings: &mut Warnings,
 ) -> bool {
-    let current = state.bound.as_ref();
-    let layout_same = current.is_some_and(|b| b.layout == shape.layout);
-    if layout_same && !moved {
+    let built = state.bound.as_ref().map(|b| (b.layout, b.mesh_to_lattice));
+    let Some(mesh_to_lattice) =
+        spaces.new_placement(built, shape.layout, moved, entity, state.lattice)
+    else {
         return true;
-    }
-    let mesh_to_lattice = spaces.mesh_to_lattice(entity, state.lattice);
-    if layout_same && current.is_some_and(|b| b.mesh_to_lattice == mesh_to_lattice) {
-        return true; // moved together with its lattice: nothing to do
-    }
+    };
     match bind(
         &shape.effective,
         shape.layout,

@@ -10,6 +10,8 @@ use bevy::ecs::system::SystemParam;
 use bevy::math::Affine3A;
 use bevy::prelude::*;
 
+use crate::protocol::LayoutId;
+
 /// Reads the hierarchy and local transforms.
 #[derive(SystemParam)]
 pub(crate) struct Spaces<'w, 's> {
@@ -45,6 +47,30 @@ impl Spaces<'_, '_> {
                     .map_or(Affine3A::IDENTITY, |t| t.compute_affine());
                 acc * local
             })
+    }
+
+    /// The new map from `mesh`'s space to `lattice`'s space when what was built for
+    /// `built` (a layout and such a map) no longer holds: the layout is now `layout`, or
+    /// the mesh moved in its lattice (`moved`: a `GlobalTransform` of either changed and
+    /// the map is not the same). `None` while it holds, as for a mesh moved together with
+    /// its lattice.
+    pub(crate) fn new_placement(
+        &self,
+        built: Option<(LayoutId, Affine3A)>,
+        layout: LayoutId,
+        moved: bool,
+        mesh: Entity,
+        lattice: Entity,
+    ) -> Option<Affine3A> {
+        let layout_same = built.is_some_and(|(l, _)| l == layout);
+        if layout_same && !moved {
+            return None;
+        }
+        let mesh_to_lattice = self.mesh_to_lattice(mesh, lattice);
+        if layout_same && built.is_some_and(|(_, m)| m == mesh_to_lattice) {
+            return None;
+        }
+        Some(mesh_to_lattice)
     }
 
     /// The map from `mesh`'s space to `lattice`'s space.

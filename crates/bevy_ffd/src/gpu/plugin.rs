@@ -211,30 +211,25 @@ fn upload_lattices(
             continue;
         };
         let moved = transform.is_changed() || lattice_transform.is_changed();
-        let same_layout = gpu.local.as_ref().is_some_and(|l| l.layout == shape.layout);
-        if !same_layout || moved {
-            let mesh_to_lattice = spaces.mesh_to_lattice(entity, state.lattice);
-            let same_place = gpu
-                .local
-                .as_ref()
-                .is_some_and(|l| l.mesh_to_lattice == mesh_to_lattice);
-            if !(same_layout && same_place) {
-                match mesh_space_lattice(&shape.effective, mesh_to_lattice) {
-                    Ok(lattice) => {
-                        gpu.local = Some(LocalLattice {
-                            layout: shape.layout,
-                            mesh_to_lattice,
-                            lattice,
-                        });
-                        gpu.uploaded = None;
-                        warnings.resolve(entity, Problem::BadTransform);
-                    }
-                    Err(e) => {
-                        warnings.warn(entity, Problem::BadTransform, || {
-                            format!("cannot place mesh in its lattice: {e}; left as drawn")
-                        });
-                        continue;
-                    }
+        let built = gpu.local.as_ref().map(|l| (l.layout, l.mesh_to_lattice));
+        if let Some(mesh_to_lattice) =
+            spaces.new_placement(built, shape.layout, moved, entity, state.lattice)
+        {
+            match mesh_space_lattice(&shape.effective, mesh_to_lattice) {
+                Ok(lattice) => {
+                    gpu.local = Some(LocalLattice {
+                        layout: shape.layout,
+                        mesh_to_lattice,
+                        lattice,
+                    });
+                    gpu.uploaded = None;
+                    warnings.resolve(entity, Problem::BadTransform);
+                }
+                Err(e) => {
+                    warnings.warn(entity, Problem::BadTransform, || {
+                        format!("cannot place mesh in its lattice: {e}; left as drawn")
+                    });
+                    continue;
                 }
             }
         }
