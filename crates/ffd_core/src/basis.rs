@@ -3,7 +3,7 @@
 //!
 //! These scalar functions are the readable reference (the recurrences themselves live in
 //! `recurrence.rs`, shared with the f64 refitting); the batch kernel in `kernel/`
-//! evaluates the same recurrences for eight points at a time.
+//! evaluates the same recurrences for sixteen points at a time.
 
 /// The most divisions (l, m or n) one axis may have. Blender caps its lattice at 64
 /// points per axis; 64 divisions (65 points) is a degree-64 polynomial, still accurate

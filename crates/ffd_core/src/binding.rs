@@ -15,12 +15,12 @@ const PARALLEL_THRESHOLD: usize = 32 * 1024;
 const TASK_POINTS: usize = 16 * 1024;
 
 /// What a set of points needs for fast re-deformation: local coordinates (eq. 1), rest
-/// positions, and the points grouped by B-spline cell, chunked eight at a time.
+/// positions, and the points grouped by B-spline cell, chunked sixteen at a time.
 ///
 /// A binding depends on the lattice's frame, divisions and bases, not on where its
 /// control points are: moving control points needs no re-bind. It costs 24 bytes per
 /// point, plus 4 for the sort order when points were reordered by cell, plus 8 per chunk
-/// of up to eight points ([`Binding::heap_bytes`]).
+/// of up to sixteen points ([`Binding::heap_bytes`]).
 #[derive(Debug, Clone)]
 pub struct Binding {
     frame: Frame,
@@ -337,9 +337,9 @@ impl Binding {
             // SAFETY: as in `run_chunks`: every index is in bounds and owned by one chunk.
             unsafe {
                 if self.order.is_none() && count == LANES {
-                    let p = &mut *(io.positions.add(start) as *mut [f32; 24]);
+                    let p = &mut *(io.positions.add(start) as *mut [f32; 3 * LANES]);
                     let v = S::load_xyz(p);
-                    let v = kernel::arr3(|a| S::fma(w, d[a], v[a]));
+                    let v = kernel::arr3!(|a| S::fma(w, d[a], v[a]));
                     S::store_xyz(&v, p);
                 } else {
                     let w = S::store(w);
@@ -423,18 +423,21 @@ impl Binding {
                 &stu,
                 &rest,
             );
-            // A full chunk in the caller's order is eight consecutive Vec3s: move it with
-            // SIMD shuffles instead of 24 scalar stores.
+            // A full chunk in the caller's order is sixteen consecutive Vec3s: move it with
+            // SIMD shuffles instead of 48 scalar stores.
             let contiguous = self.order.is_none() && count == LANES;
             // SAFETY (all accesses below): `order` is a permutation of 0..len (or the
             // identity), so every index is in bounds and written by exactly one chunk of
             // one task; the rest slices have `len` entries (checked in `deform`). Vec3 is
-            // three packed f32s, so eight in a row are 24.
+            // three packed f32s, so sixteen in a row are 48.
             unsafe {
                 if contiguous {
-                    S::store_xyz(&r.pos, &mut *(io.positions.add(start) as *mut [f32; 24]));
+                    S::store_xyz(
+                        &r.pos,
+                        &mut *(io.positions.add(start) as *mut [f32; 3 * LANES]),
+                    );
                 } else {
-                    let pos = kernel::arr3(|i| S::store(r.pos[i]));
+                    let pos = kernel::arr3!(|i| S::store(r.pos[i]));
                     scatter_vec3(io.positions, &dst[..count], &pos);
                 }
             }
@@ -444,9 +447,9 @@ impl Binding {
             if let Some((rest_n, out_n)) = io.normals {
                 unsafe {
                     if contiguous {
-                        let n = S::load_xyz(&*(rest_n.add(start) as *const [f32; 24]));
+                        let n = S::load_xyz(&*(rest_n.add(start) as *const [f32; 3 * LANES]));
                         let n = kernel::transform_normals_v::<S>(&r.jac, n);
-                        S::store_xyz(&n, &mut *(out_n.add(start) as *mut [f32; 24]));
+                        S::store_xyz(&n, &mut *(out_n.add(start) as *mut [f32; 3 * LANES]));
                     } else {
                         let n = gather_vec3(rest_n, &dst);
                         let n = kernel::transform_normals::<S>(&r.jac, &n);
@@ -468,7 +471,7 @@ impl Binding {
                 }
             }
             if io.volume_ratios.is_some() || io.jacobians.is_some() {
-                let jac = kernel::arr33(|c, i| S::store(r.jac[c][i]));
+                let jac = kernel::arr33!(|c, i| S::store(r.jac[c][i]));
                 for (l, &d) in dst[..count].iter().enumerate() {
                     let j = kernel::jacobian_of_lane(&jac, l);
                     if let Some(out_d) = io.volume_ratios {
@@ -495,7 +498,7 @@ impl Binding {
 /// Points `start..start + count` of three SoA arrays as lanes, the last repeated.
 #[inline(always)]
 fn load_chunk(v: &[Vec<f32>; 3], start: usize, count: usize) -> [Lane; 3] {
-    kernel::arr3(|a| {
+    kernel::arr3!(|a| {
         let src = &v[a][start..start + count];
         if let Ok(full) = <&Lane>::try_from(src) {
             *full

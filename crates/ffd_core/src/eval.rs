@@ -58,8 +58,8 @@ impl<const DERIVS: bool> WithSimd for OnePoint<'_, DERIVS> {
         let stu = kernel::lanes_from_vec3(|_| stu, 1);
         let xl = kernel::lanes_from_vec3(|_| self.x, 1);
         let r = plan.evaluate::<S, DERIVS>(&mut scratch, cell, &stu, &xl);
-        let pos = kernel::arr3(|i| S::store(r.pos[i]));
-        let jac = kernel::arr33(|c, i| S::store(r.jac[c][i]));
+        let pos = kernel::arr3!(|i| S::store(r.pos[i]));
+        let jac = kernel::arr33!(|c, i| S::store(r.jac[c][i]));
         (
             Vec3::new(pos[0][0], pos[1][0], pos[2][0]),
             kernel::jacobian_of_lane(&jac, 0),

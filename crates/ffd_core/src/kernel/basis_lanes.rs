@@ -44,7 +44,7 @@ pub(super) fn eval_axis<S: Simd, const DERIVS: bool>(
     }
 }
 
-/// B_i^n(t) = C(n, i) t^i (1−t)^(n−i) for eight points at a time, and, if `DERIVS`,
+/// B_i^n(t) = C(n, i) t^i (1−t)^(n−i) for sixteen points at a time, and, if `DERIVS`,
 /// B_i^n'(t) = n·(B_(i−1)^(n−1)(t) − B_i^(n−1)(t)).
 ///
 /// The products of powers have no cancellation, so this is as accurate as the
@@ -70,25 +70,28 @@ fn bernstein_lanes<S: Simd, const DERIVS: bool>(
         a = S::mul(a, t);
         c = S::mul(c, t1);
     }
-    let term = |coef: f32, i: usize, j: usize| {
-        S::mul(S::splat(coef), S::mul(S::load(&pt[i]), S::load(&pu[j])))
-    };
     for i in 0..=n {
-        b[i] = S::store(term(plan.binomial[i], i, n - i));
+        b[i] = S::store(term::<S>(plan.binomial[i], pt[i], pu[n - i]));
         if DERIVS {
             let left = if i > 0 {
-                term(plan.binomial_lower[i - 1], i - 1, n - i)
+                term::<S>(plan.binomial_lower[i - 1], pt[i - 1], pu[n - i])
             } else {
                 S::splat(0.0)
             };
             let right = if i < n {
-                term(plan.binomial_lower[i], i, n - 1 - i)
+                term::<S>(plan.binomial_lower[i], pt[i], pu[n - 1 - i])
             } else {
                 S::splat(0.0)
             };
             d[i] = S::store(S::mul(S::splat(n as f32), S::sub(left, right)));
         }
     }
+}
+
+/// coef · t^i · (1−t)^j from the stored powers.
+#[inline(always)]
+fn term<S: Simd>(coef: f32, t_pow: Lane, t1_pow: Lane) -> S::V {
+    S::mul(S::splat(coef), S::mul(S::load(&t_pow), S::load(&t1_pow)))
 }
 
 /// [`bernstein_lanes`] for degree `N1 − 1`, known at compile time.
@@ -113,14 +116,22 @@ fn bernstein_fixed<S: Simd, const DERIVS: bool, const N1: usize>(
         b[i] = S::store(S::mul(S::splat(plan.binomial[i]), S::mul(pt[i], pu[n - i])));
         if DERIVS {
             // B_i^n' = n·(B_(i−1)^(n−1) − B_i^(n−1)).
-            let lower = |k: usize| {
+            let left = if i > 0 {
                 S::mul(
-                    S::splat(plan.binomial_lower[k]),
-                    S::mul(pt[k], pu[n - 1 - k]),
+                    S::splat(plan.binomial_lower[i - 1]),
+                    S::mul(pt[i - 1], pu[n - i]),
                 )
+            } else {
+                S::splat(0.0)
             };
-            let left = if i > 0 { lower(i - 1) } else { S::splat(0.0) };
-            let right = if i < n { lower(i) } else { S::splat(0.0) };
+            let right = if i < n {
+                S::mul(
+                    S::splat(plan.binomial_lower[i]),
+                    S::mul(pt[i], pu[n - 1 - i]),
+                )
+            } else {
+                S::splat(0.0)
+            };
             d[i] = S::store(S::mul(S::splat(n as f32), S::sub(left, right)));
         }
     }

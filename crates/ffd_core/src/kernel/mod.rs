@@ -1,10 +1,10 @@
-//! The batch evaluator: eq. (3) for eight points at a time.
+//! The batch evaluator: eq. (3) for sixteen points at a time.
 //!
-//! Every quantity is a [`Lane`] of eight `f32`s, one per point, and every loop over lanes
-//! is a fixed-length loop that the compiler turns into one SIMD instruction. The tensor
+//! Every quantity is a [`Lane`] of sixteen `f32`s, one per point: one AVX-512 register,
+//! two AVX2 registers, or an array the compiler vectorizes as it can. The tensor
 //! product of eq. (3) is contracted one axis at a time (k, then j, then i), so a 4×4×4
 //! lattice costs 64 + 16 + 4 multiply-adds per component instead of 64 triple products.
-//! All eight points of a chunk share the same B-spline cell (the binding sorts them so),
+//! All sixteen points of a chunk share the same B-spline cell (the binding sorts them so),
 //! which lets each control point be broadcast to all lanes.
 //!
 //! Modules, from the bottom up: [`simd`] (the register type and the one runtime
@@ -29,21 +29,40 @@ pub(crate) use vectors::{
 use crate::basis::{MAX_BSPLINE_DEGREE, MAX_DIVISIONS};
 
 /// Points evaluated together.
-pub(crate) const LANES: usize = 8;
+pub(crate) const LANES: usize = 16;
 /// One value per point of a chunk.
 pub(crate) type Lane = [f32; LANES];
 const MAX_TERMS: usize = MAX_DIVISIONS as usize + 1;
 const MAX_KNOTS: usize = (MAX_DIVISIONS + MAX_BSPLINE_DEGREE + 2) as usize;
 
-/// `[f(0), f(1), f(2)]`. Unlike `array::map`, always inlined, which matters: a SIMD value
-/// passed through a non-inlined call leaves the AVX2 code path.
-#[inline(always)]
-pub(crate) fn arr3<T>(mut f: impl FnMut(usize) -> T) -> [T; 3] {
-    [f(0), f(1), f(2)]
+/// `arr3!(|a| e)` is `[e, e, e]` with `a` = 0, 1, 2: written out, not a closure, because
+/// an intrinsic called from a closure is compiled without the trampoline's instruction
+/// set and can end up as an out-of-line call (a closure does not inherit
+/// `#[target_feature]` from code it is inlined into).
+macro_rules! arr3 {
+    (|$a:ident| $e:expr) => {
+        [
+            {
+                let $a = 0usize;
+                $e
+            },
+            {
+                let $a = 1usize;
+                $e
+            },
+            {
+                let $a = 2usize;
+                $e
+            },
+        ]
+    };
 }
 
-/// [`arr3`] for a 3×3 block.
-#[inline(always)]
-pub(crate) fn arr33<T>(mut f: impl FnMut(usize, usize) -> T) -> [[T; 3]; 3] {
-    arr3(|a| arr3(|b| f(a, b)))
+/// [`arr3!`] for a 3×3 block: `arr33!(|a, b| e)`.
+macro_rules! arr33 {
+    (|$a:ident, $b:ident| $e:expr) => {
+        $crate::kernel::arr3!(|$a| $crate::kernel::arr3!(|$b| $e))
+    };
 }
+
+pub(crate) use {arr3, arr33};

@@ -1,9 +1,9 @@
-//! A lattice flattened for evaluation, and eq. (3) for one chunk of eight points.
+//! A lattice flattened for evaluation, and eq. (3) for one chunk of sixteen points.
 
 use glam::{Mat3, Vec3};
 
 use super::basis_lanes::eval_axis;
-use super::contract::sum_eq3;
+use super::contract::{Eq3Sums, sum_eq3};
 use super::simd::Simd;
 use super::{LANES, Lane, MAX_KNOTS, MAX_TERMS, arr3, arr33};
 use crate::Frame;
@@ -66,7 +66,7 @@ pub(crate) struct AxisLanes {
     pub(super) der: [Lane; MAX_TERMS],
 }
 
-/// Reusable per-thread buffers (about 12 KiB, too big to rebuild per chunk).
+/// Reusable per-thread buffers (about 33 KiB, too big to rebuild per chunk).
 pub(crate) struct Scratch {
     axes: [AxisLanes; 3],
     /// Powers t^i and (1−t)^i for the Bernstein basis.
@@ -196,13 +196,13 @@ impl Plan {
         x: &[Lane; 3],
     ) -> ChunkResult<S> {
         // Points outside [0,1]³ are evaluated at the nearest parameter on the boundary.
-        let stu_v = arr3(|a| S::load(&stu[a]));
-        let c = arr3(|a| S::clamp01(stu_v[a]));
-        let off_v = arr3(|a| S::sub(stu_v[a], c[a]));
+        let stu_v = arr3!(|a| S::load(&stu[a]));
+        let c = arr3!(|a| S::clamp01(stu_v[a]));
+        let off_v = arr3!(|a| S::sub(stu_v[a], c[a]));
         let any_outside =
             S::any_nonzero(off_v[0]) || S::any_nonzero(off_v[1]) || S::any_nonzero(off_v[2]);
         let offset = if any_outside {
-            arr3(|a| S::store(off_v[a]))
+            arr3!(|a| S::store(off_v[a]))
         } else {
             [[0.0; LANES]; 3]
         };
@@ -222,14 +222,10 @@ impl Plan {
         let mut pos;
         let mut m = [[zero; 3]; 3];
         if self.is_rational() {
-            let sums = if DERIVS {
-                sum_eq3::<S, 4, DERIVS, 2>(&scratch.axes, &self.homogeneous, self.strides())
-            } else {
-                sum_eq3::<S, 4, DERIVS, 3>(&scratch.axes, &self.homogeneous, self.strides())
-            };
+            let sums = sums::<S, 4, DERIVS>(&scratch.axes, &self.homogeneous, self.strides());
             // Rational eq. (3): X = Σ w·B·P / Σ w·B.
             let inv_w = S::div(S::splat(1.0), sums.value[3]);
-            let f = arr3(|r| S::mul(sums.value[r], inv_w));
+            let f = arr3!(|r| S::mul(sums.value[r], inv_w));
             pos = f;
             if any_outside {
                 // Points outside keep their offset from the boundary: X' = F(c) + A·(stu − c).
@@ -252,13 +248,9 @@ impl Plan {
                 }
             }
         } else {
-            let sums = if DERIVS {
-                sum_eq3::<S, 3, DERIVS, 2>(&scratch.axes, &self.displacements, self.strides())
-            } else {
-                sum_eq3::<S, 3, DERIVS, 4>(&scratch.axes, &self.displacements, self.strides())
-            };
+            let sums = sums::<S, 3, DERIVS>(&scratch.axes, &self.displacements, self.strides());
             // X_ffd = X + Σ B·(P − P_rest); outside, the boundary point's displacement.
-            pos = arr3(|r| S::add(S::load(&x[r]), sums.value[r]));
+            pos = arr3!(|r| S::add(S::load(&x[r]), sums.value[r]));
             if DERIVS {
                 m = sums.partials;
             }
@@ -267,8 +259,8 @@ impl Plan {
         let unaffected = self.outside == OutsidePolicy::Unaffected;
         if any_outside {
             // Per-lane fix-ups, rare enough to do on arrays.
-            let mut p = arr3(|r| S::store(pos[r]));
-            let mut mm = arr33(|a, r| S::store(m[a][r]));
+            let mut p = arr3!(|r| S::store(pos[r]));
+            let mut mm = arr33!(|a, r| S::store(m[a][r]));
             for l in 0..LANES {
                 let out = offset.iter().any(|o| o[l].abs() > self.inside_tolerance);
                 for a in 0..3 {
@@ -286,8 +278,8 @@ impl Plan {
                     }
                 }
             }
-            pos = arr3(|r| S::load(&p[r]));
-            m = arr33(|a, r| S::load(&mm[a][r]));
+            pos = arr3!(|r| S::load(&p[r]));
+            m = arr33!(|a, r| S::load(&mm[a][r]));
         }
         let mut jac = [[zero; 3]; 3];
         if DERIVS {
@@ -361,5 +353,21 @@ impl Plan {
     #[inline(always)]
     fn strides(&self) -> [usize; 2] {
         [self.stride_i, self.stride_j]
+    }
+}
+
+/// [`sum_eq3`] with as many rows summed side by side as `S` has registers for.
+#[inline(always)]
+fn sums<S: Simd, const COORDS: usize, const DERIVS: bool>(
+    axes: &[AxisLanes; 3],
+    q: &[[f32; COORDS]],
+    strides: [usize; 2],
+) -> Eq3Sums<S, COORDS> {
+    // A constant for each `S`, so only one arm is compiled.
+    match S::interleaved_sums(COORDS, DERIVS) {
+        4 => sum_eq3::<S, COORDS, DERIVS, 4>(axes, q, strides),
+        3 => sum_eq3::<S, COORDS, DERIVS, 3>(axes, q, strides),
+        2 => sum_eq3::<S, COORDS, DERIVS, 2>(axes, q, strides),
+        _ => sum_eq3::<S, COORDS, DERIVS, 1>(axes, q, strides),
     }
 }

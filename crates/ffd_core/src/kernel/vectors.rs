@@ -18,8 +18,8 @@ fn cross<S: Simd>(a: &[S::V; 3], b: &[S::V; 3]) -> [S::V; 3] {
 /// where J is singular. Correct under non-uniform stretch, unlike J·n.
 #[inline(always)]
 pub(crate) fn transform_normals<S: Simd>(jac: &[[S::V; 3]; 3], n: &[Lane; 3]) -> [Lane; 3] {
-    let out = transform_normals_v::<S>(jac, arr3(|a| S::load(&n[a])));
-    arr3(|a| S::store(out[a]))
+    let out = transform_normals_v::<S>(jac, arr3!(|a| S::load(&n[a])));
+    arr3!(|a| S::store(out[a]))
 }
 
 /// [`transform_normals`] on registers.
@@ -30,15 +30,15 @@ pub(crate) fn transform_normals_v<S: Simd>(jac: &[[S::V; 3]; 3], nv: [S::V; 3]) 
         cross::<S>(&jac[2], &jac[0]),
         cross::<S>(&jac[0], &jac[1]),
     );
-    let v = arr3(|r| S::fma(c0[r], nv[0], S::fma(c1[r], nv[1], S::mul(c2[r], nv[2]))));
+    let v = arr3!(|r| S::fma(c0[r], nv[0], S::fma(c1[r], nv[1], S::mul(c2[r], nv[2]))));
     normalize_v::<S>(v, nv)
 }
 
 /// t' ∝ J·t, normalized; the rest tangent where J·t vanishes.
 #[inline(always)]
 pub(crate) fn transform_tangents<S: Simd>(jac: &[[S::V; 3]; 3], t: &[Lane; 3]) -> [Lane; 3] {
-    let tv = arr3(|a| S::load(&t[a]));
-    let v = arr3(|r| {
+    let tv = arr3!(|a| S::load(&t[a]));
+    let v = arr3!(|r| {
         S::fma(
             jac[0][r],
             tv[0],
@@ -50,8 +50,8 @@ pub(crate) fn transform_tangents<S: Simd>(jac: &[[S::V; 3]; 3], t: &[Lane; 3]) -
 
 #[inline(always)]
 fn normalize<S: Simd>(v: [S::V; 3], fallback: &[Lane; 3]) -> [Lane; 3] {
-    let out = normalize_v::<S>(v, arr3(|a| S::load(&fallback[a])));
-    arr3(|a| S::store(out[a]))
+    let out = normalize_v::<S>(v, arr3!(|a| S::load(&fallback[a])));
+    arr3!(|a| S::store(out[a]))
 }
 
 /// v / |v|, or `fallback` in lanes where |v| is zero or not finite (a fold of the
@@ -60,12 +60,12 @@ fn normalize<S: Simd>(v: [S::V; 3], fallback: &[Lane; 3]) -> [Lane; 3] {
 fn normalize_v<S: Simd>(v: [S::V; 3], fallback: [S::V; 3]) -> [S::V; 3] {
     let len2 = S::fma(v[0], v[0], S::fma(v[1], v[1], S::mul(v[2], v[2])));
     let inv = S::div(S::splat(1.0), S::sqrt(len2));
-    let out = arr3(|r| S::mul(v[r], inv));
+    let out = arr3!(|r| S::mul(v[r], inv));
     let bad = S::not_normalizable(len2);
-    arr3(|r| S::select(bad, fallback[r], out[r]))
+    arr3!(|r| S::select(bad, fallback[r], out[r]))
 }
 
-/// Loads up to eight `Vec3`s into lanes, repeating the last one to fill the chunk.
+/// Loads up to sixteen `Vec3`s into lanes, repeating the last one to fill the chunk.
 #[inline(always)]
 pub(crate) fn lanes_from_vec3(v: impl Fn(usize) -> Vec3, count: usize) -> [Lane; 3] {
     let mut out = [[0.0; LANES]; 3];
