@@ -10,12 +10,21 @@ use crate::{FfdError, Frame, Lattice};
 /// it saves below it.
 #[cfg(feature = "parallel")]
 const PARALLEL_THRESHOLD: usize = 32 * 1024;
+/// How many consecutive points are sorted by cell together, for a lattice of `cells`
+/// B-spline cells: about 64 points a cell keep chunks of sixteen mostly full, and at
+/// most 64 Ki points (768 KiB of positions) keep a block's writes in cache. Tuned with
+/// `cargo bench -p ffd_core`.
+fn sort_block(cells: usize) -> usize {
+    (cells * 64).clamp(8 * 1024, 64 * 1024)
+}
+
 /// Points per parallel task.
 #[cfg(feature = "parallel")]
 const TASK_POINTS: usize = 16 * 1024;
 
 /// What a set of points needs for fast re-deformation: local coordinates (eq. 1), rest
-/// positions, and the points grouped by B-spline cell, chunked sixteen at a time.
+/// positions, and the points grouped by B-spline cell within blocks of consecutive
+/// points, chunked sixteen at a time.
 ///
 /// A binding depends on the lattice's frame, divisions and bases, not on where its
 /// control points are: moving control points needs no re-bind. It costs 24 bytes per
@@ -119,21 +128,28 @@ impl Binding {
             local.push(stu);
         }
 
-        // Counting sort by cell (stable, so each cell keeps the caller's order and writes
-        // stay close to sequential).
+        // Counting sort by cell within each block of consecutive points (stable, so each
+        // cell keeps the caller's order). Sorting within blocks, not over the whole
+        // batch, keeps each chunk's writes inside a window of the caller's slices that
+        // stays in cache; a block holds enough points per cell to fill chunks.
+        let block = sort_block(cell_count);
         let order: Option<Vec<u32>> = if cell_count > 1 && !cells.is_sorted() {
-            let mut offsets = vec![0u32; cell_count + 1];
-            for &c in &cells {
-                offsets[c as usize + 1] += 1;
-            }
-            for i in 0..cell_count {
-                offsets[i + 1] += offsets[i];
-            }
             let mut order = vec![0u32; points.len()];
-            for (i, &c) in cells.iter().enumerate() {
-                let slot = &mut offsets[c as usize];
-                order[*slot as usize] = i as u32;
-                *slot += 1;
+            let mut offsets = vec![0u32; cell_count + 1];
+            for start in (0..points.len()).step_by(block) {
+                let end = (start + block).min(points.len());
+                offsets.fill(0);
+                for &c in &cells[start..end] {
+                    offsets[c as usize + 1] += 1;
+                }
+                for i in 0..cell_count {
+                    offsets[i + 1] += offsets[i];
+                }
+                for (i, &c) in cells[start..end].iter().enumerate() {
+                    let slot = &mut offsets[c as usize];
+                    order[start + *slot as usize] = (start + i) as u32;
+                    *slot += 1;
+                }
             }
             Some(order)
         } else {
@@ -151,7 +167,7 @@ impl Binding {
         for k in 0..n {
             let src = source(k);
             let cell = cell_of(k);
-            if run == 0 || run == LANES || cell != cell_of(k - 1) {
+            if run == 0 || run == LANES || cell != cell_of(k - 1) || k % block == 0 {
                 chunk_starts.push(k as u32);
                 let c = [
                     cell / (spans[1] * spans[2]),

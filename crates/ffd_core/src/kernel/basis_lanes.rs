@@ -1,10 +1,11 @@
 //! The basis functions of one axis for a chunk: Bernstein (by powers and binomials) and
-//! B-spline (Cox–de Boor) values and derivatives, one lane per point.
+//! B-spline (by each span's polynomials) values and derivatives, one lane per point.
 
 use super::plan::{AxisLanes, AxisPlan};
 use super::simd::Simd;
-use super::{LANES, Lane, MAX_KNOTS, MAX_TERMS};
-use crate::basis::{AxisBasis, MAX_BSPLINE_DEGREE};
+use super::span_poly::SpanPolynomials;
+use super::{Lane, MAX_TERMS};
+use crate::basis::AxisBasis;
 
 /// Basis values (and derivatives, if `DERIVS`) along one axis at the clamped parameters `s`.
 #[inline(always)]
@@ -32,14 +33,15 @@ pub(super) fn eval_axis<S: Simd, const DERIVS: bool>(
         }
         AxisBasis::BSpline { .. } => {
             out.first = cell as usize;
-            bspline_lanes::<S, DERIVS>(
-                p,
-                cell as usize + p,
-                &plan.knots,
-                s,
-                &mut out.val,
-                &mut out.der,
-            );
+            let (poly, spans) = (&plan.spans[cell as usize], plan.spans.len() as f32);
+            let (val, der) = (&mut out.val, &mut out.der);
+            match p {
+                1 => bspline_lanes::<S, DERIVS, 2>(poly, spans, cell, s, val, der),
+                2 => bspline_lanes::<S, DERIVS, 3>(poly, spans, cell, s, val, der),
+                3 => bspline_lanes::<S, DERIVS, 4>(poly, spans, cell, s, val, der),
+                4 => bspline_lanes::<S, DERIVS, 5>(poly, spans, cell, s, val, der),
+                _ => bspline_lanes::<S, DERIVS, 6>(poly, spans, cell, s, val, der),
+            }
         }
     }
 }
@@ -137,53 +139,32 @@ fn bernstein_fixed<S: Simd, const DERIVS: bool, const N1: usize>(
     }
 }
 
-/// Cox–de Boor (see [`crate::basis::bspline_nonzero`]) at knot span `span`, shared by all
-/// lanes.
+/// The B-spline functions of one knot span by Horner's rule on their polynomials (see
+/// [`super::span_poly`]), x = s·spans − c; their s-derivatives from the derivative's.
 #[inline(always)]
-fn bspline_lanes<S: Simd, const DERIVS: bool>(
-    p: usize,
-    span: usize,
-    knots: &[f32; MAX_KNOTS],
+fn bspline_lanes<S: Simd, const DERIVS: bool, const P1: usize>(
+    poly: &SpanPolynomials,
+    spans: f32,
+    cell: u32,
     s: &Lane,
     n: &mut [Lane; MAX_TERMS],
     d: &mut [Lane; MAX_TERMS],
 ) {
-    const P1: usize = MAX_BSPLINE_DEGREE as usize + 1;
-    let s = S::load(s);
-    let zero = S::splat(0.0);
-    let mut left = [zero; P1];
-    let mut right = [zero; P1];
-    n[0] = [1.0; LANES];
-    for j in 1..=p {
-        if DERIVS && j == p {
-            // N_i,p' = p/(t_(i+p) − t_i)·N_i,(p−1) − p/(t_(i+p+1) − t_(i+1))·N_(i+1),(p−1).
-            let pf = p as f32;
-            for r in 0..=p {
-                let den_l = if r > 0 {
-                    knots[span + r] - knots[span + r - p]
-                } else {
-                    0.0
-                };
-                let den_r = if r < p {
-                    knots[span + r + 1] - knots[span + r + 1 - p]
-                } else {
-                    0.0
-                };
-                let cl = if den_l > 0.0 { pf / den_l } else { 0.0 };
-                let cr = if den_r > 0.0 { pf / den_r } else { 0.0 };
-                let lo = if r > 0 { S::load(&n[r - 1]) } else { zero };
-                let hi = if r < p { S::load(&n[r]) } else { zero };
-                d[r] = S::store(S::sub(S::mul(S::splat(cl), lo), S::mul(S::splat(cr), hi)));
+    let x = S::fma(S::load(s), S::splat(spans), S::splat(-(cell as f32)));
+    for r in 0..P1 {
+        let c = &poly.value[r];
+        let mut v = S::splat(c[P1 - 1]);
+        for e in (0..P1 - 1).rev() {
+            v = S::fma(v, x, S::splat(c[e]));
+        }
+        n[r] = S::store(v);
+        if DERIVS {
+            let c = &poly.deriv[r];
+            let mut v = S::splat(c[P1 - 2]);
+            for e in (0..P1 - 2).rev() {
+                v = S::fma(v, x, S::splat(c[e]));
             }
+            d[r] = S::store(v);
         }
-        left[j] = S::sub(s, S::splat(knots[span + 1 - j]));
-        right[j] = S::sub(S::splat(knots[span + j]), s);
-        let mut saved = zero;
-        for r in 0..j {
-            let tmp = S::div(S::load(&n[r]), S::add(right[r + 1], left[j - r]));
-            n[r] = S::store(S::fma(right[r + 1], tmp, saved));
-            saved = S::mul(left[j - r], tmp);
-        }
-        n[j] = S::store(saved);
     }
 }

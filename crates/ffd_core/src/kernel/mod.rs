@@ -17,6 +17,7 @@ mod basis_lanes;
 mod contract;
 mod plan;
 pub(crate) mod simd;
+mod span_poly;
 mod vectors;
 
 pub(crate) use plan::{Plan, Scratch};
@@ -26,14 +27,13 @@ pub(crate) use vectors::{
     jacobian_of_lane, lanes_from_vec3, transform_normals, transform_normals_v, transform_tangents,
 };
 
-use crate::basis::{MAX_BSPLINE_DEGREE, MAX_DIVISIONS};
+use crate::basis::MAX_DIVISIONS;
 
 /// Points evaluated together.
 pub(crate) const LANES: usize = 16;
 /// One value per point of a chunk.
 pub(crate) type Lane = [f32; LANES];
 const MAX_TERMS: usize = MAX_DIVISIONS as usize + 1;
-const MAX_KNOTS: usize = (MAX_DIVISIONS + MAX_BSPLINE_DEGREE + 2) as usize;
 
 /// `arr3!(|a| e)` is `[e, e, e]` with `a` = 0, 1, 2: written out, not a closure, because
 /// an intrinsic called from a closure is compiled without the trampoline's instruction

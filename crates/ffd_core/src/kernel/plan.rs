@@ -5,7 +5,8 @@ use glam::{Mat3, Vec3};
 use super::basis_lanes::eval_axis;
 use super::contract::{Eq3Sums, sum_eq3};
 use super::simd::Simd;
-use super::{LANES, Lane, MAX_KNOTS, MAX_TERMS, arr3, arr33};
+use super::span_poly::{self, SpanPolynomials};
+use super::{LANES, Lane, MAX_TERMS, arr3, arr33};
 use crate::Frame;
 use crate::basis::AxisBasis;
 use crate::lattice::OutsidePolicy;
@@ -15,7 +16,8 @@ pub(crate) struct AxisPlan {
     pub(super) basis: AxisBasis,
     pub(super) divisions: u32,
     pub(super) degree: usize,
-    pub(super) knots: [f32; MAX_KNOTS],
+    /// The basis on each knot span as polynomials (B-splines only).
+    pub(super) spans: Vec<SpanPolynomials>,
     /// C(n, i) and C(n−1, i) for the Bernstein basis of degree n.
     pub(super) binomial: [f32; MAX_TERMS],
     pub(super) binomial_lower: [f32; MAX_TERMS],
@@ -23,12 +25,11 @@ pub(crate) struct AxisPlan {
 
 impl AxisPlan {
     fn new(basis: AxisBasis, divisions: u32) -> Self {
-        let mut knots = [0.0; MAX_KNOTS];
-        let count = (divisions + basis.degree(divisions) + 2) as usize;
-        for (i, k) in knots.iter_mut().enumerate().take(count) {
-            *k = basis.knot(divisions, i as u32);
-        }
         let degree = basis.degree(divisions) as usize;
+        let spans = match basis {
+            AxisBasis::Bernstein => Vec::new(),
+            AxisBasis::BSpline { .. } => span_poly::fit(degree, basis.span_count(divisions)),
+        };
         // Computed in f64: C(64, 32) ≈ 1.8·10¹⁸ is exact enough there and fits an f32.
         let binom = |n: usize, i: usize| -> f32 {
             (0..i).fold(1.0f64, |c, r| c * (n - r) as f64 / (r + 1) as f64) as f32
@@ -45,7 +46,7 @@ impl AxisPlan {
             basis,
             divisions,
             degree,
-            knots,
+            spans,
             binomial,
             binomial_lower,
         }
