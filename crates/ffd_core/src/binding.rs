@@ -404,23 +404,7 @@ impl Binding {
         range: std::ops::Range<usize>,
     ) {
         let mut scratch = Scratch::new();
-        let end = range.end;
         for ch in range {
-            // Points sorted by cell land all over the caller's slices: ask for the cache
-            // lines of a chunk a few ahead, so its writes (and normal reads) do not wait.
-            if let Some(order) = &self.order
-                && ch + PREFETCH_AHEAD < end
-            {
-                let ahead = self.chunk_starts[ch + PREFETCH_AHEAD] as usize;
-                let stop = self.chunk_starts[ch + PREFETCH_AHEAD + 1] as usize;
-                for &d in &order[ahead..stop] {
-                    prefetch(io.positions.wrapping_add(d as usize) as *const u8);
-                    if let Some((rest_n, out_n)) = io.normals {
-                        prefetch(rest_n.wrapping_add(d as usize) as *const u8);
-                        prefetch(out_n.wrapping_add(d as usize) as *const u8);
-                    }
-                }
-            }
             let start = self.chunk_starts[ch] as usize;
             let count = self.chunk_starts[ch + 1] as usize - start;
             let c = self.chunk_cells[ch];
@@ -628,17 +612,50 @@ impl kernel::WithSimd for AddInfluence<'_> {
     }
 }
 
-/// Chunks between a prefetch and the chunk that uses it.
-const PREFETCH_AHEAD: usize = 4;
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::AxisBasis;
 
-/// A hint to bring `p`'s cache line closer; no effect on results, never faults.
-#[inline(always)]
-fn prefetch(p: *const u8) {
-    #[cfg(target_arch = "x86_64")]
-    // SAFETY: a prefetch never faults, whatever the address (SSE is baseline on x86_64).
-    unsafe {
-        core::arch::x86_64::_mm_prefetch::<{ core::arch::x86_64::_MM_HINT_T0 }>(p as *const i8)
-    };
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = p;
+    /// Sorting within blocks: `order` is a permutation that moves no point out of its
+    /// block, and every chunk is at most sixteen points of one cell and one block.
+    #[test]
+    fn points_are_sorted_by_cell_within_blocks() {
+        let frame = Frame::from_aabb(Vec3::ZERO, Vec3::ONE).unwrap();
+        let lattice =
+            Lattice::with_bases(frame, glam::UVec3::splat(15), [AxisBasis::CUBIC_BSPLINE; 3])
+                .unwrap();
+        let points: Vec<Vec3> = (0..200_000)
+            .map(|i| {
+                let f = i as f32 + 0.5;
+                Vec3::new(
+                    (f * 0.618_034).fract(),
+                    (f * 0.754_877_7).fract(),
+                    (f * 0.569_840_3).fract(),
+                )
+            })
+            .collect();
+        let b = Binding::new(&lattice, &points).unwrap();
+        let block = sort_block(13 * 13 * 13);
+        assert_eq!(block, 64 * 1024);
+        let order = b.order.as_ref().expect("random points are reordered");
+        let mut seen = vec![false; points.len()];
+        for (k, &i) in order.iter().enumerate() {
+            assert_eq!(k / block, i as usize / block, "point {i} left its block");
+            assert!(!std::mem::replace(&mut seen[i as usize], true));
+        }
+        let cell = |i: u32| {
+            let stu = frame.local(points[i as usize]);
+            [0, 1, 2].map(|a| AxisBasis::CUBIC_BSPLINE.cell(15, stu[a]) as u8)
+        };
+        for ch in 0..b.chunk_starts.len() - 1 {
+            let (start, end) = (b.chunk_starts[ch] as usize, b.chunk_starts[ch + 1] as usize);
+            assert!((1..=LANES).contains(&(end - start)));
+            assert_eq!(start / block, (end - 1) / block);
+            let c = b.chunk_cells[ch];
+            for &i in &order[start..end] {
+                assert_eq!(cell(i), [c[0], c[1], c[2]]);
+            }
+        }
+    }
 }
