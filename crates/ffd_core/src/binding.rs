@@ -625,15 +625,16 @@ mod tests {
         let lattice =
             Lattice::with_bases(frame, glam::UVec3::splat(15), [AxisBasis::CUBIC_BSPLINE; 3])
                 .unwrap();
+        // Random points (xorshift), so cells come in no order.
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut unit = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        };
         let points: Vec<Vec3> = (0..200_000)
-            .map(|i| {
-                let f = i as f32 + 0.5;
-                Vec3::new(
-                    (f * 0.618_034).fract(),
-                    (f * 0.754_877_7).fract(),
-                    (f * 0.569_840_3).fract(),
-                )
-            })
+            .map(|_| Vec3::new(unit(), unit(), unit()))
             .collect();
         let b = Binding::new(&lattice, &points).unwrap();
         let block = sort_block(13 * 13 * 13);
