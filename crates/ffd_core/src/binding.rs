@@ -159,8 +159,8 @@ impl Binding {
         let cell_of = |k: usize| if cell_count > 1 { cells[source(k)] } else { 0 };
 
         let n = points.len();
-        let mut stu: [Vec<f32>; 3] = std::array::from_fn(|_| Vec::with_capacity(n));
-        let mut rest: [Vec<f32>; 3] = std::array::from_fn(|_| Vec::with_capacity(n));
+        let mut stu: [Vec<f32>; 3] = std::array::from_fn(|_| Vec::with_capacity(n + LANES));
+        let mut rest: [Vec<f32>; 3] = std::array::from_fn(|_| Vec::with_capacity(n + LANES));
         let mut chunk_starts = Vec::with_capacity(n / LANES + 2);
         let mut chunk_cells = Vec::with_capacity(n / LANES + 2);
         let mut run = 0;
@@ -185,6 +185,12 @@ impl Binding {
             }
         }
         chunk_starts.push(n as u32);
+        // Pad with copies of the last point, so that every chunk, short or not, loads
+        // sixteen lanes straight from the arrays.
+        for v in stu.iter_mut().chain(&mut rest) {
+            let last = v.last().copied().unwrap_or(0.0);
+            v.resize(n + LANES, last);
+        }
         Ok(Self {
             frame,
             divisions: d,
@@ -348,7 +354,7 @@ impl Binding {
             }
             let start = self.chunk_starts[ch] as usize;
             let count = self.chunk_starts[ch + 1] as usize - start;
-            let stu = load_chunk(&self.stu, start, count);
+            let stu = load_chunk(&self.stu, start);
             let w = plan.weight::<S>(&mut scratch, cell, &stu, ijk);
             // SAFETY: as in `run_chunks`: every index is in bounds and owned by one chunk.
             unsafe {
@@ -408,15 +414,15 @@ impl Binding {
             let start = self.chunk_starts[ch] as usize;
             let count = self.chunk_starts[ch + 1] as usize - start;
             let c = self.chunk_cells[ch];
-            // Where each lane goes in the caller's slices; a short chunk repeats its last
-            // point, and those extra lanes are never written.
+            // Where each lane goes in the caller's slices; a short chunk's extra lanes
+            // point at its last point, to gather from, and are never written.
             let mut dst = [0usize; LANES];
             for (l, d) in dst.iter_mut().enumerate() {
                 let k = start + l.min(count - 1);
                 *d = self.order.as_ref().map_or(k, |o| o[k] as usize);
             }
-            let stu = load_chunk(&self.stu, start, count);
-            let rest = load_chunk(&self.rest, start, count);
+            let stu = load_chunk(&self.stu, start);
+            let rest = load_chunk(&self.rest, start);
             let r = plan.evaluate::<S, DERIVS>(
                 &mut scratch,
                 [c[0] as u32, c[1] as u32, c[2] as u32],
@@ -495,18 +501,15 @@ impl Binding {
     }
 }
 
-/// Points `start..start + count` of three SoA arrays as lanes, the last repeated.
+/// Lanes `start..start + LANES` of three SoA arrays (padded by `LANES` at the end). A
+/// short chunk's extra lanes hold the next points, which are evaluated but never written.
 #[inline(always)]
-fn load_chunk(v: &[Vec<f32>; 3], start: usize, count: usize) -> [Lane; 3] {
+fn load_chunk(v: &[Vec<f32>; 3], start: usize) -> [Lane; 3] {
     kernel::arr3!(|a| {
-        let src = &v[a][start..start + count];
-        if let Ok(full) = <&Lane>::try_from(src) {
-            *full
-        } else {
-            let mut lane = [src[count - 1]; LANES];
-            lane[..count].copy_from_slice(src);
-            lane
-        }
+        let lanes: &Lane = v[a][start..start + LANES]
+            .try_into()
+            .expect("the arrays are padded by LANES");
+        *lanes
     })
 }
 
