@@ -29,7 +29,7 @@ const TASK_POINTS: usize = 16 * 1024;
 /// A binding depends on the lattice's frame, divisions and bases, not on where its
 /// control points are: moving control points needs no re-bind. It costs 24 bytes per
 /// point, plus 4 for the sort order when points were reordered by cell, plus 8 per chunk
-/// of up to sixteen points ([`Binding::heap_bytes`]).
+/// of up to sixteen points, plus one chunk of padding ([`Binding::heap_bytes`]).
 #[derive(Debug, Clone)]
 pub struct Binding {
     frame: Frame,
@@ -501,8 +501,8 @@ impl Binding {
     }
 }
 
-/// Lanes `start..start + LANES` of three SoA arrays (padded by `LANES` at the end). A
-/// short chunk's extra lanes hold the next points, which are evaluated but never written.
+/// Lanes `start..start + LANES` of three SoA arrays (padded by `LANES` copies of the last
+/// point). A short chunk's extra lanes hold the next points, evaluated but never written.
 #[inline(always)]
 fn load_chunk(v: &[Vec<f32>; 3], start: usize) -> [Lane; 3] {
     kernel::arr3!(|a| {

@@ -8,7 +8,8 @@
 //! which lets each control point be broadcast to all lanes.
 //!
 //! Modules, from the bottom up: [`simd`] (the register type and the one runtime
-//! dispatch), [`basis_lanes`] (one axis's basis functions), [`contract`] (the sums of
+//! dispatch), [`span_poly`] (B-spline bases as polynomials on each knot span),
+//! [`basis_lanes`] (one axis's basis functions), [`contract`] (the sums of
 //! eq. 3), [`plan`] (a lattice flattened for evaluation, eq. 3 for a chunk) and
 //! [`vectors`] (normals and tangents). None of them knows `Lattice`: `eval.rs` and
 //! `binding.rs` build the plan.
