@@ -5,9 +5,9 @@
 //! homogeneous point (w·P, w) of a rational lattice (4). With `DERIVS`, the three partial
 //! derivatives ∂/∂s, ∂/∂t, ∂/∂u come along, from the basis derivatives of each axis.
 
-use super::MAX_TERMS;
 use super::plan::AxisLanes;
 use super::simd::Simd;
+use super::{Lane, MAX_TERMS};
 
 /// Σ_ijk B_i(s) B_j(t) B_k(u) Q_ijk for a chunk and, with `DERIVS`, its partial
 /// derivatives along s, t and u.
@@ -41,13 +41,13 @@ pub(super) fn sum_eq3<S: Simd, const COORDS: usize, const DERIVS: bool, const RO
         let mut j = 0;
         while j + ROWS <= along_t.count {
             let (over_k, over_k_du) =
-                sum_over_k::<S, COORDS, DERIVS, ROWS>(along_u, q, first + j * stride_j, stride_j);
+                rows_over_k::<S, COORDS, DERIVS, ROWS>(along_u, q, first + j * stride_j, stride_j);
             add_over_j::<S, COORDS, DERIVS>(along_t, j, &over_k, &over_k_du, &mut over_jk);
             j += ROWS;
         }
         while j < along_t.count {
             let (over_k, over_k_du) =
-                sum_over_k::<S, COORDS, DERIVS, 1>(along_u, q, first + j * stride_j, stride_j);
+                rows_over_k::<S, COORDS, DERIVS, 1>(along_u, q, first + j * stride_j, stride_j);
             add_over_j::<S, COORDS, DERIVS>(along_t, j, &over_k, &over_k_du, &mut over_jk);
             j += 1;
         }
@@ -65,6 +65,48 @@ pub(super) fn sum_eq3<S: Simd, const COORDS: usize, const DERIVS: bool, const RO
         }
     }
     out
+}
+
+/// True if `S` has registers for more rows of the innermost sum without its
+/// u-derivative than with it, down to one: then the two are summed one after the other,
+/// each with more rows side by side (AVX2, whose sixteen lanes take two registers).
+#[inline(always)]
+pub(super) fn split_du<S: Simd>(coords: usize) -> bool {
+    S::interleaved_sums(coords, true) == 1 && S::interleaved_sums(coords, false) > 1
+}
+
+/// The innermost sums of `ROWS` rows and, with `DERIVS`, their u-derivatives: together,
+/// or one after the other where [`split_du`] says so.
+#[allow(clippy::type_complexity)]
+#[inline(always)]
+fn rows_over_k<S: Simd, const COORDS: usize, const DERIVS: bool, const ROWS: usize>(
+    along_u: &AxisLanes,
+    q: &[[f32; COORDS]],
+    start: usize,
+    stride_j: usize,
+) -> ([[S::V; COORDS]; ROWS], [[S::V; COORDS]; ROWS]) {
+    let count = along_u.count;
+    if DERIVS && split_du::<S>(COORDS) {
+        let val = sum_over_k::<S, COORDS, false, ROWS>(
+            &along_u.val,
+            &along_u.val,
+            count,
+            q,
+            start,
+            stride_j,
+        );
+        let der = sum_over_k::<S, COORDS, false, ROWS>(
+            &along_u.der,
+            &along_u.der,
+            count,
+            q,
+            start,
+            stride_j,
+        );
+        (val.0, der.0)
+    } else {
+        sum_over_k::<S, COORDS, DERIVS, ROWS>(&along_u.val, &along_u.der, count, q, start, stride_j)
+    }
 }
 
 /// Adds rows j.. of Σ_j B_j(t) (Σ_k B_k(u) Q_ijk) into `over_jk` = [sum, ∂/∂t, ∂/∂u].
@@ -94,23 +136,26 @@ fn add_over_j<S: Simd, const COORDS: usize, const DERIVS: bool>(
 }
 
 /// Σ_k B_k(u) Q_ijk for `ROWS` consecutive rows j starting at flat index `start` (the
-/// innermost sum of eq. 3), and its u-derivative with `DERIVS`.
+/// innermost sum of eq. 3), with B_k(u) from `basis`, and with `DERIVS` the same sum with
+/// B_k'(u) from `deriv`.
 #[allow(clippy::type_complexity)]
 #[inline(always)]
 fn sum_over_k<S: Simd, const COORDS: usize, const DERIVS: bool, const ROWS: usize>(
-    along_u: &AxisLanes,
+    basis: &[Lane; MAX_TERMS],
+    deriv: &[Lane; MAX_TERMS],
+    count: usize,
     q: &[[f32; COORDS]],
     start: usize,
     stride_j: usize,
 ) -> ([[S::V; COORDS]; ROWS], [[S::V; COORDS]; ROWS]) {
     let zero = [[S::splat(0.0); COORDS]; ROWS];
     let (mut over_k, mut over_k_du) = (zero, zero);
-    let count = along_u.count.min(MAX_TERMS);
+    let count = count.min(MAX_TERMS);
     // One bounds check for the whole block, none in the loop.
     let rows = &q[start..start + (ROWS - 1) * stride_j + count];
     for k in 0..count {
-        let b = S::load(&along_u.val[k]);
-        let db = if DERIVS { S::load(&along_u.der[k]) } else { b };
+        let b = S::load(&basis[k]);
+        let db = if DERIVS { S::load(&deriv[k]) } else { b };
         for r in 0..ROWS {
             let qk = rows[r * stride_j + k];
             for c in 0..COORDS {

@@ -3,7 +3,7 @@
 use glam::{Mat3, Vec3};
 
 use super::basis_lanes::eval_axis;
-use super::contract::{Eq3Sums, sum_eq3};
+use super::contract::{Eq3Sums, split_du, sum_eq3};
 use super::simd::Simd;
 use super::span_poly::{self, SpanPolynomials};
 use super::{LANES, Lane, MAX_TERMS, arr3, arr33};
@@ -364,8 +364,10 @@ fn sums<S: Simd, const COORDS: usize, const DERIVS: bool>(
     q: &[[f32; COORDS]],
     strides: [usize; 2],
 ) -> Eq3Sums<S, COORDS> {
-    // A constant for each `S`, so only one arm is compiled.
-    match S::interleaved_sums(COORDS, DERIVS) {
+    // A constant for each `S`, so only one arm is compiled. Where the u-derivative is
+    // summed apart, only the values need registers at a time.
+    let together = DERIVS && !split_du::<S>(COORDS);
+    match S::interleaved_sums(COORDS, together) {
         4 => sum_eq3::<S, COORDS, DERIVS, 4>(axes, q, strides),
         3 => sum_eq3::<S, COORDS, DERIVS, 3>(axes, q, strides),
         2 => sum_eq3::<S, COORDS, DERIVS, 2>(axes, q, strides),
