@@ -148,6 +148,61 @@ fn deform_point_and_batches_match_the_literal_map() {
     );
 }
 
+/// The kernel sums low-degree Bernstein lattices in power form, which rounds worse than
+/// the Bernstein sum where neighbouring control points move in opposite directions
+/// (large, cancelling power coefficients). A checkerboard of unit displacements, the
+/// worst case, on every degree 1..=5, still matches the literal map to f32 rounding.
+#[test]
+fn oscillating_lattices_match_the_literal_map() {
+    let mut rng = Rng(0x0dd_ba11);
+    for n in 1..=5u32 {
+        for rational in [false, true] {
+            let mut l = lattice(
+                &mut rng,
+                UVec3::splat(n),
+                [AxisBasis::Bernstein; 3],
+                rational,
+            );
+            let side = n as usize + 1;
+            for (idx, p) in l.points_mut().iter_mut().enumerate() {
+                let parity = idx / (side * side) + idx / side % side + idx % side;
+                *p += Vec3::splat(if parity.is_multiple_of(2) { 1.0 } else { -1.0 });
+            }
+            let points: Vec<Vec3> = (0..2000)
+                .map(|_| l.frame().world(rng.vec(0.0, 1.0)))
+                .collect();
+            let binding = Binding::new(&l, &points).unwrap();
+            let mut batch = vec![Vec3::ZERO; points.len()];
+            let mut jac = vec![Mat3::ZERO; points.len()];
+            let mut targets = DeformTargets::positions(&mut batch);
+            targets.jacobians = Some(&mut jac);
+            binding.deform(&l, targets).unwrap();
+            let case = format!("degree {n} rational={rational}");
+            for (i, x) in points.iter().enumerate() {
+                check(
+                    "position",
+                    (batch[i].as_dvec3() - literal_map(&l, *x)).length(),
+                    1e-5,
+                    &case,
+                );
+                let jw = literal_jacobian(&l, *x);
+                let d = jac[i].as_dmat3() - jw;
+                let e = d
+                    .x_axis
+                    .length()
+                    .max(d.y_axis.length())
+                    .max(d.z_axis.length());
+                let scale = jw
+                    .x_axis
+                    .length()
+                    .max(jw.y_axis.length())
+                    .max(jw.z_axis.length());
+                check("jacobian", e / scale, 1e-5, &case);
+            }
+        }
+    }
+}
+
 /// The literal reference itself: at rest (equal weights) the map is the identity, so the
 /// references cannot be wrong in the same way as the kernel without this failing.
 #[test]

@@ -17,6 +17,7 @@
 mod basis_lanes;
 mod contract;
 mod plan;
+mod power_form;
 pub(crate) mod simd;
 mod span_poly;
 mod vectors;

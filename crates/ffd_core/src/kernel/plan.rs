@@ -4,6 +4,7 @@ use glam::{Mat3, Vec3};
 
 use super::basis_lanes::eval_axis;
 use super::contract::{Eq3Sums, split_du, sum_eq3};
+use super::power_form::{MAX_POWER_DEGREE, PowerForm};
 use super::simd::Simd;
 use super::span_poly::{self, SpanPolynomials};
 use super::{LANES, Lane, MAX_TERMS, arr3, arr33};
@@ -101,6 +102,9 @@ pub(crate) struct Plan {
     displacements: Vec<[f32; 3]>,
     /// (w·P, w) for rational lattices, empty otherwise.
     homogeneous: Vec<[f32; 4]>,
+    /// Eq. (3) in power form, for Bernstein lattices of low degree: of the
+    /// displacements, or of the homogeneous points.
+    power: (Option<PowerForm<3>>, Option<PowerForm<4>>),
     axes_matrix: Mat3,
     gradients: Mat3,
     outside: OutsidePolicy,
@@ -159,16 +163,29 @@ impl Plan {
                 )
             }
         };
+        let axes = [
+            AxisPlan::new(bases[0], d.x),
+            AxisPlan::new(bases[1], d.y),
+            AxisPlan::new(bases[2], d.z),
+        ];
+        let degrees = [axes[0].degree, axes[1].degree, axes[2].degree];
+        let in_powers = axes
+            .iter()
+            .all(|a| a.basis == AxisBasis::Bernstein && a.degree <= MAX_POWER_DEGREE);
+        let power = if !in_powers {
+            (None, None)
+        } else if homogeneous.is_empty() {
+            (Some(PowerForm::new(degrees, &displacements)), None)
+        } else {
+            (None, Some(PowerForm::new(degrees, &homogeneous)))
+        };
         Self {
-            axes: [
-                AxisPlan::new(bases[0], d.x),
-                AxisPlan::new(bases[1], d.y),
-                AxisPlan::new(bases[2], d.z),
-            ],
+            axes,
             stride_i: m1 * n1,
             stride_j: n1,
             displacements,
             homogeneous,
+            power,
             axes_matrix: frame.axes(),
             gradients: frame.inverse_axes(),
             outside,
@@ -207,15 +224,18 @@ impl Plan {
         } else {
             [[0.0; LANES]; 3]
         };
-        for a in 0..3 {
-            let c = S::store(c[a]);
-            eval_axis::<S, DERIVS>(
-                &self.axes[a],
-                cell[a],
-                &c,
-                &mut scratch.pow,
-                &mut scratch.axes[a],
-            );
+        let in_powers = self.power.0.is_some() || self.power.1.is_some();
+        if !in_powers {
+            for a in 0..3 {
+                let c = S::store(c[a]);
+                eval_axis::<S, DERIVS>(
+                    &self.axes[a],
+                    cell[a],
+                    &c,
+                    &mut scratch.pow,
+                    &mut scratch.axes[a],
+                );
+            }
         }
 
         // Eq. (3), then the columns M_a = ∂(X_ffd − X)/∂a for a = s, t, u.
@@ -223,7 +243,10 @@ impl Plan {
         let mut pos;
         let mut m = [[zero; 3]; 3];
         if self.is_rational() {
-            let sums = sums::<S, 4, DERIVS>(&scratch.axes, &self.homogeneous, self.strides());
+            let sums = match &self.power.1 {
+                Some(power) => power.sums::<S, DERIVS>(c),
+                None => sums::<S, 4, DERIVS>(&scratch.axes, &self.homogeneous, self.strides()),
+            };
             // Rational eq. (3): X = Σ w·B·P / Σ w·B.
             let inv_w = S::div(S::splat(1.0), sums.value[3]);
             let f = arr3!(|r| S::mul(sums.value[r], inv_w));
@@ -249,7 +272,10 @@ impl Plan {
                 }
             }
         } else {
-            let sums = sums::<S, 3, DERIVS>(&scratch.axes, &self.displacements, self.strides());
+            let sums = match &self.power.0 {
+                Some(power) => power.sums::<S, DERIVS>(c),
+                None => sums::<S, 3, DERIVS>(&scratch.axes, &self.displacements, self.strides()),
+            };
             // X_ffd = X + Σ B·(P − P_rest); outside, the boundary point's displacement.
             pos = arr3!(|r| S::add(S::load(&x[r]), sums.value[r]));
             if DERIVS {
