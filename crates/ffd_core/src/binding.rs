@@ -18,6 +18,14 @@ fn sort_block(cells: usize) -> usize {
     (cells * 64).clamp(8 * 1024, 64 * 1024)
 }
 
+/// Chunks a B-spline cell must hold for the binding to sum it in power form: converting
+/// a cell costs about as much as evaluating a few chunks in it.
+const POWER_FORM_CHUNKS: usize = 8;
+/// Consecutive chunks a power-form cell must hold on average: its coefficients (768 bytes
+/// for a cubic cell) are only fast to read while they stay in cache, as its control
+/// points (12 bytes each, shared with neighbouring cells) are.
+const POWER_FORM_RUN: usize = 4;
+
 /// Points per parallel task.
 #[cfg(feature = "parallel")]
 const TASK_POINTS: usize = 16 * 1024;
@@ -46,6 +54,11 @@ pub struct Binding {
     chunk_starts: Vec<u32>,
     /// The B-spline cell shared by every point of each chunk.
     chunk_cells: Vec<[u8; 4]>,
+    /// The cells summed in power form: those of single-cell lattices, and cells holding
+    /// at least [`POWER_FORM_CHUNKS`] chunks, [`POWER_FORM_RUN`] in a row on average.
+    power_cells: Vec<[u32; 3]>,
+    /// Each chunk's index in `power_cells`, or `u32::MAX`.
+    chunk_slots: Vec<u32>,
 }
 
 /// Where [`Binding::deform`] reads rest attributes and writes deformed ones. Every slice
@@ -185,6 +198,7 @@ impl Binding {
             }
         }
         chunk_starts.push(n as u32);
+        let (power_cells, chunk_slots) = power_slots(&chunk_cells, cell_count);
         // Pad with copies of the last point, so that every chunk, short or not, loads
         // sixteen lanes straight from the arrays.
         for v in stu.iter_mut().chain(&mut rest) {
@@ -201,6 +215,8 @@ impl Binding {
             order,
             chunk_starts,
             chunk_cells,
+            power_cells,
+            chunk_slots,
         })
     }
 
@@ -225,6 +241,8 @@ impl Binding {
             + self.order.as_ref().map_or(0, |o| o.capacity() * 4)
             + self.chunk_starts.capacity() * 4
             + self.chunk_cells.capacity() * 4
+            + self.power_cells.capacity() * 12
+            + self.chunk_slots.capacity() * 4
     }
 
     /// True if this binding was made for `lattice`'s frame, divisions and bases.
@@ -273,7 +291,8 @@ impl Binding {
         if let Some(out) = &targets.jacobians {
             check("jacobians", out.len())?;
         }
-        let plan = lattice.plan();
+        let mut plan = lattice.plan();
+        plan.set_power_cells(&self.power_cells);
         let derivs = targets.needs_jacobian();
         let io = Io::new(targets);
         self.for_each_task(|range| self.run(&plan, &io, range, derivs));
@@ -426,6 +445,7 @@ impl Binding {
             let r = plan.evaluate::<S, DERIVS>(
                 &mut scratch,
                 [c[0] as u32, c[1] as u32, c[2] as u32],
+                self.chunk_slots[ch],
                 &stu,
                 &rest,
             );
@@ -499,6 +519,35 @@ impl Binding {
         targets.jacobians = Some(out);
         self.deform(lattice, targets)
     }
+}
+
+/// The cells to sum in power form, from each chunk's cell, and each chunk's slot there.
+fn power_slots(chunk_cells: &[[u8; 4]], cell_count: usize) -> (Vec<[u32; 3]>, Vec<u32>) {
+    // Per cell: chunks, and runs of consecutive chunks.
+    let mut chunks_in = std::collections::HashMap::<[u8; 4], [usize; 2]>::new();
+    for (i, c) in chunk_cells.iter().enumerate() {
+        let count = chunks_in.entry(*c).or_default();
+        count[0] += 1;
+        if i == 0 || chunk_cells[i - 1] != *c {
+            count[1] += 1;
+        }
+    }
+    let mut slots = std::collections::HashMap::new();
+    let mut cells = Vec::new();
+    let chunk_slots = chunk_cells
+        .iter()
+        .map(|c| {
+            let [chunks, runs] = chunks_in[c];
+            if cell_count > 1 && (chunks < POWER_FORM_CHUNKS || chunks < POWER_FORM_RUN * runs) {
+                return u32::MAX;
+            }
+            *slots.entry(*c).or_insert_with(|| {
+                cells.push([c[0] as u32, c[1] as u32, c[2] as u32]);
+                cells.len() as u32 - 1
+            })
+        })
+        .collect();
+    (cells, chunk_slots)
 }
 
 /// Lanes `start..start + LANES` of three SoA arrays (padded by `LANES` copies of the last

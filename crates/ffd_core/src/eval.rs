@@ -51,13 +51,17 @@ impl<const DERIVS: bool> WithSimd for OnePoint<'_, DERIVS> {
 
     #[inline(always)]
     fn run<S: Simd>(self) -> (Vec3, Mat3) {
-        let plan = self.lattice.plan();
+        let mut plan = self.lattice.plan();
         let mut scratch = Scratch::new();
         let stu = self.lattice.local(self.x);
         let cell = std::array::from_fn(|a| plan.axes()[a].cell(stu[a]));
+        // As a binding does: a single-cell lattice (Bernstein) in power form.
+        if plan.cell_count() == 1 {
+            plan.set_power_cells(&[cell]);
+        }
         let stu = kernel::lanes_from_vec3(|_| stu, 1);
         let xl = kernel::lanes_from_vec3(|_| self.x, 1);
-        let r = plan.evaluate::<S, DERIVS>(&mut scratch, cell, &stu, &xl);
+        let r = plan.evaluate::<S, DERIVS>(&mut scratch, cell, 0, &stu, &xl);
         let pos = kernel::arr3!(|i| S::store(r.pos[i]));
         let jac = kernel::arr33!(|c, i| S::store(r.jac[c][i]));
         (

@@ -454,8 +454,18 @@ fn large_batches_match_small_ones() {
     let b = Binding::new(&lat, &pts).unwrap();
     let mut out = vec![Vec3::ZERO; pts.len()];
     b.deform_positions(&lat, &mut out).unwrap();
+    let mut serial = vec![Vec3::ZERO; pts.len()];
+    let one_thread = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    one_thread.install(|| b.deform_positions(&lat, &mut serial).unwrap());
+    assert_eq!(out, serial);
+    // Cells this full are summed in power form, a single point by its basis functions:
+    // the same map, rounded differently.
     for i in (0..pts.len()).step_by(97) {
-        assert_eq!(out[i], lat.deform_point(pts[i]));
+        let d = out[i].distance(lat.deform_point(pts[i]));
+        assert!(d < 1e-6, "{i}: {d}");
     }
 }
 

@@ -203,6 +203,72 @@ fn oscillating_lattices_match_the_literal_map() {
     }
 }
 
+/// A binding sums the B-spline cells that many of its points share in power form (the
+/// samples above are too few per cell for that): every degree 1..=5, with and without
+/// weights, on the skewed frame, inside and on faces, edges and corners.
+#[test]
+fn busy_bspline_cells_match_the_literal_map() {
+    let mut rng = Rng(0xb05_7ce11);
+    for p in 1..=5u32 {
+        let degree = p as f64;
+        let (pos_tol, jac_tol) = (2e-6 * (1.0 + degree), 1e-5 * (1.0 + degree));
+        for rational in [false, true] {
+            // 2 × 3 × 2 spans, about 250 points each.
+            let divisions = UVec3::new(p + 1, p + 2, p + 1);
+            let l = lattice(
+                &mut rng,
+                divisions,
+                [AxisBasis::BSpline { degree: p }; 3],
+                rational,
+            );
+            let mut stu: Vec<Vec3> = (0..2500).map(|_| rng.vec(0.0, 1.0)).collect();
+            stu.extend(samples(&mut rng));
+            let points: Vec<Vec3> = stu.iter().map(|p| l.frame().world(*p)).collect();
+            let binding = Binding::new(&l, &points).unwrap();
+            let mut batch = vec![Vec3::ZERO; points.len()];
+            let mut jac = vec![Mat3::ZERO; points.len()];
+            let mut targets = DeformTargets::positions(&mut batch);
+            targets.jacobians = Some(&mut jac);
+            binding.deform(&l, targets).unwrap();
+            let case = format!("degree {p} rational={rational}");
+            for (i, x) in points.iter().enumerate() {
+                check(
+                    "position",
+                    (batch[i].as_dvec3() - literal_map(&l, *x)).length(),
+                    pos_tol,
+                    &case,
+                );
+                // Degree 1 has kinks at the interior knots, where f32 and f64 local
+                // coordinates may fall on different sides.
+                let spans = divisions - UVec3::splat(p - 1);
+                let at_kink = (0..3).any(|a| {
+                    let k = stu[i][a] * spans[a] as f32;
+                    p == 1
+                        && (k - k.round()).abs() < 1e-3
+                        && k.round() > 0.0
+                        && k.round() < spans[a] as f32
+                });
+                if at_kink {
+                    continue;
+                }
+                let jw = literal_jacobian(&l, *x);
+                let d = jac[i].as_dmat3() - jw;
+                let e = d
+                    .x_axis
+                    .length()
+                    .max(d.y_axis.length())
+                    .max(d.z_axis.length());
+                let scale = jw
+                    .x_axis
+                    .length()
+                    .max(jw.y_axis.length())
+                    .max(jw.z_axis.length());
+                check("jacobian", e / scale, jac_tol, &case);
+            }
+        }
+    }
+}
+
 /// The literal reference itself: at rest (equal weights) the map is the identity, so the
 /// references cannot be wrong in the same way as the kernel without this failing.
 #[test]

@@ -55,9 +55,17 @@ fn every_simd_level_gives_the_same_results() {
         Vec3::new(0.1, 0.0, 1.9),
     )
     .unwrap();
+    // Bernstein and the B-spline lattices with few cells sum in power form, the others by
+    // their basis functions (too few points per cell).
     let cases = [
         (UVec3::splat(3), [AxisBasis::Bernstein; 3], false),
         (UVec3::new(7, 5, 6), [AxisBasis::CUBIC_BSPLINE; 3], false),
+        (UVec3::new(4, 3, 4), [AxisBasis::CUBIC_BSPLINE; 3], false),
+        (
+            UVec3::new(3, 3, 2),
+            [AxisBasis::BSpline { degree: 2 }; 3],
+            true,
+        ),
         (UVec3::new(12, 2, 3), [AxisBasis::Bernstein; 3], true),
         (
             UVec3::new(5, 4, 4),

@@ -4,7 +4,9 @@ use glam::{Mat3, Vec3};
 
 use super::basis_lanes::eval_axis;
 use super::contract::{Eq3Sums, split_du, sum_eq3};
-use super::power_form::{MAX_POWER_DEGREE, PowerForm};
+use super::power_form::{
+    AxisInPowers, MAX_POWER_DEGREE, PowerForm, bernstein_in_powers, spans_in_powers,
+};
 use super::simd::Simd;
 use super::span_poly::{self, SpanPolynomials};
 use super::{LANES, Lane, MAX_TERMS, arr3, arr33};
@@ -19,6 +21,9 @@ pub(crate) struct AxisPlan {
     pub(super) degree: usize,
     /// The basis on each knot span as polynomials (B-splines only).
     pub(super) spans: Vec<SpanPolynomials>,
+    /// The basis on each cell in powers of the centred cell parameter (empty for
+    /// Bernstein degrees above [`MAX_POWER_DEGREE`]).
+    in_powers: AxisInPowers,
     /// C(n, i) and C(n−1, i) for the Bernstein basis of degree n.
     pub(super) binomial: [f32; MAX_TERMS],
     pub(super) binomial_lower: [f32; MAX_TERMS],
@@ -27,9 +32,17 @@ pub(crate) struct AxisPlan {
 impl AxisPlan {
     fn new(basis: AxisBasis, divisions: u32) -> Self {
         let degree = basis.degree(divisions) as usize;
-        let spans = match basis {
-            AxisBasis::Bernstein => Vec::new(),
-            AxisBasis::BSpline { .. } => span_poly::fit(degree, basis.span_count(divisions)),
+        let (spans, in_powers) = match basis {
+            AxisBasis::Bernstein if degree <= MAX_POWER_DEGREE => {
+                (Vec::new(), bernstein_in_powers(degree))
+            }
+            AxisBasis::Bernstein => (Vec::new(), Vec::new()),
+            AxisBasis::BSpline { .. } => {
+                let count = basis.span_count(divisions);
+                let fitted = span_poly::fit_f64(degree, count);
+                let lanes = span_poly::in_f32(degree, count, &fitted);
+                (lanes, spans_in_powers(fitted))
+            }
         };
         // Computed in f64: C(64, 32) ≈ 1.8·10¹⁸ is exact enough there and fits an f32.
         let binom = |n: usize, i: usize| -> f32 {
@@ -48,6 +61,7 @@ impl AxisPlan {
             divisions,
             degree,
             spans,
+            in_powers,
             binomial,
             binomial_lower,
         }
@@ -102,8 +116,9 @@ pub(crate) struct Plan {
     displacements: Vec<[f32; 3]>,
     /// (w·P, w) for rational lattices, empty otherwise.
     homogeneous: Vec<[f32; 4]>,
-    /// Eq. (3) in power form, for Bernstein lattices of low degree: of the
-    /// displacements, or of the homogeneous points.
+    /// Eq. (3) in power form on the cells asked for ([`Plan::set_power_cells`]): of the
+    /// displacements, or of the homogeneous points; `None` where an axis has no power
+    /// form (high Bernstein degrees).
     power: (Option<PowerForm<3>>, Option<PowerForm<4>>),
     axes_matrix: Mat3,
     gradients: Mat3,
@@ -169,15 +184,13 @@ impl Plan {
             AxisPlan::new(bases[2], d.z),
         ];
         let degrees = [axes[0].degree, axes[1].degree, axes[2].degree];
-        let in_powers = axes
-            .iter()
-            .all(|a| a.basis == AxisBasis::Bernstein && a.degree <= MAX_POWER_DEGREE);
-        let power = if !in_powers {
+        let spans = [0, 1, 2].map(|a| axes[a].in_powers.len() as u32);
+        let power = if axes.iter().any(|a| a.in_powers.is_empty()) {
             (None, None)
         } else if homogeneous.is_empty() {
-            (Some(PowerForm::new(degrees, &displacements)), None)
+            (Some(PowerForm::new(degrees, spans)), None)
         } else {
-            (None, Some(PowerForm::new(degrees, &homogeneous)))
+            (None, Some(PowerForm::new(degrees, spans)))
         };
         Self {
             axes,
@@ -203,13 +216,35 @@ impl Plan {
         !self.homogeneous.is_empty()
     }
 
-    /// Evaluates eq. (3) for one chunk whose points all lie in B-spline cell `cell`.
+    /// Cells of the lattice: B-spline spans per axis multiplied (1 for Bernstein).
+    pub(crate) fn cell_count(&self) -> usize {
+        self.axes.iter().map(|a| a.spans.len().max(1)).product()
+    }
+
+    /// Puts eq. (3) into power form on `cells`: [`Plan::evaluate`] with slot `n` then
+    /// sums cell `cells[n]` by Horner's rule. Worth it for cells that many points share
+    /// (the conversion costs about as much as a few chunks).
+    pub(crate) fn set_power_cells(&mut self, cells: &[[u32; 3]]) {
+        let axes = [0, 1, 2].map(|a| &self.axes[a].in_powers);
+        let bspline = [0, 1, 2].map(|a| self.axes[a].basis != AxisBasis::Bernstein);
+        let strides = self.strides();
+        if let Some(p) = &mut self.power.0 {
+            p.set_cells(axes, bspline, &self.displacements, strides, cells);
+        }
+        if let Some(p) = &mut self.power.1 {
+            p.set_cells(axes, bspline, &self.homogeneous, strides, cells);
+        }
+    }
+
+    /// Evaluates eq. (3) for one chunk whose points all lie in B-spline cell `cell`, in
+    /// power form if that cell has power slot `slot` ([`Plan::set_power_cells`]).
     /// `stu` are the raw local coordinates (eq. 1), `x` the rest positions.
     #[inline(always)]
     pub(crate) fn evaluate<S: Simd, const DERIVS: bool>(
         &self,
         scratch: &mut Scratch,
         cell: [u32; 3],
+        slot: u32,
         stu: &[Lane; 3],
         x: &[Lane; 3],
     ) -> ChunkResult<S> {
@@ -224,8 +259,9 @@ impl Plan {
         } else {
             [[0.0; LANES]; 3]
         };
-        let in_powers = self.power.0.is_some() || self.power.1.is_some();
-        if !in_powers {
+        let power3 = self.power.0.as_ref().and_then(|p| Some((p, p.cell(slot)?)));
+        let power4 = self.power.1.as_ref().and_then(|p| Some((p, p.cell(slot)?)));
+        if power3.is_none() && power4.is_none() {
             for a in 0..3 {
                 let c = S::store(c[a]);
                 eval_axis::<S, DERIVS>(
@@ -243,8 +279,8 @@ impl Plan {
         let mut pos;
         let mut m = [[zero; 3]; 3];
         if self.is_rational() {
-            let sums = match &self.power.1 {
-                Some(power) => power.sums::<S, DERIVS>(c),
+            let sums = match power4 {
+                Some((power, a)) => power.sums::<S, DERIVS>(a, cell, c),
                 None => sums::<S, 4, DERIVS>(&scratch.axes, &self.homogeneous, self.strides()),
             };
             // Rational eq. (3): X = Σ w·B·P / Σ w·B.
@@ -272,8 +308,8 @@ impl Plan {
                 }
             }
         } else {
-            let sums = match &self.power.0 {
-                Some(power) => power.sums::<S, DERIVS>(c),
+            let sums = match power3 {
+                Some((power, a)) => power.sums::<S, DERIVS>(a, cell, c),
                 None => sums::<S, 3, DERIVS>(&scratch.axes, &self.displacements, self.strides()),
             };
             // X_ffd = X + Σ B·(P − P_rest); outside, the boundary point's displacement.

@@ -1,18 +1,21 @@
-//! Eq. (3) of a low-degree Bernstein lattice in power form, evaluated by Horner's rule.
+//! Eq. (3) in power form on each cell, evaluated by Horner's rule.
 //!
-//! Eq. (3) is a polynomial of degree (l, m, n) in (s, t, u). Written in powers of the
-//! centred parameters x = s − ½, y = t − ½, z = u − ½,
+//! On one cell (the whole box for Bernstein axes, one knot span per axis for B-splines)
+//! eq. (3) is a polynomial of degree (l, m, n). Written in powers of the centred cell
+//! parameters x, y, z ∈ [−½, ½] (x = s − ½ for Bernstein, s·spans − c − ½ on span c),
 //!
 //!   Σ_ijk B_i(s) B_j(t) B_k(u) Q_ijk = Σ_abc A_abc x^a y^b z^c,
 //!
-//! with A_abc = Σ_ijk M^l_ia M^m_jb M^n_kc Q_ijk, where M^n_ke is the coefficient of z^e
-//! in B_k^n(z + ½) = C(n, k) (½ + z)^k (½ − z)^(n−k). The coefficients are computed once
-//! per plan (in f64), so a chunk needs no basis functions at all, and Horner's rule
-//! contracts each axis with n multiply-adds instead of n + 1: for a 4×4×4 lattice,
-//! 48 + 12 + 3 per component instead of 64 + 16 + 4, and derivatives come from the same
-//! chains. Centring halves |x|, which keeps the rounding of the power form within a
-//! few ulps of the Bernstein sum's for the degrees it is used at ([`MAX_POWER_DEGREE`]);
-//! higher degrees use the Bernstein basis (the power basis is ill-conditioned there).
+//! with A_abc = Σ_ijk M_ia M'_jb M''_kc Q_ijk, where M_ia is the coefficient of x^a in
+//! the i-th basis function that is non-zero on the cell: B_i^l(x + ½) =
+//! C(l, i) (½ + x)^i (½ − x)^(l−i) for Bernstein, the span's polynomial
+//! ([`super::span_poly`]) for B-splines. The coefficients are computed per plan (in
+//! f64), so a chunk evaluates no basis functions at all, and Horner's rule contracts
+//! each axis with l multiply-adds instead of l + 1: for a cubic cell, 48 + 12 + 3 per
+//! component instead of 64 + 16 + 4, and derivatives come from the same chains.
+//! Centring halves |x|, which keeps the power form's rounding within a few ulps of the
+//! Bernstein sum's at the degrees it is used at ([`MAX_POWER_DEGREE`]); higher
+//! Bernstein degrees use the basis functions (the power basis is ill-conditioned there).
 //! An undeformed lattice has Q = 0, so A = 0 and nothing moves, bit for bit.
 
 use super::arr3;
@@ -22,71 +25,133 @@ use super::simd::Simd;
 /// The highest degree per axis evaluated in power form.
 pub(crate) const MAX_POWER_DEGREE: usize = 5;
 
-/// The power-form coefficients A_abc of eq. (3) for a Bernstein lattice of degrees
-/// `degrees`, each `COORDS` wide (3: displacements, 4: homogeneous points).
-pub(crate) struct PowerForm<const COORDS: usize> {
-    degrees: [usize; 3],
-    /// A_abc at a·stride_a + b·stride_b + c, as the control points are laid out.
-    coefficients: Vec<[f32; COORDS]>,
-}
+/// The coefficients of one axis's basis functions on each cell in powers of the centred
+/// cell parameter: `[cell][r][e]` is the coefficient of x^e in the r-th function that
+/// is non-zero there.
+pub(crate) type AxisInPowers = Vec<[[f64; P1]; P1]>;
 
-/// M^n_ke: the coefficients of z^0..=z^n in B_k^n(z + ½), for k = 0..=n.
-fn bernstein_in_powers(n: usize) -> Vec<Vec<f64>> {
+/// Entries per axis: degree 5, so six.
+const P1: usize = MAX_POWER_DEGREE + 1;
+
+/// Bernstein of degree `n`: one cell, B_k^n(x + ½) = C(n, k) (½ + x)^k (½ − x)^(n−k).
+pub(crate) fn bernstein_in_powers(n: usize) -> AxisInPowers {
     let binomial =
         |n: usize, k: usize| (0..k).fold(1.0f64, |c, r| c * (n - r) as f64 / (r + 1) as f64);
-    (0..=n)
-        .map(|k| {
-            // C(n, k) (½ + z)^k (½ − z)^(n−k), multiplied out one factor at a time.
-            let mut poly = vec![binomial(n, k)];
-            for f in 0..n {
-                let sign = if f < k { 1.0 } else { -1.0 };
-                let mut next = vec![0.0; poly.len() + 1];
-                for (e, c) in poly.iter().enumerate() {
-                    next[e] += 0.5 * c;
-                    next[e + 1] += sign * c;
-                }
-                poly = next;
+    let mut m = [[0.0; P1]; P1];
+    for (k, row) in m.iter_mut().enumerate().take(n + 1) {
+        // Multiplied out one factor at a time.
+        row[0] = binomial(n, k);
+        for f in 0..n {
+            let sign = if f < k { 1.0 } else { -1.0 };
+            for e in (0..=f).rev() {
+                row[e + 1] += sign * row[e];
+                row[e] *= 0.5;
             }
-            poly
+        }
+    }
+    vec![m]
+}
+
+/// B-spline spans: each span polynomial in x ∈ [0, 1] shifted to x − ½ (Taylor shift,
+/// Σ_e c_e (y + ½)^e = Σ_f y^f Σ_(e≥f) C(e, f) 2^(f−e) c_e).
+pub(crate) fn spans_in_powers(spans: Vec<[[f64; P1]; P1]>) -> AxisInPowers {
+    spans
+        .into_iter()
+        .map(|span| {
+            span.map(|c| {
+                let mut out = [0.0; P1];
+                for (e, ce) in c.iter().enumerate() {
+                    let mut binom = 1.0; // C(e, f), f from 0 up
+                    for (f, o) in out.iter_mut().enumerate().take(e + 1) {
+                        *o += binom * 0.5f64.powi((e - f) as i32) * ce;
+                        binom = binom * (e - f) as f64 / (f + 1) as f64;
+                    }
+                }
+                out
+            })
         })
         .collect()
 }
 
+/// The power-form coefficients A_abc of eq. (3) on some cells of a lattice of degrees
+/// `degrees`, each `COORDS` wide (3: displacements, 4: homogeneous points).
+pub(crate) struct PowerForm<const COORDS: usize> {
+    degrees: [usize; 3],
+    /// Spans per axis (1 for Bernstein): d/ds = spans · d/dx.
+    spans: [f32; 3],
+    /// Coefficients per cell, (l + 1)(m + 1)(n + 1).
+    per_cell: usize,
+    /// Cell by cell, in the order asked for (the cell's "slot"); within one, A_abc at
+    /// a·(m + 1)(n + 1) + b·(n + 1) + c.
+    coefficients: Vec<[f32; COORDS]>,
+}
+
 impl<const COORDS: usize> PowerForm<COORDS> {
-    /// A_abc from the control net `q` (flat index i·stride_i + j·stride_j + k) of a
-    /// Bernstein lattice of `degrees`, one axis at a time: A = M^l ×_s M^m ×_t M^n ×_u Q.
-    pub(crate) fn new(degrees: [usize; 3], q: &[[f32; COORDS]]) -> Self {
-        let len = [degrees[0] + 1, degrees[1] + 1, degrees[2] + 1];
-        let strides = [len[1] * len[2], len[2], 1];
-        let mut a: Vec<[f64; COORDS]> = q.iter().map(|p| p.map(f64::from)).collect();
-        for axis in 0..3 {
-            let m = bernstein_in_powers(degrees[axis]);
-            let mut next = vec![[0.0; COORDS]; a.len()];
-            for (flat, out) in next.iter_mut().enumerate() {
-                // Entry `flat` holds power e along `axis`: Σ_k M_ke · a[.. k ..].
-                let e = flat / strides[axis] % len[axis];
-                let base = flat - e * strides[axis];
-                for (k, row) in m.iter().enumerate() {
-                    let src = a[base + k * strides[axis]];
-                    for c in 0..COORDS {
-                        out[c] += row[e] * src[c];
-                    }
-                }
-            }
-            a = next;
-        }
+    /// No cells yet, for a lattice of `degrees` with `spans` cells per axis.
+    pub(crate) fn new(degrees: [usize; 3], spans: [u32; 3]) -> Self {
         Self {
             degrees,
-            coefficients: a.iter().map(|p| p.map(|c| c as f32)).collect(),
+            spans: spans.map(|s| s as f32),
+            per_cell: degrees.iter().map(|d| d + 1).product(),
+            coefficients: Vec::new(),
         }
     }
 
-    /// Eq. (3) and, with `DERIVS`, its partial derivatives along s, t and u, at the
-    /// clamped local coordinates `stu` of a chunk.
+    /// Replaces the cells with `cells` (slot = index in `cells`): A = M ×_s M' ×_t M'' ×_u Q
+    /// on each, from the control net `q` (flat index i·stride_i + j·stride_j + k), whose
+    /// cell c starts at control point c on B-spline axes and 0 on Bernstein ones.
+    pub(crate) fn set_cells(
+        &mut self,
+        axes: [&AxisInPowers; 3],
+        bspline: [bool; 3],
+        q: &[[f32; COORDS]],
+        strides: [usize; 2],
+        cells: &[[u32; 3]],
+    ) {
+        self.coefficients.clear();
+        self.coefficients
+            .resize(cells.len() * self.per_cell, [0.0; COORDS]);
+        let len = self.degrees.map(|d| d + 1);
+        let convert = |(out, cell): (&mut [[f32; COORDS]], &[u32; 3])| {
+            let first = std::array::from_fn(|a| if bspline[a] { cell[a] as usize } else { 0 });
+            let m = std::array::from_fn(|a| &axes[a][cell[a] as usize]);
+            convert_cell(len, m, q, first, strides, out);
+        };
+        let per_cell = self.per_cell.max(1);
+        #[cfg(feature = "parallel")]
+        if cells.len() >= 64 {
+            use rayon::prelude::*;
+            let chunks = self.coefficients.par_chunks_mut(per_cell);
+            chunks.zip(cells).for_each(convert);
+            return;
+        }
+        let chunks = self.coefficients.chunks_mut(per_cell);
+        chunks.zip(cells).for_each(convert);
+    }
+
+    /// The coefficients of slot `slot`, if there is one.
     #[inline(always)]
-    pub(crate) fn sums<S: Simd, const DERIVS: bool>(&self, stu: [S::V; 3]) -> Eq3Sums<S, COORDS> {
-        let half = S::splat(0.5);
-        let [x, y, z] = arr3!(|a| S::sub(stu[a], half));
+    pub(crate) fn cell(&self, slot: u32) -> Option<&[[f32; COORDS]]> {
+        let start = slot as usize * self.per_cell;
+        self.coefficients.get(start..start + self.per_cell)
+    }
+
+    /// Eq. (3) and, with `DERIVS`, its partial derivatives along s, t and u, at the
+    /// clamped local coordinates `stu` of a chunk in cell `cell`, from that cell's
+    /// coefficients `coefficients` ([`PowerForm::cell`]).
+    #[inline(always)]
+    pub(crate) fn sums<S: Simd, const DERIVS: bool>(
+        &self,
+        coefficients: &[[f32; COORDS]],
+        cell: [u32; 3],
+        stu: [S::V; 3],
+    ) -> Eq3Sums<S, COORDS> {
+        // x = s·spans − c − ½ (eq. 3 on the cell, centred).
+        let [x, y, z] = arr3!(|a| S::fma(
+            stu[a],
+            S::splat(self.spans[a]),
+            S::splat(-(cell[a] as f32) - 0.5)
+        ));
         let [l, m, n] = self.degrees;
         let (stride_a, stride_b) = ((m + 1) * (n + 1), n + 1);
         let zero = [S::splat(0.0); COORDS];
@@ -96,7 +161,7 @@ impl<const COORDS: usize> PowerForm<COORDS> {
             // Along t over b, for this a: [value, ∂t, ∂u].
             let mut over_b = [zero; 3];
             for b in (0..=m).rev() {
-                let row = &self.coefficients[a * stride_a + b * stride_b..][..n + 1];
+                let row = &coefficients[a * stride_a + b * stride_b..][..n + 1];
                 let (v, dz) = horner_z::<S, COORDS, DERIVS>(row, z);
                 if b == m {
                     over_b = [v, zero, dz];
@@ -123,11 +188,57 @@ impl<const COORDS: usize> PowerForm<COORDS> {
                 over_a[0][c] = S::fma(over_a[0][c], x, over_b[0][c]);
             }
         }
-        let [value, ds, dt, du] = over_a;
+        let [value, mut ds, mut dt, mut du] = over_a;
+        if DERIVS {
+            // ∂/∂s = spans · ∂/∂x.
+            for c in 0..COORDS {
+                ds[c] = S::mul(ds[c], S::splat(self.spans[0]));
+                dt[c] = S::mul(dt[c], S::splat(self.spans[1]));
+                du[c] = S::mul(du[c], S::splat(self.spans[2]));
+            }
+        }
         Eq3Sums {
             value,
             partials: [ds, dt, du],
         }
+    }
+}
+
+/// One cell's A_abc (`len` coefficients per axis), one axis at a time, in f64: `m` are
+/// the cell's conversion matrices, `first` its first control index per axis.
+fn convert_cell<const COORDS: usize>(
+    len: [usize; 3],
+    m: [&[[f64; P1]; P1]; 3],
+    q: &[[f32; COORDS]],
+    first: [usize; 3],
+    [stride_i, stride_j]: [usize; 2],
+    out: &mut [[f32; COORDS]],
+) {
+    let per_cell = len[0] * len[1] * len[2];
+    let strides = [len[1] * len[2], len[2], 1];
+    let mut a = [[0.0f64; COORDS]; P1 * P1 * P1];
+    for (flat, v) in a.iter_mut().enumerate().take(per_cell) {
+        let (i, j, k) = (flat / strides[0], flat / strides[1] % len[1], flat % len[2]);
+        let src = (first[0] + i) * stride_i + (first[1] + j) * stride_j + first[2] + k;
+        *v = q[src].map(f64::from);
+    }
+    for axis in 0..3 {
+        let mut next = [[0.0f64; COORDS]; P1 * P1 * P1];
+        for (flat, o) in next.iter_mut().enumerate().take(per_cell) {
+            // Entry `flat` holds power e along `axis`: Σ_r M_re · a[.. r ..].
+            let e = flat / strides[axis] % len[axis];
+            let base = flat - e * strides[axis];
+            for (r, row) in m[axis].iter().enumerate().take(len[axis]) {
+                let src = a[base + r * strides[axis]];
+                for c in 0..COORDS {
+                    o[c] += row[e] * src[c];
+                }
+            }
+        }
+        a = next;
+    }
+    for (o, v) in out.iter_mut().zip(&a) {
+        *o = v.map(|c| c as f32);
     }
 }
 
@@ -167,7 +278,7 @@ mod tests {
     #[test]
     fn power_coefficients_are_the_bernstein_polynomials() {
         for n in 0..=MAX_POWER_DEGREE {
-            let m = bernstein_in_powers(n);
+            let m = &bernstein_in_powers(n)[0];
             for step in 0..=20 {
                 let t = step as f64 / 20.0;
                 let mut want = vec![0.0; n + 1];
@@ -175,6 +286,32 @@ mod tests {
                 for k in 0..=n {
                     let got: f64 = (0..=n).map(|e| m[k][e] * (t - 0.5).powi(e as i32)).sum();
                     assert!((got - want[k]).abs() < 1e-14, "n={n} k={k} t={t}");
+                }
+            }
+        }
+    }
+
+    /// The shifted span polynomials are the B-spline functions (Cox–de Boor, f64) on
+    /// each span, x − ½ for x ∈ [0, 1].
+    #[test]
+    fn shifted_span_polynomials_are_the_bspline_functions() {
+        for p in 1..=MAX_POWER_DEGREE {
+            for spans in [1u32, 2, 7] {
+                let sp = spans as f64;
+                let knot = |i: usize| ((i as f64 - p as f64) / sp).clamp(0.0, 1.0);
+                let shifted = spans_in_powers(crate::kernel::span_poly::fit_f64(p, spans));
+                for (c, m) in shifted.iter().enumerate() {
+                    for step in 0..=10 {
+                        let x = step as f64 / 10.0;
+                        let mut want = [0.0; P1];
+                        let s = (c as f64 + x) / sp;
+                        crate::recurrence::cox_de_boor(p, c + p, knot, s, &mut want, None);
+                        for r in 0..=p {
+                            let got: f64 =
+                                (0..=p).map(|e| m[r][e] * (x - 0.5).powi(e as i32)).sum();
+                            assert!((got - want[r]).abs() < 1e-12, "p={p} c={c} r={r} x={x}");
+                        }
+                    }
                 }
             }
         }

@@ -22,7 +22,37 @@ pub(super) struct SpanPolynomials {
 }
 
 /// The polynomials of every span of a degree-`p` basis with `spans` spans.
+#[cfg(test)]
 pub(super) fn fit(p: usize, spans: u32) -> Vec<SpanPolynomials> {
+    in_f32(p, spans, &fit_f64(p, spans))
+}
+
+/// [`fit_f64`]'s coefficients as the kernel reads them, derivatives included.
+pub(super) fn in_f32(p: usize, spans: u32, fitted: &[[[f64; P1]; P1]]) -> Vec<SpanPolynomials> {
+    let sp = spans as f64;
+    fitted
+        .iter()
+        .map(|coef| {
+            let mut out = SpanPolynomials {
+                value: [[0.0; P1]; P1],
+                deriv: [[0.0; P1]; P1],
+            };
+            for r in 0..=p {
+                for e in 0..=p {
+                    out.value[r][e] = coef[r][e] as f32;
+                    if e > 0 {
+                        out.deriv[r][e - 1] = (coef[r][e] * e as f64 * sp) as f32;
+                    }
+                }
+            }
+            out
+        })
+        .collect()
+}
+
+/// [`fit`] in f64, values only: for each span, `[r][e]` is the coefficient of x^e in
+/// N_(c+r),p.
+pub(super) fn fit_f64(p: usize, spans: u32) -> Vec<[[f64; P1]; P1]> {
     let sp = spans as f64;
     let knot = |i: usize| ((i as f64 - p as f64) / sp).clamp(0.0, 1.0);
     // Chebyshev points of [0, 1]: the best-conditioned small Vandermonde systems.
@@ -42,20 +72,9 @@ pub(super) fn fit(p: usize, spans: u32) -> Vec<SpanPolynomials> {
                 let s = (c as f64 + x) / sp;
                 crate::recurrence::cox_de_boor(p, c + p, knot, s, &mut samples[m], None);
             }
+            // solve gives [e][r]; callers want [r][e].
             let coef = solve(p + 1, vandermonde, samples);
-            let mut out = SpanPolynomials {
-                value: [[0.0; P1]; P1],
-                deriv: [[0.0; P1]; P1],
-            };
-            for r in 0..=p {
-                for e in 0..=p {
-                    out.value[r][e] = coef[e][r] as f32;
-                    if e > 0 {
-                        out.deriv[r][e - 1] = (coef[e][r] * e as f64 * sp) as f32;
-                    }
-                }
-            }
-            out
+            std::array::from_fn(|r| std::array::from_fn(|e| coef[e][r]))
         })
         .collect()
 }
