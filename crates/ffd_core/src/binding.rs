@@ -36,8 +36,9 @@ const TASK_POINTS: usize = 16 * 1024;
 ///
 /// A binding depends on the lattice's frame, divisions and bases, not on where its
 /// control points are: moving control points needs no re-bind. It costs 24 bytes per
-/// point, plus 4 for the sort order when points were reordered by cell, plus 8 per chunk
-/// of up to sixteen points, plus one chunk of padding ([`Binding::heap_bytes`]).
+/// point, plus 4 for the sort order when points were reordered by cell, plus 12 per chunk
+/// of up to sixteen points and 12 per cell summed in power form, plus one chunk of
+/// padding ([`Binding::heap_bytes`]).
 #[derive(Debug, Clone)]
 pub struct Binding {
     frame: Frame,

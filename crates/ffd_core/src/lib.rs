@@ -48,8 +48,9 @@
 //! (eq. 2). The fast path is that reference made fast: `binding.rs` precomputes (s, t, u)
 //! per point and groups points by B-spline cell, and `kernel/` evaluates eq. (3) for sixteen
 //! points at a time, contracting the sum one axis at a time (`kernel/contract.rs`), with
-//! B-spline bases as per-span polynomials fitted to Cox–de Boor (`kernel/span_poly.rs`)
-//! and the one CPU-feature dispatch in `kernel/simd/`. `tests/reference.rs` checks the fast
+//! B-spline bases as per-span polynomials fitted to Cox–de Boor (`kernel/span_poly.rs`),
+//! eq. (3) in power form on cells that many points share, summed by Horner's rule
+//! (`kernel/power_form.rs`), and the one CPU-feature dispatch in `kernel/simd/`. `tests/reference.rs` checks the fast
 //! path against a literal f64 evaluation for every basis and degree.
 #![warn(missing_docs)]
 // Index loops mirror the subscripts of the formulas (B_i, P_ijk, lane l).

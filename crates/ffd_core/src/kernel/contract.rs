@@ -6,12 +6,12 @@
 //! derivatives ∂/∂s, ∂/∂t, ∂/∂u come along, from the basis derivatives of each axis.
 
 use super::plan::AxisLanes;
-use super::simd::Simd;
+use super::simd::SumLanes;
 use super::{Lane, MAX_TERMS};
 
 /// Σ_ijk B_i(s) B_j(t) B_k(u) Q_ijk for a chunk and, with `DERIVS`, its partial
 /// derivatives along s, t and u.
-pub(super) struct Eq3Sums<S: Simd, const COORDS: usize> {
+pub(super) struct Eq3Sums<S: SumLanes, const COORDS: usize> {
     pub(super) value: [S::V; COORDS],
     pub(super) partials: [[S::V; COORDS]; 3],
 }
@@ -23,7 +23,7 @@ pub(super) struct Eq3Sums<S: Simd, const COORDS: usize> {
 /// multiply-adds, and interleaving several keeps the FMA units busy instead of waiting
 /// out each one's latency.
 #[inline(always)]
-pub(super) fn sum_eq3<S: Simd, const COORDS: usize, const DERIVS: bool, const ROWS: usize>(
+pub(super) fn sum_eq3<S: SumLanes, const COORDS: usize, const DERIVS: bool, const ROWS: usize>(
     axes: &[AxisLanes; 3],
     q: &[[f32; COORDS]],
     [stride_i, stride_j]: [usize; 2],
@@ -69,9 +69,9 @@ pub(super) fn sum_eq3<S: Simd, const COORDS: usize, const DERIVS: bool, const RO
 
 /// True if `S` has registers for more rows of the innermost sum without its
 /// u-derivative than with it, down to one: then the two are summed one after the other,
-/// each with more rows side by side (AVX2, whose sixteen lanes take two registers).
+/// each with more rows side by side (a rational lattice on half an AVX2 chunk).
 #[inline(always)]
-pub(super) fn split_du<S: Simd>(coords: usize) -> bool {
+pub(super) fn split_du<S: SumLanes>(coords: usize) -> bool {
     S::interleaved_sums(coords, true) == 1 && S::interleaved_sums(coords, false) > 1
 }
 
@@ -79,7 +79,7 @@ pub(super) fn split_du<S: Simd>(coords: usize) -> bool {
 /// or one after the other where [`split_du`] says so.
 #[allow(clippy::type_complexity)]
 #[inline(always)]
-fn rows_over_k<S: Simd, const COORDS: usize, const DERIVS: bool, const ROWS: usize>(
+fn rows_over_k<S: SumLanes, const COORDS: usize, const DERIVS: bool, const ROWS: usize>(
     along_u: &AxisLanes,
     q: &[[f32; COORDS]],
     start: usize,
@@ -111,7 +111,7 @@ fn rows_over_k<S: Simd, const COORDS: usize, const DERIVS: bool, const ROWS: usi
 
 /// Adds rows j.. of Σ_j B_j(t) (Σ_k B_k(u) Q_ijk) into `over_jk` = [sum, ∂/∂t, ∂/∂u].
 #[inline(always)]
-fn add_over_j<S: Simd, const COORDS: usize, const DERIVS: bool>(
+fn add_over_j<S: SumLanes, const COORDS: usize, const DERIVS: bool>(
     along_t: &AxisLanes,
     j: usize,
     over_k: &[[S::V; COORDS]],
@@ -140,7 +140,7 @@ fn add_over_j<S: Simd, const COORDS: usize, const DERIVS: bool>(
 /// B_k'(u) from `deriv`.
 #[allow(clippy::type_complexity)]
 #[inline(always)]
-fn sum_over_k<S: Simd, const COORDS: usize, const DERIVS: bool, const ROWS: usize>(
+fn sum_over_k<S: SumLanes, const COORDS: usize, const DERIVS: bool, const ROWS: usize>(
     basis: &[Lane; MAX_TERMS],
     deriv: &[Lane; MAX_TERMS],
     count: usize,

@@ -7,12 +7,16 @@
 //! All sixteen points of a chunk share the same B-spline cell (the binding sorts them so),
 //! which lets each control point be broadcast to all lanes.
 //!
+//! Where many points share a cell (always for Bernstein lattices up to degree 5, whose one
+//! cell is the whole box), eq. (3) is summed in power form instead: the polynomial of
+//! that cell, by Horner's rule, with no basis functions per chunk.
+//!
 //! Modules, from the bottom up: [`simd`] (the register type and the one runtime
 //! dispatch), [`span_poly`] (B-spline bases as polynomials on each knot span),
 //! [`basis_lanes`] (one axis's basis functions), [`contract`] (the sums of
-//! eq. 3), [`plan`] (a lattice flattened for evaluation, eq. 3 for a chunk) and
-//! [`vectors`] (normals and tangents). None of them knows `Lattice`: `eval.rs` and
-//! `binding.rs` build the plan.
+//! eq. 3), [`power_form`] (eq. 3 as one polynomial per cell), [`plan`] (a lattice
+//! flattened for evaluation, eq. 3 for a chunk) and [`vectors`] (normals and tangents).
+//! None of them knows `Lattice`: `eval.rs` and `binding.rs` build the plan.
 
 mod basis_lanes;
 mod contract;

@@ -7,7 +7,7 @@ use super::contract::{Eq3Sums, split_du, sum_eq3};
 use super::power_form::{
     AxisInPowers, MAX_POWER_DEGREE, PowerForm, bernstein_in_powers, spans_in_powers,
 };
-use super::simd::Simd;
+use super::simd::{Halves, Simd, SumLanes};
 use super::span_poly::{self, SpanPolynomials};
 use super::{LANES, Lane, MAX_TERMS, arr3, arr33};
 use crate::Frame;
@@ -419,9 +419,38 @@ impl Plan {
     }
 }
 
-/// [`sum_eq3`] with as many rows summed side by side as `S` has registers for.
+/// [`sum_eq3`] with as many rows summed side by side as `S` has registers for; with
+/// derivatives, on each half of the chunk in turn where `S` says so ([`Simd::Halves`]).
 #[inline(always)]
 fn sums<S: Simd, const COORDS: usize, const DERIVS: bool>(
+    axes: &[AxisLanes; 3],
+    q: &[[f32; COORDS]],
+    strides: [usize; 2],
+) -> Eq3Sums<S, COORDS> {
+    if !(DERIVS && <S::Halves as Halves<S>>::SPLIT) {
+        return sums_of::<S, COORDS, DERIVS>(axes, q, strides);
+    }
+    type Lower<S> = <<S as Simd>::Halves as Halves<S>>::Lower;
+    type Upper<S> = <<S as Simd>::Halves as Halves<S>>::Upper;
+    let lower = sums_of::<Lower<S>, COORDS, DERIVS>(axes, q, strides);
+    let upper = sums_of::<Upper<S>, COORDS, DERIVS>(axes, q, strides);
+    let join = <S::Halves as Halves<S>>::join;
+    let mut out = Eq3Sums::<S, COORDS> {
+        value: [S::splat(0.0); COORDS],
+        partials: [[S::splat(0.0); COORDS]; 3],
+    };
+    for c in 0..COORDS {
+        out.value[c] = join(lower.value[c], upper.value[c]);
+        for a in 0..3 {
+            out.partials[a][c] = join(lower.partials[a][c], upper.partials[a][c]);
+        }
+    }
+    out
+}
+
+/// [`sum_eq3`] on the lanes of `S`, with as many rows side by side as it has registers for.
+#[inline(always)]
+fn sums_of<S: SumLanes, const COORDS: usize, const DERIVS: bool>(
     axes: &[AxisLanes; 3],
     q: &[[f32; COORDS]],
     strides: [usize; 2],

@@ -1,5 +1,6 @@
 //! The SIMD layer: sixteen `f32`s (one per point of a chunk) and the few operations the
-//! kernel needs, as AVX-512 (one register), AVX2 + FMA (two registers) or plain arrays,
+//! kernel needs, as AVX-512 (one register), AVX2 + FMA (two registers; the sums of eq. 3
+//! with derivatives one register at a time) or plain arrays,
 //! and the one place that picks between them.
 
 use std::sync::atomic::{AtomicU8, Ordering};
@@ -9,11 +10,9 @@ use super::{LANES, Lane};
 #[cfg(target_arch = "x86_64")]
 mod x86;
 
-/// Sixteen `f32`s, one per point of a chunk, and the handful of operations the kernel needs.
-///
-/// Three implementations: AVX-512, AVX2 + FMA, and plain arrays for other CPUs. The
-/// kernel is written once, generic over this trait, and monomorphized for each.
-pub(crate) trait Simd {
+/// The lanes of a chunk as the sums of eq. (3) see them: all sixteen (every [`Simd`]), or
+/// one half at a time where a value of sixteen takes two registers ([`Simd::Halves`]).
+pub(crate) trait SumLanes {
     /// One value per lane.
     type V: Copy;
     /// Vector registers one `V` takes.
@@ -21,13 +20,33 @@ pub(crate) trait Simd {
     /// Vector registers the instruction set has.
     const REGISTERS: usize;
     fn splat(x: f32) -> Self::V;
+    /// This type's lanes of `x`.
     fn load(x: &Lane) -> Self::V;
+    /// a·b + c, fused where the CPU can.
+    fn fma(a: Self::V, b: Self::V, c: Self::V) -> Self::V;
+
+    /// How many sums of `coords` values (twice that with derivatives) can run side by
+    /// side in registers, leaving four for operands: 1 to 4.
+    #[inline(always)]
+    fn interleaved_sums(coords: usize, derivs: bool) -> usize {
+        let per_sum = Self::REGISTERS_PER_VALUE * coords * if derivs { 2 } else { 1 };
+        ((Self::REGISTERS - 4) / per_sum).clamp(1, 4)
+    }
+}
+
+/// Sixteen `f32`s, one per point of a chunk, and the handful of operations the kernel needs.
+///
+/// Three implementations: AVX-512, AVX2 + FMA, and plain arrays for other CPUs. The
+/// kernel is written once, generic over this trait, and monomorphized for each.
+pub(crate) trait Simd: SumLanes {
+    /// How the sums of eq. (3) with derivatives see a chunk: whole ([`Whole`]) or as two
+    /// halves, one after the other. AVX2 halves it: a value of sixteen lanes takes two
+    /// of its sixteen registers, and a row's sums with their derivatives would not fit.
+    type Halves: Halves<Self>;
     fn store(v: Self::V) -> Lane;
     fn add(a: Self::V, b: Self::V) -> Self::V;
     fn sub(a: Self::V, b: Self::V) -> Self::V;
     fn mul(a: Self::V, b: Self::V) -> Self::V;
-    /// a·b + c, fused where the CPU can.
-    fn fma(a: Self::V, b: Self::V, c: Self::V) -> Self::V;
     fn div(a: Self::V, b: Self::V) -> Self::V;
     fn clamp01(a: Self::V) -> Self::V;
     fn sqrt(a: Self::V) -> Self::V;
@@ -41,13 +60,30 @@ pub(crate) trait Simd {
     fn store_xyz(v: &[Self::V; 3], out: &mut [f32; 3 * LANES]);
     /// Eight interleaved (x, y, z) triples into SoA registers.
     fn load_xyz(src: &[f32; 3 * LANES]) -> [Self::V; 3];
+}
 
-    /// How many sums of `coords` values (twice that with derivatives) can run side by
-    /// side in registers, leaving four for operands: 1 to 4.
+/// A chunk as two halves for the sums of eq. (3) ([`Simd::Halves`]).
+pub(crate) trait Halves<S: SumLanes + ?Sized> {
+    /// False where a chunk is summed whole (the types below are then unused).
+    const SPLIT: bool;
+    /// Lanes 0..8.
+    type Lower: SumLanes;
+    /// Lanes 8..16.
+    type Upper: SumLanes<V = <Self::Lower as SumLanes>::V>;
+    /// The chunk's value from its halves' values.
+    fn join(lower: <Self::Lower as SumLanes>::V, upper: <Self::Lower as SumLanes>::V) -> S::V;
+}
+
+/// A chunk summed whole.
+pub(crate) struct Whole;
+
+impl<S: SumLanes> Halves<S> for Whole {
+    const SPLIT: bool = false;
+    type Lower = S;
+    type Upper = S;
     #[inline(always)]
-    fn interleaved_sums(coords: usize, derivs: bool) -> usize {
-        let per_sum = Self::REGISTERS_PER_VALUE * coords * if derivs { 2 } else { 1 };
-        ((Self::REGISTERS - 4) / per_sum).clamp(1, 4)
+    fn join(lower: S::V, _: S::V) -> S::V {
+        lower
     }
 }
 
@@ -66,7 +102,7 @@ macro_rules! lanewise {
     }};
 }
 
-impl Simd for Portable {
+impl SumLanes for Portable {
     type V = Lane;
     // Sixteen lanes are four SSE registers, of sixteen.
     const REGISTERS_PER_VALUE: usize = 4;
@@ -79,6 +115,15 @@ impl Simd for Portable {
     fn load(x: &Lane) -> Lane {
         *x
     }
+    #[inline(always)]
+    fn fma(a: Lane, b: Lane, c: Lane) -> Lane {
+        let ab = Self::mul(a, b);
+        Self::add(ab, c)
+    }
+}
+
+impl Simd for Portable {
+    type Halves = Whole;
     #[inline(always)]
     fn store(v: Lane) -> Lane {
         v
@@ -94,11 +139,6 @@ impl Simd for Portable {
     #[inline(always)]
     fn mul(a: Lane, b: Lane) -> Lane {
         lanewise!(a, b, a * b)
-    }
-    #[inline(always)]
-    fn fma(a: Lane, b: Lane, c: Lane) -> Lane {
-        let ab = Self::mul(a, b);
-        Self::add(ab, c)
     }
     #[inline(always)]
     fn div(a: Lane, b: Lane) -> Lane {

@@ -9,7 +9,7 @@
 
 use core::arch::x86_64::*;
 
-use super::{LANES, Lane, Simd, WithSimd};
+use super::{Halves, LANES, Lane, Simd, SumLanes, Whole, WithSimd};
 
 /// AVX2 + FMA: lanes 0..8 in the first register, 8..16 in the second.
 struct Avx2;
@@ -22,7 +22,7 @@ macro_rules! halves {
     };
 }
 
-impl Simd for Avx2 {
+impl SumLanes for Avx2 {
     type V = [__m256; 2];
     const REGISTERS_PER_VALUE: usize = 2;
     const REGISTERS: usize = 16;
@@ -36,6 +36,50 @@ impl Simd for Avx2 {
         let p = x.as_ptr();
         unsafe { [_mm256_loadu_ps(p), _mm256_loadu_ps(p.add(8))] }
     }
+    #[inline(always)]
+    fn fma(a: Self::V, b: Self::V, c: Self::V) -> Self::V {
+        halves!(_mm256_fmadd_ps(a, b, c))
+    }
+}
+
+/// Half a chunk in one AVX2 register: lanes 0..8, or 8..16 if `UPPER`. The sums of
+/// eq. (3) with derivatives run on each half in turn, with room for two rows at a time.
+struct Avx2Half<const UPPER: bool>;
+
+impl<const UPPER: bool> SumLanes for Avx2Half<UPPER> {
+    type V = __m256;
+    const REGISTERS_PER_VALUE: usize = 1;
+    const REGISTERS: usize = 16;
+    #[inline(always)]
+    fn splat(x: f32) -> __m256 {
+        unsafe { _mm256_set1_ps(x) }
+    }
+    #[inline(always)]
+    fn load(x: &Lane) -> __m256 {
+        // SAFETY: a Lane holds sixteen floats; this reads eight of them.
+        unsafe { _mm256_loadu_ps(x.as_ptr().add(if UPPER { 8 } else { 0 })) }
+    }
+    #[inline(always)]
+    fn fma(a: __m256, b: __m256, c: __m256) -> __m256 {
+        unsafe { _mm256_fmadd_ps(a, b, c) }
+    }
+}
+
+/// [`Avx2`]'s chunks as two [`Avx2Half`]s.
+struct Avx2Halves;
+
+impl Halves<Avx2> for Avx2Halves {
+    const SPLIT: bool = true;
+    type Lower = Avx2Half<false>;
+    type Upper = Avx2Half<true>;
+    #[inline(always)]
+    fn join(lower: __m256, upper: __m256) -> [__m256; 2] {
+        [lower, upper]
+    }
+}
+
+impl Simd for Avx2 {
+    type Halves = Avx2Halves;
     #[inline(always)]
     fn store(v: Self::V) -> Lane {
         let mut out = [0.0; LANES];
@@ -57,10 +101,6 @@ impl Simd for Avx2 {
     #[inline(always)]
     fn mul(a: Self::V, b: Self::V) -> Self::V {
         halves!(_mm256_mul_ps(a, b))
-    }
-    #[inline(always)]
-    fn fma(a: Self::V, b: Self::V, c: Self::V) -> Self::V {
-        halves!(_mm256_fmadd_ps(a, b, c))
     }
     #[inline(always)]
     fn div(a: Self::V, b: Self::V) -> Self::V {
@@ -129,7 +169,7 @@ impl Simd for Avx2 {
 /// AVX-512F: the sixteen lanes in one register.
 struct Avx512;
 
-impl Simd for Avx512 {
+impl SumLanes for Avx512 {
     type V = __m512;
     const REGISTERS_PER_VALUE: usize = 1;
     const REGISTERS: usize = 32;
@@ -141,6 +181,14 @@ impl Simd for Avx512 {
     fn load(x: &Lane) -> Self::V {
         unsafe { _mm512_loadu_ps(x.as_ptr()) }
     }
+    #[inline(always)]
+    fn fma(a: Self::V, b: Self::V, c: Self::V) -> Self::V {
+        unsafe { _mm512_fmadd_ps(a, b, c) }
+    }
+}
+
+impl Simd for Avx512 {
+    type Halves = Whole;
     #[inline(always)]
     fn store(v: Self::V) -> Lane {
         let mut out = [0.0; LANES];
@@ -158,10 +206,6 @@ impl Simd for Avx512 {
     #[inline(always)]
     fn mul(a: Self::V, b: Self::V) -> Self::V {
         unsafe { _mm512_mul_ps(a, b) }
-    }
-    #[inline(always)]
-    fn fma(a: Self::V, b: Self::V, c: Self::V) -> Self::V {
-        unsafe { _mm512_fmadd_ps(a, b, c) }
     }
     #[inline(always)]
     fn div(a: Self::V, b: Self::V) -> Self::V {
