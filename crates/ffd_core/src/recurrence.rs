@@ -122,3 +122,8 @@ pub(crate) fn cox_de_boor<T: Real>(
         n[j] = saved;
     }
 }
+
+/// C(n, k) as a running product in f64 (exact to rounding up to C(64, 32) ≈ 1.8·10¹⁸).
+pub(crate) fn binomial(n: usize, k: usize) -> f64 {
+    (0..k).fold(1.0, |c, r| c * (n - r) as f64 / (r + 1) as f64)
+}

@@ -6,7 +6,7 @@
 //! derivatives ∂/∂s, ∂/∂t, ∂/∂u come along, from the basis derivatives of each axis.
 
 use super::plan::AxisLanes;
-use super::simd::SumLanes;
+use super::simd::{Halves, Simd, SumLanes};
 use super::{Lane, MAX_TERMS};
 
 /// Σ_ijk B_i(s) B_j(t) B_k(u) Q_ijk for a chunk and, with `DERIVS`, its partial
@@ -16,6 +16,53 @@ pub(super) struct Eq3Sums<S: SumLanes, const COORDS: usize> {
     pub(super) partials: [[S::V; COORDS]; 3],
 }
 
+/// [`sum_eq3`] with as many rows summed side by side as `S` has registers for; with
+/// derivatives, on each half of the chunk in turn where `S` says so ([`Simd::Halves`]).
+#[inline(always)]
+pub(super) fn sums<S: Simd, const COORDS: usize, const DERIVS: bool>(
+    axes: &[AxisLanes; 3],
+    q: &[[f32; COORDS]],
+    strides: [usize; 2],
+) -> Eq3Sums<S, COORDS> {
+    if !(DERIVS && <S::Halves as Halves<S>>::SPLIT) {
+        return sums_of::<S, COORDS, DERIVS>(axes, q, strides);
+    }
+    type Lower<S> = <<S as Simd>::Halves as Halves<S>>::Lower;
+    type Upper<S> = <<S as Simd>::Halves as Halves<S>>::Upper;
+    let lower = sums_of::<Lower<S>, COORDS, DERIVS>(axes, q, strides);
+    let upper = sums_of::<Upper<S>, COORDS, DERIVS>(axes, q, strides);
+    let join = <S::Halves as Halves<S>>::join;
+    let mut out = Eq3Sums::<S, COORDS> {
+        value: [S::splat(0.0); COORDS],
+        partials: [[S::splat(0.0); COORDS]; 3],
+    };
+    for c in 0..COORDS {
+        out.value[c] = join(lower.value[c], upper.value[c]);
+        for a in 0..3 {
+            out.partials[a][c] = join(lower.partials[a][c], upper.partials[a][c]);
+        }
+    }
+    out
+}
+
+/// [`sum_eq3`] on the lanes of `S`, with as many rows side by side as it has registers for.
+#[inline(always)]
+fn sums_of<S: SumLanes, const COORDS: usize, const DERIVS: bool>(
+    axes: &[AxisLanes; 3],
+    q: &[[f32; COORDS]],
+    strides: [usize; 2],
+) -> Eq3Sums<S, COORDS> {
+    // A constant for each `S`, so only one arm is compiled. Where the u-derivative is
+    // summed apart, only the values need registers at a time.
+    let together = DERIVS && !split_du::<S>(COORDS);
+    match S::interleaved_sums(COORDS, together) {
+        4 => sum_eq3::<S, COORDS, DERIVS, 4>(axes, q, strides),
+        3 => sum_eq3::<S, COORDS, DERIVS, 3>(axes, q, strides),
+        2 => sum_eq3::<S, COORDS, DERIVS, 2>(axes, q, strides),
+        _ => sum_eq3::<S, COORDS, DERIVS, 1>(axes, q, strides),
+    }
+}
+
 /// Eq. (3) summed one axis at a time: over k (innermost), then j, then i. `strides` are
 /// those of the flat index i·stride_i + j·stride_j + k.
 ///
@@ -23,7 +70,7 @@ pub(super) struct Eq3Sums<S: SumLanes, const COORDS: usize> {
 /// multiply-adds, and interleaving several keeps the FMA units busy instead of waiting
 /// out each one's latency.
 #[inline(always)]
-pub(super) fn sum_eq3<S: SumLanes, const COORDS: usize, const DERIVS: bool, const ROWS: usize>(
+fn sum_eq3<S: SumLanes, const COORDS: usize, const DERIVS: bool, const ROWS: usize>(
     axes: &[AxisLanes; 3],
     q: &[[f32; COORDS]],
     [stride_i, stride_j]: [usize; 2],
@@ -71,7 +118,7 @@ pub(super) fn sum_eq3<S: SumLanes, const COORDS: usize, const DERIVS: bool, cons
 /// u-derivative than with it, down to one: then the two are summed one after the other,
 /// each with more rows side by side (a rational lattice on half an AVX2 chunk).
 #[inline(always)]
-pub(super) fn split_du<S: SumLanes>(coords: usize) -> bool {
+fn split_du<S: SumLanes>(coords: usize) -> bool {
     S::interleaved_sums(coords, true) == 1 && S::interleaved_sums(coords, false) > 1
 }
 

@@ -3,11 +3,11 @@
 use glam::{Mat3, Vec3};
 
 use super::basis_lanes::eval_axis;
-use super::contract::{Eq3Sums, split_du, sum_eq3};
+use super::contract::sums;
 use super::power_form::{
     AxisInPowers, MAX_POWER_DEGREE, PowerForm, bernstein_in_powers, spans_in_powers,
 };
-use super::simd::{Halves, Simd, SumLanes};
+use super::simd::Simd;
 use super::span_poly::{self, SpanPolynomials};
 use super::{LANES, Lane, MAX_TERMS, arr3, arr33};
 use crate::Frame;
@@ -45,9 +45,7 @@ impl AxisPlan {
             }
         };
         // Computed in f64: C(64, 32) ≈ 1.8·10¹⁸ is exact enough there and fits an f32.
-        let binom = |n: usize, i: usize| -> f32 {
-            (0..i).fold(1.0f64, |c, r| c * (n - r) as f64 / (r + 1) as f64) as f32
-        };
+        let binom = |n: usize, i: usize| crate::recurrence::binomial(n, i) as f32;
         let mut binomial = [0.0; MAX_TERMS];
         let mut binomial_lower = [0.0; MAX_TERMS];
         for i in 0..=degree {
@@ -416,52 +414,5 @@ impl Plan {
     #[inline(always)]
     fn strides(&self) -> [usize; 2] {
         [self.stride_i, self.stride_j]
-    }
-}
-
-/// [`sum_eq3`] with as many rows summed side by side as `S` has registers for; with
-/// derivatives, on each half of the chunk in turn where `S` says so ([`Simd::Halves`]).
-#[inline(always)]
-fn sums<S: Simd, const COORDS: usize, const DERIVS: bool>(
-    axes: &[AxisLanes; 3],
-    q: &[[f32; COORDS]],
-    strides: [usize; 2],
-) -> Eq3Sums<S, COORDS> {
-    if !(DERIVS && <S::Halves as Halves<S>>::SPLIT) {
-        return sums_of::<S, COORDS, DERIVS>(axes, q, strides);
-    }
-    type Lower<S> = <<S as Simd>::Halves as Halves<S>>::Lower;
-    type Upper<S> = <<S as Simd>::Halves as Halves<S>>::Upper;
-    let lower = sums_of::<Lower<S>, COORDS, DERIVS>(axes, q, strides);
-    let upper = sums_of::<Upper<S>, COORDS, DERIVS>(axes, q, strides);
-    let join = <S::Halves as Halves<S>>::join;
-    let mut out = Eq3Sums::<S, COORDS> {
-        value: [S::splat(0.0); COORDS],
-        partials: [[S::splat(0.0); COORDS]; 3],
-    };
-    for c in 0..COORDS {
-        out.value[c] = join(lower.value[c], upper.value[c]);
-        for a in 0..3 {
-            out.partials[a][c] = join(lower.partials[a][c], upper.partials[a][c]);
-        }
-    }
-    out
-}
-
-/// [`sum_eq3`] on the lanes of `S`, with as many rows side by side as it has registers for.
-#[inline(always)]
-fn sums_of<S: SumLanes, const COORDS: usize, const DERIVS: bool>(
-    axes: &[AxisLanes; 3],
-    q: &[[f32; COORDS]],
-    strides: [usize; 2],
-) -> Eq3Sums<S, COORDS> {
-    // A constant for each `S`, so only one arm is compiled. Where the u-derivative is
-    // summed apart, only the values need registers at a time.
-    let together = DERIVS && !split_du::<S>(COORDS);
-    match S::interleaved_sums(COORDS, together) {
-        4 => sum_eq3::<S, COORDS, DERIVS, 4>(axes, q, strides),
-        3 => sum_eq3::<S, COORDS, DERIVS, 3>(axes, q, strides),
-        2 => sum_eq3::<S, COORDS, DERIVS, 2>(axes, q, strides),
-        _ => sum_eq3::<S, COORDS, DERIVS, 1>(axes, q, strides),
     }
 }

@@ -35,12 +35,10 @@ const P1: usize = MAX_POWER_DEGREE + 1;
 
 /// Bernstein of degree `n`: one cell, B_k^n(x + ½) = C(n, k) (½ + x)^k (½ − x)^(n−k).
 pub(crate) fn bernstein_in_powers(n: usize) -> AxisInPowers {
-    let binomial =
-        |n: usize, k: usize| (0..k).fold(1.0f64, |c, r| c * (n - r) as f64 / (r + 1) as f64);
     let mut m = [[0.0; P1]; P1];
     for (k, row) in m.iter_mut().enumerate().take(n + 1) {
         // Multiplied out one factor at a time.
-        row[0] = binomial(n, k);
+        row[0] = crate::recurrence::binomial(n, k);
         for f in 0..n {
             let sign = if f < k { 1.0 } else { -1.0 };
             for e in (0..=f).rev() {
