@@ -83,6 +83,29 @@ fn check(what: &str, err: f64, tol: f64, case: &str) {
     assert!(err <= tol, "{what}: error {err:e} > {tol:e} for {case}");
 }
 
+/// The binding's positions and Jacobians for `points`.
+fn deform_batch(l: &Lattice, points: &[Vec3]) -> (Vec<Vec3>, Vec<Mat3>) {
+    let binding = Binding::new(l, points).unwrap();
+    let mut batch = vec![Vec3::ZERO; points.len()];
+    let mut jac = vec![Mat3::ZERO; points.len()];
+    let mut targets = DeformTargets::positions(&mut batch);
+    targets.jacobians = Some(&mut jac);
+    binding.deform(l, targets).unwrap();
+    (batch, jac)
+}
+
+/// |j − want| relative to |want|, column norms.
+fn relative_error(j: Mat3, want: glam::DMat3) -> f64 {
+    let d = j.as_dmat3() - want;
+    let norm = |m: glam::DMat3| {
+        m.x_axis
+            .length()
+            .max(m.y_axis.length())
+            .max(m.z_axis.length())
+    };
+    norm(d) / norm(want)
+}
+
 #[test]
 fn deform_point_and_batches_match_the_literal_map() {
     let mut rng = Rng(0x5eed_1234_abcd_0001);
@@ -97,12 +120,7 @@ fn deform_point_and_batches_match_the_literal_map() {
             let case = format!("{divisions} {bases:?} rational={rational}");
             let stu = samples(&mut rng);
             let points: Vec<Vec3> = stu.iter().map(|p| l.frame().world(*p)).collect();
-            let binding = Binding::new(&l, &points).unwrap();
-            let mut batch = vec![Vec3::ZERO; points.len()];
-            let mut jac = vec![Mat3::ZERO; points.len()];
-            let mut targets = DeformTargets::positions(&mut batch);
-            targets.jacobians = Some(&mut jac);
-            binding.deform(&l, targets).unwrap();
+            let (batch, jac) = deform_batch(&l, &points);
             for (i, x) in points.iter().enumerate() {
                 // The world point really sits where the sample says (eq. 1).
                 let local = literal_local(&l, *x);
@@ -119,21 +137,11 @@ fn deform_point_and_batches_match_the_literal_map() {
                 case_worst[0] = case_worst[0].max(one.max(many));
                 // Jacobians, relative to their size.
                 let jw = literal_jacobian(&l, *x);
-                let scale = jw
-                    .x_axis
-                    .length()
-                    .max(jw.y_axis.length())
-                    .max(jw.z_axis.length());
                 for j in [l.jacobian(*x), jac[i]] {
-                    let d = j.as_dmat3() - jw;
-                    let e = d
-                        .x_axis
-                        .length()
-                        .max(d.y_axis.length())
-                        .max(d.z_axis.length());
-                    check("jacobian", e / scale, jac_tol, &case);
-                    worst[1] = worst[1].max(e / scale);
-                    case_worst[1] = case_worst[1].max(e / scale);
+                    let e = relative_error(j, jw);
+                    check("jacobian", e, jac_tol, &case);
+                    worst[1] = worst[1].max(e);
+                    case_worst[1] = case_worst[1].max(e);
                 }
             }
         }
@@ -171,12 +179,7 @@ fn oscillating_lattices_match_the_literal_map() {
             let points: Vec<Vec3> = (0..2000)
                 .map(|_| l.frame().world(rng.vec(0.0, 1.0)))
                 .collect();
-            let binding = Binding::new(&l, &points).unwrap();
-            let mut batch = vec![Vec3::ZERO; points.len()];
-            let mut jac = vec![Mat3::ZERO; points.len()];
-            let mut targets = DeformTargets::positions(&mut batch);
-            targets.jacobians = Some(&mut jac);
-            binding.deform(&l, targets).unwrap();
+            let (batch, jac) = deform_batch(&l, &points);
             let case = format!("degree {n} rational={rational}");
             for (i, x) in points.iter().enumerate() {
                 check(
@@ -185,19 +188,8 @@ fn oscillating_lattices_match_the_literal_map() {
                     1e-5,
                     &case,
                 );
-                let jw = literal_jacobian(&l, *x);
-                let d = jac[i].as_dmat3() - jw;
-                let e = d
-                    .x_axis
-                    .length()
-                    .max(d.y_axis.length())
-                    .max(d.z_axis.length());
-                let scale = jw
-                    .x_axis
-                    .length()
-                    .max(jw.y_axis.length())
-                    .max(jw.z_axis.length());
-                check("jacobian", e / scale, 1e-5, &case);
+                let e = relative_error(jac[i], literal_jacobian(&l, *x));
+                check("jacobian", e, 1e-5, &case);
             }
         }
     }
@@ -224,12 +216,7 @@ fn busy_bspline_cells_match_the_literal_map() {
             let mut stu: Vec<Vec3> = (0..2500).map(|_| rng.vec(0.0, 1.0)).collect();
             stu.extend(samples(&mut rng));
             let points: Vec<Vec3> = stu.iter().map(|p| l.frame().world(*p)).collect();
-            let binding = Binding::new(&l, &points).unwrap();
-            let mut batch = vec![Vec3::ZERO; points.len()];
-            let mut jac = vec![Mat3::ZERO; points.len()];
-            let mut targets = DeformTargets::positions(&mut batch);
-            targets.jacobians = Some(&mut jac);
-            binding.deform(&l, targets).unwrap();
+            let (batch, jac) = deform_batch(&l, &points);
             let case = format!("degree {p} rational={rational}");
             for (i, x) in points.iter().enumerate() {
                 check(
@@ -251,19 +238,8 @@ fn busy_bspline_cells_match_the_literal_map() {
                 if at_kink {
                     continue;
                 }
-                let jw = literal_jacobian(&l, *x);
-                let d = jac[i].as_dmat3() - jw;
-                let e = d
-                    .x_axis
-                    .length()
-                    .max(d.y_axis.length())
-                    .max(d.z_axis.length());
-                let scale = jw
-                    .x_axis
-                    .length()
-                    .max(jw.y_axis.length())
-                    .max(jw.z_axis.length());
-                check("jacobian", e / scale, jac_tol, &case);
+                let e = relative_error(jac[i], literal_jacobian(&l, *x));
+                check("jacobian", e, jac_tol, &case);
             }
         }
     }
