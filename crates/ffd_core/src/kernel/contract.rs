@@ -9,6 +9,10 @@ use super::plan::AxisLanes;
 use super::simd::{Halves, Simd, SumLanes};
 use super::{Lane, MAX_TERMS};
 
+/// Lanes 0..8 and 8..16 of `S`, where it halves chunks for the sums.
+pub(super) type Lower<S> = <<S as Simd>::Halves as Halves<S>>::Lower;
+pub(super) type Upper<S> = <<S as Simd>::Halves as Halves<S>>::Upper;
+
 /// Σ_ijk B_i(s) B_j(t) B_k(u) Q_ijk for a chunk and, with `DERIVS`, its partial
 /// derivatives along s, t and u.
 pub(super) struct Eq3Sums<S: SumLanes, const COORDS: usize> {
@@ -27,10 +31,17 @@ pub(super) fn sums<S: Simd, const COORDS: usize, const DERIVS: bool>(
     if !(DERIVS && <S::Halves as Halves<S>>::SPLIT) {
         return sums_of::<S, COORDS, DERIVS>(axes, q, strides);
     }
-    type Lower<S> = <<S as Simd>::Halves as Halves<S>>::Lower;
-    type Upper<S> = <<S as Simd>::Halves as Halves<S>>::Upper;
     let lower = sums_of::<Lower<S>, COORDS, DERIVS>(axes, q, strides);
     let upper = sums_of::<Upper<S>, COORDS, DERIVS>(axes, q, strides);
+    join_halves(lower, upper)
+}
+
+/// A chunk's sums from those of its two halves ([`Simd::Halves`]).
+#[inline(always)]
+pub(super) fn join_halves<S: Simd, const COORDS: usize>(
+    lower: Eq3Sums<Lower<S>, COORDS>,
+    upper: Eq3Sums<Upper<S>, COORDS>,
+) -> Eq3Sums<S, COORDS> {
     let join = <S::Halves as Halves<S>>::join;
     let mut out = Eq3Sums::<S, COORDS> {
         value: [S::splat(0.0); COORDS],

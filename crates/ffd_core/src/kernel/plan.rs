@@ -3,11 +3,11 @@
 use glam::{Mat3, Vec3};
 
 use super::basis_lanes::eval_axis;
-use super::contract::sums;
+use super::contract::{Eq3Sums, Lower, Upper, join_halves, sums};
 use super::power_form::{
     AxisInPowers, MAX_POWER_DEGREE, PowerForm, bernstein_in_powers, spans_in_powers,
 };
-use super::simd::Simd;
+use super::simd::{Halves, Simd};
 use super::span_poly::{self, SpanPolynomials};
 use super::{LANES, Lane, MAX_TERMS, arr3, arr33};
 use crate::Frame;
@@ -278,7 +278,7 @@ impl Plan {
         let mut m = [[zero; 3]; 3];
         if self.is_rational() {
             let sums = match power4 {
-                Some((power, a)) => power.sums::<S, DERIVS>(a, cell, c),
+                Some((power, a)) => power_sums::<S, 4, DERIVS>(power, a, cell, c),
                 None => sums::<S, 4, DERIVS>(&scratch.axes, &self.homogeneous, self.strides()),
             };
             // Rational eq. (3): X = Σ w·B·P / Σ w·B.
@@ -307,7 +307,7 @@ impl Plan {
             }
         } else {
             let sums = match power3 {
-                Some((power, a)) => power.sums::<S, DERIVS>(a, cell, c),
+                Some((power, a)) => power_sums::<S, 3, DERIVS>(power, a, cell, c),
                 None => sums::<S, 3, DERIVS>(&scratch.axes, &self.displacements, self.strides()),
             };
             // X_ffd = X + Σ B·(P − P_rest); outside, the boundary point's displacement.
@@ -415,4 +415,22 @@ impl Plan {
     fn strides(&self) -> [usize; 2] {
         [self.stride_i, self.stride_j]
     }
+}
+
+/// [`PowerForm::sums`] on a chunk, or with derivatives on each of its halves in turn
+/// where `S` says so ([`Simd::Halves`]).
+#[inline(always)]
+fn power_sums<S: Simd, const COORDS: usize, const DERIVS: bool>(
+    power: &PowerForm<COORDS>,
+    coefficients: &[[f32; COORDS]],
+    cell: [u32; 3],
+    stu: [S::V; 3],
+) -> Eq3Sums<S, COORDS> {
+    if !(DERIVS && <S::Halves as Halves<S>>::SPLIT) {
+        return power.sums::<S, DERIVS>(coefficients, cell, stu);
+    }
+    let halves = arr3!(|a| <S::Halves as Halves<S>>::split(stu[a]));
+    let lower = power.sums::<Lower<S>, DERIVS>(coefficients, cell, arr3!(|a| halves[a][0]));
+    let upper = power.sums::<Upper<S>, DERIVS>(coefficients, cell, arr3!(|a| halves[a][1]));
+    join_halves(lower, upper)
 }

@@ -20,7 +20,7 @@
 
 use super::arr3;
 use super::contract::Eq3Sums;
-use super::simd::Simd;
+use super::simd::SumLanes;
 
 /// The highest degree per axis evaluated in power form.
 pub(crate) const MAX_POWER_DEGREE: usize = 5;
@@ -138,7 +138,7 @@ impl<const COORDS: usize> PowerForm<COORDS> {
     /// clamped local coordinates `stu` of a chunk in cell `cell`, from that cell's
     /// coefficients `coefficients` ([`PowerForm::cell`]).
     #[inline(always)]
-    pub(crate) fn sums<S: Simd, const DERIVS: bool>(
+    pub(crate) fn sums<S: SumLanes, const DERIVS: bool>(
         &self,
         coefficients: &[[f32; COORDS]],
         cell: [u32; 3],
@@ -189,10 +189,11 @@ impl<const COORDS: usize> PowerForm<COORDS> {
         let [value, mut ds, mut dt, mut du] = over_a;
         if DERIVS {
             // ∂/∂s = spans · ∂/∂x.
+            let zero = S::splat(0.0);
             for c in 0..COORDS {
-                ds[c] = S::mul(ds[c], S::splat(self.spans[0]));
-                dt[c] = S::mul(dt[c], S::splat(self.spans[1]));
-                du[c] = S::mul(du[c], S::splat(self.spans[2]));
+                ds[c] = S::fma(ds[c], S::splat(self.spans[0]), zero);
+                dt[c] = S::fma(dt[c], S::splat(self.spans[1]), zero);
+                du[c] = S::fma(du[c], S::splat(self.spans[2]), zero);
             }
         }
         Eq3Sums {
@@ -242,7 +243,7 @@ fn convert_cell<const COORDS: usize>(
 
 /// Σ_c A_c z^c by Horner's rule and, with `DERIVS`, its z-derivative from the same chain.
 #[inline(always)]
-fn horner_z<S: Simd, const COORDS: usize, const DERIVS: bool>(
+fn horner_z<S: SumLanes, const COORDS: usize, const DERIVS: bool>(
     row: &[[f32; COORDS]],
     z: S::V,
 ) -> ([S::V; COORDS], [S::V; COORDS]) {

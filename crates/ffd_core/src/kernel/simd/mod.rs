@@ -72,6 +72,8 @@ pub(crate) trait Halves<S: SumLanes + ?Sized> {
     type Upper: SumLanes<V = <Self::Lower as SumLanes>::V>;
     /// The chunk's value from its halves' values.
     fn join(lower: <Self::Lower as SumLanes>::V, upper: <Self::Lower as SumLanes>::V) -> S::V;
+    /// A chunk's value as its halves' values, lower first.
+    fn split(v: S::V) -> [<Self::Lower as SumLanes>::V; 2];
 }
 
 /// A chunk summed whole.
@@ -84,6 +86,10 @@ impl<S: SumLanes> Halves<S> for Whole {
     #[inline(always)]
     fn join(lower: S::V, _: S::V) -> S::V {
         lower
+    }
+    #[inline(always)]
+    fn split(v: S::V) -> [S::V; 2] {
+        [v, v]
     }
 }
 

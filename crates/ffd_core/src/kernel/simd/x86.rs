@@ -76,6 +76,10 @@ impl Halves<Avx2> for Avx2Halves {
     fn join(lower: __m256, upper: __m256) -> [__m256; 2] {
         [lower, upper]
     }
+    #[inline(always)]
+    fn split(v: [__m256; 2]) -> [__m256; 2] {
+        v
+    }
 }
 
 impl Simd for Avx2 {
