@@ -9,8 +9,9 @@ use super::plan::AxisLanes;
 use super::simd::{Halves, Simd, SumLanes};
 use super::{Lane, MAX_TERMS};
 
-/// Lanes 0..8 and 8..16 of `S`, where it halves chunks for the sums.
+/// The lower half of a chunk of `S` (lanes 0..8), where it halves chunks for the sums.
 pub(super) type Lower<S> = <<S as Simd>::Halves as Halves<S>>::Lower;
+/// The upper half (lanes 8..16).
 pub(super) type Upper<S> = <<S as Simd>::Halves as Halves<S>>::Upper;
 
 /// Σ_ijk B_i(s) B_j(t) B_k(u) Q_ijk for a chunk and, with `DERIVS`, its partial
