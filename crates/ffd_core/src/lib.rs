@@ -42,16 +42,17 @@
 //! evaluator that runs sixteen points per SIMD instruction (AVX-512; AVX2 and portable
 //! paths too) on all cores.
 //!
-//! **Reading the code.** Start with [`reference`](mod@reference): eq. (1)–(3) written exactly as the
-//! paper reads, one formula per line. Then `basis.rs` and `recurrence.rs` (the Bernstein
-//! triangle and Cox–de Boor, once for f32 and f64), `frame.rs` (eq. 1) and `lattice.rs`
-//! (eq. 2). The fast path is that reference made fast: `binding.rs` precomputes (s, t, u)
-//! per point and groups points by B-spline cell, and `kernel/` evaluates eq. (3) for sixteen
-//! points at a time, contracting the sum one axis at a time (`kernel/contract.rs`), with
-//! B-spline bases as per-span polynomials fitted to Cox–de Boor (`kernel/span_poly.rs`),
-//! eq. (3) in power form on cells that many points share, summed by Horner's rule
-//! (`kernel/power_form.rs`), and the one CPU-feature dispatch in `kernel/simd/`. `tests/reference.rs` checks the fast
-//! path against a literal f64 evaluation for every basis and degree.
+//! **Reading the code.** Start with [`reference`](mod@reference): eq. (1)–(3) written
+//! exactly as the paper reads, one formula per line. Then `basis.rs` and `recurrence.rs`
+//! (the Bernstein triangle and Cox–de Boor, once for f32 and f64), `frame.rs` (eq. 1) and
+//! `lattice.rs` (eq. 2). The fast path is that reference made fast: `binding/` precomputes
+//! (s, t, u) per point and groups points by B-spline cell, and `kernel/` evaluates eq. (3)
+//! for sixteen points at a time, contracting the sum one axis at a time
+//! (`kernel/contract.rs`), with B-spline bases as per-span polynomials fitted to
+//! Cox–de Boor (`kernel/span_poly.rs`), eq. (3) in power form on cells that many points
+//! share, summed by Horner's rule (`kernel/power_form.rs`), and the one CPU-feature
+//! dispatch in `kernel/simd/`. `tests/reference.rs` checks the fast path against a literal
+//! f64 evaluation for every basis and degree.
 #![warn(missing_docs)]
 // Index loops mirror the subscripts of the formulas (B_i, P_ijk, lane l).
 #![allow(clippy::needless_range_loop)]

@@ -16,7 +16,7 @@
 //! [`basis_lanes`] (one axis's basis functions), [`contract`] (the sums of
 //! eq. 3), [`power_form`] (eq. 3 as one polynomial per cell), [`plan`] (a lattice
 //! flattened for evaluation, eq. 3 for a chunk) and [`vectors`] (normals and tangents).
-//! None of them knows `Lattice`: `eval.rs` and `binding.rs` build the plan.
+//! None of them knows `Lattice`: `eval.rs` and `binding/` build the plan.
 
 mod basis_lanes;
 mod contract;
