@@ -244,10 +244,20 @@ proptest! {
         }).unwrap();
         let mut only = vec![Vec3::ZERO; pts.len()];
         binding.deform_positions(&lat, &mut only).unwrap();
+        // One cell: both sum the same power form, bit for bit. Several: the binding sums
+        // the cells its points fill in power form, `deform_point` basis functions, which
+        // round differently (a few ulps of the coordinates).
+        let one_cell = (0..3).all(|a| lat.bases()[a].span_count(lat.divisions()[a]) == 1);
+        let ulps = 1e-6 * (lat.frame().size() + lat.frame().origin().abs().max_element());
         for i in 0..pts.len() {
             let (p, j) = lat.deform_point_with_jacobian(pts[i]);
-            prop_assert_eq!(out[i], p);
-            prop_assert_eq!(only[i], p);
+            if one_cell {
+                prop_assert_eq!(out[i], p);
+                prop_assert_eq!(only[i], p);
+            } else {
+                prop_assert!(close(out[i], p, ulps), "{} vs {p}", out[i]);
+                prop_assert!(close(only[i], p, ulps), "{} vs {p}", only[i]);
+            }
             let n = transform_normal(j, rest_n[i]);
             // Two implementations of the cofactor (SIMD with FMA, and glam): rounding
             // differs, and is amplified where J is nearly singular.
