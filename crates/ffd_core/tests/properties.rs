@@ -9,6 +9,7 @@ use glam::{Affine3A, Mat3, UVec3, Vec3, Vec4};
 use proptest::prelude::*;
 
 mod support;
+use support::{literal_local, literal_map_stu};
 
 fn vec3(range: f32) -> impl Strategy<Value = Vec3> {
     (-range..range, -range..range, -range..range).prop_map(|(x, y, z)| Vec3::new(x, y, z))
@@ -202,19 +203,24 @@ proptest! {
         let x = inside(&lat, stu);
         let n = dir.normalize();
         let (a, b) = n.any_orthonormal_pair();
-        let h = 1e-3 * lat.frame().size();
+        let h = 1e-5 * lat.frame().size();
         prop_assume!(stencil_in_one_cell(&lat, x, h, &[a, b]));
-        let da = lat.deform_point(x + a * h) - lat.deform_point(x - a * h);
-        let db = lat.deform_point(x + b * h) - lat.deform_point(x - b * h);
+        // The deformed surface's tangents by central differences of the literal map in
+        // f64 (an f32 difference loses digits where the map squeezes a tangent).
+        let stu0 = literal_local(&lat, x);
+        let to_stu = lat.frame().axes().as_dmat3().inverse();
+        let at = |d: Vec3| literal_map_stu(&lat, stu0 + to_stu * (d * h).as_dvec3());
+        let (da, db) = (at(a) - at(-a), at(b) - at(-b));
         let fd = da.cross(db);
-        prop_assume!(fd.length() > 1e-6 * h * h);
+        prop_assume!(fd.length() > 1e-6 * (h * h) as f64);
         let j = lat.jacobian(x);
-        // Near a fold (det J → 0) the finite-difference normal is ill-conditioned.
+        // Near a fold (det J → 0) the normal itself is ill-conditioned.
         prop_assume!(j.determinant().abs() > 0.1);
         let n2 = transform_normal(j, n);
         prop_assert!((n2.length() - 1.0).abs() < 1e-5);
         // a×b = n, so the FD normal has the orientation cof(J) gives.
-        prop_assert!(n2.dot(fd.normalize()) > 0.999, "{n2} vs {} det {} J {j} jfd {}", fd.normalize(), j.determinant(), Mat3::from_cols(da/(2.0*h), db/(2.0*h), Vec3::ZERO));
+        let fd = fd.normalize();
+        prop_assert!(n2.as_dvec3().dot(fd) > 0.999, "{n2} vs {fd} det {} J {j}", j.determinant());
     }
 
     #[test]
