@@ -123,9 +123,12 @@ fn bench(c: &mut Criterion) {
                     b.iter(|| binding.deform_positions(lat, black_box(&mut out)).unwrap())
                 })
             });
-            // The narrower paths on the same input, where this CPU has wider ones.
+            // The narrower paths on the same input, where this CPU has wider ones, each
+            // with a binding made under it (whose layout suits it, as on a CPU without
+            // the wider path).
             for level in narrower_levels(n) {
                 ffd_core::set_simd_limit(level);
+                let binding = Binding::new(lat, &pts).unwrap();
                 g.bench_function(BenchmarkId::new(format!("binding_{level:?}"), n), |b| {
                     b.iter(|| binding.deform_positions(lat, black_box(&mut out)).unwrap())
                 });
@@ -166,6 +169,7 @@ fn bench(c: &mut Criterion) {
             });
             for level in narrower_levels(n) {
                 ffd_core::set_simd_limit(level);
+                let binding = Binding::new(lat, &pts).unwrap();
                 g.bench_function(BenchmarkId::new(format!("binding_{level:?}"), n), |b| {
                     b.iter(|| {
                         let t = DeformTargets::with_normals(&mut out, &rest_n, &mut normals);

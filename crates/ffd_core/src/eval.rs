@@ -61,7 +61,7 @@ impl<const DERIVS: bool> WithSimd for OnePoint<'_, DERIVS> {
         }
         let stu = kernel::lanes_from_vec3(|_| stu, 1);
         let xl = kernel::lanes_from_vec3(|_| self.x, 1);
-        let r = plan.evaluate::<S, DERIVS>(&mut scratch, cell, 0, &stu, &xl);
+        let r = plan.evaluate::<S, DERIVS>(&mut scratch, cell, 0, false, &stu, &xl);
         let pos = kernel::arr3!(|i| S::store(r.pos[i]));
         let jac = kernel::arr33!(|c, i| S::store(r.jac[c][i]));
         (

@@ -245,6 +245,93 @@ fn busy_bspline_cells_match_the_literal_map() {
     }
 }
 
+/// On lattices of many cells with at most sixteen control points along u, a binding
+/// puts points of different cells along u in one chunk (each lane reads its own control
+/// points): B-spline degrees 1..=5 along u, with and without weights, on the skewed
+/// frame, with enough points that chunks mix cells. Each point gives what it gives
+/// alone (a chunk of its own cell), and adding one control point's influence to such
+/// chunks matches the literal map.
+#[test]
+fn chunks_mixing_cells_along_u_match_the_literal_map() {
+    let mut rng = Rng(0x0000_ce11_5a11);
+    let bs = |degree| AxisBasis::BSpline { degree };
+    for (divisions, bases) in [
+        (UVec3::new(15, 15, 15), [bs(3); 3]),
+        (UVec3::new(14, 14, 15), [bs(3), bs(3), bs(1)]),
+        (UVec3::new(16, 15, 13), [bs(2), bs(3), bs(4)]),
+        (UVec3::new(14, 13, 15), [bs(3), bs(2), bs(5)]),
+        (UVec3::new(20, 18, 11), [bs(3), bs(3), bs(2)]),
+    ] {
+        let degree = (0..3).map(|a| bases[a].degree(divisions[a])).max().unwrap() as f64;
+        // Derivatives grow with the spans per axis (up to 17 here), and their f32
+        // rounding with them.
+        let spans = (0..3)
+            .map(|a| bases[a].span_count(divisions[a]))
+            .max()
+            .unwrap() as f64;
+        let pos_tol = 2e-6 * (1.0 + degree);
+        let jac_tol = 1e-5 * (1.0 + degree) * (spans / 4.0);
+        for rational in [false, true] {
+            let mut l = lattice(&mut rng, divisions, bases, rational);
+            // About 12 points per row of cells along u: chunks mix cells.
+            let mut stu: Vec<Vec3> = (0..2000).map(|_| rng.vec(0.0, 1.0)).collect();
+            stu.extend(samples(&mut rng));
+            let points: Vec<Vec3> = stu.iter().map(|p| l.frame().world(*p)).collect();
+            let (batch, jac) = deform_batch(&l, &points);
+            let case = format!("{divisions} {bases:?} rational={rational}");
+            let mut worst = [0.0f64; 2];
+            for (i, x) in points.iter().enumerate() {
+                // A point evaluated alone is a chunk of its own cell: the same sums.
+                let alone = l.deform_point_with_jacobian(*x);
+                assert_eq!(alone, (batch[i], jac[i]), "{case}: point {i}");
+                let e = (batch[i].as_dvec3() - literal_map(&l, *x)).length();
+                check("position", e, pos_tol, &case);
+                worst[0] = worst[0].max(e);
+                // Degree 1 has kinks at the interior knots, which the reference's central
+                // differences straddle near one.
+                let at_kink = (0..3).any(|a| {
+                    let spans = bases[a].span_count(divisions[a]) as f32;
+                    let k = stu[i][a] * spans;
+                    bases[a].degree(divisions[a]) == 1
+                        && (k - k.round()).abs() < 3e-4 * spans
+                        && k.round() > 0.0
+                        && k.round() < spans
+                });
+                // The reference Jacobian costs six maps: every fourth point.
+                if !at_kink && i % 4 == 0 {
+                    let e = relative_error(jac[i], literal_jacobian(&l, *x));
+                    check("jacobian", e, jac_tol, &case);
+                    worst[1] = worst[1].max(e);
+                }
+            }
+            println!(
+                "{case}: position {:.1e}, Jacobian {:.1e}",
+                worst[0], worst[1]
+            );
+            if rational {
+                continue;
+            }
+            // One control point moved: the incremental update against the literal map.
+            let binding = Binding::new(&l, &points).unwrap();
+            let mut positions = batch.clone();
+            let ijk = UVec3::new(divisions.x / 2, divisions.y / 3, divisions.z / 2);
+            let delta = Vec3::new(0.3, -0.2, 0.25);
+            l.set_point(ijk, l.point(ijk) + delta);
+            binding
+                .add_point_influence(&l, ijk, delta, &mut positions)
+                .unwrap();
+            let mut moved = 0;
+            for (i, x) in points.iter().enumerate() {
+                let e = (positions[i].as_dvec3() - literal_map(&l, *x)).length();
+                check("incremental", e, 2.0 * pos_tol, &case);
+                moved += usize::from(positions[i] != batch[i]);
+            }
+            // The point's support holds (p + 1)³ cells, and so some of the points.
+            assert!(moved > 0, "{case}");
+        }
+    }
+}
+
 /// The literal reference itself: at rest (equal weights) the map is the identity, so the
 /// references cannot be wrong in the same way as the kernel without this failing.
 #[test]

@@ -15,15 +15,14 @@ struct Output {
     jacobians: Vec<Mat3>,
 }
 
-fn run(l: &Lattice, points: &[Vec3], normals: &[Vec3], tangents: &[Vec4]) -> Output {
-    let n = points.len();
+fn run(l: &Lattice, binding: &Binding, normals: &[Vec3], tangents: &[Vec4]) -> Output {
+    let n = binding.len();
     let mut out = Output {
         positions: vec![Vec3::ZERO; n],
         normals: vec![Vec3::ZERO; n],
         tangents: vec![Vec4::ZERO; n],
         jacobians: vec![Mat3::ZERO; n],
     };
-    let binding = Binding::new(l, points).unwrap();
     binding
         .deform(
             l,
@@ -72,6 +71,18 @@ fn every_simd_level_gives_the_same_results() {
             [AxisBasis::BSpline { degree: 2 }; 3],
             true,
         ),
+        // Many cells, sixteen control points along u: bound with AVX-512, chunks mix the
+        // cells of a row along u (bound with AVX2 or portable, they do not).
+        (UVec3::new(15, 14, 15), [AxisBasis::CUBIC_BSPLINE; 3], false),
+        (
+            UVec3::new(16, 15, 13),
+            [
+                AxisBasis::BSpline { degree: 2 },
+                AxisBasis::CUBIC_BSPLINE,
+                AxisBasis::BSpline { degree: 4 },
+            ],
+            true,
+        ),
     ];
     for (divisions, bases, rational) in cases {
         let mut l = Lattice::with_bases(frame, divisions, bases).unwrap();
@@ -82,8 +93,10 @@ fn every_simd_level_gives_the_same_results() {
             let w = (0..l.point_count()).map(|_| rng.range(0.5, 2.0)).collect();
             l.set_weights(Some(w)).unwrap();
         }
-        // Enough points for several chunks and partial ones, some outside the box.
-        let stu: Vec<Vec3> = (0..1003).map(|_| rng.vec(-0.1, 1.1)).collect();
+        // Enough points for several chunks and partial ones, some outside the box (and on
+        // many-cell lattices enough that chunks mix cells).
+        let count = if l.divisions().z >= 13 { 6003 } else { 1003 };
+        let stu: Vec<Vec3> = (0..count).map(|_| rng.vec(-0.1, 1.1)).collect();
         let points: Vec<Vec3> = stu.iter().map(|p| frame.world(*p)).collect();
         let normals: Vec<Vec3> = (0..points.len())
             .map(|_| rng.vec(-1.0, 1.0).normalize())
@@ -92,16 +105,24 @@ fn every_simd_level_gives_the_same_results() {
             .iter()
             .map(|n| n.any_orthonormal_vector().extend(1.0))
             .collect();
+        // Each level on a binding made with it, and on one made with the best level
+        // (whose layout may differ).
+        let bound_best = Binding::new(&l, &points).unwrap();
         let mut results = Vec::new();
+        let mut runs = Vec::new();
         for level in &levels {
             ffd_core::set_simd_limit(*level);
             assert_eq!(ffd_core::simd_level(), *level);
-            results.push(run(&l, &points, &normals, &tangents));
+            let bound_here = Binding::new(&l, &points).unwrap();
+            results.push(run(&l, &bound_here, &normals, &tangents));
+            results.push(run(&l, &bound_best, &normals, &tangents));
+            runs.extend([(level, "bound with it"), (level, "bound with the best")]);
         }
         let first = &results[0];
-        for (level, r) in levels.iter().zip(&results) {
+        for ((level, bound), r) in runs.iter().zip(&results) {
+            let level = format!("{level:?} {bound}");
             for i in 0..points.len() {
-                let case = format!("{divisions} {bases:?} rational={rational} {level:?} point {i}");
+                let case = format!("{divisions} {bases:?} rational={rational} {level} point {i}");
                 assert!(r.positions[i].distance(first.positions[i]) < 1e-5, "{case}");
                 assert!(r.normals[i].distance(first.normals[i]) < 1e-4, "{case}");
                 assert!(r.tangents[i].distance(first.tangents[i]) < 1e-4, "{case}");

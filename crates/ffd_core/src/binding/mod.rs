@@ -3,32 +3,18 @@
 
 use glam::{Mat3, Vec3, Vec4};
 
-use crate::kernel::LANES;
+use crate::kernel::{LANES, Plan};
 use crate::{FfdError, Frame, Lattice};
 
+mod layout;
 mod run;
+use layout::{CELLS_PER_LANE, Cells};
 use run::Io;
 
 /// Batches smaller than this run on the calling thread; rayon's hand-off costs more than
 /// it saves below it.
 #[cfg(feature = "parallel")]
 const PARALLEL_THRESHOLD: usize = 32 * 1024;
-/// How many consecutive points are sorted by cell together, for a lattice of `cells`
-/// B-spline cells: about 64 points a cell keep chunks of sixteen mostly full, and at
-/// most 64 Ki points (768 KiB of positions) keep a block's writes in cache. Tuned with
-/// `cargo bench -p ffd_core`.
-fn sort_block(cells: usize) -> usize {
-    (cells * 64).clamp(8 * 1024, 64 * 1024)
-}
-
-/// Chunks a B-spline cell must hold for the binding to sum it in power form: converting
-/// a cell costs about as much as evaluating a few chunks in it.
-const POWER_FORM_CHUNKS: usize = 8;
-/// Consecutive chunks a power-form cell must hold on average: its coefficients (768 bytes
-/// for a cubic cell) are only fast to read while they stay in cache, as its control
-/// points (12 bytes each, shared with neighbouring cells) are.
-const POWER_FORM_RUN: usize = 4;
-
 /// Points per parallel task.
 #[cfg(feature = "parallel")]
 const TASK_POINTS: usize = 16 * 1024;
@@ -56,10 +42,13 @@ pub struct Binding {
     order: Option<Vec<u32>>,
     /// Start of each chunk in sorted order, plus `len` at the end.
     chunk_starts: Vec<u32>,
-    /// The B-spline cell shared by every point of each chunk.
+    /// The B-spline cell shared by every point of each chunk, `[i, j, k, 0]`; or
+    /// `[i, j, 0, CELLS_PER_LANE]` for a chunk whose points share only the cell's row
+    /// along u (see `layout.rs`).
     chunk_cells: Vec<[u8; 4]>,
-    /// The cells summed in power form: those of single-cell lattices, and cells holding
-    /// at least [`POWER_FORM_CHUNKS`] chunks, [`POWER_FORM_RUN`] in a row on average.
+    /// Some chunk mixes the cells of a row along u.
+    cells_per_lane: bool,
+    /// The cells summed in power form (`layout::power_slots`).
     power_cells: Vec<[u32; 3]>,
     /// Each chunk's index in `power_cells`, or `u32::MAX`.
     chunk_slots: Vec<u32>,
@@ -145,64 +134,28 @@ impl Binding {
             local.push(stu);
         }
 
-        // Counting sort by cell within each block of consecutive points (stable, so each
-        // cell keeps the caller's order). Sorting within blocks, not over the whole
-        // batch, keeps each chunk's writes inside a window of the caller's slices that
-        // stays in cache; a block holds enough points per cell to fill chunks.
-        let block = sort_block(cell_count);
-        let order: Option<Vec<u32>> = if cell_count > 1 && !cells.is_sorted() {
-            let mut order = vec![0u32; points.len()];
-            let mut offsets = vec![0u32; cell_count + 1];
-            for start in (0..points.len()).step_by(block) {
-                let end = (start + block).min(points.len());
-                offsets.fill(0);
-                for &c in &cells[start..end] {
-                    offsets[c as usize + 1] += 1;
-                }
-                for i in 0..cell_count {
-                    offsets[i + 1] += offsets[i];
-                }
-                for (i, &c) in cells[start..end].iter().enumerate() {
-                    let slot = &mut offsets[c as usize];
-                    order[start + *slot as usize] = (start + i) as u32;
-                    *slot += 1;
-                }
-            }
-            Some(order)
-        } else {
-            None
-        };
+        // Mixing cells along u costs a lookup per control point: one permute with
+        // AVX-512, three instructions with AVX2, where it is slower than sparse chunks.
+        let mix = crate::simd_level() == crate::SimdLevel::Avx512;
+        let layout = Cells::new(spans, mix && Plan::cells_per_lane_possible(bases, d));
+        let block = layout.sort_block();
+        let order = layout::sort(&cells, &layout, block);
         let source = |k: usize| order.as_ref().map_or(k, |o| o[k] as usize);
         let cell_of = |k: usize| if cell_count > 1 { cells[source(k)] } else { 0 };
-
         let n = points.len();
+        let (chunk_starts, chunk_cells) = layout::chunks(n, cell_of, &layout, block);
+        let cells_per_lane = chunk_cells.iter().any(|c| c[3] == CELLS_PER_LANE);
+        let (power_cells, chunk_slots) = layout::power_slots(&chunk_cells, cell_count);
+
         let mut stu: [Vec<f32>; 3] = std::array::from_fn(|_| Vec::with_capacity(n + LANES));
         let mut rest: [Vec<f32>; 3] = std::array::from_fn(|_| Vec::with_capacity(n + LANES));
-        let mut chunk_starts = Vec::with_capacity(n / LANES + 2);
-        let mut chunk_cells = Vec::with_capacity(n / LANES + 2);
-        let mut run = 0;
         for k in 0..n {
             let src = source(k);
-            let cell = cell_of(k);
-            if run == 0 || run == LANES || cell != cell_of(k - 1) || k % block == 0 {
-                chunk_starts.push(k as u32);
-                let c = [
-                    cell / (spans[1] * spans[2]),
-                    (cell / spans[2]) % spans[1],
-                    cell % spans[2],
-                ];
-                // Cells per axis are at most MAX_DIVISIONS = 64, so they fit a byte.
-                chunk_cells.push([c[0] as u8, c[1] as u8, c[2] as u8, 0]);
-                run = 0;
-            }
-            run += 1;
             for a in 0..3 {
                 stu[a].push(local[src][a]);
                 rest[a].push(points[src][a]);
             }
         }
-        chunk_starts.push(n as u32);
-        let (power_cells, chunk_slots) = power_slots(&chunk_cells, cell_count);
         // Pad with copies of the last point, so that every chunk, short or not, loads
         // sixteen lanes straight from the arrays.
         for v in stu.iter_mut().chain(&mut rest) {
@@ -219,6 +172,7 @@ impl Binding {
             order,
             chunk_starts,
             chunk_cells,
+            cells_per_lane,
             power_cells,
             chunk_slots,
         })
@@ -297,6 +251,9 @@ impl Binding {
         }
         let mut plan = lattice.plan();
         plan.set_power_cells(&self.power_cells);
+        if self.cells_per_lane {
+            plan.set_cells_per_lane();
+        }
         let derivs = targets.needs_jacobian();
         let io = Io::new(targets);
         self.for_each_task(|range| self.run(&plan, &io, range, derivs));
@@ -339,7 +296,10 @@ impl Binding {
                 ijk: ijk.to_array(),
             });
         }
-        let plan = lattice.plan();
+        let mut plan = lattice.plan();
+        if self.cells_per_lane {
+            plan.set_cells_per_lane();
+        }
         if plan.is_rational() {
             return Err(FfdError::RationalLattice);
         }
@@ -372,83 +332,5 @@ impl Binding {
         let mut targets = DeformTargets::positions(&mut positions);
         targets.jacobians = Some(out);
         self.deform(lattice, targets)
-    }
-}
-
-/// The cells to sum in power form, from each chunk's cell, and each chunk's slot there.
-fn power_slots(chunk_cells: &[[u8; 4]], cell_count: usize) -> (Vec<[u32; 3]>, Vec<u32>) {
-    // Per cell: chunks, and runs of consecutive chunks.
-    let mut chunks_in = std::collections::HashMap::<[u8; 4], [usize; 2]>::new();
-    for (i, c) in chunk_cells.iter().enumerate() {
-        let count = chunks_in.entry(*c).or_default();
-        count[0] += 1;
-        if i == 0 || chunk_cells[i - 1] != *c {
-            count[1] += 1;
-        }
-    }
-    let mut slots = std::collections::HashMap::new();
-    let mut cells = Vec::new();
-    let chunk_slots = chunk_cells
-        .iter()
-        .map(|c| {
-            let [chunks, runs] = chunks_in[c];
-            if cell_count > 1 && (chunks < POWER_FORM_CHUNKS || chunks < POWER_FORM_RUN * runs) {
-                return u32::MAX;
-            }
-            *slots.entry(*c).or_insert_with(|| {
-                cells.push([c[0] as u32, c[1] as u32, c[2] as u32]);
-                cells.len() as u32 - 1
-            })
-        })
-        .collect();
-    (cells, chunk_slots)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::AxisBasis;
-
-    /// Sorting within blocks: `order` is a permutation that moves no point out of its
-    /// block, and every chunk is at most sixteen points of one cell and one block.
-    #[test]
-    fn points_are_sorted_by_cell_within_blocks() {
-        let frame = Frame::from_aabb(Vec3::ZERO, Vec3::ONE).unwrap();
-        let lattice =
-            Lattice::with_bases(frame, glam::UVec3::splat(15), [AxisBasis::CUBIC_BSPLINE; 3])
-                .unwrap();
-        // Random points (xorshift), so cells come in no order.
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut unit = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 40) as f32 / (1u64 << 24) as f32
-        };
-        let points: Vec<Vec3> = (0..200_000)
-            .map(|_| Vec3::new(unit(), unit(), unit()))
-            .collect();
-        let b = Binding::new(&lattice, &points).unwrap();
-        let block = sort_block(13 * 13 * 13);
-        assert_eq!(block, 64 * 1024);
-        let order = b.order.as_ref().expect("random points are reordered");
-        let mut seen = vec![false; points.len()];
-        for (k, &i) in order.iter().enumerate() {
-            assert_eq!(k / block, i as usize / block, "point {i} left its block");
-            assert!(!std::mem::replace(&mut seen[i as usize], true));
-        }
-        let cell = |i: u32| {
-            let stu = frame.local(points[i as usize]);
-            [0, 1, 2].map(|a| AxisBasis::CUBIC_BSPLINE.cell(15, stu[a]) as u8)
-        };
-        for ch in 0..b.chunk_starts.len() - 1 {
-            let (start, end) = (b.chunk_starts[ch] as usize, b.chunk_starts[ch + 1] as usize);
-            assert!((1..=LANES).contains(&(end - start)));
-            assert_eq!(start / block, (end - 1) / block);
-            let c = b.chunk_cells[ch];
-            for &i in &order[start..end] {
-                assert_eq!(cell(i), [c[0], c[1], c[2]]);
-            }
-        }
     }
 }

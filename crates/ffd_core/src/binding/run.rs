@@ -3,7 +3,7 @@
 
 use glam::{Mat3, Vec3, Vec4};
 
-use super::{Binding, DeformTargets};
+use super::{Binding, CELLS_PER_LANE, DeformTargets};
 use crate::kernel::{self, LANES, Lane, Plan, Scratch, Simd};
 
 impl Binding {
@@ -18,8 +18,10 @@ impl Binding {
         })
     }
 
+    /// `MIXED`: some chunks mix cells along u (compiled out where none does, so that
+    /// the other chunks' loop stays as lean as it was).
     #[inline(always)]
-    fn run_chunks<S: Simd, const DERIVS: bool>(
+    fn run_chunks<S: Simd, const DERIVS: bool, const MIXED: bool>(
         &self,
         plan: &Plan,
         io: &Io,
@@ -43,6 +45,7 @@ impl Binding {
                 &mut scratch,
                 [c[0] as u32, c[1] as u32, c[2] as u32],
                 self.chunk_slots[ch],
+                MIXED && c[3] == CELLS_PER_LANE,
                 &stu,
                 &rest,
             );
@@ -142,13 +145,14 @@ impl Binding {
         for ch in range {
             let c = self.chunk_cells[ch];
             let cell = [c[0] as u32, c[1] as u32, c[2] as u32];
-            if !plan.influences(cell, ijk) {
+            let u_per_lane = c[3] == CELLS_PER_LANE;
+            if !plan.influences(cell, u_per_lane, ijk) {
                 continue;
             }
             let start = self.chunk_starts[ch] as usize;
             let count = self.chunk_starts[ch + 1] as usize - start;
             let stu = load_chunk(&self.stu, start);
-            let w = plan.weight::<S>(&mut scratch, cell, &stu, ijk);
+            let w = plan.weight::<S>(&mut scratch, cell, u_per_lane, &stu, ijk);
             // SAFETY: as in `run_chunks`: every index is in bounds and owned by one chunk.
             unsafe {
                 if self.order.is_none() && count == LANES {
@@ -255,10 +259,11 @@ impl kernel::WithSimd for Deform<'_> {
             range,
             derivs,
         } = self;
-        if derivs {
-            binding.run_chunks::<S, true>(plan, io, range)
-        } else {
-            binding.run_chunks::<S, false>(plan, io, range)
+        match (derivs, binding.cells_per_lane) {
+            (true, true) => binding.run_chunks::<S, true, true>(plan, io, range),
+            (true, false) => binding.run_chunks::<S, true, false>(plan, io, range),
+            (false, true) => binding.run_chunks::<S, false, true>(plan, io, range),
+            (false, false) => binding.run_chunks::<S, false, false>(plan, io, range),
         }
     }
 }

@@ -3,7 +3,7 @@
 
 use super::plan::{AxisLanes, AxisPlan};
 use super::simd::Simd;
-use super::span_poly::SpanPolynomials;
+use super::span_poly::{SpanPolynomials, SpanTables};
 use super::{Lane, MAX_TERMS};
 use crate::basis::AxisBasis;
 
@@ -163,6 +163,70 @@ fn bspline_lanes<S: Simd, const DERIVS: bool, const P1: usize>(
             let mut v = S::splat(c[P1 - 2]);
             for e in (0..P1 - 2).rev() {
                 v = S::fma(v, x, S::splat(c[e]));
+            }
+            d[r] = S::store(v);
+        }
+    }
+}
+
+/// The B-spline functions of one axis where each lane lies in its own knot span
+/// (`spans` of them, at most sixteen): each lane's span c_l (its first control index)
+/// into `span`, and N_(c_l+r),p and its derivative into `out`, by the same Horner's rule
+/// as [`bspline_lanes`] with each lane's coefficients looked up in `tables`. `s` is
+/// clamped into [0, 1].
+#[inline(always)]
+pub(super) fn bspline_per_lane<S: Simd, const DERIVS: bool>(
+    tables: &SpanTables,
+    degree: usize,
+    spans: u32,
+    s: &Lane,
+    out: &mut AxisLanes,
+    span: &mut Lane,
+) {
+    // The span as `AxisBasis::cell` finds it, and x = s·spans − c as `bspline_lanes`
+    // computes it, so that each lane gets what a chunk of its own cell would.
+    let scaled = S::mul(S::load(s), S::splat(spans as f32));
+    let c = S::span_floor(scaled, (spans - 1) as f32);
+    let x = S::fma(
+        S::load(s),
+        S::splat(spans as f32),
+        S::mul(c, S::splat(-1.0)),
+    );
+    *span = S::store(c);
+    let c = S::index(c, 0);
+    out.first = 0;
+    out.count = degree + 1;
+    let (val, der) = (&mut out.val, &mut out.der);
+    match degree {
+        1 => per_lane_horner::<S, DERIVS, 2>(tables, x, c, val, der),
+        2 => per_lane_horner::<S, DERIVS, 3>(tables, x, c, val, der),
+        3 => per_lane_horner::<S, DERIVS, 4>(tables, x, c, val, der),
+        4 => per_lane_horner::<S, DERIVS, 5>(tables, x, c, val, der),
+        _ => per_lane_horner::<S, DERIVS, 6>(tables, x, c, val, der),
+    }
+}
+
+/// [`bspline_lanes`]'s Horner's rule with each lane's span coefficients from `tables`.
+#[inline(always)]
+fn per_lane_horner<S: Simd, const DERIVS: bool, const P1: usize>(
+    tables: &SpanTables,
+    x: S::V,
+    span: S::Index,
+    n: &mut [Lane; MAX_TERMS],
+    d: &mut [Lane; MAX_TERMS],
+) {
+    for r in 0..P1 {
+        let c = &tables.value[r];
+        let mut v = S::lookup(&c[P1 - 1], span);
+        for e in (0..P1 - 1).rev() {
+            v = S::fma(v, x, S::lookup(&c[e], span));
+        }
+        n[r] = S::store(v);
+        if DERIVS {
+            let c = &tables.deriv[r];
+            let mut v = S::lookup(&c[P1 - 2], span);
+            for e in (0..P1 - 2).rev() {
+                v = S::fma(v, x, S::lookup(&c[e], span));
             }
             d[r] = S::store(v);
         }

@@ -5,7 +5,9 @@
 //! product of eq. (3) is contracted one axis at a time (k, then j, then i), so a 4×4×4
 //! lattice costs 64 + 16 + 4 multiply-adds per component instead of 64 triple products.
 //! All sixteen points of a chunk share the same B-spline cell (the binding sorts them so),
-//! which lets each control point be broadcast to all lanes.
+//! which lets each control point be broadcast to all lanes. On lattices of many cells a
+//! chunk may instead share only a row of cells along u: each lane then looks its control
+//! points up in a register holding the row ([`contract::CellPerLane`]).
 //!
 //! Where many points share a cell (always for Bernstein lattices up to degree 5, whose one
 //! cell is the whole box), eq. (3) is summed in power form instead: the polynomial of
@@ -15,10 +17,11 @@
 //! dispatch), [`span_poly`] (B-spline bases as polynomials on each knot span),
 //! [`basis_lanes`] (one axis's basis functions), [`contract`] (the sums of
 //! eq. 3), [`power_form`] (eq. 3 as one polynomial per cell), [`plan`] (a lattice
-//! flattened for evaluation, eq. 3 for a chunk) and [`vectors`] (normals and tangents).
+//! flattened for evaluation), [`chunk`] (eq. 3 for a chunk) and [`vectors`] (normals and tangents).
 //! None of them knows `Lattice`: `eval.rs` and `binding/` build the plan.
 
 mod basis_lanes;
+mod chunk;
 mod contract;
 mod plan;
 mod power_form;

@@ -1,15 +1,14 @@
-//! A lattice flattened for evaluation, and eq. (3) for one chunk of sixteen points.
+//! A lattice flattened for evaluation: per-axis basis data, the control net as the sums
+//! read it, and per-thread scratch. Eq. (3) for a chunk is in [`super::chunk`].
 
 use glam::{Mat3, Vec3};
 
-use super::basis_lanes::eval_axis;
-use super::contract::{Eq3Sums, Lower, Upper, join_halves, sums};
+use super::contract::SharedCell;
 use super::power_form::{
     AxisInPowers, MAX_POWER_DEGREE, PowerForm, bernstein_in_powers, spans_in_powers,
 };
-use super::simd::{Halves, Simd};
-use super::span_poly::{self, SpanPolynomials};
-use super::{LANES, Lane, MAX_TERMS, arr3, arr33};
+use super::span_poly::{self, SpanPolynomials, SpanTables};
+use super::{LANES, Lane, MAX_TERMS};
 use crate::Frame;
 use crate::basis::AxisBasis;
 use crate::lattice::OutsidePolicy;
@@ -82,9 +81,12 @@ pub(crate) struct AxisLanes {
 
 /// Reusable per-thread buffers (about 33 KiB, too big to rebuild per chunk).
 pub(crate) struct Scratch {
-    axes: [AxisLanes; 3],
+    pub(super) axes: [AxisLanes; 3],
     /// Powers t^i and (1−t)^i for the Bernstein basis.
-    pow: [[Lane; MAX_TERMS]; 2],
+    pub(super) pow: [[Lane; MAX_TERMS]; 2],
+    /// Each lane's knot span along u, where lanes differ in cell ([`Plan::evaluate`]
+    /// with `u_per_lane`).
+    pub(super) u_span: Lane,
 }
 
 impl Scratch {
@@ -98,6 +100,7 @@ impl Scratch {
         Box::new(Self {
             axes: [axis(), axis(), axis()],
             pow: [[[0.0; LANES]; MAX_TERMS]; 2],
+            u_span: [0.0; LANES],
         })
     }
 }
@@ -105,32 +108,39 @@ impl Scratch {
 /// A lattice flattened for evaluation: the control net as displacements from the rest
 /// grid (non-rational) or as homogeneous points (w·P, w) (NURBS).
 pub(crate) struct Plan {
-    axes: [AxisPlan; 3],
+    pub(super) axes: [AxisPlan; 3],
     /// Flat index of control point (i, j, k) is i·stride_i + j·stride_j + k.
-    stride_i: usize,
-    stride_j: usize,
+    pub(super) stride_i: usize,
+    pub(super) stride_j: usize,
+    /// Rows (i, j) along u for each i: stride_i / stride_j.
+    pub(super) rows_per_i: usize,
     /// P_ijk − rest_ijk. Σ B·P_rest = X exactly (linear precision), so
     /// X_ffd = X + Σ B·(P − P_rest): an undeformed lattice moves nothing, bit for bit.
-    displacements: Vec<[f32; 3]>,
+    pub(super) displacements: Vec<[f32; 3]>,
     /// (w·P, w) for rational lattices, empty otherwise.
-    homogeneous: Vec<[f32; 4]>,
+    pub(super) homogeneous: Vec<[f32; 4]>,
     /// Eq. (3) in power form on the cells asked for ([`Plan::set_power_cells`]): of the
     /// displacements, or of the homogeneous points; `None` where an axis has no power
     /// form (high Bernstein degrees).
-    power: (Option<PowerForm<3>>, Option<PowerForm<4>>),
-    axes_matrix: Mat3,
-    gradients: Mat3,
-    outside: OutsidePolicy,
+    pub(super) power: (Option<PowerForm<3>>, Option<PowerForm<4>>),
+    /// The control net row by row along u, for chunks whose points differ in cell along
+    /// u ([`Plan::set_cells_per_lane`]).
+    pub(super) per_lane: Option<RowsAlongU>,
+    pub(super) axes_matrix: Mat3,
+    pub(super) gradients: Mat3,
+    pub(super) outside: OutsidePolicy,
     /// Local coordinates this far outside [0, 1] still count as inside
     /// ([`Frame::inside_tolerance`](crate::Frame::inside_tolerance)).
-    inside_tolerance: f32,
+    pub(super) inside_tolerance: f32,
 }
 
-/// Positions and Jacobian columns of a chunk.
-pub(crate) struct ChunkResult<S: Simd> {
-    pub(crate) pos: [S::V; 3],
-    /// Columns of J = dX_ffd/dX (only computed when derivatives were asked for).
-    pub(crate) jac: [[S::V; 3]; 3],
+/// The control net row (i, j) by row along u, control index k in lane k, and the u
+/// axis's span polynomials span by span: what chunks whose points lie in different cells
+/// along u read per lane ([`CellPerLane`]).
+pub(super) struct RowsAlongU {
+    pub(super) displacements: Vec<[Lane; 3]>,
+    pub(super) homogeneous: Vec<[Lane; 4]>,
+    pub(super) spans: SpanTables,
 }
 
 impl Plan {
@@ -194,9 +204,11 @@ impl Plan {
             axes,
             stride_i: m1 * n1,
             stride_j: n1,
+            rows_per_i: m1,
             displacements,
             homogeneous,
             power,
+            per_lane: None,
             axes_matrix: frame.axes(),
             gradients: frame.inverse_axes(),
             outside,
@@ -234,203 +246,63 @@ impl Plan {
         }
     }
 
-    /// Evaluates eq. (3) for one chunk whose points all lie in B-spline cell `cell`, in
-    /// power form if that cell has power slot `slot` ([`Plan::set_power_cells`]).
-    /// `stu` are the raw local coordinates (eq. 1), `x` the rest positions.
-    #[inline(always)]
-    pub(crate) fn evaluate<S: Simd, const DERIVS: bool>(
-        &self,
-        scratch: &mut Scratch,
-        cell: [u32; 3],
-        slot: u32,
-        stu: &[Lane; 3],
-        x: &[Lane; 3],
-    ) -> ChunkResult<S> {
-        // Points outside [0,1]³ are evaluated at the nearest parameter on the boundary.
-        let stu_v = arr3!(|a| S::load(&stu[a]));
-        let c = arr3!(|a| S::clamp01(stu_v[a]));
-        let off_v = arr3!(|a| S::sub(stu_v[a], c[a]));
-        let any_outside =
-            S::any_nonzero(off_v[0]) || S::any_nonzero(off_v[1]) || S::any_nonzero(off_v[2]);
-        let offset = if any_outside {
-            arr3!(|a| S::store(off_v[a]))
-        } else {
-            [[0.0; LANES]; 3]
+    /// True if chunks may hold points of different cells along u: a B-spline axis of at
+    /// most sixteen control points (one register per row of them), more than one span.
+    pub(crate) fn cells_per_lane_possible(bases: [AxisBasis; 3], d: glam::UVec3) -> bool {
+        matches!(bases[2], AxisBasis::BSpline { .. })
+            && (d.z as usize) < LANES
+            && bases[2].span_count(d.z) > 1
+    }
+
+    /// Lays the control net out row by row along u, so that [`Plan::evaluate`] can take
+    /// chunks whose points differ in cell along u (`u_per_lane`). Does nothing where
+    /// [`Plan::cells_per_lane_possible`] is false.
+    pub(crate) fn set_cells_per_lane(&mut self) {
+        let u = &self.axes[2];
+        let Some(spans) = SpanTables::new(&u.spans) else {
+            return;
         };
-        let power3 = self.power.0.as_ref().and_then(|p| Some((p, p.cell(slot)?)));
-        let power4 = self.power.1.as_ref().and_then(|p| Some((p, p.cell(slot)?)));
-        if power3.is_none() && power4.is_none() {
-            for a in 0..3 {
-                let c = S::store(c[a]);
-                eval_axis::<S, DERIVS>(
-                    &self.axes[a],
-                    cell[a],
-                    &c,
-                    &mut scratch.pow,
-                    &mut scratch.axes[a],
-                );
-            }
+        if self.stride_j > LANES {
+            return;
         }
-
-        // Eq. (3), then the columns M_a = ∂(X_ffd − X)/∂a for a = s, t, u.
-        let zero = S::splat(0.0);
-        let mut pos;
-        let mut m = [[zero; 3]; 3];
-        if self.is_rational() {
-            let sums = match power4 {
-                Some((power, a)) => power_sums::<S, 4, DERIVS>(power, a, cell, c),
-                None => sums::<S, 4, DERIVS>(&scratch.axes, &self.homogeneous, self.strides()),
-            };
-            // Rational eq. (3): X = Σ w·B·P / Σ w·B.
-            let inv_w = S::div(S::splat(1.0), sums.value[3]);
-            let f = arr3!(|r| S::mul(sums.value[r], inv_w));
-            pos = f;
-            if any_outside {
-                // Points outside keep their offset from the boundary: X' = F(c) + A·(stu − c).
-                for (a, off) in offset.iter().enumerate() {
-                    let col = self.axes_matrix.col(a);
-                    let off = S::load(off);
-                    for r in 0..3 {
-                        pos[r] = S::fma(S::splat(col[r]), off, pos[r]);
-                    }
-                }
-            }
-            if DERIVS {
-                for (a, ds) in sums.partials.iter().enumerate() {
-                    let col = self.axes_matrix.col(a);
-                    for r in 0..3 {
-                        // Quotient rule: ∂F/∂a = (∂N/∂a − F·∂W/∂a) / W, minus the rest map's A.
-                        let df = S::mul(S::sub(ds[r], S::mul(f[r], ds[3])), inv_w);
-                        m[a][r] = S::sub(df, S::splat(col[r]));
-                    }
-                }
-            }
-        } else {
-            let sums = match power3 {
-                Some((power, a)) => power_sums::<S, 3, DERIVS>(power, a, cell, c),
-                None => sums::<S, 3, DERIVS>(&scratch.axes, &self.displacements, self.strides()),
-            };
-            // X_ffd = X + Σ B·(P − P_rest); outside, the boundary point's displacement.
-            pos = arr3!(|r| S::add(S::load(&x[r]), sums.value[r]));
-            if DERIVS {
-                m = sums.partials;
-            }
-        }
-
-        let unaffected = self.outside == OutsidePolicy::Unaffected;
-        if any_outside {
-            // Per-lane fix-ups, rare enough to do on arrays.
-            let mut p = arr3!(|r| S::store(pos[r]));
-            let mut mm = arr33!(|a, r| S::store(m[a][r]));
-            for l in 0..LANES {
-                let out = offset.iter().any(|o| o[l].abs() > self.inside_tolerance);
-                for a in 0..3 {
-                    // A clamped axis does not vary with X, so its column drops out; within
-                    // the inside tolerance the point is on the (closed) box and keeps it.
-                    if offset[a][l].abs() > self.inside_tolerance || (unaffected && out) {
-                        for r in 0..3 {
-                            mm[a][r][l] = 0.0;
+        let n1 = self.stride_j;
+        fn rows<const C: usize>(q: &[[f32; C]], n1: usize) -> Vec<[Lane; C]> {
+            q.chunks(n1)
+                .map(|row| {
+                    let mut r = [[0.0; LANES]; C];
+                    for (k, p) in row.iter().enumerate() {
+                        for c in 0..C {
+                            r[c][k] = p[c];
                         }
                     }
-                }
-                if unaffected && out {
-                    for r in 0..3 {
-                        p[r][l] = x[r][l];
-                    }
-                }
-            }
-            pos = arr3!(|r| S::load(&p[r]));
-            m = arr33!(|a, r| S::load(&mm[a][r]));
+                    r
+                })
+                .collect()
         }
-        let mut jac = [[zero; 3]; 3];
-        if DERIVS {
-            // J = I + Σ_a M_a ⊗ ∇a, with ∇s = (T×U)/((T×U)·S) etc. (rows of the inverse frame).
-            for (col, jc) in jac.iter_mut().enumerate() {
-                for r in 0..3 {
-                    let mut v = S::splat(if r == col { 1.0 } else { 0.0 });
-                    for (a, ma) in m.iter().enumerate() {
-                        v = S::fma(ma[r], S::splat(self.gradients.row(a)[col]), v);
-                    }
-                    jc[r] = v;
-                }
-            }
-        }
-        ChunkResult { pos, jac }
-    }
-
-    /// The weight B_i(s)·B_j(t)·B_k(u) of control point `ijk` for one chunk (eq. 3's
-    /// coefficient of P_ijk), zero where the point lies outside its support or is left
-    /// alone by [`OutsidePolicy::Unaffected`].
-    #[inline(always)]
-    pub(crate) fn weight<S: Simd>(
-        &self,
-        scratch: &mut Scratch,
-        cell: [u32; 3],
-        stu: &[Lane; 3],
-        ijk: [usize; 3],
-    ) -> S::V {
-        let mut w = S::splat(1.0);
-        let mut any_outside = false;
-        let mut offset = [[0.0; LANES]; 3];
-        for a in 0..3 {
-            let s = S::load(&stu[a]);
-            let c = S::clamp01(s);
-            let off = S::sub(s, c);
-            if S::any_nonzero(off) {
-                any_outside = true;
-                offset[a] = S::store(off);
-            }
-            let c = S::store(c);
-            let axis = &mut scratch.axes[a];
-            eval_axis::<S, false>(&self.axes[a], cell[a], &c, &mut scratch.pow, axis);
-            let Some(r) = ijk[a].checked_sub(axis.first).filter(|r| *r < axis.count) else {
-                return S::splat(0.0);
-            };
-            w = S::mul(w, S::load(&axis.val[r]));
-        }
-        if any_outside && self.outside == OutsidePolicy::Unaffected {
-            let mut wl = S::store(w);
-            for l in 0..LANES {
-                if offset.iter().any(|o| o[l].abs() > self.inside_tolerance) {
-                    wl[l] = 0.0;
-                }
-            }
-            w = S::load(&wl);
-        }
-        w
-    }
-
-    /// True if control point `ijk` can influence B-spline cell `cell` (its support is
-    /// the cells i−p..=i on each axis).
-    #[inline]
-    pub(crate) fn influences(&self, cell: [u32; 3], ijk: [usize; 3]) -> bool {
-        (0..3).all(|a| {
-            let p = self.axes[a].degree;
-            let c = cell[a] as usize;
-            c <= ijk[a] && ijk[a] <= c + p
-        })
+        self.per_lane = Some(RowsAlongU {
+            displacements: rows(&self.displacements, n1),
+            homogeneous: rows(&self.homogeneous, n1),
+            spans,
+        });
     }
 
     #[inline(always)]
     fn strides(&self) -> [usize; 2] {
         [self.stride_i, self.stride_j]
     }
-}
 
-/// [`PowerForm::sums`] on a chunk, or with derivatives on each of its halves in turn
-/// where `S` says so ([`Simd::Halves`]).
-#[inline(always)]
-fn power_sums<S: Simd, const COORDS: usize, const DERIVS: bool>(
-    power: &PowerForm<COORDS>,
-    coefficients: &[[f32; COORDS]],
-    cell: [u32; 3],
-    stu: [S::V; 3],
-) -> Eq3Sums<S, COORDS> {
-    if !(DERIVS && <S::Halves as Halves<S>>::SPLIT) {
-        return power.sums::<S, DERIVS>(coefficients, cell, stu);
+    /// `q` as the innermost sum reads it for a chunk in one cell, whose first control
+    /// index along u is `along_u.first`.
+    #[inline(always)]
+    pub(super) fn shared_cell<'a, const C: usize>(
+        &self,
+        q: &'a [[f32; C]],
+        along_u: &AxisLanes,
+    ) -> SharedCell<'a, C> {
+        SharedCell {
+            q,
+            stride_j: self.stride_j,
+            first: along_u.first,
+        }
     }
-    let halves = arr3!(|a| <S::Halves as Halves<S>>::split(stu[a]));
-    let lower = power.sums::<Lower<S>, DERIVS>(coefficients, cell, arr3!(|a| halves[a][0]));
-    let upper = power.sums::<Upper<S>, DERIVS>(coefficients, cell, arr3!(|a| halves[a][1]));
-    join_halves(lower, upper)
 }

@@ -7,6 +7,7 @@
 //! ([`crate::recurrence::cox_de_boor`]) at p + 1 points of the span: exact up to
 //! rounding, since p + 1 values fix a polynomial of degree p.
 
+use super::{LANES, Lane};
 use crate::basis::MAX_BSPLINE_DEGREE;
 
 /// Coefficients per function: at most degree 5, so six.
@@ -19,6 +20,36 @@ pub(super) struct SpanPolynomials {
     pub(super) value: [[f32; P1]; P1],
     /// Of dN/ds = spans · dN/dx (degree p − 1).
     pub(super) deriv: [[f32; P1]; P1],
+}
+
+/// The polynomials of every span side by side, span c in lane c (at most sixteen spans),
+/// for chunks whose points lie in different spans: `value[r][e]` holds, in lane c, the
+/// coefficient of x^e in N_(c+r),p on span c; `deriv` likewise.
+pub(super) struct SpanTables {
+    pub(super) value: [[Lane; P1]; P1],
+    pub(super) deriv: [[Lane; P1]; P1],
+}
+
+impl SpanTables {
+    /// `None` where there are more spans than lanes.
+    pub(super) fn new(spans: &[SpanPolynomials]) -> Option<Self> {
+        if spans.len() > LANES {
+            return None;
+        }
+        let mut t = Self {
+            value: [[[0.0; LANES]; P1]; P1],
+            deriv: [[[0.0; LANES]; P1]; P1],
+        };
+        for (c, poly) in spans.iter().enumerate() {
+            for r in 0..P1 {
+                for e in 0..P1 {
+                    t.value[r][e][c] = poly.value[r][e];
+                    t.deriv[r][e][c] = poly.deriv[r][e];
+                }
+            }
+        }
+        Some(t)
+    }
 }
 
 /// The polynomials of every span of a degree-`p` basis with `spans` spans.

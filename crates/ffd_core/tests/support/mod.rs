@@ -140,7 +140,9 @@ pub fn literal_map(l: &Lattice, x: Vec3) -> DVec3 {
 /// stepping inwards at the faces so every sample stays in the box, times [S T U]⁻¹.
 pub fn literal_jacobian(l: &Lattice, x: Vec3) -> glam::DMat3 {
     let stu = literal_local(l, x).clamp(DVec3::ZERO, DVec3::ONE);
-    let h = 1e-4;
+    // Small enough that truncation (h² f''', or h f'' where a C¹ basis has a knot within
+    // h) stays far below f32 rounding, large enough that f64 rounding (ε/h) does too.
+    let h = 1e-6;
     let mut cols = [DVec3::ZERO; 3];
     for (a, col) in cols.iter_mut().enumerate() {
         let at = |d: f64| {

@@ -24,6 +24,14 @@ pub(crate) trait SumLanes {
     fn load(x: &Lane) -> Self::V;
     /// a·b + c, fused where the CPU can.
     fn fma(a: Self::V, b: Self::V, c: Self::V) -> Self::V;
+    /// Per-lane indices into a [`Lane`] (0..16), ready for [`SumLanes::lookup`].
+    type Index: Copy + 'static;
+    /// `span + plus` as indices, from whole numbers held as `f32`s; each must be below
+    /// [`LANES`].
+    fn index(span: Self::V, plus: u32) -> Self::Index;
+    /// `table[idx[l]]` in lane `l`: one entry of a row of sixteen per point, for chunks
+    /// whose points lie in different cells along an axis.
+    fn lookup(table: &Lane, idx: Self::Index) -> Self::V;
 
     /// How many sums of `coords` values (twice that with derivatives) can run side by
     /// side in registers, leaving four for operands: 1 to 4.
@@ -49,6 +57,8 @@ pub(crate) trait Simd: SumLanes {
     fn mul(a: Self::V, b: Self::V) -> Self::V;
     fn div(a: Self::V, b: Self::V) -> Self::V;
     fn clamp01(a: Self::V) -> Self::V;
+    /// min(⌊a⌋, last): the knot span of a parameter scaled by the number of spans.
+    fn span_floor(a: Self::V, last: f32) -> Self::V;
     fn sqrt(a: Self::V) -> Self::V;
     /// All-ones in lanes where a squared length is too small or not finite to divide by.
     fn not_normalizable(len2: Self::V) -> Self::V;
@@ -126,6 +136,15 @@ impl SumLanes for Portable {
         let ab = Self::mul(a, b);
         Self::add(ab, c)
     }
+    type Index = [u32; LANES];
+    #[inline(always)]
+    fn index(span: Lane, plus: u32) -> [u32; LANES] {
+        span.map(|x| x as u32 + plus)
+    }
+    #[inline(always)]
+    fn lookup(table: &Lane, idx: [u32; LANES]) -> Lane {
+        idx.map(|i| table[i as usize % LANES])
+    }
 }
 
 impl Simd for Portable {
@@ -157,6 +176,10 @@ impl Simd for Portable {
             *x = x.clamp(0.0, 1.0);
         }
         out
+    }
+    #[inline(always)]
+    fn span_floor(a: Lane, last: f32) -> Lane {
+        a.map(|x| x.floor().min(last))
     }
     #[inline(always)]
     fn sqrt(a: Lane) -> Lane {

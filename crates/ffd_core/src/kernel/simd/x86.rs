@@ -40,6 +40,42 @@ impl SumLanes for Avx2 {
     fn fma(a: Self::V, b: Self::V, c: Self::V) -> Self::V {
         halves!(_mm256_fmadd_ps(a, b, c))
     }
+    type Index = [HalfIndex; 2];
+    #[inline(always)]
+    fn index(span: Self::V, plus: u32) -> Self::Index {
+        [half_index(span[0], plus), half_index(span[1], plus)]
+    }
+    #[inline(always)]
+    fn lookup(table: &Lane, idx: Self::Index) -> Self::V {
+        [half_lookup(table, idx[0]), half_lookup(table, idx[1])]
+    }
+}
+
+/// Eight lanes' indices into a row of sixteen: the index (its low three bits pick
+/// within a register) and a mask of the lanes that read the upper register.
+#[derive(Clone, Copy)]
+struct HalfIndex(__m256i, __m256);
+
+#[inline(always)]
+fn half_index(span: __m256, plus: u32) -> HalfIndex {
+    // SAFETY: see the module docs.
+    unsafe {
+        let i = _mm256_add_epi32(_mm256_cvttps_epi32(span), _mm256_set1_epi32(plus as i32));
+        let upper = _mm256_cmpgt_epi32(i, _mm256_set1_epi32(7));
+        HalfIndex(i, _mm256_castsi256_ps(upper))
+    }
+}
+
+/// `table[idx[l]]` for eight lanes: both registers of the row permuted, then blended.
+#[inline(always)]
+fn half_lookup(table: &Lane, HalfIndex(i, upper): HalfIndex) -> __m256 {
+    let p = table.as_ptr();
+    // SAFETY: a Lane holds sixteen floats; see the module docs.
+    unsafe {
+        let lo = _mm256_permutevar8x32_ps(_mm256_loadu_ps(p), i);
+        let hi = _mm256_permutevar8x32_ps(_mm256_loadu_ps(p.add(8)), i);
+        _mm256_blendv_ps(lo, hi, upper)
+    }
 }
 
 /// Half a chunk in one AVX2 register: lanes 0..8, or 8..16 if `UPPER`. The sums of
@@ -62,6 +98,15 @@ impl<const UPPER: bool> SumLanes for Avx2Half<UPPER> {
     #[inline(always)]
     fn fma(a: __m256, b: __m256, c: __m256) -> __m256 {
         unsafe { _mm256_fmadd_ps(a, b, c) }
+    }
+    type Index = HalfIndex;
+    #[inline(always)]
+    fn index(span: __m256, plus: u32) -> HalfIndex {
+        half_index(span, plus)
+    }
+    #[inline(always)]
+    fn lookup(table: &Lane, idx: HalfIndex) -> __m256 {
+        half_lookup(table, idx)
     }
 }
 
@@ -117,6 +162,12 @@ impl Simd for Avx2 {
         let (zero, one) = unsafe { (_mm256_setzero_ps(), _mm256_set1_ps(1.0)) };
         let low = halves!(_mm256_max_ps(a, [zero; 2]));
         halves!(_mm256_min_ps(low, [one; 2]))
+    }
+    #[inline(always)]
+    fn span_floor(a: Self::V, last: f32) -> Self::V {
+        let last = unsafe { _mm256_set1_ps(last) };
+        let f = halves!(_mm256_floor_ps(a));
+        halves!(_mm256_min_ps(f, [last; 2]))
     }
     #[inline(always)]
     fn sqrt(a: Self::V) -> Self::V {
@@ -189,6 +240,16 @@ impl SumLanes for Avx512 {
     fn fma(a: Self::V, b: Self::V, c: Self::V) -> Self::V {
         unsafe { _mm512_fmadd_ps(a, b, c) }
     }
+    type Index = __m512i;
+    #[inline(always)]
+    fn index(span: Self::V, plus: u32) -> __m512i {
+        unsafe { _mm512_add_epi32(_mm512_cvttps_epi32(span), _mm512_set1_epi32(plus as i32)) }
+    }
+    #[inline(always)]
+    fn lookup(table: &Lane, idx: __m512i) -> Self::V {
+        // One permute across the whole register.
+        unsafe { _mm512_permutexvar_ps(idx, _mm512_loadu_ps(table.as_ptr())) }
+    }
 }
 
 impl Simd for Avx512 {
@@ -218,6 +279,13 @@ impl Simd for Avx512 {
     #[inline(always)]
     fn clamp01(a: Self::V) -> Self::V {
         unsafe { _mm512_min_ps(_mm512_max_ps(a, _mm512_setzero_ps()), _mm512_set1_ps(1.0)) }
+    }
+    #[inline(always)]
+    fn span_floor(a: Self::V, last: f32) -> Self::V {
+        unsafe {
+            let f = _mm512_roundscale_ps::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(a);
+            _mm512_min_ps(f, _mm512_set1_ps(last))
+        }
     }
     #[inline(always)]
     fn sqrt(a: Self::V) -> Self::V {

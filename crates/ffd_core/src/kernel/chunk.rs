@@ -1,0 +1,286 @@
+//! Eq. (3) for one chunk of sixteen points from a [`Plan`]: basis functions, the sums
+//! (or the power form), the outside policy and the Jacobian; and one control point's
+//! weight, for incremental updates.
+
+use super::basis_lanes::{bspline_per_lane, eval_axis};
+use super::contract::{CellPerLane, Eq3Sums, Lower, Upper, join_halves, sums};
+use super::plan::{Plan, Scratch};
+use super::power_form::PowerForm;
+use super::simd::{Halves, Simd};
+use super::{LANES, Lane, arr3, arr33};
+use crate::lattice::OutsidePolicy;
+
+/// Positions and Jacobian columns of a chunk.
+pub(crate) struct ChunkResult<S: Simd> {
+    pub(crate) pos: [S::V; 3],
+    /// Columns of J = dX_ffd/dX (only computed when derivatives were asked for).
+    pub(crate) jac: [[S::V; 3]; 3],
+}
+
+impl Plan {
+    /// Evaluates eq. (3) for one chunk whose points all lie in B-spline cell `cell`, in
+    /// power form if that cell has power slot `slot` ([`Plan::set_power_cells`]). With
+    /// `u_per_lane`, the points share the cell along s and t only, each in its own cell
+    /// along u (`cell[2]` is ignored; needs [`Plan::set_cells_per_lane`]).
+    /// `stu` are the raw local coordinates (eq. 1), `x` the rest positions.
+    #[inline(always)]
+    pub(crate) fn evaluate<S: Simd, const DERIVS: bool>(
+        &self,
+        scratch: &mut Scratch,
+        cell: [u32; 3],
+        slot: u32,
+        u_per_lane: bool,
+        stu: &[Lane; 3],
+        x: &[Lane; 3],
+    ) -> ChunkResult<S> {
+        // Points outside [0,1]³ are evaluated at the nearest parameter on the boundary.
+        let stu_v = arr3!(|a| S::load(&stu[a]));
+        let c = arr3!(|a| S::clamp01(stu_v[a]));
+        let off_v = arr3!(|a| S::sub(stu_v[a], c[a]));
+        let any_outside =
+            S::any_nonzero(off_v[0]) || S::any_nonzero(off_v[1]) || S::any_nonzero(off_v[2]);
+        let offset = if any_outside {
+            arr3!(|a| S::store(off_v[a]))
+        } else {
+            [[0.0; LANES]; 3]
+        };
+        let power3 = self.power.0.as_ref().and_then(|p| Some((p, p.cell(slot)?)));
+        let power4 = self.power.1.as_ref().and_then(|p| Some((p, p.cell(slot)?)));
+        debug_assert!(!u_per_lane || self.per_lane.is_some(), "no set_cells_per_lane");
+        let per_lane = if u_per_lane {
+            self.per_lane.as_ref()
+        } else {
+            None
+        };
+        if power3.is_none() && power4.is_none() {
+            let shared_axes = if per_lane.is_some() { 2 } else { 3 };
+            for a in 0..shared_axes {
+                let c = S::store(c[a]);
+                eval_axis::<S, DERIVS>(
+                    &self.axes[a],
+                    cell[a],
+                    &c,
+                    &mut scratch.pow,
+                    &mut scratch.axes[a],
+                );
+            }
+            if let Some(rows) = per_lane {
+                let u = &self.axes[2];
+                let c = S::store(c[2]);
+                bspline_per_lane::<S, DERIVS>(
+                    &rows.spans,
+                    u.degree,
+                    u.spans.len() as u32,
+                    &c,
+                    &mut scratch.axes[2],
+                    &mut scratch.u_span,
+                );
+            }
+        }
+
+        // Eq. (3), then the columns M_a = ∂(X_ffd − X)/∂a for a = s, t, u.
+        let zero = S::splat(0.0);
+        let mut pos;
+        let mut m = [[zero; 3]; 3];
+        if self.is_rational() {
+            let sums = match power4 {
+                Some((power, a)) => power_sums::<S, 4, DERIVS>(power, a, cell, c),
+                None => match per_lane {
+                    Some(rows) => {
+                        let along_u = CellPerLane {
+                            rows: &rows.homogeneous,
+                            span: &scratch.u_span,
+                        };
+                        sums::<S, 4, DERIVS, _>(&scratch.axes, &along_u, self.rows_per_i)
+                    }
+                    None => {
+                        let along_u = self.shared_cell(&self.homogeneous, &scratch.axes[2]);
+                        sums::<S, 4, DERIVS, _>(&scratch.axes, &along_u, self.rows_per_i)
+                    }
+                },
+            };
+            // Rational eq. (3): X = Σ w·B·P / Σ w·B.
+            let inv_w = S::div(S::splat(1.0), sums.value[3]);
+            let f = arr3!(|r| S::mul(sums.value[r], inv_w));
+            pos = f;
+            if any_outside {
+                // Points outside keep their offset from the boundary: X' = F(c) + A·(stu − c).
+                for (a, off) in offset.iter().enumerate() {
+                    let col = self.axes_matrix.col(a);
+                    let off = S::load(off);
+                    for r in 0..3 {
+                        pos[r] = S::fma(S::splat(col[r]), off, pos[r]);
+                    }
+                }
+            }
+            if DERIVS {
+                for (a, ds) in sums.partials.iter().enumerate() {
+                    let col = self.axes_matrix.col(a);
+                    for r in 0..3 {
+                        // Quotient rule: ∂F/∂a = (∂N/∂a − F·∂W/∂a) / W, minus the rest map's A.
+                        let df = S::mul(S::sub(ds[r], S::mul(f[r], ds[3])), inv_w);
+                        m[a][r] = S::sub(df, S::splat(col[r]));
+                    }
+                }
+            }
+        } else {
+            let sums = match power3 {
+                Some((power, a)) => power_sums::<S, 3, DERIVS>(power, a, cell, c),
+                None => match per_lane {
+                    Some(rows) => {
+                        let along_u = CellPerLane {
+                            rows: &rows.displacements,
+                            span: &scratch.u_span,
+                        };
+                        sums::<S, 3, DERIVS, _>(&scratch.axes, &along_u, self.rows_per_i)
+                    }
+                    None => {
+                        let along_u = self.shared_cell(&self.displacements, &scratch.axes[2]);
+                        sums::<S, 3, DERIVS, _>(&scratch.axes, &along_u, self.rows_per_i)
+                    }
+                },
+            };
+            // X_ffd = X + Σ B·(P − P_rest); outside, the boundary point's displacement.
+            pos = arr3!(|r| S::add(S::load(&x[r]), sums.value[r]));
+            if DERIVS {
+                m = sums.partials;
+            }
+        }
+
+        let unaffected = self.outside == OutsidePolicy::Unaffected;
+        if any_outside {
+            // Per-lane fix-ups, rare enough to do on arrays.
+            let mut p = arr3!(|r| S::store(pos[r]));
+            let mut mm = arr33!(|a, r| S::store(m[a][r]));
+            for l in 0..LANES {
+                let out = offset.iter().any(|o| o[l].abs() > self.inside_tolerance);
+                for a in 0..3 {
+                    // A clamped axis does not vary with X, so its column drops out; within
+                    // the inside tolerance the point is on the (closed) box and keeps it.
+                    if offset[a][l].abs() > self.inside_tolerance || (unaffected && out) {
+                        for r in 0..3 {
+                            mm[a][r][l] = 0.0;
+                        }
+                    }
+                }
+                if unaffected && out {
+                    for r in 0..3 {
+                        p[r][l] = x[r][l];
+                    }
+                }
+            }
+            pos = arr3!(|r| S::load(&p[r]));
+            m = arr33!(|a, r| S::load(&mm[a][r]));
+        }
+        let mut jac = [[zero; 3]; 3];
+        if DERIVS {
+            // J = I + Σ_a M_a ⊗ ∇a, with ∇s = (T×U)/((T×U)·S) etc. (rows of the inverse frame).
+            for (col, jc) in jac.iter_mut().enumerate() {
+                for r in 0..3 {
+                    let mut v = S::splat(if r == col { 1.0 } else { 0.0 });
+                    for (a, ma) in m.iter().enumerate() {
+                        v = S::fma(ma[r], S::splat(self.gradients.row(a)[col]), v);
+                    }
+                    jc[r] = v;
+                }
+            }
+        }
+        ChunkResult { pos, jac }
+    }
+
+    /// The weight B_i(s)·B_j(t)·B_k(u) of control point `ijk` for one chunk (eq. 3's
+    /// coefficient of P_ijk), zero where the point lies outside its support or is left
+    /// alone by [`OutsidePolicy::Unaffected`].
+    /// With `u_per_lane`, as in [`Plan::evaluate`].
+    #[inline(always)]
+    pub(crate) fn weight<S: Simd>(
+        &self,
+        scratch: &mut Scratch,
+        cell: [u32; 3],
+        u_per_lane: bool,
+        stu: &[Lane; 3],
+        ijk: [usize; 3],
+    ) -> S::V {
+        let mut w = S::splat(1.0);
+        let mut any_outside = false;
+        let mut offset = [[0.0; LANES]; 3];
+        debug_assert!(!u_per_lane || self.per_lane.is_some(), "no set_cells_per_lane");
+        let per_lane = if u_per_lane {
+            self.per_lane.as_ref()
+        } else {
+            None
+        };
+        for a in 0..3 {
+            let s = S::load(&stu[a]);
+            let c = S::clamp01(s);
+            let off = S::sub(s, c);
+            if S::any_nonzero(off) {
+                any_outside = true;
+                offset[a] = S::store(off);
+            }
+            let c = S::store(c);
+            let axis = &mut scratch.axes[a];
+            if let (2, Some(rows)) = (a, per_lane) {
+                // Each lane's B_k(u) for k = ijk[2], zero where k is not among its cell's.
+                let u = &self.axes[2];
+                let spans = u.spans.len() as u32;
+                let span = &mut scratch.u_span;
+                bspline_per_lane::<S, false>(&rows.spans, u.degree, spans, &c, axis, span);
+                let mut b = [0.0; LANES];
+                for (l, b) in b.iter_mut().enumerate() {
+                    let r = ijk[2].wrapping_sub(span[l] as usize);
+                    if r < axis.count {
+                        *b = axis.val[r][l];
+                    }
+                }
+                w = S::mul(w, S::load(&b));
+                continue;
+            }
+            eval_axis::<S, false>(&self.axes[a], cell[a], &c, &mut scratch.pow, axis);
+            let Some(r) = ijk[a].checked_sub(axis.first).filter(|r| *r < axis.count) else {
+                return S::splat(0.0);
+            };
+            w = S::mul(w, S::load(&axis.val[r]));
+        }
+        if any_outside && self.outside == OutsidePolicy::Unaffected {
+            let mut wl = S::store(w);
+            for l in 0..LANES {
+                if offset.iter().any(|o| o[l].abs() > self.inside_tolerance) {
+                    wl[l] = 0.0;
+                }
+            }
+            w = S::load(&wl);
+        }
+        w
+    }
+
+    /// True if control point `ijk` can influence B-spline cell `cell` (its support is
+    /// the cells i−p..=i on each axis); with `u_per_lane`, any cell of its row along u.
+    #[inline]
+    pub(crate) fn influences(&self, cell: [u32; 3], u_per_lane: bool, ijk: [usize; 3]) -> bool {
+        let axes = if u_per_lane { 2 } else { 3 };
+        (0..axes).all(|a| {
+            let p = self.axes[a].degree;
+            let c = cell[a] as usize;
+            c <= ijk[a] && ijk[a] <= c + p
+        })
+    }
+}
+
+/// [`PowerForm::sums`] on a chunk, or with derivatives on each of its halves in turn
+/// where `S` says so ([`Simd::Halves`]).
+#[inline(always)]
+fn power_sums<S: Simd, const COORDS: usize, const DERIVS: bool>(
+    power: &PowerForm<COORDS>,
+    coefficients: &[[f32; COORDS]],
+    cell: [u32; 3],
+    stu: [S::V; 3],
+) -> Eq3Sums<S, COORDS> {
+    if !(DERIVS && <S::Halves as Halves<S>>::SPLIT) {
+        return power.sums::<S, DERIVS>(coefficients, cell, stu);
+    }
+    let halves = arr3!(|a| <S::Halves as Halves<S>>::split(stu[a]));
+    let lower = power.sums::<Lower<S>, DERIVS>(coefficients, cell, arr3!(|a| halves[a][0]));
+    let upper = power.sums::<Upper<S>, DERIVS>(coefficients, cell, arr3!(|a| halves[a][1]));
+    join_halves(lower, upper)
+}
