@@ -46,8 +46,9 @@
 //! exactly as the paper reads, one formula per line. Then `basis.rs` and `recurrence.rs`
 //! (the Bernstein triangle and Cox–de Boor, once for f32 and f64), `frame.rs` (eq. 1) and
 //! `lattice.rs` (eq. 2). The fast path is that reference made fast: `binding/` precomputes
-//! (s, t, u) per point and groups points by B-spline cell, and `kernel/` evaluates eq. (3)
-//! for sixteen points at a time, contracting the sum one axis at a time
+//! (s, t, u) per point and groups points by B-spline cell (`binding/layout.rs`; on
+//! lattices of many cells, by row of cells along u), and `kernel/` evaluates eq. (3) for
+//! sixteen points at a time (`kernel/chunk.rs`), contracting the sum one axis at a time
 //! (`kernel/contract.rs`), with B-spline bases as per-span polynomials fitted to
 //! Cox–de Boor (`kernel/span_poly.rs`), eq. (3) in power form on cells that many points
 //! share, summed by Horner's rule (`kernel/power_form.rs`), and the one CPU-feature

@@ -23,6 +23,12 @@ const TASK_POINTS: usize = 16 * 1024;
 /// positions, and the points grouped by B-spline cell within blocks of consecutive
 /// points, chunked sixteen at a time.
 ///
+/// The grouping is a layout for speed and depends on the CPU: where AVX-512 is there, a
+/// lattice of many cells with at most sixteen control points along u groups points by
+/// row of cells along u instead of by cell. Results are the same either way (each point
+/// gives exactly what [`Lattice::deform_point`] gives, up to the power form's rounding on
+/// busy cells).
+///
 /// A binding depends on the lattice's frame, divisions and bases, not on where its
 /// control points are: moving control points needs no re-bind. It costs 24 bytes per
 /// point, plus 4 for the sort order when points were reordered by cell, plus 12 per chunk

@@ -46,7 +46,10 @@ impl Plan {
         };
         let power3 = self.power.0.as_ref().and_then(|p| Some((p, p.cell(slot)?)));
         let power4 = self.power.1.as_ref().and_then(|p| Some((p, p.cell(slot)?)));
-        debug_assert!(!u_per_lane || self.per_lane.is_some(), "no set_cells_per_lane");
+        debug_assert!(
+            !u_per_lane || self.per_lane.is_some(),
+            "no set_cells_per_lane"
+        );
         let per_lane = if u_per_lane {
             self.per_lane.as_ref()
         } else {
@@ -204,7 +207,10 @@ impl Plan {
         let mut w = S::splat(1.0);
         let mut any_outside = false;
         let mut offset = [[0.0; LANES]; 3];
-        debug_assert!(!u_per_lane || self.per_lane.is_some(), "no set_cells_per_lane");
+        debug_assert!(
+            !u_per_lane || self.per_lane.is_some(),
+            "no set_cells_per_lane"
+        );
         let per_lane = if u_per_lane {
             self.per_lane.as_ref()
         } else {
