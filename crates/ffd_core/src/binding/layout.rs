@@ -37,7 +37,7 @@ pub(super) struct Cells {
 impl Cells {
     /// Whether a lattice of `spans` cells should group rows along u, where its u axis
     /// allows it (`per_lane_possible`): when one cell per chunk would need blocks larger
-    /// than [`sort_block`] allows to fill chunks.
+    /// than [`Cells::sort_block`] allows to fill chunks.
     pub(super) fn new(spans: [u32; 3], per_lane_possible: bool) -> Self {
         let count = spans.iter().product::<u32>() as usize;
         Self {
