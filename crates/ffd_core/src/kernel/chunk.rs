@@ -3,7 +3,7 @@
 //! weight, for incremental updates.
 
 use super::basis_lanes::{bspline_per_lane, eval_axis};
-use super::contract::{CellPerLane, Eq3Sums, Lower, Upper, join_halves, sums};
+use super::contract::{CellPerLane, Eq3Sums, Lower, SharedCell, Upper, join_halves, sums};
 use super::plan::{Plan, Scratch};
 use super::power_form::PowerForm;
 use super::simd::{Halves, Simd};
@@ -88,19 +88,10 @@ impl Plan {
         if self.is_rational() {
             let sums = match power4 {
                 Some((power, a)) => power_sums::<S, 4, DERIVS>(power, a, cell, c),
-                None => match per_lane {
-                    Some(rows) => {
-                        let along_u = CellPerLane {
-                            rows: &rows.homogeneous,
-                            span: &scratch.u_span,
-                        };
-                        sums::<S, 4, DERIVS, _>(&scratch.axes, &along_u, self.rows_per_i)
-                    }
-                    None => {
-                        let along_u = self.shared_cell(&self.homogeneous, &scratch.axes[2]);
-                        sums::<S, 4, DERIVS, _>(&scratch.axes, &along_u, self.rows_per_i)
-                    }
-                },
+                None => {
+                    let rows = per_lane.map(|r| &r.homogeneous[..]);
+                    self.basis_sums::<S, 4, DERIVS>(scratch, &self.homogeneous, rows)
+                }
             };
             // Rational eq. (3): X = Σ w·B·P / Σ w·B.
             let inv_w = S::div(S::splat(1.0), sums.value[3]);
@@ -129,19 +120,10 @@ impl Plan {
         } else {
             let sums = match power3 {
                 Some((power, a)) => power_sums::<S, 3, DERIVS>(power, a, cell, c),
-                None => match per_lane {
-                    Some(rows) => {
-                        let along_u = CellPerLane {
-                            rows: &rows.displacements,
-                            span: &scratch.u_span,
-                        };
-                        sums::<S, 3, DERIVS, _>(&scratch.axes, &along_u, self.rows_per_i)
-                    }
-                    None => {
-                        let along_u = self.shared_cell(&self.displacements, &scratch.axes[2]);
-                        sums::<S, 3, DERIVS, _>(&scratch.axes, &along_u, self.rows_per_i)
-                    }
-                },
+                None => {
+                    let rows = per_lane.map(|r| &r.displacements[..]);
+                    self.basis_sums::<S, 3, DERIVS>(scratch, &self.displacements, rows)
+                }
             };
             // X_ffd = X + Σ B·(P − P_rest); outside, the boundary point's displacement.
             pos = arr3!(|r| S::add(S::load(&x[r]), sums.value[r]));
@@ -189,6 +171,34 @@ impl Plan {
             }
         }
         ChunkResult { pos, jac }
+    }
+
+    /// Eq. (3)'s sums by basis functions (in `scratch`): of `q` broadcast to every lane
+    /// for a chunk in one cell, or each lane's own control points along u from `rows`
+    /// ([`RowsAlongU`](super::plan::RowsAlongU)) where the chunk's points differ in cell
+    /// along u.
+    #[inline(always)]
+    fn basis_sums<S: Simd, const C: usize, const DERIVS: bool>(
+        &self,
+        scratch: &Scratch,
+        q: &[[f32; C]],
+        rows: Option<&[[Lane; C]]>,
+    ) -> Eq3Sums<S, C> {
+        let axes = &scratch.axes;
+        match rows {
+            Some(rows) => {
+                let span = &scratch.u_span;
+                sums::<S, C, DERIVS, _>(axes, &CellPerLane { rows, span }, self.rows_per_i)
+            }
+            None => {
+                let along_u = SharedCell {
+                    q,
+                    stride_j: self.stride_j,
+                    first: axes[2].first,
+                };
+                sums::<S, C, DERIVS, _>(axes, &along_u, self.rows_per_i)
+            }
+        }
     }
 
     /// The weight B_i(s)·B_j(t)·B_k(u) of control point `ijk` for one chunk (eq. 3's

@@ -3,7 +3,6 @@
 
 use glam::{Mat3, Vec3};
 
-use super::contract::SharedCell;
 use super::power_form::{
     AxisInPowers, MAX_POWER_DEGREE, PowerForm, bernstein_in_powers, spans_in_powers,
 };
@@ -289,20 +288,5 @@ impl Plan {
     #[inline(always)]
     fn strides(&self) -> [usize; 2] {
         [self.stride_i, self.stride_j]
-    }
-
-    /// `q` as the innermost sum reads it for a chunk in one cell, whose first control
-    /// index along u is `along_u.first`.
-    #[inline(always)]
-    pub(super) fn shared_cell<'a, const C: usize>(
-        &self,
-        q: &'a [[f32; C]],
-        along_u: &AxisLanes,
-    ) -> SharedCell<'a, C> {
-        SharedCell {
-            q,
-            stride_j: self.stride_j,
-            first: along_u.first,
-        }
     }
 }
