@@ -4,7 +4,7 @@
 
 use super::basis_lanes::{bspline_per_lane, eval_axis};
 use super::contract::{CellPerLane, Eq3Sums, Lower, SharedCell, Upper, join_halves, sums};
-use super::plan::{Plan, Scratch};
+use super::plan::{Plan, RowsAlongU, Scratch};
 use super::power_form::PowerForm;
 use super::simd::{Halves, Simd};
 use super::{LANES, Lane, arr3, arr33};
@@ -46,15 +46,7 @@ impl Plan {
         };
         let power3 = self.power.0.as_ref().and_then(|p| Some((p, p.cell(slot)?)));
         let power4 = self.power.1.as_ref().and_then(|p| Some((p, p.cell(slot)?)));
-        debug_assert!(
-            !u_per_lane || self.per_lane.is_some(),
-            "no set_cells_per_lane"
-        );
-        let per_lane = if u_per_lane {
-            self.per_lane.as_ref()
-        } else {
-            None
-        };
+        let per_lane = self.rows_along_u(u_per_lane);
         if power3.is_none() && power4.is_none() {
             let shared_axes = if per_lane.is_some() { 2 } else { 3 };
             for a in 0..shared_axes {
@@ -173,9 +165,23 @@ impl Plan {
         ChunkResult { pos, jac }
     }
 
+    /// The net row by row along u where a chunk's points differ in cell along u.
+    #[inline(always)]
+    fn rows_along_u(&self, u_per_lane: bool) -> Option<&RowsAlongU> {
+        debug_assert!(
+            !u_per_lane || self.per_lane.is_some(),
+            "no set_cells_per_lane"
+        );
+        if u_per_lane {
+            self.per_lane.as_ref()
+        } else {
+            None
+        }
+    }
+
     /// Eq. (3)'s sums by basis functions (in `scratch`): of `q` broadcast to every lane
     /// for a chunk in one cell, or each lane's own control points along u from `rows`
-    /// ([`RowsAlongU`](super::plan::RowsAlongU)) where the chunk's points differ in cell
+    /// ([`RowsAlongU`]) where the chunk's points differ in cell
     /// along u.
     #[inline(always)]
     fn basis_sums<S: Simd, const C: usize, const DERIVS: bool>(
@@ -217,15 +223,7 @@ impl Plan {
         let mut w = S::splat(1.0);
         let mut any_outside = false;
         let mut offset = [[0.0; LANES]; 3];
-        debug_assert!(
-            !u_per_lane || self.per_lane.is_some(),
-            "no set_cells_per_lane"
-        );
-        let per_lane = if u_per_lane {
-            self.per_lane.as_ref()
-        } else {
-            None
-        };
+        let per_lane = self.rows_along_u(u_per_lane);
         for a in 0..3 {
             let s = S::load(&stu[a]);
             let c = S::clamp01(s);
