@@ -222,7 +222,7 @@ impl Lattice {
     }
 
     /// Sets one NURBS weight, making the lattice rational. Weights must be finite and
-    /// positive, and the largest at most [`MAX_WEIGHT_RATIO`](MAX_WEIGHT_RATIO)
+    /// positive, and the largest at most [`MAX_WEIGHT_RATIO`]
     /// times the smallest (their overall scale does not matter: 1e-39 everywhere works). X = Σ w·B·P / Σ w·B (rational eq. 3): a larger weight pulls the volume
     /// towards its control point, even with every point at rest. An index out of range is
     /// an error, like a bad weight, and changes nothing.

@@ -135,7 +135,7 @@ pub(crate) struct Plan {
 
 /// The control net row (i, j) by row along u, control index k in lane k, and the u
 /// axis's span polynomials span by span: what chunks whose points lie in different cells
-/// along u read per lane ([`CellPerLane`]).
+/// along u read per lane ([`CellPerLane`](super::contract::CellPerLane)).
 pub(super) struct RowsAlongU {
     pub(super) displacements: Vec<[Lane; 3]>,
     pub(super) homogeneous: Vec<[Lane; 4]>,

@@ -81,7 +81,7 @@ pub(super) fn in_f32(p: usize, spans: u32, fitted: &[[[f64; P1]; P1]]) -> Vec<Sp
         .collect()
 }
 
-/// [`fit`] in f64, values only: for each span, `[r][e]` is the coefficient of x^e in
+/// `fit` in f64, values only: for each span, `[r][e]` is the coefficient of x^e in
 /// N_(c+r),p.
 pub(super) fn fit_f64(p: usize, spans: u32) -> Vec<[[f64; P1]; P1]> {
     let sp = spans as f64;
