@@ -5,7 +5,7 @@
 //! A lattice of many cells (16×16×16 cubic: 2,197) leaves too few points per cell in a
 //! block to fill chunks, unless the block grows past what the cache holds of the caller's
 //! slices. There, where the u axis has at most sixteen control points, chunks group the
-//! cells of a row along u instead ([`CELLS_PER_LANE`]): their points share the cell along
+//! cells of a row along u instead ([`mixes_cells`]): their points share the cell along
 //! s and t, and each lane picks its own control points along u from a register holding
 //! the row (`kernel::contract::CellPerLane`). Each cell's points still fill whole chunks
 //! of their own first; only the rest share a chunk with the row's other cells.
@@ -14,8 +14,12 @@ use std::collections::HashMap;
 
 use crate::kernel::LANES;
 
-/// `chunk_cells[ch][3]` of a chunk whose points share their cell along s and t only.
-pub(super) const CELLS_PER_LANE: u8 = 1;
+/// True if chunk cell `c` (`[i, j, k, n]`) is a chunk that mixes the cells k..=k+n of
+/// row (i, j) along u (n > 0), not one cell (n = 0).
+#[inline]
+pub(super) fn mixes_cells(c: [u8; 4]) -> bool {
+    c[3] != 0
+}
 
 /// Chunks a B-spline cell must hold for the binding to sum it in power form: converting
 /// a cell costs about as much as evaluating a few chunks in it.
@@ -136,8 +140,9 @@ pub(super) fn sort(cells: &[u32], layout: &Cells, block: usize) -> Option<Vec<u3
 }
 
 /// The chunks of `len` sorted points whose cells `cell_of` gives: each chunk's start
-/// (plus `len` at the end) and its cell, `[i, j, k, 0]`, or `[i, j, 0, CELLS_PER_LANE]`
-/// for one that mixes the cells of a row along u.
+/// (plus `len` at the end) and its cell, `[i, j, k, 0]`, or `[i, j, k, n]` for one that
+/// mixes the cells k..=k+n of row (i, j) along u (sorted by k, so those of its first and
+/// last point bound them).
 pub(super) fn chunks(
     len: usize,
     cell_of: impl Fn(usize) -> u32,
@@ -162,11 +167,7 @@ pub(super) fn chunks(
             let (first, last) = (cell_of(w[0] as usize), cell_of(w[1] as usize - 1));
             // Cells per axis are at most MAX_DIVISIONS = 64, so they fit a byte.
             let [i, j, k] = layout.ijk(first);
-            if first == last {
-                [i as u8, j as u8, k as u8, 0]
-            } else {
-                [i as u8, j as u8, 0, CELLS_PER_LANE]
-            }
+            [i as u8, j as u8, k as u8, (last - first) as u8]
         })
         .collect();
     (starts, cells)
@@ -193,7 +194,7 @@ pub(super) fn power_slots(chunk_cells: &[[u8; 4]], cell_count: usize) -> (Vec<[u
         .map(|c| {
             let [chunks, runs] = chunks_in[c];
             let few = chunks < POWER_FORM_CHUNKS || chunks < POWER_FORM_RUN * runs;
-            if c[3] == CELLS_PER_LANE || (cell_count > 1 && few) {
+            if mixes_cells(*c) || (cell_count > 1 && few) {
                 return u32::MAX;
             }
             *slots.entry(*c).or_insert_with(|| {
@@ -209,7 +210,7 @@ pub(super) fn power_slots(chunk_cells: &[[u8; 4]], cell_count: usize) -> (Vec<[u
 mod tests {
     use glam::{UVec3, Vec3};
 
-    use super::{CELLS_PER_LANE, Cells, LANES};
+    use super::{Cells, LANES, mixes_cells};
     use crate::{AxisBasis, Binding, Frame, Lattice};
 
     /// `points` random (xorshift), so cells come in no order.
@@ -234,7 +235,7 @@ mod tests {
         let bases = [AxisBasis::CUBIC_BSPLINE; 3];
         let lattice = Lattice::with_bases(frame, UVec3::splat(divisions), bases).unwrap();
         let b = Binding::new(&lattice, points).unwrap();
-        let per_lane = b.chunk_cells.iter().any(|c| c[3] == CELLS_PER_LANE);
+        let per_lane = b.chunk_cells.iter().any(|c| mixes_cells(*c));
         assert_eq!(Cells::new([divisions - 2; 3], per_lane).sort_block(), block);
         let order = b.order.as_ref().expect("random points are reordered");
         let mut seen = vec![false; points.len()];
@@ -253,10 +254,11 @@ mod tests {
             assert!((1..=LANES).contains(&(end - start)));
             assert_eq!(start / block, (end - 1) / block);
             let c = b.chunk_cells[ch];
-            if c[3] == CELLS_PER_LANE {
+            if mixes_cells(c) {
                 mixed += 1;
                 let ks: Vec<u8> = order[start..end].iter().map(|&i| cell(i)[2]).collect();
-                assert!(ks.is_sorted() && ks[0] != ks[ks.len() - 1], "{ks:?}");
+                assert!(ks.is_sorted(), "{ks:?}");
+                assert_eq!([ks[0], ks[ks.len() - 1]], [c[2], c[2] + c[3]]);
                 for &i in &order[start..end] {
                     assert_eq!(cell(i)[..2], c[..2]);
                     *left_to_mixed.entry((start / block, cell(i))).or_default() += 1;

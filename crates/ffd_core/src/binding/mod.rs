@@ -8,7 +8,7 @@ use crate::{FfdError, Frame, Lattice};
 
 mod layout;
 mod run;
-use layout::{CELLS_PER_LANE, Cells};
+use layout::{Cells, mixes_cells};
 use run::Io;
 
 /// Batches smaller than this run on the calling thread; rayon's hand-off costs more than
@@ -49,8 +49,8 @@ pub struct Binding {
     /// Start of each chunk in sorted order, plus `len` at the end.
     chunk_starts: Vec<u32>,
     /// The B-spline cell shared by every point of each chunk, `[i, j, k, 0]`; or
-    /// `[i, j, 0, CELLS_PER_LANE]` for a chunk whose points share only the cell's row
-    /// along u (see `layout.rs`).
+    /// `[i, j, k, n]` for a chunk whose points share only the row (i, j) along u, in cells
+    /// k..=k+n (see `layout.rs`).
     chunk_cells: Vec<[u8; 4]>,
     /// Some chunk mixes the cells of a row along u.
     cells_per_lane: bool,
@@ -150,7 +150,7 @@ impl Binding {
         let cell_of = |k: usize| if cell_count > 1 { cells[source(k)] } else { 0 };
         let n = points.len();
         let (chunk_starts, chunk_cells) = layout::chunks(n, cell_of, &layout, block);
-        let cells_per_lane = chunk_cells.iter().any(|c| c[3] == CELLS_PER_LANE);
+        let cells_per_lane = chunk_cells.iter().any(|c| mixes_cells(*c));
         let (power_cells, chunk_slots) = layout::power_slots(&chunk_cells, cell_count);
 
         let mut stu: [Vec<f32>; 3] = std::array::from_fn(|_| Vec::with_capacity(n + LANES));

@@ -3,7 +3,7 @@
 
 use glam::{Mat3, Vec3, Vec4};
 
-use super::{Binding, CELLS_PER_LANE, DeformTargets};
+use super::{Binding, DeformTargets, mixes_cells};
 use crate::kernel::{self, LANES, Lane, Plan, Scratch, Simd};
 
 impl Binding {
@@ -45,7 +45,7 @@ impl Binding {
                 &mut scratch,
                 [c[0] as u32, c[1] as u32, c[2] as u32],
                 self.chunk_slots[ch],
-                MIXED && c[3] == CELLS_PER_LANE,
+                MIXED && mixes_cells(c),
                 &stu,
                 &rest,
             );
@@ -145,8 +145,9 @@ impl Binding {
         for ch in range {
             let c = self.chunk_cells[ch];
             let cell = [c[0] as u32, c[1] as u32, c[2] as u32];
-            let u_per_lane = c[3] == CELLS_PER_LANE;
-            if !plan.influences(cell, u_per_lane, ijk) {
+            let u_per_lane = mixes_cells(c);
+            // A chunk that mixes cells spans c[3] more of them along u.
+            if !plan.influences(cell, c[3] as usize, ijk) {
                 continue;
             }
             let start = self.chunk_starts[ch] as usize;

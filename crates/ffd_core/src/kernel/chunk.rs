@@ -268,15 +268,16 @@ impl Plan {
         w
     }
 
-    /// True if control point `ijk` can influence B-spline cell `cell` (its support is
-    /// the cells i−p..=i on each axis); with `u_per_lane`, any cell of its row along u.
+    /// True if control point `ijk` can influence B-spline cell `cell`, or any of the
+    /// `more_along_u` cells after it along u (its support is the cells i−p..=i on each
+    /// axis).
     #[inline]
-    pub(crate) fn influences(&self, cell: [u32; 3], u_per_lane: bool, ijk: [usize; 3]) -> bool {
-        let axes = if u_per_lane { 2 } else { 3 };
-        (0..axes).all(|a| {
+    pub(crate) fn influences(&self, cell: [u32; 3], more_along_u: usize, ijk: [usize; 3]) -> bool {
+        (0..3).all(|a| {
             let p = self.axes[a].degree;
             let c = cell[a] as usize;
-            c <= ijk[a] && ijk[a] <= c + p
+            let more = if a == 2 { more_along_u } else { 0 };
+            c <= ijk[a] && ijk[a] <= c + more + p
         })
     }
 }
