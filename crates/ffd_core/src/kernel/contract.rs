@@ -103,7 +103,7 @@ impl<L: SumLanes, const COORDS: usize> RowAlongU<L, COORDS> for &[[f32; COORDS]]
 
 /// The chunk's points share their cell along s and t but not along u: each row's
 /// control points along u as one [`Lane`] per component (at most sixteen of them), and
-/// each lane picks its own, `first[l] + k`.
+/// each lane picks its own, control index `span[l] + k`.
 pub(super) struct CellPerLane<'a, const COORDS: usize> {
     /// Row (i, j): component c of Q_ijk in lane k.
     pub(super) rows: &'a [[Lane; COORDS]],
