@@ -46,6 +46,8 @@ pub(super) fn sums<S: Simd, const COORDS: usize, const DERIVS: bool, U: AlongU<C
 
 /// Where the innermost sum of eq. (3) reads Q_ijk along u, row (i, j) by row.
 pub(super) trait AlongU<const COORDS: usize> {
+    /// At most this many rows summed side by side, without and with derivatives.
+    const MAX_ROWS: [usize; 2] = [4, 4];
     /// What one row gives lanes `L`.
     type Row<'r, L: SumLanes>: RowAlongU<L, COORDS>
     where
@@ -112,6 +114,10 @@ pub(super) struct CellPerLane<'a, const COORDS: usize> {
 }
 
 impl<const COORDS: usize> AlongU<COORDS> for CellPerLane<'_, COORDS> {
+    // The lookups hold an index register per k: fewer rows side by side keep the
+    // accumulators in registers (measured, 16³ random: with derivatives one row is
+    // 1.07-1.10× faster than four, positions two rows 1.03-1.08×).
+    const MAX_ROWS: [usize; 2] = [2, 1];
     type Row<'r, L: SumLanes>
         = (&'r [Lane; COORDS], &'r [L::Index; P1])
     where
@@ -178,7 +184,7 @@ fn sums_of<S: SumLanes, const COORDS: usize, const DERIVS: bool, U: AlongU<COORD
     // A constant for each `S`, so only one arm is compiled. Where the u-derivative is
     // summed apart, only the values need registers at a time.
     let together = DERIVS && !split_du::<S>(COORDS);
-    match S::interleaved_sums(COORDS, together) {
+    match S::interleaved_sums(COORDS, together).min(U::MAX_ROWS[DERIVS as usize]) {
         4 => sum_eq3::<S, COORDS, DERIVS, 4, U>(axes, along_u, rows_per_i),
         3 => sum_eq3::<S, COORDS, DERIVS, 3, U>(axes, along_u, rows_per_i),
         2 => sum_eq3::<S, COORDS, DERIVS, 2, U>(axes, along_u, rows_per_i),
