@@ -81,6 +81,17 @@ const POINTS_PER_GROUP: usize = 64;
 const MIN_BLOCK: usize = 8 * 1024;
 const MAX_BLOCK: usize = 64 * 1024;
 
+/// True if consecutive points share their cell for [`RUN`] points or more on average,
+/// as a mesh's vertices in their natural order do (a 1M-vertex sphere in a 16³ lattice:
+/// 27), and random points do not (1).
+pub(super) fn in_runs(cells: &[u32]) -> bool {
+    let changes = cells.windows(2).filter(|w| w[0] != w[1]).count();
+    cells.len() >= RUN * (changes + 1)
+}
+
+/// Points a cell's runs hold on average for [`in_runs`].
+const RUN: usize = 8;
+
 /// Sorted position → caller's index: a counting sort by cell within each block of
 /// `block` consecutive points, or `None` where the points are in order already.
 ///
@@ -284,6 +295,18 @@ mod tests {
         } else {
             assert_eq!(check_layout(15, &points, 64 * 1024), 0);
         }
+    }
+
+    /// The same lattice with points that come in runs of one cell (sorted by cell, then
+    /// the runs of 32 in reverse): one cell a chunk, in blocks of 64 Ki, as for few cells.
+    #[test]
+    fn points_in_runs_of_a_cell_keep_chunks_of_one_cell() {
+        let mut points = random_points(200_000);
+        points.sort_by_key(|p| (*p * 13.0).floor().as_uvec3().to_array());
+        let mut runs: Vec<&[Vec3]> = points.chunks(32).collect();
+        runs.reverse();
+        let points: Vec<Vec3> = runs.concat();
+        assert_eq!(check_layout(15, &points, 64 * 1024), 0);
     }
 
     /// 8 control points along each axis, 125 cells: one cell a chunk, blocks of 8 Ki.
