@@ -39,15 +39,21 @@ pub(super) struct Cells {
 }
 
 impl Cells {
-    /// Whether a lattice of `spans` cells should group rows along u, where its u axis
-    /// allows it (`per_lane_possible`): when one cell per chunk would need blocks larger
-    /// than [`Cells::sort_block`] allows to fill chunks.
-    pub(super) fn new(spans: [u32; 3], per_lane_possible: bool) -> Self {
-        let count = spans.iter().product::<u32>() as usize;
-        Self {
+    /// How a lattice of `spans` cells groups points whose cells are `cells`: by rows
+    /// along u where that is possible (`per_lane_possible`: the lattice and the CPU
+    /// allow it), one cell per chunk would need blocks larger than
+    /// [`Cells::sort_block`] allows to fill chunks, and the points are scattered. Points
+    /// that come in runs of one cell ([`in_runs`], a mesh in its vertex order) fill
+    /// chunks at any block size, and keep the larger blocks, whose busy cells go to
+    /// power form.
+    pub(super) fn new(spans: [u32; 3], per_lane_possible: bool, cells: &[u32]) -> Self {
+        let mut layout = Self {
             spans,
-            per_lane: per_lane_possible && count * POINTS_PER_GROUP > MAX_BLOCK,
-        }
+            per_lane: false,
+        };
+        layout.per_lane =
+            per_lane_possible && layout.count() * POINTS_PER_GROUP > MAX_BLOCK && !in_runs(cells);
+        layout
     }
 
     pub(super) fn count(&self) -> usize {
@@ -84,7 +90,7 @@ const MAX_BLOCK: usize = 64 * 1024;
 /// True if consecutive points share their cell for [`RUN`] points or more on average,
 /// as a mesh's vertices in their natural order do (a 1M-vertex sphere in a 16³ lattice:
 /// 27), and random points do not (1).
-pub(super) fn in_runs(cells: &[u32]) -> bool {
+fn in_runs(cells: &[u32]) -> bool {
     let changes = cells.windows(2).filter(|w| w[0] != w[1]).count();
     cells.len() >= RUN * (changes + 1)
 }
@@ -247,7 +253,11 @@ mod tests {
         let lattice = Lattice::with_bases(frame, UVec3::splat(divisions), bases).unwrap();
         let b = Binding::new(&lattice, points).unwrap();
         let per_lane = b.chunk_cells.iter().any(|c| mixes_cells(*c));
-        assert_eq!(Cells::new([divisions - 2; 3], per_lane).sort_block(), block);
+        let layout = Cells {
+            spans: [divisions - 2; 3],
+            per_lane,
+        };
+        assert_eq!(layout.sort_block(), block);
         let order = b.order.as_ref().expect("random points are reordered");
         let mut seen = vec![false; points.len()];
         for (k, &i) in order.iter().enumerate() {

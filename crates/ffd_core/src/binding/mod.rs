@@ -142,10 +142,9 @@ impl Binding {
 
         // Mixing cells along u costs a lookup per control point: one permute with
         // AVX-512, three instructions with AVX2, where it is slower than sparse chunks.
-        // Points that come in runs of one cell (a mesh in its vertex order) fill chunks
-        // at any block size, and keep the larger blocks, whose busy cells go to power form.
-        let mix = crate::simd_level() == crate::SimdLevel::Avx512 && !layout::in_runs(&cells);
-        let layout = Cells::new(spans, mix && Plan::cells_per_lane_possible(bases, d));
+        let mix = crate::simd_level() == crate::SimdLevel::Avx512
+            && Plan::cells_per_lane_possible(bases, d);
+        let layout = Cells::new(spans, mix, &cells);
         let block = layout.sort_block();
         let order = layout::sort(&cells, &layout, block);
         let source = |k: usize| order.as_ref().map_or(k, |o| o[k] as usize);
