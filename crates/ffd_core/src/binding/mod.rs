@@ -256,11 +256,8 @@ impl Binding {
         if let Some(out) = &targets.jacobians {
             check("jacobians", out.len())?;
         }
-        let mut plan = lattice.plan();
+        let mut plan = self.plan(lattice);
         plan.set_power_cells(&self.power_cells);
-        if self.cells_per_lane {
-            plan.set_cells_per_lane();
-        }
         let derivs = targets.needs_jacobian();
         let io = Io::new(targets);
         self.for_each_task(|range| self.run(&plan, &io, range, derivs));
@@ -303,10 +300,7 @@ impl Binding {
                 ijk: ijk.to_array(),
             });
         }
-        let mut plan = lattice.plan();
-        if self.cells_per_lane {
-            plan.set_cells_per_lane();
-        }
+        let plan = self.plan(lattice);
         if plan.is_rational() {
             return Err(FfdError::RationalLattice);
         }
@@ -314,6 +308,16 @@ impl Binding {
         let io = Io::new(DeformTargets::positions(positions));
         self.for_each_task(|range| self.add_influence(&plan, &io, range, ijk, delta));
         Ok(())
+    }
+
+    /// `lattice` as the kernel reads it, with the rows along u this binding's chunks
+    /// need where they mix cells.
+    fn plan(&self, lattice: &Lattice) -> Plan {
+        let mut plan = lattice.plan();
+        if self.cells_per_lane {
+            plan.set_cells_per_lane();
+        }
+        plan
     }
 
     /// Runs `f` over ranges of chunks: on all cores for large bindings.
