@@ -55,13 +55,14 @@ pub(super) trait AlongU<const COORDS: usize> {
     /// What the rows need for lanes `L`, prepared once per chunk.
     type Prepared<L: SumLanes>;
     fn prepare<L: SumLanes>(&self) -> Self::Prepared<L>;
-    /// Row `row` = i·rows_per_i + j, for `count` terms along u.
-    fn row<'r, L: SumLanes>(
+    /// Rows `first..first + ROWS` (row i·rows_per_i + j is row (i, j)), for `count`
+    /// terms along u.
+    fn rows<'r, L: SumLanes, const ROWS: usize>(
         &'r self,
         prepared: &'r Self::Prepared<L>,
-        row: usize,
+        first: usize,
         count: usize,
-    ) -> Self::Row<'r, L>;
+    ) -> [Self::Row<'r, L>; ROWS];
 }
 
 /// One row (i, j) of Q along u.
@@ -89,10 +90,21 @@ impl<const COORDS: usize> AlongU<COORDS> for SharedCell<'_, COORDS> {
     #[inline(always)]
     fn prepare<L: SumLanes>(&self) {}
     #[inline(always)]
-    fn row<'r, L: SumLanes>(&'r self, _: &'r (), row: usize, count: usize) -> &'r [[f32; COORDS]] {
-        // One bounds check per row, none in the loop over k.
-        let start = row * self.stride_j + self.first;
-        &self.q[start..start + count]
+    fn rows<'r, L: SumLanes, const ROWS: usize>(
+        &'r self,
+        _: &'r (),
+        first: usize,
+        count: usize,
+    ) -> [&'r [[f32; COORDS]]; ROWS] {
+        // One bounds check for the block of rows, none per row or in the loop over k
+        // (one per row made the mesh-order chunks 4-6 % slower).
+        let start = first * self.stride_j + self.first;
+        let block = &self.q[start..start + (ROWS - 1) * self.stride_j + count];
+        std::array::from_fn(|r| {
+            let row = r * self.stride_j;
+            // SAFETY: r < ROWS, so row + count <= (ROWS - 1)·stride_j + count = block.len().
+            unsafe { block.get_unchecked(row..row + count) }
+        })
     }
 }
 
@@ -137,13 +149,13 @@ impl<const COORDS: usize> AlongU<COORDS> for CellPerLane<'_, COORDS> {
         ]
     }
     #[inline(always)]
-    fn row<'r, L: SumLanes>(
+    fn rows<'r, L: SumLanes, const ROWS: usize>(
         &'r self,
         prepared: &'r [L::Index; P1],
-        row: usize,
+        first: usize,
         _: usize,
-    ) -> (&'r [Lane; COORDS], &'r [L::Index; P1]) {
-        (&self.rows[row], prepared)
+    ) -> [(&'r [Lane; COORDS], &'r [L::Index; P1]); ROWS] {
+        std::array::from_fn(|r| (&self.rows[first + r], prepared))
     }
 }
 
@@ -223,14 +235,13 @@ fn sum_eq3<
         let first = (along_s.first + i) * rows_per_i + along_t.first;
         let mut j = 0;
         while j + ROWS <= along_t.count {
-            let rows =
-                std::array::from_fn(|r| along_u.row(&prepared, first + j + r, u_lanes.count));
+            let rows = along_u.rows::<S, ROWS>(&prepared, first + j, u_lanes.count);
             let (over_k, over_k_du) = rows_over_k::<S, COORDS, DERIVS, ROWS, _>(u_lanes, &rows);
             add_over_j::<S, COORDS, DERIVS>(along_t, j, &over_k, &over_k_du, &mut over_jk);
             j += ROWS;
         }
         while j < along_t.count {
-            let rows = [along_u.row(&prepared, first + j, u_lanes.count)];
+            let rows = along_u.rows::<S, 1>(&prepared, first + j, u_lanes.count);
             let (over_k, over_k_du) = rows_over_k::<S, COORDS, DERIVS, 1, _>(u_lanes, &rows);
             add_over_j::<S, COORDS, DERIVS>(along_t, j, &over_k, &over_k_du, &mut over_jk);
             j += 1;
