@@ -7,7 +7,7 @@ use super::contract::{CellPerLane, Eq3Sums, Lower, SharedCell, Upper, join_halve
 use super::plan::{Plan, RowsAlongU, Scratch};
 use super::power_form::PowerForm;
 use super::simd::{Halves, Simd};
-use super::{LANES, Lane, arr3, arr33};
+use super::{CacheAligned, LANES, Lane, arr3, arr33};
 use crate::lattice::OutsidePolicy;
 
 /// Positions and Jacobian columns of a chunk.
@@ -188,7 +188,7 @@ impl Plan {
         &self,
         scratch: &Scratch,
         q: &[[f32; C]],
-        rows: Option<&[[Lane; C]]>,
+        rows: Option<&[CacheAligned<[Lane; C]>]>,
     ) -> Eq3Sums<S, C> {
         let axes = &scratch.axes;
         match rows {

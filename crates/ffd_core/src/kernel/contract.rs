@@ -12,7 +12,7 @@
 use super::plan::AxisLanes;
 use super::simd::{Halves, Simd, SumLanes};
 use super::span_poly::P1;
-use super::{Lane, MAX_TERMS};
+use super::{CacheAligned, Lane, MAX_TERMS};
 
 /// The lower half of a chunk of `S` (lanes 0..8), where it halves chunks for the sums.
 pub(super) type Lower<S> = <<S as Simd>::Halves as Halves<S>>::Lower;
@@ -120,7 +120,7 @@ impl<L: SumLanes, const COORDS: usize> RowAlongU<L, COORDS> for &[[f32; COORDS]]
 /// each lane picks its own, control index `span[l] + k`.
 pub(super) struct CellPerLane<'a, const COORDS: usize> {
     /// Row (i, j): component c of Q_ijk in lane k.
-    pub(super) rows: &'a [[Lane; COORDS]],
+    pub(super) rows: &'a [CacheAligned<[Lane; COORDS]>],
     /// Each lane's knot span along u (a whole number), which is its first control index.
     pub(super) span: &'a Lane,
 }
@@ -155,7 +155,7 @@ impl<const COORDS: usize> AlongU<COORDS> for CellPerLane<'_, COORDS> {
         first: usize,
         _: usize,
     ) -> [(&'r [Lane; COORDS], &'r [L::Index; P1]); ROWS] {
-        std::array::from_fn(|r| (&self.rows[first + r], prepared))
+        std::array::from_fn(|r| (&self.rows[first + r].0, prepared))
     }
 }
 

@@ -42,6 +42,12 @@ use crate::basis::MAX_DIVISIONS;
 pub(crate) const LANES: usize = 16;
 /// One value per point of a chunk.
 pub(crate) type Lane = [f32; LANES];
+
+/// `T` aligned to a cache line: for tables of [`Lane`]s read once per chunk, so that no
+/// lane's load straddles two lines.
+#[repr(C, align(64))]
+#[derive(Clone, Copy)]
+pub(crate) struct CacheAligned<T>(pub(crate) T);
 const MAX_TERMS: usize = MAX_DIVISIONS as usize + 1;
 
 /// `arr3!(|a| e)` is `[e, e, e]` with `a` = 0, 1, 2: written out, not a closure, because

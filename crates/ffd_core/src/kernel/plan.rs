@@ -7,7 +7,7 @@ use super::power_form::{
     AxisInPowers, MAX_POWER_DEGREE, PowerForm, bernstein_in_powers, spans_in_powers,
 };
 use super::span_poly::{self, SpanPolynomials, SpanTables};
-use super::{LANES, Lane, MAX_TERMS};
+use super::{CacheAligned, LANES, Lane, MAX_TERMS};
 use crate::Frame;
 use crate::basis::AxisBasis;
 use crate::lattice::OutsidePolicy;
@@ -71,14 +71,20 @@ impl AxisPlan {
 
 /// Basis values and derivatives along one axis for a chunk: entry `r` belongs to control
 /// index `first + r`.
+///
+/// Aligned to a cache line, with the lanes first, so that no lane's load or store
+/// straddles two lines.
+#[repr(C, align(64))]
 pub(crate) struct AxisLanes {
-    pub(super) first: usize,
-    pub(super) count: usize,
     pub(super) val: [Lane; MAX_TERMS],
     pub(super) der: [Lane; MAX_TERMS],
+    pub(super) first: usize,
+    pub(super) count: usize,
 }
 
-/// Reusable per-thread buffers (about 33 KiB, too big to rebuild per chunk).
+/// Reusable per-thread buffers (about 33 KiB, too big to rebuild per chunk), every lane
+/// aligned to a cache line.
+#[repr(C, align(64))]
 pub(crate) struct Scratch {
     pub(super) axes: [AxisLanes; 3],
     /// Powers t^i and (1−t)^i for the Bernstein basis.
@@ -137,8 +143,8 @@ pub(crate) struct Plan {
 /// axis's span polynomials span by span: what chunks whose points lie in different cells
 /// along u read per lane ([`CellPerLane`](super::contract::CellPerLane)).
 pub(super) struct RowsAlongU {
-    pub(super) displacements: Vec<[Lane; 3]>,
-    pub(super) homogeneous: Vec<[Lane; 4]>,
+    pub(super) displacements: Vec<CacheAligned<[Lane; 3]>>,
+    pub(super) homogeneous: Vec<CacheAligned<[Lane; 4]>>,
     pub(super) spans: SpanTables,
 }
 
@@ -265,7 +271,7 @@ impl Plan {
             return;
         }
         let n1 = self.stride_j;
-        fn rows<const C: usize>(q: &[[f32; C]], n1: usize) -> Vec<[Lane; C]> {
+        fn rows<const C: usize>(q: &[[f32; C]], n1: usize) -> Vec<CacheAligned<[Lane; C]>> {
             q.chunks(n1)
                 .map(|row| {
                     let mut r = [[0.0; LANES]; C];
@@ -274,7 +280,7 @@ impl Plan {
                             r[c][k] = p[c];
                         }
                     }
-                    r
+                    CacheAligned(r)
                 })
                 .collect()
         }

@@ -24,7 +24,9 @@ pub(super) struct SpanPolynomials {
 
 /// The polynomials of every span side by side, span c in lane c (at most sixteen spans),
 /// for chunks whose points lie in different spans: `value[r][e]` holds, in lane c, the
-/// coefficient of x^e in N_(c+r),p on span c; `deriv` likewise.
+/// coefficient of x^e in N_(c+r),p on span c; `deriv` likewise. Aligned as
+/// [`CacheAligned`](super::CacheAligned).
+#[repr(C, align(64))]
 pub(super) struct SpanTables {
     pub(super) value: [[Lane; P1]; P1],
     pub(super) deriv: [[Lane; P1]; P1],
