@@ -48,6 +48,7 @@ pub(crate) type Lane = [f32; LANES];
 #[repr(C, align(64))]
 #[derive(Clone, Copy)]
 pub(crate) struct CacheAligned<T>(pub(crate) T);
+
 const MAX_TERMS: usize = MAX_DIVISIONS as usize + 1;
 
 /// `arr3!(|a| e)` is `[e, e, e]` with `a` = 0, 1, 2: written out, not a closure, because
