@@ -81,6 +81,53 @@ fn narrower_levels(n: usize) -> Vec<SimdLevel> {
         .collect()
 }
 
+/// One point at a time through `Lattice::deform_point` (what a user's loop pays per
+/// call), beside the literal eq. (3) on the same points, one thread each.
+fn single_points(c: &mut Criterion) {
+    let bern = [AxisBasis::Bernstein; 3];
+    let cubic = [AxisBasis::CUBIC_BSPLINE; 3];
+    let n = 10_000;
+    let (pts, _) = cloud(n);
+    let mut out = vec![Vec3::ZERO; n];
+    for (name, lat) in [
+        ("bernstein_4x4x4", lattice(4, bern)),
+        ("bspline3_4x4x4", lattice(4, cubic)),
+        ("bspline3_8x8x8", lattice(8, cubic)),
+        ("bspline3_16x16x16", lattice(16, cubic)),
+    ] {
+        let mut g = c.benchmark_group(format!("single_point/{name}"));
+        g.throughput(Throughput::Elements(n as u64));
+        g.bench_function("deform_point", |b| {
+            b.iter(|| {
+                for (o, p) in out.iter_mut().zip(&pts) {
+                    *o = lat.deform_point(black_box(*p));
+                }
+                black_box(&out);
+            })
+        });
+        g.bench_function("jacobian", |b| {
+            b.iter(|| {
+                for p in &pts {
+                    black_box(lat.deform_point_with_jacobian(black_box(*p)));
+                }
+            })
+        });
+        g.bench_function("baseline", |b| {
+            b.iter(|| {
+                for (o, p) in out.iter_mut().zip(&pts) {
+                    *o = if lat.bases() == bern {
+                        reference::deform_point_eq3(&lat, black_box(*p))
+                    } else {
+                        reference::deform_point_direct(&lat, black_box(*p))
+                    };
+                }
+                black_box(&out);
+            })
+        });
+        g.finish();
+    }
+}
+
 fn bench(c: &mut Criterion) {
     let bern = [AxisBasis::Bernstein; 3];
     let cubic = [AxisBasis::CUBIC_BSPLINE; 3];
@@ -200,6 +247,6 @@ criterion_group! {
         .sample_size(10)
         .warm_up_time(Duration::from_millis(300))
         .measurement_time(Duration::from_secs(1));
-    targets = bench
+    targets = single_points, bench
 }
 criterion_main!(benches);

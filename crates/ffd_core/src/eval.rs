@@ -2,48 +2,72 @@
 //! [`Lattice::jacobian`], and the lattice flattened into the kernel's [`Plan`].
 //!
 //! A single point is evaluated as a chunk whose lanes all hold it, so that one point
-//! and a binding of many give identical results. Students: the same map written as the
-//! paper's formula is [`crate::reference::deform_point_eq3`].
+//! and a binding of many give identical results. The flattened net is kept in the
+//! lattice until it changes, and the per-thread scratch is reused, so a call costs what
+//! its sums cost. Students: the same map written as the paper's formula is
+//! [`crate::reference::deform_point_eq3`].
+
+use std::cell::Cell;
 
 use glam::{Mat3, Vec3};
 
 use crate::Lattice;
 use crate::kernel::{self, Plan, Scratch, Simd, WithSimd};
 
+thread_local! {
+    /// One thread's scratch for single points (33 KiB: too big to make per call).
+    static SCRATCH: Cell<Option<Box<Scratch>>> = const { Cell::new(None) };
+}
+
 impl Lattice {
     /// The deformed position of `x` (eq. 3).
     pub fn deform_point(&self, x: Vec3) -> Vec3 {
-        kernel::dispatch(OnePoint::<false> { lattice: self, x }).0
+        self.one_point::<false>(x).0
     }
 
     /// J = ∂X_ffd/∂X at `x`, from the basis derivatives (exact, not finite differences).
     pub fn jacobian(&self, x: Vec3) -> Mat3 {
-        kernel::dispatch(OnePoint::<true> { lattice: self, x }).1
+        self.one_point::<true>(x).1
     }
 
     /// The deformed position and the Jacobian at `x` together.
     pub fn deform_point_with_jacobian(&self, x: Vec3) -> (Vec3, Mat3) {
-        kernel::dispatch(OnePoint::<true> { lattice: self, x })
+        self.one_point::<true>(x)
     }
 
     /// The lattice as the kernel reads it.
     pub(crate) fn plan(&self) -> Plan {
         Plan::new(
-            self.frame(),
-            self.divisions(),
-            self.bases(),
+            self.layout(),
             self.points(),
-            self.rest_points(),
             self.weights(),
             self.outside_policy(),
         )
+    }
+
+    fn one_point<const DERIVS: bool>(&self, x: Vec3) -> (Vec3, Mat3) {
+        // Taken out of the thread-local for the call (and put back after), so that the
+        // kernel runs outside any closure (see `kernel::arr3`). A nested call, if one
+        // ever came, would find none and make its own.
+        let mut scratch = SCRATCH.take().unwrap_or_else(Scratch::new);
+        let out = kernel::dispatch(OnePoint::<DERIVS> {
+            plan: self.single_point_plan(),
+            stu: self.local(x),
+            x,
+            scratch: &mut scratch,
+        });
+        SCRATCH.set(Some(scratch));
+        out
     }
 }
 
 /// Eq. (3) at one point, with the Jacobian if `DERIVS`.
 struct OnePoint<'a, const DERIVS: bool> {
-    lattice: &'a Lattice,
+    plan: &'a Plan,
+    /// `x` in local coordinates (eq. 1).
+    stu: Vec3,
     x: Vec3,
+    scratch: &'a mut Scratch,
 }
 
 impl<const DERIVS: bool> WithSimd for OnePoint<'_, DERIVS> {
@@ -51,17 +75,13 @@ impl<const DERIVS: bool> WithSimd for OnePoint<'_, DERIVS> {
 
     #[inline(always)]
     fn run<S: Simd>(self) -> (Vec3, Mat3) {
-        let mut plan = self.lattice.plan();
-        let mut scratch = Scratch::new();
-        let stu = self.lattice.local(self.x);
-        let cell = std::array::from_fn(|a| plan.axes()[a].cell(stu[a]));
-        // As a binding does: a single-cell lattice (Bernstein) in power form.
-        if plan.cell_count() == 1 {
-            plan.set_power_cells(&[cell]);
-        }
-        let stu = kernel::lanes_from_vec3(|_| stu, 1);
+        let cell = std::array::from_fn(|a| self.plan.axes()[a].cell(self.stu[a]));
+        let stu = kernel::lanes_from_vec3(|_| self.stu, 1);
         let xl = kernel::lanes_from_vec3(|_| self.x, 1);
-        let r = plan.evaluate::<S, DERIVS>(&mut scratch, cell, 0, false, &stu, &xl);
+        // Slot 0 is the one cell's power form where the lattice has one cell.
+        let r = self
+            .plan
+            .evaluate::<S, DERIVS>(self.scratch, cell, 0, false, &stu, &xl);
         let pos = kernel::arr3!(|i| S::store(r.pos[i]));
         let jac = kernel::arr33!(|c, i| S::store(r.jac[c][i]));
         (

@@ -1,10 +1,13 @@
 //! The control lattice: the rest grid of eq. (2), the moved control points, and the
 //! single-point evaluation of eq. (3) with its Jacobian.
 
+use std::sync::{Arc, OnceLock};
+
 use glam::{UVec3, Vec3};
 
-use crate::basis::{AxisBasis, MAX_DIVISIONS};
-use crate::{FfdError, Frame};
+use crate::basis::AxisBasis;
+use crate::kernel::Plan;
+use crate::{FfdError, Frame, Layout};
 
 /// What happens to points outside the lattice's parallelepiped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
@@ -20,67 +23,135 @@ pub enum OutsidePolicy {
     FollowBoundary,
 }
 
-/// A free-form deformation lattice: a [`Frame`], (l+1)(m+1)(n+1) control points, a basis
-/// per axis, optional NURBS weights and an [`OutsidePolicy`].
+/// A free-form deformation lattice: a [`Layout`] (frame, divisions, a basis per axis,
+/// the rest grid), (l+1)(m+1)(n+1) control points, optional NURBS weights and an
+/// [`OutsidePolicy`].
 ///
 /// Control point (i, j, k) has flat index (i·(m+1) + j)·(n+1) + k.
-#[derive(Debug, Clone, PartialEq)]
+///
+/// Clones share the layout. The first [`Lattice::deform_point`] after a change flattens
+/// the control net for the kernel once and keeps it, so evaluating many single points on
+/// an unchanged lattice costs only their sums.
 pub struct Lattice {
-    frame: Frame,
-    divisions: UVec3,
-    bases: [AxisBasis; 3],
+    layout: Arc<Layout>,
     outside: OutsidePolicy,
     points: Vec<Vec3>,
-    rest: Vec<Vec3>,
     weights: Option<Vec<f32>>,
+    /// The control net as the kernel reads it, for single points; emptied by every
+    /// change (each `&mut self` method).
+    single: OnceLock<Plan>,
+}
+
+impl Clone for Lattice {
+    fn clone(&self) -> Self {
+        Self {
+            layout: self.layout.clone(),
+            outside: self.outside,
+            points: self.points.clone(),
+            weights: self.weights.clone(),
+            single: OnceLock::new(),
+        }
+    }
+}
+
+/// Same layout (see [`Layout::same`]), policy, control points and weights.
+impl PartialEq for Lattice {
+    fn eq(&self, other: &Self) -> bool {
+        Layout::same(&self.layout, &other.layout)
+            && self.outside == other.outside
+            && self.points == other.points
+            && self.weights == other.weights
+    }
+}
+
+impl std::fmt::Debug for Lattice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Lattice")
+            .field("layout", &self.layout)
+            .field("outside", &self.outside)
+            .field("points", &self.points)
+            .field("weights", &self.weights)
+            .finish()
+    }
 }
 
 impl Lattice {
     /// A Bernstein lattice over `frame` with `divisions` = (l, m, n), every control point
     /// at its rest position (eq. 2).
+    ///
+    /// # Errors
+    /// As [`Layout::new`].
     pub fn new(frame: Frame, divisions: UVec3) -> Result<Self, FfdError> {
         Self::with_bases(frame, divisions, [AxisBasis::Bernstein; 3])
     }
 
     /// A lattice with a basis per axis (s, t, u).
+    ///
+    /// # Errors
+    /// As [`Layout::new`].
     pub fn with_bases(
         frame: Frame,
         divisions: UVec3,
         bases: [AxisBasis; 3],
     ) -> Result<Self, FfdError> {
-        if divisions.min_element() == 0 || divisions.max_element() > MAX_DIVISIONS {
-            return Err(FfdError::InvalidDivisions {
-                divisions: divisions.to_array(),
-            });
-        }
-        for (axis, basis) in bases.iter().enumerate() {
-            basis.validate(axis, divisions[axis])?;
-        }
-        let rest = rest_grid(&frame, divisions, &bases);
-        Ok(Self {
-            frame,
-            divisions,
-            bases,
+        Ok(Self::at_rest(Layout::new(frame, divisions, bases)?))
+    }
+
+    /// A lattice on `layout` with every control point at rest.
+    pub fn at_rest(layout: Arc<Layout>) -> Self {
+        Self {
+            points: layout.rest_points().to_vec(),
+            layout,
             outside: OutsidePolicy::default(),
-            points: rest.clone(),
-            rest,
             weights: None,
+            single: OnceLock::new(),
+        }
+    }
+
+    /// The frame, divisions, bases and rest grid, shared with clones and bindings.
+    #[inline]
+    pub fn layout(&self) -> &Arc<Layout> {
+        &self.layout
+    }
+
+    /// The flattened net for single points, built on first use after a change.
+    pub(crate) fn single_point_plan(&self) -> &Plan {
+        self.single.get_or_init(|| {
+            let mut plan = self.plan();
+            // As a binding does: a single-cell lattice (Bernstein) in power form.
+            if plan.cell_count() == 1 {
+                plan.set_power_cells(&[[0, 0, 0]]);
+            }
+            plan
         })
     }
 
+    /// Forgets the flattened net: the control net or policy is about to change.
+    #[inline]
+    fn changed(&mut self) {
+        if self.single.get().is_some() {
+            self.single = OnceLock::new();
+        }
+    }
+
     /// A Bernstein lattice on the axis-aligned box `min..max`.
+    ///
+    /// # Errors
+    /// [`FfdError::DegenerateFrame`] for an empty box; else as [`Layout::new`].
     pub fn from_aabb(min: Vec3, max: Vec3, divisions: UVec3) -> Result<Self, FfdError> {
         Self::new(Frame::from_aabb(min, max)?, divisions)
     }
 
     /// Sets the policy for points outside the box (builder form).
     pub fn with_outside_policy(mut self, policy: OutsidePolicy) -> Self {
+        self.changed();
         self.outside = policy;
         self
     }
 
     /// Sets the policy for points outside the box.
     pub fn set_outside_policy(&mut self, policy: OutsidePolicy) {
+        self.changed();
         self.outside = policy;
     }
 
@@ -93,19 +164,19 @@ impl Lattice {
     /// The lattice frame (eq. 1).
     #[inline]
     pub fn frame(&self) -> &Frame {
-        &self.frame
+        self.layout.frame()
     }
 
     /// (l, m, n).
     #[inline]
     pub fn divisions(&self) -> UVec3 {
-        self.divisions
+        self.layout.divisions()
     }
 
     /// The basis along s, t and u.
     #[inline]
     pub fn bases(&self) -> [AxisBasis; 3] {
-        self.bases
+        self.layout.bases()
     }
 
     /// (l+1)(m+1)(n+1).
@@ -117,7 +188,7 @@ impl Lattice {
     /// Control points per axis, (l+1, m+1, n+1).
     #[inline]
     pub fn point_dims(&self) -> UVec3 {
-        self.divisions + UVec3::ONE
+        self.divisions() + UVec3::ONE
     }
 
     /// The flat index of control point `ijk`, or `None` if it is out of range.
@@ -161,6 +232,7 @@ impl Lattice {
     #[inline]
     pub fn set_point(&mut self, ijk: UVec3, p: Vec3) {
         let i = self.expect_index(ijk);
+        self.changed();
         self.points[i] = p;
     }
 
@@ -171,7 +243,7 @@ impl Lattice {
     /// If `ijk` is out of range.
     #[inline]
     pub fn rest_point(&self, ijk: UVec3) -> Vec3 {
-        self.rest[self.expect_index(ijk)]
+        self.rest_points()[self.expect_index(ijk)]
     }
 
     /// All control points, by flat index.
@@ -183,23 +255,25 @@ impl Lattice {
     /// All control points, mutable, by flat index.
     #[inline]
     pub fn points_mut(&mut self) -> &mut [Vec3] {
+        self.changed();
         &mut self.points
     }
 
     /// All rest positions, by flat index.
     #[inline]
     pub fn rest_points(&self) -> &[Vec3] {
-        &self.rest
+        self.layout.rest_points()
     }
 
     /// Puts every control point back at its rest position.
     pub fn reset(&mut self) {
-        self.points.copy_from_slice(&self.rest);
+        self.changed();
+        self.points.copy_from_slice(self.layout.rest_points());
     }
 
     /// True when every control point is at rest and no weight differs from 1.
     pub fn is_undeformed(&self) -> bool {
-        self.points == self.rest
+        self.points == self.layout.rest_points()
             && self
                 .weights
                 .as_ref()
@@ -235,6 +309,7 @@ impl Lattice {
         let mut weights = self.weights.clone().unwrap_or_else(|| vec![1.0; n]);
         weights[i] = weight;
         check_range(&weights)?;
+        self.changed();
         self.weights = Some(weights);
         Ok(())
     }
@@ -254,6 +329,7 @@ impl Lattice {
             }
             check_range(w)?;
         }
+        self.changed();
         self.weights = weights;
         Ok(())
     }
@@ -272,13 +348,13 @@ impl Lattice {
     /// True if `other` has the same frame, divisions and bases, so that a
     /// [`Binding`](crate::Binding) made for one serves the other.
     pub fn same_layout(&self, other: &Lattice) -> bool {
-        self.frame == other.frame && self.divisions == other.divisions && self.bases == other.bases
+        Layout::same(&self.layout, &other.layout)
     }
 
     /// Local coordinates (s, t, u) of a point (eq. 1 inverted).
     #[inline]
     pub fn local(&self, x: Vec3) -> Vec3 {
-        self.frame.local(x)
+        self.frame().local(x)
     }
 }
 
@@ -306,26 +382,6 @@ fn check_weight(index: usize, weight: f32) -> Result<(), FfdError> {
     } else {
         Err(FfdError::InvalidWeight { index, weight })
     }
-}
-
-/// Eq. (2): P_ijk = X0 + (i/l)S + (j/m)T + (k/n)U, with i/l replaced by the Greville
-/// abscissa on B-spline axes.
-fn rest_grid(frame: &Frame, d: UVec3, bases: &[AxisBasis; 3]) -> Vec<Vec3> {
-    let params = |a: usize| -> Vec<f32> {
-        (0..=d[a])
-            .map(|i| bases[a].rest_parameter(d[a], i))
-            .collect()
-    };
-    let (ps, pt, pu) = (params(0), params(1), params(2));
-    let mut out = Vec::with_capacity(ps.len() * pt.len() * pu.len());
-    for &s in &ps {
-        for &t in &pt {
-            for &u in &pu {
-                out.push(frame.world(Vec3::new(s, t, u)));
-            }
-        }
-    }
-    out
 }
 
 #[cfg(test)]

@@ -55,8 +55,10 @@
 //! dispatch in `kernel/simd/`. `tests/reference.rs` checks the fast path against a literal
 //! f64 evaluation for every basis and degree.
 #![warn(missing_docs)]
-// Index loops mirror the subscripts of the formulas (B_i, P_ijk, lane l).
-#![allow(clippy::needless_range_loop)]
+// The one crate of the workspace with `unsafe`: the SIMD kernel (intrinsics behind
+// runtime detection) and the binding's disjoint writes from parallel tasks. Every block
+// says why it is sound (`clippy::undocumented_unsafe_blocks`, a workspace lint).
+#![allow(unsafe_code)]
 
 mod basis;
 mod binding;
@@ -67,6 +69,7 @@ mod eval;
 mod frame;
 mod kernel;
 mod lattice;
+mod layout;
 mod recurrence;
 pub mod reference;
 mod resample;
@@ -80,6 +83,7 @@ pub use error::FfdError;
 pub use frame::Frame;
 pub use kernel::{SimdLevel, set_simd_limit, simd_level};
 pub use lattice::{Lattice, MAX_WEIGHT_RATIO, OutsidePolicy};
+pub use layout::Layout;
 pub use volume::mesh_volume;
 
 /// n' ∝ cof(J)·n: how a normal transforms under a deformation with Jacobian `j`,

@@ -1,10 +1,12 @@
 //! Precomputed per-point data, so that re-deforming after a control point moves does only
 //! the sum of eq. (3).
 
+use std::sync::Arc;
+
 use glam::{Mat3, Vec3, Vec4};
 
 use crate::kernel::{LANES, Plan};
-use crate::{FfdError, Frame, Lattice};
+use crate::{FfdError, Lattice, Layout};
 
 mod layout;
 mod run;
@@ -36,9 +38,8 @@ const TASK_POINTS: usize = 16 * 1024;
 /// padding ([`Binding::heap_bytes`]).
 #[derive(Debug, Clone)]
 pub struct Binding {
-    frame: Frame,
-    divisions: glam::UVec3,
-    bases: [crate::AxisBasis; 3],
+    /// The layout the points were bound to (shared with the lattice).
+    layout: Arc<Layout>,
     len: usize,
     /// Local coordinates, in sorted order, one array per axis (SIMD-friendly).
     stu: [Vec<f32>; 3],
@@ -170,9 +171,7 @@ impl Binding {
             v.resize(n + LANES, last);
         }
         Ok(Self {
-            frame,
-            divisions: d,
-            bases,
+            layout: lattice.layout().clone(),
             len: n,
             stu,
             rest,
@@ -210,11 +209,16 @@ impl Binding {
             + self.chunk_slots.capacity() * 4
     }
 
-    /// True if this binding was made for `lattice`'s frame, divisions and bases.
+    /// True if this binding was made for `lattice`'s frame, divisions and bases: its
+    /// [`Layout`], or an equal one ([`Layout::same`]).
     pub fn fits(&self, lattice: &Lattice) -> bool {
-        self.frame == *lattice.frame()
-            && self.divisions == lattice.divisions()
-            && self.bases == lattice.bases()
+        Layout::same(&self.layout, lattice.layout())
+    }
+
+    /// The layout the points were bound to.
+    #[inline]
+    pub fn layout(&self) -> &Arc<Layout> {
+        &self.layout
     }
 
     /// Writes the deformed position of every bound point into `out` (eq. 3).

@@ -1,6 +1,8 @@
 //! A binding's chunks through the kernel: eq. (3) for each, and the results moved to the
 //! caller's slices (straight for full chunks in order, gathered and scattered otherwise).
 
+use std::marker::PhantomData;
+
 use glam::{Mat3, Vec3, Vec4};
 
 use super::{Binding, DeformTargets, mixes_cells};
@@ -8,7 +10,13 @@ use crate::kernel::{self, LANES, Lane, Plan, Scratch, Simd};
 
 impl Binding {
     /// Deforms chunks `range` with the best kernel this CPU has.
-    pub(super) fn run(&self, plan: &Plan, io: &Io, range: std::ops::Range<usize>, derivs: bool) {
+    pub(super) fn run(
+        &self,
+        plan: &Plan,
+        io: &Io<'_>,
+        range: std::ops::Range<usize>,
+        derivs: bool,
+    ) {
         kernel::dispatch(Deform {
             binding: self,
             plan,
@@ -24,7 +32,7 @@ impl Binding {
     fn run_chunks<S: Simd, const DERIVS: bool, const MIXED: bool>(
         &self,
         plan: &Plan,
-        io: &Io,
+        io: &Io<'_>,
         range: std::ops::Range<usize>,
     ) {
         let mut scratch = Scratch::new();
@@ -116,7 +124,7 @@ impl Binding {
     pub(super) fn add_influence(
         &self,
         plan: &Plan,
-        io: &Io,
+        io: &Io<'_>,
         range: std::ops::Range<usize>,
         ijk: [usize; 3],
         delta: Vec3,
@@ -135,7 +143,7 @@ impl Binding {
     fn delta_chunks<S: Simd>(
         &self,
         plan: &Plan,
-        io: &Io,
+        io: &Io<'_>,
         range: std::ops::Range<usize>,
         ijk: [usize; 3],
         delta: Vec3,
@@ -213,23 +221,27 @@ unsafe fn scatter_vec3(dst: *mut Vec3, idx: &[usize], v: &[Lane; 3]) {
     }
 }
 
-/// Raw views of the caller's slices, shared by the parallel tasks.
-pub(super) struct Io {
+/// Raw views of the caller's slices, shared by the parallel tasks. It holds the slices'
+/// borrow (`'a`), so the borrow checker keeps them alive and untouched while it exists.
+pub(super) struct Io<'a> {
     positions: *mut Vec3,
     normals: Option<(*const Vec3, *mut Vec3)>,
     tangents: Option<(*const Vec4, *mut Vec4)>,
     volume_ratios: Option<*mut f32>,
     jacobians: Option<*mut Mat3>,
+    borrow: PhantomData<&'a mut [Vec3]>,
 }
 
-// SAFETY: the pointers come from slices borrowed for the whole `deform` call, and tasks
+// SAFETY: the pointers come from slices borrowed for `'a` (held by `borrow`), and tasks
 // write disjoint indices (see `run_chunks`).
-unsafe impl Send for Io {}
-unsafe impl Sync for Io {}
+unsafe impl Send for Io<'_> {}
+// SAFETY: as for `Send`: shared between tasks that write disjoint indices.
+unsafe impl Sync for Io<'_> {}
 
-impl Io {
-    pub(super) fn new(t: DeformTargets<'_>) -> Self {
+impl<'a> Io<'a> {
+    pub(super) fn new(t: DeformTargets<'a>) -> Self {
         Self {
+            borrow: PhantomData,
             positions: t.positions.as_mut_ptr(),
             normals: t.normals.map(|(r, o)| (r.as_ptr(), o.as_mut_ptr())),
             tangents: t.tangents.map(|(r, o)| (r.as_ptr(), o.as_mut_ptr())),
@@ -243,7 +255,7 @@ impl Io {
 struct Deform<'a> {
     binding: &'a Binding,
     plan: &'a Plan,
-    io: &'a Io,
+    io: &'a Io<'a>,
     range: std::ops::Range<usize>,
     derivs: bool,
 }
@@ -273,7 +285,7 @@ impl kernel::WithSimd for Deform<'_> {
 struct AddInfluence<'a> {
     binding: &'a Binding,
     plan: &'a Plan,
-    io: &'a Io,
+    io: &'a Io<'a>,
     range: std::ops::Range<usize>,
     ijk: [usize; 3],
     delta: Vec3,

@@ -52,7 +52,7 @@ impl Plan {
             for a in 0..shared_axes {
                 let c = S::store(c[a]);
                 eval_axis::<S, DERIVS>(
-                    &self.axes[a],
+                    &self.axes()[a],
                     cell[a],
                     &c,
                     &mut scratch.pow,
@@ -60,7 +60,7 @@ impl Plan {
                 );
             }
             if let Some(rows) = per_lane {
-                let u = &self.axes[2];
+                let u = &self.axes()[2];
                 let c = S::store(c[2]);
                 bspline_per_lane::<S, DERIVS>(
                     &rows.spans,
@@ -236,7 +236,7 @@ impl Plan {
             let axis = &mut scratch.axes[a];
             if let (2, Some(rows)) = (a, per_lane) {
                 // Each lane's B_k(u) for k = ijk[2], zero where k is not among its cell's.
-                let u = &self.axes[2];
+                let u = &self.axes()[2];
                 let spans = u.spans.len() as u32;
                 let span = &mut scratch.u_span;
                 bspline_per_lane::<S, false>(&rows.spans, u.degree, spans, &c, axis, span);
@@ -250,7 +250,7 @@ impl Plan {
                 w = S::mul(w, S::load(&b));
                 continue;
             }
-            eval_axis::<S, false>(&self.axes[a], cell[a], &c, &mut scratch.pow, axis);
+            eval_axis::<S, false>(&self.axes()[a], cell[a], &c, &mut scratch.pow, axis);
             let Some(r) = ijk[a].checked_sub(axis.first).filter(|r| *r < axis.count) else {
                 return S::splat(0.0);
             };
@@ -274,7 +274,7 @@ impl Plan {
     #[inline]
     pub(crate) fn influences(&self, cell: [u32; 3], more_along_u: usize, ijk: [usize; 3]) -> bool {
         (0..3).all(|a| {
-            let p = self.axes[a].degree;
+            let p = self.axes()[a].degree;
             let c = cell[a] as usize;
             let more = if a == 2 { more_along_u } else { 0 };
             c <= ijk[a] && ijk[a] <= c + more + p

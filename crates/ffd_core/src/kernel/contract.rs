@@ -272,7 +272,6 @@ fn split_du<S: SumLanes>(coords: usize) -> bool {
 
 /// The innermost sums of `ROWS` rows and, with `DERIVS`, their u-derivatives: together,
 /// or one after the other where [`split_du`] says so.
-#[allow(clippy::type_complexity)]
 #[inline(always)]
 fn rows_over_k<
     S: SumLanes,
@@ -322,7 +321,6 @@ fn add_over_j<S: SumLanes, const COORDS: usize, const DERIVS: bool>(
 
 /// Σ_k B_k(u) Q_ijk for `ROWS` rows (i, j) (the innermost sum of eq. 3), with B_k(u)
 /// from `basis`, and with `DERIVS` the same sum with B_k'(u) from `deriv`.
-#[allow(clippy::type_complexity)]
 #[inline(always)]
 fn sum_over_k<
     S: SumLanes,

@@ -29,7 +29,7 @@ pub(crate) mod simd;
 mod span_poly;
 mod vectors;
 
-pub(crate) use plan::{Plan, Scratch};
+pub(crate) use plan::{AxisPlan, Plan, Scratch};
 pub(crate) use simd::{Simd, WithSimd, dispatch};
 pub use simd::{SimdLevel, set_simd_limit, simd_level};
 pub(crate) use vectors::{

@@ -8,7 +8,9 @@ use super::power_form::{
 };
 use super::span_poly::{self, SpanPolynomials, SpanTables};
 use super::{CacheAligned, LANES, Lane, MAX_TERMS};
-use crate::Frame;
+use std::sync::Arc;
+
+use crate::Layout;
 use crate::basis::AxisBasis;
 use crate::lattice::OutsidePolicy;
 
@@ -28,7 +30,7 @@ pub(crate) struct AxisPlan {
 }
 
 impl AxisPlan {
-    fn new(basis: AxisBasis, divisions: u32) -> Self {
+    pub(crate) fn new(basis: AxisBasis, divisions: u32) -> Self {
         let degree = basis.degree(divisions) as usize;
         let (spans, in_powers) = match basis {
             AxisBasis::Bernstein if degree <= MAX_POWER_DEGREE => {
@@ -111,9 +113,10 @@ impl Scratch {
 }
 
 /// A lattice flattened for evaluation: the control net as displacements from the rest
-/// grid (non-rational) or as homogeneous points (w·P, w) (NURBS).
+/// grid (non-rational) or as homogeneous points (w·P, w) (NURBS), on its shared layout.
 pub(crate) struct Plan {
-    pub(super) axes: [AxisPlan; 3],
+    /// The per-axis basis data, computed once per layout.
+    layout: Arc<Layout>,
     /// Flat index of control point (i, j, k) is i·stride_i + j·stride_j + k.
     pub(super) stride_i: usize,
     pub(super) stride_j: usize,
@@ -149,18 +152,17 @@ pub(super) struct RowsAlongU {
 }
 
 impl Plan {
-    /// Flattens a lattice: its frame, divisions, bases, control and rest points, weights
-    /// and outside policy.
-    #[allow(clippy::too_many_arguments)]
+    /// Flattens a lattice: its control points, weights and outside policy on `layout`
+    /// (whose rest grid `points` are displaced from).
     pub(crate) fn new(
-        frame: &Frame,
-        d: glam::UVec3,
-        bases: [AxisBasis; 3],
+        layout: &Arc<Layout>,
         points: &[Vec3],
-        rest: &[Vec3],
         weights: Option<&[f32]>,
         outside: OutsidePolicy,
     ) -> Self {
+        let d = layout.divisions();
+        let rest = layout.rest_points();
+        let frame = layout.frame();
         let (m1, n1) = (d.y as usize + 1, d.z as usize + 1);
         // Equal weights cancel in Σ w·B·P / Σ w·B, so such a lattice takes the
         // non-rational path and gives exactly the non-rational result.
@@ -191,11 +193,7 @@ impl Plan {
                 )
             }
         };
-        let axes = [
-            AxisPlan::new(bases[0], d.x),
-            AxisPlan::new(bases[1], d.y),
-            AxisPlan::new(bases[2], d.z),
-        ];
+        let axes = layout.axes();
         let degrees = [axes[0].degree, axes[1].degree, axes[2].degree];
         let spans = [0, 1, 2].map(|a| axes[a].in_powers.len() as u32);
         let power = if axes.iter().any(|a| a.in_powers.is_empty()) {
@@ -206,7 +204,7 @@ impl Plan {
             (None, Some(PowerForm::new(degrees, spans)))
         };
         Self {
-            axes,
+            layout: layout.clone(),
             stride_i: m1 * n1,
             stride_j: n1,
             rows_per_i: m1,
@@ -223,7 +221,7 @@ impl Plan {
 
     #[inline]
     pub(crate) fn axes(&self) -> &[AxisPlan; 3] {
-        &self.axes
+        self.layout.axes()
     }
 
     #[inline]
@@ -233,15 +231,15 @@ impl Plan {
 
     /// Cells of the lattice: B-spline spans per axis multiplied (1 for Bernstein).
     pub(crate) fn cell_count(&self) -> usize {
-        self.axes.iter().map(|a| a.spans.len().max(1)).product()
+        self.axes().iter().map(|a| a.spans.len().max(1)).product()
     }
 
     /// Puts eq. (3) into power form on `cells`: [`Plan::evaluate`] with slot `n` then
     /// sums cell `cells[n]` by Horner's rule. Worth it for cells that many points share
     /// (the conversion costs about as much as a few chunks).
     pub(crate) fn set_power_cells(&mut self, cells: &[[u32; 3]]) {
-        let axes = [0, 1, 2].map(|a| &self.axes[a].in_powers);
-        let bspline = [0, 1, 2].map(|a| self.axes[a].basis != AxisBasis::Bernstein);
+        let axes = [0, 1, 2].map(|a| &self.layout.axes()[a].in_powers);
+        let bspline = [0, 1, 2].map(|a| self.layout.axes()[a].basis != AxisBasis::Bernstein);
         let strides = self.strides();
         if let Some(p) = &mut self.power.0 {
             p.set_cells(axes, bspline, &self.displacements, strides, cells);
@@ -263,7 +261,7 @@ impl Plan {
     /// chunks whose points differ in cell along u (`u_per_lane`). Does nothing where
     /// [`Plan::cells_per_lane_possible`] is false.
     pub(crate) fn set_cells_per_lane(&mut self) {
-        let u = &self.axes[2];
+        let u = &self.axes()[2];
         let Some(spans) = SpanTables::new(&u.spans) else {
             return;
         };
