@@ -8,7 +8,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 profile="${FFD_PROFILE:-release}"
-cargo run --profile "$profile" --example figures
+cargo run --profile "$profile" -p ffd_figures
 for basis in bernstein bspline nurbs; do
   cargo run --profile "$profile" --example ball -- \
     --screenshot "docs/figures/demo_bend_$basis.png" --frames 60 --preset bend --basis "$basis"

@@ -2,15 +2,13 @@
 //! place**: the guide writes `<!--#name-->` right before each number, and
 //! `every_marked_number_is_the_codes` compares the text after each marker with the value
 //! computed under that name. A marker without a computation, or a computation without a
-//! marker, fails too. The worked examples are the figures' (`examples/figures/scenes.rs`).
-
-#[path = "../examples/figures/scenes.rs"]
-mod scenes;
+//! marker, fails too. The worked examples are the figures' (`tools/figures/src/scenes.rs`).
 
 use std::collections::BTreeMap;
 
 use bevy::math::{UVec3, Vec3};
 use ffd_core::{AxisBasis, Frame, Lattice, bernstein};
+use ffd_figures::scenes;
 
 const GUIDE: &str = include_str!("../docs/theory.md");
 

@@ -23,7 +23,6 @@ use bevy_ffd_examples::demo::surface::{SurfacePointer, surface_drag};
 use bevy_ffd_examples::demo::{
     DemoLattice, DemoModel, DemoPlugin, DemoState, PresetPlayer, Selected, cli, obj, shown_mesh,
 };
-#[path = "ball/panel.rs"]
 mod panel;
 use panel::{Panel, PanelInputs, panel};
 
@@ -210,7 +209,7 @@ fn setup(
         ))
         .id();
     // The ball is built into the binary, so the demo works wherever it is started.
-    let (ball, source) = match obj::parse(include_bytes!("../assets/ball.obj")) {
+    let (ball, source) = match obj::parse(include_bytes!("../../assets/ball.obj")) {
         Ok((m, src)) => (meshes.add(m), Some(src)),
         Err(e) => {
             state.message = Some(format!("The built-in ball: {e}"));

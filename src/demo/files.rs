@@ -24,7 +24,6 @@ pub enum FileCommand {
 }
 
 /// Carries out file commands.
-#[allow(clippy::type_complexity)]
 pub fn run_file_commands(
     mut commands_in: MessageReader<FileCommand>,
     mut commands: Commands,

@@ -1,6 +1,6 @@
 //! The ball demo's logic, free of rendering so that headless tests can drive it:
 //! selecting control points by picking events, undo/redo, `R` to reset, animated presets,
-//! and OBJ loading and export. `examples/ball.rs` adds the window, the gizmo and the panel.
+//! and OBJ loading and export. `examples/ball/main.rs` adds the window, the gizmo and the panel.
 
 pub mod cli;
 pub mod files;
@@ -150,7 +150,6 @@ impl Plugin for DemoPlugin {
 /// Left click on a control point selects it (Shift adds to the selection; in surface
 /// mode, or with Alt, Shift+click pins or unpins it instead); a click on anything else
 /// (the window, the ground) clears the selection.
-#[allow(clippy::too_many_arguments)]
 pub fn select_on_click(
     click: On<Pointer<Click>>,
     keys: Option<Res<ButtonInput<KeyCode>>>,

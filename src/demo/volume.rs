@@ -41,7 +41,6 @@ pub(crate) fn triangle_list(mesh: &Mesh, n: usize) -> Vec<u32> {
 
 /// Measures the ball's volume whenever the plugin rewrote it (its state changes then),
 /// or, deformed on the GPU, every frame from its CPU image.
-#[allow(clippy::type_complexity)]
 pub fn measure_volume(
     models: Query<(Ref<FfdMeshState>, &Mesh3d, Option<&SimplifiedMesh>), With<DemoModel>>,
     meshes: Res<Assets<Mesh>>,

@@ -2,6 +2,9 @@
 
 use bevy::prelude::*;
 
+use crate::FfdPinned;
+use crate::protocol::FfdLatticeState;
+
 /// One control point P_ijk of a lattice. The plugin spawns these as **children of the
 /// lattice entity** (`ChildOf`); move them through their `Transform` (any system, an
 /// animation clip, a gizmo) to deform.
@@ -39,5 +42,59 @@ pub struct FfdWeight(pub f32);
 impl Default for FfdWeight {
     fn default() -> Self {
         Self(1.0)
+    }
+}
+
+/// The control points' index, `Transform` and pin, for systems that read and write
+/// them (surface drags, volume keeping).
+pub(crate) type PointQuery<'w, 's> = Query<
+    'w,
+    's,
+    (
+        &'static FfdControlPoint,
+        &'static mut Transform,
+        Has<FfdPinned>,
+    ),
+>;
+
+/// The lattice with its control points where their entities are now (this frame's moves
+/// included, before `Sync` reads them), and the indices of the [`FfdPinned`] ones.
+pub(crate) fn current_control(
+    state: &FfdLatticeState,
+    children: Option<&Children>,
+    points: &PointQuery,
+) -> Option<(ffd_core::Lattice, Vec<UVec3>)> {
+    let mut lattice = state.control_lattice()?.clone();
+    let mut pinned = Vec::new();
+    for &c in children.into_iter().flatten() {
+        let Ok((point, t, is_pinned)) = points.get(c) else {
+            continue;
+        };
+        let Some(i) = lattice.index_of(point.index) else {
+            continue;
+        };
+        if t.translation.is_finite() {
+            lattice.points_mut()[i] = t.translation;
+        }
+        if is_pinned {
+            pinned.push(point.index);
+        }
+    }
+    Some((lattice, pinned))
+}
+
+/// Writes a solved lattice into the control points whose position changed.
+pub(crate) fn write_points(
+    solved: &ffd_core::Lattice,
+    children: Option<&Children>,
+    points: &mut PointQuery,
+) {
+    for &c in children.into_iter().flatten() {
+        if let Ok((point, mut t, _)) = points.get_mut(c)
+            && let Some(i) = solved.index_of(point.index)
+            && t.translation != solved.points()[i]
+        {
+            t.translation = solved.points()[i];
+        }
     }
 }

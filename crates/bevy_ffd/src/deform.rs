@@ -3,10 +3,10 @@
 //! Reads: each lattice's `LatticeShape`, the mesh's place in its lattice (only when a
 //! `GlobalTransform` of the two changed), [`FfdSettings`].
 //! Writes: the copies in `Assets<Mesh>` (only those whose version is behind),
-//! `FfdMeshState::{bound, shown, full_cost}`, [`FfdStats`].
+//! `FfdMeshState::{placement, shown, full_cost}`, [`FfdStats`].
 //!
-//! A mesh is re-bound when its lattice was laid out anew or the map from mesh space to
-//! lattice space changed (the lattice moved through the mesh); it is rewritten when the
+//! A mesh is placed and bound anew when its lattice was laid out anew or the map from
+//! mesh space to lattice space changed (the lattice moved through the mesh); it is rewritten when the
 //! version it shows is older than its lattice's. Normals are exact every frame while the
 //! frame's full updates fit [`FfdSettings::exact_budget`]; beyond it, a mesh whose lattice
 //! moved one control point gets that point's influence added to its positions, and is
@@ -15,18 +15,13 @@
 use std::time::{Duration, Instant};
 
 use bevy::diagnostic::Diagnostics;
-use bevy::math::Affine3A;
 use bevy::mesh::Mesh3d;
 use bevy::prelude::*;
-use ffd_core::{Binding, Frame, Lattice};
 
 use crate::FfdVolumeRatio;
 use crate::mesh_io::{add_influence, make_copy, set_volume_ratio_attribute, write_full};
-use crate::protocol::{
-    FfdLatticeState, FfdMeshState, FullCost, LatticeShape, LayoutId, MeshBinding, ShapeChange,
-    Shown,
-};
-use crate::space::Spaces;
+use crate::protocol::{FfdLatticeState, FfdMeshState, FullCost, LatticeShape, ShapeChange, Shown};
+use crate::space::{Placement, Spaces};
 use crate::warnings::{Problem, Warnings};
 
 /// Settings of the deformation, changeable at run time.
@@ -84,7 +79,6 @@ type OnCpu = Without<crate::gpu::GpuTarget>;
 type OnCpu = ();
 
 /// Brings every bound mesh up to date with its lattice (those the CPU deforms).
-#[allow(clippy::too_many_arguments, clippy::type_complexity)]
 pub(crate) fn deform_meshes(
     mut commands: Commands,
     lattices: Query<(&FfdLatticeState, Ref<GlobalTransform>)>,
@@ -124,7 +118,7 @@ pub(crate) fn deform_meshes(
             continue;
         };
         let moved = transform.is_changed() || lattice_transform.is_changed();
-        if !rebind_if_needed(entity, &mut state, shape, moved, &spaces, &mut warnings) {
+        if !place(entity, &mut state, shape, moved, &spaces, &mut warnings) {
             continue;
         }
         let wants_ratio = wants_ratio || ratio_roots.contains(state.root);
@@ -151,8 +145,19 @@ pub(crate) fn deform_meshes(
         let mesh = meshes
             .get_mut(&state.copy)
             .expect("present or re-created above");
-        let bound = state.bound.as_mut().expect("bound above");
-        refresh_mesh_lattice(&shape.effective, bound.mesh_to_lattice, &mut bound.lattice);
+        let placement = state.placement.as_mut().expect("placed above");
+        placement.refresh(&shape.effective);
+        // Lattice-space displacements seen from mesh space.
+        let to_mesh = placement.mesh_to_lattice().inverse();
+        let (binding, lattice) = match placement.bound(&state.rest.positions) {
+            Ok(bound) => bound,
+            Err(e) => {
+                warnings.warn(entity, Problem::BadMesh, || {
+                    format!("cannot bind the mesh to its lattice: {e}; mesh left as it is")
+                });
+                continue;
+            }
+        };
 
         // While one point is dragged, add its influence if a full update would not fit.
         let previous = shape.previous_version();
@@ -165,8 +170,15 @@ pub(crate) fn deform_meshes(
             && over_budget
             && let ShapeChange::OnePoint { index, delta } = shape.change
         {
-            let delta = state_delta(bound, delta);
-            if add_influence(&bound.binding, &bound.lattice, index, delta, mesh).is_ok() {
+            if add_influence(
+                binding,
+                lattice,
+                index,
+                to_mesh.transform_vector3(delta),
+                mesh,
+            )
+            .is_ok()
+            {
                 state.shown = Shown::Positions(shape.version);
                 tally.meshes += 1;
                 tally.incremental += 1;
@@ -176,7 +188,7 @@ pub(crate) fn deform_meshes(
         }
         let t0 = Instant::now();
         set_volume_ratio_attribute(mesh, state.rest.positions.len(), state.writes_ratio);
-        match write_full(&bound.binding, &bound.lattice, &state.rest, mesh) {
+        match write_full(binding, lattice, &state.rest, mesh) {
             Ok(folded) => {
                 if let Some(folded) = folded {
                     state.folded = folded;
@@ -228,14 +240,9 @@ fn report_folds(folds: &mut Vec<(Entity, bool)>, warnings: &mut Warnings) {
     }
 }
 
-/// A lattice-space displacement seen from mesh space.
-fn state_delta(bound: &MeshBinding, delta: Vec3) -> Vec3 {
-    bound.mesh_to_lattice.inverse().transform_vector3(delta)
-}
-
-/// Re-binds when the layout changed or the mesh moved in its lattice. False when the mesh
-/// cannot be bound (warned once).
-fn rebind_if_needed(
+/// Places the mesh anew when the layout changed or the mesh moved in its lattice. False
+/// when it cannot be placed (warned once).
+fn place(
     entity: Entity,
     state: &mut FfdMeshState,
     shape: &LatticeShape,
@@ -243,27 +250,23 @@ fn rebind_if_needed(
     spaces: &Spaces,
     warnings: &mut Warnings,
 ) -> bool {
-    let built = state.bound.as_ref().map(|b| (b.layout, b.mesh_to_lattice));
-    let Some(mesh_to_lattice) =
-        spaces.new_placement(built, shape.layout, moved, entity, state.lattice)
-    else {
-        return true;
-    };
-    match bind(
-        &shape.effective,
-        shape.layout,
-        mesh_to_lattice,
-        &state.rest.positions,
+    match Placement::update(
+        &mut state.placement,
+        shape,
+        moved,
+        spaces,
+        entity,
+        state.lattice,
     ) {
-        Ok(bound) => {
-            state.bound = Some(bound);
+        Ok(false) => true,
+        Ok(true) => {
             state.shown = Shown::Stale;
             warnings.resolve(entity, Problem::BadTransform);
             true
         }
         Err(e) => {
             warnings.warn(entity, Problem::BadTransform, || {
-                format!("cannot bind mesh to its lattice: {e}; mesh left as it is")
+                format!("cannot place the mesh in its lattice: {e}; mesh left as it is")
             });
             false
         }
@@ -292,66 +295,4 @@ fn recreate_copy(
     state.shown = Shown::Stale;
     warnings.resolve(entity, Problem::CopyLost);
     true
-}
-
-/// The lattice seen from the mesh's own space, and the binding of its rest vertices.
-fn bind(
-    lattice: &Lattice,
-    layout: LayoutId,
-    mesh_to_lattice: Affine3A,
-    rest: &[Vec3],
-) -> Result<MeshBinding, ffd_core::FfdError> {
-    let in_mesh = mesh_space_lattice(lattice, mesh_to_lattice)?;
-    Ok(MeshBinding {
-        binding: Binding::new(&in_mesh, rest)?,
-        lattice: in_mesh,
-        layout,
-        mesh_to_lattice,
-    })
-}
-
-/// The lattice's layout mapped into mesh space, at rest: its frame is the lattice's frame
-/// under lattice→mesh.
-///
-/// FFD commutes with affine maps (partition of unity), so deforming in mesh space with
-/// the lattice mapped by lattice→mesh equals deforming in lattice space and mapping back,
-/// and normals and tangents come out in mesh space directly.
-pub(crate) fn mesh_space_lattice(
-    lattice: &Lattice,
-    mesh_to_lattice: Affine3A,
-) -> Result<Lattice, ffd_core::FfdError> {
-    let inv = mesh_to_lattice.inverse();
-    if !inv.is_finite() {
-        return Err(ffd_core::FfdError::NonFiniteFrame);
-    }
-    let f = lattice.frame();
-    let axes = f.axes();
-    let frame = Frame::new(
-        inv.transform_point3(f.origin()),
-        inv.transform_vector3(axes.x_axis),
-        inv.transform_vector3(axes.y_axis),
-        inv.transform_vector3(axes.z_axis),
-    )?;
-    // It depends on the layout only; the control points are copied in by
-    // `refresh_mesh_lattice` before every use.
-    Lattice::with_bases(frame, lattice.divisions(), lattice.bases())
-}
-
-/// Copies control points, weights and policy from the lattice into its mesh-space image
-/// `local` (made by [`mesh_space_lattice`] for the same `mesh_to_lattice`).
-pub(crate) fn refresh_mesh_lattice(
-    lattice: &Lattice,
-    mesh_to_lattice: Affine3A,
-    local: &mut Lattice,
-) {
-    let to_mesh = mesh_to_lattice.inverse();
-    // Map displacements, not points: a control point at rest stays exactly at rest, so a
-    // reset lattice gives back the original vertices bit for bit.
-    for i in 0..local.point_count() {
-        let d = lattice.points()[i] - lattice.rest_points()[i];
-        local.points_mut()[i] = local.rest_points()[i] + to_mesh.transform_vector3(d);
-    }
-    // Weights were validated when they entered the lattice.
-    let _ = local.set_weights(lattice.weights().map(<[f32]>::to_vec));
-    local.set_outside_policy(lattice.outside_policy());
 }

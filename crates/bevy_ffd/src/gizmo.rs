@@ -35,14 +35,29 @@ pub struct FfdGizmoSystems;
 
 impl Plugin for FfdGizmoPlugin {
     fn build(&self, app: &mut App) {
+        app.register_type::<ShowFfdLattice>()
+            .configure_sets(PostUpdate, FfdGizmoSystems.after(FfdSystems::Deform));
+    }
+
+    /// Gizmos need Bevy's `GizmoPlugin` (in `DefaultPlugins`, which may be added after
+    /// this plugin); a headless app without it gets a warning, not a panic.
+    fn finish(&self, app: &mut App) {
+        if !app
+            .world()
+            .contains_resource::<Assets<bevy::gizmos::GizmoAsset>>()
+        {
+            warn!(
+                "bevy_ffd: FfdGizmoPlugin needs Bevy's GizmoPlugin (DefaultPlugins); \
+                 lattices are not drawn"
+            );
+            return;
+        }
         app.insert_gizmo_config(
             FfdGizmos {
                 edge_color: Color::WHITE,
             },
             GizmoConfig::default(),
         )
-        .register_type::<ShowFfdLattice>()
-        .configure_sets(PostUpdate, FfdGizmoSystems.after(FfdSystems::Deform))
         .add_systems(PostUpdate, draw_lattices.in_set(FfdGizmoSystems));
     }
 }

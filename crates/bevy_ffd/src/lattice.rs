@@ -66,6 +66,11 @@ impl FfdLattice {
         self
     }
 
+    /// `strength` clamped to [0, 1]; `None` when it is NaN.
+    pub(crate) fn clamped_strength(&self) -> Option<f32> {
+        (!self.strength.is_nan()).then(|| self.strength.clamp(0.0, 1.0))
+    }
+
     /// An explicit frame (builder form).
     pub fn with_frame(mut self, frame: FfdFrame) -> Self {
         self.frame = frame;

@@ -2,7 +2,7 @@
 //!
 //! Reads: `FfdLattice` settings, `FfdLatticeState::refit`, bound meshes' rest bounds
 //! (for fitted frames), the lattice's control-point children.
-//! Writes: `FfdLatticeState::shape` (a new `LayoutId`, or a new version when only
+//! Writes: `FfdLatticeState::shape` (a new `ffd_core::Layout`, or a new version when only
 //! strength or the outside policy changed); spawns, moves or despawns control points.
 //!
 //! Runs for a lattice only when its settings changed, when it has never been laid out, or
@@ -11,7 +11,7 @@
 use bevy::prelude::*;
 use ffd_core::{AxisBasis, Frame, Lattice};
 
-use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape, LayoutId, ShapeChange};
+use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape, ShapeChange};
 use crate::warnings::{Problem, Warnings};
 use crate::{FfdControlPoint, FfdFrame, FfdLattice, FfdWeight};
 
@@ -65,29 +65,6 @@ fn desired_frame(
     }
 }
 
-/// `strength` clamped to [0, 1]; `None` when it is NaN.
-pub(crate) fn strength(settings: &FfdLattice) -> Option<f32> {
-    (!settings.strength.is_nan()).then(|| settings.strength.clamp(0.0, 1.0))
-}
-
-/// P_rest + strength·(P − P_rest), for control points `points` of `control`.
-pub(crate) fn effective(control: &Lattice, points: &[Vec3], strength: f32) -> Lattice {
-    let mut out = control.clone();
-    for ((p, r), q) in out
-        .points_mut()
-        .iter_mut()
-        .zip(control.rest_points())
-        .zip(points)
-    {
-        *p = if strength == 1.0 {
-            *q
-        } else {
-            *r + (*q - *r) * strength
-        };
-    }
-    out
-}
-
 /// What `layout_lattices` reads and writes of a lattice entity.
 type LatticeEntity<'a> = (
     Entity,
@@ -121,7 +98,7 @@ pub(crate) fn layout_lattices(
         if !(first || settings.is_changed() || refit) {
             continue;
         }
-        let Some(strength) = strength(&settings) else {
+        let Some(strength) = settings.clamped_strength() else {
             warnings.warn(entity, Problem::BadStrength, || {
                 "FfdLattice::strength is NaN; the meshes keep their last shape".into()
             });
@@ -153,7 +130,7 @@ pub(crate) fn layout_lattices(
         {
             // Same layout: only strength or the outside policy changed.
             shape.control.set_outside_policy(outside);
-            let eff = effective(&shape.control, shape.control.points(), strength);
+            let eff = LatticeShape::effective(&shape.control, shape.control.points(), strength);
             shape.publish(eff, ShapeChange::Other);
             warnings.resolve(entity, Problem::BadLattice);
             continue;
@@ -225,13 +202,11 @@ pub(crate) fn layout_lattices(
             }
         }
         state.layouts += 1;
-        let layout = LayoutId(state.layouts);
         let version = state.shape.as_ref().map(|s| s.version).unwrap_or_default();
-        let eff = effective(&new, new.points(), strength);
+        let eff = LatticeShape::effective(&new, new.points(), strength);
         let mut shape = LatticeShape {
             control: new,
             effective: eff.clone(),
-            layout,
             version,
             change: ShapeChange::Other,
         };

@@ -9,9 +9,19 @@
 
 use bevy::prelude::*;
 
+use crate::control_point::{PointQuery, current_control, write_points};
 use crate::protocol::{FfdLatticeState, Hold};
 use crate::warnings::{Problem, Warnings};
-use crate::{FfdControlPoint, FfdKeepVolume, FfdLattice};
+use crate::{FfdKeepVolume, FfdLattice};
+
+/// [`FfdDragSurface`]. Needs [`FfdCorePlugin`](crate::FfdCorePlugin).
+pub struct FfdSurfaceDragPlugin;
+
+impl Plugin for FfdSurfaceDragPlugin {
+    fn build(&self, app: &mut App) {
+        app.register_type::<FfdPinned>().add_observer(drag_surface);
+    }
+}
 
 /// A point of a bound mesh and where it should go, both in **world space**.
 ///
@@ -57,61 +67,8 @@ pub struct FfdDragSurface {
 #[reflect(Component, Default, Debug)]
 pub struct FfdPinned;
 
-pub(crate) type PointQuery<'w, 's> = Query<
-    'w,
-    's,
-    (
-        &'static FfdControlPoint,
-        &'static mut Transform,
-        Has<FfdPinned>,
-    ),
->;
-
-/// The lattice with its control points where their entities are now (this frame's moves
-/// included, before `Sync` reads them), and the indices of the [`FfdPinned`] ones.
-pub(crate) fn current_control(
-    state: &FfdLatticeState,
-    children: Option<&Children>,
-    points: &PointQuery,
-) -> Option<(ffd_core::Lattice, Vec<UVec3>)> {
-    let mut lattice = state.control_lattice()?.clone();
-    let mut pinned = Vec::new();
-    for &c in children.into_iter().flatten() {
-        let Ok((point, t, is_pinned)) = points.get(c) else {
-            continue;
-        };
-        let Some(i) = lattice.index_of(point.index) else {
-            continue;
-        };
-        if t.translation.is_finite() {
-            lattice.points_mut()[i] = t.translation;
-        }
-        if is_pinned {
-            pinned.push(point.index);
-        }
-    }
-    Some((lattice, pinned))
-}
-
-/// Writes a solved lattice into the control points whose position changed.
-pub(crate) fn write_points(
-    solved: &ffd_core::Lattice,
-    children: Option<&Children>,
-    points: &mut PointQuery,
-) {
-    for &c in children.into_iter().flatten() {
-        if let Ok((point, mut t, _)) = points.get_mut(c)
-            && let Some(i) = solved.index_of(point.index)
-            && t.translation != solved.points()[i]
-        {
-            t.translation = solved.points()[i];
-        }
-    }
-}
-
 /// Solves an [`FfdDragSurface`].
-#[allow(clippy::type_complexity)]
-pub(crate) fn drag_surface(
+fn drag_surface(
     event: On<FfdDragSurface>,
     mut lattices: Query<(
         &FfdLattice,
@@ -131,7 +88,7 @@ pub(crate) fn drag_surface(
         return; // not laid out yet
     };
     pinned.extend_from_slice(&event.pinned);
-    let strength = crate::layout::strength(settings).unwrap_or(0.0);
+    let strength = settings.clamped_strength().unwrap_or(0.0);
     if strength == 0.0 {
         warnings.warn(entity, Problem::BadDrag, || {
             "surface drag on a lattice with strength 0 (or NaN): it cannot move the mesh".into()

@@ -9,6 +9,21 @@ use serde::{Deserialize, Serialize};
 use crate::protocol::FfdLatticeState;
 use crate::{FfdControlPoint, FfdWeight};
 
+/// [`FfdApplyPose`], and `.pose.ron` files as [`FfdPose`] assets where the app has an
+/// `AssetServer`. Needs [`FfdCorePlugin`](crate::FfdCorePlugin).
+pub struct FfdPosePlugin;
+
+impl Plugin for FfdPosePlugin {
+    fn build(&self, app: &mut App) {
+        app.register_type::<FfdPose>().add_observer(apply_pose);
+        // Pose files need the asset server (absent in the most minimal apps).
+        if app.world().contains_resource::<AssetServer>() {
+            app.init_asset::<FfdPose>()
+                .init_asset_loader::<FfdPoseLoader>();
+        }
+    }
+}
+
 /// A lattice pose: every control point's offset from its rest position, in the lattice's
 /// normalized coordinates (s, t, u): an offset of (0.5, 0, 0) moves a point half the
 /// lattice's width along S. A pose therefore survives moving, rotating and rescaling the
@@ -152,7 +167,7 @@ pub struct FfdApplyPose {
     pub pose: FfdPose,
 }
 
-pub(crate) fn apply_pose(
+fn apply_pose(
     event: On<FfdApplyPose>,
     lattices: Query<(&FfdLatticeState, Option<&Children>)>,
     mut points: Query<(&FfdControlPoint, &mut Transform, &mut FfdWeight)>,

@@ -11,13 +11,16 @@
 //!    publishes a new [`ShapeVersion`], with a `ShapeChange` saying how it differs from
 //!    the one before (one point moved by a known delta, or anything else).
 //! 3. **Layout** (`layout.rs`) computes the lattice frame and spawns or moves the
-//!    control points when the frame, divisions or bases change (a new [`LayoutId`]),
-//!    keeping the current shape; strength and outside policy also publish a new version.
+//!    control points when the frame, divisions or bases change (a new
+//!    [`ffd_core::Layout`], told apart from the old by pointer), keeping the current
+//!    shape; strength and outside policy also publish a new version.
 //! 4. **Simulate** (`spring.rs`) moves spring-driven lattices towards their control
 //!    points and publishes a version per step.
-//! 5. **Deform** (`deform.rs`) brings every [`FfdMeshState`] up to date: it re-binds
-//!    when the layout or the mesh's place in the lattice changed, and rewrites the copy
-//!    when the version it shows (`Shown`) is older than the lattice's.
+//! 5. **Deform** (`deform.rs`) brings every [`FfdMeshState`] up to date: it places the
+//!    mesh anew (`space::Placement`) when the layout or the mesh's place in the lattice
+//!    changed, and rewrites the copy when the version it shows (`Shown`) is older than
+//!    the lattice's. The GPU path (`gpu/`) uploads from the same placement, and picking
+//!    binds with it.
 //!
 //! Versions only grow, and a mesh is rewritten only when its version is behind: a frame
 //! where nothing moved costs no per-vertex work. Moving a lattice and its meshes together
@@ -25,13 +28,10 @@
 
 use std::time::Duration;
 
-use bevy::math::Affine3A;
 use bevy::prelude::*;
-use ffd_core::{Binding, Lattice};
+use ffd_core::Lattice;
 
-/// Identifies a lattice layout (frame, divisions, bases): bindings are valid for one.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
-pub struct LayoutId(pub(crate) u64);
+use crate::space::Placement;
 
 /// Identifies a deformation of a lattice: it grows whenever the deformation changes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
@@ -63,7 +63,6 @@ pub(crate) struct LatticeShape {
     /// What meshes are deformed with: `control`, or the spring simulation's points, with
     /// strength applied.
     pub(crate) effective: Lattice,
-    pub(crate) layout: LayoutId,
     pub(crate) version: ShapeVersion,
     pub(crate) change: ShapeChange,
 }
@@ -72,6 +71,25 @@ impl LatticeShape {
     /// The version `change` is relative to.
     pub(crate) fn previous_version(&self) -> ShapeVersion {
         ShapeVersion(self.version.0.saturating_sub(1))
+    }
+
+    /// P_rest + strength·(P − P_rest) for control points `points` of `control`: the
+    /// lattice meshes are deformed with.
+    pub(crate) fn effective(control: &Lattice, points: &[Vec3], strength: f32) -> Lattice {
+        let mut out = control.clone();
+        for ((p, r), q) in out
+            .points_mut()
+            .iter_mut()
+            .zip(control.rest_points())
+            .zip(points)
+        {
+            *p = if strength == 1.0 {
+                *q
+            } else {
+                *r + (*q - *r) * strength
+            };
+        }
+        out
     }
 
     /// Publishes `effective` as the next version.
@@ -90,7 +108,7 @@ pub struct FfdLatticeState {
     pub(crate) shape: Option<LatticeShape>,
     /// The bound meshes changed: a fitted frame must be fitted again.
     pub(crate) refit: bool,
-    /// The layout counter, kept across a lattice's lifetime.
+    /// How many times the lattice was laid out (what [`Self::layout_version`] reports).
     pub(crate) layouts: u64,
     /// With [`FfdKeepVolume`](crate::FfdKeepVolume): what the volume step must hold still
     /// after this frame's change (left by `Sync` or a surface drag, taken by the step).
@@ -125,7 +143,7 @@ impl FfdLatticeState {
     /// Grows whenever the frame, divisions or bases change (the control points were laid
     /// out anew).
     pub fn layout_version(&self) -> u64 {
-        self.shape.as_ref().map_or(0, |s| s.layout.0)
+        self.layouts
     }
 }
 
@@ -140,16 +158,6 @@ pub(crate) struct RestMesh {
     /// Bounds of `positions`.
     pub(crate) min: Vec3,
     pub(crate) max: Vec3,
-}
-
-/// A mesh's rest vertices bound to its lattice, seen from mesh space.
-pub(crate) struct MeshBinding {
-    pub(crate) binding: Binding,
-    /// The lattice mapped into mesh space (control points refreshed before each use).
-    pub(crate) lattice: Lattice,
-    pub(crate) layout: LayoutId,
-    /// Mesh space → lattice space when bound.
-    pub(crate) mesh_to_lattice: Affine3A,
 }
 
 /// What a mesh's deformed copy shows now.
@@ -198,7 +206,8 @@ pub struct FfdMeshState {
     pub(crate) source: Handle<Mesh>,
     pub(crate) copy: Handle<Mesh>,
     pub(crate) rest: RestMesh,
-    pub(crate) bound: Option<MeshBinding>,
+    /// This mesh in its lattice (CPU path, GPU path and picking alike).
+    pub(crate) placement: Option<Placement>,
     pub(crate) shown: Shown,
     /// How long a full update of this mesh takes.
     pub(crate) full_cost: FullCost,

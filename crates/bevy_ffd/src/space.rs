@@ -1,4 +1,5 @@
-//! How a mesh's space and its lattice's space relate.
+//! How a mesh's space and its lattice's space relate: [`Placement`], "this mesh in that
+//! lattice", the one thing the CPU path, the GPU path and picking deform with.
 //!
 //! Deformation happens in mesh space with the lattice mapped into it (FFD commutes with
 //! affine maps), so what matters is the map from mesh space to lattice space. It is
@@ -6,11 +7,146 @@
 //! two `GlobalTransform`s: moving an ancestor of both then gives *bit for bit* the same
 //! map, and a carried mesh is neither re-bound nor re-deformed.
 
+use std::sync::Arc;
+
 use bevy::ecs::system::SystemParam;
 use bevy::math::Affine3A;
 use bevy::prelude::*;
+use ffd_core::{Binding, FfdError, Frame, Lattice, Layout};
 
-use crate::protocol::LayoutId;
+use crate::protocol::LatticeShape;
+
+/// A mesh placed in its lattice: the lattice's layout seen from mesh space, and, made
+/// when first asked for, the binding of the mesh's rest vertices to it.
+pub(crate) struct Placement {
+    /// The lattice-space layout this was made for (held, so the pointer stays unique).
+    layout: Arc<Layout>,
+    /// Mesh space → lattice space.
+    mesh_to_lattice: Affine3A,
+    /// The lattice mapped into mesh space; its control points are brought up to date by
+    /// [`Placement::refresh`].
+    lattice: Lattice,
+    /// The rest vertices bound to `lattice`'s layout, or why they cannot be: made once
+    /// per placement (a mesh that cannot be bound is not tried again every frame).
+    binding: Option<Result<Binding, FfdError>>,
+}
+
+impl Placement {
+    /// Brings `placement` up to date with `shape`'s layout and the place of `mesh` in
+    /// `lattice`: true when it was made anew (everything computed with the old one is
+    /// stale), false when it still holds, as for a mesh moved together with its lattice.
+    /// `moved`: a `GlobalTransform` of either changed since the last call.
+    ///
+    /// On an error the placement is dropped, so the next call tries again.
+    pub(crate) fn update(
+        placement: &mut Option<Self>,
+        shape: &LatticeShape,
+        moved: bool,
+        spaces: &Spaces,
+        mesh: Entity,
+        lattice: Entity,
+    ) -> Result<bool, FfdError> {
+        let layout = shape.control.layout();
+        let same_layout = placement
+            .as_ref()
+            .is_some_and(|p| Arc::ptr_eq(&p.layout, layout));
+        if same_layout && !moved {
+            return Ok(false);
+        }
+        let mesh_to_lattice = spaces.mesh_to_lattice(mesh, lattice);
+        if same_layout && placement.as_ref().map(|p| p.mesh_to_lattice) == Some(mesh_to_lattice) {
+            return Ok(false);
+        }
+        *placement = None;
+        *placement = Some(Self {
+            lattice: mesh_space_lattice(&shape.effective, mesh_to_lattice)?,
+            layout: layout.clone(),
+            mesh_to_lattice,
+            binding: None,
+        });
+        Ok(true)
+    }
+
+    /// True if this placement was made for `layout` (the same one, not an equal one).
+    pub(crate) fn is_for(&self, layout: &Arc<Layout>) -> bool {
+        Arc::ptr_eq(&self.layout, layout)
+    }
+
+    /// Mesh space → lattice space.
+    pub(crate) fn mesh_to_lattice(&self) -> Affine3A {
+        self.mesh_to_lattice
+    }
+
+    /// Copies the control points, weights and policy of `effective` (the lattice meshes
+    /// are deformed with, in lattice space) into the mesh-space lattice.
+    pub(crate) fn refresh(&mut self, effective: &Lattice) {
+        let to_mesh = self.mesh_to_lattice.inverse();
+        let local = &mut self.lattice;
+        // Map displacements, not points: a control point at rest stays exactly at rest,
+        // so a reset lattice gives back the original vertices bit for bit.
+        let rest = local.layout().clone();
+        for ((p, r), (q, qr)) in local
+            .points_mut()
+            .iter_mut()
+            .zip(rest.rest_points())
+            .zip(effective.points().iter().zip(effective.rest_points()))
+        {
+            *p = *r + to_mesh.transform_vector3(*q - *qr);
+        }
+        // Weights were validated when they entered the lattice.
+        let _ = local.set_weights(effective.weights().map(<[f32]>::to_vec));
+        local.set_outside_policy(effective.outside_policy());
+    }
+
+    /// The lattice in mesh space, as of the last [`Placement::refresh`] (what the GPU
+    /// path uploads).
+    #[cfg(feature = "gpu")]
+    pub(crate) fn lattice(&self) -> &Lattice {
+        &self.lattice
+    }
+
+    /// The binding of `rest` (the mesh's rest positions) and the mesh-space lattice;
+    /// the binding is made on the first call after the placement.
+    pub(crate) fn bound(&mut self, rest: &[Vec3]) -> Result<(&Binding, &Lattice), FfdError> {
+        let lattice = &self.lattice;
+        let binding = &*self
+            .binding
+            .get_or_insert_with(|| Binding::new(lattice, rest));
+        match binding {
+            Ok(b) if b.len() == rest.len() => Ok((b, &self.lattice)),
+            Ok(b) => Err(FfdError::LengthMismatch {
+                what: "rest positions",
+                expected: b.len(),
+                actual: rest.len(),
+            }),
+            Err(e) => Err(e.clone()),
+        }
+    }
+}
+
+/// The lattice's layout mapped into mesh space, at rest: its frame is the lattice's frame
+/// under lattice→mesh.
+///
+/// FFD commutes with affine maps (partition of unity), so deforming in mesh space with
+/// the lattice mapped by lattice→mesh equals deforming in lattice space and mapping back,
+/// and normals and tangents come out in mesh space directly.
+fn mesh_space_lattice(lattice: &Lattice, mesh_to_lattice: Affine3A) -> Result<Lattice, FfdError> {
+    let inv = mesh_to_lattice.inverse();
+    if !inv.is_finite() {
+        return Err(FfdError::NonFiniteFrame);
+    }
+    let f = lattice.frame();
+    let axes = f.axes();
+    let frame = Frame::new(
+        inv.transform_point3(f.origin()),
+        inv.transform_vector3(axes.x_axis),
+        inv.transform_vector3(axes.y_axis),
+        inv.transform_vector3(axes.z_axis),
+    )?;
+    // It depends on the layout only; the control points are copied in by
+    // `Placement::refresh` before every use.
+    Lattice::with_bases(frame, lattice.divisions(), lattice.bases())
+}
 
 /// Reads the hierarchy and local transforms.
 #[derive(SystemParam)]
@@ -47,30 +183,6 @@ impl Spaces<'_, '_> {
                     .map_or(Affine3A::IDENTITY, |t| t.compute_affine());
                 acc * local
             })
-    }
-
-    /// The new map from `mesh`'s space to `lattice`'s space when what was built for
-    /// `built` (a layout and such a map) no longer holds: the layout is now `layout`, or
-    /// the mesh moved in its lattice (`moved`: a `GlobalTransform` of either changed and
-    /// the map is not the same). `None` while it holds, as for a mesh moved together with
-    /// its lattice.
-    pub(crate) fn new_placement(
-        &self,
-        built: Option<(LayoutId, Affine3A)>,
-        layout: LayoutId,
-        moved: bool,
-        mesh: Entity,
-        lattice: Entity,
-    ) -> Option<Affine3A> {
-        let layout_same = built.is_some_and(|(l, _)| l == layout);
-        if layout_same && !moved {
-            return None;
-        }
-        let mesh_to_lattice = self.mesh_to_lattice(mesh, lattice);
-        if layout_same && built.is_some_and(|(_, m)| m == mesh_to_lattice) {
-            return None;
-        }
-        Some(mesh_to_lattice)
     }
 
     /// The map from `mesh`'s space to `lattice`'s space.

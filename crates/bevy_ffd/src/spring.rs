@@ -5,12 +5,26 @@
 //! Reads: `LatticeShape::control`, the lattice's `GlobalTransform`, `Time`.
 //! Writes: `LatticeShape::effective` and a new version per frame while not at rest.
 
+use std::sync::Arc;
+
 use bevy::math::Affine3A;
 use bevy::prelude::*;
+use ffd_core::Layout;
 
-use crate::FfdLattice;
-use crate::layout::{effective, strength};
-use crate::protocol::{FfdLatticeState, LayoutId, ShapeChange};
+use crate::protocol::{FfdLatticeState, LatticeShape, ShapeChange};
+use crate::{FfdLattice, FfdSystems};
+
+/// Steps [`FfdSpring`]s in [`FfdSystems::Simulate`]. Needs
+/// [`FfdCorePlugin`](crate::FfdCorePlugin).
+pub struct FfdSpringPlugin;
+
+impl Plugin for FfdSpringPlugin {
+    fn build(&self, app: &mut App) {
+        FfdSystems::configure(app);
+        app.register_type::<FfdSpring>()
+            .add_systems(PostUpdate, simulate_springs.in_set(FfdSystems::Simulate));
+    }
+}
 
 /// Put on a lattice entity: each control point's effect follows the point through a
 /// damped spring (per unit mass: acceleration = stiffness·(target − x) − damping·v).
@@ -67,7 +81,8 @@ impl FfdSpring {
 /// The simulated points, in world space.
 #[derive(Clone, Debug, Default)]
 struct Sim {
-    layout: Option<LayoutId>,
+    /// The layout the points were simulated on (a new one starts them afresh).
+    layout: Option<Arc<Layout>>,
     x: Vec<Vec3>,
     v: Vec<Vec3>,
     /// Unsimulated time, below one substep.
@@ -81,7 +96,7 @@ const STEP: f32 = 1.0 / 240.0;
 const MAX_STEPS: u32 = 60;
 
 /// Advances every spring-driven lattice that is not at rest.
-pub(crate) fn simulate_springs(
+fn simulate_springs(
     time: Res<Time>,
     mut lattices: Query<(
         &FfdLattice,
@@ -93,7 +108,8 @@ pub(crate) fn simulate_springs(
 ) {
     let _timed = clock.start();
     for (settings, mut state, mut spring, transform) in &mut lattices {
-        let (Some(shape), Some(strength)) = (state.shape.as_ref(), strength(settings)) else {
+        let (Some(shape), Some(strength)) = (state.shape.as_ref(), settings.clamped_strength())
+        else {
             continue;
         };
         let to_world: Affine3A = transform.affine();
@@ -104,9 +120,15 @@ pub(crate) fn simulate_springs(
             .map(|p| to_world.transform_point3(*p))
             .collect();
         let spring = &mut *spring;
-        if spring.sim.layout != Some(shape.layout) || spring.sim.x.len() != targets.len() {
+        let layout = shape.control.layout();
+        let same_layout = spring
+            .sim
+            .layout
+            .as_ref()
+            .is_some_and(|l| Arc::ptr_eq(l, layout));
+        if !same_layout || spring.sim.x.len() != targets.len() {
             spring.sim = Sim {
-                layout: Some(shape.layout),
+                layout: Some(layout.clone()),
                 x: targets.clone(),
                 v: vec![Vec3::ZERO; targets.len()],
                 carry: 0.0,
@@ -149,7 +171,7 @@ pub(crate) fn simulate_springs(
             sim.x.clone_from(&targets);
             sim.v.iter_mut().for_each(|v| *v = Vec3::ZERO);
             let was_at_rest = std::mem::replace(&mut sim.at_rest, true);
-            let eff = effective(&shape.control, shape.control.points(), strength);
+            let eff = LatticeShape::effective(&shape.control, shape.control.points(), strength);
             if !was_at_rest || shape.effective.points() != eff.points() {
                 shape.publish(eff, ShapeChange::Other);
             }
@@ -171,7 +193,7 @@ pub(crate) fn simulate_springs(
                 }
             })
             .collect();
-        let eff = effective(&shape.control, &local, strength);
+        let eff = LatticeShape::effective(&shape.control, &local, strength);
         shape.publish(eff, ShapeChange::Other);
     }
 }

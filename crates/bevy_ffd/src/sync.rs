@@ -10,13 +10,11 @@
 use bevy::platform::collections::HashSet;
 use bevy::prelude::*;
 
-use crate::layout::{effective, strength};
-use crate::protocol::{FfdLatticeState, Hold, ShapeChange};
+use crate::protocol::{FfdLatticeState, Hold, LatticeShape, ShapeChange};
 use crate::warnings::{Problem, Warnings};
 use crate::{FfdControlPoint, FfdKeepVolume, FfdLattice, FfdWeight};
 
 /// Reads moved control points (and weights) into their lattice.
-#[allow(clippy::type_complexity)]
 pub(crate) fn sync_control_points(
     mut lattices: Query<(
         Entity,
@@ -104,13 +102,13 @@ pub(crate) fn sync_control_points(
         if next.set_weights(rational.then_some(weights)).is_err() || &next == control {
             continue;
         }
-        let Some(strength) = strength(settings) else {
+        let Some(strength) = settings.clamped_strength() else {
             // Layout reports it; keep the points, publish nothing.
             state.shape.as_mut().expect("checked").control = next;
             continue;
         };
         let change = one_point_change(control, &next, strength);
-        let eff = effective(&next, next.points(), strength);
+        let eff = LatticeShape::effective(&next, next.points(), strength);
         // The volume step must not undo what the user just did (a surface drag leaves
         // its own hold).
         let moved: Option<Vec<UVec3>> = (keep_volume && state.hold.is_none()).then(|| {

@@ -57,7 +57,6 @@ pub(crate) fn record_orphaning(
 }
 
 /// Mesh entities to consider, found from what changed this frame.
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn track_targets(
     mut commands: Commands,
     changed_targets: Query<Entity, Changed<FfdTarget>>,
@@ -121,7 +120,7 @@ pub(crate) fn track_targets(
                 commands.entity(entity).try_insert(Mesh3d(copy.clone()));
                 state.copy = copy;
                 state.rest = rest;
-                state.bound = None;
+                state.placement = None;
                 state.shown = Shown::Stale;
                 state.full_cost = FullCost::Unknown;
                 refit(&mut commands, state.lattice);
@@ -255,7 +254,7 @@ fn bind(commands: &mut Commands, b: Binding) {
                 source: b.source,
                 copy: b.copy.clone(),
                 rest: b.rest,
-                bound: None,
+                placement: None,
                 shown: Shown::Stale,
                 full_cost: FullCost::Unknown,
                 folded: false,

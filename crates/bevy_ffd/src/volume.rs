@@ -7,16 +7,39 @@
 //! `LatticeShape::control`, a new version, and the control points' `Transform`s (which
 //! `Sync` then finds equal to the lattice and ignores).
 
+use std::sync::Arc;
+
 use bevy::math::Affine3A;
 use bevy::mesh::{Indices, MeshVertexAttribute, VertexFormat};
 use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
 
-use crate::FfdLattice;
-use crate::layout::{effective, strength};
-use crate::manipulate::{PointQuery, current_control, write_points};
-use crate::protocol::{FfdLatticeState, FfdMeshState, LayoutId, ShapeChange};
+use ffd_core::Layout;
+
+use crate::control_point::{PointQuery, current_control, write_points};
+use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape, ShapeChange};
 use crate::warnings::{Problem, Warnings};
+use crate::{FfdLattice, FfdSystems};
+
+/// Volume keeping ([`FfdKeepVolume`], in [`FfdSystems::Sync`] right after the control
+/// points are read) and the det(J) attribute's types ([`FfdVolumeRatio`]). Needs
+/// [`FfdCorePlugin`](crate::FfdCorePlugin).
+pub struct FfdVolumePlugin;
+
+impl Plugin for FfdVolumePlugin {
+    fn build(&self, app: &mut App) {
+        FfdSystems::configure(app);
+        app.register_type::<FfdKeepVolume>()
+            .register_type::<FfdVolumeRatio>()
+            .register_type::<crate::FfdPinned>()
+            .add_systems(
+                PostUpdate,
+                keep_volume
+                    .in_set(FfdSystems::Sync)
+                    .after(crate::sync::sync_control_points),
+            );
+    }
+}
 
 /// On a lattice: after any change of its control points, the lattice is corrected so that
 /// each bound closed mesh encloses its rest volume again (to 1e-4 relative). The points
@@ -49,7 +72,7 @@ pub const ATTRIBUTE_FFD_VOLUME_RATIO: MeshVertexAttribute =
 /// A bound mesh's rest data in lattice space, for the volume step.
 #[derive(Component)]
 pub(crate) struct VolumeRest {
-    layout: LayoutId,
+    layout: Arc<Layout>,
     mesh_to_lattice: Affine3A,
     positions: Vec<Vec3>,
     triangles: Vec<u32>,
@@ -57,8 +80,7 @@ pub(crate) struct VolumeRest {
 }
 
 /// Corrects the lattices whose change asked for it.
-#[allow(clippy::type_complexity)]
-pub(crate) fn keep_volume(
+fn keep_volume(
     mut commands: Commands,
     mut lattices: Query<
         (Entity, &FfdLattice, &mut FfdLatticeState, Option<&Children>),
@@ -87,21 +109,30 @@ pub(crate) fn keep_volume(
             continue;
         };
         pinned.extend_from_slice(&hold.pinned);
-        let layout = state.shape.as_ref().expect("laid out").layout;
+        let layout = state
+            .shape
+            .as_ref()
+            .expect("laid out")
+            .control
+            .layout()
+            .clone();
         // The lattice's closed meshes, in lattice space.
         let mut rests = Vec::new();
         for (mesh_entity, mesh_state, cached) in &bound {
             if mesh_state.lattice != entity {
                 continue;
             }
-            let Some(b) = mesh_state.bound.as_ref().filter(|b| b.layout == layout) else {
+            let Some(b) = mesh_state.placement.as_ref().filter(|p| p.is_for(&layout)) else {
                 continue; // bound in Deform, later this frame
             };
             match cached {
-                Some(c) if c.layout == layout && c.mesh_to_lattice == b.mesh_to_lattice => {
+                Some(c)
+                    if Arc::ptr_eq(&c.layout, &layout)
+                        && c.mesh_to_lattice == b.mesh_to_lattice() =>
+                {
                     rests.push((mesh_entity, None));
                 }
-                _ => match volume_rest(mesh_state, b.mesh_to_lattice, layout, &meshes) {
+                _ => match volume_rest(mesh_state, b.mesh_to_lattice(), &layout, &meshes) {
                     Ok(rest) => rests.push((mesh_entity, Some(rest))),
                     Err(why) => warnings.warn(mesh_entity, Problem::OpenMesh, || why),
                 },
@@ -146,8 +177,8 @@ pub(crate) fn keep_volume(
             continue;
         }
         write_points(&lattice, children, &mut points);
-        if let Some(s) = strength(settings) {
-            let eff = effective(&lattice, lattice.points(), s);
+        if let Some(s) = settings.clamped_strength() {
+            let eff = LatticeShape::effective(&lattice, lattice.points(), s);
             shape.publish(eff, ShapeChange::Other);
         }
         shape.control = lattice;
@@ -159,7 +190,7 @@ pub(crate) fn keep_volume(
 fn volume_rest(
     state: &FfdMeshState,
     mesh_to_lattice: Affine3A,
-    layout: LayoutId,
+    layout: &Arc<Layout>,
     meshes: &Assets<Mesh>,
 ) -> Result<VolumeRest, String> {
     let mesh = meshes
@@ -186,7 +217,7 @@ fn volume_rest(
         .collect();
     let volume = ffd_core::mesh_volume(&positions, &triangles);
     Ok(VolumeRest {
-        layout,
+        layout: layout.clone(),
         mesh_to_lattice,
         positions,
         triangles,

@@ -1,6 +1,9 @@
 //! What a `Binding` really keeps on the heap, measured by a counting global allocator (not
 //! computed from its lengths): at most 48 bytes per point, and what `heap_bytes` reports.
 //! One test in this binary, so no other test allocates meanwhile.
+// A global allocator is an unsafe trait: this test is the one place outside the kernel
+// that needs `unsafe`, each block forwarding to the system allocator.
+#![allow(unsafe_code)]
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicIsize, Ordering};

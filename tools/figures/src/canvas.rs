@@ -3,7 +3,7 @@
 //! and labels, legends and colour bars.
 
 use ab_glyph::{Font, FontRef, PxScale, ScaleFont, point};
-use bevy::math::Vec2;
+use glam::Vec2;
 
 pub type Rgb = [u8; 3];
 

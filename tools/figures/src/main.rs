@@ -1,15 +1,12 @@
 //! Draws the figures of `docs/theory.md` from `ffd_core` itself, so the pictures cannot
-//! drift from the code: `cargo run --example figures` writes `docs/figures/*.png`. The
-//! worked examples live in `figures/scenes.rs`, which `tests/theory.rs` shares.
+//! drift from the code: `cargo run -p ffd_figures` writes `docs/figures/*.png` (run by
+//! `docs/make_figures.sh`). The worked examples live in `scenes.rs`, which
+//! `tests/theory.rs` shares through this crate's library.
 
-#[path = "figures/canvas.rs"]
-mod canvas;
-#[path = "figures/scenes.rs"]
-mod scenes;
-
-use bevy::math::{UVec3, Vec2, Vec3};
-use canvas::{BLACK, Canvas, GREY, PALETTE, Rgb};
 use ffd_core::{AxisBasis, Lattice};
+use ffd_figures::canvas::{BLACK, Canvas, GREY, PALETTE, Rgb};
+use ffd_figures::scenes;
+use glam::{UVec3, Vec2, Vec3};
 
 const TICKS: [f32; 6] = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0];
 const BLUE: Rgb = [31, 119, 180];

@@ -1,10 +1,8 @@
-//! The worked examples of docs/theory.md, shared by the figures (`examples/figures.rs`)
+//! The worked examples of docs/theory.md, shared by the figures (`src/main.rs`)
 //! and the checks of the numbers the guide quotes (`tests/theory.rs`): one source for both.
 
-#![allow(dead_code)] // each user takes what it needs
-
-use bevy::math::{UVec3, Vec3};
 use ffd_core::{AxisBasis, Frame, Lattice};
+use glam::{UVec3, Vec3};
 
 /// The unit cube with `divisions` on every axis and one basis.
 pub fn cube(divisions: u32, basis: AxisBasis) -> Lattice {

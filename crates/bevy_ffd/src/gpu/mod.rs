@@ -49,6 +49,46 @@ pub enum FfdDeformOn {
     Gpu,
 }
 
+/// What a mesh should be deformed on: its own setting, its target's (`root`), its
+/// lattice's.
+pub(crate) fn wanted(
+    modes: &Query<&FfdDeformOn>,
+    mesh: Entity,
+    root: Entity,
+    lattice: Entity,
+) -> FfdDeformOn {
+    [mesh, root, lattice]
+        .into_iter()
+        .find_map(|e| modes.get(e).ok().copied())
+        .unwrap_or_default()
+}
+
+/// Without [`FfdGpuPlugin`] (or without the feature `gpu`), says once per mesh that
+/// asks for [`FfdDeformOn::Gpu`] that it stays on the CPU. Looks only in frames where a
+/// mesh was bound or a setting changed. Added by `FfdCorePlugin` where no GPU plugin is.
+pub(crate) fn report_no_gpu_path(
+    changed: Query<(), Or<(Changed<FfdDeformOn>, Added<crate::FfdMeshState>)>>,
+    meshes: Query<(Entity, &crate::FfdMeshState)>,
+    modes: Query<&FfdDeformOn>,
+    mut warnings: ResMut<crate::warnings::Warnings>,
+) {
+    if changed.is_empty() {
+        return;
+    }
+    for (entity, state) in &meshes {
+        let problem = crate::warnings::Problem::GpuMaterial;
+        if wanted(&modes, entity, state.root(), state.lattice()) == FfdDeformOn::Gpu {
+            warnings.warn(entity, problem, || {
+                "FfdDeformOn::Gpu needs FfdGpuPlugin (feature `gpu`), which this app does \
+                 not have; the mesh is deformed on the CPU"
+                    .into()
+            });
+        } else {
+            warnings.resolve(entity, problem);
+        }
+    }
+}
+
 /// The WGSL functions `ffd_deform(lattice, x) -> FfdPoint` (position and Jacobian) and
 /// `ffd_normal(jacobian, n)` (the cofactor transform), with the `FfdLattice` struct. The
 /// including shader declares `ffd_control: array<vec4<f32>>` as a storage buffer.

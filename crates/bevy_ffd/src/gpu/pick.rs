@@ -11,21 +11,20 @@
 //! A mesh with [`FfdCpuImage`] has its image deformed after every change, rays or not,
 //! for tools that read positions (exports, wireframes, physics).
 //!
-//! Reads: `RayMap`, each GPU mesh's `Aabb`, `GlobalTransform` and uploaded lattice.
-//! Writes: the `SimplifiedMesh` asset and component.
+//! Reads: `RayMap`, each GPU mesh's `Aabb`, `GlobalTransform` and placement (as the
+//! last upload left it). Writes: the `SimplifiedMesh` asset and component, and the
+//! placement's binding (made on the first ray that reaches the mesh).
 
 use bevy::asset::RenderAssetUsages;
 use bevy::camera::primitives::Aabb;
-use bevy::math::Affine3A;
 use bevy::math::bounding::Aabb3d;
 use bevy::mesh::Indices;
 use bevy::picking::backend::ray::RayMap;
 use bevy::picking::mesh_picking::ray_cast::{SimplifiedMesh, ray_aabb_intersection_3d};
 use bevy::prelude::*;
-use ffd_core::Binding;
 
 use super::plugin::GpuTarget;
-use crate::protocol::{FfdMeshState, LayoutId, ShapeVersion};
+use crate::protocol::{FfdMeshState, ShapeVersion};
 use crate::warnings::{Problem, Warnings};
 
 /// On a GPU-deformed mesh: keep its `SimplifiedMesh` (the CPU image ray casts read)
@@ -41,19 +40,23 @@ pub(crate) struct PickMesh {
     /// Main world only: the source's indices and the deformed positions, and the source
     /// it was made from.
     mesh: Option<(Handle<Mesh>, AssetId<Mesh>)>,
-    /// The rest vertices bound to the mesh-space lattice it was made for.
-    binding: Option<(LayoutId, Affine3A, Binding)>,
-    /// The lattice version its positions show.
+    /// The lattice version its positions show (for the mesh's current placement).
     shows: Option<ShapeVersion>,
 }
 
+impl PickMesh {
+    /// The mesh was placed anew in its lattice: the image is behind whatever the version.
+    pub(super) fn placed_anew(&mut self) {
+        self.shows = None;
+    }
+}
+
 /// Deforms the CPU image of every GPU mesh a picking ray reaches, if it is behind.
-#[allow(clippy::type_complexity)]
 pub(crate) fn refresh_pick_meshes(
     rays: Option<Res<RayMap>>,
     mut targets: Query<(
         Entity,
-        &FfdMeshState,
+        &mut FfdMeshState,
         &mut GpuTarget,
         &GlobalTransform,
         &Aabb,
@@ -66,9 +69,9 @@ pub(crate) fn refresh_pick_meshes(
 ) {
     let _timed = clock.start();
     let rays = rays.as_deref().map(|r| &r.map);
-    for (entity, state, mut gpu, transform, aabb, always) in &mut targets {
+    for (entity, mut state, mut gpu, transform, aabb, always) in &mut targets {
         let gpu = &mut *gpu;
-        let (Some(local), Some(version)) = (gpu.local.as_ref(), gpu.uploaded) else {
+        let Some(version) = gpu.uploaded else {
             continue;
         };
         if gpu.pick.shows == Some(version) {
@@ -83,24 +86,6 @@ pub(crate) fn refresh_pick_meshes(
         };
         if !(always || reached()) {
             continue;
-        }
-        let key = (local.layout, local.mesh_to_lattice);
-        let vertices = state.rest.positions.len();
-        if gpu
-            .pick
-            .binding
-            .as_ref()
-            .is_none_or(|(l, m, b)| (*l, *m) != key || b.len() != vertices)
-        {
-            match Binding::new(&local.lattice, &state.rest.positions) {
-                Ok(b) => gpu.pick.binding = Some((key.0, key.1, b)),
-                Err(e) => {
-                    warnings.warn(entity, Problem::BadMesh, || {
-                        format!("cannot bind the picking image of a GPU mesh: {e}")
-                    });
-                    continue;
-                }
-            }
         }
         let source = state.source.id();
         let handle = match &gpu.pick.mesh {
@@ -117,17 +102,25 @@ pub(crate) fn refresh_pick_meshes(
                 h
             }
         };
-        let Some(binding) = gpu.pick.binding.as_ref().map(|(_, _, b)| b) else {
-            continue;
-        };
         let Some(mesh) = meshes.get_mut(&handle) else {
             continue;
         };
+        let state = &mut *state;
+        let Some(placement) = state.placement.as_mut() else {
+            continue;
+        };
+        // The placement's lattice is as the last upload left it: at `version`.
+        let (binding, lattice) = match placement.bound(&state.rest.positions) {
+            Ok(bound) => bound,
+            Err(e) => {
+                warnings.warn(entity, Problem::BadMesh, || {
+                    format!("cannot bind the picking image of a GPU mesh: {e}")
+                });
+                continue;
+            }
+        };
         let mut positions = vec![Vec3::ZERO; binding.len()];
-        if binding
-            .deform_positions(&local.lattice, &mut positions)
-            .is_err()
-        {
+        if binding.deform_positions(lattice, &mut positions).is_err() {
             continue;
         }
         mesh.insert_attribute(

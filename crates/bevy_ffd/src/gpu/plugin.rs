@@ -9,13 +9,11 @@
 
 use bevy::asset::AssetEvent;
 use bevy::camera::primitives::Aabb;
-use bevy::math::Affine3A;
 use bevy::picking::PickingSystems;
 use bevy::prelude::*;
 use bevy::render::RenderApp;
 use bevy::render::renderer::RenderDevice;
 use bevy::render::storage::ShaderStorageBuffer;
-use ffd_core::Lattice;
 
 use super::material::{FfdMaterial, add_shaders};
 use super::pick::{PickMesh, refresh_pick_meshes};
@@ -23,9 +21,8 @@ use super::render::GpuUploads;
 use super::switch::{NewMeshStates, record_new_state, return_on_unbind, switch_devices};
 use super::{FfdDeformOn, GpuLattice};
 use crate::FfdSystems;
-use crate::deform::{mesh_space_lattice, refresh_mesh_lattice};
-use crate::protocol::{FfdLatticeState, FfdMeshState, LayoutId, ShapeVersion};
-use crate::space::Spaces;
+use crate::protocol::{FfdLatticeState, FfdMeshState, ShapeVersion};
+use crate::space::{Placement, Spaces};
 use crate::warnings::{Problem, Warnings};
 
 /// Deforms [`FfdDeformOn::Gpu`] meshes in the vertex shader. Add it beside
@@ -129,9 +126,7 @@ pub(crate) struct GpuTarget {
     pub(super) material: Handle<FfdMaterial>,
     pub(super) lattice_buffer: Handle<ShaderStorageBuffer>,
     pub(super) control_buffer: Handle<ShaderStorageBuffer>,
-    /// The lattice in mesh space, for the layout and place it was made for.
-    pub(super) local: Option<LocalLattice>,
-    /// The lattice version last uploaded.
+    /// The lattice version last uploaded (from the mesh's `FfdMeshState::placement`).
     pub(super) uploaded: Option<ShapeVersion>,
     /// The sizes of the two buffers as the renderer last made them: writes of the same
     /// sizes go into those buffers, others make new ones.
@@ -141,13 +136,6 @@ pub(crate) struct GpuTarget {
     /// in the frame of a new buffer may still bind the old one.)
     pub(super) rebind: bool,
     pub(super) pick: PickMesh,
-}
-
-/// A lattice mapped into a mesh's space.
-pub(super) struct LocalLattice {
-    pub(super) layout: LayoutId,
-    pub(super) mesh_to_lattice: Affine3A,
-    pub(super) lattice: Lattice,
 }
 
 /// Keeps each GPU mesh's material in step with the `StandardMaterial` it was made from.
@@ -181,12 +169,11 @@ fn follow_base_materials(
 
 /// Uploads the lattice of every GPU mesh whose lattice changed or that moved in it, and
 /// bounds the mesh.
-#[allow(clippy::type_complexity, clippy::too_many_arguments)]
 fn upload_lattices(
     mut commands: Commands,
     mut targets: Query<(
         Entity,
-        &FfdMeshState,
+        &mut FfdMeshState,
         &mut GpuTarget,
         Ref<GlobalTransform>,
         Option<&mut Aabb>,
@@ -203,7 +190,7 @@ fn upload_lattices(
     if !uploads.0.is_empty() {
         uploads.0.clear();
     }
-    for (entity, state, mut gpu, transform, aabb) in &mut targets {
+    for (entity, mut state, mut gpu, transform, aabb) in &mut targets {
         let Ok((lattice_state, lattice_transform)) = lattices.get(state.lattice) else {
             continue;
         };
@@ -211,41 +198,42 @@ fn upload_lattices(
             continue;
         };
         let moved = transform.is_changed() || lattice_transform.is_changed();
-        let built = gpu.local.as_ref().map(|l| (l.layout, l.mesh_to_lattice));
-        if let Some(mesh_to_lattice) =
-            spaces.new_placement(built, shape.layout, moved, entity, state.lattice)
-        {
-            match mesh_space_lattice(&shape.effective, mesh_to_lattice) {
-                Ok(lattice) => {
-                    gpu.local = Some(LocalLattice {
-                        layout: shape.layout,
-                        mesh_to_lattice,
-                        lattice,
-                    });
-                    gpu.uploaded = None;
-                    warnings.resolve(entity, Problem::BadTransform);
-                }
-                Err(e) => {
-                    warnings.warn(entity, Problem::BadTransform, || {
-                        format!("cannot place mesh in its lattice: {e}; left as drawn")
-                    });
-                    continue;
-                }
+        let state = &mut *state;
+        match Placement::update(
+            &mut state.placement,
+            shape,
+            moved,
+            &spaces,
+            entity,
+            state.lattice,
+        ) {
+            Ok(false) => {}
+            Ok(true) => {
+                gpu.uploaded = None;
+                gpu.pick.placed_anew();
+                warnings.resolve(entity, Problem::BadTransform);
+            }
+            Err(e) => {
+                warnings.warn(entity, Problem::BadTransform, || {
+                    format!("cannot place mesh in its lattice: {e}; left as drawn")
+                });
+                continue;
             }
         }
         if gpu.uploaded == Some(shape.version) {
             if gpu.rebind {
                 gpu.rebind = false;
-                let _ = materials.get_mut(&gpu.material);
+                mark_changed(&mut materials, &gpu.material);
             }
             continue;
         }
         let gpu = &mut *gpu;
-        let Some(local) = gpu.local.as_mut() else {
+        let Some(placement) = state.placement.as_mut() else {
             continue;
         };
-        refresh_mesh_lattice(&shape.effective, local.mesh_to_lattice, &mut local.lattice);
-        let packed = GpuLattice::new(&local.lattice);
+        placement.refresh(&shape.effective);
+        let local = placement.lattice();
+        let packed = GpuLattice::new(local);
         let control = bytemuck::cast_slice(&packed.control).to_vec();
         let sizes = (packed.uniform.len(), control.len());
         for (handle, bytes) in [
@@ -275,12 +263,10 @@ fn upload_lattices(
             // New buffers: the material is prepared again (and once more in the next
             // frame: see `rebind`).
             gpu.buffer_sizes = sizes;
-            let _ = materials.get_mut(&gpu.material);
+            mark_changed(&mut materials, &gpu.material);
             gpu.rebind = true;
         }
-        let (min, max) = local
-            .lattice
-            .deformed_bounds(state.rest.min, state.rest.max);
+        let (min, max) = local.deformed_bounds(state.rest.min, state.rest.max);
         let bounds = Aabb::from_min_max(min, max);
         match aabb {
             Some(mut aabb) => *aabb = bounds,
@@ -290,4 +276,12 @@ fn upload_lattices(
         }
         gpu.uploaded = Some(shape.version);
     }
+}
+
+/// Marks `material` changed, so that the renderer prepares it again (its bind group then
+/// picks up the storage buffers as they are now) although none of its fields changed:
+/// `Assets::get_mut` alone queues `AssetEvent::Modified`, which is what prepares a
+/// material again.
+fn mark_changed(materials: &mut Assets<FfdMaterial>, material: &Handle<FfdMaterial>) {
+    let _ = materials.get_mut(material);
 }

@@ -13,21 +13,13 @@ use bevy::prelude::*;
 use bevy::render::render_resource::BufferUsages;
 use bevy::render::storage::ShaderStorageBuffer;
 
-use super::FfdDeformOn;
 use super::material::{FfdExtension, FfdMaterial};
 use super::pick::PickMesh;
 use super::plugin::{GpuTarget, NoStorageInVertex};
+use super::{FfdDeformOn, wanted};
 use crate::mesh_io::make_copy;
 use crate::protocol::{FfdMeshState, Shown};
 use crate::warnings::{Problem, Warnings};
-
-/// What a mesh should be deformed on: its own setting, its target's, its lattice's.
-fn wanted(state: &FfdMeshState, entity: Entity, modes: &Query<&FfdDeformOn>) -> FfdDeformOn {
-    [entity, state.root, state.lattice]
-        .into_iter()
-        .find_map(|e| modes.get(e).ok().copied())
-        .unwrap_or_default()
-}
 
 /// Meshes bound since the last switch (recorded by an observer, so that frames without
 /// news look at nothing).
@@ -50,7 +42,6 @@ pub(super) struct SwitchAssets<'w> {
 
 /// Hands meshes whose wanted device changed to the GPU or back to the CPU, and gives a
 /// GPU mesh that got a new `StandardMaterial` that material.
-#[allow(clippy::too_many_arguments)]
 pub(super) fn switch_devices(
     mut commands: Commands,
     mut states: Query<(Entity, &mut FfdMeshState, Option<&mut GpuTarget>)>,
@@ -93,7 +84,7 @@ pub(super) fn switch_devices(
             continue;
         }
         let base = standard.get(entity).ok().map(|m| m.0.clone());
-        let outcome = match (wanted(&state, entity, &modes), gpu, base) {
+        let outcome = match (wanted(&modes, entity, state.root, state.lattice), gpu, base) {
             (FfdDeformOn::Gpu, None, base) => {
                 hand_to_gpu(entity, &mut state, base, &mut assets, &mut commands)
             }
@@ -181,7 +172,6 @@ fn hand_to_gpu(
                 material,
                 lattice_buffer,
                 control_buffer,
-                local: None,
                 uploaded: None,
                 buffer_sizes: (0, 0),
                 rebind: false,

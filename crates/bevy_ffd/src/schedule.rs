@@ -1,0 +1,65 @@
+//! When the plugin's systems run: the public sets every feature plugin schedules
+//! against, and [`FfdReset`], the one event that reaches into all of them.
+//!
+//! See [`protocol`](crate::protocol) for what each set hands to the next.
+
+use bevy::asset::AssetEventSystems;
+use bevy::prelude::*;
+use bevy::transform::TransformSystems;
+
+/// The plugin's system sets, all in `PostUpdate`, chained in this order after transform
+/// propagation (so after animation) and before `AssetEventSystems`, so that a control
+/// point moved in `Update`, or by a clip, reshapes the mesh, its `Aabb`
+/// (`VisibilitySystems::CalculateBounds`) and what is rendered in the same frame. See
+/// [`protocol`](crate::protocol) for what each set hands to the next.
+#[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum FfdSystems {
+    /// Binds and unbinds meshes; gives each its own copy of its mesh asset.
+    Track,
+    /// Reads control-point transforms into the lattices, then keeps the volume of
+    /// [`FfdKeepVolume`](crate::FfdKeepVolume) lattices.
+    Sync,
+    /// Places lattices and spawns or moves their control points (after `Sync`, so that a
+    /// refit or a change of divisions carries this frame's moves along).
+    Layout,
+    /// Steps [`FfdSpring`](crate::FfdSpring)s.
+    Simulate,
+    /// Rewrites the deformed meshes.
+    Deform,
+}
+
+impl FfdSystems {
+    /// Chains the sets in `PostUpdate` as documented on [`FfdSystems`]. Every plugin of
+    /// the crate calls it, so that each works alone (configuring twice is harmless).
+    pub(crate) fn configure(app: &mut App) {
+        app.configure_sets(
+            PostUpdate,
+            (
+                Self::Track,
+                Self::Sync,
+                Self::Layout,
+                Self::Simulate,
+                Self::Deform,
+            )
+                .chain()
+                .after(TransformSystems::Propagate)
+                .before(AssetEventSystems),
+        );
+    }
+}
+
+/// Trigger on a lattice entity to put every control point back at its rest position
+/// (respawning despawned ones); its meshes return exactly to their original shape.
+///
+/// ```
+/// # use bevy::prelude::*;
+/// # use bevy_ffd::FfdReset;
+/// fn reset(mut commands: Commands, lattice: Entity) {
+///     commands.trigger(FfdReset { entity: lattice });
+/// }
+/// ```
+#[derive(EntityEvent, Clone, Copy, Debug)]
+pub struct FfdReset {
+    /// The lattice.
+    pub entity: Entity,
+}
