@@ -169,8 +169,7 @@ pub(crate) fn deform_meshes(
         if dragging
             && over_budget
             && let ShapeChange::OnePoint { index, delta } = shape.change
-        {
-            if add_influence(
+            && add_influence(
                 binding,
                 lattice,
                 index,
@@ -178,13 +177,12 @@ pub(crate) fn deform_meshes(
                 mesh,
             )
             .is_ok()
-            {
-                state.shown = Shown::Positions(shape.version);
-                tally.meshes += 1;
-                tally.incremental += 1;
-                tally.vertices += state.rest.positions.len();
-                continue;
-            }
+        {
+            state.shown = Shown::Positions(shape.version);
+            tally.meshes += 1;
+            tally.incremental += 1;
+            tally.vertices += state.rest.positions.len();
+            continue;
         }
         let t0 = Instant::now();
         set_volume_ratio_attribute(mesh, state.rest.positions.len(), state.writes_ratio);

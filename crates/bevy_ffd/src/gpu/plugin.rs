@@ -32,7 +32,7 @@ use crate::warnings::{Problem, Warnings};
 /// comes back when it returns to the CPU or is unbound); the mesh asset it draws stays
 /// at rest, and a change of the lattice uploads its control points (16 bytes each) and
 /// nothing else. Its `Aabb` is a box around the control points' reach
-/// ([`Lattice::deformed_bounds`]), and ray casts (`MeshRayCast`, `MeshPickingPlugin`)
+/// ([`Lattice::deformed_bounds`](ffd_core::Lattice::deformed_bounds)), and ray casts (`MeshRayCast`, `MeshPickingPlugin`)
 /// hit the deformed surface through a `SimplifiedMesh` the plugin deforms on the CPU
 /// only when a picking ray reaches the mesh's box.
 ///

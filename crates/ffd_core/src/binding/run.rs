@@ -64,6 +64,7 @@ impl Binding {
             // identity), so every index is in bounds and written by exactly one chunk of
             // one task; the rest slices have `len` entries (checked in `deform`). Vec3 is
             // three packed f32s, so sixteen in a row are 48.
+            // SAFETY: as for this chunk's accesses above: indices in bounds, one writer each.
             unsafe {
                 if contiguous {
                     S::store_xyz(
@@ -79,6 +80,7 @@ impl Binding {
                 continue;
             }
             if let Some((rest_n, out_n)) = io.normals {
+                // SAFETY: as for this chunk's accesses above: indices in bounds, one writer each.
                 unsafe {
                     if contiguous {
                         let n = S::load_xyz(&*(rest_n.add(start) as *const [f32; 3 * LANES]));
@@ -95,12 +97,14 @@ impl Binding {
                 let mut t = [[0.0; LANES]; 3];
                 let mut w = [0.0; LANES];
                 for l in 0..LANES {
+                    // SAFETY: as for this chunk's accesses above: indices in bounds, one writer each.
                     let v = unsafe { *rest_t.add(dst[l]) };
                     (t[0][l], t[1][l], t[2][l], w[l]) = (v.x, v.y, v.z, v.w);
                 }
                 let t = kernel::transform_tangents::<S>(&r.jac, &t);
                 for (l, &d) in dst[..count].iter().enumerate() {
                     let v = Vec4::new(t[0][l], t[1][l], t[2][l], w[l]);
+                    // SAFETY: as for this chunk's accesses above: indices in bounds, one writer each.
                     unsafe { out_t.add(d).write(v) };
                 }
             }
@@ -109,9 +113,11 @@ impl Binding {
                 for (l, &d) in dst[..count].iter().enumerate() {
                     let j = kernel::jacobian_of_lane(&jac, l);
                     if let Some(out_d) = io.volume_ratios {
+                        // SAFETY: as for this chunk's accesses above: indices in bounds, one writer each.
                         unsafe { out_d.add(d).write(j.determinant()) };
                     }
                     if let Some(out_j) = io.jacobians {
+                        // SAFETY: as for this chunk's accesses above: indices in bounds, one writer each.
                         unsafe { out_j.add(d).write(j) };
                     }
                 }

@@ -17,7 +17,7 @@ struct Avx2;
 /// Applies an 8-lane intrinsic to both halves of each operand.
 macro_rules! halves {
     ($f:ident $(::<$c:ident>)? ($($a:expr),*)) => {
-        // SAFETY (every use): see the module docs.
+        // SAFETY: runs only under the trampolines, after CPU detection (module docs).
         unsafe { [$f $(::<$c>)? ($($a[0]),*), $f $(::<$c>)? ($($a[1]),*)] }
     };
 }
@@ -28,12 +28,14 @@ impl SumLanes for Avx2 {
     const REGISTERS: usize = 16;
     #[inline(always)]
     fn splat(x: f32) -> Self::V {
+        // SAFETY: runs only under the trampolines, after CPU detection (module docs).
         let v = unsafe { _mm256_set1_ps(x) };
         [v, v]
     }
     #[inline(always)]
     fn load(x: &Lane) -> Self::V {
         let p = x.as_ptr();
+        // SAFETY: after CPU detection only (module docs); the pointers span whole Lanes.
         unsafe { [_mm256_loadu_ps(p), _mm256_loadu_ps(p.add(8))] }
     }
     #[inline(always)]
@@ -88,6 +90,7 @@ impl<const UPPER: bool> SumLanes for Avx2Half<UPPER> {
     const REGISTERS: usize = 16;
     #[inline(always)]
     fn splat(x: f32) -> __m256 {
+        // SAFETY: runs only under the trampolines, after CPU detection (module docs).
         unsafe { _mm256_set1_ps(x) }
     }
     #[inline(always)]
@@ -97,6 +100,7 @@ impl<const UPPER: bool> SumLanes for Avx2Half<UPPER> {
     }
     #[inline(always)]
     fn fma(a: __m256, b: __m256, c: __m256) -> __m256 {
+        // SAFETY: runs only under the trampolines, after CPU detection (module docs).
         unsafe { _mm256_fmadd_ps(a, b, c) }
     }
     type Index = HalfIndex;
@@ -133,6 +137,7 @@ impl Simd for Avx2 {
     fn store(v: Self::V) -> Lane {
         let mut out = [0.0; LANES];
         let p = out.as_mut_ptr();
+        // SAFETY: after CPU detection only (module docs); the pointers span whole Lanes.
         unsafe {
             _mm256_storeu_ps(p, v[0]);
             _mm256_storeu_ps(p.add(8), v[1]);
@@ -159,12 +164,14 @@ impl Simd for Avx2 {
     fn clamp01(a: Self::V) -> Self::V {
         // max then min, as f32::clamp does; a NaN input gives 0 here and NaN there,
         // but bindings hold no NaN.
+        // SAFETY: runs only under the trampolines, after CPU detection (module docs).
         let (zero, one) = unsafe { (_mm256_setzero_ps(), _mm256_set1_ps(1.0)) };
         let low = halves!(_mm256_max_ps(a, [zero; 2]));
         halves!(_mm256_min_ps(low, [one; 2]))
     }
     #[inline(always)]
     fn span_floor(a: Self::V, last: f32) -> Self::V {
+        // SAFETY: runs only under the trampolines, after CPU detection (module docs).
         let last = unsafe { _mm256_set1_ps(last) };
         let f = halves!(_mm256_floor_ps(a));
         halves!(_mm256_min_ps(f, [last; 2]))
@@ -176,12 +183,14 @@ impl Simd for Avx2 {
     #[inline(always)]
     fn not_normalizable(len2: Self::V) -> Self::V {
         // !(len2 > MIN_POSITIVE && len2 < ∞), true for NaN too.
+        // SAFETY: runs only under the trampolines, after CPU detection (module docs).
         let (tiny, inf) = unsafe {
             (
                 _mm256_set1_ps(f32::MIN_POSITIVE),
                 _mm256_set1_ps(f32::INFINITY),
             )
         };
+        // SAFETY: runs only under the trampolines, after CPU detection (module docs).
         let ones = unsafe { _mm256_castsi256_ps(_mm256_set1_epi32(-1)) };
         let big = halves!(_mm256_cmp_ps::<_CMP_GT_OQ>(len2, [tiny; 2]));
         let finite = halves!(_mm256_cmp_ps::<_CMP_LT_OQ>(len2, [inf; 2]));
@@ -194,6 +203,7 @@ impl Simd for Avx2 {
     }
     #[inline(always)]
     fn any_nonzero(a: Self::V) -> bool {
+        // SAFETY: runs only under the trampolines, after CPU detection (module docs).
         unsafe {
             let z = _mm256_setzero_ps();
             let ne = _mm256_or_ps(
@@ -230,24 +240,29 @@ impl SumLanes for Avx512 {
     const REGISTERS: usize = 32;
     #[inline(always)]
     fn splat(x: f32) -> Self::V {
+        // SAFETY: runs only under the trampolines, after CPU detection (module docs).
         unsafe { _mm512_set1_ps(x) }
     }
     #[inline(always)]
     fn load(x: &Lane) -> Self::V {
+        // SAFETY: after CPU detection only (module docs); the pointers span whole Lanes.
         unsafe { _mm512_loadu_ps(x.as_ptr()) }
     }
     #[inline(always)]
     fn fma(a: Self::V, b: Self::V, c: Self::V) -> Self::V {
+        // SAFETY: runs only under the trampolines, after CPU detection (module docs).
         unsafe { _mm512_fmadd_ps(a, b, c) }
     }
     type Index = __m512i;
     #[inline(always)]
     fn index(span: Self::V, plus: u32) -> __m512i {
+        // SAFETY: runs only under the trampolines, after CPU detection (module docs).
         unsafe { _mm512_add_epi32(_mm512_cvttps_epi32(span), _mm512_set1_epi32(plus as i32)) }
     }
     #[inline(always)]
     fn lookup(table: &Lane, idx: __m512i) -> Self::V {
         // One permute across the whole register.
+        // SAFETY: after CPU detection only (module docs); the pointers span whole Lanes.
         unsafe { _mm512_permutexvar_ps(idx, _mm512_loadu_ps(table.as_ptr())) }
     }
 }
@@ -257,31 +272,38 @@ impl Simd for Avx512 {
     #[inline(always)]
     fn store(v: Self::V) -> Lane {
         let mut out = [0.0; LANES];
+        // SAFETY: after CPU detection only (module docs); the pointers span whole Lanes.
         unsafe { _mm512_storeu_ps(out.as_mut_ptr(), v) };
         out
     }
     #[inline(always)]
     fn add(a: Self::V, b: Self::V) -> Self::V {
+        // SAFETY: runs only under the trampolines, after CPU detection (module docs).
         unsafe { _mm512_add_ps(a, b) }
     }
     #[inline(always)]
     fn sub(a: Self::V, b: Self::V) -> Self::V {
+        // SAFETY: runs only under the trampolines, after CPU detection (module docs).
         unsafe { _mm512_sub_ps(a, b) }
     }
     #[inline(always)]
     fn mul(a: Self::V, b: Self::V) -> Self::V {
+        // SAFETY: runs only under the trampolines, after CPU detection (module docs).
         unsafe { _mm512_mul_ps(a, b) }
     }
     #[inline(always)]
     fn div(a: Self::V, b: Self::V) -> Self::V {
+        // SAFETY: runs only under the trampolines, after CPU detection (module docs).
         unsafe { _mm512_div_ps(a, b) }
     }
     #[inline(always)]
     fn clamp01(a: Self::V) -> Self::V {
+        // SAFETY: runs only under the trampolines, after CPU detection (module docs).
         unsafe { _mm512_min_ps(_mm512_max_ps(a, _mm512_setzero_ps()), _mm512_set1_ps(1.0)) }
     }
     #[inline(always)]
     fn span_floor(a: Self::V, last: f32) -> Self::V {
+        // SAFETY: runs only under the trampolines, after CPU detection (module docs).
         unsafe {
             let f = _mm512_roundscale_ps::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(a);
             _mm512_min_ps(f, _mm512_set1_ps(last))
@@ -289,10 +311,12 @@ impl Simd for Avx512 {
     }
     #[inline(always)]
     fn sqrt(a: Self::V) -> Self::V {
+        // SAFETY: runs only under the trampolines, after CPU detection (module docs).
         unsafe { _mm512_sqrt_ps(a) }
     }
     #[inline(always)]
     fn not_normalizable(len2: Self::V) -> Self::V {
+        // SAFETY: runs only under the trampolines, after CPU detection (module docs).
         unsafe {
             let ok = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(len2, _mm512_set1_ps(f32::MIN_POSITIVE))
                 & _mm512_cmp_ps_mask::<_CMP_LT_OQ>(len2, _mm512_set1_ps(f32::INFINITY));
@@ -302,6 +326,7 @@ impl Simd for Avx512 {
     }
     #[inline(always)]
     fn select(mask: Self::V, if_true: Self::V, if_false: Self::V) -> Self::V {
+        // SAFETY: runs only under the trampolines, after CPU detection (module docs).
         unsafe {
             let m = _mm512_castps_si512(mask);
             _mm512_mask_blend_ps(_mm512_test_epi32_mask(m, m), if_false, if_true)
@@ -309,6 +334,7 @@ impl Simd for Avx512 {
     }
     #[inline(always)]
     fn any_nonzero(a: Self::V) -> bool {
+        // SAFETY: runs only under the trampolines, after CPU detection (module docs).
         unsafe { _mm512_cmp_ps_mask::<_CMP_NEQ_UQ>(a, _mm512_setzero_ps()) != 0 }
     }
     #[inline(always)]
@@ -342,6 +368,7 @@ impl Simd for Avx512 {
 /// The register whose lanes 0..8 are `lo` and 8..16 are `hi`.
 #[inline(always)]
 unsafe fn join(lo: __m256, hi: __m256) -> __m512 {
+    // SAFETY: runs only under the trampolines, after CPU detection (module docs).
     unsafe {
         _mm512_castpd_ps(_mm512_insertf64x4::<1>(
             _mm512_castps_pd(_mm512_castps256_ps512(lo)),
@@ -353,6 +380,7 @@ unsafe fn join(lo: __m256, hi: __m256) -> __m512 {
 /// Lanes 8..16 of `x`.
 #[inline(always)]
 unsafe fn upper_half(x: __m512) -> __m256 {
+    // SAFETY: runs only under the trampolines, after CPU detection (module docs).
     unsafe { _mm256_castpd_ps(_mm512_extractf64x4_pd::<1>(_mm512_castps_pd(x))) }
 }
 
@@ -365,6 +393,7 @@ unsafe fn interleave8([x, y, z]: [__m256; 3], out: *mut f32) {
     // Output register r holds interleaved elements 8r..8r+8; element e is component
     // e % 3 of point e / 3. Permute each input so its points land on their slots,
     // then blend the three.
+    // SAFETY: runs only under the trampolines, after CPU detection (module docs).
     unsafe {
         let o0 = _mm256_blend_ps::<0b0010_0100>(
             _mm256_blend_ps::<0b1001_0010>(
@@ -401,6 +430,7 @@ unsafe fn interleave8([x, y, z]: [__m256; 3], out: *mut f32) {
 unsafe fn deinterleave8(src: *const f32) -> [__m256; 3] {
     // Blend the slots of one component out of the three registers, then permute them
     // into order.
+    // SAFETY: after CPU detection only (module docs); the pointers span whole Lanes.
     unsafe {
         let (r0, r1, r2) = (
             _mm256_loadu_ps(src),
