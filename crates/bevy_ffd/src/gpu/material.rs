@@ -64,6 +64,8 @@ impl From<&FfdExtension> for FfdExtensionKey {
 /// `bevy_ffd::deform`: the material's lattice bindings and `ffd.wgsl`.
 pub(crate) const DEFORM_SHADER: Handle<Shader> =
     uuid_handle!("5d1c0a3e-8f7b-4c52-9a61-3f0e2b7d9c14");
+/// `bevy_ffd::mesh_vertex`: the deformed vertex in world space, for both vertex shaders.
+const MESH_VERTEX_SHADER: Handle<Shader> = uuid_handle!("3b8e6f21-7a4d-4c9e-b2f5-61d0c8a7e954");
 const VERTEX_SHADER: Handle<Shader> = uuid_handle!("a4e9d2b7-1c38-4f6a-8e05-7b2c9d1f3a60");
 const PREPASS_SHADER: Handle<Shader> = uuid_handle!("c7f13b58-2d94-4e0a-b6c1-9e8a5f2d4b37");
 
@@ -95,7 +97,7 @@ impl MaterialExtension for FfdExtension {
     }
 }
 
-/// Puts the three shaders into `Assets<Shader>` (the renderer resolves
+/// Puts the four shaders into `Assets<Shader>` (the renderer resolves
 /// `#import bevy_ffd::deform` from there).
 pub(crate) fn add_shaders(shaders: &mut Assets<Shader>) {
     let sources = [
@@ -104,6 +106,13 @@ pub(crate) fn add_shaders(shaders: &mut Assets<Shader>) {
             Shader::from_wgsl(
                 concat!(include_str!("bindings.wgsl"), include_str!("ffd.wgsl")), // = MATERIAL_BINDINGS_WGSL + FFD_WGSL
                 "bevy_ffd/gpu/deform.wgsl",
+            ),
+        ),
+        (
+            &MESH_VERTEX_SHADER,
+            Shader::from_wgsl(
+                include_str!("mesh_vertex.wgsl"),
+                "bevy_ffd/gpu/mesh_vertex.wgsl",
             ),
         ),
         (

@@ -1,6 +1,7 @@
 // The prepass vertex shader of bevy_ffd's StandardMaterial extension (depth, normal and
 // motion-vector prepasses, and shadow maps): Bevy's prepass vertex shader
-// (bevy_pbr/prepass/prepass.wgsl) with the same deformation as vertex.wgsl, so shadows
+// (bevy_pbr/prepass/prepass.wgsl) with the same deformed vertex as vertex.wgsl
+// (bevy_ffd::mesh_vertex), so shadows
 // and depth match the lit surface exactly. Motion vectors see the mesh's motion, not the
 // lattice's (the previous frame's lattice is not kept).
 #import bevy_pbr::{
@@ -8,18 +9,14 @@
     prepass_io::{Vertex, VertexOutput},
     view_transformations::position_world_to_clip,
 }
-#import bevy_ffd::deform::{ffd_deform, ffd_normal, ffd_tangent, ffd_lattice}
+#import bevy_ffd::mesh_vertex::{ffd_world_vertex, ffd_world_normal, ffd_world_tangent}
 
 @vertex
 fn vertex(vertex: Vertex) -> VertexOutput {
     var out: VertexOutput;
-    let world_from_local = mesh_functions::get_world_from_local(vertex.instance_index);
-    let deformed = ffd_deform(ffd_lattice, vertex.position);
+    let v = ffd_world_vertex(vertex.position, vertex.instance_index);
 
-    out.world_position = mesh_functions::mesh_position_local_to_world(
-        world_from_local,
-        vec4<f32>(deformed.position, 1.0)
-    );
+    out.world_position = v.world_position;
     out.position = position_world_to_clip(out.world_position.xyz);
 #ifdef UNCLIPPED_DEPTH_ORTHO_EMULATION
     out.unclipped_depth = out.position.z;
@@ -35,17 +32,10 @@ fn vertex(vertex: Vertex) -> VertexOutput {
 
 #ifdef NORMAL_PREPASS_OR_DEFERRED_PREPASS
 #ifdef VERTEX_NORMALS
-    out.world_normal = mesh_functions::mesh_normal_local_to_world(
-        ffd_normal(deformed.jacobian, vertex.normal),
-        vertex.instance_index
-    );
+    out.world_normal = ffd_world_normal(v, vertex.normal, vertex.instance_index);
 #endif
 #ifdef VERTEX_TANGENTS
-    out.world_tangent = mesh_functions::mesh_tangent_local_to_world(
-        world_from_local,
-        ffd_tangent(deformed.jacobian, vertex.tangent),
-        vertex.instance_index
-    );
+    out.world_tangent = ffd_world_tangent(v, vertex.tangent, vertex.instance_index);
 #endif
 #endif
 
@@ -58,7 +48,7 @@ fn vertex(vertex: Vertex) -> VertexOutput {
         mesh_functions::get_previous_world_from_local(vertex.instance_index);
     out.previous_world_position = mesh_functions::mesh_position_local_to_world(
         previous_world_from_local,
-        vec4<f32>(deformed.position, 1.0)
+        vec4<f32>(v.local_position, 1.0)
     );
 #endif
 
@@ -68,7 +58,7 @@ fn vertex(vertex: Vertex) -> VertexOutput {
 
 #ifdef VISIBILITY_RANGE_DITHER
     out.visibility_range_dither = mesh_functions::get_visibility_range_dither_level(
-        vertex.instance_index, world_from_local[3]);
+        vertex.instance_index, v.world_from_local[3]);
 #endif
 
     return out;
