@@ -57,6 +57,7 @@ impl Placement {
         if same_layout && placement.as_ref().map(|p| p.mesh_to_lattice) == Some(mesh_to_lattice) {
             return Ok(false);
         }
+        // Dropped first, so that an error below (`?`) leaves none: the next call retries.
         *placement = None;
         *placement = Some(Self {
             lattice: mesh_space_lattice(&shape.effective, mesh_to_lattice)?,
