@@ -98,3 +98,39 @@ pub(crate) fn write_points(
         }
     }
 }
+
+/// Spawns the points `indices` of `lattice` at their positions in `shape` (rest, or as
+/// laid out), as children of `lattice` — when the command is applied, and only if the
+/// lattice is still a lattice then: a user system may despawn it in the same frame, and
+/// points spawned under a despawned parent would be orphans forever.
+pub(crate) fn spawn_points(
+    commands: &mut Commands,
+    lattice: Entity,
+    shape: &ffd_core::Lattice,
+    indices: impl IntoIterator<Item = usize>,
+) {
+    let points: Vec<(UVec3, Vec3, f32)> = indices
+        .into_iter()
+        .map(|i| {
+            let w = shape.weights().map_or(1.0, |w| w[i]);
+            (shape.ijk_of(i), shape.points()[i], w)
+        })
+        .collect();
+    if points.is_empty() {
+        return;
+    }
+    commands.queue(move |world: &mut World| {
+        if world.get::<crate::FfdLattice>(lattice).is_none() {
+            return;
+        }
+        for (index, position, weight) in points {
+            world.spawn((
+                FfdControlPoint::name(index),
+                FfdControlPoint { index },
+                Transform::from_translation(position),
+                FfdWeight(weight),
+                ChildOf(lattice),
+            ));
+        }
+    });
+}

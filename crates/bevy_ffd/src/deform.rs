@@ -20,9 +20,9 @@ use bevy::prelude::*;
 
 use crate::FfdVolumeRatio;
 use crate::mesh_io::{add_influence, make_copy, set_volume_ratio_attribute, write_full};
+use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, FullCost, LatticeShape, ShapeChange, Shown};
 use crate::space::{Placement, Spaces};
-use crate::warnings::{Problem, Warnings};
 
 /// Settings of the deformation, changeable at run time.
 #[derive(Resource, Reflect, Clone, Debug, PartialEq)]
@@ -95,7 +95,7 @@ pub(crate) fn deform_meshes(
     spaces: Spaces,
     meshes: Option<ResMut<Assets<Mesh>>>,
     settings: Res<FfdSettings>,
-    mut warnings: ResMut<Warnings>,
+    mut problems: ResMut<FfdProblems>,
     mut stats: ResMut<FfdStats>,
     mut diagnostics: Diagnostics,
     mut clock: ResMut<crate::clock::Clock>,
@@ -118,7 +118,7 @@ pub(crate) fn deform_meshes(
             continue;
         };
         let moved = transform.is_changed() || lattice_transform.is_changed();
-        if !place(entity, &mut state, shape, moved, &spaces, &mut warnings) {
+        if !place(entity, &mut state, shape, moved, &spaces, &mut problems) {
             continue;
         }
         let wants_ratio = wants_ratio || ratio_roots.contains(state.root);
@@ -136,7 +136,7 @@ pub(crate) fn deform_meshes(
                 &mut state,
                 &mut meshes,
                 &mut commands,
-                &mut warnings,
+                &mut problems,
             )
         {
             continue;
@@ -150,11 +150,12 @@ pub(crate) fn deform_meshes(
         // Lattice-space displacements seen from mesh space.
         let to_mesh = placement.mesh_to_lattice().inverse();
         let (binding, lattice) = match placement.bound(&state.rest.positions) {
-            Ok(bound) => bound,
+            Ok(bound) => {
+                problems.clear(entity, ProblemKind::Unbindable);
+                bound
+            }
             Err(e) => {
-                warnings.warn(entity, Problem::BadMesh, || {
-                    format!("cannot bind the mesh to its lattice: {e}; mesh left as it is")
-                });
+                problems.raise(entity, Problem::Unbindable(e.clone()));
                 continue;
             }
         };
@@ -185,8 +186,10 @@ pub(crate) fn deform_meshes(
             continue;
         }
         let t0 = Instant::now();
-        set_volume_ratio_attribute(mesh, state.rest.positions.len(), state.writes_ratio);
-        match write_full(binding, lattice, &state.rest, mesh) {
+        let written =
+            set_volume_ratio_attribute(mesh, state.rest.positions.len(), state.writes_ratio)
+                .and_then(|()| write_full(binding, lattice, &state.rest, mesh));
+        match written {
             Ok(folded) => {
                 if let Some(folded) = folded {
                     state.folded = folded;
@@ -200,12 +203,13 @@ pub(crate) fn deform_meshes(
                 state.shown = Shown::Exact(shape.version);
                 tally.meshes += 1;
                 tally.vertices += state.rest.positions.len();
-                warnings.resolve(entity, Problem::BadMesh);
+                problems.clear(entity, ProblemKind::CopyUnwritable);
+                problems.clear(entity, ProblemKind::DeformFailed);
             }
-            Err(e) => warnings.warn(entity, Problem::BadMesh, || e),
+            Err(problem) => problems.raise(entity, problem),
         }
     }
-    report_folds(&mut folds, &mut warnings);
+    report_folds(&mut folds, &mut problems);
     if stats.meshes_bound != bound_count {
         stats.meshes_bound = bound_count;
     }
@@ -222,18 +226,14 @@ pub(crate) fn deform_meshes(
 }
 
 /// Warns once per lattice while one of its meshes is folded (det J ≤ 0).
-fn report_folds(folds: &mut Vec<(Entity, bool)>, warnings: &mut Warnings) {
+fn report_folds(folds: &mut Vec<(Entity, bool)>, problems: &mut FfdProblems) {
     folds.sort_unstable_by_key(|(lattice, folded)| (*lattice, !*folded));
     folds.dedup_by_key(|(lattice, _)| *lattice); // keeps a fold where there is one
     for &(lattice, folded) in folds.iter() {
         if folded {
-            warnings.warn(lattice, Problem::Folded, || {
-                "a mesh folded through itself (det J ≤ 0 at some vertices): the lattice \
-                 crosses over itself"
-                    .into()
-            });
+            problems.raise(lattice, Problem::Folded);
         } else {
-            warnings.resolve(lattice, Problem::Folded);
+            problems.clear(lattice, ProblemKind::Folded);
         }
     }
 }
@@ -246,7 +246,7 @@ fn place(
     shape: &LatticeShape,
     moved: bool,
     spaces: &Spaces,
-    warnings: &mut Warnings,
+    problems: &mut FfdProblems,
 ) -> bool {
     match Placement::update(
         &mut state.placement,
@@ -259,13 +259,11 @@ fn place(
         Ok(false) => true,
         Ok(true) => {
             state.shown = Shown::Stale;
-            warnings.resolve(entity, Problem::BadTransform);
+            problems.clear(entity, ProblemKind::BadPlacement);
             true
         }
         Err(e) => {
-            warnings.warn(entity, Problem::BadTransform, || {
-                format!("cannot place the mesh in its lattice: {e}; mesh left as it is")
-            });
+            problems.raise(entity, Problem::BadPlacement(e));
             false
         }
     }
@@ -277,20 +275,16 @@ fn recreate_copy(
     state: &mut FfdMeshState,
     meshes: &mut Assets<Mesh>,
     commands: &mut Commands,
-    warnings: &mut Warnings,
+    problems: &mut FfdProblems,
 ) -> bool {
     let Some(source) = meshes.get(&state.source) else {
-        warnings.warn(entity, Problem::CopyLost, || {
-            "the deformed copy and the source mesh were both removed from Assets<Mesh>; \
-             nothing to deform"
-                .into()
-        });
+        problems.raise(entity, Problem::CopyLost);
         return false;
     };
     let copy = meshes.add(make_copy(source));
     commands.entity(entity).try_insert(Mesh3d(copy.clone()));
     state.copy = copy;
     state.shown = Shown::Stale;
-    warnings.resolve(entity, Problem::CopyLost);
+    problems.clear(entity, ProblemKind::CopyLost);
     true
 }

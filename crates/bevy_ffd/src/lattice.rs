@@ -20,7 +20,9 @@ use crate::protocol::FfdLatticeState;
 /// least-squares fit.
 #[derive(Component, Reflect, Clone, Debug, PartialEq)]
 #[reflect(Component, Default, Debug, Clone)]
-#[require(Transform, FfdLatticeState)]
+// `Visibility`: its children (control-point markers, meshes it carries) are visible
+// things, and Bevy warns (B0004) about a visible child of a parent without visibility.
+#[require(Transform, Visibility, FfdLatticeState)]
 pub struct FfdLattice {
     /// Divisions (l, m, n) along s, t, u: l+1 control points along s, and so on.
     /// Each must be 1..=64 ([`ffd_core::MAX_DIVISIONS`]).

@@ -11,8 +11,9 @@
 use bevy::prelude::*;
 use ffd_core::{AxisBasis, Frame, Lattice};
 
+use crate::control_point::spawn_points;
+use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape, ShapeChange};
-use crate::warnings::{Problem, Warnings};
 use crate::{FfdControlPoint, FfdFrame, FfdLattice, FfdWeight};
 
 /// The cube [−½, ½]³ of the lattice entity's space.
@@ -84,7 +85,7 @@ pub(crate) fn layout_lattices(
     mut lattices: Query<LatticeEntity, NeedsLook>,
     meshes: Query<(&FfdMeshState, &GlobalTransform)>,
     mut points: Query<(&FfdControlPoint, &mut Transform, &mut FfdWeight)>,
-    mut warnings: ResMut<Warnings>,
+    mut problems: ResMut<FfdProblems>,
     mut clock: ResMut<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
@@ -99,12 +100,10 @@ pub(crate) fn layout_lattices(
             continue;
         }
         let Some(strength) = settings.clamped_strength() else {
-            warnings.warn(entity, Problem::BadStrength, || {
-                "FfdLattice::strength is NaN; the meshes keep their last shape".into()
-            });
+            problems.raise(entity, Problem::NanStrength);
             continue;
         };
-        warnings.resolve(entity, Problem::BadStrength);
+        problems.clear(entity, ProblemKind::NanStrength);
         let frame = match desired_frame(
             entity,
             &settings,
@@ -114,9 +113,7 @@ pub(crate) fn layout_lattices(
         ) {
             Ok(f) => f,
             Err(e) => {
-                warnings.warn(entity, Problem::BadLattice, || {
-                    format!("{e}; lattice not updated")
-                });
+                problems.raise(entity, Problem::BadLattice(e));
                 continue;
             }
         };
@@ -132,21 +129,19 @@ pub(crate) fn layout_lattices(
             shape.control.set_outside_policy(outside);
             let eff = LatticeShape::effective(&shape.control, shape.control.points(), strength);
             shape.publish(eff, ShapeChange::Other);
-            warnings.resolve(entity, Problem::BadLattice);
+            problems.clear(entity, ProblemKind::BadLattice);
             continue;
         }
         let old = state.shape.as_ref().map(|s| &s.control);
         let mut new = match relayout(old, frame, settings.divisions, bases) {
             Ok(l) => l,
             Err(e) => {
-                warnings.warn(entity, Problem::BadLattice, || {
-                    format!("{e}; lattice not updated")
-                });
+                problems.raise(entity, Problem::BadLattice(e));
                 continue;
             }
         };
         new.set_outside_policy(outside);
-        warnings.resolve(entity, Problem::BadLattice);
+        problems.clear(entity, ProblemKind::BadLattice);
 
         // The lattice's control-point children, and their flat indices in the new grid.
         let all: Vec<(Entity, Option<usize>)> = children
@@ -164,15 +159,40 @@ pub(crate) fn layout_lattices(
             covered[*i] = true;
         }
         let complete = all.len() == new.point_count() && covered.iter().all(|c| *c);
-        if first && complete {
-            // Points that came with the lattice (a loaded scene, or spawned by the user):
-            // they say where the control points are.
+        if first && !all.is_empty() {
+            // Points that came with the lattice (a loaded scene, or spawned by the user)
+            // say where the control points are. Keep every valid one; spawn the missing
+            // at rest, despawn duplicates and points out of range.
             let mut weights = vec![1.0; new.point_count()];
-            for &(c, i) in &existing {
-                let (_, t, w) = points.get(c).expect("found above");
-                new.points_mut()[i] = t.translation;
-                weights[i] = w.0;
+            let mut seen = vec![false; new.point_count()];
+            let (mut duplicates, mut strays) = (0, 0);
+            for &(c, i) in &all {
+                match i {
+                    Some(i) if !seen[i] => {
+                        seen[i] = true;
+                        let (_, t, w) = points.get(c).expect("found above");
+                        new.points_mut()[i] = t.translation;
+                        weights[i] = w.0;
+                        continue;
+                    }
+                    Some(_) => duplicates += 1,
+                    None => strays += 1,
+                }
+                commands.entity(c).try_despawn();
             }
+            let missing: Vec<usize> = (0..new.point_count()).filter(|i| !seen[*i]).collect();
+            if duplicates + strays + missing.len() > 0 {
+                problems.raise(
+                    entity,
+                    Problem::RepairedControlPoints {
+                        respawned: missing.len(),
+                        duplicates,
+                        strays,
+                    },
+                );
+            }
+            // `new` is still at rest where no point came.
+            spawn_points(&mut commands, entity, &new, missing);
             let rational = weights.iter().any(|w| *w != 1.0);
             if new.set_weights(rational.then_some(weights)).is_err() || new.validate().is_err() {
                 // Sync reports bad points; start from rest.
@@ -190,16 +210,7 @@ pub(crate) fn layout_lattices(
             for &(c, _) in &all {
                 commands.entity(c).try_despawn();
             }
-            for i in 0..new.point_count() {
-                let index = new.ijk_of(i);
-                commands.spawn((
-                    FfdControlPoint::name(index),
-                    FfdControlPoint { index },
-                    Transform::from_translation(new.points()[i]),
-                    FfdWeight(new.weights().map_or(1.0, |ws| ws[i])),
-                    ChildOf(entity),
-                ));
-            }
+            spawn_points(&mut commands, entity, &new, 0..new.point_count());
         }
         state.layouts += 1;
         let version = state.shape.as_ref().map(|s| s.version).unwrap_or_default();

@@ -80,6 +80,7 @@ mod manipulate;
 mod mesh_io;
 mod plugin;
 mod pose;
+pub mod problem;
 pub mod protocol;
 pub mod schedule;
 mod space;
@@ -91,7 +92,6 @@ mod target;
 pub mod testing;
 mod track;
 mod volume;
-mod warnings;
 
 pub use clock::FfdCpuTime;
 pub use control_point::{FfdControlPoint, FfdWeight};
@@ -105,7 +105,8 @@ pub use gpu::{FfdCpuImage, FfdGpuPlugin, FfdGpuSystems, FfdMaterial};
 pub use lattice::{FfdBasis, FfdFrame, FfdLattice, FfdOutside};
 pub use manipulate::{FfdDragSurface, FfdHandle, FfdPinned, FfdSurfaceDragPlugin};
 pub use plugin::{FfdCorePlugin, FfdPlugin, FfdPlugins};
-pub use pose::{FfdApplyPose, FfdPose, FfdPoseLoader, FfdPosePlugin, PoseMismatch};
+pub use pose::{FfdApplyPose, FfdPose, FfdPoseLoader, FfdPosePlugin, PoseError};
+pub use problem::{FfdProblem, FfdProblemCleared, FfdProblems, Problem, ProblemKind};
 pub use protocol::{FfdLatticeState, FfdMeshState};
 pub use schedule::{FfdReset, FfdSystems};
 pub use spring::{FfdSpring, FfdSpringPlugin};
@@ -117,7 +118,8 @@ pub mod prelude {
     pub use crate::{
         FfdApplyPose, FfdBasis, FfdControlPoint, FfdDeformOn, FfdDragSurface, FfdFrame, FfdHandle,
         FfdKeepVolume, FfdLattice, FfdLatticeState, FfdOutside, FfdPinned, FfdPlugin, FfdPlugins,
-        FfdPose, FfdReset, FfdSpring, FfdSystems, FfdTarget, FfdVolumeRatio, FfdWeight,
+        FfdPose, FfdProblem, FfdProblemCleared, FfdProblems, FfdReset, FfdSpring, FfdSystems,
+        FfdTarget, FfdVolumeRatio, FfdWeight,
     };
     #[cfg(feature = "gpu")]
     pub use crate::{FfdCpuImage, FfdGpuPlugin, FfdMaterial};

@@ -10,8 +10,8 @@
 use bevy::prelude::*;
 
 use crate::control_point::{PointQuery, current_control, write_points};
+use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, Hold};
-use crate::warnings::{Problem, Warnings};
 use crate::{FfdKeepVolume, FfdLattice};
 
 /// [`FfdDragSurface`]. Needs [`FfdCorePlugin`](crate::FfdCorePlugin).
@@ -78,7 +78,7 @@ fn drag_surface(
         Has<FfdKeepVolume>,
     )>,
     mut points: PointQuery,
-    mut warnings: ResMut<Warnings>,
+    mut problems: ResMut<FfdProblems>,
 ) {
     let entity = event.event_target();
     let Ok((settings, mut state, global, children, keep_volume)) = lattices.get_mut(entity) else {
@@ -90,9 +90,7 @@ fn drag_surface(
     pinned.extend_from_slice(&event.pinned);
     let strength = settings.clamped_strength().unwrap_or(0.0);
     if strength == 0.0 {
-        warnings.warn(entity, Problem::BadDrag, || {
-            "surface drag on a lattice with strength 0 (or NaN): it cannot move the mesh".into()
-        });
+        problems.raise(entity, Problem::DragWithoutStrength);
         return;
     }
     // World → lattice space. With strength s the mesh shows X_rest + s·(X − X_rest), so the
@@ -111,12 +109,11 @@ fn drag_surface(
         })
         .collect();
     if let Err(e) = lattice.drag_points(&handles, &pinned) {
-        warnings.warn(entity, Problem::BadDrag, || {
-            format!("surface drag refused: {e}; control points left as they are")
-        });
+        problems.raise(entity, Problem::DragFailed(e));
         return;
     }
-    warnings.resolve(entity, Problem::BadDrag);
+    problems.clear(entity, ProblemKind::DragWithoutStrength);
+    problems.clear(entity, ProblemKind::DragFailed);
     write_points(&lattice, children, &mut points);
     if keep_volume {
         state.hold = Some(Hold {

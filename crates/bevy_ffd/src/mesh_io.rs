@@ -6,58 +6,39 @@ use bevy::prelude::*;
 use ffd_core::{Binding, DeformTargets, FfdError, Lattice};
 
 use crate::ATTRIBUTE_FFD_VOLUME_RATIO;
+use crate::problem::Problem;
 use crate::protocol::RestMesh;
-use crate::warnings::Problem;
 
-/// A mesh that cannot be deformed: why, as a problem kind and a message.
-pub(crate) type Refusal = (Problem, String);
-
-/// What [`read_rest`] found: the rest data, and a note about attributes it will leave
-/// alone.
+/// What [`read_rest`] found: the rest data, and the attributes it will leave alone
+/// ([`Problem::SkippedAttributes`]).
 pub(crate) struct ReadRest {
     pub(crate) rest: RestMesh,
-    pub(crate) skipped: Option<String>,
+    pub(crate) skipped: Option<Problem>,
 }
 
 /// Reads the rest data of a mesh: Float32x3 positions (required, finite), and Float32x3
 /// normals and Float32x4 tangents where present in those formats.
-pub(crate) fn read_rest(mesh: &Mesh) -> Result<ReadRest, Refusal> {
+pub(crate) fn read_rest(mesh: &Mesh) -> Result<ReadRest, Problem> {
     let positions: Vec<Vec3> = match mesh.try_attribute(Mesh::ATTRIBUTE_POSITION) {
         Ok(VertexAttributeValues::Float32x3(p)) => p.iter().map(|p| Vec3::from(*p)).collect(),
         Ok(other) => {
-            return Err((
-                Problem::BadMesh,
-                format!(
-                    "mesh positions are {}, not Float32x3; mesh left as it is",
-                    other.enum_variant_name()
-                ),
-            ));
+            return Err(Problem::BadPositions {
+                found: Some(other.enum_variant_name()),
+            });
         }
-        Err(e) => {
-            return Err((
-                Problem::BadMesh,
-                format!("mesh has no readable positions ({e}); mesh left as it is"),
-            ));
-        }
+        Err(_) => return Err(Problem::BadPositions { found: None }),
     };
-    if let Some(i) = positions.iter().position(|p| !p.is_finite()) {
-        return Err((
-            Problem::NonFiniteVertex,
-            format!("mesh vertex {i} is NaN or infinite; mesh left as it is"),
-        ));
+    if let Some(index) = positions.iter().position(|p| !p.is_finite()) {
+        return Err(Problem::NonFiniteVertex { index });
     }
     let n = positions.len();
-    let mut skipped = Vec::new();
+    let (mut skipped_normals, mut skipped_tangents) = (None, None);
     let normals = match mesh.try_attribute(Mesh::ATTRIBUTE_NORMAL) {
         Ok(VertexAttributeValues::Float32x3(v)) if v.len() == n => {
             Some(v.iter().map(|v| Vec3::from(*v)).collect())
         }
         Ok(other) => {
-            skipped.push(format!(
-                "normals ({} × {})",
-                other.enum_variant_name(),
-                other.len()
-            ));
+            skipped_normals = Some(other.enum_variant_name());
             None
         }
         Err(_) => None,
@@ -67,11 +48,7 @@ pub(crate) fn read_rest(mesh: &Mesh) -> Result<ReadRest, Refusal> {
             Some(v.iter().map(|v| Vec4::from(*v)).collect())
         }
         Ok(other) => {
-            skipped.push(format!(
-                "tangents ({} × {})",
-                other.enum_variant_name(),
-                other.len()
-            ));
+            skipped_tangents = Some(other.enum_variant_name());
             None
         }
         Err(_) => None,
@@ -81,13 +58,12 @@ pub(crate) fn read_rest(mesh: &Mesh) -> Result<ReadRest, Refusal> {
         .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
             (lo.min(*p), hi.max(*p))
         });
-    let skipped = (!skipped.is_empty()).then(|| {
-        format!(
-            "{} are not in the format the plugin deforms (normals Float32x3, tangents \
-             Float32x4, one per vertex); they are left as they are, positions deform",
-            skipped.join(" and ")
-        )
-    });
+    let skipped = (skipped_normals.is_some() || skipped_tangents.is_some()).then_some(
+        Problem::SkippedAttributes {
+            normals: skipped_normals,
+            tangents: skipped_tangents,
+        },
+    );
     Ok(ReadRest {
         rest: RestMesh {
             positions,
@@ -153,14 +129,24 @@ fn buffers(mesh: &mut Mesh, n: usize) -> Buffers<'_> {
 }
 
 /// Adds or removes the det(J) attribute so that the copy has it exactly when `wanted`
-/// (filled with 1, the rest value, until the next full write).
-pub(crate) fn set_volume_ratio_attribute(mesh: &mut Mesh, n: usize, wanted: bool) {
-    let has = mesh.contains_attribute(ATTRIBUTE_FFD_VOLUME_RATIO);
+/// (filled with 1, the rest value, until the next full write). Fallible accessors only:
+/// a copy whose data the renderer has taken is refused, not a panic.
+pub(crate) fn set_volume_ratio_attribute(
+    mesh: &mut Mesh,
+    n: usize,
+    wanted: bool,
+) -> Result<(), Problem> {
+    let has = mesh
+        .try_contains_attribute(ATTRIBUTE_FFD_VOLUME_RATIO)
+        .map_err(|_| Problem::CopyUnwritable)?;
     if wanted && !has {
-        mesh.insert_attribute(ATTRIBUTE_FFD_VOLUME_RATIO, vec![1.0f32; n]);
+        mesh.try_insert_attribute(ATTRIBUTE_FFD_VOLUME_RATIO, vec![1.0f32; n])
+            .map_err(|_| Problem::CopyUnwritable)?;
     } else if !wanted && has {
-        mesh.remove_attribute(ATTRIBUTE_FFD_VOLUME_RATIO);
+        mesh.try_remove_attribute(ATTRIBUTE_FFD_VOLUME_RATIO)
+            .map_err(|_| Problem::CopyUnwritable)?;
     }
+    Ok(())
 }
 
 /// Deforms positions, and normals, tangents and det(J) where the copy has them, straight
@@ -171,11 +157,11 @@ pub(crate) fn write_full(
     lattice: &Lattice,
     rest: &RestMesh,
     mesh: &mut Mesh,
-) -> Result<Option<bool>, String> {
+) -> Result<Option<bool>, Problem> {
     let b = buffers(mesh, rest.positions.len());
     let mut ratios = b.ratios;
     let Some(positions) = b.positions else {
-        return Err("the deformed copy lost its positions; mesh left as it is".into());
+        return Err(Problem::CopyUnwritable);
     };
     let normals = rest.normals.as_deref().zip(
         b.normals
@@ -196,7 +182,7 @@ pub(crate) fn write_full(
                 jacobians: None,
             },
         )
-        .map_err(|e| format!("{e}; mesh keeps its last shape"))?;
+        .map_err(Problem::DeformFailed)?;
     Ok(ratios.map(|r| r.iter().any(|d| *d <= 0.0)))
 }
 

@@ -9,8 +9,8 @@ use bevy::prelude::*;
 use crate::schedule::FfdSystems;
 use crate::{
     FfdBasis, FfdControlPoint, FfdCpuTime, FfdDeformOn, FfdFrame, FfdLattice, FfdOutside,
-    FfdSettings, FfdStats, FfdTarget, FfdTargets, FfdWeight, clock, deform, layout, sync, track,
-    warnings,
+    FfdSettings, FfdStats, FfdTarget, FfdTargets, FfdWeight, clock, deform, layout, problem, sync,
+    track,
 };
 
 /// Every plugin of the crate, to add instead of [`FfdPlugin`] when a game wants to
@@ -94,7 +94,7 @@ pub struct FfdCorePlugin {
 impl Plugin for FfdCorePlugin {
     fn build(&self, app: &mut App) {
         FfdSystems::configure(app);
-        app.init_resource::<warnings::Warnings>()
+        app.init_resource::<problem::FfdProblems>()
             .init_resource::<track::Pending>()
             .init_resource::<track::Reparented>()
             .init_resource::<FfdStats>()
@@ -116,10 +116,11 @@ impl Plugin for FfdCorePlugin {
             .register_diagnostic(Diagnostic::new(FfdPlugin::DEFORM_TIME).with_suffix("ms"))
             .add_message::<AssetEvent<Mesh>>()
             .add_systems(First, clock::publish)
+            .add_systems(Last, problem::announce)
             .add_systems(
                 PostUpdate,
                 (
-                    (track::track_targets, warnings::forget_despawned)
+                    (track::track_targets, problem::forget_despawned)
                         .chain()
                         .in_set(FfdSystems::Track),
                     sync::sync_control_points.in_set(FfdSystems::Sync),
@@ -128,6 +129,7 @@ impl Plugin for FfdCorePlugin {
                 ),
             )
             .add_observer(track::unbind_on_replace)
+            .add_observer(track::unbind_on_lattice_removal)
             .add_observer(track::record_reparenting)
             .add_observer(track::record_orphaning)
             .add_observer(sync::reset_lattice);

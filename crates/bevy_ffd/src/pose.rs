@@ -6,6 +6,7 @@ use bevy::prelude::*;
 use ffd_core::Lattice;
 use serde::{Deserialize, Serialize};
 
+use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::FfdLatticeState;
 use crate::{FfdControlPoint, FfdWeight};
 
@@ -16,8 +17,14 @@ pub struct FfdPosePlugin;
 impl Plugin for FfdPosePlugin {
     fn build(&self, app: &mut App) {
         app.register_type::<FfdPose>().add_observer(apply_pose);
-        // Pose files need the asset server (absent in the most minimal apps).
-        if app.world().contains_resource::<AssetServer>() {
+    }
+
+    /// Pose files need the asset server (absent in the most minimal apps). Looked for
+    /// here, not in `build`, so that the plugin may come before `DefaultPlugins`.
+    fn finish(&self, app: &mut App) {
+        if app.world().contains_resource::<AssetServer>()
+            && !app.world().contains_resource::<Assets<FfdPose>>()
+        {
             app.init_asset::<FfdPose>()
                 .init_asset_loader::<FfdPoseLoader>();
         }
@@ -44,26 +51,72 @@ pub struct FfdPose {
     pub weights: Option<Vec<f32>>,
 }
 
-/// Why a pose does not fit a lattice.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct PoseMismatch {
-    /// The pose's divisions.
-    pub pose: UVec3,
-    /// The lattice's divisions.
-    pub lattice: UVec3,
+/// Why a pose was refused: it does not fit the lattice, or it has values no lattice
+/// takes. A refused pose changes nothing.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PoseError {
+    /// The pose was made for other divisions.
+    Divisions {
+        /// The pose's divisions.
+        pose: UVec3,
+        /// The lattice's divisions.
+        lattice: UVec3,
+    },
+    /// The divisions match but the number of offsets does not.
+    OffsetCount {
+        /// Offsets in the pose.
+        found: usize,
+        /// Control points of the lattice.
+        expected: usize,
+    },
+    /// The pose has weights, but not one per control point.
+    WeightCount {
+        /// Weights in the pose.
+        found: usize,
+        /// Control points of the lattice.
+        expected: usize,
+    },
+    /// An offset is NaN or infinite.
+    NonFiniteOffset {
+        /// Its flat index.
+        index: usize,
+    },
+    /// A weight is NaN, infinite, zero or negative.
+    BadWeight {
+        /// Its flat index.
+        index: usize,
+        /// The weight.
+        weight: f32,
+    },
 }
 
-impl std::fmt::Display for PoseMismatch {
+impl std::fmt::Display for PoseError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "a pose for divisions {} does not fit a lattice with divisions {}",
-            self.pose, self.lattice
-        )
+        match self {
+            Self::Divisions { pose, lattice } => write!(
+                f,
+                "a pose for divisions {pose} does not fit a lattice with divisions {lattice}"
+            ),
+            Self::OffsetCount { found, expected } => write!(
+                f,
+                "the pose has {found} offsets, the lattice {expected} control points"
+            ),
+            Self::WeightCount { found, expected } => write!(
+                f,
+                "the pose has {found} weights, the lattice {expected} control points"
+            ),
+            Self::NonFiniteOffset { index } => {
+                write!(f, "the pose's offset {index} is NaN or infinite")
+            }
+            Self::BadWeight { index, weight } => write!(
+                f,
+                "the pose's weight {index} is {weight}; weights must be finite and > 0"
+            ),
+        }
     }
 }
 
-impl std::error::Error for PoseMismatch {}
+impl std::error::Error for PoseError {}
 
 impl FfdPose {
     /// The pose of `lattice` (for example [`FfdLatticeState::control_lattice`]).
@@ -91,16 +144,58 @@ impl FfdPose {
         }
     }
 
-    /// Control-point positions (in the lattice entity's space) that put `lattice` in this
-    /// pose, by flat index.
-    pub fn positions(&self, lattice: &Lattice) -> Result<Vec<Vec3>, PoseMismatch> {
-        let d = lattice.divisions();
-        if UVec3::from_array(self.divisions) != d || self.offsets.len() != lattice.point_count() {
-            return Err(PoseMismatch {
-                pose: UVec3::from_array(self.divisions),
-                lattice: d,
+    /// Checks the whole pose against a lattice of `divisions`: the counts, then every
+    /// offset and weight.
+    ///
+    /// # Errors
+    /// The first [`PoseError`] found.
+    pub fn validate(&self, divisions: UVec3) -> Result<(), PoseError> {
+        let pose = UVec3::from_array(self.divisions);
+        if pose != divisions {
+            return Err(PoseError::Divisions {
+                pose,
+                lattice: divisions,
             });
         }
+        let expected = ((divisions + 1).as_u64vec3().element_product()) as usize;
+        if self.offsets.len() != expected {
+            return Err(PoseError::OffsetCount {
+                found: self.offsets.len(),
+                expected,
+            });
+        }
+        if let Some(index) = self
+            .offsets
+            .iter()
+            .position(|o| !Vec3::from_array(*o).is_finite())
+        {
+            return Err(PoseError::NonFiniteOffset { index });
+        }
+        if let Some(weights) = &self.weights {
+            if weights.len() != expected {
+                return Err(PoseError::WeightCount {
+                    found: weights.len(),
+                    expected,
+                });
+            }
+            if let Some(index) = weights.iter().position(|w| !(w.is_finite() && *w > 0.0)) {
+                return Err(PoseError::BadWeight {
+                    index,
+                    weight: weights[index],
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Control-point positions (in the lattice entity's space) that put `lattice` in this
+    /// pose, by flat index.
+    ///
+    /// # Errors
+    /// [`PoseError`] when the pose does not fit `lattice` or has bad values
+    /// ([`FfdPose::validate`]).
+    pub fn positions(&self, lattice: &Lattice) -> Result<Vec<Vec3>, PoseError> {
+        self.validate(lattice.divisions())?;
         let axes = lattice.frame().axes();
         Ok(lattice
             .rest_points()
@@ -111,11 +206,21 @@ impl FfdPose {
     }
 
     /// The pose `t` of the way from `self` to `other` (offsets and weights linearly).
-    pub fn lerp(&self, other: &Self, t: f32) -> Result<Self, PoseMismatch> {
-        if self.divisions != other.divisions || self.offsets.len() != other.offsets.len() {
-            return Err(PoseMismatch {
+    ///
+    /// # Errors
+    /// [`PoseError::Divisions`] or [`PoseError::OffsetCount`] when `other` is for other
+    /// divisions or has another number of offsets than `self`.
+    pub fn lerp(&self, other: &Self, t: f32) -> Result<Self, PoseError> {
+        if self.divisions != other.divisions {
+            return Err(PoseError::Divisions {
                 pose: UVec3::from_array(other.divisions),
                 lattice: UVec3::from_array(self.divisions),
+            });
+        }
+        if self.offsets.len() != other.offsets.len() {
+            return Err(PoseError::OffsetCount {
+                found: other.offsets.len(),
+                expected: self.offsets.len(),
             });
         }
         let offsets = self
@@ -150,7 +255,10 @@ impl FfdPose {
             .expect("a pose is plain data")
     }
 
-    /// Reads a pose from RON text.
+    /// Reads a pose from RON text (only parsed: [`FfdPose::validate`] checks it).
+    ///
+    /// # Errors
+    /// RON's error when the text is not a pose.
     pub fn from_ron(text: &str) -> Result<Self, ron::error::SpannedError> {
         ron::de::from_str(text)
     }
@@ -158,7 +266,8 @@ impl FfdPose {
 
 /// Trigger on a lattice entity to put it in `pose` (its control points' `Transform`s and
 /// weights are set, so undo, animation and scenes see an ordinary move). A pose for other
-/// divisions is refused with a warning.
+/// divisions, or with NaN offsets or weights that are not positive, is refused whole
+/// ([`Problem::BadPose`], raised once until a good pose is applied).
 #[derive(EntityEvent, Clone, Debug)]
 pub struct FfdApplyPose {
     /// The lattice.
@@ -171,36 +280,36 @@ fn apply_pose(
     event: On<FfdApplyPose>,
     lattices: Query<(&FfdLatticeState, Option<&Children>)>,
     mut points: Query<(&FfdControlPoint, &mut Transform, &mut FfdWeight)>,
+    mut problems: ResMut<FfdProblems>,
 ) {
     let Ok((state, children)) = lattices.get(event.entity) else {
         return;
     };
     let Some(control) = state.control_lattice() else {
         warn!(
-            "bevy_ffd: {}: FfdApplyPose before the lattice was laid out",
+            "bevy_ffd: {}: FfdApplyPose before the lattice was laid out (its first \
+             PostUpdate); pose not applied",
             event.entity
         );
         return;
     };
+    // The whole pose is checked before any point moves: a refused pose changes nothing.
     let positions = match event.pose.positions(control) {
         Ok(p) => p,
         Err(e) => {
-            warn!("bevy_ffd: {}: {e}; pose not applied", event.entity);
+            problems.raise(event.entity, Problem::BadPose(e));
             return;
         }
     };
+    problems.clear(event.entity, ProblemKind::BadPose);
     for &c in children.into_iter().flatten() {
         if let Ok((point, mut t, mut w)) = points.get_mut(c)
             && let Some(i) = control.index_of(point.index)
         {
-            t.translation = positions[i];
-            let weight = event
-                .pose
-                .weights
-                .as_ref()
-                .and_then(|ws| ws.get(i))
-                .copied();
-            let weight = weight.unwrap_or(1.0);
+            if t.translation != positions[i] {
+                t.translation = positions[i];
+            }
+            let weight = event.pose.weights.as_ref().map_or(1.0, |ws| ws[i]);
             if w.0 != weight {
                 w.0 = weight;
             }

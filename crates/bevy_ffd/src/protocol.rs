@@ -280,7 +280,8 @@ impl FfdMeshState {
         }
         let corner = |k: usize| -> Option<Vec3> {
             let n = triangle.checked_mul(3)? + k;
-            let i = match deformed.indices() {
+            // (Fallible: a copy whose data the renderer took has no triangles here.)
+            let i = match deformed.try_indices_option().ok()? {
                 Some(bevy::mesh::Indices::U16(v)) => *v.get(n)? as usize,
                 Some(bevy::mesh::Indices::U32(v)) => *v.get(n)? as usize,
                 None => n,

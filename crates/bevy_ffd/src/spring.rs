@@ -11,6 +11,7 @@ use bevy::math::Affine3A;
 use bevy::prelude::*;
 use ffd_core::Layout;
 
+use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, LatticeShape, ShapeChange};
 use crate::{FfdLattice, FfdSystems};
 
@@ -30,7 +31,12 @@ impl Plugin for FfdSpringPlugin {
 /// damped spring (per unit mass: acceleration = stiffness·(target − x) − damping·v).
 ///
 /// Integrated in fixed substeps of 1/240 s (semi-implicit Euler), so the motion is the
-/// same at any frame rate and stable for stiffness up to about 200 000. At rest (every
+/// same at any frame rate. That step is stable while damping·h < 2 and
+/// stiffness·h² + 2·damping·h < 4 (h = 1/240 s: stiffness up to 230 400/s² undamped);
+/// beyond it the springs run with the largest stable values of the same ratio, and say
+/// so once ([`Problem::SpringClamped`](crate::Problem::SpringClamped)). NaN, infinite or
+/// negative values are refused ([`Problem::BadSpring`](crate::Problem::BadSpring)): the
+/// points then follow their control points without springs. At rest (every
 /// point within 10⁻⁴ of the lattice size of its target and slower than 10⁻³ sizes/s) the
 /// springs snap to their targets and cost nothing until the lattice or a point moves.
 #[derive(Component, Reflect, Clone, Debug)]
@@ -95,10 +101,43 @@ const STEP: f32 = 1.0 / 240.0;
 /// At most this many substeps per frame (a quarter second); a longer stall is dropped.
 const MAX_STEPS: u32 = 60;
 
+/// The stiffness and damping the integrator can take: `Err` for values that are not
+/// finite or negative, `Ok((k, c, clamped))` otherwise, scaled down together (keeping
+/// the damping ratio) to 95 % of the stability bound when beyond it.
+///
+/// One substep of semi-implicit Euler is v' = (1 − c·h)·v − k·h·x, x' = x + h·v': the
+/// matrix has determinant 1 − c·h and trace 2 − c·h − k·h², and both eigenvalues lie in
+/// the unit disc (Jury) iff c·h < 2 and k·h² + 2·c·h < 4.
+fn stable_gains(stiffness: f32, damping: f32) -> Result<(f32, f32, bool), Problem> {
+    let valid = |x: f32| x.is_finite() && x >= 0.0;
+    if !(valid(stiffness) && valid(damping)) {
+        return Err(Problem::BadSpring { stiffness, damping });
+    }
+    let h = STEP;
+    // The largest s ≤ 1 with s·k·h² + 2·√s·c·h ≤ 0.95·4 (k scales as s, c as √s, so
+    // the damping ratio c / 2√k stays): a quadratic in r = √s.
+    let (a, b) = (stiffness * h * h, 2.0 * damping * h);
+    let bound = 0.95 * 4.0;
+    if a + b <= bound && damping * h < 0.95 * 2.0 {
+        return Ok((stiffness, damping, false));
+    }
+    let r = if a > 0.0 {
+        (-b + (b * b + 4.0 * a * bound).sqrt()) / (2.0 * a)
+    } else {
+        bound / b
+    };
+    let r = r
+        .min(0.95 * 2.0 / (damping * h).max(f32::MIN_POSITIVE))
+        .min(1.0);
+    Ok((stiffness * r * r, damping * r, true))
+}
+
 /// Advances every spring-driven lattice that is not at rest.
 fn simulate_springs(
     time: Res<Time>,
+    mut problems: ResMut<FfdProblems>,
     mut lattices: Query<(
+        Entity,
         &FfdLattice,
         &mut FfdLatticeState,
         &mut FfdSpring,
@@ -107,9 +146,38 @@ fn simulate_springs(
     mut clock: ResMut<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
-    for (settings, mut state, mut spring, transform) in &mut lattices {
+    for (entity, settings, mut state, mut spring, transform) in &mut lattices {
         let (Some(shape), Some(strength)) = (state.shape.as_ref(), settings.clamped_strength())
         else {
+            continue;
+        };
+        // Checked only when the springs change (and when they are first seen).
+        let gains = stable_gains(spring.stiffness, spring.damping);
+        if spring.is_changed() {
+            match &gains {
+                Err(problem) => problems.raise(entity, problem.clone()),
+                Ok(_) => problems.clear(entity, ProblemKind::BadSpring),
+            }
+            match gains {
+                Ok((stiffness, damping, true)) => {
+                    problems.raise(entity, Problem::SpringClamped { stiffness, damping });
+                }
+                _ => problems.clear(entity, ProblemKind::SpringClamped),
+            }
+        }
+        let Ok((k, c, _)) = gains else {
+            // Refused: the points follow their control points, as without springs.
+            let spring = &mut *spring;
+            if !spring.sim.at_rest {
+                spring.sim = Sim::default();
+                spring.sim.at_rest = true;
+                let eff = LatticeShape::effective(&shape.control, shape.control.points(), strength);
+                state
+                    .shape
+                    .as_mut()
+                    .expect("checked above")
+                    .publish(eff, ShapeChange::Other);
+            }
             continue;
         };
         let to_world: Affine3A = transform.affine();
@@ -144,7 +212,6 @@ fn simulate_springs(
         sim.carry += time.delta_secs();
         let steps = ((sim.carry / STEP) as u32).min(MAX_STEPS);
         sim.carry = (sim.carry - steps as f32 * STEP).clamp(0.0, STEP);
-        let (k, c) = (spring.stiffness.max(0.0), spring.damping.max(0.0));
         let pinned: Vec<bool> = (0..targets.len())
             .map(|i| spring.pinned_bottom && shape.control.ijk_of(i).y == 0)
             .collect();

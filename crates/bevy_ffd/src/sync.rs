@@ -10,8 +10,8 @@
 use bevy::platform::collections::HashSet;
 use bevy::prelude::*;
 
+use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, Hold, LatticeShape, ShapeChange};
-use crate::warnings::{Problem, Warnings};
 use crate::{FfdControlPoint, FfdKeepVolume, FfdLattice, FfdWeight};
 
 /// Reads moved control points (and weights) into their lattice.
@@ -32,7 +32,7 @@ pub(crate) fn sync_control_points(
     >,
     points: Query<(Entity, &FfdControlPoint, &Transform, &FfdWeight)>,
     mut removed: RemovedComponents<FfdControlPoint>,
-    mut warnings: ResMut<Warnings>,
+    mut problems: ResMut<FfdProblems>,
     mut clock: ResMut<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
@@ -53,16 +53,15 @@ pub(crate) fn sync_control_points(
                 .filter(|c| points.contains(**c))
                 .count();
             if count < control.point_count() {
-                warnings.warn(entity, Problem::MissingControlPoint, || {
-                    format!(
-                        "{} of {} control points were despawned; they keep their last \
-                         positions (trigger FfdReset to respawn them at rest)",
-                        control.point_count() - count,
-                        control.point_count()
-                    )
-                });
+                problems.raise(
+                    entity,
+                    Problem::MissingControlPoints {
+                        missing: control.point_count() - count,
+                        of: control.point_count(),
+                    },
+                );
             } else {
-                warnings.resolve(entity, Problem::MissingControlPoint);
+                problems.clear(entity, ProblemKind::MissingControlPoints);
             }
         }
         if !dirty.contains(&entity) {
@@ -89,15 +88,10 @@ pub(crate) fn sync_control_points(
             weights[i] = w.0;
         }
         if let Some(cp) = bad {
-            warnings.warn(entity, Problem::NonFiniteControlPoint, || {
-                format!(
-                    "control point {cp} has a NaN/infinite position or a weight ≤ 0; \
-                     the meshes keep their last good shape"
-                )
-            });
+            problems.raise(entity, Problem::BadControlPoint { point: cp });
             continue;
         }
-        warnings.resolve(entity, Problem::NonFiniteControlPoint);
+        problems.clear(entity, ProblemKind::BadControlPoint);
         let rational = weights.iter().any(|&w| w != 1.0);
         if next.set_weights(rational.then_some(weights)).is_err() || &next == control {
             continue;
@@ -178,14 +172,8 @@ pub(crate) fn reset_lattice(
             }
         }
     }
-    for i in (0..control.point_count()).filter(|i| !present[*i]) {
-        let index = control.ijk_of(i);
-        commands.spawn((
-            FfdControlPoint::name(index),
-            FfdControlPoint { index },
-            Transform::from_translation(control.rest_points()[i]),
-            FfdWeight(control.weights().map_or(1.0, |w| w[i])),
-            ChildOf(lattice),
-        ));
-    }
+    let mut rest = control.clone();
+    rest.reset();
+    let missing = (0..control.point_count()).filter(|i| !present[*i]);
+    crate::control_point::spawn_points(&mut commands, lattice, &rest, missing);
 }

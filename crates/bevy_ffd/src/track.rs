@@ -1,6 +1,7 @@
 //! `FfdSystems::Track`: binding and unbinding meshes.
 //!
-//! Reads: `FfdTarget`s, the hierarchy below them, `Mesh3d` handles, mesh asset events.
+//! Reads: `FfdTarget`s, the hierarchy below them, `Mesh3d` handles, mesh asset events,
+//! lattices that appeared (a target may have named them first).
 //! Writes: `FfdMeshState` and `Mesh3d` on bound entities (through commands that check,
 //! when applied, that the binding is still wanted), `FfdLatticeState::refit`.
 //!
@@ -14,8 +15,8 @@ use bevy::platform::collections::{HashMap, HashSet};
 use bevy::prelude::*;
 
 use crate::mesh_io::{make_copy, read_rest};
+use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, FullCost, RestMesh, Shown};
-use crate::warnings::{Problem, Warnings};
 use crate::{FfdLattice, FfdTarget};
 
 /// Entities whose mesh asset is not loaded yet (or cannot be deformed yet), by asset.
@@ -60,9 +61,10 @@ pub(crate) fn record_orphaning(
 pub(crate) fn track_targets(
     mut commands: Commands,
     changed_targets: Query<Entity, Changed<FfdTarget>>,
+    new_lattices: Query<Entity, Added<FfdLattice>>,
     new_meshes: Query<Entity, (Changed<Mesh3d>, Without<FfdMeshState>)>,
     mut reparented: ResMut<Reparented>,
-    targets: Query<&FfdTarget>,
+    targets: Query<(Entity, &FfdTarget)>,
     lattices: Query<(), With<FfdLattice>>,
     parents: Query<&ChildOf>,
     children: Query<&Children>,
@@ -71,7 +73,7 @@ pub(crate) fn track_targets(
     meshes: Option<ResMut<Assets<Mesh>>>,
     mut events: MessageReader<AssetEvent<Mesh>>,
     mut pending: ResMut<Pending>,
-    mut warnings: ResMut<Warnings>,
+    mut problems: ResMut<FfdProblems>,
     mut clock: ResMut<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
@@ -115,7 +117,7 @@ pub(crate) fn track_targets(
         if !(replaced || modified.contains(&state.source.id())) {
             continue;
         }
-        match snapshot(entity, &state.source, &mut meshes, &mut warnings) {
+        match snapshot(entity, &state.source, &mut meshes, &mut problems) {
             Some((rest, copy)) => {
                 commands.entity(entity).try_insert(Mesh3d(copy.clone()));
                 state.copy = copy;
@@ -148,6 +150,17 @@ pub(crate) fn track_targets(
 
     // 3. Roots to scan for meshes to bind.
     let mut roots: HashSet<Entity> = changed_targets.iter().collect();
+    // Targets that named an entity before it became a lattice (or again one). Scanning
+    // every target is rare: only in frames where a lattice appears.
+    if !new_lattices.is_empty() {
+        let new: HashSet<Entity> = new_lattices.iter().collect();
+        roots.extend(
+            targets
+                .iter()
+                .filter(|(_, t)| new.contains(&t.0))
+                .map(|(e, _)| e),
+        );
+    }
     roots.extend(moved.iter().copied().filter_map(root_of));
     roots.extend(new_meshes.iter().filter_map(root_of));
     let mut retry = Vec::new();
@@ -159,16 +172,14 @@ pub(crate) fn track_targets(
     roots.extend(retry.into_iter().filter_map(root_of));
 
     for root in roots {
-        let Ok(&FfdTarget(lattice)) = targets.get(root) else {
+        let Ok((_, &FfdTarget(lattice))) = targets.get(root) else {
             continue;
         };
         if !lattices.contains(lattice) {
-            warnings.warn(root, Problem::NotALattice, || {
-                format!("FfdTarget names {lattice}, which has no FfdLattice; mesh left as it is")
-            });
+            problems.raise(root, Problem::NotALattice { lattice });
             continue;
         }
-        warnings.resolve(root, Problem::NotALattice);
+        problems.clear(root, ProblemKind::NotALattice);
         for entity in std::iter::once(root).chain(children.iter_descendants(root)) {
             // A nested target binds its own hierarchy.
             if entity != root && targets.contains(entity) {
@@ -177,7 +188,7 @@ pub(crate) fn track_targets(
             let Ok(mesh3d) = unbound.get(entity) else {
                 continue;
             };
-            match snapshot(entity, &mesh3d.0, &mut meshes, &mut warnings) {
+            match snapshot(entity, &mesh3d.0, &mut meshes, &mut problems) {
                 Some((rest, copy)) => bind(
                     &mut commands,
                     Binding {
@@ -202,20 +213,21 @@ fn snapshot(
     entity: Entity,
     handle: &Handle<Mesh>,
     meshes: &mut Assets<Mesh>,
-    warnings: &mut Warnings,
+    problems: &mut FfdProblems,
 ) -> Option<(RestMesh, Handle<Mesh>)> {
     let source = meshes.get(handle)?;
     match read_rest(source).map(|read| (read, make_copy(source))) {
         Ok((read, copy)) => {
-            warnings.resolve(entity, Problem::BadMesh);
-            warnings.resolve(entity, Problem::NonFiniteVertex);
-            if let Some(note) = read.skipped {
-                warnings.warn(entity, Problem::BadAttribute, || note);
+            problems.clear(entity, ProblemKind::BadPositions);
+            problems.clear(entity, ProblemKind::NonFiniteVertex);
+            match read.skipped {
+                Some(skipped) => problems.raise(entity, skipped),
+                None => problems.clear(entity, ProblemKind::SkippedAttributes),
             }
             Some((read.rest, meshes.add(copy)))
         }
-        Err((problem, why)) => {
-            warnings.warn(entity, problem, || why);
+        Err(problem) => {
+            problems.raise(entity, problem);
             None
         }
     }
@@ -294,6 +306,21 @@ fn refit(commands: &mut Commands, lattice: Entity) {
             ls.refit = true;
         }
     });
+}
+
+/// A lattice that loses its `FfdLattice` (removed, or despawned) unbinds its meshes:
+/// each gets its own handle back, instead of freezing on a copy nothing updates. Its
+/// targets keep naming it, and bind again if it becomes a lattice again.
+pub(crate) fn unbind_on_lattice_removal(
+    event: On<Remove, FfdLattice>,
+    mut commands: Commands,
+    states: Query<(Entity, &FfdMeshState)>,
+) {
+    for (entity, state) in &states {
+        if state.lattice == event.entity {
+            unbind(&mut commands, entity, true);
+        }
+    }
 }
 
 /// Ends the bindings below a target whose `FfdTarget` is removed or replaced (this also

@@ -17,8 +17,8 @@ use bevy::prelude::*;
 use ffd_core::Layout;
 
 use crate::control_point::{PointQuery, current_control, write_points};
+use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape, ShapeChange};
-use crate::warnings::{Problem, Warnings};
 use crate::{FfdLattice, FfdSystems};
 
 /// Volume keeping ([`FfdKeepVolume`], in [`FfdSystems::Sync`] right after the control
@@ -89,7 +89,7 @@ fn keep_volume(
     mut points: PointQuery,
     bound: Query<(Entity, &FfdMeshState, Option<&VolumeRest>)>,
     meshes: Option<Res<Assets<Mesh>>>,
-    mut warnings: ResMut<Warnings>,
+    mut problems: ResMut<FfdProblems>,
     mut clock: ResMut<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
@@ -133,8 +133,11 @@ fn keep_volume(
                     rests.push((mesh_entity, None));
                 }
                 _ => match volume_rest(mesh_state, b.mesh_to_lattice(), &layout, &meshes) {
-                    Ok(rest) => rests.push((mesh_entity, Some(rest))),
-                    Err(why) => warnings.warn(mesh_entity, Problem::OpenMesh, || why),
+                    Ok(rest) => {
+                        problems.clear(mesh_entity, ProblemKind::OpenMesh);
+                        rests.push((mesh_entity, Some(rest)));
+                    }
+                    Err(problem) => problems.raise(mesh_entity, problem),
                 },
             }
         }
@@ -166,12 +169,10 @@ fn keep_volume(
             }
         }
         if let Err(e) = result {
-            warnings.warn(entity, Problem::VolumeUnreachable, || {
-                format!("cannot keep the volume: {e}; the lattice is left as the user put it")
-            });
+            problems.raise(entity, Problem::VolumeUnreachable(e));
             continue;
         }
-        warnings.resolve(entity, Problem::VolumeUnreachable);
+        problems.clear(entity, ProblemKind::VolumeUnreachable);
         let shape = state.shape.as_mut().expect("laid out");
         if lattice.points() == shape.control.points() {
             continue;
@@ -192,22 +193,19 @@ fn volume_rest(
     mesh_to_lattice: Affine3A,
     layout: &Arc<Layout>,
     meshes: &Assets<Mesh>,
-) -> Result<VolumeRest, String> {
-    let mesh = meshes
-        .get(state.deformed())
-        .ok_or_else(|| "keep volume: the deformed copy is missing".to_string())?;
+) -> Result<VolumeRest, Problem> {
+    let mesh = meshes.get(state.deformed()).ok_or(Problem::CopyLost)?;
     let n = state.rest.positions.len() as u32;
-    let triangles: Vec<u32> = match mesh.indices() {
+    let triangles: Vec<u32> = match mesh
+        .try_indices_option()
+        .map_err(|_| Problem::CopyUnwritable)?
+    {
         Some(Indices::U16(v)) => v.iter().map(|&i| i as u32).collect(),
         Some(Indices::U32(v)) => v.clone(),
         None => (0..n).collect(),
     };
     if !is_closed(&state.rest.positions, &triangles) {
-        return Err(
-            "keep volume: the mesh is not closed (some edge does not have exactly one \
-                    opposite edge), so it encloses no volume; it is skipped"
-                .into(),
-        );
+        return Err(Problem::OpenMesh);
     }
     let positions: Vec<Vec3> = state
         .rest

@@ -70,21 +70,17 @@ pub(crate) fn report_no_gpu_path(
     changed: Query<(), Or<(Changed<FfdDeformOn>, Added<crate::FfdMeshState>)>>,
     meshes: Query<(Entity, &crate::FfdMeshState)>,
     modes: Query<&FfdDeformOn>,
-    mut warnings: ResMut<crate::warnings::Warnings>,
+    mut problems: ResMut<crate::problem::FfdProblems>,
 ) {
     if changed.is_empty() {
         return;
     }
     for (entity, state) in &meshes {
-        let problem = crate::warnings::Problem::GpuMaterial;
+        use crate::problem::{GpuRefusal, Problem, ProblemKind};
         if wanted(&modes, entity, state.root(), state.lattice()) == FfdDeformOn::Gpu {
-            warnings.warn(entity, problem, || {
-                "FfdDeformOn::Gpu needs FfdGpuPlugin (feature `gpu`), which this app does \
-                 not have; the mesh is deformed on the CPU"
-                    .into()
-            });
+            problems.raise(entity, Problem::NotOnGpu(GpuRefusal::NoGpuPlugin));
         } else {
-            warnings.resolve(entity, problem);
+            problems.clear(entity, ProblemKind::NotOnGpu);
         }
     }
 }

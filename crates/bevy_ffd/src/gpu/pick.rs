@@ -24,8 +24,8 @@ use bevy::picking::mesh_picking::ray_cast::{SimplifiedMesh, ray_aabb_intersectio
 use bevy::prelude::*;
 
 use super::plugin::GpuTarget;
+use crate::problem::{FfdProblems, Problem};
 use crate::protocol::{FfdMeshState, ShapeVersion};
-use crate::warnings::{Problem, Warnings};
 
 /// On a GPU-deformed mesh: keep its `SimplifiedMesh` (the CPU image ray casts read)
 /// deformed after every change of the lattice, whether or not a ray reaches it. For
@@ -64,7 +64,7 @@ pub(crate) fn refresh_pick_meshes(
     )>,
     mut meshes: ResMut<Assets<Mesh>>,
     mut commands: Commands,
-    mut warnings: ResMut<Warnings>,
+    mut problems: ResMut<FfdProblems>,
     mut clock: ResMut<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
@@ -113,9 +113,7 @@ pub(crate) fn refresh_pick_meshes(
         let (binding, lattice) = match placement.bound(&state.rest.positions) {
             Ok(bound) => bound,
             Err(e) => {
-                warnings.warn(entity, Problem::BadMesh, || {
-                    format!("cannot bind the picking image of a GPU mesh: {e}")
-                });
+                problems.raise(entity, Problem::Unbindable(e.clone()));
                 continue;
             }
         };
@@ -123,7 +121,8 @@ pub(crate) fn refresh_pick_meshes(
         if binding.deform_positions(lattice, &mut positions).is_err() {
             continue;
         }
-        mesh.insert_attribute(
+        // The picking image is the plugin's own (MAIN_WORLD), so this cannot fail.
+        let _ = mesh.try_insert_attribute(
             Mesh::ATTRIBUTE_POSITION,
             bytemuck::cast_slice::<Vec3, [f32; 3]>(&positions).to_vec(),
         );
@@ -134,7 +133,7 @@ pub(crate) fn refresh_pick_meshes(
 /// The source's triangles with positions only, kept in the main world.
 fn pick_image(source: &Mesh) -> Mesh {
     let mut mesh = Mesh::new(source.primitive_topology(), RenderAssetUsages::MAIN_WORLD);
-    if let Some(indices) = source.indices() {
+    if let Ok(Some(indices)) = source.try_indices_option() {
         mesh.insert_indices(match indices {
             Indices::U16(v) => Indices::U16(v.clone()),
             Indices::U32(v) => Indices::U32(v.clone()),

@@ -21,9 +21,9 @@ use super::render::GpuUploads;
 use super::switch::{NewMeshStates, record_new_state, return_on_unbind, switch_devices};
 use super::{FfdDeformOn, GpuLattice};
 use crate::FfdSystems;
+use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, ShapeVersion};
 use crate::space::{Placement, Spaces};
-use crate::warnings::{Problem, Warnings};
 
 /// Deforms [`FfdDeformOn::Gpu`] meshes in the vertex shader. Add it beside
 /// [`FfdPlugin`](crate::FfdPlugin).
@@ -183,7 +183,7 @@ fn upload_lattices(
     mut buffers: ResMut<Assets<ShaderStorageBuffer>>,
     mut materials: ResMut<Assets<FfdMaterial>>,
     mut uploads: ResMut<GpuUploads>,
-    mut warnings: ResMut<Warnings>,
+    mut problems: ResMut<FfdProblems>,
     mut clock: ResMut<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
@@ -211,12 +211,10 @@ fn upload_lattices(
             Ok(true) => {
                 gpu.uploaded = None;
                 gpu.pick.placed_anew();
-                warnings.resolve(entity, Problem::BadTransform);
+                problems.clear(entity, ProblemKind::BadPlacement);
             }
             Err(e) => {
-                warnings.warn(entity, Problem::BadTransform, || {
-                    format!("cannot place mesh in its lattice: {e}; left as drawn")
-                });
+                problems.raise(entity, Problem::BadPlacement(e));
                 continue;
             }
         }

@@ -18,8 +18,8 @@ use super::pick::PickMesh;
 use super::plugin::{GpuTarget, NoStorageInVertex};
 use super::{FfdDeformOn, wanted};
 use crate::mesh_io::make_copy;
+use crate::problem::{FfdProblems, GpuRefusal, Problem, ProblemKind};
 use crate::protocol::{FfdMeshState, Shown};
-use crate::warnings::{Problem, Warnings};
 
 /// Meshes bound since the last switch (recorded by an observer, so that frames without
 /// news look at nothing).
@@ -61,7 +61,7 @@ pub(super) fn switch_devices(
     standard: Query<&MeshMaterial3d<StandardMaterial>>,
     mut assets: SwitchAssets,
     no_storage: Option<Res<NoStorageInVertex>>,
-    mut warnings: ResMut<Warnings>,
+    mut problems: ResMut<FfdProblems>,
     mut clock: ResMut<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
@@ -100,11 +100,9 @@ pub(super) fn switch_devices(
             _ => Ok(()),
         };
         match outcome {
-            Ok(()) => warnings.resolve(entity, Problem::GpuMaterial),
+            Ok(()) => problems.clear(entity, ProblemKind::NotOnGpu),
             Err(Refused::Loading) => waiting.push(entity),
-            Err(Refused::Because(why)) => {
-                warnings.warn(entity, Problem::GpuMaterial, || why.into());
-            }
+            Err(Refused::Because(why)) => problems.raise(entity, Problem::NotOnGpu(why)),
         }
     }
 }
@@ -114,7 +112,7 @@ enum Refused {
     /// Its material is loading: try again next frame.
     Loading,
     /// It stays on the CPU, for this reason.
-    Because(&'static str),
+    Because(GpuRefusal),
 }
 
 /// Gives `entity` an [`FfdMaterial`] made from its `StandardMaterial` `base`.
@@ -126,22 +124,20 @@ fn hand_to_gpu(
     commands: &mut Commands,
 ) -> Result<(), Refused> {
     let Some(base) = base else {
-        return Err(Refused::Because(
-            "FfdDeformOn::Gpu needs a MeshMaterial3d<StandardMaterial> on the mesh; it stays \
-             on the CPU",
-        ));
+        return Err(Refused::Because(GpuRefusal::NoStandardMaterial));
     };
     let Some(base_material) = assets.std_materials.get(&base).cloned() else {
         return Err(Refused::Loading);
     };
     // The vertex shaders do not skin or morph (the CPU path's copy does both).
+    // (Fallible accessors: a source the renderer has taken reads as neither.)
     let animated = assets.meshes.get(&state.source).is_some_and(|m| {
-        m.contains_attribute(Mesh::ATTRIBUTE_JOINT_INDEX) || m.has_morph_targets()
+        m.try_contains_attribute(Mesh::ATTRIBUTE_JOINT_INDEX)
+            .unwrap_or(false)
+            || m.try_has_morph_targets().unwrap_or(false)
     });
     if animated {
-        return Err(Refused::Because(
-            "skinned and morphed meshes are deformed on the CPU only; this one stays there",
-        ));
+        return Err(Refused::Because(GpuRefusal::Animated));
     }
     // The GPU deforms the rest shape: put the copy back at rest.
     if state.shown != Shown::Stale

@@ -1,0 +1,431 @@
+//! Problems with user data, visible to the game: a typed [`Problem`], logged once per
+//! entity while it lasts, announced by the entity events [`FfdProblem`] (raised) and
+//! [`FfdProblemCleared`] (gone), and listed by the resource [`FfdProblems`].
+//!
+//! ```
+//! use bevy::prelude::*;
+//! use bevy_ffd::problem::{FfdProblem, FfdProblemCleared};
+//!
+//! // An editor could badge the entity; a game could fall back to an undeformed mesh.
+//! fn watch(app: &mut App) {
+//!     app.add_observer(|raised: On<FfdProblem>| {
+//!         info!("{}: {}", raised.entity, raised.problem);
+//!     })
+//!     .add_observer(|cleared: On<FfdProblemCleared>| {
+//!         info!("{}: {:?} is fixed", cleared.entity, cleared.kind);
+//!     });
+//! }
+//! ```
+//!
+//! Writes: nothing but the log and the events; every system that can refuse user data
+//! raises and clears problems here. The events are triggered in `Last`, once per change.
+
+use bevy::ecs::entity::Entities;
+use bevy::platform::collections::HashMap;
+use bevy::prelude::*;
+use ffd_core::FfdError;
+
+use crate::pose::PoseError;
+
+/// Why the plugin skipped something, on the entity it concerns (a mesh, a target root or
+/// a lattice). Each is logged once while it lasts; [`Problem::kind`] says which one it is.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Problem {
+    /// `FfdTarget` names an entity without `FfdLattice` (on the target). The mesh binds
+    /// when the entity gets one.
+    NotALattice {
+        /// The entity named.
+        lattice: Entity,
+    },
+    /// The mesh's positions are not Float32x3 (`found`), or unreadable (`None`).
+    BadPositions {
+        /// The format found.
+        found: Option<&'static str>,
+    },
+    /// A rest vertex is NaN or infinite.
+    NonFiniteVertex {
+        /// Its index.
+        index: usize,
+    },
+    /// Normals or tangents in a format the plugin does not deform (they are left alone;
+    /// positions deform).
+    SkippedAttributes {
+        /// The normals' format, if they are skipped.
+        normals: Option<&'static str>,
+        /// The tangents' format, if they are skipped.
+        tangents: Option<&'static str>,
+    },
+    /// Divisions, bases or frame that `ffd_core` refuses (on the lattice).
+    BadLattice(FfdError),
+    /// `FfdLattice::strength` is NaN (on the lattice).
+    NanStrength,
+    /// A control point with a NaN/infinite position or a weight ≤ 0 (on the lattice).
+    BadControlPoint {
+        /// The control-point entity.
+        point: Entity,
+    },
+    /// Control points were despawned (on the lattice); they keep their last positions
+    /// until [`FfdReset`](crate::FfdReset).
+    MissingControlPoints {
+        /// How many are missing.
+        missing: usize,
+        /// Of how many.
+        of: usize,
+    },
+    /// The control points that came with a lattice (a loaded scene) were incomplete:
+    /// the valid ones were kept, missing ones spawned at rest, duplicates and points out
+    /// of range despawned (on the lattice).
+    RepairedControlPoints {
+        /// Points spawned at rest.
+        respawned: usize,
+        /// Second points with the same index, despawned.
+        duplicates: usize,
+        /// Points with an index outside the lattice, despawned.
+        strays: usize,
+    },
+    /// The mesh's place in its lattice cannot be inverted (zero scale, NaN).
+    BadPlacement(FfdError),
+    /// The mesh cannot be bound to its lattice.
+    Unbindable(FfdError),
+    /// The deformed copy's vertex data cannot be written (its data was extracted to the
+    /// render world, or its positions were removed); the mesh keeps its last shape.
+    CopyUnwritable,
+    /// `ffd_core` refused to deform the mesh; it keeps its last shape.
+    DeformFailed(FfdError),
+    /// The deformed copy and the source mesh were both removed from `Assets<Mesh>`.
+    CopyLost,
+    /// A surface drag on a lattice with strength 0 (on the lattice).
+    DragWithoutStrength,
+    /// A surface drag could not be solved (on the lattice).
+    DragFailed(FfdError),
+    /// [`FfdKeepVolume`](crate::FfdKeepVolume) on a mesh that is not closed.
+    OpenMesh,
+    /// Keep volume failed: nothing free can change the volume (on the lattice).
+    VolumeUnreachable(FfdError),
+    /// A mesh of the lattice folded through itself, det J ≤ 0 (on the lattice).
+    Folded,
+    /// `FfdDeformOn::Gpu` on a mesh that stays on the CPU.
+    NotOnGpu(GpuRefusal),
+    /// A pose that does not fit the lattice or has bad values was refused (on the
+    /// lattice); its control points are left as they were.
+    BadPose(PoseError),
+    /// [`FfdSpring`](crate::FfdSpring) stiffness or damping is NaN, infinite or negative
+    /// (on the lattice): the points follow their control points without springs.
+    BadSpring {
+        /// The stiffness given.
+        stiffness: f32,
+        /// The damping given.
+        damping: f32,
+    },
+    /// [`FfdSpring`](crate::FfdSpring) beyond the integrator's stable range: simulated
+    /// with the largest stable values instead (on the lattice).
+    SpringClamped {
+        /// The stiffness used.
+        stiffness: f32,
+        /// The damping used.
+        damping: f32,
+    },
+}
+
+/// Why a mesh that asks for the GPU path stays on the CPU.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GpuRefusal {
+    /// The app has no `FfdGpuPlugin` (or bevy_ffd was built without feature `gpu`).
+    NoGpuPlugin,
+    /// The mesh has no `MeshMaterial3d<StandardMaterial>`.
+    NoStandardMaterial,
+    /// Skinned and morphed meshes are deformed on the CPU only.
+    Animated,
+}
+
+/// Which problem, without its details: the key under which a problem is logged once and
+/// cleared.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[allow(missing_docs)] // one per `Problem` variant, documented there
+pub enum ProblemKind {
+    NotALattice,
+    BadPositions,
+    NonFiniteVertex,
+    SkippedAttributes,
+    BadLattice,
+    NanStrength,
+    BadControlPoint,
+    MissingControlPoints,
+    RepairedControlPoints,
+    BadPlacement,
+    Unbindable,
+    CopyUnwritable,
+    DeformFailed,
+    CopyLost,
+    DragWithoutStrength,
+    DragFailed,
+    OpenMesh,
+    VolumeUnreachable,
+    Folded,
+    NotOnGpu,
+    BadPose,
+    BadSpring,
+    SpringClamped,
+}
+
+impl Problem {
+    /// Which problem this is.
+    pub fn kind(&self) -> ProblemKind {
+        use ProblemKind as K;
+        match self {
+            Self::NotALattice { .. } => K::NotALattice,
+            Self::BadPositions { .. } => K::BadPositions,
+            Self::NonFiniteVertex { .. } => K::NonFiniteVertex,
+            Self::SkippedAttributes { .. } => K::SkippedAttributes,
+            Self::BadLattice(_) => K::BadLattice,
+            Self::NanStrength => K::NanStrength,
+            Self::BadControlPoint { .. } => K::BadControlPoint,
+            Self::MissingControlPoints { .. } => K::MissingControlPoints,
+            Self::RepairedControlPoints { .. } => K::RepairedControlPoints,
+            Self::BadPlacement(_) => K::BadPlacement,
+            Self::Unbindable(_) => K::Unbindable,
+            Self::CopyUnwritable => K::CopyUnwritable,
+            Self::DeformFailed(_) => K::DeformFailed,
+            Self::CopyLost => K::CopyLost,
+            Self::DragWithoutStrength => K::DragWithoutStrength,
+            Self::DragFailed(_) => K::DragFailed,
+            Self::OpenMesh => K::OpenMesh,
+            Self::VolumeUnreachable(_) => K::VolumeUnreachable,
+            Self::Folded => K::Folded,
+            Self::NotOnGpu(_) => K::NotOnGpu,
+            Self::BadPose(_) => K::BadPose,
+            Self::BadSpring { .. } => K::BadSpring,
+            Self::SpringClamped { .. } => K::SpringClamped,
+        }
+    }
+}
+
+impl std::fmt::Display for Problem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        const LEFT: &str = "mesh left as it is";
+        match self {
+            Self::NotALattice { lattice } => write!(
+                f,
+                "FfdTarget names {lattice}, which has no FfdLattice; {LEFT} (it binds when \
+                 {lattice} gets one)"
+            ),
+            Self::BadPositions {
+                found: Some(format),
+            } => {
+                write!(f, "mesh positions are {format}, not Float32x3; {LEFT}")
+            }
+            Self::BadPositions { found: None } => {
+                write!(f, "mesh has no readable positions; {LEFT}")
+            }
+            Self::NonFiniteVertex { index } => {
+                write!(f, "mesh vertex {index} is NaN or infinite; {LEFT}")
+            }
+            Self::SkippedAttributes { normals, tangents } => {
+                let list: Vec<String> = [("normals", normals), ("tangents", tangents)]
+                    .into_iter()
+                    .filter_map(|(what, format)| format.map(|x| format!("{what} ({x})")))
+                    .collect();
+                write!(
+                    f,
+                    "{} are not in the format the plugin deforms (normals Float32x3, \
+                     tangents Float32x4, one per vertex); they are left as they are, \
+                     positions deform",
+                    list.join(" and ")
+                )
+            }
+            Self::BadLattice(e) => write!(f, "{e}; lattice not updated"),
+            Self::NanStrength => {
+                write!(
+                    f,
+                    "FfdLattice::strength is NaN; the meshes keep their last shape"
+                )
+            }
+            Self::BadControlPoint { point } => write!(
+                f,
+                "control point {point} has a NaN/infinite position or a weight ≤ 0; the \
+                 meshes keep their last good shape"
+            ),
+            Self::MissingControlPoints { missing, of } => write!(
+                f,
+                "{missing} of {of} control points were despawned; they keep their last \
+                 positions (trigger FfdReset to respawn them at rest)"
+            ),
+            Self::RepairedControlPoints {
+                respawned,
+                duplicates,
+                strays,
+            } => write!(
+                f,
+                "the lattice came with incomplete control points: kept the valid ones, \
+                 spawned {respawned} missing at rest, despawned {duplicates} duplicate(s) \
+                 and {strays} out of range"
+            ),
+            Self::BadPlacement(e) => write!(f, "cannot place the mesh in its lattice: {e}; {LEFT}"),
+            Self::Unbindable(e) => write!(f, "cannot bind the mesh to its lattice: {e}; {LEFT}"),
+            Self::CopyUnwritable => write!(
+                f,
+                "the deformed copy's vertex data cannot be written (extracted to the render \
+                 world, or positions removed); the mesh keeps its last shape"
+            ),
+            Self::DeformFailed(e) => write!(f, "{e}; the mesh keeps its last shape"),
+            Self::CopyLost => write!(
+                f,
+                "the deformed copy and the source mesh were both removed from Assets<Mesh>; \
+                 nothing to deform"
+            ),
+            Self::DragWithoutStrength => write!(
+                f,
+                "surface drag on a lattice with strength 0 (or NaN): it cannot move the mesh"
+            ),
+            Self::DragFailed(e) => {
+                write!(
+                    f,
+                    "surface drag refused: {e}; control points left as they are"
+                )
+            }
+            Self::OpenMesh => write!(
+                f,
+                "keep volume: the mesh is not closed (some edge does not have exactly one \
+                 opposite edge), so it encloses no volume; it is skipped"
+            ),
+            Self::VolumeUnreachable(e) => write!(
+                f,
+                "cannot keep the volume: {e}; the lattice is left as the user put it"
+            ),
+            Self::Folded => write!(
+                f,
+                "a mesh folded through itself (det J ≤ 0 at some vertices): the lattice \
+                 crosses over itself"
+            ),
+            Self::NotOnGpu(GpuRefusal::NoGpuPlugin) => write!(
+                f,
+                "FfdDeformOn::Gpu needs FfdGpuPlugin (feature `gpu`), which this app does not \
+                 have; the mesh is deformed on the CPU"
+            ),
+            Self::NotOnGpu(GpuRefusal::NoStandardMaterial) => write!(
+                f,
+                "FfdDeformOn::Gpu needs a MeshMaterial3d<StandardMaterial> on the mesh; it \
+                 stays on the CPU"
+            ),
+            Self::NotOnGpu(GpuRefusal::Animated) => write!(
+                f,
+                "skinned and morphed meshes are deformed on the CPU only; this one stays there"
+            ),
+            Self::BadPose(e) => write!(f, "{e}; pose not applied"),
+            Self::BadSpring { stiffness, damping } => write!(
+                f,
+                "FfdSpring stiffness {stiffness} / damping {damping}: both must be finite \
+                 and ≥ 0; the points follow without springs"
+            ),
+            Self::SpringClamped { stiffness, damping } => write!(
+                f,
+                "FfdSpring beyond the stable range of its 1/240 s steps; simulated with \
+                 stiffness {stiffness} and damping {damping}"
+            ),
+        }
+    }
+}
+
+/// Triggered on an entity when a problem starts (once, however many frames it lasts).
+#[derive(EntityEvent, Clone, Debug, PartialEq)]
+pub struct FfdProblem {
+    /// The mesh, target root or lattice concerned.
+    pub entity: Entity,
+    /// What is wrong.
+    pub problem: Problem,
+}
+
+/// Triggered on an entity when a problem it had is gone (fixed by the user, or no longer
+/// relevant). Not triggered for despawned entities.
+#[derive(EntityEvent, Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FfdProblemCleared {
+    /// The entity that had the problem.
+    pub entity: Entity,
+    /// Which problem is gone.
+    pub kind: ProblemKind,
+}
+
+/// The problems present now, by entity. Read it to show them (an editor's badge); the
+/// plugin raises and clears them.
+#[derive(Resource, Default, Debug)]
+pub struct FfdProblems {
+    current: HashMap<(Entity, ProblemKind), Problem>,
+    /// Raised (`Some`) and cleared (`None`) since the last announcement.
+    news: Vec<(Entity, ProblemKind, Option<Problem>)>,
+}
+
+impl FfdProblems {
+    /// The problem of this kind on `entity`, if it has one now.
+    pub fn get(&self, entity: Entity, kind: ProblemKind) -> Option<&Problem> {
+        self.current.get(&(entity, kind))
+    }
+
+    /// Every problem `entity` has now.
+    pub fn of(&self, entity: Entity) -> impl Iterator<Item = &Problem> {
+        self.current
+            .iter()
+            .filter(move |((e, _), _)| *e == entity)
+            .map(|(_, p)| p)
+    }
+
+    /// Every problem present now, with its entity.
+    pub fn iter(&self) -> impl Iterator<Item = (Entity, &Problem)> {
+        self.current.iter().map(|((e, _), p)| (*e, p))
+    }
+
+    /// True when nothing is wrong.
+    pub fn is_empty(&self) -> bool {
+        self.current.is_empty()
+    }
+
+    /// Logs `problem` and announces it, unless its kind is already present on `entity`.
+    pub(crate) fn raise(&mut self, entity: Entity, problem: Problem) {
+        let kind = problem.kind();
+        if self.current.contains_key(&(entity, kind)) {
+            return;
+        }
+        warn!("bevy_ffd: {entity}: {problem}");
+        self.news.push((entity, kind, Some(problem.clone())));
+        self.current.insert((entity, kind), problem);
+    }
+
+    /// The problem is gone; announce it, and report it again if it comes back. Cheap
+    /// when nothing is wrong (it is called for every healthy entity).
+    pub(crate) fn clear(&mut self, entity: Entity, kind: ProblemKind) {
+        if !self.current.is_empty() && self.current.remove(&(entity, kind)).is_some() {
+            self.news.push((entity, kind, None));
+        }
+    }
+}
+
+/// Forgets the problems of despawned entities (only while there are any).
+pub(crate) fn forget_despawned(mut problems: ResMut<FfdProblems>, entities: &Entities) {
+    if problems.current.is_empty() {
+        return;
+    }
+    if problems.current.keys().any(|(e, _)| !entities.contains(*e)) {
+        problems.current.retain(|(e, _), _| entities.contains(*e));
+    }
+}
+
+/// Triggers [`FfdProblem`] and [`FfdProblemCleared`] for what changed since the last
+/// frame (in `Last`, so that problems raised anywhere in the frame, observers included,
+/// are announced in that frame).
+pub(crate) fn announce(
+    mut problems: ResMut<FfdProblems>,
+    entities: &Entities,
+    mut commands: Commands,
+) {
+    if problems.news.is_empty() {
+        return;
+    }
+    for (entity, kind, raised) in problems.news.drain(..) {
+        if !entities.contains(entity) {
+            continue;
+        }
+        match raised {
+            Some(problem) => commands.trigger(FfdProblem { entity, problem }),
+            None => commands.trigger(FfdProblemCleared { entity, kind }),
+        }
+    }
+}
