@@ -31,10 +31,11 @@ impl Plugin for FfdSpringPlugin {
 /// damped spring (per unit mass: acceleration = stiffness·(target − x) − damping·v).
 ///
 /// Integrated in fixed substeps of 1/240 s (semi-implicit Euler), so the motion is the
-/// same at any frame rate. That step is stable while damping·h < 2 and
-/// stiffness·h² + 2·damping·h < 4 (h = 1/240 s: stiffness up to 230 400/s² undamped);
-/// beyond it the springs run with the largest stable values of the same ratio, and say
-/// so once ([`Problem::SpringClamped`](crate::Problem::SpringClamped)). NaN, infinite or
+/// same at any frame rate; stiffer springs split each substep (up to 64 times, so that
+/// stiffness·h² ≤ 1 and damping·h ≤ 1 for the step h used: stable, with at most 16 %
+/// overshoot from the integrator). Beyond that (stiffness above 2.4·10⁸/s², damping above
+/// 15 360/s) they run with those bounds and say so once
+/// ([`Problem::SpringClamped`](crate::Problem::SpringClamped)). NaN, infinite or
 /// negative values are refused ([`Problem::BadSpring`](crate::Problem::BadSpring)): the
 /// points then follow their control points without springs. At rest (every
 /// point within 10⁻⁴ of the lattice size of its target and slower than 10⁻³ sizes/s) the
@@ -101,35 +102,44 @@ const STEP: f32 = 1.0 / 240.0;
 /// At most this many substeps per frame (a quarter second); a longer stall is dropped.
 const MAX_STEPS: u32 = 60;
 
-/// The stiffness and damping the integrator can take: `Err` for values that are not
-/// finite or negative, `Ok((k, c, clamped))` otherwise, scaled down together (keeping
-/// the damping ratio) to 95 % of the stability bound when beyond it.
+/// How a spring is integrated: `substeps` per [`STEP`], with the stiffness and damping
+/// used (the user's, unless `clamped`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Gains {
+    k: f32,
+    c: f32,
+    substeps: u32,
+    clamped: bool,
+}
+
+/// Most substeps per [`STEP`] for stiff springs (then stiffness and damping are clamped).
+const MAX_SUBSTEPS: u32 = 64;
+
+/// How to integrate `stiffness` and `damping`: `Err` for values that are not finite or
+/// negative.
 ///
-/// One substep of semi-implicit Euler is v' = (1 − c·h)·v − k·h·x, x' = x + h·v': the
-/// matrix has determinant 1 − c·h and trace 2 − c·h − k·h², and both eigenvalues lie in
-/// the unit disc (Jury) iff c·h < 2 and k·h² + 2·c·h < 4.
-fn stable_gains(stiffness: f32, damping: f32) -> Result<(f32, f32, bool), Problem> {
+/// One step of semi-implicit Euler of length h is v' = (1 − c·h)·v − k·h·x, x' = x + h·v':
+/// its matrix has determinant 1 − c·h and trace 2 − c·h − k·h², so both eigenvalues lie
+/// in the unit disc (Jury) iff c·h < 2 and k·h² + 2·c·h < 4. Near that edge the step is
+/// stable but overshoots (undamped, |x| reaches 1/√(1 − k·h²/4) of the start), so steps
+/// are split until k·h² ≤ 1 and c·h ≤ 1 (overshoot at most 1.16); beyond
+/// [`MAX_SUBSTEPS`], stiffness and damping are clamped to those bounds.
+fn gains(stiffness: f32, damping: f32) -> Result<Gains, Problem> {
     let valid = |x: f32| x.is_finite() && x >= 0.0;
     if !(valid(stiffness) && valid(damping)) {
         return Err(Problem::BadSpring { stiffness, damping });
     }
-    let h = STEP;
-    // The largest s ≤ 1 with s·k·h² + 2·√s·c·h ≤ 0.95·4 (k scales as s, c as √s, so
-    // the damping ratio c / 2√k stays): a quadratic in r = √s.
-    let (a, b) = (stiffness * h * h, 2.0 * damping * h);
-    let bound = 0.95 * 4.0;
-    if a + b <= bound && damping * h < 0.95 * 2.0 {
-        return Ok((stiffness, damping, false));
-    }
-    let r = if a > 0.0 {
-        (-b + (b * b + 4.0 * a * bound).sqrt()) / (2.0 * a)
-    } else {
-        bound / b
-    };
-    let r = r
-        .min(0.95 * 2.0 / (damping * h).max(f32::MIN_POSITIVE))
-        .min(1.0);
-    Ok((stiffness * r * r, damping * r, true))
+    // Substeps n so that (√k·h/n)² ≤ 1 and c·h/n ≤ 1.
+    let need = (stiffness.sqrt() * STEP).max(damping * STEP).ceil();
+    let substeps = (need as u32).clamp(1, MAX_SUBSTEPS);
+    let h = STEP / substeps as f32;
+    let (k, c) = (stiffness.min(1.0 / (h * h)), damping.min(1.0 / h));
+    Ok(Gains {
+        k,
+        c,
+        substeps,
+        clamped: k != stiffness || c != damping,
+    })
 }
 
 /// Advances every spring-driven lattice that is not at rest.
@@ -151,21 +161,24 @@ fn simulate_springs(
         else {
             continue;
         };
-        // Checked only when the springs change (and when they are first seen).
-        let gains = stable_gains(spring.stiffness, spring.damping);
+        let gains = gains(spring.stiffness, spring.damping);
         if spring.is_changed() {
             match &gains {
                 Err(problem) => problems.raise(entity, problem.clone()),
                 Ok(_) => problems.clear(entity, ProblemKind::BadSpring),
             }
             match gains {
-                Ok((stiffness, damping, true)) => {
-                    problems.raise(entity, Problem::SpringClamped { stiffness, damping });
-                }
+                Ok(g) if g.clamped => problems.raise(
+                    entity,
+                    Problem::SpringClamped {
+                        stiffness: g.k,
+                        damping: g.c,
+                    },
+                ),
                 _ => problems.clear(entity, ProblemKind::SpringClamped),
             }
         }
-        let Ok((k, c, _)) = gains else {
+        let Ok(Gains { k, c, substeps, .. }) = gains else {
             // Refused: the points follow their control points, as without springs.
             let spring = &mut *spring;
             if !spring.sim.at_rest {
@@ -215,14 +228,15 @@ fn simulate_springs(
         let pinned: Vec<bool> = (0..targets.len())
             .map(|i| spring.pinned_bottom && shape.control.ijk_of(i).y == 0)
             .collect();
-        for _ in 0..steps {
+        let h = STEP / substeps as f32;
+        for _ in 0..steps * substeps {
             for (i, ((x, v), y)) in sim.x.iter_mut().zip(&mut sim.v).zip(&targets).enumerate() {
                 if pinned[i] {
                     (*x, *v) = (*y, Vec3::ZERO);
                     continue;
                 }
-                *v += (k * (*y - *x) - c * *v) * STEP;
-                *x += *v * STEP;
+                *v += (k * (*y - *x) - c * *v) * h;
+                *x += *v * h;
             }
         }
         let size = shape.control.frame().size() * to_world.matrix3.determinant().abs().cbrt();

@@ -32,12 +32,15 @@ pub(crate) fn sync_control_points(
     >,
     points: Query<(Entity, &FfdControlPoint, &Transform, &FfdWeight)>,
     mut removed: RemovedComponents<FfdControlPoint>,
+    added: Query<(), Added<FfdControlPoint>>,
     mut problems: ResMut<FfdProblems>,
     mut clock: ResMut<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
     let dirty: HashSet<Entity> = changed.iter().map(ChildOf::parent).collect();
-    let any_removed = removed.read().count() > 0;
+    // Points despawned or (re)spawned: count them again (to raise or clear
+    // `MissingControlPoints`).
+    let any_removed = removed.read().count() > 0 || !added.is_empty();
     if dirty.is_empty() && !any_removed {
         return;
     }
