@@ -372,3 +372,76 @@ fn poses_save_and_load_through_file_commands() {
     assert_eq!(app.world().get::<Transform>(p).unwrap().translation, at);
     std::fs::remove_dir_all(dir).ok();
 }
+
+#[test]
+fn opening_a_wide_model_frames_it_and_its_lattice() {
+    use bevy::camera::CameraProjection;
+    use bevy_ffd_examples::demo::files::FileCommand;
+    use bevy_ffd_examples::demo::view::{FrameRequest, distance_to_show};
+    let mut app = app();
+    scene(&mut app);
+    app.update();
+    // A box 2.7 wide (as Blender's Suzanne), off-centre.
+    let dir = std::env::temp_dir().join(format!("ffd_frame_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("wide.obj");
+    let wide = SEAMED_CUBE
+        .lines()
+        .map(|l| match l.strip_prefix("v ") {
+            Some(xyz) => {
+                let v: Vec<f32> = xyz.split_whitespace().map(|x| x.parse().unwrap()).collect();
+                format!("v {} {} {}", 1.35 * v[0] + 0.5, 0.9 * v[1], 0.7 * v[2])
+            }
+            None => l.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    std::fs::write(&file, wide).unwrap();
+    app.world_mut()
+        .write_message(FileCommand::Open(file.clone()));
+    app.update();
+    let sphere = app
+        .world()
+        .resource::<FrameRequest>()
+        .0
+        .expect("no framing");
+    // The model's box is x −0.85..1.85, y ±0.9, z ±0.7; the demo's lattice pads it by
+    // 0.05 × 2.7 on each side; the model sits at the origin, unscaled.
+    let (lo, hi) = (Vec3::new(-0.85, -0.9, -0.7), Vec3::new(1.85, 0.9, 0.7));
+    let pad = 0.05 * 2.7;
+    let (lo, hi) = (lo - pad, hi + pad);
+    assert!(sphere.center.distance(0.5 * (lo + hi)) < 1e-5);
+    assert!((sphere.radius - 0.5 * (hi - lo).length()).abs() < 1e-5);
+    // From the distance asked, in any direction, every corner is in view (NDC in ±1).
+    let projection = PerspectiveProjection {
+        aspect_ratio: 16.0 / 9.0,
+        ..default()
+    };
+    let d = distance_to_show(sphere, projection.fov, projection.aspect_ratio, 0.1);
+    for dir in [
+        Vec3::Z,
+        Vec3::X,
+        Vec3::new(1.0, 0.6, -0.4).normalize(),
+        Vec3::Y * 0.99 + Vec3::Z * 0.1,
+    ] {
+        let eye =
+            Transform::from_translation(sphere.center + dir * d).looking_at(sphere.center, Vec3::Y);
+        let clip = projection.get_clip_from_view() * eye.to_matrix().inverse();
+        for i in 0..8 {
+            let corner = Vec3::new(
+                if i & 1 == 0 { lo.x } else { hi.x },
+                if i & 2 == 0 { lo.y } else { hi.y },
+                if i & 4 == 0 { lo.z } else { hi.z },
+            );
+            let ndc = clip.project_point3(corner);
+            assert!(
+                ndc.x.abs() <= 1.0 && ndc.y.abs() <= 1.0,
+                "{dir} {corner}: {ndc}"
+            );
+        }
+    }
+    // And not from much farther than needed: the sphere fills ≥ 80 % of the narrower half-angle.
+    let half = 0.5 * projection.fov;
+    assert!((sphere.radius / d).asin() > 0.8 * half);
+    std::fs::remove_dir_all(dir).ok();
+}

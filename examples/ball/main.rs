@@ -20,6 +20,7 @@ use bevy_ffd::prelude::*;
 use bevy_ffd_examples::demo::proxy::{GizmoProxy, ProxiedPoints, point_world_position};
 use bevy_ffd_examples::demo::startup::{StartBasis, Unattended, start_basis, unattended};
 use bevy_ffd_examples::demo::surface::{SurfacePointer, surface_drag};
+use bevy_ffd_examples::demo::view::{FrameRequest, distance_to_show};
 use bevy_ffd_examples::demo::{
     DemoLattice, DemoModel, DemoPlugin, DemoState, PresetPlayer, Selected, cli, obj, shown_mesh,
 };
@@ -80,7 +81,7 @@ fn main() -> AppExit {
             (interaction_state, pointer_input)
                 .chain()
                 .before(surface_drag),
-            orbit_camera,
+            (frame_opened_model, orbit_camera).chain(),
             show_points,
             draw_wireframe,
             (deform_device, volume_view).chain(),
@@ -434,6 +435,33 @@ fn interaction_state(
     state.keyboard_over_ui = egui.as_ref().is_some_and(|e| e.wants_any_keyboard_input());
 }
 
+/// After "Open OBJ", looks at the new model and its lattice from far enough to show them
+/// whole (the zoom range widens for a model larger than the ball's scene).
+fn frame_opened_model(
+    mut request: ResMut<FrameRequest>,
+    mut cams: Query<(&mut Orbit, &mut Transform, &Projection, &Camera)>,
+) {
+    let Some(sphere) = request.0 else {
+        return;
+    };
+    let Ok((mut o, mut t, projection, camera)) = cams.single_mut() else {
+        return;
+    };
+    request.0 = None;
+    let (fov, aspect) = match projection {
+        Projection::Perspective(p) => (
+            p.fov,
+            camera
+                .logical_viewport_size()
+                .map_or(p.aspect_ratio, |s| s.x / s.y),
+        ),
+        _ => return,
+    };
+    o.focus = sphere.center;
+    o.distance = distance_to_show(sphere, fov, aspect, 0.1);
+    *t = orbit_transform(&o); // now, even while the pointer is still over the panel
+}
+
 fn orbit_camera(
     buttons: Res<ButtonInput<MouseButton>>,
     motion: Res<AccumulatedMouseMotion>,
@@ -460,7 +488,8 @@ fn orbit_camera(
         o.focus += (-right * d.x + up * d.y) * k;
     }
     if scroll.delta.y != 0.0 {
-        o.distance = (o.distance * (1.0 - scroll.delta.y * 0.1)).clamp(1.0, 40.0);
+        o.distance =
+            (o.distance * (1.0 - scroll.delta.y * 0.1)).clamp(1.0, 40.0_f32.max(o.distance));
     }
     *t = orbit_transform(&o);
 }

@@ -8,6 +8,7 @@ use bevy::picking::mesh_picking::ray_cast::SimplifiedMesh;
 use bevy::prelude::*;
 use bevy_ffd::prelude::*;
 
+use super::view::{FrameRequest, bounding_sphere};
 use super::{DemoLattice, DemoModel, DemoState, obj};
 
 /// A file action; the outcome goes to [`DemoState::message`].
@@ -33,17 +34,19 @@ pub fn run_file_commands(
             &Mesh3d,
             Option<&obj::ObjSource>,
             Option<&SimplifiedMesh>,
+            &GlobalTransform,
         ),
         With<DemoModel>,
     >,
-    lattices: Query<(Entity, &FfdLatticeState), With<DemoLattice>>,
+    lattices: Query<(Entity, &FfdLatticeState, &FfdLattice), With<DemoLattice>>,
     mut meshes: ResMut<Assets<Mesh>>,
     mut state: ResMut<DemoState>,
+    mut frame: ResMut<FrameRequest>,
 ) {
     for c in commands_in.read() {
         let message = match c {
             FileCommand::Export(path) => match models.single() {
-                Ok((_, mesh3d, source, image)) => {
+                Ok((_, mesh3d, source, image, _)) => {
                     match (meshes.get(super::shown_mesh(mesh3d, image)), source) {
                         // Read from an OBJ file: written back with its own indexing.
                         (Some(m), Some(src)) => obj::export_like_source(m, src, path),
@@ -55,14 +58,30 @@ pub fn run_file_commands(
                 Err(_) => Err("There is no model to export.".into()),
             },
             FileCommand::Open(path) => obj::load(path).and_then(|(m, src)| {
-                let (e, ..) = models
+                let (e, _, _, _, to_world) = models
                     .single()
                     .map_err(|_| "There is no model.".to_string())?;
+                // Show the model and the lattice that will be fitted to it.
+                if let Some(bevy::mesh::VertexAttributeValues::Float32x3(p)) =
+                    m.attribute(Mesh::ATTRIBUTE_POSITION)
+                {
+                    let padding = match lattices.single().map(|(_, _, l)| l.frame) {
+                        Ok(FfdFrame::Fit { padding }) => padding,
+                        _ => 0.0,
+                    };
+                    let (lo, hi) = p
+                        .iter()
+                        .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
+                            (lo.min(Vec3::from(*p)), hi.max(Vec3::from(*p)))
+                        });
+                    let pad = (hi - lo).max_element() * padding.max(0.0);
+                    frame.0 = Some(bounding_sphere(lo - pad, hi + pad, to_world));
+                }
                 commands.entity(e).insert((Mesh3d(meshes.add(m)), src));
                 Ok(format!("Opened {}", path.display()))
             }),
             FileCommand::SavePose(path) => match lattices.single() {
-                Ok((_, s)) => match s.control_lattice() {
+                Ok((_, s, _)) => match s.control_lattice() {
                     Some(l) => std::fs::write(path, FfdPose::capture(l).to_ron())
                         .map(|()| format!("Saved the pose to {}", path.display()))
                         .map_err(|e| format!("cannot write {}: {e}", path.display())),
@@ -77,7 +96,7 @@ pub fn run_file_commands(
                         .map_err(|e| format!("{}: not a pose ({e})", path.display()))
                 })
                 .and_then(|pose| {
-                    let (lattice, s) = lattices
+                    let (lattice, s, _) = lattices
                         .single()
                         .map_err(|_| "There is no lattice.".to_string())?;
                     let l = s

@@ -10,6 +10,7 @@ pub mod presets;
 pub mod proxy;
 pub mod startup;
 pub mod surface;
+pub mod view;
 pub mod volume;
 
 use bevy::picking::events::{Click, Pointer};
@@ -115,6 +116,7 @@ impl Plugin for DemoPlugin {
     fn build(&self, app: &mut App) {
         app.init_resource::<DemoState>()
             .init_resource::<History>()
+            .init_resource::<view::FrameRequest>()
             .insert_resource(PresetPlayer {
                 duration: 1.2,
                 ..default()
