@@ -43,6 +43,19 @@
 //!     }
 //! }
 //! app.update(); // the cube's own copy of its mesh is now deformed
+//!
+//! // The fitted box is the cube grown by 5 % a side: [−0.55, 0.55]³. The cube's corner
+//! // (½, ½, ½) sits at s = t = u = 1.05 / 1.1 = 21/22, where the pulled point's weight is
+//! // B₁¹(s)·B₂²(t)·B₃³(u) = (21/22)⁶ (eq. 3): it rises by that much.
+//! let mesh = app.world_mut().query::<&Mesh3d>().single(app.world()).unwrap().0.clone();
+//! let meshes = app.world().resource::<Assets<Mesh>>();
+//! let Some(bevy::mesh::VertexAttributeValues::Float32x3(p)) =
+//!     meshes.get(&mesh).unwrap().attribute(Mesh::ATTRIBUTE_POSITION)
+//! else {
+//!     unreachable!()
+//! };
+//! let corner = p.iter().find(|v| v[0] == 0.5 && v[2] == 0.5 && v[1] > 0.5).unwrap();
+//! assert!((corner[1] - (0.5 + (21.0f32 / 22.0).powi(6))).abs() < 1e-5);
 //! ```
 //!
 //! Moving the lattice entity (or an ancestor) moves the deformation with it; a mesh moved

@@ -41,12 +41,16 @@ pub struct FfdHandle {
 /// stay). The solution is written into the control points' `Transform`s and shows in the
 /// same frame when triggered before `PostUpdate`.
 ///
-/// ```ignore
+/// ```
+/// # use bevy::prelude::*;
+/// # use bevy_ffd::{FfdDragSurface, FfdHandle};
+/// # fn drag(mut commands: Commands, lattice: Entity, grabbed_rest_world: Vec3, cursor_world: Vec3) {
 /// commands.trigger(FfdDragSurface {
 ///     entity: lattice,
 ///     handles: vec![FfdHandle { rest: grabbed_rest_world, target: cursor_world }],
 ///     pinned: vec![],
 /// });
+/// # }
 /// ```
 ///
 /// Drags compose: dragging again from the result with the same handles equals one drag

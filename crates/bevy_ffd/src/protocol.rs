@@ -266,10 +266,17 @@ impl FfdMeshState {
     /// vertices in index order, the convention of bevy_picking's `RayMeshHit`. So a ray
     /// hit on the deformed surface gives the point to grab:
     ///
-    /// ```ignore
+    /// ```
+    /// # use bevy::prelude::*;
+    /// # use bevy_ffd::{FfdHandle, FfdMeshState};
+    /// # struct RayMeshHit { triangle_index: Option<usize>, barycentric_coords: Vec3 }
+    /// # fn grab(state: &FfdMeshState, meshes: &Assets<Mesh>, hit: &RayMeshHit,
+    /// #     mesh_global: &GlobalTransform, target: Vec3) -> Option<FfdHandle> {
     /// let rest = state.rest_point(meshes.get(state.deformed())?, hit.triangle_index?,
     ///     hit.barycentric_coords)?;
     /// let handle = FfdHandle { rest: mesh_global.transform_point(rest), target };
+    /// # Some(handle)
+    /// # }
     /// ```
     ///
     /// `None` for a triangle or vertex index out of range or coordinates that are not
