@@ -37,19 +37,12 @@ fn desired_frame(
             let mut hi = Vec3::NEG_INFINITY;
             // Fitting is rare (when bound meshes change): the global transforms will do.
             let to_lattice_space = lattice_to_world.affine().inverse();
+            // The box of the rest vertices themselves in lattice space (for a mesh turned
+            // in its lattice, the box of its own box's corners would be looser).
             for (m, mesh_to_world) in meshes.iter().filter(|(m, _)| m.lattice == lattice) {
-                if m.rest.positions.is_empty() {
-                    continue;
-                }
                 let to_lattice = to_lattice_space * mesh_to_world.affine();
-                let (a, b) = (m.rest.min, m.rest.max);
-                for i in 0..8 {
-                    let corner = Vec3::new(
-                        if i & 1 == 0 { a.x } else { b.x },
-                        if i & 2 == 0 { a.y } else { b.y },
-                        if i & 4 == 0 { a.z } else { b.z },
-                    );
-                    let p = to_lattice.transform_point3(corner);
+                for p in &m.rest.positions {
+                    let p = to_lattice.transform_point3(*p);
                     lo = lo.min(p);
                     hi = hi.max(p);
                 }

@@ -73,10 +73,21 @@ impl LatticeShape {
         ShapeVersion(self.version.0.saturating_sub(1))
     }
 
-    /// P_rest + strength·(P − P_rest) for control points `points` of `control`: the
-    /// lattice meshes are deformed with.
+    /// P_rest + strength·(P − P_rest) for control points `points` of `control`, and
+    /// weights 1 + strength·(w − 1): the lattice meshes are deformed with. For a
+    /// polynomial lattice this is exactly X + strength·(F(X) − X) (eq. 3 is linear in the
+    /// points and the identity at rest); for a rational one it is exact at strength 0
+    /// (the identity: rest points, unit weights) and 1, and a blend of the lattice, not
+    /// of the output, in between.
     pub(crate) fn effective(control: &Lattice, points: &[Vec3], strength: f32) -> Lattice {
         let mut out = control.clone();
+        if strength != 1.0
+            && let Some(w) = control.weights()
+        {
+            let blended: Vec<f32> = w.iter().map(|w| 1.0 + (w - 1.0) * strength).collect();
+            // Every blended weight lies between 1 and a valid weight: valid too.
+            let _ = out.set_weights((strength > 0.0).then_some(blended));
+        }
         for ((p, r), q) in out
             .points_mut()
             .iter_mut()

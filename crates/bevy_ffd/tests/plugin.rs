@@ -97,7 +97,7 @@ fn moving_a_control_point_deforms_the_mesh_as_ffd_core_predicts() {
 #[test]
 fn normals_stay_unit_length_and_follow_the_surface() {
     let mut app = app();
-    let (lattice, mesh, _) = scene(&mut app, UVec3::splat(2));
+    let (lattice, mesh, source) = scene(&mut app, UVec3::splat(2));
     move_point(
         &mut app,
         lattice,
@@ -114,19 +114,22 @@ fn normals_stay_unit_length_and_follow_the_surface() {
     let handle = mesh_handle(&app, mesh);
     let n = normals(&app, &handle);
     assert!(n.iter().all(|n| (n.length() - 1.0).abs() < 1e-4));
-    // Each normal is perpendicular to the deformed edges around its vertex.
-    let p = positions(&app, &handle);
-    let m = app.world().resource::<Assets<Mesh>>().get(&handle).unwrap();
-    let idx: Vec<usize> = m.indices().unwrap().iter().collect();
-    let mut worst = 0.0f32;
-    for tri in idx.chunks(3) {
-        let face = (p[tri[1]] - p[tri[0]]).cross(p[tri[2]] - p[tri[0]]);
-        if face.length() < 1e-4 {
-            continue; // degenerate triangles at the poles
-        }
-        worst = worst.max(1.0 - face.normalize().dot(n[tri[0]]).abs());
+    // Each normal is the cofactor transform of its rest normal by the literal f64
+    // Jacobian (finite differences of eq. 3 as a full sum), seen from mesh space:
+    // n' ∝ sign(det J)·J⁻ᵀ·n, signed, within 1e-4 rad.
+    let l = lattice_state(&app, lattice).lattice().unwrap();
+    let a = Mat3::from(mesh_to_lattice(&app, lattice, mesh).matrix3).as_dmat3();
+    let to_lattice = mesh_to_lattice(&app, lattice, mesh);
+    let rest = positions(&app, &source);
+    let rest_normals = normals(&app, &source);
+    let mut worst = 0.0f64;
+    for ((x, n0), n1) in rest.iter().zip(&rest_normals).zip(&n) {
+        let j = ffd_core::reference::literal::literal_jacobian(l, to_lattice.transform_point3(*x));
+        let jm = a.inverse() * j * a;
+        let want = jm.inverse().transpose() * n0.as_dvec3() * jm.determinant().signum();
+        worst = worst.max(want.angle_between(n1.as_dvec3()));
     }
-    assert!(worst < 0.05, "normal deviates from the faces by {worst}");
+    assert!(worst < 1e-4, "normals off by {worst} rad");
 }
 
 #[test]
@@ -304,13 +307,22 @@ fn the_aabb_covers_the_deformed_positions_in_the_same_frame() {
     app.update();
     let handle = mesh_handle(&app, mesh);
     let aabb = *app.world().get::<Aabb>(mesh).unwrap();
-    let (lo, hi) = (Vec3::from(aabb.min()), Vec3::from(aabb.max()));
-    for p in positions(&app, &handle) {
-        assert!(
-            p.cmpge(lo - 1e-4).all() && p.cmple(hi + 1e-4).all(),
-            "{p} outside {lo}..{hi}"
-        );
-    }
+    // Exactly the box of the deformed copy's vertices (not a stale or padded one).
+    let (lo, hi) = positions(&app, &handle)
+        .iter()
+        .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(*p), hi.max(*p))
+        });
+    assert!(
+        Vec3::from(aabb.min()).abs_diff_eq(lo, 1e-6),
+        "{:?} vs {lo}",
+        aabb.min()
+    );
+    assert!(
+        Vec3::from(aabb.max()).abs_diff_eq(hi, 1e-6),
+        "{:?} vs {hi}",
+        aabb.max()
+    );
 }
 
 /// Moves a control point from an `Update` system: the mesh must show it after that same

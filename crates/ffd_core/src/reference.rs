@@ -7,6 +7,8 @@
 
 use glam::Vec3;
 
+pub mod literal;
+
 use crate::{AxisBasis, Lattice};
 
 /// The binomial coefficient C(n, i) = n! / (i! (n−i)!), as a running product.

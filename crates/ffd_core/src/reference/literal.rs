@@ -1,0 +1,154 @@
+//! The textbook formulas written as plainly as they read, in f64, independent of the
+//! crate's kernels: Bernstein by binomials and powers, B-splines by Cox–de Boor over the
+//! knot vector, eq. (1) by the paper's cross products, eq. (3) as a sum over every
+//! control point, and the Jacobian by finite differences of that sum. Slow by design:
+//! the yardstick that this crate's tests, and the plugin's, compare against.
+
+use glam::{DVec3, Vec3};
+
+use crate::{AxisBasis, Lattice};
+
+/// C(n, k), as a running product.
+pub fn binomial(n: u32, k: u32) -> f64 {
+    (0..k).fold(1.0, |acc, i| acc * (n - i) as f64 / (i + 1) as f64)
+}
+
+/// N_{i,p}(s) by Cox–de Boor, 0/0 := 0, the last interval closed at s = 1.
+pub fn cox_de_boor(knots: &[f64], i: usize, p: usize, s: f64) -> f64 {
+    if p == 0 {
+        let last = knots[i + 1] == 1.0 && s == 1.0 && knots[i] < 1.0;
+        return if (knots[i] <= s && s < knots[i + 1]) || last {
+            1.0
+        } else {
+            0.0
+        };
+    }
+    let left = knots[i + p] - knots[i];
+    let right = knots[i + p + 1] - knots[i + 1];
+    let a = if left > 0.0 {
+        (s - knots[i]) / left * cox_de_boor(knots, i, p - 1, s)
+    } else {
+        0.0
+    };
+    let b = if right > 0.0 {
+        (knots[i + p + 1] - s) / right * cox_de_boor(knots, i + 1, p - 1, s)
+    } else {
+        0.0
+    };
+    a + b
+}
+
+/// All basis values of one axis at s, written as the textbook formulas read.
+pub fn literal_basis(basis: AxisBasis, divisions: u32, s: f64) -> Vec<f64> {
+    let n = divisions;
+    match basis {
+        AxisBasis::Bernstein => (0..=n)
+            .map(|i| binomial(n, i) * s.powi(i as i32) * (1.0 - s).powi((n - i) as i32))
+            .collect(),
+        AxisBasis::BSpline { degree } => {
+            let p = degree as usize;
+            let spans = (n as usize + 1 - p) as f64;
+            // Clamped uniform: p + 1 zeros, interior knots k/spans, p + 1 ones.
+            let knots: Vec<f64> = (0..n as usize + p + 2)
+                .map(|k| ((k as f64 - p as f64) / spans).clamp(0.0, 1.0))
+                .collect();
+            (0..=n as usize)
+                .map(|i| cox_de_boor(&knots, i, p, s))
+                .collect()
+        }
+    }
+}
+
+/// R_a at local coordinates `stu` for every control point (flat index), from the literal
+/// bases and the textbook rational map.
+pub fn literal_weights(l: &Lattice, stu: DVec3) -> Vec<f64> {
+    let d = l.divisions();
+    let b: Vec<Vec<f64>> = (0..3)
+        .map(|a| literal_basis(l.bases()[a], d[a], stu[a]))
+        .collect();
+    let mut r = Vec::new();
+    for i in 0..=d.x as usize {
+        for j in 0..=d.y as usize {
+            for k in 0..=d.z as usize {
+                r.push(b[0][i] * b[1][j] * b[2][k]);
+            }
+        }
+    }
+    if let Some(w) = l.weights() {
+        let total: f64 = r.iter().zip(w).map(|(r, w)| r * *w as f64).sum();
+        for (r, w) in r.iter_mut().zip(w) {
+            *r *= *w as f64 / total;
+        }
+    }
+    r
+}
+
+/// R_a(x) for every control point, at the nearest point of the box.
+pub fn literal_influence(l: &Lattice, x: Vec3) -> Vec<f64> {
+    literal_weights(l, literal_local(l, x).clamp(DVec3::ZERO, DVec3::ONE))
+}
+
+/// (s, t, u) of eq. (1) by the paper's formula: s = (T × U)·(X − X0) / ((T × U)·S), and
+/// cyclically, in f64.
+pub fn literal_local(l: &Lattice, x: Vec3) -> DVec3 {
+    let f = l.frame();
+    let axes = f.axes();
+    let (s, t, u) = (
+        axes.x_axis.as_dvec3(),
+        axes.y_axis.as_dvec3(),
+        axes.z_axis.as_dvec3(),
+    );
+    let d = x.as_dvec3() - f.origin().as_dvec3();
+    DVec3::new(
+        t.cross(u).dot(d) / t.cross(u).dot(s),
+        u.cross(s).dot(d) / u.cross(s).dot(t),
+        s.cross(t).dot(d) / s.cross(t).dot(u),
+    )
+}
+
+/// Eq. (3) as it reads, in f64, at local coordinates in the box: Σ_ijk R_ijk(s, t, u) P_ijk.
+pub fn literal_map_stu(l: &Lattice, stu: DVec3) -> DVec3 {
+    literal_weights(l, stu)
+        .iter()
+        .zip(l.points())
+        .map(|(r, p)| p.as_dvec3() * *r)
+        .sum()
+}
+
+/// [`literal_map_stu`] at a point of the box.
+pub fn literal_map(l: &Lattice, x: Vec3) -> DVec3 {
+    // A point built on a face may land a rounding error outside it.
+    literal_map_stu(l, literal_local(l, x).clamp(DVec3::ZERO, DVec3::ONE))
+}
+
+/// J = ∂X_ffd/∂X: second-order finite differences of [`literal_map_stu`] in (s, t, u),
+/// stepping inwards at the faces so every sample stays in the box, times [S T U]⁻¹.
+pub fn literal_jacobian(l: &Lattice, x: Vec3) -> glam::DMat3 {
+    let stu = literal_local(l, x).clamp(DVec3::ZERO, DVec3::ONE);
+    // Small enough that truncation (h² f''', or h f'' where a C¹ basis has a knot within
+    // h) stays far below f32 rounding, large enough that f64 rounding (ε/h) does too.
+    let h = 1e-6;
+    let mut cols = [DVec3::ZERO; 3];
+    for (a, col) in cols.iter_mut().enumerate() {
+        let at = |d: f64| {
+            let mut q = stu;
+            q[a] += d;
+            literal_map_stu(l, q)
+        };
+        *col = if stu[a] < 2.0 * h {
+            (-3.0 * at(0.0) + 4.0 * at(h) - at(2.0 * h)) / (2.0 * h)
+        } else if stu[a] > 1.0 - 2.0 * h {
+            (3.0 * at(0.0) - 4.0 * at(-h) + at(-2.0 * h)) / (2.0 * h)
+        } else {
+            (at(h) - at(-h)) / (2.0 * h)
+        };
+    }
+    let axes = l.frame().axes();
+    glam::DMat3::from_cols(cols[0], cols[1], cols[2])
+        * glam::DMat3::from_cols(
+            axes.x_axis.as_dvec3(),
+            axes.y_axis.as_dvec3(),
+            axes.z_axis.as_dvec3(),
+        )
+        .inverse()
+}
