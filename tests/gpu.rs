@@ -176,7 +176,7 @@ fn the_shader_on_the_plugins_buffers_gives_the_cpu_paths_mesh() {
     let n = vec![compute::normal(); rest.len()];
     let want_n = predicted_normals(&app, lattice, mesh, &rest, &n);
     let Some(gpu) = compute::run(material.extension.terms, &uniform, &control, &rest) else {
-        println!("no Vulkan adapter: the compute readback is skipped");
+        compute::skipped("gpu::the_shader_on_the_plugins_buffers_gives_the_cpu_paths_mesh");
         return;
     };
     let (mut worst, mut worst_n) = (0.0f32, 0.0f32);

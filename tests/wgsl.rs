@@ -1,7 +1,8 @@
 //! The WGSL deformation (`bevy_ffd::gpu::FFD_WGSL`, with the material's bindings) against
 //! `ffd_core`: validated by naga everywhere, and run point by point in a compute shader
 //! where a Vulkan adapter exists (Mesa's software driver is enough; without one, the
-//! readback says so and is skipped).
+//! readback is skipped visibly: listed in `gpu_skips.txt` and counted by `.ci/run`, and
+//! a failure where `FFD_REQUIRE_GPU` is set).
 
 use bevy::math::{Mat3, UVec3, Vec3};
 use bevy_ffd::gpu::GpuLattice;
@@ -118,7 +119,7 @@ fn the_wgsl_deforms_like_ffd_core() {
         let control = bytemuck::cast_slice(&packed.control);
         // Arrays as short as the lattice allows, as the material has them.
         let Some(gpu) = compute::run(packed.terms, &packed.uniform, control, &points) else {
-            println!("no Vulkan adapter: the compute readback is skipped (naga still validates)");
+            compute::skipped("wgsl: the readback (naga still validated the module)");
             return;
         };
         for (i, x) in points.iter().enumerate() {

@@ -1,6 +1,7 @@
 //! `FFD_WGSL` run point by point in a compute shader, with the lattice bound exactly as
 //! `FfdMaterial` binds it (`MATERIAL_BINDINGS_WGSL`: two storage buffers). Needs a Vulkan
-//! adapter (Mesa's software driver is enough); without one, `run` says so with `None`.
+//! adapter (Mesa's software driver is enough); without one, `run` says so with `None`
+//! and the test calls [`skipped`].
 
 use bevy::math::Vec3;
 use bevy_ffd::gpu::{FFD_WGSL, MATERIAL_BINDINGS_WGSL};
@@ -131,5 +132,29 @@ fn entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
     wgpu::BindGroupEntry {
         binding,
         resource: buffer.as_entire_binding(),
+    }
+}
+
+/// Where skipped readbacks are listed, one line each (`.ci/run` prints the count).
+pub fn skip_log() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("gpu_skips.txt")
+}
+
+/// A readback that found no Vulkan adapter: visible, not a silent pass. With
+/// `FFD_REQUIRE_GPU` set (as `.ci/run` does where lavapipe is installed) it is a failure;
+/// otherwise it says so and is listed in [`skip_log`].
+pub fn skipped(test: &str) {
+    let why = "no Vulkan adapter: the compute readback is skipped";
+    if std::env::var_os("FFD_REQUIRE_GPU").is_some_and(|v| !v.is_empty()) {
+        panic!("{test}: {why}, but FFD_REQUIRE_GPU is set (a Vulkan driver is installed)");
+    }
+    println!("SKIPPED {test}: {why}");
+    use std::io::Write;
+    if let Ok(mut f) = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(skip_log())
+    {
+        let _ = writeln!(f, "{test}");
     }
 }
