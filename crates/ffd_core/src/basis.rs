@@ -58,6 +58,10 @@ impl AxisBasis {
     }
 
     /// Checks the degree against the divisions.
+    ///
+    /// # Errors
+    /// [`FfdError::InvalidDegree`](crate::FfdError::InvalidDegree) for a B-spline degree of
+    /// 0, above [`MAX_BSPLINE_DEGREE`](crate::MAX_BSPLINE_DEGREE) or above `divisions`.
     pub fn validate(self, axis: usize, divisions: u32) -> Result<(), crate::FfdError> {
         match self {
             Self::Bernstein => Ok(()),

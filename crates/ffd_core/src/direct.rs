@@ -68,6 +68,9 @@ impl Lattice {
     /// R_a(x) for every control point a (flat index): the coefficient of P_a in eq. (3) at
     /// rest-space point `x`, in f64. They sum to 1 inside the box. Outside it, they are
     /// those of the nearest boundary point (`FollowBoundary`) or all zero (`Unaffected`).
+    ///
+    /// # Errors
+    /// [`FfdError::LengthMismatch`] when `out` does not have one entry per control point.
     pub fn influence(&self, x: Vec3, out: &mut [f64]) -> Result<(), FfdError> {
         let n = self.point_count();
         if out.len() != n {
@@ -113,6 +116,12 @@ impl Lattice {
     /// (see [`REGULARISATION`]); never NaN. A handle that no free control point influences
     /// (outside the box with [`OutsidePolicy::Unaffected`]) is ignored. Errors, leaving the lattice as it was: more
     /// handles than free control points, a pinned index out of range, non-finite input.
+    ///
+    /// # Errors
+    /// [`FfdError::TooManyHandles`] for more handles than free control points,
+    /// [`FfdError::IndexOutOfRange`] for a pinned index outside the lattice, and
+    /// [`FfdError::NonFinite`] for a non-finite handle or target (or a system that cannot be
+    /// solved in f64). The lattice is left as it was.
     pub fn drag_points(
         &mut self,
         handles: &[(Vec3, Vec3)],

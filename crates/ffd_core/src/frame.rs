@@ -24,6 +24,11 @@ impl Frame {
     /// A frame with origin X0 and edge vectors S, T, U.
     ///
     /// Fails when the axes are zero-length, (nearly) coplanar, or not finite.
+    ///
+    /// # Errors
+    /// [`FfdError::NonFiniteFrame`] for a NaN or infinite origin or axis, and
+    /// [`FfdError::DegenerateFrame`] (with the signed volume) for axes that are zero-length or
+    /// (nearly) coplanar.
     pub fn new(origin: Vec3, s: Vec3, t: Vec3, u: Vec3) -> Result<Self, FfdError> {
         if !(origin.is_finite() && s.is_finite() && t.is_finite() && u.is_finite()) {
             return Err(FfdError::NonFiniteFrame);
@@ -46,6 +51,9 @@ impl Frame {
     }
 
     /// The axis-aligned box from `min` to `max`.
+    ///
+    /// # Errors
+    /// As [`Frame::new`]: a flat box (an extent of zero) is degenerate.
     pub fn from_aabb(min: Vec3, max: Vec3) -> Result<Self, FfdError> {
         let d = max - min;
         Self::new(min, Vec3::X * d.x, Vec3::Y * d.y, Vec3::Z * d.z)
@@ -54,6 +62,9 @@ impl Frame {
     /// The box from `min` to `max`, grown on every side by `padding` times its largest
     /// extent (and by at least a tiny absolute amount), so that flat or degenerate boxes,
     /// such as the bounds of a plane mesh, still give a valid frame.
+    ///
+    /// # Errors
+    /// [`FfdError::NonFiniteFrame`] for a non-finite corner or padding.
     pub fn from_aabb_padded(min: Vec3, max: Vec3, padding: f32) -> Result<Self, FfdError> {
         if !(min.is_finite() && max.is_finite() && padding.is_finite()) {
             return Err(FfdError::NonFiniteFrame);

@@ -300,6 +300,11 @@ impl Lattice {
     /// times the smallest (their overall scale does not matter: 1e-39 everywhere works). X = Σ w·B·P / Σ w·B (rational eq. 3): a larger weight pulls the volume
     /// towards its control point, even with every point at rest. An index out of range is
     /// an error, like a bad weight, and changes nothing.
+    ///
+    /// # Errors
+    /// [`FfdError::IndexOutOfRange`] for `ijk`, [`FfdError::InvalidWeight`] for a weight that
+    /// is not finite and positive, and [`FfdError::WeightRange`] when the weights would span
+    /// more than [`MAX_WEIGHT_RATIO`]. The lattice is left as it was.
     pub fn set_weight(&mut self, ijk: UVec3, weight: f32) -> Result<(), FfdError> {
         let i = self.index_of(ijk).ok_or(FfdError::IndexOutOfRange {
             ijk: ijk.to_array(),
@@ -315,6 +320,10 @@ impl Lattice {
     }
 
     /// Replaces all weights; `None` makes the lattice non-rational again.
+    ///
+    /// # Errors
+    /// [`FfdError::LengthMismatch`] for a count other than one per control point, and as
+    /// [`Lattice::set_weight`] for a bad weight or range. The lattice is left as it was.
     pub fn set_weights(&mut self, weights: Option<Vec<f32>>) -> Result<(), FfdError> {
         if let Some(w) = &weights {
             if w.len() != self.points.len() {
@@ -335,6 +344,9 @@ impl Lattice {
     }
 
     /// Checks that every control point is finite (a NaN would spread to every point).
+    ///
+    /// # Errors
+    /// [`FfdError::NonFinite`] naming the first control point that is NaN or infinite.
     pub fn validate(&self) -> Result<(), FfdError> {
         match self.points.iter().position(|p| !p.is_finite()) {
             Some(index) => Err(FfdError::NonFinite {

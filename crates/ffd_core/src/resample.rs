@@ -15,6 +15,9 @@ impl Lattice {
     /// matches this one: exactly when the new space contains the old (for example more
     /// Bernstein divisions: degree elevation), else as the least-squares fit. Weights are
     /// refitted in homogeneous form; the outside policy is kept.
+    ///
+    /// # Errors
+    /// As [`Lattice::with_bases`] for the new divisions and bases (the frame is this one's).
     pub fn resampled(&self, divisions: UVec3, bases: [AxisBasis; 3]) -> Result<Lattice, FfdError> {
         let mut out = Lattice::with_bases(*self.frame(), divisions, bases)?;
         out.set_outside_policy(self.outside_policy());

@@ -60,6 +60,13 @@ impl Lattice {
     ///
     /// Errors leave the lattice as it was: bad triangles, non-finite input, a pinned index
     /// out of range, or free points that cannot change the volume.
+    ///
+    /// # Errors
+    /// [`FfdError::InvalidTriangles`] for an index list that is not whole triangles or names a
+    /// vertex beyond `rest_positions`, [`FfdError::NonFinite`] for a non-finite position or
+    /// target, [`FfdError::IndexOutOfRange`] for a pinned index outside the lattice, and
+    /// [`FfdError::VolumeUnreachable`] when the free points cannot change the volume. The
+    /// lattice is left as it was.
     pub fn preserve_volume(
         &mut self,
         rest_positions: &[Vec3],
@@ -76,6 +83,10 @@ impl Lattice {
     /// handle matrix of [`drag_points`](Self::drag_points)), so each per-axis step stays
     /// exact. Used to drag the surface and keep the volume at once: `drag_points`, then
     /// this with the handles' points held.
+    ///
+    /// # Errors
+    /// As [`preserve_volume`](Self::preserve_volume), and [`FfdError::NonFinite`] for a
+    /// non-finite held point.
     pub fn preserve_volume_holding(
         &mut self,
         rest_positions: &[Vec3],

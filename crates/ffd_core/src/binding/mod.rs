@@ -111,6 +111,10 @@ impl<'a> DeformTargets<'a> {
 
 impl Binding {
     /// Binds `points` to `lattice`'s layout. Fails on a non-finite point.
+    ///
+    /// # Errors
+    /// [`FfdError::NonFinite`] for a NaN or infinite point (its index), and
+    /// [`FfdError::TooManyPoints`] beyond 2³² − 1 points.
     pub fn new(lattice: &Lattice, points: &[Vec3]) -> Result<Self, FfdError> {
         if points.len() >= u32::MAX as usize {
             return Err(FfdError::TooManyPoints {
@@ -222,6 +226,9 @@ impl Binding {
     }
 
     /// Writes the deformed position of every bound point into `out` (eq. 3).
+    ///
+    /// # Errors
+    /// As [`Binding::deform`].
     pub fn deform_positions(&self, lattice: &Lattice, out: &mut [Vec3]) -> Result<(), FfdError> {
         self.deform(lattice, DeformTargets::positions(out))
     }
@@ -229,6 +236,12 @@ impl Binding {
     /// Deformed positions and, where asked, normals, tangents and volume ratios.
     ///
     /// Large batches run on all cores (feature `parallel`), small ones on this thread.
+    ///
+    /// # Errors
+    /// [`FfdError::LatticeMismatch`] when `lattice` has another layout than the one bound
+    /// (frame, divisions or bases; moved points and new weights are fine), and
+    /// [`FfdError::LengthMismatch`] when a slice of `targets` is not one entry per bound point.
+    /// Nothing is written then.
     pub fn deform(&self, lattice: &Lattice, targets: DeformTargets<'_>) -> Result<(), FfdError> {
         if !self.fits(lattice) {
             return Err(FfdError::LatticeMismatch);
@@ -276,6 +289,12 @@ impl Binding {
     /// for B-splines only the points in that control point's support). Rounding
     /// accumulates over many updates: re-deform fully now and then (for example when a
     /// drag ends). Normals are not updated. Fails on a rational lattice.
+    ///
+    /// # Errors
+    /// [`FfdError::LatticeMismatch`] for another layout, [`FfdError::LengthMismatch`] for
+    /// `positions` of another length, [`FfdError::NonFinite`] for a non-finite `delta`,
+    /// [`FfdError::IndexOutOfRange`] for `ijk`, and [`FfdError::RationalLattice`] for a
+    /// rational lattice (deform it fully). Nothing is written then.
     pub fn add_point_influence(
         &self,
         lattice: &Lattice,
@@ -342,6 +361,9 @@ impl Binding {
 
     /// The Jacobian J = ∂X_ffd/∂X at every bound point, for callers that transform
     /// attributes of their own.
+    ///
+    /// # Errors
+    /// As [`Binding::deform`].
     pub fn jacobians(&self, lattice: &Lattice, out: &mut [Mat3]) -> Result<(), FfdError> {
         let mut positions = vec![Vec3::ZERO; self.len];
         let mut targets = DeformTargets::positions(&mut positions);
