@@ -247,16 +247,34 @@ mod tests {
 
     #[test]
     fn degree_validation() {
-        assert!(AxisBasis::BSpline { degree: 4 }.validate(0, 3).is_err());
-        assert!(AxisBasis::BSpline { degree: 0 }.validate(0, 3).is_err());
-        assert!(AxisBasis::BSpline { degree: 6 }.validate(0, 9).is_err());
-        assert!(AxisBasis::BSpline { degree: 3 }.validate(0, 3).is_ok());
+        let refused = |degree, axis, divisions| {
+            assert_eq!(
+                AxisBasis::BSpline { degree }.validate(axis, divisions),
+                Err(crate::FfdError::InvalidDegree {
+                    axis,
+                    degree,
+                    divisions
+                })
+            );
+        };
+        refused(4, 0, 3); // above the divisions
+        refused(0, 1, 3); // zero
+        refused(6, 2, 9); // above MAX_BSPLINE_DEGREE
+        assert_eq!(AxisBasis::BSpline { degree: 3 }.validate(0, 3), Ok(()));
+        assert_eq!(AxisBasis::Bernstein.validate(0, 64), Ok(()));
     }
 
     #[test]
     fn a_degree_above_the_divisions_does_not_underflow() {
         let b = AxisBasis::BSpline { degree: 4 };
-        assert!(b.validate(0, 2).is_err());
+        assert_eq!(
+            b.validate(0, 2),
+            Err(crate::FfdError::InvalidDegree {
+                axis: 0,
+                degree: 4,
+                divisions: 2
+            })
+        );
         assert_eq!(b.span_count(2), 1);
         assert_eq!(b.cell(2, 0.7), 0);
         assert_eq!(b.knot(2, 0), 0.0);

@@ -164,6 +164,22 @@ mod tests {
         .unwrap();
         let stu = Vec3::new(0.25, 0.5, 0.75);
         assert!((f.local(f.world(stu)) - stu).abs().max_element() < 1e-6);
+        // Eq. (1)'s values, worked by hand: X = X0 + sS + tT + uU.
+        let x = Vec3::new(
+            1.0 + 0.5 - 0.2 + 0.075,
+            -2.0 + 0.075 + 0.75 + 0.15,
+            0.5 + 0.1 + 2.25,
+        );
+        assert!(f.world(stu).abs_diff_eq(x, 1e-6), "{}", f.world(stu));
+        // And back by the paper's cross products: s = (T×U)·(X−X0) / ((T×U)·S), …
+        let (s, t, u) = (f.axes().x_axis, f.axes().y_axis, f.axes().z_axis);
+        let d = Vec3::new(0.4, -0.3, 1.2);
+        let want = Vec3::new(
+            t.cross(u).dot(d) / t.cross(u).dot(s),
+            s.cross(u).dot(d) / s.cross(u).dot(t),
+            s.cross(t).dot(d) / s.cross(t).dot(u),
+        );
+        assert!(f.local(f.origin() + d).abs_diff_eq(want, 1e-6));
     }
 
     #[test]

@@ -403,8 +403,14 @@ mod tests {
     #[test]
     fn sizes_are_checked() {
         let f = Frame::from_aabb(Vec3::ZERO, Vec3::ONE).unwrap();
-        assert!(Lattice::new(f, UVec3::new(0, 1, 1)).is_err());
-        assert!(Lattice::new(f, UVec3::new(1, 65, 1)).is_err());
+        for divisions in [UVec3::new(0, 1, 1), UVec3::new(1, 65, 1)] {
+            assert_eq!(
+                Lattice::new(f, divisions).err(),
+                Some(FfdError::InvalidDivisions {
+                    divisions: divisions.to_array()
+                })
+            );
+        }
         assert!(Lattice::new(f, UVec3::new(64, 1, 1)).is_ok());
         let bad = [AxisBasis::BSpline { degree: 3 }; 3];
         assert!(matches!(
@@ -429,13 +435,22 @@ mod tests {
     #[test]
     fn weights_are_checked() {
         let mut l = Lattice::from_aabb(Vec3::ZERO, Vec3::ONE, UVec3::ONE).unwrap();
-        assert!(l.set_weight(UVec3::ZERO, 0.0).is_err());
+        assert_eq!(
+            l.set_weight(UVec3::ZERO, 0.0),
+            Err(FfdError::InvalidWeight {
+                index: 0,
+                weight: 0.0
+            })
+        );
         assert_eq!(
             l.set_weight(UVec3::new(9, 0, 0), 2.0),
             Err(FfdError::IndexOutOfRange { ijk: [9, 0, 0] })
         );
         assert!(l.weights().is_none(), "a refused weight changes nothing");
-        assert!(l.set_weight(UVec3::ZERO, f32::NAN).is_err());
+        assert!(matches!(
+            l.set_weight(UVec3::ZERO, f32::NAN),
+            Err(FfdError::InvalidWeight { index: 0, weight }) if weight.is_nan()
+        ));
         assert!(l.weights().is_none());
         l.set_weight(UVec3::ZERO, 2.0).unwrap();
         assert_eq!(l.weight(UVec3::ZERO), 2.0);

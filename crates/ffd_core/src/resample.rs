@@ -317,7 +317,43 @@ mod tests {
             .resampled(UVec3::new(1, 1, 2), [AxisBasis::Bernstein; 3])
             .unwrap();
         let err = max_difference(&l, &down);
-        assert!(err > 1e-4 && err < 0.5, "{err}");
+        assert!(err > 1e-4, "{err}: a real fit, not an exact one");
+        // The L² projection: the residual F − G is orthogonal to every basis function of
+        // the new space over the box, ∫ (F − G)·B_a = 0 (Gauss–Legendre, 4 nodes per axis:
+        // exact here, the integrands are of degree ≤ 5 per axis), by the literal f64 map.
+        use crate::reference::literal::{literal_basis, literal_map_stu};
+        let nodes = [
+            (0.5 - 0.430_568_155_797_026_3, 0.173_927_422_568_726_9),
+            (0.5 - 0.169_990_521_792_428_1, 0.326_072_577_431_273_1),
+            (0.5 + 0.169_990_521_792_428_1, 0.326_072_577_431_273_1),
+            (0.5 + 0.430_568_155_797_026_3, 0.173_927_422_568_726_9),
+        ];
+        let d = down.divisions();
+        let mut inner = vec![glam::DVec3::ZERO; down.point_count()];
+        let mut scale = 0.0f64;
+        for (s, ws) in nodes {
+            for (t, wt) in nodes {
+                for (u, wu) in nodes {
+                    let stu = glam::DVec3::new(s, t, u);
+                    let r = literal_map_stu(&l, stu) - literal_map_stu(&down, stu);
+                    scale = scale.max(r.length());
+                    let b: Vec<Vec<f64>> = (0..3)
+                        .map(|a| literal_basis(AxisBasis::Bernstein, d[a], stu[a]))
+                        .collect();
+                    for (n, acc) in inner.iter_mut().enumerate() {
+                        let ijk = down.ijk_of(n);
+                        let basis =
+                            b[0][ijk.x as usize] * b[1][ijk.y as usize] * b[2][ijk.z as usize];
+                        *acc += r * basis * ws * wt * wu;
+                    }
+                }
+            }
+        }
+        let worst = inner.iter().map(|v| v.length()).fold(0.0, f64::max);
+        assert!(
+            worst < 1e-6 * scale,
+            "∫ residual·B = {worst} (residual up to {scale})"
+        );
     }
 
     /// A weight bump fitted by fewer points: some fitted weights come out ≤ 0 and are

@@ -9,7 +9,7 @@ use glam::{Affine3A, Mat3, UVec3, Vec3, Vec4};
 use proptest::prelude::*;
 
 mod support;
-use support::{literal_local, literal_map_stu};
+use support::{literal_basis, literal_local, literal_map_stu};
 
 fn vec3(range: f32) -> impl Strategy<Value = Vec3> {
     (-range..range, -range..range, -range..range).prop_map(|(x, y, z)| Vec3::new(x, y, z))
@@ -162,6 +162,35 @@ proptest! {
             prop_assert!(v[..=l as usize].iter().all(|b| *b >= 0.0));
             // The derivatives of a partition of unity sum to zero.
             prop_assert!(d[..=l as usize].iter().sum::<f32>().abs() < 1e-2 * l as f32);
+            // Each value and derivative is the literal one (Cox–de Boor in f64, the
+            // derivative by central differences), away from the knots (k/spans), where a
+            // degree-1 derivative jumps.
+            let spans = (l + 1 - deg) as f64;
+            let h = 1e-7;
+            let s64 = s as f64;
+            let near_knot = ((s64 * spans).round() - s64 * spans).abs() < 1e-4 * spans;
+            if !near_knot && s64 > 2.0 * h && s64 < 1.0 - 2.0 * h {
+                let lit = literal_basis(b, l, s64);
+                let (up, down) = (literal_basis(b, l, s64 + h), literal_basis(b, l, s64 - h));
+                for i in 0..=l as usize {
+                    prop_assert!((v[i] as f64 - lit[i]).abs() < 1e-5, "N_{i}({s}) {} vs {}", v[i], lit[i]);
+                    let fd = (up[i] - down[i]) / (2.0 * h);
+                    prop_assert!(
+                        (d[i] as f64 - fd).abs() < 1e-4 * (1.0 + fd.abs()) * spans,
+                        "N'_{i}({s}) {} vs {fd}", d[i]
+                    );
+                }
+            }
+        }
+        // Bernstein derivatives against the closed form n·(B_{i−1}^{n−1} − B_i^{n−1}).
+        let mut d = [0.0f32; 65];
+        bernstein_all(l, s, &mut v, Some(&mut d));
+        let lower = literal_basis(AxisBasis::Bernstein, l - 1, s as f64);
+        for i in 0..=l as usize {
+            let below = if i > 0 { lower[i - 1] } else { 0.0 };
+            let here = if i < l as usize { lower[i] } else { 0.0 };
+            let want = l as f64 * (below - here);
+            prop_assert!((d[i] as f64 - want).abs() < 1e-4 * (1.0 + want.abs()), "B'_{i} {} vs {want}", d[i]);
         }
     }
 
@@ -220,7 +249,9 @@ proptest! {
         prop_assert!((n2.length() - 1.0).abs() < 1e-5);
         // a×b = n, so the FD normal has the orientation cof(J) gives.
         let fd = fd.normalize();
-        prop_assert!(n2.as_dvec3().dot(fd) > 0.999, "{n2} vs {fd} det {} J {j}", j.determinant());
+        // Signed and within 1e-3 rad (was 2.6°: a normal a degree off passed).
+        let angle = n2.as_dvec3().angle_between(fd);
+        prop_assert!(angle < 1e-3, "{n2} vs {fd}: {angle} rad, det {} J {j}", j.determinant());
     }
 
     #[test]
@@ -292,6 +323,13 @@ proptest! {
             && (0..=3).contains(&(b.cell(7, stu.z) as i32));
         if !in_support {
             prop_assert_eq!(before, after);
+        } else {
+            // Inside it, the change is that point's basis product times the move (eq. 3 is
+            // linear in the points), by the literal bases.
+            let n = |a: usize, k: u32| literal_basis(b, 7, stu[a] as f64)[k as usize];
+            let want = dx.as_dvec3() * n(0, i) * n(1, 3) * n(2, 3);
+            let got = (after - before).as_dvec3();
+            prop_assert!((got - want).length() < 1e-5, "{got} vs {want}");
         }
     }
 }
@@ -388,6 +426,9 @@ fn follow_boundary_is_continuous_across_the_face() {
     // Far outside, the point keeps its offset from the face: it moves like the face.
     let far = Vec3::new(3.0, 0.4, 0.4);
     let d_face = lat.deform_point(x) - x;
+    // On the face s = 1 only i = 3 counts: B₃³(1)·B₁³(0.4)² = 0.432² of the move.
+    let want = Vec3::new(0.5, 0.2, 0.0) * 0.432 * 0.432;
+    assert!(close(d_face, want, 1e-6), "{d_face} vs {want}");
     assert!(close(lat.deform_point(far) - far, d_face, 1e-5));
 }
 
@@ -402,11 +443,16 @@ fn equal_weights_give_the_non_rational_result_exactly() {
     let x = Vec3::new(0.3, 0.6, 0.2);
     assert_eq!(lat.deform_point(x), plain.deform_point(x));
     assert_eq!(lat.jacobian(x), plain.jacobian(x));
-    // A heavier weight pulls towards its point, even at rest.
+    // …and that shared result is the rational formula's, Σ w·B·P / Σ w·B in f64.
+    let want = literal_map_stu(&lat, literal_local(&lat, x));
+    assert!(lat.deform_point(x).as_dvec3().distance(want) < 1e-6);
+    // A heavier weight pulls towards its point, even at rest: at the centre of a 2×2×2
+    // unit lattice, B = ¼, ½, ¼ per axis, so corner (2,2,2) has (¼)³ = 1/64 and weight 4:
+    // X = (½ + 3/64) / (1 + 3/64) = 35/67 on every axis.
     let mut heavy = Lattice::from_aabb(Vec3::ZERO, Vec3::ONE, UVec3::splat(2)).unwrap();
     heavy.set_weight(UVec3::splat(2), 4.0).unwrap();
     let moved = heavy.deform_point(Vec3::splat(0.5));
-    assert!(moved.x > 0.5 && moved.y > 0.5 && moved.z > 0.5);
+    assert!(close(moved, Vec3::splat(35.0 / 67.0), 1e-6), "{moved}");
 }
 
 #[test]

@@ -387,10 +387,24 @@ fn deformed_bounds_contain_every_deformed_point() {
                     );
                     reached = reached.max(y);
                 }
-                // Not a vacuous bound: non-rational, within the displacements' range of
-                // what points reach; rational (looser outside the box), within a few units.
-                let gap = if rational { 5.0 } else { 0.5 };
-                assert!((b_hi - reached).max_element() < gap, "{b_hi} vs {reached}");
+                if !rational {
+                    // Exactly the rest box moved by the control points' per-axis
+                    // displacement range (with zero, for Unaffected points outside): a
+                    // bound any looser would pass the containment check above too.
+                    let (mut d_lo, mut d_hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+                    for (p, r) in l.points().iter().zip(l.rest_points()) {
+                        (d_lo, d_hi) = (d_lo.min(*p - *r), d_hi.max(*p - *r));
+                    }
+                    if outside == ffd_core::OutsidePolicy::Unaffected {
+                        (d_lo, d_hi) = (d_lo.min(Vec3::ZERO), d_hi.max(Vec3::ZERO));
+                    }
+                    assert!(b_lo.abs_diff_eq(rest_min + d_lo, 1e-6), "{b_lo}");
+                    assert!(b_hi.abs_diff_eq(rest_max + d_hi, 1e-6), "{b_hi}");
+                } else {
+                    // Rational: a hull of the control points and the rest box (looser
+                    // outside the lattice), within a few units of what points reach.
+                    assert!((b_hi - reached).max_element() < 5.0, "{b_hi} vs {reached}");
+                }
             }
         }
     }
