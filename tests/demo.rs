@@ -214,15 +214,12 @@ fn a_deformed_mesh_exports_with_the_files_own_indexing() {
         .world_mut()
         .spawn((FfdLattice::new(UVec3::splat(1)), DemoLattice))
         .id();
-    let model = app
-        .world_mut()
-        .spawn((
-            Mesh3d(handle),
-            FfdTarget(lattice),
-            DemoModel,
-            source.clone(),
-        ))
-        .id();
+    app.world_mut().spawn((
+        Mesh3d(handle),
+        FfdTarget(lattice),
+        DemoModel,
+        source.clone(),
+    ));
     app.update();
     let corner = point(&mut app, UVec3::splat(1));
     app.world_mut()
@@ -243,23 +240,38 @@ fn a_deformed_mesh_exports_with_the_files_own_indexing() {
         "8 positions, 6 quads, watertight"
     );
     assert_eq!(topology(SEAMED_CUBE), (8, 6, 0));
-    // The corner vertex moved with its control point, and re-imports as 24 vertices again.
-    let moved = positions(&app, model);
+    // Every exported `v`, in the file's order, is that source vertex deformed: eq. (3) as a
+    // full f64 sum over the lattice (model and lattice at the origin, so mesh space is
+    // lattice space).
+    let l = app
+        .world()
+        .get::<FfdLatticeState>(lattice)
+        .unwrap()
+        .lattice()
+        .unwrap();
+    let rest_v = |text: &str| -> Vec<Vec3> {
+        text.lines()
+            .filter_map(|l| l.strip_prefix("v "))
+            .map(|xyz| {
+                let c: Vec<f32> = xyz.split_whitespace().map(|x| x.parse().unwrap()).collect();
+                Vec3::new(c[0], c[1], c[2])
+            })
+            .collect()
+    };
+    let (src, exported) = (rest_v(SEAMED_CUBE), rest_v(&text));
+    assert_eq!(exported.len(), src.len());
+    for (x, e) in src.iter().zip(&exported) {
+        let want = ffd_core::reference::literal::literal_map(l, *x);
+        assert!(
+            want.distance(e.as_dvec3()) < 1e-5,
+            "{x} exported as {e}, deforms to {want}"
+        );
+    }
+    assert!(exported[6].distance(src[6]) > 0.4, "the moved corner moved");
+    // It re-imports as 24 render vertices again.
     let (again, again_src) = obj::parse(text.as_bytes()).unwrap();
     assert_eq!(again.count_vertices(), 24);
     assert_eq!(again_src.position_count(), 8);
-    let far = moved.iter().map(|p| p.length()).fold(0.0, f32::max);
-    let far_again = match again.attribute(Mesh::ATTRIBUTE_POSITION) {
-        Some(VertexAttributeValues::Float32x3(p)) => p
-            .iter()
-            .map(|p| Vec3::from(*p).length())
-            .fold(0.0, f32::max),
-        _ => panic!("no positions"),
-    };
-    assert!(
-        (far - far_again).abs() < 1e-5 && far > 2.0,
-        "{far} vs {far_again}"
-    );
     // The plain exporter would have written one `v` per render vertex: 24, torn.
     let plain = std::env::temp_dir().join(format!("ffd_plain_{}.obj", std::process::id()));
     let (m, _) = obj::parse(SEAMED_CUBE.as_bytes()).unwrap();

@@ -117,4 +117,70 @@ mod tests {
             assert_eq!(Preset::from_name(p.name()), Some(p));
         }
     }
+
+    /// Control points of the box [−1, 1]³ against each preset's formula worked by hand.
+    #[test]
+    fn presets_move_points_by_their_closed_forms() {
+        let cube = |d| Lattice::from_aabb(Vec3::splat(-1.0), Vec3::splat(1.0), d).unwrap();
+        let l = cube(UVec3::splat(2));
+        let at = |p: Preset, ijk: UVec3| p.targets(&l)[l.index_of(ijk).unwrap()];
+        let near = |a: Vec3, b: Vec3| assert!(a.abs_diff_eq(b, 1e-5), "{a} vs {b}");
+        // Twist: layer t turns by 1.6 (t − ½) rad about +Y through the centre.
+        let (c, s) = (0.8f32.cos(), 0.8f32.sin());
+        near(
+            at(Preset::Twist, UVec3::new(2, 2, 2)),
+            Vec3::new(c + s, 1.0, c - s),
+        );
+        near(
+            at(Preset::Twist, UVec3::new(2, 0, 2)),
+            Vec3::new(c - s, -1.0, s + c),
+        );
+        near(
+            at(Preset::Twist, UVec3::new(2, 1, 0)),
+            Vec3::new(1.0, 0.0, -1.0),
+        );
+        // Taper: sideways × (1.25 − 0.8 t).
+        near(
+            at(Preset::Taper, UVec3::new(2, 2, 2)),
+            Vec3::new(0.45, 1.0, 0.45),
+        );
+        near(
+            at(Preset::Taper, UVec3::new(0, 0, 2)),
+            Vec3::new(-1.25, -1.0, 1.25),
+        );
+        // Bend: up by 0.9·|T|·(s − ½)², back along S by 0.1·|S|·(s − ½) (|S| = |T| = 2).
+        near(
+            at(Preset::Bend, UVec3::new(2, 1, 1)),
+            Vec3::new(0.9, 0.45, 0.0),
+        );
+        near(
+            at(Preset::Bend, UVec3::new(0, 0, 2)),
+            Vec3::new(-0.9, -0.55, 1.0),
+        );
+        near(
+            at(Preset::Bend, UVec3::new(1, 2, 0)),
+            Vec3::new(0.0, 1.0, -1.0),
+        );
+        // Bulge: sideways × (1 + 0.7 sin πt).
+        near(
+            at(Preset::Bulge, UVec3::new(2, 1, 2)),
+            Vec3::new(1.7, 0.0, 1.7),
+        );
+        near(
+            at(Preset::Bulge, UVec3::new(0, 2, 2)),
+            Vec3::new(-1.0, 1.0, 1.0),
+        );
+        // The paper's figure on l, m, n = 1, 2, 3: the middle layer out by 0.45 |S|, the top
+        // layer pinched by 0.3 |U| (u − ½).
+        let paper = cube(UVec3::new(1, 2, 3));
+        let at = |ijk: UVec3| Preset::Paper.targets(&paper)[paper.index_of(ijk).unwrap()];
+        near(at(UVec3::new(1, 1, 0)), Vec3::new(1.9, 0.0, -1.0));
+        near(at(UVec3::new(0, 1, 3)), Vec3::new(-1.9, 0.0, 1.0));
+        near(at(UVec3::new(0, 2, 3)), Vec3::new(-1.0, 1.0, 0.7));
+        near(
+            at(UVec3::new(1, 2, 1)),
+            Vec3::new(1.0, 1.0, -1.0 / 3.0 + 0.1),
+        );
+        near(at(UVec3::new(1, 0, 1)), Vec3::new(1.0, -1.0, -1.0 / 3.0));
+    }
 }
