@@ -17,6 +17,7 @@ use bevy::prelude::*;
 use bevy::window::WindowResolution;
 use bevy_egui::{EguiPlugin, EguiPrimaryContextPass};
 use bevy_ffd::prelude::*;
+use bevy_ffd_examples::demo::files::FileCommand;
 use bevy_ffd_examples::demo::proxy::{GizmoProxy, ProxiedPoints, point_world_position};
 use bevy_ffd_examples::demo::startup::{StartBasis, Unattended, start_basis, unattended};
 use bevy_ffd_examples::demo::surface::{SurfacePointer, surface_drag};
@@ -99,6 +100,17 @@ fn main() -> AppExit {
     }
     if let Some(preset) = args.preset {
         app.world_mut().resource_mut::<PresetPlayer>().play(preset);
+    }
+    if let Some(path) = args.open.clone() {
+        // Once the ball is bound (its first frame), as a click on "Open OBJ" would.
+        app.add_systems(
+            Update,
+            move |mut files: MessageWriter<FileCommand>, mut sent: Local<bool>| {
+                if !std::mem::replace(&mut *sent, true) {
+                    files.write(FileCommand::Open(path.clone()));
+                }
+            },
+        );
     }
     if let Some(basis) = args.basis {
         app.insert_resource(StartBasis::new(basis))
