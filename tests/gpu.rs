@@ -338,6 +338,14 @@ fn a_mesh_without_a_standard_material_stays_on_the_cpu() {
     let want = predicted(&app, lattice, mesh, &positions(&app, &source));
     let got = positions(&app, &mesh_handle(&app, mesh));
     assert!(bevy_ffd::testing::max_distance(&got, &want) < 1e-5);
+    // The game can see why.
+    use bevy_ffd::problem::{GpuRefusal, Problem, ProblemKind};
+    assert_eq!(
+        app.world()
+            .resource::<bevy_ffd::FfdProblems>()
+            .get(mesh, ProblemKind::NotOnGpu),
+        Some(&Problem::NotOnGpu(GpuRefusal::NoStandardMaterial))
+    );
 }
 
 #[test]

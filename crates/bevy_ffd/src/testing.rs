@@ -188,3 +188,17 @@ pub fn max_distance(a: &[Vec3], b: &[Vec3]) -> f32 {
         .map(|(a, b)| a.distance(*b))
         .fold(0.0, f32::max)
 }
+
+/// A lattice at the origin and a sphere bound to it, both spawned, two frames run:
+/// (lattice, mesh entity, the sphere's own handle).
+pub fn bound_sphere(app: &mut App, lattice: crate::FfdLattice) -> (Entity, Entity, Handle<Mesh>) {
+    let source = add_mesh(app, sphere());
+    let lattice = app.world_mut().spawn(lattice).id();
+    let mesh = app
+        .world_mut()
+        .spawn((Mesh3d(source.clone()), crate::FfdTarget(lattice)))
+        .id();
+    app.update();
+    app.update();
+    (lattice, mesh, source)
+}

@@ -10,15 +10,7 @@ use bevy_ffd::testing::*;
 
 /// A 2×2×2 lattice at the origin and a sphere bound to it (two frames run).
 fn bound(app: &mut App) -> (Entity, Entity, Handle<Mesh>) {
-    let source = add_mesh(app, sphere());
-    let lattice = app.world_mut().spawn(FfdLattice::new(UVec3::splat(2))).id();
-    let mesh = app
-        .world_mut()
-        .spawn((Mesh3d(source.clone()), FfdTarget(lattice)))
-        .id();
-    app.update();
-    app.update();
-    (lattice, mesh, source)
+    bound_sphere(app, FfdLattice::new(UVec3::splat(2)))
 }
 
 /// Control-point positions by index, read from the entities.

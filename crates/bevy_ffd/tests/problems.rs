@@ -57,18 +57,6 @@ fn frames(app: &mut App, n: usize) {
     }
 }
 
-/// A lattice and a sphere bound to it.
-fn bound(app: &mut App, lattice: FfdLattice) -> (Entity, Entity, Handle<Mesh>) {
-    let source = add_mesh(app, sphere());
-    let lattice = app.world_mut().spawn(lattice).id();
-    let mesh = app
-        .world_mut()
-        .spawn((Mesh3d(source.clone()), FfdTarget(lattice)))
-        .id();
-    frames(app, 2);
-    (lattice, mesh, source)
-}
-
 #[test]
 fn a_target_naming_no_lattice_is_raised_once_and_cleared_when_it_becomes_one() {
     let mut app = app();
@@ -175,7 +163,7 @@ fn skipped_normals_are_raised_once_with_their_format() {
 #[test]
 fn lattice_settings_and_control_points_raise_once_and_clear_when_fixed() {
     let mut app = app();
-    let (lattice, _, _) = bound(&mut app, FfdLattice::new(UVec3::splat(2)));
+    let (lattice, _, _) = bound_sphere(&mut app, FfdLattice::new(UVec3::splat(2)));
     let set = |app: &mut App, f: &dyn Fn(&mut FfdLattice)| {
         f(&mut app.world_mut().get_mut::<FfdLattice>(lattice).unwrap());
     };
@@ -244,7 +232,7 @@ fn lattice_settings_and_control_points_raise_once_and_clear_when_fixed() {
 #[test]
 fn a_bad_lattice_transform_is_raised_again_after_a_good_one_between() {
     let mut app = app();
-    let (lattice, mesh, _) = bound(&mut app, FfdLattice::new(UVec3::splat(2)));
+    let (lattice, mesh, _) = bound_sphere(&mut app, FfdLattice::new(UVec3::splat(2)));
     let kind = ProblemKind::BadPlacement;
     let set = |app: &mut App, t: Transform| {
         *app.world_mut().get_mut::<Transform>(lattice).unwrap() = t;
@@ -271,7 +259,7 @@ fn a_bad_lattice_transform_is_raised_again_after_a_good_one_between() {
 #[test]
 fn a_fold_is_raised_on_the_lattice_and_cleared_when_it_unfolds() {
     let mut app = app();
-    let (lattice, mesh, _) = bound(&mut app, FfdLattice::new(UVec3::ONE));
+    let (lattice, mesh, _) = bound_sphere(&mut app, FfdLattice::new(UVec3::ONE));
     app.world_mut().entity_mut(mesh).insert(FfdVolumeRatio);
     frames(&mut app, 2);
     move_point(&mut app, lattice, UVec3::ONE, Vec3::splat(-4.0));
@@ -285,7 +273,7 @@ fn a_fold_is_raised_on_the_lattice_and_cleared_when_it_unfolds() {
 #[test]
 fn the_gpu_path_without_its_plugin_is_raised_once_per_mesh() {
     let mut app = app();
-    let (_, mesh, _) = bound(&mut app, FfdLattice::new(UVec3::ONE));
+    let (_, mesh, _) = bound_sphere(&mut app, FfdLattice::new(UVec3::ONE));
     app.world_mut().entity_mut(mesh).insert(FfdDeformOn::Gpu);
     frames(&mut app, 3);
     let kind = ProblemKind::NotOnGpu;
@@ -302,7 +290,7 @@ fn the_gpu_path_without_its_plugin_is_raised_once_per_mesh() {
 #[test]
 fn a_copy_the_renderer_took_is_raised_and_cleared_when_it_has_data_again() {
     let mut app = app();
-    let (lattice, mesh, _) = bound(&mut app, FfdLattice::new(UVec3::splat(2)));
+    let (lattice, mesh, _) = bound_sphere(&mut app, FfdLattice::new(UVec3::splat(2)));
     let copy = mesh_handle(&app, mesh);
     {
         let mut meshes = app.world_mut().resource_mut::<Assets<Mesh>>();
@@ -324,7 +312,7 @@ fn a_copy_the_renderer_took_is_raised_and_cleared_when_it_has_data_again() {
 #[test]
 fn bad_poses_are_raised_once_and_cleared_by_a_good_pose() {
     let mut app = app();
-    let (lattice, _, _) = bound(&mut app, FfdLattice::new(UVec3::splat(2)));
+    let (lattice, _, _) = bound_sphere(&mut app, FfdLattice::new(UVec3::splat(2)));
     let mut bad = FfdPose::rest(UVec3::splat(2));
     bad.weights = Some(vec![1.0, 2.0]);
     for _ in 0..3 {
@@ -354,7 +342,7 @@ fn bad_poses_are_raised_once_and_cleared_by_a_good_pose() {
 #[test]
 fn bad_and_too_stiff_springs_are_raised_once_and_cleared_when_fixed() {
     let mut app = app();
-    let (lattice, _, _) = bound(&mut app, FfdLattice::new(UVec3::splat(2)));
+    let (lattice, _, _) = bound_sphere(&mut app, FfdLattice::new(UVec3::splat(2)));
     app.world_mut()
         .entity_mut(lattice)
         .insert(FfdSpring::new(f32::NAN, 6.0));
