@@ -166,8 +166,11 @@ pub(crate) struct RestMesh {
     pub(crate) normals: Option<Vec<Vec3>>,
     /// Float32x4 tangents, if the mesh has them.
     pub(crate) tangents: Option<Vec<Vec4>>,
-    /// Bounds of `positions`.
+    /// Bounds of `positions`, for the GPU path's `Aabb` (kept once here, not summed
+    /// again at every upload; a fitted frame fits the vertices themselves).
+    #[cfg_attr(not(feature = "gpu"), allow(dead_code))]
     pub(crate) min: Vec3,
+    #[cfg_attr(not(feature = "gpu"), allow(dead_code))]
     pub(crate) max: Vec3,
 }
 
