@@ -32,7 +32,11 @@ pub struct FfdLattice {
     /// What happens to vertices outside the lattice box.
     pub outside: FfdOutside,
     /// Blend between the rest shape (0) and the full deformation (1), like Blender's
-    /// modifier strength.
+    /// modifier strength: X + strength·(F(X) − X) exactly for a polynomial lattice (the
+    /// control points are blended, and eq. 3 is linear in them). A rational (weighted)
+    /// lattice blends its points and its weights (1 + strength·(w − 1)): exact at 0 and
+    /// 1, within a few per cent of the displacement in between (1.0e-2 of 0.15 for weight
+    /// 4 at strength ½).
     pub strength: f32,
     /// Where the lattice sits, in the lattice entity's local space.
     pub frame: FfdFrame,

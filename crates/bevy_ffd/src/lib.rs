@@ -76,6 +76,10 @@
 //! [`FfdDeformOn`] and the [`gpu`] module (feature `gpu`: deformation in the vertex
 //! shader).
 //!
+//! Bad input never panics and never loses the user's data: the mesh keeps its last good
+//! shape, and the [`problem`] is logged once, triggered on the entity as an
+//! [`FfdProblem`] event ([`FfdProblemCleared`] when fixed) and listed in [`FfdProblems`].
+//!
 //! The plugin needs `Assets<Mesh>` (from `DefaultPlugins` or `MeshPlugin`) and transform
 //! propagation; it logs an error if the mesh assets are missing. With its default
 //! features it does not touch the renderer and builds without a window.
