@@ -15,8 +15,8 @@ use bevy::render::storage::ShaderStorageBuffer;
 use bevy_ffd::FfdMeshState;
 use bevy_ffd::prelude::*;
 use bevy_ffd::testing::{
-    ModifiedMeshes, headless_app_with, mesh_handle, mesh_to_lattice, move_point, positions,
-    predicted, predicted_normals, sphere,
+    ModifiedMeshes, control_point, headless_app_with, lattice_state, mesh_handle, mesh_to_lattice,
+    move_point, positions, predicted, predicted_normals, sphere,
 };
 
 #[path = "support/compute.rs"]
@@ -153,6 +153,12 @@ fn the_buffers_hold_the_lattice_in_mesh_space() {
 
 #[test]
 fn the_shader_on_the_plugins_buffers_gives_the_cpu_paths_mesh() {
+    shader_on_the_plugins_buffers(false);
+    // A weighted lattice at strength ½: the shader blends its output, X + ½ (F(X) − X).
+    shader_on_the_plugins_buffers(true);
+}
+
+fn shader_on_the_plugins_buffers(weighted_half: bool) {
     let mut app = app();
     let (lattice, mesh, source) = scene(&mut app, skewed());
     move_point(
@@ -167,7 +173,18 @@ fn the_shader_on_the_plugins_buffers_gives_the_cpu_paths_mesh() {
         UVec3::new(0, 1, 2),
         Vec3::new(-0.3, 0.1, 0.2),
     );
+    if weighted_half {
+        let cp = control_point(&mut app, lattice, UVec3::new(2, 0, 1));
+        app.world_mut().get_mut::<FfdWeight>(cp).unwrap().0 = 4.0;
+        app.world_mut()
+            .get_mut::<FfdLattice>(lattice)
+            .unwrap()
+            .strength = 0.5;
+    }
     app.update();
+    if weighted_half {
+        assert_eq!(lattice_state(&app, lattice).output_blend(), 0.5);
+    }
     let (material, uniform, control) = shader_inputs(&app, mesh);
     // A Bernstein 4×4×4 lattice: cubic on every axis, 4 terms.
     assert_eq!(material.extension.terms, 4);

@@ -110,12 +110,15 @@ fn samples() -> Vec<Vec3> {
 fn the_wgsl_deforms_like_ffd_core() {
     let (n, t) = (compute::normal(), compute::tangent());
     let mut worst = [0.0f32; 4];
-    for (case, lattice) in lattices().iter().enumerate() {
+    let all = lattices();
+    // Each lattice whole, and half of it (X + ½(F(X) − X): strength on a weighted lattice).
+    let cases = all.iter().flat_map(|l| [(l, 1.0f32), (l, 0.5)]);
+    for (case, (lattice, blend)) in cases.enumerate() {
         let points: Vec<Vec3> = samples()
             .iter()
             .map(|s| lattice.frame().world(*s))
             .collect();
-        let packed = GpuLattice::new(lattice);
+        let packed = GpuLattice::with_blend(lattice, blend);
         let control = bytemuck::cast_slice(&packed.control);
         // Arrays as short as the lattice allows, as the material has them.
         let Some(gpu) = compute::run(packed.terms, &packed.uniform, control, &points) else {
@@ -123,7 +126,9 @@ fn the_wgsl_deforms_like_ffd_core() {
             return;
         };
         for (i, x) in points.iter().enumerate() {
-            let (want, j): (Vec3, Mat3) = lattice.deform_point_with_jacobian(*x);
+            let (full, j): (Vec3, Mat3) = lattice.deform_point_with_jacobian(*x);
+            let want = *x + (full - *x) * blend;
+            let j = Mat3::IDENTITY * (1.0 - blend) + j * blend;
             let got = Vec3::new(gpu[3 * i][0], gpu[3 * i][1], gpu[3 * i][2]);
             assert!(
                 got.distance(want) < 2e-4,
@@ -154,7 +159,7 @@ fn the_wgsl_deforms_like_ffd_core() {
         }
     }
     println!(
-        "GPU against ffd_core, 4 lattices x 300 points: position {:.1e}, det J {:.1e}, \
+        "GPU against ffd_core, 4 lattices x 300 points, whole and halved: position {:.1e}, det J {:.1e}, \
          normal {:.1e}, tangent {:.1e}",
         worst[0], worst[1], worst[2], worst[3]
     );

@@ -149,6 +149,7 @@ pub(crate) fn deform_meshes(
         placement.refresh(&shape.effective);
         // Lattice-space displacements seen from mesh space.
         let to_mesh = placement.mesh_to_lattice().inverse();
+        let blend = placement.blend();
         let (binding, lattice) = match placement.bound(&state.rest.positions) {
             Ok(bound) => {
                 problems.clear(entity, ProblemKind::Unbindable);
@@ -188,7 +189,7 @@ pub(crate) fn deform_meshes(
         let t0 = Instant::now();
         let written =
             set_volume_ratio_attribute(mesh, state.rest.positions.len(), state.writes_ratio)
-                .and_then(|()| write_full(binding, lattice, &state.rest, mesh));
+                .and_then(|()| write_full(binding, lattice, blend, &state.rest, mesh));
         match written {
             Ok(folded) => {
                 if let Some(folded) = folded {

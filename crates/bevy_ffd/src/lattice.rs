@@ -32,11 +32,11 @@ pub struct FfdLattice {
     /// What happens to vertices outside the lattice box.
     pub outside: FfdOutside,
     /// Blend between the rest shape (0) and the full deformation (1), like Blender's
-    /// modifier strength: X + strength·(F(X) − X) exactly for a polynomial lattice (the
-    /// control points are blended, and eq. 3 is linear in them). A rational (weighted)
-    /// lattice blends its points and its weights (1 + strength·(w − 1)): exact at 0 and
-    /// 1, within a few per cent of the displacement in between (1.0e-2 of 0.15 for weight
-    /// 4 at strength ½).
+    /// modifier strength: every vertex goes to X + strength·(F(X) − X), with exact
+    /// normals (J' = (1 − strength)·I + strength·J). A polynomial lattice gets it by
+    /// blending its control points (eq. 3 is linear in them); a weighted one, which is
+    /// not, blends its output, on the CPU and in the shader
+    /// ([`FfdLatticeState::output_blend`]).
     pub strength: f32,
     /// Where the lattice sits, in the lattice entity's local space.
     pub frame: FfdFrame,

@@ -150,14 +150,19 @@ pub(crate) fn set_volume_ratio_attribute(
 }
 
 /// Deforms positions, and normals, tangents and det(J) where the copy has them, straight
-/// into the copy's vertex buffers (in place: no attribute is removed or re-inserted).
-/// Returns whether det(J) ≤ 0 somewhere (a fold), when it was written.
+/// into the copy's vertex buffers (in place: no attribute is removed or re-inserted):
+/// X + `blend`·(F(X) − X) (see [`Effective`](crate::protocol::Effective)). Returns
+/// whether det(J) ≤ 0 somewhere (a fold), when it was written.
 pub(crate) fn write_full(
     binding: &Binding,
     lattice: &Lattice,
+    blend: f32,
     rest: &RestMesh,
     mesh: &mut Mesh,
 ) -> Result<Option<bool>, Problem> {
+    if blend != 1.0 {
+        return write_blended(binding, lattice, blend, rest, mesh);
+    }
     let b = buffers(mesh, rest.positions.len());
     let mut ratios = b.ratios;
     let Some(positions) = b.positions else {
@@ -184,6 +189,54 @@ pub(crate) fn write_full(
         )
         .map_err(Problem::DeformFailed)?;
     Ok(ratios.map(|r| r.iter().any(|d| *d <= 0.0)))
+}
+
+/// [`write_full`] for a blend below 1 (a rational lattice at a strength between 0 and 1):
+/// X' = X + b·(F(X) − X) has the Jacobian J' = (1 − b)·I + b·J, which transforms the
+/// normals (cofactor), tangents and det as J does on the full path.
+fn write_blended(
+    binding: &Binding,
+    lattice: &Lattice,
+    blend: f32,
+    rest: &RestMesh,
+    mesh: &mut Mesh,
+) -> Result<Option<bool>, Problem> {
+    let n = rest.positions.len();
+    let (mut full, mut jacobians) = (vec![Vec3::ZERO; n], vec![Mat3::ZERO; n]);
+    let mut targets = DeformTargets::positions(&mut full);
+    targets.jacobians = Some(&mut jacobians);
+    binding
+        .deform(lattice, targets)
+        .map_err(Problem::DeformFailed)?;
+    let b = buffers(mesh, n);
+    let Some(positions) = b.positions else {
+        return Err(Problem::CopyUnwritable);
+    };
+    let blended = |i: usize| Mat3::IDENTITY * (1.0 - blend) + jacobians[i] * blend;
+    for (i, out) in positions.iter_mut().enumerate() {
+        let x = rest.positions[i];
+        *out = (x + (full[i] - x) * blend).to_array();
+    }
+    if let (Some(rest_n), Some(out)) = (&rest.normals, b.normals) {
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = ffd_core::transform_normal(blended(i), rest_n[i]).to_array();
+        }
+    }
+    if let (Some(rest_t), Some(out)) = (&rest.tangents, b.tangents) {
+        for (i, o) in out.iter_mut().enumerate() {
+            let t = rest_t[i].truncate();
+            let moved = (blended(i) * t).try_normalize().unwrap_or(t);
+            *o = moved.extend(rest_t[i].w).to_array();
+        }
+    }
+    Ok(b.ratios.map(|r| {
+        let mut folded = false;
+        for (i, d) in r.iter_mut().enumerate() {
+            *d = blended(i).determinant();
+            folded |= *d <= 0.0;
+        }
+        folded
+    }))
 }
 
 /// Adds one control point's displacement to the copy's positions (normals wait for the

@@ -54,6 +54,16 @@ pub(crate) enum ShapeChange {
     Other,
 }
 
+/// The lattice meshes are deformed with, F, and how much of it they show: X +
+/// `blend`·(F(X) − X).
+#[derive(Clone, Debug)]
+pub(crate) struct Effective {
+    pub(crate) lattice: Lattice,
+    /// 1 except for a rational lattice at a strength between 0 and 1 (see
+    /// [`LatticeShape::effective`]).
+    pub(crate) blend: f32,
+}
+
 /// A laid-out lattice: what meshes are deformed with.
 #[derive(Clone, Debug)]
 pub(crate) struct LatticeShape {
@@ -62,7 +72,7 @@ pub(crate) struct LatticeShape {
     pub(crate) control: Lattice,
     /// What meshes are deformed with: `control`, or the spring simulation's points, with
     /// strength applied.
-    pub(crate) effective: Lattice,
+    pub(crate) effective: Effective,
     pub(crate) version: ShapeVersion,
     pub(crate) change: ShapeChange,
 }
@@ -73,20 +83,25 @@ impl LatticeShape {
         ShapeVersion(self.version.0.saturating_sub(1))
     }
 
-    /// P_rest + strength·(P − P_rest) for control points `points` of `control`, and
-    /// weights 1 + strength·(w − 1): the lattice meshes are deformed with. For a
-    /// polynomial lattice this is exactly X + strength·(F(X) − X) (eq. 3 is linear in the
-    /// points and the identity at rest); for a rational one it is exact at strength 0
-    /// (the identity: rest points, unit weights) and 1, and a blend of the lattice, not
-    /// of the output, in between.
-    pub(crate) fn effective(control: &Lattice, points: &[Vec3], strength: f32) -> Lattice {
+    /// What meshes show for control points `points` of `control` at `strength`: X +
+    /// strength·(F(X) − X), Blender's modifier strength. A polynomial lattice is blended
+    /// in its points, P_rest + strength·(P − P_rest), which is exactly that (eq. 3 is
+    /// linear in the points and the identity at rest). A rational one is not linear in
+    /// them: it keeps its points and weights and blends the output ([`Effective::blend`]),
+    /// except at strength 0, the identity (rest points, no weights).
+    pub(crate) fn effective(control: &Lattice, points: &[Vec3], strength: f32) -> Effective {
         let mut out = control.clone();
-        if strength != 1.0
-            && let Some(w) = control.weights()
-        {
-            let blended: Vec<f32> = w.iter().map(|w| 1.0 + (w - 1.0) * strength).collect();
-            // Every blended weight lies between 1 and a valid weight: valid too.
-            let _ = out.set_weights((strength > 0.0).then_some(blended));
+        let rational = control.weights().is_some();
+        if rational && strength > 0.0 {
+            out.points_mut().copy_from_slice(points);
+            let blend = strength;
+            return Effective {
+                lattice: out,
+                blend,
+            };
+        }
+        if rational {
+            let _ = out.set_weights(None);
         }
         for ((p, r), q) in out
             .points_mut()
@@ -100,11 +115,14 @@ impl LatticeShape {
                 *r + (*q - *r) * strength
             };
         }
-        out
+        Effective {
+            lattice: out,
+            blend: 1.0,
+        }
     }
 
     /// Publishes `effective` as the next version.
-    pub(crate) fn publish(&mut self, effective: Lattice, change: ShapeChange) {
+    pub(crate) fn publish(&mut self, effective: Effective, change: ShapeChange) {
         self.effective = effective;
         self.version = self.version.next();
         self.change = change;
@@ -135,10 +153,19 @@ pub(crate) struct Hold {
 }
 
 impl FfdLatticeState {
-    /// The lattice meshes are deformed with, in the lattice entity's local space (strength
-    /// and springs applied), once laid out.
+    /// The lattice meshes are deformed with, F, in the lattice entity's local space
+    /// (springs applied, and strength: see [`FfdLatticeState::output_blend`]), once laid
+    /// out.
     pub fn lattice(&self) -> Option<&Lattice> {
-        self.shape.as_ref().map(|s| &s.effective)
+        self.shape.as_ref().map(|s| &s.effective.lattice)
+    }
+
+    /// How much of [`FfdLatticeState::lattice`]'s deformation F meshes show: a vertex X
+    /// goes to X + blend·(F(X) − X). 1, except for a weighted lattice at a strength
+    /// between 0 and 1, which is the strength (a polynomial lattice has strength applied
+    /// to its points instead, which is the same).
+    pub fn output_blend(&self) -> f32 {
+        self.shape.as_ref().map_or(1.0, |s| s.effective.blend)
     }
 
     /// The lattice with control points exactly where their entities are (lattice space).

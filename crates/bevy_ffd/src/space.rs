@@ -14,7 +14,7 @@ use bevy::math::Affine3A;
 use bevy::prelude::*;
 use ffd_core::{Binding, FfdError, Frame, Lattice, Layout};
 
-use crate::protocol::LatticeShape;
+use crate::protocol::{Effective, LatticeShape};
 
 /// A mesh placed in its lattice: the lattice's layout seen from mesh space, and, made
 /// when first asked for, the binding of the mesh's rest vertices to it.
@@ -26,6 +26,8 @@ pub(crate) struct Placement {
     /// The lattice mapped into mesh space; its control points are brought up to date by
     /// [`Placement::refresh`].
     lattice: Lattice,
+    /// How much of `lattice`'s deformation the mesh shows ([`Effective::blend`]).
+    blend: f32,
     /// The rest vertices bound to `lattice`'s layout, or why they cannot be: made once
     /// per placement (a mesh that cannot be bound is not tried again every frame).
     binding: Option<Result<Binding, FfdError>>,
@@ -60,7 +62,8 @@ impl Placement {
         // Dropped first, so that an error below (`?`) leaves none: the next call retries.
         *placement = None;
         *placement = Some(Self {
-            lattice: mesh_space_lattice(&shape.effective, mesh_to_lattice)?,
+            lattice: mesh_space_lattice(&shape.effective.lattice, mesh_to_lattice)?,
+            blend: shape.effective.blend,
             layout: layout.clone(),
             mesh_to_lattice,
             binding: None,
@@ -79,8 +82,10 @@ impl Placement {
     }
 
     /// Copies the control points, weights and policy of `effective` (the lattice meshes
-    /// are deformed with, in lattice space) into the mesh-space lattice.
-    pub(crate) fn refresh(&mut self, effective: &Lattice) {
+    /// are deformed with, in lattice space) into the mesh-space lattice, and its blend.
+    pub(crate) fn refresh(&mut self, effective: &Effective) {
+        self.blend = effective.blend;
+        let effective = &effective.lattice;
         let to_mesh = self.mesh_to_lattice.inverse();
         let local = &mut self.lattice;
         // Map displacements, not points: a control point at rest stays exactly at rest,
@@ -97,6 +102,12 @@ impl Placement {
         // Weights were validated when they entered the lattice.
         let _ = local.set_weights(effective.weights().map(<[f32]>::to_vec));
         local.set_outside_policy(effective.outside_policy());
+    }
+
+    /// How much of the lattice's deformation the mesh shows, as of the last
+    /// [`Placement::refresh`]: X + blend·(F(X) − X).
+    pub(crate) fn blend(&self) -> f32 {
+        self.blend
     }
 
     /// The lattice in mesh space, as of the last [`Placement::refresh`] (what the GPU

@@ -253,7 +253,7 @@ fn simulate_springs(
             sim.v.iter_mut().for_each(|v| *v = Vec3::ZERO);
             let was_at_rest = std::mem::replace(&mut sim.at_rest, true);
             let eff = LatticeShape::effective(&shape.control, shape.control.points(), strength);
-            if !was_at_rest || shape.effective.points() != eff.points() {
+            if !was_at_rest || shape.effective.lattice.points() != eff.lattice.points() {
                 shape.publish(eff, ShapeChange::Other);
             }
             continue;

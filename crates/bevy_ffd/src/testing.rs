@@ -150,11 +150,15 @@ pub fn mesh_to_lattice(app: &App, lattice: Entity, mesh: Entity) -> bevy::math::
 /// now, computed from the two `GlobalTransform`s: mesh → lattice space, eq. (3) there,
 /// and back.
 pub fn predicted(app: &App, lattice: Entity, mesh: Entity, rest: &[Vec3]) -> Vec<Vec3> {
-    let l = lattice_state(app, lattice).lattice().unwrap();
+    let state = lattice_state(app, lattice);
+    let (l, b) = (state.lattice().unwrap(), state.output_blend());
     let to_lattice = mesh_to_lattice(app, lattice, mesh);
     let to_mesh = to_lattice.inverse();
     rest.iter()
-        .map(|r| to_mesh.transform_point3(l.deform_point(to_lattice.transform_point3(*r))))
+        .map(|r| {
+            let x = to_lattice.transform_point3(*r);
+            to_mesh.transform_point3(x + (l.deform_point(x) - x) * b)
+        })
         .collect()
 }
 
@@ -167,14 +171,17 @@ pub fn predicted_normals(
     rest: &[Vec3],
     normals: &[Vec3],
 ) -> Vec<Vec3> {
-    let l = lattice_state(app, lattice).lattice().unwrap();
+    let state = lattice_state(app, lattice);
+    let (l, b) = (state.lattice().unwrap(), state.output_blend());
     let to_lattice = mesh_to_lattice(app, lattice, mesh);
     let a = Mat3::from(to_lattice.matrix3);
     rest.iter()
         .zip(normals)
         .map(|(r, n)| {
-            // J in mesh space: A⁻¹ · J_lattice · A.
-            let j = a.inverse() * l.jacobian(to_lattice.transform_point3(*r)) * a;
+            // J in mesh space: A⁻¹ · J_lattice · A, of X + b·(F(X) − X).
+            let jl = l.jacobian(to_lattice.transform_point3(*r));
+            let jl = Mat3::IDENTITY * (1.0 - b) + jl * b;
+            let j = a.inverse() * jl * a;
             ffd_core::transform_normal(j, *n).normalize()
         })
         .collect()

@@ -151,19 +151,22 @@ fn weights_on_an_asymmetric_index_and_strength_match_a_lattice_built_by_hand() {
         .fold(0.0, f64::max);
     assert!(apart > 0.05, "{apart}");
 
-    // Strength ½ of a polynomial lattice: rest + ½ (full − rest), vertex by vertex.
-    let (app, mesh, _, rest) = plugin_lattice(None, 0.5);
-    let got = positions(&app, &mesh_handle(&app, mesh));
-    let worst = rest
-        .iter()
-        .zip(&got)
-        .map(|(x, g)| {
-            let x64 = x.as_dvec3();
-            (x64 + 0.5 * (literal_map(&unweighted, *x) - x64)).distance(g.as_dvec3())
-        })
-        .fold(0.0, f64::max);
-    assert!(worst < 2e-5, "off by {worst}");
-    assert!(max_distance(&got, &rest) > 0.02);
+    // Strength ½, with and without the weight: rest + ½ (full − rest), vertex by vertex
+    // (a weighted lattice is not linear in its points: the plugin blends its output).
+    for (weight, full) in [(None, &unweighted), (Some(4.0), &hand)] {
+        let (app, mesh, _, rest) = plugin_lattice(weight, 0.5);
+        let got = positions(&app, &mesh_handle(&app, mesh));
+        let worst = rest
+            .iter()
+            .zip(&got)
+            .map(|(x, g)| {
+                let x64 = x.as_dvec3();
+                (x64 + 0.5 * (literal_map(full, *x) - x64)).distance(g.as_dvec3())
+            })
+            .fold(0.0, f64::max);
+        assert!(worst < 2e-5, "weight {weight:?}: off by {worst}");
+        assert!(max_distance(&got, &rest) > 0.02);
+    }
 
     // Strength 0 with a weight: the rest shape (the weight's pull is blended too).
     let (app, mesh, _, rest) = plugin_lattice(Some(4.0), 0.0);
@@ -173,14 +176,17 @@ fn weights_on_an_asymmetric_index_and_strength_match_a_lattice_built_by_hand() {
 
 #[test]
 fn cpu_tangents_are_the_normalized_literal_jacobian_times_the_rest_tangent() {
-    for weight in [None, Some(4.0)] {
-        let (app, mesh, source, rest) = plugin_lattice(weight, 1.0);
+    // Weighted at strength ½ too: J' = ½ I + ½ J, the Jacobian of X + ½ (F(X) − X).
+    for (weight, strength) in [(None, 1.0), (Some(4.0), 1.0), (Some(4.0), 0.5)] {
+        let (app, mesh, source, rest) = plugin_lattice(weight, strength);
         let hand = hand_built(weight);
         let before = tangents(&app, &source);
         let after = tangents(&app, &mesh_handle(&app, mesh));
+        let s = strength as f64;
         let mut worst = 0.0f64;
         for ((x, t0), t1) in rest.iter().zip(&before).zip(&after) {
-            let want = (literal_jacobian(&hand, *x) * t0.truncate().as_dvec3()).normalize();
+            let j = bevy::math::DMat3::IDENTITY * (1.0 - s) + literal_jacobian(&hand, *x) * s;
+            let want = (j * t0.truncate().as_dvec3()).normalize();
             // Signed: t' ∝ +J·t, within 1e-4 rad.
             worst = worst.max(want.angle_between(t1.truncate().as_dvec3()));
             assert_eq!(t1.w, t0.w, "w (handedness) kept");

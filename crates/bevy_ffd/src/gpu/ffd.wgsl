@@ -26,7 +26,9 @@ struct FfdLattice {
     degrees: vec4<u32>,
     // Knot spans per axis (Bernstein: 1).
     spans: vec4<u32>,
-    // x: local coordinates this far outside [0, 1] still count as inside.
+    // x: local coordinates this far outside [0, 1] still count as inside. y: the share of
+    // the deformation shown, X + y·(F(X) − X) (1, except for strength on a weighted
+    // lattice).
     tolerance: vec4<f32>,
 }
 
@@ -157,6 +159,13 @@ fn ffd_deform(lattice: FfdLattice, x: vec3<f32>) -> FfdPoint {
     var jac = mat3x3<f32>(vec3(1.0, 0.0, 0.0), vec3(0.0, 1.0, 0.0), vec3(0.0, 0.0, 1.0));
     for (var col = 0u; col < 3u; col++) {
         jac[col] += m[0] * g[0][col] + m[1] * g[1][col] + m[2] * g[2][col];
+    }
+    // A share b of the deformation: X + b·(F(X) − X), with J' = (1 − b)·I + b·J.
+    let b = lattice.tolerance.y;
+    if b != 1.0 {
+        out.position = x + b * (out.position - x);
+        let identity = mat3x3<f32>(vec3(1.0, 0.0, 0.0), vec3(0.0, 1.0, 0.0), vec3(0.0, 0.0, 1.0));
+        jac = (1.0 - b) * identity + b * jac;
     }
     out.jacobian = jac;
     return out;

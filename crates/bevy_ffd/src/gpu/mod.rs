@@ -114,6 +114,13 @@ pub struct GpuLattice {
 impl GpuLattice {
     /// Packs `lattice` (control points as they are: apply strength first).
     pub fn new(lattice: &Lattice) -> Self {
+        Self::with_blend(lattice, 1.0)
+    }
+
+    /// Packs `lattice` for vertices that show `blend` of its deformation, X + blend·(F(X)
+    /// − X) ([`FfdLatticeState::output_blend`](crate::FfdLatticeState::output_blend):
+    /// strength on a weighted lattice).
+    pub fn with_blend(lattice: &Lattice, blend: f32) -> Self {
         let frame = lattice.frame();
         let (axes, inverse) = (frame.axes(), frame.inverse_axes());
         let d = lattice.divisions();
@@ -150,7 +157,7 @@ impl GpuLattice {
                 0,
             ],
         );
-        f(&mut u, [frame.inside_tolerance(), 0.0, 0.0, 0.0]);
+        f(&mut u, [frame.inside_tolerance(), blend, 0.0, 0.0]);
         let control = match weights {
             None => lattice
                 .points()

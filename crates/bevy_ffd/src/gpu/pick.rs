@@ -121,6 +121,12 @@ pub(crate) fn refresh_pick_meshes(
         if binding.deform_positions(lattice, &mut positions).is_err() {
             continue;
         }
+        let blend = placement.blend();
+        if blend != 1.0 {
+            for (p, x) in positions.iter_mut().zip(&state.rest.positions) {
+                *p = *x + (*p - *x) * blend;
+            }
+        }
         // The picking image is the plugin's own (MAIN_WORLD), so this cannot fail.
         let _ = mesh.try_insert_attribute(
             Mesh::ATTRIBUTE_POSITION,

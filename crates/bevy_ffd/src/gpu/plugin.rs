@@ -231,7 +231,8 @@ fn upload_lattices(
         };
         placement.refresh(&shape.effective);
         let local = placement.lattice();
-        let packed = GpuLattice::new(local);
+        let blend = placement.blend();
+        let packed = GpuLattice::with_blend(local, blend);
         let control = bytemuck::cast_slice(&packed.control).to_vec();
         let sizes = (packed.uniform.len(), control.len());
         for (handle, bytes) in [
@@ -264,7 +265,12 @@ fn upload_lattices(
             mark_changed(&mut materials, &gpu.material);
             gpu.rebind = true;
         }
-        let (min, max) = local.deformed_bounds(state.rest.min, state.rest.max);
+        let (lo, hi) = local.deformed_bounds(state.rest.min, state.rest.max);
+        // X + b·(F(X) − X) = (1 − b)·X + b·F(X), with X in the rest box and F(X) in (lo, hi).
+        let (min, max) = (
+            state.rest.min * (1.0 - blend) + lo * blend,
+            state.rest.max * (1.0 - blend) + hi * blend,
+        );
         let bounds = Aabb::from_min_max(min, max);
         match aabb {
             Some(mut aabb) => *aabb = bounds,
