@@ -27,6 +27,56 @@ fn bernstein_peak(n: u32) -> f32 {
     bernstein(n, i, i as f32 / n as f32)
 }
 
+/// The quadratic NURBS full circle of the guide (nine points, weights 1 and √2/2, knots
+/// {0,0,0,¼,¼,½,½,¾,¾,1,1,1}) by the literal Cox–de Boor recursion in f64: the largest
+/// |radius − 1| over 1001 parameters, after checking it passes through its four
+/// quarter points.
+fn full_circle_error() -> f64 {
+    use ffd_core::reference::literal::cox_de_boor;
+    let knots = [
+        0.0, 0.0, 0.0, 0.25, 0.25, 0.5, 0.5, 0.75, 0.75, 1.0, 1.0, 1.0,
+    ];
+    let h = std::f64::consts::FRAC_1_SQRT_2;
+    let points = [
+        (1.0, 0.0),
+        (1.0, 1.0),
+        (0.0, 1.0),
+        (-1.0, 1.0),
+        (-1.0, 0.0),
+        (-1.0, -1.0),
+        (0.0, -1.0),
+        (1.0, -1.0),
+        (1.0, 0.0),
+    ];
+    let weights = [1.0, h, 1.0, h, 1.0, h, 1.0, h, 1.0];
+    let at = |t: f64| {
+        let (mut x, mut y, mut w) = (0.0, 0.0, 0.0);
+        for (i, ((px, py), wi)) in points.iter().zip(weights).enumerate() {
+            let b = wi * cox_de_boor(&knots, i, 2, t);
+            (x, y, w) = (x + b * px, y + b * py, w + b);
+        }
+        (x / w, y / w)
+    };
+    for (t, want) in [
+        (0.25, (0.0, 1.0)),
+        (0.5, (-1.0, 0.0)),
+        (0.75, (0.0, -1.0)),
+        (1.0, (1.0, 0.0)),
+    ] {
+        let (x, y) = at(t);
+        assert!(
+            (x - want.0).abs() < 1e-15 && (y - want.1).abs() < 1e-15,
+            "t = {t}: ({x}, {y})"
+        );
+    }
+    (0..=1000)
+        .map(|n| {
+            let (x, y) = at(n as f64 / 1000.0);
+            ((x * x + y * y).sqrt() - 1.0).abs()
+        })
+        .fold(0.0, f64::max)
+}
+
 fn angle_deg(a: Vec3, b: Vec3) -> f32 {
     a.angle_between(b).to_degrees()
 }
@@ -137,6 +187,13 @@ fn numbers() -> BTreeMap<&'static str, String> {
         "bend_gap_bspline",
         format!("{:.3}", bend_gap(5, AxisBasis::CUBIC_BSPLINE)),
     );
+    // The same count of points (6 × 6 × 6) with Bernstein: one thing changed at a time.
+    put(
+        "bend_gap_bernstein6",
+        format!("{:.3}", bend_gap(5, AxisBasis::Bernstein)),
+    );
+    // §5: the nine-point full circle on doubled interior knots.
+    put("full_circle_error", format!("{:.0e}", full_circle_error()));
     // §6: det J over the slice.
     let l = scenes::slice_lattice(scenes::BERNSTEIN, None, true);
     let (mut lo, mut hi) = (f32::MAX, f32::MIN);
@@ -277,22 +334,39 @@ fn cubic_bspline_support_is_local() {
 /// §5: weights 1, cos(θ/2), 1 on a quadratic make an exact circular arc of angle θ.
 #[test]
 fn a_rational_quadratic_is_a_circular_arc() {
-    for theta in [std::f32::consts::FRAC_PI_2, 1.0, 2.0] {
-        let f = Frame::from_aabb(Vec3::ZERO, Vec3::ONE).unwrap();
-        let mut l = Lattice::new(f, UVec3::new(2, 1, 1)).unwrap();
-        // P0 = (1, 0), P2 at angle θ, P1 where the end tangents meet.
+    // P0 = (1, 0), P2 at angle θ, P1 where the end tangents meet; weights 1, cos θ/2, 1.
+    let arc = |theta: f32| {
         let half = theta / 2.0;
-        let arc = [
+        let points = [
             Vec3::new(1.0, 0.0, 0.0),
             Vec3::new(1.0, half.tan(), 0.0),
             Vec3::new(theta.cos(), theta.sin(), 0.0),
         ];
+        (points, half.cos())
+    };
+    // The guide's quarter circle is this construction at θ = π/2: P1 = (1, 1), weight √2/2.
+    let (quarter, w) = arc(std::f32::consts::FRAC_PI_2);
+    assert!(
+        quarter[1].abs_diff_eq(Vec3::new(1.0, 1.0, 0.0), 1e-6),
+        "{}",
+        quarter[1]
+    );
+    assert!(
+        quarter[2].abs_diff_eq(Vec3::new(0.0, 1.0, 0.0), 1e-6),
+        "{}",
+        quarter[2]
+    );
+    assert!((w - std::f32::consts::FRAC_1_SQRT_2).abs() < 1e-7);
+    for theta in [std::f32::consts::FRAC_PI_2, 1.0, 2.0] {
+        let f = Frame::from_aabb(Vec3::ZERO, Vec3::ONE).unwrap();
+        let mut l = Lattice::new(f, UVec3::new(2, 1, 1)).unwrap();
+        let (arc, middle_weight) = arc(theta);
         for i in 0..3 {
             for j in 0..2 {
                 for k in 0..2 {
                     let ijk = UVec3::new(i, j, k);
                     l.set_point(ijk, arc[i as usize] + Vec3::new(0.0, 0.0, k as f32));
-                    let w = if i == 1 { half.cos() } else { 1.0 };
+                    let w = if i == 1 { middle_weight } else { 1.0 };
                     l.set_weight(ijk, w).unwrap();
                 }
             }
@@ -307,8 +381,6 @@ fn a_rational_quadratic_is_a_circular_arc() {
             );
         }
     }
-    // The quarter circle of the guide: P1 = (1, 1), weight √2/2.
-    assert!((std::f32::consts::FRAC_PI_4.tan() - 1.0).abs() < 1e-6);
 }
 
 /// §7: one handle's least-norm solution is ΔP_a = R_a Δ / Σ R², and the grabbed point
@@ -320,6 +392,32 @@ fn one_handle_moves_points_by_their_weight_over_the_sum_of_squares() {
     let mut r = vec![0.0f64; rest.point_count()];
     rest.influence(scenes::GRAB, &mut r).unwrap();
     let sum_r2: f64 = r.iter().map(|v| v * v).sum();
+    // The guide: the points of largest weight are P31 and P32 (both k), the nearest ones
+    // P21 and P22, so the points that move most are not the nearest.
+    let i_j = |a: usize| {
+        let ijk = rest.ijk_of(a);
+        (ijk.x, ijk.y)
+    };
+    let top = r.iter().cloned().fold(0.0, f64::max);
+    let mut heaviest: Vec<(u32, u32)> = (0..r.len())
+        .filter(|a| r[*a] > top - 1e-12)
+        .map(i_j)
+        .collect();
+    heaviest.sort();
+    heaviest.dedup();
+    assert_eq!(heaviest, [(3, 1), (3, 2)]);
+    let near = rest
+        .rest_points()
+        .iter()
+        .map(|p| p.distance(scenes::GRAB))
+        .fold(f32::MAX, f32::min);
+    let mut nearest: Vec<(u32, u32)> = (0..r.len())
+        .filter(|a| rest.rest_points()[*a].distance(scenes::GRAB) < near + 1e-6)
+        .map(i_j)
+        .collect();
+    nearest.sort();
+    nearest.dedup();
+    assert_eq!(nearest, [(2, 1), (2, 2)]);
     let delta = (scenes::GRAB_TARGET - scenes::GRAB).as_dvec3();
     for (a, ra) in r.iter().enumerate() {
         let want = delta * (ra / sum_r2);

@@ -24,8 +24,8 @@ fn skewed() -> Frame {
 fn cases() -> Vec<(UVec3, [AxisBasis; 3])> {
     let b = AxisBasis::Bernstein;
     let mut out = Vec::new();
-    // Bernstein degrees 1..=64 along s (the other axes small, so the sums stay cheap).
-    for n in [1, 2, 3, 4, 5, 7, 8, 12, 16, 20, 24, 32, 40, 48, 56, 63, 64] {
+    // Every Bernstein degree 1..=64 along s (the other axes small, so the sums stay cheap).
+    for n in 1..=64 {
         out.push((UVec3::new(n, 1, 2), [b; 3]));
     }
     out.push((UVec3::new(3, 5, 2), [b; 3]));
