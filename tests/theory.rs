@@ -77,6 +77,18 @@ fn full_circle_error() -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// §9: the unit cube with l = m = n = 1, P111 moved by (0.2, 0.4, 0): the weight of P111
+/// at (0.5, 0.25, 0.75) (its displacement over Δ) and where that vertex goes.
+fn worked_trilinear() -> (f32, Vec3) {
+    let mut l = Lattice::from_aabb(Vec3::ZERO, Vec3::ONE, UVec3::ONE).unwrap();
+    let x = Vec3::new(0.5, 0.25, 0.75);
+    let delta = Vec3::new(0.2, 0.4, 0.0);
+    l.set_point(UVec3::ONE, l.point(UVec3::ONE) + delta);
+    let moved = l.deform_point(x);
+    assert_eq!(moved.z, 0.75, "Δ has no z");
+    ((moved - x).x / delta.x, moved)
+}
+
 fn angle_deg(a: Vec3, b: Vec3) -> f32 {
     a.angle_between(b).to_degrees()
 }
@@ -192,6 +204,11 @@ fn numbers() -> BTreeMap<&'static str, String> {
         "bend_gap_bernstein6",
         format!("{:.3}", bend_gap(5, AxisBasis::Bernstein)),
     );
+    // §9: the trilinear example worked by hand.
+    let (weight, moved) = worked_trilinear();
+    put("worked_weight", format!("{weight:.5}"));
+    put("worked_x", format!("{:.5}", moved.x));
+    put("worked_y", format!("{:.5}", moved.y));
     // §5: the nine-point full circle on doubled interior knots.
     put("full_circle_error", format!("{:.0e}", full_circle_error()));
     // §6: det J over the slice.
