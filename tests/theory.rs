@@ -7,6 +7,7 @@
 use std::collections::BTreeMap;
 
 use bevy::math::{UVec3, Vec3};
+use bevy_ffd_examples::demo::startup;
 use ffd_core::{AxisBasis, Frame, Lattice, bernstein};
 use ffd_figures::scenes;
 
@@ -170,7 +171,7 @@ fn numbers() -> BTreeMap<&'static str, String> {
     let at_rest = scenes::slice_lattice(scenes::BERNSTEIN, None, false);
     let heavy_rest =
         (at_rest.rest_point(scenes::PULLED) + at_rest.rest_point(scenes::PULLED + UVec3::Z)) / 2.0;
-    let w_rest = shift(scenes::BERNSTEIN, Some(4.0), false);
+    let w_rest = shift(scenes::BERNSTEIN, Some(scenes::SLICE_WEIGHT), false);
     put("weight_rest_shift", format!("{:.3}", w_rest.length()));
     put(
         "weight_rest_angle",
@@ -180,7 +181,7 @@ fn numbers() -> BTreeMap<&'static str, String> {
         "shift_w1",
         format!("{:.4}", shift(scenes::BERNSTEIN, None, true).length()),
     );
-    let w4 = shift(scenes::BERNSTEIN, Some(4.0), true);
+    let w4 = shift(scenes::BERNSTEIN, Some(scenes::SLICE_WEIGHT), true);
     put("shift_w4", format!("{:.4}", w4.length()));
     put(
         "shift_w4_angle",
@@ -188,22 +189,70 @@ fn numbers() -> BTreeMap<&'static str, String> {
     );
     put(
         "spline_weight_rest_shift",
-        format!("{:.3}", shift(scenes::QUADRATIC, Some(4.0), false).length()),
+        format!(
+            "{:.3}",
+            shift(scenes::QUADRATIC, Some(scenes::SLICE_WEIGHT), false).length()
+        ),
     );
     // §5: the demo's bend: how far the deformed rest grid stays from its control net.
     put(
         "bend_gap_bernstein",
-        format!("{:.3}", bend_gap(3, AxisBasis::Bernstein)),
+        format!(
+            "{:.3}",
+            bend_gap(startup::BERNSTEIN_DIVISIONS, AxisBasis::Bernstein)
+        ),
     );
     put(
         "bend_gap_bspline",
-        format!("{:.3}", bend_gap(5, AxisBasis::CUBIC_BSPLINE)),
+        format!(
+            "{:.3}",
+            bend_gap(startup::BSPLINE_DIVISIONS, AxisBasis::CUBIC_BSPLINE)
+        ),
     );
     // The same count of points (6 × 6 × 6) with Bernstein: one thing changed at a time.
     put(
         "bend_gap_bernstein6",
-        format!("{:.3}", bend_gap(5, AxisBasis::Bernstein)),
+        format!(
+            "{:.3}",
+            bend_gap(startup::BSPLINE_DIVISIONS, AxisBasis::Bernstein)
+        ),
     );
+    // The scene inputs the prose quotes, from the code that uses them.
+    put("pull_x", format!("{}", scenes::PULL.x));
+    put("pull_y", format!("{}", scenes::PULL.y));
+    put("local_pull_x", format!("{}", scenes::LOCAL_PULL.x));
+    put("local_pull_y", format!("{}", scenes::LOCAL_PULL.y));
+    put("slice_weight", format!("{}", scenes::SLICE_WEIGHT));
+    put("nurbs_top_weight", format!("{}", startup::NURBS_TOP_WEIGHT));
+    put(
+        "bend_bern_points",
+        format!("{}", startup::BERNSTEIN_DIVISIONS + 1),
+    );
+    put(
+        "bend_spline_points",
+        format!("{}", startup::BSPLINE_DIVISIONS + 1),
+    );
+    put("sphere_rings", format!("{}", scenes::SPHERE_RINGS));
+    put("sphere_segments", format!("{}", scenes::SPHERE_SEGMENTS));
+    put("bulge_factor", format!("{}", scenes::BULGE_FACTOR));
+    put(
+        "regularisation",
+        format!("{:e}", ffd_core::direct::REGULARISATION),
+    );
+    put("max_degree", format!("{}", ffd_core::MAX_BSPLINE_DEGREE));
+    // The degree lists the guide cites, read from the test that runs them.
+    let tested = |pattern: &str| -> String {
+        let src = include_str!("../crates/ffd_core/tests/reference.rs");
+        let at = src
+            .find(pattern)
+            .unwrap_or_else(|| panic!("no `{pattern}` in the test"));
+        src[at + pattern.len()..]
+            .chars()
+            .take_while(char::is_ascii_digit)
+            .collect()
+    };
+    put("tested_bernstein_degrees", tested("for n in 1..="));
+    put("tested_bspline_degrees", tested("for p in 1..="));
     // §9: the trilinear example worked by hand.
     let (weight, moved) = worked_trilinear();
     put("worked_weight", format!("{weight:.5}"));
@@ -244,10 +293,10 @@ fn numbers() -> BTreeMap<&'static str, String> {
         format!("{:.5}", max_move(&rest, &scenes::dragged(true))),
     );
     // §8: volume.
-    let (p, t) = scenes::sphere(24, 48);
+    let (p, t) = scenes::sphere(scenes::SPHERE_RINGS, scenes::SPHERE_SEGMENTS);
     let v0 = ffd_core::mesh_volume(&p, &t);
     put("sphere_volume", format!("{v0:.4}"));
-    let mut bulged = scenes::sphere_lattice(1.0);
+    let mut bulged = scenes::sphere_lattice(scenes::BULGE_FACTOR - 1.0);
     put(
         "bulge_volume",
         format!(
@@ -330,7 +379,7 @@ fn rest_is_the_identity_only_with_equal_weights() {
     for x in [Vec3::new(0.3, 0.7, 0.2), Vec3::splat(0.5), Vec3::ONE] {
         assert_eq!(l.deform_point(x), x);
     }
-    let w = scenes::slice_lattice(scenes::BERNSTEIN, Some(4.0), false);
+    let w = scenes::slice_lattice(scenes::BERNSTEIN, Some(scenes::SLICE_WEIGHT), false);
     assert!(w.deform_point(Vec3::splat(0.5)).distance(Vec3::splat(0.5)) > 0.05);
 }
 

@@ -19,7 +19,9 @@ use bevy_egui::{EguiPlugin, EguiPrimaryContextPass};
 use bevy_ffd::prelude::*;
 use bevy_ffd_examples::demo::files::FileCommand;
 use bevy_ffd_examples::demo::proxy::{GizmoProxy, ProxiedPoints, point_world_position};
-use bevy_ffd_examples::demo::startup::{StartBasis, Unattended, start_basis, unattended};
+use bevy_ffd_examples::demo::startup::{
+    BERNSTEIN_DIVISIONS, StartBasis, Unattended, start_basis, unattended,
+};
 use bevy_ffd_examples::demo::surface::{SurfacePointer, surface_drag};
 use bevy_ffd_examples::demo::view::{FrameRequest, distance_to_show};
 use bevy_ffd_examples::demo::{
@@ -216,7 +218,8 @@ fn setup(
     };
     let lattice = commands
         .spawn((
-            FfdLattice::new(UVec3::splat(3)).with_frame(FfdFrame::Fit { padding: 0.08 }),
+            FfdLattice::new(UVec3::splat(BERNSTEIN_DIVISIONS))
+                .with_frame(FfdFrame::Fit { padding: 0.08 }),
             ShowFfdLattice::default(),
             DemoLattice,
         ))

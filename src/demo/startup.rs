@@ -7,6 +7,12 @@ use bevy_ffd::prelude::*;
 
 use super::{DemoLattice, PresetPlayer, cli};
 
+/// The demo's Bernstein lattice (the default, `--basis bernstein`): 4 × 4 × 4 points.
+pub const BERNSTEIN_DIVISIONS: u32 = 3;
+/// `--basis bspline`: the divisions of the cubic B-spline lattice (6 × 6 × 6 points).
+pub const BSPLINE_DIVISIONS: u32 = 5;
+/// `--basis nurbs`: the weight of the top layer of control points.
+pub const NURBS_TOP_WEIGHT: f32 = 3.0;
 /// Where `--basis` is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BasisStep {
@@ -48,7 +54,7 @@ pub fn start_basis(
     };
     if start.step == BasisStep::Start {
         if start.basis == cli::BasisChoice::BSpline {
-            lattice.divisions = UVec3::splat(5);
+            lattice.divisions = UVec3::splat(BSPLINE_DIVISIONS);
             lattice.bases = [FfdBasis::BSpline { degree: 3 }; 3];
         }
         start.step = if start.basis == cli::BasisChoice::Nurbs {
@@ -62,7 +68,7 @@ pub fn start_basis(
         let mut any = false;
         for (p, mut w) in &mut weights {
             if p.index.y == top {
-                w.0 = 3.0;
+                w.0 = NURBS_TOP_WEIGHT;
                 any = true;
             }
         }

@@ -297,7 +297,7 @@ fn direct_manipulation(name: &str, pinned: bool) {
 /// The sphere's enclosed volume as its lattice corner is pulled, free and with
 /// `preserve_volume` (the pulled corner pinned).
 fn volume_plot(name: &str) {
-    let (p, t) = scenes::sphere(24, 48);
+    let (p, t) = scenes::sphere(scenes::SPHERE_RINGS, scenes::SPHERE_SEGMENTS);
     let rest = ffd_core::mesh_volume(&p, &t);
     let mut c = Canvas::new(680, 360, Vec2::new(0.0, 97.5), Vec2::new(1.0, 120.0));
     let xt = TICKS;
@@ -375,10 +375,10 @@ fn main() {
     );
     deformed_grid(
         "grid_nurbs",
-        &scenes::slice_lattice(scenes::BERNSTEIN, Some(4.0), true),
+        &scenes::slice_lattice(scenes::BERNSTEIN, Some(scenes::SLICE_WEIGHT), true),
         scenes::PULLED,
         "Rational Bernstein, w = 4",
-        Some(4.0),
+        Some(scenes::SLICE_WEIGHT),
     );
     deformed_grid(
         "grid_local_bernstein",

@@ -13,6 +13,15 @@ pub fn cube(divisions: u32, basis: AxisBasis) -> Lattice {
 /// The pulled point of the slice examples and its displacement.
 pub const PULLED: UVec3 = UVec3::new(2, 1, 0);
 pub const PULL: Vec3 = Vec3::new(0.25, 0.35, 0.0);
+/// The NURBS weight the slice examples give the pulled point.
+pub const SLICE_WEIGHT: f32 = 4.0;
+/// The locality example's move of its interior point (2, 2).
+pub const LOCAL_PULL: Vec3 = Vec3::new(0.12, 0.12, 0.0);
+/// The volume example's sphere: rings × segments.
+pub const SPHERE_RINGS: u32 = 24;
+pub const SPHERE_SEGMENTS: u32 = 48;
+/// The volume example's bulge: the interior points pushed out by this factor.
+pub const BULGE_FACTOR: f32 = 2.0;
 
 /// The slice examples: a 4 × 4 × 2 lattice on the unit cube (l = m = 3, n = 1), the
 /// control point (2, 1) (both its k copies) pulled by [`PULL`], and optionally given a
@@ -49,7 +58,7 @@ pub fn local_lattice(basis: AxisBasis) -> Lattice {
         Lattice::with_bases(f, UVec3::new(7, 7, 1), [basis, basis, AxisBasis::Bernstein]).unwrap();
     for k in 0..2 {
         let ijk = UVec3::new(2, 2, k);
-        l.set_point(ijk, l.point(ijk) + Vec3::new(0.12, 0.12, 0.0));
+        l.set_point(ijk, l.point(ijk) + LOCAL_PULL);
     }
     l
 }
