@@ -303,16 +303,25 @@ impl Canvas {
         }
     }
 
-    /// A vertical colour bar at pixel rectangle `lo..hi` for values `v0..v1`, coloured by
-    /// `color`, with labelled ticks.
+    /// A vertical colour bar at pixel rectangle `lo..hi` for values `v0..v1` (of whatever
+    /// scale `color` takes: a log scale is drawn evenly in its logarithm), with ticks at
+    /// positions in that scale carrying their own labels, and a title above it.
     pub fn colorbar(
         &mut self,
         lo: Vec2,
         hi: Vec2,
         (v0, v1): (f32, f32),
-        ticks: &[f32],
+        ticks: &[(f32, String)],
+        title: &str,
         color: impl Fn(f32) -> Rgb,
     ) {
+        self.text(
+            Vec2::new((lo.x + hi.x) / 2.0, lo.y - 6.0),
+            title,
+            14.0,
+            Vec2::new(0.5, 1.0),
+            BLACK,
+        );
         for y in lo.y as i32..hi.y as i32 {
             let t = 1.0 - (y as f32 - lo.y) / (hi.y - lo.y);
             let c = color(v0 + t * (v1 - v0));
@@ -320,12 +329,12 @@ impl Canvas {
                 self.blend(x, y, c, 1.0);
             }
         }
-        for &v in ticks {
+        for (v, label) in ticks {
             let y = hi.y - (v - v0) / (v1 - v0) * (hi.y - lo.y);
             self.line_px(Vec2::new(hi.x, y), Vec2::new(hi.x + 5.0, y), 1.0, BLACK);
             self.text(
                 Vec2::new(hi.x + 8.0, y),
-                &tick(v),
+                label,
                 13.0,
                 Vec2::new(0.0, 0.5),
                 BLACK,

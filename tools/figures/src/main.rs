@@ -11,6 +11,7 @@ use glam::{UVec3, Vec2, Vec3};
 const TICKS: [f32; 6] = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0];
 const BLUE: Rgb = [31, 119, 180];
 const RED: Rgb = [214, 39, 40];
+const ORANGE: Rgb = [255, 127, 14];
 
 /// Every basis function of one axis on [0, 1], with the rest parameters and (B-splines)
 /// the knots.
@@ -36,10 +37,12 @@ fn plot_basis(name: &str, basis: AxisBasis, divisions: u32, title: &str) {
         let f = if spline { "N" } else { "B" };
         legend.push((format!("{f}{i}"), color));
     }
-    // Rest parameters: i/l (Bernstein) or the Greville abscissae (B-splines).
+    // Rest parameters: i/l (Bernstein) or the Greville abscissae (B-splines), raised
+    // above the axis where knot bars would hide them.
+    let raised = if spline { 0.15 } else { 0.0 };
     for i in 0..n {
         let x = basis.rest_parameter(divisions, i as u32);
-        c.ring(Vec2::new(x, 0.0), 4.5, BLACK);
+        c.ring(Vec2::new(x, raised), 4.5, BLACK);
     }
     if spline {
         // Knots: a tick up from the axis, with the multiplicity at the clamped ends.
@@ -72,41 +75,51 @@ fn plot_basis(name: &str, basis: AxisBasis, divisions: u32, title: &str) {
 }
 
 /// The influence of the corner control point along the diagonal (s, s, s) of two
-/// 8 × 8 × 8 lattices: the weight B₇(s)³ (Bernstein) against N₇,₃(s)³ (cubic B-spline).
+/// 8 × 8 × 8 lattices: the weight B₇(s)³ (Bernstein) against N₇,₃(s)³ (cubic B-spline), on
+/// a log scale, where Bernstein's tiny but non-zero reach (4.8e-7 at the centre) shows and
+/// the B-spline's exact zeros sit on the floor.
 fn plot_corner_influence(name: &str) {
-    let mut c = Canvas::new(680, 360, Vec2::new(0.0, 0.0), Vec2::new(1.0, 1.05));
-    c.grid(&TICKS, &[0.25, 0.5, 0.75, 1.0]);
+    let floor = -24.0;
+    let mut c = Canvas::new(680, 380, Vec2::new(0.0, floor), Vec2::new(1.0, 1.0));
+    let yticks = [-24.0, -20.0, -16.0, -12.0, -8.0, -4.0, 0.0];
+    c.grid(&TICKS, &yticks);
     for (basis, color) in [
         (AxisBasis::Bernstein, BLUE),
         (AxisBasis::CUBIC_BSPLINE, RED),
     ] {
-        let mut l = scenes::cube(7, basis);
-        let corner = UVec3::splat(7);
-        l.set_point(corner, l.point(corner) + Vec3::Z);
+        let l = scenes::cube(7, basis);
+        let corner = l.index_of(UVec3::splat(7)).expect("in range");
+        let mut r = vec![0.0f64; l.point_count()];
         let pts: Vec<Vec2> = (0..=400)
             .map(|k| {
                 let s = k as f32 / 400.0;
-                Vec2::new(s, (l.deform_point(Vec3::splat(s)) - Vec3::splat(s)).z)
+                // Lifting the corner by 1 lifts (s, s, s) by its weight there, R_corner, which
+                // `influence` gives in f64 (an f32 difference of positions would lose it).
+                l.influence(Vec3::splat(s), &mut r).expect("one entry per point");
+                let lift = r[corner];
+                // Exact zeros on the floor.
+                let y = if lift > 0.0 { (lift.log10() as f32).max(floor) } else { floor };
+                Vec2::new(s, y)
             })
             .collect();
         c.polyline(&pts, 2.5, color);
     }
     for s in [0.5, 0.9] {
-        c.dashed(Vec2::new(s, 0.0), Vec2::new(s, 1.05), 1.0, GREY);
+        c.dashed(Vec2::new(s, floor), Vec2::new(s, 1.0), 1.0, GREY);
     }
     c.axes(
         &TICKS,
-        &[0.0, 0.25, 0.5, 0.75, 1.0],
+        &yticks,
         "s: the point (s, s, s)",
-        "lift",
-        "Lifting corner P777 by 1: how far (s, s, s) rises, l = m = n = 7",
+        "log10 of the lift",
+        "P777 lifted by 1: rise of (s, s, s), l = m = n = 7",
     );
-    let at = c.to_px(Vec2::new(0.0, 1.05)) + Vec2::new(230.0, 4.0);
+    let at = c.to_px(Vec2::new(0.0, 1.0)) + Vec2::new(300.0, 4.0);
     c.legend(
         at,
         &[
             ("Bernstein, degree 7".into(), BLUE),
-            ("cubic B-spline".into(), RED),
+            ("cubic B-spline (0 on the floor)".into(), RED),
         ],
     );
     c.save(name);
@@ -151,7 +164,59 @@ fn slice(c: &mut Canvas, lattice: &Lattice) {
 /// A slice figure: the deformed grid and net, the pulled point's rest position (ring)
 /// and move (arrow), the weight if any.
 fn deformed_grid(name: &str, lattice: &Lattice, pulled: UVec3, title: &str, weight: Option<f32>) {
+    deformed_grid_over(name, lattice, pulled, title, weight, false);
+}
+
+/// How far each rest point moved, on a log scale: pale yellow at 1e-8, dark red at 0.1,
+/// white where it did not move at all.
+fn move_color(d: f32) -> Rgb {
+    if d <= 0.0 {
+        return [255, 255, 255];
+    }
+    let t = ((d.log10() + 8.0) / 7.0).clamp(0.0, 1.0);
+    let mix = |a: f32, b: f32| (a + (b - a) * t) as u8;
+    [mix(255.0, 140.0), mix(245.0, 20.0), mix(200.0, 20.0)]
+}
+
+/// [`deformed_grid`], optionally over a map of how far each rest point of the slice
+/// moved (log scale, with its colour bar): where the point is that small moves are not
+/// zero.
+fn deformed_grid_over(
+    name: &str,
+    lattice: &Lattice,
+    pulled: UVec3,
+    title: &str,
+    weight: Option<f32>,
+    moves: bool,
+) {
     let mut c = Canvas::new(520, 560, Vec2::splat(-0.2), Vec2::splat(1.3));
+    if moves {
+        c = c.with_right_margin(90.0);
+        let f = lattice.frame();
+        let n = 160;
+        for y in 0..n {
+            for x in 0..n {
+                let lo = Vec2::new(x as f32, y as f32) / n as f32;
+                let stu = Vec3::new(lo.x + 0.5 / n as f32, lo.y + 0.5 / n as f32, 0.5);
+                let p = f.world(stu);
+                let d = lattice.deform_point(p).distance(p);
+                c.fill(lo, lo + Vec2::splat(1.0 / n as f32), move_color(d));
+            }
+        }
+        let top = c.beside(Vec2::ZERO);
+        let ticks: Vec<(f32, String)> = [-8.0f32, -6.0, -4.0, -2.0, -1.0]
+            .iter()
+            .map(|e| (*e, format!("1e{e}")))
+            .collect();
+        c.colorbar(
+            top + Vec2::new(14.0, 28.0),
+            top + Vec2::new(30.0, 308.0),
+            (-8.0, -1.0),
+            &ticks,
+            "|move|",
+            |e| move_color(10f32.powf(e)),
+        );
+    }
     slice(&mut c, lattice);
     let to2 = |p: Vec3| Vec2::new(p.x, p.y);
     let rest = to2(lattice.rest_point(pulled));
@@ -213,12 +278,14 @@ fn det_heat_map(name: &str, lattice: &Lattice) {
         }
     }
     let rest = lattice.rest_point(scenes::PULLED);
+    let moved = lattice.point(scenes::PULLED);
     c.ring(Vec2::new(rest.x, rest.y), 7.0, BLACK);
+    c.arrow(Vec2::new(rest.x, rest.y), Vec2::new(moved.x, moved.y), 2.0, BLACK);
     c.label(
-        Vec2::new(rest.x + 0.04, rest.y - 0.04),
-        "P21 at rest",
+        Vec2::new(rest.x - 0.03, rest.y - 0.04),
+        "P21: rest → moved",
         13.0,
-        Vec2::new(0.0, 0.0),
+        Vec2::new(1.0, 0.0),
         BLACK,
     );
     let ticks = [0.0, 0.25, 0.5, 0.75, 1.0];
@@ -230,12 +297,19 @@ fn det_heat_map(name: &str, lattice: &Lattice) {
         "det J over the rest slice u = 1/2 (P21 pulled)",
     );
     let top = c.beside(Vec2::ZERO);
+    // The colours are a log2 scale (see `det_color`): so is the bar, with its ticks at
+    // their logarithms.
+    let ticks: Vec<(f32, String)> = [0.6f32, 0.7, 0.8, 1.0, 1.25, 1.4, 1.6]
+        .iter()
+        .map(|v| (v.log2(), format!("{v}")))
+        .collect();
     c.colorbar(
-        top + Vec2::new(14.0, 20.0),
-        top + Vec2::new(30.0, 300.0),
-        (0.5, 1.6),
-        &[0.6, 0.8, 1.0, 1.2, 1.4],
-        det_color,
+        top + Vec2::new(14.0, 28.0),
+        top + Vec2::new(30.0, 308.0),
+        (-0.75, 0.75),
+        &ticks,
+        "det J",
+        |l| det_color(l.exp2()),
     );
     c.save(name);
 }
@@ -245,7 +319,8 @@ fn det_heat_map(name: &str, lattice: &Lattice) {
 fn direct_manipulation(name: &str, pinned: bool) {
     let lattice = scenes::dragged(pinned);
     let rest = scenes::slice_lattice(scenes::BERNSTEIN, None, false);
-    let mut c = Canvas::new(560, 560, Vec2::new(-0.2, -0.2), Vec2::new(1.45, 1.3));
+    let mut c = Canvas::new(780, 560, Vec2::new(-0.2, -0.2), Vec2::new(1.45, 1.3))
+        .with_right_margin(230.0);
     slice(&mut c, &lattice);
     let circle = |l: &Lattice| -> Vec<Vec2> {
         (0..=200)
@@ -256,7 +331,7 @@ fn direct_manipulation(name: &str, pinned: bool) {
             })
             .collect()
     };
-    c.polyline(&circle(&rest), 1.5, GREY);
+    c.polyline(&circle(&rest), 2.0, ORANGE);
     c.polyline(&circle(&lattice), 3.0, [44, 160, 44]);
     for i in 0..lattice.point_count() {
         let ijk = lattice.ijk_of(i);
@@ -281,16 +356,20 @@ fn direct_manipulation(name: &str, pinned: bool) {
     };
     let ticks = [0.0, 0.25, 0.5, 0.75, 1.0];
     c.axes(&ticks, &ticks, "x", "y", title);
-    let at = c.beside(Vec2::new(-4.0, 4.0));
-    c.legend(
-        at,
-        &[
-            ("object at rest".into(), GREY),
-            ("object deformed".into(), [44, 160, 44]),
-            ("p → q (grabbed point)".into(), BLACK),
-            ("control-point moves".into(), RED),
-        ],
-    );
+    // Beside the plot, so that it covers neither the moved points nor their arrows.
+    let at = c.beside(Vec2::new(226.0, 0.0));
+    let mut entries = vec![
+        ("object at rest".into(), ORANGE),
+        ("object deformed".into(), [44, 160, 44]),
+        ("p → q (grabbed point)".into(), BLACK),
+        ("control-point moves".into(), RED),
+        ("control net (deformed)".into(), GREY),
+        ("image of a regular grid".into(), [120, 170, 215]),
+    ];
+    if pinned {
+        entries.push(("pinned control points".into(), BLUE));
+    }
+    c.legend(at, &entries);
     c.save(name);
 }
 
@@ -380,19 +459,21 @@ fn main() {
         "Rational Bernstein, w = 4",
         Some(scenes::SLICE_WEIGHT),
     );
-    deformed_grid(
+    deformed_grid_over(
         "grid_local_bernstein",
         &scenes::local_lattice(AxisBasis::Bernstein),
         UVec3::new(2, 2, 0),
         "Bernstein 8x8: P22 moves everything",
         None,
+        true,
     );
-    deformed_grid(
+    deformed_grid_over(
         "grid_local_bspline",
         &scenes::local_lattice(AxisBasis::CUBIC_BSPLINE),
         UVec3::new(2, 2, 0),
         "Cubic B-spline 8x8: only near P22",
         None,
+        true,
     );
     det_heat_map(
         "det_bernstein",
