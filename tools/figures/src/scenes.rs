@@ -12,7 +12,7 @@ pub fn cube(divisions: u32, basis: AxisBasis) -> Lattice {
 
 /// The pulled point of the slice examples and its displacement.
 pub const PULLED: UVec3 = UVec3::new(2, 1, 0);
-pub const PULL: Vec3 = Vec3::new(0.25, 0.35, 0.0);
+pub const PULL: Vec3 = Vec3::new(0.2, 0.35, 0.0);
 /// The NURBS weight the slice examples give the pulled point.
 pub const SLICE_WEIGHT: f32 = 4.0;
 /// The locality example's move of its interior point (2, 2).
