@@ -10,6 +10,8 @@ cd "$(dirname "$0")/.."
 profile="${FFD_PROFILE:-release}"
 cargo run --profile "$profile" -p ffd_figures
 for basis in bernstein bspline nurbs; do
-  cargo run --profile "$profile" --example ball -- \
+  # The 3D view alone: the panel carries per-run readouts (timings, the volume) and,
+  # wider for some bases, would hide part of the lattice.
+  cargo run --profile "$profile" --example ball -- --no-panel \
     --screenshot "docs/figures/demo_bend_$basis.png" --frames 60 --preset bend --basis "$basis"
 done

@@ -90,7 +90,6 @@ fn main() -> AppExit {
             (deform_device, volume_view).chain(),
         ),
     )
-    .add_systems(EguiPrimaryContextPass, panel)
     .add_observer(decorate_point)
     .add_observer(on_select)
     .add_observer(on_deselect)
@@ -102,6 +101,9 @@ fn main() -> AppExit {
     }
     if let Some(preset) = args.preset {
         app.world_mut().resource_mut::<PresetPlayer>().play(preset);
+    }
+    if !args.no_panel {
+        app.add_systems(EguiPrimaryContextPass, panel);
     }
     if let Some(path) = args.open.clone() {
         // Once the ball is bound (its first frame), as a click on "Open OBJ" would.

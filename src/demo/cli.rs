@@ -17,6 +17,8 @@ pub struct Args {
     pub gpu: bool,
     /// An OBJ file to open at start, as the panel's "Open OBJ" does.
     pub open: Option<std::path::PathBuf>,
+    /// Draw the 3D view alone, without the panel (for pictures).
+    pub no_panel: bool,
 }
 
 /// `--basis`: the same preset under different bases, for side-by-side pictures.
@@ -33,14 +35,15 @@ pub enum BasisChoice {
 /// The usage text printed for `--help` and bad flags.
 pub const USAGE: &str =
     "usage: ball [--screenshot PATH] [--frames N] [--preset twist|taper|bend|bulge|paper]
-            [--basis bernstein|bspline|nurbs] [--gpu] [--open FILE.obj]
+            [--basis bernstein|bspline|nurbs] [--gpu] [--open FILE.obj] [--no-panel]
 
   --screenshot PATH  render, save a PNG screenshot to PATH and exit
   --frames N         frames to render before the screenshot (default 90)
   --preset NAME      apply a deformation preset at start
   --basis NAME       start with Bernstein (4x4x4), cubic B-spline (6x6x6) or NURBS weights
   --gpu              deform in the vertex shader instead of on the CPU
-  --open FILE.obj    open this model instead of the ball (as the panel's Open OBJ)";
+  --open FILE.obj    open this model instead of the ball (as the panel's Open OBJ)
+  --no-panel         the 3D view alone, without the panel (for pictures)";
 
 /// Parses flags (without the program name). `Err` carries the message to print before
 /// [`USAGE`]; `--help` gives `Err` with an empty message.
@@ -77,6 +80,7 @@ pub fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
             }
             "--gpu" => out.gpu = true,
             "--open" => out.open = Some(value("--open")?.into()),
+            "--no-panel" => out.no_panel = true,
             "-h" | "--help" => return Err(String::new()),
             other => return Err(format!("unknown flag {other:?}")),
         }
@@ -99,6 +103,7 @@ mod tests {
         assert_eq!(a.frames, 90);
         assert_eq!(a.preset, Some(Preset::Twist));
         assert_eq!(a.open, None);
+        assert!(args("--no-panel").unwrap().no_panel);
         let o = args("--open models/suzanne.obj").unwrap();
         assert_eq!(o.open.unwrap().to_str(), Some("models/suzanne.obj"));
         assert!(!a.gpu);

@@ -95,10 +95,15 @@ fn plot_corner_influence(name: &str) {
                 let s = k as f32 / 400.0;
                 // Lifting the corner by 1 lifts (s, s, s) by its weight there, R_corner, which
                 // `influence` gives in f64 (an f32 difference of positions would lose it).
-                l.influence(Vec3::splat(s), &mut r).expect("one entry per point");
+                l.influence(Vec3::splat(s), &mut r)
+                    .expect("one entry per point");
                 let lift = r[corner];
                 // Exact zeros on the floor.
-                let y = if lift > 0.0 { (lift.log10() as f32).max(floor) } else { floor };
+                let y = if lift > 0.0 {
+                    (lift.log10() as f32).max(floor)
+                } else {
+                    floor
+                };
                 Vec2::new(s, y)
             })
             .collect();
@@ -280,7 +285,12 @@ fn det_heat_map(name: &str, lattice: &Lattice) {
     let rest = lattice.rest_point(scenes::PULLED);
     let moved = lattice.point(scenes::PULLED);
     c.ring(Vec2::new(rest.x, rest.y), 7.0, BLACK);
-    c.arrow(Vec2::new(rest.x, rest.y), Vec2::new(moved.x, moved.y), 2.0, BLACK);
+    c.arrow(
+        Vec2::new(rest.x, rest.y),
+        Vec2::new(moved.x, moved.y),
+        2.0,
+        BLACK,
+    );
     c.label(
         Vec2::new(rest.x - 0.03, rest.y - 0.04),
         "P21: rest → moved",
@@ -319,8 +329,8 @@ fn det_heat_map(name: &str, lattice: &Lattice) {
 fn direct_manipulation(name: &str, pinned: bool) {
     let lattice = scenes::dragged(pinned);
     let rest = scenes::slice_lattice(scenes::BERNSTEIN, None, false);
-    let mut c = Canvas::new(780, 560, Vec2::new(-0.2, -0.2), Vec2::new(1.45, 1.3))
-        .with_right_margin(230.0);
+    let mut c =
+        Canvas::new(780, 560, Vec2::new(-0.2, -0.2), Vec2::new(1.45, 1.3)).with_right_margin(230.0);
     slice(&mut c, &lattice);
     let circle = |l: &Lattice| -> Vec<Vec2> {
         (0..=200)
