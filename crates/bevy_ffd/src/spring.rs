@@ -179,8 +179,8 @@ fn simulate_springs(
             }
         }
         let Ok(Gains { k, c, substeps, .. }) = gains else {
-            // Refused: the points follow their control points, as without springs.
-            let spring = &mut *spring;
+            // Refused: the points follow their control points, as without springs (the
+            // spring is written only once, so it is not marked changed every frame).
             if !spring.sim.at_rest {
                 spring.sim = Sim::default();
                 spring.sim.at_rest = true;

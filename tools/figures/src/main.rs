@@ -197,17 +197,9 @@ fn deformed_grid_over(
     let mut c = Canvas::new(520, 560, Vec2::splat(-0.2), Vec2::splat(1.3));
     if moves {
         c = c.with_right_margin(90.0);
-        let f = lattice.frame();
-        let n = 160;
-        for y in 0..n {
-            for x in 0..n {
-                let lo = Vec2::new(x as f32, y as f32) / n as f32;
-                let stu = Vec3::new(lo.x + 0.5 / n as f32, lo.y + 0.5 / n as f32, 0.5);
-                let p = f.world(stu);
-                let d = lattice.deform_point(p).distance(p);
-                c.fill(lo, lo + Vec2::splat(1.0 / n as f32), move_color(d));
-            }
-        }
+        paint_slice(&mut c, lattice, 160, |p| {
+            move_color(lattice.deform_point(p).distance(p))
+        });
         let top = c.beside(Vec2::ZERO);
         let ticks: Vec<(f32, String)> = [-8.0f32, -6.0, -4.0, -2.0, -1.0]
             .iter()
@@ -269,19 +261,27 @@ fn det_color(det: f32) -> Rgb {
     }
 }
 
+/// Paints the rest slice u = ½ of `lattice` (a lattice on the unit cube, so that (s, t)
+/// are the plot's coordinates) in `n` × `n` cells, each by `color` of its centre's rest
+/// point.
+fn paint_slice(c: &mut Canvas, lattice: &Lattice, n: u32, color: impl Fn(Vec3) -> Rgb) {
+    let f = lattice.frame();
+    let cell = 1.0 / n as f32;
+    for y in 0..n {
+        for x in 0..n {
+            let lo = Vec2::new(x as f32, y as f32) * cell;
+            let stu = Vec3::new(lo.x + 0.5 * cell, lo.y + 0.5 * cell, 0.5);
+            c.fill(lo, lo + Vec2::splat(cell), color(f.world(stu)));
+        }
+    }
+}
+
 /// det(J) over the slice u = ½ of the rest domain, with a colour bar.
 fn det_heat_map(name: &str, lattice: &Lattice) {
     let mut c = Canvas::new(600, 520, Vec2::splat(0.0), Vec2::splat(1.0)).with_right_margin(80.0);
-    let f = lattice.frame();
-    let n = 220;
-    for y in 0..n {
-        for x in 0..n {
-            let lo = Vec2::new(x as f32, y as f32) / n as f32;
-            let stu = Vec3::new(lo.x + 0.5 / n as f32, lo.y + 0.5 / n as f32, 0.5);
-            let det = lattice.jacobian(f.world(stu)).determinant();
-            c.fill(lo, lo + Vec2::splat(1.0 / n as f32), det_color(det));
-        }
-    }
+    paint_slice(&mut c, lattice, 220, |p| {
+        det_color(lattice.jacobian(p).determinant())
+    });
     let rest = lattice.rest_point(scenes::PULLED);
     let moved = lattice.point(scenes::PULLED);
     c.ring(Vec2::new(rest.x, rest.y), 7.0, BLACK);
