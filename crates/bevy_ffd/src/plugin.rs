@@ -97,6 +97,8 @@ impl Plugin for FfdCorePlugin {
         app.init_resource::<problem::FfdProblems>()
             .init_resource::<track::Pending>()
             .init_resource::<track::Reparented>()
+            .init_resource::<track::NewLattices>()
+            .init_resource::<sync::PointsAdded>()
             .init_resource::<FfdStats>()
             .init_resource::<FfdCpuTime>()
             .init_resource::<clock::Clock>()
@@ -130,6 +132,8 @@ impl Plugin for FfdCorePlugin {
             )
             .add_observer(track::unbind_on_replace)
             .add_observer(track::unbind_on_lattice_removal)
+            .add_observer(track::record_new_lattice)
+            .add_observer(sync::record_point_added)
             .add_observer(track::record_reparenting)
             .add_observer(track::record_orphaning)
             .add_observer(sync::reset_lattice);

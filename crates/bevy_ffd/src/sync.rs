@@ -14,6 +14,18 @@ use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, Hold, LatticeShape, ShapeChange};
 use crate::{FfdControlPoint, FfdKeepVolume, FfdLattice, FfdWeight};
 
+/// Set when control points were spawned since the last `Sync` (by an observer, so that
+/// idle frames scan no points): their lattices count them again.
+#[derive(Resource, Default)]
+pub(crate) struct PointsAdded(bool);
+
+/// Records that control points were spawned.
+pub(crate) fn record_point_added(_: On<Add, FfdControlPoint>, mut added: ResMut<PointsAdded>) {
+    if !added.0 {
+        added.0 = true;
+    }
+}
+
 /// Reads moved control points (and weights) into their lattice.
 pub(crate) fn sync_control_points(
     mut lattices: Query<(
@@ -32,7 +44,7 @@ pub(crate) fn sync_control_points(
     >,
     points: Query<(Entity, &FfdControlPoint, &Transform, &FfdWeight)>,
     mut removed: RemovedComponents<FfdControlPoint>,
-    added: Query<(), Added<FfdControlPoint>>,
+    mut added: ResMut<PointsAdded>,
     mut problems: ResMut<FfdProblems>,
     mut clock: ResMut<crate::clock::Clock>,
 ) {
@@ -40,7 +52,8 @@ pub(crate) fn sync_control_points(
     let dirty: HashSet<Entity> = changed.iter().map(ChildOf::parent).collect();
     // Points despawned or (re)spawned: count them again (to raise or clear
     // `MissingControlPoints`).
-    let any_removed = removed.read().count() > 0 || !added.is_empty();
+    let spawned = added.0 && std::mem::take(&mut added.0);
+    let any_removed = removed.read().count() > 0 || spawned;
     if dirty.is_empty() && !any_removed {
         return;
     }

@@ -35,6 +35,16 @@ impl Pending {
 #[derive(Resource, Default)]
 pub(crate) struct Reparented(Vec<Entity>);
 
+/// Lattices that appeared since the last frame (recorded by an observer, so that idle
+/// frames look at no lattice): targets may have named them before.
+#[derive(Resource, Default)]
+pub(crate) struct NewLattices(Vec<Entity>);
+
+/// Records a new lattice.
+pub(crate) fn record_new_lattice(event: On<Add, FfdLattice>, mut new: ResMut<NewLattices>) {
+    new.0.push(event.entity);
+}
+
 /// Records hierarchy changes, except of control points (their lattice is no target).
 pub(crate) fn record_reparenting(
     event: On<Insert, ChildOf>,
@@ -61,7 +71,7 @@ pub(crate) fn record_orphaning(
 pub(crate) fn track_targets(
     mut commands: Commands,
     changed_targets: Query<Entity, Changed<FfdTarget>>,
-    new_lattices: Query<Entity, Added<FfdLattice>>,
+    mut new_lattices: ResMut<NewLattices>,
     new_meshes: Query<Entity, (Changed<Mesh3d>, Without<FfdMeshState>)>,
     mut reparented: ResMut<Reparented>,
     targets: Query<(Entity, &FfdTarget)>,
@@ -77,11 +87,16 @@ pub(crate) fn track_targets(
     mut clock: ResMut<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
-    // Taken every frame, so the list never grows, even without mesh assets.
+    // Taken every frame, so the lists never grow, even without mesh assets.
     let moved = if reparented.0.is_empty() {
         Vec::new()
     } else {
         std::mem::take(&mut reparented.0)
+    };
+    let appeared = if new_lattices.0.is_empty() {
+        Vec::new()
+    } else {
+        std::mem::take(&mut new_lattices.0)
     };
     let Some(mut meshes) = meshes else {
         return; // reported once by the plugin's `finish`
@@ -152,8 +167,8 @@ pub(crate) fn track_targets(
     let mut roots: HashSet<Entity> = changed_targets.iter().collect();
     // Targets that named an entity before it became a lattice (or again one). Scanning
     // every target is rare: only in frames where a lattice appears.
-    if !new_lattices.is_empty() {
-        let new: HashSet<Entity> = new_lattices.iter().collect();
+    if !appeared.is_empty() {
+        let new: HashSet<Entity> = appeared.into_iter().collect();
         roots.extend(
             targets
                 .iter()
