@@ -22,6 +22,9 @@ impl Lattice {
             })
         };
         let rational = self.weights().is_some_and(|w| w.iter().any(|&x| x != w[0]));
+        // A faded point moves by w·(what `FollowBoundary` moves it by), 0 ≤ w ≤ 1: it lies
+        // between its rest place and that, so the box of both holds it.
+        let fades = matches!(self.outside_policy(), OutsidePolicy::Falloff { .. });
         let unaffected = self.outside_policy() == OutsidePolicy::Unaffected;
         if !rational {
             let (mut lo, mut hi) = hull(
@@ -31,8 +34,8 @@ impl Lattice {
                     .zip(self.rest_points())
                     .map(|(p, r)| *p - *r),
             );
-            if unaffected {
-                // Points outside stay put: a displacement of zero is possible too.
+            if unaffected || fades {
+                // Points outside stay put (or fade): a displacement of zero is possible too.
                 (lo, hi) = (lo.min(Vec3::ZERO), hi.max(Vec3::ZERO));
             }
             return (rest_min + lo, rest_max + hi);
@@ -60,6 +63,9 @@ impl Lattice {
                     lo.min(rest_min + p_lo - b_hi),
                     hi.max(rest_max + p_hi - b_lo),
                 );
+                if fades {
+                    (lo, hi) = (lo.min(rest_min), hi.max(rest_max));
+                }
             }
         }
         (lo, hi)

@@ -34,8 +34,8 @@ impl Lattice {
 
     /// The per-axis basis values at rest-space point `x`: `out` holds l+1 values for s,
     /// then m+1 for t, then n+1 for u, so that the polynomial R_a(x) = B_i(s)·B_j(t)·B_k(u).
-    /// Outside the box they are those of the nearest boundary point (`FollowBoundary`)
-    /// or all zero (`Unaffected`).
+    /// Outside the box they are those of the nearest boundary point (`FollowBoundary`),
+    /// those faded by w(d) (`Falloff`, on the s values) or all zero (`Unaffected`).
     pub(crate) fn axis_weights(&self, x: Vec3, out: &mut [f64]) -> Result<(), FfdError> {
         let d = self.divisions();
         debug_assert_eq!(out.len(), (d.x + d.y + d.z + 3) as usize);
@@ -62,12 +62,21 @@ impl Lattice {
             }
             at += count;
         }
+        let off = stu - stu.clamp(Vec3::ZERO, Vec3::ONE);
+        if let (true, OutsidePolicy::Falloff { distance }) = (off != Vec3::ZERO, self.outside_policy()) {
+            // The coefficient is the product of the three axes' values: fade one of them.
+            let (w, _) = crate::falloff((self.distance_axes() * off).length(), distance);
+            for o in &mut out[..d.x as usize + 1] {
+                *o *= w as f64;
+            }
+        }
         Ok(())
     }
 
     /// R_a(x) for every control point a (flat index): the coefficient of P_a in eq. (3) at
     /// rest-space point `x`, in f64. They sum to 1 inside the box. Outside it, they are
-    /// those of the nearest boundary point (`FollowBoundary`) or all zero (`Unaffected`).
+    /// those of the nearest boundary point (`FollowBoundary`), those times w(d)
+    /// (`Falloff`) or all zero (`Unaffected`).
     ///
     /// # Errors
     /// [`FfdError::LengthMismatch`] when `out` does not have one entry per control point.

@@ -42,6 +42,7 @@ impl Lattice {
             self.points(),
             self.weights(),
             self.outside_policy(),
+            self.distance_axes(),
         )
     }
 

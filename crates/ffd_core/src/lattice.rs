@@ -3,14 +3,14 @@
 
 use std::sync::{Arc, OnceLock};
 
-use glam::{UVec3, Vec3};
+use glam::{Mat3, UVec3, Vec3};
 
 use crate::basis::AxisBasis;
 use crate::kernel::Plan;
 use crate::{FfdError, Frame, Layout};
 
 /// What happens to points outside the lattice's parallelepiped.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum OutsidePolicy {
     /// Points outside stay exactly where they are. A mesh that sticks out of the box tears
     /// at the boundary once a boundary control point moves.
@@ -21,6 +21,17 @@ pub enum OutsidePolicy {
     /// are the same.
     #[default]
     FollowBoundary,
+    /// As `FollowBoundary`, faded out with the distance d from the boundary point:
+    /// X' = X + w(d)·(F(c) − X(c)), with c the clamped (s, t, u), X(c) the boundary point
+    /// at rest and w = 1 − smoothstep(min(d / distance, 1)) ([`crate::falloff()`]). At d = 0
+    /// it is `FollowBoundary` in value and derivative; from d = `distance` on the point
+    /// stays at rest. d is measured along [`Lattice::distance_axes`] (the frame's own
+    /// space unless set), and the Jacobian includes the (F(c) − X(c)) ⊗ ∇w term.
+    Falloff {
+        /// How far outside the box the deformation fades to nothing, in the units of the
+        /// space d is measured in. Not positive: a step (at rest as soon as outside).
+        distance: f32,
+    },
 }
 
 /// A free-form deformation lattice: a [`Layout`] (frame, divisions, a basis per axis,
@@ -35,6 +46,9 @@ pub enum OutsidePolicy {
 pub struct Lattice {
     layout: Arc<Layout>,
     outside: OutsidePolicy,
+    /// The frame's axes as seen in the space falloff distances are measured in, if not
+    /// the frame's own ([`Lattice::set_distance_axes`]).
+    distance_axes: Option<Mat3>,
     points: Vec<Vec3>,
     weights: Option<Vec<f32>>,
     /// The control net as the kernel reads it, for single points; emptied by every
@@ -47,6 +61,7 @@ impl Clone for Lattice {
         Self {
             layout: self.layout.clone(),
             outside: self.outside,
+            distance_axes: self.distance_axes,
             points: self.points.clone(),
             weights: self.weights.clone(),
             single: OnceLock::new(),
@@ -59,6 +74,7 @@ impl PartialEq for Lattice {
     fn eq(&self, other: &Self) -> bool {
         Layout::same(&self.layout, &other.layout)
             && self.outside == other.outside
+            && self.distance_axes == other.distance_axes
             && self.points == other.points
             && self.weights == other.weights
     }
@@ -69,6 +85,7 @@ impl std::fmt::Debug for Lattice {
         f.debug_struct("Lattice")
             .field("layout", &self.layout)
             .field("outside", &self.outside)
+            .field("distance_axes", &self.distance_axes)
             .field("points", &self.points)
             .field("weights", &self.weights)
             .finish()
@@ -103,6 +120,7 @@ impl Lattice {
             points: layout.rest_points().to_vec(),
             layout,
             outside: OutsidePolicy::default(),
+            distance_axes: None,
             weights: None,
             single: OnceLock::new(),
         }
@@ -159,6 +177,22 @@ impl Lattice {
     #[inline]
     pub fn outside_policy(&self) -> OutsidePolicy {
         self.outside
+    }
+
+    /// Measures [`OutsidePolicy::Falloff`]'s distances in another space: `axes` are the
+    /// frame's S, T, U as seen there (`None`: the frame's own space). A lattice mapped
+    /// into another space by an affine map A (as bevy_ffd maps a lattice into each
+    /// mesh's space) keeps measuring where it was made by setting the original frame's
+    /// axes, since the outside offset in (s, t, u) is the same in both spaces.
+    pub fn set_distance_axes(&mut self, axes: Option<Mat3>) {
+        self.changed();
+        self.distance_axes = axes;
+    }
+
+    /// The axes falloff distances are measured with: d = |axes · (stu − clamp(stu))|.
+    #[inline]
+    pub fn distance_axes(&self) -> Mat3 {
+        self.distance_axes.unwrap_or_else(|| self.frame().axes())
     }
 
     /// The lattice frame (eq. 1).

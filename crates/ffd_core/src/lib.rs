@@ -66,6 +66,7 @@ mod bounds;
 pub mod direct;
 mod error;
 mod eval;
+mod falloff;
 mod frame;
 mod kernel;
 mod lattice;
@@ -80,6 +81,7 @@ pub use basis::{
 };
 pub use binding::{Binding, DeformTargets};
 pub use error::FfdError;
+pub use falloff::falloff;
 pub use frame::Frame;
 pub use kernel::{SimdLevel, set_simd_limit, simd_level};
 pub use lattice::{Lattice, MAX_WEIGHT_RATIO, OutsidePolicy};

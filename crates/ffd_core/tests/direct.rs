@@ -175,6 +175,37 @@ fn influence_matches_the_literal_bases() {
     }
 }
 
+/// Outside the box, `influence` is the boundary point's (`FollowBoundary`), faded by
+/// w(d) (`Falloff`: ½ at half the distance, 0 beyond it), or nothing (`Unaffected`); and
+/// a drag there moves the lattice only as far as the faded influence lets it.
+#[test]
+fn influence_outside_follows_the_policy() {
+    let l = Lattice::from_aabb(Vec3::ZERO, Vec3::new(2.0, 1.0, 1.0), UVec3::new(2, 3, 1)).unwrap();
+    // 0.5 beyond the face x = 2, in the frame's units.
+    let p = Vec3::new(2.5, 0.3, 0.6);
+    let boundary = literal_influence(&l, p);
+    let at = |policy| {
+        let mut got = vec![0.0; l.point_count()];
+        l.clone().with_outside_policy(policy).influence(p, &mut got).unwrap();
+        got
+    };
+    let follow = at(OutsidePolicy::FollowBoundary);
+    let half = at(OutsidePolicy::Falloff { distance: 1.0 });
+    let beyond = at(OutsidePolicy::Falloff { distance: 0.5 });
+    let none = at(OutsidePolicy::Unaffected);
+    for a in 0..l.point_count() {
+        assert!((follow[a] - boundary[a]).abs() < 1e-6, "{a}");
+        assert!((half[a] - 0.5 * boundary[a]).abs() < 1e-6, "{a}");
+        assert_eq!((beyond[a], none[a]), (0.0, 0.0), "{a}");
+    }
+    // A drag at p by 0.2 with half the influence: the minimum-norm solution lands p's
+    // image on the target, which takes moving the control points twice as far.
+    let mut faded = l.clone().with_outside_policy(OutsidePolicy::Falloff { distance: 1.0 });
+    let target = p + Vec3::Y * 0.2;
+    faded.drag_points(&[(p, target)], &[]).unwrap();
+    assert!(faded.deform_point(p).distance(target) < 1e-5);
+}
+
 #[test]
 fn bad_handles_are_errors_and_leave_the_lattice() {
     let mut l = Lattice::from_aabb(Vec3::ZERO, Vec3::ONE, UVec3::splat(1)).unwrap();

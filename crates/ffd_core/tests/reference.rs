@@ -3,11 +3,13 @@
 //! with and without NURBS weights, on a skewed frame away from the origin, at interior
 //! points and exactly on faces, edges and corners.
 
-use ffd_core::{AxisBasis, Binding, DeformTargets, Frame, Lattice};
+use ffd_core::{AxisBasis, Binding, DeformTargets, Frame, Lattice, OutsidePolicy};
 use glam::{Mat3, UVec3, Vec3};
 
 mod support;
-use support::{Rng, literal_jacobian, literal_local, literal_map};
+use support::{
+    Rng, literal_deform, literal_deform_jacobian, literal_jacobian, literal_local, literal_map,
+};
 
 /// A skewed frame with its origin away from the origin.
 fn skewed() -> Frame {
@@ -357,7 +359,7 @@ fn the_literal_map_is_the_identity_at_rest() {
 }
 
 /// `deformed_bounds` holds every deformed point of the rest box, for every basis, with and
-/// without weights, both outside policies, and a rest box sticking out of the lattice.
+/// without weights, every outside policy, and a rest box sticking out of the lattice.
 #[test]
 fn deformed_bounds_contain_every_deformed_point() {
     let mut rng = Rng(4040);
@@ -366,6 +368,7 @@ fn deformed_bounds_contain_every_deformed_point() {
             for outside in [
                 ffd_core::OutsidePolicy::FollowBoundary,
                 ffd_core::OutsidePolicy::Unaffected,
+                ffd_core::OutsidePolicy::Falloff { distance: 0.5 },
             ] {
                 let l = lattice(&mut rng, divisions, bases, rational).with_outside_policy(outside);
                 // A rest box around part of the lattice, sticking out of it.
@@ -389,13 +392,13 @@ fn deformed_bounds_contain_every_deformed_point() {
                 }
                 if !rational {
                     // Exactly the rest box moved by the control points' per-axis
-                    // displacement range (with zero, for Unaffected points outside): a
+                    // displacement range (with zero, for Unaffected or faded points outside): a
                     // bound any looser would pass the containment check above too.
                     let (mut d_lo, mut d_hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
                     for (p, r) in l.points().iter().zip(l.rest_points()) {
                         (d_lo, d_hi) = (d_lo.min(*p - *r), d_hi.max(*p - *r));
                     }
-                    if outside == ffd_core::OutsidePolicy::Unaffected {
+                    if outside != ffd_core::OutsidePolicy::FollowBoundary {
                         (d_lo, d_hi) = (d_lo.min(Vec3::ZERO), d_hi.max(Vec3::ZERO));
                     }
                     assert!(b_lo.abs_diff_eq(rest_min + d_lo, 1e-6), "{b_lo}");
@@ -408,4 +411,88 @@ fn deformed_bounds_contain_every_deformed_point() {
             }
         }
     }
+}
+
+/// Every outside policy against the policies as they read (`literal_deform`), at points
+/// inside and up to a box's size outside: positions from `deform_point` and the batch,
+/// Jacobians against central differences of the literal map (away from the faces and
+/// from d = distance, where the map has kinks). `Falloff` is measured in the frame's
+/// space, and in another space given by `set_distance_axes`.
+#[test]
+fn outside_policies_match_the_literal_map() {
+    let mut rng = Rng(0x0ff5_1de0_0000_0027);
+    let other_axes = Mat3::from_cols(
+        Vec3::new(0.7, 0.2, 0.0),
+        Vec3::new(-0.1, 2.5, 0.3),
+        Vec3::new(0.0, 0.4, 1.1),
+    );
+    let policies: [(OutsidePolicy, Option<Mat3>); 5] = [
+        (OutsidePolicy::FollowBoundary, None),
+        (OutsidePolicy::Unaffected, None),
+        (OutsidePolicy::Falloff { distance: 0.9 }, None),
+        (OutsidePolicy::Falloff { distance: 2.5 }, Some(other_axes)),
+        (OutsidePolicy::Falloff { distance: 0.0 }, None),
+    ];
+    let (mut worst_pos, mut worst_jac) = (0.0f64, 0.0f64);
+    let mut faded = 0;
+    for (divisions, bases) in cases().into_iter().step_by(5) {
+        for rational in [false, true] {
+            for (policy, axes) in policies {
+                let mut l = lattice(&mut rng, divisions, bases, rational);
+                l.set_outside_policy(policy);
+                l.set_distance_axes(axes);
+                let case = format!("{divisions} {bases:?} rational={rational} {policy:?} {axes:?}");
+                let stu: Vec<Vec3> = (0..48).map(|_| rng.vec(-1.0, 2.0)).collect();
+                let points: Vec<Vec3> = stu.iter().map(|p| l.frame().world(*p)).collect();
+                let (batch, jac) = deform_batch(&l, &points);
+                for (i, x) in points.iter().enumerate() {
+                    let want = literal_deform(&l, *x);
+                    let one = (l.deform_point(*x).as_dvec3() - want).length();
+                    let many = (batch[i].as_dvec3() - want).length();
+                    check("deform_point", one, 2e-5, &case);
+                    check("batch", many, 2e-5, &case);
+                    worst_pos = worst_pos.max(one.max(many));
+                    let s = stu[i];
+                    let near_face = (0..3).any(|a| s[a].abs() < 0.02 || (s[a] - 1.0).abs() < 0.02);
+                    let off = s - s.clamp(Vec3::ZERO, Vec3::ONE);
+                    let d = (l.distance_axes() * off).length();
+                    let near_edge_of_fade = match policy {
+                        OutsidePolicy::Falloff { distance } => (d - distance).abs() < 0.02,
+                        _ => false,
+                    };
+                    if matches!(policy, OutsidePolicy::Falloff { distance } if d > 0.0 && d < distance) {
+                        faded += 1;
+                    }
+                    if near_face || near_edge_of_fade {
+                        continue;
+                    }
+                    let jw = literal_deform_jacobian(&l, *x, 1e-5);
+                    for j in [l.jacobian(*x), jac[i]] {
+                        let e = relative_error(j, jw);
+                        check("jacobian", e, 2e-4, &case);
+                        worst_jac = worst_jac.max(e);
+                    }
+                }
+                if rational {
+                    continue;
+                }
+                // One boundary control point moved: the incremental update, outside too.
+                let binding = Binding::new(&l, &points).unwrap();
+                let mut positions = batch.clone();
+                let ijk = UVec3::new(divisions.x, divisions.y / 2, 0);
+                let delta = Vec3::new(0.3, -0.2, 0.25);
+                l.set_point(ijk, l.point(ijk) + delta);
+                binding
+                    .add_point_influence(&l, ijk, delta, &mut positions)
+                    .unwrap();
+                for (i, x) in points.iter().enumerate() {
+                    let e = (positions[i].as_dvec3() - literal_deform(&l, *x)).length();
+                    check("incremental", e, 4e-5, &case);
+                }
+            }
+        }
+    }
+    // Enough points really were in the fade for the test to mean something.
+    assert!(faded > 200, "{faded}");
+    println!("outside policies: worst position error {worst_pos:e}, Jacobian {worst_jac:e}");
 }

@@ -9,6 +9,7 @@ use super::power_form::PowerForm;
 use super::simd::{Halves, Simd};
 use super::{CacheAligned, LANES, Lane, arr3, arr33};
 use crate::lattice::OutsidePolicy;
+use glam::Vec3;
 
 /// Positions and Jacobian columns of a chunk.
 pub(crate) struct ChunkResult<S: Simd> {
@@ -162,7 +163,75 @@ impl Plan {
                 }
             }
         }
+        if let (true, OutsidePolicy::Falloff { distance }) = (any_outside, self.outside) {
+            self.fade_outside::<S, DERIVS>(distance, &offset, x, &mut pos, &mut jac);
+        }
         ChunkResult { pos, jac }
+    }
+
+    /// [`OutsidePolicy::Falloff`] on the lanes outside the box: X' = X + w·(X_f − X) and
+    /// J' = I + w·(J_f − I) + (X_f − X) ⊗ ∇w, from `FollowBoundary`'s X_f and J_f, with
+    /// w(d) of the distance d = |A_d·(stu − c)| to the boundary point (A_d: the distance
+    /// axes), so ∇d = Σ_a (A_d,a · v / d) ∇a over the axes the point is outside on.
+    #[inline(always)]
+    fn fade_outside<S: Simd, const DERIVS: bool>(
+        &self,
+        distance: f32,
+        offset: &[Lane; 3],
+        x: &[Lane; 3],
+        pos: &mut [S::V; 3],
+        jac: &mut [[S::V; 3]; 3],
+    ) {
+        let mut p = arr3!(|r| S::store(pos[r]));
+        let mut jj = arr33!(|c, r| S::store(jac[c][r]));
+        for l in 0..LANES {
+            let off = Vec3::new(offset[0][l], offset[1][l], offset[2][l]);
+            if off == Vec3::ZERO {
+                continue;
+            }
+            let v = self.distance_axes * off;
+            let d = v.length();
+            let (w, dw) = crate::falloff(d, distance);
+            let moved = Vec3::new(p[0][l] - x[0][l], p[1][l] - x[1][l], p[2][l] - x[2][l]);
+            for r in 0..3 {
+                p[r][l] = x[r][l] + w * moved[r];
+            }
+            if DERIVS {
+                let mut grad_d = Vec3::ZERO;
+                if d > 0.0 {
+                    for a in 0..3 {
+                        if off[a] != 0.0 {
+                            let along = self.distance_axes.col(a).dot(v) / d;
+                            grad_d += self.gradients.row(a) * along;
+                        }
+                    }
+                }
+                let grad_w = grad_d * dw;
+                for c in 0..3 {
+                    for r in 0..3 {
+                        let id = if r == c { 1.0 } else { 0.0 };
+                        jj[c][r][l] = id + w * (jj[c][r][l] - id) + moved[r] * grad_w[c];
+                    }
+                }
+            }
+        }
+        *pos = arr3!(|r| S::load(&p[r]));
+        if DERIVS {
+            *jac = arr33!(|c, r| S::load(&jj[c][r]));
+        }
+    }
+
+    /// w(d) per lane for [`OutsidePolicy::Falloff`] (1 on lanes inside the box).
+    #[inline(always)]
+    fn fade_weights(&self, distance: f32, offset: &[Lane; 3]) -> Lane {
+        let mut out = [1.0; LANES];
+        for (l, o) in out.iter_mut().enumerate() {
+            let off = Vec3::new(offset[0][l], offset[1][l], offset[2][l]);
+            if off != Vec3::ZERO {
+                *o = crate::falloff((self.distance_axes * off).length(), distance).0;
+            }
+        }
+        out
     }
 
     /// The net row by row along u where a chunk's points differ in cell along u.
@@ -264,6 +333,9 @@ impl Plan {
                 }
             }
             w = S::load(&wl);
+        }
+        if let (true, OutsidePolicy::Falloff { distance }) = (any_outside, self.outside) {
+            w = S::mul(w, S::load(&self.fade_weights(distance, &offset)));
         }
         w
     }

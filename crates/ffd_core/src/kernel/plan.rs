@@ -137,6 +137,8 @@ pub(crate) struct Plan {
     pub(super) axes_matrix: Mat3,
     pub(super) gradients: Mat3,
     pub(super) outside: OutsidePolicy,
+    /// The frame's axes in the space [`OutsidePolicy::Falloff`] measures distances in.
+    pub(super) distance_axes: Mat3,
     /// Local coordinates this far outside [0, 1] still count as inside
     /// ([`Frame::inside_tolerance`](crate::Frame::inside_tolerance)).
     pub(super) inside_tolerance: f32,
@@ -159,6 +161,7 @@ impl Plan {
         points: &[Vec3],
         weights: Option<&[f32]>,
         outside: OutsidePolicy,
+        distance_axes: Mat3,
     ) -> Self {
         let d = layout.divisions();
         let rest = layout.rest_points();
@@ -215,6 +218,7 @@ impl Plan {
             axes_matrix: frame.axes(),
             gradients: frame.inverse_axes(),
             outside,
+            distance_axes,
             inside_tolerance: frame.inside_tolerance(),
         }
     }

@@ -6,7 +6,7 @@
 
 use glam::{DVec3, Vec3};
 
-use crate::{AxisBasis, Lattice};
+use crate::{AxisBasis, Lattice, OutsidePolicy};
 
 /// C(n, k), as a running product.
 pub fn binomial(n: u32, k: u32) -> f64 {
@@ -91,6 +91,10 @@ pub fn literal_influence(l: &Lattice, x: Vec3) -> Vec<f64> {
 /// (s, t, u) of eq. (1) by the paper's formula: s = (T × U)·(X − X0) / ((T × U)·S), and
 /// cyclically, in f64.
 pub fn literal_local(l: &Lattice, x: Vec3) -> DVec3 {
+    local_f64(l, x.as_dvec3())
+}
+
+fn local_f64(l: &Lattice, x: DVec3) -> DVec3 {
     let f = l.frame();
     let axes = f.axes();
     let (s, t, u) = (
@@ -98,7 +102,7 @@ pub fn literal_local(l: &Lattice, x: Vec3) -> DVec3 {
         axes.y_axis.as_dvec3(),
         axes.z_axis.as_dvec3(),
     );
-    let d = x.as_dvec3() - f.origin().as_dvec3();
+    let d = x - f.origin().as_dvec3();
     DVec3::new(
         t.cross(u).dot(d) / t.cross(u).dot(s),
         u.cross(s).dot(d) / u.cross(s).dot(t),
@@ -151,4 +155,50 @@ pub fn literal_jacobian(l: &Lattice, x: Vec3) -> glam::DMat3 {
             axes.z_axis.as_dvec3(),
         )
         .inverse()
+}
+
+/// The whole map at any point, outside policies included, as the policies read: inside
+/// the box eq. (3); outside, the displacement F(c) − X(c) of the boundary point at the
+/// clamped c (`FollowBoundary`), that times w(d) = 1 − (3x² − 2x³), x = min(d/distance, 1),
+/// d = |A_d·(stu − c)| (`Falloff`), or nothing (`Unaffected`).
+pub fn literal_deform(l: &Lattice, x: Vec3) -> DVec3 {
+    deform_f64(l, x.as_dvec3())
+}
+
+fn deform_f64(l: &Lattice, x: DVec3) -> DVec3 {
+    let stu = local_f64(l, x);
+    let c = stu.clamp(DVec3::ZERO, DVec3::ONE);
+    let f = l.frame();
+    let a = f.axes();
+    let boundary = f.origin().as_dvec3()
+        + a.x_axis.as_dvec3() * c.x
+        + a.y_axis.as_dvec3() * c.y
+        + a.z_axis.as_dvec3() * c.z;
+    let moved = literal_map_stu(l, c) - boundary;
+    let off = stu - c;
+    let w = match l.outside_policy() {
+        _ if off == DVec3::ZERO => 1.0,
+        OutsidePolicy::FollowBoundary => 1.0,
+        OutsidePolicy::Unaffected => 0.0,
+        OutsidePolicy::Falloff { distance } => {
+            let m = l.distance_axes();
+            let v = m.x_axis.as_dvec3() * off.x + m.y_axis.as_dvec3() * off.y + m.z_axis.as_dvec3() * off.z;
+            let distance = distance as f64;
+            let s = if distance > 0.0 { (v.length() / distance).min(1.0) } else { 1.0 };
+            1.0 - (3.0 * s * s - 2.0 * s * s * s)
+        }
+    };
+    x + moved * w
+}
+
+/// J of [`literal_deform`] by central differences in X (step `h`, in X's units): for
+/// points away from the box's faces, where the map is smooth.
+pub fn literal_deform_jacobian(l: &Lattice, x: Vec3, h: f64) -> glam::DMat3 {
+    let x = x.as_dvec3();
+    let col = |a: usize| {
+        let mut e = DVec3::ZERO;
+        e[a] = h;
+        (deform_f64(l, x + e) - deform_f64(l, x - e)) / (2.0 * h)
+    };
+    glam::DMat3::from_cols(col(0), col(1), col(2))
 }
