@@ -27,7 +27,7 @@ fn the_wgsl_parses_and_validates() {
     }
 }
 
-/// Lattices covering the bases, a rational one, and both outside policies.
+/// Lattices covering the bases, rational ones, and every outside policy.
 fn lattices() -> Vec<Lattice> {
     let frame = Frame::new(
         Vec3::new(-1.0, 0.5, 2.0),
@@ -66,10 +66,31 @@ fn lattices() -> Vec<Lattice> {
             true,
             OutsidePolicy::FollowBoundary,
         ),
+        (
+            UVec3::new(3, 4, 2),
+            [
+                AxisBasis::CUBIC_BSPLINE,
+                AxisBasis::Bernstein,
+                AxisBasis::Bernstein,
+            ],
+            false,
+            OutsidePolicy::Falloff { distance: 0.4 },
+        ),
+        (
+            UVec3::new(2, 3, 3),
+            [AxisBasis::Bernstein; 3],
+            true,
+            OutsidePolicy::Falloff { distance: 0.7 },
+        ),
     ] {
         let mut l = Lattice::with_bases(frame, d, bases)
             .unwrap()
             .with_outside_policy(outside);
+        if matches!(outside, OutsidePolicy::Falloff { .. }) {
+            // Measured in another space than the frame's, as for a mesh under a scaled
+            // lattice entity.
+            l.set_distance_axes(Some(Mat3::from_diagonal(Vec3::new(1.0, 0.5, 2.0))));
+        }
         for (i, p) in l.points_mut().iter_mut().enumerate() {
             let f = i as f32;
             *p += Vec3::new((f * 0.37).sin(), (f * 0.71).cos(), (f * 1.13).sin()) * 0.15;
@@ -99,6 +120,7 @@ fn samples() -> Vec<Vec3> {
                 0 => p.x = 0.0,
                 1 => p.y = 1.0,
                 2 => p = p * 1.3 - Vec3::splat(0.15), // partly outside
+                3 => p = p * 2.0 - Vec3::splat(0.5),  // far outside, beyond some falloffs
                 _ => {}
             }
             p
@@ -159,8 +181,12 @@ fn the_wgsl_deforms_like_ffd_core() {
         }
     }
     println!(
-        "GPU against ffd_core, 4 lattices x 300 points, whole and halved: position {:.1e}, det J {:.1e}, \
+        "GPU against ffd_core, {} lattices x 300 points, whole and halved: position {:.1e}, det J {:.1e}, \
          normal {:.1e}, tangent {:.1e}",
-        worst[0], worst[1], worst[2], worst[3]
+        all.len(),
+        worst[0],
+        worst[1],
+        worst[2],
+        worst[3]
     );
 }

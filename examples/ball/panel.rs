@@ -221,6 +221,16 @@ fn basis_section(ui: &mut egui::Ui, p: &mut PanelParams) {
         let mut o = lattice.outside;
         ui.radio_value(&mut o, FfdOutside::FollowBoundary, "follow boundary");
         ui.radio_value(&mut o, FfdOutside::Unaffected, "unaffected");
+        let falloff = FfdOutside::Falloff { distance: 0.5 };
+        if ui
+            .radio(matches!(o, FfdOutside::Falloff { .. }), "falloff")
+            .clicked()
+        {
+            o = falloff;
+        }
+        if let FfdOutside::Falloff { distance } = &mut o {
+            ui.add(egui::Slider::new(distance, 0.05..=3.0).text("distance"));
+        }
         if o != lattice.outside {
             lattice.outside = o;
         }

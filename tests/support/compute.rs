@@ -50,7 +50,7 @@ pub fn source(terms: u32) -> String {
     format!("{bindings}\n{FFD_WGSL}\n{ENTRY}")
 }
 
-/// Deforms `points` with the lattice in `lattice` (the 176-byte struct) and `control`
+/// Deforms `points` with the lattice in `lattice` (`GPU_LATTICE_BYTES` of it) and `control`
 /// (one vec4 per control point), with arrays of `terms` entries: three vec4s per point
 /// (see `ENTRY`). `None` without a Vulkan adapter.
 pub fn run(terms: u32, lattice: &[u8], control: &[u8], points: &[Vec3]) -> Option<Vec<[f32; 4]>> {

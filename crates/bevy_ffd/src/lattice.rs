@@ -109,7 +109,7 @@ impl From<FfdBasis> for ffd_core::AxisBasis {
 }
 
 /// What happens to vertices outside the lattice box (see [`ffd_core::OutsidePolicy`]).
-#[derive(Reflect, Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[derive(Reflect, Clone, Copy, Debug, PartialEq, Default)]
 #[reflect(Default, Debug, Clone, PartialEq)]
 pub enum FfdOutside {
     /// They stay where they are; a mesh sticking out tears at the boundary.
@@ -117,6 +117,18 @@ pub enum FfdOutside {
     /// They move with the nearest point of the boundary: no tearing.
     #[default]
     FollowBoundary,
+    /// They move with the nearest point of the boundary, less and less with the distance
+    /// d from it: times w(d) = 1 − smoothstep(min(d / distance, 1)), so at the box they
+    /// move as with `FollowBoundary` (same value and slope) and from `distance` on not at
+    /// all. d is measured in the lattice entity's local space, from the vertex to the
+    /// boundary point at its clamped (s, t, u). Maya's lattice "outside falloff" and 3ds
+    /// Max's FFD "All Vertices" with a falloff do the same job (README, "Falloff").
+    Falloff {
+        /// How far outside the box the deformation fades out, in the lattice entity's
+        /// local units. Not positive or NaN: reported ([`crate::Problem::BadFalloff`]),
+        /// and the lattice keeps its last settings.
+        distance: f32,
+    },
 }
 
 impl From<FfdOutside> for ffd_core::OutsidePolicy {
@@ -124,6 +136,7 @@ impl From<FfdOutside> for ffd_core::OutsidePolicy {
         match o {
             FfdOutside::Unaffected => Self::Unaffected,
             FfdOutside::FollowBoundary => Self::FollowBoundary,
+            FfdOutside::Falloff { distance } => Self::Falloff { distance },
         }
     }
 }

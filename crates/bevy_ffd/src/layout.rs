@@ -14,7 +14,7 @@ use ffd_core::{AxisBasis, Frame, Lattice};
 use crate::control_point::spawn_points;
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape, ShapeChange};
-use crate::{FfdControlPoint, FfdFrame, FfdLattice, FfdWeight};
+use crate::{FfdControlPoint, FfdFrame, FfdLattice, FfdOutside, FfdWeight};
 
 /// The cube [−½, ½]³ of the lattice entity's space.
 fn unit_cube() -> Result<Frame, ffd_core::FfdError> {
@@ -97,6 +97,13 @@ pub(crate) fn layout_lattices(
             continue;
         };
         problems.clear(entity, ProblemKind::NanStrength);
+        if let FfdOutside::Falloff { distance } = settings.outside
+            && (distance.is_nan() || distance <= 0.0)
+        {
+            problems.raise(entity, Problem::BadFalloff { distance });
+            continue;
+        }
+        problems.clear(entity, ProblemKind::BadFalloff);
         let frame = match desired_frame(
             entity,
             &settings,

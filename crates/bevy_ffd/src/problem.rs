@@ -59,6 +59,12 @@ pub enum Problem {
     BadLattice(FfdError),
     /// `FfdLattice::strength` is NaN (on the lattice).
     NanStrength,
+    /// `FfdOutside::Falloff`'s distance is not positive (on the lattice); the lattice
+    /// keeps its last settings.
+    BadFalloff {
+        /// The distance given.
+        distance: f32,
+    },
     /// A control point with a NaN/infinite position or a weight ≤ 0 (on the lattice).
     BadControlPoint {
         /// The control-point entity.
@@ -149,6 +155,7 @@ pub enum ProblemKind {
     SkippedAttributes,
     BadLattice,
     NanStrength,
+    BadFalloff,
     BadControlPoint,
     MissingControlPoints,
     RepairedControlPoints,
@@ -179,6 +186,7 @@ impl Problem {
             Self::SkippedAttributes { .. } => K::SkippedAttributes,
             Self::BadLattice(_) => K::BadLattice,
             Self::NanStrength => K::NanStrength,
+            Self::BadFalloff { .. } => K::BadFalloff,
             Self::BadControlPoint { .. } => K::BadControlPoint,
             Self::MissingControlPoints { .. } => K::MissingControlPoints,
             Self::RepairedControlPoints { .. } => K::RepairedControlPoints,
@@ -240,6 +248,11 @@ impl std::fmt::Display for Problem {
                     "FfdLattice::strength is NaN; the meshes keep their last shape"
                 )
             }
+            Self::BadFalloff { distance } => write!(
+                f,
+                "FfdOutside::Falloff's distance is {distance}, not a positive length; the \
+                 lattice keeps its last settings"
+            ),
             Self::BadControlPoint { point } => write!(
                 f,
                 "control point {point} has a NaN/infinite position or a weight ≤ 0; the \

@@ -102,6 +102,8 @@ impl Placement {
         // Weights were validated when they entered the lattice.
         let _ = local.set_weights(effective.weights().map(<[f32]>::to_vec));
         local.set_outside_policy(effective.outside_policy());
+        // Falloff distances are measured in the lattice entity's space, not the mesh's.
+        local.set_distance_axes(Some(effective.distance_axes()));
     }
 
     /// How much of the lattice's deformation the mesh shows, as of the last

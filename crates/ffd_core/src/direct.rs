@@ -63,7 +63,9 @@ impl Lattice {
             at += count;
         }
         let off = stu - stu.clamp(Vec3::ZERO, Vec3::ONE);
-        if let (true, OutsidePolicy::Falloff { distance }) = (off != Vec3::ZERO, self.outside_policy()) {
+        if let (true, OutsidePolicy::Falloff { distance }) =
+            (off != Vec3::ZERO, self.outside_policy())
+        {
             // The coefficient is the product of the three axes' values: fade one of them.
             let (w, _) = crate::falloff((self.distance_axes() * off).length(), distance);
             for o in &mut out[..d.x as usize + 1] {

@@ -13,11 +13,11 @@
 /// 0 beyond. An infinite one never fades (w = 1).
 #[inline]
 pub fn falloff(d: f32, distance: f32) -> (f32, f32) {
-    if !(distance > 0.0) {
+    if distance.is_nan() || distance <= 0.0 {
         return if d > 0.0 { (0.0, 0.0) } else { (1.0, 0.0) };
     }
     let x = d / distance;
-    if !(x < 1.0) {
+    if x.is_nan() || x >= 1.0 {
         return (0.0, 0.0);
     }
     // 1 − (3x² − 2x³), and d/dd = −(6x − 6x²) / distance.

@@ -186,7 +186,10 @@ fn influence_outside_follows_the_policy() {
     let boundary = literal_influence(&l, p);
     let at = |policy| {
         let mut got = vec![0.0; l.point_count()];
-        l.clone().with_outside_policy(policy).influence(p, &mut got).unwrap();
+        l.clone()
+            .with_outside_policy(policy)
+            .influence(p, &mut got)
+            .unwrap();
         got
     };
     let follow = at(OutsidePolicy::FollowBoundary);
@@ -200,7 +203,9 @@ fn influence_outside_follows_the_policy() {
     }
     // A drag at p by 0.2 with half the influence: the minimum-norm solution lands p's
     // image on the target, which takes moving the control points twice as far.
-    let mut faded = l.clone().with_outside_policy(OutsidePolicy::Falloff { distance: 1.0 });
+    let mut faded = l
+        .clone()
+        .with_outside_policy(OutsidePolicy::Falloff { distance: 1.0 });
     let target = p + Vec3::Y * 0.2;
     faded.drag_points(&[(p, target)], &[]).unwrap();
     assert!(faded.deform_point(p).distance(target) < 1e-5);

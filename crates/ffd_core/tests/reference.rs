@@ -460,7 +460,8 @@ fn outside_policies_match_the_literal_map() {
                         OutsidePolicy::Falloff { distance } => (d - distance).abs() < 0.02,
                         _ => false,
                     };
-                    if matches!(policy, OutsidePolicy::Falloff { distance } if d > 0.0 && d < distance) {
+                    if matches!(policy, OutsidePolicy::Falloff { distance } if d > 0.0 && d < distance)
+                    {
                         faded += 1;
                     }
                     if near_face || near_edge_of_fade {

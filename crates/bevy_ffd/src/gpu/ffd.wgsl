@@ -1,5 +1,5 @@
 // Free-form deformation (Sederberg & Parry 1986) in WGSL: the same map as ffd_core
-// (eq. 1-3, clamped uniform B-spline or Bernstein bases per axis, NURBS weights, the two
+// (eq. 1-3, clamped uniform B-spline or Bernstein bases per axis, NURBS weights, the three
 // outside policies), with the exact Jacobian for normals and tangents.
 //
 // The lattice comes as `FfdLattice` (a uniform) and one vec4 per control point (a
@@ -22,14 +22,30 @@ struct FfdLattice {
     inverse_axes: mat3x3<f32>,
     // l, m, n, and 1 for a rational lattice.
     divisions: vec4<u32>,
-    // The degree per axis (Bernstein: the divisions), and 1 for OutsidePolicy::Unaffected.
+    // The degree per axis (Bernstein: the divisions), and the outside policy: 0
+    // FollowBoundary, 1 Unaffected, 2 Falloff.
     degrees: vec4<u32>,
     // Knot spans per axis (Bernstein: 1).
     spans: vec4<u32>,
     // x: local coordinates this far outside [0, 1] still count as inside. y: the share of
     // the deformation shown, X + y·(F(X) − X) (1, except for strength on a weighted
-    // lattice).
+    // lattice). z: Falloff's distance.
     tolerance: vec4<f32>,
+    // The frame's axes in the space Falloff measures distances in (the lattice entity's).
+    distance_axes: mat3x3<f32>,
+}
+
+// w(d) = 1 − smoothstep(min(d / distance, 1)) and dw/dd, as ffd_core::falloff (a step
+// where the distance is not positive).
+fn ffd_falloff(d: f32, distance: f32) -> vec2<f32> {
+    if !(distance > 0.0) {
+        return select(vec2(1.0, 0.0), vec2(0.0), d > 0.0);
+    }
+    let x = d / distance;
+    if !(x < 1.0) {
+        return vec2(0.0);
+    }
+    return vec2(1.0 - x * x * (3.0 - 2.0 * x), -6.0 * x * (1.0 - x) / distance);
 }
 
 // The basis functions of one axis that are non-zero at s: entry r belongs to control
@@ -159,6 +175,29 @@ fn ffd_deform(lattice: FfdLattice, x: vec3<f32>) -> FfdPoint {
     var jac = mat3x3<f32>(vec3(1.0, 0.0, 0.0), vec3(0.0, 1.0, 0.0), vec3(0.0, 0.0, 1.0));
     for (var col = 0u; col < 3u; col++) {
         jac[col] += m[0] * g[0][col] + m[1] * g[1][col] + m[2] * g[2][col];
+    }
+    // Falloff outside: X' = X + w·(X_f − X), J' = I + w·(J_f − I) + (X_f − X) ⊗ ∇w, with
+    // d = |A_d·offset| and ∇d = Σ_a (A_d,a · v / d) ∇a over the axes the point is out on.
+    let identity3 = mat3x3<f32>(vec3(1.0, 0.0, 0.0), vec3(0.0, 1.0, 0.0), vec3(0.0, 0.0, 1.0));
+    if lattice.degrees.w == 2u && any(offset != vec3(0.0)) {
+        let v = lattice.distance_axes * offset;
+        let d = length(v);
+        let w = ffd_falloff(d, lattice.tolerance.z);
+        let moved = out.position - x;
+        var grad_d = vec3(0.0);
+        if d > 0.0 {
+            for (var a = 0u; a < 3u; a++) {
+                if offset[a] != 0.0 {
+                    grad_d += g[a] * (dot(lattice.distance_axes[a], v) / d);
+                }
+            }
+        }
+        let grad_w = grad_d * w.y;
+        out.position = x + w.x * moved;
+        jac = identity3 + w.x * (jac - identity3);
+        for (var col = 0u; col < 3u; col++) {
+            jac[col] += moved * grad_w[col];
+        }
     }
     // A share b of the deformation: X + b·(F(X) − X), with J' = (1 − b)·I + b·J.
     let b = lattice.tolerance.y;

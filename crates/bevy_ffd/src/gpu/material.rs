@@ -24,7 +24,7 @@ pub type FfdMaterial = ExtendedMaterial<StandardMaterial, FfdExtension>;
 #[derive(Asset, AsBindGroup, Reflect, Debug, Clone)]
 #[bind_group_data(FfdExtensionKey)]
 pub struct FfdExtension {
-    /// The `FfdLattice` struct of `ffd.wgsl` (176 bytes).
+    /// The `FfdLattice` struct of `ffd.wgsl` ([`GPU_LATTICE_BYTES`](super::GPU_LATTICE_BYTES) bytes).
     #[storage(100, read_only, visibility(vertex))]
     pub lattice: Handle<ShaderStorageBuffer>,
     /// One vec4 per control point.

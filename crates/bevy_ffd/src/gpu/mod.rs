@@ -97,11 +97,14 @@ pub const FFD_WGSL: &str = include_str!("ffd.wgsl");
 /// Prepended to `FFD_WGSL`, they make the module the vertex shaders import.
 pub const MATERIAL_BINDINGS_WGSL: &str = include_str!("bindings.wgsl");
 
+/// The size of [`FFD_WGSL`]'s `FfdLattice` struct, [`GpuLattice::uniform`].
+pub const GPU_LATTICE_BYTES: usize = 224;
+
 /// A lattice packed for [`FFD_WGSL`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct GpuLattice {
-    /// The `FfdLattice` struct, in WGSL's uniform layout (176 bytes; the storage layout
-    /// is the same for this struct).
+    /// The `FfdLattice` struct, in WGSL's uniform layout ([`GPU_LATTICE_BYTES`]; the
+    /// storage layout is the same for this struct).
     pub uniform: Vec<u8>,
     /// One vec4 per control point: (P − P_rest, 0), or (w·P, w) with the weights divided by
     /// the largest for a rational lattice (as the CPU kernel does).
@@ -127,7 +130,7 @@ impl GpuLattice {
         let bases = lattice.bases();
         // Equal weights cancel: the non-rational map, exactly (as on the CPU).
         let weights = lattice.weights().filter(|w| w.iter().any(|&x| x != w[0]));
-        let mut u = Vec::with_capacity(176);
+        let mut u = Vec::with_capacity(GPU_LATTICE_BYTES);
         let f = |u: &mut Vec<u8>, v: [f32; 4]| v.iter().for_each(|x| u.extend(x.to_le_bytes()));
         let n = |u: &mut Vec<u8>, v: [u32; 4]| v.iter().for_each(|x| u.extend(x.to_le_bytes()));
         f(&mut u, frame.origin().extend(1.0).to_array());
@@ -138,14 +141,18 @@ impl GpuLattice {
             }
         }
         n(&mut u, [d.x, d.y, d.z, u32::from(weights.is_some())]);
-        let unaffected = lattice.outside_policy() == OutsidePolicy::Unaffected;
+        let (policy, distance) = match lattice.outside_policy() {
+            OutsidePolicy::FollowBoundary => (0, 0.0),
+            OutsidePolicy::Unaffected => (1, 0.0),
+            OutsidePolicy::Falloff { distance } => (2, distance),
+        };
         n(
             &mut u,
             [
                 bases[0].degree(d.x),
                 bases[1].degree(d.y),
                 bases[2].degree(d.z),
-                u32::from(unaffected),
+                policy,
             ],
         );
         n(
@@ -157,7 +164,12 @@ impl GpuLattice {
                 0,
             ],
         );
-        f(&mut u, [frame.inside_tolerance(), blend, 0.0, 0.0]);
+        f(&mut u, [frame.inside_tolerance(), blend, distance, 0.0]);
+        let m = lattice.distance_axes();
+        for c in [m.x_axis, m.y_axis, m.z_axis] {
+            f(&mut u, c.extend(0.0).to_array());
+        }
+        debug_assert_eq!(u.len(), GPU_LATTICE_BYTES);
         let control = match weights {
             None => lattice
                 .points()

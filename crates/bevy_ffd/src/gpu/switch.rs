@@ -147,7 +147,7 @@ fn hand_to_gpu(
     }
     state.shown = Shown::Stale;
     // Filled by `upload_lattices` in this frame; never bound empty.
-    let lattice_buffer = assets.buffers.add(new_buffer(176));
+    let lattice_buffer = assets.buffers.add(new_buffer(super::GPU_LATTICE_BYTES));
     let control_buffer = assets.buffers.add(new_buffer(16));
     let material = assets.materials.add(FfdMaterial {
         base: base_material,

@@ -182,9 +182,15 @@ fn deform_f64(l: &Lattice, x: DVec3) -> DVec3 {
         OutsidePolicy::Unaffected => 0.0,
         OutsidePolicy::Falloff { distance } => {
             let m = l.distance_axes();
-            let v = m.x_axis.as_dvec3() * off.x + m.y_axis.as_dvec3() * off.y + m.z_axis.as_dvec3() * off.z;
+            let v = m.x_axis.as_dvec3() * off.x
+                + m.y_axis.as_dvec3() * off.y
+                + m.z_axis.as_dvec3() * off.z;
             let distance = distance as f64;
-            let s = if distance > 0.0 { (v.length() / distance).min(1.0) } else { 1.0 };
+            let s = if distance > 0.0 {
+                (v.length() / distance).min(1.0)
+            } else {
+                1.0
+            };
             1.0 - (3.0 * s * s - 2.0 * s * s * s)
         }
     };
