@@ -18,11 +18,14 @@ use bevy::diagnostic::Diagnostics;
 use bevy::mesh::Mesh3d;
 use bevy::prelude::*;
 
-use crate::FfdVolumeRatio;
-use crate::mesh_io::{add_influence, make_copy, set_volume_ratio_attribute, write_full};
+use crate::mask::MaskState;
+use crate::mesh_io::{
+    add_influence, make_copy, set_volume_ratio_attribute, sync_mask_attributes, write_full,
+};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, FullCost, LatticeShape, ShapeChange, Shown};
 use crate::space::{Placement, Spaces};
+use crate::{FfdMask, FfdVolumeRatio};
 
 /// Settings of the deformation, changeable at run time.
 #[derive(Resource, Reflect, Clone, Debug, PartialEq)]
@@ -92,6 +95,7 @@ pub(crate) fn deform_meshes(
         OnCpu,
     >,
     ratio_roots: Query<(), With<FfdVolumeRatio>>,
+    masked: Query<(), With<FfdMask>>,
     spaces: Spaces,
     meshes: Option<ResMut<Assets<Mesh>>>,
     settings: Res<FfdSettings>,
@@ -127,7 +131,10 @@ pub(crate) fn deform_meshes(
             state.shown = Shown::Stale;
         }
         let up_to_date = state.shown == Shown::Exact(shape.version);
-        if up_to_date {
+        // A mask not evaluated (yet, or at all): the mesh keeps its shape.
+        let mask_pending =
+            state.mask.is_none() && (masked.contains(entity) || masked.contains(state.root));
+        if up_to_date || state.mask_failed.is_some() || mask_pending {
             continue;
         }
         if meshes.get(&state.copy).is_none()
@@ -142,6 +149,13 @@ pub(crate) fn deform_meshes(
             continue;
         }
         let state = &mut *state;
+        let consumed = state.mask.as_ref().and_then(MaskState::consumed);
+        if let Err(problem) =
+            sync_mask_attributes(&mut meshes, &state.source, &state.copy, consumed)
+        {
+            problems.raise(entity, problem);
+            continue;
+        }
         let mesh = meshes
             .get_mut(&state.copy)
             .expect("present or re-created above");
@@ -150,7 +164,16 @@ pub(crate) fn deform_meshes(
         // Lattice-space displacements seen from mesh space.
         let to_mesh = placement.mesh_to_lattice().inverse();
         let blend = placement.blend();
-        let (binding, lattice) = match placement.bound(&state.rest.positions) {
+        // A painted mask binds only the vertices it moves.
+        let bind = match &state.mask {
+            Some(MaskState {
+                active: Some(_),
+                active_positions,
+                ..
+            }) => active_positions,
+            _ => &state.rest.positions,
+        };
+        let (binding, lattice) = match placement.bound(bind) {
             Ok(bound) => {
                 problems.clear(entity, ProblemKind::Unbindable);
                 bound
@@ -165,7 +188,9 @@ pub(crate) fn deform_meshes(
         let previous = shape.previous_version();
         let follows =
             state.shown == Shown::Exact(previous) || state.shown == Shown::Positions(previous);
-        let dragging = matches!(shape.change, ShapeChange::OnePoint { .. }) && follows;
+        // (A masked mesh is always re-summed: its weights scale each point's influence.)
+        let dragging =
+            matches!(shape.change, ShapeChange::OnePoint { .. }) && follows && state.mask.is_none();
         let over_budget = matches!(state.full_cost,
             FullCost::Measured(c) if tally.budget_used + c > settings.exact_budget);
         if dragging
@@ -189,7 +214,16 @@ pub(crate) fn deform_meshes(
         let t0 = Instant::now();
         let written =
             set_volume_ratio_attribute(mesh, state.rest.positions.len(), state.writes_ratio)
-                .and_then(|()| write_full(binding, lattice, blend, &state.rest, mesh));
+                .and_then(|()| {
+                    write_full(
+                        binding,
+                        lattice,
+                        blend,
+                        &state.rest,
+                        state.mask.as_mut(),
+                        mesh,
+                    )
+                });
         match written {
             Ok(folded) => {
                 if let Some(folded) = folded {
@@ -203,7 +237,7 @@ pub(crate) fn deform_meshes(
                 }
                 state.shown = Shown::Exact(shape.version);
                 tally.meshes += 1;
-                tally.vertices += state.rest.positions.len();
+                tally.vertices += binding.len();
                 problems.clear(entity, ProblemKind::CopyUnwritable);
                 problems.clear(entity, ProblemKind::DeformFailed);
             }

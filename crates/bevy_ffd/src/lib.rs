@@ -94,6 +94,7 @@ pub mod gpu;
 mod lattice;
 mod layout;
 mod manipulate;
+mod mask;
 mod mesh_io;
 mod plugin;
 mod pose;
@@ -121,6 +122,7 @@ pub use gpu::FfdDeformOn;
 pub use gpu::{FfdCpuImage, FfdGpuPlugin, FfdGpuSystems, FfdMaterial};
 pub use lattice::{FfdBasis, FfdFrame, FfdLattice, FfdOutside};
 pub use manipulate::{FfdDragSurface, FfdHandle, FfdPinned, FfdSurfaceDragPlugin};
+pub use mask::{ATTRIBUTE_FFD_WEIGHT, FfdColorChannel, FfdMask, FfdMaskSource, MaskError};
 pub use plugin::{FfdCorePlugin, FfdPlugin, FfdPlugins};
 pub use pose::{FfdApplyPose, FfdPose, FfdPoseLoader, FfdPosePlugin, PoseError};
 pub use problem::{FfdProblem, FfdProblemCleared, FfdProblems, Problem, ProblemKind};
@@ -134,9 +136,9 @@ pub use volume::{ATTRIBUTE_FFD_VOLUME_RATIO, FfdKeepVolume, FfdVolumePlugin, Ffd
 pub mod prelude {
     pub use crate::{
         FfdApplyPose, FfdBasis, FfdControlPoint, FfdDeformOn, FfdDragSurface, FfdFrame, FfdHandle,
-        FfdKeepVolume, FfdLattice, FfdLatticeState, FfdOutside, FfdPinned, FfdPlugin, FfdPlugins,
-        FfdPose, FfdProblem, FfdProblemCleared, FfdProblems, FfdReset, FfdSpring, FfdSystems,
-        FfdTarget, FfdVolumeRatio, FfdWeight,
+        FfdKeepVolume, FfdLattice, FfdLatticeState, FfdMask, FfdMaskSource, FfdOutside, FfdPinned,
+        FfdPlugin, FfdPlugins, FfdPose, FfdProblem, FfdProblemCleared, FfdProblems, FfdReset,
+        FfdSpring, FfdSystems, FfdTarget, FfdVolumeRatio, FfdWeight,
     };
     #[cfg(feature = "gpu")]
     pub use crate::{FfdCpuImage, FfdGpuPlugin, FfdMaterial};

@@ -1,13 +1,14 @@
 //! Reading rest attributes from a `Mesh` and writing deformed ones into its copy.
 
 use bevy::asset::RenderAssetUsages;
-use bevy::mesh::VertexAttributeValues;
+use bevy::mesh::{MeshVertexAttribute, VertexAttributeValues};
 use bevy::prelude::*;
 use ffd_core::{Binding, DeformTargets, FfdError, Lattice};
 
-use crate::ATTRIBUTE_FFD_VOLUME_RATIO;
+use crate::mask::MaskState;
 use crate::problem::Problem;
 use crate::protocol::RestMesh;
+use crate::{ATTRIBUTE_FFD_VOLUME_RATIO, ATTRIBUTE_FFD_WEIGHT};
 
 /// What [`read_rest`] found: the rest data, and the attributes it will leave alone
 /// ([`Problem::SkippedAttributes`]).
@@ -151,17 +152,19 @@ pub(crate) fn set_volume_ratio_attribute(
 
 /// Deforms positions, and normals, tangents and det(J) where the copy has them, straight
 /// into the copy's vertex buffers (in place: no attribute is removed or re-inserted):
-/// X + `blend`·(F(X) − X) (see [`Effective`](crate::protocol::Effective)). Returns
-/// whether det(J) ≤ 0 somewhere (a fold), when it was written.
+/// X + `blend`·m·(F(X) − X) (see [`Effective`](crate::protocol::Effective)), m from the
+/// mesh's mask (1 without). Returns whether det(J) ≤ 0 somewhere (a fold), when it was
+/// written.
 pub(crate) fn write_full(
     binding: &Binding,
     lattice: &Lattice,
     blend: f32,
     rest: &RestMesh,
+    mask: Option<&mut MaskState>,
     mesh: &mut Mesh,
 ) -> Result<Option<bool>, Problem> {
-    if blend != 1.0 {
-        return write_blended(binding, lattice, blend, rest, mesh);
+    if blend != 1.0 || mask.is_some() {
+        return write_weighted(binding, lattice, blend, rest, mask, mesh);
     }
     let b = buffers(mesh, rest.positions.len());
     let mut ratios = b.ratios;
@@ -191,18 +194,21 @@ pub(crate) fn write_full(
     Ok(ratios.map(|r| r.iter().any(|d| *d <= 0.0)))
 }
 
-/// [`write_full`] for a blend below 1 (a rational lattice at a strength between 0 and 1):
-/// X' = X + b·(F(X) − X) has the Jacobian J' = (1 − b)·I + b·J, which transforms the
-/// normals (cofactor), tangents and det as J does on the full path.
-fn write_blended(
+/// [`write_full`] for a share of the deformation: m_i = blend·mask_i. X' = X + m·(F − X)
+/// has the Jacobian J' = I + m·(J − I) + (F − X) ⊗ blend·∇mask, which transforms the
+/// normals (cofactor), tangents and det as J does on the full path. The binding may hold
+/// only the mask's active vertices ([`MaskState::active`]); the others stay at rest.
+fn write_weighted(
     binding: &Binding,
     lattice: &Lattice,
     blend: f32,
     rest: &RestMesh,
+    mask: Option<&mut MaskState>,
     mesh: &mut Mesh,
 ) -> Result<Option<bool>, Problem> {
     let n = rest.positions.len();
-    let (mut full, mut jacobians) = (vec![Vec3::ZERO; n], vec![Mat3::ZERO; n]);
+    let bound = binding.len();
+    let (mut full, mut jacobians) = (vec![Vec3::ZERO; bound], vec![Mat3::ZERO; bound]);
     let mut targets = DeformTargets::positions(&mut full);
     targets.jacobians = Some(&mut jacobians);
     binding
@@ -212,31 +218,114 @@ fn write_blended(
     let Some(positions) = b.positions else {
         return Err(Problem::CopyUnwritable);
     };
-    let blended = |i: usize| Mat3::IDENTITY * (1.0 - blend) + jacobians[i] * blend;
-    for (i, out) in positions.iter_mut().enumerate() {
+    let m = mask.as_deref();
+    let active = m.and_then(|m| m.active.as_deref());
+    let vertex = |k: usize| active.map_or(k, |a| a[k] as usize);
+    for (k, (f, j)) in full.iter().zip(jacobians.iter_mut()).enumerate() {
+        let i = vertex(k);
         let x = rest.positions[i];
-        *out = (x + (full[i] - x) * blend).to_array();
+        let share = blend * m.map_or(1.0, |m| m.weights[i]);
+        let grad = m
+            .and_then(|m| m.gradients.as_ref())
+            .map_or(Vec3::ZERO, |g| g[i] * blend);
+        let moved = *f - x;
+        positions[i] = (x + moved * share).to_array();
+        let outer = Mat3::from_cols(moved * grad.x, moved * grad.y, moved * grad.z);
+        *j = Mat3::IDENTITY + (*j - Mat3::IDENTITY) * share + outer;
     }
-    if let (Some(rest_n), Some(out)) = (&rest.normals, b.normals) {
-        for (i, o) in out.iter_mut().enumerate() {
-            *o = ffd_core::transform_normal(blended(i), rest_n[i]).to_array();
+    let rest_n = rest.normals.as_deref();
+    let rest_t = rest.tangents.as_deref();
+    let (mut normals, mut tangents, mut ratios) = (b.normals, b.tangents, b.ratios);
+    for (k, j) in jacobians.iter().enumerate() {
+        let i = vertex(k);
+        if let (Some(r), Some(out)) = (rest_n, normals.as_deref_mut()) {
+            out[i] = ffd_core::transform_normal(*j, r[i]).to_array();
+        }
+        if let (Some(r), Some(out)) = (rest_t, tangents.as_deref_mut()) {
+            let t = r[i].truncate();
+            out[i] = (*j * t)
+                .try_normalize()
+                .unwrap_or(t)
+                .extend(r[i].w)
+                .to_array();
+        }
+        if let Some(out) = ratios.as_deref_mut() {
+            out[i] = j.determinant();
         }
     }
-    if let (Some(rest_t), Some(out)) = (&rest.tangents, b.tangents) {
-        for (i, o) in out.iter_mut().enumerate() {
-            let t = rest_t[i].truncate();
-            let moved = (blended(i) * t).try_normalize().unwrap_or(t);
-            *o = moved.extend(rest_t[i].w).to_array();
+    if m.is_some_and(|m| m.reset_inactive) {
+        // Vertices the mask leaves out are not bound: put them back at rest once.
+        let mut bound_here = vec![false; n];
+        for k in 0..bound {
+            bound_here[vertex(k)] = true;
+        }
+        for i in (0..n).filter(|i| !bound_here[*i]) {
+            positions[i] = rest.positions[i].to_array();
+            if let (Some(r), Some(out)) = (rest_n, normals.as_deref_mut()) {
+                out[i] = r[i].to_array();
+            }
+            if let (Some(r), Some(out)) = (rest_t, tangents.as_deref_mut()) {
+                out[i] = r[i].to_array();
+            }
+            if let Some(out) = ratios.as_deref_mut() {
+                out[i] = 1.0;
+            }
         }
     }
-    Ok(b.ratios.map(|r| {
-        let mut folded = false;
-        for (i, d) in r.iter_mut().enumerate() {
-            *d = blended(i).determinant();
-            folded |= *d <= 0.0;
+    if let Some(mask) = mask {
+        mask.reset_inactive = false;
+    }
+    Ok(ratios.map(|r| r.iter().any(|d| *d <= 0.0)))
+}
+
+/// Makes the copy carry the mask attributes ([`ATTRIBUTE_FFD_WEIGHT`], the vertex colour)
+/// exactly where the source does and no mask consumes them (a consumed one is neither
+/// uploaded nor tints the mesh). Only touches the copy when that changes.
+pub(crate) fn sync_mask_attributes(
+    meshes: &mut Assets<Mesh>,
+    source: &Handle<Mesh>,
+    copy: &Handle<Mesh>,
+    consumed: Option<MeshVertexAttribute>,
+) -> Result<(), Problem> {
+    for attribute in [ATTRIBUTE_FFD_WEIGHT, Mesh::ATTRIBUTE_COLOR] {
+        let in_source = meshes
+            .get(source)
+            .is_some_and(|m| m.try_contains_attribute(attribute.id).unwrap_or(false));
+        let wanted = in_source && consumed.is_none_or(|c| c.id != attribute.id);
+        let Some(has) = meshes
+            .get(copy)
+            .map(|m| m.try_contains_attribute(attribute.id))
+        else {
+            return Ok(());
+        };
+        let has = has.map_err(|_| Problem::CopyUnwritable)?;
+        if has == wanted {
+            continue; // (`get_mut` alone would mark the copy modified)
         }
-        folded
-    }))
+        // Copied back only when a mask stops consuming it.
+        let values = wanted
+            .then(|| {
+                meshes
+                    .get(source)?
+                    .try_attribute(attribute.id)
+                    .ok()
+                    .cloned()
+            })
+            .flatten();
+        let Some(mesh) = meshes.get_mut(copy) else {
+            return Ok(());
+        };
+        match values {
+            Some(values) => mesh
+                .try_insert_attribute(attribute, values)
+                .map_err(|_| Problem::CopyUnwritable)?,
+            None => {
+                mesh.try_remove_attribute(attribute.id)
+                    .map_err(|_| Problem::CopyUnwritable)?;
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Adds one control point's displacement to the copy's positions (normals wait for the

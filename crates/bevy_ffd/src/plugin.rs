@@ -110,6 +110,9 @@ impl Plugin for FfdCorePlugin {
             .register_type::<FfdControlPoint>()
             .register_type::<FfdWeight>()
             .register_type::<FfdTarget>()
+            .register_type::<crate::FfdMask>()
+            .register_type::<crate::FfdMaskSource>()
+            .register_type::<crate::FfdColorChannel>()
             .register_type::<FfdTargets>()
             .register_type::<FfdDeformOn>()
             .register_type::<FfdStats>()
@@ -127,7 +130,9 @@ impl Plugin for FfdCorePlugin {
                         .in_set(FfdSystems::Track),
                     sync::sync_control_points.in_set(FfdSystems::Sync),
                     layout::layout_lattices.in_set(FfdSystems::Layout),
-                    deform::deform_meshes.in_set(FfdSystems::Deform),
+                    (crate::mask::update_masks, deform::deform_meshes)
+                        .chain()
+                        .in_set(FfdSystems::Deform),
                 ),
             )
             .add_observer(track::unbind_on_replace)

@@ -65,6 +65,9 @@ pub enum Problem {
         /// The distance given.
         distance: f32,
     },
+    /// An [`FfdMask`](crate::FfdMask) that cannot be evaluated (on the mesh); the mesh
+    /// keeps its last shape until the mask changes.
+    BadMask(crate::MaskError),
     /// A control point with a NaN/infinite position or a weight ≤ 0 (on the lattice).
     BadControlPoint {
         /// The control-point entity.
@@ -142,6 +145,8 @@ pub enum GpuRefusal {
     NoStandardMaterial,
     /// Skinned and morphed meshes are deformed on the CPU only.
     Animated,
+    /// Masked meshes ([`FfdMask`](crate::FfdMask)) are deformed on the CPU only.
+    Masked,
 }
 
 /// Which problem, without its details: the key under which a problem is logged once and
@@ -156,6 +161,7 @@ pub enum ProblemKind {
     BadLattice,
     NanStrength,
     BadFalloff,
+    BadMask,
     BadControlPoint,
     MissingControlPoints,
     RepairedControlPoints,
@@ -187,6 +193,7 @@ impl Problem {
             Self::BadLattice(_) => K::BadLattice,
             Self::NanStrength => K::NanStrength,
             Self::BadFalloff { .. } => K::BadFalloff,
+            Self::BadMask(_) => K::BadMask,
             Self::BadControlPoint { .. } => K::BadControlPoint,
             Self::MissingControlPoints { .. } => K::MissingControlPoints,
             Self::RepairedControlPoints { .. } => K::RepairedControlPoints,
@@ -253,6 +260,7 @@ impl std::fmt::Display for Problem {
                 "FfdOutside::Falloff's distance is {distance}, not a positive length; the \
                  lattice keeps its last settings"
             ),
+            Self::BadMask(e) => write!(f, "FfdMask: {e}; the mesh keeps its last shape"),
             Self::BadControlPoint { point } => write!(
                 f,
                 "control point {point} has a NaN/infinite position or a weight ≤ 0; the \
@@ -323,6 +331,10 @@ impl std::fmt::Display for Problem {
             Self::NotOnGpu(GpuRefusal::Animated) => write!(
                 f,
                 "skinned and morphed meshes are deformed on the CPU only; this one stays there"
+            ),
+            Self::NotOnGpu(GpuRefusal::Masked) => write!(
+                f,
+                "masked meshes (FfdMask) are deformed on the CPU only; this one stays there"
             ),
             Self::BadPose(e) => write!(f, "{e}; pose not applied"),
             Self::BadSpring { stiffness, damping } => write!(

@@ -257,6 +257,11 @@ pub struct FfdMeshState {
     pub(crate) folded: bool,
     /// The copy carries the det(J) attribute.
     pub(crate) writes_ratio: bool,
+    /// The evaluated [`FfdMask`](crate::FfdMask), if the mesh has one.
+    pub(crate) mask: Option<crate::mask::MaskState>,
+    /// The mask (and the entity carrying it) that could not be evaluated: the mesh keeps
+    /// its shape until it changes.
+    pub(crate) mask_failed: Option<(crate::FfdMask, Entity)>,
 }
 
 impl FfdMeshState {

@@ -119,6 +119,11 @@ impl Placement {
         &self.lattice
     }
 
+    /// Forgets the binding (the set of vertices to bind changed).
+    pub(crate) fn unbind(&mut self) {
+        self.binding = None;
+    }
+
     /// The binding of `rest` (the mesh's rest positions) and the mesh-space lattice;
     /// the binding is made on the first call after the placement.
     pub(crate) fn bound(&mut self, rest: &[Vec3]) -> Result<(&Binding, &Lattice), FfdError> {

@@ -286,6 +286,8 @@ fn bind(commands: &mut Commands, b: Binding) {
                 full_cost: FullCost::Unknown,
                 folded: false,
                 writes_ratio: false,
+                mask: None,
+                mask_failed: None,
             },
             Mesh3d(b.copy),
         ));

@@ -17,6 +17,7 @@ use super::material::{FfdExtension, FfdMaterial};
 use super::pick::PickMesh;
 use super::plugin::{GpuTarget, NoStorageInVertex};
 use super::{FfdDeformOn, wanted};
+use crate::FfdMask;
 use crate::mesh_io::make_copy;
 use crate::problem::{FfdProblems, GpuRefusal, Problem, ProblemKind};
 use crate::protocol::{FfdMeshState, Shown};
@@ -47,6 +48,11 @@ pub(super) fn switch_devices(
     mut states: Query<(Entity, &mut FfdMeshState, Option<&mut GpuTarget>)>,
     changed: Query<Entity, Changed<FfdDeformOn>>,
     mut removed: RemovedComponents<FfdDeformOn>,
+    (masks, new_masks, mut removed_masks): (
+        Query<(), With<FfdMask>>,
+        Query<Entity, Changed<FfdMask>>,
+        RemovedComponents<FfdMask>,
+    ),
     new_materials: Query<
         Entity,
         (
@@ -68,6 +74,8 @@ pub(super) fn switch_devices(
     let mut touched: Vec<Entity> = changed
         .iter()
         .chain(removed.read())
+        .chain(new_masks.iter())
+        .chain(removed_masks.read())
         .chain(new_materials.iter())
         .chain(new_states.0.drain(..))
         .chain(waiting.drain(..))
@@ -84,7 +92,14 @@ pub(super) fn switch_devices(
             continue;
         }
         let base = standard.get(entity).ok().map(|m| m.0.clone());
-        let outcome = match (wanted(&modes, entity, state.root, state.lattice), gpu, base) {
+        let mut device = wanted(&modes, entity, state.root, state.lattice);
+        let masked = masks.contains(entity) || masks.contains(state.root);
+        if device == FfdDeformOn::Gpu && masked {
+            // The vertex shaders do not read masks yet: the CPU path deforms it.
+            device = FfdDeformOn::Cpu;
+            problems.raise(entity, Problem::NotOnGpu(GpuRefusal::Masked));
+        }
+        let outcome = match (device, gpu, base) {
             (FfdDeformOn::Gpu, None, base) => {
                 hand_to_gpu(entity, &mut state, base, &mut assets, &mut commands)
             }
@@ -100,6 +115,7 @@ pub(super) fn switch_devices(
             _ => Ok(()),
         };
         match outcome {
+            Ok(()) if masked => {}
             Ok(()) => problems.clear(entity, ProblemKind::NotOnGpu),
             Err(Refused::Loading) => waiting.push(entity),
             Err(Refused::Because(why)) => problems.raise(entity, Problem::NotOnGpu(why)),

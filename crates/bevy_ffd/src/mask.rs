@@ -1,0 +1,401 @@
+//! Masks: how much of its lattice's deformation each vertex takes.
+//!
+//! Reads: [`FfdMask`] on a bound mesh (or on the entity with its `FfdTarget`), the source
+//! mesh's weight or colour attribute, and for a sphere or box mask the place of the mask's
+//! entity in mesh space.
+//! Writes: `FfdMeshState::mask` (a weight m and, for spatial masks, ∇m per vertex), and
+//! marks the mesh stale when they change; a static mask's change also drops the binding,
+//! since only vertices with m > 0 are bound.
+//!
+//! A vertex shows X + m·(F(X) − X), with J' = I + m·(J − I) + (F(X) − X) ⊗ ∇m, so normals
+//! stay exact across a sphere's or box's fade. A painted weight (attribute or vertex
+//! colour) is constant per vertex to the plugin: ∇m = 0 there, as every other tool takes it.
+
+use bevy::math::Affine3A;
+use bevy::mesh::{MeshVertexAttribute, VertexAttributeValues, VertexFormat};
+use bevy::platform::collections::HashMap;
+use bevy::prelude::*;
+
+use crate::problem::{FfdProblems, Problem, ProblemKind};
+use crate::protocol::{FfdMeshState, Shown};
+use crate::space::Spaces;
+
+/// The per-vertex mask weight (Float32, 0..1) read by [`FfdMaskSource::Attribute`]. A
+/// glTF file carries it as the custom attribute `_FFD_WEIGHT`; register it with
+/// `GltfPlugin::default().add_custom_vertex_attribute("FFD_WEIGHT", ATTRIBUTE_FFD_WEIGHT)`
+/// (the glTF crate strips the leading underscore). Consumed: the deformed copy drops it.
+pub const ATTRIBUTE_FFD_WEIGHT: MeshVertexAttribute =
+    MeshVertexAttribute::new("FFD_WEIGHT", 0x0ffd_0002, VertexFormat::Float32);
+
+/// How much of its lattice's deformation each vertex of a mesh takes: m = the source's
+/// weight (1 − it with `invert`). On a bound mesh, or on the entity carrying its
+/// [`FfdTarget`](crate::FfdTarget) (for every mesh of a glTF scene).
+///
+/// ```
+/// # use bevy::prelude::*;
+/// # use bevy_ffd::prelude::*;
+/// # fn spawn(mut commands: Commands, lattice: Entity, mesh: Handle<Mesh>) {
+/// // Only the top of the mesh bulges: full inside a ball of radius 0.3, fading to
+/// // nothing 0.2 further out.
+/// commands.spawn((
+///     Mesh3d(mesh),
+///     FfdTarget(lattice),
+///     FfdMask {
+///         source: FfdMaskSource::Sphere { center: Vec3::Y, radius: 0.3, falloff: 0.2 },
+///         invert: false,
+///     },
+/// ));
+/// # }
+/// ```
+#[derive(Component, Reflect, Clone, Copy, Debug, PartialEq)]
+#[reflect(Component, Debug, Clone, PartialEq)]
+pub struct FfdMask {
+    /// Where the weights come from.
+    pub source: FfdMaskSource,
+    /// Take 1 − weight instead (Blender's "Invert" of a modifier's vertex group).
+    pub invert: bool,
+}
+
+impl FfdMask {
+    /// A mask of `source`, not inverted.
+    pub fn new(source: FfdMaskSource) -> Self {
+        Self {
+            source,
+            invert: false,
+        }
+    }
+}
+
+/// Where a mask's weights come from.
+#[derive(Reflect, Clone, Copy, Debug, PartialEq)]
+#[reflect(Debug, Clone, PartialEq)]
+pub enum FfdMaskSource {
+    /// The source mesh's [`ATTRIBUTE_FFD_WEIGHT`] (clamped to 0..1).
+    Attribute,
+    /// One channel of the source mesh's `Mesh::ATTRIBUTE_COLOR` (Float32x4).
+    VertexColor(FfdColorChannel),
+    /// 1 inside the ball, fading to 0 over `falloff` beyond it (smoothstep, as
+    /// `ffd_core::falloff`), in the local space of the entity carrying the mask.
+    Sphere {
+        /// The centre.
+        center: Vec3,
+        /// Where the fade starts.
+        radius: f32,
+        /// Its width (0: a hard edge).
+        falloff: f32,
+    },
+    /// 1 inside the box `−half_extents..half_extents`, fading to 0 over `falloff` with the
+    /// distance from it, in the local space of the entity carrying the mask.
+    Box {
+        /// Half the box's size per axis.
+        half_extents: Vec3,
+        /// The fade's width (0: a hard edge).
+        falloff: f32,
+    },
+}
+
+/// A channel of a vertex colour.
+#[derive(Reflect, Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[reflect(Debug, Clone, PartialEq, Default)]
+pub enum FfdColorChannel {
+    /// Red.
+    #[default]
+    Red,
+    /// Green.
+    Green,
+    /// Blue.
+    Blue,
+    /// Alpha.
+    Alpha,
+}
+
+/// Why a mask cannot be applied (the mesh then keeps its last shape).
+#[derive(Clone, Debug, PartialEq)]
+pub enum MaskError {
+    /// The source mesh has no such attribute, or not in the format the mask reads.
+    MissingAttribute {
+        /// The attribute's name.
+        name: &'static str,
+        /// The format found, if the attribute is there.
+        found: Option<&'static str>,
+    },
+    /// A weight is NaN or infinite.
+    NonFiniteWeight {
+        /// The vertex.
+        index: usize,
+    },
+    /// A radius, half extent or falloff is negative or not finite.
+    BadShape,
+}
+
+impl std::fmt::Display for MaskError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::MissingAttribute { name, found: None } => {
+                write!(f, "the mesh has no {name} attribute")
+            }
+            Self::MissingAttribute {
+                name,
+                found: Some(format),
+            } => write!(
+                f,
+                "the mesh's {name} is {format}, not the format the mask reads"
+            ),
+            Self::NonFiniteWeight { index } => {
+                write!(f, "the weight of vertex {index} is not finite")
+            }
+            Self::BadShape => write!(
+                f,
+                "a radius, half extent or falloff is negative or not finite"
+            ),
+        }
+    }
+}
+
+/// A mesh's evaluated mask.
+pub(crate) struct MaskState {
+    /// What it was evaluated for: the mask, the entity carrying it, and mesh → mask space.
+    pub(crate) key: (FfdMask, Entity, Affine3A),
+    /// m per vertex.
+    pub(crate) weights: Vec<f32>,
+    /// ∇m per vertex, in mesh space (sphere and box masks).
+    pub(crate) gradients: Option<Vec<Vec3>>,
+    /// The vertices with m > 0 when a painted mask leaves some out: only they are bound.
+    pub(crate) active: Option<Vec<u32>>,
+    /// Their rest positions.
+    pub(crate) active_positions: Vec<Vec3>,
+    /// The left-out vertices still need putting back at rest in the copy.
+    pub(crate) reset_inactive: bool,
+}
+
+impl MaskState {
+    fn is_spatial(mask: &FfdMask) -> bool {
+        matches!(
+            mask.source,
+            FfdMaskSource::Sphere { .. } | FfdMaskSource::Box { .. }
+        )
+    }
+
+    /// The attribute the mask reads, which the deformed copy then goes without.
+    pub(crate) fn consumed(&self) -> Option<MeshVertexAttribute> {
+        match self.key.0.source {
+            FfdMaskSource::Attribute => Some(ATTRIBUTE_FFD_WEIGHT),
+            FfdMaskSource::VertexColor(_) => Some(Mesh::ATTRIBUTE_COLOR),
+            _ => None,
+        }
+    }
+}
+
+/// Evaluates the masks of bound meshes whose mask, or its place, changed.
+pub(crate) fn update_masks(
+    mut states: Query<(Entity, &mut FfdMeshState)>,
+    masks: Query<&FfdMask>,
+    moved: Query<(), Changed<GlobalTransform>>,
+    meshes: Res<Assets<Mesh>>,
+    spaces: Spaces,
+    mut problems: ResMut<FfdProblems>,
+) {
+    for (entity, mut state) in &mut states {
+        let owner = [entity, state.root]
+            .into_iter()
+            .find(|e| masks.contains(*e));
+        let Some(owner) = owner else {
+            if state.mask.is_some() || state.mask_failed.is_some() {
+                state.mask = None;
+                state.mask_failed = None;
+                drop_binding(&mut state);
+                problems.clear(entity, ProblemKind::BadMask);
+            }
+            continue;
+        };
+        let mask = *masks.get(owner).expect("found above");
+        let spatial = MaskState::is_spatial(&mask);
+        let key = (mask, owner);
+        let evaluated = state.mask.as_ref().map(|m| (m.key.0, m.key.1));
+        let fresh = evaluated != Some(key) && state.mask_failed != Some(key);
+        let may_have_moved = spatial && (moved.contains(owner) || moved.contains(entity));
+        if !fresh && !may_have_moved {
+            continue;
+        }
+        let mesh_to_mask = if spatial {
+            spaces.mesh_to_lattice(entity, owner)
+        } else {
+            Affine3A::IDENTITY
+        };
+        if !fresh && state.mask.as_ref().is_some_and(|m| m.key.2 == mesh_to_mask) {
+            continue;
+        }
+        let Some(source) = meshes.get(&state.source) else {
+            continue;
+        };
+        match evaluate(&mask, mesh_to_mask, &state.rest.positions, source) {
+            Ok((weights, gradients)) => {
+                let was_static = state.mask.as_ref().map(|m| m.active.clone());
+                let active = (!spatial && weights.iter().any(|w| *w <= 0.0)).then(|| {
+                    (0..weights.len() as u32)
+                        .filter(|i| weights[*i as usize] > 0.0)
+                        .collect::<Vec<u32>>()
+                });
+                let active_positions = active
+                    .as_ref()
+                    .map(|a| {
+                        a.iter()
+                            .map(|i| state.rest.positions[*i as usize])
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                // The bound set changes unless both old and new bind every vertex alike.
+                if was_static != Some(active.clone()) {
+                    drop_binding(&mut state);
+                }
+                state.mask = Some(MaskState {
+                    key: (mask, owner, mesh_to_mask),
+                    weights,
+                    gradients,
+                    reset_inactive: active.is_some(),
+                    active,
+                    active_positions,
+                });
+                state.mask_failed = None;
+                state.shown = Shown::Stale;
+                problems.clear(entity, ProblemKind::BadMask);
+            }
+            Err(e) => {
+                // Kept (and the mesh left as it is) until the mask changes.
+                state.mask_failed = Some(key);
+                problems.raise(entity, Problem::BadMask(e));
+            }
+        }
+    }
+}
+
+/// The binding covers another set of vertices now: make it anew on next use.
+fn drop_binding(state: &mut FfdMeshState) {
+    if let Some(p) = state.placement.as_mut() {
+        p.unbind();
+    }
+    state.shown = Shown::Stale;
+}
+
+/// m (and ∇m for spatial masks) for every rest vertex.
+fn evaluate(
+    mask: &FfdMask,
+    mesh_to_mask: Affine3A,
+    rest: &[Vec3],
+    source: &Mesh,
+) -> Result<(Vec<f32>, Option<Vec<Vec3>>), MaskError> {
+    let sign = if mask.invert { -1.0 } else { 1.0 };
+    let flip = |w: f32| if mask.invert { 1.0 - w } else { w };
+    match mask.source {
+        FfdMaskSource::Attribute | FfdMaskSource::VertexColor(_) => {
+            let painted = painted(mask.source, source, rest.len())?;
+            if let Some(index) = painted.iter().position(|w| !w.is_finite()) {
+                return Err(MaskError::NonFiniteWeight { index });
+            }
+            let averaged = average_at_seams(rest, &painted);
+            Ok((
+                averaged
+                    .into_iter()
+                    .map(|w| flip(w.clamp(0.0, 1.0)))
+                    .collect(),
+                None,
+            ))
+        }
+        FfdMaskSource::Sphere {
+            center,
+            radius,
+            falloff,
+        } => {
+            if !(radius >= 0.0 && falloff >= 0.0 && radius.is_finite() && falloff.is_finite()) {
+                return Err(MaskError::BadShape);
+            }
+            Ok(spatial(rest, mesh_to_mask, sign, flip, |q| {
+                let r = q - center;
+                let len = r.length();
+                let (w, dw) = ffd_core::falloff((len - radius).max(0.0), falloff);
+                let grad = if len > radius {
+                    r / len * dw
+                } else {
+                    Vec3::ZERO
+                };
+                (w, grad)
+            }))
+        }
+        FfdMaskSource::Box {
+            half_extents,
+            falloff,
+        } => {
+            let ok = half_extents.cmpge(Vec3::ZERO).all() && half_extents.is_finite();
+            if !(ok && falloff >= 0.0 && falloff.is_finite()) {
+                return Err(MaskError::BadShape);
+            }
+            Ok(spatial(rest, mesh_to_mask, sign, flip, |q| {
+                // The offset from the nearest point of the box.
+                let o = q.signum() * (q.abs() - half_extents).max(Vec3::ZERO);
+                let d = o.length();
+                let (w, dw) = ffd_core::falloff(d, falloff);
+                let grad = if d > 0.0 { o / d * dw } else { Vec3::ZERO };
+                (w, grad)
+            }))
+        }
+    }
+}
+
+/// A spatial mask at every vertex: w and ∇w in mask space, ∇ taken back to mesh space
+/// (∇_X m = Aᵀ ∇_q m for q = A X + b).
+fn spatial(
+    rest: &[Vec3],
+    mesh_to_mask: Affine3A,
+    sign: f32,
+    flip: impl Fn(f32) -> f32,
+    shape: impl Fn(Vec3) -> (f32, Vec3),
+) -> (Vec<f32>, Option<Vec<Vec3>>) {
+    let at = Mat3::from(mesh_to_mask.matrix3).transpose();
+    let (weights, gradients) = rest
+        .iter()
+        .map(|x| {
+            let (w, g) = shape(mesh_to_mask.transform_point3(*x));
+            (flip(w), at * g * sign)
+        })
+        .unzip();
+    (weights, Some(gradients))
+}
+
+/// The painted weights as the mesh holds them.
+fn painted(source: FfdMaskSource, mesh: &Mesh, n: usize) -> Result<Vec<f32>, MaskError> {
+    let (id, name) = match source {
+        FfdMaskSource::Attribute => (ATTRIBUTE_FFD_WEIGHT.id, "FFD_WEIGHT"),
+        _ => (Mesh::ATTRIBUTE_COLOR.id, "COLOR"),
+    };
+    let missing = |found| MaskError::MissingAttribute { name, found };
+    match (source, mesh.try_attribute(id)) {
+        (FfdMaskSource::Attribute, Ok(VertexAttributeValues::Float32(v))) if v.len() == n => {
+            Ok(v.clone())
+        }
+        (FfdMaskSource::VertexColor(c), Ok(VertexAttributeValues::Float32x4(v)))
+            if v.len() == n =>
+        {
+            let k = c as usize;
+            Ok(v.iter().map(|rgba| rgba[k]).collect())
+        }
+        (_, Ok(other)) => Err(missing(Some(other.enum_variant_name()))),
+        (_, Err(_)) => Err(missing(None)),
+    }
+}
+
+/// Vertices split at UV or normal seams share a position but are separate vertices: give
+/// each the mean weight of its position, or the surface tears along the seam.
+fn average_at_seams(rest: &[Vec3], weights: &[f32]) -> Vec<f32> {
+    let key = |p: &Vec3| p.to_array().map(f32::to_bits);
+    let mut sums: HashMap<[u32; 3], (f32, u32)> = HashMap::default();
+    for (p, w) in rest.iter().zip(weights) {
+        let e = sums.entry(key(p)).or_insert((0.0, 0));
+        *e = (e.0 + w, e.1 + 1);
+    }
+    rest.iter()
+        .map(|p| {
+            let (sum, count) = sums[&key(p)];
+            sum / count as f32
+        })
+        .collect()
+}
