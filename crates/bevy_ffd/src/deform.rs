@@ -25,6 +25,7 @@ use crate::mesh_io::{
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, FullCost, LatticeShape, ShapeChange, Shown};
 use crate::space::{Placement, Spaces};
+use crate::stack::StackState;
 use crate::{FfdMask, FfdVolumeRatio};
 
 /// Settings of the deformation, changeable at run time.
@@ -75,11 +76,12 @@ struct Tally {
     budget_used: Duration,
 }
 
-/// Meshes the CPU deforms: all, or those not handed to the GPU (feature `gpu`).
+/// Meshes the CPU deforms with one lattice: all, or those not handed to the GPU
+/// (feature `gpu`), less those with layers (`stack.rs` deforms them).
 #[cfg(feature = "gpu")]
-type OnCpu = Without<crate::gpu::GpuTarget>;
+type OnCpu = (Without<crate::gpu::GpuTarget>, Without<StackState>);
 #[cfg(not(feature = "gpu"))]
-type OnCpu = ();
+type OnCpu = Without<StackState>;
 
 /// Brings every bound mesh up to date with its lattice (those the CPU deforms).
 pub(crate) fn deform_meshes(

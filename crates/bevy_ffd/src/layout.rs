@@ -14,6 +14,7 @@ use ffd_core::{AxisBasis, Frame, Lattice};
 use crate::control_point::spawn_points;
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape, ShapeChange};
+use crate::stack::StackState;
 use crate::{FfdControlPoint, FfdFrame, FfdLattice, FfdOutside, FfdWeight};
 
 /// The cube [−½, ½]³ of the lattice entity's space.
@@ -26,7 +27,7 @@ fn desired_frame(
     lattice: Entity,
     settings: &FfdLattice,
     current: Option<&LatticeShape>,
-    meshes: &Query<(&FfdMeshState, &GlobalTransform)>,
+    meshes: &Query<(&FfdMeshState, &GlobalTransform, Option<&StackState>)>,
     lattice_to_world: &GlobalTransform,
 ) -> Result<Frame, ffd_core::FfdError> {
     match settings.frame {
@@ -39,7 +40,12 @@ fn desired_frame(
             let to_lattice_space = lattice_to_world.affine().inverse();
             // The box of the rest vertices themselves in lattice space (for a mesh turned
             // in its lattice, the box of its own box's corners would be looser).
-            for (m, mesh_to_world) in meshes.iter().filter(|(m, _)| m.lattice == lattice) {
+            // Every mesh it deforms, as the first layer or a later one: a later layer fits
+            // the rest shape too, not what the layers before it made of it.
+            let deforms = |m: &FfdMeshState, stack: Option<&StackState>| {
+                m.lattice == lattice || stack.is_some_and(|s| s.lattices().any(|l| l == lattice))
+            };
+            for (m, mesh_to_world, _) in meshes.iter().filter(|(m, _, s)| deforms(m, *s)) {
                 let to_lattice = to_lattice_space * mesh_to_world.affine();
                 for p in &m.rest.positions {
                     let p = to_lattice.transform_point3(*p);
@@ -76,7 +82,7 @@ type NeedsLook = Or<(Changed<FfdLattice>, Changed<FfdLatticeState>)>;
 pub(crate) fn layout_lattices(
     mut commands: Commands,
     mut lattices: Query<LatticeEntity, NeedsLook>,
-    meshes: Query<(&FfdMeshState, &GlobalTransform)>,
+    meshes: Query<(&FfdMeshState, &GlobalTransform, Option<&StackState>)>,
     mut points: Query<(&FfdControlPoint, &mut Transform, &mut FfdWeight)>,
     mut problems: ResMut<FfdProblems>,
     mut clock: ResMut<crate::clock::Clock>,

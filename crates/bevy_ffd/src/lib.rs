@@ -92,6 +92,7 @@ mod deform;
 mod gizmo;
 pub mod gpu;
 mod lattice;
+mod layer;
 mod layout;
 mod manipulate;
 mod mask;
@@ -103,6 +104,7 @@ pub mod protocol;
 pub mod schedule;
 mod space;
 mod spring;
+mod stack;
 mod sync;
 mod target;
 #[cfg(feature = "testing")]
@@ -121,6 +123,7 @@ pub use gpu::FfdDeformOn;
 #[cfg(feature = "gpu")]
 pub use gpu::{FfdCpuImage, FfdGpuPlugin, FfdGpuSystems, FfdMaterial};
 pub use lattice::{FfdBasis, FfdFrame, FfdLattice, FfdOutside};
+pub use layer::{FfdCompose, FfdLayer, FfdLayerOf, FfdStack};
 pub use manipulate::{FfdDragSurface, FfdHandle, FfdPinned, FfdSurfaceDragPlugin};
 pub use mask::{ATTRIBUTE_FFD_WEIGHT, FfdColorChannel, FfdMask, FfdMaskSource, MaskError};
 pub use plugin::{FfdCorePlugin, FfdPlugin, FfdPlugins};
@@ -135,10 +138,11 @@ pub use volume::{ATTRIBUTE_FFD_VOLUME_RATIO, FfdKeepVolume, FfdVolumePlugin, Ffd
 /// The usual imports.
 pub mod prelude {
     pub use crate::{
-        FfdApplyPose, FfdBasis, FfdControlPoint, FfdDeformOn, FfdDragSurface, FfdFrame, FfdHandle,
-        FfdKeepVolume, FfdLattice, FfdLatticeState, FfdMask, FfdMaskSource, FfdOutside, FfdPinned,
-        FfdPlugin, FfdPlugins, FfdPose, FfdProblem, FfdProblemCleared, FfdProblems, FfdReset,
-        FfdSpring, FfdSystems, FfdTarget, FfdVolumeRatio, FfdWeight,
+        FfdApplyPose, FfdBasis, FfdCompose, FfdControlPoint, FfdDeformOn, FfdDragSurface, FfdFrame,
+        FfdHandle, FfdKeepVolume, FfdLattice, FfdLatticeState, FfdLayer, FfdLayerOf, FfdMask,
+        FfdMaskSource, FfdOutside, FfdPinned, FfdPlugin, FfdPlugins, FfdPose, FfdProblem,
+        FfdProblemCleared, FfdProblems, FfdReset, FfdSpring, FfdStack, FfdSystems, FfdTarget,
+        FfdVolumeRatio, FfdWeight,
     };
     #[cfg(feature = "gpu")]
     pub use crate::{FfdCpuImage, FfdGpuPlugin, FfdMaterial};

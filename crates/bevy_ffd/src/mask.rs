@@ -169,7 +169,7 @@ pub(crate) struct MaskState {
 }
 
 impl MaskState {
-    fn is_spatial(mask: &FfdMask) -> bool {
+    pub(crate) fn is_spatial(mask: &FfdMask) -> bool {
         matches!(
             mask.source,
             FfdMaskSource::Sphere { .. } | FfdMaskSource::Box { .. }
@@ -278,7 +278,7 @@ fn drop_binding(state: &mut FfdMeshState) {
 }
 
 /// m (and ∇m for spatial masks) for every rest vertex.
-fn evaluate(
+pub(crate) fn evaluate(
     mask: &FfdMask,
     mesh_to_mask: Affine3A,
     rest: &[Vec3],

@@ -93,6 +93,50 @@ struct Buffers<'a> {
     tangents: Option<&'a mut Vec<[f32; 4]>>,
 }
 
+impl Buffers<'_> {
+    /// Writes vertex `i` at `position`, with the normal, tangent and det(J) that its
+    /// Jacobian `j` gives; true where det(J) ≤ 0 (written only if the copy has ratios).
+    fn put(&mut self, rest: &RestMesh, i: usize, position: Vec3, j: &Mat3) -> bool {
+        if let Some(out) = self.positions.as_deref_mut() {
+            out[i] = position.to_array();
+        }
+        if let (Some(r), Some(out)) = (&rest.normals, self.normals.as_deref_mut()) {
+            out[i] = ffd_core::transform_normal(*j, r[i]).to_array();
+        }
+        if let (Some(r), Some(out)) = (&rest.tangents, self.tangents.as_deref_mut()) {
+            let t = r[i].truncate();
+            out[i] = (*j * t)
+                .try_normalize()
+                .unwrap_or(t)
+                .extend(r[i].w)
+                .to_array();
+        }
+        match self.ratios.as_deref_mut() {
+            Some(out) => {
+                out[i] = j.determinant();
+                out[i] <= 0.0
+            }
+            None => false,
+        }
+    }
+
+    /// Puts vertex `i` back at rest, bit for bit.
+    fn put_rest(&mut self, rest: &RestMesh, i: usize) {
+        if let Some(out) = self.positions.as_deref_mut() {
+            out[i] = rest.positions[i].to_array();
+        }
+        if let (Some(r), Some(out)) = (&rest.normals, self.normals.as_deref_mut()) {
+            out[i] = r[i].to_array();
+        }
+        if let (Some(r), Some(out)) = (&rest.tangents, self.tangents.as_deref_mut()) {
+            out[i] = r[i].to_array();
+        }
+        if let Some(out) = self.ratios.as_deref_mut() {
+            out[i] = 1.0;
+        }
+    }
+}
+
 fn buffers(mesh: &mut Mesh, n: usize) -> Buffers<'_> {
     let mut out = Buffers {
         positions: None,
@@ -214,14 +258,15 @@ fn write_weighted(
     binding
         .deform(lattice, targets)
         .map_err(Problem::DeformFailed)?;
-    let b = buffers(mesh, n);
-    let Some(positions) = b.positions else {
+    let mut b = buffers(mesh, n);
+    if b.positions.is_none() {
         return Err(Problem::CopyUnwritable);
-    };
+    }
     let m = mask.as_deref();
     let active = m.and_then(|m| m.active.as_deref());
     let vertex = |k: usize| active.map_or(k, |a| a[k] as usize);
-    for (k, (f, j)) in full.iter().zip(jacobians.iter_mut()).enumerate() {
+    let mut folded = false;
+    for (k, (f, j)) in full.iter().zip(&jacobians).enumerate() {
         let i = vertex(k);
         let x = rest.positions[i];
         let share = blend * m.map_or(1.0, |m| m.weights[i]);
@@ -229,29 +274,9 @@ fn write_weighted(
             .and_then(|m| m.gradients.as_ref())
             .map_or(Vec3::ZERO, |g| g[i] * blend);
         let moved = *f - x;
-        positions[i] = (x + moved * share).to_array();
         let outer = Mat3::from_cols(moved * grad.x, moved * grad.y, moved * grad.z);
-        *j = Mat3::IDENTITY + (*j - Mat3::IDENTITY) * share + outer;
-    }
-    let rest_n = rest.normals.as_deref();
-    let rest_t = rest.tangents.as_deref();
-    let (mut normals, mut tangents, mut ratios) = (b.normals, b.tangents, b.ratios);
-    for (k, j) in jacobians.iter().enumerate() {
-        let i = vertex(k);
-        if let (Some(r), Some(out)) = (rest_n, normals.as_deref_mut()) {
-            out[i] = ffd_core::transform_normal(*j, r[i]).to_array();
-        }
-        if let (Some(r), Some(out)) = (rest_t, tangents.as_deref_mut()) {
-            let t = r[i].truncate();
-            out[i] = (*j * t)
-                .try_normalize()
-                .unwrap_or(t)
-                .extend(r[i].w)
-                .to_array();
-        }
-        if let Some(out) = ratios.as_deref_mut() {
-            out[i] = j.determinant();
-        }
+        let j = Mat3::IDENTITY + (*j - Mat3::IDENTITY) * share + outer;
+        folded |= b.put(rest, i, x + moved * share, &j);
     }
     if m.is_some_and(|m| m.reset_inactive) {
         // Vertices the mask leaves out are not bound: put them back at rest once.
@@ -260,22 +285,32 @@ fn write_weighted(
             bound_here[vertex(k)] = true;
         }
         for i in (0..n).filter(|i| !bound_here[*i]) {
-            positions[i] = rest.positions[i].to_array();
-            if let (Some(r), Some(out)) = (rest_n, normals.as_deref_mut()) {
-                out[i] = r[i].to_array();
-            }
-            if let (Some(r), Some(out)) = (rest_t, tangents.as_deref_mut()) {
-                out[i] = r[i].to_array();
-            }
-            if let Some(out) = ratios.as_deref_mut() {
-                out[i] = 1.0;
-            }
+            b.put_rest(rest, i);
         }
     }
     if let Some(mask) = mask {
         mask.reset_inactive = false;
     }
-    Ok(ratios.map(|r| r.iter().any(|d| *d <= 0.0)))
+    Ok(b.ratios.is_some().then_some(folded))
+}
+
+/// Writes every vertex from its deformed position and Jacobian (normals by the cofactor,
+/// tangents by J, det(J)), as a stack of layers computed them.
+pub(crate) fn write_deformed(
+    rest: &RestMesh,
+    positions: &[Vec3],
+    jacobians: &[Mat3],
+    mesh: &mut Mesh,
+) -> Result<Option<bool>, Problem> {
+    let mut b = buffers(mesh, rest.positions.len());
+    if b.positions.is_none() || positions.len() != rest.positions.len() {
+        return Err(Problem::CopyUnwritable);
+    }
+    let mut folded = false;
+    for (i, (p, j)) in positions.iter().zip(jacobians).enumerate() {
+        folded |= b.put(rest, i, *p, j);
+    }
+    Ok(b.ratios.is_some().then_some(folded))
 }
 
 /// Makes the copy carry the mask attributes ([`ATTRIBUTE_FFD_WEIGHT`], the vertex colour)

@@ -110,6 +110,10 @@ impl Plugin for FfdCorePlugin {
             .register_type::<FfdControlPoint>()
             .register_type::<FfdWeight>()
             .register_type::<FfdTarget>()
+            .register_type::<crate::FfdLayer>()
+            .register_type::<crate::FfdLayerOf>()
+            .register_type::<crate::FfdStack>()
+            .register_type::<crate::FfdCompose>()
             .register_type::<crate::FfdMask>()
             .register_type::<crate::FfdMaskSource>()
             .register_type::<crate::FfdColorChannel>()
@@ -130,13 +134,20 @@ impl Plugin for FfdCorePlugin {
                         .in_set(FfdSystems::Track),
                     sync::sync_control_points.in_set(FfdSystems::Sync),
                     layout::layout_lattices.in_set(FfdSystems::Layout),
-                    (crate::mask::update_masks, deform::deform_meshes)
+                    (
+                        crate::stack::sync_stacks,
+                        crate::mask::update_masks,
+                        crate::stack::deform_stacks,
+                        deform::deform_meshes,
+                    )
                         .chain()
                         .in_set(FfdSystems::Deform),
                 ),
             )
             .add_observer(track::unbind_on_replace)
             .add_observer(track::unbind_on_lattice_removal)
+            .add_observer(crate::layer::remove_layers_of_lattice)
+            .add_observer(track::unbind_on_stack_removal)
             .add_observer(track::record_new_lattice)
             .add_observer(sync::record_point_added)
             .add_observer(track::record_reparenting)

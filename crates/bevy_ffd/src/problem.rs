@@ -147,6 +147,8 @@ pub enum GpuRefusal {
     Animated,
     /// Masked meshes ([`FfdMask`](crate::FfdMask)) are deformed on the CPU only.
     Masked,
+    /// Meshes with layers ([`FfdStack`](crate::FfdStack)) are deformed on the CPU only.
+    Stacked,
 }
 
 /// Which problem, without its details: the key under which a problem is logged once and
@@ -335,6 +337,10 @@ impl std::fmt::Display for Problem {
             Self::NotOnGpu(GpuRefusal::Masked) => write!(
                 f,
                 "masked meshes (FfdMask) are deformed on the CPU only; this one stays there"
+            ),
+            Self::NotOnGpu(GpuRefusal::Stacked) => write!(
+                f,
+                "meshes with layers (FfdStack) are deformed on the CPU only; this one stays there"
             ),
             Self::BadPose(e) => write!(f, "{e}; pose not applied"),
             Self::BadSpring { stiffness, damping } => write!(

@@ -17,7 +17,7 @@ use bevy::prelude::*;
 use crate::mesh_io::{make_copy, read_rest};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, FullCost, RestMesh, Shown};
-use crate::{FfdLattice, FfdTarget};
+use crate::{FfdLattice, FfdLayer, FfdStack, FfdTarget};
 
 /// Entities whose mesh asset is not loaded yet (or cannot be deformed yet), by asset.
 #[derive(Resource, Default)]
@@ -70,11 +70,14 @@ pub(crate) fn record_orphaning(
 /// Mesh entities to consider, found from what changed this frame.
 pub(crate) fn track_targets(
     mut commands: Commands,
-    changed_targets: Query<Entity, Changed<FfdTarget>>,
+    changed_targets: Query<Entity, Or<(Changed<FfdTarget>, Changed<FfdStack>)>>,
     mut new_lattices: ResMut<NewLattices>,
     new_meshes: Query<Entity, (Changed<Mesh3d>, Without<FfdMeshState>)>,
     mut reparented: ResMut<Reparented>,
-    targets: Query<(Entity, &FfdTarget)>,
+    (targets, layers): (
+        Query<(Entity, Option<&FfdTarget>, Option<&FfdStack>), Roots>,
+        Query<&FfdLayer>,
+    ),
     lattices: Query<(), With<FfdLattice>>,
     parents: Query<&ChildOf>,
     children: Query<&Children>,
@@ -115,6 +118,11 @@ pub(crate) fn track_targets(
             _ => {}
         }
     }
+    // The lattice that binds a root's meshes: its target's, or its first layer's.
+    let primary = |root: Entity| -> Option<Entity> {
+        let (_, target, stack) = targets.get(root).ok()?;
+        primary_lattice(target, stack, |l| layers.get(l).ok().map(|l| l.lattice))
+    };
     // The target root above (or at) an entity.
     let root_of = |e: Entity| -> Option<Entity> {
         std::iter::once(e)
@@ -172,8 +180,8 @@ pub(crate) fn track_targets(
         roots.extend(
             targets
                 .iter()
-                .filter(|(_, t)| new.contains(&t.0))
-                .map(|(e, _)| e),
+                .map(|(e, _, _)| e)
+                .filter(|e| primary(*e).is_some_and(|l| new.contains(&l))),
         );
     }
     roots.extend(moved.iter().copied().filter_map(root_of));
@@ -187,7 +195,7 @@ pub(crate) fn track_targets(
     roots.extend(retry.into_iter().filter_map(root_of));
 
     for root in roots {
-        let Ok((_, &FfdTarget(lattice))) = targets.get(root) else {
+        let Some(lattice) = primary(root) else {
             continue;
         };
         if !lattices.contains(lattice) {
@@ -263,9 +271,12 @@ struct Binding {
 /// system may have changed any of these in the same frame).
 fn bind(commands: &mut Commands, b: Binding) {
     commands.queue(move |world: &mut World| {
-        let wanted = world
-            .get::<FfdTarget>(b.root)
-            .is_some_and(|t| t.0 == b.lattice)
+        let first_layer = |l: Entity| world.get::<FfdLayer>(l).map(|l| l.lattice);
+        let wanted = primary_lattice(
+            world.get::<FfdTarget>(b.root),
+            world.get::<FfdStack>(b.root),
+            first_layer,
+        ) == Some(b.lattice)
             && world.get::<FfdLattice>(b.lattice).is_some()
             && world.get::<FfdMeshState>(b.entity).is_none()
             && world
@@ -340,15 +351,55 @@ pub(crate) fn unbind_on_lattice_removal(
     }
 }
 
-/// Ends the bindings below a target whose `FfdTarget` is removed or replaced (this also
-/// runs when the target or its lattice is despawned).
-pub(crate) fn unbind_on_replace(
-    event: On<Replace, FfdTarget>,
+/// Entities whose meshes are bound: with a target, layers, or both.
+type Roots = Or<(With<FfdTarget>, With<FfdStack>)>;
+
+/// The lattice that binds a root's meshes (`FfdMeshState::lattice`): its target's, else
+/// its first layer's.
+pub(crate) fn primary_lattice(
+    target: Option<&FfdTarget>,
+    stack: Option<&FfdStack>,
+    layer_lattice: impl Fn(Entity) -> Option<Entity>,
+) -> Option<Entity> {
+    target
+        .map(|t| t.0)
+        .or_else(|| stack.and_then(|s| s.layers().iter().find_map(|l| layer_lattice(*l))))
+}
+
+/// Ends the bindings below a root whose last layer went (its `FfdStack` is removed),
+/// unless it still has an `FfdTarget`.
+pub(crate) fn unbind_on_stack_removal(
+    event: On<Replace, FfdStack>,
     mut commands: Commands,
+    targets: Query<(), With<FfdTarget>>,
     children: Query<&Children>,
     states: Query<&FfdMeshState>,
 ) {
     let root = event.entity;
+    if targets.contains(root) {
+        return;
+    }
+    for entity in std::iter::once(root).chain(children.iter_descendants(root)) {
+        if states.get(entity).is_ok_and(|s| s.root == root) {
+            unbind(&mut commands, entity, true);
+        }
+    }
+}
+
+/// Ends the bindings below a target whose `FfdTarget` is removed or replaced (this also
+/// runs when the target or its lattice is despawned), unless layers still bind them
+/// (then the first layer's lattice takes over).
+pub(crate) fn unbind_on_replace(
+    event: On<Replace, FfdTarget>,
+    mut commands: Commands,
+    stacks: Query<(), With<FfdStack>>,
+    children: Query<&Children>,
+    states: Query<&FfdMeshState>,
+) {
+    let root = event.entity;
+    if stacks.contains(root) {
+        return;
+    }
     for entity in std::iter::once(root).chain(children.iter_descendants(root)) {
         if states.get(entity).is_ok_and(|s| s.root == root) {
             unbind(&mut commands, entity, true);

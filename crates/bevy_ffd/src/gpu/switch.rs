@@ -17,10 +17,10 @@ use super::material::{FfdExtension, FfdMaterial};
 use super::pick::PickMesh;
 use super::plugin::{GpuTarget, NoStorageInVertex};
 use super::{FfdDeformOn, wanted};
-use crate::FfdMask;
 use crate::mesh_io::make_copy;
 use crate::problem::{FfdProblems, GpuRefusal, Problem, ProblemKind};
 use crate::protocol::{FfdMeshState, Shown};
+use crate::{FfdMask, FfdStack};
 
 /// Meshes bound since the last switch (recorded by an observer, so that frames without
 /// news look at nothing).
@@ -48,10 +48,12 @@ pub(super) fn switch_devices(
     mut states: Query<(Entity, &mut FfdMeshState, Option<&mut GpuTarget>)>,
     changed: Query<Entity, Changed<FfdDeformOn>>,
     mut removed: RemovedComponents<FfdDeformOn>,
-    (masks, new_masks, mut removed_masks): (
+    (masks, new_masks, mut removed_masks, stacks, new_stacks): (
         Query<(), With<FfdMask>>,
         Query<Entity, Changed<FfdMask>>,
         RemovedComponents<FfdMask>,
+        Query<(), With<FfdStack>>,
+        Query<Entity, Changed<FfdStack>>,
     ),
     new_materials: Query<
         Entity,
@@ -75,6 +77,7 @@ pub(super) fn switch_devices(
         .iter()
         .chain(removed.read())
         .chain(new_masks.iter())
+        .chain(new_stacks.iter())
         .chain(removed_masks.read())
         .chain(new_materials.iter())
         .chain(new_states.0.drain(..))
@@ -93,11 +96,17 @@ pub(super) fn switch_devices(
         }
         let base = standard.get(entity).ok().map(|m| m.0.clone());
         let mut device = wanted(&modes, entity, state.root, state.lattice);
-        let masked = masks.contains(entity) || masks.contains(state.root);
-        if device == FfdDeformOn::Gpu && masked {
-            // The vertex shaders do not read masks yet: the CPU path deforms it.
+        // The vertex shaders do not read masks or stacks yet: the CPU path deforms them.
+        let cpu_only = if stacks.contains(state.root) {
+            Some(GpuRefusal::Stacked)
+        } else if masks.contains(entity) || masks.contains(state.root) {
+            Some(GpuRefusal::Masked)
+        } else {
+            None
+        };
+        if let (FfdDeformOn::Gpu, Some(why)) = (device, cpu_only) {
             device = FfdDeformOn::Cpu;
-            problems.raise(entity, Problem::NotOnGpu(GpuRefusal::Masked));
+            problems.raise(entity, Problem::NotOnGpu(why));
         }
         let outcome = match (device, gpu, base) {
             (FfdDeformOn::Gpu, None, base) => {
@@ -115,7 +124,7 @@ pub(super) fn switch_devices(
             _ => Ok(()),
         };
         match outcome {
-            Ok(()) if masked => {}
+            Ok(()) if cpu_only.is_some() => {}
             Ok(()) => problems.clear(entity, ProblemKind::NotOnGpu),
             Err(Refused::Loading) => waiting.push(entity),
             Err(Refused::Because(why)) => problems.raise(entity, Problem::NotOnGpu(why)),
