@@ -129,13 +129,16 @@ impl Plugin for FfdCorePlugin {
             .add_systems(
                 PostUpdate,
                 (
-                    (track::track_targets, problem::forget_despawned)
+                    (
+                        track::track_targets,
+                        crate::stack::sync_stacks,
+                        problem::forget_despawned,
+                    )
                         .chain()
                         .in_set(FfdSystems::Track),
                     sync::sync_control_points.in_set(FfdSystems::Sync),
                     layout::layout_lattices.in_set(FfdSystems::Layout),
                     (
-                        crate::stack::sync_stacks,
                         crate::mask::update_masks,
                         crate::stack::deform_stacks,
                         deform::deform_meshes,

@@ -1,4 +1,5 @@
-//! `FfdSystems::Deform` for meshes with layers ([`FfdStack`], maybe after an
+//! `FfdSystems::Track` (`sync_stacks`) and `FfdSystems::Deform` (`deform_stacks`) for
+//! meshes with layers ([`FfdStack`], maybe after an
 //! `FfdTarget`): composing several lattices.
 //!
 //! Reads: the mesh's `FfdTarget`, `FfdStack` and `FfdCompose` (on it or its scene root),
@@ -34,6 +35,8 @@ use crate::{FfdCompose, FfdLayer, FfdMask, FfdStack, FfdTarget};
 pub(crate) struct StackState {
     compose: FfdCompose,
     slots: Vec<Slot>,
+    /// Additive: the sum of the slots' outputs (kept, not allocated per frame).
+    sum: (Vec<Vec3>, Vec<Mat3>),
 }
 
 impl StackState {
@@ -155,9 +158,11 @@ pub(crate) fn sync_stacks(
                         jacobians: Vec::new(),
                     })
                     .collect();
-                commands
-                    .entity(entity)
-                    .try_insert(StackState { compose, slots });
+                commands.entity(entity).try_insert(StackState {
+                    compose,
+                    slots,
+                    sum: Default::default(),
+                });
             }
         }
     }
@@ -188,7 +193,11 @@ pub(crate) fn deform_stacks(
         }
         let stale = state.shown == Shown::Stale;
         let n = state.rest.positions.len();
-        let StackState { compose, slots } = &mut *stack;
+        let StackState {
+            compose,
+            slots,
+            sum,
+        } = &mut *stack;
         // 1. Which layers changed.
         let mut dirty = vec![stale; slots.len()];
         for (k, slot) in slots.iter_mut().enumerate() {
@@ -277,15 +286,17 @@ pub(crate) fn deform_stacks(
                 write_deformed(&state.rest, &last.positions, &last.jacobians, mesh)
             }
             FfdCompose::Additive => {
-                let mut p = state.rest.positions.clone();
-                let mut j = vec![Mat3::IDENTITY; n];
+                let (p, j) = sum;
+                p.clone_from(&state.rest.positions);
+                j.clear();
+                j.resize(n, Mat3::IDENTITY);
                 for slot in slots.iter() {
                     for i in 0..n {
                         p[i] += slot.positions[i];
                         j[i] += slot.jacobians[i];
                     }
                 }
-                write_deformed(&state.rest, &p, &j, mesh)
+                write_deformed(&state.rest, p, j, mesh)
             }
         };
         match written {
@@ -320,7 +331,13 @@ fn evaluate(
     let share = slot.strength * placement.blend();
     let points = input.map_or(rest, |(p, _)| p);
     let (binding, lattice) = placement.bound(points).map_err(Problem::Unbindable)?;
-    let (mut f, mut jac) = (vec![Vec3::ZERO; n], vec![Mat3::ZERO; n]);
+    // The slot's own buffers, reused from frame to frame.
+    let (mut f, mut jac) = (
+        std::mem::take(&mut slot.positions),
+        std::mem::take(&mut slot.jacobians),
+    );
+    f.resize(n, Vec3::ZERO);
+    jac.resize(n, Mat3::ZERO);
     let mut targets = DeformTargets::positions(&mut f);
     targets.jacobians = Some(&mut jac);
     binding
