@@ -5,7 +5,10 @@
 //!   1M vertices (1M is over the default budget: positions go incrementally);
 //! - a 1M-vertex deformed mesh carried by a moving parent together with its lattice;
 //! - an idle frame with 1,000 lattices each bound to one mesh, and the same scene with
-//!   one point of every lattice moving.
+//!   one point of every lattice moving;
+//! - a 1M-vertex mesh under two sequential layers beside the same mesh under one
+//!   lattice: a full update (two points move), one point of the last layer dragged, one
+//!   point of the first layer dragged (the second layer is bound anew to its new input).
 //!
 //! `cargo bench -p bevy_ffd`
 
@@ -122,12 +125,68 @@ fn many(c: &mut Criterion) {
     g.finish();
 }
 
+/// A 1M-vertex mesh with one lattice (`FfdTarget`) or two sequential layers; the two
+/// lattices' control points that move.
+fn layered(layers: usize) -> (App, [Entity; 2], [Entity; 2]) {
+    let mut app = headless_app();
+    let handle = add_mesh(&mut app, point_cloud(1_000_000));
+    let first = app.world_mut().spawn(FfdLattice::new(UVec3::splat(3))).id();
+    let second = app.world_mut().spawn(FfdLattice::new(UVec3::splat(3))).id();
+    let mesh = app.world_mut().spawn(Mesh3d(handle)).id();
+    if layers == 1 {
+        app.world_mut().entity_mut(mesh).insert(FfdTarget(second));
+    } else {
+        app.world_mut()
+            .spawn((FfdLayer::new(first), FfdLayerOf(mesh)));
+        app.world_mut()
+            .spawn((FfdLayer::new(second), FfdLayerOf(mesh)));
+    }
+    app.update();
+    app.update();
+    let a = [UVec3::new(3, 2, 1), UVec3::new(1, 2, 3)];
+    let firsts = a.map(|ijk| control_point(&mut app, first, ijk));
+    let seconds = a.map(|ijk| control_point(&mut app, second, ijk));
+    (app, firsts, seconds)
+}
+
+fn nudge(app: &mut App, points: &[Entity]) {
+    for &p in points {
+        app.world_mut()
+            .get_mut::<Transform>(p)
+            .unwrap()
+            .translation
+            .y += 1e-4;
+    }
+    app.update();
+}
+
+fn layers(c: &mut Criterion) {
+    let mut g = c.benchmark_group("frame/layers_1M");
+    g.throughput(Throughput::Elements(1_000_000));
+    let (mut one, _, last) = layered(1);
+    g.bench_function("one_layer_full_update", |b| {
+        b.iter(|| nudge(&mut one, &last))
+    });
+    drop(one);
+    let (mut two, first, last) = layered(2);
+    g.bench_function("two_layers_full_update_of_last", |b| {
+        b.iter(|| nudge(&mut two, &last))
+    });
+    g.bench_function("two_layers_drag_last", |b| {
+        b.iter(|| nudge(&mut two, &last[..1]))
+    });
+    g.bench_function("two_layers_drag_first", |b| {
+        b.iter(|| nudge(&mut two, &first[..1]))
+    });
+    g.finish();
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default()
         .sample_size(10)
         .warm_up_time(Duration::from_millis(500))
         .measurement_time(Duration::from_secs(2));
-    targets = drags, many
+    targets = drags, many, layers
 }
 criterion_main!(benches);

@@ -295,22 +295,52 @@ fn write_weighted(
 }
 
 /// Writes every vertex from its deformed position and Jacobian (normals by the cofactor,
-/// tangents by J, det(J)), as a stack of layers computed them.
+/// tangents by J, det(J)), as a stack of layers computed them: [`Buffers::put`] for
+/// every vertex, one attribute at a time on all cores.
 pub(crate) fn write_deformed(
     rest: &RestMesh,
     positions: &[Vec3],
     jacobians: &[Mat3],
     mesh: &mut Mesh,
 ) -> Result<Option<bool>, Problem> {
-    let mut b = buffers(mesh, rest.positions.len());
-    if b.positions.is_none() || positions.len() != rest.positions.len() {
+    use rayon::prelude::*;
+    const MIN: usize = 4096;
+    let b = buffers(mesh, rest.positions.len());
+    let Some(out) = b
+        .positions
+        .filter(|_| positions.len() == rest.positions.len())
+    else {
         return Err(Problem::CopyUnwritable);
+    };
+    out.par_iter_mut()
+        .with_min_len(MIN)
+        .zip(positions)
+        .for_each(|(o, p)| *o = p.to_array());
+    if let (Some(r), Some(out)) = (&rest.normals, b.normals) {
+        out.par_iter_mut()
+            .with_min_len(MIN)
+            .zip(r.par_iter().zip(jacobians))
+            .for_each(|(o, (n, j))| *o = ffd_core::transform_normal(*j, *n).to_array());
     }
-    let mut folded = false;
-    for (i, (p, j)) in positions.iter().zip(jacobians).enumerate() {
-        folded |= b.put(rest, i, *p, j);
+    if let (Some(r), Some(out)) = (&rest.tangents, b.tangents) {
+        out.par_iter_mut()
+            .with_min_len(MIN)
+            .zip(r.par_iter().zip(jacobians))
+            .for_each(|(o, (t, j))| {
+                let v = t.truncate();
+                *o = (*j * v).try_normalize().unwrap_or(v).extend(t.w).to_array();
+            });
     }
-    Ok(b.ratios.is_some().then_some(folded))
+    Ok(b.ratios.map(|out| {
+        out.par_iter_mut()
+            .with_min_len(MIN)
+            .zip(jacobians)
+            .map(|(o, j)| {
+                *o = j.determinant();
+                *o <= 0.0
+            })
+            .reduce(|| false, |a, b| a || b)
+    }))
 }
 
 /// Makes the copy carry the mask attributes ([`ATTRIBUTE_FFD_WEIGHT`], the vertex colour)

@@ -22,6 +22,7 @@
 use bevy::math::Affine3A;
 use bevy::prelude::*;
 use ffd_core::DeformTargets;
+use rayon::prelude::*;
 
 use crate::mask::{self, MaskState};
 use crate::mesh_io::write_deformed;
@@ -291,10 +292,14 @@ pub(crate) fn deform_stacks(
                 j.clear();
                 j.resize(n, Mat3::IDENTITY);
                 for slot in slots.iter() {
-                    for i in 0..n {
-                        p[i] += slot.positions[i];
-                        j[i] += slot.jacobians[i];
-                    }
+                    p.par_iter_mut()
+                        .zip(j.par_iter_mut())
+                        .zip(slot.positions.par_iter().zip(&slot.jacobians))
+                        .with_min_len(4096)
+                        .for_each(|((p, j), (dp, dj))| {
+                            *p += *dp;
+                            *j += *dj;
+                        });
                 }
                 write_deformed(&state.rest, p, j, mesh)
             }
@@ -348,24 +353,29 @@ fn evaluate(
         (None, Some(m)) => (Some(&m.weights), m.gradients.as_ref()),
         _ => (None, None),
     };
-    for i in 0..n {
-        let w = share * weights.map_or(1.0, |m| m[i]);
-        let grad = gradients.map_or(Vec3::ZERO, |g| g[i] * share);
-        let y = points[i];
-        let d = f[i] - y;
-        let outer = Mat3::from_cols(d * grad.x, d * grad.y, d * grad.z);
-        let local = (jac[i] - Mat3::IDENTITY) * w;
-        (f[i], jac[i]) = match (additive, input) {
-            // Additive: the layer's share of displacement and of J − I.
-            (true, _) => (d * w, local + outer),
-            // Sequential after another layer: chained onto dY_(k−1)/dX.
-            (false, Some((_, upstream))) => {
-                (y + d * w, (Mat3::IDENTITY + local) * upstream[i] + outer)
-            }
-            // The first layer of a sequential stack.
-            (false, None) => (y + d * w, Mat3::IDENTITY + local + outer),
-        };
-    }
+    // Per vertex, on all cores.
+    f.par_iter_mut()
+        .zip(jac.par_iter_mut())
+        .enumerate()
+        .with_min_len(4096)
+        .for_each(|(i, (f, jac))| {
+            let w = share * weights.map_or(1.0, |m| m[i]);
+            let grad = gradients.map_or(Vec3::ZERO, |g| g[i] * share);
+            let y = points[i];
+            let d = *f - y;
+            let outer = Mat3::from_cols(d * grad.x, d * grad.y, d * grad.z);
+            let local = (*jac - Mat3::IDENTITY) * w;
+            (*f, *jac) = match (additive, input) {
+                // Additive: the layer's share of displacement and of J − I.
+                (true, _) => (d * w, local + outer),
+                // Sequential after another layer: chained onto dY_(k−1)/dX.
+                (false, Some((_, upstream))) => {
+                    (y + d * w, (Mat3::IDENTITY + local) * upstream[i] + outer)
+                }
+                // The first layer of a sequential stack.
+                (false, None) => (y + d * w, Mat3::IDENTITY + local + outer),
+            };
+        });
     slot.positions = f;
     slot.jacobians = jac;
     Ok(())
