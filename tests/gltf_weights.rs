@@ -55,7 +55,7 @@ fn weighted_bar() -> Vec<u8> {
     });
     w.iter().for_each(|v| bin.extend(v.to_le_bytes()));
     idx.iter().for_each(|v| bin.extend(v.to_le_bytes()));
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let (pos_len, w_len, i_len) = (n * 12, n * 4, idx.len() * 2);
@@ -67,7 +67,7 @@ fn weighted_bar() -> Vec<u8> {
         idx.len()
     );
     let mut json = json.into_bytes();
-    while json.len() % 4 != 0 {
+    while !json.len().is_multiple_of(4) {
         json.push(b' ');
     }
     let total = 12 + 8 + json.len() + 8 + bin.len();
