@@ -31,8 +31,8 @@ use crate::pose::PoseError;
 /// a lattice). Each is logged once while it lasts; [`Problem::kind`] says which one it is.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Problem {
-    /// `FfdTarget` names an entity without `FfdLattice` (on the target). The mesh binds
-    /// when the entity gets one.
+    /// `FfdTarget` (on the target) or `FfdLayer` (on the layer) names an entity without
+    /// `FfdLattice`. The mesh binds, or the stack deforms, when the entity gets one.
     NotALattice {
         /// The entity named.
         lattice: Entity,
@@ -57,7 +57,8 @@ pub enum Problem {
     },
     /// Divisions, bases or frame that `ffd_core` refuses (on the lattice).
     BadLattice(FfdError),
-    /// `FfdLattice::strength` is NaN (on the lattice).
+    /// `FfdLattice::strength` is NaN (on the lattice: its meshes keep their last shape),
+    /// or `FfdLayer::strength` (on the layer: it counts as 0).
     NanStrength,
     /// `FfdOutside::Falloff`'s distance is not positive (on the lattice); the lattice
     /// keeps its last settings.
@@ -223,8 +224,8 @@ impl std::fmt::Display for Problem {
         match self {
             Self::NotALattice { lattice } => write!(
                 f,
-                "FfdTarget names {lattice}, which has no FfdLattice; {LEFT} (it binds when \
-                 {lattice} gets one)"
+                "FfdTarget or FfdLayer names {lattice}, which has no FfdLattice; {LEFT} (it \
+                 deforms when {lattice} gets one)"
             ),
             Self::BadPositions {
                 found: Some(format),
@@ -254,7 +255,8 @@ impl std::fmt::Display for Problem {
             Self::NanStrength => {
                 write!(
                     f,
-                    "FfdLattice::strength is NaN; the meshes keep their last shape"
+                    "a strength is NaN: FfdLattice's keeps the meshes' last shape, \
+                     FfdLayer's counts as 0"
                 )
             }
             Self::BadFalloff { distance } => write!(

@@ -70,18 +70,22 @@ struct LayerMask {
     gradients: Option<Vec<Vec3>>,
 }
 
-/// The layers a mesh whose root is `root` has now: (layer entity, lattice, strength).
+/// The layers a mesh whose root is `root` has now: (layer entity, lattice, strength). A
+/// NaN strength counts as 0 and is reported on the layer.
 fn wanted_layers(
     target: Option<&FfdTarget>,
     stack: Option<&FfdStack>,
     layers: &Query<&FfdLayer>,
+    problems: &mut FfdProblems,
 ) -> Vec<(Option<Entity>, Entity, f32)> {
     let first = target.map(|t| (None, t.0, 1.0));
     let rest = stack.into_iter().flat_map(|s| s.layers()).filter_map(|e| {
         let l = layers.get(*e).ok()?;
         let s = if l.strength.is_nan() {
+            problems.raise(*e, Problem::NanStrength);
             0.0
         } else {
+            problems.clear(*e, ProblemKind::NanStrength);
             l.strength.clamp(0.0, 1.0)
         };
         Some((Some(*e), l.lattice, s))
@@ -98,6 +102,7 @@ pub(crate) fn sync_stacks(
     roots: Query<(Option<&FfdTarget>, Option<&FfdStack>, Option<&FfdCompose>)>,
     layers: Query<&FfdLayer>,
     mut lattices: Query<&mut FfdLatticeState>,
+    mut problems: ResMut<FfdProblems>,
 ) {
     for (entity, mut state, stack) in &mut states {
         let Ok((target, stack_of, compose)) = roots.get(state.root) else {
@@ -106,7 +111,7 @@ pub(crate) fn sync_stacks(
         if stack_of.is_none() && stack.is_none() {
             continue; // the common case: one FfdTarget
         }
-        let wanted = wanted_layers(target, stack_of, &layers);
+        let wanted = wanted_layers(target, stack_of, &layers, &mut problems);
         let Some(&(_, primary, _)) = wanted.first() else {
             continue; // nothing left: the binding ends (observers)
         };
@@ -203,8 +208,20 @@ pub(crate) fn deform_stacks(
         let mut dirty = vec![stale; slots.len()];
         for (k, slot) in slots.iter_mut().enumerate() {
             let Ok((ls, lattice_transform)) = lattices.get(slot.lattice) else {
+                // Said on the layer (an FfdTarget's lattice is checked when it binds).
+                if let Some(layer) = slot.layer {
+                    problems.raise(
+                        layer,
+                        Problem::NotALattice {
+                            lattice: slot.lattice,
+                        },
+                    );
+                }
                 continue 'mesh;
             };
+            if let Some(layer) = slot.layer {
+                problems.clear(layer, ProblemKind::NotALattice);
+            }
             let Some(shape) = ls.shape.as_ref() else {
                 continue 'mesh;
             };

@@ -375,13 +375,21 @@ pub(crate) fn unbind_on_stack_removal(
     children: Query<&Children>,
     states: Query<&FfdMeshState>,
 ) {
-    let root = event.entity;
-    if targets.contains(root) {
-        return;
+    if !targets.contains(event.entity) {
+        unbind_below(&mut commands, event.entity, &children, &states);
     }
+}
+
+/// Ends the bindings of `root`'s meshes (it and its descendants bound through it).
+fn unbind_below(
+    commands: &mut Commands,
+    root: Entity,
+    children: &Query<&Children>,
+    states: &Query<&FfdMeshState>,
+) {
     for entity in std::iter::once(root).chain(children.iter_descendants(root)) {
         if states.get(entity).is_ok_and(|s| s.root == root) {
-            unbind(&mut commands, entity, true);
+            unbind(commands, entity, true);
         }
     }
 }
@@ -396,13 +404,7 @@ pub(crate) fn unbind_on_replace(
     children: Query<&Children>,
     states: Query<&FfdMeshState>,
 ) {
-    let root = event.entity;
-    if stacks.contains(root) {
-        return;
-    }
-    for entity in std::iter::once(root).chain(children.iter_descendants(root)) {
-        if states.get(entity).is_ok_and(|s| s.root == root) {
-            unbind(&mut commands, entity, true);
-        }
+    if !stacks.contains(event.entity) {
+        unbind_below(&mut commands, event.entity, &children, &states);
     }
 }

@@ -9,8 +9,8 @@ use bevy::mesh::Mesh3d;
 use bevy::prelude::*;
 use bevy_ffd::testing::*;
 use bevy_ffd::{
-    FfdCompose, FfdFrame, FfdLattice, FfdLayer, FfdLayerOf, FfdMask, FfdMaskSource, FfdStack,
-    FfdTarget,
+    FfdCompose, FfdFrame, FfdLattice, FfdLayer, FfdLayerOf, FfdMask, FfdMaskSource, FfdProblems,
+    FfdStack, FfdTarget, ProblemKind,
 };
 
 /// Two lattices: a squash over the whole sphere (explicit box, moved entity) and a bulge
@@ -68,6 +68,20 @@ fn spawn_mesh(app: &mut App) -> (Entity, Handle<Mesh>) {
     (mesh, source)
 }
 
+/// A layer of `lattice` at full strength on `mesh`.
+fn add_layer(app: &mut App, lattice: Entity, mesh: Entity) -> Entity {
+    app.world_mut()
+        .spawn((FfdLayer::new(lattice), FfdLayerOf(mesh)))
+        .id()
+}
+
+/// The rest vertices through `lattices` one after the other, at full strength.
+fn chain(app: &App, mesh: Entity, lattices: &[Entity], rest: &[Vec3]) -> Vec<Vec3> {
+    rest.iter()
+        .map(|x| lattices.iter().fold(*x, |y, l| layer(app, *l, mesh, y).0))
+        .collect()
+}
+
 fn check(got: &[Vec3], want: &[Vec3], tol: f32, what: &str) {
     let d = max_distance(got, want);
     assert!(d < tol, "{what}: {d}");
@@ -78,29 +92,17 @@ fn sequential_layers_compose_in_order_and_reorder() {
     let mut app = headless_app();
     let (squash, bulge) = lattices(&mut app);
     let (mesh, source) = spawn_mesh(&mut app);
-    let first = app
-        .world_mut()
-        .spawn((FfdLayer::new(squash), FfdLayerOf(mesh)))
-        .id();
-    let second = app
-        .world_mut()
-        .spawn((FfdLayer::new(bulge), FfdLayerOf(mesh)))
-        .id();
+    let first = add_layer(&mut app, squash, mesh);
+    let second = add_layer(&mut app, bulge, mesh);
     app.update();
     app.update();
     bend(&mut app, squash, bulge);
     let rest = positions(&app, &source);
     let got = positions(&app, &mesh_handle(&app, mesh));
-    let want: Vec<Vec3> = rest
-        .iter()
-        .map(|x| layer(&app, bulge, mesh, layer(&app, squash, mesh, *x).0).0)
-        .collect();
+    let want = chain(&app, mesh, &[squash, bulge], &rest);
     check(&got, &want, 2e-5, "F2(F1(X))");
     // Both layers really move the sphere, and not the same way in either order.
-    let one = rest
-        .iter()
-        .map(|x| layer(&app, squash, mesh, *x).0)
-        .collect::<Vec<_>>();
+    let one = chain(&app, mesh, &[squash], &rest);
     assert!(max_distance(&got, &one) > 0.02 && max_distance(&one, &rest) > 0.02);
 
     // Normals: the cofactor of J₂(Y₁)·J₁(X).
@@ -127,10 +129,7 @@ fn sequential_layers_compose_in_order_and_reorder() {
     );
     app.update();
     let got = positions(&app, &mesh_handle(&app, mesh));
-    let want: Vec<Vec3> = rest
-        .iter()
-        .map(|x| layer(&app, squash, mesh, layer(&app, bulge, mesh, *x).0).0)
-        .collect();
+    let want = chain(&app, mesh, &[bulge, squash], &rest);
     check(&got, &want, 2e-5, "F1(F2(X))");
 
     // The fitted bulge lattice fits the rest sphere, not the squashed one: the padded box
@@ -258,19 +257,13 @@ fn a_target_is_the_first_layer_and_the_handle_comes_back_when_all_go() {
     let (squash, bulge) = lattices(&mut app);
     let (mesh, source) = spawn_mesh(&mut app);
     app.world_mut().entity_mut(mesh).insert(FfdTarget(squash));
-    let extra = app
-        .world_mut()
-        .spawn((FfdLayer::new(bulge), FfdLayerOf(mesh)))
-        .id();
+    let extra = add_layer(&mut app, bulge, mesh);
     app.update();
     app.update();
     bend(&mut app, squash, bulge);
     let rest = positions(&app, &source);
     let got = positions(&app, &mesh_handle(&app, mesh));
-    let want: Vec<Vec3> = rest
-        .iter()
-        .map(|x| layer(&app, bulge, mesh, layer(&app, squash, mesh, *x).0).0)
-        .collect();
+    let want = chain(&app, mesh, &[squash, bulge], &rest);
     check(&got, &want, 2e-5, "target, then layer");
     // The layer goes: the target alone, exactly as without layers.
     app.world_mut().entity_mut(extra).despawn();
@@ -280,18 +273,12 @@ fn a_target_is_the_first_layer_and_the_handle_comes_back_when_all_go() {
     check(&got, &want, 2e-5, "the target alone");
     // Only layers, and then none: the user's handle is back.
     app.world_mut().entity_mut(mesh).remove::<FfdTarget>();
-    let only = app
-        .world_mut()
-        .spawn((FfdLayer::new(bulge), FfdLayerOf(mesh)))
-        .id();
+    let only = add_layer(&mut app, bulge, mesh);
     app.update();
     app.update();
     assert_ne!(mesh_handle(&app, mesh), source, "bound by its layer");
     let got = positions(&app, &mesh_handle(&app, mesh));
-    let want: Vec<Vec3> = rest
-        .iter()
-        .map(|x| layer(&app, bulge, mesh, *x).0)
-        .collect();
+    let want = chain(&app, mesh, &[bulge], &rest);
     check(&got, &want, 2e-5, "one layer");
     app.world_mut().entity_mut(only).despawn();
     app.update();
@@ -303,14 +290,8 @@ fn despawning_a_lattice_removes_its_layers() {
     let mut app = headless_app();
     let (squash, bulge) = lattices(&mut app);
     let (mesh, source) = spawn_mesh(&mut app);
-    let a = app
-        .world_mut()
-        .spawn((FfdLayer::new(squash), FfdLayerOf(mesh)))
-        .id();
-    let b = app
-        .world_mut()
-        .spawn((FfdLayer::new(bulge), FfdLayerOf(mesh)))
-        .id();
+    let a = add_layer(&mut app, squash, mesh);
+    let b = add_layer(&mut app, bulge, mesh);
     app.update();
     app.update();
     bend(&mut app, squash, bulge);
@@ -324,9 +305,43 @@ fn despawning_a_lattice_removes_its_layers() {
     assert_eq!(app.world().get::<FfdStack>(mesh).unwrap().layers(), &[b]);
     let rest = positions(&app, &source);
     let got = positions(&app, &mesh_handle(&app, mesh));
-    let want: Vec<Vec3> = rest
-        .iter()
-        .map(|x| layer(&app, bulge, mesh, *x).0)
-        .collect();
+    let want = chain(&app, mesh, &[bulge], &rest);
     check(&got, &want, 2e-5, "the bulge alone");
+}
+
+#[test]
+fn a_bad_layer_is_reported_on_the_layer() {
+    let mut app = headless_app();
+    let (squash, bulge) = lattices(&mut app);
+    let (mesh, source) = spawn_mesh(&mut app);
+    let good = add_layer(&mut app, squash, mesh);
+    let nowhere = app.world_mut().spawn_empty().id();
+    let bad = add_layer(&mut app, nowhere, mesh);
+    app.update();
+    app.update();
+    let problems = app.world().resource::<FfdProblems>();
+    assert!(problems.get(bad, ProblemKind::NotALattice).is_some());
+    assert_eq!(
+        positions(&app, &mesh_handle(&app, mesh)),
+        positions(&app, &source)
+    );
+    // Pointed at a lattice, with a NaN strength: it counts as 0, and says so.
+    *app.world_mut().get_mut::<FfdLayer>(bad).unwrap() = FfdLayer {
+        lattice: bulge,
+        strength: f32::NAN,
+    };
+    app.update();
+    bend(&mut app, squash, bulge);
+    let problems = app.world().resource::<FfdProblems>();
+    assert!(problems.get(bad, ProblemKind::NotALattice).is_none());
+    assert!(problems.get(bad, ProblemKind::NanStrength).is_some());
+    assert!(problems.get(good, ProblemKind::NanStrength).is_none());
+    let rest = positions(&app, &source);
+    let want = chain(&app, mesh, &[squash], &rest);
+    check(
+        &positions(&app, &mesh_handle(&app, mesh)),
+        &want,
+        2e-5,
+        "the NaN layer adds nothing",
+    );
 }

@@ -21,6 +21,46 @@ fn scene_app() -> App {
     app
 }
 
+/// `entities` as a RON scene, with what a deformed scene needs: lattices and their
+/// control points, targets and layers, transforms, names, and both sides of every
+/// relationship (hooks are skipped on load).
+fn save(app: &App, entities: Vec<Entity>) -> String {
+    let scene = DynamicSceneBuilder::from_world(app.world())
+        .deny_all()
+        .allow_component::<FfdLattice>()
+        .allow_component::<FfdControlPoint>()
+        .allow_component::<FfdWeight>()
+        .allow_component::<FfdTarget>()
+        .allow_component::<FfdTargets>()
+        .allow_component::<FfdLayer>()
+        .allow_component::<FfdLayerOf>()
+        .allow_component::<FfdStack>()
+        .allow_component::<Transform>()
+        .allow_component::<Name>()
+        .allow_component::<ChildOf>()
+        .allow_component::<Children>()
+        .extract_entities(entities.into_iter())
+        .build();
+    let registry = app.world().resource::<AppTypeRegistry>().clone();
+    scene.serialize(&registry.read()).unwrap()
+}
+
+/// The scene loaded into a fresh app: the app, the entity map, and a new sphere asset
+/// (live handles do not serialise) for the caller to put on the mesh.
+fn load(text: &str) -> (App, EntityHashMap<Entity>, Handle<Mesh>) {
+    let mut fresh = scene_app();
+    let source = add_mesh(&mut fresh, sphere());
+    let registry = fresh.world().resource::<AppTypeRegistry>().clone();
+    let loaded: DynamicScene = SceneDeserializer {
+        type_registry: &registry.read(),
+    }
+    .deserialize(&mut ron::Deserializer::from_str(text).unwrap())
+    .unwrap();
+    let mut map = EntityHashMap::default();
+    loaded.write_to_world(fresh.world_mut(), &mut map).unwrap();
+    (fresh, map, source)
+}
+
 #[test]
 fn a_deformed_lattice_round_trips_through_a_dynamic_scene() {
     let mut app = scene_app();
@@ -55,38 +95,14 @@ fn a_deformed_lattice_round_trips_through_a_dynamic_scene() {
     // Save: the lattice, its control points, the target.
     let mut entities = vec![lattice, mesh];
     entities.extend(app.world().get::<Children>(lattice).unwrap().iter());
-    let scene = DynamicSceneBuilder::from_world(app.world())
-        .deny_all()
-        .allow_component::<FfdLattice>()
-        .allow_component::<FfdControlPoint>()
-        .allow_component::<FfdWeight>()
-        .allow_component::<FfdTarget>()
-        .allow_component::<Transform>()
-        .allow_component::<Name>()
-        .allow_component::<ChildOf>()
-        // Scenes write both sides of a relationship (hooks are skipped on load).
-        .allow_component::<Children>()
-        .allow_component::<FfdTargets>()
-        .extract_entities(entities.into_iter())
-        .build();
-    let registry = app.world().resource::<AppTypeRegistry>().clone();
-    let text = scene.serialize(&registry.read()).unwrap();
+    let text = save(&app, entities);
     assert!(
         text.contains("P[2,3,1]"),
         "control points are saved by name"
     );
 
     // Load into a fresh app; live handles do not serialise, so the mesh is re-added.
-    let mut fresh = scene_app();
-    let source2 = add_mesh(&mut fresh, sphere());
-    let registry2 = fresh.world().resource::<AppTypeRegistry>().clone();
-    let loaded: DynamicScene = SceneDeserializer {
-        type_registry: &registry2.read(),
-    }
-    .deserialize(&mut ron::Deserializer::from_str(&text).unwrap())
-    .unwrap();
-    let mut map = EntityHashMap::default();
-    loaded.write_to_world(fresh.world_mut(), &mut map).unwrap();
+    let (mut fresh, map, source2) = load(&text);
     let new_mesh = map[&mesh];
     let new_lattice = map[&lattice];
     assert_eq!(
@@ -158,33 +174,7 @@ fn a_stack_of_layers_round_trips_with_its_order() {
     for l in [a, b] {
         entities.extend(app.world().get::<Children>(l).unwrap().iter());
     }
-    let scene = DynamicSceneBuilder::from_world(app.world())
-        .deny_all()
-        .allow_component::<FfdLattice>()
-        .allow_component::<FfdControlPoint>()
-        .allow_component::<FfdWeight>()
-        .allow_component::<FfdLayer>()
-        .allow_component::<FfdLayerOf>()
-        .allow_component::<FfdStack>()
-        .allow_component::<Transform>()
-        .allow_component::<Name>()
-        .allow_component::<ChildOf>()
-        .allow_component::<Children>()
-        .extract_entities(entities.into_iter())
-        .build();
-    let registry = app.world().resource::<AppTypeRegistry>().clone();
-    let text = scene.serialize(&registry.read()).unwrap();
-
-    let mut fresh = scene_app();
-    let source2 = add_mesh(&mut fresh, sphere());
-    let registry2 = fresh.world().resource::<AppTypeRegistry>().clone();
-    let loaded: DynamicScene = SceneDeserializer {
-        type_registry: &registry2.read(),
-    }
-    .deserialize(&mut ron::Deserializer::from_str(&text).unwrap())
-    .unwrap();
-    let mut map = EntityHashMap::default();
-    loaded.write_to_world(fresh.world_mut(), &mut map).unwrap();
+    let (mut fresh, map, source2) = load(&save(&app, entities));
     let new_mesh = map[&mesh];
     assert_eq!(
         fresh.world().get::<FfdStack>(new_mesh).unwrap().layers(),
