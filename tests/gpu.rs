@@ -146,7 +146,10 @@ fn the_buffers_hold_the_lattice_in_mesh_space() {
         .unwrap()
         .frame()
         .origin();
-    let origin: &[f32] = bytemuck::cast_slice(&uniform[..12]);
+    // The stack's header (one layer, sequential), then the layer's lattice.
+    let header: &[u32] = bytemuck::cast_slice(&uniform[..16]);
+    assert_eq!(header, [1, 0, 0, 0]);
+    let origin: &[f32] = bytemuck::cast_slice(&uniform[16..28]);
     let want_origin = to_mesh.transform_point3(origin_lattice);
     assert!(Vec3::from_slice(origin).distance(want_origin) < 1e-5);
 }
@@ -499,8 +502,9 @@ fn new_divisions_give_buffers_of_the_new_size() {
     move_point(&mut app, lattice, UVec3::new(1, 2, 3), delta);
     app.update();
     let (_, uniform, control) = shader_inputs(&app, mesh);
-    // (l, m, n, rational) after X0 and the two 3×3 matrices (16 + 48 + 48 bytes).
-    let divisions: &[u32] = bytemuck::cast_slice(&uniform[112..128]);
+    // (l, m, n, rational) after the stack's header, X0 and the two 3×3 matrices
+    // (16 + 16 + 48 + 48 bytes).
+    let divisions: &[u32] = bytemuck::cast_slice(&uniform[128..144]);
     assert_eq!(divisions, [1, 2, 3, 0]);
     let control: &[[f32; 4]] = bytemuck::cast_slice(&control);
     assert_eq!(control.len(), 2 * 3 * 4);

@@ -5,7 +5,7 @@
 //! a failure where `FFD_REQUIRE_GPU` is set).
 
 use bevy::math::{Mat3, UVec3, Vec3};
-use bevy_ffd::gpu::GpuLattice;
+use bevy_ffd::gpu::{GpuLattice, GpuStack};
 use ffd_core::{AxisBasis, Frame, Lattice, OutsidePolicy};
 
 #[path = "support/compute.rs"]
@@ -140,7 +140,7 @@ fn the_wgsl_deforms_like_ffd_core() {
             .iter()
             .map(|s| lattice.frame().world(*s))
             .collect();
-        let packed = GpuLattice::with_blend(lattice, blend);
+        let packed = GpuStack::single(GpuLattice::with_blend(lattice, blend));
         let control = bytemuck::cast_slice(&packed.control);
         // Arrays as short as the lattice allows, as the material has them.
         let Some(gpu) = compute::run(packed.terms, &packed.uniform, control, &points) else {
@@ -189,4 +189,146 @@ fn the_wgsl_deforms_like_ffd_core() {
         worst[2],
         worst[3]
     );
+}
+
+/// A mask written out here: 1 − smoothstep over `falloff` of the distance from a ball
+/// (`half.w` > 0: its radius, centre `half.xyz`) or a box (half extents `half.xyz`), in
+/// the space `to_mask` takes x to; inverted if asked.
+fn mask_weight(
+    x: Vec3,
+    to_mask: bevy::math::Affine3A,
+    half: bevy::math::Vec4,
+    falloff: f32,
+    invert: bool,
+) -> f32 {
+    let q = to_mask.transform_point3(x);
+    let d = if half.w > 0.0 {
+        (q.distance(half.truncate()) - half.w).max(0.0)
+    } else {
+        (q.abs() - half.truncate()).max(Vec3::ZERO).length()
+    };
+    let s = (d / falloff).min(1.0);
+    let w = 1.0 - s * s * (3.0 - 2.0 * s);
+    if invert { 1.0 - w } else { w }
+}
+
+/// `ffd_deform_stack` against the composition written out here from `ffd_core`: two
+/// layers (a blended B-spline lattice under an inverted box mask, a Bernstein one at
+/// strength 0.7 under a sphere mask in a rotated, scaled space), sequential and additive;
+/// positions, and normals by the cofactor of the chain's Jacobian with ∇m by central
+/// differences.
+#[test]
+fn the_wgsl_stack_composes_like_the_cpu_path() {
+    use bevy::math::{Affine3A, Quat, Vec4};
+    use bevy_ffd::FfdMaskSource;
+    use bevy_ffd::gpu::{GpuLayer, GpuMask};
+    let all = lattices();
+    let (first, second) = (&all[2], &all[0]);
+    let (blend, strength) = (0.8, 0.7);
+    let box_to = Affine3A::from_translation(Vec3::new(-0.5, -1.0, -2.5));
+    let ball_to = Affine3A::from_scale_rotation_translation(
+        Vec3::new(1.0, 0.7, 1.2),
+        Quat::from_rotation_y(0.4),
+        Vec3::new(0.3, -1.2, -2.0),
+    );
+    let (box_half, box_falloff) = (Vec4::new(0.6, 0.7, 0.5, 0.0), 0.5);
+    let (ball, ball_falloff) = (Vec4::new(0.2, 0.3, 0.4, 0.5), 0.6);
+    let layers = [
+        GpuLayer {
+            lattice: GpuLattice::with_blend(first, blend),
+            strength: 1.0,
+            mask: Some(GpuMask {
+                source: FfdMaskSource::Box {
+                    half_extents: box_half.truncate(),
+                    falloff: box_falloff,
+                },
+                invert: true,
+                mesh_to_mask: box_to,
+            }),
+        },
+        GpuLayer {
+            lattice: GpuLattice::new(second),
+            strength,
+            mask: Some(GpuMask {
+                source: FfdMaskSource::Sphere {
+                    center: ball.truncate(),
+                    radius: ball.w,
+                    falloff: ball_falloff,
+                },
+                invert: false,
+                mesh_to_mask: ball_to,
+            }),
+        },
+    ];
+    let m1 = |x: Vec3| mask_weight(x, box_to, box_half, box_falloff, true);
+    let m2 = |x: Vec3| mask_weight(x, ball_to, ball, ball_falloff, false);
+    let grad = |m: &dyn Fn(Vec3) -> f32, x: Vec3| {
+        let h = 1e-3;
+        Vec3::from_array(std::array::from_fn(|c| {
+            let mut e = Vec3::ZERO;
+            e[c] = h;
+            (m(x + e) - m(x - e)) / (2.0 * h)
+        }))
+    };
+    let outer = |d: Vec3, g: Vec3| Mat3::from_cols(d * g.x, d * g.y, d * g.z);
+    // One layer on y: (d = F_b(y) − y, J_b), with X + b(F − X) for the blended one.
+    let f1 = |y: Vec3| {
+        let (f, j) = first.deform_point_with_jacobian(y);
+        (
+            (f - y) * blend,
+            Mat3::IDENTITY + (j - Mat3::IDENTITY) * blend,
+        )
+    };
+    let f2 = |y: Vec3| second.deform_point_with_jacobian(y);
+    let n = compute::normal();
+    for additive in [false, true] {
+        let stack = GpuStack::new(&layers, additive);
+        let points: Vec<Vec3> = samples().iter().map(|s| first.frame().world(*s)).collect();
+        let control = bytemuck::cast_slice(&stack.control);
+        let Some(gpu) = compute::run(stack.terms, &stack.uniform, control, &points) else {
+            compute::skipped("wgsl: the stack's readback (naga still validated the module)");
+            return;
+        };
+        let (mut worst, mut worst_n, mut masked) = (0.0f32, 0.0f32, 0);
+        for (i, x) in points.iter().enumerate() {
+            let (w1, g1) = (m1(*x), grad(&m1, *x));
+            let (w2, g2) = (strength * m2(*x), grad(&m2, *x) * strength);
+            masked += usize::from(w1 > 0.0 && w1 < 1.0 || w2 > 0.0 && w2 < strength);
+            let (d1, j1) = f1(*x);
+            let y1 = *x + d1 * w1;
+            let jy1 = Mat3::IDENTITY + (j1 - Mat3::IDENTITY) * w1 + outer(d1, g1);
+            let (want, j) = if additive {
+                let (f, j2) = f2(*x);
+                let d2 = f - *x;
+                (
+                    *x + d1 * w1 + d2 * w2,
+                    jy1 + (j2 - Mat3::IDENTITY) * w2 + outer(d2, g2),
+                )
+            } else {
+                let (f, j2) = f2(y1);
+                let d2 = f - y1;
+                (
+                    y1 + d2 * w2,
+                    (Mat3::IDENTITY + (j2 - Mat3::IDENTITY) * w2) * jy1 + outer(d2, g2),
+                )
+            };
+            let got = Vec3::new(gpu[3 * i][0], gpu[3 * i][1], gpu[3 * i][2]);
+            assert!(
+                got.distance(want) < 2e-4,
+                "additive {additive}, point {i}: {got} vs {want}"
+            );
+            let got_n = Vec3::new(gpu[3 * i + 1][0], gpu[3 * i + 1][1], gpu[3 * i + 1][2]);
+            let want_n = ffd_core::transform_normal(j, n).normalize();
+            assert!(
+                got_n.distance(want_n) < 2e-3,
+                "additive {additive}, point {i}: normal {got_n} vs {want_n}"
+            );
+            worst = worst.max(got.distance(want));
+            worst_n = worst_n.max(got_n.distance(want_n));
+        }
+        assert!(masked > 30, "{masked} points in a fade");
+        println!(
+            "GPU stack (additive {additive}) against ffd_core composed: position {worst:.1e}, normal {worst_n:.1e}"
+        );
+    }
 }

@@ -18,7 +18,7 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     if i >= arrayLength(&points) {
         return;
     }
-    let p = ffd_deform(ffd_lattice, points[i].xyz);
+    let p = ffd_deform_stack(points[i].xyz);
     result[3u * i] = vec4(p.position, determinant(p.jacobian));
     result[3u * i + 1u] = vec4(ffd_normal(p.jacobian, normalize(vec3(1.0, 2.0, 3.0))), 0.0);
     result[3u * i + 2u] = ffd_tangent(p.jacobian, vec4(normalize(vec3(-2.0, 1.0, 0.5)), -1.0));
@@ -50,9 +50,9 @@ pub fn source(terms: u32) -> String {
     format!("{bindings}\n{FFD_WGSL}\n{ENTRY}")
 }
 
-/// Deforms `points` with the lattice in `lattice` (`GPU_LATTICE_BYTES` of it) and `control`
-/// (one vec4 per control point), with arrays of `terms` entries: three vec4s per point
-/// (see `ENTRY`). `None` without a Vulkan adapter.
+/// Deforms `points` with the stack in `lattice` (`GpuStack::uniform`) and `control` (one
+/// vec4 per control point), with arrays of `terms` entries: three vec4s per point (see
+/// `ENTRY`). `None` without a Vulkan adapter.
 pub fn run(terms: u32, lattice: &[u8], control: &[u8], points: &[Vec3]) -> Option<Vec<[f32; 4]>> {
     use wgpu::util::DeviceExt;
     let instance = wgpu::Instance::new(&wgpu::InstanceDescriptor {

@@ -2,14 +2,15 @@
 // (eq. 1-3, clamped uniform B-spline or Bernstein bases per axis, NURBS weights, the three
 // outside policies), with the exact Jacobian for normals and tangents.
 //
-// The lattice comes as `FfdLattice` (a uniform) and one vec4 per control point (a
-// storage buffer, flat index (i·(m+1) + j)·(n+1) + k):
+// A mesh's lattices come as `FfdStack` (its layers, each an `FfdLattice` with a strength
+// and a mask; one layer for a mesh with one lattice) and one vec4 per control point (a
+// storage buffer, each lattice's from its `spans.w` on, flat index (i·(m+1) + j)·(n+1) + k):
 // - non-rational: (P − P_rest, 0), and X_ffd = X + Σ B·(P − P_rest), as on the CPU, so a
 //   lattice at rest moves nothing;
 // - rational: (w·P, w) with the weights divided by the largest, and X_ffd = Σ w·B·P / Σ w·B.
 // Strength is applied to the control points before upload. The including shader declares
-// `var<storage, read> ffd_control: array<vec4<f32>>` (WGSL functions cannot take a
-// runtime-sized array) and `const FFD_MAX_TERMS: u32`, the most basis functions non-zero
+// `var<storage, read> ffd_stack: FfdStack` and `var<storage, read> ffd_control:
+// array<vec4<f32>>` (WGSL functions cannot take a runtime-sized array) and `const FFD_MAX_TERMS: u32`, the most basis functions non-zero
 // on one axis (degree + 1; 65 covers every lattice): the per-axis arrays are that long,
 // so a cubic lattice's shader keeps 4 entries an axis, not 65. `bevy_ffd::gpu::GpuLattice` packs both from an `ffd_core::Lattice`,
 // and `tests/wgsl.rs` checks this file against ffd_core point by point.
@@ -25,7 +26,8 @@ struct FfdLattice {
     // The degree per axis (Bernstein: the divisions), and the outside policy: 0
     // FollowBoundary, 1 Unaffected, 2 Falloff.
     degrees: vec4<u32>,
-    // Knot spans per axis (Bernstein: 1).
+    // Knot spans per axis (Bernstein: 1), and where this lattice's control points start
+    // in `ffd_control` (a stack's lattices share the buffer).
     spans: vec4<u32>,
     // x: local coordinates this far outside [0, 1] still count as inside. y: the share of
     // the deformation shown, X + y·(F(X) − X) (1, except for strength on a weighted
@@ -130,6 +132,7 @@ fn ffd_deform(lattice: FfdLattice, x: vec3<f32>) -> FfdPoint {
     let bs = ffd_axis(lattice.degrees.x, lattice.spans.x, c.x);
     let bt = ffd_axis(lattice.degrees.y, lattice.spans.y, c.y);
     let bu = ffd_axis(lattice.degrees.z, lattice.spans.z, c.z);
+    let base = lattice.spans.w;
     let stride_j = lattice.divisions.z + 1u;
     let stride_i = (lattice.divisions.y + 1u) * stride_j;
     // Σ B·Q and its partial derivatives along s, t, u.
@@ -139,7 +142,7 @@ fn ffd_deform(lattice: FfdLattice, x: vec3<f32>) -> FfdPoint {
     var du = vec4(0.0);
     for (var i = 0u; i < bs.count; i++) {
         for (var j = 0u; j < bt.count; j++) {
-            let row = (bs.first + i) * stride_i + (bt.first + j) * stride_j + bu.first;
+            let row = base + (bs.first + i) * stride_i + (bt.first + j) * stride_j + bu.first;
             for (var k = 0u; k < bu.count; k++) {
                 let q = ffd_control[row + k];
                 let b = bs.value[i] * bt.value[j];
@@ -232,4 +235,107 @@ fn ffd_tangent(jacobian: mat3x3<f32>, t: vec4<f32>) -> vec4<f32> {
         return vec4<f32>(v / len, t.w);
     }
     return t;
+}
+
+// A mask's weight m at rest position x (mesh space) and ∇m: 1 inside a sphere or box in
+// the mask's space, fading to 0 over its falloff (as bevy_ffd::FfdMaskSource).
+struct FfdMask {
+    // x: 0 none, 1 sphere, 2 box; y: 1 if inverted.
+    kind: vec4<u32>,
+    // Mesh space → mask space: q = axes·x + origin.
+    axes: mat3x3<f32>,
+    origin: vec4<f32>,
+    // Sphere: centre and radius; box: half extents.
+    shape: vec4<f32>,
+    // x: the falloff's width.
+    falloff: vec4<f32>,
+}
+
+// One layer of a stack: its lattice (in mesh space, blend applied), its strength and mask.
+struct FfdLayer {
+    lattice: FfdLattice,
+    mask: FfdMask,
+    // x: the layer's strength.
+    strength: vec4<f32>,
+}
+
+// A mesh's layers: header.x of them, header.y = 1 for FfdCompose::Additive.
+struct FfdStack {
+    header: vec4<u32>,
+    layers: array<FfdLayer>,
+}
+
+// (m, ∇m) of `mask` at x.
+fn ffd_mask(mask: FfdMask, x: vec3<f32>) -> vec4<f32> {
+    if mask.kind.x == 0u {
+        return vec4(1.0, 0.0, 0.0, 0.0);
+    }
+    let q = mask.axes * x + mask.origin.xyz;
+    var w = vec2(1.0, 0.0);
+    var dir = vec3(0.0);
+    if mask.kind.x == 1u {
+        let r = q - mask.shape.xyz;
+        let len = length(r);
+        w = ffd_falloff(max(len - mask.shape.w, 0.0), mask.falloff.x);
+        if len > mask.shape.w {
+            dir = r / len;
+        }
+    } else {
+        let o = sign(q) * max(abs(q) - mask.shape.xyz, vec3(0.0));
+        let d = length(o);
+        w = ffd_falloff(d, mask.falloff.x);
+        if d > 0.0 {
+            dir = o / d;
+        }
+    }
+    // ∇_x m = Aᵀ ∇_q m.
+    var out = vec4(w.x, transpose(mask.axes) * (dir * w.y));
+    if mask.kind.y == 1u {
+        out = vec4(1.0 - out.x, -out.yzw);
+    }
+    return out;
+}
+
+// The whole stack at rest position x, with the Jacobian of the chain: sequential,
+// Y_k = Y + w·(F_k(Y) − Y) with w = s·m(x) and dY_k/dx = (I + w·(J_k − I))·dY/dx +
+// (F_k(Y) − Y) ⊗ s∇m; additive, x + Σ w·(F_k(x) − x) with J = I + Σ (w·(J_k − I) + (F_k − x) ⊗ s∇m).
+// As bevy_ffd's CPU path (stack.rs).
+fn ffd_deform_stack(x: vec3<f32>) -> FfdPoint {
+    let identity = mat3x3<f32>(vec3(1.0, 0.0, 0.0), vec3(0.0, 1.0, 0.0), vec3(0.0, 0.0, 1.0));
+    let additive = ffd_stack.header.y == 1u;
+    var y = x;
+    var jac = identity;
+    var sum = vec3(0.0);
+    var jsum = mat3x3<f32>(vec3(0.0), vec3(0.0), vec3(0.0));
+    for (var k = 0u; k < ffd_stack.header.x; k++) {
+        let layer = ffd_stack.layers[k];
+        var input = y;
+        if additive {
+            input = x;
+        }
+        let p = ffd_deform(layer.lattice, input);
+        let s = layer.strength.x;
+        let m = ffd_mask(layer.mask, x);
+        let w = s * m.x;
+        let g = m.yzw * s;
+        let d = p.position - input;
+        let outer = mat3x3<f32>(d * g.x, d * g.y, d * g.z);
+        let local = (p.jacobian - identity) * w;
+        if additive {
+            sum += d * w;
+            jsum += local + outer;
+        } else {
+            y = input + d * w;
+            jac = (identity + local) * jac + outer;
+        }
+    }
+    var out: FfdPoint;
+    if additive {
+        out.position = x + sum;
+        out.jacobian = identity + jsum;
+    } else {
+        out.position = y;
+        out.jacobian = jac;
+    }
+    return out;
 }

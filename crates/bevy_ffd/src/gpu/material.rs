@@ -18,13 +18,13 @@ use bevy::shader::{ShaderDefVal, ShaderRef};
 /// mesh's own `StandardMaterial`, and keeps its `base` in step with it.
 pub type FfdMaterial = ExtendedMaterial<StandardMaterial, FfdExtension>;
 
-/// The lattice of one mesh, as the vertex shader reads it: the two buffers of
-/// [`GpuLattice`](super::GpuLattice), in the mesh's own space, and the length of the
+/// The lattices of one mesh, as the vertex shader reads them: the two buffers of
+/// [`GpuStack`](super::GpuStack), in the mesh's own space, and the length of the
 /// shader's per-axis arrays.
 #[derive(Asset, AsBindGroup, Reflect, Debug, Clone)]
 #[bind_group_data(FfdExtensionKey)]
 pub struct FfdExtension {
-    /// The `FfdLattice` struct of `ffd.wgsl` ([`GPU_LATTICE_BYTES`](super::GPU_LATTICE_BYTES) bytes).
+    /// The `FfdStack` struct of `ffd.wgsl` ([`GpuStack::uniform`](super::GpuStack::uniform)).
     #[storage(100, read_only, visibility(vertex))]
     pub lattice: Handle<ShaderStorageBuffer>,
     /// One vec4 per control point.

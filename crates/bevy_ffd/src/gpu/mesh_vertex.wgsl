@@ -1,12 +1,12 @@
 // The step both vertex shaders of bevy_ffd's StandardMaterial extension share (the
 // forward one, vertex.wgsl, and the prepass one, prepass.wgsl): the rest vertex deformed
-// in mesh space by the mesh's lattice, before the model matrix, exactly as the CPU path
+// in mesh space by the mesh's lattices (its stack of layers), before the model matrix, exactly as the CPU path
 // writes it into its copy (X' by eq. 3, n' ∝ cof(J)·n, t' ∝ J·t), then taken to world
 // space. The two shaders differ only in which of Bevy's outputs they fill.
 #define_import_path bevy_ffd::mesh_vertex
 
 #import bevy_pbr::mesh_functions
-#import bevy_ffd::deform::{ffd_deform, ffd_normal, ffd_tangent, ffd_lattice}
+#import bevy_ffd::deform::{ffd_deform_stack, ffd_normal, ffd_tangent}
 
 struct FfdWorldVertex {
     world_from_local: mat4x4<f32>,
@@ -19,7 +19,7 @@ struct FfdWorldVertex {
 
 fn ffd_world_vertex(position: vec3<f32>, instance_index: u32) -> FfdWorldVertex {
     let world_from_local = mesh_functions::get_world_from_local(instance_index);
-    let deformed = ffd_deform(ffd_lattice, position);
+    let deformed = ffd_deform_stack(position);
     var v: FfdWorldVertex;
     v.world_from_local = world_from_local;
     v.local_position = deformed.position;

@@ -2,7 +2,8 @@
 //!
 //! Always here (plain data, no renderer): [`FfdDeformOn`], the per-lattice or per-mesh
 //! choice of CPU or GPU; [`FFD_WGSL`], eq. (1)–(3) with the exact Jacobian in WGSL; and
-//! [`GpuLattice`], the buffers it reads, packed from an [`ffd_core::Lattice`].
+//! [`GpuLattice`] and [`GpuStack`], the buffers it reads, packed from
+//! [`ffd_core::Lattice`]s.
 //!
 //! With the feature `gpu`: [`FfdGpuPlugin`], which deforms [`FfdDeformOn::Gpu`] meshes
 //! in the vertex shader of [`FfdMaterial`] (an extension of `StandardMaterial`), bounds
@@ -14,6 +15,7 @@ use ffd_core::{Lattice, OutsidePolicy};
 
 #[cfg(feature = "gpu")]
 mod material;
+mod pack;
 #[cfg(feature = "gpu")]
 mod pick;
 #[cfg(feature = "gpu")]
@@ -25,6 +27,7 @@ mod switch;
 
 #[cfg(feature = "gpu")]
 pub use material::{FfdExtension, FfdMaterial};
+pub use pack::{GpuLayer, GpuMask, GpuStack};
 #[cfg(feature = "gpu")]
 pub use pick::FfdCpuImage;
 #[cfg(feature = "gpu")]
@@ -85,12 +88,14 @@ pub(crate) fn report_no_gpu_path(
     }
 }
 
-/// The WGSL functions `ffd_deform(lattice, x) -> FfdPoint` (position and Jacobian) and
-/// `ffd_normal(jacobian, n)` (the cofactor transform), with the `FfdLattice` struct. The
-/// including shader declares `ffd_control: array<vec4<f32>>` as a storage buffer.
+/// The WGSL functions `ffd_deform(lattice, x) -> FfdPoint` (position and Jacobian),
+/// `ffd_deform_stack(x)` (a mesh's layers, with their strengths and sphere or box masks,
+/// composed as the CPU path composes them) and `ffd_normal(jacobian, n)` (the cofactor
+/// transform), with the `FfdLattice` and `FfdStack` structs. The including shader
+/// declares `ffd_stack: FfdStack` and `ffd_control: array<vec4<f32>>` as storage buffers.
 pub const FFD_WGSL: &str = include_str!("ffd.wgsl");
 
-/// The bindings [`FfdMaterial`](self) declares for [`FFD_WGSL`] (`ffd_lattice` at 100,
+/// The bindings [`FfdMaterial`](self) declares for [`FFD_WGSL`] (`ffd_stack` at 100,
 /// `ffd_control` at 101, both storage buffers in the material's bind group
 /// `#{MATERIAL_BIND_GROUP}`) and its `FFD_MAX_TERMS` (the shader def `#{FFD_MAX_TERMS}`,
 /// [`GpuLattice::terms`]), with the module's `#define_import_path bevy_ffd::deform`.

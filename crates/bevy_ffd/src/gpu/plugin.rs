@@ -19,7 +19,7 @@ use super::material::{FfdMaterial, add_shaders};
 use super::pick::{PickMesh, refresh_pick_meshes};
 use super::render::GpuUploads;
 use super::switch::{NewMeshStates, record_new_state, return_on_unbind, switch_devices};
-use super::{FfdDeformOn, GpuLattice};
+use super::{FfdDeformOn, GpuLattice, GpuStack};
 use crate::FfdSystems;
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, ShapeVersion};
@@ -232,7 +232,7 @@ fn upload_lattices(
         placement.refresh(&shape.effective);
         let local = placement.lattice();
         let blend = placement.blend();
-        let packed = GpuLattice::with_blend(local, blend);
+        let packed = GpuStack::single(GpuLattice::with_blend(local, blend));
         let control = bytemuck::cast_slice(&packed.control).to_vec();
         let sizes = (packed.uniform.len(), control.len());
         for (handle, bytes) in [

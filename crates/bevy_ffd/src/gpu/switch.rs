@@ -172,7 +172,7 @@ fn hand_to_gpu(
     }
     state.shown = Shown::Stale;
     // Filled by `upload_lattices` in this frame; never bound empty.
-    let lattice_buffer = assets.buffers.add(new_buffer(super::GPU_LATTICE_BYTES));
+    let lattice_buffer = assets.buffers.add(new_buffer(super::GpuStack::bytes(1)));
     let control_buffer = assets.buffers.add(new_buffer(16));
     let material = assets.materials.add(FfdMaterial {
         base: base_material,

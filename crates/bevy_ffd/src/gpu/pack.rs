@@ -1,0 +1,119 @@
+//! [`GpuStack`]: a mesh's layers packed for `ffd.wgsl`'s `FfdStack` (binding 100) and
+//! `ffd_control` (binding 101), from [`GpuLattice`]s with their strengths and masks.
+
+use bevy::math::Affine3A;
+use bevy::prelude::*;
+
+use super::GpuLattice;
+use crate::FfdMaskSource;
+
+/// Bytes of one `FfdLayer`: the lattice, the mask, the strength.
+const LAYER_BYTES: usize = super::GPU_LATTICE_BYTES + 112 + 16;
+/// Where `FfdLattice::spans.w` (the first control point's index) sits in a lattice.
+const CONTROL_OFFSET_AT: usize = 156;
+
+/// A spatial mask as the shader evaluates it: a sphere or a box in the space that
+/// `mesh_to_mask` takes mesh space to.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GpuMask {
+    /// [`FfdMaskSource::Sphere`] or [`FfdMaskSource::Box`] (others are not read here).
+    pub source: FfdMaskSource,
+    /// 1 − m instead of m.
+    pub invert: bool,
+    /// Mesh space → the mask's space.
+    pub mesh_to_mask: Affine3A,
+}
+
+/// One layer for [`GpuStack::new`].
+#[derive(Clone, Debug)]
+pub struct GpuLayer {
+    /// The lattice in mesh space (its blend packed in, [`GpuLattice::with_blend`]).
+    pub lattice: GpuLattice,
+    /// The layer's strength, 0..1.
+    pub strength: f32,
+    /// Its mask, if any.
+    pub mask: Option<GpuMask>,
+}
+
+/// A mesh's layers packed for the vertex shader.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GpuStack {
+    /// The `FfdStack` struct: a header and one `FfdLayer` per layer.
+    pub uniform: Vec<u8>,
+    /// Every layer's control points, one after the other.
+    pub control: Vec<[f32; 4]>,
+    /// The largest `FFD_MAX_TERMS` of the layers.
+    pub terms: u32,
+}
+
+impl GpuStack {
+    /// The size of [`GpuStack::uniform`] for `layers` layers.
+    pub const fn bytes(layers: usize) -> usize {
+        16 + layers * LAYER_BYTES
+    }
+
+    /// One lattice at full strength, unmasked: what a mesh with one `FfdTarget` uploads.
+    pub fn single(lattice: GpuLattice) -> Self {
+        Self::new(
+            &[GpuLayer {
+                lattice,
+                strength: 1.0,
+                mask: None,
+            }],
+            false,
+        )
+    }
+
+    /// `layers` in evaluation order, composed one after the other or (`additive`) added.
+    pub fn new(layers: &[GpuLayer], additive: bool) -> Self {
+        let mut u = Vec::with_capacity(16 + layers.len() * LAYER_BYTES);
+        let words = |u: &mut Vec<u8>, v: [u32; 4]| v.iter().for_each(|x| u.extend(x.to_le_bytes()));
+        let floats =
+            |u: &mut Vec<u8>, v: [f32; 4]| v.iter().for_each(|x| u.extend(x.to_le_bytes()));
+        words(&mut u, [layers.len() as u32, u32::from(additive), 0, 0]);
+        let mut control = Vec::new();
+        for layer in layers {
+            let at = u.len();
+            u.extend(&layer.lattice.uniform);
+            let offset = (control.len() as u32).to_le_bytes();
+            u[at + CONTROL_OFFSET_AT..at + CONTROL_OFFSET_AT + 4].copy_from_slice(&offset);
+            control.extend(&layer.lattice.control);
+            let (kind, shape, falloff) = match layer.mask.map(|m| m.source) {
+                Some(FfdMaskSource::Sphere {
+                    center,
+                    radius,
+                    falloff,
+                }) => (1, center.extend(radius), falloff),
+                Some(FfdMaskSource::Box {
+                    half_extents,
+                    falloff,
+                }) => (2, half_extents.extend(0.0), falloff),
+                _ => (0, Vec4::ZERO, 0.0),
+            };
+            let invert = layer.mask.is_some_and(|m| m.invert);
+            words(&mut u, [kind, u32::from(invert), 0, 0]);
+            let to_mask = layer.mask.map_or(Affine3A::IDENTITY, |m| m.mesh_to_mask);
+            let axes = Mat3::from(to_mask.matrix3);
+            for c in [axes.x_axis, axes.y_axis, axes.z_axis] {
+                floats(&mut u, c.extend(0.0).to_array());
+            }
+            floats(
+                &mut u,
+                Vec3::from(to_mask.translation).extend(1.0).to_array(),
+            );
+            floats(&mut u, shape.to_array());
+            floats(&mut u, [falloff, 0.0, 0.0, 0.0]);
+            floats(&mut u, [layer.strength, 0.0, 0.0, 0.0]);
+            debug_assert_eq!(u.len() - at, LAYER_BYTES);
+        }
+        if control.is_empty() {
+            control.push([0.0; 4]); // never bound empty
+        }
+        let terms = layers.iter().map(|l| l.lattice.terms).max().unwrap_or(4);
+        Self {
+            uniform: u,
+            control,
+            terms,
+        }
+    }
+}
