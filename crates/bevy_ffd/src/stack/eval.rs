@@ -1,0 +1,287 @@
+//! Evaluating a stack: placing its layers, bringing their masks up to date, evaluating
+//! the changed layers (and, sequentially, the ones after them) and writing the result.
+//! Shared by the CPU path (into the copy) and the GPU path's picking image.
+
+use bevy::ecs::system::SystemParam;
+use bevy::math::Affine3A;
+use bevy::prelude::*;
+use ffd_core::DeformTargets;
+use rayon::prelude::*;
+
+use super::{LayerMask, Slot, StackState};
+use crate::mask::{self, MaskState};
+use crate::mesh_io::write_deformed;
+use crate::problem::{FfdProblems, Problem, ProblemKind};
+use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape};
+use crate::space::{Placement, Spaces};
+use crate::{FfdCompose, FfdMask};
+
+/// What evaluating a stack reads.
+#[derive(SystemParam)]
+pub(crate) struct StackInputs<'w, 's> {
+    pub(crate) lattices: Query<'w, 's, (&'static FfdLatticeState, Ref<'static, GlobalTransform>)>,
+    pub(crate) masks: Query<'w, 's, &'static FfdMask>,
+    pub(crate) moved: Query<'w, 's, (), Changed<GlobalTransform>>,
+    pub(crate) spaces: Spaces<'w, 's>,
+}
+
+impl StackState {
+    /// Places every layer of mesh `entity` (`carried`: its `GlobalTransform` changed),
+    /// evaluates the layers that changed (all with `force`) and writes the result into
+    /// `into` (positions, and normals, tangents and det(J) where it has them). Ok(false)
+    /// when nothing changed; Err when it cannot be evaluated now (said in `problems`, or
+    /// a lattice not laid out yet).
+    pub(crate) fn update(
+        &mut self,
+        entity: Entity,
+        state: &FfdMeshState,
+        carried: bool,
+        force: bool,
+        inputs: &StackInputs,
+        meshes: &mut Assets<Mesh>,
+        into: &Handle<Mesh>,
+        problems: &mut FfdProblems,
+    ) -> Result<bool, ()> {
+        let n = state.rest.positions.len();
+        let StackState {
+            compose,
+            slots,
+            sum,
+        } = self;
+        // 1. Which layers changed.
+        let mut dirty = vec![force; slots.len()];
+        for (k, slot) in slots.iter_mut().enumerate() {
+            let (anew, shape) = place(slot, entity, carried, inputs, problems)?;
+            dirty[k] |= anew;
+            if let Some(layer) = slot.layer {
+                match layer_mask(layer, entity, slot, inputs, state, meshes) {
+                    Ok(changed) => dirty[k] |= changed,
+                    Err(e) => {
+                        problems.raise(entity, Problem::BadMask(e));
+                        return Err(());
+                    }
+                }
+            }
+            dirty[k] |= slot.done != Some(shape.version) || slot.positions.len() != n;
+        }
+        let Some(first) = dirty.iter().position(|d| *d) else {
+            return Ok(false);
+        };
+        // 2. The changed layers (sequentially, with every layer after the first of them).
+        let sequential = *compose == FfdCompose::Sequential;
+        for k in first..slots.len() {
+            if !(dirty[k] || sequential) {
+                continue;
+            }
+            let (before, after) = slots.split_at_mut(k);
+            let slot = &mut after[0];
+            let input = match (sequential, before.last()) {
+                (true, Some(prev)) => Some((&prev.positions[..], &prev.jacobians[..])),
+                _ => None,
+            };
+            if sequential && k > first {
+                // Its input moved: bound anew to it.
+                if let Some(p) = slot.placement.as_mut() {
+                    p.unbind();
+                }
+            }
+            let (ls, _) = inputs.lattices.get(slot.lattice).map_err(|_| ())?;
+            let shape = ls.shape.as_ref().ok_or(())?;
+            let own_mask = slot
+                .layer
+                .is_none()
+                .then_some(state.mask.as_ref())
+                .flatten();
+            if let Err(e) = evaluate(
+                slot,
+                shape,
+                &state.rest.positions,
+                input,
+                own_mask,
+                !sequential,
+            ) {
+                problems.raise(entity, e);
+                return Err(());
+            }
+            slot.done = Some(shape.version);
+        }
+        // 3. The mesh: the last output, or the sum of them.
+        let Some(mesh) = meshes.get_mut(into) else {
+            return Err(());
+        };
+        let written = match compose {
+            FfdCompose::Sequential => {
+                let last = slots.last().expect("a stack has layers");
+                write_deformed(&state.rest, &last.positions, &last.jacobians, mesh)
+            }
+            FfdCompose::Additive => {
+                let (p, j) = sum;
+                p.clone_from(&state.rest.positions);
+                j.clear();
+                j.resize(n, Mat3::IDENTITY);
+                for slot in slots.iter() {
+                    p.par_iter_mut()
+                        .zip(j.par_iter_mut())
+                        .zip(slot.positions.par_iter().zip(&slot.jacobians))
+                        .with_min_len(4096)
+                        .for_each(|((p, j), (dp, dj))| {
+                            *p += *dp;
+                            *j += *dj;
+                        });
+                }
+                write_deformed(&state.rest, p, j, mesh)
+            }
+        };
+        match written {
+            Ok(_) => {
+                problems.clear(entity, ProblemKind::DeformFailed);
+                problems.clear(entity, ProblemKind::BadPlacement);
+                Ok(true)
+            }
+            Err(problem) => {
+                problems.raise(entity, problem);
+                Err(())
+            }
+        }
+    }
+}
+
+/// Places one layer of mesh `entity` in its lattice: (placed anew, the lattice's shape).
+pub(super) fn place<'a>(
+    slot: &mut Slot,
+    entity: Entity,
+    carried: bool,
+    inputs: &'a StackInputs,
+    problems: &mut FfdProblems,
+) -> Result<(bool, &'a LatticeShape), ()> {
+    let Ok((ls, lattice_transform)) = inputs.lattices.get(slot.lattice) else {
+        // Said on the layer (an FfdTarget's lattice is checked when it binds).
+        if let Some(layer) = slot.layer {
+            problems.raise(
+                layer,
+                Problem::NotALattice {
+                    lattice: slot.lattice,
+                },
+            );
+        }
+        return Err(());
+    };
+    if let Some(layer) = slot.layer {
+        problems.clear(layer, ProblemKind::NotALattice);
+    }
+    let shape = ls.shape.as_ref().ok_or(())?;
+    let carried = carried || lattice_transform.is_changed();
+    match Placement::update(
+        &mut slot.placement,
+        shape,
+        carried,
+        &inputs.spaces,
+        entity,
+        slot.lattice,
+    ) {
+        Ok(anew) => Ok((anew, shape)),
+        Err(e) => {
+            problems.raise(entity, Problem::BadPlacement(e));
+            Err(())
+        }
+    }
+}
+
+/// Evaluates layer `slot` on its input: the rest shape (first or additive layer) or the
+/// previous layer's output and Jacobian.
+fn evaluate(
+    slot: &mut Slot,
+    shape: &LatticeShape,
+    rest: &[Vec3],
+    input: Option<(&[Vec3], &[Mat3])>,
+    own_mask: Option<&MaskState>,
+    additive: bool,
+) -> Result<(), Problem> {
+    let n = rest.len();
+    let placement = slot.placement.as_mut().expect("placed");
+    placement.refresh(&shape.effective);
+    let share = slot.strength * placement.blend();
+    let points = input.map_or(rest, |(p, _)| p);
+    let (binding, lattice) = placement.bound(points).map_err(Problem::Unbindable)?;
+    // The slot's own buffers, reused from frame to frame.
+    let (mut f, mut jac) = (
+        std::mem::take(&mut slot.positions),
+        std::mem::take(&mut slot.jacobians),
+    );
+    f.resize(n, Vec3::ZERO);
+    jac.resize(n, Mat3::ZERO);
+    let mut targets = DeformTargets::positions(&mut f);
+    targets.jacobians = Some(&mut jac);
+    binding
+        .deform(lattice, targets)
+        .map_err(Problem::DeformFailed)?;
+    let (weights, gradients) = match (&slot.mask, own_mask) {
+        (Some(m), _) => (Some(&m.weights), m.gradients.as_ref()),
+        (None, Some(m)) => (Some(&m.weights), m.gradients.as_ref()),
+        _ => (None, None),
+    };
+    // Per vertex, on all cores.
+    f.par_iter_mut()
+        .zip(jac.par_iter_mut())
+        .enumerate()
+        .with_min_len(4096)
+        .for_each(|(i, (f, jac))| {
+            let w = share * weights.map_or(1.0, |m| m[i]);
+            let grad = gradients.map_or(Vec3::ZERO, |g| g[i] * share);
+            let y = points[i];
+            let d = *f - y;
+            let outer = Mat3::from_cols(d * grad.x, d * grad.y, d * grad.z);
+            let local = (*jac - Mat3::IDENTITY) * w;
+            (*f, *jac) = match (additive, input) {
+                // Additive: the layer's share of displacement and of J − I.
+                (true, _) => (d * w, local + outer),
+                // Sequential after another layer: chained onto dY_(k−1)/dX.
+                (false, Some((_, upstream))) => {
+                    (y + d * w, (Mat3::IDENTITY + local) * upstream[i] + outer)
+                }
+                // The first layer of a sequential stack.
+                (false, None) => (y + d * w, Mat3::IDENTITY + local + outer),
+            };
+        });
+    slot.positions = f;
+    slot.jacobians = jac;
+    Ok(())
+}
+
+/// Brings a layer entity's mask up to date; true when its weights changed.
+fn layer_mask(
+    layer: Entity,
+    mesh: Entity,
+    slot: &mut Slot,
+    inputs: &StackInputs,
+    state: &FfdMeshState,
+    meshes: &Assets<Mesh>,
+) -> Result<bool, mask::MaskError> {
+    let (masks, moved, spaces) = (&inputs.masks, &inputs.moved, &inputs.spaces);
+    let Ok(mask) = masks.get(layer) else {
+        return Ok(slot.mask.take().is_some());
+    };
+    let spatial = MaskState::is_spatial(mask);
+    let same = slot.mask.as_ref().is_some_and(|m| m.key.0 == *mask);
+    if same && !(spatial && (moved.contains(layer) || moved.contains(mesh))) {
+        return Ok(false);
+    }
+    let mesh_to_mask = if spatial {
+        spaces.mesh_to_lattice(mesh, layer)
+    } else {
+        Affine3A::IDENTITY
+    };
+    if same && slot.mask.as_ref().is_some_and(|m| m.key.1 == mesh_to_mask) {
+        return Ok(false);
+    }
+    let Some(source) = meshes.get(&state.source) else {
+        return Ok(false);
+    };
+    let (weights, gradients) = mask::evaluate(mask, mesh_to_mask, &state.rest.positions, source)?;
+    slot.mask = Some(LayerMask {
+        key: (*mask, mesh_to_mask),
+        weights,
+        gradients,
+    });
+    Ok(true)
+}

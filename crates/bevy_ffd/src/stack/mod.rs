@@ -1,0 +1,229 @@
+//! `FfdSystems::Track` (`sync_stacks`) and `FfdSystems::Deform` (`deform_stacks`) for
+//! meshes with layers ([`FfdStack`], maybe after an
+//! `FfdTarget`): composing several lattices.
+//!
+//! Reads: the mesh's `FfdTarget`, `FfdStack` and `FfdCompose` (on it or its scene root),
+//! each layer's `FfdLayer` and `FfdMask`, each lattice's `LatticeShape`, the places of
+//! the mesh, its lattices and its masks.
+//! Writes: `StackState` on the mesh (a slot per layer, with its placement, its binding
+//! and its output), the copy in `Assets<Mesh>`, `FfdMeshState::{lattice, shown}` (the
+//! first layer's lattice is the mesh's primary lattice, for picking and drags).
+//!
+//! Masks are evaluated on the rest shape X, so ∇m is taken in X:
+//! - sequential: Y_k = Y_(k−1) + w_k·D_k with w_k = s_k·m_k(X) and D_k = F_k(Y_(k−1)) −
+//!   Y_(k−1), whose Jacobian is dY_k/dX = (I + w_k·(J_k − I))·dY_(k−1)/dX + D_k ⊗ s_k∇m_k;
+//! - additive: X' = X + Σ w_k·(F_k(X) − X), J = I + Σ (w_k·(J_k − I) + (F_k − X) ⊗ s_k∇m_k).
+//!
+//! Cost follows what changed: a layer is evaluated again when its lattice, place,
+//! strength or mask changed; sequentially, the layers after it are then bound anew to
+//! their new input (one `Binding::new` each, about the cost of one deformation) and
+//! evaluated; additively, only that layer is.
+
+use bevy::math::Affine3A;
+use bevy::prelude::*;
+
+use crate::problem::{FfdProblems, Problem, ProblemKind};
+use crate::protocol::{FfdLatticeState, FfdMeshState, ShapeVersion, Shown};
+use crate::space::Placement;
+use crate::{FfdCompose, FfdLayer, FfdMask, FfdStack, FfdTarget};
+
+mod eval;
+pub(crate) use eval::StackInputs;
+
+/// A mesh deformed by a stack of layers: what each layer last computed.
+#[derive(Component)]
+pub(crate) struct StackState {
+    compose: FfdCompose,
+    slots: Vec<Slot>,
+    /// Additive: the sum of the slots' outputs (kept, not allocated per frame).
+    sum: (Vec<Vec3>, Vec<Mat3>),
+}
+
+impl StackState {
+    /// The lattices of the layers, in order.
+    pub(crate) fn lattices(&self) -> impl Iterator<Item = Entity> + '_ {
+        self.slots.iter().map(|s| s.lattice)
+    }
+}
+
+/// One layer as the mesh sees it.
+struct Slot {
+    /// The layer entity (`None`: the mesh's `FfdTarget`, whose mask is the mesh's own).
+    layer: Option<Entity>,
+    lattice: Entity,
+    strength: f32,
+    placement: Option<Placement>,
+    /// The layer entity's mask, evaluated on the rest shape.
+    mask: Option<LayerMask>,
+    /// The lattice version this slot's output is for (`None`: to compute).
+    done: Option<ShapeVersion>,
+    /// Sequential: Y_k and dY_k/dX. Additive: w_k·(F_k − X) and its Jacobian term.
+    positions: Vec<Vec3>,
+    jacobians: Vec<Mat3>,
+}
+
+/// A layer entity's mask: what it was evaluated for, m and ∇m.
+struct LayerMask {
+    key: (FfdMask, Affine3A),
+    weights: Vec<f32>,
+    gradients: Option<Vec<Vec3>>,
+}
+
+/// The layers a mesh whose root is `root` has now: (layer entity, lattice, strength). A
+/// NaN strength counts as 0 and is reported on the layer.
+fn wanted_layers(
+    target: Option<&FfdTarget>,
+    stack: Option<&FfdStack>,
+    layers: &Query<&FfdLayer>,
+    problems: &mut FfdProblems,
+) -> Vec<(Option<Entity>, Entity, f32)> {
+    let first = target.map(|t| (None, t.0, 1.0));
+    let rest = stack.into_iter().flat_map(|s| s.layers()).filter_map(|e| {
+        let l = layers.get(*e).ok()?;
+        let s = if l.strength.is_nan() {
+            problems.raise(*e, Problem::NanStrength);
+            0.0
+        } else {
+            problems.clear(*e, ProblemKind::NanStrength);
+            l.strength.clamp(0.0, 1.0)
+        };
+        Some((Some(*e), l.lattice, s))
+    });
+    first.into_iter().chain(rest).collect()
+}
+
+/// Keeps each bound mesh's `StackState` in step with its layers: added when it has more
+/// than its `FfdTarget`, removed when that is all it has; the primary lattice follows the
+/// first layer.
+pub(crate) fn sync_stacks(
+    mut commands: Commands,
+    mut states: Query<(Entity, &mut FfdMeshState, Option<&mut StackState>)>,
+    roots: Query<(Option<&FfdTarget>, Option<&FfdStack>, Option<&FfdCompose>)>,
+    layers: Query<&FfdLayer>,
+    mut lattices: Query<&mut FfdLatticeState>,
+    mut problems: ResMut<FfdProblems>,
+) {
+    for (entity, mut state, stack) in &mut states {
+        let Ok((target, stack_of, compose)) = roots.get(state.root) else {
+            continue;
+        };
+        if stack_of.is_none() && stack.is_none() {
+            continue; // the common case: one FfdTarget
+        }
+        let wanted = wanted_layers(target, stack_of, &layers, &mut problems);
+        let Some(&(_, primary, _)) = wanted.first() else {
+            continue; // nothing left: the binding ends (observers)
+        };
+        if state.lattice != primary {
+            state.lattice = primary;
+            state.placement = None;
+            state.shown = Shown::Stale;
+        }
+        let compose = compose.copied().unwrap_or_default();
+        if wanted.len() == 1 && wanted[0].0.is_none() {
+            if stack.is_some() {
+                commands.entity(entity).remove::<StackState>();
+                state.shown = Shown::Stale;
+            }
+            continue;
+        }
+        let same = |s: &StackState| {
+            s.compose == compose
+                && s.slots.len() == wanted.len()
+                && s.slots
+                    .iter()
+                    .zip(&wanted)
+                    .all(|(s, w)| (s.layer, s.lattice) == (w.0, w.1))
+        };
+        match stack {
+            Some(mut s) if same(&s) => {
+                for (slot, w) in s.slots.iter_mut().zip(&wanted) {
+                    if slot.strength != w.2 {
+                        slot.strength = w.2;
+                        slot.done = None;
+                    }
+                }
+            }
+            _ => {
+                for (_, lattice, _) in &wanted {
+                    if let Ok(mut ls) = lattices.get_mut(*lattice) {
+                        ls.refit = true; // a Fit frame covers this mesh now
+                    }
+                }
+                let slots = wanted
+                    .iter()
+                    .map(|&(layer, lattice, strength)| Slot {
+                        layer,
+                        lattice,
+                        strength,
+                        placement: None,
+                        mask: None,
+                        done: None,
+                        positions: Vec::new(),
+                        jacobians: Vec::new(),
+                    })
+                    .collect();
+                commands.entity(entity).try_insert(StackState {
+                    compose,
+                    slots,
+                    sum: Default::default(),
+                });
+            }
+        }
+    }
+}
+
+/// Meshes whose stack the CPU deforms: all, or those not handed to the GPU.
+#[cfg(feature = "gpu")]
+type OnCpu = Without<crate::gpu::GpuTarget>;
+#[cfg(not(feature = "gpu"))]
+type OnCpu = ();
+
+/// Brings every stacked mesh the CPU deforms up to date with its layers.
+pub(crate) fn deform_stacks(
+    mut states: Query<
+        (
+            Entity,
+            &mut FfdMeshState,
+            &mut StackState,
+            Ref<GlobalTransform>,
+        ),
+        OnCpu,
+    >,
+    inputs: StackInputs,
+    meshes: Option<ResMut<Assets<Mesh>>>,
+    mut problems: ResMut<FfdProblems>,
+) {
+    let Some(mut meshes) = meshes else {
+        return;
+    };
+    for (entity, mut state, mut stack, transform) in &mut states {
+        if state.mask_failed.is_some() {
+            continue;
+        }
+        let force = state.shown == Shown::Stale;
+        let copy = state.copy.clone();
+        let carried = transform.is_changed();
+        match stack.update(
+            entity,
+            &state,
+            carried,
+            force,
+            &inputs,
+            &mut meshes,
+            &copy,
+            &mut problems,
+        ) {
+            Ok(true) => {
+                let version = inputs
+                    .lattices
+                    .get(state.lattice)
+                    .ok()
+                    .and_then(|(l, _)| l.shape.as_ref().map(|s| s.version))
+                    .unwrap_or_default();
+                state.shown = Shown::Exact(version);
+            }
+            Ok(false) | Err(()) => {}
+        }
+    }
+}
