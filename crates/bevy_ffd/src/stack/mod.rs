@@ -204,7 +204,7 @@ pub(crate) fn deform_stacks(
         let force = state.shown == Shown::Stale;
         let copy = state.copy.clone();
         let carried = transform.is_changed();
-        match stack.update(
+        let written = stack.update(
             entity,
             &state,
             carried,
@@ -213,17 +213,15 @@ pub(crate) fn deform_stacks(
             &mut meshes,
             &copy,
             &mut problems,
-        ) {
-            Ok(true) => {
-                let version = inputs
-                    .lattices
-                    .get(state.lattice)
-                    .ok()
-                    .and_then(|(l, _)| l.shape.as_ref().map(|s| s.version))
-                    .unwrap_or_default();
-                state.shown = Shown::Exact(version);
-            }
-            Ok(false) | Err(()) => {}
+        );
+        if written == Ok(true) {
+            let version = inputs
+                .lattices
+                .get(state.lattice)
+                .ok()
+                .and_then(|(l, _)| l.shape.as_ref().map(|s| s.version))
+                .unwrap_or_default();
+            state.shown = Shown::Exact(version);
         }
     }
 }
