@@ -12,12 +12,13 @@ use bevy::picking::mesh_picking::ray_cast::{MeshRayCast, MeshRayCastSettings, Si
 use bevy::picking::pointer::PointerId;
 use bevy::prelude::*;
 use bevy::render::storage::ShaderStorageBuffer;
-use bevy_ffd::FfdMeshState;
 use bevy_ffd::prelude::*;
+use bevy_ffd::problem::GpuRefusal;
 use bevy_ffd::testing::{
     ModifiedMeshes, control_point, headless_app_with, lattice_state, mesh_handle, mesh_to_lattice,
     move_point, positions, predicted, predicted_normals, sphere,
 };
+use bevy_ffd::{FfdCompose, FfdMeshState, FfdProblems, Problem, ProblemKind};
 
 #[path = "support/compute.rs"]
 mod compute;
@@ -575,4 +576,185 @@ fn a_mesh_whose_material_is_loading_goes_to_the_gpu_when_it_arrives() {
         .unwrap();
     app.update();
     assert_eq!(shader_inputs(&app, mesh).0.base.base_color, RED);
+}
+
+/// A stack on the GPU: the scene's lattice (as `FfdTarget`, under an inverted box mask on
+/// the mesh) then a second lattice at strength 0.6 under a sphere mask on its layer
+/// entity. The shader on the plugin's buffers, the picking image (`FfdCpuImage`) and the
+/// CPU path switched to all give the same mesh, inside the plugin's bounds.
+fn stack_on_the_gpu(compose: FfdCompose) {
+    let mut app = app();
+    let (lattice, mesh, source) = scene(&mut app, skewed());
+    // Every rest normal the one the compute entry point transforms.
+    let n = compute::normal().to_array();
+    let mut meshes = app.world_mut().resource_mut::<Assets<Mesh>>();
+    let m = meshes.get_mut(&source).unwrap();
+    let count = m.count_vertices();
+    m.insert_attribute(Mesh::ATTRIBUTE_NORMAL, vec![n; count]);
+    let bulge = app
+        .world_mut()
+        .spawn((
+            FfdLattice::new(UVec3::splat(2)),
+            Transform::from_xyz(0.6, -0.8, 2.1),
+        ))
+        .id();
+    app.world_mut().entity_mut(mesh).insert((
+        compose,
+        FfdCpuImage,
+        FfdMask {
+            source: FfdMaskSource::Box {
+                half_extents: Vec3::splat(0.5),
+                falloff: 0.4,
+            },
+            invert: true,
+        },
+    ));
+    app.world_mut().spawn((
+        FfdLayer {
+            lattice: bulge,
+            strength: 0.6,
+        },
+        FfdLayerOf(mesh),
+        Transform::from_xyz(0.5, -0.6, 2.3),
+        FfdMask::new(FfdMaskSource::Sphere {
+            center: Vec3::ZERO,
+            radius: 0.3,
+            falloff: 0.6,
+        }),
+    ));
+    app.update();
+    app.update();
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(3, 3, 3),
+        Vec3::new(0.4, 0.6, -0.2),
+    );
+    move_point(
+        &mut app,
+        bulge,
+        UVec3::new(2, 2, 1),
+        Vec3::new(0.3, 0.5, 0.1),
+    );
+    app.update();
+    app.update();
+    assert!(
+        app.world()
+            .get::<MeshMaterial3d<FfdMaterial>>(mesh)
+            .is_some(),
+        "on the GPU: {:?}",
+        app.world()
+            .resource::<FfdProblems>()
+            .of(mesh)
+            .collect::<Vec<_>>()
+    );
+    let (material, uniform, control) = shader_inputs(&app, mesh);
+    let rest = positions(&app, &source);
+    let image = {
+        let h = &app.world().get::<SimplifiedMesh>(mesh).unwrap().0;
+        let m = app.world().resource::<Assets<Mesh>>().get(h).unwrap();
+        bevy_ffd::testing::read_vec3(m, Mesh::ATTRIBUTE_POSITION)
+    };
+    let aabb = *app.world().get::<Aabb>(mesh).unwrap();
+    let gpu = compute::run(material.extension.terms, &uniform, &control, &rest);
+    // The CPU path, switched to, writes the mesh into its copy.
+    app.world_mut().entity_mut(lattice).insert(FfdDeformOn::Cpu);
+    app.update();
+    let copy = mesh_handle(&app, mesh);
+    let cpu = positions(&app, &copy);
+    let cpu_n = bevy_ffd::testing::normals(&app, &copy);
+    assert!(
+        bevy_ffd::testing::max_distance(&cpu, &rest) > 0.05,
+        "the stack bends it"
+    );
+    assert!(
+        bevy_ffd::testing::max_distance(&image, &cpu) < 1e-5,
+        "the picking image"
+    );
+    for p in &cpu {
+        let (lo, hi) = (aabb.min(), aabb.max());
+        assert!(
+            p.cmpge(Vec3::from(lo) - 1e-5).all() && p.cmple(Vec3::from(hi) + 1e-5).all(),
+            "{p} outside the bounds"
+        );
+    }
+    let Some(gpu) = gpu else {
+        compute::skipped("gpu::a_stack_with_masks_on_the_gpu");
+        return;
+    };
+    // The entry point transforms one normal, the one the source's normals were all set
+    // to: the copy's normals are the CPU's cofactor of the chain's Jacobian applied to it.
+    let (mut worst, mut worst_n) = (0.0f32, 0.0f32);
+    for i in 0..rest.len() {
+        let got = Vec3::new(gpu[3 * i][0], gpu[3 * i][1], gpu[3 * i][2]);
+        let got_n = Vec3::new(gpu[3 * i + 1][0], gpu[3 * i + 1][1], gpu[3 * i + 1][2]);
+        worst = worst.max(got.distance(cpu[i]));
+        worst_n = worst_n.max(got_n.distance(cpu_n[i]));
+    }
+    println!(
+        "stack ({compose:?}) on the GPU vs the CPU path: position {worst:.1e}, normal {worst_n:.1e}"
+    );
+    assert!(worst < 1e-5 && worst_n < 1e-4, "{worst} {worst_n}");
+}
+
+#[test]
+fn a_sequential_stack_with_masks_on_the_gpu_gives_the_cpu_paths_mesh() {
+    stack_on_the_gpu(FfdCompose::Sequential);
+}
+
+#[test]
+fn an_additive_stack_with_masks_on_the_gpu_gives_the_cpu_paths_mesh() {
+    stack_on_the_gpu(FfdCompose::Additive);
+}
+
+#[test]
+fn painted_masks_and_a_fifth_layer_keep_a_mesh_on_the_cpu() {
+    let mut app = app();
+    let (lattice, mesh, _) = scene(&mut app, Transform::default());
+    app.world_mut()
+        .entity_mut(mesh)
+        .insert(FfdMask::new(FfdMaskSource::Attribute));
+    app.update();
+    let problems = app.world().resource::<FfdProblems>();
+    assert!(matches!(
+        problems.get(mesh, ProblemKind::NotOnGpu),
+        Some(Problem::NotOnGpu(GpuRefusal::Masked))
+    ));
+    assert!(
+        app.world()
+            .get::<MeshMaterial3d<FfdMaterial>>(mesh)
+            .is_none()
+    );
+    // A sphere instead: on the GPU.
+    app.world_mut()
+        .entity_mut(mesh)
+        .insert(FfdMask::new(FfdMaskSource::Sphere {
+            center: Vec3::ZERO,
+            radius: 0.5,
+            falloff: 0.2,
+        }));
+    app.update();
+    app.update();
+    assert!(
+        app.world()
+            .get::<MeshMaterial3d<FfdMaterial>>(mesh)
+            .is_some()
+    );
+    // The target and four layers: five, one too many.
+    for _ in 0..4 {
+        app.world_mut()
+            .spawn((FfdLayer::new(lattice), FfdLayerOf(mesh)));
+    }
+    app.update();
+    app.update();
+    let problems = app.world().resource::<FfdProblems>();
+    assert!(matches!(
+        problems.get(mesh, ProblemKind::NotOnGpu),
+        Some(Problem::NotOnGpu(GpuRefusal::TooManyLayers))
+    ));
+    assert!(
+        app.world()
+            .get::<MeshMaterial3d<FfdMaterial>>(mesh)
+            .is_none()
+    );
 }

@@ -146,10 +146,12 @@ pub enum GpuRefusal {
     NoStandardMaterial,
     /// Skinned and morphed meshes are deformed on the CPU only.
     Animated,
-    /// Masked meshes ([`FfdMask`](crate::FfdMask)) are deformed on the CPU only.
+    /// Meshes with a painted mask ([`FfdMaskSource::Attribute`](crate::FfdMaskSource) or
+    /// `VertexColor`, on the mesh or a layer) are deformed on the CPU only; sphere and box
+    /// masks run in the shaders.
     Masked,
-    /// Meshes with layers ([`FfdStack`](crate::FfdStack)) are deformed on the CPU only.
-    Stacked,
+    /// More than 4 layers (an `FfdTarget` counts as one): deformed on the CPU.
+    TooManyLayers,
 }
 
 /// Which problem, without its details: the key under which a problem is logged once and
@@ -338,11 +340,12 @@ impl std::fmt::Display for Problem {
             ),
             Self::NotOnGpu(GpuRefusal::Masked) => write!(
                 f,
-                "masked meshes (FfdMask) are deformed on the CPU only; this one stays there"
+                "painted masks (FfdMaskSource::Attribute, VertexColor) are read on the CPU \
+                 only; this mesh stays there (sphere and box masks run on the GPU)"
             ),
-            Self::NotOnGpu(GpuRefusal::Stacked) => write!(
+            Self::NotOnGpu(GpuRefusal::TooManyLayers) => write!(
                 f,
-                "meshes with layers (FfdStack) are deformed on the CPU only; this one stays there"
+                "the vertex shaders take up to 4 layers; this mesh has more and stays on the CPU"
             ),
             Self::BadPose(e) => write!(f, "{e}; pose not applied"),
             Self::BadSpring { stiffness, damping } => write!(

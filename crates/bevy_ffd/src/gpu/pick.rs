@@ -25,7 +25,8 @@ use bevy::prelude::*;
 
 use super::plugin::GpuTarget;
 use crate::problem::{FfdProblems, Problem};
-use crate::protocol::{FfdMeshState, ShapeVersion};
+use crate::protocol::FfdMeshState;
+use crate::stack::{StackInputs, StackState};
 
 /// On a GPU-deformed mesh: keep its `SimplifiedMesh` (the CPU image ray casts read)
 /// deformed after every change of the lattice, whether or not a ray reaches it. For
@@ -40,8 +41,8 @@ pub(crate) struct PickMesh {
     /// Main world only: the source's indices and the deformed positions, and the source
     /// it was made from.
     mesh: Option<(Handle<Mesh>, AssetId<Mesh>)>,
-    /// The lattice version its positions show (for the mesh's current placement).
-    shows: Option<ShapeVersion>,
+    /// The upload ([`GpuTarget`]'s serial) its positions show.
+    shows: Option<u64>,
 }
 
 impl PickMesh {
@@ -61,7 +62,9 @@ pub(crate) fn refresh_pick_meshes(
         &GlobalTransform,
         &Aabb,
         Has<FfdCpuImage>,
+        Option<&mut StackState>,
     )>,
+    inputs: StackInputs,
     mut meshes: ResMut<Assets<Mesh>>,
     mut commands: Commands,
     mut problems: ResMut<FfdProblems>,
@@ -69,12 +72,10 @@ pub(crate) fn refresh_pick_meshes(
 ) {
     let _timed = clock.start();
     let rays = rays.as_deref().map(|r| &r.map);
-    for (entity, mut state, mut gpu, transform, aabb, always) in &mut targets {
+    for (entity, mut state, mut gpu, transform, aabb, always, stack) in &mut targets {
         let gpu = &mut *gpu;
-        let Some(version) = gpu.uploaded else {
-            continue;
-        };
-        if gpu.pick.shows == Some(version) {
+        let version = gpu.serial;
+        if version == 0 || gpu.pick.shows == Some(version) {
             continue;
         }
         let bounds = Aabb3d::new(aabb.center, aabb.half_extents);
@@ -102,6 +103,25 @@ pub(crate) fn refresh_pick_meshes(
                 h
             }
         };
+        if let Some(mut stack) = stack {
+            // The layers evaluated as the CPU path does, into the image.
+            if stack
+                .update(
+                    entity,
+                    &state,
+                    false,
+                    true,
+                    &inputs,
+                    &mut meshes,
+                    &handle,
+                    &mut problems,
+                )
+                .is_ok()
+            {
+                gpu.pick.shows = Some(version);
+            }
+            continue;
+        }
         let Some(mesh) = meshes.get_mut(&handle) else {
             continue;
         };
@@ -122,9 +142,12 @@ pub(crate) fn refresh_pick_meshes(
             continue;
         }
         let blend = placement.blend();
-        if blend != 1.0 {
-            for (p, x) in positions.iter_mut().zip(&state.rest.positions) {
-                *p = *x + (*p - *x) * blend;
+        // A sphere or box mask: its weights (kept up to date for every mesh).
+        let weights = state.mask.as_ref().map(|m| &m.weights);
+        if blend != 1.0 || weights.is_some() {
+            for (i, (p, x)) in positions.iter_mut().zip(&state.rest.positions).enumerate() {
+                let m = weights.map_or(1.0, |w| w[i]);
+                *p = *x + (*p - *x) * (blend * m);
             }
         }
         // The picking image is the plugin's own (MAIN_WORLD), so this cannot fail.

@@ -19,11 +19,12 @@ use super::material::{FfdMaterial, add_shaders};
 use super::pick::{PickMesh, refresh_pick_meshes};
 use super::render::GpuUploads;
 use super::switch::{NewMeshStates, record_new_state, return_on_unbind, switch_devices};
-use super::{FfdDeformOn, GpuLattice, GpuStack};
+use super::{FfdDeformOn, GpuLattice, GpuLayer, GpuStack};
 use crate::FfdSystems;
 use crate::problem::{FfdProblems, Problem, ProblemKind};
-use crate::protocol::{FfdLatticeState, FfdMeshState, ShapeVersion};
-use crate::space::{Placement, Spaces};
+use crate::protocol::{FfdMeshState, ShapeVersion};
+use crate::space::Placement;
+use crate::stack::{StackInputs, StackState, gpu_mask};
 
 /// Deforms [`FfdDeformOn::Gpu`] meshes in the vertex shader. Add it beside
 /// [`FfdPlugin`](crate::FfdPlugin).
@@ -77,6 +78,7 @@ impl Plugin for FfdGpuPlugin {
                 (
                     switch_devices
                         .in_set(FfdGpuSystems::Switch)
+                        .before(crate::stack::deform_stacks)
                         .before(crate::deform::deform_meshes),
                     (follow_base_materials, upload_lattices).in_set(FfdGpuSystems::Upload),
                 ),
@@ -128,6 +130,11 @@ pub(crate) struct GpuTarget {
     pub(super) control_buffer: Handle<ShaderStorageBuffer>,
     /// The lattice version last uploaded (from the mesh's `FfdMeshState::placement`).
     pub(super) uploaded: Option<ShapeVersion>,
+    /// For a mesh with layers or a mask: the stack last uploaded (uploaded again only
+    /// when it differs).
+    pub(super) packed: Option<GpuStack>,
+    /// Uploads so far: what the picking image is compared with.
+    pub(super) serial: u64,
     /// The sizes of the two buffers as the renderer last made them: writes of the same
     /// sizes go into those buffers, others make new ones.
     pub(super) buffer_sizes: (usize, usize),
@@ -177,9 +184,9 @@ fn upload_lattices(
         &mut GpuTarget,
         Ref<GlobalTransform>,
         Option<&mut Aabb>,
+        Option<&mut StackState>,
     )>,
-    lattices: Query<(&FfdLatticeState, Ref<GlobalTransform>)>,
-    spaces: Spaces,
+    inputs: StackInputs,
     mut buffers: ResMut<Assets<ShaderStorageBuffer>>,
     mut materials: ResMut<Assets<FfdMaterial>>,
     mut uploads: ResMut<GpuUploads>,
@@ -190,7 +197,32 @@ fn upload_lattices(
     if !uploads.0.is_empty() {
         uploads.0.clear();
     }
-    for (entity, mut state, mut gpu, transform, aabb) in &mut targets {
+    for (entity, mut state, mut gpu, transform, aabb, stack) in &mut targets {
+        let (lattices, spaces) = (&inputs.lattices, &inputs.spaces);
+        if let Some(mut stack) = stack {
+            // Layers: every slot placed and packed; uploaded when the stack differs.
+            let Ok((layers, additive)) = stack.gpu_layers(
+                entity,
+                state.root,
+                transform.is_changed(),
+                &inputs,
+                &mut problems,
+            ) else {
+                continue;
+            };
+            let packed = GpuStack::new(&layers, additive);
+            let (lo, hi) = stack.gpu_bounds(state.rest.min, state.rest.max);
+            let gpu = &mut *gpu;
+            if gpu.packed.as_ref() != Some(&packed) {
+                upload(gpu, &packed, &mut buffers, &mut materials, &mut uploads);
+                gpu.packed = Some(packed);
+                set_bounds(&mut commands, entity, aabb, lo, hi);
+            } else if gpu.rebind {
+                gpu.rebind = false;
+                mark_changed(&mut materials, &gpu.material);
+            }
+            continue;
+        }
         let Ok((lattice_state, lattice_transform)) = lattices.get(state.lattice) else {
             continue;
         };
@@ -203,7 +235,7 @@ fn upload_lattices(
             &mut state.placement,
             shape,
             moved,
-            &spaces,
+            spaces,
             entity,
             state.lattice,
         ) {
@@ -218,7 +250,9 @@ fn upload_lattices(
                 continue;
             }
         }
-        if gpu.uploaded == Some(shape.version) {
+        // A sphere or box mask on the mesh or its root: compared as packed, as a stack.
+        let mask = gpu_mask(entity, &[entity, state.root], &inputs);
+        if mask.is_none() && gpu.packed.is_none() && gpu.uploaded == Some(shape.version) {
             if gpu.rebind {
                 gpu.rebind = false;
                 mark_changed(&mut materials, &gpu.material);
@@ -232,53 +266,93 @@ fn upload_lattices(
         placement.refresh(&shape.effective);
         let local = placement.lattice();
         let blend = placement.blend();
-        let packed = GpuStack::single(GpuLattice::with_blend(local, blend));
-        let control = bytemuck::cast_slice(&packed.control).to_vec();
-        let sizes = (packed.uniform.len(), control.len());
-        for (handle, bytes) in [
-            (&gpu.lattice_buffer, packed.uniform),
-            (&gpu.control_buffer, control),
-        ] {
-            // Always listed: also supersedes a write still waiting in the render world.
-            uploads.0.push((handle.id(), bytes.clone()));
-            let asset = if sizes == gpu.buffer_sizes {
-                // Same sizes: the renderer writes into its buffers (see `render`).
-                buffers.get_mut_untracked(handle)
-            } else {
-                buffers.get_mut(handle)
-            };
-            if let Some(b) = asset {
-                b.data = Some(bytes);
-            }
+        let packed = GpuStack::new(
+            &[GpuLayer {
+                lattice: GpuLattice::with_blend(local, blend),
+                strength: 1.0,
+                mask,
+            }],
+            false,
+        );
+        if mask.is_some() && gpu.packed.as_ref() == Some(&packed) {
+            gpu.uploaded = Some(shape.version);
+            continue;
         }
-        if let Some(m) = materials.get(&gpu.material)
-            && m.extension.terms != packed.terms
-            && let Some(m) = materials.get_mut(&gpu.material)
-        {
-            // Another pipeline, with arrays as long as this lattice needs.
-            m.extension.terms = packed.terms;
-        }
-        if sizes != gpu.buffer_sizes {
-            // New buffers: the material is prepared again (and once more in the next
-            // frame: see `rebind`).
-            gpu.buffer_sizes = sizes;
-            mark_changed(&mut materials, &gpu.material);
-            gpu.rebind = true;
-        }
+        upload(gpu, &packed, &mut buffers, &mut materials, &mut uploads);
         let (lo, hi) = local.deformed_bounds(state.rest.min, state.rest.max);
-        // X + b·(F(X) − X) = (1 − b)·X + b·F(X), with X in the rest box and F(X) in (lo, hi).
-        let (min, max) = (
+        // X + b·(F(X) − X) = (1 − b)·X + b·F(X), with X in the rest box and F(X) in (lo, hi);
+        // a mask's m ≤ 1 keeps a vertex between X and that.
+        let (mut min, mut max) = (
             state.rest.min * (1.0 - blend) + lo * blend,
             state.rest.max * (1.0 - blend) + hi * blend,
         );
-        let bounds = Aabb::from_min_max(min, max);
-        match aabb {
-            Some(mut aabb) => *aabb = bounds,
-            None => {
-                commands.entity(entity).try_insert(bounds);
-            }
+        if mask.is_some() {
+            (min, max) = (min.min(state.rest.min), max.max(state.rest.max));
         }
+        set_bounds(&mut commands, entity, aabb, min, max);
+        gpu.packed = mask.is_some().then_some(packed);
         gpu.uploaded = Some(shape.version);
+    }
+}
+
+/// Writes `packed` into the mesh's two buffers (into the renderer's own when the sizes
+/// did not change, see `render`), and the material's `terms`.
+fn upload(
+    gpu: &mut GpuTarget,
+    packed: &GpuStack,
+    buffers: &mut Assets<ShaderStorageBuffer>,
+    materials: &mut Assets<FfdMaterial>,
+    uploads: &mut GpuUploads,
+) {
+    let control = bytemuck::cast_slice(&packed.control).to_vec();
+    let sizes = (packed.uniform.len(), control.len());
+    for (handle, bytes) in [
+        (&gpu.lattice_buffer, packed.uniform.clone()),
+        (&gpu.control_buffer, control),
+    ] {
+        // Always listed: also supersedes a write still waiting in the render world.
+        uploads.0.push((handle.id(), bytes.clone()));
+        let asset = if sizes == gpu.buffer_sizes {
+            // Same sizes: the renderer writes into its buffers (see `render`).
+            buffers.get_mut_untracked(handle)
+        } else {
+            buffers.get_mut(handle)
+        };
+        if let Some(b) = asset {
+            b.data = Some(bytes);
+        }
+    }
+    if let Some(m) = materials.get(&gpu.material)
+        && m.extension.terms != packed.terms
+        && let Some(m) = materials.get_mut(&gpu.material)
+    {
+        // Another pipeline, with arrays as long as this lattice needs.
+        m.extension.terms = packed.terms;
+    }
+    if sizes != gpu.buffer_sizes {
+        // New buffers: the material is prepared again (and once more in the next
+        // frame: see `rebind`).
+        gpu.buffer_sizes = sizes;
+        mark_changed(materials, &gpu.material);
+        gpu.rebind = true;
+    }
+    gpu.serial += 1;
+}
+
+/// Sets (or adds) the mesh's `Aabb`.
+fn set_bounds(
+    commands: &mut Commands,
+    entity: Entity,
+    aabb: Option<Mut<Aabb>>,
+    min: Vec3,
+    max: Vec3,
+) {
+    let bounds = Aabb::from_min_max(min, max);
+    match aabb {
+        Some(mut aabb) => *aabb = bounds,
+        None => {
+            commands.entity(entity).try_insert(bounds);
+        }
     }
 }
 

@@ -20,7 +20,8 @@ use super::{FfdDeformOn, wanted};
 use crate::mesh_io::make_copy;
 use crate::problem::{FfdProblems, GpuRefusal, Problem, ProblemKind};
 use crate::protocol::{FfdMeshState, Shown};
-use crate::{FfdMask, FfdStack};
+use crate::stack::{MAX_GPU_LAYERS, on_gpu};
+use crate::{FfdLayerOf, FfdMask, FfdStack, FfdTarget};
 
 /// Meshes bound since the last switch (recorded by an observer, so that frames without
 /// news look at nothing).
@@ -48,12 +49,12 @@ pub(super) fn switch_devices(
     mut states: Query<(Entity, &mut FfdMeshState, Option<&mut GpuTarget>)>,
     changed: Query<Entity, Changed<FfdDeformOn>>,
     mut removed: RemovedComponents<FfdDeformOn>,
-    (masks, new_masks, mut removed_masks, stacks, new_stacks): (
-        Query<(), With<FfdMask>>,
+    (layered, new_masks, mut removed_masks, new_stacks, layer_of): (
+        Layered,
         Query<Entity, Changed<FfdMask>>,
         RemovedComponents<FfdMask>,
-        Query<(), With<FfdStack>>,
         Query<Entity, Changed<FfdStack>>,
+        Query<&FfdLayerOf>,
     ),
     new_materials: Query<
         Entity,
@@ -73,12 +74,18 @@ pub(super) fn switch_devices(
     mut clock: ResMut<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
+    // A layer's mask concerns the mesh the layer deforms.
+    let masks_of: Vec<Entity> = new_masks.iter().chain(removed_masks.read()).collect();
     let mut touched: Vec<Entity> = changed
         .iter()
         .chain(removed.read())
-        .chain(new_masks.iter())
+        .chain(masks_of.iter().copied())
+        .chain(
+            masks_of
+                .iter()
+                .filter_map(|e| layer_of.get(*e).ok().map(|l| l.0)),
+        )
         .chain(new_stacks.iter())
-        .chain(removed_masks.read())
         .chain(new_materials.iter())
         .chain(new_states.0.drain(..))
         .chain(waiting.drain(..))
@@ -96,14 +103,7 @@ pub(super) fn switch_devices(
         }
         let base = standard.get(entity).ok().map(|m| m.0.clone());
         let mut device = wanted(&modes, entity, state.root, state.lattice);
-        // The vertex shaders do not read masks or stacks yet: the CPU path deforms them.
-        let cpu_only = if stacks.contains(state.root) {
-            Some(GpuRefusal::Stacked)
-        } else if masks.contains(entity) || masks.contains(state.root) {
-            Some(GpuRefusal::Masked)
-        } else {
-            None
-        };
+        let cpu_only = layered.refusal(entity, state.root);
         if let (FfdDeformOn::Gpu, Some(why)) = (device, cpu_only) {
             device = FfdDeformOn::Cpu;
             problems.raise(entity, Problem::NotOnGpu(why));
@@ -129,6 +129,30 @@ pub(super) fn switch_devices(
             Err(Refused::Loading) => waiting.push(entity),
             Err(Refused::Because(why)) => problems.raise(entity, Problem::NotOnGpu(why)),
         }
+    }
+}
+
+/// What says whether a mesh's layers and masks fit the vertex shaders.
+#[derive(SystemParam)]
+pub(super) struct Layered<'w, 's> {
+    masks: Query<'w, 's, &'static FfdMask>,
+    stacks: Query<'w, 's, &'static FfdStack>,
+    targets: Query<'w, 's, (), With<FfdTarget>>,
+}
+
+impl Layered<'_, '_> {
+    /// Why mesh `entity` (bound through `root`) stays on the CPU, if it must: more
+    /// layers than the shaders take, or a painted mask (which they do not read).
+    fn refusal(&self, entity: Entity, root: Entity) -> Option<GpuRefusal> {
+        let layers = self.stacks.get(root).map_or(&[][..], |s| s.layers());
+        if usize::from(self.targets.contains(root)) + layers.len() > MAX_GPU_LAYERS {
+            return Some(GpuRefusal::TooManyLayers);
+        }
+        let painted = [entity, root]
+            .iter()
+            .chain(layers)
+            .any(|e| self.masks.get(*e).is_ok_and(|m| !on_gpu(m)));
+        painted.then_some(GpuRefusal::Masked)
     }
 }
 
@@ -194,6 +218,8 @@ fn hand_to_gpu(
                 lattice_buffer,
                 control_buffer,
                 uploaded: None,
+                packed: None,
+                serial: 0,
                 buffer_sizes: (0, 0),
                 rebind: false,
                 pick: PickMesh::default(),

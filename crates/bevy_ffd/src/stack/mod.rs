@@ -28,7 +28,11 @@ use crate::space::Placement;
 use crate::{FfdCompose, FfdLayer, FfdMask, FfdStack, FfdTarget};
 
 mod eval;
+#[cfg(feature = "gpu")]
+mod gpu;
 pub(crate) use eval::StackInputs;
+#[cfg(feature = "gpu")]
+pub(crate) use gpu::{MAX_GPU_LAYERS, gpu_mask, on_gpu};
 
 /// A mesh deformed by a stack of layers: what each layer last computed.
 #[derive(Component)]
