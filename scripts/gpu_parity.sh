@@ -43,7 +43,7 @@ trap 'rm -rf "$out"' EXIT
 status=0
 # Window 1280 × 720; the 3D view is right of the 330-pixel panel.
 view="950x720+330+0"
-for case in "twist bernstein" "paper bernstein" "bend bspline" "bulge nurbs"; do
+for case in "twist bernstein" "paper bernstein" "bend bspline" "bulge nurbs" "layers bernstein"; do
   set -- $case
   preset="$1" basis="$2"
   for path in cpu gpu; do

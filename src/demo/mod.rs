@@ -4,6 +4,7 @@
 
 pub mod cli;
 pub mod files;
+pub mod layers;
 pub mod obj;
 mod obj_topology;
 pub mod presets;
@@ -123,6 +124,7 @@ impl Plugin for DemoPlugin {
             })
             .add_message::<DemoCommand>()
             .add_message::<files::FileCommand>()
+            .add_message::<layers::AddTopLayer>()
             .init_resource::<surface::SurfacePointer>()
             .init_resource::<surface::SurfaceDrag>()
             .init_resource::<volume::VolumeReadout>()
@@ -143,6 +145,8 @@ impl Plugin for DemoPlugin {
                     play_presets,
                     record_history,
                     files::run_file_commands,
+                    layers::add_top_layer,
+                    layers::shape_top_layer,
                 )
                     .chain(),
             );
@@ -351,6 +355,7 @@ fn record_history(
 fn play_presets(
     time: Res<Time>,
     mut player: ResMut<PresetPlayer>,
+    mut layers: MessageWriter<layers::AddTopLayer>,
     mut lattices: Query<(&mut FfdLattice, &FfdLatticeState, &Children), With<DemoLattice>>,
     mut points: Query<(&FfdControlPoint, &mut Transform)>,
 ) {
@@ -373,6 +378,9 @@ fn play_presets(
         }
         if cps.iter().filter(|e| points.contains(*e)).count() != lattice.point_count() {
             return;
+        }
+        if preset == Preset::Layers {
+            layers.write(layers::AddTopLayer);
         }
         let from = lattice.points().to_vec();
         let to = preset.targets(lattice);

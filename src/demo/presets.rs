@@ -17,16 +17,20 @@ pub enum Preset {
     /// The paper's figure: l = 1, m = 2, n = 3, with the middle of the lattice pulled
     /// out sideways and its top pushed in.
     Paper,
+    /// Half the twist on the ball's lattice, and a second layer over its top: a lattice
+    /// masked by a sphere, stacked after the first, its top pulled up (`demo::layers`).
+    Layers,
 }
 
 impl Preset {
     /// All presets, in menu order.
-    pub const ALL: [Preset; 5] = [
+    pub const ALL: [Preset; 6] = [
         Self::Twist,
         Self::Taper,
         Self::Bend,
         Self::Bulge,
         Self::Paper,
+        Self::Layers,
     ];
 
     /// The lower-case name used on the command line.
@@ -37,6 +41,7 @@ impl Preset {
             Self::Bend => "bend",
             Self::Bulge => "bulge",
             Self::Paper => "paper",
+            Self::Layers => "layers",
         }
     }
 
@@ -65,6 +70,7 @@ impl Preset {
                 let rel = p - centre;
                 match self {
                     Self::Twist => Quat::from_axis_angle(up, 1.6 * (stu.y - 0.5)) * rel + centre,
+                    Self::Layers => Quat::from_axis_angle(up, 0.8 * (stu.y - 0.5)) * rel + centre,
                     Self::Taper => {
                         let along = up * rel.dot(up);
                         along + (rel - along) * (1.25 - 0.8 * stu.y) + centre

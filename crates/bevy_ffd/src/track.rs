@@ -81,7 +81,9 @@ pub(crate) fn track_targets(
     lattices: Query<(), With<FfdLattice>>,
     parents: Query<&ChildOf>,
     children: Query<&Children>,
-    unbound: Query<&Mesh3d, Without<FfdMeshState>>,
+    // Control points (and the markers games draw them with) are never deformed, even
+    // where a lattice sits inside a target's hierarchy.
+    unbound: Query<&Mesh3d, (Without<FfdMeshState>, Without<crate::FfdControlPoint>)>,
     mut bound: Query<(Entity, &mut FfdMeshState, Ref<Mesh3d>)>,
     meshes: Option<ResMut<Assets<Mesh>>>,
     mut events: MessageReader<AssetEvent<Mesh>>,

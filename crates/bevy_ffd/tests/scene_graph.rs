@@ -378,3 +378,38 @@ fn drawing_a_lattice_never_touches_its_meshes() {
     assert_eq!(app.world().resource::<ModifiedMeshes>().0, 0);
     assert_eq!(lattice_state(&app, lattice).version(), version);
 }
+
+/// A lattice inside its own target's hierarchy: the markers a game puts on its control
+/// points (a `Mesh3d` each) are never bound, though they sit below the target.
+#[test]
+fn control_point_markers_below_a_target_are_not_deformed() {
+    let mut app = headless_app();
+    let ball = add_mesh(&mut app, sphere());
+    let marker = add_mesh(&mut app, sphere());
+    let root = app.world_mut().spawn(Mesh3d(ball)).id();
+    let lattice = app
+        .world_mut()
+        .spawn((FfdLattice::new(UVec3::splat(2)), ChildOf(root)))
+        .id();
+    app.world_mut().entity_mut(root).insert(FfdTarget(lattice));
+    app.update();
+    let points: Vec<Entity> = app.world().get::<Children>(lattice).unwrap().to_vec();
+    assert_eq!(points.len(), 27);
+    for p in &points {
+        app.world_mut()
+            .entity_mut(*p)
+            .insert(Mesh3d(marker.clone()));
+    }
+    app.update();
+    app.update();
+    assert!(
+        app.world().get::<FfdMeshState>(root).is_some(),
+        "the target is bound"
+    );
+    for p in &points {
+        assert!(
+            app.world().get::<FfdMeshState>(*p).is_none(),
+            "a control point was bound"
+        );
+    }
+}
