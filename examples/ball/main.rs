@@ -27,6 +27,7 @@ use bevy_ffd_examples::demo::view::{FrameRequest, distance_to_show};
 use bevy_ffd_examples::demo::{
     DemoLattice, DemoModel, DemoPlugin, DemoState, PresetPlayer, Selected, cli, obj, shown_mesh,
 };
+mod layers_panel;
 mod panel;
 use panel::{Panel, PanelInputs, panel};
 

@@ -17,6 +17,8 @@ use bevy_ffd_examples::demo::{
     DemoCommand, DemoLattice, DemoModel, DemoState, History, PresetPlayer, Selected,
 };
 
+use crate::layers_panel::{LayerParams, layers_section};
+
 /// Panel state that other systems react to (they watch it for changes).
 #[derive(Resource)]
 pub struct Panel {
@@ -93,6 +95,7 @@ pub struct PanelParams<'w, 's> {
     /// Present for `--screenshot` runs: pictures for documentation show no frame rate.
     unattended: Option<Res<'w, Unattended>>,
     commands: Commands<'w, 's>,
+    layers: LayerParams<'w, 's>,
 }
 
 /// The panel on the left.
@@ -118,6 +121,8 @@ fn sections(ui: &mut egui::Ui, p: &mut PanelParams) {
     basis_section(ui, p);
     ui.separator();
     presets_section(ui, p);
+    ui.separator();
+    layers_section(ui, &mut p.layers);
     ui.separator();
     surface_section(ui, p);
     ui.separator();
