@@ -343,9 +343,10 @@ pub(crate) fn write_deformed(
     }))
 }
 
-/// Makes the copy carry the mask attributes ([`ATTRIBUTE_FFD_WEIGHT`], the vertex colour)
-/// exactly where the source does and no mask consumes them (a consumed one is neither
-/// uploaded nor tints the mesh). Only touches the copy when that changes.
+/// Drops from the copy the attribute a mask consumes ([`ATTRIBUTE_FFD_WEIGHT`] or the
+/// vertex colour: neither uploaded nor tinting the mesh), and puts back from the source
+/// one that no mask consumes (any more). Other attributes, and those a game adds to the
+/// copy itself, are left alone; the copy is only touched when one of these changes.
 pub(crate) fn sync_mask_attributes(
     meshes: &mut Assets<Mesh>,
     source: &Handle<Mesh>,
@@ -353,10 +354,7 @@ pub(crate) fn sync_mask_attributes(
     consumed: Option<MeshVertexAttribute>,
 ) -> Result<(), Problem> {
     for attribute in [ATTRIBUTE_FFD_WEIGHT, Mesh::ATTRIBUTE_COLOR] {
-        let in_source = meshes
-            .get(source)
-            .is_some_and(|m| m.try_contains_attribute(attribute.id).unwrap_or(false));
-        let wanted = in_source && consumed.is_none_or(|c| c.id != attribute.id);
+        let consuming = consumed.is_some_and(|c| c.id == attribute.id);
         let Some(has) = meshes
             .get(copy)
             .map(|m| m.try_contains_attribute(attribute.id))
@@ -364,28 +362,22 @@ pub(crate) fn sync_mask_attributes(
             return Ok(());
         };
         let has = has.map_err(|_| Problem::CopyUnwritable)?;
-        if has == wanted {
-            continue; // (`get_mut` alone would mark the copy modified)
-        }
-        // Copied back only when a mask stops consuming it.
-        let values = wanted
-            .then(|| {
-                meshes
-                    .get(source)?
-                    .try_attribute(attribute.id)
-                    .ok()
-                    .cloned()
-            })
-            .flatten();
-        let Some(mesh) = meshes.get_mut(copy) else {
-            return Ok(());
-        };
-        match values {
-            Some(values) => mesh
-                .try_insert_attribute(attribute, values)
-                .map_err(|_| Problem::CopyUnwritable)?,
-            None => {
-                mesh.try_remove_attribute(attribute.id)
+        if consuming && has {
+            meshes
+                .get_mut(copy)
+                .map(|m| m.try_remove_attribute(attribute.id))
+                .transpose()
+                .map_err(|_| Problem::CopyUnwritable)?;
+        } else if !consuming && !has {
+            // Copied back only when the source has it (a mask stopped consuming it).
+            let values = meshes
+                .get(source)
+                .and_then(|m| m.try_attribute(attribute.id).ok().cloned());
+            // (`get_mut` alone would mark the copy modified.)
+            if let Some(values) = values
+                && let Some(mesh) = meshes.get_mut(copy)
+            {
+                mesh.try_insert_attribute(attribute, values)
                     .map_err(|_| Problem::CopyUnwritable)?;
             }
         }

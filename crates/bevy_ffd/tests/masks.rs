@@ -260,3 +260,25 @@ fn a_bad_mask_is_reported_and_the_mesh_keeps_its_shape() {
     let want = predicted(&app, lattice, entity, &rest);
     assert!(max_distance(&got, &want) < 1e-5);
 }
+
+/// Colours a game writes into the deformed copy (as the demo's volume view does) stay
+/// through deformations: only an attribute a mask consumes is dropped.
+#[test]
+fn a_games_own_colours_on_the_copy_are_left_alone() {
+    let rest = points();
+    let (mut app, lattice, entity, _) = run(point_mesh(&rest), None);
+    let copy = mesh_handle(&app, entity);
+    let colors = vec![[1.0, 0.0, 0.0, 1.0]; rest.len()];
+    app.world_mut()
+        .resource_mut::<Assets<Mesh>>()
+        .get_mut(&copy)
+        .unwrap()
+        .insert_attribute(Mesh::ATTRIBUTE_COLOR, colors);
+    app.update();
+    let before = app.world().resource::<ModifiedMeshes>().0;
+    move_point(&mut app, lattice, UVec3::ONE, Vec3::new(0.0, 0.1, 0.0));
+    app.update();
+    // One rewrite, no removal and re-insertion of the colours.
+    assert_eq!(app.world().resource::<ModifiedMeshes>().0, before + 1);
+    assert!(deformed(&app, entity).contains_attribute(Mesh::ATTRIBUTE_COLOR));
+}
