@@ -1,14 +1,14 @@
 //! The panel's "Layers" section: the ball's lattices in evaluation order (its own, its
 //! `FfdTarget`, first), each layer's strength and on/off, moving a layer up, removing
-//! it, how they combine, dragging a layer's sphere mask with the gizmo, and adding the
-//! layer over the top of the ball (`demo::layers`).
+//! it, how they combine, showing a layer's sphere mask on the ball and dragging it with
+//! the gizmo, and adding the layer over the top of the ball (`demo::layers`).
 
 use bevy::ecs::system::SystemParam;
 use bevy::prelude::*;
 use bevy_egui::egui;
 use bevy_ffd::prelude::*;
 use bevy_ffd_examples::demo::DemoModel;
-use bevy_ffd_examples::demo::layers::{AddTopLayer, TopLattice};
+use bevy_ffd_examples::demo::layers::{AddTopLayer, MaskView, TopLattice};
 use transform_gizmo_bevy::GizmoTarget;
 
 /// What the section reads and writes.
@@ -36,6 +36,7 @@ pub struct LayerParams<'w, 's> {
         ),
     >,
     tops: Query<'w, 's, (), With<TopLattice>>,
+    view: ResMut<'w, MaskView>,
     add: MessageWriter<'w, AddTopLayer>,
     commands: Commands<'w, 's>,
 }
@@ -79,6 +80,13 @@ pub fn layers_section(ui: &mut egui::Ui, p: &mut LayerParams) {
             layer.strength = strength;
         }
         if masked {
+            let mut show = p.view.0 == Some(entity);
+            if ui
+                .checkbox(&mut show, "show its mask (orange: full)")
+                .changed()
+            {
+                p.view.0 = show.then_some(entity);
+            }
             let mut drag = dragged;
             if ui.checkbox(&mut drag, "drag its sphere mask").changed() {
                 let mut e = p.commands.entity(entity);

@@ -105,3 +105,54 @@ pub fn shape_top_layer(
         }
     }
 }
+
+/// The layer whose sphere or box mask the ball shows as vertex colours (the panel sets
+/// it): white where the layer does nothing, orange where it acts fully.
+#[derive(Resource, Default, PartialEq)]
+pub struct MaskView(pub Option<Entity>);
+
+/// Colours the ball by the shown layer's mask weight, m at each rest vertex (where the
+/// plugin evaluates it: `FfdMask::weight_at` in the layer entity's space); takes the
+/// colours away when nothing is shown.
+pub fn color_by_mask(
+    view: Res<MaskView>,
+    models: Query<(&FfdMeshState, &GlobalTransform), With<DemoModel>>,
+    layers: Query<(&FfdMask, &GlobalTransform)>,
+    mut meshes: ResMut<Assets<Mesh>>,
+    mut shown: Local<Option<(FfdMask, bevy::math::Affine3A, AssetId<Mesh>)>>,
+) {
+    let Ok((state, ball)) = models.single() else {
+        return;
+    };
+    let copy = state.deformed().id();
+    let Some((mask, layer)) = view.0.and_then(|e| layers.get(e).ok()) else {
+        if shown.take().is_some()
+            && let Some(mesh) = meshes.get_mut(copy)
+        {
+            mesh.remove_attribute(Mesh::ATTRIBUTE_COLOR);
+        }
+        return;
+    };
+    let to_mask = layer.affine().inverse() * ball.affine();
+    let key = (*mask, to_mask, copy);
+    let has = meshes
+        .get(copy)
+        .is_some_and(|m| m.contains_attribute(Mesh::ATTRIBUTE_COLOR));
+    if has && *shown == Some(key) {
+        return;
+    }
+    let white = Vec3::ONE;
+    let orange = Vec3::new(1.0, 0.45, 0.05);
+    let colors: Vec<[f32; 4]> = state
+        .rest_positions()
+        .iter()
+        .map(|x| {
+            let m = mask.weight_at(to_mask.transform_point3(*x)).unwrap_or(1.0);
+            white.lerp(orange, m).extend(1.0).to_array()
+        })
+        .collect();
+    if let Some(mesh) = meshes.get_mut(copy) {
+        mesh.insert_attribute(Mesh::ATTRIBUTE_COLOR, colors);
+        *shown = Some(key);
+    }
+}

@@ -125,13 +125,18 @@ impl Plugin for DemoPlugin {
             .add_message::<DemoCommand>()
             .add_message::<files::FileCommand>()
             .add_message::<layers::AddTopLayer>()
+            .init_resource::<layers::MaskView>()
             .init_resource::<surface::SurfacePointer>()
             .init_resource::<surface::SurfaceDrag>()
             .init_resource::<volume::VolumeReadout>()
             .add_observer(select_on_click)
             .add_systems(
                 PostUpdate,
-                (volume::color_by_volume, volume::measure_volume)
+                (
+                    volume::color_by_volume,
+                    volume::measure_volume,
+                    layers::color_by_mask,
+                )
                     .after(FfdSystems::Deform)
                     .before(bevy::asset::AssetEventSystems),
             )

@@ -64,6 +64,51 @@ impl FfdMask {
             invert: false,
         }
     }
+
+    /// The weight m a sphere or box mask gives at `q`, a point in its entity's local
+    /// space (inverted if it is); `None` for a painted mask (its weights are the mesh's).
+    /// What the plugin computes per vertex, for games that show or use it.
+    pub fn weight_at(&self, q: Vec3) -> Option<f32> {
+        let (w, _) = self.source.shape_weight(q)?;
+        Some(if self.invert { 1.0 - w } else { w })
+    }
+}
+
+impl FfdMaskSource {
+    /// A sphere's or box's weight at `q` (its entity's local space) and its gradient
+    /// there, before any invert: 1 inside, 1 − smoothstep of the distance beyond, over
+    /// `falloff` ([`ffd_core::falloff()`]). `None` for painted sources.
+    pub fn shape_weight(&self, q: Vec3) -> Option<(f32, Vec3)> {
+        match *self {
+            Self::Sphere {
+                center,
+                radius,
+                falloff,
+            } => {
+                let r = q - center;
+                let len = r.length();
+                let (w, dw) = ffd_core::falloff((len - radius).max(0.0), falloff);
+                let grad = if len > radius {
+                    r / len * dw
+                } else {
+                    Vec3::ZERO
+                };
+                Some((w, grad))
+            }
+            Self::Box {
+                half_extents,
+                falloff,
+            } => {
+                // The offset from the nearest point of the box.
+                let o = q.signum() * (q.abs() - half_extents).max(Vec3::ZERO);
+                let d = o.length();
+                let (w, dw) = ffd_core::falloff(d, falloff);
+                let grad = if d > 0.0 { o / d * dw } else { Vec3::ZERO };
+                Some((w, grad))
+            }
+            Self::Attribute | Self::VertexColor(_) => None,
+        }
+    }
 }
 
 /// Where a mask's weights come from.
@@ -302,23 +347,13 @@ pub(crate) fn evaluate(
             ))
         }
         FfdMaskSource::Sphere {
-            center,
-            radius,
-            falloff,
+            radius, falloff, ..
         } => {
             if !(radius >= 0.0 && falloff >= 0.0 && radius.is_finite() && falloff.is_finite()) {
                 return Err(MaskError::BadShape);
             }
             Ok(spatial(rest, mesh_to_mask, sign, flip, |q| {
-                let r = q - center;
-                let len = r.length();
-                let (w, dw) = ffd_core::falloff((len - radius).max(0.0), falloff);
-                let grad = if len > radius {
-                    r / len * dw
-                } else {
-                    Vec3::ZERO
-                };
-                (w, grad)
+                mask.source.shape_weight(q)
             }))
         }
         FfdMaskSource::Box {
@@ -330,12 +365,7 @@ pub(crate) fn evaluate(
                 return Err(MaskError::BadShape);
             }
             Ok(spatial(rest, mesh_to_mask, sign, flip, |q| {
-                // The offset from the nearest point of the box.
-                let o = q.signum() * (q.abs() - half_extents).max(Vec3::ZERO);
-                let d = o.length();
-                let (w, dw) = ffd_core::falloff(d, falloff);
-                let grad = if d > 0.0 { o / d * dw } else { Vec3::ZERO };
-                (w, grad)
+                mask.source.shape_weight(q)
             }))
         }
     }
@@ -348,13 +378,13 @@ fn spatial(
     mesh_to_mask: Affine3A,
     sign: f32,
     flip: impl Fn(f32) -> f32,
-    shape: impl Fn(Vec3) -> (f32, Vec3),
+    shape: impl Fn(Vec3) -> Option<(f32, Vec3)>,
 ) -> (Vec<f32>, Option<Vec<Vec3>>) {
     let at = Mat3::from(mesh_to_mask.matrix3).transpose();
     let (weights, gradients) = rest
         .iter()
         .map(|x| {
-            let (w, g) = shape(mesh_to_mask.transform_point3(*x));
+            let (w, g) = shape(mesh_to_mask.transform_point3(*x)).unwrap_or((1.0, Vec3::ZERO));
             (flip(w), at * g * sign)
         })
         .unzip();
