@@ -8,7 +8,8 @@
 //!   one point of every lattice moving;
 //! - a 1M-vertex mesh under two sequential layers beside the same mesh under one
 //!   lattice: a full update (two points move), one point of the last layer dragged, one
-//!   point of the first layer dragged (the second layer is bound anew to its new input).
+//!   point of the first layer dragged (the second layer is bound anew to its new input),
+//!   and one point of the first of two additive layers dragged.
 //!
 //! `cargo bench -p bevy_ffd`
 
@@ -127,12 +128,12 @@ fn many(c: &mut Criterion) {
 
 /// A 1M-vertex mesh with one lattice (`FfdTarget`) or two sequential layers; the two
 /// lattices' control points that move.
-fn layered(layers: usize) -> (App, [Entity; 2], [Entity; 2]) {
+fn layered(layers: usize, compose: FfdCompose) -> (App, [Entity; 2], [Entity; 2]) {
     let mut app = headless_app();
     let handle = add_mesh(&mut app, point_cloud(1_000_000));
     let first = app.world_mut().spawn(FfdLattice::new(UVec3::splat(3))).id();
     let second = app.world_mut().spawn(FfdLattice::new(UVec3::splat(3))).id();
-    let mesh = app.world_mut().spawn(Mesh3d(handle)).id();
+    let mesh = app.world_mut().spawn((Mesh3d(handle), compose)).id();
     if layers == 1 {
         app.world_mut().entity_mut(mesh).insert(FfdTarget(second));
     } else {
@@ -163,12 +164,12 @@ fn nudge(app: &mut App, points: &[Entity]) {
 fn layers(c: &mut Criterion) {
     let mut g = c.benchmark_group("frame/layers_1M");
     g.throughput(Throughput::Elements(1_000_000));
-    let (mut one, _, last) = layered(1);
+    let (mut one, _, last) = layered(1, FfdCompose::Sequential);
     g.bench_function("one_layer_full_update", |b| {
         b.iter(|| nudge(&mut one, &last))
     });
     drop(one);
-    let (mut two, first, last) = layered(2);
+    let (mut two, first, last) = layered(2, FfdCompose::Sequential);
     g.bench_function("two_layers_full_update_of_last", |b| {
         b.iter(|| nudge(&mut two, &last))
     });
@@ -177,6 +178,11 @@ fn layers(c: &mut Criterion) {
     });
     g.bench_function("two_layers_drag_first", |b| {
         b.iter(|| nudge(&mut two, &first[..1]))
+    });
+    drop(two);
+    let (mut added, first, _) = layered(2, FfdCompose::Additive);
+    g.bench_function("two_additive_layers_drag_first", |b| {
+        b.iter(|| nudge(&mut added, &first[..1]))
     });
     g.finish();
 }

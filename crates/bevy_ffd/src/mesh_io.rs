@@ -294,6 +294,17 @@ fn write_weighted(
     Ok(b.ratios.is_some().then_some(folded))
 }
 
+/// Writes positions alone (a drag's incremental step; normals wait for the re-sum).
+pub(crate) fn write_positions(positions: &[Vec3], mesh: &mut Mesh) -> Result<(), Problem> {
+    match buffers(mesh, positions.len()).positions {
+        Some(out) => {
+            out.copy_from_slice(bytemuck::cast_slice(positions));
+            Ok(())
+        }
+        None => Err(Problem::CopyUnwritable),
+    }
+}
+
 /// Writes every vertex from its deformed position and Jacobian (normals by the cofactor,
 /// tangents by J, det(J)), as a stack of layers computed them: [`Buffers::put`] for
 /// every vertex, one attribute at a time on all cores.

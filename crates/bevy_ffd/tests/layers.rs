@@ -345,3 +345,78 @@ fn a_bad_layer_is_reported_on_the_layer() {
         "the NaN layer adds nothing",
     );
 }
+
+/// Over the exact budget, dragging one point of the last layer of a sequential stack (or
+/// of any layer of an additive one) adds that point's influence to the positions, as for
+/// one lattice: the exact prediction, with normals re-summed in the first still frame.
+#[test]
+fn a_drag_over_the_budget_adds_one_points_influence() {
+    for compose in [FfdCompose::Sequential, FfdCompose::Additive] {
+        let mut app = headless_app();
+        app.world_mut()
+            .resource_mut::<bevy_ffd::FfdSettings>()
+            .exact_budget = std::time::Duration::ZERO;
+        let (squash, bulge) = lattices(&mut app);
+        let (mesh, source) = spawn_mesh(&mut app);
+        app.world_mut().entity_mut(mesh).insert(compose);
+        add_layer(&mut app, squash, mesh);
+        add_layer(&mut app, bulge, mesh);
+        app.update();
+        app.update();
+        bend(&mut app, squash, bulge);
+        // Two more full updates: the cost is measured (and over the zero budget).
+        for _ in 0..2 {
+            move_point(&mut app, squash, UVec3::ZERO, Vec3::splat(0.01));
+            move_point(&mut app, squash, UVec3::ONE, Vec3::splat(0.01));
+            app.update();
+        }
+        let rest = positions(&app, &source);
+        let normals_before = normals(&app, &mesh_handle(&app, mesh));
+        // The last layer (sequential), or the first (additive: any layer may be dragged).
+        let dragged = if compose == FfdCompose::Sequential {
+            bulge
+        } else {
+            squash
+        };
+        move_point(
+            &mut app,
+            dragged,
+            UVec3::new(1, 2, 1),
+            Vec3::new(0.1, 0.2, -0.1),
+        );
+        app.update();
+        let state = app.world().get::<bevy_ffd::FfdMeshState>(mesh).unwrap();
+        assert!(!state.is_exact(), "{compose:?}: positions only");
+        let want = |app: &App| -> Vec<Vec3> {
+            match compose {
+                FfdCompose::Sequential => chain(app, mesh, &[squash, bulge], &rest),
+                FfdCompose::Additive => rest
+                    .iter()
+                    .map(|x| layer(app, squash, mesh, *x).0 + layer(app, bulge, mesh, *x).0 - *x)
+                    .collect(),
+            }
+        };
+        check(
+            &positions(&app, &mesh_handle(&app, mesh)),
+            &want(&app),
+            2e-5,
+            "incremental",
+        );
+        assert_eq!(
+            normals(&app, &mesh_handle(&app, mesh)),
+            normals_before,
+            "normals lag"
+        );
+        // Still: re-summed exactly.
+        app.update();
+        let state = app.world().get::<bevy_ffd::FfdMeshState>(mesh).unwrap();
+        assert!(state.is_exact(), "{compose:?}: exact again");
+        check(
+            &positions(&app, &mesh_handle(&app, mesh)),
+            &want(&app),
+            2e-5,
+            "re-summed",
+        );
+        assert_ne!(normals(&app, &mesh_handle(&app, mesh)), normals_before);
+    }
+}

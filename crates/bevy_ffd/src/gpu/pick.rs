@@ -111,6 +111,7 @@ pub(crate) fn refresh_pick_meshes(
                     &state,
                     false,
                     true,
+                    false,
                     &inputs,
                     &mut meshes,
                     &handle,

@@ -8,9 +8,9 @@ use bevy::prelude::*;
 use ffd_core::DeformTargets;
 use rayon::prelude::*;
 
-use super::{LayerMask, Slot, StackState};
+use super::{LayerMask, Slot, StackState, Written, drag};
 use crate::mask::{self, MaskState};
-use crate::mesh_io::write_deformed;
+use crate::mesh_io::{write_deformed, write_positions};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape};
 use crate::space::{Placement, Spaces};
@@ -28,47 +28,85 @@ pub(crate) struct StackInputs<'w, 's> {
 impl StackState {
     /// Places every layer of mesh `entity` (`carried`: its `GlobalTransform` changed),
     /// evaluates the layers that changed (all with `force`) and writes the result into
-    /// `into` (positions, and normals, tangents and det(J) where it has them). Ok(false)
-    /// when nothing changed; Err when it cannot be evaluated now (said in `problems`, or
-    /// a lattice not laid out yet).
+    /// `into` (positions, and normals, tangents and det(J) where it has them). With
+    /// `over_budget`, a single point moved on the last layer of a sequential stack or on
+    /// any layer of an additive one only adds its influence to the positions (see
+    /// `drag.rs`). Err when it cannot be evaluated now (said in `problems`, or a lattice
+    /// not laid out yet).
     pub(crate) fn update(
         &mut self,
         entity: Entity,
         state: &FfdMeshState,
         carried: bool,
         force: bool,
+        over_budget: bool,
         inputs: &StackInputs,
         meshes: &mut Assets<Mesh>,
         into: &Handle<Mesh>,
         problems: &mut FfdProblems,
-    ) -> Result<bool, ()> {
+    ) -> Result<Written, ()> {
         let n = state.rest.positions.len();
         let StackState {
             compose,
             slots,
             sum,
+            scratch,
         } = self;
-        // 1. Which layers changed.
-        let mut dirty = vec![force; slots.len()];
+        // 1. Which layers changed: anew (placement, mask) or by their lattice alone.
+        let mut anew = vec![force; slots.len()];
+        let mut moved = vec![false; slots.len()];
         for (k, slot) in slots.iter_mut().enumerate() {
-            let (anew, shape) = place(slot, entity, carried, inputs, problems)?;
-            dirty[k] |= anew;
+            let (placed, shape) = place(slot, entity, carried, inputs, problems)?;
+            anew[k] |= placed || slot.positions.len() != n;
             if let Some(layer) = slot.layer {
                 match layer_mask(layer, entity, slot, inputs, state, meshes) {
-                    Ok(changed) => dirty[k] |= changed,
+                    Ok(changed) => anew[k] |= changed,
                     Err(e) => {
                         problems.raise(entity, Problem::BadMask(e));
                         return Err(());
                     }
                 }
             }
-            dirty[k] |= slot.done != Some(shape.version) || slot.positions.len() != n;
+            moved[k] = slot.done != Some(shape.version);
         }
+        let dirty: Vec<bool> = (0..slots.len())
+            .map(|k| anew[k] || moved[k] || slots[k].lagging)
+            .collect();
         let Some(first) = dirty.iter().position(|d| *d) else {
-            return Ok(false);
+            return Ok(Written::Nothing);
         };
-        // 2. The changed layers (sequentially, with every layer after the first of them).
         let sequential = *compose == FfdCompose::Sequential;
+        // One layer dragged by one point, with nothing downstream depending on it.
+        let only = dirty.iter().filter(|d| **d).count() == 1;
+        let last = first + 1 == slots.len();
+        if over_budget && only && moved[first] && !anew[first] && (last || !sequential) {
+            let (before, after) = slots.split_at_mut(first);
+            let input = match (sequential, before.last()) {
+                (true, Some(prev)) => &prev.positions[..],
+                _ => &state.rest.positions[..],
+            };
+            let slot = &mut after[0];
+            let (ls, _) = inputs.lattices.get(slot.lattice).map_err(|_| ())?;
+            let shape = ls.shape.as_ref().ok_or(())?;
+            let own_mask = slot
+                .layer
+                .is_none()
+                .then_some(state.mask.as_ref())
+                .flatten();
+            if drag::add_point(slot, shape, input, own_mask, scratch) {
+                let mesh = meshes.get_mut(into).ok_or(())?;
+                let positions = match compose {
+                    FfdCompose::Sequential => &slot.positions[..],
+                    FfdCompose::Additive => {
+                        additive_positions(&state.rest.positions, slots, &mut sum.0);
+                        &sum.0[..]
+                    }
+                };
+                write_positions(positions, mesh).map_err(|p| problems.raise(entity, p))?;
+                return Ok(Written::Positions);
+            }
+        }
+        // 2. The changed layers (sequentially, with every layer after the first of them).
         for k in first..slots.len() {
             if !(dirty[k] || sequential) {
                 continue;
@@ -104,6 +142,7 @@ impl StackState {
                 return Err(());
             }
             slot.done = Some(shape.version);
+            slot.lagging = false;
         }
         // 3. The mesh: the last output, or the sum of them.
         let Some(mesh) = meshes.get_mut(into) else {
@@ -116,18 +155,14 @@ impl StackState {
             }
             FfdCompose::Additive => {
                 let (p, j) = sum;
-                p.clone_from(&state.rest.positions);
+                additive_positions(&state.rest.positions, slots, p);
                 j.clear();
                 j.resize(n, Mat3::IDENTITY);
                 for slot in slots.iter() {
-                    p.par_iter_mut()
-                        .zip(j.par_iter_mut())
-                        .zip(slot.positions.par_iter().zip(&slot.jacobians))
+                    j.par_iter_mut()
+                        .zip(&slot.jacobians)
                         .with_min_len(4096)
-                        .for_each(|((p, j), (dp, dj))| {
-                            *p += *dp;
-                            *j += *dj;
-                        });
+                        .for_each(|(j, dj)| *j += *dj);
                 }
                 write_deformed(&state.rest, p, j, mesh)
             }
@@ -136,13 +171,25 @@ impl StackState {
             Ok(_) => {
                 problems.clear(entity, ProblemKind::DeformFailed);
                 problems.clear(entity, ProblemKind::BadPlacement);
-                Ok(true)
+                Ok(Written::Exact)
             }
             Err(problem) => {
                 problems.raise(entity, problem);
                 Err(())
             }
         }
+    }
+}
+
+/// X + Σ_k w_k·(F_k − X), the positions of an additive stack, into `out`.
+fn additive_positions(rest: &[Vec3], slots: &[Slot], out: &mut Vec<Vec3>) {
+    out.clear();
+    out.extend_from_slice(rest);
+    for slot in slots {
+        out.par_iter_mut()
+            .zip(&slot.positions)
+            .with_min_len(4096)
+            .for_each(|(p, dp)| *p += *dp);
     }
 }
 

@@ -19,14 +19,17 @@
 //! their new input (one `Binding::new` each, about the cost of one deformation) and
 //! evaluated; additively, only that layer is.
 
+use std::time::Instant;
+
 use bevy::math::Affine3A;
 use bevy::prelude::*;
 
 use crate::problem::{FfdProblems, Problem, ProblemKind};
-use crate::protocol::{FfdLatticeState, FfdMeshState, ShapeVersion, Shown};
+use crate::protocol::{FfdLatticeState, FfdMeshState, FullCost, ShapeVersion, Shown};
 use crate::space::Placement;
 use crate::{FfdCompose, FfdLayer, FfdMask, FfdStack, FfdTarget};
 
+mod drag;
 mod eval;
 #[cfg(feature = "gpu")]
 mod gpu;
@@ -41,6 +44,8 @@ pub(crate) struct StackState {
     slots: Vec<Slot>,
     /// Additive: the sum of the slots' outputs (kept, not allocated per frame).
     sum: (Vec<Vec3>, Vec<Mat3>),
+    /// One point's influence, for a drag (`drag.rs`).
+    scratch: Vec<Vec3>,
 }
 
 impl StackState {
@@ -64,6 +69,20 @@ struct Slot {
     /// Sequential: Y_k and dY_k/dX. Additive: w_k·(F_k − X) and its Jacobian term.
     positions: Vec<Vec3>,
     jacobians: Vec<Mat3>,
+    /// `positions` were moved by single points' influences since `jacobians` were
+    /// summed: re-summed in the first frame the lattice holds still.
+    lagging: bool,
+}
+
+/// What [`StackState::update`] wrote.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Written {
+    /// Nothing changed.
+    Nothing,
+    /// Positions, normals, tangents and det(J), exactly.
+    Exact,
+    /// Positions only, by one control point's influence (normals lag).
+    Positions,
 }
 
 /// A layer entity's mask: what it was evaluated for, m and ∇m.
@@ -165,12 +184,14 @@ pub(crate) fn sync_stacks(
                         done: None,
                         positions: Vec::new(),
                         jacobians: Vec::new(),
+                        lagging: false,
                     })
                     .collect();
                 commands.entity(entity).try_insert(StackState {
                     compose,
                     slots,
                     sum: Default::default(),
+                    scratch: Vec::new(),
                 });
             }
         }
@@ -196,6 +217,7 @@ pub(crate) fn deform_stacks(
     >,
     inputs: StackInputs,
     meshes: Option<ResMut<Assets<Mesh>>>,
+    settings: Res<crate::FfdSettings>,
     mut problems: ResMut<FfdProblems>,
 ) {
     let Some(mut meshes) = meshes else {
@@ -208,24 +230,35 @@ pub(crate) fn deform_stacks(
         let force = state.shown == Shown::Stale;
         let copy = state.copy.clone();
         let carried = transform.is_changed();
+        // As for one lattice: a mesh whose full update took longer than the budget adds
+        // a dragged point's influence instead (see `drag.rs`).
+        let over_budget = matches!(state.full_cost,
+            FullCost::Measured(c) if c > settings.exact_budget);
+        let t0 = Instant::now();
         let written = stack.update(
             entity,
             &state,
             carried,
             force,
+            over_budget,
             &inputs,
             &mut meshes,
             &copy,
             &mut problems,
         );
-        if written == Ok(true) {
-            let version = inputs
-                .lattices
-                .get(state.lattice)
-                .ok()
-                .and_then(|(l, _)| l.shape.as_ref().map(|s| s.version))
-                .unwrap_or_default();
-            state.shown = Shown::Exact(version);
+        let version = inputs
+            .lattices
+            .get(state.lattice)
+            .ok()
+            .and_then(|(l, _)| l.shape.as_ref().map(|s| s.version))
+            .unwrap_or_default();
+        match written {
+            Ok(Written::Exact) => {
+                state.full_cost = state.full_cost.after(t0.elapsed());
+                state.shown = Shown::Exact(version);
+            }
+            Ok(Written::Positions) => state.shown = Shown::Positions(version),
+            Ok(Written::Nothing) | Err(()) => {}
         }
     }
 }
