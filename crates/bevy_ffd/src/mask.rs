@@ -235,11 +235,17 @@ impl MaskState {
 pub(crate) fn update_masks(
     mut states: Query<(Entity, &mut FfdMeshState)>,
     masks: Query<&FfdMask>,
+    mut removed: RemovedComponents<FfdMask>,
     moved: Query<(), Changed<GlobalTransform>>,
     meshes: Res<Assets<Mesh>>,
     spaces: Spaces,
     mut problems: ResMut<FfdProblems>,
 ) {
+    // A world without masks (a crowd of plain lattices) looks at no mesh.
+    let removals = removed.read().count();
+    if masks.is_empty() && removals == 0 {
+        return;
+    }
     for (entity, mut state) in &mut states {
         let owner = [entity, state.root]
             .into_iter()

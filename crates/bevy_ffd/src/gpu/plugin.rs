@@ -197,6 +197,7 @@ fn upload_lattices(
     if !uploads.0.is_empty() {
         uploads.0.clear();
     }
+    let any_masks = !inputs.masks.is_empty();
     for (entity, mut state, mut gpu, transform, aabb, stack) in &mut targets {
         let (lattices, spaces) = (&inputs.lattices, &inputs.spaces);
         if let Some(mut stack) = stack {
@@ -251,7 +252,9 @@ fn upload_lattices(
             }
         }
         // A sphere or box mask on the mesh or its root: compared as packed, as a stack.
-        let mask = gpu_mask(entity, &[entity, state.root], &inputs);
+        let mask = any_masks
+            .then(|| gpu_mask(entity, &[entity, state.root], &inputs))
+            .flatten();
         if mask.is_none() && gpu.packed.is_none() && gpu.uploaded == Some(shape.version) {
             if gpu.rebind {
                 gpu.rebind = false;

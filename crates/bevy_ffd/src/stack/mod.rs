@@ -124,8 +124,13 @@ pub(crate) fn sync_stacks(
     roots: Query<(Option<&FfdTarget>, Option<&FfdStack>, Option<&FfdCompose>)>,
     layers: Query<&FfdLayer>,
     mut lattices: Query<&mut FfdLatticeState>,
+    (any_stack, any_state): (Query<(), With<FfdStack>>, Query<(), With<StackState>>),
     mut problems: ResMut<FfdProblems>,
 ) {
+    // Without layers anywhere (the common case) no mesh is looked at.
+    if any_stack.is_empty() && any_state.is_empty() {
+        return;
+    }
     for (entity, mut state, stack) in &mut states {
         let Ok((target, stack_of, compose)) = roots.get(state.root) else {
             continue;
