@@ -82,6 +82,38 @@ fn chain(app: &App, mesh: Entity, lattices: &[Entity], rest: &[Vec3]) -> Vec<Vec
         .collect()
 }
 
+/// A sphere under the squash and then the bulge lattice, laid out and bent: the app,
+/// the lattices, the mesh, its source, and the two layer entities.
+struct Stacked {
+    app: App,
+    squash: Entity,
+    bulge: Entity,
+    mesh: Entity,
+    source: Handle<Mesh>,
+    layers: [Entity; 2],
+}
+
+fn stacked() -> Stacked {
+    let mut app = headless_app();
+    let (squash, bulge) = lattices(&mut app);
+    let (mesh, source) = spawn_mesh(&mut app);
+    let layers = [
+        add_layer(&mut app, squash, mesh),
+        add_layer(&mut app, bulge, mesh),
+    ];
+    app.update();
+    app.update();
+    bend(&mut app, squash, bulge);
+    Stacked {
+        app,
+        squash,
+        bulge,
+        mesh,
+        source,
+        layers,
+    }
+}
+
 fn check(got: &[Vec3], want: &[Vec3], tol: f32, what: &str) {
     let d = max_distance(got, want);
     assert!(d < tol, "{what}: {d}");
@@ -89,14 +121,14 @@ fn check(got: &[Vec3], want: &[Vec3], tol: f32, what: &str) {
 
 #[test]
 fn sequential_layers_compose_in_order_and_reorder() {
-    let mut app = headless_app();
-    let (squash, bulge) = lattices(&mut app);
-    let (mesh, source) = spawn_mesh(&mut app);
-    let first = add_layer(&mut app, squash, mesh);
-    let second = add_layer(&mut app, bulge, mesh);
-    app.update();
-    app.update();
-    bend(&mut app, squash, bulge);
+    let Stacked {
+        mut app,
+        squash,
+        bulge,
+        mesh,
+        source,
+        layers: [first, second],
+    } = stacked();
     let rest = positions(&app, &source);
     let got = positions(&app, &mesh_handle(&app, mesh));
     let want = chain(&app, mesh, &[squash, bulge], &rest);
@@ -287,14 +319,14 @@ fn a_target_is_the_first_layer_and_the_handle_comes_back_when_all_go() {
 
 #[test]
 fn despawning_a_lattice_removes_its_layers() {
-    let mut app = headless_app();
-    let (squash, bulge) = lattices(&mut app);
-    let (mesh, source) = spawn_mesh(&mut app);
-    let a = add_layer(&mut app, squash, mesh);
-    let b = add_layer(&mut app, bulge, mesh);
-    app.update();
-    app.update();
-    bend(&mut app, squash, bulge);
+    let Stacked {
+        mut app,
+        squash,
+        bulge,
+        mesh,
+        source,
+        layers: [a, b],
+    } = stacked();
     app.world_mut().entity_mut(squash).despawn();
     app.update();
     app.update();

@@ -86,13 +86,7 @@ impl StackState {
                 _ => &state.rest.positions[..],
             };
             let slot = &mut after[0];
-            let (ls, _) = inputs.lattices.get(slot.lattice).map_err(|_| ())?;
-            let shape = ls.shape.as_ref().ok_or(())?;
-            let own_mask = slot
-                .layer
-                .is_none()
-                .then_some(state.mask.as_ref())
-                .flatten();
+            let (shape, own_mask) = shape_and_mask(slot, inputs, state)?;
             if drag::add_point(slot, shape, input, own_mask, scratch) {
                 let mesh = meshes.get_mut(into).ok_or(())?;
                 let positions = match compose {
@@ -123,13 +117,7 @@ impl StackState {
                     p.unbind();
                 }
             }
-            let (ls, _) = inputs.lattices.get(slot.lattice).map_err(|_| ())?;
-            let shape = ls.shape.as_ref().ok_or(())?;
-            let own_mask = slot
-                .layer
-                .is_none()
-                .then_some(state.mask.as_ref())
-                .flatten();
+            let (shape, own_mask) = shape_and_mask(slot, inputs, state)?;
             if let Err(e) = evaluate(
                 slot,
                 shape,
@@ -179,6 +167,24 @@ impl StackState {
             }
         }
     }
+}
+
+/// A slot's lattice shape, and the mask it reads from the mesh (an `FfdTarget`'s layer
+/// is masked by the mesh's own `FfdMask`; a layer entity's mask is the slot's).
+fn shape_and_mask<'a>(
+    slot: &Slot,
+    inputs: &'a StackInputs,
+    state: &'a FfdMeshState,
+) -> Result<(&'a LatticeShape, Option<&'a MaskState>), ()> {
+    let (ls, _) = inputs.lattices.get(slot.lattice).map_err(|_| ())?;
+    let shape = ls.shape.as_ref().ok_or(())?;
+    Ok((
+        shape,
+        slot.layer
+            .is_none()
+            .then_some(state.mask.as_ref())
+            .flatten(),
+    ))
 }
 
 /// X + Σ_k w_k·(F_k − X), the positions of an additive stack, into `out`.
