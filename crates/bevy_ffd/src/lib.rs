@@ -69,6 +69,11 @@
 //! features), for a game that leaves some out. Each schedules its systems against the
 //! public sets of [`schedule`].
 //!
+//! Several lattices on one mesh: layer entities with [`FfdLayer`] and [`FfdLayerOf`],
+//! in the mesh's [`FfdStack`] order, composed by [`FfdCompose`]; [`FfdMask`] weights a
+//! layer per vertex (a painted attribute, a vertex colour, a sphere or a box), and
+//! [`FfdOutside::Falloff`] fades a lattice out beyond its box.
+//!
 //! Also here: [`FfdDragSurface`] (grab the surface: direct manipulation),
 //! [`FfdKeepVolume`] and [`FfdVolumeRatio`] (volume preservation, det J for shaders),
 //! [`FfdPose`] (poses as values and `.pose.ron` assets), [`FfdSpring`]
