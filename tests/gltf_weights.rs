@@ -2,9 +2,9 @@
 //! vertex attribute `_FFD_WEIGHT`, loaded by Bevy's glTF loader with
 //! `GltfPlugin::add_custom_vertex_attribute("FFD_WEIGHT", ATTRIBUTE_FFD_WEIGHT)`.
 //!
-//! `assets/weighted_bar.glb` is written by `weighted_bar()` below (a binary glTF writer:
-//! JSON and BIN chunks), checked here to be exactly that file, and loaded by Bevy's own
-//! loader (the `gltf` crate's parser and validator): the registered name must be
+//! `assets/weighted_bar.glb` is written by `weighted_bar()` below with the `gltf` crate
+//! (the glTF JSON model and its GLB writer), checked here to be exactly that file, and
+//! loaded by Bevy's own loader (the same crate's parser and validator): the registered name must be
 //! `FFD_WEIGHT`, since the glTF crate strips the leading underscore, and a name with the
 //! underscore, or a format that does not match, leaves the mesh without weights (Bevy
 //! only warns), which the mask reports as `Problem::BadMask`.
@@ -41,47 +41,130 @@ fn bar() -> (Vec<[f32; 3]>, Vec<f32>, Vec<u16>) {
     (p, w, idx)
 }
 
-/// The bar as a binary glTF 2.0 file: POSITION, NORMAL and `_FFD_WEIGHT` (SCALAR float)
-/// and u16 indices in one buffer.
+/// The bar as a binary glTF 2.0 file, written with the `gltf` crate (its JSON model and
+/// its GLB writer): POSITION, NORMAL and `_FFD_WEIGHT` (SCALAR float), u16 indices, one
+/// buffer.
 fn weighted_bar() -> Vec<u8> {
+    use gltf::json::accessor::{ComponentType, GenericComponentType, Type};
+    use gltf::json::validation::Checked::Valid;
+    use gltf::json::validation::USize64;
+    use gltf::json::{self, Index};
     let (p, w, idx) = bar();
     let n = p.len();
     let mut bin: Vec<u8> = Vec::new();
-    p.iter().flatten().for_each(|v| bin.extend(v.to_le_bytes()));
-    (0..n).for_each(|_| {
-        [0.0f32, 0.0, 1.0]
-            .iter()
-            .for_each(|v| bin.extend(v.to_le_bytes()))
+    let mut views = Vec::new();
+    let mut push_view = |bin: &mut Vec<u8>, bytes: Vec<u8>| {
+        views.push((bin.len(), bytes.len()));
+        bin.extend(bytes);
+        while !bin.len().is_multiple_of(4) {
+            bin.push(0);
+        }
+    };
+    let f32s = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    push_view(&mut bin, f32s(p.as_flattened()));
+    push_view(&mut bin, f32s(&[0.0, 0.0, 1.0].repeat(n)));
+    push_view(&mut bin, f32s(&w));
+    push_view(&mut bin, idx.iter().flat_map(|i| i.to_le_bytes()).collect());
+    let mut root = json::Root::default();
+    root.asset.generator = Some("bevy_ffd tests/gltf_weights.rs".into());
+    let buffer = root.push(json::Buffer {
+        byte_length: USize64::from(bin.len()),
+        extensions: None,
+        extras: Default::default(),
+        name: None,
+        uri: None,
     });
-    w.iter().for_each(|v| bin.extend(v.to_le_bytes()));
-    idx.iter().for_each(|v| bin.extend(v.to_le_bytes()));
-    while !bin.len().is_multiple_of(4) {
-        bin.push(0);
-    }
-    let (pos_len, w_len, i_len) = (n * 12, n * 4, idx.len() * 2);
-    let json = format!(
-        r#"{{"asset":{{"version":"2.0","generator":"bevy_ffd tests/gltf_weights.rs"}},"scene":0,"scenes":[{{"nodes":[0]}}],"nodes":[{{"mesh":0,"name":"bar"}}],"meshes":[{{"name":"bar","primitives":[{{"attributes":{{"POSITION":0,"NORMAL":1,"_FFD_WEIGHT":2}},"indices":3}}]}}],"buffers":[{{"byteLength":{}}}],"bufferViews":[{{"buffer":0,"byteOffset":0,"byteLength":{pos_len}}},{{"buffer":0,"byteOffset":{pos_len},"byteLength":{pos_len}}},{{"buffer":0,"byteOffset":{},"byteLength":{w_len}}},{{"buffer":0,"byteOffset":{},"byteLength":{i_len}}}],"accessors":[{{"bufferView":0,"componentType":5126,"count":{n},"type":"VEC3","min":[-0.2,0.0,-0.02],"max":[0.2,2.0,0.02]}},{{"bufferView":1,"componentType":5126,"count":{n},"type":"VEC3"}},{{"bufferView":2,"componentType":5126,"count":{n},"type":"SCALAR"}},{{"bufferView":3,"componentType":5123,"count":{},"type":"SCALAR"}}]}}"#,
-        bin.len(),
-        2 * pos_len,
-        2 * pos_len + w_len,
-        idx.len()
+    let accessor = |root: &mut json::Root, view: usize, component, ty, count, bounds| {
+        let (offset, length) = views[view];
+        let view = root.push(json::buffer::View {
+            buffer,
+            byte_length: USize64::from(length),
+            byte_offset: Some(USize64::from(offset)),
+            byte_stride: None,
+            extensions: None,
+            extras: Default::default(),
+            name: None,
+            target: None,
+        });
+        let (min, max): (Option<json::Value>, Option<json::Value>) = match bounds {
+            Some((lo, hi)) => (Some(json::Value::from(lo)), Some(json::Value::from(hi))),
+            None => (None, None),
+        };
+        root.push(json::Accessor {
+            buffer_view: Some(view),
+            byte_offset: None,
+            count: USize64::from(count),
+            component_type: Valid(GenericComponentType(component)),
+            extensions: None,
+            extras: Default::default(),
+            type_: Valid(ty),
+            min,
+            max,
+            name: None,
+            normalized: false,
+            sparse: None,
+        })
+    };
+    let bounds = Some((vec![-0.2f32, 0.0, -0.02], vec![0.2f32, 2.0, 0.02]));
+    let positions = accessor(&mut root, 0, ComponentType::F32, Type::Vec3, n, bounds);
+    let normals = accessor(&mut root, 1, ComponentType::F32, Type::Vec3, n, None);
+    let weights = accessor(&mut root, 2, ComponentType::F32, Type::Scalar, n, None);
+    let indices = accessor(
+        &mut root,
+        3,
+        ComponentType::U16,
+        Type::Scalar,
+        idx.len(),
+        None,
     );
-    let mut json = json.into_bytes();
-    while !json.len().is_multiple_of(4) {
-        json.push(b' ');
-    }
-    let total = 12 + 8 + json.len() + 8 + bin.len();
-    let mut out = Vec::with_capacity(total);
-    out.extend(b"glTF");
-    out.extend(2u32.to_le_bytes());
-    out.extend((total as u32).to_le_bytes());
-    out.extend((json.len() as u32).to_le_bytes());
-    out.extend(b"JSON");
-    out.extend(json);
-    out.extend((bin.len() as u32).to_le_bytes());
-    out.extend(b"BIN\0");
-    out.extend(bin);
-    out
+    let primitive = json::mesh::Primitive {
+        attributes: [
+            (json::mesh::Semantic::Positions, positions),
+            (json::mesh::Semantic::Normals, normals),
+            // Serialised as "_FFD_WEIGHT": the glTF model keeps custom names without the
+            // leading underscore, as Bevy's loader looks them up.
+            (json::mesh::Semantic::Extras("FFD_WEIGHT".into()), weights),
+        ]
+        .into_iter()
+        .map(|(s, a)| (Valid(s), a))
+        .collect(),
+        extensions: None,
+        extras: Default::default(),
+        indices: Some(indices),
+        material: None,
+        mode: Valid(json::mesh::Mode::Triangles),
+        targets: None,
+    };
+    let mesh = root.push(json::Mesh {
+        extensions: None,
+        extras: Default::default(),
+        name: Some("bar".into()),
+        primitives: vec![primitive],
+        weights: None,
+    });
+    let node = root.push(json::Node {
+        mesh: Some(mesh),
+        name: Some("bar".into()),
+        ..Default::default()
+    });
+    let scene: Index<json::Scene> = root.push(json::Scene {
+        extensions: None,
+        extras: Default::default(),
+        name: None,
+        nodes: vec![node],
+    });
+    root.scene = Some(scene);
+    let json = json::serialize::to_vec(&root).expect("serialisable");
+    let glb = gltf::binary::Glb {
+        header: gltf::binary::Header {
+            magic: *b"glTF",
+            version: 2,
+            length: 0, // set by the writer
+        },
+        json: std::borrow::Cow::Owned(json),
+        bin: Some(std::borrow::Cow::Owned(bin)),
+    };
+    glb.to_vec().expect("a valid GLB")
 }
 
 #[test]
@@ -93,10 +176,14 @@ fn the_committed_file_is_what_the_writer_writes() {
     if std::env::var_os("FFD_WRITE_ASSETS").is_some() {
         std::fs::write(&path, &bytes).unwrap();
     }
-    assert_eq!(
-        std::fs::read(&path).unwrap(),
-        bytes,
-        "regenerate: FFD_WRITE_ASSETS=1"
+    let committed = std::fs::read(&path).unwrap();
+    let first = committed.iter().zip(&bytes).position(|(a, b)| a != b);
+    assert!(
+        committed == bytes,
+        "assets/{PATH} ({} bytes) is not what the writer writes ({} bytes; first difference at \
+         {first:?}): regenerate with FFD_WRITE_ASSETS=1",
+        committed.len(),
+        bytes.len()
     );
 }
 
