@@ -313,11 +313,15 @@ fn ffd_deform_stack(x: vec3<f32>) -> FfdPoint {
         if additive {
             input = x;
         }
-        let p = ffd_deform(layer.lattice, input);
         let s = layer.strength.x;
         let m = ffd_mask(layer.mask, x);
         let w = s * m.x;
         let g = m.yzw * s;
+        if w == 0.0 && all(g == vec3(0.0)) {
+            // Masked out here: the layer changes nothing, and costs only its mask.
+            continue;
+        }
+        let p = ffd_deform(layer.lattice, input);
         let d = p.position - input;
         let outer = mat3x3<f32>(d * g.x, d * g.y, d * g.z);
         let local = (p.jacobian - identity) * w;
