@@ -132,11 +132,13 @@ pub(crate) fn deform_meshes(
             state.writes_ratio = wants_ratio;
             state.shown = Shown::Stale;
         }
-        let up_to_date = state.shown == Shown::Exact(shape.version);
+        if state.shown == Shown::Exact(shape.version) {
+            continue;
+        }
         // A mask not evaluated (yet, or at all): the mesh keeps its shape.
         let mask_pending =
             state.mask.is_none() && (masked.contains(entity) || masked.contains(state.root));
-        if up_to_date || state.mask_failed.is_some() || mask_pending {
+        if state.mask_failed.is_some() || mask_pending {
             continue;
         }
         if meshes.get(&state.copy).is_none()

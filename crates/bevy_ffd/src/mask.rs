@@ -240,7 +240,9 @@ pub(crate) fn update_masks(
     meshes: Res<Assets<Mesh>>,
     spaces: Spaces,
     mut problems: ResMut<FfdProblems>,
+    mut clock: ResMut<crate::clock::Clock>,
 ) {
+    let _timed = clock.start();
     // A world without masks (a crowd of plain lattices) looks at no mesh.
     let removals = removed.read().count();
     if masks.is_empty() && removals == 0 {

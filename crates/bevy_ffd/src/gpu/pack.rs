@@ -52,16 +52,30 @@ impl GpuStack {
         16 + layers * LAYER_BYTES
     }
 
-    /// One lattice at full strength, unmasked: what a mesh with one `FfdTarget` uploads.
+    /// One lattice at full strength, unmasked: what a mesh with one `FfdTarget` uploads
+    /// (its control points moved in, not copied).
     pub fn single(lattice: GpuLattice) -> Self {
-        Self::new(
+        let GpuLattice {
+            uniform,
+            control,
+            terms,
+        } = lattice;
+        let mut out = Self::new(
             &[GpuLayer {
-                lattice,
+                lattice: GpuLattice {
+                    uniform,
+                    control: Vec::new(),
+                    terms,
+                },
                 strength: 1.0,
                 mask: None,
             }],
             false,
-        )
+        );
+        if !control.is_empty() {
+            out.control = control;
+        }
+        out
     }
 
     /// `layers` in evaluation order, composed one after the other or (`additive`) added.

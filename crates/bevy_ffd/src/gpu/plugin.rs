@@ -269,14 +269,18 @@ fn upload_lattices(
         placement.refresh(&shape.effective);
         let local = placement.lattice();
         let blend = placement.blend();
-        let packed = GpuStack::new(
-            &[GpuLayer {
-                lattice: GpuLattice::with_blend(local, blend),
-                strength: 1.0,
-                mask,
-            }],
-            false,
-        );
+        let lattice = GpuLattice::with_blend(local, blend);
+        let packed = match mask {
+            None => GpuStack::single(lattice),
+            Some(_) => GpuStack::new(
+                &[GpuLayer {
+                    lattice,
+                    strength: 1.0,
+                    mask,
+                }],
+                false,
+            ),
+        };
         if mask.is_some() && gpu.packed.as_ref() == Some(&packed) {
             gpu.uploaded = Some(shape.version);
             continue;

@@ -126,7 +126,9 @@ pub(crate) fn sync_stacks(
     mut lattices: Query<&mut FfdLatticeState>,
     (any_stack, any_state): (Query<(), With<FfdStack>>, Query<(), With<StackState>>),
     mut problems: ResMut<FfdProblems>,
+    mut clock: ResMut<crate::clock::Clock>,
 ) {
+    let _timed = clock.start();
     // Without layers anywhere (the common case) no mesh is looked at.
     if any_stack.is_empty() && any_state.is_empty() {
         return;
@@ -224,7 +226,9 @@ pub(crate) fn deform_stacks(
     meshes: Option<ResMut<Assets<Mesh>>>,
     settings: Res<crate::FfdSettings>,
     mut problems: ResMut<FfdProblems>,
+    mut clock: ResMut<crate::clock::Clock>,
 ) {
+    let _timed = clock.start();
     let Some(mut meshes) = meshes else {
         return;
     };
