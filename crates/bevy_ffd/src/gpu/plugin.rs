@@ -215,8 +215,8 @@ fn upload_lattices(
             let (lo, hi) = stack.gpu_bounds(state.rest.min, state.rest.max);
             let gpu = &mut *gpu;
             if gpu.packed.as_ref() != Some(&packed) {
-                upload(gpu, &packed, &mut buffers, &mut materials, &mut uploads);
-                gpu.packed = Some(packed);
+                gpu.packed = Some(packed.clone());
+                upload(gpu, packed, &mut buffers, &mut materials, &mut uploads);
                 set_bounds(&mut commands, entity, aabb, lo, hi);
             } else if gpu.rebind {
                 gpu.rebind = false;
@@ -285,7 +285,8 @@ fn upload_lattices(
             gpu.uploaded = Some(shape.version);
             continue;
         }
-        upload(gpu, &packed, &mut buffers, &mut materials, &mut uploads);
+        gpu.packed = mask.is_some().then(|| packed.clone());
+        upload(gpu, packed, &mut buffers, &mut materials, &mut uploads);
         let (lo, hi) = local.deformed_bounds(state.rest.min, state.rest.max);
         // X + b·(F(X) − X) = (1 − b)·X + b·F(X), with X in the rest box and F(X) in (lo, hi);
         // a mask's m ≤ 1 keeps a vertex between X and that.
@@ -297,7 +298,6 @@ fn upload_lattices(
             (min, max) = (min.min(state.rest.min), max.max(state.rest.max));
         }
         set_bounds(&mut commands, entity, aabb, min, max);
-        gpu.packed = mask.is_some().then_some(packed);
         gpu.uploaded = Some(shape.version);
     }
 }
@@ -306,15 +306,16 @@ fn upload_lattices(
 /// did not change, see `render`), and the material's `terms`.
 fn upload(
     gpu: &mut GpuTarget,
-    packed: &GpuStack,
+    packed: GpuStack,
     buffers: &mut Assets<ShaderStorageBuffer>,
     materials: &mut Assets<FfdMaterial>,
     uploads: &mut GpuUploads,
 ) {
     let control = bytemuck::cast_slice(&packed.control).to_vec();
     let sizes = (packed.uniform.len(), control.len());
+    let terms = packed.terms;
     for (handle, bytes) in [
-        (&gpu.lattice_buffer, packed.uniform.clone()),
+        (&gpu.lattice_buffer, packed.uniform),
         (&gpu.control_buffer, control),
     ] {
         // Always listed: also supersedes a write still waiting in the render world.
@@ -330,11 +331,11 @@ fn upload(
         }
     }
     if let Some(m) = materials.get(&gpu.material)
-        && m.extension.terms != packed.terms
+        && m.extension.terms != terms
         && let Some(m) = materials.get_mut(&gpu.material)
     {
         // Another pipeline, with arrays as long as this lattice needs.
-        m.extension.terms = packed.terms;
+        m.extension.terms = terms;
     }
     if sizes != gpu.buffer_sizes {
         // New buffers: the material is prepared again (and once more in the next
