@@ -255,7 +255,24 @@ fn evaluate(
     placement.refresh(&shape.effective);
     let share = slot.strength * placement.blend();
     let points = input.map_or(rest, |(p, _)| p);
-    let (binding, lattice) = placement.bound(points).map_err(Problem::Unbindable)?;
+    let (weights, gradients) = match (&slot.mask, own_mask) {
+        (Some(m), _) => (Some(&m.weights), m.gradients.as_ref()),
+        (None, Some(m)) => (Some(&m.weights), m.gradients.as_ref()),
+        _ => (None, None),
+    };
+    // Vertices the layer leaves alone (m = 0, ∇m = 0) are not evaluated: where they are
+    // most of the mesh, only the others are bound (a change of that set binds anew).
+    let idle = |i: usize| {
+        weights.is_some_and(|m| m[i] == 0.0) && gradients.is_none_or(|g| g[i] == Vec3::ZERO)
+    };
+    let active: Option<Vec<u32>> = weights.and_then(|_| {
+        let a: Vec<u32> = (0..n).filter(|i| !idle(*i)).map(|i| i as u32).collect();
+        (a.len() * 2 < n).then_some(a)
+    });
+    if slot.bound_subset != active {
+        placement.unbind();
+        slot.bound_subset = active.clone();
+    }
     // The slot's own buffers, reused from frame to frame.
     let (mut f, mut jac) = (
         std::mem::take(&mut slot.positions),
@@ -263,16 +280,32 @@ fn evaluate(
     );
     f.resize(n, Vec3::ZERO);
     jac.resize(n, Mat3::ZERO);
-    let mut targets = DeformTargets::positions(&mut f);
-    targets.jacobians = Some(&mut jac);
-    binding
-        .deform(lattice, targets)
-        .map_err(Problem::DeformFailed)?;
-    let (weights, gradients) = match (&slot.mask, own_mask) {
-        (Some(m), _) => (Some(&m.weights), m.gradients.as_ref()),
-        (None, Some(m)) => (Some(&m.weights), m.gradients.as_ref()),
-        _ => (None, None),
-    };
+    match &active {
+        None => {
+            let (binding, lattice) = placement.bound(points).map_err(Problem::Unbindable)?;
+            let mut targets = DeformTargets::positions(&mut f);
+            targets.jacobians = Some(&mut jac);
+            binding
+                .deform(lattice, targets)
+                .map_err(Problem::DeformFailed)?;
+        }
+        Some(a) => {
+            let some: Vec<Vec3> = a.iter().map(|i| points[*i as usize]).collect();
+            let (binding, lattice) = placement.bound(&some).map_err(Problem::Unbindable)?;
+            let (mut fs, mut js) = (vec![Vec3::ZERO; a.len()], vec![Mat3::ZERO; a.len()]);
+            let mut targets = DeformTargets::positions(&mut fs);
+            targets.jacobians = Some(&mut js);
+            binding
+                .deform(lattice, targets)
+                .map_err(Problem::DeformFailed)?;
+            // The others as if unmoved: d = 0 and J = I make them pass through below.
+            f.copy_from_slice(points);
+            jac.fill(Mat3::IDENTITY);
+            for (k, i) in a.iter().enumerate() {
+                (f[*i as usize], jac[*i as usize]) = (fs[k], js[k]);
+            }
+        }
+    }
     // Per vertex, on all cores.
     f.par_iter_mut()
         .zip(jac.par_iter_mut())

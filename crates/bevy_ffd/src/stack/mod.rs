@@ -72,6 +72,8 @@ struct Slot {
     /// `positions` were moved by single points' influences since `jacobians` were
     /// summed: re-summed in the first frame the lattice holds still.
     lagging: bool,
+    /// The vertices the binding holds, when a mask leaves most of the mesh alone.
+    bound_subset: Option<Vec<u32>>,
 }
 
 /// What [`StackState::update`] wrote.
@@ -192,6 +194,7 @@ pub(crate) fn sync_stacks(
                         positions: Vec::new(),
                         jacobians: Vec::new(),
                         lagging: false,
+                        bound_subset: None,
                     })
                     .collect();
                 commands.entity(entity).try_insert(StackState {
