@@ -1,16 +1,20 @@
-//! `FfdSystems::Deform`: rewriting the deformed copies.
+//! `FfdSystems::Deform`: rewriting the deformed copies of meshes with one lattice (those
+//! with layers are `stack/`'s).
 //!
 //! Reads: each lattice's `LatticeShape`, the mesh's place in its lattice (only when a
-//! `GlobalTransform` of the two changed), [`FfdSettings`].
-//! Writes: the copies in `Assets<Mesh>` (only those whose version is behind),
-//! `FfdMeshState::{placement, shown, full_cost}`, [`FfdStats`].
+//! `GlobalTransform` of the two changed), its evaluated mask (`FfdMeshState::mask`, from
+//! `mask.rs`), [`FfdSettings`].
+//! Writes: the copies in `Assets<Mesh>` (only those whose version is behind; a mask's
+//! consumed attribute dropped from them), `FfdMeshState::{placement, shown, full_cost}`,
+//! [`FfdStats`].
 //!
 //! A mesh is placed and bound anew when its lattice was laid out anew or the map from
 //! mesh space to lattice space changed (the lattice moved through the mesh); it is rewritten when the
 //! version it shows is older than its lattice's. Normals are exact every frame while the
 //! frame's full updates fit [`FfdSettings::exact_budget`]; beyond it, a mesh whose lattice
 //! moved one control point gets that point's influence added to its positions, and is
-//! re-summed exactly in the first frame the lattice holds still.
+//! re-summed exactly in the first frame the lattice holds still (a masked mesh is always
+//! re-summed).
 
 use std::time::{Duration, Instant};
 
