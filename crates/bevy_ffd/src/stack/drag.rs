@@ -8,7 +8,7 @@
 use bevy::prelude::*;
 use rayon::prelude::*;
 
-use super::Slot;
+use super::{Slot, weights_of};
 use crate::mask::MaskState;
 use crate::protocol::{LatticeShape, ShapeChange};
 
@@ -46,12 +46,8 @@ pub(super) fn add_point(
     {
         return false;
     }
-    let weights = match (&slot.mask, own_mask) {
-        (Some(m), _) => Some(&m.weights),
-        (None, Some(m)) => Some(&m.weights),
-        _ => None,
-    };
     let s = slot.strength;
+    let (weights, _) = weights_of(&slot.mask, own_mask);
     slot.positions
         .par_iter_mut()
         .zip(scratch.par_iter())

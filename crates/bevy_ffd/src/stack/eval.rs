@@ -8,7 +8,7 @@ use bevy::prelude::*;
 use ffd_core::DeformTargets;
 use rayon::prelude::*;
 
-use super::{LayerMask, Slot, StackState, Written, drag};
+use super::{LayerMask, Slot, StackState, Written, drag, weights_of};
 use crate::mask::{self, MaskState};
 use crate::mesh_io::{write_deformed, write_positions};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
@@ -255,11 +255,7 @@ fn evaluate(
     placement.refresh(&shape.effective);
     let share = slot.strength * placement.blend();
     let points = input.map_or(rest, |(p, _)| p);
-    let (weights, gradients) = match (&slot.mask, own_mask) {
-        (Some(m), _) => (Some(&m.weights), m.gradients.as_ref()),
-        (None, Some(m)) => (Some(&m.weights), m.gradients.as_ref()),
-        _ => (None, None),
-    };
+    let (weights, gradients) = weights_of(&slot.mask, own_mask);
     // Vertices the layer leaves alone (m = 0, ∇m = 0) are not evaluated: where they are
     // most of the mesh, only the others are bound (a change of that set binds anew).
     let idle = |i: usize| {

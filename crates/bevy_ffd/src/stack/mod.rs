@@ -24,6 +24,7 @@ use std::time::Instant;
 use bevy::math::Affine3A;
 use bevy::prelude::*;
 
+use crate::mask::MaskState;
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, FullCost, ShapeVersion, Shown};
 use crate::space::Placement;
@@ -85,6 +86,20 @@ pub(crate) enum Written {
     Exact,
     /// Positions only, by one control point's influence (normals lag).
     Positions,
+}
+
+/// A layer's m and ∇m per vertex: its layer entity's mask (`mask`, the slot's), or for
+/// the `FfdTarget`'s layer the mesh's own (`own`); none without a mask. (Of the field, not
+/// the slot, so the slot's buffers stay writable.)
+fn weights_of<'a>(
+    mask: &'a Option<LayerMask>,
+    own: Option<&'a MaskState>,
+) -> (Option<&'a [f32]>, Option<&'a [Vec3]>) {
+    match (mask, own) {
+        (Some(m), _) => (Some(&m.weights), m.gradients.as_deref()),
+        (None, Some(m)) => (Some(&m.weights), m.gradients.as_deref()),
+        _ => (None, None),
+    }
 }
 
 /// A layer entity's mask: what it was evaluated for, m and ∇m.
