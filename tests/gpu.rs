@@ -82,6 +82,19 @@ fn shader_inputs(app: &App, mesh: Entity) -> (FfdMaterial, Vec<u8>, Vec<u8>) {
     (material, lattice, control)
 }
 
+/// The largest distances of the compute entry point's positions and normals (see
+/// `compute::run`) from `want` and `want_n`.
+fn worst_against(gpu: &[[f32; 4]], want: &[Vec3], want_n: &[Vec3]) -> (f32, f32) {
+    let (mut worst, mut worst_n) = (0.0f32, 0.0f32);
+    for i in 0..want.len() {
+        let got = Vec3::new(gpu[3 * i][0], gpu[3 * i][1], gpu[3 * i][2]);
+        let got_n = Vec3::new(gpu[3 * i + 1][0], gpu[3 * i + 1][1], gpu[3 * i + 1][2]);
+        worst = worst.max(got.distance(want[i]));
+        worst_n = worst_n.max(got_n.distance(want_n[i]));
+    }
+    (worst, worst_n)
+}
+
 /// A transform with rotation and non-uniform scale, so mesh space ≠ lattice space.
 fn skewed() -> Transform {
     Transform::from_xyz(0.2, 0.1, -0.3)
@@ -200,13 +213,7 @@ fn shader_on_the_plugins_buffers(weighted_half: bool) {
         compute::skipped("gpu::the_shader_on_the_plugins_buffers_gives_the_cpu_paths_mesh");
         return;
     };
-    let (mut worst, mut worst_n) = (0.0f32, 0.0f32);
-    for i in 0..rest.len() {
-        let got = Vec3::new(gpu[3 * i][0], gpu[3 * i][1], gpu[3 * i][2]);
-        let got_n = Vec3::new(gpu[3 * i + 1][0], gpu[3 * i + 1][1], gpu[3 * i + 1][2]);
-        worst = worst.max(got.distance(want[i]));
-        worst_n = worst_n.max(got_n.distance(want_n[i]));
-    }
+    let (worst, worst_n) = worst_against(&gpu, &want, &want_n);
     println!(
         "shader on the plugin's buffers vs ffd_core: position {worst:.1e}, normal {worst_n:.1e}"
     );
@@ -684,13 +691,7 @@ fn stack_on_the_gpu(compose: FfdCompose) {
     };
     // The entry point transforms one normal, the one the source's normals were all set
     // to: the copy's normals are the CPU's cofactor of the chain's Jacobian applied to it.
-    let (mut worst, mut worst_n) = (0.0f32, 0.0f32);
-    for i in 0..rest.len() {
-        let got = Vec3::new(gpu[3 * i][0], gpu[3 * i][1], gpu[3 * i][2]);
-        let got_n = Vec3::new(gpu[3 * i + 1][0], gpu[3 * i + 1][1], gpu[3 * i + 1][2]);
-        worst = worst.max(got.distance(cpu[i]));
-        worst_n = worst_n.max(got_n.distance(cpu_n[i]));
-    }
+    let (worst, worst_n) = worst_against(&gpu, &cpu, &cpu_n);
     println!(
         "stack ({compose:?}) on the GPU vs the CPU path: position {worst:.1e}, normal {worst_n:.1e}"
     );

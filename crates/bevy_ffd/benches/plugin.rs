@@ -112,16 +112,7 @@ fn many(c: &mut Criterion) {
     let mut g = c.benchmark_group("frame/1000_lattices");
     g.bench_function("idle", |b| b.iter(|| app.update()));
     g.bench_function("one_point_each_moves", |b| {
-        b.iter(|| {
-            for &p in &points {
-                app.world_mut()
-                    .get_mut::<Transform>(p)
-                    .unwrap()
-                    .translation
-                    .y += 1e-4;
-            }
-            app.update();
-        })
+        b.iter(|| nudge(&mut app, &points))
     });
     g.finish();
 }
@@ -150,6 +141,7 @@ fn layered(layers: usize, compose: FfdCompose) -> (App, [Entity; 2], [Entity; 2]
     (app, firsts, seconds)
 }
 
+/// Moves `points` a little (in their lattices' space) and runs a frame.
 fn nudge(app: &mut App, points: &[Entity]) {
     for &p in points {
         app.world_mut()
