@@ -1,9 +1,11 @@
-//! The univariate bases along one lattice axis: Bernstein polynomials (the paper's eq. 3)
-//! and clamped uniform B-splines.
+//! The univariate bases along one lattice axis: Bernstein polynomials (the paper's eq. 3),
+//! clamped uniform B-splines, and Blender's lattice interpolations.
 //!
 //! These scalar functions are the readable reference (the recurrences themselves live in
 //! `recurrence.rs`, shared with the f64 refitting); the batch kernel in `kernel/`
 //! evaluates the same recurrences for sixteen points at a time.
+
+use crate::blender::interp::axis as blender_axis;
 
 /// The most divisions (l, m or n) one axis may have. Blender caps its lattice at 64
 /// points per axis; 64 divisions (65 points) is a degree-64 polynomial, still accurate
@@ -32,6 +34,13 @@ pub enum AxisBasis {
         /// Polynomial degree, 1..=[`MAX_BSPLINE_DEGREE`] and at most the axis' divisions.
         degree: u32,
     },
+    /// Blender's lattice along this axis (see [`crate::blender`]): `divisions + 1` points
+    /// on a regular grid, each cell a blend of the points around it with the indices
+    /// clamped at the ends, applied as displacements from the rest grid. The frame spans
+    /// one cell beyond the first and last point on each side (rest point i sits at
+    /// (i + 1)/(divisions + 2)), where Blender's weights stop changing. The only basis that
+    /// allows 0 divisions (one point: weight 1 everywhere).
+    Blender(crate::blender::Interpolation),
 }
 
 impl AxisBasis {
@@ -44,6 +53,7 @@ impl AxisBasis {
         match self {
             Self::Bernstein => divisions,
             Self::BSpline { degree } => degree,
+            Self::Blender(kind) => kind.degree(),
         }
     }
 
@@ -52,9 +62,42 @@ impl AxisBasis {
     /// rather than underflowing.
     #[inline]
     pub fn span_count(self, divisions: u32) -> u32 {
+        if let Self::Blender(_) = self {
+            return blender_axis::spans(divisions + 1);
+        }
         (divisions + 1)
             .saturating_sub(self.degree(divisions))
             .max(1)
+    }
+
+    /// Entries along the axis in the control net the kernel evaluates: the
+    /// `divisions + 1` control points, except on a Blender axis, whose row is laid out
+    /// with its end points repeated as Blender's clamped indices read them (span c reads
+    /// entries c ..= c + degree).
+    #[inline]
+    pub(crate) fn net_count(self, divisions: u32) -> u32 {
+        match self {
+            Self::Blender(kind) => blender_axis::net_count(kind, divisions + 1),
+            _ => divisions + 1,
+        }
+    }
+
+    /// The control point behind entry `v` of the kernel's net ([`AxisBasis::net_count`]).
+    #[inline]
+    pub(crate) fn point_of_entry(self, divisions: u32, v: u32) -> u32 {
+        match self {
+            Self::Blender(kind) => blender_axis::point_of(kind, divisions + 1, v),
+            _ => v,
+        }
+    }
+
+    /// The entries of the kernel's net behind control point `i`, consecutive.
+    #[inline]
+    pub(crate) fn entries_of_point(self, divisions: u32, i: u32) -> std::ops::RangeInclusive<u32> {
+        match self {
+            Self::Blender(kind) => blender_axis::entries_of(kind, divisions + 1, i),
+            _ => i..=i,
+        }
     }
 
     /// Checks the degree against the divisions.
@@ -64,7 +107,7 @@ impl AxisBasis {
     /// 0, above [`MAX_BSPLINE_DEGREE`](crate::MAX_BSPLINE_DEGREE) or above `divisions`.
     pub fn validate(self, axis: usize, divisions: u32) -> Result<(), crate::FfdError> {
         match self {
-            Self::Bernstein => Ok(()),
+            Self::Bernstein | Self::Blender(_) => Ok(()),
             Self::BSpline { degree } => {
                 if degree == 0 || degree > MAX_BSPLINE_DEGREE || degree > divisions {
                     Err(crate::FfdError::InvalidDegree {
@@ -94,6 +137,8 @@ impl AxisBasis {
     pub fn rest_parameter(self, divisions: u32, i: u32) -> f32 {
         match self {
             Self::Bernstein => i as f32 / divisions as f32,
+            // One cell of margin on each side: the grid coordinate u = s·(l + 2) − 1.
+            Self::Blender(_) => (i + 1) as f32 / (divisions + 2) as f32,
             Self::BSpline { degree } => {
                 let sum: f32 = (1..=degree).map(|r| self.knot(divisions, i + r)).sum();
                 sum / degree as f32
@@ -128,12 +173,44 @@ impl AxisBasis {
         match self {
             Self::Bernstein => bernstein_all(divisions, s, &mut v, Some(&mut d)),
             Self::BSpline { .. } => bspline_nonzero(self, divisions, s, &mut v, Some(&mut d)),
+            Self::Blender(kind) => {
+                return blender_evaluate(kind, divisions, s, values, derivs);
+            }
         }
         values[first..first + p + 1].copy_from_slice(&v[..p + 1]);
         if let Some(derivs) = derivs {
             let derivs = &mut derivs[..count];
             derivs.fill(0.0);
             derivs[first..first + p + 1].copy_from_slice(&d[..p + 1]);
+        }
+    }
+}
+
+/// [`AxisBasis::evaluate`] on a Blender axis: the cell's weights, each added to the
+/// point its clamped index names (`values` already zeroed).
+fn blender_evaluate(
+    kind: crate::blender::Interpolation,
+    divisions: u32,
+    s: f32,
+    values: &mut [f32],
+    derivs: Option<&mut [f32]>,
+) {
+    let spans = blender_axis::spans(divisions + 1);
+    let c = AxisBasis::Blender(kind).cell(divisions, s);
+    let t = s as f64 * spans as f64 - c as f64;
+    let (w, dw) = kind.cell_weights(t);
+    let p = kind.degree() as usize;
+    let mut derivs = derivs.map(|d| {
+        let d = &mut d[..divisions as usize + 1];
+        d.fill(0.0);
+        d
+    });
+    for r in 0..=p {
+        // Span c reads virtual entries c + r.
+        let i = blender_axis::point_of(kind, divisions + 1, c + r as u32) as usize;
+        values[i] += w[r] as f32;
+        if let Some(d) = derivs.as_deref_mut() {
+            d[i] += (dw[r] * spans as f64) as f32;
         }
     }
 }

@@ -9,7 +9,8 @@ impl Lattice {
     /// A box that contains the deformed image of every point of the rest box
     /// `rest_min..rest_max`, in O(control points).
     ///
-    /// Why it holds: the basis functions are non-negative and sum to 1. A non-rational
+    /// Why it holds: the basis functions are non-negative and sum to 1 (Blender's
+    /// Cardinal and Catmull-Rom rows, which dip below 0, widen the box by their Σ|w|). A non-rational
     /// lattice moves a point by Σ B·(P − P_rest), an average of the control points'
     /// displacements, so every point moves by at most their per-axis range (outside the
     /// box too: `FollowBoundary` moves it like its boundary point, `Unaffected` not at all).
@@ -34,6 +35,21 @@ impl Lattice {
                     .zip(self.rest_points())
                     .map(|(p, r)| *p - *r),
             );
+            // Blender's cardinal rows have negative weights (Σ|w| = L ≥ 1 per axis, the
+            // product over the axes): Σ w·D then lies within the range widened by
+            // (L − 1)/2 of its width on each side, since Σw⁺ = (L + 1)/2, Σw⁻ = (L − 1)/2.
+            let spill: f32 = self
+                .bases()
+                .iter()
+                .map(|b| match b {
+                    crate::AxisBasis::Blender(kind) => kind.max_abs_sum() as f32,
+                    _ => 1.0,
+                })
+                .product();
+            if spill > 1.0 {
+                let widen = (hi - lo) * ((spill - 1.0) / 2.0);
+                (lo, hi) = (lo - widen, hi + widen);
+            }
             if unaffected || fades {
                 // Points outside stay put (or fade): a displacement of zero is possible too.
                 (lo, hi) = (lo.min(Vec3::ZERO), hi.max(Vec3::ZERO));

@@ -97,11 +97,31 @@ pub enum FfdError {
         /// The largest weight.
         max: f32,
     },
+    /// An operation that assumes the lattice reproduces straight lines (resampling) was
+    /// asked of a Blender axis, whose Cardinal and B-Spline rows do not.
+    BlenderAxis {
+        /// Axis 0 = s, 1 = t, 2 = u.
+        axis: usize,
+        /// What was asked.
+        operation: &'static str,
+    },
+    /// A Blender lattice or modifier description does not fit together (point counts,
+    /// vertex weights per vertex, a non-invertible object matrix).
+    BlenderScene {
+        /// What does not fit.
+        problem: String,
+    },
 }
 
 impl fmt::Display for FfdError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
+            Self::BlenderAxis { axis, operation } => write!(
+                f,
+                "{operation} does not take Blender lattice axes (axis {axis} is one): \
+                 their rest grid is not reproduced by the sum of its points"
+            ),
+            Self::BlenderScene { problem } => write!(f, "Blender lattice scene: {problem}"),
             Self::DegenerateFrame { volume } => write!(
                 f,
                 "degenerate lattice frame: the axes span no volume ((T×U)·S = {volume}); \

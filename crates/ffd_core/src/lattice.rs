@@ -338,8 +338,11 @@ impl Lattice {
     /// # Errors
     /// [`FfdError::IndexOutOfRange`] for `ijk`, [`FfdError::InvalidWeight`] for a weight that
     /// is not finite and positive, and [`FfdError::WeightRange`] when the weights would span
-    /// more than [`MAX_WEIGHT_RATIO`]. The lattice is left as it was.
+    /// more than [`MAX_WEIGHT_RATIO`]; [`FfdError::BlenderAxis`] on a lattice with an
+    /// [`AxisBasis::Blender`] axis (Blender's lattices are applied as displacements, which
+    /// weights have no meaning for). The lattice is left as it was.
     pub fn set_weight(&mut self, ijk: UVec3, weight: f32) -> Result<(), FfdError> {
+        self.check_rational_allowed()?;
         let i = self.index_of(ijk).ok_or(FfdError::IndexOutOfRange {
             ijk: ijk.to_array(),
         })?;
@@ -357,9 +360,11 @@ impl Lattice {
     ///
     /// # Errors
     /// [`FfdError::LengthMismatch`] for a count other than one per control point, and as
-    /// [`Lattice::set_weight`] for a bad weight or range. The lattice is left as it was.
+    /// [`Lattice::set_weight`] for a bad weight or range or a Blender axis. The lattice is
+    /// left as it was.
     pub fn set_weights(&mut self, weights: Option<Vec<f32>>) -> Result<(), FfdError> {
         if let Some(w) = &weights {
+            self.check_rational_allowed()?;
             if w.len() != self.points.len() {
                 return Err(FfdError::LengthMismatch {
                     what: "weights",
@@ -375,6 +380,14 @@ impl Lattice {
         self.changed();
         self.weights = weights;
         Ok(())
+    }
+
+    /// Weights are for Bernstein and B-spline axes only.
+    fn check_rational_allowed(&self) -> Result<(), FfdError> {
+        match self.bases().iter().position(|b| matches!(b, AxisBasis::Blender(_))) {
+            Some(axis) => Err(FfdError::BlenderAxis { axis, operation: "NURBS weights" }),
+            None => Ok(()),
+        }
     }
 
     /// Checks that every control point is finite (a NaN would spread to every point).

@@ -31,15 +31,17 @@ impl Layout {
     /// Checks the divisions and degrees and lays out the rest grid.
     ///
     /// # Errors
-    /// [`FfdError::InvalidDivisions`] for a zero or more than [`MAX_DIVISIONS`] along an
-    /// axis; [`FfdError::InvalidDegree`] for a B-spline degree of 0, above
+    /// [`FfdError::InvalidDivisions`] for a zero (except on an
+    /// [`AxisBasis::Blender`] axis) or more than [`MAX_DIVISIONS`] along an axis; [`FfdError::InvalidDegree`] for a B-spline degree of 0, above
     /// [`MAX_BSPLINE_DEGREE`](crate::MAX_BSPLINE_DEGREE) or above its axis' divisions.
     pub fn new(
         frame: Frame,
         divisions: UVec3,
         bases: [AxisBasis; 3],
     ) -> Result<Arc<Self>, FfdError> {
-        if divisions.min_element() == 0 || divisions.max_element() > MAX_DIVISIONS {
+        // One point along an axis (0 divisions) is a Blender lattice's, weight 1 throughout.
+        let too_few = (0..3).any(|a| divisions[a] == 0 && !matches!(bases[a], AxisBasis::Blender(_)));
+        if too_few || divisions.max_element() > MAX_DIVISIONS {
             return Err(FfdError::InvalidDivisions {
                 divisions: divisions.to_array(),
             });

@@ -61,6 +61,7 @@
 #![allow(unsafe_code)]
 
 mod basis;
+pub mod blender;
 mod binding;
 mod bounds;
 pub mod direct;

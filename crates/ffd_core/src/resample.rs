@@ -17,8 +17,13 @@ impl Lattice {
     /// refitted in homogeneous form; the outside policy is kept.
     ///
     /// # Errors
-    /// As [`Lattice::with_bases`] for the new divisions and bases (the frame is this one's).
+    /// As [`Lattice::with_bases`] for the new divisions and bases (the frame is this one's);
+    /// [`FfdError::BlenderAxis`] where either lattice has an [`AxisBasis::Blender`] axis.
     pub fn resampled(&self, divisions: UVec3, bases: [AxisBasis; 3]) -> Result<Lattice, FfdError> {
+        let blender = |b: &[AxisBasis; 3]| b.iter().position(|b| matches!(b, AxisBasis::Blender(_)));
+        if let Some(axis) = blender(&self.bases()).or(blender(&bases)) {
+            return Err(FfdError::BlenderAxis { axis, operation: "resampling" });
+        }
         let mut out = Lattice::with_bases(*self.frame(), divisions, bases)?;
         out.set_outside_policy(self.outside_policy());
         let old_dims = self.point_dims();

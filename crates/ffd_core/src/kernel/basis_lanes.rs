@@ -31,7 +31,7 @@ pub(super) fn eval_axis<S: Simd, const DERIVS: bool>(
                 _ => bernstein_lanes::<S, DERIVS>(plan, s, pow, &mut out.val, &mut out.der),
             }
         }
-        AxisBasis::BSpline { .. } => {
+        AxisBasis::BSpline { .. } | AxisBasis::Blender(_) => {
             out.first = cell as usize;
             let (poly, spans) = (&plan.spans[cell as usize], plan.spans.len() as f32);
             let (val, der) = (&mut out.val, &mut out.der);

@@ -311,19 +311,30 @@ impl Plan {
                 bspline_per_lane::<S, false>(&rows.spans, u.degree, spans, &c, axis, span);
                 let mut b = [0.0; LANES];
                 for (l, b) in b.iter_mut().enumerate() {
-                    let r = ijk[2].wrapping_sub(span[l] as usize);
-                    if r < axis.count {
-                        *b = axis.val[r][l];
+                    for e in u.entries(ijk[2]) {
+                        let r = e.wrapping_sub(span[l] as usize);
+                        if r < axis.count {
+                            *b += axis.val[r][l];
+                        }
                     }
                 }
                 w = S::mul(w, S::load(&b));
                 continue;
             }
             eval_axis::<S, false>(&self.axes()[a], cell[a], &c, &mut scratch.pow, axis);
-            let Some(r) = ijk[a].checked_sub(axis.first).filter(|r| *r < axis.count) else {
+            // The point's weight along this axis: its net entries' (one, except for a
+            // Blender axis's end points) that the chunk's cell reaches.
+            let entries = self.axes()[a].entries(ijk[a]);
+            let reached = |e: &usize| e.checked_sub(axis.first).filter(|r| *r < axis.count);
+            let mut rs = entries.filter_map(|e| reached(&e));
+            let Some(r) = rs.next() else {
                 return S::splat(0.0);
             };
-            w = S::mul(w, S::load(&axis.val[r]));
+            let mut along = S::load(&axis.val[r]);
+            for r in rs {
+                along = S::add(along, S::load(&axis.val[r]));
+            }
+            w = S::mul(w, along);
         }
         if any_outside && self.outside == OutsidePolicy::Unaffected {
             let mut wl = S::store(w);
@@ -342,14 +353,16 @@ impl Plan {
 
     /// True if control point `ijk` can influence B-spline cell `cell`, or any of the
     /// `more_along_u` cells after it along u (its support is the cells i−p..=i on each
-    /// axis).
+    /// axis, for each net entry i it fills).
     #[inline]
     pub(crate) fn influences(&self, cell: [u32; 3], more_along_u: usize, ijk: [usize; 3]) -> bool {
         (0..3).all(|a| {
             let p = self.axes()[a].degree;
             let c = cell[a] as usize;
             let more = if a == 2 { more_along_u } else { 0 };
-            c <= ijk[a] && ijk[a] <= c + more + p
+            // Span c reads net entries c ..= c + p; the point fills a run of entries.
+            let e = self.axes()[a].entries(ijk[a]);
+            c <= *e.end() && *e.start() <= c + more + p
         })
     }
 }

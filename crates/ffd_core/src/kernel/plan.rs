@@ -43,6 +43,17 @@ impl AxisPlan {
                 let lanes = span_poly::in_f32(degree, count, &fitted);
                 (lanes, spans_in_powers(fitted))
             }
+            AxisBasis::Blender(kind) => {
+                // Every cell has the same weights, exact (no fitting): in the cell's
+                // parameter x = t, as the B-spline spans are written.
+                let count = basis.span_count(divisions);
+                let cell = kind.cell_polynomials();
+                let one: [[f64; span_poly::P1]; span_poly::P1] =
+                    std::array::from_fn(|r| std::array::from_fn(|e| if r < 4 && e < 4 { cell[r][e] } else { 0.0 }));
+                let fitted = vec![one; count as usize];
+                let lanes = span_poly::in_f32(degree, count, &fitted);
+                (lanes, spans_in_powers(fitted))
+            }
         };
         // Computed in f64: C(64, 32) ≈ 1.8·10¹⁸ is exact enough there and fits an f32.
         let binom = |n: usize, i: usize| crate::recurrence::binomial(n, i) as f32;
@@ -68,6 +79,14 @@ impl AxisPlan {
     #[inline(always)]
     pub(crate) fn cell(&self, s: f32) -> u32 {
         self.basis.cell(self.divisions, s)
+    }
+
+    /// The net entries along this axis behind control index `i` (just `i` except on a
+    /// Blender axis, whose end points fill several).
+    #[inline(always)]
+    pub(super) fn entries(&self, i: usize) -> std::ops::RangeInclusive<usize> {
+        let e = self.basis.entries_of_point(self.divisions, i as u32);
+        *e.start() as usize..=*e.end() as usize
     }
 }
 
@@ -155,7 +174,9 @@ pub(super) struct RowsAlongU {
 
 impl Plan {
     /// Flattens a lattice: its control points, weights and outside policy on `layout`
-    /// (whose rest grid `points` are displaced from).
+    /// (whose rest grid `points` are displaced from). On Blender axes the net has more
+    /// entries than the lattice has points ([`AxisBasis::net_count`]): each entry holds
+    /// the point Blender's clamped index reads there.
     pub(crate) fn new(
         layout: &Arc<Layout>,
         points: &[Vec3],
@@ -166,11 +187,30 @@ impl Plan {
         let d = layout.divisions();
         let rest = layout.rest_points();
         let frame = layout.frame();
-        let (m1, n1) = (d.y as usize + 1, d.z as usize + 1);
+        let bases = layout.bases();
+        let net = [0, 1, 2].map(|a| bases[a].net_count(d[a]) as usize);
+        let (m1, n1) = (net[1], net[2]);
+        // Net entry (i, j, k) → control point's flat index (the identity off Blender axes).
+        let expanded: Option<Vec<usize>> = bases
+            .iter()
+            .any(|b| matches!(b, AxisBasis::Blender(_)))
+            .then(|| {
+                let point = |a: usize, v: usize| bases[a].point_of_entry(d[a], v as u32) as usize;
+                let (pm, pn) = (d.y as usize + 1, d.z as usize + 1);
+                let mut map = Vec::with_capacity(net[0] * m1 * n1);
+                for i in 0..net[0] {
+                    for j in 0..m1 {
+                        for k in 0..n1 {
+                            map.push((point(0, i) * pm + point(1, j)) * pn + point(2, k));
+                        }
+                    }
+                }
+                map
+            });
         // Equal weights cancel in Σ w·B·P / Σ w·B, so such a lattice takes the
         // non-rational path and gives exactly the non-rational result.
         let weights = weights.filter(|w| w.iter().any(|&x| x != w[0]));
-        let (displacements, homogeneous) = match weights {
+        let (mut displacements, mut homogeneous): (Vec<[f32; 3]>, Vec<[f32; 4]>) = match weights {
             None => (
                 points
                     .iter()
@@ -196,6 +236,14 @@ impl Plan {
                 )
             }
         };
+        if let Some(map) = &expanded {
+            if !displacements.is_empty() {
+                displacements = map.iter().map(|&p| displacements[p]).collect();
+            }
+            if !homogeneous.is_empty() {
+                homogeneous = map.iter().map(|&p| homogeneous[p]).collect();
+            }
+        }
         let axes = layout.axes();
         let degrees = [axes[0].degree, axes[1].degree, axes[2].degree];
         let spans = [0, 1, 2].map(|a| axes[a].in_powers.len() as u32);
@@ -256,8 +304,8 @@ impl Plan {
     /// True if chunks may hold points of different cells along u: a B-spline axis of at
     /// most sixteen control points (one register per row of them), more than one span.
     pub(crate) fn cells_per_lane_possible(bases: [AxisBasis; 3], d: glam::UVec3) -> bool {
-        matches!(bases[2], AxisBasis::BSpline { .. })
-            && (d.z as usize) < LANES
+        matches!(bases[2], AxisBasis::BSpline { .. } | AxisBasis::Blender(_))
+            && (bases[2].net_count(d.z) as usize) <= LANES
             && bases[2].span_count(d.z) > 1
     }
 

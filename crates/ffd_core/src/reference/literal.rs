@@ -45,6 +45,7 @@ pub fn literal_basis(basis: AxisBasis, divisions: u32, s: f64) -> Vec<f64> {
         AxisBasis::Bernstein => (0..=n)
             .map(|i| binomial(n, i) * s.powi(i as i32) * (1.0 - s).powi((n - i) as i32))
             .collect(),
+        AxisBasis::Blender(kind) => blender_basis(kind, n as usize + 1, s),
         AxisBasis::BSpline { degree } => {
             let p = degree as usize;
             let spans = (n as usize + 1 - p) as f64;
@@ -57,6 +58,40 @@ pub fn literal_basis(basis: AxisBasis, divisions: u32, s: f64) -> Vec<f64> {
                 .collect()
         }
     }
+}
+
+/// Blender's weights along an axis of `points` points at lattice parameter `s`, as its
+/// manual describes them: grid coordinate u = s·(points + 1) − 1 (the frame has one cell
+/// of margin each side), cell i = ⌊u⌋, t = u − i; points i−1, i, i+1, i+2, each index
+/// clamped into the row, get the curve's four weights (Linear: i and i+1).
+pub fn blender_basis(kind: crate::blender::Interpolation, points: usize, s: f64) -> Vec<f64> {
+    use crate::blender::Interpolation as I;
+    let u = s * (points as f64 + 1.0) - 1.0;
+    let i = u.floor();
+    let t = u - i;
+    let cardinal = |c: f64| {
+        // Hermite with tangents c·(P(i+1) − P(i−1)) at P(i) and c·(P(i+2) − P(i)) at P(i+1).
+        let (h00, h10) = (2.0 * t.powi(3) - 3.0 * t * t + 1.0, t.powi(3) - 2.0 * t * t + t);
+        let (h01, h11) = (-2.0 * t.powi(3) + 3.0 * t * t, t.powi(3) - t * t);
+        [-c * h10, h00 - c * h11, h01 + c * h10, c * h11]
+    };
+    let w = match kind {
+        I::Linear => [0.0, 1.0 - t, t, 0.0],
+        I::Cardinal => cardinal(0.71),
+        I::CatmullRom => cardinal(0.5),
+        I::BSpline => [
+            (1.0 - t).powi(3) / 6.0,
+            (3.0 * t.powi(3) - 6.0 * t * t + 4.0) / 6.0,
+            (-3.0 * t.powi(3) + 3.0 * t * t + 3.0 * t + 1.0) / 6.0,
+            t.powi(3) / 6.0,
+        ],
+    };
+    let mut out = vec![0.0; points];
+    for (r, w) in w.iter().enumerate() {
+        let index = (i as i64 - 1 + r as i64).clamp(0, points as i64 - 1);
+        out[index as usize] += w;
+    }
+    out
 }
 
 /// R_a at local coordinates `stu` for every control point (flat index), from the literal
@@ -111,12 +146,23 @@ fn local_f64(l: &Lattice, x: DVec3) -> DVec3 {
 }
 
 /// Eq. (3) as it reads, in f64, at local coordinates in the box: Σ_ijk R_ijk(s, t, u) P_ijk.
+/// A lattice with a Blender axis is applied as Blender applies it, by displacements:
+/// X(s, t, u) + Σ_ijk R_ijk (P_ijk − P_rest,ijk).
 pub fn literal_map_stu(l: &Lattice, stu: DVec3) -> DVec3 {
-    literal_weights(l, stu)
-        .iter()
-        .zip(l.points())
-        .map(|(r, p)| p.as_dvec3() * *r)
-        .sum()
+    let r = literal_weights(l, stu);
+    if l.bases().iter().any(|b| matches!(b, AxisBasis::Blender(_))) {
+        let f = l.frame();
+        let a = f.axes();
+        let x = f.origin().as_dvec3()
+            + a.x_axis.as_dvec3() * stu.x
+            + a.y_axis.as_dvec3() * stu.y
+            + a.z_axis.as_dvec3() * stu.z;
+        return r
+            .iter()
+            .zip(l.points().iter().zip(l.rest_points()))
+            .fold(x, |x, (r, (p, q))| x + (p.as_dvec3() - q.as_dvec3()) * *r);
+    }
+    r.iter().zip(l.points()).map(|(r, p)| p.as_dvec3() * *r).sum()
 }
 
 /// [`literal_map_stu`] at a point of the box.

@@ -1,0 +1,7 @@
+//! Blender's lattices, reproduced: the four interpolation types per axis
+//! ([`Interpolation`], [`AxisBasis::Blender`](crate::AxisBasis::Blender)) and the Lattice
+//! modifier's stack ([`LatticeModifier`], [`apply_modifiers`]).
+
+pub(crate) mod interp;
+
+pub use interp::Interpolation;
