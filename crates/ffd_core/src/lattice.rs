@@ -384,8 +384,15 @@ impl Lattice {
 
     /// Weights are for Bernstein and B-spline axes only.
     fn check_rational_allowed(&self) -> Result<(), FfdError> {
-        match self.bases().iter().position(|b| matches!(b, AxisBasis::Blender(_))) {
-            Some(axis) => Err(FfdError::BlenderAxis { axis, operation: "NURBS weights" }),
+        match self
+            .bases()
+            .iter()
+            .position(|b| matches!(b, AxisBasis::Blender(_)))
+        {
+            Some(axis) => Err(FfdError::BlenderAxis {
+                axis,
+                operation: "NURBS weights",
+            }),
             None => Ok(()),
         }
     }

@@ -40,7 +40,8 @@ impl Layout {
         bases: [AxisBasis; 3],
     ) -> Result<Arc<Self>, FfdError> {
         // One point along an axis (0 divisions) is a Blender lattice's, weight 1 throughout.
-        let too_few = (0..3).any(|a| divisions[a] == 0 && !matches!(bases[a], AxisBasis::Blender(_)));
+        let too_few =
+            (0..3).any(|a| divisions[a] == 0 && !matches!(bases[a], AxisBasis::Blender(_)));
         if too_few || divisions.max_element() > MAX_DIVISIONS {
             return Err(FfdError::InvalidDivisions {
                 divisions: divisions.to_array(),

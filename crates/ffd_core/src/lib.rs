@@ -61,8 +61,8 @@
 #![allow(unsafe_code)]
 
 mod basis;
-pub mod blender;
 mod binding;
+pub mod blender;
 mod bounds;
 pub mod direct;
 mod error;

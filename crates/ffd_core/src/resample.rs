@@ -20,9 +20,13 @@ impl Lattice {
     /// As [`Lattice::with_bases`] for the new divisions and bases (the frame is this one's);
     /// [`FfdError::BlenderAxis`] where either lattice has an [`AxisBasis::Blender`] axis.
     pub fn resampled(&self, divisions: UVec3, bases: [AxisBasis; 3]) -> Result<Lattice, FfdError> {
-        let blender = |b: &[AxisBasis; 3]| b.iter().position(|b| matches!(b, AxisBasis::Blender(_)));
+        let blender =
+            |b: &[AxisBasis; 3]| b.iter().position(|b| matches!(b, AxisBasis::Blender(_)));
         if let Some(axis) = blender(&self.bases()).or(blender(&bases)) {
-            return Err(FfdError::BlenderAxis { axis, operation: "resampling" });
+            return Err(FfdError::BlenderAxis {
+                axis,
+                operation: "resampling",
+            });
         }
         let mut out = Lattice::with_bases(*self.frame(), divisions, bases)?;
         out.set_outside_policy(self.outside_policy());

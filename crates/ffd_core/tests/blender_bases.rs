@@ -41,10 +41,19 @@ fn cases() -> Vec<(UVec3, [AxisBasis; 3])> {
             ));
         }
     }
-    out.push((UVec3::new(3, 2, 4), [bl(Cardinal), AxisBasis::Bernstein, AxisBasis::CUBIC_BSPLINE]));
-    out.push((UVec3::new(0, 5, 1), [bl(Linear), AxisBasis::BSpline { degree: 2 }, bl(BSpline)]));
+    out.push((
+        UVec3::new(3, 2, 4),
+        [bl(Cardinal), AxisBasis::Bernstein, AxisBasis::CUBIC_BSPLINE],
+    ));
+    out.push((
+        UVec3::new(0, 5, 1),
+        [bl(Linear), AxisBasis::BSpline { degree: 2 }, bl(BSpline)],
+    ));
     // Sixteen entries along u or fewer: chunks may mix cells along u.
-    out.push((UVec3::new(10, 9, 11), [bl(BSpline), bl(CatmullRom), bl(Cardinal)]));
+    out.push((
+        UVec3::new(10, 9, 11),
+        [bl(BSpline), bl(CatmullRom), bl(Cardinal)],
+    ));
     out
 }
 
@@ -82,7 +91,12 @@ fn deform_batch(l: &Lattice, points: &[Vec3]) -> (Vec<Vec3>, Vec<Mat3>) {
 }
 
 fn rel(j: Mat3, want: glam::DMat3) -> f64 {
-    let n = |m: glam::DMat3| m.x_axis.length().max(m.y_axis.length()).max(m.z_axis.length());
+    let n = |m: glam::DMat3| {
+        m.x_axis
+            .length()
+            .max(m.y_axis.length())
+            .max(m.z_axis.length())
+    };
     n(j.as_dmat3() - want) / n(want)
 }
 
@@ -102,7 +116,10 @@ fn axis_weights_are_blenders_clamped_cells() {
                 let sum: f32 = v[..points as usize].iter().sum();
                 assert!((sum - 1.0).abs() < 1e-6, "{kind:?} {points}: sum {sum}");
                 for i in 0..points as usize {
-                    assert!((v[i] as f64 - want[i]).abs() < 1e-6, "{kind:?} {points} s={s} i={i}");
+                    assert!(
+                        (v[i] as f64 - want[i]).abs() < 1e-6,
+                        "{kind:?} {points} s={s} i={i}"
+                    );
                     // d/ds by central differences of the literal.
                     let h = 1e-6;
                     let fd = (blender_basis(kind, points as usize, s as f64 + h)[i]
@@ -111,7 +128,11 @@ fn axis_weights_are_blenders_clamped_cells() {
                     let on_border = ((s as f64) * (points as f64 + 1.0)).fract() < 1e-3
                         || ((s as f64) * (points as f64 + 1.0)).fract() > 1.0 - 1e-3;
                     if !(on_border && kind == Interpolation::Linear) {
-                        assert!((dv[i] as f64 - fd).abs() < 1e-3 * (points as f64 + 1.0), "{kind:?} {points} s={s} i={i}: {} vs {fd}", dv[i]);
+                        assert!(
+                            (dv[i] as f64 - fd).abs() < 1e-3 * (points as f64 + 1.0),
+                            "{kind:?} {points} s={s} i={i}: {} vs {fd}",
+                            dv[i]
+                        );
                     }
                 }
             }
@@ -146,7 +167,9 @@ fn kernel_matches_blenders_map() {
             worst[0] = worst[0].max(one.max(many));
             // Linear rows have kinks at the cell borders: skip points near one there.
             let near_kink = (0..3).any(|a| {
-                let AxisBasis::Blender(Interpolation::Linear) = bases[a] else { return false };
+                let AxisBasis::Blender(Interpolation::Linear) = bases[a] else {
+                    return false;
+                };
                 let u = stu[i][a] as f64 * (divisions[a] as f64 + 2.0);
                 (u - u.round()).abs() < 1e-3
             });
@@ -157,7 +180,10 @@ fn kernel_matches_blenders_map() {
             }
         }
     }
-    println!("worst position {:.1e}, relative Jacobian {:.1e}", worst[0], worst[1]);
+    println!(
+        "worst position {:.1e}, relative Jacobian {:.1e}",
+        worst[0], worst[1]
+    );
 }
 
 /// At rest every kind is the identity, bit for bit: the displacement form.
@@ -166,7 +192,9 @@ fn rest_lattices_move_nothing() {
     let mut rng = Rng(7);
     for (divisions, bases) in cases() {
         let l = Lattice::with_bases(skewed(), divisions, bases).unwrap();
-        let points: Vec<Vec3> = (0..100).map(|_| l.frame().world(rng.vec(-0.5, 1.5))).collect();
+        let points: Vec<Vec3> = (0..100)
+            .map(|_| l.frame().world(rng.vec(-0.5, 1.5)))
+            .collect();
         let (out, _) = deform_batch(&l, &points);
         assert_eq!(out, points, "{divisions} {bases:?}");
     }
@@ -184,7 +212,11 @@ fn points_beyond_the_box_follow_blenders_clamping() {
         let (out, _) = deform_batch(&l, &points);
         for (i, x) in out.iter().enumerate() {
             let want = blender_map(&l, stu[i]);
-            assert!((x.as_dvec3() - want).length() < 1e-5, "{divisions} {bases:?} {}", stu[i]);
+            assert!(
+                (x.as_dvec3() - want).length() < 1e-5,
+                "{divisions} {bases:?} {}",
+                stu[i]
+            );
         }
     }
 }
@@ -205,16 +237,27 @@ fn one_point_moved_and_bounds() {
         for ijk in [UVec3::ZERO, divisions, divisions / 2] {
             let delta = rng.vec(-0.5, 0.5);
             l.set_point(ijk, l.point(ijk) + delta);
-            binding.add_point_influence(&l, ijk, delta, &mut out).unwrap();
+            binding
+                .add_point_influence(&l, ijk, delta, &mut out)
+                .unwrap();
             for (i, x) in out.iter().enumerate() {
                 let want = blender_map(&l, stu[i]);
-                assert!((x.as_dvec3() - want).length() < 2e-5, "{divisions} {bases:?} {ijk}");
+                assert!(
+                    (x.as_dvec3() - want).length() < 2e-5,
+                    "{divisions} {bases:?} {ijk}"
+                );
             }
         }
-        let (lo, hi) = (points.iter().fold(Vec3::INFINITY, |a, p| a.min(*p)), points.iter().fold(Vec3::NEG_INFINITY, |a, p| a.max(*p)));
+        let (lo, hi) = (
+            points.iter().fold(Vec3::INFINITY, |a, p| a.min(*p)),
+            points.iter().fold(Vec3::NEG_INFINITY, |a, p| a.max(*p)),
+        );
         let (blo, bhi) = l.deformed_bounds(lo, hi);
         for x in &out {
-            assert!(x.cmpge(blo - 1e-4).all() && x.cmple(bhi + 1e-4).all(), "{divisions} {bases:?}");
+            assert!(
+                x.cmpge(blo - 1e-4).all() && x.cmple(bhi + 1e-4).all(),
+                "{divisions} {bases:?}"
+            );
         }
     }
 }
@@ -223,12 +266,32 @@ fn one_point_moved_and_bounds() {
 /// is Blender's alone.
 #[test]
 fn what_blender_axes_refuse() {
-    let mut l = Lattice::with_bases(skewed(), UVec3::new(2, 0, 3), [bl(Interpolation::Linear); 3]).unwrap();
+    let mut l = Lattice::with_bases(
+        skewed(),
+        UVec3::new(2, 0, 3),
+        [bl(Interpolation::Linear); 3],
+    )
+    .unwrap();
     let err = l.set_weight(UVec3::ZERO, 2.0).unwrap_err();
-    assert_eq!(err, ffd_core::FfdError::BlenderAxis { axis: 0, operation: "NURBS weights" });
+    assert_eq!(
+        err,
+        ffd_core::FfdError::BlenderAxis {
+            axis: 0,
+            operation: "NURBS weights"
+        }
+    );
     assert!(l.weights().is_none());
-    let err = l.resampled(UVec3::splat(3), [AxisBasis::Bernstein; 3]).unwrap_err();
-    assert!(matches!(err, ffd_core::FfdError::BlenderAxis { operation: "resampling", .. }));
-    let err = Lattice::with_bases(skewed(), UVec3::new(2, 0, 3), [AxisBasis::Bernstein; 3]).unwrap_err();
+    let err = l
+        .resampled(UVec3::splat(3), [AxisBasis::Bernstein; 3])
+        .unwrap_err();
+    assert!(matches!(
+        err,
+        ffd_core::FfdError::BlenderAxis {
+            operation: "resampling",
+            ..
+        }
+    ));
+    let err =
+        Lattice::with_bases(skewed(), UVec3::new(2, 0, 3), [AxisBasis::Bernstein; 3]).unwrap_err();
     assert!(matches!(err, ffd_core::FfdError::InvalidDivisions { .. }));
 }

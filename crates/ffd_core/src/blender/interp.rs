@@ -45,7 +45,12 @@ impl Interpolation {
     pub const CARDINAL_TENSION: f64 = 0.71;
 
     /// All four, in Blender's menu order.
-    pub const ALL: [Self; 4] = [Self::Linear, Self::Cardinal, Self::CatmullRom, Self::BSpline];
+    pub const ALL: [Self; 4] = [
+        Self::Linear,
+        Self::Cardinal,
+        Self::CatmullRom,
+        Self::BSpline,
+    ];
 
     /// Polynomial degree of a cell's weights: 1 for Linear, 3 otherwise. A cell blends
     /// degree + 1 points.
@@ -154,10 +159,18 @@ pub(crate) mod axis {
 
     /// The virtual entries behind point `i`: a run of consecutive entries.
     #[inline]
-    pub(crate) fn entries_of(kind: Interpolation, points: u32, i: u32) -> std::ops::RangeInclusive<u32> {
+    pub(crate) fn entries_of(
+        kind: Interpolation,
+        points: u32,
+        i: u32,
+    ) -> std::ops::RangeInclusive<u32> {
         let shift = kind.lead() + 1;
         let first = if i == 0 { 0 } else { i + shift };
-        let last = if i + 1 == points { net_count(kind, points) - 1 } else { i + shift };
+        let last = if i + 1 == points {
+            net_count(kind, points) - 1
+        } else {
+            i + shift
+        };
         first..=last
     }
 }

@@ -48,8 +48,9 @@ impl AxisPlan {
                 // parameter x = t, as the B-spline spans are written.
                 let count = basis.span_count(divisions);
                 let cell = kind.cell_polynomials();
-                let one: [[f64; span_poly::P1]; span_poly::P1] =
-                    std::array::from_fn(|r| std::array::from_fn(|e| if r < 4 && e < 4 { cell[r][e] } else { 0.0 }));
+                let one: [[f64; span_poly::P1]; span_poly::P1] = std::array::from_fn(|r| {
+                    std::array::from_fn(|e| if r < 4 && e < 4 { cell[r][e] } else { 0.0 })
+                });
                 let fitted = vec![one; count as usize];
                 let lanes = span_poly::in_f32(degree, count, &fitted);
                 (lanes, spans_in_powers(fitted))

@@ -71,7 +71,10 @@ pub fn blender_basis(kind: crate::blender::Interpolation, points: usize, s: f64)
     let t = u - i;
     let cardinal = |c: f64| {
         // Hermite with tangents c·(P(i+1) − P(i−1)) at P(i) and c·(P(i+2) − P(i)) at P(i+1).
-        let (h00, h10) = (2.0 * t.powi(3) - 3.0 * t * t + 1.0, t.powi(3) - 2.0 * t * t + t);
+        let (h00, h10) = (
+            2.0 * t.powi(3) - 3.0 * t * t + 1.0,
+            t.powi(3) - 2.0 * t * t + t,
+        );
         let (h01, h11) = (-2.0 * t.powi(3) + 3.0 * t * t, t.powi(3) - t * t);
         [-c * h10, h00 - c * h11, h01 + c * h10, c * h11]
     };
@@ -162,7 +165,10 @@ pub fn literal_map_stu(l: &Lattice, stu: DVec3) -> DVec3 {
             .zip(l.points().iter().zip(l.rest_points()))
             .fold(x, |x, (r, (p, q))| x + (p.as_dvec3() - q.as_dvec3()) * *r);
     }
-    r.iter().zip(l.points()).map(|(r, p)| p.as_dvec3() * *r).sum()
+    r.iter()
+        .zip(l.points())
+        .map(|(r, p)| p.as_dvec3() * *r)
+        .sum()
 }
 
 /// [`literal_map_stu`] at a point of the box.
