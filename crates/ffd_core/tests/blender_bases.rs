@@ -204,7 +204,7 @@ fn rest_lattices_move_nothing() {
 /// clamped indices give.
 #[test]
 fn points_beyond_the_box_follow_blenders_clamping() {
-    let mut rng = Rng(0x0075_1de);
+    let mut rng = Rng(0x0007_51de);
     for (divisions, bases) in cases() {
         let l = lattice(&mut rng, divisions, bases);
         let stu: Vec<Vec3> = (0..200).map(|_| rng.vec(-1.0, 2.0)).collect();

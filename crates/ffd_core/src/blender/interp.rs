@@ -52,6 +52,18 @@ impl Interpolation {
         Self::BSpline,
     ];
 
+    /// The type from the name `.ffd.json` files use: "LINEAR", "CARDINAL", "CATMULL_ROM",
+    /// "BSPLINE" (Blender's `KEY_` prefix accepted too).
+    pub fn from_blender_name(name: &str) -> Option<Self> {
+        match name.strip_prefix("KEY_").unwrap_or(name) {
+            "LINEAR" => Some(Self::Linear),
+            "CARDINAL" => Some(Self::Cardinal),
+            "CATMULL_ROM" => Some(Self::CatmullRom),
+            "BSPLINE" => Some(Self::BSpline),
+            _ => None,
+        }
+    }
+
     /// Polynomial degree of a cell's weights: 1 for Linear, 3 otherwise. A cell blends
     /// degree + 1 points.
     #[inline]

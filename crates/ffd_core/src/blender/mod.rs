@@ -3,5 +3,10 @@
 //! modifier's stack ([`LatticeModifier`], [`apply_modifiers`]).
 
 pub(crate) mod interp;
+mod json;
+mod scene;
 
 pub use interp::Interpolation;
+pub use scene::{
+    BlenderLattice, BlenderObject, BlenderScene, LatticeAnimation, LatticeModifier, outside_points,
+};
