@@ -7,6 +7,7 @@
 //! `cargo bench -p ffd_core`; filter with e.g. `cargo bench -p ffd_core -- 1000000`.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use ffd_core::blender::Interpolation;
 use ffd_core::{AxisBasis, Binding, DeformTargets, Frame, Lattice, SimdLevel, reference};
 use glam::{UVec3, Vec3};
 use std::hint::black_box;
@@ -137,6 +138,23 @@ fn bench(c: &mut Criterion) {
         ("bspline3_4x4x4", lattice(4, cubic)),
         ("bspline3_8x8x8", lattice(8, cubic)),
         ("bspline3_16x16x16", lattice(16, cubic)),
+        // Blender's interpolations (tools/blender), beside the cubic B-spline at 8³.
+        (
+            "blender_linear_8x8x8",
+            lattice(8, [AxisBasis::Blender(Interpolation::Linear); 3]),
+        ),
+        (
+            "blender_cardinal_8x8x8",
+            lattice(8, [AxisBasis::Blender(Interpolation::Cardinal); 3]),
+        ),
+        (
+            "blender_catmull_rom_8x8x8",
+            lattice(8, [AxisBasis::Blender(Interpolation::CatmullRom); 3]),
+        ),
+        (
+            "blender_bspline_8x8x8",
+            lattice(8, [AxisBasis::Blender(Interpolation::BSpline); 3]),
+        ),
     ];
     let one_thread = rayon::ThreadPoolBuilder::new()
         .num_threads(1)

@@ -67,8 +67,28 @@ pub fn deform_points_eq3(lattice: &Lattice, points: &[Vec3], out: &mut [Vec3]) {
     }
 }
 
+/// True for a lattice applied by displacements, X + Σ B·(P − P_rest): one with a Blender
+/// axis (whose rows do not reproduce straight lines, so Σ B·P would not be the identity).
+fn by_displacements(lattice: &Lattice) -> bool {
+    lattice
+        .bases()
+        .iter()
+        .any(|b| matches!(b, AxisBasis::Blender(_)))
+}
+
+/// Control point `ijk` as eq. (3) sums it: P, or P − P_rest for [`by_displacements`].
+fn summed_point(lattice: &Lattice, ijk: glam::UVec3, displaced: bool) -> Vec3 {
+    let p = lattice.point(ijk);
+    if displaced {
+        p - lattice.rest_point(ijk)
+    } else {
+        p
+    }
+}
+
 /// Eq. (3) for any bases, as a plain triple sum over every control point with the full
-/// basis vectors (zeros included): the direct baseline for B-spline lattices.
+/// basis vectors (zeros included): the direct baseline for B-spline lattices (and for
+/// Blender's, summed as X + Σ B·(P − P_rest)).
 pub fn deform_point_direct(lattice: &Lattice, x: Vec3) -> Vec3 {
     let stu = lattice.local(x);
     let d = lattice.divisions();
@@ -77,11 +97,12 @@ pub fn deform_point_direct(lattice: &Lattice, x: Vec3) -> Vec3 {
     for a in 0..3 {
         bases[a].evaluate(d[a], stu[a], &mut b[a], None);
     }
-    let mut sum = Vec3::ZERO;
+    let displaced = by_displacements(lattice);
+    let mut sum = if displaced { x } else { Vec3::ZERO };
     for i in 0..=d.x {
         for j in 0..=d.y {
             for k in 0..=d.z {
-                let p = lattice.point(glam::UVec3::new(i, j, k));
+                let p = summed_point(lattice, glam::UVec3::new(i, j, k), displaced);
                 sum += b[0][i as usize] * b[1][j as usize] * b[2][k as usize] * p;
             }
         }
@@ -101,11 +122,16 @@ pub fn deform_with_normal_direct(lattice: &Lattice, x: Vec3, n: Vec3) -> (Vec3, 
     for a in 0..3 {
         bases[a].evaluate(d[a], stu[a], &mut b[a], Some(&mut db[a]));
     }
+    let displaced = by_displacements(lattice);
     let (mut sum, mut ds, mut dt, mut du) = (Vec3::ZERO, Vec3::ZERO, Vec3::ZERO, Vec3::ZERO);
     for i in 0..=d.x as usize {
         for j in 0..=d.y as usize {
             for k in 0..=d.z as usize {
-                let p = lattice.point(glam::UVec3::new(i as u32, j as u32, k as u32));
+                let p = summed_point(
+                    lattice,
+                    glam::UVec3::new(i as u32, j as u32, k as u32),
+                    displaced,
+                );
                 sum += b[0][i] * b[1][j] * b[2][k] * p;
                 ds += db[0][i] * b[1][j] * b[2][k] * p;
                 dt += b[0][i] * db[1][j] * b[2][k] * p;
@@ -113,6 +139,10 @@ pub fn deform_with_normal_direct(lattice: &Lattice, x: Vec3, n: Vec3) -> (Vec3, 
             }
         }
     }
-    let j = glam::Mat3::from_cols(ds, dt, du) * lattice.frame().inverse_axes();
+    let mut j = glam::Mat3::from_cols(ds, dt, du) * lattice.frame().inverse_axes();
+    if displaced {
+        // X + Σ B·D: the identity plus the displacements' derivative.
+        (sum, j) = (sum + x, j + glam::Mat3::IDENTITY);
+    }
     (sum, crate::transform_normal(j, n))
 }

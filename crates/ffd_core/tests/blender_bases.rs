@@ -295,3 +295,26 @@ fn what_blender_axes_refuse() {
         Lattice::with_bases(skewed(), UVec3::new(2, 0, 3), [AxisBasis::Bernstein; 3]).unwrap_err();
     assert!(matches!(err, ffd_core::FfdError::InvalidDivisions { .. }));
 }
+
+/// The benchmarks' direct baselines sum Blender lattices by displacements too.
+#[test]
+fn direct_references_take_blender_axes() {
+    let mut rng = Rng(99);
+    let l = lattice(
+        &mut rng,
+        UVec3::new(4, 2, 3),
+        [
+            bl(Interpolation::Cardinal),
+            bl(Interpolation::BSpline),
+            bl(Interpolation::Linear),
+        ],
+    );
+    for _ in 0..50 {
+        let x = l.frame().world(rng.vec(0.05, 0.95));
+        let (p, n) = ffd_core::reference::deform_with_normal_direct(&l, x, Vec3::Z);
+        assert!((p - l.deform_point(x)).length() < 1e-5);
+        assert!((ffd_core::reference::deform_point_direct(&l, x) - p).length() < 1e-5);
+        let want = ffd_core::transform_normal(l.jacobian(x), Vec3::Z);
+        assert!((n - want).length() < 1e-4, "{n} {want}");
+    }
+}
