@@ -97,6 +97,50 @@ pub enum FfdBasis {
         /// 1..=5, and at most that axis' divisions.
         degree: u32,
     },
+    /// Blender's lattice interpolation (see [`ffd_core::blender`]): divisions + 1 points
+    /// on a regular grid with one cell of margin each side of the frame, applied as
+    /// displacements, exactly as Blender's Lattice modifier computes it. The one basis
+    /// that takes 0 divisions. Deformed on the CPU (the shaders do not have it:
+    /// [`GpuRefusal::BlenderBasis`](crate::GpuRefusal)).
+    Blender(FfdInterpolation),
+}
+
+/// Blender's interpolation types (see [`ffd_core::blender::Interpolation`]).
+#[derive(Reflect, Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[reflect(Default, Debug, Clone, PartialEq)]
+pub enum FfdInterpolation {
+    /// Piecewise linear.
+    Linear,
+    /// Cardinal spline, tension 0.71.
+    Cardinal,
+    /// Catmull-Rom spline.
+    CatmullRom,
+    /// Uniform cubic B-spline (Blender's default).
+    #[default]
+    BSpline,
+}
+
+impl From<FfdInterpolation> for ffd_core::blender::Interpolation {
+    fn from(i: FfdInterpolation) -> Self {
+        match i {
+            FfdInterpolation::Linear => Self::Linear,
+            FfdInterpolation::Cardinal => Self::Cardinal,
+            FfdInterpolation::CatmullRom => Self::CatmullRom,
+            FfdInterpolation::BSpline => Self::BSpline,
+        }
+    }
+}
+
+impl From<ffd_core::blender::Interpolation> for FfdInterpolation {
+    fn from(i: ffd_core::blender::Interpolation) -> Self {
+        use ffd_core::blender::Interpolation as I;
+        match i {
+            I::Linear => Self::Linear,
+            I::Cardinal => Self::Cardinal,
+            I::CatmullRom => Self::CatmullRom,
+            I::BSpline => Self::BSpline,
+        }
+    }
 }
 
 impl From<FfdBasis> for ffd_core::AxisBasis {
@@ -104,6 +148,7 @@ impl From<FfdBasis> for ffd_core::AxisBasis {
         match b {
             FfdBasis::Bernstein => Self::Bernstein,
             FfdBasis::BSpline { degree } => Self::BSpline { degree },
+            FfdBasis::Blender(i) => Self::Blender(i.into()),
         }
     }
 }

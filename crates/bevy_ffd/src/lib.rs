@@ -90,6 +90,7 @@
 //! features it does not touch the renderer and builds without a window.
 #![warn(missing_docs)]
 
+pub mod blender;
 mod clock;
 mod control_point;
 mod deform;
@@ -118,6 +119,7 @@ pub mod testing;
 mod track;
 mod volume;
 
+pub use blender::{FfdBlenderPlugin, FfdBlenderScene, FfdFromBlender};
 pub use clock::FfdCpuTime;
 pub use control_point::{FfdControlPoint, FfdWeight};
 pub use deform::{FfdSettings, FfdStats};
@@ -127,7 +129,7 @@ pub use gizmo::{FfdGizmoPlugin, FfdGizmoSystems, FfdGizmos, ShowFfdLattice};
 pub use gpu::FfdDeformOn;
 #[cfg(feature = "gpu")]
 pub use gpu::{FfdCpuImage, FfdGpuPlugin, FfdGpuSystems, FfdMaterial};
-pub use lattice::{FfdBasis, FfdFrame, FfdLattice, FfdOutside};
+pub use lattice::{FfdBasis, FfdFrame, FfdInterpolation, FfdLattice, FfdOutside};
 pub use layer::{FfdCompose, FfdLayer, FfdLayerOf, FfdStack};
 pub use manipulate::{FfdDragSurface, FfdHandle, FfdPinned, FfdSurfaceDragPlugin};
 pub use mask::{ATTRIBUTE_FFD_WEIGHT, FfdColorChannel, FfdMask, FfdMaskSource, MaskError};

@@ -34,7 +34,8 @@ use crate::{
 ///
 /// [`FfdCorePlugin`], [`FfdSpringPlugin`](crate::FfdSpringPlugin),
 /// [`FfdVolumePlugin`](crate::FfdVolumePlugin), [`FfdPosePlugin`](crate::FfdPosePlugin),
-/// [`FfdSurfaceDragPlugin`](crate::FfdSurfaceDragPlugin), and with their features
+/// [`FfdSurfaceDragPlugin`](crate::FfdSurfaceDragPlugin),
+/// [`FfdBlenderPlugin`](crate::FfdBlenderPlugin), and with their features
 /// `FfdGizmoPlugin` (`draw`) and `FfdGpuPlugin` (`gpu`).
 pub struct FfdPlugins;
 
@@ -45,7 +46,8 @@ impl PluginGroup for FfdPlugins {
             .add(crate::FfdSpringPlugin)
             .add(crate::FfdVolumePlugin)
             .add(crate::FfdPosePlugin)
-            .add(crate::FfdSurfaceDragPlugin);
+            .add(crate::FfdSurfaceDragPlugin)
+            .add(crate::FfdBlenderPlugin);
         #[cfg(feature = "draw")]
         let group = group.add(crate::FfdGizmoPlugin);
         #[cfg(feature = "gpu")]
@@ -78,6 +80,7 @@ impl Plugin for FfdPlugin {
             crate::FfdVolumePlugin,
             crate::FfdPosePlugin,
             crate::FfdSurfaceDragPlugin,
+            crate::FfdBlenderPlugin,
         ));
     }
 }

@@ -1,0 +1,205 @@
+//! Blender's scenes in Bevy: the `.ffd.json` files that `tools/blender/make_reference.py`
+//! wrote in Blender 5.0.1 (`ffd_core/tests/data/blender`), applied by [`FfdFromBlender`]
+//! to entities laid out as Blender's glTF exporter lays them out (node `Name`s, Y-up:
+//! (x, y, z) ↦ (x, z, −y), node transforms C·O·C⁻¹, the group in `_FFD_WEIGHT`), must give
+//! Blender's evaluated mesh, in Bevy's axes, to 1e-5 of the mesh's diagonal: one lattice,
+//! rotated and scaled objects, two modifiers as a stack with a strength and an inverted
+//! group, a lattice shared by two meshes, and a keyframed lattice at every frame.
+
+use bevy::asset::RenderAssetUsages;
+use bevy::mesh::{Mesh3d, PrimitiveTopology};
+use bevy::prelude::*;
+use bevy_ffd::blender::{BLENDER_TO_BEVY, FfdBlenderLattice, to_bevy};
+use bevy_ffd::testing::*;
+use bevy_ffd::{ATTRIBUTE_FFD_WEIGHT, FfdBlenderScene, FfdFromBlender, FfdLayerOf, FfdTarget};
+use ffd_core::blender::BlenderScene;
+
+const DATA: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../ffd_core/tests/data/blender"
+);
+
+fn read(name: &str, ext: &str) -> String {
+    let path = format!("{DATA}/{name}.{ext}");
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
+fn vec3s(v: &serde_json::Value) -> Vec<Vec3> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|p| {
+            Vec3::new(
+                p[0].as_f64().unwrap() as f32,
+                p[1].as_f64().unwrap() as f32,
+                p[2].as_f64().unwrap() as f32,
+            )
+        })
+        .collect()
+}
+
+fn diagonal(p: &[Vec3]) -> f32 {
+    let lo = p.iter().fold(Vec3::INFINITY, |a, x| a.min(*x));
+    let hi = p.iter().fold(Vec3::NEG_INFINITY, |a, x| a.max(*x));
+    (hi - lo).length()
+}
+
+/// The scene as the glTF export puts it under a root: per object a node (its name, its
+/// transform in Bevy's axes) with one mesh child (the vertices in Bevy's axes, the first
+/// vertex group's weights as `_FFD_WEIGHT`). Returns the app, the root and each object's
+/// mesh entity by name.
+fn spawn(name: &str) -> (App, Entity, Vec<(String, Entity)>) {
+    let scene = BlenderScene::from_json(&read(name, "ffd.json")).unwrap();
+    let mut app = headless_app();
+    let handle = app
+        .world_mut()
+        .resource_mut::<Assets<FfdBlenderScene>>()
+        .add(FfdBlenderScene(scene.clone()));
+    let root = app
+        .world_mut()
+        .spawn((Transform::default(), Visibility::default()))
+        .id();
+    let mut meshes = Vec::new();
+    for object in &scene.objects {
+        let node = Transform::from_matrix(
+            BLENDER_TO_BEVY * object.matrix_world * BLENDER_TO_BEVY.inverse(),
+        );
+        let node = app
+            .world_mut()
+            .spawn((
+                Name::new(object.name.clone()),
+                node,
+                Visibility::default(),
+                ChildOf(root),
+            ))
+            .id();
+        let positions: Vec<Vec3> = object.vertices.iter().map(|v| to_bevy(*v)).collect();
+        let mut mesh = Mesh::new(PrimitiveTopology::PointList, RenderAssetUsages::default())
+            .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, positions);
+        if let Some(w) = object.modifiers.iter().find_map(|m| m.weights.clone()) {
+            mesh.insert_attribute(ATTRIBUTE_FFD_WEIGHT, w);
+        }
+        let mesh = add_mesh(&mut app, mesh);
+        let e = app
+            .world_mut()
+            .spawn((
+                Name::new(format!("{}.0", object.name)),
+                Mesh3d(mesh),
+                ChildOf(node),
+            ))
+            .id();
+        meshes.push((object.name.clone(), e));
+    }
+    app.world_mut()
+        .entity_mut(root)
+        .insert(FfdFromBlender { scene: handle });
+    for _ in 0..4 {
+        app.update();
+    }
+    (app, root, meshes)
+}
+
+/// Worst distance from Blender's mesh (in Bevy's axes) over the diagonal.
+fn error(app: &App, mesh: Entity, blender: &[Vec3]) -> f32 {
+    let want: Vec<Vec3> = blender.iter().map(|v| to_bevy(*v)).collect();
+    let got = positions(app, &mesh_handle(app, mesh));
+    assert_eq!(got.len(), want.len());
+    max_distance(&got, &want) / diagonal(&want)
+}
+
+#[test]
+fn blender_scenes_deform_in_bevy_as_in_blender() {
+    for name in [
+        "bspline_u4",
+        "cardinal_vw4",
+        "mixed_a",
+        "weights_inverted",
+        "strength_half",
+        "transforms",
+        "two_modifiers",
+        "sized_first",
+    ] {
+        let (app, _, meshes) = spawn(name);
+        let v: serde_json::Value = serde_json::from_str(&read(name, "blender.json")).unwrap();
+        for (object, mesh) in &meshes {
+            let want = vec3s(&v["objects"][object]);
+            let rest: Vec<Vec3> = BlenderScene::from_json(&read(name, "ffd.json"))
+                .unwrap()
+                .objects
+                .iter()
+                .find(|o| &o.name == object)
+                .unwrap()
+                .vertices
+                .clone();
+            // Blender moved it, and Bevy moved it the same way.
+            assert!(
+                max_distance(&rest, &want) / diagonal(&want) > 1e-3,
+                "{name}"
+            );
+            let e = error(&app, *mesh, &want);
+            println!("{name:>16} {object}: {e:.1e} of the diagonal");
+            assert!(e <= 1e-5, "{name} {object}: {e:e}");
+        }
+    }
+}
+
+/// Two modifiers become a stack of two layers on the mesh (the second masked by the
+/// group, inverted); the second mesh on the shared lattice gets a plain `FfdTarget`; one
+/// lattice entity per Blender lattice.
+#[test]
+fn modifiers_become_layers_and_shared_lattices_one_entity() {
+    let (mut app, root, meshes) = spawn("two_modifiers");
+    let cloud = meshes.iter().find(|(n, _)| n == "Cloud").unwrap().1;
+    let other = meshes.iter().find(|(n, _)| n == "Other").unwrap().1;
+    let mut layers = app
+        .world_mut()
+        .query::<(&FfdLayerOf, Option<&bevy_ffd::FfdMask>)>();
+    let of_cloud: Vec<_> = layers
+        .iter(app.world())
+        .filter(|(l, _)| l.0 == cloud)
+        .map(|(_, m)| m.cloned())
+        .collect();
+    assert_eq!(of_cloud.len(), 2);
+    assert_eq!(
+        of_cloud
+            .iter()
+            .filter(|m| m.as_ref().is_some_and(|m| m.invert))
+            .count(),
+        1
+    );
+    let target = app.world().get::<FfdTarget>(other).unwrap().0;
+    let mut lattices = app
+        .world_mut()
+        .query::<(Entity, &FfdBlenderLattice, &ChildOf)>();
+    let all: Vec<_> = lattices
+        .iter(app.world())
+        .map(|(e, l, c)| (e, l.name.clone(), c.parent()))
+        .collect();
+    assert_eq!(all.len(), 2, "{all:?}");
+    assert!(all.iter().all(|(_, _, p)| *p == root));
+    assert_eq!(all.iter().find(|(_, n, _)| n == "Twist").unwrap().0, target);
+}
+
+/// A keyframed lattice plays: at each exported frame the mesh is Blender's at that frame.
+#[test]
+fn lattice_animation_plays_in_step_with_blender() {
+    let (mut app, _, meshes) = spawn("shape_keys");
+    let v: serde_json::Value = serde_json::from_str(&read("shape_keys", "blender.json")).unwrap();
+    let mesh = meshes[0].1;
+    let mut q = app.world_mut().query::<&mut FfdBlenderLattice>();
+    let fps = q.single(app.world()).unwrap().fps;
+    let mut worst = 0.0f32;
+    for frame in 1..=12 {
+        {
+            let mut player = q.single_mut(app.world_mut()).unwrap();
+            player.playing = false;
+            player.seconds = (frame - 1) as f32 / fps;
+        }
+        app.update();
+        app.update();
+        let e = error(&app, mesh, &vec3s(&v["frames"][frame.to_string()]["Cloud"]));
+        assert!(e <= 1e-5, "frame {frame}: {e:e}");
+        worst = worst.max(e);
+    }
+    println!("12 frames: worst {worst:.1e} of the diagonal");
+}
