@@ -175,6 +175,24 @@ def case_size_first(rng):
     return scene, "lattice sized before it had an object (rest grid of spacing 1, not within ±0.5)"
 
 
+def case_mesh_shape_key(rng):
+    """The mesh's own shape key (mixed before the modifiers), with the mesh parented to
+    the lattice as Ctrl+P > Lattice Deform leaves it."""
+    scene = reset()
+    ob = cloud_mesh(scene, "Cloud", rng)
+    ob.shape_key_add(name="Basis")
+    k = ob.shape_key_add(name="Lift")
+    for p in k.data:
+        p.co = p.co + mathutils.Vector((0.0, 0.0, 0.2 * p.co.x))
+    k.value = 0.6
+    lat = lattice(scene, "Lattice", (3, 3, 3), ("KEY_BSPLINE", "KEY_CARDINAL", "KEY_BSPLINE"), rng)
+    lat.location = (0.3, 0.0, 0.2)
+    lat.rotation_euler = (0.0, 0.0, 0.5)
+    ob.parent = lat
+    modifier(ob, lat)
+    return scene, "the mesh's own shape key, the mesh parented to its lattice"
+
+
 def case_lattice_group(rng):
     """The lattice's own vertex group weights its points' displacements."""
     scene = reset()
@@ -230,6 +248,7 @@ def main(out_dir):
         ("two_modifiers", lambda: case_two_modifiers(rng)),
         ("sized_first", lambda: case_size_first(rng)),
         ("lattice_group", lambda: case_lattice_group(rng)),
+        ("mesh_shape_key", lambda: case_mesh_shape_key(rng)),
         ("shape_keys", lambda: case_shape_keys(rng)),
     ]
     index = []
