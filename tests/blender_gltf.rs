@@ -128,7 +128,7 @@ fn blenders_gltf_export_deforms_as_blender_does() {
             weights[i]
         );
     }
-    assert!(weights.iter().any(|w| *w == 0.0) && weights.iter().any(|w| *w > 0.9));
+    assert!(weights.contains(&0.0) && weights.iter().any(|w| *w > 0.9));
 
     let diagonal = {
         let lo = rest.iter().fold(Vec3::INFINITY, |a, x| a.min(*x));

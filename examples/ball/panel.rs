@@ -7,7 +7,7 @@ use bevy::ecs::system::SystemParam;
 use bevy::prelude::*;
 use bevy_egui::{EguiContexts, egui};
 use bevy_ffd::prelude::*;
-use bevy_ffd::{FfdMeshState, FfdStats};
+use bevy_ffd::{FfdInterpolation, FfdMeshState, FfdStats};
 use bevy_ffd_examples::demo::files::FileCommand;
 use bevy_ffd_examples::demo::presets::Preset;
 use bevy_ffd_examples::demo::startup::Unattended;
@@ -179,16 +179,38 @@ fn basis_section(ui: &mut egui::Ui, p: &mut PanelParams) {
     for (a, name) in ["s", "t", "u"].iter().enumerate() {
         ui.horizontal(|ui| {
             ui.label(*name);
-            let mut spline = matches!(lattice.bases[a], FfdBasis::BSpline { .. });
-            ui.radio_value(&mut spline, false, "Bernstein");
-            ui.radio_value(&mut spline, true, "B-spline");
-            let mut b = match (spline, lattice.bases[a]) {
-                (false, _) => FfdBasis::Bernstein,
-                (true, FfdBasis::BSpline { degree }) => FfdBasis::BSpline { degree },
-                (true, FfdBasis::Bernstein) => FfdBasis::BSpline {
+            // 0 Bernstein, 1 B-spline, 2 Blender's interpolation.
+            let mut kind = match lattice.bases[a] {
+                FfdBasis::Bernstein => 0,
+                FfdBasis::BSpline { .. } => 1,
+                FfdBasis::Blender(_) => 2,
+            };
+            ui.radio_value(&mut kind, 0, "Bernstein");
+            ui.radio_value(&mut kind, 1, "B-spline");
+            ui.radio_value(&mut kind, 2, "Blender");
+            let mut b = match (kind, lattice.bases[a]) {
+                (0, _) => FfdBasis::Bernstein,
+                (1, FfdBasis::BSpline { degree }) => FfdBasis::BSpline { degree },
+                (1, _) => FfdBasis::BSpline {
                     degree: lattice.divisions[a].min(3),
                 },
+                (_, FfdBasis::Blender(i)) => FfdBasis::Blender(i),
+                _ => FfdBasis::Blender(FfdInterpolation::BSpline),
             };
+            if let FfdBasis::Blender(i) = &mut b {
+                egui::ComboBox::from_id_salt(("interpolation", a))
+                    .selected_text(format!("{i:?}"))
+                    .show_ui(ui, |ui| {
+                        for k in [
+                            FfdInterpolation::Linear,
+                            FfdInterpolation::Cardinal,
+                            FfdInterpolation::CatmullRom,
+                            FfdInterpolation::BSpline,
+                        ] {
+                            ui.selectable_value(i, k, format!("{k:?}"));
+                        }
+                    });
+            }
             if let FfdBasis::BSpline { degree } = &mut b {
                 let max = lattice.divisions[a].min(5);
                 ui.add(egui::Slider::new(degree, 1..=max).text("degree"));

@@ -101,7 +101,7 @@ pub enum FfdBasis {
     /// on a regular grid with one cell of margin each side of the frame, applied as
     /// displacements, exactly as Blender's Lattice modifier computes it. The one basis
     /// that takes 0 divisions. Deformed on the CPU (the shaders do not have it:
-    /// [`GpuRefusal::BlenderBasis`](crate::GpuRefusal)).
+    /// [`GpuRefusal::BlenderBasis`](crate::problem::GpuRefusal)).
     Blender(FfdInterpolation),
 }
 

@@ -234,6 +234,9 @@ pub(crate) fn layout_lattices(
 
 /// The lattice for a new frame, divisions and bases, carrying the old shape over: the
 /// old lattice is resampled (exact for degree elevation), then moved with its frame.
+/// Between a Blender basis and another, which no resampling takes, the displacements
+/// carry over point by point where the divisions stay; other divisions are refused
+/// (`FfdError::BlenderAxis`).
 fn relayout(
     old: Option<&Lattice>,
     frame: Frame,
@@ -246,7 +249,15 @@ fn relayout(
     let resampled = if old.divisions() == divisions && old.bases() == bases {
         old.clone()
     } else {
-        old.resampled(divisions, bases)?
+        match old.resampled(divisions, bases) {
+            Ok(l) => l,
+            // To or from a Blender axis (no least-squares fit there): with the same
+            // divisions each control point keeps its displacement.
+            Err(ffd_core::FfdError::BlenderAxis { .. }) if old.divisions() == divisions => {
+                old.clone()
+            }
+            Err(e) => return Err(e),
+        }
     };
     // The affine map taking the old frame onto the new one carries the displacements
     // along (a point at rest stays exactly at rest).

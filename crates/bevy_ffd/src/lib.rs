@@ -74,6 +74,10 @@
 //! layer per vertex (a painted attribute, a vertex colour, a sphere or a box), and
 //! [`FfdOutside::Falloff`] fades a lattice out beyond its box.
 //!
+//! From Blender: [`FfdFromBlender`] on the root of a glTF scene applies the `.ffd.json`
+//! that `tools/blender/bevy_ffd_export.py` wrote for it ([`blender`]): lattices,
+//! modifier stacks, vertex groups and lattice animation, as Blender computes them.
+//!
 //! Also here: [`FfdDragSurface`] (grab the surface: direct manipulation),
 //! [`FfdKeepVolume`] and [`FfdVolumeRatio`] (volume preservation, det J for shaders),
 //! [`FfdPose`] (poses as values and `.pose.ron` assets), [`FfdSpring`]

@@ -36,7 +36,8 @@
 //! ```
 //!
 //! Beyond the paper: per-axis clamped B-spline bases ([`AxisBasis::BSpline`], local
-//! control), NURBS weights ([`Lattice::set_weight`]), exact Jacobians
+//! control), Blender's four lattice interpolations and its Lattice modifier, reproduced
+//! to f32 rounding ([`AxisBasis::Blender`], [`blender`]), NURBS weights ([`Lattice::set_weight`]), exact Jacobians
 //! ([`Lattice::jacobian`]) that transform normals by the cofactor matrix, a policy for
 //! points outside the box ([`OutsidePolicy`]), and [`Binding`], a precomputed batch
 //! evaluator that runs sixteen points per SIMD instruction (AVX-512; AVX2 and portable
