@@ -2,52 +2,31 @@
 //! own glTF export of `tools/blender/make_example.py`'s scene, modifiers not applied)
 //! loaded by Bevy's glTF loader, with `lattice_scene.ffd.json` applied by
 //! `FfdFromBlender`, held at Blender frames 1, 12, 24 and 36, against Blender's evaluated
-//! mesh at those frames (`lattice_scene.blender.json`).
+//! mesh at those frames (`lattice_scene.blender.json`, read with
+//! `ffd_core::blender::MeshVertices`).
 //!
-//! The glTF splits Blender's vertices where faces meet at hard edges (Suzanne is shaded
-//! smooth, but her UV-less seams and loose parts still split some), so glTF vertex order
-//! is not Blender's: each glTF vertex is matched to its Blender vertex by rest position
-//! (C·x, C: Z-up to Y-up), and must carry that vertex's group weight in `_FFD_WEIGHT`
-//! (the exported attribute, not vertex order, is what maps the mask) and end where
-//! Blender moved it, to 1e-5 of the mesh's diagonal.
+//! The glTF exporter splits Blender's vertices at UV seams, so glTF vertex order is not
+//! Blender's: each glTF vertex is matched to its Blender vertex by rest position (C·x, C:
+//! Z-up to Y-up), and must carry that vertex's group weight in `_FFD_WEIGHT` (the exported
+//! attribute, not vertex order, is what maps the mask) and end where Blender moved it, to
+//! 1e-5 of the mesh's diagonal.
 
 use bevy::gltf::GltfPlugin;
 use bevy::prelude::*;
 use bevy_ffd::blender::{FfdBlenderLattice, to_bevy};
 use bevy_ffd::testing::{headless_app_with, mesh_handle, read_vec3};
 use bevy_ffd::{ATTRIBUTE_FFD_WEIGHT, FfdFromBlender, FfdLayerOf};
+use ffd_core::blender::{BlenderScene, MeshVertices, diagonal_error};
 
-const DATA: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/assets/blender/lattice_scene.blender.json"
-);
+const ASSETS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/blender/lattice_scene");
 
-fn vec3s(v: &serde_json::Value) -> Vec<Vec3> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|p| {
-            Vec3::new(
-                p[0].as_f64().unwrap() as f32,
-                p[1].as_f64().unwrap() as f32,
-                p[2].as_f64().unwrap() as f32,
-            )
-        })
-        .collect()
+fn read(ext: &str) -> String {
+    std::fs::read_to_string(format!("{ASSETS}.{ext}")).unwrap()
 }
 
-#[test]
-fn blenders_gltf_export_deforms_as_blender_does() {
-    let blender: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(DATA).unwrap()).unwrap();
-    let rest: Vec<Vec3> = vec3s(&blender["rest"]).into_iter().map(to_bevy).collect();
-    let weights: Vec<f32> = blender["weights"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|w| w.as_f64().unwrap() as f32)
-        .collect();
-
+/// Bevy's glTF loader and scenes, headless, with the example's scene spawned; returns
+/// the app and the Suzanne mesh entity once its two layers are on.
+fn load() -> (App, Entity) {
     let mut app = headless_app_with((
         GltfPlugin::default().add_custom_vertex_attribute("FFD_WEIGHT", ATTRIBUTE_FFD_WEIGHT),
         bevy::scene::ScenePlugin,
@@ -70,21 +49,38 @@ fn blenders_gltf_export_deforms_as_blender_does() {
     };
     app.world_mut()
         .spawn((SceneRoot(scene), FfdFromBlender { scene: ffd }));
-    let mut layered = false;
     for _ in 0..2000 {
         app.update();
         let mut q = app.world_mut().query::<&FfdLayerOf>();
-        if q.iter(app.world()).count() == 2 {
-            layered = true;
-            break;
+        let layers: Vec<Entity> = q.iter(app.world()).map(|l| l.0).collect();
+        if layers.len() == 2 {
+            return (app, layers[0]);
         }
         std::thread::sleep(std::time::Duration::from_millis(5));
     }
-    assert!(layered, "the scene and its lattices did not come up");
-    let mesh = {
-        let mut q = app.world_mut().query::<&FfdLayerOf>();
-        q.iter(app.world()).next().unwrap().0
-    };
+    panic!("the scene and its lattices did not come up");
+}
+
+#[test]
+fn blenders_gltf_export_deforms_as_blender_does() {
+    // Blender's vertices before the modifiers and the group's weights, as exported.
+    let suzanne = BlenderScene::from_json(&read("ffd.json"))
+        .unwrap()
+        .objects
+        .remove(0);
+    let rest: Vec<Vec3> = suzanne.vertices.iter().map(|v| to_bevy(*v)).collect();
+    let weights = suzanne
+        .modifiers
+        .iter()
+        .find_map(|m| m.weights.clone())
+        .unwrap();
+    assert!(weights.contains(&0.0) && weights.iter().any(|w| *w > 0.9));
+    let frames = MeshVertices::frames_from_json(&read("blender.json")).unwrap();
+    assert_eq!(
+        frames.iter().map(|(f, _)| *f).collect::<Vec<_>>(),
+        [1, 12, 24, 36]
+    );
+    let (mut app, mesh) = load();
 
     // The glTF's rest vertices, matched to Blender's by position; the weight travelled.
     let original = {
@@ -128,43 +124,28 @@ fn blenders_gltf_export_deforms_as_blender_does() {
             weights[i]
         );
     }
-    assert!(weights.contains(&0.0) && weights.iter().any(|w| *w > 0.9));
 
-    let diagonal = {
-        let lo = rest.iter().fold(Vec3::INFINITY, |a, x| a.min(*x));
-        let hi = rest.iter().fold(Vec3::NEG_INFINITY, |a, x| a.max(*x));
-        (hi - lo).length()
-    };
-    for frame in [1, 12, 24, 36] {
-        {
-            let mut q = app.world_mut().query::<&mut FfdBlenderLattice>();
-            for mut l in q.iter_mut(app.world_mut()) {
-                l.playing = false;
-                l.seconds = (frame as f32 - l.frame_start) / l.fps;
-            }
+    for (frame, blender) in &frames {
+        let mut q = app.world_mut().query::<&mut FfdBlenderLattice>();
+        for mut l in q.iter_mut(app.world_mut()) {
+            l.playing = false;
+            l.seconds = (*frame as f32 - l.frame_start) / l.fps;
         }
         app.update();
         app.update();
-        let want: Vec<Vec3> = vec3s(&blender["frames"][frame.to_string()]["Suzanne"])
-            .into_iter()
-            .map(to_bevy)
+        let want: Vec<Vec3> = blender
+            .get("Suzanne")
+            .unwrap()
+            .iter()
+            .map(|v| to_bevy(*v))
             .collect();
         let handle = mesh_handle(&app, mesh);
-        let got = read_vec3(
-            app.world().resource::<Assets<Mesh>>().get(&handle).unwrap(),
-            Mesh::ATTRIBUTE_POSITION,
-        );
-        let worst = got
-            .iter()
-            .zip(&map)
-            .map(|(g, &i)| (*g - want[i]).length())
-            .fold(0.0, f32::max)
-            / diagonal;
-        let moved = map
-            .iter()
-            .map(|&i| (want[i] - rest[i]).length())
-            .fold(0.0, f32::max)
-            / diagonal;
+        let meshes = app.world().resource::<Assets<Mesh>>();
+        let got = read_vec3(meshes.get(&handle).unwrap(), Mesh::ATTRIBUTE_POSITION);
+        // Where Blender put each glTF vertex's own vertex.
+        let want_gltf: Vec<Vec3> = map.iter().map(|&i| want[i]).collect();
+        let worst = diagonal_error(&got, &want_gltf).unwrap();
+        let moved = diagonal_error(&rest, &want).unwrap();
         println!(
             "frame {frame}: worst {worst:.1e} of the diagonal (Blender moved vertices up to {moved:.2})"
         );

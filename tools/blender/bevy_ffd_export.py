@@ -96,33 +96,21 @@ def _lattice_modifiers(obj):
     return [m for m in mods[: last + 1] if m.object is not None], after
 
 
-def _vertex_weights(obj, group_name):
+def _group_weights(obj, elements, group_name):
+    """Each element's weight in `obj`'s vertex group `group_name` (0 outside it), or None
+    without such a group. `elements`: mesh vertices or lattice points (both carry `groups`)."""
     group = obj.vertex_groups.get(group_name) if group_name else None
     if group is None:
         return None
-    out = []
-    for v in obj.data.vertices:
-        w = 0.0
-        for g in v.groups:
-            if g.group == group.index:
-                w = g.weight
-        out.append(w)
-    return out
+    return [next((g.weight for g in e.groups if g.group == group.index), 0.0) for e in elements]
+
+
+def _vertex_weights(obj, group_name):
+    return _group_weights(obj, obj.data.vertices, group_name)
 
 
 def _lattice_point_weights(lat_obj):
-    name = lat_obj.data.vertex_group
-    group = lat_obj.vertex_groups.get(name) if name else None
-    if group is None:
-        return None
-    out = []
-    for p in lat_obj.data.points:
-        w = 0.0
-        for g in p.groups:
-            if g.group == group.index:
-                w = g.weight
-        out.append(w)
-    return out
+    return _group_weights(lat_obj, lat_obj.data.points, lat_obj.data.vertex_group)
 
 
 def _is_animated(lat_obj):

@@ -74,12 +74,10 @@ impl AssetLoader for FfdBlenderLoader {
         _settings: &(),
         _context: &mut LoadContext<'_>,
     ) -> Result<FfdBlenderScene, Self::Error> {
-        let mut bytes = Vec::new();
-        reader.read_to_end(&mut bytes).await?;
-        let text = std::str::from_utf8(&bytes).map_err(std::io::Error::other)?;
-        BlenderScene::from_json(text)
-            .map(FfdBlenderScene)
-            .map_err(std::io::Error::other)
+        crate::text_asset::load_text(reader, |text| {
+            BlenderScene::from_json(text).map(FfdBlenderScene)
+        })
+        .await
     }
 
     fn extensions(&self) -> &[&str] {

@@ -120,6 +120,7 @@ mod target;
 #[cfg(feature = "testing")]
 #[doc(hidden)]
 pub mod testing;
+mod text_asset;
 mod track;
 mod volume;
 

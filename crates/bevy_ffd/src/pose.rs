@@ -332,10 +332,7 @@ impl AssetLoader for FfdPoseLoader {
         _settings: &(),
         _context: &mut LoadContext<'_>,
     ) -> Result<FfdPose, Self::Error> {
-        let mut bytes = Vec::new();
-        reader.read_to_end(&mut bytes).await?;
-        let text = std::str::from_utf8(&bytes).map_err(std::io::Error::other)?;
-        FfdPose::from_ron(text).map_err(std::io::Error::other)
+        crate::text_asset::load_text(reader, FfdPose::from_ron).await
     }
 
     fn extensions(&self) -> &[&str] {

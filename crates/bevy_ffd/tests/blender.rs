@@ -12,7 +12,7 @@ use bevy::prelude::*;
 use bevy_ffd::blender::{BLENDER_TO_BEVY, FfdBlenderLattice, to_bevy};
 use bevy_ffd::testing::*;
 use bevy_ffd::{ATTRIBUTE_FFD_WEIGHT, FfdBlenderScene, FfdFromBlender, FfdLayerOf, FfdTarget};
-use ffd_core::blender::BlenderScene;
+use ffd_core::blender::{BlenderScene, MeshVertices, diagonal_error};
 
 const DATA: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
@@ -22,26 +22,6 @@ const DATA: &str = concat!(
 fn read(name: &str, ext: &str) -> String {
     let path = format!("{DATA}/{name}.{ext}");
     std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
-}
-
-fn vec3s(v: &serde_json::Value) -> Vec<Vec3> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|p| {
-            Vec3::new(
-                p[0].as_f64().unwrap() as f32,
-                p[1].as_f64().unwrap() as f32,
-                p[2].as_f64().unwrap() as f32,
-            )
-        })
-        .collect()
-}
-
-fn diagonal(p: &[Vec3]) -> f32 {
-    let lo = p.iter().fold(Vec3::INFINITY, |a, x| a.min(*x));
-    let hi = p.iter().fold(Vec3::NEG_INFINITY, |a, x| a.max(*x));
-    (hi - lo).length()
 }
 
 /// The scene as the glTF export puts it under a root: per object a node (its name, its
@@ -102,9 +82,7 @@ fn spawn(name: &str) -> (App, Entity, Vec<(String, Entity)>) {
 /// Worst distance from Blender's mesh (in Bevy's axes) over the diagonal.
 fn error(app: &App, mesh: Entity, blender: &[Vec3]) -> f32 {
     let want: Vec<Vec3> = blender.iter().map(|v| to_bevy(*v)).collect();
-    let got = positions(app, &mesh_handle(app, mesh));
-    assert_eq!(got.len(), want.len());
-    max_distance(&got, &want) / diagonal(&want)
+    diagonal_error(&positions(app, &mesh_handle(app, mesh)), &want).expect("one vertex each")
 }
 
 #[test]
@@ -120,23 +98,19 @@ fn blender_scenes_deform_in_bevy_as_in_blender() {
         "sized_first",
     ] {
         let (app, _, meshes) = spawn(name);
-        let v: serde_json::Value = serde_json::from_str(&read(name, "blender.json")).unwrap();
+        let blender = MeshVertices::from_json(&read(name, "blender.json")).unwrap();
+        let scene = BlenderScene::from_json(&read(name, "ffd.json")).unwrap();
         for (object, mesh) in &meshes {
-            let want = vec3s(&v["objects"][object]);
-            let rest: Vec<Vec3> = BlenderScene::from_json(&read(name, "ffd.json"))
-                .unwrap()
+            let want = blender.get(object).unwrap();
+            let rest = &scene
                 .objects
                 .iter()
                 .find(|o| &o.name == object)
                 .unwrap()
-                .vertices
-                .clone();
+                .vertices;
             // Blender moved it, and Bevy moved it the same way.
-            assert!(
-                max_distance(&rest, &want) / diagonal(&want) > 1e-3,
-                "{name}"
-            );
-            let e = error(&app, *mesh, &want);
+            assert!(diagonal_error(rest, want).unwrap() > 1e-3, "{name}");
+            let e = error(&app, *mesh, want);
             println!("{name:>16} {object}: {e:.1e} of the diagonal");
             assert!(e <= 1e-5, "{name} {object}: {e:e}");
         }
@@ -149,21 +123,21 @@ fn blender_scenes_deform_in_bevy_as_in_blender() {
 #[test]
 fn modifiers_become_layers_and_shared_lattices_one_entity() {
     let (mut app, root, meshes) = spawn("two_modifiers");
-    let cloud = meshes.iter().find(|(n, _)| n == "Cloud").unwrap().1;
-    let other = meshes.iter().find(|(n, _)| n == "Other").unwrap().1;
+    let mesh = |name: &str| meshes.iter().find(|(n, _)| n == name).unwrap().1;
+    let (cloud, other) = (mesh("Cloud"), mesh("Other"));
     let mut layers = app
         .world_mut()
         .query::<(&FfdLayerOf, Option<&bevy_ffd::FfdMask>)>();
     let of_cloud: Vec<_> = layers
         .iter(app.world())
         .filter(|(l, _)| l.0 == cloud)
-        .map(|(_, m)| m.cloned())
+        .map(|(_, m)| m.copied())
         .collect();
     assert_eq!(of_cloud.len(), 2);
     assert_eq!(
         of_cloud
             .iter()
-            .filter(|m| m.as_ref().is_some_and(|m| m.invert))
+            .filter(|m| m.is_some_and(|m| m.invert))
             .count(),
         1
     );
@@ -184,20 +158,21 @@ fn modifiers_become_layers_and_shared_lattices_one_entity() {
 #[test]
 fn lattice_animation_plays_in_step_with_blender() {
     let (mut app, _, meshes) = spawn("shape_keys");
-    let v: serde_json::Value = serde_json::from_str(&read("shape_keys", "blender.json")).unwrap();
+    let frames = MeshVertices::frames_from_json(&read("shape_keys", "blender.json")).unwrap();
+    assert_eq!(frames.len(), 12);
     let mesh = meshes[0].1;
     let mut q = app.world_mut().query::<&mut FfdBlenderLattice>();
     let fps = q.single(app.world()).unwrap().fps;
     let mut worst = 0.0f32;
-    for frame in 1..=12 {
+    for (frame, blender) in &frames {
         {
             let mut player = q.single_mut(app.world_mut()).unwrap();
             player.playing = false;
-            player.seconds = (frame - 1) as f32 / fps;
+            player.seconds = (*frame - 1) as f32 / fps;
         }
         app.update();
         app.update();
-        let e = error(&app, mesh, &vec3s(&v["frames"][frame.to_string()]["Cloud"]));
+        let e = error(&app, mesh, blender.get("Cloud").unwrap());
         assert!(e <= 1e-5, "frame {frame}: {e:e}");
         worst = worst.max(e);
     }

@@ -12,27 +12,21 @@
 
 use std::process::ExitCode;
 
-use ffd_core::blender::BlenderScene;
-use glam::Vec3;
+use ffd_core::blender::{BlenderScene, MeshVertices};
 
 fn run(input: &str, output: &str, frame: Option<i32>) -> Result<usize, String> {
     let text = std::fs::read_to_string(input).map_err(|e| format!("{input}: {e}"))?;
     let scene = BlenderScene::from_json(&text).map_err(|e| format!("{input}: {e}"))?;
-    let mut objects = serde_json::Map::new();
+    let mut out = MeshVertices::default();
     for object in &scene.objects {
         let vertices = match frame {
             None => object.evaluate(),
             Some(f) => object.evaluate_at(f),
         }
         .map_err(|e| format!("{input}: {e}"))?;
-        let rows = vertices
-            .iter()
-            .map(|v: &Vec3| serde_json::json!([v.x, v.y, v.z]))
-            .collect();
-        objects.insert(object.name.clone(), serde_json::Value::Array(rows));
+        out.0.push((object.name.clone(), vertices));
     }
-    let doc = serde_json::json!({ "objects": objects });
-    std::fs::write(output, format!("{doc}\n")).map_err(|e| format!("{output}: {e}"))?;
+    std::fs::write(output, out.to_json()).map_err(|e| format!("{output}: {e}"))?;
     Ok(scene.objects.len())
 }
 

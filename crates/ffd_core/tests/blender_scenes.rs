@@ -6,42 +6,12 @@
 //! `.ffd.json` and evaluated by `ffd_core::blender`, against Blender's evaluated mesh.
 //! The target: 1e-5 of the mesh's bounding-box diagonal on every vertex.
 
-use ffd_core::blender::BlenderScene;
-use glam::Vec3;
+use ffd_core::blender::{BlenderScene, MeshVertices, diagonal_error};
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/blender");
 
 fn read(path: &str) -> String {
     std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"))
-}
-
-/// Blender's evaluated vertices per mesh name.
-fn expected(name: &str) -> Vec<(String, Vec<Vec3>)> {
-    let v: serde_json::Value =
-        serde_json::from_str(&read(&format!("{DATA}/{name}.blender.json"))).unwrap();
-    v["objects"]
-        .as_object()
-        .unwrap()
-        .iter()
-        .map(|(k, pts)| {
-            let pts = pts
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|p| {
-                    let c = |i: usize| p[i].as_f64().unwrap() as f32;
-                    Vec3::new(c(0), c(1), c(2))
-                })
-                .collect();
-            (k.clone(), pts)
-        })
-        .collect()
-}
-
-fn diagonal(points: &[Vec3]) -> f32 {
-    let lo = points.iter().fold(Vec3::INFINITY, |a, p| a.min(*p));
-    let hi = points.iter().fold(Vec3::NEG_INFINITY, |a, p| a.max(*p));
-    (hi - lo).length()
 }
 
 #[test]
@@ -55,25 +25,14 @@ fn every_blender_case_is_reproduced_to_1e5_of_the_diagonal() {
     {
         let (name, what) = line.split_once('\t').unwrap();
         let scene = BlenderScene::from_json(&read(&format!("{DATA}/{name}.ffd.json"))).unwrap();
-        for (mesh, want) in expected(name) {
-            let object = scene.objects.iter().find(|o| o.name == mesh).unwrap();
+        let blender =
+            MeshVertices::from_json(&read(&format!("{DATA}/{name}.blender.json"))).unwrap();
+        for (mesh, want) in &blender.0 {
+            let object = scene.objects.iter().find(|o| &o.name == mesh).unwrap();
             let got = object.evaluate().unwrap();
-            assert_eq!(got.len(), want.len(), "{name}");
-            let diag = diagonal(&want);
-            let err = got
-                .iter()
-                .zip(&want)
-                .map(|(a, b)| (*a - *b).length())
-                .fold(0.0, f32::max)
-                / diag;
+            let err = diagonal_error(&got, want).expect("one vertex each");
             // The mesh really moved (a case that deforms nothing proves nothing).
-            let moved = object
-                .vertices
-                .iter()
-                .zip(&want)
-                .map(|(a, b)| (*a - *b).length())
-                .fold(0.0, f32::max)
-                / diag;
+            let moved = diagonal_error(&object.vertices, want).unwrap();
             println!(
                 "{name:>18} {mesh:>6}: worst {err:.1e} of the diagonal (moved up to {moved:.1e}) — {what}"
             );
@@ -100,9 +59,8 @@ fn every_blender_case_is_reproduced_to_1e5_of_the_diagonal() {
 #[test]
 fn lattice_animation_plays_every_frame_as_blender_does() {
     let scene = BlenderScene::from_json(&read(&format!("{DATA}/shape_keys.ffd.json"))).unwrap();
-    let v: serde_json::Value =
-        serde_json::from_str(&read(&format!("{DATA}/shape_keys.blender.json"))).unwrap();
-    let frames = v["frames"].as_object().unwrap();
+    let frames =
+        MeshVertices::frames_from_json(&read(&format!("{DATA}/shape_keys.blender.json"))).unwrap();
     assert_eq!(frames.len(), 12);
     let object = &scene.objects[0];
     let animation = object.modifiers[0].lattice.animation.as_ref().unwrap();
@@ -116,27 +74,10 @@ fn lattice_animation_plays_every_frame_as_blender_does() {
     );
     let mut worst = 0.0f32;
     let mut first_and_last = Vec::new();
-    for (frame, meshes) in frames {
-        let want: Vec<Vec3> = meshes["Cloud"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|p| {
-                Vec3::new(
-                    p[0].as_f64().unwrap() as f32,
-                    p[1].as_f64().unwrap() as f32,
-                    p[2].as_f64().unwrap() as f32,
-                )
-            })
-            .collect();
-        let frame: i32 = frame.parse().unwrap();
+    for (frame, meshes) in &frames {
+        let frame = *frame;
         let got = object.evaluate_at(frame).unwrap();
-        let err = got
-            .iter()
-            .zip(&want)
-            .map(|(a, b)| (*a - *b).length())
-            .fold(0.0, f32::max)
-            / diagonal(&want);
+        let err = diagonal_error(&got, meshes.get("Cloud").unwrap()).unwrap();
         assert!(err <= 1e-5, "frame {frame}: {err:e}");
         worst = worst.max(err);
         if frame == 1 || frame == 9 {

@@ -32,9 +32,12 @@
 
 pub(crate) mod interp;
 mod json;
+mod meshes;
+mod read;
 mod scene;
 
 pub use interp::Interpolation;
+pub use meshes::{MeshVertices, diagonal_error};
 pub use scene::{
     BlenderLattice, BlenderObject, BlenderScene, LatticeAnimation, LatticeModifier, outside_points,
 };
