@@ -15,11 +15,11 @@ use std::time::Duration;
 
 use bevy::gltf::GltfPlugin;
 use bevy::prelude::*;
-use bevy::render::view::screenshot::{Screenshot, save_to_disk};
 use bevy::time::TimeUpdateStrategy;
 use bevy_ffd::blender::FfdBlenderLattice;
 use bevy_ffd::prelude::*;
 use bevy_ffd::{ATTRIBUTE_FFD_WEIGHT, FfdFromBlender};
+use bevy_ffd_examples::demo::startup::shoot_and_exit;
 
 #[derive(Resource, Default)]
 struct Args {
@@ -124,18 +124,7 @@ fn unattended(
     mut commands: Commands,
     mut exit: MessageWriter<AppExit>,
 ) {
-    let Some(path) = &args.screenshot else { return };
-    *frame += 1;
-    if *frame == args.frames {
-        commands
-            .spawn(Screenshot::primary_window())
-            .observe(save_to_disk(path.clone()));
-    }
-    if *frame == args.frames + 15 {
-        exit.write(if path.exists() {
-            AppExit::Success
-        } else {
-            AppExit::from_code(1)
-        });
+    if let Some(path) = &args.screenshot {
+        shoot_and_exit(path, args.frames, &mut frame, &mut commands, &mut exit);
     }
 }

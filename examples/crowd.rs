@@ -14,10 +14,10 @@
 
 use bevy::diagnostic::{DiagnosticsStore, FrameTimeDiagnosticsPlugin};
 use bevy::prelude::*;
-use bevy::render::view::screenshot::{Screenshot, save_to_disk};
 use bevy_egui::{EguiContexts, EguiPlugin, EguiPrimaryContextPass, egui};
 use bevy_ffd::prelude::*;
 use bevy_ffd::{FfdCpuTime, FfdMeshState, FfdStats};
+use bevy_ffd_examples::demo::startup::shoot_and_exit;
 
 const USAGE: &str =
     "usage: crowd [--props N | --hero VERTICES] [--cpu] [--screenshot PATH] [--frames N]
@@ -314,20 +314,7 @@ fn unattended(
     mut commands: Commands,
     mut exit: MessageWriter<AppExit>,
 ) {
-    let Some(path) = args.screenshot.clone() else {
-        return;
-    };
-    *frame += 1;
-    if *frame == args.frames {
-        commands
-            .spawn(Screenshot::primary_window())
-            .observe(save_to_disk(path.clone()));
-    }
-    if *frame == args.frames + 15 {
-        exit.write(if path.exists() {
-            AppExit::Success
-        } else {
-            AppExit::from_code(1)
-        });
+    if let Some(path) = &args.screenshot {
+        shoot_and_exit(path, args.frames, &mut frame, &mut commands, &mut exit);
     }
 }

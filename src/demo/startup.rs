@@ -107,20 +107,33 @@ pub fn unattended(
     mut commands: Commands,
     mut exit: MessageWriter<AppExit>,
 ) {
-    u.frame += 1;
     // Presets finish well before the shot however slow the renderer is.
     player.duration = 0.0;
-    if u.frame == u.frames {
+    let u = &mut *u;
+    shoot_and_exit(&u.path, u.frames, &mut u.frame, &mut commands, &mut exit);
+}
+
+/// One frame of an unattended run (the ball demo's and the other examples'): counts
+/// `frame`, takes the screenshot to `path` at frame `frames`, and exits 15 frames later,
+/// the capture being asynchronous (with 1 if it was never written).
+pub fn shoot_and_exit(
+    path: &std::path::Path,
+    frames: u32,
+    frame: &mut u32,
+    commands: &mut Commands,
+    exit: &mut MessageWriter<AppExit>,
+) {
+    *frame += 1;
+    if *frame == frames {
         commands
             .spawn(Screenshot::primary_window())
-            .observe(save_to_disk(u.path.clone()));
+            .observe(save_to_disk(std::path::PathBuf::from(path)));
     }
-    // The capture is asynchronous: give it some frames, then leave.
-    if u.frame == u.frames + 15 {
-        if u.path.exists() {
+    if *frame == frames + 15 {
+        if path.exists() {
             exit.write(AppExit::Success);
         } else {
-            error!("the screenshot was not written to {}", u.path.display());
+            error!("the screenshot was not written to {}", path.display());
             exit.write(AppExit::from_code(1));
         }
     }

@@ -6,11 +6,13 @@
 //! is `tests/blender_scenes.rs`.)
 
 use ffd_core::blender::Interpolation;
-use ffd_core::{AxisBasis, Binding, DeformTargets, Frame, Lattice};
-use glam::{DVec3, Mat3, UVec3, Vec3};
+use ffd_core::{AxisBasis, Binding, Frame, Lattice};
+use glam::{DVec3, UVec3, Vec3};
 
 mod support;
-use support::{Rng, blender_basis, literal_jacobian, literal_map_stu};
+use support::{
+    Rng, blender_basis, deform_batch, literal_jacobian, literal_map_stu, relative_error,
+};
 
 fn skewed() -> Frame {
     Frame::new(
@@ -78,26 +80,6 @@ fn blender_map(l: &Lattice, stu: Vec3) -> DVec3 {
     // The displacement there, added to the point itself.
     let world = |p: DVec3| l.frame().world(p.as_vec3()).as_dvec3();
     world(raw) + literal_map_stu(l, stu) - world(stu)
-}
-
-fn deform_batch(l: &Lattice, points: &[Vec3]) -> (Vec<Vec3>, Vec<Mat3>) {
-    let binding = Binding::new(l, points).unwrap();
-    let mut out = vec![Vec3::ZERO; points.len()];
-    let mut jac = vec![Mat3::ZERO; points.len()];
-    let mut targets = DeformTargets::positions(&mut out);
-    targets.jacobians = Some(&mut jac);
-    binding.deform(l, targets).unwrap();
-    (out, jac)
-}
-
-fn rel(j: Mat3, want: glam::DMat3) -> f64 {
-    let n = |m: glam::DMat3| {
-        m.x_axis
-            .length()
-            .max(m.y_axis.length())
-            .max(m.z_axis.length())
-    };
-    n(j.as_dmat3() - want) / n(want)
 }
 
 /// The per-axis weights sum to 1 and are the literal's, every kind, 1..=8 points, at cell
@@ -174,7 +156,7 @@ fn kernel_matches_blenders_map() {
                 (u - u.round()).abs() < 1e-3
             });
             if !near_kink && i % 3 == 0 {
-                let e = rel(jac[i], literal_jacobian(&l, *x));
+                let e = relative_error(jac[i], literal_jacobian(&l, *x));
                 assert!(e < 1e-4, "{case}: Jacobian {i} {e:e}");
                 worst[1] = worst[1].max(e);
             }

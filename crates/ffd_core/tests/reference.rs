@@ -3,12 +3,13 @@
 //! with and without NURBS weights, on a skewed frame away from the origin, at interior
 //! points and exactly on faces, edges and corners.
 
-use ffd_core::{AxisBasis, Binding, DeformTargets, Frame, Lattice, OutsidePolicy};
+use ffd_core::{AxisBasis, Binding, Frame, Lattice, OutsidePolicy};
 use glam::{Mat3, UVec3, Vec3};
 
 mod support;
 use support::{
-    Rng, literal_deform, literal_deform_jacobian, literal_jacobian, literal_local, literal_map,
+    Rng, deform_batch, literal_deform, literal_deform_jacobian, literal_jacobian, literal_local,
+    literal_map, relative_error,
 };
 
 /// A skewed frame with its origin away from the origin.
@@ -83,29 +84,6 @@ fn lattice(rng: &mut Rng, divisions: UVec3, bases: [AxisBasis; 3], rational: boo
 /// Largest |a − b| over the lattice's cases, reported with the case that hit it.
 fn check(what: &str, err: f64, tol: f64, case: &str) {
     assert!(err <= tol, "{what}: error {err:e} > {tol:e} for {case}");
-}
-
-/// The binding's positions and Jacobians for `points`.
-fn deform_batch(l: &Lattice, points: &[Vec3]) -> (Vec<Vec3>, Vec<Mat3>) {
-    let binding = Binding::new(l, points).unwrap();
-    let mut batch = vec![Vec3::ZERO; points.len()];
-    let mut jac = vec![Mat3::ZERO; points.len()];
-    let mut targets = DeformTargets::positions(&mut batch);
-    targets.jacobians = Some(&mut jac);
-    binding.deform(l, targets).unwrap();
-    (batch, jac)
-}
-
-/// |j − want| relative to |want|, column norms.
-fn relative_error(j: Mat3, want: glam::DMat3) -> f64 {
-    let d = j.as_dmat3() - want;
-    let norm = |m: glam::DMat3| {
-        m.x_axis
-            .length()
-            .max(m.y_axis.length())
-            .max(m.z_axis.length())
-    };
-    norm(d) / norm(want)
 }
 
 #[test]

@@ -77,3 +77,25 @@ pub fn cloud(n: usize) -> Vec<Vec3> {
         })
         .collect()
 }
+
+/// A binding's positions and Jacobians for `points` (one batch, as a mesh is deformed).
+pub fn deform_batch(l: &ffd_core::Lattice, points: &[Vec3]) -> (Vec<Vec3>, Vec<glam::Mat3>) {
+    let binding = ffd_core::Binding::new(l, points).unwrap();
+    let mut batch = vec![Vec3::ZERO; points.len()];
+    let mut jac = vec![glam::Mat3::ZERO; points.len()];
+    let mut targets = ffd_core::DeformTargets::positions(&mut batch);
+    targets.jacobians = Some(&mut jac);
+    binding.deform(l, targets).unwrap();
+    (batch, jac)
+}
+
+/// |j − want| relative to |want|, by the largest column norm.
+pub fn relative_error(j: glam::Mat3, want: glam::DMat3) -> f64 {
+    let norm = |m: glam::DMat3| {
+        m.x_axis
+            .length()
+            .max(m.y_axis.length())
+            .max(m.z_axis.length())
+    };
+    norm(j.as_dmat3() - want) / norm(want)
+}
