@@ -9,7 +9,10 @@
 # - as an add-on: Edit > Preferences > Add-ons > Install from Disk, then
 #   File > Export > bevy_ffd lattices (.ffd.json);
 # - from a Python that has `bpy` (`pip install bpy==5.0.1`):
-#   python tools/blender/bevy_ffd_export.py SCENE.blend OUT.ffd.json
+#   python tools/blender/bevy_ffd_export.py SCENE.blend OUT.ffd.json [--gltf OUT.glb]
+#   (`--gltf` also writes the scene's glTF, modifiers not applied, each mesh's first
+#   vertex group used by a Lattice modifier stored as the `_FFD_WEIGHT` attribute that
+#   bevy_ffd's masks read: the whole hand-off in one command);
 # - from Blender itself: blender -b SCENE.blend --python tools/blender/bevy_ffd_export.py -- OUT.ffd.json
 #
 # The format (version 1), all coordinates as Blender holds them, matrices as four rows:
@@ -229,6 +232,43 @@ def export_scene(context):
     return doc, warnings
 
 
+WEIGHT_ATTRIBUTE = "_FFD_WEIGHT"
+
+
+def store_weight_attributes(context):
+    """Stores, on every exported mesh, the first vertex group its Lattice modifiers use as
+    the float point attribute `_FFD_WEIGHT` (Blender's glTF exporter writes attributes
+    whose names start with an underscore when "Attributes" is ticked). Returns the names
+    of the meshes given one."""
+    done = []
+    for obj in context.scene.objects:
+        if obj.type != "MESH":
+            continue
+        mods, _ = _lattice_modifiers(obj)
+        weights = next((w for w in (_vertex_weights(obj, m.vertex_group) for m in mods) if w is not None), None)
+        if weights is None:
+            continue
+        attr = obj.data.attributes.get(WEIGHT_ATTRIBUTE) or obj.data.attributes.new(WEIGHT_ATTRIBUTE, "FLOAT", "POINT")
+        attr.data.foreach_set("value", weights)
+        done.append(obj.name)
+    return done
+
+
+def write_gltf(context, path):
+    """The scene as glTF for bevy_ffd: modifiers not applied (bevy_ffd deforms), the weight
+    attributes stored and exported, cameras and lights included."""
+    store_weight_attributes(context)
+    bpy.ops.export_scene.gltf(
+        filepath=path,
+        export_format="GLB" if path.endswith(".glb") else "GLTF_SEPARATE",
+        export_apply=False,
+        export_attributes=True,
+        export_cameras=True,
+        export_lights=True,
+        export_yup=True,
+    )
+
+
 def write(context, path):
     doc, warnings = export_scene(context)
     with open(path, "w") as f:
@@ -278,15 +318,24 @@ def unregister():
 
 
 def main(argv):
-    """`SCENE.blend OUT.ffd.json` (a Python with bpy), or `OUT.ffd.json` after `--` in Blender."""
+    """`SCENE.blend OUT.ffd.json [--gltf OUT.glb]` (a Python with bpy), or
+    `OUT.ffd.json [--gltf OUT.glb]` after `--` in Blender."""
     args = argv[argv.index("--") + 1 :] if "--" in argv else argv[1:]
+    gltf = None
+    if "--gltf" in args:
+        i = args.index("--gltf")
+        if i + 1 >= len(args):
+            print("bevy_ffd_export: --gltf needs a file name", file=sys.stderr)
+            return 2
+        gltf = args[i + 1]
+        del args[i : i + 2]
     if len(args) == 2:
         bpy.ops.wm.open_mainfile(filepath=args[0])
         out = args[1]
     elif len(args) == 1 and bpy.data.filepath:
         out = args[0]
     else:
-        print("usage: python bevy_ffd_export.py SCENE.blend OUT.ffd.json", file=sys.stderr)
+        print("usage: python bevy_ffd_export.py SCENE.blend OUT.ffd.json [--gltf OUT.glb]", file=sys.stderr)
         return 2
     try:
         doc, warnings = write(bpy.context, out)
@@ -296,6 +345,9 @@ def main(argv):
     for w in warnings:
         print(f"bevy_ffd_export: warning: {w}", file=sys.stderr)
     print(f"bevy_ffd_export: {len(doc['objects'])} object(s) written to {out}")
+    if gltf:
+        write_gltf(bpy.context, gltf)
+        print(f"bevy_ffd_export: glTF written to {gltf}")
     return 0
 
 

@@ -42,12 +42,6 @@ def build():
         w = min(max((v.co.z + 0.1) / 0.6, 0.0), 1.0)
         if w > 0.0:
             top.add([v.index], w * w * (3 - 2 * w), "REPLACE")
-    # The group as a float attribute with a leading underscore: Blender's glTF exporter
-    # writes such attributes (as `_FFD_WEIGHT`), which bevy_ffd's mask reads.
-    attr = monkey.data.attributes.new("_FFD_WEIGHT", "FLOAT", "POINT")
-    for v in monkey.data.vertices:
-        attr.data[v.index].value = next((g.weight for g in v.groups if g.group == top.index), 0.0)
-
     mat = bpy.data.materials.new("Orange")
     mat.diffuse_color = (0.9, 0.45, 0.15, 1.0)
     mat.use_nodes = True
@@ -115,17 +109,10 @@ def main(out):
     os.makedirs(out, exist_ok=True)
     scene, monkey = build()
     scene.frame_set(12)
+    bevy_ffd_export.store_weight_attributes(bpy.context)
     bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(os.path.join(out, "lattice_scene.blend")))
-    bpy.ops.export_scene.gltf(
-        filepath=os.path.join(out, "lattice_scene.glb"),
-        export_format="GLB",
-        export_apply=False,
-        export_attributes=True,
-        export_cameras=True,
-        export_lights=True,
-        export_animations=False,
-        export_yup=True,
-    )
+    # The group "top" travels as `_FFD_WEIGHT` (bevy_ffd_export.write_gltf stores it).
+    bevy_ffd_export.write_gltf(bpy.context, os.path.join(out, "lattice_scene.glb"))
     bevy_ffd_export.write(bpy.context, os.path.join(out, "lattice_scene.ffd.json"))
     frames = {}
     for f in FRAMES:
