@@ -6,6 +6,7 @@
 
 use bevy::math::{Mat3, UVec3, Vec3};
 use bevy_ffd::gpu::{GpuLattice, GpuStack};
+use ffd_core::blender::Interpolation;
 use ffd_core::{AxisBasis, Frame, Lattice, OutsidePolicy};
 
 #[path = "support/compute.rs"]
@@ -81,6 +82,28 @@ fn lattices() -> Vec<Lattice> {
             [AxisBasis::Bernstein; 3],
             true,
             OutsidePolicy::Falloff { distance: 0.7 },
+        ),
+        // Blender's interpolations (their end points repeat in the uploaded net), one
+        // point along t, mixed with the crate's own bases.
+        (
+            UVec3::new(3, 0, 5),
+            [
+                AxisBasis::Blender(Interpolation::Cardinal),
+                AxisBasis::Blender(Interpolation::Linear),
+                AxisBasis::Blender(Interpolation::BSpline),
+            ],
+            false,
+            OutsidePolicy::FollowBoundary,
+        ),
+        (
+            UVec3::new(4, 2, 3),
+            [
+                AxisBasis::Blender(Interpolation::CatmullRom),
+                AxisBasis::Bernstein,
+                AxisBasis::CUBIC_BSPLINE,
+            ],
+            false,
+            OutsidePolicy::Falloff { distance: 0.5 },
         ),
     ] {
         let mut l = Lattice::with_bases(frame, d, bases)

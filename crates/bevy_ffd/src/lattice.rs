@@ -100,8 +100,7 @@ pub enum FfdBasis {
     /// Blender's lattice interpolation (see [`ffd_core::blender`]): divisions + 1 points
     /// on a regular grid with one cell of margin each side of the frame, applied as
     /// displacements, exactly as Blender's Lattice modifier computes it. The one basis
-    /// that takes 0 divisions. Deformed on the CPU (the shaders do not have it:
-    /// [`GpuRefusal::BlenderBasis`](crate::problem::GpuRefusal)).
+    /// that takes 0 divisions. On the CPU and GPU paths alike.
     Blender(FfdInterpolation),
 }
 

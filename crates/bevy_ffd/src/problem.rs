@@ -152,9 +152,6 @@ pub enum GpuRefusal {
     Masked,
     /// More than 4 layers (an `FfdTarget` counts as one): deformed on the CPU.
     TooManyLayers,
-    /// A lattice with a Blender axis ([`FfdBasis::Blender`](crate::FfdBasis)): the shaders
-    /// evaluate Bernstein and B-spline axes only.
-    BlenderBasis,
 }
 
 /// Which problem, without its details: the key under which a problem is logged once and
@@ -349,11 +346,6 @@ impl std::fmt::Display for Problem {
             Self::NotOnGpu(GpuRefusal::TooManyLayers) => write!(
                 f,
                 "the vertex shaders take up to 4 layers; this mesh has more and stays on the CPU"
-            ),
-            Self::NotOnGpu(GpuRefusal::BlenderBasis) => write!(
-                f,
-                "a lattice with a Blender axis (FfdBasis::Blender) is evaluated on the CPU only; \
-                 this mesh stays there"
             ),
             Self::BadPose(e) => write!(f, "{e}; pose not applied"),
             Self::BadSpring { stiffness, damping } => write!(

@@ -73,9 +73,10 @@ impl AxisBasis {
     /// Entries along the axis in the control net the kernel evaluates: the
     /// `divisions + 1` control points, except on a Blender axis, whose row is laid out
     /// with its end points repeated as Blender's clamped indices read them (span c reads
-    /// entries c ..= c + degree).
+    /// entries c ..= c + degree). A shader that evaluates spans this way (bevy_ffd's)
+    /// uploads this net.
     #[inline]
-    pub(crate) fn net_count(self, divisions: u32) -> u32 {
+    pub fn net_count(self, divisions: u32) -> u32 {
         match self {
             Self::Blender(kind) => blender_axis::net_count(kind, divisions + 1),
             _ => divisions + 1,
@@ -84,7 +85,7 @@ impl AxisBasis {
 
     /// The control point behind entry `v` of the kernel's net ([`AxisBasis::net_count`]).
     #[inline]
-    pub(crate) fn point_of_entry(self, divisions: u32, v: u32) -> u32 {
+    pub fn point_of_entry(self, divisions: u32, v: u32) -> u32 {
         match self {
             Self::Blender(kind) => blender_axis::point_of(kind, divisions + 1, v),
             _ => v,

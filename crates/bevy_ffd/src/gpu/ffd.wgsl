@@ -21,7 +21,8 @@ struct FfdLattice {
     // The frame's axes S, T, U (columns) and their inverse (rows ∇s, ∇t, ∇u).
     axes: mat3x3<f32>,
     inverse_axes: mat3x3<f32>,
-    // l, m, n, and 1 for a rational lattice.
+    // l, m, n (entries − 1 of the uploaded net along each axis: on a Blender axis its end
+    // points repeat, as Blender's clamped indices read them), and 1 for a rational lattice.
     divisions: vec4<u32>,
     // The degree per axis (Bernstein: the divisions), and the outside policy: 0
     // FollowBoundary, 1 Unaffected, 2 Falloff.
@@ -31,7 +32,8 @@ struct FfdLattice {
     spans: vec4<u32>,
     // x: local coordinates this far outside [0, 1] still count as inside. y: the share of
     // the deformation shown, X + y·(F(X) − X) (1, except for strength on a weighted
-    // lattice). z: Falloff's distance.
+    // lattice). z: Falloff's distance. w: Blender's interpolation per axis in base 5
+    // (s + 5t + 25u; 0 none, 1 Linear, 2 Cardinal, 3 Catmull-Rom, 4 B-Spline).
     tolerance: vec4<f32>,
     // The frame's axes in the space Falloff measures distances in (the lattice entity's).
     distance_axes: mat3x3<f32>,
@@ -57,6 +59,60 @@ struct FfdAxis {
     count: u32,
     value: array<f32, FFD_MAX_TERMS>,
     derivative: array<f32, FFD_MAX_TERMS>,
+}
+
+// Blender's interpolation `kind` (1 Linear, 2 Cardinal, 3 Catmull-Rom, 4 B-Spline) on a
+// row of `spans` unit cells, as ffd_core's AxisBasis::Blender: the cell's weights as
+// polynomials in t, the cell's first net entry = the cell (the net repeats end points).
+fn ffd_blender_axis(kind: u32, spans: u32, s: f32) -> FfdAxis {
+    var a: FfdAxis;
+    let x = s * f32(spans);
+    let cell = min(u32(x), spans - 1u);
+    let t = x - f32(cell);
+    let sp = f32(spans);
+    a.first = cell;
+    if kind == 1u {
+        a.count = 2u;
+        a.value[0] = 1.0 - t;
+        a.value[1] = t;
+        a.derivative[0] = -sp;
+        a.derivative[1] = sp;
+        return a;
+    }
+    a.count = 4u;
+    let t2 = t * t;
+    let t3 = t2 * t;
+    if kind == 4u {
+        // Uniform cubic B-spline.
+        a.value[0] = (1.0 - t) * (1.0 - t) * (1.0 - t) / 6.0;
+        a.value[1] = (3.0 * t3 - 6.0 * t2 + 4.0) / 6.0;
+        a.value[2] = (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) / 6.0;
+        a.value[3] = t3 / 6.0;
+        a.derivative[0] = -0.5 * (1.0 - t) * (1.0 - t) * sp;
+        a.derivative[1] = (1.5 * t2 - 2.0 * t) * sp;
+        a.derivative[2] = (-1.5 * t2 + t + 0.5) * sp;
+        a.derivative[3] = 0.5 * t2 * sp;
+        return a;
+    }
+    // Cardinal spline of tension c (Cardinal 0.71, Catmull-Rom 0.5).
+    let c = select(0.5, 0.71, kind == 2u);
+    a.value[0] = c * (-t + 2.0 * t2 - t3);
+    a.value[1] = 1.0 + (c - 3.0) * t2 + (2.0 - c) * t3;
+    a.value[2] = c * t + (3.0 - 2.0 * c) * t2 + (c - 2.0) * t3;
+    a.value[3] = c * (t3 - t2);
+    a.derivative[0] = c * (-1.0 + 4.0 * t - 3.0 * t2) * sp;
+    a.derivative[1] = (2.0 * (c - 3.0) * t + 3.0 * (2.0 - c) * t2) * sp;
+    a.derivative[2] = (c + 2.0 * (3.0 - 2.0 * c) * t + 3.0 * (c - 2.0) * t2) * sp;
+    a.derivative[3] = c * (3.0 * t2 - 2.0 * t) * sp;
+    return a;
+}
+
+// The basis of one axis: Blender's where `kind` says so, else Cox–de Boor.
+fn ffd_any_axis(kind: u32, p: u32, spans: u32, s: f32) -> FfdAxis {
+    if kind != 0u {
+        return ffd_blender_axis(kind, spans, s);
+    }
+    return ffd_axis(p, spans, s);
 }
 
 // Knot i of the clamped uniform knot vector: p + 1 zeros, even interior knots, p + 1 ones.
@@ -129,9 +185,10 @@ fn ffd_deform(lattice: FfdLattice, x: vec3<f32>) -> FfdPoint {
         out.jacobian = mat3x3<f32>(vec3(1.0, 0.0, 0.0), vec3(0.0, 1.0, 0.0), vec3(0.0, 0.0, 1.0));
         return out;
     }
-    let bs = ffd_axis(lattice.degrees.x, lattice.spans.x, c.x);
-    let bt = ffd_axis(lattice.degrees.y, lattice.spans.y, c.y);
-    let bu = ffd_axis(lattice.degrees.z, lattice.spans.z, c.z);
+    let kinds = u32(lattice.tolerance.w);
+    let bs = ffd_any_axis(kinds % 5u, lattice.degrees.x, lattice.spans.x, c.x);
+    let bt = ffd_any_axis((kinds / 5u) % 5u, lattice.degrees.y, lattice.spans.y, c.y);
+    let bu = ffd_any_axis(kinds / 25u, lattice.degrees.z, lattice.spans.z, c.z);
     let base = lattice.spans.w;
     let stride_j = lattice.divisions.z + 1u;
     let stride_i = (lattice.divisions.y + 1u) * stride_j;

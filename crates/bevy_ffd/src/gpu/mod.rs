@@ -119,6 +119,20 @@ pub struct GpuLattice {
     pub terms: u32,
 }
 
+/// `FfdLattice::tolerance.w`: the Blender interpolation per axis, in base 5 (s + 5·t +
+/// 25·u; 0: not a Blender axis, 1 Linear, 2 Cardinal, 3 Catmull-Rom, 4 B-Spline).
+fn blender_kinds(bases: [ffd_core::AxisBasis; 3]) -> f32 {
+    use ffd_core::blender::Interpolation as I;
+    let kind = |b: ffd_core::AxisBasis| match b {
+        ffd_core::AxisBasis::Blender(I::Linear) => 1,
+        ffd_core::AxisBasis::Blender(I::Cardinal) => 2,
+        ffd_core::AxisBasis::Blender(I::CatmullRom) => 3,
+        ffd_core::AxisBasis::Blender(I::BSpline) => 4,
+        _ => 0,
+    };
+    (kind(bases[0]) + 5 * kind(bases[1]) + 25 * kind(bases[2])) as f32
+}
+
 impl GpuLattice {
     /// Packs `lattice` (control points as they are: apply strength first).
     pub fn new(lattice: &Lattice) -> Self {
@@ -145,7 +159,18 @@ impl GpuLattice {
                 f(&mut u, c.extend(0.0).to_array());
             }
         }
-        n(&mut u, [d.x, d.y, d.z, u32::from(weights.is_some())]);
+        // The net the shader indexes: the control points, except along a Blender axis,
+        // whose end points repeat as Blender's clamped indices read them.
+        let net = UVec3::from_array([0, 1, 2].map(|a| bases[a].net_count(d[a])));
+        n(
+            &mut u,
+            [
+                net.x - 1,
+                net.y - 1,
+                net.z - 1,
+                u32::from(weights.is_some()),
+            ],
+        );
         let (policy, distance) = match lattice.outside_policy() {
             OutsidePolicy::FollowBoundary => (0, 0.0),
             OutsidePolicy::Unaffected => (1, 0.0),
@@ -169,19 +194,42 @@ impl GpuLattice {
                 0,
             ],
         );
-        f(&mut u, [frame.inside_tolerance(), blend, distance, 0.0]);
+        f(
+            &mut u,
+            [
+                frame.inside_tolerance(),
+                blend,
+                distance,
+                blender_kinds(bases),
+            ],
+        );
         let m = lattice.distance_axes();
         for c in [m.x_axis, m.y_axis, m.z_axis] {
             f(&mut u, c.extend(0.0).to_array());
         }
         debug_assert_eq!(u.len(), GPU_LATTICE_BYTES);
         let control = match weights {
-            None => lattice
+            None if net == d + 1 => lattice
                 .points()
                 .iter()
                 .zip(lattice.rest_points())
                 .map(|(p, r)| (*p - *r).extend(0.0).to_array())
                 .collect(),
+            None => {
+                let (pts, rest) = (lattice.points(), lattice.rest_points());
+                let entry = |a: usize, v: u32| bases[a].point_of_entry(d[a], v);
+                let mut out = Vec::with_capacity((net.x * net.y * net.z) as usize);
+                for i in 0..net.x {
+                    for j in 0..net.y {
+                        for k in 0..net.z {
+                            let ijk = UVec3::new(entry(0, i), entry(1, j), entry(2, k));
+                            let at = ((ijk.x * (d.y + 1) + ijk.y) * (d.z + 1) + ijk.z) as usize;
+                            out.push((pts[at] - rest[at]).extend(0.0).to_array());
+                        }
+                    }
+                }
+                out
+            }
             Some(w) => {
                 let max = w.iter().fold(0.0f32, |m, w| m.max(*w));
                 lattice

@@ -137,9 +137,7 @@ pub(super) fn switch_devices(
 pub(super) struct Layered<'w, 's> {
     masks: Query<'w, 's, &'static FfdMask>,
     stacks: Query<'w, 's, &'static FfdStack>,
-    targets: Query<'w, 's, &'static FfdTarget>,
-    layers: Query<'w, 's, &'static crate::FfdLayer>,
-    lattices: Query<'w, 's, &'static crate::FfdLattice>,
+    targets: Query<'w, 's, (), With<FfdTarget>>,
 }
 
 impl Layered<'_, '_> {
@@ -149,20 +147,6 @@ impl Layered<'_, '_> {
         let layers = self.stacks.get(root).map_or(&[][..], |s| s.layers());
         if usize::from(self.targets.contains(root)) + layers.len() > MAX_GPU_LAYERS {
             return Some(GpuRefusal::TooManyLayers);
-        }
-        let blender = |lattice: Entity| {
-            self.lattices.get(lattice).is_ok_and(|l| {
-                l.bases
-                    .iter()
-                    .any(|b| matches!(b, crate::FfdBasis::Blender(_)))
-            })
-        };
-        let target = self.targets.get(root).ok().map(|t| t.0);
-        let layer_lattices = layers
-            .iter()
-            .filter_map(|e| self.layers.get(*e).ok().map(|l| l.lattice));
-        if target.into_iter().chain(layer_lattices).any(blender) {
-            return Some(GpuRefusal::BlenderBasis);
         }
         let painted = [entity, root]
             .iter()
