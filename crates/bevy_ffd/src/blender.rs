@@ -371,9 +371,13 @@ fn play_blender_lattices(
             player.seconds += time.delta_secs();
         }
         let f = player.frame_position();
-        let ready = children.iter().filter(|c| points.contains(*c)).count();
+        if player.shown == Some(f) {
+            continue; // nothing new to show: no per-point work
+        }
+        // The control points appear in the lattice's first layout: wait for all of them.
         let n = player.points;
-        if player.shown == Some(f) || ready != (n.x * n.y * n.z) as usize {
+        let ready = children.iter().filter(|c| points.contains(*c)).count();
+        if ready != (n.x * n.y * n.z) as usize {
             continue;
         }
         let at = player.points_at(f);

@@ -100,7 +100,8 @@ pub enum FfdBasis {
     /// Blender's lattice interpolation (see [`ffd_core::blender`]): divisions + 1 points
     /// on a regular grid with one cell of margin each side of the frame, applied as
     /// displacements, exactly as Blender's Lattice modifier computes it. The one basis
-    /// that takes 0 divisions. On the CPU and GPU paths alike.
+    /// that takes 0 divisions. On the CPU and GPU paths alike. Such a lattice takes no
+    /// NURBS weights: its control points' [`FfdWeight`](crate::FfdWeight)s are ignored.
     Blender(FfdInterpolation),
 }
 

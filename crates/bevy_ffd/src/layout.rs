@@ -199,7 +199,7 @@ pub(crate) fn layout_lattices(
             }
             // `new` is still at rest where no point came.
             spawn_points(&mut commands, entity, &new, missing);
-            let rational = weights.iter().any(|w| *w != 1.0);
+            let rational = weights.iter().any(|w| *w != 1.0) && new.takes_weights();
             if new.set_weights(rational.then_some(weights)).is_err() || new.validate().is_err() {
                 // Sync reports bad points; start from rest.
                 new.reset();
@@ -267,6 +267,8 @@ fn relayout(
     for (dst, (p, r)) in out.points_mut().iter_mut().zip(displaced) {
         *dst += to_new * (*p - *r);
     }
-    out.set_weights(resampled.weights().map(<[f32]>::to_vec))?;
+    if out.takes_weights() {
+        out.set_weights(resampled.weights().map(<[f32]>::to_vec))?;
+    }
     Ok(out)
 }

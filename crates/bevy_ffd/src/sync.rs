@@ -108,7 +108,8 @@ pub(crate) fn sync_control_points(
             continue;
         }
         problems.clear(entity, ProblemKind::BadControlPoint);
-        let rational = weights.iter().any(|&w| w != 1.0);
+        // A Blender lattice takes no weights: its points' `FfdWeight`s are ignored.
+        let rational = weights.iter().any(|&w| w != 1.0) && next.takes_weights();
         if next.set_weights(rational.then_some(weights)).is_err() || &next == control {
             continue;
         }

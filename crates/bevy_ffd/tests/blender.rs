@@ -178,3 +178,59 @@ fn lattice_animation_plays_in_step_with_blender() {
     }
     println!("12 frames: worst {worst:.1e} of the diagonal");
 }
+
+/// An `FfdLattice` with Blender bases made in code: a point moved deforms the sphere as
+/// `ffd_core` predicts (positions and cofactor normals), an `FfdWeight` on another point
+/// is ignored rather than freezing the lattice, and switching an axis to Bernstein and back
+/// keeps every point's displacement.
+#[test]
+fn blender_bases_on_a_lattice_made_in_code() {
+    use bevy_ffd::{FfdBasis, FfdInterpolation, FfdLattice, FfdWeight};
+    let mut app = headless_app();
+    let settings = FfdLattice::new(UVec3::new(3, 2, 0))
+        .with_basis(FfdBasis::Blender(FfdInterpolation::Cardinal));
+    let (lattice, mesh, source) = bound_sphere(&mut app, settings);
+    let weighted = control_point(&mut app, lattice, UVec3::new(0, 1, 0));
+    app.world_mut().get_mut::<FfdWeight>(weighted).unwrap().0 = 2.0;
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(3, 2, 0),
+        Vec3::new(0.3, 0.4, -0.2),
+    );
+    app.update();
+    let rest = positions(&app, &source);
+    let got = positions(&app, &mesh_handle(&app, mesh));
+    let want = predicted(&app, lattice, mesh, &rest);
+    assert!(
+        max_distance(&got, &want) < 1e-5,
+        "{}",
+        max_distance(&got, &want)
+    );
+    assert!(max_distance(&got, &rest) > 0.05, "the point moved nothing");
+    assert!(
+        lattice_state(&app, lattice)
+            .lattice()
+            .unwrap()
+            .weights()
+            .is_none()
+    );
+    // Bernstein along s (same divisions) and back: displacements kept point by point.
+    for basis in [
+        FfdBasis::Bernstein,
+        FfdBasis::Blender(FfdInterpolation::Cardinal),
+    ] {
+        app.world_mut()
+            .get_mut::<FfdLattice>(lattice)
+            .unwrap()
+            .bases[0] = basis;
+        app.update();
+        app.update();
+    }
+    let after = positions(&app, &mesh_handle(&app, mesh));
+    assert!(
+        max_distance(&after, &got) < 1e-5,
+        "{}",
+        max_distance(&after, &got)
+    );
+}

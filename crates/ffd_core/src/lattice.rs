@@ -382,6 +382,12 @@ impl Lattice {
         Ok(())
     }
 
+    /// False for a lattice with an [`AxisBasis::Blender`] axis, which refuses NURBS
+    /// weights ([`Lattice::set_weights`]).
+    pub fn takes_weights(&self) -> bool {
+        self.check_rational_allowed().is_ok()
+    }
+
     /// Weights are for Bernstein and B-spline axes only.
     fn check_rational_allowed(&self) -> Result<(), FfdError> {
         match self
