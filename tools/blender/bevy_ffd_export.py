@@ -40,7 +40,8 @@
 # }
 #
 # Only what Blender evaluates is exported: modifiers hidden in the viewport, and Lattice
-# modifiers without a lattice object, are left out. A mesh whose Lattice modifiers come
+# modifiers without a lattice object, are left out; an object parented to a lattice with
+# the Lattice Deform parent type gets the virtual modifier Blender evaluates first. A mesh whose Lattice modifiers come
 # after a modifier of another type is refused (the vertices a lattice deforms there are
 # not the mesh's own); modifiers after the last Lattice modifier are not exported and are
 # named in a warning.
@@ -82,9 +83,36 @@ def _vec(v):
     return [v[0], v[1], v[2]]
 
 
+class _ParentLattice:
+    """The "virtual" Lattice modifier that Blender evaluates first for an object parented
+    with the Lattice Deform parent type (`parent_type == 'LATTICE'`): full strength, no
+    vertex group."""
+
+    type = "LATTICE"
+    name = "(Lattice Deform parent)"
+    show_viewport = True
+    strength = 1.0
+    vertex_group = ""
+    invert_vertex_group = False
+
+    def __init__(self, lattice):
+        self.object = lattice
+
+
+def _parent_lattice(obj):
+    parent = obj.parent
+    if parent is not None and parent.type == "LATTICE" and obj.parent_type == "LATTICE":
+        return _ParentLattice(parent)
+    return None
+
+
 def _lattice_modifiers(obj):
-    """The enabled Lattice modifiers of `obj` in stack order; refuses other types before them."""
+    """The enabled Lattice modifiers of `obj` in stack order (a Lattice Deform parent
+    first, as Blender evaluates it); refuses other types before them."""
     mods = [m for m in obj.modifiers if m.show_viewport]
+    virtual = _parent_lattice(obj)
+    if virtual is not None:
+        mods.insert(0, virtual)
     last = max((i for i, m in enumerate(mods) if m.type == "LATTICE"), default=-1)
     if last < 0:
         return [], []
@@ -152,14 +180,20 @@ def _rest_vertices(obj, mods, depsgraph_of):
     """The mesh's vertices before its modifiers, shape keys included: evaluated with the
     exported modifiers switched off."""
     saved = [m.show_viewport for m in obj.modifiers]
+    parent_type = obj.parent_type
     try:
         for m in obj.modifiers:
             m.show_viewport = False
+        if _parent_lattice(obj) is not None:
+            # The Lattice Deform parent's virtual modifier goes with the parent type.
+            obj.parent_type = "OBJECT"
         dg = depsgraph_of()
         return [_vec(v.co) for v in obj.evaluated_get(dg).data.vertices]
     finally:
         for m, s in zip(obj.modifiers, saved):
             m.show_viewport = s
+        if obj.parent_type != parent_type:
+            obj.parent_type = parent_type
 
 
 def _animations(scene, lattices, depsgraph_of):

@@ -193,6 +193,21 @@ def case_mesh_shape_key(rng):
     return scene, "the mesh's own shape key, the mesh parented to its lattice"
 
 
+def case_lattice_parent(rng):
+    """Parented with the Lattice Deform parent type (a virtual modifier Blender evaluates
+    before the real ones), and a real Lattice modifier after it."""
+    scene = reset()
+    ob = cloud_mesh(scene, "Cloud", rng)
+    lat = lattice(scene, "Parent", (3, 4, 3), ("KEY_BSPLINE", "KEY_LINEAR", "KEY_CARDINAL"), rng, 0.25)
+    lat.location = (0.2, -0.1, 0.3)
+    lat.rotation_euler = (0.3, 0.0, 0.2)
+    ob.parent = lat
+    ob.parent_type = "LATTICE"
+    second = lattice(scene, "Second", (2, 2, 3), ("KEY_CATMULL_ROM",) * 3, rng, 0.3)
+    modifier(ob, second, 0.7)
+    return scene, "Lattice Deform parent (virtual modifier) before a real Lattice modifier"
+
+
 def case_lattice_group(rng):
     """The lattice's own vertex group weights its points' displacements."""
     scene = reset()
@@ -249,6 +264,7 @@ def main(out_dir):
         ("sized_first", lambda: case_size_first(rng)),
         ("lattice_group", lambda: case_lattice_group(rng)),
         ("mesh_shape_key", lambda: case_mesh_shape_key(rng)),
+        ("lattice_parent", lambda: case_lattice_parent(rng)),
         ("shape_keys", lambda: case_shape_keys(rng)),
     ]
     index = []
