@@ -18,7 +18,7 @@ use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
 use bevy_ffd::blender::FfdBlenderLattice;
 use bevy_ffd::prelude::*;
-use bevy_ffd::{ATTRIBUTE_FFD_WEIGHT, FfdFromBlender};
+use bevy_ffd::{ATTRIBUTE_FFD_WEIGHTS, FfdFromBlender};
 use bevy_ffd_examples::demo::startup::shoot_and_exit;
 
 #[derive(Resource, Default)]
@@ -69,10 +69,13 @@ fn main() -> AppExit {
                 }),
                 ..default()
             })
-            // Blender's glTF exporter writes the group "top" as `_FFD_WEIGHT`.
+            // The exporter stores vertex groups as `_FFD_WEIGHT`, `_FFD_WEIGHT_1`, …
             .set(
-                GltfPlugin::default()
-                    .add_custom_vertex_attribute("FFD_WEIGHT", ATTRIBUTE_FFD_WEIGHT),
+                ATTRIBUTE_FFD_WEIGHTS
+                    .iter()
+                    .fold(GltfPlugin::default(), |p, a| {
+                        p.add_custom_vertex_attribute(a.name, *a)
+                    }),
             ),
         FfdPlugin::default(),
     ))

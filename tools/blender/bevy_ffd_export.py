@@ -10,8 +10,8 @@
 #   File > Export > bevy_ffd lattices (.ffd.json);
 # - from a Python that has `bpy` (`pip install bpy==5.0.1`):
 #   python tools/blender/bevy_ffd_export.py SCENE.blend OUT.ffd.json [--gltf OUT.glb]
-#   (`--gltf` also writes the scene's glTF, modifiers not applied, each mesh's first
-#   vertex group used by a Lattice modifier stored as the `_FFD_WEIGHT` attribute that
+#   (`--gltf` also writes the scene's glTF, modifiers not applied, the vertex groups its
+#   Lattice modifiers use stored as the `_FFD_WEIGHT`, `_FFD_WEIGHT_1`, … attributes that
 #   bevy_ffd's masks read: the whole hand-off in one command);
 # - from Blender itself: blender -b SCENE.blend --python tools/blender/bevy_ffd_export.py -- OUT.ffd.json
 #
@@ -26,6 +26,8 @@
 #       "name": modifier name, "strength": s,
 #       "vertex_group": name or null, "weights": [w per vertex] or null (0 outside the group),
 #       "invert": bool,
+#       "weight_attribute": "_FFD_WEIGHT" | "_FFD_WEIGHT_1" … or null   (the glTF attribute
+#                               `--gltf` stores the group in: one per distinct group, four at most)
 #       "lattice": {
 #         "name": lattice object name, "matrix_world": [[4] x 4],
 #         "points": [u, v, w], "interpolation": ["BSPLINE", "LINEAR", "CARDINAL", "CATMULL_ROM"] per axis,
@@ -235,6 +237,10 @@ def export_scene(context):
     dg = depsgraph_of()
     objects = []
     for obj, mods in stacks:
+        attributes, _ = _weight_attributes(obj, mods)
+        dropped = [m.name for m, a in zip(mods, attributes) if a is None and _vertex_weights(obj, m.vertex_group)]
+        if dropped:
+            warnings.append(f"object '{obj.name}': more than {len(WEIGHT_ATTRIBUTES)} vertex groups; {dropped} travel in no attribute")
         objects.append(
             {
                 "name": obj.name,
@@ -247,9 +253,10 @@ def export_scene(context):
                         "vertex_group": m.vertex_group or None,
                         "weights": _vertex_weights(obj, m.vertex_group),
                         "invert": bool(m.invert_vertex_group),
+                        "weight_attribute": attribute,
                         "lattice": _lattice(m.object, depsgraph_of(), animation),
                     }
-                    for m in mods
+                    for m, attribute in zip(mods, attributes)
                 ],
             }
         )
@@ -266,25 +273,44 @@ def export_scene(context):
     return doc, warnings
 
 
-WEIGHT_ATTRIBUTE = "_FFD_WEIGHT"
+# The float attributes that carry vertex groups through glTF, in the order the groups
+# first appear in a mesh's stack (bevy_ffd: ATTRIBUTE_FFD_WEIGHTS, FfdMaskSource::WeightSlot).
+WEIGHT_ATTRIBUTES = ("_FFD_WEIGHT", "_FFD_WEIGHT_1", "_FFD_WEIGHT_2", "_FFD_WEIGHT_3")
+
+
+def _weight_attributes(obj, mods):
+    """Per modifier, the attribute its vertex group travels in (None without a group, or
+    past the fourth distinct group); the groups' weights by attribute name."""
+    names, weights = {}, {}
+    out = []
+    for m in mods:
+        w = _vertex_weights(obj, m.vertex_group)
+        if w is None:
+            out.append(None)
+            continue
+        if m.vertex_group not in names and len(names) < len(WEIGHT_ATTRIBUTES):
+            names[m.vertex_group] = WEIGHT_ATTRIBUTES[len(names)]
+            weights[names[m.vertex_group]] = w
+        out.append(names.get(m.vertex_group))
+    return out, weights
 
 
 def store_weight_attributes(context):
-    """Stores, on every exported mesh, the first vertex group its Lattice modifiers use as
-    the float point attribute `_FFD_WEIGHT` (Blender's glTF exporter writes attributes
-    whose names start with an underscore when "Attributes" is ticked). Returns the names
-    of the meshes given one."""
+    """Stores, on every exported mesh, the vertex groups its Lattice modifiers use as the
+    float point attributes `_FFD_WEIGHT`, `_FFD_WEIGHT_1`, … (in stack order; Blender's glTF
+    exporter writes attributes whose names start with an underscore when "Attributes" is
+    ticked). Returns the names of the meshes given any."""
     done = []
     for obj in context.scene.objects:
         if obj.type != "MESH":
             continue
         mods, _ = _lattice_modifiers(obj)
-        weights = next((w for w in (_vertex_weights(obj, m.vertex_group) for m in mods) if w is not None), None)
-        if weights is None:
-            continue
-        attr = obj.data.attributes.get(WEIGHT_ATTRIBUTE) or obj.data.attributes.new(WEIGHT_ATTRIBUTE, "FLOAT", "POINT")
-        attr.data.foreach_set("value", weights)
-        done.append(obj.name)
+        _, weights = _weight_attributes(obj, mods)
+        for name, w in weights.items():
+            attr = obj.data.attributes.get(name) or obj.data.attributes.new(name, "FLOAT", "POINT")
+            attr.data.foreach_set("value", w)
+        if weights:
+            done.append(obj.name)
     return done
 
 

@@ -208,6 +208,22 @@ def case_lattice_parent(rng):
     return scene, "Lattice Deform parent (virtual modifier) before a real Lattice modifier"
 
 
+def case_two_groups(rng):
+    """Two modifiers, each with its own vertex group (one inverted), a third reusing the
+    first group: the groups travel in `_FFD_WEIGHT` and `_FFD_WEIGHT_1`."""
+    scene = reset()
+    ob = cloud_mesh(scene, "Cloud", rng)
+    front = weight_group(ob, rng, "front")
+    back = weight_group(ob, rng, "back")
+    a = lattice(scene, "A", (3, 3, 3), ("KEY_BSPLINE",) * 3, rng, 0.3)
+    b = lattice(scene, "B", (4, 2, 3), ("KEY_CARDINAL", "KEY_LINEAR", "KEY_CATMULL_ROM"), rng, 0.3)
+    c = lattice(scene, "C", (2, 2, 2), ("KEY_LINEAR",) * 3, rng, 0.2)
+    modifier(ob, a, 1.0, front)
+    modifier(ob, b, 0.8, back, True)
+    modifier(ob, c, 1.0, front, True)
+    return scene, "three modifiers, two vertex groups (one used twice, inverted)"
+
+
 def case_lattice_group(rng):
     """The lattice's own vertex group weights its points' displacements."""
     scene = reset()
@@ -265,6 +281,7 @@ def main(out_dir):
         ("lattice_group", lambda: case_lattice_group(rng)),
         ("mesh_shape_key", lambda: case_mesh_shape_key(rng)),
         ("lattice_parent", lambda: case_lattice_parent(rng)),
+        ("two_groups", lambda: case_two_groups(rng)),
         ("shape_keys", lambda: case_shape_keys(rng)),
     ]
     index = []

@@ -18,10 +18,10 @@
 //! **What carries over:** each lattice (every interpolation type, its deformed points,
 //! its animation, sampled at each frame of the scene and interpolated between them),
 //! each mesh's stack of Lattice modifiers in order (sequential layers), strengths up to
-//! 1, one vertex group per mesh (the exporter's `_FFD_WEIGHT` glTF attribute, read by an
-//! [`FfdMaskSource::Attribute`] mask, invert included). **What does not** (each logged
-//! once): strengths above 1 (clamped), further vertex groups, a lattice's own vertex
-//! group, a sheared lattice matrix (a `Transform` holds none), animated object
+//! 1, up to four vertex groups per mesh (the exporter's `_FFD_WEIGHT`, `_FFD_WEIGHT_1`, …
+//! glTF attributes, read by [`FfdMaskSource::Attribute`] / `WeightSlot` masks, invert
+//! included). **What does not** (each logged once): strengths above 1 (clamped), a fifth
+//! vertex group, a lattice's own vertex group, a sheared lattice matrix (a `Transform` holds none), animated object
 //! transforms of lattices (the glTF animation carries the meshes').
 
 use bevy::asset::{AssetLoader, LoadContext, io::Reader};
@@ -276,7 +276,6 @@ fn apply_blender_scenes(
                 );
                 continue;
             };
-            let mut masked = false;
             let mut layers = Vec::new();
             for m in &object.modifiers {
                 let lattice = match lattices.get(m.lattice.name.as_str()) {
@@ -316,18 +315,15 @@ fn apply_blender_scenes(
                         m.name, m.strength
                     );
                 }
-                let mask = match (&m.weights, masked) {
-                    (Some(_), false) => {
-                        masked = true;
-                        Some(FfdMask {
-                            source: FfdMaskSource::Attribute,
-                            invert: m.invert,
-                        })
-                    }
-                    (Some(_), true) => {
+                let mask = match (&m.weights, weight_slot(m.weight_attribute.as_deref())) {
+                    (Some(_), Some(source)) => Some(FfdMask {
+                        source,
+                        invert: m.invert,
+                    }),
+                    (Some(_), None) => {
                         warn!(
-                            "bevy_ffd: object '{}', modifier '{}': only one vertex group per mesh \
-                             travels (as _FFD_WEIGHT); this one is not carried over",
+                            "bevy_ffd: object '{}', modifier '{}': its vertex group travels in \
+                             no weight attribute (more than four groups); not carried over",
                             object.name, m.name
                         );
                         None
@@ -357,6 +353,21 @@ fn apply_blender_scenes(
                     }
                 }
             }
+        }
+    }
+}
+
+/// The mask source for the glTF attribute a modifier's group travels in: `_FFD_WEIGHT` is
+/// slot 0 ([`FfdMaskSource::Attribute`]), `_FFD_WEIGHT_k` slot k
+/// ([`crate::ATTRIBUTE_FFD_WEIGHTS`]).
+fn weight_slot(attribute: Option<&str>) -> Option<FfdMaskSource> {
+    match attribute? {
+        "_FFD_WEIGHT" => Some(FfdMaskSource::Attribute),
+        other => {
+            let slot: u8 = other.strip_prefix("_FFD_WEIGHT_")?.parse().ok()?;
+            (1..crate::ATTRIBUTE_FFD_WEIGHTS.len() as u8)
+                .contains(&slot)
+                .then_some(FfdMaskSource::WeightSlot(slot))
         }
     }
 }

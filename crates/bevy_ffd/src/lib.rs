@@ -137,7 +137,9 @@ pub use gpu::{FfdCpuImage, FfdGpuPlugin, FfdGpuSystems, FfdMaterial};
 pub use lattice::{FfdBasis, FfdFrame, FfdInterpolation, FfdLattice, FfdOutside};
 pub use layer::{FfdCompose, FfdLayer, FfdLayerOf, FfdStack};
 pub use manipulate::{FfdDragSurface, FfdHandle, FfdPinned, FfdSurfaceDragPlugin};
-pub use mask::{ATTRIBUTE_FFD_WEIGHT, FfdColorChannel, FfdMask, FfdMaskSource, MaskError};
+pub use mask::{
+    ATTRIBUTE_FFD_WEIGHT, ATTRIBUTE_FFD_WEIGHTS, FfdColorChannel, FfdMask, FfdMaskSource, MaskError,
+};
 pub use plugin::{FfdCorePlugin, FfdPlugin, FfdPlugins};
 pub use pose::{FfdApplyPose, FfdPose, FfdPoseLoader, FfdPosePlugin, PoseError};
 pub use problem::{FfdProblem, FfdProblemCleared, FfdProblems, Problem, ProblemKind};

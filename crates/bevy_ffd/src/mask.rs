@@ -27,6 +27,24 @@ use crate::space::Spaces;
 pub const ATTRIBUTE_FFD_WEIGHT: MeshVertexAttribute =
     MeshVertexAttribute::new("FFD_WEIGHT", 0x0ffd_0002, VertexFormat::Float32);
 
+/// The per-vertex weights a mesh can carry for masks, slot by slot
+/// ([`FfdMaskSource::WeightSlot`]): slot 0 is [`ATTRIBUTE_FFD_WEIGHT`], slots 1 to 3
+/// `FFD_WEIGHT_1` … `FFD_WEIGHT_3` (glTF `_FFD_WEIGHT_1` …), so that each layer of a stack
+/// can have its own painted weights (as each Lattice modifier in Blender has its own
+/// vertex group). Register them all with Bevy's glTF loader:
+///
+/// ```ignore
+/// let gltf = ATTRIBUTE_FFD_WEIGHTS
+///     .iter()
+///     .fold(GltfPlugin::default(), |p, a| p.add_custom_vertex_attribute(a.name, *a));
+/// ```
+pub const ATTRIBUTE_FFD_WEIGHTS: [MeshVertexAttribute; 4] = [
+    ATTRIBUTE_FFD_WEIGHT,
+    MeshVertexAttribute::new("FFD_WEIGHT_1", 0x0ffd_0011, VertexFormat::Float32),
+    MeshVertexAttribute::new("FFD_WEIGHT_2", 0x0ffd_0012, VertexFormat::Float32),
+    MeshVertexAttribute::new("FFD_WEIGHT_3", 0x0ffd_0013, VertexFormat::Float32),
+];
+
 /// How much of its lattice's deformation each vertex of a mesh takes: m = the source's
 /// weight (1 − it with `invert`). On a bound mesh, or on the entity carrying its
 /// [`FfdTarget`](crate::FfdTarget) (for every mesh of a glTF scene).
@@ -106,7 +124,17 @@ impl FfdMaskSource {
                 let grad = if d > 0.0 { o / d * dw } else { Vec3::ZERO };
                 Some((w, grad))
             }
-            Self::Attribute | Self::VertexColor(_) => None,
+            Self::Attribute | Self::WeightSlot(_) | Self::VertexColor(_) => None,
+        }
+    }
+
+    /// The weight attribute a painted-weight source reads: [`ATTRIBUTE_FFD_WEIGHTS`]'s
+    /// slot (`None` for other sources, or a slot past the last).
+    pub fn weight_attribute(&self) -> Option<MeshVertexAttribute> {
+        match *self {
+            Self::Attribute => Some(ATTRIBUTE_FFD_WEIGHT),
+            Self::WeightSlot(slot) => ATTRIBUTE_FFD_WEIGHTS.get(slot as usize).copied(),
+            _ => None,
         }
     }
 }
@@ -117,6 +145,9 @@ impl FfdMaskSource {
 pub enum FfdMaskSource {
     /// The source mesh's [`ATTRIBUTE_FFD_WEIGHT`] (clamped to 0..1).
     Attribute,
+    /// The source mesh's [`ATTRIBUTE_FFD_WEIGHTS`]`[slot]` (clamped to 0..1); slot 0 is
+    /// [`FfdMaskSource::Attribute`]. A slot past 3 is reported as a missing attribute.
+    WeightSlot(u8),
     /// One channel of the source mesh's `Mesh::ATTRIBUTE_COLOR` (Float32x4).
     VertexColor(FfdColorChannel),
     /// 1 inside the ball, fading to 0 over `falloff` beyond it (smoothstep, as
@@ -224,9 +255,8 @@ impl MaskState {
     /// The attribute the mask reads, which the deformed copy then goes without.
     pub(crate) fn consumed(&self) -> Option<MeshVertexAttribute> {
         match self.key.0.source {
-            FfdMaskSource::Attribute => Some(ATTRIBUTE_FFD_WEIGHT),
             FfdMaskSource::VertexColor(_) => Some(Mesh::ATTRIBUTE_COLOR),
-            _ => None,
+            source => source.weight_attribute(),
         }
     }
 }
@@ -340,7 +370,7 @@ pub(crate) fn evaluate(
     let sign = if mask.invert { -1.0 } else { 1.0 };
     let flip = |w: f32| if mask.invert { 1.0 - w } else { w };
     match mask.source {
-        FfdMaskSource::Attribute | FfdMaskSource::VertexColor(_) => {
+        FfdMaskSource::Attribute | FfdMaskSource::WeightSlot(_) | FfdMaskSource::VertexColor(_) => {
             let painted = painted(mask.source, source, rest.len())?;
             if let Some(index) = painted.iter().position(|w| !w.is_finite()) {
                 return Err(MaskError::NonFiniteWeight { index });
@@ -401,15 +431,31 @@ fn spatial(
 
 /// The painted weights as the mesh holds them.
 fn painted(source: FfdMaskSource, mesh: &Mesh, n: usize) -> Result<Vec<f32>, MaskError> {
-    let (id, name) = match source {
-        FfdMaskSource::Attribute => (ATTRIBUTE_FFD_WEIGHT.id, "FFD_WEIGHT"),
-        _ => (Mesh::ATTRIBUTE_COLOR.id, "COLOR"),
+    const SLOT_NAMES: [&str; 4] = ["FFD_WEIGHT", "FFD_WEIGHT_1", "FFD_WEIGHT_2", "FFD_WEIGHT_3"];
+    if let FfdMaskSource::WeightSlot(slot) = source
+        && slot as usize >= ATTRIBUTE_FFD_WEIGHTS.len()
+    {
+        return Err(MaskError::MissingAttribute {
+            name: "FFD_WEIGHT_(slot past 3)",
+            found: None,
+        });
+    }
+    let (id, name) = match source.weight_attribute() {
+        Some(a) => (
+            a.id,
+            SLOT_NAMES[ATTRIBUTE_FFD_WEIGHTS
+                .iter()
+                .position(|w| w.id == a.id)
+                .unwrap_or(0)],
+        ),
+        None => (Mesh::ATTRIBUTE_COLOR.id, "COLOR"),
     };
     let missing = |found| MaskError::MissingAttribute { name, found };
     match (source, mesh.try_attribute(id)) {
-        (FfdMaskSource::Attribute, Ok(VertexAttributeValues::Float32(v))) if v.len() == n => {
-            Ok(v.clone())
-        }
+        (
+            FfdMaskSource::Attribute | FfdMaskSource::WeightSlot(_),
+            Ok(VertexAttributeValues::Float32(v)),
+        ) if v.len() == n => Ok(v.clone()),
         (FfdMaskSource::VertexColor(c), Ok(VertexAttributeValues::Float32x4(v)))
             if v.len() == n =>
         {

@@ -8,7 +8,7 @@ use ffd_core::{Binding, DeformTargets, FfdError, Lattice};
 use crate::mask::MaskState;
 use crate::problem::Problem;
 use crate::protocol::RestMesh;
-use crate::{ATTRIBUTE_FFD_VOLUME_RATIO, ATTRIBUTE_FFD_WEIGHT};
+use crate::{ATTRIBUTE_FFD_VOLUME_RATIO, ATTRIBUTE_FFD_WEIGHTS};
 
 /// What [`read_rest`] found: the rest data, and the attributes it will leave alone
 /// ([`Problem::SkippedAttributes`]).
@@ -354,7 +354,7 @@ pub(crate) fn write_deformed(
     }))
 }
 
-/// Drops from the copy the attribute a mask consumes ([`ATTRIBUTE_FFD_WEIGHT`] or the
+/// Drops from the copy the attribute a mask consumes (one of [`ATTRIBUTE_FFD_WEIGHTS`] or the
 /// vertex colour: neither uploaded nor tinting the mesh), and puts back from the source
 /// one that no mask consumes (any more). Other attributes, and those a game adds to the
 /// copy itself, are left alone; the copy is only touched when one of these changes.
@@ -364,7 +364,10 @@ pub(crate) fn sync_mask_attributes(
     copy: &Handle<Mesh>,
     consumed: Option<MeshVertexAttribute>,
 ) -> Result<(), Problem> {
-    for attribute in [ATTRIBUTE_FFD_WEIGHT, Mesh::ATTRIBUTE_COLOR] {
+    for attribute in ATTRIBUTE_FFD_WEIGHTS
+        .into_iter()
+        .chain([Mesh::ATTRIBUTE_COLOR])
+    {
         let consuming = consumed.is_some_and(|c| c.id == attribute.id);
         let Some(has) = meshes
             .get(copy)

@@ -340,7 +340,7 @@ impl std::fmt::Display for Problem {
             ),
             Self::NotOnGpu(GpuRefusal::Masked) => write!(
                 f,
-                "painted masks (FfdMaskSource::Attribute, VertexColor) are read on the CPU \
+                "painted masks (FfdMaskSource::Attribute, WeightSlot, VertexColor) are read on the CPU \
                  only; this mesh stays there (sphere and box masks run on the GPU)"
             ),
             Self::NotOnGpu(GpuRefusal::TooManyLayers) => write!(

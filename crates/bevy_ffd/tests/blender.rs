@@ -1,17 +1,19 @@
 //! Blender's scenes in Bevy: the `.ffd.json` files that `tools/blender/make_reference.py`
 //! wrote in Blender 5.0.1 (`ffd_core/tests/data/blender`), applied by [`FfdFromBlender`]
 //! to entities laid out as Blender's glTF exporter lays them out (node `Name`s, Y-up:
-//! (x, y, z) ↦ (x, z, −y), node transforms C·O·C⁻¹, the group in `_FFD_WEIGHT`), must give
+//! (x, y, z) ↦ (x, z, −y), node transforms C·O·C⁻¹, each group in the attribute the
+//! exporter named for it), must give
 //! Blender's evaluated mesh, in Bevy's axes, to 1e-5 of the mesh's diagonal: one lattice,
 //! rotated and scaled objects, two modifiers as a stack with a strength and an inverted
-//! group, a lattice shared by two meshes, and a keyframed lattice at every frame.
+//! group, three modifiers on two groups (`_FFD_WEIGHT`, `_FFD_WEIGHT_1`), a lattice shared
+//! by two meshes, and a keyframed lattice at every frame.
 
 use bevy::asset::RenderAssetUsages;
 use bevy::mesh::{Mesh3d, PrimitiveTopology};
 use bevy::prelude::*;
 use bevy_ffd::blender::{BLENDER_TO_BEVY, FfdBlenderLattice, to_bevy};
 use bevy_ffd::testing::*;
-use bevy_ffd::{ATTRIBUTE_FFD_WEIGHT, FfdBlenderScene, FfdFromBlender, FfdLayerOf, FfdTarget};
+use bevy_ffd::{ATTRIBUTE_FFD_WEIGHTS, FfdBlenderScene, FfdFromBlender, FfdLayerOf, FfdTarget};
 use ffd_core::blender::{BlenderScene, MeshVertices, diagonal_error};
 
 const DATA: &str = concat!(
@@ -56,8 +58,13 @@ fn spawn(name: &str) -> (App, Entity, Vec<(String, Entity)>) {
         let positions: Vec<Vec3> = object.vertices.iter().map(|v| to_bevy(*v)).collect();
         let mut mesh = Mesh::new(PrimitiveTopology::PointList, RenderAssetUsages::default())
             .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, positions);
-        if let Some(w) = object.modifiers.iter().find_map(|m| m.weights.clone()) {
-            mesh.insert_attribute(ATTRIBUTE_FFD_WEIGHT, w);
+        // Each group in the attribute the exporter named for it (`_FFD_WEIGHT`, `_1`, …).
+        for m in &object.modifiers {
+            if let (Some(w), Some(name)) = (&m.weights, &m.weight_attribute) {
+                let slot = name.strip_prefix("_FFD_WEIGHT").unwrap();
+                let slot: usize = slot.strip_prefix('_').map_or(0, |k| k.parse().unwrap());
+                mesh.insert_attribute(ATTRIBUTE_FFD_WEIGHTS[slot], w.clone());
+            }
         }
         let mesh = add_mesh(&mut app, mesh);
         let e = app
@@ -95,6 +102,7 @@ fn blender_scenes_deform_in_bevy_as_in_blender() {
         "strength_half",
         "transforms",
         "two_modifiers",
+        "two_groups",
         "sized_first",
     ] {
         let (app, _, meshes) = spawn(name);

@@ -10,8 +10,8 @@ use bevy::mesh::{Mesh3d, PrimitiveTopology};
 use bevy::prelude::*;
 use bevy_ffd::testing::*;
 use bevy_ffd::{
-    ATTRIBUTE_FFD_WEIGHT, FfdColorChannel, FfdLattice, FfdMask, FfdMaskSource, FfdProblems,
-    FfdStats, FfdTarget, ProblemKind,
+    ATTRIBUTE_FFD_WEIGHT, ATTRIBUTE_FFD_WEIGHTS, FfdColorChannel, FfdLattice, FfdMask,
+    FfdMaskSource, FfdProblems, FfdStats, FfdTarget, ProblemKind,
 };
 
 /// Points inside the unit ball (the lattice is fitted to them), with normals.
@@ -118,6 +118,30 @@ fn painted_weights_scale_the_deformation_and_invert_flips_them() {
         let active = m.iter().filter(|w| **w > 0.0).count();
         assert_eq!(app.world().resource::<FfdStats>().vertices_deformed, active);
     }
+}
+
+/// A weight slot reads its own attribute (`FFD_WEIGHT_2`), not slot 0's, and the copy
+/// drops only that one; a slot past the last is a bad mask.
+#[test]
+fn a_weight_slot_reads_its_own_attribute() {
+    let rest = points();
+    let slot2: Vec<f32> = (0..rest.len()).map(|i| [0.0, 1.0, 0.3][i % 3]).collect();
+    let other = vec![1.0; rest.len()];
+    let mesh = point_mesh(&rest)
+        .with_inserted_attribute(ATTRIBUTE_FFD_WEIGHT, other)
+        .with_inserted_attribute(ATTRIBUTE_FFD_WEIGHTS[2], slot2.clone());
+    let (app, lattice, entity, _) = run(
+        mesh.clone(),
+        Some(FfdMask::new(FfdMaskSource::WeightSlot(2))),
+    );
+    let want = expected(&app, lattice, entity, &rest, &slot2);
+    let copy = deformed(&app, entity);
+    assert!(max_distance(&read_vec3(&copy, Mesh::ATTRIBUTE_POSITION), &want) < 1e-5);
+    assert!(!copy.contains_attribute(ATTRIBUTE_FFD_WEIGHTS[2]));
+    assert!(copy.contains_attribute(ATTRIBUTE_FFD_WEIGHT));
+    let (app, _, entity, _) = run(mesh, Some(FfdMask::new(FfdMaskSource::WeightSlot(7))));
+    let problems = app.world().resource::<FfdProblems>();
+    assert!(problems.get(entity, ProblemKind::BadMask).is_some());
 }
 
 #[test]

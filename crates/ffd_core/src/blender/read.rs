@@ -124,6 +124,10 @@ fn modifier(v: &Json, object: &str) -> Result<LatticeModifier, FfdError> {
             .transpose()?,
         weights: v.get("weights").map(|w| floats(w, &ctx)).transpose()?,
         invert: v.get("invert").map_or(Ok(false), |b| b.boolean(&ctx))?,
+        weight_attribute: v
+            .get("weight_attribute")
+            .map(|a| a.string(&ctx).map(str::to_owned))
+            .transpose()?,
         lattice: lattice(v.field("lattice", &ctx)?, &ctx)?,
         name,
     })

@@ -68,6 +68,9 @@ pub struct LatticeModifier {
     pub weights: Option<Vec<f32>>,
     /// "Invert" of the vertex group: the weight becomes 1 − g.
     pub invert: bool,
+    /// The glTF vertex attribute the group travels in when the exporter stores it
+    /// (`_FFD_WEIGHT`, `_FFD_WEIGHT_1`, …; one per distinct group, four at most).
+    pub weight_attribute: Option<String>,
     /// The lattice it deforms with.
     pub lattice: BlenderLattice,
 }
