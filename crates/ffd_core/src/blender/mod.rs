@@ -3,7 +3,7 @@
 //! modifier's stack ([`BlenderScene`], [`BlenderObject::evaluate`],
 //! [`LatticeModifier::apply`]), read from the `.ffd.json` files that
 //! `tools/blender/bevy_ffd_export.py` writes. `tests/blender_scenes.rs` checks them against
-//! Blender 5.0.1's own output on 60 scenes (worst 2.5e-7 of the mesh's diagonal).
+//! Blender 5.0.1's own output on 61 scenes (worst 2.5e-7 of the mesh's diagonal).
 //!
 //! A Blender lattice as an `ffd_core` lattice: two points along u (Linear), one along v
 //! and w; moving the second point by (0, 0, 1) lifts a vertex halfway between the two by
