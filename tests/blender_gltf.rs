@@ -125,6 +125,21 @@ fn blenders_gltf_export_deforms_as_blender_does() {
         );
     }
 
+    // Each lattice entity is a child of the glTF node Blender wrote for its lattice object.
+    let mut lattices = app.world_mut().query::<(&FfdBlenderLattice, &ChildOf)>();
+    let mut names = app.world_mut().query::<&Name>();
+    let parents: Vec<(String, String)> = lattices
+        .iter(app.world())
+        .map(|(l, c)| {
+            (
+                l.name.clone(),
+                names.get(app.world(), c.parent()).unwrap().to_string(),
+            )
+        })
+        .collect();
+    assert_eq!(parents.len(), 2);
+    assert!(parents.iter().all(|(l, node)| l == node), "{parents:?}");
+
     for (frame, blender) in &frames {
         let mut q = app.world_mut().query::<&mut FfdBlenderLattice>();
         for mut l in q.iter_mut(app.world_mut()) {

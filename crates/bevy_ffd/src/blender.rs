@@ -4,15 +4,17 @@
 //!
 //! Reads: [`FfdFromBlender`] roots, their descendants' `Name`s (glTF nodes carry the
 //! Blender object names) and `Mesh3d`s, the loaded [`FfdBlenderScene`]s, `Time`.
-//! Writes: one lattice entity per Blender lattice (a child of the root, with
-//! [`FfdBlenderLattice`]), an [`FfdTarget`] or a stack of [`FfdLayer`]s (with an
+//! Writes: one lattice entity per Blender lattice (with [`FfdBlenderLattice`]: a child of
+//! the glTF node Blender exported for the lattice object, or of the root where there is
+//! none), an [`FfdTarget`] or a stack of [`FfdLayer`]s (with an
 //! [`FfdMask`] for a vertex group) on each mesh, and, every frame an animated lattice
 //! advances, its control points' `Transform`s.
 //!
 //! **Spaces.** Blender is Z-up, glTF Y-up: its exporter maps (x, y, z) to (x, z, −y),
-//! vertices and node transforms alike. A lattice object's matrix L becomes the lattice
-//! entity's `Transform` C·L·C⁻¹ under the root, its grid and points C·p in that entity's
-//! space, so that Bevy's mesh-from-lattice map is the C-conjugate of Blender's
+//! vertices and node transforms alike. A lattice object's matrix L is C·L·C⁻¹ in Bevy:
+//! the exporter's node for the lattice object holds it (the lattice entity is its child,
+//! so whatever moves that node moves the lattice), or, without such a node, the lattice
+//! entity's own `Transform` under the root; its grid and points are C·p in its space, so that Bevy's mesh-from-lattice map is the C-conjugate of Blender's
 //! O⁻¹·L, and the deformation is Blender's (checked in `tests/blender.rs`).
 //!
 //! **What carries over:** each lattice (every interpolation type, its deformed points,
@@ -248,10 +250,15 @@ fn apply_blender_scenes(
         // The glTF nodes under the root by name (their meshes are the node's own
         // `Mesh3d` or its primitives' children).
         let mut meshes_of = std::collections::HashMap::<&str, Vec<Entity>>::new();
+        // glTF nodes without a mesh by name: Blender exports a lattice object as one.
+        let mut nodes = std::collections::HashMap::<&str, Entity>::new();
         for e in children.iter_descendants(root) {
-            let Ok((name, _)) = names.get(e) else {
+            let Ok((name, mesh)) = names.get(e) else {
                 continue;
             };
+            if mesh.is_none() {
+                nodes.entry(name.as_str()).or_insert(e);
+            }
             let mut meshes: Vec<Entity> = std::iter::once(e)
                 .chain(children.get(e).into_iter().flatten().copied())
                 .filter(|m| names.get(*m).is_ok_and(|(_, mesh)| mesh.is_some()))
@@ -282,16 +289,25 @@ fn apply_blender_scenes(
                     Some(e) => *e,
                     None => match lattice_bundle(&m.lattice, scene.fps, scene.frame_current) {
                         Ok((transform, settings, player, warning)) => {
-                            if let Some(w) = warning {
-                                warn!("bevy_ffd: {w}");
-                            }
+                            // A child of the lattice object's own glTF node where the scene
+                            // has it (which then carries the transform, and moves with its
+                            // animation); else of the root, at the exported place.
+                            let (parent, transform) = match nodes.get(m.lattice.name.as_str()) {
+                                Some(node) => (*node, Transform::IDENTITY),
+                                None => {
+                                    if let Some(w) = warning {
+                                        warn!("bevy_ffd: {w}");
+                                    }
+                                    (root, transform)
+                                }
+                            };
                             let e = commands
                                 .spawn((
-                                    Name::new(m.lattice.name.clone()),
+                                    Name::new(format!("{} (FFD)", m.lattice.name)),
                                     settings,
                                     player,
                                     transform,
-                                    ChildOf(root),
+                                    ChildOf(parent),
                                 ))
                                 .id();
                             if m.lattice.point_weights.is_some() {

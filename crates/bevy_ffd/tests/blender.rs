@@ -158,6 +158,7 @@ fn modifiers_become_layers_and_shared_lattices_one_entity() {
         .map(|(e, l, c)| (e, l.name.clone(), c.parent()))
         .collect();
     assert_eq!(all.len(), 2, "{all:?}");
+    // No glTF nodes for the lattice objects here: under the root.
     assert!(all.iter().all(|(_, _, p)| *p == root));
     assert_eq!(all.iter().find(|(_, n, _)| n == "Twist").unwrap().0, target);
 }
