@@ -25,6 +25,9 @@ pub struct Layout {
     rest: Vec<Vec3>,
     /// Per axis, what the kernel evaluates the basis from.
     axes: [AxisPlan; 3],
+    /// The control point behind each entry of the net the kernel evaluates, where that
+    /// is not the control points themselves (a Blender axis repeats its end points).
+    net: Option<Vec<usize>>,
 }
 
 impl Layout {
@@ -53,6 +56,7 @@ impl Layout {
         Ok(Arc::new(Self {
             rest: rest_grid(&frame, divisions, &bases),
             axes: [0, 1, 2].map(|a| AxisPlan::new(bases[a], divisions[a])),
+            net: net_points(divisions, &bases),
             frame,
             divisions,
             bases,
@@ -81,6 +85,16 @@ impl Layout {
     #[inline]
     pub fn rest_points(&self) -> &[Vec3] {
         &self.rest
+    }
+
+    /// The entries (i, j, k) of the net the kernel evaluates, `net_count` per axis
+    /// ([`AxisBasis::net_count`]), in flat order (k fastest), and for each the flat index
+    /// of the control point it holds; `None` where the net is the control points
+    /// themselves (every axis but a Blender one). A shader that evaluates the spans the
+    /// same way uploads the net in this order.
+    #[inline]
+    pub fn net_points(&self) -> Option<&[usize]> {
+        self.net.as_deref()
     }
 
     /// What the kernel evaluates each axis's basis from.
@@ -112,6 +126,25 @@ impl std::fmt::Debug for Layout {
             .field("bases", &self.bases)
             .finish_non_exhaustive()
     }
+}
+
+/// [`Layout::net_points`], laid out once per layout.
+fn net_points(d: UVec3, bases: &[AxisBasis; 3]) -> Option<Vec<usize>> {
+    if !bases.iter().any(|b| matches!(b, AxisBasis::Blender(_))) {
+        return None;
+    }
+    let net = [0, 1, 2].map(|a| bases[a].net_count(d[a]) as usize);
+    let point = |a: usize, v: usize| bases[a].point_of_entry(d[a], v as u32) as usize;
+    let (pm, pn) = (d.y as usize + 1, d.z as usize + 1);
+    let mut map = Vec::with_capacity(net[0] * net[1] * net[2]);
+    for i in 0..net[0] {
+        for j in 0..net[1] {
+            for k in 0..net[2] {
+                map.push((point(0, i) * pm + point(1, j)) * pn + point(2, k));
+            }
+        }
+    }
+    Some(map)
 }
 
 /// Eq. (2): P_ijk = X0 + (i/l)S + (j/m)T + (k/n)U, with i/l replaced by the Greville

@@ -209,26 +209,16 @@ impl GpuLattice {
         }
         debug_assert_eq!(u.len(), GPU_LATTICE_BYTES);
         let control = match weights {
-            None if net == d + 1 => lattice
-                .points()
-                .iter()
-                .zip(lattice.rest_points())
-                .map(|(p, r)| (*p - *r).extend(0.0).to_array())
-                .collect(),
             None => {
-                let (pts, rest) = (lattice.points(), lattice.rest_points());
-                let entry = |a: usize, v: u32| bases[a].point_of_entry(d[a], v);
-                let mut out = Vec::with_capacity((net.x * net.y * net.z) as usize);
-                for i in 0..net.x {
-                    for j in 0..net.y {
-                        for k in 0..net.z {
-                            let ijk = UVec3::new(entry(0, i), entry(1, j), entry(2, k));
-                            let at = ((ijk.x * (d.y + 1) + ijk.y) * (d.z + 1) + ijk.z) as usize;
-                            out.push((pts[at] - rest[at]).extend(0.0).to_array());
-                        }
-                    }
+                let displacement = |p: usize| {
+                    (lattice.points()[p] - lattice.rest_points()[p])
+                        .extend(0.0)
+                        .to_array()
+                };
+                match lattice.layout().net_points() {
+                    None => (0..lattice.point_count()).map(displacement).collect(),
+                    Some(net) => net.iter().map(|&p| displacement(p)).collect(),
                 }
-                out
             }
             Some(w) => {
                 let max = w.iter().fold(0.0f32, |m, w| m.max(*w));

@@ -191,23 +191,6 @@ impl Plan {
         let bases = layout.bases();
         let net = [0, 1, 2].map(|a| bases[a].net_count(d[a]) as usize);
         let (m1, n1) = (net[1], net[2]);
-        // Net entry (i, j, k) → control point's flat index (the identity off Blender axes).
-        let expanded: Option<Vec<usize>> = bases
-            .iter()
-            .any(|b| matches!(b, AxisBasis::Blender(_)))
-            .then(|| {
-                let point = |a: usize, v: usize| bases[a].point_of_entry(d[a], v as u32) as usize;
-                let (pm, pn) = (d.y as usize + 1, d.z as usize + 1);
-                let mut map = Vec::with_capacity(net[0] * m1 * n1);
-                for i in 0..net[0] {
-                    for j in 0..m1 {
-                        for k in 0..n1 {
-                            map.push((point(0, i) * pm + point(1, j)) * pn + point(2, k));
-                        }
-                    }
-                }
-                map
-            });
         // Equal weights cancel in Σ w·B·P / Σ w·B, so such a lattice takes the
         // non-rational path and gives exactly the non-rational result.
         let weights = weights.filter(|w| w.iter().any(|&x| x != w[0]));
@@ -237,7 +220,7 @@ impl Plan {
                 )
             }
         };
-        if let Some(map) = &expanded {
+        if let Some(map) = layout.net_points() {
             if !displacements.is_empty() {
                 displacements = map.iter().map(|&p| displacements[p]).collect();
             }
