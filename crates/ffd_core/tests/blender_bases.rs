@@ -300,3 +300,27 @@ fn direct_references_take_blender_axes() {
         assert!((n - want).length() < 1e-4, "{n} {want}");
     }
 }
+
+/// The theory guide's claim (§10): a Blender B-spline row gives its first point weight
+/// 5/6 at that point, so a moved corner moves the corner of the box by (5/6)³ of its
+/// displacement; a cardinal row passes through its points and moves it fully.
+#[test]
+fn a_moved_corner_moves_the_corner_by_five_sixths_cubed_or_fully() {
+    for (kind, share) in [
+        (Interpolation::BSpline, (5.0f32 / 6.0).powi(3)),
+        (Interpolation::Cardinal, 1.0),
+        (Interpolation::CatmullRom, 1.0),
+        (Interpolation::Linear, 1.0),
+    ] {
+        let mut l = Lattice::with_bases(skewed(), UVec3::splat(3), [bl(kind); 3]).unwrap();
+        let corner = l.rest_point(UVec3::ZERO);
+        let d = Vec3::new(0.3, -0.2, 0.1);
+        l.set_point(UVec3::ZERO, corner + d);
+        let moved = l.deform_point(corner) - corner;
+        assert!(
+            (moved - d * share).length() < 1e-6,
+            "{kind:?}: {moved} vs {}",
+            d * share
+        );
+    }
+}
