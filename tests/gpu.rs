@@ -586,10 +586,10 @@ fn a_mesh_whose_material_is_loading_goes_to_the_gpu_when_it_arrives() {
 }
 
 /// A stack on the GPU: the scene's lattice (as `FfdTarget`, under an inverted box mask on
-/// the mesh) then a second lattice at strength 0.6 under a sphere mask on its layer
+/// the mesh) then a second lattice at `strength` under a sphere mask on its layer
 /// entity. The shader on the plugin's buffers, the picking image (`FfdCpuImage`) and the
 /// CPU path switched to all give the same mesh, inside the plugin's bounds.
-fn stack_on_the_gpu(compose: FfdCompose) {
+fn stack_on_the_gpu(compose: FfdCompose, strength: f32) {
     let mut app = app();
     let (lattice, mesh, source) = scene(&mut app, skewed());
     // Every rest normal the one the compute entry point transforms.
@@ -619,7 +619,7 @@ fn stack_on_the_gpu(compose: FfdCompose) {
     app.world_mut().spawn((
         FfdLayer {
             lattice: bulge,
-            strength: 0.6,
+            strength,
         },
         FfdLayerOf(mesh),
         Transform::from_xyz(0.5, -0.6, 2.3),
@@ -700,12 +700,19 @@ fn stack_on_the_gpu(compose: FfdCompose) {
 
 #[test]
 fn a_sequential_stack_with_masks_on_the_gpu_gives_the_cpu_paths_mesh() {
-    stack_on_the_gpu(FfdCompose::Sequential);
+    stack_on_the_gpu(FfdCompose::Sequential, 0.6);
+}
+
+/// A layer's strength above 1 extrapolates (as Blender's modifier strength does): the
+/// shader, the picking image and the CPU path agree, and the bounds still hold the mesh.
+#[test]
+fn a_layer_stronger_than_one_on_the_gpu_gives_the_cpu_paths_mesh() {
+    stack_on_the_gpu(FfdCompose::Sequential, 1.8);
 }
 
 #[test]
 fn an_additive_stack_with_masks_on_the_gpu_gives_the_cpu_paths_mesh() {
-    stack_on_the_gpu(FfdCompose::Additive);
+    stack_on_the_gpu(FfdCompose::Additive, 0.6);
 }
 
 #[test]

@@ -19,12 +19,12 @@
 //!
 //! **What carries over:** each lattice (every interpolation type, its deformed points,
 //! its animation, sampled at each frame of the scene and interpolated between them),
-//! each mesh's stack of Lattice modifiers in order (sequential layers), strengths up to
-//! 1, up to four vertex groups per mesh (the exporter's `_FFD_WEIGHT`, `_FFD_WEIGHT_1`, …
-//! glTF attributes, read by [`FfdMaskSource::Attribute`] / `WeightSlot` masks, invert
-//! included). **What does not** (each logged once): strengths above 1 (clamped), a fifth
-//! vertex group, a lattice's own vertex group, a sheared lattice matrix (a `Transform` holds none), animated object
-//! transforms of lattices (the glTF animation carries the meshes').
+//! each mesh's stack of Lattice modifiers in order (sequential layers) with their
+//! strengths (above 1 too), and up to four vertex groups per mesh (the exporter's
+//! `_FFD_WEIGHT`, `_FFD_WEIGHT_1`, … glTF attributes, read by
+//! [`FfdMaskSource::Attribute`] / `WeightSlot` masks, invert included). **What does
+//! not** (each logged once): a fifth vertex group, a lattice's own vertex group, and a
+//! shear in a lattice's matrix (neither a glTF node nor a `Transform` holds one).
 
 use bevy::asset::{AssetLoader, LoadContext, io::Reader};
 use bevy::prelude::*;
@@ -325,12 +325,6 @@ fn apply_blender_scenes(
                         }
                     },
                 };
-                if m.strength > 1.0 {
-                    warn!(
-                        "bevy_ffd: modifier '{}': strength {} clamped to 1",
-                        m.name, m.strength
-                    );
-                }
                 let mask = match (&m.weights, weight_slot(m.weight_attribute.as_deref())) {
                     (Some(_), Some(source)) => Some(FfdMask {
                         source,
@@ -346,7 +340,7 @@ fn apply_blender_scenes(
                     }
                     (None, _) => None,
                 };
-                layers.push((lattice, m.strength.clamp(0.0, 1.0), mask));
+                layers.push((lattice, m.strength, mask));
             }
             for &mesh in meshes {
                 match layers.as_slice() {

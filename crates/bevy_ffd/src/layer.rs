@@ -30,7 +30,9 @@ pub struct FfdLayer {
     /// The lattice entity.
     #[entities]
     pub lattice: Entity,
-    /// How much of the lattice's deformation the mesh takes (clamped to 0..1).
+    /// How much of the lattice's deformation the mesh takes: 0 none, 1 all of it, above 1
+    /// more (X + s·(F(X) − X) extrapolates, as Blender's modifier strength does);
+    /// negative counts as 0, NaN as 0 with [`Problem::NanStrength`](crate::Problem).
     pub strength: f32,
 }
 

@@ -100,6 +100,7 @@ fn blender_scenes_deform_in_bevy_as_in_blender() {
         "mixed_a",
         "weights_inverted",
         "strength_half",
+        "strength_over",
         "transforms",
         "two_modifiers",
         "two_groups",

@@ -48,18 +48,24 @@ impl StackState {
     /// control points (as of the last [`StackState::gpu_layers`]): each layer moves a
     /// point between where its input was (w = 0) and where its lattice takes it (w = 1).
     pub(crate) fn gpu_bounds(&self, rest_min: Vec3, rest_max: Vec3) -> (Vec3, Vec3) {
-        let reach = |p: &crate::space::Placement, lo: Vec3, hi: Vec3| {
+        // A vertex moves by w·D, 0 ≤ w ≤ strength·1, D within the lattice's displacement
+        // range: between its rest place and max(strength, 1)·D.
+        let reach = |p: &crate::space::Placement, strength: f32, lo: Vec3, hi: Vec3| {
             let (dlo, dhi) = p.lattice().deformed_bounds(lo, hi);
-            (lo.min(dlo), hi.max(dhi))
+            let k = strength.max(1.0);
+            (lo.min(lo + (dlo - lo) * k), hi.max(hi + (dhi - hi) * k))
         };
-        let placed = self.slots.iter().filter_map(|s| s.placement.as_ref());
+        let placed = self
+            .slots
+            .iter()
+            .filter_map(|s| Some((s.placement.as_ref()?, s.strength)));
         match self.compose {
             FfdCompose::Sequential => {
-                placed.fold((rest_min, rest_max), |(lo, hi), p| reach(p, lo, hi))
+                placed.fold((rest_min, rest_max), |(lo, hi), (p, s)| reach(p, s, lo, hi))
             }
-            FfdCompose::Additive => placed.fold((rest_min, rest_max), |(lo, hi), p| {
+            FfdCompose::Additive => placed.fold((rest_min, rest_max), |(lo, hi), (p, s)| {
                 // This layer's displacements of the rest box, added on.
-                let (dlo, dhi) = reach(p, rest_min, rest_max);
+                let (dlo, dhi) = reach(p, s, rest_min, rest_max);
                 (lo + (dlo - rest_min), hi + (dhi - rest_max))
             }),
         }

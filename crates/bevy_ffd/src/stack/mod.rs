@@ -110,7 +110,7 @@ struct LayerMask {
 }
 
 /// The layers a mesh whose root is `root` has now: (layer entity, lattice, strength). A
-/// NaN strength counts as 0 and is reported on the layer.
+/// NaN strength counts as 0 and is reported on the layer; a negative one counts as 0.
 fn wanted_layers(
     target: Option<&FfdTarget>,
     stack: Option<&FfdStack>,
@@ -125,7 +125,8 @@ fn wanted_layers(
             0.0
         } else {
             problems.clear(*e, ProblemKind::NanStrength);
-            l.strength.clamp(0.0, 1.0)
+            // Above 1 extrapolates, as Blender's modifier strength does.
+            l.strength.clamp(0.0, f32::MAX)
         };
         Some((Some(*e), l.lattice, s))
     });
