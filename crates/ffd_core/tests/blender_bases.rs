@@ -6,23 +6,13 @@
 //! is `tests/blender_scenes.rs`.)
 
 use ffd_core::blender::Interpolation;
-use ffd_core::{AxisBasis, Binding, Frame, Lattice};
+use ffd_core::{AxisBasis, Binding, Lattice};
 use glam::{DVec3, UVec3, Vec3};
 
 mod support;
 use support::{
-    Rng, blender_basis, deform_batch, literal_jacobian, literal_map_stu, relative_error,
+    Rng, blender_basis, deform_batch, literal_jacobian, literal_map_stu, relative_error, skewed,
 };
-
-fn skewed() -> Frame {
-    Frame::new(
-        Vec3::new(3.0, -2.0, 1.5),
-        Vec3::new(2.0, 0.3, -0.1),
-        Vec3::new(0.4, 1.5, 0.2),
-        Vec3::new(-0.2, 0.3, 1.7),
-    )
-    .unwrap()
-}
 
 fn bl(kind: Interpolation) -> AxisBasis {
     AxisBasis::Blender(kind)

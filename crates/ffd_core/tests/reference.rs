@@ -3,25 +3,14 @@
 //! with and without NURBS weights, on a skewed frame away from the origin, at interior
 //! points and exactly on faces, edges and corners.
 
-use ffd_core::{AxisBasis, Binding, Frame, Lattice, OutsidePolicy};
+use ffd_core::{AxisBasis, Binding, Lattice, OutsidePolicy};
 use glam::{Mat3, UVec3, Vec3};
 
 mod support;
 use support::{
     Rng, deform_batch, literal_deform, literal_deform_jacobian, literal_jacobian, literal_local,
-    literal_map, relative_error,
+    literal_map, relative_error, skewed,
 };
-
-/// A skewed frame with its origin away from the origin.
-fn skewed() -> Frame {
-    Frame::new(
-        Vec3::new(3.0, -2.0, 1.5),
-        Vec3::new(2.0, 0.3, -0.1),
-        Vec3::new(0.4, 1.5, 0.2),
-        Vec3::new(-0.2, 0.3, 1.7),
-    )
-    .unwrap()
-}
 
 /// The lattices under test: (divisions, bases).
 fn cases() -> Vec<(UVec3, [AxisBasis; 3])> {

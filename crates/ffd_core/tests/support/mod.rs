@@ -99,3 +99,14 @@ pub fn relative_error(j: glam::Mat3, want: glam::DMat3) -> f64 {
     };
     norm(j.as_dmat3() - want) / norm(want)
 }
+
+/// A skewed frame with its origin away from the origin: every test of the kernel runs on it.
+pub fn skewed() -> ffd_core::Frame {
+    ffd_core::Frame::new(
+        Vec3::new(3.0, -2.0, 1.5),
+        Vec3::new(2.0, 0.3, -0.1),
+        Vec3::new(0.4, 1.5, 0.2),
+        Vec3::new(-0.2, 0.3, 1.7),
+    )
+    .unwrap()
+}
