@@ -237,8 +237,8 @@ def export_scene(context):
     dg = depsgraph_of()
     objects = []
     for obj, mods in stacks:
-        attributes, _ = _weight_attributes(obj, mods)
-        dropped = [m.name for m, a in zip(mods, attributes) if a is None and _vertex_weights(obj, m.vertex_group)]
+        groups = _weight_attributes(obj, mods)
+        dropped = [m.name for m, (w, a) in zip(mods, groups) if w is not None and a is None]
         if dropped:
             warnings.append(f"object '{obj.name}': more than {len(WEIGHT_ATTRIBUTES)} vertex groups; {dropped} travel in no attribute")
         objects.append(
@@ -251,12 +251,12 @@ def export_scene(context):
                         "name": m.name,
                         "strength": m.strength,
                         "vertex_group": m.vertex_group or None,
-                        "weights": _vertex_weights(obj, m.vertex_group),
+                        "weights": weights,
                         "invert": bool(m.invert_vertex_group),
                         "weight_attribute": attribute,
-                        "lattice": _lattice(m.object, depsgraph_of(), animation),
+                        "lattice": _lattice(m.object, dg, animation),
                     }
-                    for m, attribute in zip(mods, attributes)
+                    for m, (weights, attribute) in zip(mods, groups)
                 ],
             }
         )
@@ -279,20 +279,19 @@ WEIGHT_ATTRIBUTES = ("_FFD_WEIGHT", "_FFD_WEIGHT_1", "_FFD_WEIGHT_2", "_FFD_WEIG
 
 
 def _weight_attributes(obj, mods):
-    """Per modifier, the attribute its vertex group travels in (None without a group, or
-    past the fourth distinct group); the groups' weights by attribute name."""
-    names, weights = {}, {}
+    """Per modifier, its vertex group's weights (None without a group) and the attribute
+    they travel in (None without a group, or past the fourth distinct group), each group
+    read once."""
+    names, read = {}, {}
     out = []
     for m in mods:
-        w = _vertex_weights(obj, m.vertex_group)
-        if w is None:
-            out.append(None)
-            continue
-        if m.vertex_group not in names and len(names) < len(WEIGHT_ATTRIBUTES):
+        if m.vertex_group not in read:
+            read[m.vertex_group] = _vertex_weights(obj, m.vertex_group)
+        w = read[m.vertex_group]
+        if w is not None and m.vertex_group not in names and len(names) < len(WEIGHT_ATTRIBUTES):
             names[m.vertex_group] = WEIGHT_ATTRIBUTES[len(names)]
-            weights[names[m.vertex_group]] = w
-        out.append(names.get(m.vertex_group))
-    return out, weights
+        out.append((w, names.get(m.vertex_group) if w is not None else None))
+    return out
 
 
 def store_weight_attributes(context):
@@ -305,11 +304,11 @@ def store_weight_attributes(context):
         if obj.type != "MESH":
             continue
         mods, _ = _lattice_modifiers(obj)
-        _, weights = _weight_attributes(obj, mods)
-        for name, w in weights.items():
+        stored = {a: w for w, a in _weight_attributes(obj, mods) if a is not None}
+        for name, w in stored.items():
             attr = obj.data.attributes.get(name) or obj.data.attributes.new(name, "FLOAT", "POINT")
             attr.data.foreach_set("value", w)
-        if weights:
+        if stored:
             done.append(obj.name)
     return done
 
