@@ -157,10 +157,11 @@ pub const BLENDER_TO_BEVY: Mat4 = Mat4::from_cols(
     Vec4::W,
 );
 
-/// `v` of Blender's space in Bevy's.
+/// `v` of Blender's space in Bevy's: [`BLENDER_TO_BEVY`] applied (exactly: its entries
+/// are 0 and ±1).
 #[inline]
 pub fn to_bevy(v: Vec3) -> Vec3 {
-    Vec3::new(v.x, v.z, -v.y)
+    BLENDER_TO_BEVY.transform_vector3(v)
 }
 
 /// The lattice entity for `lattice`: its transform, settings and points, in Bevy's axes.
