@@ -21,6 +21,7 @@ use std::time::{Duration, Instant};
 use bevy::diagnostic::Diagnostics;
 use bevy::mesh::Mesh3d;
 use bevy::prelude::*;
+use rayon::prelude::*;
 
 use crate::mask::MaskState;
 use crate::mesh_io::{
@@ -117,8 +118,10 @@ pub(crate) fn deform_meshes(
     let start = Instant::now();
     let mut tally = Tally::default();
     let mut bound_count = 0;
-    // Lattices whose ratio-writing meshes were updated, and whether one of them folded.
-    let mut folds: Vec<(Entity, bool)> = Vec::new();
+    // 1. Which meshes are behind and how each is brought up to date, in order (one at
+    //    a time: placing, binding and problems touch shared state). Each job's copy is
+    //    taken out of `Assets<Mesh>` for the while, so that 2. can write them all at once.
+    let mut jobs: Vec<Job> = Vec::new();
     for (entity, mut state, transform, wants_ratio) in &mut targets {
         bound_count += 1;
         let Ok((lattice_state, lattice_transform)) = lattices.get(state.lattice) else {
@@ -156,7 +159,6 @@ pub(crate) fn deform_meshes(
         {
             continue;
         }
-        let state = &mut *state;
         let consumed = state.mask.as_ref().and_then(MaskState::consumed);
         if let Err(problem) =
             sync_mask_attributes(&mut meshes, &state.source, &state.copy, consumed)
@@ -164,92 +166,107 @@ pub(crate) fn deform_meshes(
             problems.raise(entity, problem);
             continue;
         }
-        let mesh = meshes
-            .get_mut(&state.copy)
-            .expect("present or re-created above");
-        let placement = state.placement.as_mut().expect("placed above");
-        placement.refresh(&shape.effective);
-        // Lattice-space displacements seen from mesh space.
-        let to_mesh = placement.mesh_to_lattice().inverse();
-        let blend = placement.blend();
+        let st = &mut *state;
+        let placement = st.placement.as_mut().expect("placed above");
+        placement.refresh(shape);
         // A painted mask binds only the vertices it moves.
-        let bind = match &state.mask {
+        let bind = match &st.mask {
             Some(MaskState {
                 active: Some(_),
                 active_positions,
                 ..
             }) => active_positions,
-            _ => &state.rest.positions,
+            _ => &st.rest.positions,
         };
-        let (binding, lattice) = match placement.bound(bind) {
-            Ok(bound) => {
-                problems.clear(entity, ProblemKind::Unbindable);
-                bound
-            }
-            Err(e) => {
-                problems.raise(entity, Problem::Unbindable(e.clone()));
-                continue;
-            }
-        };
+        if let Err(e) = placement.bound(bind) {
+            problems.raise(entity, Problem::Unbindable(e));
+            continue;
+        }
+        problems.clear(entity, ProblemKind::Unbindable);
 
         // While one point is dragged, add its influence if a full update would not fit.
         let previous = shape.previous_version();
-        let follows =
-            state.shown == Shown::Exact(previous) || state.shown == Shown::Positions(previous);
+        let follows = st.shown == Shown::Exact(previous) || st.shown == Shown::Positions(previous);
         // (A masked mesh is always re-summed: its weights scale each point's influence.)
         let dragging =
-            matches!(shape.change, ShapeChange::OnePoint { .. }) && follows && state.mask.is_none();
-        let over_budget = matches!(state.full_cost,
-            FullCost::Measured(c) if tally.budget_used + c > settings.exact_budget);
-        if dragging
-            && over_budget
-            && let ShapeChange::OnePoint { index, delta } = shape.change
-            && add_influence(
-                binding,
-                lattice,
-                index,
-                to_mesh.transform_vector3(delta),
-                mesh,
-            )
-            .is_ok()
-        {
-            state.shown = Shown::Positions(shape.version);
-            tally.meshes += 1;
-            tally.incremental += 1;
-            tally.vertices += state.rest.positions.len();
-            continue;
+            matches!(shape.change, ShapeChange::OnePoint { .. }) && follows && st.mask.is_none();
+        let cost = match st.full_cost {
+            FullCost::Measured(c) => Some(c),
+            _ => None,
+        };
+        let over_budget = cost.is_some_and(|c| tally.budget_used + c > settings.exact_budget);
+        let work = match shape.change {
+            ShapeChange::OnePoint { index, delta } if dragging && over_budget => {
+                // Lattice-space displacement seen from mesh space.
+                let to_mesh = placement.mesh_to_lattice().inverse();
+                Work::Influence(index, to_mesh.transform_vector3(delta))
+            }
+            _ => {
+                if dragging && let Some(c) = cost {
+                    tally.budget_used += c;
+                }
+                Work::Full
+            }
+        };
+        let copy = meshes
+            .get_mut_untracked(&st.copy)
+            .expect("present or re-created above");
+        let mesh = std::mem::replace(copy, Mesh::new(copy.primitive_topology(), copy.asset_usage));
+        jobs.push(Job {
+            entity,
+            version: shape.version,
+            state,
+            mesh,
+            work,
+            outcome: Outcome::Pending,
+        });
+    }
+
+    // 2. The writes, on all cores when there are several meshes worth it.
+    let vertices: usize = jobs.iter().map(|j| j.state.rest.positions.len()).sum();
+    if jobs.len() > 1 && vertices >= PARALLEL_VERTICES {
+        jobs.par_iter_mut().for_each(Job::run);
+    } else {
+        jobs.iter_mut().for_each(Job::run);
+    }
+
+    // 3. The copies back (each announced once, `AssetEvent::Modified`), and what each
+    //    job did.
+    // Lattices whose ratio-writing meshes were updated, and whether one of them folded.
+    let mut folds: Vec<(Entity, bool)> = Vec::new();
+    for job in jobs {
+        let Job {
+            entity,
+            version,
+            mut state,
+            mesh,
+            outcome,
+            ..
+        } = job;
+        if let Some(copy) = meshes.get_mut(&state.copy) {
+            *copy = mesh;
         }
-        let t0 = Instant::now();
-        let written =
-            set_volume_ratio_attribute(mesh, state.rest.positions.len(), state.writes_ratio)
-                .and_then(|()| {
-                    write_full(
-                        binding,
-                        lattice,
-                        blend,
-                        &state.rest,
-                        state.mask.as_mut(),
-                        mesh,
-                    )
-                });
-        match written {
-            Ok(folded) => {
+        match outcome {
+            Outcome::Pending => {}
+            Outcome::Influence => {
+                state.shown = Shown::Positions(version);
+                tally.meshes += 1;
+                tally.incremental += 1;
+                tally.vertices += state.rest.positions.len();
+            }
+            Outcome::Full(Ok(folded), cost, bound) => {
                 if let Some(folded) = folded {
                     state.folded = folded;
                     folds.push((state.lattice, folded));
                 }
-                let cost = t0.elapsed();
                 state.full_cost = state.full_cost.after(cost);
-                if dragging {
-                    tally.budget_used += cost;
-                }
-                state.shown = Shown::Exact(shape.version);
+                state.shown = Shown::Exact(version);
                 tally.meshes += 1;
-                tally.vertices += binding.len();
+                tally.vertices += bound;
                 problems.clear(entity, ProblemKind::CopyUnwritable);
                 problems.clear(entity, ProblemKind::DeformFailed);
             }
-            Err(problem) => problems.raise(entity, problem),
+            Outcome::Full(Err(problem), ..) => problems.raise(entity, problem),
         }
     }
     report_folds(&mut folds, &mut problems);
@@ -265,6 +282,83 @@ pub(crate) fn deform_meshes(
         diagnostics.add_measurement(&crate::FfdPlugin::DEFORM_TIME, || {
             elapsed.as_secs_f64() * 1000.0
         });
+    }
+}
+
+/// Below this many vertices in all, a frame's meshes are written on one thread (the
+/// pool's start would cost more than it saves).
+const PARALLEL_VERTICES: usize = 8192;
+
+/// How a mesh is brought up to date.
+enum Work {
+    /// Positions, normals, tangents (and det J) summed anew.
+    Full,
+    /// One control point's influence (`index`, mesh-space displacement) added to the
+    /// positions.
+    Influence(UVec3, Vec3),
+}
+
+/// What a [`Job`] did.
+enum Outcome {
+    Pending,
+    /// The influence was added.
+    Influence,
+    /// A full update: whether det J ≤ 0 somewhere (when written), or why it failed; the
+    /// time it took, the vertices bound.
+    Full(Result<Option<bool>, Problem>, Duration, usize),
+}
+
+/// One mesh to write this frame, with its copy taken out of `Assets<Mesh>`.
+struct Job<'w> {
+    entity: Entity,
+    version: crate::protocol::ShapeVersion,
+    state: Mut<'w, FfdMeshState>,
+    mesh: Mesh,
+    work: Work,
+    outcome: Outcome,
+}
+
+impl Job<'_> {
+    /// Writes the copy: the influence, or (asked for, or when the influence cannot be
+    /// added) a full update.
+    fn run(&mut self) {
+        let state = &mut *self.state;
+        let Some(placement) = state.placement.as_mut() else {
+            return;
+        };
+        let blend = placement.blend();
+        let bind = match &state.mask {
+            Some(MaskState {
+                active: Some(_),
+                active_positions,
+                ..
+            }) => active_positions,
+            _ => &state.rest.positions,
+        };
+        let Ok((binding, lattice)) = placement.bound(bind) else {
+            return; // bound in the first pass
+        };
+        if let Work::Influence(index, delta) = self.work
+            && add_influence(binding, lattice, index, delta, &mut self.mesh).is_ok()
+        {
+            self.outcome = Outcome::Influence;
+            return;
+        }
+        let t0 = Instant::now();
+        let mesh = &mut self.mesh;
+        let written =
+            set_volume_ratio_attribute(mesh, state.rest.positions.len(), state.writes_ratio)
+                .and_then(|()| {
+                    write_full(
+                        binding,
+                        lattice,
+                        blend,
+                        &state.rest,
+                        state.mask.as_mut(),
+                        mesh,
+                    )
+                });
+        self.outcome = Outcome::Full(written, t0.elapsed(), binding.len());
     }
 }
 

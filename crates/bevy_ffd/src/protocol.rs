@@ -121,6 +121,35 @@ impl LatticeShape {
         }
     }
 
+    /// Moves control points `moved` (flat index, new position) of a polynomial lattice
+    /// in `control` and in `effective` (at `strength`, as [`LatticeShape::effective`]
+    /// computes it from scratch) and publishes the next version: the in-place form of
+    /// [`LatticeShape::publish`] for the few points a frame moves.
+    pub(crate) fn publish_points(
+        &mut self,
+        moved: &[(usize, Vec3)],
+        strength: f32,
+        change: ShapeChange,
+    ) {
+        debug_assert!(self.control.weights().is_none());
+        let points = self.control.points_mut();
+        for &(i, p) in moved {
+            points[i] = p;
+        }
+        let (eff, rest) = (&mut self.effective, self.control.rest_points());
+        let out = eff.lattice.points_mut();
+        for &(i, q) in moved {
+            let r = rest[i];
+            out[i] = if strength == 1.0 {
+                q
+            } else {
+                r + (q - r) * strength
+            };
+        }
+        self.version = self.version.next();
+        self.change = change;
+    }
+
     /// Publishes `effective` as the next version.
     pub(crate) fn publish(&mut self, effective: Effective, change: ShapeChange) {
         self.effective = effective;

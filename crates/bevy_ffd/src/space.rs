@@ -14,7 +14,7 @@ use bevy::math::Affine3A;
 use bevy::prelude::*;
 use ffd_core::{Binding, FfdError, Frame, Lattice, Layout};
 
-use crate::protocol::{Effective, LatticeShape};
+use crate::protocol::{LatticeShape, ShapeChange, ShapeVersion};
 
 /// A mesh placed in its lattice: the lattice's layout seen from mesh space, and, made
 /// when first asked for, the binding of the mesh's rest vertices to it.
@@ -26,8 +26,10 @@ pub(crate) struct Placement {
     /// The lattice mapped into mesh space; its control points are brought up to date by
     /// [`Placement::refresh`].
     lattice: Lattice,
-    /// How much of `lattice`'s deformation the mesh shows ([`Effective::blend`]).
+    /// How much of `lattice`'s deformation the mesh shows ([`Effective::blend`](crate::protocol::Effective::blend)).
     blend: f32,
+    /// The version `lattice`'s control points show (none before the first refresh).
+    refreshed: Option<ShapeVersion>,
     /// The rest vertices bound to `lattice`'s layout, or why they cannot be: made once
     /// per placement (a mesh that cannot be bound is not tried again every frame).
     binding: Option<Result<Binding, FfdError>>,
@@ -64,6 +66,7 @@ impl Placement {
         *placement = Some(Self {
             lattice: mesh_space_lattice(&shape.effective.lattice, mesh_to_lattice)?,
             blend: shape.effective.blend,
+            refreshed: None,
             layout: layout.clone(),
             mesh_to_lattice,
             binding: None,
@@ -81,15 +84,33 @@ impl Placement {
         self.mesh_to_lattice
     }
 
-    /// Copies the control points, weights and policy of `effective` (the lattice meshes
-    /// are deformed with, in lattice space) into the mesh-space lattice, and its blend.
-    pub(crate) fn refresh(&mut self, effective: &Effective) {
+    /// Copies the control points, weights and policy of `shape`'s effective lattice
+    /// (what meshes are deformed with, in lattice space) into the mesh-space lattice,
+    /// and its blend. Only what changed: nothing when it shows this version already,
+    /// the one point when the version is one point away from the one it shows.
+    pub(crate) fn refresh(&mut self, shape: &LatticeShape) {
+        if self.refreshed == Some(shape.version) {
+            return;
+        }
+        let follows = self.refreshed == Some(shape.previous_version());
+        self.refreshed = Some(shape.version);
+        let effective = &shape.effective;
         self.blend = effective.blend;
         let effective = &effective.lattice;
         let to_mesh = self.mesh_to_lattice.inverse();
-        let local = &mut self.lattice;
         // Map displacements, not points: a control point at rest stays exactly at rest,
         // so a reset lattice gives back the original vertices bit for bit.
+        let map = |r: Vec3, q: Vec3, qr: Vec3| r + to_mesh.transform_vector3(q - qr);
+        if let (true, ShapeChange::OnePoint { index, .. }) = (follows, shape.change)
+            && let Some(i) = effective.index_of(index)
+        {
+            // (A one-point change moves nothing else: not the weights, not the policy.)
+            let r = self.lattice.rest_points()[i];
+            let mapped = map(r, effective.points()[i], effective.rest_points()[i]);
+            self.lattice.points_mut()[i] = mapped;
+            return;
+        }
+        let local = &mut self.lattice;
         let rest = local.layout().clone();
         for ((p, r), (q, qr)) in local
             .points_mut()
@@ -97,7 +118,7 @@ impl Placement {
             .zip(rest.rest_points())
             .zip(effective.points().iter().zip(effective.rest_points()))
         {
-            *p = *r + to_mesh.transform_vector3(*q - *qr);
+            *p = map(*r, *q, *qr);
         }
         // Weights were validated when they entered the lattice.
         let _ = local.set_weights(effective.weights().map(<[f32]>::to_vec));

@@ -7,7 +7,6 @@
 //! Also here: the [`FfdReset`](crate::FfdReset) observer, which puts points back at
 //! rest and respawns despawned ones.
 
-use bevy::platform::collections::HashSet;
 use bevy::prelude::*;
 
 use crate::problem::{FfdProblems, Problem, ProblemKind};
@@ -26,7 +25,20 @@ pub(crate) fn record_point_added(_: On<Add, FfdControlPoint>, mut added: ResMut<
     }
 }
 
+/// A control point that changed this frame (`Transform` or `FfdWeight`).
+#[derive(Clone, Copy)]
+pub(crate) struct PointChange {
+    lattice: Entity,
+    index: UVec3,
+    translation: Vec3,
+    weight: f32,
+}
+
 /// Reads moved control points (and weights) into their lattice.
+///
+/// The points come from one scan of the changed ones, grouped by lattice; a lattice
+/// takes them in place (the few points that moved, not all of its children), unless it
+/// needs its points read again as a whole (see [`sync_all_points`]).
 pub(crate) fn sync_control_points(
     mut lattices: Query<(
         Entity,
@@ -34,110 +46,237 @@ pub(crate) fn sync_control_points(
         &mut FfdLatticeState,
         Option<&Children>,
         Has<FfdKeepVolume>,
+        Has<crate::FfdSpring>,
     )>,
     changed: Query<
-        &ChildOf,
-        (
-            With<FfdControlPoint>,
-            Or<(Changed<Transform>, Changed<FfdWeight>)>,
-        ),
+        (&ChildOf, &FfdControlPoint, &Transform, &FfdWeight),
+        Or<(Changed<Transform>, Changed<FfdWeight>)>,
     >,
     points: Query<(Entity, &FfdControlPoint, &Transform, &FfdWeight)>,
     mut removed: RemovedComponents<FfdControlPoint>,
     mut added: ResMut<PointsAdded>,
     mut problems: ResMut<FfdProblems>,
+    mut moves: Local<Vec<PointChange>>,
     mut clock: ResMut<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
-    let dirty: HashSet<Entity> = changed.iter().map(ChildOf::parent).collect();
+    moves.clear();
+    moves.extend(changed.iter().map(|(parent, cp, t, w)| PointChange {
+        lattice: parent.parent(),
+        index: cp.index,
+        translation: t.translation,
+        weight: w.0,
+    }));
     // Points despawned or (re)spawned: count them again (to raise or clear
     // `MissingControlPoints`).
     let spawned = added.0 && std::mem::take(&mut added.0);
     let any_removed = removed.read().count() > 0 || spawned;
-    if dirty.is_empty() && !any_removed {
+    if moves.is_empty() && !any_removed {
         return;
     }
-    for (entity, settings, mut state, children, keep_volume) in &mut lattices {
-        let Some(shape) = state.shape.as_ref() else {
+    if any_removed {
+        count_points(&lattices, &points, &mut problems);
+    }
+    // Stable: a lattice takes its points in the order the scan met them.
+    moves.sort_by_key(|m| m.lattice);
+    for group in moves.chunk_by(|a, b| a.lattice == b.lattice) {
+        let entity = group[0].lattice;
+        let Ok((_, settings, mut state, children, keep_volume, spring)) = lattices.get_mut(entity)
+        else {
             continue;
         };
-        let control = &shape.control;
-        if any_removed {
-            let count = children
-                .into_iter()
-                .flatten()
-                .filter(|c| points.contains(**c))
-                .count();
-            if count < control.point_count() {
-                problems.raise(
-                    entity,
-                    Problem::MissingControlPoints {
-                        missing: control.point_count() - count,
-                        of: control.point_count(),
-                    },
-                );
-            } else {
-                problems.clear(entity, ProblemKind::MissingControlPoints);
-            }
-        }
-        if !dirty.contains(&entity) {
+        if state.shape.is_none() {
             continue;
         }
-        let mut next = control.clone();
-        let mut weights = next
-            .weights()
-            .map_or_else(|| vec![1.0; next.point_count()], <[f32]>::to_vec);
-        let mut bad = None;
-        for (cp, point, t, w) in children
+        let fast = !spring && problems.get(entity, ProblemKind::BadControlPoint).is_none();
+        let strength = settings.clamped_strength();
+        let taken = match strength {
+            Some(s) if fast => take_points(&mut state, group, s, keep_volume),
+            _ => false,
+        };
+        if !taken {
+            sync_all_points(
+                entity,
+                settings,
+                &mut state,
+                children,
+                keep_volume,
+                &points,
+                &mut problems,
+            );
+        }
+    }
+}
+
+/// Raises or clears `MissingControlPoints` on every lattice.
+fn count_points(
+    lattices: &Query<(
+        Entity,
+        &FfdLattice,
+        &mut FfdLatticeState,
+        Option<&Children>,
+        Has<FfdKeepVolume>,
+        Has<crate::FfdSpring>,
+    )>,
+    points: &Query<(Entity, &FfdControlPoint, &Transform, &FfdWeight)>,
+    problems: &mut FfdProblems,
+) {
+    for (entity, _, state, children, _, _) in lattices {
+        let Some(control) = state.control_lattice() else {
+            continue;
+        };
+        let count = children
             .into_iter()
             .flatten()
-            .filter_map(|c| points.get(*c).ok())
-        {
-            let Some(i) = next.index_of(point.index) else {
-                continue;
-            };
-            if !(t.translation.is_finite() && w.0.is_finite() && w.0 > 0.0) {
-                bad = Some(cp);
-                continue;
-            }
-            next.points_mut()[i] = t.translation;
-            weights[i] = w.0;
+            .filter(|c| points.contains(**c))
+            .count();
+        if count < control.point_count() {
+            problems.raise(
+                entity,
+                Problem::MissingControlPoints {
+                    missing: control.point_count() - count,
+                    of: control.point_count(),
+                },
+            );
+        } else {
+            problems.clear(entity, ProblemKind::MissingControlPoints);
         }
-        if let Some(cp) = bad {
-            problems.raise(entity, Problem::BadControlPoint { point: cp });
-            continue;
-        }
-        problems.clear(entity, ProblemKind::BadControlPoint);
-        // A Blender lattice takes no weights: its points' `FfdWeight`s are ignored.
-        let rational = weights.iter().any(|&w| w != 1.0) && next.takes_weights();
-        if next.set_weights(rational.then_some(weights)).is_err() || &next == control {
-            continue;
-        }
-        let Some(strength) = settings.clamped_strength() else {
-            // Layout reports it; keep the points, publish nothing.
-            state.shape.as_mut().expect("checked").control = next;
+    }
+}
+
+/// The common case, in place: the points of `group` (finite, weights unchanged) move in
+/// a polynomial lattice. Writes the moved points into `control` and `effective` and
+/// publishes, without copying the lattice. False (nothing written) when the group needs
+/// [`sync_all_points`]: a bad point, a weight that changes, a weighted lattice.
+fn take_points(
+    state: &mut FfdLatticeState,
+    group: &[PointChange],
+    strength: f32,
+    keep_volume: bool,
+) -> bool {
+    let shape = state.shape.as_mut().expect("checked by the caller");
+    let control = &shape.control;
+    if control.weights().is_some() {
+        return false;
+    }
+    let mut moved: Vec<(usize, Vec3)> = Vec::with_capacity(group.len());
+    for m in group {
+        let Some(i) = control.index_of(m.index) else {
             continue;
         };
-        let change = one_point_change(control, &next, strength);
-        let eff = LatticeShape::effective(&next, next.points(), strength);
-        // The volume step must not undo what the user just did (a surface drag leaves
-        // its own hold).
-        let moved: Option<Vec<UVec3>> = (keep_volume && state.hold.is_none()).then(|| {
-            (0..next.point_count())
-                .filter(|&i| next.points()[i] != control.points()[i])
-                .map(|i| next.ijk_of(i))
-                .collect()
-        });
-        if let Some(pinned) = moved {
-            state.hold = Some(Hold {
-                pinned,
-                held: Vec::new(),
-            });
+        if !(m.translation.is_finite() && m.weight == 1.0) {
+            return false;
         }
-        let shape = state.shape.as_mut().expect("checked above");
-        shape.control = next;
-        shape.publish(eff, change);
+        if control.points()[i] != m.translation {
+            match moved.iter_mut().find(|(j, _)| *j == i) {
+                Some(entry) => entry.1 = m.translation, // a duplicate point: the last wins
+                None => moved.push((i, m.translation)),
+            }
+        }
     }
+    if moved.is_empty() {
+        return true;
+    }
+    let change = match moved[..] {
+        [(i, to)] => {
+            let delta = (to - control.points()[i]) * strength;
+            let at_rest = control
+                .points()
+                .iter()
+                .zip(control.rest_points())
+                .enumerate()
+                .all(|(k, (p, r))| if k == i { to == *r } else { p == r });
+            if at_rest {
+                ShapeChange::Other
+            } else {
+                ShapeChange::OnePoint {
+                    index: control.ijk_of(i),
+                    delta,
+                }
+            }
+        }
+        _ => ShapeChange::Other,
+    };
+    if keep_volume && state.hold.is_none() {
+        let control = &shape.control;
+        state.hold = Some(Hold {
+            pinned: moved.iter().map(|(i, _)| control.ijk_of(*i)).collect(),
+            held: Vec::new(),
+        });
+    }
+    shape.publish_points(&moved, strength, change);
+    true
+}
+
+/// Reads every control-point child of the lattice into it (after a refused point, for
+/// springs and weights): the general case of [`sync_control_points`].
+fn sync_all_points(
+    entity: Entity,
+    settings: &FfdLattice,
+    state: &mut FfdLatticeState,
+    children: Option<&Children>,
+    keep_volume: bool,
+    points: &Query<(Entity, &FfdControlPoint, &Transform, &FfdWeight)>,
+    problems: &mut FfdProblems,
+) {
+    let Some(shape) = state.shape.as_ref() else {
+        return;
+    };
+    let control = &shape.control;
+    let mut next = control.clone();
+    let mut weights = next
+        .weights()
+        .map_or_else(|| vec![1.0; next.point_count()], <[f32]>::to_vec);
+    let mut bad = None;
+    for (cp, point, t, w) in children
+        .into_iter()
+        .flatten()
+        .filter_map(|c| points.get(*c).ok())
+    {
+        let Some(i) = next.index_of(point.index) else {
+            continue;
+        };
+        if !(t.translation.is_finite() && w.0.is_finite() && w.0 > 0.0) {
+            bad = Some(cp);
+            continue;
+        }
+        next.points_mut()[i] = t.translation;
+        weights[i] = w.0;
+    }
+    if let Some(cp) = bad {
+        problems.raise(entity, Problem::BadControlPoint { point: cp });
+        return;
+    }
+    problems.clear(entity, ProblemKind::BadControlPoint);
+    // A Blender lattice takes no weights: its points' `FfdWeight`s are ignored.
+    let rational = weights.iter().any(|&w| w != 1.0) && next.takes_weights();
+    if next.set_weights(rational.then_some(weights)).is_err() || &next == control {
+        return;
+    }
+    let Some(strength) = settings.clamped_strength() else {
+        // Layout reports it; keep the points, publish nothing.
+        state.shape.as_mut().expect("checked").control = next;
+        return;
+    };
+    let change = one_point_change(control, &next, strength);
+    let eff = LatticeShape::effective(&next, next.points(), strength);
+    // The volume step must not undo what the user just did (a surface drag leaves
+    // its own hold).
+    let moved: Option<Vec<UVec3>> = (keep_volume && state.hold.is_none()).then(|| {
+        (0..next.point_count())
+            .filter(|&i| next.points()[i] != control.points()[i])
+            .map(|i| next.ijk_of(i))
+            .collect()
+    });
+    if let Some(pinned) = moved {
+        state.hold = Some(Hold {
+            pinned,
+            held: Vec::new(),
+        });
+    }
+    let shape = state.shape.as_mut().expect("checked above");
+    shape.control = next;
+    shape.publish(eff, change);
 }
 
 /// `OnePoint` when exactly one point moved and both lattices are polynomial (eq. 3 is

@@ -17,11 +17,6 @@ impl Lattice {
     /// A rational lattice puts a point inside the box within the control points' own box;
     /// one outside keeps its offset from its boundary point, which is in that box too.
     pub fn deformed_bounds(&self, rest_min: Vec3, rest_max: Vec3) -> (Vec3, Vec3) {
-        let hull = |pts: &mut dyn Iterator<Item = Vec3>| {
-            pts.fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
-                (lo.min(p), hi.max(p))
-            })
-        };
         let rational = self.weights().is_some_and(|w| w.iter().any(|&x| x != w[0]));
         // A faded point moves by w·(what `FollowBoundary` moves it by), 0 ≤ w ≤ 1: it lies
         // between its rest place and that, so the box of both holds it.
@@ -29,8 +24,7 @@ impl Lattice {
         let unaffected = self.outside_policy() == OutsidePolicy::Unaffected;
         if !rational {
             let (mut lo, mut hi) = hull(
-                &mut self
-                    .points()
+                self.points()
                     .iter()
                     .zip(self.rest_points())
                     .map(|(p, r)| *p - *r),
@@ -56,10 +50,10 @@ impl Lattice {
             }
             return (rest_min + lo, rest_max + hi);
         }
-        let (p_lo, p_hi) = hull(&mut self.points().iter().copied());
+        let (p_lo, p_hi) = hull(self.points().iter().copied());
         // The lattice box's corners, seen from the world.
         let f = self.frame();
-        let (b_lo, b_hi) = hull(&mut (0..8).map(|i| {
+        let (b_lo, b_hi) = hull((0..8).map(|i| {
             f.world(Vec3::new(
                 (i & 1) as f32,
                 ((i >> 1) & 1) as f32,
@@ -86,4 +80,11 @@ impl Lattice {
         }
         (lo, hi)
     }
+}
+
+/// The box of `points`.
+fn hull(points: impl Iterator<Item = Vec3>) -> (Vec3, Vec3) {
+    points.fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
+        (lo.min(p), hi.max(p))
+    })
 }

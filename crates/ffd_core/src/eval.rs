@@ -7,17 +7,10 @@
 //! its sums cost. Students: the same map written as the paper's formula is
 //! [`crate::reference::deform_point_eq3`].
 
-use std::cell::Cell;
-
 use glam::{Mat3, Vec3};
 
 use crate::Lattice;
 use crate::kernel::{self, Plan, Scratch, Simd, WithSimd};
-
-thread_local! {
-    /// One thread's scratch for single points (33 KiB: too big to make per call).
-    static SCRATCH: Cell<Option<Box<Scratch>>> = const { Cell::new(None) };
-}
 
 impl Lattice {
     /// The deformed position of `x` (eq. 3).
@@ -47,17 +40,14 @@ impl Lattice {
     }
 
     fn one_point<const DERIVS: bool>(&self, x: Vec3) -> (Vec3, Mat3) {
-        // Taken out of the thread-local for the call (and put back after), so that the
-        // kernel runs outside any closure (see `kernel::arr3`). A nested call, if one
-        // ever came, would find none and make its own.
-        let mut scratch = SCRATCH.take().unwrap_or_else(Scratch::new);
+        let mut scratch = Scratch::take();
         let out = kernel::dispatch(OnePoint::<DERIVS> {
             plan: self.single_point_plan(),
             stu: self.local(x),
             x,
             scratch: &mut scratch,
         });
-        SCRATCH.set(Some(scratch));
+        scratch.give_back();
         out
     }
 }

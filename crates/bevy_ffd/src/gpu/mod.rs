@@ -150,8 +150,12 @@ impl GpuLattice {
         // Equal weights cancel: the non-rational map, exactly (as on the CPU).
         let weights = lattice.weights().filter(|w| w.iter().any(|&x| x != w[0]));
         let mut u = Vec::with_capacity(GPU_LATTICE_BYTES);
-        let f = |u: &mut Vec<u8>, v: [f32; 4]| v.iter().for_each(|x| u.extend(x.to_le_bytes()));
-        let n = |u: &mut Vec<u8>, v: [u32; 4]| v.iter().for_each(|x| u.extend(x.to_le_bytes()));
+        let f = |u: &mut Vec<u8>, v: [f32; 4]| {
+            v.iter().for_each(|x| u.extend_from_slice(&x.to_le_bytes()))
+        };
+        let n = |u: &mut Vec<u8>, v: [u32; 4]| {
+            v.iter().for_each(|x| u.extend_from_slice(&x.to_le_bytes()))
+        };
         f(&mut u, frame.origin().extend(1.0).to_array());
         // mat3x3<f32> in a uniform: three columns, each padded to 16 bytes.
         for m in [axes, inverse] {

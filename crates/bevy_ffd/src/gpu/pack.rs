@@ -81,9 +81,12 @@ impl GpuStack {
     /// `layers` in evaluation order, composed one after the other or (`additive`) added.
     pub fn new(layers: &[GpuLayer], additive: bool) -> Self {
         let mut u = Vec::with_capacity(16 + layers.len() * LAYER_BYTES);
-        let words = |u: &mut Vec<u8>, v: [u32; 4]| v.iter().for_each(|x| u.extend(x.to_le_bytes()));
-        let floats =
-            |u: &mut Vec<u8>, v: [f32; 4]| v.iter().for_each(|x| u.extend(x.to_le_bytes()));
+        let words = |u: &mut Vec<u8>, v: [u32; 4]| {
+            v.iter().for_each(|x| u.extend_from_slice(&x.to_le_bytes()))
+        };
+        let floats = |u: &mut Vec<u8>, v: [f32; 4]| {
+            v.iter().for_each(|x| u.extend_from_slice(&x.to_le_bytes()))
+        };
         words(&mut u, [layers.len() as u32, u32::from(additive), 0, 0]);
         let mut control = Vec::new();
         for layer in layers {

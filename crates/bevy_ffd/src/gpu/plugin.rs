@@ -266,7 +266,7 @@ fn upload_lattices(
         let Some(placement) = state.placement.as_mut() else {
             continue;
         };
-        placement.refresh(&shape.effective);
+        placement.refresh(shape);
         let local = placement.lattice();
         let blend = placement.blend();
         let lattice = GpuLattice::with_blend(local, blend);
@@ -318,9 +318,19 @@ fn upload(
         (&gpu.lattice_buffer, packed.uniform),
         (&gpu.control_buffer, control),
     ] {
-        // Always listed: also supersedes a write still waiting in the render world.
+        let same_size = sizes == gpu.buffer_sizes;
+        if same_size
+            && buffers
+                .get(handle)
+                .is_some_and(|b| b.data.as_ref() == Some(&bytes))
+        {
+            // What was last listed (the asset holds it): most moves leave the lattice's
+            // uniform as it was and change a few control points.
+            continue;
+        }
+        // Listed: also supersedes a write still waiting in the render world.
         uploads.0.push((handle.id(), bytes.clone()));
-        let asset = if sizes == gpu.buffer_sizes {
+        let asset = if same_size {
             // Same sizes: the renderer writes into its buffers (see `render`).
             buffers.get_mut_untracked(handle)
         } else {

@@ -32,7 +32,7 @@ pub(super) fn add_point(
     let Some(placement) = slot.placement.as_mut() else {
         return false;
     };
-    placement.refresh(&shape.effective);
+    placement.refresh(shape);
     let to_mesh = placement.mesh_to_lattice().inverse();
     let Ok((binding, lattice)) = placement.bound(input) else {
         return false;

@@ -252,7 +252,7 @@ fn evaluate(
 ) -> Result<(), Problem> {
     let n = rest.len();
     let placement = slot.placement.as_mut().expect("placed");
-    placement.refresh(&shape.effective);
+    placement.refresh(shape);
     let share = slot.strength * placement.blend();
     let points = input.map_or(rest, |(p, _)| p);
     let (weights, gradients) = weights_of(&slot.mask, own_mask);

@@ -29,7 +29,7 @@ impl StackState {
         for slot in &mut self.slots {
             let (_, shape) = place(slot, entity, carried, inputs, problems)?;
             let placement = slot.placement.as_mut().expect("placed above");
-            placement.refresh(&shape.effective);
+            placement.refresh(shape);
             // The target's layer is masked by a mask on the mesh or its root.
             let owners = match slot.layer {
                 Some(layer) => vec![layer],

@@ -35,7 +35,7 @@ impl Binding {
         io: &Io<'_>,
         range: std::ops::Range<usize>,
     ) {
-        let mut scratch = Scratch::new();
+        let mut scratch = Scratch::take();
         for ch in range {
             let start = self.chunk_starts[ch] as usize;
             let count = self.chunk_starts[ch + 1] as usize - start;
@@ -123,6 +123,7 @@ impl Binding {
                 }
             }
         }
+        scratch.give_back();
     }
 
     /// Adds one control point's influence on chunks `range` with the best kernel this CPU
@@ -154,7 +155,7 @@ impl Binding {
         ijk: [usize; 3],
         delta: Vec3,
     ) {
-        let mut scratch = Scratch::new();
+        let mut scratch = Scratch::take();
         let d = [S::splat(delta.x), S::splat(delta.y), S::splat(delta.z)];
         for ch in range {
             let c = self.chunk_cells[ch];
@@ -185,6 +186,7 @@ impl Binding {
                 }
             }
         }
+        scratch.give_back();
     }
 }
 

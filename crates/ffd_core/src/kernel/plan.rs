@@ -116,7 +116,26 @@ pub(crate) struct Scratch {
     pub(super) u_span: Lane,
 }
 
+thread_local! {
+    /// One thread's scratch (33 KiB: zeroing one per call would cost a small batch more
+    /// than its sums).
+    static SCRATCH: std::cell::Cell<Option<Box<Scratch>>> = const { std::cell::Cell::new(None) };
+}
+
 impl Scratch {
+    /// This thread's scratch, taken for the length of a call (and given back with
+    /// [`Scratch::give_back`]), so that the kernel runs outside any closure (see
+    /// `kernel::arr3`). A nested call, such as a rayon task stolen while waiting, finds
+    /// none and makes its own. Nothing is read from it before it is written.
+    pub(crate) fn take() -> Box<Self> {
+        SCRATCH.take().unwrap_or_else(Self::new)
+    }
+
+    /// Returns the scratch taken by [`Scratch::take`] to this thread.
+    pub(crate) fn give_back(self: Box<Self>) {
+        SCRATCH.set(Some(self));
+    }
+
     pub(crate) fn new() -> Box<Self> {
         let axis = || AxisLanes {
             first: 0,

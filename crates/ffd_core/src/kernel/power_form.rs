@@ -110,21 +110,22 @@ impl<const COORDS: usize> PowerForm<COORDS> {
         self.coefficients
             .resize(cells.len() * self.per_cell, [0.0; COORDS]);
         let len = self.degrees.map(|d| d + 1);
-        let convert = |(out, cell): (&mut [[f32; COORDS]], &[u32; 3])| {
+        let convert = |work: &mut Work<COORDS>, (out, cell): (&mut [[f32; COORDS]], &[u32; 3])| {
             let first = std::array::from_fn(|a| if bspline[a] { cell[a] as usize } else { 0 });
             let m = std::array::from_fn(|a| &axes[a][cell[a] as usize]);
-            convert_cell(len, m, q, first, strides, out);
+            convert_cell(len, m, q, first, strides, out, work);
         };
         let per_cell = self.per_cell.max(1);
         #[cfg(feature = "parallel")]
         if cells.len() >= 64 {
             use rayon::prelude::*;
             let chunks = self.coefficients.par_chunks_mut(per_cell);
-            chunks.zip(cells).for_each(convert);
+            chunks.zip(cells).for_each_init(Work::default, convert);
             return;
         }
+        let mut work = Work::default();
         let chunks = self.coefficients.chunks_mut(per_cell);
-        chunks.zip(cells).for_each(convert);
+        chunks.zip(cells).for_each(|c| convert(&mut work, c));
     }
 
     /// The coefficients of slot `slot`, if there is one.
@@ -205,6 +206,11 @@ impl<const COORDS: usize> PowerForm<COORDS> {
 
 /// One cell's A_abc (`len` coefficients per axis), one axis at a time, in f64: `m` are
 /// the cell's conversion matrices, `first` its first control index per axis.
+/// The two buffers [`convert_cell`] passes its entries between, kept over the cells of
+/// a lattice: made per cell at their largest size (P1³ entries, 12 KiB each), zeroing
+/// them cost more than converting a cubic cell.
+type Work<const COORDS: usize> = [Vec<[f64; COORDS]>; 2];
+
 fn convert_cell<const COORDS: usize>(
     len: [usize; 3],
     m: [&[[f64; P1]; P1]; 3],
@@ -212,21 +218,27 @@ fn convert_cell<const COORDS: usize>(
     first: [usize; 3],
     [stride_i, stride_j]: [usize; 2],
     out: &mut [[f32; COORDS]],
+    [a, next]: &mut Work<COORDS>,
 ) {
     let per_cell = len[0] * len[1] * len[2];
     let strides = [len[1] * len[2], len[2], 1];
-    let mut a = [[0.0f64; COORDS]; P1 * P1 * P1];
-    for (flat, v) in a.iter_mut().enumerate().take(per_cell) {
-        let (i, j, k) = (flat / strides[0], flat / strides[1] % len[1], flat % len[2]);
+    // Entry (i, j, k) of a cell at flat index i·strides[0] + j·strides[1] + k.
+    let entries = || {
+        (0..len[0])
+            .flat_map(move |i| (0..len[1]).flat_map(move |j| (0..len[2]).map(move |k| [i, j, k])))
+    };
+    a.clear();
+    a.extend(entries().map(|[i, j, k]| {
         let src = (first[0] + i) * stride_i + (first[1] + j) * stride_j + first[2] + k;
-        *v = q[src].map(f64::from);
-    }
+        q[src].map(f64::from)
+    }));
     for axis in 0..3 {
-        let mut next = [[0.0f64; COORDS]; P1 * P1 * P1];
-        for (flat, o) in next.iter_mut().enumerate().take(per_cell) {
-            // Entry `flat` holds power e along `axis`: Σ_r M_re · a[.. r ..].
-            let e = flat / strides[axis] % len[axis];
-            let base = flat - e * strides[axis];
+        next.clear();
+        next.resize(per_cell, [0.0f64; COORDS]);
+        for (o, ijk) in next.iter_mut().zip(entries()) {
+            // Entry (i, j, k) holds power e = ijk[axis] along `axis`: Σ_r M_re · a[.. r ..].
+            let e = ijk[axis];
+            let base = ijk[0] * strides[0] + ijk[1] * strides[1] + ijk[2] - e * strides[axis];
             for (r, row) in m[axis].iter().enumerate().take(len[axis]) {
                 let src = a[base + r * strides[axis]];
                 for c in 0..COORDS {
@@ -234,9 +246,9 @@ fn convert_cell<const COORDS: usize>(
                 }
             }
         }
-        a = next;
+        std::mem::swap(a, next);
     }
-    for (o, v) in out.iter_mut().zip(&a) {
+    for (o, v) in out.iter_mut().zip(a.iter()) {
         *o = v.map(|c| c as f32);
     }
 }
