@@ -19,6 +19,7 @@
 use std::time::{Duration, Instant};
 
 use bevy::diagnostic::Diagnostics;
+use bevy::ecs::system::SystemParam;
 use bevy::mesh::Mesh3d;
 use bevy::prelude::*;
 use rayon::prelude::*;
@@ -92,17 +93,22 @@ type OnCpu = Without<StackState>;
 pub(crate) fn deform_meshes(
     mut commands: Commands,
     lattices: Query<(&FfdLatticeState, Ref<GlobalTransform>)>,
-    mut targets: Query<
-        (
-            Entity,
-            &mut FfdMeshState,
-            Ref<GlobalTransform>,
-            Has<FfdVolumeRatio>,
-        ),
-        OnCpu,
-    >,
+    mut targets: ParamSet<(
+        Query<
+            (
+                Entity,
+                &'static mut FfdMeshState,
+                Ref<'static, GlobalTransform>,
+                Has<FfdVolumeRatio>,
+            ),
+            OnCpu,
+        >,
+        ChangedMeshes,
+    )>,
     ratio_roots: Query<(), With<FfdVolumeRatio>>,
     masked: Query<(), With<FfdMask>>,
+    mut news: News,
+    mut settled: Local<bool>,
     spaces: Spaces,
     meshes: Option<ResMut<Assets<Mesh>>>,
     settings: Res<FfdSettings>,
@@ -115,23 +121,34 @@ pub(crate) fn deform_meshes(
     let Some(mut meshes) = meshes else {
         return;
     };
+    // A frame after one that left every mesh exact, where nothing they read changed,
+    // looks at none of them.
+    if *settled && targets.p1().is_empty() && !news.any() {
+        return;
+    }
     let start = Instant::now();
     let mut tally = Tally::default();
     let mut bound_count = 0;
+    // A mesh left behind (a problem, a mask not evaluated): look again next frame.
+    let mut left_behind = false;
     // 1. Which meshes are behind and how each is brought up to date, in order (one at
     //    a time: placing, binding and problems touch shared state). Each job's copy is
     //    taken out of `Assets<Mesh>` for the while, so that 2. can write them all at once.
     let mut jobs: Vec<Job> = Vec::new();
+    let mut targets = targets.p0();
     for (entity, mut state, transform, wants_ratio) in &mut targets {
         bound_count += 1;
-        let Ok((lattice_state, lattice_transform)) = lattices.get(state.lattice) else {
-            continue;
-        };
-        let Some(shape) = lattice_state.shape.as_ref() else {
+        let shape = lattices
+            .get(state.lattice)
+            .ok()
+            .and_then(|(l, t)| Some((l.shape.as_ref()?, t)));
+        let Some((shape, lattice_transform)) = shape else {
+            left_behind = true;
             continue;
         };
         let moved = transform.is_changed() || lattice_transform.is_changed();
         if !place(entity, &mut state, shape, moved, &spaces, &mut problems) {
+            left_behind = true;
             continue;
         }
         let wants_ratio = wants_ratio || ratio_roots.contains(state.root);
@@ -146,6 +163,7 @@ pub(crate) fn deform_meshes(
         let mask_pending =
             state.mask.is_none() && (masked.contains(entity) || masked.contains(state.root));
         if state.mask_failed.is_some() || mask_pending {
+            left_behind = true;
             continue;
         }
         if meshes.get(&state.copy).is_none()
@@ -157,6 +175,7 @@ pub(crate) fn deform_meshes(
                 &mut problems,
             )
         {
+            left_behind = true;
             continue;
         }
         let consumed = state.mask.as_ref().and_then(MaskState::consumed);
@@ -164,6 +183,7 @@ pub(crate) fn deform_meshes(
             sync_mask_attributes(&mut meshes, &state.source, &state.copy, consumed)
         {
             problems.raise(entity, problem);
+            left_behind = true;
             continue;
         }
         let st = &mut *state;
@@ -180,6 +200,7 @@ pub(crate) fn deform_meshes(
         };
         if let Err(e) = placement.bound(bind) {
             problems.raise(entity, Problem::Unbindable(e));
+            left_behind = true;
             continue;
         }
         problems.clear(entity, ProblemKind::Unbindable);
@@ -232,6 +253,8 @@ pub(crate) fn deform_meshes(
 
     // 3. The copies back (each announced once, `AssetEvent::Modified`), and what each
     //    job did.
+    let pending = jobs.len();
+    let mut exact = 0;
     // Lattices whose ratio-writing meshes were updated, and whether one of them folded.
     let mut folds: Vec<(Entity, bool)> = Vec::new();
     for job in jobs {
@@ -261,6 +284,7 @@ pub(crate) fn deform_meshes(
                 }
                 state.full_cost = state.full_cost.after(cost);
                 state.shown = Shown::Exact(version);
+                exact += 1;
                 tally.meshes += 1;
                 tally.vertices += bound;
                 problems.clear(entity, ProblemKind::CopyUnwritable);
@@ -269,6 +293,7 @@ pub(crate) fn deform_meshes(
             Outcome::Full(Err(problem), ..) => problems.raise(entity, problem),
         }
     }
+    *settled = !left_behind && exact == pending;
     report_folds(&mut folds, &mut problems);
     if stats.meshes_bound != bound_count {
         stats.meshes_bound = bound_count;
@@ -282,6 +307,44 @@ pub(crate) fn deform_meshes(
         diagnostics.add_measurement(&crate::FfdPlugin::DEFORM_TIME, || {
             elapsed.as_secs_f64() * 1000.0
         });
+    }
+}
+
+/// Meshes that moved or whose state changed (bound, masked, switched path, copy
+/// replaced) since the last frame.
+type ChangedMeshes = Query<
+    'static,
+    'static,
+    (),
+    (
+        With<FfdMeshState>,
+        Or<(Changed<FfdMeshState>, Changed<GlobalTransform>)>,
+    ),
+>;
+
+/// With [`ChangedMeshes`], what can put a mesh that shows its lattice exactly behind it: a lattice published a
+/// version or moved, a mask or a volume-ratio request came or went.
+#[derive(SystemParam)]
+pub(crate) struct News<'w, 's> {
+    lattices: Query<
+        'w,
+        's,
+        (),
+        (
+            With<FfdLatticeState>,
+            Or<(Changed<FfdLatticeState>, Changed<GlobalTransform>)>,
+        ),
+    >,
+    masks: Query<'w, 's, (), Added<FfdMask>>,
+    ratios: Query<'w, 's, (), Added<FfdVolumeRatio>>,
+    ratios_gone: RemovedComponents<'w, 's, FfdVolumeRatio>,
+}
+
+impl News<'_, '_> {
+    /// Anything since the last frame (a scan of the lattices' and meshes' change ticks).
+    fn any(&mut self) -> bool {
+        let gone = self.ratios_gone.read().count() > 0;
+        gone || !self.lattices.is_empty() || !self.masks.is_empty() || !self.ratios.is_empty()
     }
 }
 

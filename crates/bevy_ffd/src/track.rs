@@ -84,7 +84,10 @@ pub(crate) fn track_targets(
     // Control points (and the markers games draw them with) are never deformed, even
     // where a lattice sits inside a target's hierarchy.
     unbound: Query<&Mesh3d, (Without<FfdMeshState>, Without<crate::FfdControlPoint>)>,
-    mut bound: Query<(Entity, &mut FfdMeshState, Ref<Mesh3d>)>,
+    (mut bound, replaced_handles): (
+        Query<(Entity, &mut FfdMeshState, Ref<Mesh3d>)>,
+        Query<(), (Changed<Mesh3d>, With<FfdMeshState>)>,
+    ),
     meshes: Option<ResMut<Assets<Mesh>>>,
     mut events: MessageReader<AssetEvent<Mesh>>,
     mut pending: ResMut<Pending>,
@@ -132,8 +135,10 @@ pub(crate) fn track_targets(
             .find(|a| targets.contains(*a))
     };
 
-    // 1. Bound meshes whose handle was replaced or whose source asset was edited.
-    for (entity, mut state, mesh3d) in &mut bound {
+    // 1. Bound meshes whose handle was replaced or whose source asset was edited (all
+    //    looked at only in frames with an edited mesh asset).
+    let look = !modified.is_empty() || !replaced_handles.is_empty();
+    for (entity, mut state, mesh3d) in look.then(|| bound.iter_mut()).into_iter().flatten() {
         let replaced = mesh3d.is_changed() && mesh3d.0 != state.copy;
         if replaced {
             // The user's new handle is the source from now on, whatever becomes of it.

@@ -24,6 +24,8 @@ mod plugin;
 mod render;
 #[cfg(feature = "gpu")]
 mod switch;
+#[cfg(feature = "gpu")]
+mod upload;
 
 #[cfg(feature = "gpu")]
 pub use material::{FfdExtension, FfdMaterial};

@@ -64,6 +64,7 @@ pub(crate) fn refresh_pick_meshes(
         Has<FfdCpuImage>,
         Option<&mut StackState>,
     )>,
+    always_wanted: Query<(), With<FfdCpuImage>>,
     inputs: StackInputs,
     mut meshes: ResMut<Assets<Mesh>>,
     mut commands: Commands,
@@ -72,12 +73,17 @@ pub(crate) fn refresh_pick_meshes(
 ) {
     let _timed = clock.start();
     let rays = rays.as_deref().map(|r| &r.map);
+    // No ray and no mesh that wants its image every frame: no image is wanted.
+    if rays.is_none_or(|r| r.is_empty()) && always_wanted.is_empty() {
+        return;
+    }
     for (entity, mut state, mut gpu, transform, aabb, always, stack) in &mut targets {
-        let gpu = &mut *gpu;
         let version = gpu.serial;
         if version == 0 || gpu.pick.shows == Some(version) {
             continue;
         }
+        // (Written only past this point: an idle frame marks no GPU mesh changed.)
+        let gpu = &mut *gpu;
         let bounds = Aabb3d::new(aabb.center, aabb.half_extents);
         let affine = transform.affine();
         let reached = || {

@@ -1,0 +1,337 @@
+//! `FfdGpuSystems::Upload`: the lattices of GPU meshes into their buffers.
+//!
+//! Reads: each GPU mesh's lattice (`LatticeShape`), its place in it, its layers and
+//! sphere or box masks.
+//! Writes: the mesh's two storage buffers (and [`GpuUploads`], the writes the render
+//! world applies to its own buffers), its material's `terms`, its `Aabb`,
+//! `GpuTarget::{uploaded, packed, serial}`.
+//!
+//! A mesh is looked at only when something it reads changed. (Packing on all cores was
+//! tried and measured slower: 1.13 against 0.95 ms for 1,000 lattices of 64 points; the
+//! work is a few reads per control point that miss the cache, and the buffers made on
+//! one thread and freed on another cost the allocator more than the split saves.)
+
+use bevy::camera::primitives::Aabb;
+use bevy::ecs::system::SystemParam;
+use bevy::prelude::*;
+use bevy::render::storage::ShaderStorageBuffer;
+
+use super::material::FfdMaterial;
+use super::plugin::GpuTarget;
+use super::render::GpuUploads;
+use super::{GpuLattice, GpuLayer, GpuMask, GpuStack};
+use crate::problem::{FfdProblems, Problem, ProblemKind};
+use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape};
+use crate::space::Placement;
+use crate::stack::{StackInputs, StackState, gpu_mask};
+
+/// GPU meshes that moved, changed state (bound anew, masked, switched path) or came to
+/// the GPU path since the last frame.
+type ChangedGpuMeshes = Query<
+    'static,
+    'static,
+    (),
+    (
+        With<GpuTarget>,
+        Or<(
+            Changed<FfdMeshState>,
+            Added<GpuTarget>,
+            Changed<GlobalTransform>,
+        )>,
+    ),
+>;
+
+/// GPU meshes with everything an upload writes.
+type GpuMeshes = Query<
+    'static,
+    'static,
+    (
+        Entity,
+        &'static mut FfdMeshState,
+        &'static mut GpuTarget,
+        Ref<'static, GlobalTransform>,
+        Option<&'static mut Aabb>,
+        Option<&'static mut StackState>,
+    ),
+>;
+
+/// Where the uploads go.
+#[derive(SystemParam)]
+pub(super) struct Sinks<'w> {
+    buffers: ResMut<'w, Assets<ShaderStorageBuffer>>,
+    materials: ResMut<'w, Assets<FfdMaterial>>,
+    uploads: ResMut<'w, GpuUploads>,
+}
+
+/// A single-lattice (or masked) mesh to upload, and what packing gave.
+struct Job<'w, 'a> {
+    entity: Entity,
+    shape: &'a LatticeShape,
+    state: Mut<'w, FfdMeshState>,
+    gpu: Mut<'w, GpuTarget>,
+    aabb: Option<Mut<'w, Aabb>>,
+    mask: Option<GpuMask>,
+    /// The packed lattice and the mesh's bounds (min, max).
+    packed: Option<(GpuStack, Vec3, Vec3)>,
+}
+
+impl Job<'_, '_> {
+    /// Refreshes the placement's lattice and packs it with the mesh's bounds.
+    fn pack(&mut self) {
+        let state = &mut *self.state;
+        let Some(placement) = state.placement.as_mut() else {
+            return;
+        };
+        placement.refresh(self.shape);
+        let local = placement.lattice();
+        let blend = placement.blend();
+        let lattice = GpuLattice::with_blend(local, blend);
+        let packed = match self.mask {
+            None => GpuStack::single(lattice),
+            Some(_) => GpuStack::new(
+                &[GpuLayer {
+                    lattice,
+                    strength: 1.0,
+                    mask: self.mask,
+                }],
+                false,
+            ),
+        };
+        let (lo, hi) = local.deformed_bounds(state.rest.min, state.rest.max);
+        // X + b·(F(X) − X) = (1 − b)·X + b·F(X), with X in the rest box and F(X) in (lo, hi);
+        // a mask's m ≤ 1 keeps a vertex between X and that.
+        let (mut min, mut max) = (
+            state.rest.min * (1.0 - blend) + lo * blend,
+            state.rest.max * (1.0 - blend) + hi * blend,
+        );
+        if self.mask.is_some() {
+            (min, max) = (min.min(state.rest.min), max.max(state.rest.max));
+        }
+        self.packed = Some((packed, min, max));
+    }
+
+    /// Uploads what [`Job::pack`] packed and sets the bounds: false while the material
+    /// waits to be prepared again (or nothing was packed).
+    fn finish(self, sinks: &mut Sinks, commands: &mut Commands) -> bool {
+        let Self {
+            entity,
+            shape,
+            mut gpu,
+            aabb,
+            mask,
+            packed,
+            ..
+        } = self;
+        let Some((packed, min, max)) = packed else {
+            return false;
+        };
+        let gpu = &mut *gpu;
+        gpu.uploaded = Some(shape.version);
+        if mask.is_some() && gpu.packed.as_ref() == Some(&packed) {
+            return true;
+        }
+        gpu.packed = mask.is_some().then(|| packed.clone());
+        upload(gpu, packed, sinks);
+        set_bounds(commands, entity, aabb, min, max);
+        !gpu.rebind
+    }
+}
+
+/// Uploads the lattice of every GPU mesh whose lattice changed or that moved in it, and
+/// bounds the mesh.
+pub(super) fn upload_lattices(
+    mut commands: Commands,
+    mut targets: ParamSet<(GpuMeshes, ChangedGpuMeshes)>,
+    changed_lattices: Query<
+        (),
+        (
+            With<FfdLatticeState>,
+            Or<(Changed<FfdLatticeState>, Changed<GlobalTransform>)>,
+        ),
+    >,
+    inputs: StackInputs,
+    mut sinks: Sinks,
+    mut problems: ResMut<FfdProblems>,
+    mut settled: Local<bool>,
+    mut clock: ResMut<crate::clock::Clock>,
+) {
+    let _timed = clock.start();
+    if !sinks.uploads.0.is_empty() {
+        sinks.uploads.0.clear();
+    }
+    let any_masks = !inputs.masks.is_empty();
+    // After a frame that left every mesh uploaded, with nothing they read changed since
+    // (no lattice published or moved, no mesh moved, changed state or path), no mesh is
+    // looked at. Layers and masks read more: with either anywhere, all are looked at.
+    if *settled && !any_masks && changed_lattices.is_empty() && targets.p1().is_empty() {
+        return;
+    }
+    // Stays true while every mesh looked at is a single, unmasked lattice uploaded as
+    // it is now, and no material waits to be prepared again.
+    let mut all_done = !any_masks;
+    let mut targets = targets.p0();
+    for (entity, mut state, mut gpu, transform, aabb, stack) in &mut targets {
+        let (lattices, spaces) = (&inputs.lattices, &inputs.spaces);
+        if let Some(mut stack) = stack {
+            all_done = false;
+            // Layers: every slot placed and packed; uploaded when the stack differs.
+            let Ok((layers, additive)) = stack.gpu_layers(
+                entity,
+                state.root,
+                transform.is_changed(),
+                &inputs,
+                &mut problems,
+            ) else {
+                continue;
+            };
+            let packed = GpuStack::new(&layers, additive);
+            let (lo, hi) = stack.gpu_bounds(state.rest.min, state.rest.max);
+            let gpu = &mut *gpu;
+            if gpu.packed.as_ref() != Some(&packed) {
+                gpu.packed = Some(packed.clone());
+                upload(gpu, packed, &mut sinks);
+                set_bounds(&mut commands, entity, aabb, lo, hi);
+            } else if gpu.rebind {
+                gpu.rebind = false;
+                mark_changed(&mut sinks.materials, &gpu.material);
+            }
+            continue;
+        }
+        let shape = lattices
+            .get(state.lattice)
+            .ok()
+            .and_then(|(l, t)| Some((l.shape.as_ref()?, t)));
+        let Some((shape, lattice_transform)) = shape else {
+            all_done = false;
+            continue;
+        };
+        let moved = transform.is_changed() || lattice_transform.is_changed();
+        let state_ref = &mut *state;
+        match Placement::update(
+            &mut state_ref.placement,
+            shape,
+            moved,
+            spaces,
+            entity,
+            state_ref.lattice,
+        ) {
+            Ok(false) => {}
+            Ok(true) => {
+                gpu.uploaded = None;
+                gpu.pick.placed_anew();
+                problems.clear(entity, ProblemKind::BadPlacement);
+            }
+            Err(e) => {
+                problems.raise(entity, Problem::BadPlacement(e));
+                all_done = false;
+                continue;
+            }
+        }
+        // A sphere or box mask on the mesh or its root: compared as packed, as a stack.
+        let mask = any_masks
+            .then(|| gpu_mask(entity, &[entity, state.root], &inputs))
+            .flatten();
+        if mask.is_none() && gpu.packed.is_none() && gpu.uploaded == Some(shape.version) {
+            if gpu.rebind {
+                gpu.rebind = false;
+                mark_changed(&mut sinks.materials, &gpu.material);
+            }
+            continue;
+        }
+        if state.placement.is_none() {
+            all_done = false;
+            continue;
+        }
+        let mut job = Job {
+            entity,
+            shape,
+            state,
+            gpu,
+            aabb,
+            mask,
+            packed: None,
+        };
+        job.pack();
+        all_done &= job.finish(&mut sinks, &mut commands);
+    }
+    *settled = all_done;
+}
+
+/// Writes `packed` into the mesh's two buffers (into the renderer's own when the sizes
+/// did not change, see `render`), and the material's `terms`.
+fn upload(gpu: &mut GpuTarget, packed: GpuStack, sinks: &mut Sinks) {
+    let Sinks {
+        buffers,
+        materials,
+        uploads,
+    } = sinks;
+    let control = bytemuck::cast_slice(&packed.control).to_vec();
+    let sizes = (packed.uniform.len(), control.len());
+    let terms = packed.terms;
+    for (handle, bytes) in [
+        (&gpu.lattice_buffer, packed.uniform),
+        (&gpu.control_buffer, control),
+    ] {
+        let same_size = sizes == gpu.buffer_sizes;
+        if same_size
+            && buffers
+                .get(handle)
+                .is_some_and(|b| b.data.as_ref() == Some(&bytes))
+        {
+            // What was last listed (the asset holds it): most moves leave the lattice's
+            // uniform as it was and change a few control points.
+            continue;
+        }
+        // Listed: also supersedes a write still waiting in the render world.
+        uploads.0.push((handle.id(), bytes.clone()));
+        let asset = if same_size {
+            // Same sizes: the renderer writes into its buffers (see `render`).
+            buffers.get_mut_untracked(handle)
+        } else {
+            buffers.get_mut(handle)
+        };
+        if let Some(b) = asset {
+            b.data = Some(bytes);
+        }
+    }
+    if let Some(m) = materials.get(&gpu.material)
+        && m.extension.terms != terms
+        && let Some(m) = materials.get_mut(&gpu.material)
+    {
+        // Another pipeline, with arrays as long as this lattice needs.
+        m.extension.terms = terms;
+    }
+    if sizes != gpu.buffer_sizes {
+        // New buffers: the material is prepared again (and once more in the next
+        // frame: see `rebind`).
+        gpu.buffer_sizes = sizes;
+        mark_changed(materials, &gpu.material);
+        gpu.rebind = true;
+    }
+    gpu.serial += 1;
+}
+
+/// Sets (or adds) the mesh's `Aabb`.
+fn set_bounds(
+    commands: &mut Commands,
+    entity: Entity,
+    aabb: Option<Mut<Aabb>>,
+    min: Vec3,
+    max: Vec3,
+) {
+    let bounds = Aabb::from_min_max(min, max);
+    match aabb {
+        Some(mut aabb) => *aabb = bounds,
+        None => {
+            commands.entity(entity).try_insert(bounds);
+        }
+    }
+}
+
+/// Marks `material` changed, so that the renderer prepares it again (its bind group then
+/// picks up the storage buffers as they are now) although none of its fields changed:
+/// `Assets::get_mut` alone queues `AssetEvent::Modified`, which is what prepares a
+/// material again.
+fn mark_changed(materials: &mut Assets<FfdMaterial>, material: &Handle<FfdMaterial>) {
+    let _ = materials.get_mut(material);
+}
