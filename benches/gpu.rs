@@ -4,8 +4,12 @@
 //!
 //! - one 1M-vertex mesh in a Bernstein 4×4×4 lattice: the CPU path re-deforms it
 //!   (incrementally: 1M is over the exact budget), the GPU path packs 64 control points;
-//! - 1,000 lattices each with a 325-vertex sphere, one point of each moving;
-//! - the idle frame of each scene, the floor every frame pays.
+//! - 1,000 lattices (Bernstein 4×4×4) each with a 325-vertex sphere, one point of each
+//!   moving;
+//! - the idle frame of each scene, the floor every frame pays;
+//! - on the GPU path, 1,000 and 10,000 lattices of 27 control points (3×3×3, the crowd
+//!   example's props) with a sphere each, one point of each moving, and idle: whether
+//!   the cost per lattice stays the same as the crowd grows.
 //!
 //! Each case is timed twice: the whole frame (`frame`), and the plugin's own systems
 //! (`plugin_systems`: `FfdCpuTime`, the sum of what each of its systems measured around
@@ -17,14 +21,21 @@ use std::time::Duration;
 
 use bevy::ecs::schedule::{ExecutorKind, ScheduleLabel};
 use bevy::prelude::*;
-use bevy_ffd::FfdCpuTime;
 use bevy_ffd::prelude::*;
-use bevy_ffd::testing::{add_mesh, control_point, headless_app_with, point_cloud, sphere};
+use bevy_ffd::testing::{
+    add_mesh, control_point, headless_app_with, plugin_time, point_cloud, sphere,
+};
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 
-/// A headless app with both plugins, `lattices` lattices of `vertices`-vertex meshes, each
-/// deformed on `on`; the control point of each lattice that moves.
-fn scene(on: FfdDeformOn, lattices: usize, mesh: Mesh) -> (App, Vec<Entity>) {
+/// A headless app with both plugins, `lattices` lattices of `divisions` of `mesh`, each
+/// deformed on `on`; the control point `moving` of each lattice, the one that moves.
+fn scene(
+    on: FfdDeformOn,
+    lattices: usize,
+    divisions: UVec3,
+    moving: UVec3,
+    mesh: Mesh,
+) -> (App, Vec<Entity>) {
     let mut app = headless_app_with(FfdGpuPlugin);
     // One thread: on two cores the multi-threaded executor's own overhead (≈0.5 ms a
     // frame here) would hide what the frames differ by.
@@ -44,7 +55,7 @@ fn scene(on: FfdDeformOn, lattices: usize, mesh: Mesh) -> (App, Vec<Entity>) {
         let lattice = app
             .world_mut()
             .spawn((
-                FfdLattice::new(UVec3::splat(3)),
+                FfdLattice::new(divisions),
                 on,
                 Transform::from_translation(at),
             ))
@@ -62,7 +73,7 @@ fn scene(on: FfdDeformOn, lattices: usize, mesh: Mesh) -> (App, Vec<Entity>) {
     }
     let points = roots
         .into_iter()
-        .map(|l| control_point(&mut app, l, UVec3::new(3, 2, 1)))
+        .map(|l| control_point(&mut app, l, moving))
         .collect();
     (app, points)
 }
@@ -78,18 +89,6 @@ fn nudge(app: &mut App, points: &[Entity]) {
     app.update();
 }
 
-/// The plugin's own time (`FfdCpuTime`) over `iters` frames of `frame`.
-fn plugin_time(app: &mut App, iters: u64, mut frame: impl FnMut(&mut App)) -> Duration {
-    let mut total = Duration::ZERO;
-    for _ in 0..iters {
-        frame(app);
-        // Published at the start of the next frame.
-        app.world_mut().run_schedule(First);
-        total += app.world().resource::<FfdCpuTime>().last_frame;
-    }
-    total
-}
-
 /// The four timings of one scene (`lattices` copies of `mesh`), on both paths.
 fn frames(c: &mut Criterion, group: &str, moves: &str, lattices: usize, mesh: impl Fn() -> Mesh) {
     let mut g = c.benchmark_group(group);
@@ -97,7 +96,8 @@ fn frames(c: &mut Criterion, group: &str, moves: &str, lattices: usize, mesh: im
         g.throughput(Throughput::Elements(mesh().count_vertices() as u64));
     }
     for (name, on) in [("cpu", FfdDeformOn::Cpu), ("gpu", FfdDeformOn::Gpu)] {
-        let (mut app, points) = scene(on, lattices, mesh());
+        let (divisions, moving) = (UVec3::splat(3), UVec3::new(3, 2, 1));
+        let (mut app, points) = scene(on, lattices, divisions, moving, mesh());
         g.bench_function(BenchmarkId::new(format!("{moves}/frame"), name), |b| {
             b.iter(|| nudge(&mut app, &points))
         });
@@ -131,12 +131,34 @@ fn many_lattices(c: &mut Criterion) {
     );
 }
 
+fn crowds_on_gpu(c: &mut Criterion) {
+    let mut g = c.benchmark_group("frame/crowd_27_points");
+    for lattices in [1_000usize, 10_000] {
+        let (mut app, points) = scene(
+            FfdDeformOn::Gpu,
+            lattices,
+            UVec3::splat(2),
+            UVec3::new(2, 1, 1),
+            sphere(),
+        );
+        g.throughput(Throughput::Elements(lattices as u64));
+        g.bench_function(
+            BenchmarkId::new("one_point_each_moves/plugin_systems/gpu", lattices),
+            |b| b.iter_custom(|iters| plugin_time(&mut app, iters, |app| nudge(app, &points))),
+        );
+        g.bench_function(BenchmarkId::new("idle/plugin_systems/gpu", lattices), |b| {
+            b.iter_custom(|iters| plugin_time(&mut app, iters, App::update))
+        });
+    }
+    g.finish();
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default()
         .sample_size(20)
         .warm_up_time(Duration::from_millis(500))
         .measurement_time(Duration::from_secs(3));
-    targets = one_big_mesh, many_lattices
+    targets = one_big_mesh, many_lattices, crowds_on_gpu
 }
 criterion_main!(benches);

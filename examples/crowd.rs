@@ -6,6 +6,7 @@
 //! ```text
 //! cargo run --release --example crowd                     # 1,000 props, on the GPU
 //! cargo run --release --example crowd -- --cpu            # the same on the CPU
+//! cargo run --release --example crowd -- --count 10000    # 10,000 props
 //! cargo run --release --example crowd -- --hero 4000000   # one 4M-vertex mesh
 //! cargo run --release --example crowd -- --screenshot crowd.png --frames 60
 //! ```
@@ -20,9 +21,10 @@ use bevy_ffd::{FfdCpuTime, FfdMeshState, FfdStats};
 use bevy_ffd_examples::demo::startup::shoot_and_exit;
 
 const USAGE: &str =
-    "usage: crowd [--props N | --hero VERTICES] [--cpu] [--screenshot PATH] [--frames N]
+    "usage: crowd [--count N | --hero VERTICES] [--cpu] [--screenshot PATH] [--frames N]
 
-  --props N          N wobbling props of 561 vertices each (default 1000)
+  --count N          N wobbling props of 561 vertices each (default 1000; --props N
+                     is the same)
   --hero VERTICES    one sphere of about VERTICES vertices instead
   --cpu              start with CPU deformation (the panel switches)
   --screenshot PATH  render, save a PNG screenshot to PATH and exit
@@ -56,6 +58,7 @@ fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
                 .ok_or_else(|| format!("{name} takes a positive whole number, not {v:?}"))
         };
         match flag.as_str() {
+            "--count" => out.props = number("--count")?,
             "--props" => out.props = number("--props")?,
             "--hero" => out.hero = Some(number("--hero")?),
             "--frames" => out.frames = number("--frames")? as u32,

@@ -2,7 +2,9 @@
 //! the same work, in one run:
 //!
 //! - a drag of one control point with exact normals, at 2.6k (the demo's ball), 100k and
-//!   1M vertices (1M is over the default budget: positions go incrementally);
+//!   1M vertices (1M is over the default budget: positions go incrementally), and a
+//!   full update (two points move: positions and normals summed) beside `ffd_core`'s
+//!   batch of the same work;
 //! - a 1M-vertex deformed mesh carried by a moving parent together with its lattice;
 //! - an idle frame with 1,000 lattices each bound to one mesh, and the same scene with
 //!   one point of every lattice moving;
@@ -15,12 +17,13 @@
 
 use bevy::prelude::*;
 use bevy_ffd::prelude::*;
-use bevy_ffd::testing::{add_mesh, control_point, headless_app, point_cloud, sphere};
+use bevy_ffd::testing::{add_mesh, control_point, headless_app, plugin_time, point_cloud, sphere};
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use std::time::Duration;
 
-/// A lattice and an `n`-vertex mesh under one parent; the control point that moves.
-fn app_with_mesh(n: usize) -> (App, Entity, Entity) {
+/// A lattice and an `n`-vertex mesh under one parent; the control point that moves and
+/// a second one (two points moving need a full update: positions and normals summed).
+fn app_with_mesh(n: usize) -> (App, Entity, Entity, Entity) {
     let mut app = headless_app();
     let handle = add_mesh(&mut app, point_cloud(n));
     let parent = app.world_mut().spawn(Transform::default()).id();
@@ -33,19 +36,33 @@ fn app_with_mesh(n: usize) -> (App, Entity, Entity) {
     app.update();
     app.update();
     let cp = control_point(&mut app, lattice, UVec3::new(3, 2, 1));
-    (app, parent, cp)
+    let second = control_point(&mut app, lattice, UVec3::new(1, 2, 3));
+    (app, parent, cp, second)
 }
 
 fn drags(c: &mut Criterion) {
     let mut g = c.benchmark_group("frame/bernstein_4x4x4");
     for n in [2_665usize, 100_000, 1_000_000] {
         g.throughput(Throughput::Elements(n as u64));
-        let (mut app, parent, cp) = app_with_mesh(n);
+        let (mut app, parent, cp, second) = app_with_mesh(n);
         g.bench_function(BenchmarkId::new("plugin_drag_one_point", n), |b| {
             b.iter(|| {
                 let mut t = app.world_mut().get_mut::<Transform>(cp).unwrap();
                 t.translation += Vec3::Y * 1e-4;
                 app.update();
+            })
+        });
+        // Beside `ffd_core_full_batch`: the same positions and normals, through the
+        // plugin (its own time, `FfdCpuTime`: not Bevy's bounds and propagation).
+        g.bench_function(BenchmarkId::new("plugin_full_update", n), |b| {
+            b.iter_custom(|iters| {
+                plugin_time(&mut app, iters, |app| {
+                    for p in [cp, second] {
+                        let mut t = app.world_mut().get_mut::<Transform>(p).unwrap();
+                        t.translation += Vec3::Y * 1e-4;
+                    }
+                    app.update();
+                })
             })
         });
         g.bench_function(BenchmarkId::new("plugin_idle", n), |b| {

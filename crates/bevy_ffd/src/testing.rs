@@ -209,3 +209,20 @@ pub fn bound_sphere(app: &mut App, lattice: crate::FfdLattice) -> (Entity, Entit
     app.update();
     (lattice, mesh, source)
 }
+
+/// The plugin's own time ([`FfdCpuTime`](crate::FfdCpuTime)) summed over `iters` frames
+/// of `frame`: what the benches report as `plugin_systems`.
+pub fn plugin_time(
+    app: &mut App,
+    iters: u64,
+    mut frame: impl FnMut(&mut App),
+) -> std::time::Duration {
+    let mut total = std::time::Duration::ZERO;
+    for _ in 0..iters {
+        frame(app);
+        // Published at the start of the next frame.
+        app.world_mut().run_schedule(First);
+        total += app.world().resource::<crate::FfdCpuTime>().last_frame;
+    }
+    total
+}

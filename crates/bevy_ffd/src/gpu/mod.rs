@@ -135,10 +135,47 @@ fn blender_kinds(bases: [ffd_core::AxisBasis; 3]) -> f32 {
     (kind(bases[0]) + 5 * kind(bases[1]) + 25 * kind(bases[2])) as f32
 }
 
+/// The weights of a rational lattice: none where they are all equal, which cancel to
+/// the non-rational map exactly (as on the CPU).
+fn rational_weights(lattice: &Lattice) -> Option<&[f32]> {
+    lattice.weights().filter(|w| w.iter().any(|&x| x != w[0]))
+}
+
 impl GpuLattice {
     /// Packs `lattice` (control points as they are: apply strength first).
     pub fn new(lattice: &Lattice) -> Self {
         Self::with_blend(lattice, 1.0)
+    }
+
+    /// The control net as [`GpuLattice::control`] holds it: what changes when points
+    /// move (the uniform changes with the frame, divisions, bases, policy and blend).
+    pub fn control_of(lattice: &Lattice) -> Vec<[f32; 4]> {
+        let weights = rational_weights(lattice);
+        match weights {
+            None => {
+                let displacement = |p: usize| {
+                    (lattice.points()[p] - lattice.rest_points()[p])
+                        .extend(0.0)
+                        .to_array()
+                };
+                match lattice.layout().net_points() {
+                    None => (0..lattice.point_count()).map(displacement).collect(),
+                    Some(net) => net.iter().map(|&p| displacement(p)).collect(),
+                }
+            }
+            Some(w) => {
+                let max = w.iter().fold(0.0f32, |m, w| m.max(*w));
+                lattice
+                    .points()
+                    .iter()
+                    .zip(w)
+                    .map(|(p, w)| {
+                        let w = w / max;
+                        (*p * w).extend(w).to_array()
+                    })
+                    .collect()
+            }
+        }
     }
 
     /// Packs `lattice` for vertices that show `blend` of its deformation, X + blend·(F(X)
@@ -149,8 +186,7 @@ impl GpuLattice {
         let (axes, inverse) = (frame.axes(), frame.inverse_axes());
         let d = lattice.divisions();
         let bases = lattice.bases();
-        // Equal weights cancel: the non-rational map, exactly (as on the CPU).
-        let weights = lattice.weights().filter(|w| w.iter().any(|&x| x != w[0]));
+        let weights = rational_weights(lattice);
         let mut u = Vec::with_capacity(GPU_LATTICE_BYTES);
         let f = |u: &mut Vec<u8>, v: [f32; 4]| {
             v.iter().for_each(|x| u.extend_from_slice(&x.to_le_bytes()))
@@ -214,31 +250,7 @@ impl GpuLattice {
             f(&mut u, c.extend(0.0).to_array());
         }
         debug_assert_eq!(u.len(), GPU_LATTICE_BYTES);
-        let control = match weights {
-            None => {
-                let displacement = |p: usize| {
-                    (lattice.points()[p] - lattice.rest_points()[p])
-                        .extend(0.0)
-                        .to_array()
-                };
-                match lattice.layout().net_points() {
-                    None => (0..lattice.point_count()).map(displacement).collect(),
-                    Some(net) => net.iter().map(|&p| displacement(p)).collect(),
-                }
-            }
-            Some(w) => {
-                let max = w.iter().fold(0.0f32, |m, w| m.max(*w));
-                lattice
-                    .points()
-                    .iter()
-                    .zip(w)
-                    .map(|(p, w)| {
-                        let w = w / max;
-                        (*p * w).extend(w).to_array()
-                    })
-                    .collect()
-            }
-        };
+        let control = Self::control_of(lattice);
         let most = (0..3).map(|a| bases[a].degree(d[a]) + 1).max().unwrap_or(1);
         let terms = [4, 8, 16, 65]
             .into_iter()

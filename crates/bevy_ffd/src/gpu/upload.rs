@@ -21,7 +21,7 @@ use super::plugin::GpuTarget;
 use super::render::GpuUploads;
 use super::{GpuLattice, GpuLayer, GpuMask, GpuStack};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
-use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape};
+use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape, ShapeChange};
 use crate::space::Placement;
 use crate::stack::{StackInputs, StackState, gpu_mask};
 
@@ -71,8 +71,19 @@ struct Job<'w, 'a> {
     gpu: Mut<'w, GpuTarget>,
     aabb: Option<Mut<'w, Aabb>>,
     mask: Option<GpuMask>,
-    /// The packed lattice and the mesh's bounds (min, max).
-    packed: Option<(GpuStack, Vec3, Vec3)>,
+    /// One point moved since the last upload, nothing else: only the control net is
+    /// packed and written (the uniform is as it was).
+    only_control: bool,
+    /// What was packed, and the mesh's bounds (min, max).
+    packed: Option<(Packed, Vec3, Vec3)>,
+}
+
+/// What [`Job::pack`] packed.
+enum Packed {
+    /// The lattice and its control net, for both buffers.
+    Whole(GpuStack),
+    /// The control net alone ([`GpuLattice::control_of`]).
+    Control(Vec<[f32; 4]>),
 }
 
 impl Job<'_, '_> {
@@ -85,17 +96,21 @@ impl Job<'_, '_> {
         placement.refresh(self.shape);
         let local = placement.lattice();
         let blend = placement.blend();
-        let lattice = GpuLattice::with_blend(local, blend);
-        let packed = match self.mask {
-            None => GpuStack::single(lattice),
-            Some(_) => GpuStack::new(
-                &[GpuLayer {
-                    lattice,
-                    strength: 1.0,
-                    mask: self.mask,
-                }],
-                false,
-            ),
+        let packed = if self.only_control {
+            Packed::Control(GpuLattice::control_of(local))
+        } else {
+            let lattice = GpuLattice::with_blend(local, blend);
+            Packed::Whole(match self.mask {
+                None => GpuStack::single(lattice),
+                Some(_) => GpuStack::new(
+                    &[GpuLayer {
+                        lattice,
+                        strength: 1.0,
+                        mask: self.mask,
+                    }],
+                    false,
+                ),
+            })
         };
         let (lo, hi) = local.deformed_bounds(state.rest.min, state.rest.max);
         // X + b·(F(X) − X) = (1 − b)·X + b·F(X), with X in the rest box and F(X) in (lo, hi);
@@ -127,6 +142,14 @@ impl Job<'_, '_> {
         };
         let gpu = &mut *gpu;
         gpu.uploaded = Some(shape.version);
+        let packed = match packed {
+            Packed::Control(control) => {
+                upload_control(gpu, &control, sinks);
+                set_bounds(commands, entity, aabb, min, max);
+                return !gpu.rebind;
+            }
+            Packed::Whole(packed) => packed,
+        };
         if mask.is_some() && gpu.packed.as_ref() == Some(&packed) {
             return true;
         }
@@ -242,6 +265,11 @@ pub(super) fn upload_lattices(
             all_done = false;
             continue;
         }
+        let only_control = mask.is_none()
+            && gpu.packed.is_none()
+            && gpu.serial > 0
+            && gpu.uploaded == Some(shape.previous_version())
+            && matches!(shape.change, ShapeChange::OnePoint { .. });
         let mut job = Job {
             entity,
             shape,
@@ -249,6 +277,7 @@ pub(super) fn upload_lattices(
             gpu,
             aabb,
             mask,
+            only_control,
             packed: None,
         };
         job.pack();
@@ -307,6 +336,44 @@ fn upload(gpu: &mut GpuTarget, packed: GpuStack, sinks: &mut Sinks) {
         gpu.buffer_sizes = sizes;
         mark_changed(materials, &gpu.material);
         gpu.rebind = true;
+    }
+    gpu.serial += 1;
+}
+
+/// Writes a control net of the size last uploaded into the mesh's control buffer (into
+/// the renderer's own, see `render`): after a one-point move, the only buffer that
+/// changed.
+fn upload_control(gpu: &mut GpuTarget, control: &[[f32; 4]], sinks: &mut Sinks) {
+    let bytes: &[u8] = bytemuck::cast_slice(control);
+    if bytes.len() != gpu.buffer_sizes.1 {
+        // (Not after a one-point move, which keeps the net's size.)
+        let Some(uniform) = sinks
+            .buffers
+            .get(&gpu.lattice_buffer)
+            .and_then(|b| b.data.clone())
+        else {
+            return;
+        };
+        let packed = GpuStack {
+            uniform,
+            control: control.to_vec(),
+            terms: sinks
+                .materials
+                .get(&gpu.material)
+                .map_or(4, |m| m.extension.terms),
+        };
+        upload(gpu, packed, sinks);
+        return;
+    }
+    sinks
+        .uploads
+        .0
+        .push((gpu.control_buffer.id(), bytes.to_vec()));
+    if let Some(b) = sinks.buffers.get_mut_untracked(&gpu.control_buffer) {
+        match &mut b.data {
+            Some(data) if data.len() == bytes.len() => data.copy_from_slice(bytes),
+            data => *data = Some(bytes.to_vec()),
+        }
     }
     gpu.serial += 1;
 }
