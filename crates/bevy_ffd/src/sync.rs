@@ -34,20 +34,27 @@ pub(crate) struct PointChange {
     weight: f32,
 }
 
+/// Lattices with what reading their points needs.
+type Lattices<'w, 's> = Query<
+    'w,
+    's,
+    (
+        Entity,
+        &'static FfdLattice,
+        &'static mut FfdLatticeState,
+        Option<&'static Children>,
+        Has<FfdKeepVolume>,
+        Has<crate::FfdSpring>,
+    ),
+>;
+
 /// Reads moved control points (and weights) into their lattice.
 ///
 /// The points come from one scan of the changed ones, grouped by lattice; a lattice
 /// takes them in place (the few points that moved, not all of its children), unless it
 /// needs its points read again as a whole (see [`sync_all_points`]).
 pub(crate) fn sync_control_points(
-    mut lattices: Query<(
-        Entity,
-        &FfdLattice,
-        &mut FfdLatticeState,
-        Option<&Children>,
-        Has<FfdKeepVolume>,
-        Has<crate::FfdSpring>,
-    )>,
+    mut lattices: Lattices,
     changed: Query<
         (&ChildOf, &FfdControlPoint, &Transform, &FfdWeight),
         Or<(Changed<Transform>, Changed<FfdWeight>)>,
@@ -110,14 +117,7 @@ pub(crate) fn sync_control_points(
 
 /// Raises or clears `MissingControlPoints` on every lattice.
 fn count_points(
-    lattices: &Query<(
-        Entity,
-        &FfdLattice,
-        &mut FfdLatticeState,
-        Option<&Children>,
-        Has<FfdKeepVolume>,
-        Has<crate::FfdSpring>,
-    )>,
+    lattices: &Lattices,
     points: &Query<(Entity, &FfdControlPoint, &Transform, &FfdWeight)>,
     problems: &mut FfdProblems,
 ) {

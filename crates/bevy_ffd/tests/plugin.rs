@@ -164,6 +164,55 @@ fn nothing_is_recomputed_when_nothing_moved() {
     assert_eq!(app.world().resource::<ModifiedMeshes>().0, 1);
 }
 
+/// Idle frames after a settled one look at no mesh; each thing a mesh reads still
+/// reaches it after them: the mesh moving through its lattice, the lattice moving, a
+/// point moving, the mesh being unbound (`FfdStats::meshes_bound`).
+#[test]
+fn after_idle_frames_every_change_still_reaches_the_mesh() {
+    let mut app = app();
+    let (lattice, mesh, _) = scene(&mut app, UVec3::splat(3));
+    move_point(&mut app, lattice, UVec3::ZERO, Vec3::ONE * 0.2);
+    let settle = |app: &mut App| {
+        for _ in 0..4 {
+            app.update();
+        }
+    };
+    let exact = |app: &App| {
+        let state = app.world().get::<FfdMeshState>(mesh).unwrap();
+        let want = predicted(app, lattice, mesh, state.rest_positions());
+        let got = positions(app, state.deformed());
+        max_distance(&got, &want)
+    };
+    settle(&mut app);
+    assert!(exact(&app) < 1e-5);
+    // The mesh moves through the lattice.
+    app.world_mut()
+        .get_mut::<Transform>(mesh)
+        .unwrap()
+        .translation
+        .x += 0.3;
+    app.update();
+    assert!(exact(&app) < 1e-5, "mesh moved: {}", exact(&app));
+    settle(&mut app);
+    // The lattice moves (the mesh is not its child).
+    app.world_mut()
+        .get_mut::<Transform>(lattice)
+        .unwrap()
+        .rotate_y(0.4);
+    app.update();
+    assert!(exact(&app) < 1e-5, "lattice moved: {}", exact(&app));
+    settle(&mut app);
+    move_point(&mut app, lattice, UVec3::new(1, 2, 3), Vec3::Y * 0.3);
+    app.update();
+    assert!(exact(&app) < 1e-5, "point moved: {}", exact(&app));
+    settle(&mut app);
+    assert_eq!(app.world().resource::<FfdStats>().meshes_bound, 1);
+    app.world_mut().entity_mut(mesh).remove::<FfdTarget>();
+    app.update();
+    app.update();
+    assert_eq!(app.world().resource::<FfdStats>().meshes_bound, 0);
+}
+
 /// Drags one point for 20 frames and checks positions and normals every frame.
 fn drag(app: &mut App, lattice: Entity, mesh: Entity, source: &Handle<Mesh>, exact: bool) {
     let rest = positions(app, source);

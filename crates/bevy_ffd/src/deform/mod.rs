@@ -14,20 +14,27 @@
 //! frame's full updates fit [`FfdSettings::exact_budget`]; beyond it, a mesh whose lattice
 //! moved one control point gets that point's influence added to its positions, and is
 //! re-summed exactly in the first frame the lattice holds still (a masked mesh is always
-//! re-summed).
+//! re-summed). The budget is spent by each mesh's last measured full update, decided
+//! before the writes.
+//!
+//! A frame runs in three passes: in order, which meshes are behind and how each is
+//! brought up to date; the writes, on all cores (`job.rs`); in order, the copies put
+//! back and the outcomes booked. A frame after one that left every mesh exact, in which
+//! nothing a mesh reads changed (`job::News`), looks at no mesh.
+
+mod job;
 
 use std::time::{Duration, Instant};
 
 use bevy::diagnostic::Diagnostics;
-use bevy::ecs::system::SystemParam;
 use bevy::mesh::Mesh3d;
 use bevy::prelude::*;
 use rayon::prelude::*;
 
+use job::{ChangedMeshes, Job, News, Outcome, PARALLEL_VERTICES, Work, bound_positions};
+
 use crate::mask::MaskState;
-use crate::mesh_io::{
-    add_influence, make_copy, set_volume_ratio_attribute, sync_mask_attributes, write_full,
-};
+use crate::mesh_io::{make_copy, sync_mask_attributes};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, FullCost, LatticeShape, ShapeChange, Shown};
 use crate::space::{Placement, Spaces};
@@ -189,16 +196,7 @@ pub(crate) fn deform_meshes(
         let st = &mut *state;
         let placement = st.placement.as_mut().expect("placed above");
         placement.refresh(shape);
-        // A painted mask binds only the vertices it moves.
-        let bind = match &st.mask {
-            Some(MaskState {
-                active: Some(_),
-                active_positions,
-                ..
-            }) => active_positions,
-            _ => &st.rest.positions,
-        };
-        if let Err(e) = placement.bound(bind) {
+        if let Err(e) = placement.bound(bound_positions(&st.mask, &st.rest)) {
             problems.raise(entity, Problem::Unbindable(e));
             left_behind = true;
             continue;
@@ -307,121 +305,6 @@ pub(crate) fn deform_meshes(
         diagnostics.add_measurement(&crate::FfdPlugin::DEFORM_TIME, || {
             elapsed.as_secs_f64() * 1000.0
         });
-    }
-}
-
-/// Meshes that moved or whose state changed (bound, masked, switched path, copy
-/// replaced) since the last frame.
-type ChangedMeshes = Query<
-    'static,
-    'static,
-    (),
-    (
-        With<FfdMeshState>,
-        Or<(Changed<FfdMeshState>, Changed<GlobalTransform>)>,
-    ),
->;
-
-/// With [`ChangedMeshes`], what can put a mesh that shows its lattice exactly behind it: a lattice published a
-/// version or moved, a mask or a volume-ratio request came or went.
-#[derive(SystemParam)]
-pub(crate) struct News<'w, 's> {
-    lattices: Query<
-        'w,
-        's,
-        (),
-        (
-            With<FfdLatticeState>,
-            Or<(Changed<FfdLatticeState>, Changed<GlobalTransform>)>,
-        ),
-    >,
-    masks: Query<'w, 's, (), Added<FfdMask>>,
-    ratios: Query<'w, 's, (), Added<FfdVolumeRatio>>,
-    ratios_gone: RemovedComponents<'w, 's, FfdVolumeRatio>,
-}
-
-impl News<'_, '_> {
-    /// Anything since the last frame (a scan of the lattices' and meshes' change ticks).
-    fn any(&mut self) -> bool {
-        let gone = self.ratios_gone.read().count() > 0;
-        gone || !self.lattices.is_empty() || !self.masks.is_empty() || !self.ratios.is_empty()
-    }
-}
-
-/// Below this many vertices in all, a frame's meshes are written on one thread (the
-/// pool's start would cost more than it saves).
-const PARALLEL_VERTICES: usize = 8192;
-
-/// How a mesh is brought up to date.
-enum Work {
-    /// Positions, normals, tangents (and det J) summed anew.
-    Full,
-    /// One control point's influence (`index`, mesh-space displacement) added to the
-    /// positions.
-    Influence(UVec3, Vec3),
-}
-
-/// What a [`Job`] did.
-enum Outcome {
-    Pending,
-    /// The influence was added.
-    Influence,
-    /// A full update: whether det J ≤ 0 somewhere (when written), or why it failed; the
-    /// time it took, the vertices bound.
-    Full(Result<Option<bool>, Problem>, Duration, usize),
-}
-
-/// One mesh to write this frame, with its copy taken out of `Assets<Mesh>`.
-struct Job<'w> {
-    entity: Entity,
-    version: crate::protocol::ShapeVersion,
-    state: Mut<'w, FfdMeshState>,
-    mesh: Mesh,
-    work: Work,
-    outcome: Outcome,
-}
-
-impl Job<'_> {
-    /// Writes the copy: the influence, or (asked for, or when the influence cannot be
-    /// added) a full update.
-    fn run(&mut self) {
-        let state = &mut *self.state;
-        let Some(placement) = state.placement.as_mut() else {
-            return;
-        };
-        let blend = placement.blend();
-        let bind = match &state.mask {
-            Some(MaskState {
-                active: Some(_),
-                active_positions,
-                ..
-            }) => active_positions,
-            _ => &state.rest.positions,
-        };
-        let Ok((binding, lattice)) = placement.bound(bind) else {
-            return; // bound in the first pass
-        };
-        if let Work::Influence(index, delta) = self.work
-            && add_influence(binding, lattice, index, delta, &mut self.mesh).is_ok()
-        {
-            self.outcome = Outcome::Influence;
-            return;
-        }
-        let t0 = Instant::now();
-        let mesh = &mut self.mesh;
-        let written =
-            set_volume_ratio_attribute(mesh, state.rest.positions.len(), state.writes_ratio)
-                .and_then(|()| {
-                    write_full(
-                        binding,
-                        lattice,
-                        blend,
-                        &state.rest,
-                        state.mask.as_mut(),
-                        mesh,
-                    )
-                });
-        self.outcome = Outcome::Full(written, t0.elapsed(), binding.len());
     }
 }
 

@@ -1,0 +1,136 @@
+//! The pieces of [`deform_meshes`](super::deform_meshes): what can put a settled mesh
+//! behind ([`News`]), and one mesh's write ([`Job`]), run on all cores.
+
+use std::time::{Duration, Instant};
+
+use bevy::ecs::system::SystemParam;
+use bevy::prelude::*;
+
+use crate::mask::MaskState;
+use crate::mesh_io::{add_influence, set_volume_ratio_attribute, write_full};
+use crate::problem::Problem;
+use crate::protocol::{FfdLatticeState, FfdMeshState, RestMesh, ShapeVersion};
+use crate::{FfdMask, FfdVolumeRatio};
+
+/// Meshes that moved or whose state changed (bound, masked, switched path, copy
+/// replaced) since the last frame.
+pub(super) type ChangedMeshes = Query<
+    'static,
+    'static,
+    (),
+    (
+        With<FfdMeshState>,
+        Or<(Changed<FfdMeshState>, Changed<GlobalTransform>)>,
+    ),
+>;
+
+/// With [`ChangedMeshes`], what can put a mesh that shows its lattice exactly behind it: a lattice published a
+/// version or moved, a mask or a volume-ratio request came or went, a mesh was unbound.
+#[derive(SystemParam)]
+pub(crate) struct News<'w, 's> {
+    lattices: Query<
+        'w,
+        's,
+        (),
+        (
+            With<FfdLatticeState>,
+            Or<(Changed<FfdLatticeState>, Changed<GlobalTransform>)>,
+        ),
+    >,
+    masks: Query<'w, 's, (), Added<FfdMask>>,
+    ratios: Query<'w, 's, (), Added<FfdVolumeRatio>>,
+    ratios_gone: RemovedComponents<'w, 's, FfdVolumeRatio>,
+    /// (Unbound meshes: `FfdStats::meshes_bound` is counted again.)
+    unbound: RemovedComponents<'w, 's, FfdMeshState>,
+}
+
+impl News<'_, '_> {
+    /// Anything since the last frame (a scan of the lattices' and meshes' change ticks).
+    pub(super) fn any(&mut self) -> bool {
+        let gone = self.ratios_gone.read().count() > 0;
+        let gone = self.unbound.read().count() > 0 || gone;
+        gone || !self.lattices.is_empty() || !self.masks.is_empty() || !self.ratios.is_empty()
+    }
+}
+
+/// Below this many vertices in all, a frame's meshes are written on one thread (the
+/// pool's start would cost more than it saves).
+pub(super) const PARALLEL_VERTICES: usize = 8192;
+
+/// How a mesh is brought up to date.
+pub(super) enum Work {
+    /// Positions, normals, tangents (and det J) summed anew.
+    Full,
+    /// One control point's influence (`index`, mesh-space displacement) added to the
+    /// positions.
+    Influence(UVec3, Vec3),
+}
+
+/// What a [`Job`] did.
+pub(super) enum Outcome {
+    Pending,
+    /// The influence was added.
+    Influence,
+    /// A full update: whether det J ≤ 0 somewhere (when written), or why it failed; the
+    /// time it took, the vertices bound.
+    Full(Result<Option<bool>, Problem>, Duration, usize),
+}
+
+/// One mesh to write this frame, with its copy taken out of `Assets<Mesh>`.
+pub(super) struct Job<'w> {
+    pub(super) entity: Entity,
+    pub(super) version: ShapeVersion,
+    pub(super) state: Mut<'w, FfdMeshState>,
+    pub(super) mesh: Mesh,
+    pub(super) work: Work,
+    pub(super) outcome: Outcome,
+}
+
+impl Job<'_> {
+    /// Writes the copy: the influence, or (asked for, or when the influence cannot be
+    /// added) a full update.
+    pub(super) fn run(&mut self) {
+        let state = &mut *self.state;
+        let Some(placement) = state.placement.as_mut() else {
+            return;
+        };
+        let blend = placement.blend();
+        let bind = bound_positions(&state.mask, &state.rest);
+        let Ok((binding, lattice)) = placement.bound(bind) else {
+            return; // bound in the first pass
+        };
+        if let Work::Influence(index, delta) = self.work
+            && add_influence(binding, lattice, index, delta, &mut self.mesh).is_ok()
+        {
+            self.outcome = Outcome::Influence;
+            return;
+        }
+        let t0 = Instant::now();
+        let mesh = &mut self.mesh;
+        let written =
+            set_volume_ratio_attribute(mesh, state.rest.positions.len(), state.writes_ratio)
+                .and_then(|()| {
+                    write_full(
+                        binding,
+                        lattice,
+                        blend,
+                        &state.rest,
+                        state.mask.as_mut(),
+                        mesh,
+                    )
+                });
+        self.outcome = Outcome::Full(written, t0.elapsed(), binding.len());
+    }
+}
+
+/// The vertices a mesh binds: a painted mask binds only those it moves.
+pub(super) fn bound_positions<'a>(mask: &'a Option<MaskState>, rest: &'a RestMesh) -> &'a [Vec3] {
+    match mask {
+        Some(MaskState {
+            active: Some(_),
+            active_positions,
+            ..
+        }) => active_positions,
+        _ => &rest.positions,
+    }
+}
