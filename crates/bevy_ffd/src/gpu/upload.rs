@@ -144,7 +144,10 @@ impl Job<'_, '_> {
         gpu.uploaded = Some(shape.version);
         let packed = match packed {
             Packed::Control(control) => {
-                upload_control(gpu, &control, sinks);
+                if !upload_control(gpu, &control, sinks) {
+                    gpu.uploaded = None; // packed whole next frame
+                    return false;
+                }
                 set_bounds(commands, entity, aabb, min, max);
                 return !gpu.rebind;
             }
@@ -340,30 +343,13 @@ fn upload(gpu: &mut GpuTarget, packed: GpuStack, sinks: &mut Sinks) {
     gpu.serial += 1;
 }
 
-/// Writes a control net of the size last uploaded into the mesh's control buffer (into
-/// the renderer's own, see `render`): after a one-point move, the only buffer that
-/// changed.
-fn upload_control(gpu: &mut GpuTarget, control: &[[f32; 4]], sinks: &mut Sinks) {
+/// Writes a control net into the mesh's control buffer (into the renderer's own, see
+/// `render`): after a one-point move, the only buffer that changed. False (nothing
+/// written) for a net of another size than the buffer's, which such a move never makes.
+fn upload_control(gpu: &mut GpuTarget, control: &[[f32; 4]], sinks: &mut Sinks) -> bool {
     let bytes: &[u8] = bytemuck::cast_slice(control);
     if bytes.len() != gpu.buffer_sizes.1 {
-        // (Not after a one-point move, which keeps the net's size.)
-        let Some(uniform) = sinks
-            .buffers
-            .get(&gpu.lattice_buffer)
-            .and_then(|b| b.data.clone())
-        else {
-            return;
-        };
-        let packed = GpuStack {
-            uniform,
-            control: control.to_vec(),
-            terms: sinks
-                .materials
-                .get(&gpu.material)
-                .map_or(4, |m| m.extension.terms),
-        };
-        upload(gpu, packed, sinks);
-        return;
+        return false;
     }
     sinks
         .uploads
@@ -376,6 +362,7 @@ fn upload_control(gpu: &mut GpuTarget, control: &[[f32; 4]], sinks: &mut Sinks) 
         }
     }
     gpu.serial += 1;
+    true
 }
 
 /// Sets (or adds) the mesh's `Aabb`.
