@@ -63,7 +63,7 @@ pub(crate) fn sync_control_points(
     mut removed: RemovedComponents<FfdControlPoint>,
     mut added: ResMut<PointsAdded>,
     mut problems: ResMut<FfdProblems>,
-    mut moves: Local<Vec<PointChange>>,
+    (mut moves, mut taken): (Local<Vec<PointChange>>, Local<Vec<(usize, Vec3)>>),
     mut clock: ResMut<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
@@ -98,7 +98,7 @@ pub(crate) fn sync_control_points(
         let fast = !spring && problems.get(entity, ProblemKind::BadControlPoint).is_none();
         let strength = settings.clamped_strength();
         let taken = match strength {
-            Some(s) if fast => take_points(&mut state, group, s, keep_volume),
+            Some(s) if fast => take_points(&mut state, group, s, keep_volume, &mut taken),
             _ => false,
         };
         if !taken {
@@ -153,13 +153,14 @@ fn take_points(
     group: &[PointChange],
     strength: f32,
     keep_volume: bool,
+    moved: &mut Vec<(usize, Vec3)>,
 ) -> bool {
     let shape = state.shape.as_mut().expect("checked by the caller");
     let control = &shape.control;
     if control.weights().is_some() {
         return false;
     }
-    let mut moved: Vec<(usize, Vec3)> = Vec::with_capacity(group.len());
+    moved.clear();
     for m in group {
         let Some(i) = control.index_of(m.index) else {
             continue;
@@ -180,12 +181,14 @@ fn take_points(
     let change = match moved[..] {
         [(i, to)] => {
             let delta = (to - control.points()[i]) * strength;
-            let at_rest = control
-                .points()
-                .iter()
-                .zip(control.rest_points())
-                .enumerate()
-                .all(|(k, (p, r))| if k == i { to == *r } else { p == r });
+            // (The others are looked at only when this one comes back to its rest place.)
+            let at_rest = to == control.rest_points()[i]
+                && control
+                    .points()
+                    .iter()
+                    .zip(control.rest_points())
+                    .enumerate()
+                    .all(|(k, (p, r))| k == i || p == r);
             if at_rest {
                 ShapeChange::Other
             } else {
@@ -204,7 +207,7 @@ fn take_points(
             held: Vec::new(),
         });
     }
-    shape.publish_points(&moved, strength, change);
+    shape.publish_points(moved, strength, change);
     true
 }
 
