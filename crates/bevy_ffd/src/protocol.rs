@@ -173,6 +173,18 @@ pub struct FfdLatticeState {
     pub(crate) hold: Option<Hold>,
 }
 
+/// The laid-out shape of lattice `lattice` (none before its first layout, or if it is no
+/// lattice), and whether a mesh moved in it: `mesh_moved` (the mesh's `GlobalTransform`
+/// changed) or the lattice's `GlobalTransform` changed, since the reading system last ran.
+pub(crate) fn laid_out<'a>(
+    lattices: &'a Query<(&FfdLatticeState, Ref<GlobalTransform>)>,
+    lattice: Entity,
+    mesh_moved: bool,
+) -> Option<(&'a LatticeShape, bool)> {
+    let (state, transform) = lattices.get(lattice).ok()?;
+    Some((state.shape.as_ref()?, mesh_moved || transform.is_changed()))
+}
+
 /// What a volume correction must not move: control points, and rest-space points whose
 /// deformed positions stay (a surface drag's handles). Lattice space.
 #[derive(Clone, Debug, Default, PartialEq)]

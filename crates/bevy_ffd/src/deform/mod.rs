@@ -36,7 +36,9 @@ use job::{ChangedMeshes, Job, News, Outcome, PARALLEL_VERTICES, Work, bound_posi
 use crate::mask::MaskState;
 use crate::mesh_io::{make_copy, sync_mask_attributes};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
-use crate::protocol::{FfdLatticeState, FfdMeshState, FullCost, LatticeShape, ShapeChange, Shown};
+use crate::protocol::{
+    FfdLatticeState, FfdMeshState, FullCost, LatticeShape, ShapeChange, Shown, laid_out,
+};
 use crate::space::{Placement, Spaces};
 use crate::stack::StackState;
 use crate::{FfdMask, FfdVolumeRatio};
@@ -145,15 +147,11 @@ pub(crate) fn deform_meshes(
     let mut targets = targets.p0();
     for (entity, mut state, transform, wants_ratio) in &mut targets {
         bound_count += 1;
-        let shape = lattices
-            .get(state.lattice)
-            .ok()
-            .and_then(|(l, t)| Some((l.shape.as_ref()?, t)));
-        let Some((shape, lattice_transform)) = shape else {
+        let Some((shape, moved)) = laid_out(&lattices, state.lattice, transform.is_changed())
+        else {
             left_behind = true;
             continue;
         };
-        let moved = transform.is_changed() || lattice_transform.is_changed();
         if !place(entity, &mut state, shape, moved, &spaces, &mut problems) {
             left_behind = true;
             continue;

@@ -21,7 +21,7 @@ use super::plugin::GpuTarget;
 use super::render::GpuUploads;
 use super::{GpuLattice, GpuLayer, GpuMask, GpuStack};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
-use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape, ShapeChange};
+use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape, ShapeChange, laid_out};
 use crate::space::Placement;
 use crate::stack::{StackInputs, StackState, gpu_mask};
 
@@ -223,15 +223,10 @@ pub(super) fn upload_lattices(
             }
             continue;
         }
-        let shape = lattices
-            .get(state.lattice)
-            .ok()
-            .and_then(|(l, t)| Some((l.shape.as_ref()?, t)));
-        let Some((shape, lattice_transform)) = shape else {
+        let Some((shape, moved)) = laid_out(lattices, state.lattice, transform.is_changed()) else {
             all_done = false;
             continue;
         };
-        let moved = transform.is_changed() || lattice_transform.is_changed();
         let state_ref = &mut *state;
         match Placement::update(
             &mut state_ref.placement,
