@@ -112,6 +112,7 @@ mod pose;
 pub mod problem;
 pub mod protocol;
 pub mod schedule;
+mod skinning;
 mod space;
 mod spring;
 mod stack;
@@ -145,6 +146,7 @@ pub use pose::{FfdApplyPose, FfdPose, FfdPoseLoader, FfdPosePlugin, PoseError};
 pub use problem::{FfdProblem, FfdProblemCleared, FfdProblems, Problem, ProblemKind};
 pub use protocol::{FfdLatticeState, FfdMeshState};
 pub use schedule::{FfdReset, FfdSystems};
+pub use skinning::{FfdSkinning, FfdSkinningPlugin, FfdSocket, FfdSocketScale, SkinError};
 pub use spring::{FfdSpring, FfdSpringPlugin};
 pub use target::{FfdTarget, FfdTargets};
 pub use volume::{ATTRIBUTE_FFD_VOLUME_RATIO, FfdKeepVolume, FfdVolumePlugin, FfdVolumeRatio};
@@ -155,8 +157,8 @@ pub mod prelude {
         FfdApplyPose, FfdBasis, FfdCompose, FfdControlPoint, FfdDeformOn, FfdDragSurface, FfdFrame,
         FfdHandle, FfdKeepVolume, FfdLattice, FfdLatticeState, FfdLayer, FfdLayerOf, FfdMask,
         FfdMaskSource, FfdOutside, FfdPinned, FfdPlugin, FfdPlugins, FfdPose, FfdProblem,
-        FfdProblemCleared, FfdProblems, FfdReset, FfdSpring, FfdStack, FfdSystems, FfdTarget,
-        FfdVolumeRatio, FfdWeight,
+        FfdProblemCleared, FfdProblems, FfdReset, FfdSkinning, FfdSocket, FfdSpring, FfdStack,
+        FfdSystems, FfdTarget, FfdVolumeRatio, FfdWeight,
     };
     #[cfg(feature = "gpu")]
     pub use crate::{FfdCpuImage, FfdGpuPlugin, FfdMaterial};

@@ -47,7 +47,8 @@ impl PluginGroup for FfdPlugins {
             .add(crate::FfdVolumePlugin)
             .add(crate::FfdPosePlugin)
             .add(crate::FfdSurfaceDragPlugin)
-            .add(crate::FfdBlenderPlugin);
+            .add(crate::FfdBlenderPlugin)
+            .add(crate::FfdSkinningPlugin);
         #[cfg(feature = "draw")]
         let group = group.add(crate::FfdGizmoPlugin);
         #[cfg(feature = "gpu")]
@@ -81,6 +82,7 @@ impl Plugin for FfdPlugin {
             crate::FfdPosePlugin,
             crate::FfdSurfaceDragPlugin,
             crate::FfdBlenderPlugin,
+            crate::FfdSkinningPlugin,
         ));
     }
 }

@@ -119,6 +119,15 @@ pub enum Problem {
     /// A pose that does not fit the lattice or has bad values was refused (on the
     /// lattice); its control points are left as they were.
     BadPose(PoseError),
+    /// A mesh to deform after skinning on the CPU cannot be skinned there (on the mesh):
+    /// it is drawn as before skinning, or keeps its last pose for a missing joint.
+    BadSkin(crate::SkinError),
+    /// An [`FfdSocket`](crate::FfdSocket) that is not a child of the lattice it names,
+    /// or names no lattice (on the socket): it stays where it is.
+    SocketNotOnLattice {
+        /// The lattice named.
+        lattice: Entity,
+    },
     /// [`FfdSpring`](crate::FfdSpring) stiffness or damping is NaN, infinite or negative
     /// (on the lattice): the points follow their control points without springs.
     BadSpring {
@@ -184,6 +193,8 @@ pub enum ProblemKind {
     BadPose,
     BadSpring,
     SpringClamped,
+    BadSkin,
+    SocketNotOnLattice,
 }
 
 impl Problem {
@@ -216,6 +227,8 @@ impl Problem {
             Self::BadPose(_) => K::BadPose,
             Self::BadSpring { .. } => K::BadSpring,
             Self::SpringClamped { .. } => K::SpringClamped,
+            Self::BadSkin(_) => K::BadSkin,
+            Self::SocketNotOnLattice { .. } => K::SocketNotOnLattice,
         }
     }
 }
@@ -348,6 +361,15 @@ impl std::fmt::Display for Problem {
                 "the vertex shaders take up to 4 layers; this mesh has more and stays on the CPU"
             ),
             Self::BadPose(e) => write!(f, "{e}; pose not applied"),
+            Self::BadSkin(e) => write!(
+                f,
+                "cannot skin the mesh on the CPU: {e}; it is deformed as before skinning"
+            ),
+            Self::SocketNotOnLattice { lattice } => write!(
+                f,
+                "FfdSocket names {lattice}, which is not its parent lattice; the socket \
+                 stays where it is"
+            ),
             Self::BadSpring { stiffness, damping } => write!(
                 f,
                 "FfdSpring stiffness {stiffness} / damping {damping}: both must be finite \

@@ -24,8 +24,11 @@ pub enum FfdSystems {
     Layout,
     /// Steps [`FfdSpring`](crate::FfdSpring)s.
     Simulate,
-    /// Rewrites the deformed meshes.
+    /// Rewrites the deformed meshes (skinning after-skinning meshes on the CPU first).
     Deform,
+    /// Moves [`FfdSocket`](crate::FfdSocket)s onto their deformed lattices (and the
+    /// `GlobalTransform`s below them, so that what they carry is drawn there this frame).
+    Attach,
 }
 
 impl FfdSystems {
@@ -40,6 +43,7 @@ impl FfdSystems {
                 Self::Layout,
                 Self::Simulate,
                 Self::Deform,
+                Self::Attach,
             )
                 .chain()
                 .after(TransformSystems::Propagate)

@@ -73,6 +73,7 @@ mod frame;
 mod kernel;
 mod lattice;
 mod layout;
+mod polar;
 mod recurrence;
 pub mod reference;
 mod resample;
@@ -88,6 +89,7 @@ pub use frame::Frame;
 pub use kernel::{SimdLevel, set_simd_limit, simd_level};
 pub use lattice::{Lattice, MAX_WEIGHT_RATIO, OutsidePolicy};
 pub use layout::Layout;
+pub use polar::polar_rotation;
 pub use volume::mesh_volume;
 
 /// n' ∝ cof(J)·n: how a normal transforms under a deformation with Jacobian `j`,

@@ -50,6 +50,18 @@ pub(crate) struct StackState {
 }
 
 impl StackState {
+    /// The mesh's rest shape moved (skinned after skinning on the CPU): every layer is
+    /// bound, masked and evaluated anew.
+    pub(crate) fn rest_moved(&mut self) {
+        for slot in &mut self.slots {
+            if let Some(p) = slot.placement.as_mut() {
+                p.unbind();
+            }
+            slot.mask = None;
+            slot.done = None;
+        }
+    }
+
     /// The lattices of the layers, in order.
     pub(crate) fn lattices(&self) -> impl Iterator<Item = Entity> + '_ {
         self.slots.iter().map(|s| s.lattice)
