@@ -270,6 +270,8 @@ fn after_skinning_on_the_cpu_the_drawn_vertex_is_f_of_r_times_x() {
     let (rig, lattice) = after_skinning(&mut app);
     let copy = mesh_handle(&app, rig.mesh);
     assert!(!has_joints(&app, &copy), "the copy must be drawn unskinned");
+    // (Its SkinnedMesh is kept aside meanwhile: Bevy would draw it with a skin.)
+    assert!(app.world().get::<SkinnedMesh>(rig.mesh).is_none());
     let rest = positions(&app, &rig.source);
     let m = joint_matrices(&app, &rig);
     let expected: Vec<Vec3> = rest
@@ -353,8 +355,12 @@ fn after_skinning_frames_where_no_joint_moves_write_nothing_and_before_gives_the
     app.update();
     let rest = positions(&app, &rig.source);
     let f_of_x = predicted(&app, lattice, rig.mesh, &rest);
-    assert!(max_distance(&positions(&app, &copy), &f_of_x) < 1e-5);
-    assert!(has_joints(&app, &copy));
+    // (A new copy: Bevy specializes the entity's pipelines again for its joints.)
+    let skinned_copy = mesh_handle(&app, rig.mesh);
+    assert_ne!(skinned_copy, copy);
+    assert!(max_distance(&positions(&app, &skinned_copy), &f_of_x) < 1e-5);
+    assert!(has_joints(&app, &skinned_copy));
+    assert!(app.world().get::<SkinnedMesh>(rig.mesh).is_some());
 }
 
 #[test]

@@ -27,9 +27,14 @@ use crate::protocol::{FfdMeshState, RestMesh, Shown};
 use crate::stack::StackState;
 use crate::{FfdLayer, FfdStack};
 
-/// A mesh the CPU skins before deforming it: its bind pose and joint data.
+/// A mesh the CPU skins before deforming it: its bind pose and joint data, and its
+/// `SkinnedMesh`, taken off the entity while the copy is drawn unskinned (Bevy picks a
+/// skinned mesh's bind group by the component, its pipeline by the mesh's attributes:
+/// the two must agree). Put back when the mesh goes back to before skinning, the GPU,
+/// or is unbound.
 #[derive(Component)]
 pub(crate) struct CpuSkin {
+    skinned: SkinnedMesh,
     /// The rest data as read from the source (bind space).
     bind: RestMesh,
     /// Per vertex, four indices into `SkinnedMesh::joints` and their weights.
@@ -84,10 +89,15 @@ pub(crate) fn skin_on_cpu(
         };
         let mode = super::skinning_of(&modes, &stacks, &layers, entity, state.root, state.lattice);
         let wanted = mode == FfdSkinning::AfterSkinning && !on_gpu;
-        let (Some(skinned), true) = (skinned, wanted) else {
+        // A `SkinnedMesh` on the entity is new (or the user's replacement of the one kept).
+        let skinned = skinned.or(skin.as_ref().map(|s| &s.skinned));
+        let (Some(skinned), true) = (skinned.cloned(), wanted) else {
             if let Some(skin) = skin {
                 give_back(&mut state, &skin, stack, &mut meshes);
-                commands.entity(entity).remove::<CpuSkin>();
+                commands
+                    .entity(entity)
+                    .remove::<CpuSkin>()
+                    .insert((skin.skinned.clone(), Mesh3d(state.copy.clone())));
             }
             problems.clear(entity, ProblemKind::BadSkin);
             continue;
@@ -114,6 +124,12 @@ pub(crate) fn skin_on_cpu(
         }
         match skin {
             Some(mut skin) => {
+                if skin.skinned.joints != skinned.joints
+                    || skin.skinned.inverse_bindposes != skinned.inverse_bindposes
+                {
+                    skin.skinned = skinned;
+                    commands.entity(entity).remove::<SkinnedMesh>();
+                }
                 if skin.last == matrices {
                     continue;
                 }
@@ -124,7 +140,7 @@ pub(crate) fn skin_on_cpu(
                 let made = meshes
                     .get(&state.source)
                     .ok_or(SkinError::NoJointAttributes)
-                    .and_then(|source| read_skin(source, &state.rest, matrices.len()));
+                    .and_then(|source| read_skin(source, &state.rest, &skinned));
                 let mut skin = match made {
                     Ok(skin) => skin,
                     Err(e) => {
@@ -132,13 +148,20 @@ pub(crate) fn skin_on_cpu(
                         continue;
                     }
                 };
-                if let Some(copy) = meshes.get_mut(&state.copy) {
-                    copy.remove_attribute(Mesh::ATTRIBUTE_JOINT_INDEX);
-                    copy.remove_attribute(Mesh::ATTRIBUTE_JOINT_WEIGHT);
-                }
+                // An unskinned copy, as a new asset: Bevy specializes an entity's
+                // pipelines again when its `Mesh3d` changes, not when its asset does.
+                let Some(mut copy) = meshes.get(&state.copy).cloned() else {
+                    continue;
+                };
+                copy.remove_attribute(Mesh::ATTRIBUTE_JOINT_INDEX);
+                copy.remove_attribute(Mesh::ATTRIBUTE_JOINT_WEIGHT);
+                state.copy = meshes.add(copy);
                 pose(&skin, &matrices, &mut state.rest);
                 skin.last = matrices;
-                commands.entity(entity).insert(skin);
+                commands
+                    .entity(entity)
+                    .remove::<SkinnedMesh>()
+                    .insert((skin, Mesh3d(state.copy.clone())));
             }
         }
         problems.clear(entity, ProblemKind::BadSkin);
@@ -146,9 +169,10 @@ pub(crate) fn skin_on_cpu(
     }
 }
 
-/// Reads the joint data of `source` (whose rest data is `bind`), checked against a
-/// skeleton of `joint_count` joints.
-fn read_skin(source: &Mesh, bind: &RestMesh, joint_count: usize) -> Result<CpuSkin, SkinError> {
+/// Reads the joint data of `source` (whose rest data is `bind`), checked against its
+/// skeleton.
+fn read_skin(source: &Mesh, bind: &RestMesh, skinned: &SkinnedMesh) -> Result<CpuSkin, SkinError> {
+    let joint_count = skinned.joints.len();
     // (Morph targets are only drawn with the renderer, which brings Bevy's `morph`.)
     #[cfg(feature = "gpu")]
     if source.try_has_morph_targets().unwrap_or(false) {
@@ -177,6 +201,7 @@ fn read_skin(source: &Mesh, bind: &RestMesh, joint_count: usize) -> Result<CpuSk
         }
     }
     Ok(CpuSkin {
+        skinned: skinned.clone(),
         bind: bind.clone(),
         joints: indices,
         weights,
@@ -288,8 +313,8 @@ fn rest_moved(state: &mut FfdMeshState, stack: Option<Mut<StackState>>) {
     }
 }
 
-/// Back to before skinning (or to the GPU): the bind pose as the rest shape, and the
-/// joint attributes back in the copy, so that Bevy skins it again.
+/// Back to before skinning (or to the GPU): the bind pose as the rest shape, and a copy
+/// with the joint attributes (the caller shows it), so that Bevy skins it again.
 fn give_back(
     state: &mut FfdMeshState,
     skin: &CpuSkin,
@@ -306,15 +331,35 @@ fn give_back(
                 .map(|v| (a, v))
         })
     });
-    if let (Some(joints), Some(copy)) = (joints, meshes.get_mut(&state.copy)) {
+    // (A new asset, as for the unskinned copy: see `skin_on_cpu`.)
+    if let (Some(joints), Some(mut copy)) = (joints, meshes.get(&state.copy).cloned()) {
         for (attribute, values) in joints.into_iter().flatten() {
             copy.insert_attribute(attribute, values);
         }
+        state.copy = meshes.add(copy);
     }
     rest_moved(state, stack);
 }
 
-/// A binding made anew (the source mesh changed, say) starts from the new bind pose.
-pub(crate) fn forget_on_rebind(event: On<Insert, FfdMeshState>, mut commands: Commands) {
-    commands.entity(event.entity).try_remove::<CpuSkin>();
+/// A binding made anew (the source mesh changed, say) or ended: the entity gets its
+/// `SkinnedMesh` back (with the user's mesh, or a new copy that has its joints), and a
+/// new binding starts from the new bind pose.
+pub(crate) fn forget_on_rebind(
+    event: On<Replace, FfdMeshState>,
+    skins: Query<&CpuSkin>,
+    mut commands: Commands,
+) {
+    if let Ok(skin) = skins.get(event.entity) {
+        let skinned = skin.skinned.clone();
+        commands
+            .entity(event.entity)
+            .queue_silenced(move |mut e: EntityWorldMut| {
+                if e.contains::<CpuSkin>() {
+                    e.remove::<CpuSkin>();
+                    if !e.contains::<SkinnedMesh>() {
+                        e.insert(skinned);
+                    }
+                }
+            });
+    }
 }

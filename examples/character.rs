@@ -1,0 +1,500 @@
+//! Bevy's animated fox, running, with two lattices after skinning: a big head that rides
+//! the head joint through the run cycle, and a squash-and-stretch lattice on the whole
+//! body (space: jump and land). A helmet sits on the deformed head with an `FfdSocket`.
+//!
+//! ```text
+//! cargo run --release --example character             # after skinning on the CPU path
+//! cargo run --release --example character -- --gpu   # the same in the vertex shaders
+//! cargo run --release --example character -- --screenshot fox.png --frames 40
+//! ```
+//!
+//! Unattended (`--screenshot`), time advances by a fixed 1/30 s per frame and the frames
+//! are counted from the moment the fox is spawned, with a jump at a fixed frame: two runs
+//! with the same flags draw the same picture.
+
+use std::time::Duration;
+
+use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
+use bevy::prelude::*;
+use bevy::scene::SceneInstanceReady;
+use bevy::time::TimeUpdateStrategy;
+use bevy_ffd::prelude::*;
+use bevy_ffd::{FfdSkinning, FfdSocketScale};
+use bevy_ffd_examples::demo::startup::shoot_and_exit;
+
+const FOX: &str = "fox/Fox.glb";
+/// The head joint's node and its place in the skin's joint list.
+const HEAD_JOINT: &str = "b_Head_05";
+/// Frames of a jump, and the unattended run's jump start.
+const JUMP_FRAMES: u32 = 24;
+const UNATTENDED_JUMP_AT: u32 = 20;
+/// How much bigger the head is.
+const HEAD_GROWTH: f32 = 1.8;
+
+const USAGE: &str = "usage: character [--gpu] [--screenshot PATH] [--frames N]
+
+  --gpu              deform after skinning in the vertex shaders (default: the CPU path)
+  --screenshot PATH  render, save a PNG screenshot to PATH and exit (fixed time step)
+  --frames N         frames after the fox appears before the screenshot (default 40)";
+
+#[derive(Resource, Clone, Debug)]
+struct Args {
+    gpu: bool,
+    screenshot: Option<std::path::PathBuf>,
+    frames: u32,
+}
+
+fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
+    let mut out = Args {
+        gpu: false,
+        screenshot: None,
+        frames: 40,
+    };
+    let mut it = args.into_iter();
+    while let Some(flag) = it.next() {
+        match flag.as_str() {
+            "--gpu" => out.gpu = true,
+            "--frames" => {
+                let v = it.next().ok_or("--frames needs a value")?;
+                out.frames =
+                    v.parse().ok().filter(|n| *n > 0).ok_or_else(|| {
+                        format!("--frames takes a positive whole number, not {v:?}")
+                    })?;
+            }
+            "--screenshot" => {
+                out.screenshot = Some(it.next().ok_or("--screenshot needs a value")?.into())
+            }
+            "-h" | "--help" => return Err(String::new()),
+            other => return Err(format!("unknown flag {other:?}")),
+        }
+    }
+    Ok(out)
+}
+
+fn main() -> AppExit {
+    let args = match parse(std::env::args().skip(1)) {
+        Ok(a) => a,
+        Err(msg) => {
+            if !msg.is_empty() {
+                eprintln!("character: {msg}");
+            }
+            eprintln!("{USAGE}");
+            return AppExit::from_code(2);
+        }
+    };
+    let mut app = App::new();
+    app.add_plugins(DefaultPlugins.set(WindowPlugin {
+        primary_window: Some(Window {
+            title: "bevy_ffd: a fox with a big head".into(),
+            resolution: bevy::window::WindowResolution::new(1280, 720),
+            ..default()
+        }),
+        ..default()
+    }))
+    .add_plugins((FfdPlugin::default(), FfdGpuPlugin))
+    .insert_resource(ClearColor(Color::srgb(0.55, 0.7, 0.85)))
+    .insert_resource(args.clone())
+    .init_resource::<Jump>()
+    .add_systems(Startup, setup)
+    .add_systems(
+        Update,
+        (rig_fox, grow_head, (count_frames, jump, squash).chain()),
+    );
+    if args.screenshot.is_some() {
+        app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(
+            1.0 / 30.0,
+        )))
+        .add_systems(Update, unattended);
+    }
+    app.run()
+}
+
+/// The fox's root, and the animation to play on it.
+#[derive(Component)]
+struct Fox {
+    graph: Handle<AnimationGraph>,
+    run: AnimationNodeIndex,
+}
+
+/// The body's squash-and-stretch lattice.
+#[derive(Component)]
+struct Body;
+
+/// Frames since the fox appeared (none before), and the jump in progress.
+#[derive(Resource, Default)]
+struct Jump {
+    frame: Option<u32>,
+    started: Option<u32>,
+}
+
+fn setup(
+    mut commands: Commands,
+    assets: Res<AssetServer>,
+    mut graphs: ResMut<Assets<AnimationGraph>>,
+    mut meshes: ResMut<Assets<Mesh>>,
+    mut materials: ResMut<Assets<StandardMaterial>>,
+) {
+    let (graph, run) =
+        AnimationGraph::from_clip(assets.load(GltfAssetLabel::Animation(2).from_asset(FOX)));
+    commands
+        .spawn((
+            Fox {
+                graph: graphs.add(graph),
+                run,
+            },
+            SceneRoot(assets.load(GltfAssetLabel::Scene(0).from_asset(FOX))),
+            // The fox is about 155 units long: a metre and a half.
+            Transform::from_scale(Vec3::splat(0.01)).with_rotation(Quat::from_rotation_y(0.9)),
+        ))
+        .observe(play_when_ready);
+    commands.spawn((
+        Camera3d::default(),
+        Transform::from_xyz(1.6, 1.1, 2.2).looking_at(Vec3::new(0.0, 0.55, 0.0), Vec3::Y),
+    ));
+    commands.spawn((
+        Mesh3d(meshes.add(Plane3d::default().mesh().size(20.0, 20.0))),
+        MeshMaterial3d(materials.add(Color::srgb(0.3, 0.5, 0.3))),
+    ));
+    commands.spawn((
+        DirectionalLight {
+            shadows_enabled: true,
+            illuminance: 6000.0,
+            ..default()
+        },
+        Transform::from_xyz(2.0, 4.0, 1.5).looking_at(Vec3::ZERO, Vec3::Y),
+    ));
+    commands.insert_resource(GlobalAmbientLight {
+        brightness: 400.0,
+        ..default()
+    });
+}
+
+fn play_when_ready(
+    ready: On<SceneInstanceReady>,
+    mut commands: Commands,
+    foxes: Query<&Fox>,
+    children: Query<&Children>,
+    mut players: Query<&mut AnimationPlayer>,
+    mut jump: ResMut<Jump>,
+) {
+    let Ok(fox) = foxes.get(ready.entity) else {
+        return;
+    };
+    for child in children.iter_descendants(ready.entity) {
+        if let Ok(mut player) = players.get_mut(child) {
+            player.play(fox.run).repeat();
+            commands
+                .entity(child)
+                .insert(AnimationGraphHandle(fox.graph.clone()));
+        }
+    }
+    jump.frame = Some(0);
+}
+
+/// Once the fox's skinned mesh is there: the head lattice on the head joint, fitted to
+/// the head's bind pose in the joint's space; the body lattice on the fox's root; both
+/// as layers after skinning; the helmet on a socket at the top of the head.
+fn rig_fox(
+    mut commands: Commands,
+    new_meshes: Query<(Entity, &SkinnedMesh, &Mesh3d), Added<SkinnedMesh>>,
+    names: Query<(Entity, &Name)>,
+    parents: Query<&ChildOf>,
+    foxes: Query<Entity, With<Fox>>,
+    bindposes: Res<Assets<SkinnedMeshInverseBindposes>>,
+    mut meshes: ResMut<Assets<Mesh>>,
+    mut materials: ResMut<Assets<StandardMaterial>>,
+    args: Res<Args>,
+) {
+    for (mesh_entity, skin, mesh) in &new_meshes {
+        let Some(fox) = parents
+            .iter_ancestors(mesh_entity)
+            .find(|e| foxes.contains(*e))
+        else {
+            continue;
+        };
+        let head = names
+            .iter()
+            .find(|(e, n)| n.as_str() == HEAD_JOINT && skin.joints.contains(e))
+            .map(|(e, _)| e);
+        let (Some(head), Some(inverse), Some(source)) = (
+            head,
+            bindposes.get(&skin.inverse_bindposes),
+            meshes.get(&mesh.0),
+        ) else {
+            warn!("character: the fox has no {HEAD_JOINT} joint, bind poses or mesh");
+            continue;
+        };
+        let k = skin.joints.iter().position(|e| *e == head).unwrap();
+        let Some(fit) = head_fit(source, inverse[k], k) else {
+            continue;
+        };
+        // Big head: every point but the neck's face moves away from the neck.
+        let head_lattice = commands
+            .spawn((
+                FfdLattice::new(UVec3::splat(2))
+                    .with_frame(fit.frame)
+                    .with_outside(FfdOutside::Unaffected),
+                Transform::IDENTITY,
+                ChildOf(head),
+            ))
+            .id();
+        let body = commands
+            .spawn((
+                Body,
+                FfdLattice::new(UVec3::splat(2)).with_frame(FfdFrame::EntityTransform),
+                // Around the running fox, in its root's units, feet at the bottom face.
+                Transform::from_xyz(0.0, 45.0, -10.0).with_scale(Vec3::new(70.0, 92.0, 200.0)),
+                ChildOf(fox),
+            ))
+            .id();
+        commands.spawn((FfdLayer::new(head_lattice), FfdLayerOf(mesh_entity)));
+        commands.spawn((FfdLayer::new(body), FfdLayerOf(mesh_entity)));
+        let device = if args.gpu {
+            FfdDeformOn::Gpu
+        } else {
+            FfdDeformOn::Cpu
+        };
+        commands
+            .entity(mesh_entity)
+            .insert((FfdSkinning::AfterSkinning, device));
+        commands.insert_resource(HeadGrowth {
+            lattice: head_lattice,
+            fit: fit.clone(),
+            done: false,
+        });
+        // The helmet: a cone whose base sits on top of the head, grown with it.
+        let socket = commands
+            .spawn((
+                FfdSocket {
+                    lattice: head_lattice,
+                    rest: fit.top,
+                },
+                FfdSocketScale,
+                Transform::from_translation(fit.top).with_rotation(fit.up_rotation),
+                ChildOf(head_lattice),
+                Visibility::default(),
+            ))
+            .id();
+        let height = fit.size * 0.45;
+        commands.spawn((
+            Mesh3d(meshes.add(Cone::new(fit.size * 0.3, height).mesh().resolution(32))),
+            MeshMaterial3d(materials.add(StandardMaterial {
+                base_color: Color::srgb(0.85, 0.65, 0.15),
+                metallic: 0.6,
+                perceptual_roughness: 0.35,
+                ..default()
+            })),
+            Transform::from_xyz(0.0, height * 0.4, 0.0),
+            ChildOf(socket),
+        ));
+    }
+}
+
+/// The head's box in the head joint's bind space, and where its top is.
+#[derive(Clone)]
+struct HeadFit {
+    frame: FfdFrame,
+    /// The box's axis (0, 1, 2) that points away from the neck, and the sign.
+    axis: usize,
+    away: f32,
+    /// Top of the head (lattice space), the bind pose's up there, and the box's size.
+    top: Vec3,
+    up_rotation: Quat,
+    size: f32,
+}
+
+fn head_fit(mesh: &Mesh, inverse_bind: Mat4, joint: usize) -> Option<HeadFit> {
+    use bevy::mesh::VertexAttributeValues as V;
+    let (Some(V::Float32x3(p)), Some(V::Uint16x4(j)), Some(V::Float32x4(w))) = (
+        mesh.attribute(Mesh::ATTRIBUTE_POSITION),
+        mesh.attribute(Mesh::ATTRIBUTE_JOINT_INDEX),
+        mesh.attribute(Mesh::ATTRIBUTE_JOINT_WEIGHT),
+    ) else {
+        return None;
+    };
+    // Head vertices (mostly on the head joint), in the joint's space.
+    let head: Vec<Vec3> = (0..p.len())
+        .filter(|&i| (0..4).any(|c| usize::from(j[i][c]) == joint && w[i][c] > 0.5))
+        .map(|i| inverse_bind.transform_point3(Vec3::from(p[i])))
+        .collect();
+    if head.is_empty() {
+        return None;
+    }
+    let (lo, hi) = head
+        .iter()
+        .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), q| {
+            (lo.min(*q), hi.max(*q))
+        });
+    let pad = (hi - lo) * 0.08;
+    let (lo, hi) = (lo - pad, hi + pad);
+    let (center, size) = ((lo + hi) / 2.0, hi - lo);
+    // The neck is at the joint's origin: the axis along which the box lies farthest from
+    // it points away from the neck.
+    let offset = center / size;
+    let axis = offset.abs().max_position();
+    let away = offset[axis].signum();
+    // Up at bind time (the mesh's +Y) seen from the joint.
+    let up = inverse_bind.transform_vector3(Vec3::Y).normalize();
+    // The crown: above the box's centre, between the ears (whose tips are higher).
+    let reach = head
+        .iter()
+        .map(|v| (*v - center).dot(up))
+        .fold(f32::NEG_INFINITY, f32::max);
+    let top = center + up * reach * 0.55;
+    Some(HeadFit {
+        frame: FfdFrame::Explicit {
+            origin: lo,
+            s: Vec3::X * size.x,
+            t: Vec3::Y * size.y,
+            u: Vec3::Z * size.z,
+        },
+        axis,
+        away,
+        top,
+        up_rotation: Quat::from_rotation_arc(Vec3::Y, up),
+        size: size.max_element(),
+    })
+}
+
+/// The head lattice to grow, once its points exist.
+#[derive(Resource)]
+struct HeadGrowth {
+    lattice: Entity,
+    fit: HeadFit,
+    done: bool,
+}
+
+/// Grows the head: each control point not on the neck's face moves away from the centre
+/// of that face by `HEAD_GROWTH` (the neck's face stays: the head joins the neck).
+fn grow_head(
+    growth: Option<ResMut<HeadGrowth>>,
+    mut points: Query<(&FfdControlPoint, &ChildOf, &mut Transform)>,
+) {
+    let Some(mut growth) = growth else {
+        return;
+    };
+    if growth.done {
+        return;
+    }
+    let FfdFrame::Explicit { origin, s, t, u } = growth.fit.frame else {
+        return;
+    };
+    let size = Vec3::new(s.x, t.y, u.z);
+    let (axis, away) = (growth.fit.axis, growth.fit.away);
+    let neck_index = if away > 0.0 { 0 } else { 2 };
+    let mut neck = origin + size / 2.0;
+    neck[axis] = if away > 0.0 {
+        origin[axis]
+    } else {
+        origin[axis] + size[axis]
+    };
+    let mut any = false;
+    for (point, parent, mut transform) in &mut points {
+        if parent.parent() != growth.lattice {
+            continue;
+        }
+        any = true;
+        if point.index[axis] != neck_index {
+            transform.translation = neck + (transform.translation - neck) * HEAD_GROWTH;
+        }
+    }
+    growth.done = any;
+}
+
+fn count_frames(mut jump: ResMut<Jump>, keys: Res<ButtonInput<KeyCode>>, args: Res<Args>) {
+    let Some(frame) = jump.frame.as_mut() else {
+        return;
+    };
+    *frame += 1;
+    let now = *frame;
+    let wants = if args.screenshot.is_some() {
+        now == UNATTENDED_JUMP_AT
+    } else {
+        keys.just_pressed(KeyCode::Space)
+    };
+    let busy = jump.started.is_some_and(|s| now < s + JUMP_FRAMES);
+    if wants && !busy {
+        jump.started = Some(now);
+    }
+}
+
+/// Squash before take-off, stretch in the air, squash on landing; the fox rises on a
+/// parabola in between.
+fn jump_shape(phase: f32) -> (f32, f32) {
+    // (height in metres, squash: > 0 squashes, < 0 stretches)
+    let air = ((phase - 0.2) / 0.6).clamp(0.0, 1.0);
+    let height = 4.0 * air * (1.0 - air) * 0.6;
+    let squash = if phase < 0.2 {
+        0.35 * (phase / 0.2 * std::f32::consts::PI).sin()
+    } else if phase < 0.8 {
+        -0.25 * (air * std::f32::consts::PI).sin()
+    } else {
+        0.4 * ((phase - 0.8) / 0.2 * std::f32::consts::PI).sin()
+    };
+    (height, squash)
+}
+
+fn jump(jump: Res<Jump>, mut foxes: Query<&mut Transform, With<Fox>>) {
+    let (Some(now), Some(start)) = (jump.frame, jump.started) else {
+        return;
+    };
+    let phase = (now - start) as f32 / JUMP_FRAMES as f32;
+    let height = if phase < 1.0 {
+        jump_shape(phase).0
+    } else {
+        0.0
+    };
+    for mut t in &mut foxes {
+        if t.translation.y != height {
+            t.translation.y = height;
+        }
+    }
+}
+
+/// The body lattice's points from the jump: squashed towards its bottom face (the feet),
+/// widened to keep the volume, the middle layer bulging more.
+fn squash(
+    jump: Res<Jump>,
+    bodies: Query<Entity, With<Body>>,
+    mut points: Query<(&FfdControlPoint, &ChildOf, &mut Transform)>,
+) {
+    let (Some(now), Some(start)) = (jump.frame, jump.started) else {
+        return;
+    };
+    let phase = (now - start) as f32 / JUMP_FRAMES as f32;
+    let k = if phase < 1.0 {
+        jump_shape(phase).1
+    } else {
+        0.0
+    };
+    for (point, parent, mut transform) in &mut points {
+        if !bodies.contains(parent.parent()) {
+            continue;
+        }
+        // Rest place in the EntityTransform cube [−½, ½]³.
+        let rest = point.index.as_vec3() / 2.0 - 0.5;
+        let bulge = if point.index.y == 1 { 1.6 } else { 1.0 };
+        let wide = 1.0 + 0.5 * k * bulge;
+        let next = Vec3::new(
+            rest.x * wide,
+            -0.5 + (rest.y + 0.5) * (1.0 - k),
+            rest.z * wide,
+        );
+        if transform.translation != next {
+            transform.translation = next;
+        }
+    }
+}
+
+/// `--screenshot`: render, save, exit, counting frames from the fox's arrival.
+fn unattended(
+    args: Res<Args>,
+    jump: Res<Jump>,
+    mut frame: Local<u32>,
+    mut commands: Commands,
+    mut exit: MessageWriter<AppExit>,
+) {
+    if let (Some(path), Some(_)) = (&args.screenshot, jump.frame) {
+        shoot_and_exit(path, args.frames, &mut frame, &mut commands, &mut exit);
+    }
+}
