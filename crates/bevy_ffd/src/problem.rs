@@ -153,7 +153,7 @@ pub enum GpuRefusal {
     NoGpuPlugin,
     /// The mesh has no `MeshMaterial3d<StandardMaterial>`.
     NoStandardMaterial,
-    /// Skinned and morphed meshes are deformed on the CPU only.
+    /// Morphed meshes are deformed on the CPU only (skinned ones run on the GPU).
     Animated,
     /// Meshes with a painted mask ([`FfdMaskSource::Attribute`](crate::FfdMaskSource) or
     /// `VertexColor`, on the mesh or a layer) are deformed on the CPU only; sphere and box
@@ -349,7 +349,7 @@ impl std::fmt::Display for Problem {
             ),
             Self::NotOnGpu(GpuRefusal::Animated) => write!(
                 f,
-                "skinned and morphed meshes are deformed on the CPU only; this one stays there"
+                "meshes with morph targets are deformed on the CPU only; this one stays there"
             ),
             Self::NotOnGpu(GpuRefusal::Masked) => write!(
                 f,

@@ -193,6 +193,7 @@ fn mesh_space_lattice(lattice: &Lattice, mesh_to_lattice: Affine3A) -> Result<La
 pub(crate) struct Spaces<'w, 's> {
     parents: Query<'w, 's, &'static ChildOf>,
     transforms: Query<'w, 's, &'static Transform>,
+    in_world: Query<'w, 's, (), With<crate::skinning::DeformsInWorld>>,
 }
 
 impl Spaces<'_, '_> {
@@ -225,8 +226,14 @@ impl Spaces<'_, '_> {
             })
     }
 
-    /// The map from `mesh`'s space to `lattice`'s space.
+    /// The map from `mesh`'s space to `lattice`'s space (from the world, for a mesh
+    /// deformed after skinning in the vertex shaders: its vertices arrive posed, in the
+    /// world).
     pub(crate) fn mesh_to_lattice(&self, mesh: Entity, lattice: Entity) -> Affine3A {
+        if self.in_world.contains(mesh) {
+            let l = self.chain(lattice);
+            return self.relative(&l, l.len()).inverse();
+        }
         let m = self.chain(mesh);
         let l = self.chain(lattice);
         // Nearest common ancestor, if any (else both are relative to the world).

@@ -33,6 +33,9 @@ pub struct FfdExtension {
     /// `FFD_MAX_TERMS` ([`GpuLattice::terms`](super::GpuLattice::terms)): each value is
     /// its own pipeline.
     pub terms: u32,
+    /// The mesh is skinned and its lattices act after skinning (`FFD_AFTER_SKINNING`):
+    /// the buffers hold them in world space.
+    pub after_skinning: bool,
 }
 
 impl Default for FfdExtension {
@@ -41,6 +44,7 @@ impl Default for FfdExtension {
             lattice: Handle::default(),
             control: Handle::default(),
             terms: 65, // every lattice fits
+            after_skinning: false,
         }
     }
 }
@@ -51,12 +55,15 @@ impl Default for FfdExtension {
 pub struct FfdExtensionKey {
     /// `FFD_MAX_TERMS`.
     pub terms: u32,
+    /// `FFD_AFTER_SKINNING`.
+    pub after_skinning: bool,
 }
 
 impl From<&FfdExtension> for FfdExtensionKey {
     fn from(extension: &FfdExtension) -> Self {
         Self {
             terms: extension.terms,
+            after_skinning: extension.after_skinning,
         }
     }
 }
@@ -93,6 +100,12 @@ impl MaterialExtension for FfdExtension {
             "FFD_MAX_TERMS".into(),
             key.bind_group_data.terms,
         ));
+        if key.bind_group_data.after_skinning {
+            descriptor
+                .vertex
+                .shader_defs
+                .push("FFD_AFTER_SKINNING".into());
+        }
         Ok(())
     }
 }

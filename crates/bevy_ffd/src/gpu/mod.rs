@@ -23,6 +23,8 @@ mod plugin;
 #[cfg(feature = "gpu")]
 mod render;
 #[cfg(feature = "gpu")]
+mod skinned;
+#[cfg(feature = "gpu")]
 mod switch;
 #[cfg(feature = "gpu")]
 mod upload;

@@ -2,19 +2,34 @@
 // motion-vector prepasses, and shadow maps): Bevy's prepass vertex shader
 // (bevy_pbr/prepass/prepass.wgsl) with the same deformed vertex as vertex.wgsl
 // (bevy_ffd::mesh_vertex), so shadows
-// and depth match the lit surface exactly. Motion vectors see the mesh's motion, not the
-// lattice's (the previous frame's lattice is not kept).
+// and depth match the lit surface exactly. Motion vectors see the mesh's and the
+// skeleton's motion (the previous joints), not the lattice's (the previous frame's
+// lattice is not kept): after skinning, the previous pose is deformed by this frame's
+// lattice.
 #import bevy_pbr::{
     mesh_functions,
+    skinning,
     prepass_io::{Vertex, VertexOutput},
     view_transformations::position_world_to_clip,
 }
-#import bevy_ffd::mesh_vertex::{ffd_world_vertex, ffd_world_normal, ffd_world_tangent}
+#import bevy_ffd::mesh_vertex::{
+    ffd_world_vertex, ffd_world_vertex_with, ffd_world_normal, ffd_world_tangent
+}
+#ifdef FFD_AFTER_SKINNING
+#import bevy_ffd::deform::ffd_deform_stack
+#endif
 
 @vertex
 fn vertex(vertex: Vertex) -> VertexOutput {
     var out: VertexOutput;
+#ifdef SKINNED
+    let v = ffd_world_vertex_with(
+        skinning::skin_model(vertex.joint_indices, vertex.joint_weights, vertex.instance_index),
+        vertex.position
+    );
+#else
     let v = ffd_world_vertex(vertex.position, vertex.instance_index);
+#endif
 
     out.world_position = v.world_position;
     out.position = position_world_to_clip(out.world_position.xyz);
@@ -44,12 +59,30 @@ fn vertex(vertex: Vertex) -> VertexOutput {
 #endif
 
 #ifdef MOTION_VECTOR_PREPASS
+#ifdef SKINNED
+#ifdef HAS_PREVIOUS_SKIN
+    let previous_world_from_local = skinning::skin_prev_model(
+        vertex.joint_indices,
+        vertex.joint_weights,
+        vertex.instance_index
+    );
+#else
+    let previous_world_from_local = v.world_from_local;
+#endif
+#else
     let previous_world_from_local =
         mesh_functions::get_previous_world_from_local(vertex.instance_index);
+#endif
     out.previous_world_position = mesh_functions::mesh_position_local_to_world(
         previous_world_from_local,
         vec4<f32>(v.local_position, 1.0)
     );
+#ifdef FFD_AFTER_SKINNING
+    out.previous_world_position = vec4<f32>(
+        ffd_deform_stack(out.previous_world_position.xyz).position,
+        1.0
+    );
+#endif
 #endif
 
 #ifdef VERTEX_OUTPUT_INSTANCE_INDEX

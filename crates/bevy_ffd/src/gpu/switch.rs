@@ -178,14 +178,13 @@ fn hand_to_gpu(
     let Some(base_material) = assets.std_materials.get(&base).cloned() else {
         return Err(Refused::Loading);
     };
-    // The vertex shaders do not skin or morph (the CPU path's copy does both).
-    // (Fallible accessors: a source the renderer has taken reads as neither.)
-    let animated = assets.meshes.get(&state.source).is_some_and(|m| {
-        m.try_contains_attribute(Mesh::ATTRIBUTE_JOINT_INDEX)
-            .unwrap_or(false)
-            || m.try_has_morph_targets().unwrap_or(false)
-    });
-    if animated {
+    // The vertex shaders skin (before or after the lattice), but do not add morph
+    // targets. (Fallible accessor: a source the renderer has taken reads as unmorphed.)
+    let morphed = assets
+        .meshes
+        .get(&state.source)
+        .is_some_and(|m| m.try_has_morph_targets().unwrap_or(false));
+    if morphed {
         return Err(Refused::Because(GpuRefusal::Animated));
     }
     // The GPU deforms the rest shape: put the copy back at rest.
@@ -203,7 +202,8 @@ fn hand_to_gpu(
         extension: FfdExtension {
             lattice: lattice_buffer.clone(),
             control: control_buffer.clone(),
-            terms: 65, // set by the first upload
+            terms: 65,             // set by the first upload
+            after_skinning: false, // set by `skinned::follow_skinning`
         },
     });
     commands

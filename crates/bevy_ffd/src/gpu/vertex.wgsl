@@ -1,18 +1,29 @@
 // The forward vertex shader of bevy_ffd's StandardMaterial extension: Bevy's mesh vertex
 // shader (bevy_pbr/render/mesh.wgsl) with the rest vertex deformed by the lattice
-// (bevy_ffd::mesh_vertex, shared with prepass.wgsl). Skinned and morphed meshes stay on
-// the CPU path (FfdGpuPlugin does not hand them over), so neither is handled here.
+// (bevy_ffd::mesh_vertex, shared with prepass.wgsl), skinned as Bevy's shader skins it
+// (before or after the lattice, see mesh_vertex.wgsl). Morphed meshes stay on the CPU
+// path (FfdGpuPlugin does not hand them over), so morphs are not handled here.
 #import bevy_pbr::{
     mesh_functions,
+    skinning,
     forward_io::{Vertex, VertexOutput},
     view_transformations::position_world_to_clip,
 }
-#import bevy_ffd::mesh_vertex::{ffd_world_vertex, ffd_world_normal, ffd_world_tangent}
+#import bevy_ffd::mesh_vertex::{
+    ffd_world_vertex, ffd_world_vertex_with, ffd_world_normal, ffd_world_tangent
+}
 
 @vertex
 fn vertex(vertex: Vertex) -> VertexOutput {
     var out: VertexOutput;
+#ifdef SKINNED
+    let v = ffd_world_vertex_with(
+        skinning::skin_model(vertex.joint_indices, vertex.joint_weights, vertex.instance_index),
+        vertex.position
+    );
+#else
     let v = ffd_world_vertex(vertex.position, vertex.instance_index);
+#endif
 
 #ifdef VERTEX_NORMALS
     out.world_normal = ffd_world_normal(v, vertex.normal, vertex.instance_index);

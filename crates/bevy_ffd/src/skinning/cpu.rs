@@ -322,20 +322,10 @@ fn give_back(
     meshes: &mut Assets<Mesh>,
 ) {
     state.rest = skin.bind.clone();
-    let joints = meshes.get(&state.source).map(|s| {
-        [Mesh::ATTRIBUTE_JOINT_INDEX, Mesh::ATTRIBUTE_JOINT_WEIGHT].map(|a| {
-            s.try_attribute_option(a)
-                .ok()
-                .flatten()
-                .cloned()
-                .map(|v| (a, v))
-        })
-    });
-    // (A new asset, as for the unskinned copy: see `skin_on_cpu`.)
-    if let (Some(joints), Some(mut copy)) = (joints, meshes.get(&state.copy).cloned()) {
-        for (attribute, values) in joints.into_iter().flatten() {
-            copy.insert_attribute(attribute, values);
-        }
+    // A new asset, as for the unskinned copy (see `skin_on_cpu`), made from the source:
+    // the bind pose with its joints, which the GPU path draws as it is and the CPU path
+    // rewrites in this frame.
+    if let Some(copy) = meshes.get(&state.source).map(crate::mesh_io::make_copy) {
         state.copy = meshes.add(copy);
     }
     rest_moved(state, stack);

@@ -28,6 +28,7 @@ use bevy::prelude::*;
 use crate::schedule::FfdSystems;
 use crate::{FfdLayer, FfdStack};
 
+pub(crate) use cpu::skin_on_cpu;
 pub use socket::{FfdSocket, FfdSocketScale};
 
 /// Whether a skinned mesh's lattices deform its bind pose (before the skeleton poses it)
@@ -63,6 +64,11 @@ pub enum FfdSkinning {
     AfterSkinning,
 }
 
+/// On a mesh whose lattices act on its world-space vertices (after skinning in the vertex
+/// shaders): its "mesh space" for placements and masks is the world.
+#[derive(Component)]
+pub(crate) struct DeformsInWorld;
+
 /// Why a skinned mesh cannot be skinned on the CPU (after skinning); it is drawn as
 /// before skinning until fixed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -82,8 +88,8 @@ pub enum SkinError {
         /// Its place in `SkinnedMesh::joints`.
         index: usize,
     },
-    /// Morph targets are added on the GPU only: a morphed mesh is deformed after skinning
-    /// on the GPU path ([`FfdDeformOn::Gpu`](crate::FfdDeformOn)).
+    /// The mesh has morph targets, which the CPU does not add: it is deformed before
+    /// skinning (Bevy adds the morphs on the GPU, unbent).
     Morphed,
 }
 
@@ -104,8 +110,8 @@ impl std::fmt::Display for SkinError {
             ),
             Self::Morphed => write!(
                 f,
-                "morph targets are added on the GPU only: after skinning, a morphed mesh needs \
-                 FfdDeformOn::Gpu"
+                "the mesh has morph targets, which only Bevy's shaders add: after skinning is \
+                 not available for it"
             ),
         }
     }
@@ -156,7 +162,7 @@ impl Plugin for FfdSkinningPlugin {
             .add_systems(
                 PostUpdate,
                 (
-                    cpu::skin_on_cpu
+                    skin_on_cpu
                         .in_set(FfdSystems::Deform)
                         .before(crate::mask::update_masks),
                     socket::follow_lattices.in_set(FfdSystems::Attach),

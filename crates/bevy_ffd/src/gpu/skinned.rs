@@ -1,0 +1,88 @@
+//! `FfdGpuSystems::Switch`, after the switch: skinned GPU meshes before or after
+//! skinning.
+//!
+//! Reads: [`FfdSkinning`](crate::FfdSkinning) (on the mesh, its root, layers or
+//! lattices) of GPU meshes with a `SkinnedMesh`.
+//! Writes: on a change, the mesh's `DeformsInWorld` marker (its lattices are placed from
+//! the world: the shaders deform the posed vertex) and `NoFrustumCulling` (Bevy bounds a
+//! skinned mesh by its bind pose, and a posed, deformed one can be anywhere the skeleton
+//! and the lattice take it), its material's `after_skinning` (the shaders' defs), and the
+//! placements, which the upload then makes anew.
+
+use bevy::camera::visibility::NoFrustumCulling;
+use bevy::mesh::skinning::SkinnedMesh;
+use bevy::prelude::*;
+
+use super::material::FfdMaterial;
+use super::plugin::GpuTarget;
+use crate::protocol::FfdMeshState;
+use crate::skinning::{DeformsInWorld, skinning_of};
+use crate::stack::StackState;
+use crate::{FfdLayer, FfdSkinning, FfdStack};
+
+/// Puts skinned GPU meshes in world space (after skinning) or their own (before), as
+/// their setting says.
+pub(super) fn follow_skinning(
+    mut commands: Commands,
+    mut meshes: Query<
+        (
+            Entity,
+            &mut FfdMeshState,
+            &mut GpuTarget,
+            Has<DeformsInWorld>,
+            Option<&mut StackState>,
+        ),
+        With<SkinnedMesh>,
+    >,
+    // Meshes that left the GPU or lost their skin.
+    left: Query<
+        Entity,
+        (
+            With<DeformsInWorld>,
+            Or<(Without<GpuTarget>, Without<SkinnedMesh>)>,
+        ),
+    >,
+    modes: Query<&FfdSkinning>,
+    stacks: Query<&FfdStack>,
+    layers: Query<&FfdLayer>,
+    mut materials: ResMut<Assets<FfdMaterial>>,
+    mut clock: ResMut<crate::clock::Clock>,
+) {
+    let _timed = clock.start();
+    for entity in &left {
+        commands
+            .entity(entity)
+            .remove::<(DeformsInWorld, NoFrustumCulling)>();
+    }
+    for (entity, mut state, mut gpu, in_world, stack) in &mut meshes {
+        let mode = skinning_of(&modes, &stacks, &layers, entity, state.root, state.lattice);
+        let after = mode == FfdSkinning::AfterSkinning;
+        // (A material made anew by the switch starts before skinning.)
+        if materials
+            .get(&gpu.material)
+            .is_some_and(|m| m.extension.after_skinning != after)
+            && let Some(m) = materials.get_mut(&gpu.material)
+        {
+            m.extension.after_skinning = after;
+        }
+        if after == in_world {
+            continue;
+        }
+        if after {
+            commands
+                .entity(entity)
+                .insert((DeformsInWorld, NoFrustumCulling));
+        } else {
+            commands
+                .entity(entity)
+                .remove::<(DeformsInWorld, NoFrustumCulling)>();
+        }
+        // Placed anew from the other space, and uploaded.
+        state.placement = None;
+        if let Some(mut stack) = stack {
+            stack.drop_placements();
+        }
+        gpu.uploaded = None;
+        gpu.packed = None;
+    }
+}
