@@ -486,15 +486,27 @@ fn squash(
     }
 }
 
-/// `--screenshot`: render, save, exit, counting frames from the fox's arrival.
+/// `--screenshot`: render, save, exit, counting frames from the fox's arrival (exit 1 if
+/// it never comes: `assets/fox/Fox.glb` is loaded from the asset folder, which a binary
+/// run outside cargo finds through `BEVY_ASSET_ROOT`).
 fn unattended(
     args: Res<Args>,
     jump: Res<Jump>,
     mut frame: Local<u32>,
+    mut waited: Local<u32>,
     mut commands: Commands,
     mut exit: MessageWriter<AppExit>,
 ) {
-    if let (Some(path), Some(_)) = (&args.screenshot, jump.frame) {
+    let Some(path) = &args.screenshot else {
+        return;
+    };
+    if jump.frame.is_some() {
         shoot_and_exit(path, args.frames, &mut frame, &mut commands, &mut exit);
+        return;
+    }
+    *waited += 1;
+    if *waited == 600 {
+        error!("character: {FOX} did not load in 600 frames (set BEVY_ASSET_ROOT to the repository)");
+        exit.write(AppExit::from_code(1));
     }
 }

@@ -5,8 +5,14 @@
 # pixel over the 3D view, shadows included. The panel is left out: its "deform on the
 # GPU" checkbox differs by design.
 #
-#   scripts/gpu_parity.sh [BALL]   BALL: the demo binary (default: the debug build that
-#                                  `cargo test --workspace` leaves in the target folder)
+#   scripts/gpu_parity.sh [BALL [CHARACTER]]
+#       BALL, CHARACTER: the demo and the character example (default: the debug builds
+#       that `cargo test --workspace` leaves in the target folder)
+#
+# The character case: Bevy's fox running, mid-jump, with a big-head lattice on its head
+# joint and a squash-and-stretch lattice on its body, both after skinning (CPU path: the
+# plugin skins and deforms an unskinned copy; GPU path: the vertex shaders skin, then
+# deform), and a helmet on a socket; the whole window (it has no panel).
 #
 # Prints, per case, the mean and largest per-channel difference (0-255 levels) and the
 # number of pixels that differ at all. Exit 0: every case within the limits below; 1: a
@@ -16,6 +22,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 target="${CARGO_TARGET_DIR:-target}"
 ball="${1:-$target/debug/examples/ball}"
+character="${2:-$target/debug/examples/character}"
 # Limits: no visible difference. Measured on lavapipe: mean ≈ 1e-5 levels, 19 to 70
 # pixels of 684,000 differ, by 1 level (7 at one silhouette pixel): rounding in another
 # order of operations.
@@ -33,16 +40,35 @@ if ! ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1; then
   echo "gpu_parity: Mesa's lavapipe Vulkan driver is missing (mesa-vulkan-drivers): skipped"
   exit 77
 fi
-if [ ! -x "$ball" ]; then
-  echo "gpu_parity: no demo binary at $ball (run cargo test --workspace or cargo build --example ball)"
-  exit 1
-fi
+for bin in "$ball" "$character"; do
+  if [ ! -x "$bin" ]; then
+    echo "gpu_parity: no binary at $bin (run cargo test --workspace or cargo build --examples)"
+    exit 1
+  fi
+done
 
 out="$(mktemp -d)"
 trap 'rm -rf "$out"' EXIT
 status=0
 # Window 1280 × 720; the 3D view is right of the 330-pixel panel.
 view="950x720+330+0"
+# Compares $out/cpu-view.png with $out/gpu-view.png and prints the verdict for case $1.
+judge() {
+  # ImageMagick prints "raw (normalised)" and exits 1 when the pictures differ at all;
+  # the normalised value times 255 is in levels.
+  metric() { compare -metric "$1" "$out/cpu-view.png" "$out/gpu-view.png" null: 2>&1 || true; }
+  mean=$(metric MAE | sed -E 's/.*\((.*)\).*/\1/')
+  peak=$(metric PAE | sed -E 's/.*\((.*)\).*/\1/')
+  pixels=$(metric AE | cut -d' ' -f1)
+  verdict=$(awk -v m="$mean" -v p="$peak" -v n="$pixels" -v mm="$max_mean" -v mp="$max_peak" \
+    -v mn="$max_pixels" 'BEGIN {
+      printf "mean %.1e, max %.0f levels, %d pixels differ: ", m * 255, p * 255, n
+      if (m * 255 <= mm && p * 255 <= mp && n <= mn) print "ok"; else print "TOO DIFFERENT"
+    }')
+  echo "gpu_parity: $1: $verdict"
+  case "$verdict" in *"TOO DIFFERENT"*) status=1 ;; esac
+}
+
 for case in "twist bernstein" "paper bernstein" "bend bspline" "bulge nurbs" "layers bernstein"; do
   set -- $case
   preset="$1" basis="$2"
@@ -58,18 +84,21 @@ for case in "twist bernstein" "paper bernstein" "bend bspline" "bulge nurbs" "la
     fi
     convert "$out/$path.png" -crop "$view" +repage "$out/$path-view.png"
   done
-  # ImageMagick prints "raw (normalised)" and exits 1 when the pictures differ at all;
-  # the normalised value times 255 is in levels.
-  metric() { compare -metric "$1" "$out/cpu-view.png" "$out/gpu-view.png" null: 2>&1 || true; }
-  mean=$(metric MAE | sed -E 's/.*\((.*)\).*/\1/')
-  peak=$(metric PAE | sed -E 's/.*\((.*)\).*/\1/')
-  pixels=$(metric AE | cut -d' ' -f1)
-  verdict=$(awk -v m="$mean" -v p="$peak" -v n="$pixels" -v mm="$max_mean" -v mp="$max_peak" \
-    -v mn="$max_pixels" 'BEGIN {
-      printf "mean %.1e, max %.0f levels, %d pixels differ: ", m * 255, p * 255, n
-      if (m * 255 <= mm && p * 255 <= mp && n <= mn) print "ok"; else print "TOO DIFFERENT"
-    }')
-  echo "gpu_parity: $preset/$basis: $verdict"
-  case "$verdict" in *"TOO DIFFERENT"*) status=1 ;; esac
+  judge "$preset/$basis"
 done
+
+# The character, after skinning on both paths, 30 frames after it appears (mid-jump).
+for path in cpu gpu; do
+  flag=()
+  [ "$path" = gpu ] && flag=(--gpu)
+  # (The fox is loaded from assets/: the binary runs outside cargo.)
+  if ! BEVY_ASSET_ROOT="$PWD" WGPU_BACKEND=vulkan xvfb-run -a -s "-screen 0 1280x720x24" \
+    "$character" --screenshot "$out/$path-view.png" --frames 30 "${flag[@]}" \
+    >"$out/$path.log" 2>&1; then
+    echo "gpu_parity: the $path run of the character failed:"
+    tail -n 20 "$out/$path.log"
+    exit 1
+  fi
+done
+judge "character/after skinning"
 exit $status

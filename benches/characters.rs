@@ -1,0 +1,179 @@
+//! Skinned characters: what the plugin costs on the CPU per frame while they run, in one
+//! run, headless (`app.update()`, no renderer). The rigs are built here, fox-sized: a
+//! chain of 24 joints (Bevy's fox has 24) through a point cloud, each vertex blended
+//! between its two nearest joints, and every joint turning a little every frame (a run
+//! cycle's cost: every joint matrix changes every frame).
+//!
+//! - `after_skinning/gpu/100_foxes`: 100 rigs of 1,728 vertices (the fox's count), each
+//!   with a lattice of 27 points on its top joint (a big head), deformed after skinning
+//!   in the vertex shaders: the plugin re-uploads each lattice, in world space, as its
+//!   joint moves;
+//! - `after_skinning/cpu/{1728, 100000}`: one rig after skinning on the CPU path (skin
+//!   on the CPU, re-bind, deform, write the copy) at the fox's count and at 100k;
+//! - `before_skinning/cpu/100000`: the same 100k rig before skinning (joints only move:
+//!   no vertex work), the floor.
+//!
+//! Each is timed as whole frames (`frame`) and as the plugin's own systems
+//! (`plugin_systems`, `FfdCpuTime`).
+//!
+//! `cargo bench --bench characters`
+
+use std::time::Duration;
+
+use bevy::ecs::schedule::{ExecutorKind, ScheduleLabel};
+use bevy::mesh::VertexAttributeValues;
+use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
+use bevy::prelude::*;
+use bevy_ffd::prelude::*;
+use bevy_ffd::testing::{add_mesh, headless_app_with, plugin_time, point_cloud};
+use bevy_ffd::{FfdSkinning, FfdStats};
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+
+const JOINTS: usize = 24;
+
+/// A rig of `n` vertices: a point cloud stretched along y over [0, 2], joint k at
+/// y = 2k/JOINTS, each vertex on its two nearest joints.
+fn rig_mesh(n: usize) -> Mesh {
+    let mut mesh = point_cloud(n);
+    let Some(VertexAttributeValues::Float32x3(p)) = mesh.attribute_mut(Mesh::ATTRIBUTE_POSITION)
+    else {
+        unreachable!()
+    };
+    let mut joints = Vec::with_capacity(n);
+    let mut weights = Vec::with_capacity(n);
+    for q in p.iter_mut() {
+        q[1] = q[1] + 1.0; // [0, 2]
+        let at = (q[1] / 2.0 * (JOINTS - 1) as f32).clamp(0.0, (JOINTS - 1) as f32 - 1e-3);
+        let k = at.floor();
+        let w = at - k;
+        joints.push([k as u16, k as u16 + 1, 0, 0]);
+        weights.push([1.0 - w, w, 0.0, 0.0]);
+    }
+    mesh.insert_attribute(
+        Mesh::ATTRIBUTE_JOINT_INDEX,
+        VertexAttributeValues::Uint16x4(joints),
+    );
+    mesh.insert_attribute(Mesh::ATTRIBUTE_JOINT_WEIGHT, weights);
+    mesh
+}
+
+/// A headless app with `count` rigs of `n` vertices, each with a 3×3×3 lattice on its
+/// top joint, deformed `on` `skinning`; the joints of all, which turn every frame.
+fn scene(count: usize, n: usize, on: FfdDeformOn, skinning: FfdSkinning) -> (App, Vec<Entity>) {
+    let mut app = headless_app_with(FfdGpuPlugin);
+    for label in [PreUpdate.intern(), Update.intern(), PostUpdate.intern()] {
+        app.edit_schedule(label, |s| {
+            s.set_executor_kind(ExecutorKind::SingleThreaded);
+        });
+    }
+    let handle = add_mesh(&mut app, rig_mesh(n));
+    let material = app
+        .world_mut()
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial::default());
+    let step = 2.0 / JOINTS as f32;
+    let inverse: Vec<Mat4> = (0..JOINTS)
+        .map(|k| Mat4::from_translation(Vec3::new(0.0, -(k as f32) * step, 0.0)))
+        .collect();
+    let inverse = app
+        .world_mut()
+        .resource_mut::<Assets<SkinnedMeshInverseBindposes>>()
+        .add(SkinnedMeshInverseBindposes::from(inverse));
+    let mut all_joints = Vec::new();
+    for i in 0..count {
+        let at = Vec3::new((i % 10) as f32 * 3.0, 0.0, (i / 10) as f32 * 3.0);
+        let root = app.world_mut().spawn(Transform::from_translation(at)).id();
+        let mut joints = Vec::with_capacity(JOINTS);
+        let mut parent = root;
+        for k in 0..JOINTS {
+            let y = if k == 0 { 0.0 } else { step };
+            let joint = app
+                .world_mut()
+                .spawn((Transform::from_xyz(0.0, y, 0.0), ChildOf(parent)))
+                .id();
+            joints.push(joint);
+            parent = joint;
+        }
+        let head = app
+            .world_mut()
+            .spawn((
+                FfdLattice::new(UVec3::splat(2)).with_frame(FfdFrame::EntityTransform),
+                Transform::from_xyz(0.0, 0.0, 0.0).with_scale(Vec3::splat(0.6)),
+                ChildOf(*joints.last().unwrap()),
+            ))
+            .id();
+        app.world_mut().spawn((
+            Mesh3d(handle.clone()),
+            MeshMaterial3d(material.clone()),
+            SkinnedMesh {
+                inverse_bindposes: inverse.clone(),
+                joints: joints.clone(),
+            },
+            FfdTarget(head),
+            skinning,
+            on,
+            ChildOf(root),
+        ));
+        all_joints.extend(joints);
+    }
+    for _ in 0..3 {
+        app.update();
+    }
+    (app, all_joints)
+}
+
+/// One frame of running: every joint turns a little.
+fn run(app: &mut App, joints: &[Entity], frame: &mut f32) {
+    *frame += 1.0;
+    let q = Quat::from_rotation_z(0.02 * (*frame * 0.2).sin());
+    for &j in joints {
+        app.world_mut().get_mut::<Transform>(j).unwrap().rotation = q;
+    }
+    app.update();
+}
+
+fn characters(c: &mut Criterion) {
+    let mut g = c.benchmark_group("characters");
+    let cases = [
+        ("after_skinning/gpu", 100, 1728, FfdDeformOn::Gpu, FfdSkinning::AfterSkinning),
+        ("after_skinning/cpu", 1, 1728, FfdDeformOn::Cpu, FfdSkinning::AfterSkinning),
+        ("after_skinning/cpu", 1, 100_000, FfdDeformOn::Cpu, FfdSkinning::AfterSkinning),
+        ("before_skinning/cpu", 1, 100_000, FfdDeformOn::Cpu, FfdSkinning::BeforeSkinning),
+    ];
+    for (name, count, n, on, skinning) in cases {
+        let (mut app, joints) = scene(count, n, on, skinning);
+        let id = if count > 1 {
+            format!("{count}_foxes")
+        } else {
+            n.to_string()
+        };
+        let mut frame = 0.0;
+        g.throughput(Throughput::Elements((count * n) as u64));
+        g.bench_function(BenchmarkId::new(format!("{name}/frame"), &id), |b| {
+            b.iter(|| run(&mut app, &joints, &mut frame))
+        });
+        g.bench_function(BenchmarkId::new(format!("{name}/plugin_systems"), &id), |b| {
+            b.iter_custom(|iters| {
+                plugin_time(&mut app, iters, |app| run(app, &joints, &mut frame))
+            })
+        });
+        // Proof the case does what it says: the CPU cases deform every frame, the
+        // others write no vertex.
+        let stats = app.world().resource::<FfdStats>();
+        eprintln!(
+            "{name}/{id}: last frame {} meshes and {} vertices deformed on the CPU",
+            stats.meshes_deformed, stats.vertices_deformed
+        );
+    }
+    g.finish();
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default()
+        .sample_size(20)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(3));
+    targets = characters
+}
+criterion_main!(benches);
