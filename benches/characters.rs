@@ -57,8 +57,9 @@ fn rig_mesh(n: usize) -> Mesh {
     mesh
 }
 
-/// A headless app with `count` rigs of `n` vertices, each with a 3×3×3 lattice on its
-/// top joint, deformed `on` `skinning`; the joints of all, which turn every frame.
+/// A headless app with `count` rigs of `n` vertices, each with a 3×3×3 lattice (on its
+/// top joint after skinning, beside the mesh before), deformed `on` `skinning`; the
+/// joints of all, which turn every frame.
 fn scene(count: usize, n: usize, on: FfdDeformOn, skinning: FfdSkinning) -> (App, Vec<Entity>) {
     let mut app = headless_app_with(FfdGpuPlugin);
     for label in [PreUpdate.intern(), Update.intern(), PostUpdate.intern()] {
@@ -99,7 +100,12 @@ fn scene(count: usize, n: usize, on: FfdDeformOn, skinning: FfdSkinning) -> (App
             .spawn((
                 FfdLattice::new(UVec3::splat(2)).with_frame(FfdFrame::EntityTransform),
                 Transform::from_xyz(0.0, 0.0, 0.0).with_scale(Vec3::splat(0.6)),
-                ChildOf(*joints.last().unwrap()),
+                // After skinning on the top joint (it rides the run); before skinning in
+                // bind space, beside the mesh, where the top of the bind pose is.
+                match skinning {
+                    FfdSkinning::AfterSkinning => ChildOf(*joints.last().unwrap()),
+                    FfdSkinning::BeforeSkinning => ChildOf(root),
+                },
             ))
             .id();
         app.world_mut().spawn((
@@ -135,10 +141,34 @@ fn run(app: &mut App, joints: &[Entity], frame: &mut f32) {
 fn characters(c: &mut Criterion) {
     let mut g = c.benchmark_group("characters");
     let cases = [
-        ("after_skinning/gpu", 100, 1728, FfdDeformOn::Gpu, FfdSkinning::AfterSkinning),
-        ("after_skinning/cpu", 1, 1728, FfdDeformOn::Cpu, FfdSkinning::AfterSkinning),
-        ("after_skinning/cpu", 1, 100_000, FfdDeformOn::Cpu, FfdSkinning::AfterSkinning),
-        ("before_skinning/cpu", 1, 100_000, FfdDeformOn::Cpu, FfdSkinning::BeforeSkinning),
+        (
+            "after_skinning/gpu",
+            100,
+            1728,
+            FfdDeformOn::Gpu,
+            FfdSkinning::AfterSkinning,
+        ),
+        (
+            "after_skinning/cpu",
+            1,
+            1728,
+            FfdDeformOn::Cpu,
+            FfdSkinning::AfterSkinning,
+        ),
+        (
+            "after_skinning/cpu",
+            1,
+            100_000,
+            FfdDeformOn::Cpu,
+            FfdSkinning::AfterSkinning,
+        ),
+        (
+            "before_skinning/cpu",
+            1,
+            100_000,
+            FfdDeformOn::Cpu,
+            FfdSkinning::BeforeSkinning,
+        ),
     ];
     for (name, count, n, on, skinning) in cases {
         let (mut app, joints) = scene(count, n, on, skinning);
@@ -152,17 +182,22 @@ fn characters(c: &mut Criterion) {
         g.bench_function(BenchmarkId::new(format!("{name}/frame"), &id), |b| {
             b.iter(|| run(&mut app, &joints, &mut frame))
         });
-        g.bench_function(BenchmarkId::new(format!("{name}/plugin_systems"), &id), |b| {
-            b.iter_custom(|iters| {
-                plugin_time(&mut app, iters, |app| run(app, &joints, &mut frame))
-            })
-        });
-        // Proof the case does what it says: the CPU cases deform every frame, the
-        // others write no vertex.
+        g.bench_function(
+            BenchmarkId::new(format!("{name}/plugin_systems"), &id),
+            |b| {
+                b.iter_custom(|iters| {
+                    plugin_time(&mut app, iters, |app| run(app, &joints, &mut frame))
+                })
+            },
+        );
+        // Proof the case does what it says: the CPU cases after skinning deform every
+        // frame, the others write no vertex while the joints move.
+        app.world_mut().resource_mut::<FfdStats>().vertices_deformed = 0;
+        run(&mut app, &joints, &mut frame);
         let stats = app.world().resource::<FfdStats>();
         eprintln!(
-            "{name}/{id}: last frame {} meshes and {} vertices deformed on the CPU",
-            stats.meshes_deformed, stats.vertices_deformed
+            "{name}/{id}: one more frame deformed {} vertices on the CPU",
+            stats.vertices_deformed
         );
     }
     g.finish();

@@ -506,7 +506,9 @@ fn unattended(
     }
     *waited += 1;
     if *waited == 600 {
-        error!("character: {FOX} did not load in 600 frames (set BEVY_ASSET_ROOT to the repository)");
+        error!(
+            "character: {FOX} did not load in 600 frames (set BEVY_ASSET_ROOT to the repository)"
+        );
         exit.write(AppExit::from_code(1));
     }
 }
