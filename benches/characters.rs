@@ -42,7 +42,7 @@ fn rig_mesh(n: usize) -> Mesh {
     let mut joints = Vec::with_capacity(n);
     let mut weights = Vec::with_capacity(n);
     for q in p.iter_mut() {
-        q[1] = q[1] + 1.0; // [0, 2]
+        q[1] += 1.0; // [0, 2]
         let at = (q[1] / 2.0 * (JOINTS - 1) as f32).clamp(0.0, (JOINTS - 1) as f32 - 1e-3);
         let k = at.floor();
         let w = at - k;

@@ -74,6 +74,11 @@
 //! layer per vertex (a painted attribute, a vertex colour, a sphere or a box), and
 //! [`FfdOutside::Falloff`] fades a lattice out beyond its box.
 //!
+//! Characters: [`FfdSkinning`] says whether a skinned mesh's lattices deform its bind
+//! pose (before skinning, the default: free while only joints move) or the posed mesh
+//! where it is now (after skinning: a lattice on a joint follows it); [`FfdSocket`] makes
+//! an entity ride a lattice's deformation (a helmet on a deformed head).
+//!
 //! From Blender: [`FfdFromBlender`] on the root of a glTF scene applies the `.ffd.json`
 //! that `tools/blender/bevy_ffd_export.py` wrote for it ([`blender`]): lattices,
 //! modifier stacks, vertex groups and lattice animation, as Blender computes them.

@@ -35,7 +35,8 @@ use crate::{
 /// [`FfdCorePlugin`], [`FfdSpringPlugin`](crate::FfdSpringPlugin),
 /// [`FfdVolumePlugin`](crate::FfdVolumePlugin), [`FfdPosePlugin`](crate::FfdPosePlugin),
 /// [`FfdSurfaceDragPlugin`](crate::FfdSurfaceDragPlugin),
-/// [`FfdBlenderPlugin`](crate::FfdBlenderPlugin), and with their features
+/// [`FfdBlenderPlugin`](crate::FfdBlenderPlugin),
+/// [`FfdSkinningPlugin`](crate::FfdSkinningPlugin), and with their features
 /// `FfdGizmoPlugin` (`draw`) and `FfdGpuPlugin` (`gpu`).
 pub struct FfdPlugins;
 
@@ -57,8 +58,8 @@ impl PluginGroup for FfdPlugins {
     }
 }
 
-/// Free-form deformation in one plugin: [`FfdCorePlugin`] with springs, volume, poses
-/// and surface drags (what [`FfdPlugins`] holds, less the gizmo and GPU plugins, which
+/// Free-form deformation in one plugin: [`FfdCorePlugin`] with springs, volume, poses,
+/// surface drags, Blender scenes, skinned meshes and sockets (what [`FfdPlugins`] holds, less the gizmo and GPU plugins, which
 /// are added beside it). Needs `Assets<Mesh>` (`DefaultPlugins` or `MeshPlugin`).
 #[derive(Default)]
 pub struct FfdPlugin {
