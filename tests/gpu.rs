@@ -1,12 +1,15 @@
 //! The GPU path without a window: what `FfdGpuPlugin` hands the vertex shader (its
 //! material and buffers), bounds, picking, and switching back and forth. The shader
 //! itself runs here as a compute shader on the plugin's own buffers where a Vulkan
-//! adapter exists; `scripts/gpu_parity.sh` compares rendered pictures.
+//! adapter exists (for skinned meshes: on the posed vertices Bevy's `skin_model` gives
+//! it, after skinning); `scripts/gpu_parity.sh` compares rendered pictures.
 
 use bevy::camera::primitives::{Aabb, MeshAabb};
+use bevy::camera::visibility::NoFrustumCulling;
 use bevy::ecs::system::RunSystemOnce;
 use bevy::math::Affine3A;
 use bevy::mesh::Mesh3d;
+use bevy::mesh::skinning::SkinnedMesh;
 use bevy::picking::backend::ray::{RayId, RayMap};
 use bevy::picking::mesh_picking::ray_cast::{MeshRayCast, MeshRayCastSettings, SimplifiedMesh};
 use bevy::picking::pointer::PointerId;
@@ -15,10 +18,11 @@ use bevy::render::storage::ShaderStorageBuffer;
 use bevy_ffd::prelude::*;
 use bevy_ffd::problem::GpuRefusal;
 use bevy_ffd::testing::{
-    ModifiedMeshes, control_point, headless_app_with, lattice_state, mesh_handle, mesh_to_lattice,
-    move_point, positions, predicted, predicted_normals, sphere,
+    ModifiedMeshes, Rig, control_point, headless_app_with, joint_matrices, lattice_state,
+    max_distance, mesh_handle, mesh_to_lattice, move_point, positions, predicted,
+    predicted_normals, rig, skin, sphere,
 };
-use bevy_ffd::{FfdCompose, FfdMeshState, FfdProblems, Problem, ProblemKind};
+use bevy_ffd::{FfdCompose, FfdMeshState, FfdProblems, FfdSkinning, Problem, ProblemKind};
 
 #[path = "support/compute.rs"]
 mod compute;
@@ -765,4 +769,133 @@ fn painted_masks_and_a_fifth_layer_keep_a_mesh_on_the_cpu() {
             .get::<MeshMaterial3d<FfdMaterial>>(mesh)
             .is_none()
     );
+}
+
+/// The two-joint bar of `testing::rig` on the GPU path with a world-space lattice (two
+/// points moved), joint 1 turned, deformed `skinning`.
+fn skinned_on_gpu(app: &mut App, skinning: FfdSkinning) -> (Rig, Entity) {
+    let rig = rig(
+        app,
+        Transform::from_xyz(-1.0, 0.5, 2.0).with_rotation(Quat::from_rotation_y(0.6)),
+        Transform::from_xyz(0.5, 0.0, 0.0),
+    );
+    let lattice = app
+        .world_mut()
+        .spawn((
+            FfdLattice::new(UVec3::splat(2)).with_frame(FfdFrame::EntityTransform),
+            Transform::from_xyz(0.7, 1.4, 0.1)
+                .with_rotation(Quat::from_rotation_x(0.3))
+                .with_scale(Vec3::new(1.6, 1.4, 1.2)),
+        ))
+        .id();
+    let red = app
+        .world_mut()
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial::from_color(RED));
+    app.world_mut().entity_mut(rig.mesh).insert((
+        FfdTarget(lattice),
+        skinning,
+        FfdDeformOn::Gpu,
+        MeshMaterial3d(red),
+    ));
+    app.update();
+    move_point(app, lattice, UVec3::new(2, 2, 2), Vec3::new(0.2, 0.3, -0.1));
+    move_point(app, lattice, UVec3::new(0, 1, 1), Vec3::new(-0.1, 0.0, 0.2));
+    app.world_mut()
+        .get_mut::<Transform>(rig.joints[1])
+        .unwrap()
+        .rotation = Quat::from_axis_angle(Vec3::new(0.3, 0.2, 1.0).normalize(), 0.8);
+    app.update();
+    app.update();
+    (rig, lattice)
+}
+
+#[test]
+fn after_skinning_the_shader_deforms_the_posed_vertex_in_world_space() {
+    let mut app = app();
+    let (rig, lattice) = skinned_on_gpu(&mut app, FfdSkinning::AfterSkinning);
+    // Drawn skinned, unculled, with the after-skinning shaders.
+    assert!(app.world().get::<SkinnedMesh>(rig.mesh).is_some());
+    assert!(app.world().get::<NoFrustumCulling>(rig.mesh).is_some());
+    let (material, uniform, control) = shader_inputs(&app, rig.mesh);
+    assert!(material.extension.after_skinning);
+    // The shader gets the posed vertex Σ wₖJₖ·X (Bevy's skin_model) and must give
+    // F(R·X) in the world: the lattice's F where the lattice is now.
+    let rest = positions(&app, &rig.source);
+    let m = joint_matrices(&app, &rig);
+    let posed: Vec<Vec3> = rest
+        .iter()
+        .zip(&rig.weights)
+        .map(|(x, w)| skin(&m, *w, *x))
+        .collect();
+    let state = lattice_state(&app, lattice);
+    let f = state.lattice().unwrap();
+    let to_world = app
+        .world()
+        .get::<GlobalTransform>(lattice)
+        .unwrap()
+        .affine();
+    let want: Vec<Vec3> = posed
+        .iter()
+        .map(|p| to_world.transform_point3(f.deform_point(to_world.inverse().transform_point3(*p))))
+        .collect();
+    let a = Mat3::from(to_world.matrix3);
+    let want_n: Vec<Vec3> = posed
+        .iter()
+        .map(|p| {
+            let j = a * f.jacobian(to_world.inverse().transform_point3(*p)) * a.inverse();
+            ffd_core::transform_normal(j, compute::normal())
+        })
+        .collect();
+    assert!(
+        max_distance(&want, &posed) > 0.05,
+        "the lattice bends the bar"
+    );
+    let Some(gpu) = compute::run(material.extension.terms, &uniform, &control, &posed) else {
+        compute::skipped("gpu::after_skinning_the_shader_deforms_the_posed_vertex_in_world_space");
+        return;
+    };
+    let (worst, worst_n) = worst_against(&gpu, &want, &want_n);
+    println!("after skinning, shader vs ffd_core: position {worst:.1e}, normal {worst_n:.1e}");
+    assert!(worst < 1e-5 && worst_n < 1e-4, "{worst} {worst_n}");
+
+    // The CPU path, switched to, draws the same vertices (its unskinned copy).
+    app.world_mut()
+        .entity_mut(rig.mesh)
+        .insert(FfdDeformOn::Cpu);
+    app.update();
+    let mesh_world = app
+        .world()
+        .get::<GlobalTransform>(rig.mesh)
+        .unwrap()
+        .affine();
+    let cpu = positions(&app, &mesh_handle(&app, rig.mesh));
+    for i in 0..rest.len() {
+        let got = Vec3::new(gpu[3 * i][0], gpu[3 * i][1], gpu[3 * i][2]);
+        let drawn = mesh_world.transform_point3(cpu[i]);
+        assert!(got.distance(drawn) < 1e-5, "vertex {i}: {got} vs {drawn}");
+    }
+    assert!(app.world().get::<NoFrustumCulling>(rig.mesh).is_none());
+}
+
+#[test]
+fn before_skinning_the_shader_deforms_the_bind_pose_in_mesh_space() {
+    let mut app = app();
+    let (rig, lattice) = skinned_on_gpu(&mut app, FfdSkinning::BeforeSkinning);
+    assert!(app.world().get::<NoFrustumCulling>(rig.mesh).is_none());
+    let (material, uniform, control) = shader_inputs(&app, rig.mesh);
+    assert!(!material.extension.after_skinning);
+    // The shader gets the bind pose X and gives F(X) in mesh space, which Bevy's blend
+    // then poses (as it poses the CPU path's copy).
+    let rest = positions(&app, &rig.source);
+    let want = predicted(&app, lattice, rig.mesh, &rest);
+    let n = vec![compute::normal(); rest.len()];
+    let want_n = predicted_normals(&app, lattice, rig.mesh, &rest, &n);
+    let Some(gpu) = compute::run(material.extension.terms, &uniform, &control, &rest) else {
+        compute::skipped("gpu::before_skinning_the_shader_deforms_the_bind_pose_in_mesh_space");
+        return;
+    };
+    let (worst, worst_n) = worst_against(&gpu, &want, &want_n);
+    println!("before skinning, shader vs ffd_core: position {worst:.1e}, normal {worst_n:.1e}");
+    assert!(worst < 1e-5 && worst_n < 1e-4, "{worst} {worst_n}");
 }

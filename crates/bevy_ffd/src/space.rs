@@ -23,6 +23,8 @@ pub(crate) struct Placement {
     layout: Arc<Layout>,
     /// Mesh space → lattice space.
     mesh_to_lattice: Affine3A,
+    /// "Mesh space" was the world (a mesh deformed after skinning in the vertex shaders).
+    in_world: bool,
     /// The lattice mapped into mesh space; its control points are brought up to date by
     /// [`Placement::refresh`].
     lattice: Lattice,
@@ -51,9 +53,10 @@ impl Placement {
         lattice: Entity,
     ) -> Result<bool, FfdError> {
         let layout = shape.control.layout();
+        let in_world = spaces.in_world.contains(mesh);
         let same_layout = placement
             .as_ref()
-            .is_some_and(|p| Arc::ptr_eq(&p.layout, layout));
+            .is_some_and(|p| Arc::ptr_eq(&p.layout, layout) && p.in_world == in_world);
         if same_layout && !moved {
             return Ok(false);
         }
@@ -69,6 +72,7 @@ impl Placement {
             refreshed: None,
             layout: layout.clone(),
             mesh_to_lattice,
+            in_world,
             binding: None,
         });
         Ok(true)

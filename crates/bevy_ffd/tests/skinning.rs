@@ -1,9 +1,10 @@
 //! Skinned meshes before and after skinning, and sockets, with exact predictions: a bar
-//! of two joints built here (known weights), skinned by this file's own literal blend.
+//! of two joints with known weights (`testing::rig`), skinned by a literal blend
+//! (`testing::skin`), against the plugin's copies.
 
 use bevy::math::Affine3A;
+use bevy::mesh::VertexAttributeValues;
 use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
-use bevy::mesh::{Mesh3d, PrimitiveTopology, VertexAttributeValues};
 use bevy::prelude::*;
 use bevy_ffd::prelude::*;
 use bevy_ffd::testing::*;
@@ -12,114 +13,6 @@ use bevy_ffd::{FfdSocketScale, Problem, ProblemKind};
 /// Joint 1's turn in the tests.
 fn turn() -> Quat {
     Quat::from_axis_angle(Vec3::new(0.3, 0.2, 1.0).normalize(), 0.8)
-}
-
-/// A bar along y from 0 to 2 (a 3 × 9 × 3 grid of points with normals and tangents):
-/// below y = 0.75 fully on joint 0, above 1.25 fully on joint 1, between a known blend.
-fn bar() -> (Mesh, Vec<[f32; 4]>) {
-    let mut positions = Vec::new();
-    let mut weights = Vec::new();
-    for i in 0..3 {
-        for j in 0..9 {
-            for k in 0..3 {
-                let p = Vec3::new(i as f32 * 0.2 - 0.2, j as f32 * 0.25, k as f32 * 0.2 - 0.2);
-                let w1 = ((p.y - 0.75) / 0.5).clamp(0.0, 1.0);
-                positions.push(p.to_array());
-                weights.push([1.0 - w1, w1, 0.0, 0.0]);
-            }
-        }
-    }
-    let n = positions.len();
-    let normals: Vec<[f32; 3]> = (0..n)
-        .map(|i| {
-            Vec3::new(1.0, 0.5 * (i % 3) as f32, -0.3)
-                .normalize()
-                .to_array()
-        })
-        .collect();
-    let tangents: Vec<[f32; 4]> = (0..n)
-        .map(|i| {
-            Vec3::new(-0.2, 1.0, 0.1 * (i % 5) as f32)
-                .normalize()
-                .extend(1.0)
-                .to_array()
-        })
-        .collect();
-    let mut mesh = Mesh::new(PrimitiveTopology::PointList, default());
-    mesh.insert_attribute(Mesh::ATTRIBUTE_POSITION, positions);
-    mesh.insert_attribute(Mesh::ATTRIBUTE_NORMAL, normals);
-    mesh.insert_attribute(Mesh::ATTRIBUTE_TANGENT, tangents);
-    // Joint 2 never weighs: its index may be anything Bevy accepts.
-    mesh.insert_attribute(
-        Mesh::ATTRIBUTE_JOINT_INDEX,
-        VertexAttributeValues::Uint16x4(vec![[0, 1, 0, 0]; n]),
-    );
-    mesh.insert_attribute(Mesh::ATTRIBUTE_JOINT_WEIGHT, weights.clone());
-    (mesh, weights)
-}
-
-struct Rig {
-    mesh: Entity,
-    joints: [Entity; 2],
-    source: Handle<Mesh>,
-    weights: Vec<[f32; 4]>,
-}
-
-/// The bar as a skinned mesh at `at` (which skinning ignores), its skeleton under a root
-/// at `skeleton_at`: joint 0 at the root, joint 1 one unit up.
-fn rig(app: &mut App, at: Transform, skeleton_at: Transform) -> Rig {
-    let (mesh, weights) = bar();
-    let source = add_mesh(app, mesh);
-    let root = app.world_mut().spawn(skeleton_at).id();
-    let j0 = app
-        .world_mut()
-        .spawn((Transform::IDENTITY, ChildOf(root)))
-        .id();
-    let j1 = app
-        .world_mut()
-        .spawn((Transform::from_xyz(0.0, 1.0, 0.0), ChildOf(j0)))
-        .id();
-    // Inverse bind poses relative to the skeleton root (the bind pose is the bar as built).
-    let inverse = vec![
-        Mat4::IDENTITY,
-        Mat4::from_translation(Vec3::new(0.0, -1.0, 0.0)),
-    ];
-    let inverse_bindposes = app
-        .world_mut()
-        .resource_mut::<Assets<SkinnedMeshInverseBindposes>>()
-        .add(SkinnedMeshInverseBindposes::from(inverse));
-    let mesh = app
-        .world_mut()
-        .spawn((
-            Mesh3d(source.clone()),
-            at,
-            SkinnedMesh {
-                inverse_bindposes,
-                joints: vec![j0, j1],
-            },
-        ))
-        .id();
-    Rig {
-        mesh,
-        joints: [j0, j1],
-        source,
-        weights,
-    }
-}
-
-/// The joint matrices Jₖ = joint global × inverse bind pose (Bevy's `skin.rs`), literally.
-fn joint_matrices(app: &App, rig: &Rig) -> [Mat4; 2] {
-    let g = |e: Entity| app.world().get::<GlobalTransform>(e).unwrap().to_matrix();
-    [
-        g(rig.joints[0]),
-        g(rig.joints[1]) * Mat4::from_translation(Vec3::new(0.0, -1.0, 0.0)),
-    ]
-}
-
-/// Bevy's linear blend skinning of point `x` with `w`: (Σ wₖ Jₖ)·x.
-fn skin(m: &[Mat4; 2], w: [f32; 4], x: Vec3) -> Vec3 {
-    let blend = m[0] * w[0] + m[1] * w[1];
-    blend.transform_point3(x)
 }
 
 /// World position of `x` (world) deformed by `lattice`'s F where the lattice is now.
@@ -141,11 +34,39 @@ fn rotate_joint(app: &mut App, joint: Entity, q: Quat) {
         .rotation = q;
 }
 
-fn has_joints(app: &App, handle: &Handle<Mesh>) -> bool {
+/// How Bevy draws the rig's copy: skinned by its own skeleton (the source's joint data
+/// and `SkinnedMesh`), or rigidly where the mesh entity is (every vertex fully on one
+/// joint, the entity itself, with the identity as inverse bind pose).
+fn skinned_by_its_skeleton(app: &App, rig: &Rig) -> bool {
     let meshes = app.world().resource::<Assets<Mesh>>();
-    let mesh = meshes.get(handle).unwrap();
-    mesh.contains_attribute(Mesh::ATTRIBUTE_JOINT_INDEX)
-        && mesh.contains_attribute(Mesh::ATTRIBUTE_JOINT_WEIGHT)
+    let copy = meshes.get(&mesh_handle(app, rig.mesh)).unwrap();
+    let source = meshes.get(&rig.source).unwrap();
+    let skin = app.world().get::<SkinnedMesh>(rig.mesh).unwrap();
+    let attributes = [Mesh::ATTRIBUTE_JOINT_INDEX, Mesh::ATTRIBUTE_JOINT_WEIGHT];
+    let own = attributes
+        .iter()
+        .all(|a| copy.attribute(a.id) == source.attribute(a.id));
+    if skin.joints == rig.joints && own {
+        return true;
+    }
+    let inverse = app
+        .world()
+        .resource::<Assets<SkinnedMeshInverseBindposes>>();
+    assert_eq!(skin.joints, [rig.mesh], "neither its skeleton nor rigid");
+    assert_eq!(
+        &inverse.get(&skin.inverse_bindposes).unwrap()[..],
+        [Mat4::IDENTITY]
+    );
+    let Some(VertexAttributeValues::Float32x4(w)) = copy.attribute(Mesh::ATTRIBUTE_JOINT_WEIGHT)
+    else {
+        panic!("no weights")
+    };
+    let Some(VertexAttributeValues::Uint16x4(j)) = copy.attribute(Mesh::ATTRIBUTE_JOINT_INDEX)
+    else {
+        panic!("no joints")
+    };
+    assert!(w.iter().all(|w| *w == [1.0, 0.0, 0.0, 0.0]) && j.iter().all(|j| j[0] == 0));
+    false
 }
 
 #[test]
@@ -182,7 +103,7 @@ fn before_skinning_the_drawn_vertex_is_r_times_f_of_x_and_joints_write_nothing()
     // The copy is F(X) in bind space, and keeps its joints for Bevy's skinning.
     let f_of_x = predicted(&app, lattice, rig.mesh, &rest);
     assert!(max_distance(&deformed, &f_of_x) < 1e-5);
-    assert!(has_joints(&app, &copy));
+    assert!(skinned_by_its_skeleton(&app, &rig));
 
     app.world_mut().resource_mut::<ModifiedMeshes>().0 = 0;
     for step in 1..=10 {
@@ -269,9 +190,10 @@ fn after_skinning_on_the_cpu_the_drawn_vertex_is_f_of_r_times_x() {
     let mut app = headless_app();
     let (rig, lattice) = after_skinning(&mut app);
     let copy = mesh_handle(&app, rig.mesh);
-    assert!(!has_joints(&app, &copy), "the copy must be drawn unskinned");
-    // (Its SkinnedMesh is kept aside meanwhile: Bevy would draw it with a skin.)
-    assert!(app.world().get::<SkinnedMesh>(rig.mesh).is_none());
+    assert!(
+        !skinned_by_its_skeleton(&app, &rig),
+        "the copy must be drawn rigidly"
+    );
     let rest = positions(&app, &rig.source);
     let m = joint_matrices(&app, &rig);
     let expected: Vec<Vec3> = rest
@@ -355,12 +277,9 @@ fn after_skinning_frames_where_no_joint_moves_write_nothing_and_before_gives_the
     app.update();
     let rest = positions(&app, &rig.source);
     let f_of_x = predicted(&app, lattice, rig.mesh, &rest);
-    // (A new copy: Bevy specializes the entity's pipelines again for its joints.)
-    let skinned_copy = mesh_handle(&app, rig.mesh);
-    assert_ne!(skinned_copy, copy);
-    assert!(max_distance(&positions(&app, &skinned_copy), &f_of_x) < 1e-5);
-    assert!(has_joints(&app, &skinned_copy));
-    assert!(app.world().get::<SkinnedMesh>(rig.mesh).is_some());
+    assert_eq!(mesh_handle(&app, rig.mesh), copy);
+    assert!(max_distance(&positions(&app, &copy), &f_of_x) < 1e-5);
+    assert!(skinned_by_its_skeleton(&app, &rig));
 }
 
 #[test]
@@ -551,4 +470,124 @@ fn a_socket_that_is_not_a_child_of_its_lattice_is_a_problem_and_stays() {
         Some(&Problem::SocketNotOnLattice { lattice })
     );
     assert_eq!(*app.world().get::<Transform>(socket).unwrap(), at);
+}
+
+#[test]
+fn a_layer_that_asks_for_after_skinning_takes_the_whole_stack_after_skinning() {
+    let mut app = headless_app();
+    let rig = rig(
+        &mut app,
+        Transform::IDENTITY,
+        Transform::from_xyz(0.0, 0.2, 0.0),
+    );
+    let lattice = |app: &mut App, at: Vec3| {
+        app.world_mut()
+            .spawn((
+                FfdLattice::new(UVec3::splat(2)).with_frame(FfdFrame::EntityTransform),
+                Transform::from_translation(at).with_scale(Vec3::new(1.2, 1.6, 1.2)),
+            ))
+            .id()
+    };
+    let (first, second) = (
+        lattice(&mut app, Vec3::new(0.0, 0.6, 0.0)),
+        lattice(&mut app, Vec3::new(0.1, 1.5, 0.0)),
+    );
+    app.world_mut()
+        .spawn((FfdLayer::new(first), FfdLayerOf(rig.mesh)));
+    app.world_mut().spawn((
+        FfdLayer::new(second),
+        FfdLayerOf(rig.mesh),
+        FfdSkinning::AfterSkinning,
+    ));
+    app.update();
+    move_point(
+        &mut app,
+        first,
+        UVec3::new(2, 1, 1),
+        Vec3::new(0.2, 0.0, 0.1),
+    );
+    move_point(
+        &mut app,
+        second,
+        UVec3::new(1, 2, 2),
+        Vec3::new(-0.1, 0.3, 0.2),
+    );
+    rotate_joint(&mut app, rig.joints[1], turn());
+    app.update();
+    assert!(!skinned_by_its_skeleton(&app, &rig));
+    // Sequential, in the world: Y = F₂(F₁(Σ wₖJₖ·X)).
+    let rest = positions(&app, &rig.source);
+    let m = joint_matrices(&app, &rig);
+    let want: Vec<Vec3> = rest
+        .iter()
+        .zip(&rig.weights)
+        .map(|(x, w)| {
+            let posed = skin(&m, *w, *x);
+            deform_world(&app, second, deform_world(&app, first, posed))
+        })
+        .collect();
+    let got = drawn(&app, &rig);
+    assert!(
+        max_distance(&got, &want) < 2e-5,
+        "{}",
+        max_distance(&got, &want)
+    );
+}
+
+#[test]
+fn an_edited_source_is_skinned_from_its_new_bind_pose() {
+    // (glTF scenes edit their meshes after spawning them: the copy is made anew.)
+    let mut app = headless_app();
+    let (rig, lattice) = after_skinning(&mut app);
+    let copy = mesh_handle(&app, rig.mesh);
+    let lift = Vec3::new(0.0, 0.05, 0.0);
+    {
+        let mut meshes = app.world_mut().resource_mut::<Assets<Mesh>>();
+        let source = meshes.get_mut(&rig.source).unwrap();
+        let Some(VertexAttributeValues::Float32x3(p)) =
+            source.attribute_mut(Mesh::ATTRIBUTE_POSITION)
+        else {
+            unreachable!()
+        };
+        for q in p.iter_mut() {
+            q[1] += lift.y;
+        }
+    }
+    app.update();
+    app.update();
+    assert_ne!(mesh_handle(&app, rig.mesh), copy, "a new copy");
+    assert!(!skinned_by_its_skeleton(&app, &rig));
+    let rest = positions(&app, &rig.source);
+    let m = joint_matrices(&app, &rig);
+    let expected: Vec<Vec3> = rest
+        .iter()
+        .zip(&rig.weights)
+        .map(|(x, w)| deform_world(&app, lattice, skin(&m, *w, *x)))
+        .collect();
+    let got = drawn(&app, &rig);
+    assert!(
+        max_distance(&got, &expected) < 2e-5,
+        "{}",
+        max_distance(&got, &expected)
+    );
+    // And back before skinning, the skeleton skins the new copy with its own joints.
+    app.world_mut()
+        .entity_mut(rig.mesh)
+        .insert(FfdSkinning::BeforeSkinning);
+    app.update();
+    assert!(skinned_by_its_skeleton(&app, &rig));
+}
+
+#[test]
+fn unbinding_an_after_skinning_mesh_gives_its_skeleton_back() {
+    let mut app = headless_app();
+    let (rig, _) = after_skinning(&mut app);
+    assert!(!skinned_by_its_skeleton(&app, &rig));
+    app.world_mut().entity_mut(rig.mesh).remove::<FfdTarget>();
+    app.update();
+    assert_eq!(mesh_handle(&app, rig.mesh), rig.source);
+    assert_eq!(
+        app.world().get::<SkinnedMesh>(rig.mesh).unwrap().joints,
+        rig.joints
+    );
 }

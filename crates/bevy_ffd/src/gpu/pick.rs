@@ -11,6 +11,11 @@
 //! A mesh with [`FfdCpuImage`] has its image deformed after every change, rays or not,
 //! for tools that read positions (exports, wireframes, physics).
 //!
+//! Skinned meshes: before skinning, the image is the deformed bind pose, which is what
+//! Bevy's ray casts test a skinned mesh against. After skinning there is none (the
+//! deformed mesh is posed on the GPU only; the CPU path, which skins on the CPU, gives
+//! rays and tools the posed, deformed vertices).
+//!
 //! Reads: `RayMap`, each GPU mesh's `Aabb`, `GlobalTransform` and placement (as the
 //! last upload left it). Writes: the `SimplifiedMesh` asset and component, and the
 //! placement's binding (made on the first ray that reaches the mesh).
@@ -55,15 +60,18 @@ impl PickMesh {
 /// Deforms the CPU image of every GPU mesh a picking ray reaches, if it is behind.
 pub(crate) fn refresh_pick_meshes(
     rays: Option<Res<RayMap>>,
-    mut targets: Query<(
-        Entity,
-        &mut FfdMeshState,
-        &mut GpuTarget,
-        &GlobalTransform,
-        &Aabb,
-        Has<FfdCpuImage>,
-        Option<&mut StackState>,
-    )>,
+    mut targets: Query<
+        (
+            Entity,
+            &mut FfdMeshState,
+            &mut GpuTarget,
+            &GlobalTransform,
+            &Aabb,
+            Has<FfdCpuImage>,
+            Option<&mut StackState>,
+        ),
+        Without<crate::skinning::DeformsInWorld>,
+    >,
     always_wanted: Query<(), With<FfdCpuImage>>,
     inputs: StackInputs,
     mut meshes: ResMut<Assets<Mesh>>,

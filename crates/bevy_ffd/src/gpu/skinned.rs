@@ -6,8 +6,8 @@
 //! Writes: on a change, the mesh's `DeformsInWorld` marker (its lattices are placed from
 //! the world: the shaders deform the posed vertex) and `NoFrustumCulling` (Bevy bounds a
 //! skinned mesh by its bind pose, and a posed, deformed one can be anywhere the skeleton
-//! and the lattice take it), its material's `after_skinning` (the shaders' defs), and the
-//! placements, which the upload then makes anew.
+//! and the lattice take it), its material's `after_skinning` (the shaders' defs); the
+//! placements follow the marker (`space::Placement::update`).
 
 use bevy::camera::visibility::NoFrustumCulling;
 use bevy::mesh::skinning::SkinnedMesh;
@@ -17,7 +17,6 @@ use super::material::FfdMaterial;
 use super::plugin::GpuTarget;
 use crate::protocol::FfdMeshState;
 use crate::skinning::{DeformsInWorld, skinning_of};
-use crate::stack::StackState;
 use crate::{FfdLayer, FfdSkinning, FfdStack};
 
 /// Puts skinned GPU meshes in world space (after skinning) or their own (before), as
@@ -25,13 +24,7 @@ use crate::{FfdLayer, FfdSkinning, FfdStack};
 pub(super) fn follow_skinning(
     mut commands: Commands,
     mut meshes: Query<
-        (
-            Entity,
-            &mut FfdMeshState,
-            &mut GpuTarget,
-            Has<DeformsInWorld>,
-            Option<&mut StackState>,
-        ),
+        (Entity, &FfdMeshState, &mut GpuTarget, Has<DeformsInWorld>),
         With<SkinnedMesh>,
     >,
     // Meshes that left the GPU or lost their skin.
@@ -54,7 +47,7 @@ pub(super) fn follow_skinning(
             .entity(entity)
             .remove::<(DeformsInWorld, NoFrustumCulling)>();
     }
-    for (entity, mut state, mut gpu, in_world, stack) in &mut meshes {
+    for (entity, state, mut gpu, in_world) in &mut meshes {
         let mode = skinning_of(&modes, &stacks, &layers, entity, state.root, state.lattice);
         let after = mode == FfdSkinning::AfterSkinning;
         // (A material made anew by the switch starts before skinning.)
@@ -77,11 +70,8 @@ pub(super) fn follow_skinning(
                 .entity(entity)
                 .remove::<(DeformsInWorld, NoFrustumCulling)>();
         }
-        // Placed anew from the other space, and uploaded.
-        state.placement = None;
-        if let Some(mut stack) = stack {
-            stack.drop_placements();
-        }
+        // Placed anew from the other space (`Placement::update` sees the marker change)
+        // and uploaded.
         gpu.uploaded = None;
         gpu.packed = None;
     }

@@ -5,8 +5,9 @@
 //! mesh's joint indices and weights, the mesh entity's `GlobalTransform`.
 //! Writes: [`CpuSkin`] on the mesh (its bind pose and joint data), `FfdMeshState::rest`
 //! (the posed mesh in the mesh entity's space, each frame a joint moved), with the
-//! binding, mask and shown version that depended on it dropped; the copy goes without
-//! its joint attributes (Bevy draws it unskinned, with the mesh's `GlobalTransform`).
+//! binding, mask and shown version that depended on it dropped; the copy's joint
+//! attributes and the entity's `SkinnedMesh` ([`RigidSkin`]: Bevy draws the copy rigidly
+//! with the mesh entity's `GlobalTransform`).
 //!
 //! Bevy's skinning (`skinning.wgsl`): M = Σ wₖ·Jₖ over the vertex's four joints, Jₖ =
 //! joint `GlobalTransform` × inverse bind pose, world position M·X, normal
@@ -27,14 +28,13 @@ use crate::protocol::{FfdMeshState, RestMesh, Shown};
 use crate::stack::StackState;
 use crate::{FfdLayer, FfdStack};
 
-/// A mesh the CPU skins before deforming it: its bind pose and joint data, and its
-/// `SkinnedMesh`, taken off the entity while the copy is drawn unskinned (Bevy picks a
-/// skinned mesh's bind group by the component, its pipeline by the mesh's attributes:
-/// the two must agree). Put back when the mesh goes back to before skinning, the GPU,
-/// or is unbound.
+/// A mesh the CPU skins before deforming it: its bind pose and joint data, for the copy
+/// it was read with (a new copy, made when the mesh is bound anew or its source is
+/// edited, is read again).
 #[derive(Component)]
 pub(crate) struct CpuSkin {
-    skinned: SkinnedMesh,
+    /// The copy whose joint attributes were made rigid.
+    copy: AssetId<Mesh>,
     /// The rest data as read from the source (bind space).
     bind: RestMesh,
     /// Per vertex, four indices into `SkinnedMesh::joints` and their weights.
@@ -42,6 +42,33 @@ pub(crate) struct CpuSkin {
     weights: Vec<[f32; 4]>,
     /// The premultiplied joint matrices L·Jₖ the rest shape was last skinned with.
     last: Vec<Affine3A>,
+}
+
+/// A CPU-skinned mesh's own `SkinnedMesh`, kept while the entity wears a [`RigidSkin`]
+/// instead; put back when it goes back to before skinning, to the GPU, or is unbound.
+#[derive(Component)]
+pub(crate) struct OwnSkin(SkinnedMesh);
+
+/// One inverse bind pose, the identity: with the mesh entity as its only joint, a
+/// `SkinnedMesh` that Bevy draws exactly as the entity's `GlobalTransform` (J₀ =
+/// `GlobalTransform` × I). A CPU-skinned copy wears it, every vertex fully on joint 0:
+/// its vertex layout and Bevy's skinned pipelines and bind groups stay as they are
+/// (changing them at run time races Bevy's pipeline specialisation), and the copy is
+/// drawn where the mesh entity is, as an unskinned mesh would be.
+#[derive(Resource)]
+pub(crate) struct RigidSkin(Handle<SkinnedMeshInverseBindposes>);
+
+impl RigidSkin {
+    fn on(&self, entity: Entity) -> SkinnedMesh {
+        SkinnedMesh {
+            inverse_bindposes: self.0.clone(),
+            joints: vec![entity],
+        }
+    }
+
+    fn worn_by(&self, entity: Entity, skinned: &SkinnedMesh) -> bool {
+        skinned.inverse_bindposes == self.0 && skinned.joints == [entity]
+    }
 }
 
 /// Below this many vertices a mesh is skinned on one thread.
@@ -63,25 +90,38 @@ pub(crate) fn skin_on_cpu(
             &GlobalTransform,
             Option<&SkinnedMesh>,
             Option<&mut CpuSkin>,
+            Option<&mut OwnSkin>,
             Option<&mut StackState>,
             OnGpu,
         ),
-        Or<(With<SkinnedMesh>, With<CpuSkin>)>,
+        Or<(With<SkinnedMesh>, With<OwnSkin>)>,
     >,
     modes: Query<&FfdSkinning>,
     stacks: Query<&FfdStack>,
     layers: Query<&FfdLayer>,
     joints: Query<&GlobalTransform>,
-    bindposes: Option<Res<Assets<SkinnedMeshInverseBindposes>>>,
+    bindposes: Option<ResMut<Assets<SkinnedMeshInverseBindposes>>>,
+    rigid: Option<Res<RigidSkin>>,
     meshes: Option<ResMut<Assets<Mesh>>>,
     mut problems: ResMut<FfdProblems>,
     mut clock: ResMut<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
-    let (Some(bindposes), Some(mut meshes)) = (bindposes, meshes) else {
+    let (Some(mut bindposes), Some(mut meshes)) = (bindposes, meshes) else {
         return;
     };
-    for (entity, mut state, transform, skinned, skin, stack, on_gpu) in &mut states {
+    if states.is_empty() {
+        return;
+    }
+    let rigid = match rigid {
+        Some(r) => RigidSkin(r.0.clone()),
+        None => {
+            let handle = bindposes.add(SkinnedMeshInverseBindposes::from(vec![Mat4::IDENTITY]));
+            commands.insert_resource(RigidSkin(handle.clone()));
+            RigidSkin(handle)
+        }
+    };
+    for (entity, mut state, transform, worn, skin, kept, stack, on_gpu) in &mut states {
         #[cfg(not(feature = "gpu"))]
         let on_gpu = {
             let () = on_gpu;
@@ -89,15 +129,21 @@ pub(crate) fn skin_on_cpu(
         };
         let mode = super::skinning_of(&modes, &stacks, &layers, entity, state.root, state.lattice);
         let wanted = mode == FfdSkinning::AfterSkinning && !on_gpu;
-        // A `SkinnedMesh` on the entity is new (or the user's replacement of the one kept).
-        let skinned = skinned.or(skin.as_ref().map(|s| &s.skinned));
-        let (Some(skinned), true) = (skinned.cloned(), wanted) else {
-            if let Some(skin) = skin {
-                give_back(&mut state, &skin, stack, &mut meshes);
-                commands
-                    .entity(entity)
-                    .remove::<CpuSkin>()
-                    .insert((skin.skinned.clone(), Mesh3d(state.copy.clone())));
+        // The entity's own skin: the one it wears, unless that is the rigid one (then
+        // the one kept); a skin other than the rigid one is new, or the user's.
+        let new_skin = worn.filter(|w| !rigid.worn_by(entity, w)).cloned();
+        let skinned = new_skin.clone().or(kept.as_ref().map(|k| k.0.clone()));
+        let (Some(skinned), true) = (skinned, wanted) else {
+            // (A copy made anew is at its bind pose with its own joints already.)
+            if let Some(skin) = skin.as_ref().filter(|s| s.copy == state.copy.id()) {
+                give_back(&mut state, skin, stack, &mut meshes);
+            }
+            if let Some(kept) = kept {
+                let mut e = commands.entity(entity);
+                e.remove::<(CpuSkin, OwnSkin)>();
+                if new_skin.is_none() {
+                    e.insert(kept.0.clone());
+                }
             }
             problems.clear(entity, ProblemKind::BadSkin);
             continue;
@@ -122,14 +168,16 @@ pub(crate) fn skin_on_cpu(
         if matrices.is_empty() && !skinned.joints.is_empty() {
             continue; // (a joint is missing: the mesh keeps its last shape)
         }
+        if new_skin.is_some() {
+            // A skin to follow (the mesh's, or one the user put on): kept aside.
+            commands
+                .entity(entity)
+                .insert((OwnSkin(skinned.clone()), rigid.on(entity)));
+        }
+        // (A copy made anew since it was read: read again.)
+        let skin = skin.filter(|s| s.copy == state.copy.id());
         match skin {
             Some(mut skin) => {
-                if skin.skinned.joints != skinned.joints
-                    || skin.skinned.inverse_bindposes != skinned.inverse_bindposes
-                {
-                    skin.skinned = skinned;
-                    commands.entity(entity).remove::<SkinnedMesh>();
-                }
                 if skin.last == matrices {
                     continue;
                 }
@@ -148,20 +196,20 @@ pub(crate) fn skin_on_cpu(
                         continue;
                     }
                 };
-                // An unskinned copy, as a new asset: Bevy specializes an entity's
-                // pipelines again when its `Mesh3d` changes, not when its asset does.
-                let Some(mut copy) = meshes.get(&state.copy).cloned() else {
+                // Every vertex fully on the rigid skin's one joint (same formats).
+                let Some(copy) = meshes.get_mut(&state.copy) else {
                     continue;
                 };
-                copy.remove_attribute(Mesh::ATTRIBUTE_JOINT_INDEX);
-                copy.remove_attribute(Mesh::ATTRIBUTE_JOINT_WEIGHT);
-                state.copy = meshes.add(copy);
+                let n = skin.bind.positions.len();
+                copy.insert_attribute(
+                    Mesh::ATTRIBUTE_JOINT_INDEX,
+                    VertexAttributeValues::Uint16x4(vec![[0; 4]; n]),
+                );
+                copy.insert_attribute(Mesh::ATTRIBUTE_JOINT_WEIGHT, vec![[1.0, 0.0, 0.0, 0.0]; n]);
+                skin.copy = state.copy.id();
                 pose(&skin, &matrices, &mut state.rest);
                 skin.last = matrices;
-                commands
-                    .entity(entity)
-                    .remove::<SkinnedMesh>()
-                    .insert((skin, Mesh3d(state.copy.clone())));
+                commands.entity(entity).insert(skin);
             }
         }
         problems.clear(entity, ProblemKind::BadSkin);
@@ -201,7 +249,7 @@ fn read_skin(source: &Mesh, bind: &RestMesh, skinned: &SkinnedMesh) -> Result<Cp
         }
     }
     Ok(CpuSkin {
-        skinned: skinned.clone(),
+        copy: AssetId::default(),
         bind: bind.clone(),
         joints: indices,
         weights,
@@ -313,8 +361,9 @@ fn rest_moved(state: &mut FfdMeshState, stack: Option<Mut<StackState>>) {
     }
 }
 
-/// Back to before skinning (or to the GPU): the bind pose as the rest shape, and a copy
-/// with the joint attributes (the caller shows it), so that Bevy skins it again.
+/// Back to before skinning (or to the GPU): the bind pose as the rest shape, and the
+/// source's joint attributes back in the copy (in place: the same formats), so that
+/// Bevy skins it with the mesh's own skin again.
 fn give_back(
     state: &mut FfdMeshState,
     skin: &CpuSkin,
@@ -322,33 +371,36 @@ fn give_back(
     meshes: &mut Assets<Mesh>,
 ) {
     state.rest = skin.bind.clone();
-    // A new asset, as for the unskinned copy (see `skin_on_cpu`), made from the source:
-    // the bind pose with its joints, which the GPU path draws as it is and the CPU path
-    // rewrites in this frame.
-    if let Some(copy) = meshes.get(&state.source).map(crate::mesh_io::make_copy) {
-        state.copy = meshes.add(copy);
+    if let Some(copy) = meshes.get_mut(&state.copy) {
+        copy.insert_attribute(
+            Mesh::ATTRIBUTE_JOINT_INDEX,
+            VertexAttributeValues::Uint16x4(skin.joints.clone()),
+        );
+        copy.insert_attribute(Mesh::ATTRIBUTE_JOINT_WEIGHT, skin.weights.clone());
     }
     rest_moved(state, stack);
 }
 
-/// A binding made anew (the source mesh changed, say) or ended: the entity gets its
-/// `SkinnedMesh` back (with the user's mesh, or a new copy that has its joints), and a
-/// new binding starts from the new bind pose.
-pub(crate) fn forget_on_rebind(
-    event: On<Replace, FfdMeshState>,
-    skins: Query<&CpuSkin>,
+/// A binding made anew (the source mesh changed, say): its bind pose is read again.
+pub(crate) fn forget_on_rebind(event: On<Replace, FfdMeshState>, mut commands: Commands) {
+    commands.entity(event.entity).try_remove::<CpuSkin>();
+}
+
+/// A binding ended: the entity wears its own `SkinnedMesh` again (with the user's mesh,
+/// whose joints are its own).
+pub(crate) fn give_back_on_unbind(
+    event: On<Remove, FfdMeshState>,
+    kept: Query<&OwnSkin>,
     mut commands: Commands,
 ) {
-    if let Ok(skin) = skins.get(event.entity) {
-        let skinned = skin.skinned.clone();
+    if let Ok(kept) = kept.get(event.entity) {
+        let skinned = kept.0.clone();
         commands
             .entity(event.entity)
             .queue_silenced(move |mut e: EntityWorldMut| {
-                if e.contains::<CpuSkin>() {
+                if e.take::<OwnSkin>().is_some() {
                     e.remove::<CpuSkin>();
-                    if !e.contains::<SkinnedMesh>() {
-                        e.insert(skinned);
-                    }
+                    e.insert(skinned);
                 }
             });
     }

@@ -169,6 +169,7 @@ impl Plugin for FfdSkinningPlugin {
                 ),
             )
             .add_observer(cpu::forget_on_rebind)
+            .add_observer(cpu::give_back_on_unbind)
             .add_observer(socket::record_rest);
     }
 }

@@ -62,15 +62,6 @@ impl StackState {
         }
     }
 
-    /// Every layer is placed anew (the mesh's space changed: to or from the world).
-    #[cfg(feature = "gpu")]
-    pub(crate) fn drop_placements(&mut self) {
-        for slot in &mut self.slots {
-            slot.placement = None;
-            slot.done = None;
-        }
-    }
-
     /// The lattices of the layers, in order.
     pub(crate) fn lattices(&self) -> impl Iterator<Item = Entity> + '_ {
         self.slots.iter().map(|s| s.lattice)

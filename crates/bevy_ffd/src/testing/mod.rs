@@ -10,6 +10,9 @@ use bevy::prelude::*;
 
 use crate::{FfdControlPoint, FfdLatticeState, FfdPlugin};
 
+mod rig;
+pub use rig::{Rig, bar, joint_matrices, rig, skin};
+
 /// Counts `AssetEvent::Modified` for meshes, to observe re-uploads.
 #[derive(Resource, Default, Debug)]
 pub struct ModifiedMeshes(pub usize);

@@ -1,0 +1,99 @@
+//! Skinned meshes with morph targets: what a lattice does to them, on each path. Bevy adds
+//! morph deltas in its vertex shader, before skinning, to the vertex buffer it is given;
+//! the plugin decides (README, "Characters") that before skinning they are added unbent
+//! to the deformed copy (F(X) + Δ), and that such meshes are deformed before skinning,
+//! on the CPU path, whatever else they ask for (the CPU does not add morphs, the shaders
+//! do not morph).
+
+use bevy::prelude::*;
+use bevy_ffd::prelude::*;
+use bevy_ffd::problem::GpuRefusal;
+use bevy_ffd::testing::{
+    headless_app_with, max_distance, mesh_handle, move_point, positions, predicted, rig,
+};
+use bevy_ffd::{FfdProblems, FfdSkinning, Problem, ProblemKind, SkinError};
+
+/// The two-joint bar with morph targets, a lattice
+/// beside it in bind space with one point moved, `skinning` and `on`.
+fn morphed(
+    app: &mut App,
+    skinning: FfdSkinning,
+    on: FfdDeformOn,
+) -> (Entity, Entity, Handle<Mesh>) {
+    let bar = rig(app, Transform::IDENTITY, Transform::IDENTITY);
+    // (Not drawn: a handle is all the plugin looks at.)
+    let morphs = Handle::<Image>::default();
+    app.world_mut()
+        .resource_mut::<Assets<Mesh>>()
+        .get_mut(&bar.source)
+        .unwrap()
+        .set_morph_targets(morphs);
+    let lattice = app
+        .world_mut()
+        .spawn((
+            FfdLattice::new(UVec3::splat(2)).with_frame(FfdFrame::EntityTransform),
+            Transform::from_xyz(0.0, 1.0, 0.0).with_scale(Vec3::new(1.0, 2.5, 1.0)),
+            ChildOf(bar.mesh),
+        ))
+        .id();
+    let red = app
+        .world_mut()
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial::default());
+    app.world_mut().entity_mut(bar.mesh).insert((
+        FfdTarget(lattice),
+        skinning,
+        on,
+        MeshMaterial3d(red),
+    ));
+    app.update();
+    move_point(app, lattice, UVec3::new(2, 2, 1), Vec3::new(0.3, 0.1, -0.2));
+    app.update();
+    app.update();
+    (bar.mesh, lattice, bar.source)
+}
+
+/// The copy is F(X) of the bind pose, skinned by Bevy, with the source's morph targets:
+/// Bevy adds them to it unbent.
+fn deformed_before_skinning(app: &App, mesh: Entity, lattice: Entity, source: &Handle<Mesh>) {
+    let copy = mesh_handle(app, mesh);
+    let meshes = app.world().resource::<Assets<Mesh>>();
+    let (copy_mesh, source_mesh) = (meshes.get(&copy).unwrap(), meshes.get(source).unwrap());
+    assert_eq!(copy_mesh.morph_targets(), source_mesh.morph_targets());
+    assert!(copy_mesh.contains_attribute(Mesh::ATTRIBUTE_JOINT_INDEX));
+    let rest = positions(app, source);
+    let f_of_x = predicted(app, lattice, mesh, &rest);
+    assert!(max_distance(&positions(app, &copy), &f_of_x) < 1e-5);
+    assert!(max_distance(&f_of_x, &rest) > 0.01);
+}
+
+#[test]
+fn before_skinning_morph_targets_are_added_unbent() {
+    let mut app = headless_app_with(FfdGpuPlugin);
+    let (mesh, lattice, source) = morphed(&mut app, FfdSkinning::BeforeSkinning, FfdDeformOn::Cpu);
+    deformed_before_skinning(&app, mesh, lattice, &source);
+}
+
+#[test]
+fn after_skinning_a_morphed_mesh_is_refused_on_the_cpu_and_deformed_before() {
+    let mut app = headless_app_with(FfdGpuPlugin);
+    let (mesh, lattice, source) = morphed(&mut app, FfdSkinning::AfterSkinning, FfdDeformOn::Cpu);
+    let problems = app.world().resource::<FfdProblems>();
+    assert_eq!(
+        problems.get(mesh, ProblemKind::BadSkin),
+        Some(&Problem::BadSkin(SkinError::Morphed))
+    );
+    deformed_before_skinning(&app, mesh, lattice, &source);
+}
+
+#[test]
+fn a_morphed_mesh_stays_on_the_cpu_path() {
+    let mut app = headless_app_with(FfdGpuPlugin);
+    let (mesh, lattice, source) = morphed(&mut app, FfdSkinning::BeforeSkinning, FfdDeformOn::Gpu);
+    let problems = app.world().resource::<FfdProblems>();
+    assert_eq!(
+        problems.get(mesh, ProblemKind::NotOnGpu),
+        Some(&Problem::NotOnGpu(GpuRefusal::Animated))
+    );
+    deformed_before_skinning(&app, mesh, lattice, &source);
+}
