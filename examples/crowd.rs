@@ -18,6 +18,7 @@ use bevy::prelude::*;
 use bevy_egui::{EguiContexts, EguiPlugin, EguiPrimaryContextPass, egui};
 use bevy_ffd::prelude::*;
 use bevy_ffd::{FfdCpuTime, FfdMeshState, FfdStats};
+use bevy_ffd_examples::demo::cli::{or_usage, positive};
 use bevy_ffd_examples::demo::startup::shoot_and_exit;
 
 const USAGE: &str =
@@ -50,13 +51,7 @@ fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
     };
     let mut it = args.into_iter();
     while let Some(flag) = it.next() {
-        let mut number = |name: &str| -> Result<usize, String> {
-            let v = it.next().ok_or_else(|| format!("{name} needs a value"))?;
-            v.parse()
-                .ok()
-                .filter(|n| *n > 0)
-                .ok_or_else(|| format!("{name} takes a positive whole number, not {v:?}"))
-        };
+        let mut number = |name: &str| positive(name, it.next());
         match flag.as_str() {
             "--count" => out.props = number("--count")?,
             "--props" => out.props = number("--props")?,
@@ -74,15 +69,9 @@ fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
 }
 
 fn main() -> AppExit {
-    let args = match parse(std::env::args().skip(1)) {
+    let args = match or_usage("crowd", USAGE, parse(std::env::args().skip(1))) {
         Ok(a) => a,
-        Err(msg) => {
-            if !msg.is_empty() {
-                eprintln!("crowd: {msg}");
-            }
-            eprintln!("{USAGE}");
-            return AppExit::from_code(2);
-        }
+        Err(exit) => return exit,
     };
     let mut app = App::new();
     app.add_plugins(DefaultPlugins.set(WindowPlugin {

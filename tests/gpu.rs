@@ -18,9 +18,9 @@ use bevy::render::storage::ShaderStorageBuffer;
 use bevy_ffd::prelude::*;
 use bevy_ffd::problem::GpuRefusal;
 use bevy_ffd::testing::{
-    ModifiedMeshes, Rig, control_point, headless_app_with, joint_matrices, lattice_state,
-    max_distance, mesh_handle, mesh_to_lattice, move_point, positions, predicted,
-    predicted_normals, rig, skin, sphere,
+    ModifiedMeshes, Rig, control_point, deform_world, headless_app_with, lattice_state,
+    max_distance, mesh_handle, mesh_to_lattice, move_point, posed, positions, predicted,
+    predicted_normals, rig, sphere,
 };
 use bevy_ffd::{FfdCompose, FfdMeshState, FfdProblems, FfdSkinning, Problem, ProblemKind};
 
@@ -822,12 +822,7 @@ fn after_skinning_the_shader_deforms_the_posed_vertex_in_world_space() {
     // The shader gets the posed vertex Σ wₖJₖ·X (Bevy's skin_model) and must give
     // F(R·X) in the world: the lattice's F where the lattice is now.
     let rest = positions(&app, &rig.source);
-    let m = joint_matrices(&app, &rig);
-    let posed: Vec<Vec3> = rest
-        .iter()
-        .zip(&rig.weights)
-        .map(|(x, w)| skin(&m, *w, *x))
-        .collect();
+    let posed = posed(&app, &rig);
     let state = lattice_state(&app, lattice);
     let f = state.lattice().unwrap();
     let to_world = app
@@ -837,7 +832,7 @@ fn after_skinning_the_shader_deforms_the_posed_vertex_in_world_space() {
         .affine();
     let want: Vec<Vec3> = posed
         .iter()
-        .map(|p| to_world.transform_point3(f.deform_point(to_world.inverse().transform_point3(*p))))
+        .map(|p| deform_world(&app, lattice, *p))
         .collect();
     let a = Mat3::from(to_world.matrix3);
     let want_n: Vec<Vec3> = posed

@@ -20,6 +20,7 @@ use bevy::scene::SceneInstanceReady;
 use bevy::time::TimeUpdateStrategy;
 use bevy_ffd::prelude::*;
 use bevy_ffd::{FfdSkinning, FfdSocketScale};
+use bevy_ffd_examples::demo::cli::{or_usage, positive};
 use bevy_ffd_examples::demo::startup::shoot_and_exit;
 
 mod head;
@@ -56,13 +57,7 @@ fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
     while let Some(flag) = it.next() {
         match flag.as_str() {
             "--gpu" => out.gpu = true,
-            "--frames" => {
-                let v = it.next().ok_or("--frames needs a value")?;
-                out.frames =
-                    v.parse().ok().filter(|n| *n > 0).ok_or_else(|| {
-                        format!("--frames takes a positive whole number, not {v:?}")
-                    })?;
-            }
+            "--frames" => out.frames = positive("--frames", it.next())? as u32,
             "--screenshot" => {
                 out.screenshot = Some(it.next().ok_or("--screenshot needs a value")?.into())
             }
@@ -74,15 +69,9 @@ fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
 }
 
 fn main() -> AppExit {
-    let args = match parse(std::env::args().skip(1)) {
+    let args = match or_usage("character", USAGE, parse(std::env::args().skip(1))) {
         Ok(a) => a,
-        Err(msg) => {
-            if !msg.is_empty() {
-                eprintln!("character: {msg}");
-            }
-            eprintln!("{USAGE}");
-            return AppExit::from_code(2);
-        }
+        Err(exit) => return exit,
     };
     let mut app = App::new();
     app.add_plugins(DefaultPlugins.set(WindowPlugin {

@@ -88,6 +88,36 @@ pub fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
     Ok(out)
 }
 
+/// The value after flag `name`: a whole number above 0 (`--frames 60`, `--count 1000`).
+pub fn positive(name: &str, value: Option<String>) -> Result<usize, String> {
+    let v = value.ok_or_else(|| format!("{name} needs a value"))?;
+    v.parse()
+        .ok()
+        .filter(|n| *n > 0)
+        .ok_or_else(|| format!("{name} takes a positive whole number, not {v:?}"))
+}
+
+/// What an example's `main` does with its parsed flags: the flags, or the exit after
+/// printing `usage` (`--help`, an empty message: on stdout, exit 0; a bad flag: `example:
+/// message` and the usage on stderr, exit 2).
+pub fn or_usage<A>(
+    example: &str,
+    usage: &str,
+    parsed: Result<A, String>,
+) -> Result<A, bevy::app::AppExit> {
+    match parsed {
+        Ok(a) => Ok(a),
+        Err(msg) if msg.is_empty() => {
+            println!("{usage}");
+            Err(bevy::app::AppExit::Success)
+        }
+        Err(msg) => {
+            eprintln!("{example}: {msg}\n{usage}");
+            Err(bevy::app::AppExit::from_code(2))
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -15,18 +15,6 @@ fn turn() -> Quat {
     Quat::from_axis_angle(Vec3::new(0.3, 0.2, 1.0).normalize(), 0.8)
 }
 
-/// World position of `x` (world) deformed by `lattice`'s F where the lattice is now.
-fn deform_world(app: &App, lattice: Entity, x: Vec3) -> Vec3 {
-    let state = lattice_state(app, lattice);
-    let f = state.lattice().unwrap();
-    let to_world = app
-        .world()
-        .get::<GlobalTransform>(lattice)
-        .unwrap()
-        .affine();
-    to_world.transform_point3(f.deform_point(to_world.inverse().transform_point3(x)))
-}
-
 fn rotate_joint(app: &mut App, joint: Entity, q: Quat) {
     app.world_mut()
         .get_mut::<Transform>(joint)
@@ -171,6 +159,16 @@ fn after_skinning(app: &mut App) -> (Rig, Entity) {
     (rig, lattice)
 }
 
+/// The copy of `rig` drawn where F(Σ wₖJₖ·X) is, F the lattice where it is now.
+fn assert_drawn_after_skinning(app: &App, rig: &Rig, lattice: Entity) {
+    let expected: Vec<Vec3> = posed(app, rig)
+        .iter()
+        .map(|p| deform_world(app, lattice, *p))
+        .collect();
+    let d = max_distance(&drawn(app, rig), &expected);
+    assert!(d < 2e-5, "off by {d}");
+}
+
 /// Where the copy of `rig` draws its vertices (mesh entity's `GlobalTransform`).
 fn drawn(app: &App, rig: &Rig) -> Vec<Vec3> {
     let to_world = app
@@ -194,26 +192,11 @@ fn after_skinning_on_the_cpu_the_drawn_vertex_is_f_of_r_times_x() {
         !skinned_by_its_skeleton(&app, &rig),
         "the copy must be drawn rigidly"
     );
+    assert_drawn_after_skinning(&app, &rig, lattice);
+    // The lattice really bends the posed bar (not the identity).
+    assert!(max_distance(&drawn(&app, &rig), &posed(&app, &rig)) > 0.05);
     let rest = positions(&app, &rig.source);
     let m = joint_matrices(&app, &rig);
-    let expected: Vec<Vec3> = rest
-        .iter()
-        .zip(&rig.weights)
-        .map(|(x, w)| deform_world(&app, lattice, skin(&m, *w, *x)))
-        .collect();
-    let got = drawn(&app, &rig);
-    assert!(
-        max_distance(&got, &expected) < 2e-5,
-        "{}",
-        max_distance(&got, &expected)
-    );
-    // The lattice really bends the posed bar (not the identity).
-    let posed: Vec<Vec3> = rest
-        .iter()
-        .zip(&rig.weights)
-        .map(|(x, w)| skin(&m, *w, *x))
-        .collect();
-    assert!(max_distance(&got, &posed) > 0.05);
 
     // Normals: Bevy's skinned normal (inverse transpose of the blend), then cof(J) in
     // the world, then seen from the mesh entity (its inverse transpose).
@@ -557,19 +540,7 @@ fn an_edited_source_is_skinned_from_its_new_bind_pose() {
     app.update();
     assert_ne!(mesh_handle(&app, rig.mesh), copy, "a new copy");
     assert!(!skinned_by_its_skeleton(&app, &rig));
-    let rest = positions(&app, &rig.source);
-    let m = joint_matrices(&app, &rig);
-    let expected: Vec<Vec3> = rest
-        .iter()
-        .zip(&rig.weights)
-        .map(|(x, w)| deform_world(&app, lattice, skin(&m, *w, *x)))
-        .collect();
-    let got = drawn(&app, &rig);
-    assert!(
-        max_distance(&got, &expected) < 2e-5,
-        "{}",
-        max_distance(&got, &expected)
-    );
+    assert_drawn_after_skinning(&app, &rig, lattice);
     // And back before skinning, the skeleton skins the new copy with its own joints.
     app.world_mut()
         .entity_mut(rig.mesh)

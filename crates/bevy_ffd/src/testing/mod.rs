@@ -11,7 +11,7 @@ use bevy::prelude::*;
 use crate::{FfdControlPoint, FfdLatticeState, FfdPlugin};
 
 mod rig;
-pub use rig::{Rig, bar, joint_matrices, rig, skin};
+pub use rig::{Rig, bar, deform_world, joint_matrices, posed, rig, skin};
 
 /// Counts `AssetEvent::Modified` for meshes, to observe re-uploads.
 #[derive(Resource, Default, Debug)]

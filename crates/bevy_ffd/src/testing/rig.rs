@@ -119,3 +119,25 @@ pub fn skin(m: &[Mat4; 2], w: [f32; 4], x: Vec3) -> Vec3 {
     let blend = m[0] * w[0] + m[1] * w[1];
     blend.transform_point3(x)
 }
+
+/// The rig's bind pose as Bevy draws it now: Σ wₖJₖ·X per vertex ([`skin`]).
+pub fn posed(app: &App, rig: &Rig) -> Vec<Vec3> {
+    let m = joint_matrices(app, rig);
+    let rest = super::positions(app, &rig.source);
+    rest.iter()
+        .zip(&rig.weights)
+        .map(|(x, w)| skin(&m, *w, *x))
+        .collect()
+}
+
+/// World point `x` deformed by `lattice`'s F where the lattice is now (its
+/// `GlobalTransform`, independently of the plugin's composition of transforms).
+pub fn deform_world(app: &App, lattice: Entity, x: Vec3) -> Vec3 {
+    let f = super::lattice_state(app, lattice).lattice().unwrap();
+    let to_world = app
+        .world()
+        .get::<GlobalTransform>(lattice)
+        .unwrap()
+        .affine();
+    to_world.transform_point3(f.deform_point(to_world.inverse().transform_point3(x)))
+}
