@@ -562,3 +562,69 @@ fn unbinding_an_after_skinning_mesh_gives_its_skeleton_back() {
         rig.joints
     );
 }
+
+#[test]
+fn joints_the_skeleton_lacks_are_a_problem_and_the_mesh_deforms_before_skinning() {
+    let mut app = headless_app();
+    let rig = rig(&mut app, Transform::IDENTITY, Transform::IDENTITY);
+    {
+        // Vertex 7 names joint 5 of a two-joint skeleton, with a weight.
+        let mut meshes = app.world_mut().resource_mut::<Assets<Mesh>>();
+        let source = meshes.get_mut(&rig.source).unwrap();
+        let Some(VertexAttributeValues::Uint16x4(j)) =
+            source.attribute_mut(Mesh::ATTRIBUTE_JOINT_INDEX)
+        else {
+            unreachable!()
+        };
+        j[7] = [5, 1, 0, 0];
+    }
+    let lattice = app
+        .world_mut()
+        .spawn((
+            FfdLattice::new(UVec3::splat(2)).with_frame(FfdFrame::EntityTransform),
+            Transform::from_xyz(0.0, 1.0, 0.0).with_scale(Vec3::new(1.0, 2.5, 1.0)),
+            ChildOf(rig.mesh),
+        ))
+        .id();
+    app.world_mut()
+        .entity_mut(rig.mesh)
+        .insert((FfdTarget(lattice), FfdSkinning::AfterSkinning));
+    app.update();
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(2, 2, 1),
+        Vec3::new(0.3, 0.1, -0.2),
+    );
+    app.update();
+    app.update();
+    let problems = app.world().resource::<FfdProblems>();
+    assert_eq!(
+        problems.get(rig.mesh, ProblemKind::BadSkin),
+        Some(&Problem::BadSkin(bevy_ffd::SkinError::BadJointIndex {
+            vertex: 7
+        }))
+    );
+    // Drawn by its own skeleton, deformed before skinning: nothing lost.
+    assert!(skinned_by_its_skeleton(&app, &rig));
+    let rest = positions(&app, &rig.source);
+    let f_of_x = predicted(&app, lattice, rig.mesh, &rest);
+    assert!(max_distance(&positions(&app, &mesh_handle(&app, rig.mesh)), &f_of_x) < 1e-5);
+    // Fixed (a new source): skinned after skinning from then on.
+    {
+        let mut meshes = app.world_mut().resource_mut::<Assets<Mesh>>();
+        let source = meshes.get_mut(&rig.source).unwrap();
+        let Some(VertexAttributeValues::Uint16x4(j)) =
+            source.attribute_mut(Mesh::ATTRIBUTE_JOINT_INDEX)
+        else {
+            unreachable!()
+        };
+        j[7] = [0, 1, 0, 0];
+    }
+    app.update();
+    app.update();
+    let problems = app.world().resource::<FfdProblems>();
+    assert_eq!(problems.get(rig.mesh, ProblemKind::BadSkin), None);
+    assert!(!skinned_by_its_skeleton(&app, &rig));
+    assert_drawn_after_skinning(&app, &rig, lattice);
+}

@@ -49,6 +49,11 @@ pub(crate) struct CpuSkin {
 #[derive(Component)]
 pub(crate) struct OwnSkin(SkinnedMesh);
 
+/// The copy whose joint data could not be read ([`SkinError`], raised once): not read
+/// again until the copy is made anew.
+#[derive(Component)]
+pub(crate) struct SkinRefused(AssetId<Mesh>);
+
 /// One inverse bind pose, the identity: with the mesh entity as its only joint, a
 /// `SkinnedMesh` that Bevy draws exactly as the entity's `GlobalTransform` (J₀ =
 /// `GlobalTransform` × I). A CPU-skinned copy wears it, every vertex fully on joint 0:
@@ -90,7 +95,8 @@ pub(crate) fn skin_on_cpu(
             &GlobalTransform,
             Option<&SkinnedMesh>,
             Option<&mut CpuSkin>,
-            Option<&mut OwnSkin>,
+            Option<&OwnSkin>,
+            Option<&SkinRefused>,
             Option<&mut StackState>,
             OnGpu,
         ),
@@ -121,7 +127,7 @@ pub(crate) fn skin_on_cpu(
             RigidSkin(handle)
         }
     };
-    for (entity, mut state, transform, worn, skin, kept, stack, on_gpu) in &mut states {
+    for (entity, mut state, transform, worn, skin, kept, refused, stack, on_gpu) in &mut states {
         #[cfg(not(feature = "gpu"))]
         let on_gpu = {
             let () = on_gpu;
@@ -144,6 +150,9 @@ pub(crate) fn skin_on_cpu(
                 if new_skin.is_none() {
                     e.insert(kept.0.clone());
                 }
+            }
+            if refused.is_some() {
+                commands.entity(entity).remove::<SkinRefused>();
             }
             problems.clear(entity, ProblemKind::BadSkin);
             continue;
@@ -168,31 +177,33 @@ pub(crate) fn skin_on_cpu(
         if matrices.is_empty() && !skinned.joints.is_empty() {
             continue; // (a joint is missing: the mesh keeps its last shape)
         }
-        if new_skin.is_some() {
-            // A skin to follow (the mesh's, or one the user put on): kept aside.
-            commands
-                .entity(entity)
-                .insert((OwnSkin(skinned.clone()), rigid.on(entity)));
-        }
-        // (A copy made anew since it was read: read again.)
-        let skin = skin.filter(|s| s.copy == state.copy.id());
-        match skin {
-            Some(mut skin) => {
+        // The joint data is read again for a copy made anew (bound anew, source edited)
+        // or a new skeleton (the user's new `SkinnedMesh`).
+        let current = skin.filter(|s| s.copy == state.copy.id());
+        match current {
+            Some(mut skin) if new_skin.is_none() => {
                 if skin.last == matrices {
                     continue;
                 }
                 pose(&skin, &matrices, &mut state.rest);
                 skin.last = matrices;
             }
-            None => {
+            current => {
+                // Refused for this copy: said once, tried again with the next one.
+                if refused.is_some_and(|r| r.0 == state.copy.id()) && new_skin.is_none() {
+                    continue;
+                }
+                // The bind pose: the rest shape, unless it is posed already.
+                let bind = current.as_ref().map_or(&state.rest, |s| &s.bind);
                 let made = meshes
                     .get(&state.source)
                     .ok_or(SkinError::NoJointAttributes)
-                    .and_then(|source| read_skin(source, &state.rest, &skinned));
+                    .and_then(|source| read_skin(source, bind, &skinned));
                 let mut skin = match made {
                     Ok(skin) => skin,
                     Err(e) => {
                         problems.raise(entity, Problem::BadSkin(e));
+                        commands.entity(entity).insert(SkinRefused(state.copy.id()));
                         continue;
                     }
                 };
@@ -209,7 +220,13 @@ pub(crate) fn skin_on_cpu(
                 skin.copy = state.copy.id();
                 pose(&skin, &matrices, &mut state.rest);
                 skin.last = matrices;
-                commands.entity(entity).insert(skin);
+                let mut e = commands.entity(entity);
+                e.insert(skin).remove::<SkinRefused>();
+                if new_skin.is_some() {
+                    // The skin to follow (the mesh's, or one the user put on), kept aside
+                    // while the entity wears the rigid one.
+                    e.insert((OwnSkin(skinned), rigid.on(entity)));
+                }
             }
         }
         problems.clear(entity, ProblemKind::BadSkin);
@@ -239,7 +256,7 @@ fn read_skin(source: &Mesh, bind: &RestMesh, skinned: &SkinnedMesh) -> Result<Cp
         return Err(SkinError::NoJointAttributes);
     }
     for (vertex, (ix, w)) in indices.iter().zip(&weights).enumerate() {
-        // A joint of weight 0 may name anything (Bevy never reads its matrix's share).
+        // A joint of weight 0 may name anything: its share is nothing.
         let bad = ix
             .iter()
             .zip(w)
@@ -381,11 +398,6 @@ fn give_back(
     rest_moved(state, stack);
 }
 
-/// A binding made anew (the source mesh changed, say): its bind pose is read again.
-pub(crate) fn forget_on_rebind(event: On<Replace, FfdMeshState>, mut commands: Commands) {
-    commands.entity(event.entity).try_remove::<CpuSkin>();
-}
-
 /// A binding ended: the entity wears its own `SkinnedMesh` again (with the user's mesh,
 /// whose joints are its own).
 pub(crate) fn give_back_on_unbind(
@@ -399,7 +411,7 @@ pub(crate) fn give_back_on_unbind(
             .entity(event.entity)
             .queue_silenced(move |mut e: EntityWorldMut| {
                 if e.take::<OwnSkin>().is_some() {
-                    e.remove::<CpuSkin>();
+                    e.remove::<(CpuSkin, SkinRefused)>();
                     e.insert(skinned);
                 }
             });

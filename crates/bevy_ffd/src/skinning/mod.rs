@@ -168,7 +168,6 @@ impl Plugin for FfdSkinningPlugin {
                     socket::follow_lattices.in_set(FfdSystems::Attach),
                 ),
             )
-            .add_observer(cpu::forget_on_rebind)
             .add_observer(cpu::give_back_on_unbind)
             .add_observer(socket::record_rest);
     }
