@@ -1,17 +1,18 @@
 //! Skinned characters: what the plugin costs on the CPU per frame while they run, in one
-//! run, headless (`app.update()`, no renderer). The rigs are built here, fox-sized: a
-//! chain of 24 joints (Bevy's fox has 24) through a point cloud, each vertex blended
-//! between its two nearest joints, and every joint turning a little every frame (a run
-//! cycle's cost: every joint matrix changes every frame).
+//! run, headless (`app.update()`, no renderer).
 //!
-//! - `after_skinning/gpu/100_foxes`: 100 rigs of 1,728 vertices (the fox's count), each
-//!   with a lattice of 27 points on its top joint (a big head), deformed after skinning
-//!   in the vertex shaders: the plugin re-uploads each lattice, in world space, as its
-//!   joint moves;
-//! - `after_skinning/cpu/{1728, 100000}`: one rig after skinning on the CPU path (skin
-//!   on the CPU, re-bind, deform, write the copy) at the fox's count and at 100k;
-//! - `before_skinning/cpu/100000`: the same 100k rig before skinning (joints only move:
-//!   no vertex work), the floor.
+//! - `characters/fox/after_skinning/{gpu/100, cpu/1}`: Bevy's fox (`assets/fox/Fox.glb`,
+//!   loaded by Bevy's glTF loader: 1,728 vertices, 24 joints) playing its run clip at
+//!   1/60 s a frame, with a lattice of 27 points on its head joint (a big head),
+//!   deformed after skinning: 100 of them in the vertex shaders (the plugin packs and
+//!   uploads each lattice, in world space, as its joint moves), one on the CPU path
+//!   (skin on the CPU, bind, deform, write the copy). Run from the repository (cargo
+//!   does) or with `BEVY_ASSET_ROOT` set to it.
+//! - `characters/rig/...`: a rig built here, a chain of 24 joints through a point cloud,
+//!   each vertex blended between its two nearest joints, every joint turning a little
+//!   every frame: 100 fox-sized (1,728-vertex) rigs after skinning on the GPU path, one
+//!   after skinning on the CPU path at 1,728 and at 100k vertices, and 100k before
+//!   skinning (the lattice in bind space: joints only move, no vertex work), the floor.
 //!
 //! Each is timed as whole frames (`frame`) and as the plugin's own systems
 //! (`plugin_systems`, `FfdCpuTime`).
@@ -138,8 +139,158 @@ fn run(app: &mut App, joints: &[Entity], frame: &mut f32) {
     app.update();
 }
 
+/// A headless app that loads glTF scenes and plays clips, with `count` foxes running,
+/// each with a 3×3×3 lattice on its head joint, deformed after skinning `on`.
+fn foxes(count: usize, on: FfdDeformOn) -> App {
+    let mut app = headless_app_with((
+        FfdGpuPlugin,
+        bevy::image::ImagePlugin::default(),
+        bevy::gltf::GltfPlugin::default(),
+        bevy::scene::ScenePlugin,
+        bevy::animation::AnimationPlugin,
+    ));
+    // (What the renderer's plugins register, which glTF scenes hold.)
+    app.register_type::<MeshMaterial3d<StandardMaterial>>();
+    // Every frame is a 60 Hz frame of the run, however fast the bench turns them.
+    app.insert_resource(bevy::time::TimeUpdateStrategy::ManualDuration(
+        Duration::from_secs_f64(1.0 / 60.0),
+    ));
+    for label in [PreUpdate.intern(), Update.intern(), PostUpdate.intern()] {
+        app.edit_schedule(label, |s| {
+            s.set_executor_kind(ExecutorKind::SingleThreaded);
+        });
+    }
+    let assets = app.world().resource::<AssetServer>().clone();
+    let scene = assets.load(GltfAssetLabel::Scene(0).from_asset("fox/Fox.glb"));
+    let clip = assets.load(GltfAssetLabel::Animation(2).from_asset("fox/Fox.glb"));
+    for _ in 0..2000 {
+        app.update();
+        if assets.is_loaded_with_dependencies(&scene) && assets.is_loaded_with_dependencies(&clip) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let (graph, run) = AnimationGraph::from_clip(clip);
+    let graph = app
+        .world_mut()
+        .resource_mut::<Assets<AnimationGraph>>()
+        .add(graph);
+    for i in 0..count {
+        let at = Vec3::new((i % 10) as f32 * 2.0, 0.0, (i / 10) as f32 * 2.0);
+        app.world_mut().spawn((
+            SceneRoot(scene.clone()),
+            Transform::from_translation(at).with_scale(Vec3::splat(0.01)),
+        ));
+    }
+    let mut skinned = app.world_mut().query::<(Entity, &SkinnedMesh)>();
+    for _ in 0..2000 {
+        app.update();
+        if skinned.iter(app.world()).count() == count {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    // Bevy respawns a scene instance once shortly after spawning it (an asset event of
+    // the scene's own; seen in this headless app): wait until the instances have held
+    // for 60 frames, so that the lattices go on the entities that stay.
+    let mut held = 0;
+    let mut last: Vec<Entity> = Vec::new();
+    for _ in 0..2000 {
+        app.update();
+        std::thread::sleep(Duration::from_millis(1));
+        let now: Vec<Entity> = skinned.iter(app.world()).map(|(e, _)| e).collect();
+        held = if now == last && now.len() == count {
+            held + 1
+        } else {
+            0
+        };
+        last = now;
+        if held == 60 {
+            break;
+        }
+    }
+    let meshes: Vec<(Entity, Vec<Entity>)> = skinned
+        .iter(app.world())
+        .map(|(e, s)| (e, s.joints.clone()))
+        .collect();
+    assert_eq!(
+        meshes.len(),
+        count,
+        "the foxes did not load (BEVY_ASSET_ROOT?)"
+    );
+    for (mesh, joints) in meshes {
+        let head = joints
+            .iter()
+            .copied()
+            .find(|j| {
+                app.world()
+                    .get::<Name>(*j)
+                    .is_some_and(|n| n.as_str() == "b_Head_05")
+            })
+            .expect("the fox's head joint");
+        let lattice = app
+            .world_mut()
+            .spawn((
+                FfdLattice::new(UVec3::splat(2)).with_frame(FfdFrame::EntityTransform),
+                Transform::from_xyz(15.0, 5.0, 0.0).with_scale(Vec3::splat(35.0)),
+                ChildOf(head),
+            ))
+            .id();
+        app.world_mut().entity_mut(mesh).insert((
+            FfdTarget(lattice),
+            FfdSkinning::AfterSkinning,
+            on,
+        ));
+    }
+    let mut players = app.world_mut().query::<(Entity, &mut AnimationPlayer)>();
+    let players: Vec<Entity> = players
+        .iter_mut(app.world_mut())
+        .map(|(e, mut p)| {
+            p.play(run).repeat();
+            e
+        })
+        .collect();
+    for p in players {
+        app.world_mut()
+            .entity_mut(p)
+            .insert(AnimationGraphHandle(graph.clone()));
+    }
+    for _ in 0..3 {
+        app.update();
+    }
+    app
+}
+
+fn fox(c: &mut Criterion) {
+    let mut g = c.benchmark_group("characters/fox");
+    for (name, count, on) in [
+        ("after_skinning/gpu", 100, FfdDeformOn::Gpu),
+        ("after_skinning/cpu", 1, FfdDeformOn::Cpu),
+    ] {
+        let mut app = foxes(count, on);
+        g.throughput(Throughput::Elements((count * 1728) as u64));
+        g.bench_function(BenchmarkId::new(format!("{name}/frame"), count), |b| {
+            b.iter(|| app.update())
+        });
+        g.bench_function(
+            BenchmarkId::new(format!("{name}/plugin_systems"), count),
+            |b| b.iter_custom(|iters| plugin_time(&mut app, iters, App::update)),
+        );
+        // Proof: on the GPU path no vertex is written on the CPU; on the CPU path the
+        // fox is skinned and deformed every frame.
+        app.world_mut().resource_mut::<FfdStats>().vertices_deformed = 0;
+        app.update();
+        let stats = app.world().resource::<FfdStats>();
+        eprintln!(
+            "fox/{name}/{count}: one more frame deformed {} vertices on the CPU",
+            stats.vertices_deformed
+        );
+    }
+    g.finish();
+}
+
 fn characters(c: &mut Criterion) {
-    let mut g = c.benchmark_group("characters");
+    let mut g = c.benchmark_group("characters/rig");
     let cases = [
         (
             "after_skinning/gpu",
@@ -209,6 +360,6 @@ criterion_group! {
         .sample_size(20)
         .warm_up_time(Duration::from_millis(500))
         .measurement_time(Duration::from_secs(3));
-    targets = characters
+    targets = fox, characters
 }
 criterion_main!(benches);
