@@ -9,7 +9,8 @@ use bevy::prelude::*;
 use bevy_ffd::prelude::*;
 use bevy_ffd::problem::GpuRefusal;
 use bevy_ffd::testing::{
-    headless_app_with, max_distance, mesh_handle, move_point, positions, predicted, rig,
+    bind_space_lattice, headless_app_with, max_distance, mesh_handle, move_point, positions,
+    predicted, rig,
 };
 use bevy_ffd::{FfdProblems, FfdSkinning, Problem, ProblemKind, SkinError};
 
@@ -28,14 +29,7 @@ fn morphed(
         .get_mut(&bar.source)
         .unwrap()
         .set_morph_targets(morphs);
-    let lattice = app
-        .world_mut()
-        .spawn((
-            FfdLattice::new(UVec3::splat(2)).with_frame(FfdFrame::EntityTransform),
-            Transform::from_xyz(0.0, 1.0, 0.0).with_scale(Vec3::new(1.0, 2.5, 1.0)),
-            ChildOf(bar.mesh),
-        ))
-        .id();
+    let lattice = bind_space_lattice(app, &bar);
     let red = app
         .world_mut()
         .resource_mut::<Assets<StandardMaterial>>()

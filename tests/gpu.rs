@@ -20,7 +20,7 @@ use bevy_ffd::problem::GpuRefusal;
 use bevy_ffd::testing::{
     ModifiedMeshes, Rig, control_point, deform_world, headless_app_with, lattice_state,
     max_distance, mesh_handle, mesh_to_lattice, move_point, posed, positions, predicted,
-    predicted_normals, rig, sphere,
+    predicted_normals, rig, sphere, world_lattice,
 };
 use bevy_ffd::{FfdCompose, FfdMeshState, FfdProblems, FfdSkinning, Problem, ProblemKind};
 
@@ -779,15 +779,7 @@ fn skinned_on_gpu(app: &mut App, skinning: FfdSkinning) -> (Rig, Entity) {
         Transform::from_xyz(-1.0, 0.5, 2.0).with_rotation(Quat::from_rotation_y(0.6)),
         Transform::from_xyz(0.5, 0.0, 0.0),
     );
-    let lattice = app
-        .world_mut()
-        .spawn((
-            FfdLattice::new(UVec3::splat(2)).with_frame(FfdFrame::EntityTransform),
-            Transform::from_xyz(0.7, 1.4, 0.1)
-                .with_rotation(Quat::from_rotation_x(0.3))
-                .with_scale(Vec3::new(1.6, 1.4, 1.2)),
-        ))
-        .id();
+    let lattice = world_lattice(app);
     let red = app
         .world_mut()
         .resource_mut::<Assets<StandardMaterial>>()

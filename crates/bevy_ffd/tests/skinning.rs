@@ -66,14 +66,7 @@ fn before_skinning_the_drawn_vertex_is_r_times_f_of_x_and_joints_write_nothing()
         Transform::from_xyz(4.0, 0.0, 0.0),
     );
     // The lattice in bind space: a child of the mesh entity, around the bar.
-    let lattice = app
-        .world_mut()
-        .spawn((
-            FfdLattice::new(UVec3::splat(2)).with_frame(FfdFrame::EntityTransform),
-            Transform::from_xyz(0.0, 1.0, 0.0).with_scale(Vec3::new(1.0, 2.5, 1.0)),
-            ChildOf(rig.mesh),
-        ))
-        .id();
+    let lattice = bind_space_lattice(&mut app, &rig);
     app.world_mut()
         .entity_mut(rig.mesh)
         .insert(FfdTarget(lattice));
@@ -137,15 +130,7 @@ fn after_skinning(app: &mut App) -> (Rig, Entity) {
         Transform::from_xyz(-1.0, 0.5, 2.0).with_rotation(Quat::from_rotation_y(0.6)),
         Transform::from_xyz(0.5, 0.0, 0.0),
     );
-    let lattice = app
-        .world_mut()
-        .spawn((
-            FfdLattice::new(UVec3::splat(2)).with_frame(FfdFrame::EntityTransform),
-            Transform::from_xyz(0.7, 1.4, 0.1)
-                .with_rotation(Quat::from_rotation_x(0.3))
-                .with_scale(Vec3::new(1.6, 1.4, 1.2)),
-        ))
-        .id();
+    let lattice = world_lattice(app);
     app.world_mut().entity_mut(rig.mesh).insert((
         FfdTarget(lattice),
         FfdSkinning::AfterSkinning,
@@ -578,14 +563,7 @@ fn joints_the_skeleton_lacks_are_a_problem_and_the_mesh_deforms_before_skinning(
         };
         j[7] = [5, 1, 0, 0];
     }
-    let lattice = app
-        .world_mut()
-        .spawn((
-            FfdLattice::new(UVec3::splat(2)).with_frame(FfdFrame::EntityTransform),
-            Transform::from_xyz(0.0, 1.0, 0.0).with_scale(Vec3::new(1.0, 2.5, 1.0)),
-            ChildOf(rig.mesh),
-        ))
-        .id();
+    let lattice = bind_space_lattice(&mut app, &rig);
     app.world_mut()
         .entity_mut(rig.mesh)
         .insert((FfdTarget(lattice), FfdSkinning::AfterSkinning));

@@ -11,7 +11,9 @@ use bevy::prelude::*;
 use crate::{FfdControlPoint, FfdLatticeState, FfdPlugin};
 
 mod rig;
-pub use rig::{Rig, bar, deform_world, joint_matrices, posed, rig, skin};
+pub use rig::{
+    Rig, bar, bind_space_lattice, deform_world, joint_matrices, posed, rig, skin, world_lattice,
+};
 
 /// Counts `AssetEvent::Modified` for meshes, to observe re-uploads.
 #[derive(Resource, Default, Debug)]

@@ -141,3 +141,28 @@ pub fn deform_world(app: &App, lattice: Entity, x: Vec3) -> Vec3 {
         .affine();
     to_world.transform_point3(f.deform_point(to_world.inverse().transform_point3(x)))
 }
+
+/// A Bernstein 3×3×3 lattice in the rig's bind space: a child of the mesh entity, its
+/// box around the bar (for before skinning).
+pub fn bind_space_lattice(app: &mut App, rig: &Rig) -> Entity {
+    app.world_mut()
+        .spawn((
+            crate::FfdLattice::new(UVec3::splat(2)).with_frame(crate::FfdFrame::EntityTransform),
+            Transform::from_xyz(0.0, 1.0, 0.0).with_scale(Vec3::new(1.0, 2.5, 1.0)),
+            ChildOf(rig.mesh),
+        ))
+        .id()
+}
+
+/// A Bernstein 3×3×3 lattice in the world, turned and stretched, over the upper bar
+/// (for after skinning).
+pub fn world_lattice(app: &mut App) -> Entity {
+    app.world_mut()
+        .spawn((
+            crate::FfdLattice::new(UVec3::splat(2)).with_frame(crate::FfdFrame::EntityTransform),
+            Transform::from_xyz(0.7, 1.4, 0.1)
+                .with_rotation(Quat::from_rotation_x(0.3))
+                .with_scale(Vec3::new(1.6, 1.4, 1.2)),
+        ))
+        .id()
+}
