@@ -30,8 +30,9 @@ use head::{HeadGrowth, grow_head, head_fit};
 const FOX: &str = "fox/Fox.glb";
 /// The head joint's node and its place in the skin's joint list.
 const HEAD_JOINT: &str = "b_Head_05";
-/// Frames of a jump, and the unattended run's jump start.
-const JUMP_FRAMES: u32 = 24;
+/// How long a jump takes, and the unattended run's jump start (frames after the fox
+/// appears).
+const JUMP_SECONDS: f32 = 0.8;
 const UNATTENDED_JUMP_AT: u32 = 20;
 
 const USAGE: &str = "usage: character [--gpu] [--screenshot PATH] [--frames N]
@@ -111,11 +112,20 @@ struct Fox {
 #[derive(Component)]
 struct Body;
 
-/// Frames since the fox appeared (none before), and the jump in progress.
+/// Frames since the fox appeared (none before), and how far the jump in progress is, in
+/// seconds (a sum of frame times: unattended, of identical fixed steps, so two runs
+/// agree to the bit).
 #[derive(Resource, Default)]
 struct Jump {
     frame: Option<u32>,
-    started: Option<u32>,
+    age: Option<f32>,
+}
+
+impl Jump {
+    /// 0 → 1 through the jump in progress, if any.
+    fn phase(&self) -> Option<f32> {
+        self.age.map(|a| a / JUMP_SECONDS).filter(|p| *p < 1.0)
+    }
 }
 
 fn setup(
@@ -281,20 +291,27 @@ fn rig_fox(
     }
 }
 
-fn count_frames(mut jump: ResMut<Jump>, keys: Res<ButtonInput<KeyCode>>, args: Res<Args>) {
+fn count_frames(
+    mut jump: ResMut<Jump>,
+    keys: Res<ButtonInput<KeyCode>>,
+    time: Res<Time>,
+    args: Res<Args>,
+) {
     let Some(frame) = jump.frame.as_mut() else {
         return;
     };
     *frame += 1;
     let now = *frame;
+    if let Some(age) = jump.age.as_mut() {
+        *age += time.delta_secs();
+    }
     let wants = if args.screenshot.is_some() {
         now == UNATTENDED_JUMP_AT
     } else {
         keys.just_pressed(KeyCode::Space)
     };
-    let busy = jump.started.is_some_and(|s| now < s + JUMP_FRAMES);
-    if wants && !busy {
-        jump.started = Some(now);
+    if wants && jump.phase().is_none() {
+        jump.age = Some(0.0);
     }
 }
 
@@ -315,15 +332,10 @@ fn jump_shape(phase: f32) -> (f32, f32) {
 }
 
 fn jump(jump: Res<Jump>, mut foxes: Query<&mut Transform, With<Fox>>) {
-    let (Some(now), Some(start)) = (jump.frame, jump.started) else {
+    if jump.age.is_none() {
         return;
-    };
-    let phase = (now - start) as f32 / JUMP_FRAMES as f32;
-    let height = if phase < 1.0 {
-        jump_shape(phase).0
-    } else {
-        0.0
-    };
+    }
+    let height = jump.phase().map_or(0.0, |p| jump_shape(p).0);
     for mut t in &mut foxes {
         if t.translation.y != height {
             t.translation.y = height;
@@ -338,15 +350,10 @@ fn squash(
     bodies: Query<Entity, With<Body>>,
     mut points: Query<(&FfdControlPoint, &ChildOf, &mut Transform)>,
 ) {
-    let (Some(now), Some(start)) = (jump.frame, jump.started) else {
+    if jump.age.is_none() {
         return;
-    };
-    let phase = (now - start) as f32 / JUMP_FRAMES as f32;
-    let k = if phase < 1.0 {
-        jump_shape(phase).1
-    } else {
-        0.0
-    };
+    }
+    let k = jump.phase().map_or(0.0, |p| jump_shape(p).1);
     for (point, parent, mut transform) in &mut points {
         if !bodies.contains(parent.parent()) {
             continue;
