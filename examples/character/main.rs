@@ -90,13 +90,17 @@ fn main() -> AppExit {
     .add_systems(Startup, setup)
     .add_systems(
         Update,
-        (rig_fox, grow_head, (count_frames, jump, squash).chain()),
+        (
+            rig_fox,
+            grow_head,
+            (start_running, count_frames, jump, squash).chain(),
+        ),
     );
     if args.screenshot.is_some() {
         app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(
             1.0 / 30.0,
         )))
-        .add_systems(Update, unattended);
+        .add_systems(Update, unattended.after(count_frames));
     }
     app.run()
 }
@@ -112,9 +116,9 @@ struct Fox {
 #[derive(Component)]
 struct Body;
 
-/// Frames since the fox appeared (none before), and how far the jump in progress is, in
-/// seconds (a sum of frame times: unattended, of identical fixed steps, so two runs
-/// agree to the bit).
+/// Frames since the run started (none before: see `start_running`), and how far the jump
+/// in progress is, in seconds (a sum of frame times: unattended, of identical fixed
+/// steps, so two runs agree to the bit).
 #[derive(Resource, Default)]
 struct Jump {
     frame: Option<u32>,
@@ -170,23 +174,56 @@ fn setup(
     });
 }
 
+/// The scene is spawned (or spawned again: Bevy may respawn a fresh instance once, and
+/// what was put on its entities goes with it): its animation graph, and the run starts
+/// over once the new instance is rigged (`start_running`).
 fn play_when_ready(
     ready: On<SceneInstanceReady>,
     mut commands: Commands,
     foxes: Query<&Fox>,
     children: Query<&Children>,
-    mut players: Query<&mut AnimationPlayer>,
+    players: Query<(), With<AnimationPlayer>>,
     mut jump: ResMut<Jump>,
 ) {
     let Ok(fox) = foxes.get(ready.entity) else {
         return;
     };
     for child in children.iter_descendants(ready.entity) {
-        if let Ok(mut player) = players.get_mut(child) {
-            player.play(fox.run).repeat();
+        if players.contains(child) {
             commands
                 .entity(child)
                 .insert(AnimationGraphHandle(fox.graph.clone()));
+        }
+    }
+    *jump = Jump::default();
+}
+
+/// Starts the run, and the frame count the unattended screenshot waits for, in the
+/// first frame where the fox's file is loaded whole, its mesh is bound to its lattices
+/// and its head has grown: from then on every frame is the same in every run.
+fn start_running(
+    mut jump: ResMut<Jump>,
+    foxes: Query<(Entity, &Fox, &SceneRoot)>,
+    children: Query<&Children>,
+    mut players: Query<&mut AnimationPlayer>,
+    bound: Query<(), With<bevy_ffd::FfdMeshState>>,
+    growth: Option<Res<HeadGrowth>>,
+    assets: Res<AssetServer>,
+) {
+    if jump.frame.is_some() || !growth.is_some_and(|g| g.done) {
+        return;
+    }
+    for (root, fox, scene) in &foxes {
+        let descendants: Vec<Entity> = children.iter_descendants(root).collect();
+        if !assets.is_loaded_with_dependencies(&scene.0)
+            || !descendants.iter().any(|e| bound.contains(*e))
+        {
+            return;
+        }
+        for e in descendants {
+            if let Ok(mut player) = players.get_mut(e) {
+                player.start(fox.run).repeat();
+            }
         }
     }
     jump.frame = Some(0);
@@ -201,6 +238,7 @@ fn rig_fox(
     names: Query<(Entity, &Name)>,
     parents: Query<&ChildOf>,
     foxes: Query<Entity, With<Fox>>,
+    bodies: Query<(Entity, &ChildOf), With<Body>>,
     bindposes: Res<Assets<SkinnedMeshInverseBindposes>>,
     mut meshes: ResMut<Assets<Mesh>>,
     mut materials: ResMut<Assets<StandardMaterial>>,
@@ -239,6 +277,12 @@ fn rig_fox(
                 ChildOf(head),
             ))
             .id();
+        // (A respawned instance: the previous body lattice goes.)
+        for (old, parent) in &bodies {
+            if parent.parent() == fox {
+                commands.entity(old).despawn();
+            }
+        }
         let body = commands
             .spawn((
                 Body,
@@ -379,7 +423,6 @@ fn squash(
 fn unattended(
     args: Res<Args>,
     jump: Res<Jump>,
-    mut frame: Local<u32>,
     mut waited: Local<u32>,
     mut commands: Commands,
     mut exit: MessageWriter<AppExit>,
@@ -387,8 +430,10 @@ fn unattended(
     let Some(path) = &args.screenshot else {
         return;
     };
-    if jump.frame.is_some() {
-        shoot_and_exit(path, args.frames, &mut frame, &mut commands, &mut exit);
+    if let Some(frame) = jump.frame {
+        // (The count restarts if the scene is spawned again.)
+        let mut counted = frame.saturating_sub(1);
+        shoot_and_exit(path, args.frames, &mut counted, &mut commands, &mut exit);
         return;
     }
     *waited += 1;
