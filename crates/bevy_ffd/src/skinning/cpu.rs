@@ -304,57 +304,46 @@ fn skin_normal(m: Mat3A, n: Vec3) -> Vec3 {
 fn pose(skin: &CpuSkin, matrices: &[Affine3A], out: &mut RestMesh) {
     let bind = &skin.bind;
     let n = bind.positions.len();
-    let one = |i: usize, p: &mut Vec3, normal: Option<&mut Vec3>, tangent: Option<&mut Vec4>| {
-        let m = blend(skin, matrices, i);
-        *p = m.transform_point3(bind.positions[i]);
-        if let (Some(out), Some(rest)) = (normal, &bind.normals) {
-            *out = skin_normal(m.matrix3, rest[i]);
-        }
-        if let (Some(out), Some(rest)) = (tangent, &bind.tangents) {
-            let t = rest[i];
-            let xyz = m.transform_vector3(t.truncate());
-            *out = xyz.try_normalize().unwrap_or(t.truncate()).extend(t.w);
+    out.positions.resize(n, Vec3::ZERO);
+    // Chunk c of every buffer holds vertices c·CHUNK…: the same work on one thread or
+    // on all cores.
+    const CHUNK: usize = 2048;
+    let chunks = n.div_ceil(CHUNK);
+    let normals = split(out.normals.as_deref_mut(), CHUNK, chunks);
+    let tangents = split(out.tangents.as_deref_mut(), CHUNK, chunks);
+    type Chunk<'a> = (
+        usize,
+        (
+            (&'a mut [Vec3], Option<&'a mut [Vec3]>),
+            Option<&'a mut [Vec4]>,
+        ),
+    );
+    let work: Vec<Chunk> = out
+        .positions
+        .chunks_mut(CHUNK)
+        .zip(normals)
+        .zip(tangents)
+        .enumerate()
+        .collect();
+    let skin_chunk = |(c, ((positions, mut normals), mut tangents)): Chunk| {
+        for (k, p) in positions.iter_mut().enumerate() {
+            let i = c * CHUNK + k;
+            let m = blend(skin, matrices, i);
+            *p = m.transform_point3(bind.positions[i]);
+            if let (Some(out), Some(rest)) = (normals.as_deref_mut(), &bind.normals) {
+                out[k] = skin_normal(m.matrix3, rest[i]);
+            }
+            if let (Some(out), Some(rest)) = (tangents.as_deref_mut(), &bind.tangents) {
+                let t = rest[i];
+                let xyz = m.transform_vector3(t.truncate());
+                out[k] = xyz.try_normalize().unwrap_or(t.truncate()).extend(t.w);
+            }
         }
     };
-    out.positions.resize(n, Vec3::ZERO);
-    let normals = out.normals.as_mut().map(|v| &mut v[..]);
-    let tangents = out.tangents.as_mut().map(|v| &mut v[..]);
     if n >= PARALLEL_VERTICES {
-        const CHUNK: usize = 2048;
-        let positions = out.positions.par_chunks_mut(CHUNK);
-        let normals = normals.map(|v| v.par_chunks_mut(CHUNK));
-        let tangents = tangents.map(|v| v.par_chunks_mut(CHUNK));
-        // (Chunked alike, so chunk c of each holds vertices c·CHUNK…)
-        let chunks = positions.enumerate();
-        match (normals, tangents) {
-            (Some(ns), Some(ts)) => chunks.zip(ns).zip(ts).for_each(|(((c, p), n), t)| {
-                for (k, ((p, n), t)) in p.iter_mut().zip(n).zip(t).enumerate() {
-                    one(c * CHUNK + k, p, Some(n), Some(t));
-                }
-            }),
-            (Some(ns), None) => chunks.zip(ns).for_each(|((c, p), n)| {
-                for (k, (p, n)) in p.iter_mut().zip(n).enumerate() {
-                    one(c * CHUNK + k, p, Some(n), None);
-                }
-            }),
-            (None, Some(ts)) => chunks.zip(ts).for_each(|((c, p), t)| {
-                for (k, (p, t)) in p.iter_mut().zip(t).enumerate() {
-                    one(c * CHUNK + k, p, None, Some(t));
-                }
-            }),
-            (None, None) => chunks.for_each(|(c, p)| {
-                for (k, p) in p.iter_mut().enumerate() {
-                    one(c * CHUNK + k, p, None, None);
-                }
-            }),
-        }
+        work.into_par_iter().for_each(skin_chunk);
     } else {
-        let (mut normals, mut tangents) = (normals, tangents);
-        for i in 0..n {
-            let normal = normals.as_deref_mut().map(|v| &mut v[i]);
-            let tangent = tangents.as_deref_mut().map(|v| &mut v[i]);
-            one(i, &mut out.positions[i], normal, tangent);
-        }
+        work.into_iter().for_each(skin_chunk);
     }
     let (min, max) = out
         .positions
@@ -363,6 +352,14 @@ fn pose(skin: &CpuSkin, matrices: &[Affine3A], out: &mut RestMesh) {
             (lo.min(*p), hi.max(*p))
         });
     (out.min, out.max) = (min, max);
+}
+
+/// `buffer` in chunks of `size` (`count` of them), or `count` times none.
+fn split<T>(buffer: Option<&mut [T]>, size: usize, count: usize) -> Vec<Option<&mut [T]>> {
+    match buffer {
+        Some(b) => b.chunks_mut(size).map(Some).collect(),
+        None => (0..count).map(|_| None).collect(),
+    }
 }
 
 /// The rest shape moved under the binding: everything computed from it is stale (the
@@ -415,5 +412,69 @@ pub(crate) fn give_back_on_unbind(
                     e.insert(skinned);
                 }
             });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `n` vertices on two joints, with or without normals and tangents.
+    fn skin(n: usize, attributes: bool) -> CpuSkin {
+        let positions: Vec<Vec3> = (0..n)
+            .map(|i| Vec3::new((i % 7) as f32, (i % 13) as f32 * 0.1, i as f32 * 1e-3))
+            .collect();
+        let bind = RestMesh {
+            normals: attributes.then(|| vec![Vec3::Y; n]),
+            tangents: attributes.then(|| vec![Vec4::new(1.0, 0.0, 0.0, -1.0); n]),
+            positions,
+            min: Vec3::ZERO,
+            max: Vec3::ZERO,
+        };
+        CpuSkin {
+            copy: AssetId::default(),
+            joints: vec![[0, 1, 0, 0]; n],
+            weights: (0..n)
+                .map(|i| {
+                    let w = (i % 10) as f32 / 9.0;
+                    [1.0 - w, w, 0.0, 0.0]
+                })
+                .collect(),
+            bind,
+            last: Vec::new(),
+        }
+    }
+
+    /// The chunked pose (on all cores above `PARALLEL_VERTICES`) is the blend vertex by
+    /// vertex, bit for bit, with and without normals and tangents.
+    #[test]
+    fn the_pose_is_the_blend_of_every_vertex() {
+        let matrices = [
+            Affine3A::from_rotation_z(0.3),
+            Affine3A::from_scale_rotation_translation(
+                Vec3::new(1.0, 2.0, 0.5),
+                Quat::from_rotation_x(0.7),
+                Vec3::new(1.0, -2.0, 3.0),
+            ),
+        ];
+        for n in [100, PARALLEL_VERTICES + 4097] {
+            for attributes in [true, false] {
+                let skin = skin(n, attributes);
+                let mut out = skin.bind.clone();
+                pose(&skin, &matrices, &mut out);
+                for i in 0..n {
+                    let m = blend(&skin, &matrices, i);
+                    assert_eq!(out.positions[i], m.transform_point3(skin.bind.positions[i]));
+                    if attributes {
+                        let normals = out.normals.as_ref().unwrap();
+                        assert_eq!(normals[i], skin_normal(m.matrix3, Vec3::Y));
+                        let t = out.tangents.as_ref().unwrap()[i];
+                        assert_eq!(t, m.transform_vector3(Vec3::X).normalize().extend(-1.0));
+                    }
+                }
+                let far = out.positions.iter().fold(Vec3::NEG_INFINITY, |a, p| a.max(*p));
+                assert_eq!(out.max, far);
+            }
+        }
     }
 }
