@@ -24,7 +24,13 @@ use crate::{FfdLayer, FfdSkinning, FfdStack};
 pub(super) fn follow_skinning(
     mut commands: Commands,
     mut meshes: Query<
-        (Entity, &FfdMeshState, &mut GpuTarget, Has<DeformsInWorld>),
+        (
+            Entity,
+            &FfdMeshState,
+            &mut GpuTarget,
+            Has<DeformsInWorld>,
+            Ref<MeshMaterial3d<FfdMaterial>>,
+        ),
         With<SkinnedMesh>,
     >,
     // Meshes that left the GPU or lost their skin.
@@ -47,13 +53,15 @@ pub(super) fn follow_skinning(
             .entity(entity)
             .remove::<(DeformsInWorld, NoFrustumCulling)>();
     }
-    for (entity, state, mut gpu, in_world) in &mut meshes {
+    for (entity, state, mut gpu, in_world, material) in &mut meshes {
         let mode = skinning_of(&modes, &stacks, &layers, entity, state.root, state.lattice);
         let after = mode == FfdSkinning::AfterSkinning;
-        // (A material made anew by the switch starts before skinning.)
-        if materials
-            .get(&gpu.material)
-            .is_some_and(|m| m.extension.after_skinning != after)
+        // A material made anew by the switch starts before skinning (looked at only when
+        // the entity got one, or the setting changed).
+        if (material.is_changed() || after != in_world)
+            && materials
+                .get(&gpu.material)
+                .is_some_and(|m| m.extension.after_skinning != after)
             && let Some(m) = materials.get_mut(&gpu.material)
         {
             m.extension.after_skinning = after;

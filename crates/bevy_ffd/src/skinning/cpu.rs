@@ -472,7 +472,10 @@ mod tests {
                         assert_eq!(t, m.transform_vector3(Vec3::X).normalize().extend(-1.0));
                     }
                 }
-                let far = out.positions.iter().fold(Vec3::NEG_INFINITY, |a, p| a.max(*p));
+                let far = out
+                    .positions
+                    .iter()
+                    .fold(Vec3::NEG_INFINITY, |a, p| a.max(*p));
                 assert_eq!(out.max, far);
             }
         }
