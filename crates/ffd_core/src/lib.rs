@@ -78,6 +78,7 @@ mod recurrence;
 pub mod reference;
 mod resample;
 mod volume;
+pub mod weighting;
 
 pub use basis::{
     AxisBasis, MAX_BSPLINE_DEGREE, MAX_DIVISIONS, bernstein, bernstein_all, bspline_nonzero,
@@ -91,6 +92,7 @@ pub use lattice::{Lattice, MAX_WEIGHT_RATIO, OutsidePolicy};
 pub use layout::Layout;
 pub use polar::polar_rotation;
 pub use volume::mesh_volume;
+pub use weighting::{weighted, weighted_after, weighted_displacement, weighted_point};
 
 /// n' ∝ cof(J)·n: how a normal transforms under a deformation with Jacobian `j`,
 /// normalized. Unlike J·n it stays perpendicular to the deformed surface under

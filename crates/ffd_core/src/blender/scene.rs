@@ -346,7 +346,7 @@ impl LatticeModifier {
             }
         }
         for (i, (x, f)) in vertices.iter_mut().zip(moved).enumerate() {
-            *x += (f - *x) * (self.factor(i) * scale[i]);
+            *x = crate::weighted_point(*x, f, self.factor(i) * scale[i]);
         }
         Ok(())
     }
