@@ -254,10 +254,16 @@ impl MaskState {
 
     /// The attribute the mask reads, which the deformed copy then goes without.
     pub(crate) fn consumed(&self) -> Option<MeshVertexAttribute> {
-        match self.key.0.source {
-            FfdMaskSource::VertexColor(_) => Some(Mesh::ATTRIBUTE_COLOR),
-            source => source.weight_attribute(),
-        }
+        consumed_by(&self.key.0)
+    }
+}
+
+/// The attribute `mask` reads from the source (a painted weight or the vertex colour),
+/// which the deformed copy goes without; `None` for a sphere or box.
+pub(crate) fn consumed_by(mask: &FfdMask) -> Option<MeshVertexAttribute> {
+    match mask.source {
+        FfdMaskSource::VertexColor(_) => Some(Mesh::ATTRIBUTE_COLOR),
+        source => source.weight_attribute(),
     }
 }
 

@@ -238,9 +238,9 @@ pub(crate) fn write_full(
     Ok(ratios.map(|r| r.iter().any(|d| *d <= 0.0)))
 }
 
-/// [`write_full`] for a share of the deformation: m_i = blend·mask_i. X' = X + m·(F − X)
-/// has the Jacobian J' = I + m·(J − I) + (F − X) ⊗ blend·∇mask, which transforms the
-/// normals (cofactor), tangents and det as J does on the full path. The binding may hold
+/// [`write_full`] for a share of the deformation: m_i = blend·mask_i, weighted by
+/// [`ffd_core::weighted`] (X' = X + m·(F − X), J' = I + m·(J − I) + (F − X) ⊗ blend·∇mask),
+/// whose J' transforms the normals (cofactor), tangents and det as J does on the full path. The binding may hold
 /// only the mask's active vertices ([`MaskState::active`]); the others stay at rest.
 fn write_weighted(
     binding: &Binding,
@@ -273,10 +273,8 @@ fn write_weighted(
         let grad = m
             .and_then(|m| m.gradients.as_ref())
             .map_or(Vec3::ZERO, |g| g[i] * blend);
-        let moved = *f - x;
-        let outer = Mat3::from_cols(moved * grad.x, moved * grad.y, moved * grad.z);
-        let j = Mat3::IDENTITY + (*j - Mat3::IDENTITY) * share + outer;
-        folded |= b.put(rest, i, x + moved * share, &j);
+        let (position, j) = ffd_core::weighted(x, *f, *j, share, grad);
+        folded |= b.put(rest, i, position, &j);
     }
     if m.is_some_and(|m| m.reset_inactive) {
         // Vertices the mask leaves out are not bound: put them back at rest once.
@@ -354,21 +352,21 @@ pub(crate) fn write_deformed(
     }))
 }
 
-/// Drops from the copy the attribute a mask consumes (one of [`ATTRIBUTE_FFD_WEIGHTS`] or the
-/// vertex colour: neither uploaded nor tinting the mesh), and puts back from the source
+/// Drops from the copy the attributes the mesh's masks consume (of [`ATTRIBUTE_FFD_WEIGHTS`]
+/// and the vertex colour: neither uploaded nor tinting the mesh), and puts back from the source
 /// one that no mask consumes (any more). Other attributes, and those a game adds to the
 /// copy itself, are left alone; the copy is only touched when one of these changes.
 pub(crate) fn sync_mask_attributes(
     meshes: &mut Assets<Mesh>,
     source: &Handle<Mesh>,
     copy: &Handle<Mesh>,
-    consumed: Option<MeshVertexAttribute>,
+    consumed: &[MeshVertexAttribute],
 ) -> Result<(), Problem> {
     for attribute in ATTRIBUTE_FFD_WEIGHTS
         .into_iter()
         .chain([Mesh::ATTRIBUTE_COLOR])
     {
-        let consuming = consumed.is_some_and(|c| c.id == attribute.id);
+        let consuming = consumed.iter().any(|c| c.id == attribute.id);
         let Some(has) = meshes
             .get(copy)
             .map(|m| m.try_contains_attribute(attribute.id))

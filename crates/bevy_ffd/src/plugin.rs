@@ -144,11 +144,7 @@ impl Plugin for FfdCorePlugin {
                         .in_set(FfdSystems::Track),
                     sync::sync_control_points.in_set(FfdSystems::Sync),
                     layout::layout_lattices.in_set(FfdSystems::Layout),
-                    (
-                        crate::mask::update_masks,
-                        crate::stack::deform_stacks,
-                        deform::deform_meshes,
-                    )
+                    (crate::mask::update_masks, deform::deform_meshes)
                         .chain()
                         .in_set(FfdSystems::Deform),
                 ),

@@ -1,5 +1,7 @@
 //! The pieces of [`deform_meshes`](super::deform_meshes): what can put a settled mesh
-//! behind ([`News`]), and one mesh's write ([`Job`]), run on all cores.
+//! behind ([`News`]), and one mesh's write ([`Job`]), run on all cores: one lattice
+//! straight into the copy (`Binding::deform`, no per-vertex Jacobians kept), a stack
+//! through `StackState::run`.
 
 use std::time::{Duration, Instant};
 
@@ -10,22 +12,28 @@ use crate::mask::MaskState;
 use crate::mesh_io::{add_influence, set_volume_ratio_attribute, write_full};
 use crate::problem::Problem;
 use crate::protocol::{FfdLatticeState, FfdMeshState, RestMesh, ShapeVersion};
-use crate::{FfdMask, FfdVolumeRatio};
+use crate::stack::{Plan, StackState, Written};
+use crate::{FfdLayer, FfdMask, FfdStack, FfdVolumeRatio};
 
 /// Meshes that moved or whose state changed (bound, masked, switched path, copy
-/// replaced) since the last frame.
+/// replaced, layers changed) since the last frame.
 pub(super) type ChangedMeshes = Query<
     'static,
     'static,
     (),
     (
         With<FfdMeshState>,
-        Or<(Changed<FfdMeshState>, Changed<GlobalTransform>)>,
+        Or<(
+            Changed<FfdMeshState>,
+            Changed<GlobalTransform>,
+            Changed<StackState>,
+        )>,
     ),
 >;
 
 /// With [`ChangedMeshes`], what can put a mesh that shows its lattice exactly behind it: a lattice published a
-/// version or moved, a mask or a volume-ratio request came or went, a mesh was unbound.
+/// version or moved, a mask or a volume-ratio request came or went, a layer's strength,
+/// mask or place changed, a mesh was unbound.
 #[derive(SystemParam)]
 pub(crate) struct News<'w, 's> {
     lattices: Query<
@@ -38,6 +46,22 @@ pub(crate) struct News<'w, 's> {
         ),
     >,
     masks: Query<'w, 's, (), Added<FfdMask>>,
+    /// (A layer entity's strength, mask, or place for a sphere or box mask.)
+    layers: Query<
+        'w,
+        's,
+        (),
+        (
+            With<FfdLayer>,
+            Or<(
+                Changed<FfdLayer>,
+                Changed<FfdMask>,
+                Changed<GlobalTransform>,
+            )>,
+        ),
+    >,
+    masks_gone: RemovedComponents<'w, 's, FfdMask>,
+    stacks: Query<'w, 's, (), Changed<FfdStack>>,
     ratios: Query<'w, 's, (), Added<FfdVolumeRatio>>,
     ratios_gone: RemovedComponents<'w, 's, FfdVolumeRatio>,
     /// (Unbound meshes: `FfdStats::meshes_bound` is counted again.)
@@ -49,7 +73,12 @@ impl News<'_, '_> {
     pub(super) fn any(&mut self) -> bool {
         let gone = self.ratios_gone.read().count() > 0;
         let gone = self.unbound.read().count() > 0 || gone;
-        gone || !self.lattices.is_empty() || !self.masks.is_empty() || !self.ratios.is_empty()
+        let gone = self.masks_gone.read().count() > 0 || gone;
+        gone || !self.lattices.is_empty()
+            || !self.masks.is_empty()
+            || !self.ratios.is_empty()
+            || !self.layers.is_empty()
+            || !self.stacks.is_empty()
     }
 }
 
@@ -58,12 +87,14 @@ impl News<'_, '_> {
 pub(super) const PARALLEL_VERTICES: usize = 8192;
 
 /// How a mesh is brought up to date.
-pub(super) enum Work {
-    /// Positions, normals, tangents (and det J) summed anew.
+pub(super) enum Work<'a> {
+    /// One lattice: positions, normals, tangents (and det J) summed anew.
     Full,
-    /// One control point's influence (`index`, mesh-space displacement) added to the
-    /// positions.
+    /// One lattice: one control point's influence (`index`, mesh-space displacement)
+    /// added to the positions.
     Influence(UVec3, Vec3),
+    /// A stack: its plan, and whether a dragged point's influence is to be added alone.
+    Stack { plan: Plan<'a>, over_budget: bool },
 }
 
 /// What a [`Job`] did.
@@ -81,8 +112,9 @@ pub(super) struct Job<'w> {
     pub(super) entity: Entity,
     pub(super) version: ShapeVersion,
     pub(super) state: Mut<'w, FfdMeshState>,
+    pub(super) stack: Option<Mut<'w, StackState>>,
     pub(super) mesh: Mesh,
-    pub(super) work: Work,
+    pub(super) work: Work<'w>,
     pub(super) outcome: Outcome,
 }
 
@@ -90,6 +122,20 @@ impl Job<'_> {
     /// Writes the copy: the influence, or (asked for, or when the influence cannot be
     /// added) a full update.
     pub(super) fn run(&mut self) {
+        if let (Work::Stack { plan, over_budget }, Some(stack)) = (&self.work, &mut self.stack) {
+            let t0 = Instant::now();
+            let state = &*self.state;
+            let n = state.rest.positions.len();
+            let mesh = &mut self.mesh;
+            let written = set_volume_ratio_attribute(mesh, n, state.writes_ratio)
+                .and_then(|()| stack.run(plan, state, *over_budget, mesh));
+            self.outcome = match written {
+                Ok((Written::Positions, _)) => Outcome::Influence,
+                Ok((_, folded)) => Outcome::Full(Ok(folded), t0.elapsed(), n),
+                Err(problem) => Outcome::Full(Err(problem), t0.elapsed(), n),
+            };
+            return;
+        }
         let state = &mut *self.state;
         let Some(placement) = state.placement.as_mut() else {
             return;

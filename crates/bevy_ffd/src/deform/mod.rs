@@ -1,21 +1,26 @@
-//! `FfdSystems::Deform`: rewriting the deformed copies of meshes with one lattice (those
-//! with layers are `stack/`'s).
+//! `FfdSystems::Deform`: rewriting the deformed copies of every mesh the CPU deforms,
+//! with one lattice or a stack of layers (`stack/` evaluates those), in one pass.
 //!
 //! Reads: each lattice's `LatticeShape`, the mesh's place in its lattice (only when a
 //! `GlobalTransform` of the two changed), its evaluated mask (`FfdMeshState::mask`, from
-//! `mask.rs`), [`FfdSettings`].
-//! Writes: the copies in `Assets<Mesh>` (only those whose version is behind; a mask's
-//! consumed attribute dropped from them), `FfdMeshState::{placement, shown, full_cost}`,
-//! [`FfdStats`].
+//! `mask.rs`), a stacked mesh's layers and their masks, [`FfdSettings`].
+//! Writes: the copies in `Assets<Mesh>` (only those behind; the attributes masks consume
+//! dropped from them), `FfdMeshState::{placement, shown, full_cost, folded}`,
+//! `StackState`, [`FfdStats`], problems (`Folded` on the lattices).
 //!
 //! A mesh is placed and bound anew when its lattice was laid out anew or the map from
 //! mesh space to lattice space changed (the lattice moved through the mesh); it is rewritten when the
 //! version it shows is older than its lattice's. Normals are exact every frame while the
 //! frame's full updates fit [`FfdSettings::exact_budget`]; beyond it, a mesh whose lattice
 //! moved one control point gets that point's influence added to its positions, and is
-//! re-summed exactly in the first frame the lattice holds still (a masked mesh is always
-//! re-summed). The budget is spent by each mesh's last measured full update, decided
-//! before the writes.
+//! re-summed exactly in the first frame the lattice holds still (a mesh masked on its one
+//! lattice is always re-summed; a stack adds the influence through the layer's weights).
+//! The budget is one per frame for every mesh, spent by each mesh's last measured full
+//! update, decided before the writes.
+//!
+//! Every feature of the copy (det(J) for `FfdVolumeRatio`, folds, a deleted copy made
+//! anew, consumed mask attributes, [`FfdStats`], problems raised and cleared) is decided
+//! here once for both kinds of mesh; only the evaluation differs (`job.rs`).
 //!
 //! A frame runs in three passes: in order, which meshes are behind and how each is
 //! brought up to date; the writes, on all cores (`job.rs`); in order, the copies put
@@ -36,11 +41,9 @@ use job::{ChangedMeshes, Job, News, Outcome, PARALLEL_VERTICES, Work, bound_posi
 use crate::mask::MaskState;
 use crate::mesh_io::{make_copy, sync_mask_attributes};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
-use crate::protocol::{
-    FfdLatticeState, FfdMeshState, FullCost, LatticeShape, ShapeChange, Shown, laid_out,
-};
+use crate::protocol::{FfdMeshState, FullCost, LatticeShape, ShapeChange, Shown, laid_out};
 use crate::space::{Placement, Spaces};
-use crate::stack::StackState;
+use crate::stack::{StackInputs, StackState};
 use crate::{FfdMask, FfdVolumeRatio};
 
 /// Settings of the deformation, changeable at run time.
@@ -91,17 +94,15 @@ struct Tally {
     budget_used: Duration,
 }
 
-/// Meshes the CPU deforms with one lattice: all, or those not handed to the GPU
-/// (feature `gpu`), less those with layers (`stack.rs` deforms them).
+/// Meshes the CPU deforms: all, or those not handed to the GPU (feature `gpu`).
 #[cfg(feature = "gpu")]
-type OnCpu = (Without<crate::gpu::GpuTarget>, Without<StackState>);
+type OnCpu = Without<crate::gpu::GpuTarget>;
 #[cfg(not(feature = "gpu"))]
-type OnCpu = Without<StackState>;
+type OnCpu = ();
 
-/// Brings every bound mesh up to date with its lattice (those the CPU deforms).
+/// Brings every bound mesh the CPU deforms up to date with its lattice or its layers.
 pub(crate) fn deform_meshes(
     mut commands: Commands,
-    lattices: Query<(&FfdLatticeState, Ref<GlobalTransform>)>,
     mut targets: ParamSet<(
         Query<
             (
@@ -109,16 +110,18 @@ pub(crate) fn deform_meshes(
                 &'static mut FfdMeshState,
                 Ref<'static, GlobalTransform>,
                 Has<FfdVolumeRatio>,
+                Option<&'static mut StackState>,
             ),
             OnCpu,
         >,
         ChangedMeshes,
     )>,
+    inputs: StackInputs,
     ratio_roots: Query<(), With<FfdVolumeRatio>>,
     masked: Query<(), With<FfdMask>>,
     mut news: News,
+    mut asset_events: MessageReader<AssetEvent<Mesh>>,
     mut settled: Local<bool>,
-    spaces: Spaces,
     meshes: Option<ResMut<Assets<Mesh>>>,
     settings: Res<FfdSettings>,
     mut problems: ResMut<FfdProblems>,
@@ -132,7 +135,11 @@ pub(crate) fn deform_meshes(
     };
     // A frame after one that left every mesh exact, where nothing they read changed,
     // looks at none of them.
-    if *settled && targets.p1().is_empty() && !news.any() {
+    // (A removed mesh asset may be a copy: each mesh looks whether its copy is there.)
+    let removed = asset_events
+        .read()
+        .any(|e| matches!(e, AssetEvent::Removed { .. }));
+    if *settled && !removed && targets.p1().is_empty() && !news.any() {
         return;
     }
     let start = Instant::now();
@@ -145,23 +152,41 @@ pub(crate) fn deform_meshes(
     //    taken out of `Assets<Mesh>` for the while, so that 2. can write them all at once.
     let mut jobs: Vec<Job> = Vec::new();
     let mut targets = targets.p0();
-    for (entity, mut state, transform, wants_ratio) in &mut targets {
+    for (entity, mut state, transform, wants_ratio, mut stack) in &mut targets {
         bound_count += 1;
-        let Some((shape, moved)) = laid_out(&lattices, state.lattice, transform.is_changed())
-        else {
-            left_behind = true;
-            continue;
+        let carried = transform.is_changed();
+        // One lattice: placed here. (A stack places each of its layers when prepared.)
+        let single = match stack {
+            Some(_) => None,
+            None => {
+                let Some((shape, moved)) = laid_out(&inputs.lattices, state.lattice, carried)
+                else {
+                    left_behind = true;
+                    continue;
+                };
+                if !place(
+                    entity,
+                    &mut state,
+                    shape,
+                    moved,
+                    &inputs.spaces,
+                    &mut problems,
+                ) {
+                    left_behind = true;
+                    continue;
+                }
+                Some(shape)
+            }
         };
-        if !place(entity, &mut state, shape, moved, &spaces, &mut problems) {
-            left_behind = true;
-            continue;
+        if removed && !meshes.contains(&state.copy) {
+            state.shown = Shown::Stale;
         }
         let wants_ratio = wants_ratio || ratio_roots.contains(state.root);
         if wants_ratio != state.writes_ratio {
             state.writes_ratio = wants_ratio;
             state.shown = Shown::Stale;
         }
-        if state.shown == Shown::Exact(shape.version) {
+        if single.is_some_and(|shape| state.shown == Shown::Exact(shape.version)) {
             continue;
         }
         // A mask not evaluated (yet, or at all): the mesh keeps its shape.
@@ -183,56 +208,105 @@ pub(crate) fn deform_meshes(
             left_behind = true;
             continue;
         }
-        let consumed = state.mask.as_ref().and_then(MaskState::consumed);
+        // A stack: its layers placed and masked, and which of them to evaluate.
+        let plan = match stack.as_deref_mut() {
+            Some(stack) => {
+                let force = state.shown == Shown::Stale;
+                match stack.prepare(
+                    entity,
+                    &state,
+                    carried,
+                    force,
+                    &inputs,
+                    &meshes,
+                    &mut problems,
+                ) {
+                    Ok(Some(plan)) => Some(plan),
+                    Ok(None) => continue,
+                    Err(()) => {
+                        left_behind = true;
+                        continue;
+                    }
+                }
+            }
+            None => None,
+        };
+        let consumed: Vec<_> = state
+            .mask
+            .as_ref()
+            .and_then(MaskState::consumed)
+            .into_iter()
+            .chain(stack.iter().flat_map(|s| s.consumed()))
+            .collect();
         if let Err(problem) =
-            sync_mask_attributes(&mut meshes, &state.source, &state.copy, consumed)
+            sync_mask_attributes(&mut meshes, &state.source, &state.copy, &consumed)
         {
             problems.raise(entity, problem);
             left_behind = true;
             continue;
         }
-        let st = &mut *state;
-        let placement = st.placement.as_mut().expect("placed above");
-        placement.refresh(shape);
-        if let Err(e) = placement.bound(bound_positions(&st.mask, &st.rest)) {
-            problems.raise(entity, Problem::Unbindable(e));
-            left_behind = true;
-            continue;
-        }
-        problems.clear(entity, ProblemKind::Unbindable);
-
-        // While one point is dragged, add its influence if a full update would not fit.
-        let previous = shape.previous_version();
-        let follows = st.shown == Shown::Exact(previous) || st.shown == Shown::Positions(previous);
-        // (A masked mesh is always re-summed: its weights scale each point's influence.)
-        let dragging =
-            matches!(shape.change, ShapeChange::OnePoint { .. }) && follows && st.mask.is_none();
-        let cost = match st.full_cost {
+        let cost = match state.full_cost {
             FullCost::Measured(c) => Some(c),
             _ => None,
         };
-        let over_budget = cost.is_some_and(|c| tally.budget_used + c > settings.exact_budget);
-        let work = match shape.change {
-            ShapeChange::OnePoint { index, delta } if dragging && over_budget => {
-                // Lattice-space displacement seen from mesh space.
-                let to_mesh = placement.mesh_to_lattice().inverse();
-                Work::Influence(index, to_mesh.transform_vector3(delta))
+        // While one point is dragged, add its influence if a full update would not fit
+        // the frame's budget (one budget for every mesh, spent by each one's last
+        // measured full update).
+        let mut budget = |dragging: bool| {
+            let over =
+                dragging && cost.is_some_and(|c| tally.budget_used + c > settings.exact_budget);
+            if dragging
+                && !over
+                && let Some(c) = cost
+            {
+                tally.budget_used += c;
             }
-            _ => {
-                if dragging && let Some(c) = cost {
-                    tally.budget_used += c;
+            over
+        };
+        let (version, work) = match (single, plan) {
+            (_, Some(plan)) => {
+                let over_budget = budget(plan.drag);
+                (plan.version(), Work::Stack { plan, over_budget })
+            }
+            (Some(shape), None) => {
+                let st = &mut *state;
+                let placement = st.placement.as_mut().expect("placed above");
+                placement.refresh(shape);
+                if let Err(e) = placement.bound(bound_positions(&st.mask, &st.rest)) {
+                    problems.raise(entity, Problem::Unbindable(e));
+                    left_behind = true;
+                    continue;
                 }
-                Work::Full
+                problems.clear(entity, ProblemKind::Unbindable);
+                let previous = shape.previous_version();
+                let follows =
+                    st.shown == Shown::Exact(previous) || st.shown == Shown::Positions(previous);
+                // (A masked mesh is always re-summed: its weights scale each point's
+                // influence.)
+                let dragging = matches!(shape.change, ShapeChange::OnePoint { .. })
+                    && follows
+                    && st.mask.is_none();
+                let work = match shape.change {
+                    ShapeChange::OnePoint { index, delta } if budget(dragging) => {
+                        // Lattice-space displacement seen from mesh space.
+                        let to_mesh = placement.mesh_to_lattice().inverse();
+                        Work::Influence(index, to_mesh.transform_vector3(delta))
+                    }
+                    _ => Work::Full,
+                };
+                (shape.version, work)
             }
+            (None, None) => unreachable!("a mesh has one lattice or a stack"),
         };
         let copy = meshes
-            .get_mut_untracked(&st.copy)
+            .get_mut_untracked(&state.copy)
             .expect("present or re-created above");
         let mesh = std::mem::replace(copy, Mesh::new(copy.primitive_topology(), copy.asset_usage));
         jobs.push(Job {
             entity,
-            version: shape.version,
+            version,
             state,
+            stack,
             mesh,
             work,
             outcome: Outcome::Pending,
@@ -258,6 +332,7 @@ pub(crate) fn deform_meshes(
             entity,
             version,
             mut state,
+            stack,
             mesh,
             outcome,
             ..
@@ -276,7 +351,11 @@ pub(crate) fn deform_meshes(
             Outcome::Full(Ok(folded), cost, bound) => {
                 if let Some(folded) = folded {
                     state.folded = folded;
-                    folds.push((state.lattice, folded));
+                    // A stack's fold is reported on each of its lattices.
+                    match &stack {
+                        Some(stack) => folds.extend(stack.lattices().map(|l| (l, folded))),
+                        None => folds.push((state.lattice, folded)),
+                    }
                 }
                 state.full_cost = state.full_cost.after(cost);
                 state.shown = Shown::Exact(version);

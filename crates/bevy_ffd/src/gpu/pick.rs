@@ -120,17 +120,7 @@ pub(crate) fn refresh_pick_meshes(
         if let Some(mut stack) = stack {
             // The layers evaluated as the CPU path does, into the image.
             if stack
-                .update(
-                    entity,
-                    &state,
-                    false,
-                    true,
-                    false,
-                    &inputs,
-                    &mut meshes,
-                    &handle,
-                    &mut problems,
-                )
+                .update(entity, &state, &inputs, &mut meshes, &handle, &mut problems)
                 .is_ok()
             {
                 gpu.pick.shows = Some(version);
@@ -162,7 +152,7 @@ pub(crate) fn refresh_pick_meshes(
         if blend != 1.0 || weights.is_some() {
             for (i, (p, x)) in positions.iter_mut().zip(&state.rest.positions).enumerate() {
                 let m = weights.map_or(1.0, |w| w[i]);
-                *p = *x + (*p - *x) * (blend * m);
+                *p = ffd_core::weighted_point(*x, *p, blend * m);
             }
         }
         // The picking image is the plugin's own (MAIN_WORLD), so this cannot fail.

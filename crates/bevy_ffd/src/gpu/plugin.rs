@@ -77,7 +77,6 @@ impl Plugin for FfdGpuPlugin {
                         .in_set(FfdGpuSystems::Switch)
                         // (A mesh handed to the GPU is not skinned on the CPU first.)
                         .before(crate::skinning::skin_on_cpu)
-                        .before(crate::stack::deform_stacks)
                         .before(crate::deform::deform_meshes),
                     (follow_base_materials, super::upload::upload_lattices)
                         .in_set(FfdGpuSystems::Upload),

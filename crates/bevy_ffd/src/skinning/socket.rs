@@ -158,8 +158,7 @@ fn follow(
     now: &Transform,
 ) -> Transform {
     let (p, j) = f.deform_point_with_jacobian(rest);
-    let p = rest + (p - rest) * blend;
-    let j = Mat3::IDENTITY + (j - Mat3::IDENTITY) * blend;
+    let (p, j) = ffd_core::weighted(rest, p, j, blend, Vec3::ZERO);
     let rotation = ffd_core::polar_rotation(j).map_or(now.rotation, |r| r * at_rest.rotation);
     let scale = if scales {
         let det = j.determinant();

@@ -1,9 +1,12 @@
-//! Evaluating a stack: placing its layers, bringing their masks up to date, evaluating
-//! the changed layers (and, sequentially, the ones after them) and writing the result.
-//! Shared by the CPU path (into the copy) and the GPU path's picking image.
+//! Evaluating a stack: placing its layers and bringing their masks up to date
+//! ([`StackState::prepare`], in order), then evaluating the changed layers (and,
+//! sequentially, the ones after them) and writing the result ([`StackState::run`], on
+//! all cores across meshes). Shared by the CPU path (into the copy, `deform/`) and the
+//! GPU path's picking image.
 
 use bevy::ecs::system::SystemParam;
 use bevy::math::Affine3A;
+use bevy::mesh::MeshVertexAttribute;
 use bevy::prelude::*;
 use ffd_core::DeformTargets;
 use rayon::prelude::*;
@@ -12,7 +15,7 @@ use super::{LayerMask, Slot, StackState, Written, drag, weights_of};
 use crate::mask::{self, MaskState};
 use crate::mesh_io::{write_deformed, write_positions};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
-use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape};
+use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape, ShapeChange, ShapeVersion};
 use crate::space::{Placement, Spaces};
 use crate::{FfdCompose, FfdMask};
 
@@ -25,36 +28,45 @@ pub(crate) struct StackInputs<'w, 's> {
     pub(crate) spaces: Spaces<'w, 's>,
 }
 
+/// What [`StackState::prepare`] found to do: which layers to evaluate, with their
+/// lattices' shapes (read in the ordered pass, so that [`StackState::run`] reads no query).
+pub(crate) struct Plan<'a> {
+    shapes: Vec<&'a LatticeShape>,
+    dirty: Vec<bool>,
+    first: usize,
+    /// One layer moved by one point with nothing downstream depending on it (the last of
+    /// a sequential stack, any of an additive one): its influence may be added alone.
+    pub(crate) drag: bool,
+}
+
+impl Plan<'_> {
+    /// The version of the mesh's primary lattice (its first layer's) the plan is for.
+    pub(crate) fn version(&self) -> ShapeVersion {
+        self.shapes[0].version
+    }
+}
+
 impl StackState {
-    /// Places every layer of mesh `entity` (`carried`: its `GlobalTransform` changed),
-    /// evaluates the layers that changed (all with `force`) and writes the result into
-    /// `into` (positions, and normals, tangents and det(J) where it has them). With
-    /// `over_budget`, a single point moved on the last layer of a sequential stack or on
-    /// any layer of an additive one only adds its influence to the positions (see
-    /// `drag.rs`). Err when it cannot be evaluated now (said in `problems`, or a lattice
-    /// not laid out yet).
-    pub(crate) fn update(
+    /// Places every layer of mesh `entity` (`carried`: its `GlobalTransform` changed) and
+    /// brings the layers' masks up to date: what [`StackState::run`] must evaluate (all
+    /// layers with `force`), or `None` when nothing changed. Err when it cannot be
+    /// evaluated now (said in `problems`, or a lattice not laid out yet).
+    pub(crate) fn prepare<'a>(
         &mut self,
         entity: Entity,
         state: &FfdMeshState,
         carried: bool,
         force: bool,
-        over_budget: bool,
-        inputs: &StackInputs,
-        meshes: &mut Assets<Mesh>,
-        into: &Handle<Mesh>,
+        inputs: &'a StackInputs,
+        meshes: &Assets<Mesh>,
         problems: &mut FfdProblems,
-    ) -> Result<Written, ()> {
+    ) -> Result<Option<Plan<'a>>, ()> {
         let n = state.rest.positions.len();
-        let StackState {
-            compose,
-            slots,
-            sum,
-            scratch,
-        } = self;
-        // 1. Which layers changed: anew (placement, mask) or by their lattice alone.
+        let slots = &mut self.slots;
+        // Which layers changed: anew (placement, mask) or by their lattice alone.
         let mut anew = vec![force; slots.len()];
         let mut moved = vec![false; slots.len()];
+        let mut shapes = Vec::with_capacity(slots.len());
         for (k, slot) in slots.iter_mut().enumerate() {
             let (placed, shape) = place(slot, entity, carried, inputs, problems)?;
             anew[k] |= placed || slot.positions.len() != n;
@@ -68,27 +80,71 @@ impl StackState {
                 }
             }
             moved[k] = slot.done != Some(shape.version);
+            shapes.push(shape);
         }
+        // Every mask evaluates (the mesh's own is checked before a stack is prepared).
+        problems.clear(entity, ProblemKind::BadMask);
         let dirty: Vec<bool> = (0..slots.len())
             .map(|k| anew[k] || moved[k] || slots[k].lagging)
             .collect();
         let Some(first) = dirty.iter().position(|d| *d) else {
-            return Ok(Written::Nothing);
+            return Ok(None);
         };
-        let sequential = *compose == FfdCompose::Sequential;
-        // One layer dragged by one point, with nothing downstream depending on it.
         let only = dirty.iter().filter(|d| **d).count() == 1;
         let last = first + 1 == slots.len();
-        if over_budget && only && moved[first] && !anew[first] && (last || !sequential) {
+        let sequential = self.compose == FfdCompose::Sequential;
+        let drag = only
+            && moved[first]
+            && !anew[first]
+            && (last || !sequential)
+            && matches!(shapes[first].change, ShapeChange::OnePoint { .. });
+        Ok(Some(Plan {
+            shapes,
+            dirty,
+            first,
+            drag,
+        }))
+    }
+
+    /// The attributes the layer entities' masks read, which the deformed copy goes
+    /// without (the `FfdTarget`'s layer reads the mesh's own mask).
+    pub(crate) fn consumed(&self) -> impl Iterator<Item = MeshVertexAttribute> + '_ {
+        self.slots
+            .iter()
+            .filter_map(|s| s.mask.as_ref().and_then(|m| mask::consumed_by(&m.key.0)))
+    }
+
+    /// Evaluates what `plan` says into `mesh` (positions, and normals, tangents and det(J)
+    /// where it has them): whether it wrote exactly or positions alone, and whether det J
+    /// ≤ 0 somewhere (when the copy has det(J)). With `over_budget`, a `plan.drag` only
+    /// adds the dragged point's influence to the positions (see `drag.rs`). No query, no
+    /// shared state: meshes run on all cores.
+    pub(crate) fn run(
+        &mut self,
+        plan: &Plan,
+        state: &FfdMeshState,
+        over_budget: bool,
+        mesh: &mut Mesh,
+    ) -> Result<(Written, Option<bool>), Problem> {
+        let n = state.rest.positions.len();
+        let StackState {
+            compose,
+            slots,
+            sum,
+            scratch,
+        } = self;
+        let own = state.mask.as_ref();
+        let sequential = *compose == FfdCompose::Sequential;
+        let first = plan.first;
+        if over_budget && plan.drag {
             let (before, after) = slots.split_at_mut(first);
             let input = match (sequential, before.last()) {
                 (true, Some(prev)) => &prev.positions[..],
                 _ => &state.rest.positions[..],
             };
             let slot = &mut after[0];
-            let (shape, own_mask) = shape_and_mask(slot, inputs, state)?;
-            if drag::add_point(slot, shape, input, own_mask, scratch) {
-                let mesh = meshes.get_mut(into).ok_or(())?;
+            let own_mask = slot.layer.is_none().then_some(own).flatten();
+            if drag::add_point(slot, plan.shapes[first], input, own_mask, scratch) {
                 let positions = match compose {
                     FfdCompose::Sequential => &slot.positions[..],
                     FfdCompose::Additive => {
@@ -96,13 +152,13 @@ impl StackState {
                         &sum.0[..]
                     }
                 };
-                write_positions(positions, mesh).map_err(|p| problems.raise(entity, p))?;
-                return Ok(Written::Positions);
+                write_positions(positions, mesh)?;
+                return Ok((Written::Positions, None));
             }
         }
-        // 2. The changed layers (sequentially, with every layer after the first of them).
+        // The changed layers (sequentially, with every layer after the first of them).
         for k in first..slots.len() {
-            if !(dirty[k] || sequential) {
+            if !(plan.dirty[k] || sequential) {
                 continue;
             }
             let (before, after) = slots.split_at_mut(k);
@@ -117,29 +173,24 @@ impl StackState {
                     p.unbind();
                 }
             }
-            let (shape, own_mask) = shape_and_mask(slot, inputs, state)?;
-            if let Err(e) = evaluate(
+            let own_mask = slot.layer.is_none().then_some(own).flatten();
+            let shape = plan.shapes[k];
+            evaluate(
                 slot,
                 shape,
                 &state.rest.positions,
                 input,
                 own_mask,
                 !sequential,
-            ) {
-                problems.raise(entity, e);
-                return Err(());
-            }
+            )?;
             slot.done = Some(shape.version);
             slot.lagging = false;
         }
-        // 3. The mesh: the last output, or the sum of them.
-        let Some(mesh) = meshes.get_mut(into) else {
-            return Err(());
-        };
-        let written = match compose {
+        // The mesh: the last output, or the sum of them.
+        let folded = match compose {
             FfdCompose::Sequential => {
                 let last = slots.last().expect("a stack has layers");
-                write_deformed(&state.rest, &last.positions, &last.jacobians, mesh)
+                write_deformed(&state.rest, &last.positions, &last.jacobians, mesh)?
             }
             FfdCompose::Additive => {
                 let (p, j) = sum;
@@ -152,39 +203,32 @@ impl StackState {
                         .with_min_len(4096)
                         .for_each(|(j, dj)| *j += *dj);
                 }
-                write_deformed(&state.rest, p, j, mesh)
+                write_deformed(&state.rest, p, j, mesh)?
             }
         };
-        match written {
-            Ok(_) => {
-                problems.clear(entity, ProblemKind::DeformFailed);
-                problems.clear(entity, ProblemKind::BadPlacement);
-                Ok(Written::Exact)
-            }
-            Err(problem) => {
-                problems.raise(entity, problem);
-                Err(())
-            }
-        }
+        Ok((Written::Exact, folded))
     }
-}
 
-/// A slot's lattice shape, and the mask it reads from the mesh (an `FfdTarget`'s layer
-/// is masked by the mesh's own `FfdMask`; a layer entity's mask is the slot's).
-fn shape_and_mask<'a>(
-    slot: &Slot,
-    inputs: &'a StackInputs,
-    state: &'a FfdMeshState,
-) -> Result<(&'a LatticeShape, Option<&'a MaskState>), ()> {
-    let (ls, _) = inputs.lattices.get(slot.lattice).map_err(|_| ())?;
-    let shape = ls.shape.as_ref().ok_or(())?;
-    Ok((
-        shape,
-        slot.layer
-            .is_none()
-            .then_some(state.mask.as_ref())
-            .flatten(),
-    ))
+    /// [`StackState::prepare`] and [`StackState::run`] (in full) into `into`: the
+    /// GPU path's picking image, evaluated as the CPU path evaluates the copy.
+    #[cfg(feature = "gpu")]
+    pub(crate) fn update(
+        &mut self,
+        entity: Entity,
+        state: &FfdMeshState,
+        inputs: &StackInputs,
+        meshes: &mut Assets<Mesh>,
+        into: &Handle<Mesh>,
+        problems: &mut FfdProblems,
+    ) -> Result<(), ()> {
+        let Some(plan) = self.prepare(entity, state, false, true, inputs, meshes, problems)? else {
+            return Ok(());
+        };
+        let mesh = meshes.get_mut(into).ok_or(())?;
+        self.run(&plan, state, false, mesh)
+            .map(|_| ())
+            .map_err(|p| problems.raise(entity, p))
+    }
 }
 
 /// X + Σ_k w_k·(F_k − X), the positions of an additive stack, into `out`.
@@ -232,7 +276,12 @@ pub(super) fn place<'a>(
         entity,
         slot.lattice,
     ) {
-        Ok(anew) => Ok((anew, shape)),
+        Ok(anew) => {
+            if anew {
+                problems.clear(entity, ProblemKind::BadPlacement);
+            }
+            Ok((anew, shape))
+        }
         Err(e) => {
             problems.raise(entity, Problem::BadPlacement(e));
             Err(())
@@ -311,18 +360,15 @@ fn evaluate(
             let w = share * weights.map_or(1.0, |m| m[i]);
             let grad = gradients.map_or(Vec3::ZERO, |g| g[i] * share);
             let y = points[i];
-            let d = *f - y;
-            let outer = Mat3::from_cols(d * grad.x, d * grad.y, d * grad.z);
-            let local = (*jac - Mat3::IDENTITY) * w;
             (*f, *jac) = match (additive, input) {
                 // Additive: the layer's share of displacement and of J − I.
-                (true, _) => (d * w, local + outer),
+                (true, _) => ffd_core::weighted_displacement(y, *f, *jac, w, grad),
                 // Sequential after another layer: chained onto dY_(k−1)/dX.
                 (false, Some((_, upstream))) => {
-                    (y + d * w, (Mat3::IDENTITY + local) * upstream[i] + outer)
+                    ffd_core::weighted_after(y, *f, *jac, upstream[i], w, grad)
                 }
                 // The first layer of a sequential stack.
-                (false, None) => (y + d * w, Mat3::IDENTITY + local + outer),
+                (false, None) => ffd_core::weighted(y, *f, *jac, w, grad),
             };
         });
     slot.positions = f;

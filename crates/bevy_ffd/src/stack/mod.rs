@@ -1,13 +1,13 @@
-//! `FfdSystems::Track` (`sync_stacks`) and `FfdSystems::Deform` (`deform_stacks`) for
-//! meshes with layers ([`FfdStack`], maybe after an
-//! `FfdTarget`): composing several lattices.
+//! `FfdSystems::Track` (`sync_stacks`) for meshes with layers ([`FfdStack`], maybe after
+//! an `FfdTarget`), and the evaluation of such a stack (`eval.rs`), which
+//! `FfdSystems::Deform` (`deform/`) runs for them beside the meshes with one lattice.
 //!
 //! Reads: the mesh's `FfdTarget`, `FfdStack` and `FfdCompose` (on it or its scene root),
 //! each layer's `FfdLayer` and `FfdMask`, each lattice's `LatticeShape`, the places of
 //! the mesh, its lattices and its masks.
 //! Writes: `StackState` on the mesh (a slot per layer, with its placement, its binding
-//! and its output), the copy in `Assets<Mesh>`, `FfdMeshState::{lattice, shown}` (the
-//! first layer's lattice is the mesh's primary lattice, for picking and drags).
+//! and its output), `FfdMeshState::{lattice, shown}` (the first layer's lattice is the
+//! mesh's primary lattice, for picking and drags).
 //!
 //! Masks are evaluated on the rest shape X, so ∇m is taken in X:
 //! - sequential: Y_k = Y_(k−1) + w_k·D_k with w_k = s_k·m_k(X) and D_k = F_k(Y_(k−1)) −
@@ -19,14 +19,13 @@
 //! their new input (one `Binding::new` each, about the cost of one deformation) and
 //! evaluated; additively, only that layer is.
 
-use std::time::Instant;
-
+use bevy::ecs::system::SystemParam;
 use bevy::math::Affine3A;
 use bevy::prelude::*;
 
 use crate::mask::MaskState;
 use crate::problem::{FfdProblems, Problem, ProblemKind};
-use crate::protocol::{FfdLatticeState, FfdMeshState, FullCost, ShapeVersion, Shown};
+use crate::protocol::{FfdLatticeState, FfdMeshState, ShapeVersion, Shown};
 use crate::space::Placement;
 use crate::{FfdCompose, FfdLayer, FfdMask, FfdStack, FfdTarget};
 
@@ -34,7 +33,7 @@ mod drag;
 mod eval;
 #[cfg(feature = "gpu")]
 mod gpu;
-pub(crate) use eval::StackInputs;
+pub(crate) use eval::{Plan, StackInputs};
 #[cfg(feature = "gpu")]
 pub(crate) use gpu::{MAX_GPU_LAYERS, gpu_mask, on_gpu};
 
@@ -92,8 +91,6 @@ struct Slot {
 /// What [`StackState::update`] wrote.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Written {
-    /// Nothing changed.
-    Nothing,
     /// Positions, normals, tangents and det(J), exactly.
     Exact,
     /// Positions only, by one control point's influence (normals lag).
@@ -145,25 +142,60 @@ fn wanted_layers(
     first.into_iter().chain(rest).collect()
 }
 
+/// What can change a mesh's layers: a stack, layer, target or composition changed, came
+/// or went (a mesh bound anew is `Added<FfdMeshState>`, beside).
+#[derive(SystemParam)]
+pub(crate) struct StackNews<'w, 's> {
+    changed: Query<
+        'w,
+        's,
+        (),
+        Or<(
+            Changed<FfdStack>,
+            Changed<FfdLayer>,
+            Changed<FfdTarget>,
+            Changed<FfdCompose>,
+        )>,
+    >,
+    layers_gone: RemovedComponents<'w, 's, FfdLayer>,
+    compose_gone: RemovedComponents<'w, 's, FfdCompose>,
+    targets_gone: RemovedComponents<'w, 's, FfdTarget>,
+}
+
+impl StackNews<'_, '_> {
+    fn any(&mut self) -> bool {
+        let gone = self.layers_gone.read().count() > 0;
+        let gone = self.compose_gone.read().count() > 0 || gone;
+        let gone = self.targets_gone.read().count() > 0 || gone;
+        gone || !self.changed.is_empty()
+    }
+}
+
 /// Keeps each bound mesh's `StackState` in step with its layers: added when it has more
 /// than its `FfdTarget`, removed when that is all it has; the primary lattice follows the
 /// first layer.
 pub(crate) fn sync_stacks(
     mut commands: Commands,
-    mut states: Query<(Entity, &mut FfdMeshState, Option<&mut StackState>)>,
+    mut states: ParamSet<(
+        Query<(Entity, &mut FfdMeshState, Option<&mut StackState>)>,
+        Query<(), Added<FfdMeshState>>,
+    )>,
     roots: Query<(Option<&FfdTarget>, Option<&FfdStack>, Option<&FfdCompose>)>,
     layers: Query<&FfdLayer>,
     mut lattices: Query<&mut FfdLatticeState>,
     (any_stack, any_state): (Query<(), With<FfdStack>>, Query<(), With<StackState>>),
+    mut news: StackNews,
     mut problems: ResMut<FfdProblems>,
     mut clock: ResMut<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
-    // Without layers anywhere (the common case) no mesh is looked at.
-    if any_stack.is_empty() && any_state.is_empty() {
+    // Without layers anywhere (the common case), or without a change to any of them (a
+    // crowd of layered props at rest), no mesh is looked at.
+    let quiet = !news.any() && states.p1().is_empty();
+    if any_stack.is_empty() && any_state.is_empty() || quiet {
         return;
     }
-    for (entity, mut state, stack) in &mut states {
+    for (entity, mut state, stack) in &mut states.p0() {
         let Ok((target, stack_of, compose)) = roots.get(state.root) else {
             continue;
         };
@@ -197,8 +229,10 @@ pub(crate) fn sync_stacks(
         };
         match stack {
             Some(mut s) if same(&s) => {
-                for (slot, w) in s.slots.iter_mut().zip(&wanted) {
-                    if slot.strength != w.2 {
+                // (Written only where a strength changed: a write puts the mesh behind.)
+                for (k, w) in wanted.iter().enumerate() {
+                    if s.slots[k].strength != w.2 {
+                        let slot = &mut s.slots[k];
                         slot.strength = w.2;
                         slot.done = None;
                     }
@@ -232,73 +266,6 @@ pub(crate) fn sync_stacks(
                     scratch: Vec::new(),
                 });
             }
-        }
-    }
-}
-
-/// Meshes whose stack the CPU deforms: all, or those not handed to the GPU.
-#[cfg(feature = "gpu")]
-type OnCpu = Without<crate::gpu::GpuTarget>;
-#[cfg(not(feature = "gpu"))]
-type OnCpu = ();
-
-/// Brings every stacked mesh the CPU deforms up to date with its layers.
-pub(crate) fn deform_stacks(
-    mut states: Query<
-        (
-            Entity,
-            &mut FfdMeshState,
-            &mut StackState,
-            Ref<GlobalTransform>,
-        ),
-        OnCpu,
-    >,
-    inputs: StackInputs,
-    meshes: Option<ResMut<Assets<Mesh>>>,
-    settings: Res<crate::FfdSettings>,
-    mut problems: ResMut<FfdProblems>,
-    mut clock: ResMut<crate::clock::Clock>,
-) {
-    let _timed = clock.start();
-    let Some(mut meshes) = meshes else {
-        return;
-    };
-    for (entity, mut state, mut stack, transform) in &mut states {
-        if state.mask_failed.is_some() {
-            continue;
-        }
-        let force = state.shown == Shown::Stale;
-        let copy = state.copy.clone();
-        let carried = transform.is_changed();
-        // As for one lattice: a mesh whose full update took longer than the budget adds
-        // a dragged point's influence instead (see `drag.rs`).
-        let over_budget = matches!(state.full_cost,
-            FullCost::Measured(c) if c > settings.exact_budget);
-        let t0 = Instant::now();
-        let written = stack.update(
-            entity,
-            &state,
-            carried,
-            force,
-            over_budget,
-            &inputs,
-            &mut meshes,
-            &copy,
-            &mut problems,
-        );
-        let version = inputs
-            .lattices
-            .get(state.lattice)
-            .ok()
-            .and_then(|(l, _)| l.shape.as_ref().map(|s| s.version))
-            .unwrap_or_default();
-        match written {
-            Ok(Written::Exact) => {
-                state.full_cost = state.full_cost.after(t0.elapsed());
-                state.shown = Shown::Exact(version);
-            }
-            Ok(Written::Positions) => state.shown = Shown::Positions(version),
-            Ok(Written::Nothing) | Err(()) => {}
         }
     }
 }

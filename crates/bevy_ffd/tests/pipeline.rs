@@ -1,0 +1,544 @@
+//! One pipeline: every feature of a deformed copy in every configuration of a CPU mesh,
+//! as a matrix (feature × configuration). A feature added later gets one test here, run
+//! over [`CONFIGS`].
+//!
+//! Predictions are independent of the plugin: each lattice is rebuilt by hand in
+//! `ffd_core` from its frame and the points the test moved, the entities' places are
+//! composed from the `Transform`s the test set, and the composition of the layers (and
+//! the mask weighting) is written out here, formula by formula:
+//! - one lattice: X' = F(X), J = dF/dX;
+//! - a sphere mask m on the mesh: X' = X + m·(F − X), J = I + m·(J_F − I) + (F − X) ⊗ ∇m;
+//! - sequential layers A then B: X' = F_B(F_A(X)), J = J_B(F_A(X))·J_A(X);
+//! - additive layers: X' = X + (F_A − X) + (F_B − X), J = J_A + J_B − I;
+//! - an `FfdTarget` (A) and one masked `FfdLayer` (B): Y = F_A(X), X' = Y + m·(F_B(Y) −
+//!   Y), J = (I + m·(J_B − I))·J_A + (F_B(Y) − Y) ⊗ ∇m.
+
+use bevy::math::Affine3A;
+use bevy::mesh::{Mesh3d, VertexAttributeValues};
+use bevy::prelude::*;
+use bevy_ffd::testing::*;
+use bevy_ffd::{
+    ATTRIBUTE_FFD_VOLUME_RATIO, FfdColorChannel, FfdCompose, FfdFrame, FfdLattice, FfdLayer,
+    FfdLayerOf, FfdMask, FfdMaskSource, FfdMeshState, FfdProblems, FfdStack, FfdStats, FfdTarget,
+    FfdVolumeRatio, ProblemKind,
+};
+use ffd_core::{Frame, Lattice};
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Config {
+    One,
+    Masked,
+    Sequential,
+    Additive,
+    TargetAndLayer,
+}
+
+const CONFIGS: [Config; 5] = [
+    Config::One,
+    Config::Masked,
+    Config::Sequential,
+    Config::Additive,
+    Config::TargetAndLayer,
+];
+
+/// Lattice A: 2×2×2 around the sphere, its entity moved and turned.
+const A_DIVISIONS: UVec3 = UVec3::splat(2);
+const A_ORIGIN: Vec3 = Vec3::splat(-1.2);
+const A_SIZE: f32 = 2.4;
+/// Lattice B: 1×2×1, a bigger box (its input, A's output, stays inside).
+const B_DIVISIONS: UVec3 = UVec3::new(1, 2, 1);
+const B_ORIGIN: Vec3 = Vec3::splat(-2.0);
+const B_SIZE: f32 = 4.0;
+/// The sphere mask (on the mesh, or on B's layer entity at the origin).
+const MASK_CENTER: Vec3 = Vec3::new(0.3, 0.5, 0.2);
+const MASK_RADIUS: f32 = 0.5;
+const MASK_FALLOFF: f32 = 0.6;
+
+fn a_transform() -> Transform {
+    Transform::from_xyz(0.1, 0.0, -0.1).with_rotation(Quat::from_rotation_y(0.3))
+}
+fn b_transform() -> Transform {
+    Transform::from_xyz(0.0, 0.05, 0.0).with_rotation(Quat::from_rotation_x(-0.2))
+}
+fn mesh_transform() -> Transform {
+    Transform::from_xyz(0.0, 0.1, 0.0)
+}
+
+fn explicit(origin: Vec3, size: f32) -> FfdFrame {
+    FfdFrame::Explicit {
+        origin,
+        s: Vec3::X * size,
+        t: Vec3::Y * size,
+        u: Vec3::Z * size,
+    }
+}
+
+/// The points the tests move, per lattice (index, lattice-space offset).
+type Moves = Vec<(UVec3, Vec3)>;
+
+struct Scene {
+    app: App,
+    config: Config,
+    a: Entity,
+    b: Entity,
+    mesh: Entity,
+    moves_a: Moves,
+    moves_b: Moves,
+    colour_mask: bool,
+}
+
+/// A sphere (with red vertex colours) in configuration `config`, laid out; with
+/// `colour_mask` the mask reads the vertex colour instead of being a sphere (on the mesh
+/// for one lattice, on B's layer for stacks).
+fn scene(config: Config, colour_mask: bool) -> Scene {
+    let mut app = headless_app();
+    let mut sphere = sphere();
+    let n = sphere.count_vertices();
+    let colours: Vec<[f32; 4]> = (0..n)
+        .map(|i| [(i % 7) as f32 / 6.0, 0.0, 0.0, 1.0])
+        .collect();
+    sphere.insert_attribute(Mesh::ATTRIBUTE_COLOR, colours);
+    let source = add_mesh(&mut app, sphere);
+    let a = app
+        .world_mut()
+        .spawn((
+            FfdLattice::new(A_DIVISIONS).with_frame(explicit(A_ORIGIN, A_SIZE)),
+            a_transform(),
+        ))
+        .id();
+    let b = app
+        .world_mut()
+        .spawn((
+            FfdLattice::new(B_DIVISIONS).with_frame(explicit(B_ORIGIN, B_SIZE)),
+            b_transform(),
+        ))
+        .id();
+    let mask = FfdMask::new(if colour_mask {
+        FfdMaskSource::VertexColor(FfdColorChannel::Red)
+    } else {
+        FfdMaskSource::Sphere {
+            center: MASK_CENTER,
+            radius: MASK_RADIUS,
+            falloff: MASK_FALLOFF,
+        }
+    });
+    let mesh = app
+        .world_mut()
+        .spawn((Mesh3d(source), mesh_transform()))
+        .id();
+    let layer = |app: &mut App, lattice: Entity| {
+        app.world_mut()
+            .spawn((
+                FfdLayer::new(lattice),
+                FfdLayerOf(mesh),
+                Transform::IDENTITY,
+            ))
+            .id()
+    };
+    match config {
+        Config::One => {
+            app.world_mut().entity_mut(mesh).insert(FfdTarget(a));
+        }
+        Config::Masked => {
+            app.world_mut()
+                .entity_mut(mesh)
+                .insert((FfdTarget(a), mask));
+        }
+        Config::Sequential | Config::Additive => {
+            layer(&mut app, a);
+            layer(&mut app, b);
+            if config == Config::Additive {
+                app.world_mut()
+                    .entity_mut(mesh)
+                    .insert(FfdCompose::Additive);
+            }
+        }
+        Config::TargetAndLayer => {
+            app.world_mut().entity_mut(mesh).insert(FfdTarget(a));
+            let l = layer(&mut app, b);
+            app.world_mut().entity_mut(l).insert(mask);
+        }
+    }
+    app.update();
+    app.update();
+    Scene {
+        app,
+        config,
+        a,
+        b,
+        mesh,
+        moves_a: Vec::new(),
+        moves_b: Vec::new(),
+        colour_mask,
+    }
+}
+
+impl Scene {
+    fn uses_b(&self) -> bool {
+        !matches!(self.config, Config::One | Config::Masked)
+    }
+
+    /// Moves point `ijk` of A (`on_a`) or B by `delta`, and runs a frame.
+    fn pull(&mut self, on_a: bool, ijk: UVec3, delta: Vec3) {
+        let lattice = if on_a { self.a } else { self.b };
+        move_point(&mut self.app, lattice, ijk, delta);
+        if on_a {
+            self.moves_a.push((ijk, delta));
+        } else {
+            self.moves_b.push((ijk, delta));
+        }
+        self.app.update();
+    }
+
+    /// A moderate bend of both lattices.
+    fn bend(&mut self) {
+        self.pull(true, UVec3::new(2, 2, 2), Vec3::new(0.3, -0.4, 0.1));
+        self.pull(true, UVec3::new(1, 2, 1), Vec3::new(0.0, -0.5, 0.0));
+        self.pull(false, UVec3::new(1, 2, 1), Vec3::new(0.2, 0.4, -0.1));
+        self.pull(false, UVec3::new(1, 1, 0), Vec3::new(-0.1, 0.2, 0.3));
+    }
+
+    fn state(&self) -> &FfdMeshState {
+        self.app.world().get::<FfdMeshState>(self.mesh).unwrap()
+    }
+
+    fn copy(&self) -> &Mesh {
+        let handle = mesh_handle(&self.app, self.mesh);
+        self.app
+            .world()
+            .resource::<Assets<Mesh>>()
+            .get(&handle)
+            .unwrap()
+    }
+
+    fn ratios(&self) -> Vec<f32> {
+        match self.copy().attribute(ATTRIBUTE_FFD_VOLUME_RATIO) {
+            Some(VertexAttributeValues::Float32(v)) => v.clone(),
+            None => Vec::new(),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    fn listed(&self, entity: Entity, kind: ProblemKind) -> bool {
+        self.app
+            .world()
+            .resource::<FfdProblems>()
+            .get(entity, kind)
+            .is_some()
+    }
+
+    /// Each rest vertex's predicted position and Jacobian (mesh space).
+    fn predict(&self) -> Vec<(Vec3, Mat3)> {
+        let a = Layer::new(A_ORIGIN, A_SIZE, A_DIVISIONS, &self.moves_a, a_transform());
+        let b = Layer::new(B_ORIGIN, B_SIZE, B_DIVISIONS, &self.moves_b, b_transform());
+        let rest = self.state().rest_positions().to_vec();
+        rest.iter()
+            .enumerate()
+            .map(|(i, x)| {
+                let x = *x;
+                let (fa, ja) = a.map(x);
+                match self.config {
+                    Config::One => (fa, ja),
+                    Config::Masked => {
+                        let (m, grad) = sphere_mask(x);
+                        let d = fa - x;
+                        (
+                            x + d * m,
+                            Mat3::IDENTITY + (ja - Mat3::IDENTITY) * m + outer(d, grad),
+                        )
+                    }
+                    Config::Sequential => {
+                        let (fb, jb) = b.map(fa);
+                        (fb, jb * ja)
+                    }
+                    Config::Additive => {
+                        let (fb, jb) = b.map(x);
+                        (x + (fa - x) + (fb - x), ja + jb - Mat3::IDENTITY)
+                    }
+                    Config::TargetAndLayer => {
+                        let (fb, jb) = b.map(fa);
+                        let (m, grad) = if self.colour_masked() {
+                            ((i % 7) as f32 / 6.0, Vec3::ZERO)
+                        } else {
+                            // B's layer entity is at the origin: mask space is world
+                            // space, which the mesh's translation reaches.
+                            sphere_mask(mesh_transform().transform_point(x))
+                        };
+                        let d = fb - fa;
+                        (
+                            fa + d * m,
+                            (Mat3::IDENTITY + (jb - Mat3::IDENTITY) * m) * ja + outer(d, grad),
+                        )
+                    }
+                }
+            })
+            .collect()
+    }
+
+    fn colour_masked(&self) -> bool {
+        self.colour_mask
+    }
+}
+
+/// a ⊗ b (column k is a·b_k).
+fn outer(a: Vec3, b: Vec3) -> Mat3 {
+    Mat3::from_cols(a * b.x, a * b.y, a * b.z)
+}
+
+/// The sphere mask's weight and gradient at `q`: 1 inside, 1 − smoothstep beyond.
+fn sphere_mask(q: Vec3) -> (f32, Vec3) {
+    let r = q - MASK_CENTER;
+    let len = r.length();
+    let x = ((len - MASK_RADIUS) / MASK_FALLOFF).clamp(0.0, 1.0);
+    let w = 1.0 - x * x * (3.0 - 2.0 * x);
+    let dw = if x > 0.0 && x < 1.0 {
+        -6.0 * x * (1.0 - x) / MASK_FALLOFF
+    } else {
+        0.0
+    };
+    (
+        w,
+        if len > MASK_RADIUS {
+            r / len * dw
+        } else {
+            Vec3::ZERO
+        },
+    )
+}
+
+/// One lattice rebuilt by hand, and mesh space → its space.
+struct Layer {
+    lattice: Lattice,
+    to_lattice: Affine3A,
+}
+
+impl Layer {
+    fn new(origin: Vec3, size: f32, divisions: UVec3, moves: &Moves, at: Transform) -> Self {
+        let frame = Frame::new(origin, Vec3::X * size, Vec3::Y * size, Vec3::Z * size).unwrap();
+        let mut lattice = Lattice::new(frame, divisions).unwrap();
+        for (ijk, delta) in moves {
+            let p = lattice.point(*ijk) + *delta;
+            lattice.set_point(*ijk, p);
+        }
+        let to_lattice = at.compute_affine().inverse() * mesh_transform().compute_affine();
+        Self {
+            lattice,
+            to_lattice,
+        }
+    }
+
+    /// (F(y), J(y)) in mesh space.
+    fn map(&self, y: Vec3) -> (Vec3, Mat3) {
+        let a = Mat3::from(self.to_lattice.matrix3);
+        let (f, j) = self
+            .lattice
+            .deform_point_with_jacobian(self.to_lattice.transform_point3(y));
+        (
+            self.to_lattice.inverse().transform_point3(f),
+            a.inverse() * j * a,
+        )
+    }
+}
+
+/// The copy shows the prediction: positions, and normals by the cofactor of J.
+fn assert_shows_prediction(s: &Scene) {
+    let want = s.predict();
+    let copy = s.copy();
+    let got = read_vec3(copy, Mesh::ATTRIBUTE_POSITION);
+    let rest_normals = read_vec3(
+        s.app
+            .world()
+            .resource::<Assets<Mesh>>()
+            .get(s.state().source())
+            .unwrap(),
+        Mesh::ATTRIBUTE_NORMAL,
+    );
+    let normals = read_vec3(copy, Mesh::ATTRIBUTE_NORMAL);
+    for (i, (p, j)) in want.iter().enumerate() {
+        assert!(
+            got[i].distance(*p) < 2e-5,
+            "{:?} vertex {i}: {} vs {p}",
+            s.config,
+            got[i]
+        );
+        // cof(J)·n = det(J)·J⁻ᵀ·n.
+        let n = (j.inverse().transpose() * rest_normals[i] * j.determinant()).normalize();
+        assert!(normals[i].distance(n) < 2e-4, "{:?} normal {i}", s.config);
+    }
+}
+
+#[test]
+fn every_configuration_shows_its_prediction() {
+    for config in CONFIGS {
+        let mut s = scene(config, false);
+        s.bend();
+        assert_shows_prediction(&s);
+        assert!(s.state().is_exact(), "{config:?}");
+    }
+}
+
+/// `FfdVolumeRatio`: det of the composed Jacobian at every vertex.
+#[test]
+fn volume_ratio_is_the_det_of_the_composed_jacobian() {
+    for config in CONFIGS {
+        let mut s = scene(config, false);
+        s.app.world_mut().entity_mut(s.mesh).insert(FfdVolumeRatio);
+        s.bend();
+        let got = s.ratios();
+        let want = s.predict();
+        assert_eq!(got.len(), want.len(), "{config:?}: no det(J) attribute");
+        let mut spread = (f32::MAX, f32::MIN);
+        for (r, (_, j)) in got.iter().zip(&want) {
+            let det = j.determinant();
+            assert!(
+                (det - r).abs() < 2e-4 * det.abs().max(1.0),
+                "{config:?}: {det} vs {r}"
+            );
+            spread = (spread.0.min(det), spread.1.max(det));
+        }
+        assert!(
+            spread.1 - spread.0 > 0.05,
+            "{config:?}: the bend changes volume"
+        );
+        assert!(!s.state().is_folded(), "{config:?}");
+    }
+}
+
+/// A fold (det J ≤ 0) sets `is_folded` and raises `Folded` on the lattice that folds;
+/// unfolding clears both.
+#[test]
+fn folds_are_raised_and_cleared() {
+    for config in CONFIGS {
+        let mut s = scene(config, false);
+        s.app.world_mut().entity_mut(s.mesh).insert(FfdVolumeRatio);
+        s.bend();
+        s.pull(true, UVec3::splat(2), Vec3::splat(-4.0));
+        s.app.update();
+        let predicted = s.predict().iter().any(|(_, j)| j.determinant() <= 0.0);
+        assert!(predicted, "{config:?}: the pose folds");
+        assert!(s.state().is_folded(), "{config:?}");
+        assert!(s.listed(s.a, ProblemKind::Folded), "{config:?}");
+        s.pull(true, UVec3::splat(2), Vec3::splat(4.0));
+        s.app.update();
+        assert!(!s.state().is_folded(), "{config:?}");
+        assert!(!s.listed(s.a, ProblemKind::Folded), "{config:?}");
+        assert_shows_prediction(&s);
+    }
+}
+
+/// A deleted copy is made anew from the source and shows the deformation, also when
+/// nothing moves.
+#[test]
+fn a_deleted_copy_is_made_again() {
+    for config in CONFIGS {
+        let mut s = scene(config, false);
+        s.bend();
+        let copy = mesh_handle(&s.app, s.mesh);
+        s.app
+            .world_mut()
+            .resource_mut::<Assets<Mesh>>()
+            .remove(&copy);
+        for _ in 0..3 {
+            s.app.update();
+        }
+        let now = mesh_handle(&s.app, s.mesh);
+        assert_ne!(now, copy, "{config:?}");
+        assert_eq!(s.state().deformed(), &now, "{config:?}");
+        assert_shows_prediction(&s);
+        assert!(!s.listed(s.mesh, ProblemKind::CopyLost), "{config:?}");
+    }
+}
+
+/// A painted mask's attribute (here the vertex colour) leaves the copy: the mesh is not
+/// tinted by it; its weights still deform (stacks read it on their last layer).
+#[test]
+fn a_consumed_mask_attribute_leaves_the_copy() {
+    for config in [Config::Masked, Config::TargetAndLayer] {
+        let mut s = scene(config, true);
+        s.bend();
+        assert!(
+            s.copy().attribute(Mesh::ATTRIBUTE_COLOR).is_none(),
+            "{config:?}: the copy keeps the consumed colour"
+        );
+        if config == Config::TargetAndLayer {
+            assert_shows_prediction(&s);
+        }
+    }
+    // Without masks the colours stay.
+    for config in [Config::One, Config::Sequential, Config::Additive] {
+        let mut s = scene(config, false);
+        s.bend();
+        assert!(
+            s.copy().attribute(Mesh::ATTRIBUTE_COLOR).is_some(),
+            "{config:?}"
+        );
+    }
+}
+
+/// `FfdStats` counts every mesh, and frames where nothing moves write nothing.
+#[test]
+fn stats_count_and_idle_frames_write_nothing() {
+    for config in CONFIGS {
+        let mut s = scene(config, false);
+        s.bend();
+        let n = s.state().vertex_count();
+        let moved_a = UVec3::new(1, 1, 1);
+        s.pull(true, moved_a, Vec3::new(0.05, 0.0, 0.0));
+        let stats = s.app.world().resource::<FfdStats>().clone();
+        assert_eq!(stats.meshes_bound, 1, "{config:?}");
+        assert_eq!(stats.meshes_deformed, 1, "{config:?}");
+        assert_eq!(stats.vertices_deformed, n, "{config:?}");
+        for _ in 0..3 {
+            s.app.update();
+        }
+        let before = s.app.world().resource::<ModifiedMeshes>().0;
+        for _ in 0..5 {
+            s.app.update();
+        }
+        assert_eq!(
+            s.app.world().resource::<ModifiedMeshes>().0,
+            before,
+            "{config:?}: an idle frame wrote the copy"
+        );
+        assert_shows_prediction(&s);
+    }
+}
+
+/// A layer's strength change, and a stack's layer removed, are followed.
+#[test]
+fn stacks_follow_their_layers() {
+    for config in [Config::Sequential, Config::Additive] {
+        let mut s = scene(config, false);
+        s.bend();
+        let layers: Vec<Entity> = s
+            .app
+            .world()
+            .get::<FfdStack>(s.mesh)
+            .unwrap()
+            .layers()
+            .to_vec();
+        // Half of B: X' = Y + ½(F_B(Y) − Y) is not the prediction at full strength.
+        s.app
+            .world_mut()
+            .get_mut::<FfdLayer>(layers[1])
+            .unwrap()
+            .strength = 0.5;
+        s.app.update();
+        let got = read_vec3(s.copy(), Mesh::ATTRIBUTE_POSITION);
+        let full = s.predict();
+        let off = got
+            .iter()
+            .zip(&full)
+            .map(|(g, (p, _))| g.distance(*p))
+            .fold(0.0, f32::max);
+        assert!(off > 1e-2, "{config:?}: strength ignored ({off})");
+        s.app
+            .world_mut()
+            .get_mut::<FfdLayer>(layers[1])
+            .unwrap()
+            .strength = 1.0;
+        s.app.update();
+        assert_shows_prediction(&s);
+        assert!(s.uses_b());
+    }
+}
