@@ -11,7 +11,10 @@
 //! - a 1M-vertex mesh under two sequential layers beside the same mesh under one
 //!   lattice: a full update (two points move), one point of the last layer dragged, one
 //!   point of the first layer dragged (the second layer is bound anew to its new input),
-//!   and one point of the first of two additive layers dragged.
+//!   and one point of the first of two additive layers dragged;
+//! - 200 small props (312-vertex spheres) each under one lattice, or under two
+//!   sequential layers: the plugin's own time (`FfdCpuTime`) in an idle frame and with
+//!   one point of every lattice moving.
 //!
 //! `cargo bench -p bevy_ffd`
 
@@ -196,12 +199,83 @@ fn layers(c: &mut Criterion) {
     g.finish();
 }
 
+/// 200 spheres, each under its own lattice (`layers` = 1, an `FfdTarget`) or its own two
+/// sequential layers; one control point of each lattice, prop by prop.
+fn props(layers: usize) -> (App, Vec<Vec<Entity>>) {
+    let mut app = headless_app();
+    let handle = add_mesh(&mut app, sphere());
+    let mut lattices = Vec::new();
+    for i in 0..200 {
+        let at = Vec3::new((i % 16) as f32 * 3.0, 0.0, (i / 16) as f32 * 3.0);
+        let mut lattice = || {
+            app.world_mut()
+                .spawn((
+                    FfdLattice::new(UVec3::splat(2)),
+                    Transform::from_translation(at),
+                ))
+                .id()
+        };
+        let of_prop: Vec<Entity> = (0..layers).map(|_| lattice()).collect();
+        let mesh = app
+            .world_mut()
+            .spawn((Mesh3d(handle.clone()), Transform::from_translation(at)))
+            .id();
+        if layers == 1 {
+            app.world_mut()
+                .entity_mut(mesh)
+                .insert(FfdTarget(of_prop[0]));
+        } else {
+            for l in &of_prop {
+                app.world_mut().spawn((FfdLayer::new(*l), FfdLayerOf(mesh)));
+            }
+        }
+        lattices.push(of_prop);
+    }
+    app.update();
+    app.update();
+    let points = lattices
+        .into_iter()
+        .map(|of_prop| {
+            of_prop
+                .into_iter()
+                .map(|l| control_point(&mut app, l, UVec3::splat(2)))
+                .collect()
+        })
+        .collect();
+    (app, points)
+}
+
+/// The plugin's time for 200 props under one lattice or two layers: idle, one point of
+/// each prop's last lattice moving (the one lattice, or the second layer: one layer to
+/// evaluate again), and one point of each of the two lattices moving (both layers, and
+/// the second bound anew to the first one's new output).
+fn small_props(c: &mut Criterion) {
+    let mut g = c.benchmark_group("plugin_systems/200_props");
+    for (layers, name) in [(1, "one_lattice"), (2, "two_layers")] {
+        let (mut app, points) = props(layers);
+        let last: Vec<Entity> = points.iter().map(|p| *p.last().unwrap()).collect();
+        let all: Vec<Entity> = points.iter().flatten().copied().collect();
+        g.bench_function(format!("{name}/idle"), |b| {
+            b.iter_custom(|iters| plugin_time(&mut app, iters, |app| app.update()))
+        });
+        g.bench_function(format!("{name}/one_point_of_last_lattice_moves"), |b| {
+            b.iter_custom(|iters| plugin_time(&mut app, iters, |app| nudge(app, &last)))
+        });
+        if layers == 2 {
+            g.bench_function(format!("{name}/one_point_of_each_lattice_moves"), |b| {
+                b.iter_custom(|iters| plugin_time(&mut app, iters, |app| nudge(app, &all)))
+            });
+        }
+    }
+    g.finish();
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default()
         .sample_size(10)
         .warm_up_time(Duration::from_millis(500))
         .measurement_time(Duration::from_secs(2));
-    targets = drags, many, layers
+    targets = drags, many, layers, small_props
 }
 criterion_main!(benches);

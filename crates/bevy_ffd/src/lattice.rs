@@ -2,8 +2,6 @@
 
 use bevy::prelude::*;
 
-use crate::protocol::FfdLatticeState;
-
 /// A free-form deformation lattice. Put it on an entity; the plugin spawns its
 /// (l+1)(m+1)(n+1) control points ([`FfdControlPoint`](crate::FfdControlPoint)) as
 /// children of that entity and deforms every mesh bound to it with
@@ -22,7 +20,9 @@ use crate::protocol::FfdLatticeState;
 #[reflect(Component, Default, Debug, Clone)]
 // `Visibility`: its children (control-point markers, meshes it carries) are visible
 // things, and Bevy warns (B0004) about a visible child of a parent without visibility.
-#[require(Transform, Visibility, FfdLatticeState)]
+// (`FfdLatticeState` is required too, registered by the plugin: the state is a layer
+// above the components.)
+#[require(Transform, Visibility)]
 pub struct FfdLattice {
     /// Divisions (l, m, n) along s, t, u: l+1 control points along s, and so on.
     /// Each must be 1..=64 ([`ffd_core::MAX_DIVISIONS`]).
@@ -36,7 +36,7 @@ pub struct FfdLattice {
     /// normals (J' = (1 − strength)·I + strength·J). A polynomial lattice gets it by
     /// blending its control points (eq. 3 is linear in them); a weighted one, which is
     /// not, blends its output, on the CPU and in the shader
-    /// ([`FfdLatticeState::output_blend`]).
+    /// ([`FfdLatticeState::output_blend`](crate::FfdLatticeState::output_blend)).
     pub strength: f32,
     /// Where the lattice sits, in the lattice entity's local space.
     pub frame: FfdFrame,

@@ -90,6 +90,23 @@
 //! [`FfdDeformOn`] and the [`gpu`] module (feature `gpu`: deformation in the vertex
 //! shader).
 //!
+//! **How the crate is built.** Its modules sit in layers, and a module imports only from
+//! its own layer or a lower one (checked by `scripts/module_layers.py` in CI):
+//!
+//! | layer | modules | owns |
+//! |---|---|---|
+//! | 0 base | `schedule`, `problem` (with every error enum it names), `settings`, `clock`, `text_asset` | system sets and steps, problems, settings and stats, the plugin's clock |
+//! | 1 components | `lattice`, `target`, `layer`, `mask`, `options` | what a game puts on entities; a mask's pure evaluation |
+//! | 2 state | `shape`, `space`, `protocol`, `control_point` | a lattice's versioned shape, a mesh's placement, a mesh's state, the control-point entities |
+//! | 3 evaluation | `mesh_io`, `stack` | mesh reads and writes; placing, masking and composing a mesh's layers |
+//! | 4 systems | `track`, `sync`, `layout`, `spring`, `volume`, `manipulate`, `pose`, `masks`, `deform`, `skinning` | one system set step each |
+//! | 5 backends | `gpu`, `blender`, `gizmo` | the GPU path, Blender scenes, drawing |
+//! | 6 assembly | `plugin`, `testing` | the plugins, test support |
+//!
+//! Systems are ordered only through the sets of [`schedule`] ([`FfdSystems`],
+//! [`FfdSteps`]); which device deforms a mesh is an always-compiled marker, so the CPU
+//! systems know nothing of the GPU path.
+//!
 //! Bad input never panics and never loses the user's data: the mesh keeps its last good
 //! shape, and the [`problem`] is logged once, triggered on the entity as an
 //! [`FfdProblem`] event ([`FfdProblemCleared`] when fixed) and listed in [`FfdProblems`].
@@ -111,12 +128,16 @@ mod layer;
 mod layout;
 mod manipulate;
 mod mask;
+mod masks;
 mod mesh_io;
+mod options;
 mod plugin;
 mod pose;
 pub mod problem;
 pub mod protocol;
 pub mod schedule;
+mod settings;
+mod shape;
 mod skinning;
 mod space;
 mod spring;
@@ -133,28 +154,33 @@ mod volume;
 pub use blender::{FfdBlenderPlugin, FfdBlenderScene, FfdFromBlender};
 pub use clock::FfdCpuTime;
 pub use control_point::{FfdControlPoint, FfdWeight};
-pub use deform::{FfdSettings, FfdStats};
 pub use ffd_core;
 #[cfg(feature = "draw")]
 pub use gizmo::{FfdGizmoPlugin, FfdGizmoSystems, FfdGizmos, ShowFfdLattice};
-pub use gpu::FfdDeformOn;
 #[cfg(feature = "gpu")]
 pub use gpu::{FfdCpuImage, FfdGpuPlugin, FfdGpuSystems, FfdMaterial};
 pub use lattice::{FfdBasis, FfdFrame, FfdInterpolation, FfdLattice, FfdOutside};
 pub use layer::{FfdCompose, FfdLayer, FfdLayerOf, FfdStack};
-pub use manipulate::{FfdDragSurface, FfdHandle, FfdPinned, FfdSurfaceDragPlugin};
+pub use manipulate::{FfdDragSurface, FfdHandle, FfdSurfaceDragPlugin};
 pub use mask::{
-    ATTRIBUTE_FFD_WEIGHT, ATTRIBUTE_FFD_WEIGHTS, FfdColorChannel, FfdMask, FfdMaskSource, MaskError,
+    ATTRIBUTE_FFD_WEIGHT, ATTRIBUTE_FFD_WEIGHTS, FfdColorChannel, FfdMask, FfdMaskSource,
+};
+pub use options::{
+    ATTRIBUTE_FFD_VOLUME_RATIO, FfdDeformOn, FfdKeepVolume, FfdPinned, FfdSkinning, FfdVolumeRatio,
 };
 pub use plugin::{FfdCorePlugin, FfdPlugin, FfdPlugins};
-pub use pose::{FfdApplyPose, FfdPose, FfdPoseLoader, FfdPosePlugin, PoseError};
-pub use problem::{FfdProblem, FfdProblemCleared, FfdProblems, Problem, ProblemKind};
+pub use pose::{FfdApplyPose, FfdPose, FfdPoseLoader, FfdPosePlugin};
+pub use problem::{
+    FfdProblem, FfdProblemCleared, FfdProblems, MaskError, PoseError, Problem, ProblemKind,
+    SkinError,
+};
 pub use protocol::{FfdLatticeState, FfdMeshState};
-pub use schedule::{FfdReset, FfdSystems};
-pub use skinning::{FfdSkinning, FfdSkinningPlugin, FfdSocket, FfdSocketScale, SkinError};
+pub use schedule::{FfdReset, FfdSteps, FfdSystems};
+pub use settings::{FfdSettings, FfdStats};
+pub use skinning::{FfdSkinningPlugin, FfdSocket, FfdSocketScale};
 pub use spring::{FfdSpring, FfdSpringPlugin};
 pub use target::{FfdTarget, FfdTargets};
-pub use volume::{ATTRIBUTE_FFD_VOLUME_RATIO, FfdKeepVolume, FfdVolumePlugin, FfdVolumeRatio};
+pub use volume::FfdVolumePlugin;
 
 /// The usual imports.
 pub mod prelude {

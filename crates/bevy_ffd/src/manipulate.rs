@@ -10,6 +10,7 @@
 use bevy::prelude::*;
 
 use crate::control_point::{PointQuery, current_control, write_points};
+use crate::options::FfdPinned;
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, Hold};
 use crate::{FfdKeepVolume, FfdLattice};
@@ -65,11 +66,6 @@ pub struct FfdDragSurface {
     /// Control points (i, j, k) that must not move, besides those marked [`FfdPinned`].
     pub pinned: Vec<UVec3>,
 }
-
-/// Marks a control point that surface drags and volume keeping must not move.
-#[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]
-#[reflect(Component, Default, Debug)]
-pub struct FfdPinned;
 
 /// Solves an [`FfdDragSurface`].
 fn drag_surface(

@@ -1,24 +1,18 @@
-//! Masks: how much of its lattice's deformation each vertex takes.
-//!
-//! Reads: [`FfdMask`] on a bound mesh (or on the entity with its `FfdTarget`), the source
-//! mesh's weight or colour attribute, and for a sphere or box mask the place of the mask's
-//! entity in mesh space.
-//! Writes: `FfdMeshState::mask` (a weight m and, for spatial masks, ∇m per vertex), and
-//! marks the mesh stale when they change; a static mask's change also drops the binding,
-//! since only vertices with m > 0 are bound.
+//! Masks: how much of its lattice's deformation each vertex takes. The component
+//! [`FfdMask`], what a mesh's evaluated mask holds (`MaskState`), and the evaluation
+//! itself (`evaluate`: painted, colour, sphere, box; seams averaged), a pure function of
+//! the mask, its place and the source mesh. The system that keeps meshes' masks up to
+//! date is `masks.rs`; a stack's layers evaluate theirs in `stack/`.
 //!
 //! A vertex shows X + m·(F(X) − X), with J' = I + m·(J − I) + (F(X) − X) ⊗ ∇m, so normals
 //! stay exact across a sphere's or box's fade. A painted weight (attribute or vertex
 //! colour) is constant per vertex to the plugin: ∇m = 0 there, as every other tool takes it.
 
+pub use crate::problem::MaskError;
 use bevy::math::Affine3A;
 use bevy::mesh::{MeshVertexAttribute, VertexAttributeValues, VertexFormat};
 use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
-
-use crate::problem::{FfdProblems, Problem, ProblemKind};
-use crate::protocol::{FfdMeshState, Shown};
-use crate::space::Spaces;
 
 /// The per-vertex mask weight (Float32, 0..1) read by [`FfdMaskSource::Attribute`]. A
 /// glTF file carries it as the custom attribute `_FFD_WEIGHT`; register it with
@@ -185,49 +179,6 @@ pub enum FfdColorChannel {
     Alpha,
 }
 
-/// Why a mask cannot be applied (the mesh then keeps its last shape).
-#[derive(Clone, Debug, PartialEq)]
-pub enum MaskError {
-    /// The source mesh has no such attribute, or not in the format the mask reads.
-    MissingAttribute {
-        /// The attribute's name.
-        name: &'static str,
-        /// The format found, if the attribute is there.
-        found: Option<&'static str>,
-    },
-    /// A weight is NaN or infinite.
-    NonFiniteWeight {
-        /// The vertex.
-        index: usize,
-    },
-    /// A radius, half extent or falloff is negative or not finite.
-    BadShape,
-}
-
-impl std::fmt::Display for MaskError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::MissingAttribute { name, found: None } => {
-                write!(f, "the mesh has no {name} attribute")
-            }
-            Self::MissingAttribute {
-                name,
-                found: Some(format),
-            } => write!(
-                f,
-                "the mesh's {name} is {format}, not the format the mask reads"
-            ),
-            Self::NonFiniteWeight { index } => {
-                write!(f, "the weight of vertex {index} is not finite")
-            }
-            Self::BadShape => write!(
-                f,
-                "a radius, half extent or falloff is negative or not finite"
-            ),
-        }
-    }
-}
-
 /// A mesh's evaluated mask.
 pub(crate) struct MaskState {
     /// What it was evaluated for: the mask, the entity carrying it, and mesh → mask space.
@@ -265,105 +216,6 @@ pub(crate) fn consumed_by(mask: &FfdMask) -> Option<MeshVertexAttribute> {
         FfdMaskSource::VertexColor(_) => Some(Mesh::ATTRIBUTE_COLOR),
         source => source.weight_attribute(),
     }
-}
-
-/// Evaluates the masks of bound meshes whose mask, or its place, changed.
-pub(crate) fn update_masks(
-    mut states: Query<(Entity, &mut FfdMeshState)>,
-    masks: Query<&FfdMask>,
-    mut removed: RemovedComponents<FfdMask>,
-    moved: Query<(), Changed<GlobalTransform>>,
-    meshes: Res<Assets<Mesh>>,
-    spaces: Spaces,
-    mut problems: ResMut<FfdProblems>,
-    mut clock: ResMut<crate::clock::Clock>,
-) {
-    let _timed = clock.start();
-    // A world without masks (a crowd of plain lattices) looks at no mesh.
-    let removals = removed.read().count();
-    if masks.is_empty() && removals == 0 {
-        return;
-    }
-    for (entity, mut state) in &mut states {
-        let owner = [entity, state.root]
-            .into_iter()
-            .find(|e| masks.contains(*e));
-        let Some(owner) = owner else {
-            if state.mask.is_some() || state.mask_failed.is_some() {
-                state.mask = None;
-                state.mask_failed = None;
-                drop_binding(&mut state);
-                problems.clear(entity, ProblemKind::BadMask);
-            }
-            continue;
-        };
-        let mask = *masks.get(owner).expect("found above");
-        let spatial = MaskState::is_spatial(&mask);
-        let key = (mask, owner);
-        let evaluated = state.mask.as_ref().map(|m| (m.key.0, m.key.1));
-        let fresh = evaluated != Some(key) && state.mask_failed != Some(key);
-        let may_have_moved = spatial && (moved.contains(owner) || moved.contains(entity));
-        if !fresh && !may_have_moved {
-            continue;
-        }
-        let mesh_to_mask = if spatial {
-            spaces.mesh_to_lattice(entity, owner)
-        } else {
-            Affine3A::IDENTITY
-        };
-        if !fresh && state.mask.as_ref().is_some_and(|m| m.key.2 == mesh_to_mask) {
-            continue;
-        }
-        let Some(source) = meshes.get(&state.source) else {
-            continue;
-        };
-        match evaluate(&mask, mesh_to_mask, &state.rest.positions, source) {
-            Ok((weights, gradients)) => {
-                let was_static = state.mask.as_ref().map(|m| m.active.clone());
-                let active = (!spatial && weights.iter().any(|w| *w <= 0.0)).then(|| {
-                    (0..weights.len() as u32)
-                        .filter(|i| weights[*i as usize] > 0.0)
-                        .collect::<Vec<u32>>()
-                });
-                let active_positions = active
-                    .as_ref()
-                    .map(|a| {
-                        a.iter()
-                            .map(|i| state.rest.positions[*i as usize])
-                            .collect()
-                    })
-                    .unwrap_or_default();
-                // The bound set changes unless both old and new bind every vertex alike.
-                if was_static != Some(active.clone()) {
-                    drop_binding(&mut state);
-                }
-                state.mask = Some(MaskState {
-                    key: (mask, owner, mesh_to_mask),
-                    weights,
-                    gradients,
-                    reset_inactive: active.is_some(),
-                    active,
-                    active_positions,
-                });
-                state.mask_failed = None;
-                state.shown = Shown::Stale;
-                problems.clear(entity, ProblemKind::BadMask);
-            }
-            Err(e) => {
-                // Kept (and the mesh left as it is) until the mask changes.
-                state.mask_failed = Some(key);
-                problems.raise(entity, Problem::BadMask(e));
-            }
-        }
-    }
-}
-
-/// The binding covers another set of vertices now: make it anew on next use.
-fn drop_binding(state: &mut FfdMeshState) {
-    if let Some(p) = state.placement.as_mut() {
-        p.unbind();
-    }
-    state.shown = Shown::Stale;
 }
 
 /// m (and ∇m for spatial masks) for every rest vertex.

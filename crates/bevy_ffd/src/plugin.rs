@@ -6,7 +6,7 @@ use bevy::app::{PluginGroup, PluginGroupBuilder};
 use bevy::diagnostic::{Diagnostic, DiagnosticPath, RegisterDiagnostic};
 use bevy::prelude::*;
 
-use crate::schedule::FfdSystems;
+use crate::schedule::{FfdSteps, FfdSystems};
 use crate::{
     FfdBasis, FfdControlPoint, FfdCpuTime, FfdDeformOn, FfdFrame, FfdLattice, FfdOutside,
     FfdSettings, FfdStats, FfdTarget, FfdTargets, FfdWeight, clock, deform, layout, problem, sync,
@@ -69,7 +69,7 @@ pub struct FfdPlugin {
 
 impl FfdPlugin {
     /// Milliseconds spent in the deformation system, in frames that deformed something.
-    pub const DEFORM_TIME: DiagnosticPath = DiagnosticPath::const_new("ffd/deform_time");
+    pub const DEFORM_TIME: DiagnosticPath = crate::settings::DEFORM_TIME;
 }
 
 impl Plugin for FfdPlugin {
@@ -110,6 +110,7 @@ impl Plugin for FfdCorePlugin {
             .init_resource::<clock::Clock>()
             .insert_resource(self.settings.clone())
             .register_type::<FfdLattice>()
+            .register_required_components::<FfdLattice, crate::FfdLatticeState>()
             .register_type::<FfdBasis>()
             .register_type::<FfdFrame>()
             .register_type::<FfdOutside>()
@@ -142,11 +143,10 @@ impl Plugin for FfdCorePlugin {
                     )
                         .chain()
                         .in_set(FfdSystems::Track),
-                    sync::sync_control_points.in_set(FfdSystems::Sync),
+                    sync::sync_control_points.in_set(FfdSteps::ReadPoints),
                     layout::layout_lattices.in_set(FfdSystems::Layout),
-                    (crate::mask::update_masks, deform::deform_meshes)
-                        .chain()
-                        .in_set(FfdSystems::Deform),
+                    crate::masks::update_masks.in_set(FfdSteps::Mask),
+                    deform::deform_meshes.in_set(FfdSteps::Write),
                 ),
             )
             .add_observer(track::unbind_on_replace)
@@ -168,7 +168,7 @@ impl Plugin for FfdCorePlugin {
         if !gpu_path {
             app.add_systems(
                 PostUpdate,
-                crate::gpu::report_no_gpu_path.in_set(FfdSystems::Deform),
+                crate::gpu::report_no_gpu_path.in_set(FfdSteps::Route),
             );
         }
         if !app.world().contains_resource::<Assets<Mesh>>() {

@@ -1,5 +1,6 @@
 //! Lattice poses: control-point offsets from rest, as values and as asset files.
 
+pub use crate::problem::PoseError;
 use bevy::asset::io::Reader;
 use bevy::asset::{AssetLoader, LoadContext};
 use bevy::prelude::*;
@@ -50,73 +51,6 @@ pub struct FfdPose {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub weights: Option<Vec<f32>>,
 }
-
-/// Why a pose was refused: it does not fit the lattice, or it has values no lattice
-/// takes. A refused pose changes nothing.
-#[derive(Debug, Clone, PartialEq)]
-pub enum PoseError {
-    /// The pose was made for other divisions.
-    Divisions {
-        /// The pose's divisions.
-        pose: UVec3,
-        /// The lattice's divisions.
-        lattice: UVec3,
-    },
-    /// The divisions match but the number of offsets does not.
-    OffsetCount {
-        /// Offsets in the pose.
-        found: usize,
-        /// Control points of the lattice.
-        expected: usize,
-    },
-    /// The pose has weights, but not one per control point.
-    WeightCount {
-        /// Weights in the pose.
-        found: usize,
-        /// Control points of the lattice.
-        expected: usize,
-    },
-    /// An offset is NaN or infinite.
-    NonFiniteOffset {
-        /// Its flat index.
-        index: usize,
-    },
-    /// A weight is NaN, infinite, zero or negative.
-    BadWeight {
-        /// Its flat index.
-        index: usize,
-        /// The weight.
-        weight: f32,
-    },
-}
-
-impl std::fmt::Display for PoseError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::Divisions { pose, lattice } => write!(
-                f,
-                "a pose for divisions {pose} does not fit a lattice with divisions {lattice}"
-            ),
-            Self::OffsetCount { found, expected } => write!(
-                f,
-                "the pose has {found} offsets, the lattice {expected} control points"
-            ),
-            Self::WeightCount { found, expected } => write!(
-                f,
-                "the pose has {found} weights, the lattice {expected} control points"
-            ),
-            Self::NonFiniteOffset { index } => {
-                write!(f, "the pose's offset {index} is NaN or infinite")
-            }
-            Self::BadWeight { index, weight } => write!(
-                f,
-                "the pose's weight {index} is {weight}; weights must be finite and > 0"
-            ),
-        }
-    }
-}
-
-impl std::error::Error for PoseError {}
 
 impl FfdPose {
     /// The pose of `lattice` (for example [`FfdLatticeState::control_lattice`]).

@@ -31,10 +31,47 @@ pub enum FfdSystems {
     Attach,
 }
 
+/// The steps inside [`FfdSystems::Sync`] and [`FfdSystems::Deform`], chained in this
+/// order: what the feature plugins order their systems by (never by another module's
+/// system), and games too.
+#[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum FfdSteps {
+    /// In `Sync`: control-point transforms read into the lattices.
+    ReadPoints,
+    /// In `Sync`: [`FfdKeepVolume`](crate::FfdKeepVolume) lattices corrected.
+    KeepVolume,
+    /// In `Deform`: which device deforms each mesh (the GPU path's switch).
+    Route,
+    /// In `Deform`: after-skinning meshes of the CPU path posed.
+    Skin,
+    /// In `Deform`: the meshes' masks evaluated.
+    Mask,
+    /// In `Deform`: the copies written (CPU path) and the buffers uploaded (GPU path).
+    Write,
+}
+
 impl FfdSystems {
-    /// Chains the sets in `PostUpdate` as documented on [`FfdSystems`]. Every plugin of
-    /// the crate calls it, so that each works alone (configuring twice is harmless).
+    /// Chains the sets in `PostUpdate` as documented on [`FfdSystems`] and [`FfdSteps`].
+    /// Every plugin of the crate calls it, so that each works alone (configuring twice is
+    /// harmless).
     pub(crate) fn configure(app: &mut App) {
+        app.configure_sets(
+            PostUpdate,
+            (FfdSteps::ReadPoints, FfdSteps::KeepVolume)
+                .chain()
+                .in_set(Self::Sync),
+        )
+        .configure_sets(
+            PostUpdate,
+            (
+                FfdSteps::Route,
+                FfdSteps::Skin,
+                FfdSteps::Mask,
+                FfdSteps::Write,
+            )
+                .chain()
+                .in_set(Self::Deform),
+        );
         app.configure_sets(
             PostUpdate,
             (

@@ -14,7 +14,7 @@ use bevy::math::Affine3A;
 use bevy::prelude::*;
 use ffd_core::{Binding, FfdError, Frame, Lattice, Layout};
 
-use crate::protocol::{LatticeShape, ShapeChange, ShapeVersion};
+use crate::shape::{LatticeShape, ShapeChange, ShapeVersion};
 
 /// A mesh placed in its lattice: the lattice's layout seen from mesh space, and, made
 /// when first asked for, the binding of the mesh's rest vertices to it.
@@ -28,7 +28,7 @@ pub(crate) struct Placement {
     /// The lattice mapped into mesh space; its control points are brought up to date by
     /// [`Placement::refresh`].
     lattice: Lattice,
-    /// How much of `lattice`'s deformation the mesh shows ([`Effective::blend`](crate::protocol::Effective::blend)).
+    /// How much of `lattice`'s deformation the mesh shows ([`Effective::blend`](crate::shape::Effective::blend)).
     blend: f32,
     /// The version `lattice`'s control points show (none before the first refresh).
     refreshed: Option<ShapeVersion>,
@@ -197,7 +197,7 @@ fn mesh_space_lattice(lattice: &Lattice, mesh_to_lattice: Affine3A) -> Result<La
 pub(crate) struct Spaces<'w, 's> {
     parents: Query<'w, 's, &'static ChildOf>,
     transforms: Query<'w, 's, &'static Transform>,
-    in_world: Query<'w, 's, (), With<crate::skinning::DeformsInWorld>>,
+    in_world: Query<'w, 's, (), With<crate::options::DeformsInWorld>>,
 }
 
 impl Spaces<'_, '_> {

@@ -10,16 +10,18 @@
 use std::sync::Arc;
 
 use bevy::math::Affine3A;
-use bevy::mesh::{Indices, MeshVertexAttribute, VertexFormat};
+use bevy::mesh::Indices;
 use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
 
 use ffd_core::Layout;
 
+use crate::FfdLattice;
 use crate::control_point::{PointQuery, current_control, write_points};
+use crate::options::{FfdKeepVolume, FfdVolumeRatio};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape, ShapeChange};
-use crate::{FfdLattice, FfdSystems};
+use crate::schedule::{FfdSteps, FfdSystems};
 
 /// Volume keeping ([`FfdKeepVolume`], in [`FfdSystems::Sync`] right after the control
 /// points are read) and the det(J) attribute's types ([`FfdVolumeRatio`]). Needs
@@ -32,42 +34,9 @@ impl Plugin for FfdVolumePlugin {
         app.register_type::<FfdKeepVolume>()
             .register_type::<FfdVolumeRatio>()
             .register_type::<crate::FfdPinned>()
-            .add_systems(
-                PostUpdate,
-                keep_volume
-                    .in_set(FfdSystems::Sync)
-                    .after(crate::sync::sync_control_points),
-            );
+            .add_systems(PostUpdate, keep_volume.in_set(FfdSteps::KeepVolume));
     }
 }
-
-/// On a lattice: after any change of its control points, the lattice is corrected so that
-/// each bound closed mesh encloses its rest volume again (to 1e-4 relative). The points
-/// the user moved in that frame (or a surface drag's handles and pins) and the
-/// [`FfdPinned`](crate::FfdPinned) points do not move; the correction is spread over the
-/// others ([`ffd_core::Lattice::preserve_volume`]) and written into their `Transform`s.
-///
-/// Open meshes have no enclosed volume: they are skipped, with a warning. Several meshes
-/// on one lattice are corrected in turn, a few rounds, so each ends close to its volume.
-/// The volume kept is that of the control lattice (strength 1, before springs).
-#[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]
-#[reflect(Component, Default, Debug)]
-pub struct FfdKeepVolume;
-
-/// On a mesh entity (or the entity with its [`FfdTarget`](crate::FfdTarget)): its deformed
-/// copy gets the vertex attribute [`ATTRIBUTE_FFD_VOLUME_RATIO`], det(J) at each vertex,
-/// for shaders (squash-and-stretch shading, fold highlighting). det(J) > 1 where the mesh
-/// is stretched, < 1 where squashed, ≤ 0 where it folded through itself; a lattice with
-/// a folded mesh logs a warning once while the fold lasts.
-#[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]
-#[reflect(Component, Default, Debug)]
-pub struct FfdVolumeRatio;
-
-/// det(J) per vertex (Float32), written into deformed copies of meshes with
-/// [`FfdVolumeRatio`]. Like normals, it lags behind positions while a large mesh is
-/// dragged incrementally (see [`FfdSettings`](crate::FfdSettings)).
-pub const ATTRIBUTE_FFD_VOLUME_RATIO: MeshVertexAttribute =
-    MeshVertexAttribute::new("Ffd_VolumeRatio", 0x0ffd_0001, VertexFormat::Float32);
 
 /// A bound mesh's rest data in lattice space, for the volume step.
 #[derive(Component)]

@@ -42,47 +42,10 @@ use crate::mask::MaskState;
 use crate::mesh_io::{make_copy, sync_mask_attributes};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdMeshState, FullCost, LatticeShape, ShapeChange, Shown, laid_out};
+use crate::settings::{FfdSettings, FfdStats};
 use crate::space::{Placement, Spaces};
 use crate::stack::{StackInputs, StackState};
 use crate::{FfdMask, FfdVolumeRatio};
-
-/// Settings of the deformation, changeable at run time.
-#[derive(Resource, Reflect, Clone, Debug, PartialEq)]
-#[reflect(Resource, Default, Debug, Clone)]
-pub struct FfdSettings {
-    /// Per frame, the time full updates (positions, normals, tangents) may take while a
-    /// single control point is dragged. Meshes beyond it update their positions
-    /// incrementally during the drag (normals and tangents lag until it stops). The
-    /// default, 4 ms, covers meshes of about 300k vertices (Bernstein 4×4×4, two
-    /// cores: 1.1 ms for 100k vertices with normals).
-    pub exact_budget: Duration,
-}
-
-impl Default for FfdSettings {
-    fn default() -> Self {
-        Self {
-            exact_budget: Duration::from_millis(4),
-        }
-    }
-}
-
-/// Per-frame numbers from the deformation system, also published as diagnostics
-/// ([`FfdPlugin::DEFORM_TIME`](crate::FfdPlugin::DEFORM_TIME)). Written only in frames
-/// that deform something or change the number of bound meshes.
-#[derive(Resource, Reflect, Default, Debug, Clone, PartialEq)]
-#[reflect(Resource, Default, Debug)]
-pub struct FfdStats {
-    /// Wall time of the deformation system in the last frame that deformed anything.
-    pub deform_time: Duration,
-    /// Meshes rewritten in that frame.
-    pub meshes_deformed: usize,
-    /// Of those, meshes updated incrementally (positions only).
-    pub meshes_incremental: usize,
-    /// Vertices rewritten in that frame.
-    pub vertices_deformed: usize,
-    /// Meshes currently bound, over all lattices.
-    pub meshes_bound: usize,
-}
 
 /// What one frame of deformation did.
 #[derive(Default)]
@@ -94,11 +57,8 @@ struct Tally {
     budget_used: Duration,
 }
 
-/// Meshes the CPU deforms: all, or those not handed to the GPU (feature `gpu`).
-#[cfg(feature = "gpu")]
-type OnCpu = Without<crate::gpu::GpuTarget>;
-#[cfg(not(feature = "gpu"))]
-type OnCpu = ();
+/// Meshes the CPU deforms: those not handed to the GPU path.
+type OnCpu = Without<crate::options::OnGpu>;
 
 /// Brings every bound mesh the CPU deforms up to date with its lattice or its layers.
 pub(crate) fn deform_meshes(
@@ -379,7 +339,7 @@ pub(crate) fn deform_meshes(
         stats.meshes_deformed = tally.meshes;
         stats.meshes_incremental = tally.incremental;
         stats.vertices_deformed = tally.vertices;
-        diagnostics.add_measurement(&crate::FfdPlugin::DEFORM_TIME, || {
+        diagnostics.add_measurement(&crate::settings::DEFORM_TIME, || {
             elapsed.as_secs_f64() * 1000.0
         });
     }

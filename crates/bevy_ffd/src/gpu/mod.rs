@@ -10,6 +10,7 @@
 //! them from the control points and gives mesh picking a CPU image of them when a ray
 //! reaches them. See the README's "CPU or GPU?" for the trade-offs.
 
+use crate::options::{FfdDeformOn, wanted};
 use bevy::prelude::*;
 use ffd_core::{Lattice, OutsidePolicy};
 
@@ -25,6 +26,8 @@ mod render;
 #[cfg(feature = "gpu")]
 mod skinned;
 #[cfg(feature = "gpu")]
+mod stack;
+#[cfg(feature = "gpu")]
 mod switch;
 #[cfg(feature = "gpu")]
 mod upload;
@@ -35,40 +38,7 @@ pub use pack::{GpuLayer, GpuMask, GpuStack};
 #[cfg(feature = "gpu")]
 pub use pick::FfdCpuImage;
 #[cfg(feature = "gpu")]
-pub(crate) use plugin::GpuTarget;
-#[cfg(feature = "gpu")]
 pub use plugin::{FfdGpuPlugin, FfdGpuSystems};
-
-/// Where meshes are deformed: on a lattice, for all its meshes; on a mesh entity or an
-/// [`FfdTarget`](crate::FfdTarget), for that mesh (it overrides the lattice's).
-///
-/// `Gpu` takes effect with [`FfdGpuPlugin`] (feature `gpu`) and a `StandardMaterial` on
-/// the mesh; otherwise the mesh stays on the CPU (and the plugin says why, once).
-#[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]
-#[reflect(Component, Default, Debug, Clone)]
-pub enum FfdDeformOn {
-    /// The CPU rewrites the mesh's own copy (positions, normals, tangents) when the
-    /// lattice changes: exact `Aabb`, picking and exports for free, cost O(vertices).
-    #[default]
-    Cpu,
-    /// The vertex shader deforms the rest mesh: the CPU uploads the control points
-    /// only, O(control points) per change.
-    Gpu,
-}
-
-/// What a mesh should be deformed on: its own setting, its target's (`root`), its
-/// lattice's.
-pub(crate) fn wanted(
-    modes: &Query<&FfdDeformOn>,
-    mesh: Entity,
-    root: Entity,
-    lattice: Entity,
-) -> FfdDeformOn {
-    [mesh, root, lattice]
-        .into_iter()
-        .find_map(|e| modes.get(e).ok().copied())
-        .unwrap_or_default()
-}
 
 /// Without [`FfdGpuPlugin`] (or without the feature `gpu`), says once per mesh that
 /// asks for [`FfdDeformOn::Gpu`] that it stays on the CPU. Looks only in frames where a

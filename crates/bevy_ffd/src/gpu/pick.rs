@@ -70,7 +70,7 @@ pub(crate) fn refresh_pick_meshes(
             Has<FfdCpuImage>,
             Option<&mut StackState>,
         ),
-        Without<crate::skinning::DeformsInWorld>,
+        Without<crate::options::DeformsInWorld>,
     >,
     always_wanted: Query<(), With<FfdCpuImage>>,
     inputs: StackInputs,

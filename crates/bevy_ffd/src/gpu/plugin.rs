@@ -14,13 +14,14 @@ use bevy::render::RenderApp;
 use bevy::render::renderer::RenderDevice;
 use bevy::render::storage::ShaderStorageBuffer;
 
+use super::GpuStack;
 use super::material::{FfdMaterial, add_shaders};
 use super::pick::{PickMesh, refresh_pick_meshes};
 use super::render::GpuUploads;
 use super::switch::{NewMeshStates, record_new_state, return_on_unbind, switch_devices};
-use super::{FfdDeformOn, GpuStack};
-use crate::FfdSystems;
+use crate::FfdDeformOn;
 use crate::protocol::ShapeVersion;
+use crate::schedule::FfdSteps;
 
 /// Deforms [`FfdDeformOn::Gpu`] meshes in the vertex shader. Add it beside
 /// [`FfdPlugin`](crate::FfdPlugin).
@@ -40,9 +41,10 @@ pub struct FfdGpuPlugin;
 /// The GPU plugin's system sets.
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum FfdGpuSystems {
-    /// In `FfdSystems::Deform`, before the CPU deforms: hands meshes to the GPU and back.
+    /// In `FfdSteps::Route`, before the CPU skins and deforms: hands meshes to the GPU and
+    /// back.
     Switch,
-    /// In `FfdSystems::Deform`: uploads changed lattices and bounds GPU meshes.
+    /// In `FfdSteps::Write`: uploads changed lattices and bounds GPU meshes.
     Upload,
     /// In `PreUpdate`, between `PickingSystems::ProcessInput` and
     /// `PickingSystems::Backend`: deforms the CPU image of GPU meshes a ray reaches.
@@ -57,12 +59,8 @@ impl Plugin for FfdGpuPlugin {
             .register_type::<super::FfdCpuImage>()
             .init_asset::<ShaderStorageBuffer>()
             .init_asset::<StandardMaterial>()
-            .configure_sets(
-                PostUpdate,
-                (FfdGpuSystems::Switch, FfdGpuSystems::Upload)
-                    .chain()
-                    .in_set(FfdSystems::Deform),
-            )
+            .configure_sets(PostUpdate, FfdGpuSystems::Switch.in_set(FfdSteps::Route))
+            .configure_sets(PostUpdate, FfdGpuSystems::Upload.in_set(FfdSteps::Write))
             .configure_sets(
                 PreUpdate,
                 FfdGpuSystems::Pick
@@ -74,10 +72,9 @@ impl Plugin for FfdGpuPlugin {
                 (
                     (switch_devices, super::skinned::follow_skinning)
                         .chain()
-                        .in_set(FfdGpuSystems::Switch)
-                        // (A mesh handed to the GPU is not skinned on the CPU first.)
-                        .before(crate::skinning::skin_on_cpu)
-                        .before(crate::deform::deform_meshes),
+                        // (Before `FfdSteps::Skin`: a mesh handed to the GPU is not
+                        // skinned on the CPU first.)
+                        .in_set(FfdGpuSystems::Switch),
                     (follow_base_materials, super::upload::upload_lattices)
                         .in_set(FfdGpuSystems::Upload),
                 ),

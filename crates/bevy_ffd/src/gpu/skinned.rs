@@ -15,8 +15,9 @@ use bevy::prelude::*;
 
 use super::material::FfdMaterial;
 use super::plugin::GpuTarget;
+use crate::options::DeformsInWorld;
 use crate::protocol::FfdMeshState;
-use crate::skinning::{DeformsInWorld, skinning_of};
+use crate::skinning::skinning_of;
 use crate::{FfdLayer, FfdSkinning, FfdStack};
 
 /// Puts skinned GPU meshes in world space (after skinning) or their own (before), as

@@ -16,11 +16,12 @@ use bevy::render::storage::ShaderStorageBuffer;
 use super::material::{FfdExtension, FfdMaterial};
 use super::pick::PickMesh;
 use super::plugin::{GpuTarget, NoStorageInVertex};
-use super::{FfdDeformOn, wanted};
+use super::stack::{MAX_GPU_LAYERS, on_gpu};
 use crate::mesh_io::make_copy;
+use crate::options::OnGpu;
+use crate::options::{FfdDeformOn, wanted};
 use crate::problem::{FfdProblems, GpuRefusal, Problem, ProblemKind};
 use crate::protocol::{FfdMeshState, Shown};
-use crate::stack::{MAX_GPU_LAYERS, on_gpu};
 use crate::{FfdLayerOf, FfdMask, FfdStack, FfdTarget};
 
 /// Meshes bound since the last switch (recorded by an observer, so that frames without
@@ -212,6 +213,7 @@ fn hand_to_gpu(
         .insert((
             MeshMaterial3d(material.clone()),
             NoAutoAabb,
+            OnGpu,
             GpuTarget {
                 base,
                 material,
@@ -264,6 +266,7 @@ fn return_to_cpu(commands: &mut Commands, entity: Entity, base: Handle<StandardM
         };
         e.remove::<(
             GpuTarget,
+            OnGpu,
             NoAutoAabb,
             SimplifiedMesh,
             MeshMaterial3d<FfdMaterial>,

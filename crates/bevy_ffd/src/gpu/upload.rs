@@ -19,11 +19,12 @@ use bevy::render::storage::ShaderStorageBuffer;
 use super::material::FfdMaterial;
 use super::plugin::GpuTarget;
 use super::render::GpuUploads;
+use super::stack::{gpu_bounds, gpu_layers, gpu_mask};
 use super::{GpuLattice, GpuLayer, GpuMask, GpuStack};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape, ShapeChange, laid_out};
 use crate::space::Placement;
-use crate::stack::{StackInputs, StackState, gpu_mask};
+use crate::stack::{StackInputs, StackState};
 
 /// GPU meshes that moved, changed state (bound anew, masked, switched path) or came to
 /// the GPU path since the last frame.
@@ -201,7 +202,8 @@ pub(super) fn upload_lattices(
         if let Some(mut stack) = stack {
             all_done = false;
             // Layers: every slot placed and packed; uploaded when the stack differs.
-            let Ok((layers, additive)) = stack.gpu_layers(
+            let Ok((layers, additive)) = gpu_layers(
+                &mut stack,
                 entity,
                 state.root,
                 transform.is_changed(),
@@ -211,7 +213,7 @@ pub(super) fn upload_lattices(
                 continue;
             };
             let packed = GpuStack::new(&layers, additive);
-            let (lo, hi) = stack.gpu_bounds(state.rest.min, state.rest.max);
+            let (lo, hi) = gpu_bounds(&stack, state.rest.min, state.rest.max);
             let gpu = &mut *gpu;
             if gpu.packed.as_ref() != Some(&packed) {
                 gpu.packed = Some(packed.clone());

@@ -22,7 +22,8 @@ use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
 use bevy::prelude::*;
 use rayon::prelude::*;
 
-use super::{FfdSkinning, SkinError};
+use super::SkinError;
+use crate::options::FfdSkinning;
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdMeshState, RestMesh, Shown};
 use crate::stack::StackState;
@@ -79,10 +80,8 @@ impl RigidSkin {
 /// Below this many vertices a mesh is skinned on one thread.
 const PARALLEL_VERTICES: usize = 8192;
 
-#[cfg(feature = "gpu")]
-type OnGpu = Has<crate::gpu::GpuTarget>;
-#[cfg(not(feature = "gpu"))]
-type OnGpu = ();
+/// Whether the GPU path deforms the mesh (always compiled: see `options::OnGpu`).
+type OnGpu = Has<crate::options::OnGpu>;
 
 /// Skins the after-skinning meshes of the CPU path whose joints moved, and gives back the
 /// bind pose to those that went back to before skinning (or to the GPU).
@@ -128,11 +127,6 @@ pub(crate) fn skin_on_cpu(
         }
     };
     for (entity, mut state, transform, worn, skin, kept, refused, stack, on_gpu) in &mut states {
-        #[cfg(not(feature = "gpu"))]
-        let on_gpu = {
-            let () = on_gpu;
-            false
-        };
         let mode = super::skinning_of(&modes, &stacks, &layers, entity, state.root, state.lattice);
         let wanted = mode == FfdSkinning::AfterSkinning && !on_gpu;
         // The entity's own skin: the one it wears, unless that is the rigid one (then

@@ -23,99 +23,15 @@
 mod cpu;
 mod socket;
 
+pub use crate::problem::SkinError;
 use bevy::prelude::*;
 
-use crate::schedule::FfdSystems;
+use crate::options::FfdSkinning;
+use crate::schedule::{FfdSteps, FfdSystems};
 use crate::{FfdLayer, FfdStack};
 
 pub(crate) use cpu::skin_on_cpu;
 pub use socket::{FfdSocket, FfdSocketScale};
-
-/// Whether a skinned mesh's lattices deform its bind pose (before the skeleton poses it)
-/// or the posed mesh (after). Put it on the mesh entity, its target root
-/// ([`FfdTarget`](crate::FfdTarget)), one of its layers or one of its lattices: the first
-/// found in that order decides for the whole mesh (one mesh is deformed wholly before or
-/// wholly after skinning). Meshes without a `SkinnedMesh` ignore it.
-///
-/// ```
-/// # use bevy::prelude::*;
-/// # use bevy_ffd::prelude::*;
-/// # use bevy_ffd::FfdSkinning;
-/// # fn spawn(mut commands: Commands, fox: Entity, head_joint: Entity) {
-/// // A big head that follows the head joint through the run cycle.
-/// let head = commands
-///     .spawn((FfdLattice::new(UVec3::splat(2)), ChildOf(head_joint)))
-///     .id();
-/// commands.entity(fox).insert((FfdTarget(head), FfdSkinning::AfterSkinning));
-/// # }
-/// ```
-#[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
-#[reflect(Component, Default, Debug, Clone, PartialEq)]
-pub enum FfdSkinning {
-    /// Deform the bind pose; the skeleton poses the deformed mesh. Free while only joints
-    /// move. Put the lattice in the mesh's space (a child of the mesh entity or of the
-    /// character's root), fitted to the bind pose.
-    #[default]
-    BeforeSkinning,
-    /// Deform the posed mesh, in the lattice's place in the world now. CPU path: the
-    /// plugin skins the mesh every frame a joint moves (O(vertices) per frame) and draws
-    /// an unskinned copy; GPU path ([`FfdDeformOn::Gpu`](crate::FfdDeformOn)): the
-    /// vertex shaders skin, then deform.
-    AfterSkinning,
-}
-
-/// On a mesh whose lattices act on its world-space vertices (after skinning in the vertex
-/// shaders): its "mesh space" for placements and masks is the world.
-#[derive(Component)]
-pub(crate) struct DeformsInWorld;
-
-/// Why a skinned mesh cannot be skinned on the CPU (after skinning); it is drawn as
-/// before skinning until fixed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum SkinError {
-    /// The source mesh has no Uint16x4 joint indices and Float32x4 joint weights, one per
-    /// vertex.
-    NoJointAttributes,
-    /// A vertex names a joint (with a weight other than 0) beyond the skeleton, or has a
-    /// weight that is not finite.
-    BadJointIndex {
-        /// The vertex.
-        vertex: usize,
-    },
-    /// Joint `index` of the `SkinnedMesh` is despawned or has no inverse bind pose: the
-    /// mesh keeps its last pose.
-    MissingJoint {
-        /// Its place in `SkinnedMesh::joints`.
-        index: usize,
-    },
-    /// The mesh has morph targets, which the CPU does not add: it is deformed before
-    /// skinning (Bevy adds the morphs on the GPU, unbent).
-    Morphed,
-}
-
-impl std::fmt::Display for SkinError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::NoJointAttributes => write!(
-                f,
-                "the mesh has no Uint16x4 joint indices and Float32x4 joint weights, one per vertex"
-            ),
-            Self::BadJointIndex { vertex } => write!(
-                f,
-                "vertex {vertex} names a joint the skeleton lacks, or a weight that is not finite"
-            ),
-            Self::MissingJoint { index } => write!(
-                f,
-                "joint {index} of the SkinnedMesh is despawned or has no inverse bind pose"
-            ),
-            Self::Morphed => write!(
-                f,
-                "the mesh has morph targets, which only Bevy's shaders add: after skinning is \
-                 not available for it"
-            ),
-        }
-    }
-}
 
 /// The setting of the mesh `mesh` bound through `root`: on the mesh, its root, its
 /// layers (in order) or its lattices (the primary `lattice`, then the layers'), the first
@@ -162,9 +78,7 @@ impl Plugin for FfdSkinningPlugin {
             .add_systems(
                 PostUpdate,
                 (
-                    skin_on_cpu
-                        .in_set(FfdSystems::Deform)
-                        .before(crate::mask::update_masks),
+                    skin_on_cpu.in_set(FfdSteps::Skin),
                     socket::follow_lattices.in_set(FfdSystems::Attach),
                 ),
             )

@@ -209,6 +209,38 @@ impl StackState {
         Ok((Written::Exact, folded))
     }
 
+    /// Every layer of mesh `entity` placed in its lattice (`carried`: the mesh moved), its
+    /// placement refreshed to the lattice's shape, in order: (layer entity, placement,
+    /// strength), for a backend that evaluates the layers itself (the GPU path). Err as
+    /// for [`StackState::prepare`].
+    #[cfg(feature = "gpu")]
+    pub(crate) fn placed(
+        &mut self,
+        entity: Entity,
+        carried: bool,
+        inputs: &StackInputs,
+        problems: &mut FfdProblems,
+    ) -> Result<Vec<(Option<Entity>, &Placement, f32)>, ()> {
+        for slot in &mut self.slots {
+            let (_, shape) = place(slot, entity, carried, inputs, problems)?;
+            slot.placement
+                .as_mut()
+                .expect("placed above")
+                .refresh(shape);
+        }
+        Ok(self
+            .slots
+            .iter()
+            .map(|s| {
+                (
+                    s.layer,
+                    s.placement.as_ref().expect("placed above"),
+                    s.strength,
+                )
+            })
+            .collect())
+    }
+
     /// [`StackState::prepare`] and [`StackState::run`] (in full) into `into`: the
     /// GPU path's picking image, evaluated as the CPU path evaluates the copy.
     #[cfg(feature = "gpu")]
@@ -350,6 +382,20 @@ fn evaluate(
                 (f[*i as usize], jac[*i as usize]) = (fs[k], js[k]);
             }
         }
+    }
+    // The whole of an unmasked layer (w = 1, ∇w = 0): X + 1·(F − X) is F and I + 1·(J −
+    // I) is J, so a sequential layer's output is (F, J·dY/dX) without the weighting's
+    // arithmetic (and its rounding); an additive one still takes its share below.
+    if weights.is_none() && share == 1.0 && !additive {
+        if let Some((_, upstream)) = input {
+            jac.par_iter_mut()
+                .zip(upstream)
+                .with_min_len(4096)
+                .for_each(|(j, up)| *j *= *up);
+        }
+        slot.positions = f;
+        slot.jacobians = jac;
+        return Ok(());
     }
     // Per vertex, on all cores.
     f.par_iter_mut()

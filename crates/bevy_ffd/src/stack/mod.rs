@@ -31,11 +31,7 @@ use crate::{FfdCompose, FfdLayer, FfdMask, FfdStack, FfdTarget};
 
 mod drag;
 mod eval;
-#[cfg(feature = "gpu")]
-mod gpu;
 pub(crate) use eval::{Plan, StackInputs};
-#[cfg(feature = "gpu")]
-pub(crate) use gpu::{MAX_GPU_LAYERS, gpu_mask, on_gpu};
 
 /// A mesh deformed by a stack of layers: what each layer last computed.
 #[derive(Component)]
@@ -64,6 +60,21 @@ impl StackState {
     /// The lattices of the layers, in order.
     pub(crate) fn lattices(&self) -> impl Iterator<Item = Entity> + '_ {
         self.slots.iter().map(|s| s.lattice)
+    }
+
+    /// How the layers compose.
+    #[cfg_attr(not(feature = "gpu"), allow(dead_code))]
+    pub(crate) fn compose(&self) -> FfdCompose {
+        self.compose
+    }
+
+    /// The layers that are placed, in order: (placement, strength), as of the last
+    /// [`StackState::prepare`] or [`StackState::placed`].
+    #[cfg_attr(not(feature = "gpu"), allow(dead_code))]
+    pub(crate) fn placements(&self) -> impl Iterator<Item = (&Placement, f32)> + '_ {
+        self.slots
+            .iter()
+            .filter_map(|s| Some((s.placement.as_ref()?, s.strength)))
     }
 }
 

@@ -25,7 +25,8 @@ use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
 use ffd_core::FfdError;
 
-use crate::pose::PoseError;
+mod errors;
+pub use errors::{MaskError, PoseError, SkinError};
 
 /// Why the plugin skipped something, on the entity it concerns (a mesh, a target root or
 /// a lattice). Each is logged once while it lasts; [`Problem::kind`] says which one it is.
@@ -68,7 +69,7 @@ pub enum Problem {
     },
     /// An [`FfdMask`](crate::FfdMask) that cannot be evaluated (on the mesh); the mesh
     /// keeps its last shape until the mask changes.
-    BadMask(crate::MaskError),
+    BadMask(MaskError),
     /// A control point with a NaN/infinite position or a weight ≤ 0 (on the lattice).
     BadControlPoint {
         /// The control-point entity.
@@ -121,7 +122,7 @@ pub enum Problem {
     BadPose(PoseError),
     /// A mesh to deform after skinning on the CPU cannot be skinned there (on the mesh):
     /// it is drawn as before skinning, or keeps its last pose for a missing joint.
-    BadSkin(crate::SkinError),
+    BadSkin(SkinError),
     /// An [`FfdSocket`](crate::FfdSocket) that is not a child of the lattice it names,
     /// or names no lattice (on the socket): it stays where it is.
     SocketNotOnLattice {

@@ -1,0 +1,87 @@
+//! A stack as the GPU path uploads it: each layer placed (the same slots the CPU path
+//! evaluates, through `StackState::placed`), packed with its strength and sphere or box
+//! mask; and its bounds.
+
+use bevy::prelude::*;
+
+use super::{GpuLattice, GpuLayer, GpuMask};
+use crate::mask::MaskState;
+use crate::problem::FfdProblems;
+use crate::stack::{StackInputs, StackState};
+use crate::{FfdCompose, FfdMask};
+
+/// The most layers the vertex shaders take; a mesh with more stays on the CPU.
+pub(crate) const MAX_GPU_LAYERS: usize = 4;
+
+/// Every layer of mesh `entity` (whose `FfdTarget`/`FfdStack` root is `root`) placed and
+/// packed for the shaders, and whether they add up. Err as for `StackState::prepare`.
+pub(crate) fn gpu_layers(
+    stack: &mut StackState,
+    entity: Entity,
+    root: Entity,
+    carried: bool,
+    inputs: &StackInputs,
+    problems: &mut FfdProblems,
+) -> Result<(Vec<GpuLayer>, bool), ()> {
+    let additive = stack.compose() == FfdCompose::Additive;
+    let layers = stack
+        .placed(entity, carried, inputs, problems)?
+        .into_iter()
+        .map(|(layer, placement, strength)| {
+            // The target's layer is masked by a mask on the mesh or its root.
+            let owners = match layer {
+                Some(layer) => vec![layer],
+                None => vec![entity, root],
+            };
+            GpuLayer {
+                lattice: GpuLattice::with_blend(placement.lattice(), placement.blend()),
+                strength,
+                mask: gpu_mask(entity, &owners, inputs),
+            }
+        })
+        .collect();
+    Ok((layers, additive))
+}
+
+/// A box around the mesh's deformed shape from its rest box, layer by layer from the
+/// control points (as of the last [`gpu_layers`]): each layer moves a point between where
+/// its input was (w = 0) and where its lattice takes it (w = 1).
+pub(crate) fn gpu_bounds(stack: &StackState, rest_min: Vec3, rest_max: Vec3) -> (Vec3, Vec3) {
+    // A vertex moves by w·D, 0 ≤ w ≤ strength·1, D within the lattice's displacement
+    // range: between its rest place and max(strength, 1)·D.
+    let reach = |p: &crate::space::Placement, strength: f32, lo: Vec3, hi: Vec3| {
+        let (dlo, dhi) = p.lattice().deformed_bounds(lo, hi);
+        let k = strength.max(1.0);
+        (lo.min(lo + (dlo - lo) * k), hi.max(hi + (dhi - hi) * k))
+    };
+    let placed = stack.placements();
+    match stack.compose() {
+        FfdCompose::Sequential => {
+            placed.fold((rest_min, rest_max), |(lo, hi), (p, s)| reach(p, s, lo, hi))
+        }
+        FfdCompose::Additive => placed.fold((rest_min, rest_max), |(lo, hi), (p, s)| {
+            // This layer's displacements of the rest box, added on.
+            let (dlo, dhi) = reach(p, s, rest_min, rest_max);
+            (lo + (dlo - rest_min), hi + (dhi - rest_max))
+        }),
+    }
+}
+
+/// The sphere or box mask on the first of `owners` that has one, in mesh `entity`'s
+/// space; `None` without one (painted masks never reach here: such meshes stay on the
+/// CPU).
+pub(crate) fn gpu_mask(entity: Entity, owners: &[Entity], inputs: &StackInputs) -> Option<GpuMask> {
+    let (owner, mask) = owners
+        .iter()
+        .find_map(|o| inputs.masks.get(*o).ok().map(|m| (*o, *m)))?;
+    MaskState::is_spatial(&mask).then(|| GpuMask {
+        source: mask.source,
+        invert: mask.invert,
+        mesh_to_mask: inputs.spaces.mesh_to_lattice(entity, owner),
+    })
+}
+
+/// True if `mask` is one the shaders read (sphere or box).
+pub(crate) fn on_gpu(mask: &FfdMask) -> bool {
+    MaskState::is_spatial(mask)
+}

@@ -1,0 +1,115 @@
+//! `FfdSystems::Deform`, first step: the masks of meshes.
+//!
+//! Reads: [`FfdMask`] on a bound mesh (or on the entity with its `FfdTarget`), the source
+//! mesh's weight or colour attribute, and for a sphere or box mask the place of the mask's
+//! entity in mesh space.
+//! Writes: `FfdMeshState::mask` (a weight m and, for spatial masks, ∇m per vertex, by
+//! `mask::evaluate`), and marks the mesh stale when they change; a static mask's change
+//! also drops the binding, since only vertices with m > 0 are bound.
+
+use bevy::math::Affine3A;
+use bevy::prelude::*;
+
+use crate::mask::{FfdMask, MaskState, evaluate};
+use crate::problem::{FfdProblems, Problem, ProblemKind};
+use crate::protocol::{FfdMeshState, Shown};
+use crate::space::Spaces;
+
+/// Evaluates the masks of bound meshes whose mask, or its place, changed.
+pub(crate) fn update_masks(
+    mut states: Query<(Entity, &mut FfdMeshState)>,
+    masks: Query<&FfdMask>,
+    mut removed: RemovedComponents<FfdMask>,
+    moved: Query<(), Changed<GlobalTransform>>,
+    meshes: Res<Assets<Mesh>>,
+    spaces: Spaces,
+    mut problems: ResMut<FfdProblems>,
+    mut clock: ResMut<crate::clock::Clock>,
+) {
+    let _timed = clock.start();
+    // A world without masks (a crowd of plain lattices) looks at no mesh.
+    let removals = removed.read().count();
+    if masks.is_empty() && removals == 0 {
+        return;
+    }
+    for (entity, mut state) in &mut states {
+        let owner = [entity, state.root]
+            .into_iter()
+            .find(|e| masks.contains(*e));
+        let Some(owner) = owner else {
+            if state.mask.is_some() || state.mask_failed.is_some() {
+                state.mask = None;
+                state.mask_failed = None;
+                drop_binding(&mut state);
+                problems.clear(entity, ProblemKind::BadMask);
+            }
+            continue;
+        };
+        let mask = *masks.get(owner).expect("found above");
+        let spatial = MaskState::is_spatial(&mask);
+        let key = (mask, owner);
+        let evaluated = state.mask.as_ref().map(|m| (m.key.0, m.key.1));
+        let fresh = evaluated != Some(key) && state.mask_failed != Some(key);
+        let may_have_moved = spatial && (moved.contains(owner) || moved.contains(entity));
+        if !fresh && !may_have_moved {
+            continue;
+        }
+        let mesh_to_mask = if spatial {
+            spaces.mesh_to_lattice(entity, owner)
+        } else {
+            Affine3A::IDENTITY
+        };
+        if !fresh && state.mask.as_ref().is_some_and(|m| m.key.2 == mesh_to_mask) {
+            continue;
+        }
+        let Some(source) = meshes.get(&state.source) else {
+            continue;
+        };
+        match evaluate(&mask, mesh_to_mask, &state.rest.positions, source) {
+            Ok((weights, gradients)) => {
+                let was_static = state.mask.as_ref().map(|m| m.active.clone());
+                let active = (!spatial && weights.iter().any(|w| *w <= 0.0)).then(|| {
+                    (0..weights.len() as u32)
+                        .filter(|i| weights[*i as usize] > 0.0)
+                        .collect::<Vec<u32>>()
+                });
+                let active_positions = active
+                    .as_ref()
+                    .map(|a| {
+                        a.iter()
+                            .map(|i| state.rest.positions[*i as usize])
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                // The bound set changes unless both old and new bind every vertex alike.
+                if was_static != Some(active.clone()) {
+                    drop_binding(&mut state);
+                }
+                state.mask = Some(MaskState {
+                    key: (mask, owner, mesh_to_mask),
+                    weights,
+                    gradients,
+                    reset_inactive: active.is_some(),
+                    active,
+                    active_positions,
+                });
+                state.mask_failed = None;
+                state.shown = Shown::Stale;
+                problems.clear(entity, ProblemKind::BadMask);
+            }
+            Err(e) => {
+                // Kept (and the mesh left as it is) until the mask changes.
+                state.mask_failed = Some(key);
+                problems.raise(entity, Problem::BadMask(e));
+            }
+        }
+    }
+}
+
+/// The binding covers another set of vertices now: make it anew on next use.
+fn drop_binding(state: &mut FfdMeshState) {
+    if let Some(p) = state.placement.as_mut() {
+        p.unbind();
+    }
+    state.shown = Shown::Stale;
+}
