@@ -2,11 +2,50 @@
 //! target root, a layer or a lattice, and the markers the plugin puts on meshes to say
 //! how they are deformed. Data only; the systems that read them are above.
 
+use bevy::ecs::system::SystemParam;
 use bevy::mesh::{MeshVertexAttribute, VertexFormat};
 use bevy::prelude::*;
 
-/// Where meshes are deformed: on a lattice, for all its meshes; on a mesh entity or an
-/// [`FfdTarget`](crate::FfdTarget), for that mesh (it overrides the lattice's).
+use crate::layer::{FfdLayer, FfdStack};
+
+/// A per-mesh setting `T` ([`FfdDeformOn`], [`FfdSkinning`]) as it resolves for a bound
+/// mesh, in the one documented order: on the mesh entity, then its target root, then its
+/// layers (in stack order), then its lattices (the primary one, then the layers'); the
+/// first found wins, else `T::default()`. Every system that reads such a setting asks here.
+#[derive(SystemParam)]
+pub(crate) struct MeshSetting<'w, 's, T: Component> {
+    values: Query<'w, 's, &'static T>,
+    stacks: Query<'w, 's, &'static FfdStack>,
+    layers: Query<'w, 's, &'static FfdLayer>,
+}
+
+impl<T: Component + Copy + Default> MeshSetting<'_, '_, T> {
+    /// The setting of mesh `mesh`, bound through `root` to its primary `lattice`.
+    pub(crate) fn of(&self, mesh: Entity, root: Entity, lattice: Entity) -> T {
+        if self.values.is_empty() {
+            return T::default();
+        }
+        let stack = self
+            .stacks
+            .get(root)
+            .or_else(|_| self.stacks.get(mesh))
+            .map_or(&[][..], |s| s.layers());
+        let layer_lattices = stack
+            .iter()
+            .filter_map(|l| self.layers.get(*l).ok().map(|l| l.lattice));
+        [mesh, root]
+            .into_iter()
+            .chain(stack.iter().copied())
+            .chain([lattice])
+            .chain(layer_lattices)
+            .find_map(|e| self.values.get(e).ok().copied())
+            .unwrap_or_default()
+    }
+}
+
+/// Where meshes are deformed: on a mesh entity, its [`FfdTarget`](crate::FfdTarget) root,
+/// one of its layers or one of its lattices; the first found in that order decides for
+/// the mesh (as for every per-mesh setting: see `MeshSetting`).
 ///
 /// `Gpu` takes effect with [`FfdGpuPlugin`](crate::gpu) (feature `gpu`) and a `StandardMaterial` on
 /// the mesh; otherwise the mesh stays on the CPU (and the plugin says why, once).
@@ -20,20 +59,6 @@ pub enum FfdDeformOn {
     /// The vertex shader deforms the rest mesh: the CPU uploads the control points
     /// only, O(control points) per change.
     Gpu,
-}
-
-/// What a mesh should be deformed on: its own setting, its target's (`root`), its
-/// lattice's.
-pub(crate) fn wanted(
-    modes: &Query<&FfdDeformOn>,
-    mesh: Entity,
-    root: Entity,
-    lattice: Entity,
-) -> FfdDeformOn {
-    [mesh, root, lattice]
-        .into_iter()
-        .find_map(|e| modes.get(e).ok().copied())
-        .unwrap_or_default()
 }
 
 /// Whether a skinned mesh's lattices deform its bind pose (before the skeleton poses it)
@@ -82,7 +107,10 @@ pub(crate) struct DeformsInWorld;
 ///
 /// Open meshes have no enclosed volume: they are skipped, with a warning. Several meshes
 /// on one lattice are corrected in turn, a few rounds, so each ends close to its volume.
-/// The volume kept is that of the control lattice (strength 1, before springs).
+/// The volume kept is the one each mesh shows: through its mask, its layer's strength and
+/// the other layers of its stack (the lattice's own strength and springs not applied).
+/// A mesh on which this lattice is a sequential layer with layers after it is left out
+/// ([`Problem::VolumeNotLastLayer`](crate::Problem::VolumeNotLastLayer)).
 #[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]
 #[reflect(Component, Default, Debug)]
 pub struct FfdKeepVolume;

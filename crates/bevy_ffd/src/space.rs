@@ -14,6 +14,7 @@ use bevy::math::Affine3A;
 use bevy::prelude::*;
 use ffd_core::{Binding, FfdError, Frame, Lattice, Layout};
 
+use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::shape::{LatticeShape, ShapeChange, ShapeVersion};
 
 /// A mesh placed in its lattice: the lattice's layout seen from mesh space, and, made
@@ -44,6 +45,33 @@ impl Placement {
     /// `moved`: a `GlobalTransform` of either changed since the last call.
     ///
     /// On an error the placement is dropped, so the next call tries again.
+    /// [`Placement::update`] that says what happened on the mesh: `BadPlacement` raised
+    /// when it cannot be placed (`None`), cleared when it is placed anew (`Some(true)`).
+    /// The one place a mesh or a layer is placed, for the CPU path, stacks and the GPU
+    /// path alike.
+    pub(crate) fn place(
+        placement: &mut Option<Self>,
+        shape: &LatticeShape,
+        moved: bool,
+        spaces: &Spaces,
+        mesh: Entity,
+        lattice: Entity,
+        problems: &mut FfdProblems,
+    ) -> Option<bool> {
+        match Self::update(placement, shape, moved, spaces, mesh, lattice) {
+            Ok(anew) => {
+                if anew {
+                    problems.clear(mesh, ProblemKind::BadPlacement);
+                }
+                Some(anew)
+            }
+            Err(e) => {
+                problems.raise(mesh, Problem::BadPlacement(e));
+                None
+            }
+        }
+    }
+
     pub(crate) fn update(
         placement: &mut Option<Self>,
         shape: &LatticeShape,

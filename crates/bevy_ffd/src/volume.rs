@@ -6,15 +6,18 @@
 //! rest data of the lattice's bound meshes. Writes: the corrected control points, into
 //! `LatticeShape::control`, a new version, and the control points' `Transform`s (which
 //! `Sync` then finds equal to the lattice and ignores).
-
-use std::sync::Arc;
+//!
+//! Each closed mesh keeps the volume it shows, not the control lattice's: a mesh under a
+//! mask, at a layer's strength, or in a stack shows c + w·F(y) of this lattice (w its
+//! share, c what the rest of its deformation adds), whose volume is still linear in each
+//! axis' control coordinates, so the solve stays exact
+//! (`ffd_core::Lattice::preserve_shown_volume`). A sequential layer with layers after
+//! it is refused on the mesh ([`Problem::VolumeNotLastLayer`]): they bend its output.
 
 use bevy::math::Affine3A;
 use bevy::mesh::Indices;
 use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
-
-use ffd_core::Layout;
 
 use crate::FfdLattice;
 use crate::control_point::{PointQuery, current_control, write_points};
@@ -22,6 +25,7 @@ use crate::options::{FfdKeepVolume, FfdVolumeRatio};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape, ShapeChange};
 use crate::schedule::{FfdSteps, FfdSystems};
+use crate::stack::StackState;
 
 /// Volume keeping ([`FfdKeepVolume`], in [`FfdSystems::Sync`] right after the control
 /// points are read) and the det(J) attribute's types ([`FfdVolumeRatio`]). Needs
@@ -38,17 +42,62 @@ impl Plugin for FfdVolumePlugin {
     }
 }
 
-/// A bound mesh's rest data in lattice space, for the volume step.
+/// A bound mesh's closed surface and rest volume (mesh space), for the volume step: kept
+/// while the mesh shows the same copy.
 #[derive(Component)]
 pub(crate) struct VolumeRest {
-    layout: Arc<Layout>,
-    mesh_to_lattice: Affine3A,
-    positions: Vec<Vec3>,
+    copy: AssetId<Mesh>,
     triangles: Vec<u32>,
     volume: f32,
 }
 
-/// Corrects the lattices whose change asked for it.
+/// How one mesh shows the lattice being corrected, in the lattice's space: what
+/// `Lattice::preserve_shown_volume` solves with.
+struct Shows {
+    points: Vec<Vec3>,
+    weights: Option<Vec<f32>>,
+    offsets: Option<Vec<Vec3>>,
+    /// The rest volume, in the lattice's space.
+    target: f32,
+}
+
+impl Shows {
+    /// From a view in mesh space (`to_lattice` maps it): y_L = A(y), c_L = (1 − w)·y_L +
+    /// M·others (the other layers' displacements turn with the linear part M alone), and
+    /// the rest volume times det M.
+    fn new(
+        to_lattice: Affine3A,
+        points: &[Vec3],
+        weights: Option<Vec<f32>>,
+        others: Option<&[Vec3]>,
+        rest_volume: f32,
+    ) -> Self {
+        let points: Vec<Vec3> = points
+            .iter()
+            .map(|p| to_lattice.transform_point3(*p))
+            .collect();
+        let offsets = (weights.is_some() || others.is_some()).then(|| {
+            points
+                .iter()
+                .enumerate()
+                .map(|(v, y)| {
+                    let w = weights.as_ref().map_or(1.0, |w| w[v]);
+                    let other = others.map_or(Vec3::ZERO, |o| to_lattice.transform_vector3(o[v]));
+                    *y * (1.0 - w) + other
+                })
+                .collect()
+        });
+        Self {
+            points,
+            weights,
+            offsets,
+            target: rest_volume * to_lattice.matrix3.determinant(),
+        }
+    }
+}
+
+/// Corrects the lattices whose change asked for it, so that each closed mesh shows its
+/// rest volume: through its mask, its layer's strength and the other layers of its stack.
 fn keep_volume(
     mut commands: Commands,
     mut lattices: Query<
@@ -56,7 +105,12 @@ fn keep_volume(
         With<FfdKeepVolume>,
     >,
     mut points: PointQuery,
-    bound: Query<(Entity, &FfdMeshState, Option<&VolumeRest>)>,
+    bound: Query<(
+        Entity,
+        &FfdMeshState,
+        Option<&VolumeRest>,
+        Option<&StackState>,
+    )>,
     meshes: Option<Res<Assets<Mesh>>>,
     mut problems: ResMut<FfdProblems>,
     mut clock: ResMut<crate::clock::Clock>,
@@ -85,45 +139,74 @@ fn keep_volume(
             .control
             .layout()
             .clone();
-        // The lattice's closed meshes, in lattice space.
-        let mut rests = Vec::new();
-        for (mesh_entity, mesh_state, cached) in &bound {
-            if mesh_state.lattice != entity {
-                continue;
-            }
-            let Some(b) = mesh_state.placement.as_ref().filter(|p| p.is_for(&layout)) else {
-                continue; // bound in Deform, later this frame
-            };
-            match cached {
-                Some(c)
-                    if Arc::ptr_eq(&c.layout, &layout)
-                        && c.mesh_to_lattice == b.mesh_to_lattice() =>
-                {
-                    rests.push((mesh_entity, None));
+        // The meshes that show this lattice, as each shows it.
+        let mut shown = Vec::new();
+        for (mesh_entity, mesh_state, cached, stack) in &bound {
+            let rest = &mesh_state.rest.positions;
+            let own = mesh_state.mask.as_ref();
+            let (placement, points, weights, others) = match stack {
+                None if mesh_state.lattice == entity => {
+                    let Some(p) = mesh_state.placement.as_ref() else {
+                        continue; // bound in Deform, later this frame
+                    };
+                    (p, &rest[..], own.map(|m| m.weights.clone()), None)
                 }
-                _ => match volume_rest(mesh_state, b.mesh_to_lattice(), &layout, &meshes) {
+                None => continue,
+                Some(stack) => match stack.view_of(entity, rest, own) {
+                    None => continue,
+                    Some(Err(())) => {
+                        problems.raise(mesh_entity, Problem::VolumeNotLastLayer);
+                        continue;
+                    }
+                    Some(Ok(v)) => (v.placement, v.points, v.weights, v.others),
+                },
+            };
+            problems.clear(mesh_entity, ProblemKind::VolumeNotLastLayer);
+            if !placement.is_for(&layout) {
+                continue; // placed anew in Deform, later this frame
+            }
+            let fresh = match cached {
+                Some(c) if c.copy == mesh_state.deformed().id() => None,
+                _ => match volume_rest(mesh_state, &meshes) {
                     Ok(rest) => {
                         problems.clear(mesh_entity, ProblemKind::OpenMesh);
-                        rests.push((mesh_entity, Some(rest)));
+                        Some(rest)
                     }
-                    Err(problem) => problems.raise(mesh_entity, problem),
+                    Err(problem) => {
+                        problems.raise(mesh_entity, problem);
+                        continue;
+                    }
                 },
-            }
+            };
+            let volume = fresh.as_ref().or(cached).expect("one of them").volume;
+            let view = Shows::new(
+                placement.mesh_to_lattice(),
+                points,
+                weights,
+                others.as_deref(),
+                volume,
+            );
+            shown.push((mesh_entity, fresh, view));
         }
-        let rounds = if rests.len() > 1 { 4 } else { 1 };
+        let rounds = if shown.len() > 1 { 4 } else { 1 };
         let mut result = Ok(());
         'rounds: for _ in 0..rounds {
-            for (mesh_entity, fresh) in &rests {
+            for (mesh_entity, fresh, view) in &shown {
                 let Some(rest) = fresh
                     .as_ref()
-                    .or_else(|| bound.get(*mesh_entity).ok().and_then(|(_, _, c)| c))
+                    .or_else(|| bound.get(*mesh_entity).ok().and_then(|(_, _, c, _)| c))
                 else {
                     continue;
                 };
-                result = lattice.preserve_volume_holding(
-                    &rest.positions,
+                let target = ffd_core::Shown {
+                    points: &view.points,
+                    weights: view.weights.as_deref(),
+                    offsets: view.offsets.as_deref(),
+                };
+                result = lattice.preserve_shown_volume(
+                    &target,
                     &rest.triangles,
-                    rest.volume,
+                    view.target,
                     &pinned,
                     &hold.held,
                 );
@@ -132,7 +215,7 @@ fn keep_volume(
                 }
             }
         }
-        for (mesh_entity, fresh) in rests {
+        for (mesh_entity, fresh, _) in shown {
             if let Some(rest) = fresh {
                 commands.entity(mesh_entity).try_insert(rest);
             }
@@ -155,14 +238,9 @@ fn keep_volume(
     }
 }
 
-/// A mesh's rest positions and triangles in lattice space, with their volume; an error
-/// when the mesh is not closed.
-fn volume_rest(
-    state: &FfdMeshState,
-    mesh_to_lattice: Affine3A,
-    layout: &Arc<Layout>,
-    meshes: &Assets<Mesh>,
-) -> Result<VolumeRest, Problem> {
+/// A mesh's triangles (from its copy) and rest volume (mesh space); an error when the
+/// mesh is not closed.
+fn volume_rest(state: &FfdMeshState, meshes: &Assets<Mesh>) -> Result<VolumeRest, Problem> {
     let mesh = meshes.get(state.deformed()).ok_or(Problem::CopyLost)?;
     let n = state.rest.positions.len() as u32;
     let triangles: Vec<u32> = match mesh
@@ -176,17 +254,9 @@ fn volume_rest(
     if !is_closed(&state.rest.positions, &triangles) {
         return Err(Problem::OpenMesh);
     }
-    let positions: Vec<Vec3> = state
-        .rest
-        .positions
-        .iter()
-        .map(|p| mesh_to_lattice.transform_point3(*p))
-        .collect();
-    let volume = ffd_core::mesh_volume(&positions, &triangles);
+    let volume = ffd_core::mesh_volume(&state.rest.positions, &triangles);
     Ok(VolumeRest {
-        layout: layout.clone(),
-        mesh_to_lattice,
-        positions,
+        copy: state.deformed().id(),
         triangles,
         volume,
     })

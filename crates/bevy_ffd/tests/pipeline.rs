@@ -18,9 +18,9 @@ use bevy::mesh::{Mesh3d, VertexAttributeValues};
 use bevy::prelude::*;
 use bevy_ffd::testing::*;
 use bevy_ffd::{
-    ATTRIBUTE_FFD_VOLUME_RATIO, FfdColorChannel, FfdCompose, FfdFrame, FfdLattice, FfdLayer,
-    FfdLayerOf, FfdMask, FfdMaskSource, FfdMeshState, FfdProblems, FfdStack, FfdStats, FfdTarget,
-    FfdVolumeRatio, ProblemKind,
+    ATTRIBUTE_FFD_VOLUME_RATIO, FfdColorChannel, FfdCompose, FfdFrame, FfdKeepVolume, FfdLattice,
+    FfdLayer, FfdLayerOf, FfdMask, FfdMaskSource, FfdMeshState, FfdProblems, FfdStack, FfdStats,
+    FfdTarget, FfdVolumeRatio, ProblemKind,
 };
 use ffd_core::{Frame, Lattice};
 
@@ -541,4 +541,96 @@ fn stacks_follow_their_layers() {
         assert_shows_prediction(&s);
         assert!(s.uses_b());
     }
+}
+
+/// ⅙ Σ a·(b × c) over the triangles, in f64.
+fn volume(positions: &[Vec3], mesh: &Mesh) -> f64 {
+    let indices: Vec<usize> = mesh.indices().unwrap().iter().collect();
+    indices
+        .chunks_exact(3)
+        .map(|t| {
+            let [a, b, c] = [t[0], t[1], t[2]].map(|i| positions[i].as_dvec3());
+            a.dot(b.cross(c))
+        })
+        .sum::<f64>()
+        / 6.0
+}
+
+/// `FfdKeepVolume` on a lattice keeps the volume each mesh shows through it: under a mask,
+/// as a sequential stack's last layer, as any layer of an additive stack. Without it the
+/// same pull changes the volume by more than 1 %.
+#[test]
+fn keep_volume_keeps_the_volume_the_mesh_shows() {
+    let cases = [
+        (Config::One, true),
+        (Config::Masked, true),
+        (Config::Sequential, false),
+        (Config::Additive, true),
+        (Config::Additive, false),
+        (Config::TargetAndLayer, false),
+    ];
+    for (config, on_a) in cases {
+        for keep in [true, false] {
+            let mut s = scene(config, false);
+            let kept = if on_a { s.a } else { s.b };
+            if keep {
+                s.app.world_mut().entity_mut(kept).insert(FfdKeepVolume);
+            }
+            s.app.update();
+            let source = s
+                .app
+                .world()
+                .resource::<Assets<Mesh>>()
+                .get(s.state().source())
+                .unwrap()
+                .clone();
+            let rest = volume(&read_vec3(&source, Mesh::ATTRIBUTE_POSITION), &source);
+            // A top point of either lattice (A is 2×2×2, B 1×2×1).
+            s.pull(on_a, UVec3::new(1, 2, 1), Vec3::new(0.1, 0.5, 0.0));
+            for _ in 0..3 {
+                s.app.update();
+            }
+            let shown = volume(&read_vec3(s.copy(), Mesh::ATTRIBUTE_POSITION), &source);
+            let off = (shown - rest).abs() / rest;
+            if keep {
+                assert!(
+                    off < 1e-4,
+                    "{config:?} (on {}): {shown} vs {rest}",
+                    if on_a { "A" } else { "B" }
+                );
+                assert!(
+                    !s.listed(kept, ProblemKind::VolumeUnreachable),
+                    "{config:?}"
+                );
+            } else {
+                assert!(
+                    off > 1e-2,
+                    "{config:?}: the pull keeps the volume by itself ({off})"
+                );
+            }
+        }
+    }
+}
+
+/// A sequential layer with layers after it cannot keep the mesh's volume alone: a typed
+/// problem on the mesh, and the lattice is left as the user put it.
+#[test]
+fn keep_volume_on_an_inner_sequential_layer_is_refused_on_the_mesh() {
+    let mut s = scene(Config::Sequential, false);
+    s.app.world_mut().entity_mut(s.a).insert(FfdKeepVolume);
+    s.app.update();
+    s.pull(true, UVec3::new(1, 2, 1), Vec3::new(0.0, 0.5, 0.0));
+    s.app.update();
+    assert!(s.listed(s.mesh, ProblemKind::VolumeNotLastLayer));
+    // The user's move stays, and the mesh shows it.
+    assert_shows_prediction(&s);
+    // Composed additively, the same lattice keeps the volume: the problem is cleared.
+    s.app
+        .world_mut()
+        .entity_mut(s.mesh)
+        .insert(FfdCompose::Additive);
+    s.app.update();
+    s.pull(true, UVec3::new(1, 2, 1), Vec3::new(0.0, 0.1, 0.0));
+    s.app.update();
+    assert!(!s.listed(s.mesh, ProblemKind::VolumeNotLastLayer));
 }

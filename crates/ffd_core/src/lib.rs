@@ -91,7 +91,7 @@ pub use kernel::{SimdLevel, set_simd_limit, simd_level};
 pub use lattice::{Lattice, MAX_WEIGHT_RATIO, OutsidePolicy};
 pub use layout::Layout;
 pub use polar::polar_rotation;
-pub use volume::mesh_volume;
+pub use volume::{Shown, mesh_volume};
 pub use weighting::{weighted, weighted_after, weighted_displacement, weighted_point};
 
 /// n' ∝ cof(J)·n: how a normal transforms under a deformation with Jacobian `j`,

@@ -95,6 +95,31 @@ impl Lattice {
         pinned: &[UVec3],
         held: &[Vec3],
     ) -> Result<(), FfdError> {
+        let shown = Shown::plain(rest_positions);
+        self.preserve_shown_volume(&shown, triangles, target_volume, pinned, held)
+    }
+
+    /// [`preserve_volume_holding`](Self::preserve_volume_holding) for a mesh that shows
+    /// only part of this lattice's deformation F: vertex v at c_v + w_v·F(y_v)
+    /// ([`Shown`]), as a mask, a layer's strength or the other layers of a stack make
+    /// it. c and w do not depend on the control points, so the volume is still linear
+    /// in each axis' coordinates, and each step still meets its share exactly:
+    /// ∂V/∂P_a = Σ_v w_v·R_a(y_v)·∂V/∂x'_v.
+    ///
+    /// # Errors
+    /// As [`preserve_volume_holding`](Self::preserve_volume_holding), and
+    /// [`FfdError::LatticeMismatch`] when the weights or offsets are not one per point,
+    /// [`FfdError::NonFinite`] for a non-finite weight or offset.
+    pub fn preserve_shown_volume(
+        &mut self,
+        shown: &Shown,
+        triangles: &[u32],
+        target_volume: f32,
+        pinned: &[UVec3],
+        held: &[Vec3],
+    ) -> Result<(), FfdError> {
+        let rest_positions = shown.points;
+        shown.check()?;
         if let Some(index) = held.iter().position(|p| !p.is_finite()) {
             return Err(FfdError::NonFinite {
                 what: "held point",
@@ -122,6 +147,7 @@ impl Lattice {
         let mut skipped = 0;
         loop {
             binding.deform_positions(&work, &mut deformed)?;
+            shown.apply(&mut deformed);
             let volume = volume_f64(&deformed, triangles);
             let deficit = target - volume;
             if deficit.abs() <= 1e-6 * target.abs().max(f64::MIN_POSITIVE) {
@@ -143,7 +169,11 @@ impl Lattice {
             let axis = step % 3;
             step += 1;
             // ∂V/∂P_a (this axis) = Σ_v R_a(v) ∂V/∂X_v, for the free points.
-            let dv_axis: Vec<f64> = dv.iter().map(|d| d[axis]).collect();
+            let dv_axis: Vec<f64> = dv
+                .iter()
+                .enumerate()
+                .map(|(v, d)| d[axis] * shown.weight(v) as f64)
+                .collect();
             let grad = influence.transpose_times(&dv_axis);
             // The direction to move in: the gradient, less what would move a held point.
             let mut dir: Vec<DVec3> = free_list
@@ -181,6 +211,74 @@ impl Lattice {
         }
         *self = work;
         Ok(())
+    }
+}
+
+/// How a mesh shows a lattice's deformation F: vertex v at c_v + w_v·F(y_v), with y_v =
+/// `points[v]`, w_v = `weights[v]` (1 without) and c_v = `offsets[v]` (0 without). A
+/// plain mesh is its rest points alone. A mask m or a strength s gives w = s·m and c =
+/// (1 − w)·y (the vertex shows y + w·(F(y) − y)); a layer of a stack that others add to
+/// adds their displacements to c.
+#[derive(Clone, Copy, Debug)]
+pub struct Shown<'a> {
+    /// y: the points the lattice deforms (its own space).
+    pub points: &'a [Vec3],
+    /// w per point.
+    pub weights: Option<&'a [f32]>,
+    /// c per point (the lattice's space).
+    pub offsets: Option<&'a [Vec3]>,
+}
+
+impl<'a> Shown<'a> {
+    /// The points deformed wholly: F(y).
+    pub fn plain(points: &'a [Vec3]) -> Self {
+        Self {
+            points,
+            weights: None,
+            offsets: None,
+        }
+    }
+
+    fn check(&self) -> Result<(), FfdError> {
+        let n = self.points.len();
+        if self.weights.is_some_and(|w| w.len() != n) || self.offsets.is_some_and(|c| c.len() != n)
+        {
+            return Err(FfdError::LatticeMismatch);
+        }
+        if let Some(index) = self
+            .weights
+            .and_then(|w| w.iter().position(|w| !w.is_finite()))
+        {
+            return Err(FfdError::NonFinite {
+                what: "shown weight",
+                index,
+            });
+        }
+        if let Some(index) = self
+            .offsets
+            .and_then(|c| c.iter().position(|c| !c.is_finite()))
+        {
+            return Err(FfdError::NonFinite {
+                what: "shown offset",
+                index,
+            });
+        }
+        Ok(())
+    }
+
+    fn weight(&self, v: usize) -> f32 {
+        self.weights.map_or(1.0, |w| w[v])
+    }
+
+    /// F(y) → c + w·F(y), in place.
+    fn apply(&self, deformed: &mut [Vec3]) {
+        if self.weights.is_none() && self.offsets.is_none() {
+            return;
+        }
+        for (v, x) in deformed.iter_mut().enumerate() {
+            let c = self.offsets.map_or(Vec3::ZERO, |c| c[v]);
+            *x = c + *x * self.weight(v);
+        }
     }
 }
 

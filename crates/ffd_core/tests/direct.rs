@@ -2,7 +2,7 @@
 //! basis values by the binomial formula and the Cox–de Boor recurrence as they read, the
 //! minimum-norm solution by Gauss–Jordan elimination in f64, volumes summed by hand.
 
-use ffd_core::{AxisBasis, FfdError, Frame, Lattice, OutsidePolicy, mesh_volume};
+use ffd_core::{AxisBasis, FfdError, Frame, Lattice, OutsidePolicy, Shown, mesh_volume};
 use glam::{DVec3, UVec3, Vec3};
 
 mod support;
@@ -450,4 +450,81 @@ fn faces_of_a_far_sheared_lattice_are_inside() {
     // Clearly outside (a tenth of the box away) stays exactly put.
     let outside = frame.world(Vec3::new(1.1, 0.5, 0.5));
     assert_eq!(l.deform_point(outside), outside);
+}
+
+/// A mesh that shows part of the lattice's deformation (c + w·F(y): a mask, a strength,
+/// other layers) keeps the volume it shows: summed here by hand from the solved lattice.
+#[test]
+fn preserve_shown_volume_keeps_what_the_mesh_shows() {
+    let mut rng = Rng(77);
+    let (p, t) = sphere(0.9, 24, 48);
+    for case in 0..4 {
+        let mut l =
+            Lattice::from_aabb(Vec3::splat(-1.0), Vec3::splat(1.2), UVec3::splat(2)).unwrap();
+        for q in l.points_mut() {
+            *q += rng.vec(-0.2, 0.2);
+        }
+        // A fading weight (a mask over the top), and an offset another layer would add.
+        let w: Vec<f32> = p
+            .iter()
+            .map(|x| (0.5 + 0.5 * x.y).clamp(0.0, 1.0))
+            .collect();
+        let other: Vec<Vec3> = p
+            .iter()
+            .map(|x| Vec3::new(0.1 * x.y * x.y, 0.0, 0.05))
+            .collect();
+        let c: Vec<Vec3> = p
+            .iter()
+            .zip(&w)
+            .zip(&other)
+            .map(|((y, w), o)| *y * (1.0 - w) + if case % 2 == 1 { *o } else { Vec3::ZERO })
+            .collect();
+        let shown = |l: &Lattice| -> Vec<Vec3> {
+            p.iter()
+                .zip(&w)
+                .zip(&c)
+                .map(|((y, w), c)| *c + l.deform_point(*y) * *w)
+                .collect()
+        };
+        let rest = mesh_volume(&p, &t);
+        let before = mesh_volume(&shown(&l), &t);
+        assert!(
+            (before - rest).abs() / rest > 1e-2,
+            "{case}: the pose changes the volume"
+        );
+        let view = Shown {
+            points: &p,
+            weights: Some(&w),
+            offsets: Some(&c),
+        };
+        let pinned = if case >= 2 {
+            vec![UVec3::splat(2)]
+        } else {
+            vec![]
+        };
+        l.preserve_shown_volume(&view, &t, rest, &pinned, &[])
+            .unwrap();
+        let v = mesh_volume(&shown(&l), &t);
+        assert!((v - rest).abs() / rest < 1e-4, "{case}: {v} vs {rest}");
+    }
+    // Without weights and offsets it is preserve_volume, bit for bit.
+    let mut a = Lattice::from_aabb(Vec3::splat(-1.0), Vec3::splat(1.2), UVec3::splat(2)).unwrap();
+    a.points_mut()[5] += Vec3::new(0.3, -0.2, 0.1);
+    let mut b = a.clone();
+    a.preserve_volume(&p, &t, 3.0, &[]).unwrap();
+    b.preserve_shown_volume(&Shown::plain(&p), &t, 3.0, &[], &[])
+        .unwrap();
+    assert_eq!(a, b);
+    // One weight too few: refused, the lattice unchanged.
+    let before = b.clone();
+    let short = Shown {
+        points: &p,
+        weights: Some(&[1.0; 3]),
+        offsets: None,
+    };
+    assert_eq!(
+        b.preserve_shown_volume(&short, &t, 3.0, &[], &[]),
+        Err(FfdError::LatticeMismatch)
+    );
+    assert_eq!(b, before);
 }

@@ -368,24 +368,23 @@ fn place(
     spaces: &Spaces,
     problems: &mut FfdProblems,
 ) -> bool {
-    match Placement::update(
+    let lattice = state.lattice;
+    match Placement::place(
         &mut state.placement,
         shape,
         moved,
         spaces,
         entity,
-        state.lattice,
+        lattice,
+        problems,
     ) {
-        Ok(false) => true,
-        Ok(true) => {
-            state.shown = Shown::Stale;
-            problems.clear(entity, ProblemKind::BadPlacement);
+        Some(anew) => {
+            if anew {
+                state.shown = Shown::Stale;
+            }
             true
         }
-        Err(e) => {
-            problems.raise(entity, Problem::BadPlacement(e));
-            false
-        }
+        None => false,
     }
 }
 

@@ -10,7 +10,7 @@
 //! them from the control points and gives mesh picking a CPU image of them when a ray
 //! reaches them. See the README's "CPU or GPU?" for the trade-offs.
 
-use crate::options::{FfdDeformOn, wanted};
+use crate::options::FfdDeformOn;
 use bevy::prelude::*;
 use ffd_core::{Lattice, OutsidePolicy};
 
@@ -46,7 +46,7 @@ pub use plugin::{FfdGpuPlugin, FfdGpuSystems};
 pub(crate) fn report_no_gpu_path(
     changed: Query<(), Or<(Changed<FfdDeformOn>, Added<crate::FfdMeshState>)>>,
     meshes: Query<(Entity, &crate::FfdMeshState)>,
-    modes: Query<&FfdDeformOn>,
+    modes: crate::options::MeshSetting<FfdDeformOn>,
     mut problems: ResMut<crate::problem::FfdProblems>,
 ) {
     if changed.is_empty() {
@@ -54,7 +54,7 @@ pub(crate) fn report_no_gpu_path(
     }
     for (entity, state) in &meshes {
         use crate::problem::{GpuRefusal, Problem, ProblemKind};
-        if wanted(&modes, entity, state.root(), state.lattice()) == FfdDeformOn::Gpu {
+        if modes.of(entity, state.root(), state.lattice()) == FfdDeformOn::Gpu {
             problems.raise(entity, Problem::NotOnGpu(GpuRefusal::NoGpuPlugin));
         } else {
             problems.clear(entity, ProblemKind::NotOnGpu);

@@ -15,10 +15,9 @@ use bevy::prelude::*;
 
 use super::material::FfdMaterial;
 use super::plugin::GpuTarget;
-use crate::options::DeformsInWorld;
+use crate::FfdSkinning;
+use crate::options::{DeformsInWorld, MeshSetting};
 use crate::protocol::FfdMeshState;
-use crate::skinning::skinning_of;
-use crate::{FfdLayer, FfdSkinning, FfdStack};
 
 /// Puts skinned GPU meshes in world space (after skinning) or their own (before), as
 /// their setting says.
@@ -42,9 +41,7 @@ pub(super) fn follow_skinning(
             Or<(Without<GpuTarget>, Without<SkinnedMesh>)>,
         ),
     >,
-    modes: Query<&FfdSkinning>,
-    stacks: Query<&FfdStack>,
-    layers: Query<&FfdLayer>,
+    modes: MeshSetting<FfdSkinning>,
     mut materials: ResMut<Assets<FfdMaterial>>,
     mut clock: ResMut<crate::clock::Clock>,
 ) {
@@ -55,7 +52,7 @@ pub(super) fn follow_skinning(
             .remove::<(DeformsInWorld, NoFrustumCulling)>();
     }
     for (entity, state, mut gpu, in_world, material) in &mut meshes {
-        let mode = skinning_of(&modes, &stacks, &layers, entity, state.root, state.lattice);
+        let mode = modes.of(entity, state.root, state.lattice);
         let after = mode == FfdSkinning::AfterSkinning;
         // A material made anew by the switch starts before skinning (looked at only when
         // the entity got one, or the setting changed).

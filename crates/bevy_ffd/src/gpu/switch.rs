@@ -19,7 +19,7 @@ use super::plugin::{GpuTarget, NoStorageInVertex};
 use super::stack::{MAX_GPU_LAYERS, on_gpu};
 use crate::mesh_io::make_copy;
 use crate::options::OnGpu;
-use crate::options::{FfdDeformOn, wanted};
+use crate::options::{FfdDeformOn, MeshSetting};
 use crate::problem::{FfdProblems, GpuRefusal, Problem, ProblemKind};
 use crate::protocol::{FfdMeshState, Shown};
 use crate::{FfdLayerOf, FfdMask, FfdStack, FfdTarget};
@@ -67,7 +67,7 @@ pub(super) fn switch_devices(
     mut new_states: ResMut<NewMeshStates>,
     // Meshes whose material is still loading: looked at again every frame.
     mut waiting: Local<Vec<Entity>>,
-    modes: Query<&FfdDeformOn>,
+    modes: MeshSetting<FfdDeformOn>,
     standard: Query<&MeshMaterial3d<StandardMaterial>>,
     mut assets: SwitchAssets,
     no_storage: Option<Res<NoStorageInVertex>>,
@@ -103,7 +103,7 @@ pub(super) fn switch_devices(
             continue;
         }
         let base = standard.get(entity).ok().map(|m| m.0.clone());
-        let mut device = wanted(&modes, entity, state.root, state.lattice);
+        let mut device = modes.of(entity, state.root, state.lattice);
         let cpu_only = layered.refusal(entity, state.root);
         if let (FfdDeformOn::Gpu, Some(why)) = (device, cpu_only) {
             device = FfdDeformOn::Cpu;

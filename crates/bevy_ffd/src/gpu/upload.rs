@@ -21,7 +21,7 @@ use super::plugin::GpuTarget;
 use super::render::GpuUploads;
 use super::stack::{gpu_bounds, gpu_layers, gpu_mask};
 use super::{GpuLattice, GpuLayer, GpuMask, GpuStack};
-use crate::problem::{FfdProblems, Problem, ProblemKind};
+use crate::problem::FfdProblems;
 use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape, ShapeChange, laid_out};
 use crate::space::Placement;
 use crate::stack::{StackInputs, StackState};
@@ -230,22 +230,21 @@ pub(super) fn upload_lattices(
             continue;
         };
         let state_ref = &mut *state;
-        match Placement::update(
+        match Placement::place(
             &mut state_ref.placement,
             shape,
             moved,
             spaces,
             entity,
             state_ref.lattice,
+            &mut problems,
         ) {
-            Ok(false) => {}
-            Ok(true) => {
+            Some(false) => {}
+            Some(true) => {
                 gpu.uploaded = None;
                 gpu.pick.placed_anew();
-                problems.clear(entity, ProblemKind::BadPlacement);
             }
-            Err(e) => {
-                problems.raise(entity, Problem::BadPlacement(e));
+            None => {
                 all_done = false;
                 continue;
             }

@@ -113,6 +113,11 @@ pub enum Problem {
     OpenMesh,
     /// Keep volume failed: nothing free can change the volume (on the lattice).
     VolumeUnreachable(FfdError),
+    /// [`FfdKeepVolume`](crate::FfdKeepVolume) on a lattice that is a layer of this mesh's
+    /// sequential stack with layers after it (on the mesh): they bend its output, so the
+    /// mesh is left out of that lattice's volume step (put the lattice last, or compose
+    /// additively).
+    VolumeNotLastLayer,
     /// A mesh of the lattice folded through itself, det J ≤ 0 (on the lattice).
     Folded,
     /// `FfdDeformOn::Gpu` on a mesh that stays on the CPU.
@@ -189,6 +194,7 @@ pub enum ProblemKind {
     DragFailed,
     OpenMesh,
     VolumeUnreachable,
+    VolumeNotLastLayer,
     Folded,
     NotOnGpu,
     BadPose,
@@ -223,6 +229,7 @@ impl Problem {
             Self::DragFailed(_) => K::DragFailed,
             Self::OpenMesh => K::OpenMesh,
             Self::VolumeUnreachable(_) => K::VolumeUnreachable,
+            Self::VolumeNotLastLayer => K::VolumeNotLastLayer,
             Self::Folded => K::Folded,
             Self::NotOnGpu(_) => K::NotOnGpu,
             Self::BadPose(_) => K::BadPose,
@@ -332,6 +339,12 @@ impl std::fmt::Display for Problem {
             Self::VolumeUnreachable(e) => write!(
                 f,
                 "cannot keep the volume: {e}; the lattice is left as the user put it"
+            ),
+            Self::VolumeNotLastLayer => write!(
+                f,
+                "keep volume: the lattice is a layer of this mesh's sequential stack with \
+                 layers after it, which bend its output; the mesh is left out of its volume \
+                 step (put the lattice last, or compose the stack additively)"
             ),
             Self::Folded => write!(
                 f,

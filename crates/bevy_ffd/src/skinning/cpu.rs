@@ -23,11 +23,10 @@ use bevy::prelude::*;
 use rayon::prelude::*;
 
 use super::SkinError;
-use crate::options::FfdSkinning;
+use crate::options::{FfdSkinning, MeshSetting};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdMeshState, RestMesh, Shown};
 use crate::stack::StackState;
-use crate::{FfdLayer, FfdStack};
 
 /// A mesh the CPU skins before deforming it: its bind pose and joint data, for the copy
 /// it was read with (a new copy, made when the mesh is bound anew or its source is
@@ -101,9 +100,7 @@ pub(crate) fn skin_on_cpu(
         ),
         Or<(With<SkinnedMesh>, With<OwnSkin>)>,
     >,
-    modes: Query<&FfdSkinning>,
-    stacks: Query<&FfdStack>,
-    layers: Query<&FfdLayer>,
+    modes: MeshSetting<FfdSkinning>,
     joints: Query<&GlobalTransform>,
     bindposes: Option<ResMut<Assets<SkinnedMeshInverseBindposes>>>,
     rigid: Option<Res<RigidSkin>>,
@@ -127,7 +124,7 @@ pub(crate) fn skin_on_cpu(
         }
     };
     for (entity, mut state, transform, worn, skin, kept, refused, stack, on_gpu) in &mut states {
-        let mode = super::skinning_of(&modes, &stacks, &layers, entity, state.root, state.lattice);
+        let mode = modes.of(entity, state.root, state.lattice);
         let wanted = mode == FfdSkinning::AfterSkinning && !on_gpu;
         // The entity's own skin: the one it wears, unless that is the rigid one (then
         // the one kept); a skin other than the rigid one is new, or the user's.

@@ -28,40 +28,9 @@ use bevy::prelude::*;
 
 use crate::options::FfdSkinning;
 use crate::schedule::{FfdSteps, FfdSystems};
-use crate::{FfdLayer, FfdStack};
 
 pub(crate) use cpu::skin_on_cpu;
 pub use socket::{FfdSocket, FfdSocketScale};
-
-/// The setting of the mesh `mesh` bound through `root`: on the mesh, its root, its
-/// layers (in order) or its lattices (the primary `lattice`, then the layers'), the first
-/// found; else the default.
-pub(crate) fn skinning_of(
-    modes: &Query<&FfdSkinning>,
-    stacks: &Query<&FfdStack>,
-    layers: &Query<&FfdLayer>,
-    mesh: Entity,
-    root: Entity,
-    lattice: Entity,
-) -> FfdSkinning {
-    if modes.is_empty() {
-        return FfdSkinning::default();
-    }
-    let stack = stacks
-        .get(root)
-        .or_else(|_| stacks.get(mesh))
-        .map_or(&[][..], |s| s.layers());
-    let layer_lattices = stack
-        .iter()
-        .filter_map(|l| layers.get(*l).ok().map(|l| l.lattice));
-    [mesh, root]
-        .into_iter()
-        .chain(stack.iter().copied())
-        .chain([lattice])
-        .chain(layer_lattices)
-        .find_map(|e| modes.get(e).ok().copied())
-        .unwrap_or_default()
-}
 
 /// Skinned meshes and sockets: the CPU's skinning of after-skinning meshes (in
 /// [`FfdSystems::Deform`], before the deformation), and [`FfdSocket`]s following their

@@ -300,25 +300,17 @@ pub(super) fn place<'a>(
     }
     let shape = ls.shape.as_ref().ok_or(())?;
     let carried = carried || lattice_transform.is_changed();
-    match Placement::update(
+    let anew = Placement::place(
         &mut slot.placement,
         shape,
         carried,
         &inputs.spaces,
         entity,
         slot.lattice,
-    ) {
-        Ok(anew) => {
-            if anew {
-                problems.clear(entity, ProblemKind::BadPlacement);
-            }
-            Ok((anew, shape))
-        }
-        Err(e) => {
-            problems.raise(entity, Problem::BadPlacement(e));
-            Err(())
-        }
-    }
+        problems,
+    )
+    .ok_or(())?;
+    Ok((anew, shape))
 }
 
 /// Evaluates layer `slot` on its input: the rest shape (first or additive layer) or the
