@@ -5,18 +5,17 @@
 //! GPU path's picking image.
 
 use bevy::ecs::system::SystemParam;
-use bevy::math::Affine3A;
 use bevy::mesh::MeshVertexAttribute;
 use bevy::prelude::*;
-use ffd_core::DeformTargets;
 use rayon::prelude::*;
 
-use super::{LayerMask, Slot, StackState, Written, drag, weights_of};
-use crate::mask::{self, MaskState};
+use super::slot::{evaluate, layer_mask, place};
+use super::{Slot, StackState, Written, drag};
+use crate::mask;
 use crate::mesh_io::{write_deformed, write_positions};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape, ShapeChange, ShapeVersion};
-use crate::space::{Placement, Spaces};
+use crate::space::Spaces;
 use crate::{FfdCompose, FfdMask};
 
 /// What evaluating a stack reads.
@@ -82,8 +81,10 @@ impl StackState {
             moved[k] = slot.done != Some(shape.version);
             shapes.push(shape);
         }
-        // Every mask evaluates (the mesh's own is checked before a stack is prepared).
-        problems.clear(entity, ProblemKind::BadMask);
+        // Every layer's mask evaluates (and the mesh's own, if it has one, did).
+        if state.mask_failed.is_none() {
+            problems.clear(entity, ProblemKind::BadMask);
+        }
         let dirty: Vec<bool> = (0..slots.len())
             .map(|k| anew[k] || moved[k] || slots[k].lagging)
             .collect();
@@ -220,7 +221,7 @@ impl StackState {
         carried: bool,
         inputs: &StackInputs,
         problems: &mut FfdProblems,
-    ) -> Result<Vec<(Option<Entity>, &Placement, f32)>, ()> {
+    ) -> Result<Vec<(Option<Entity>, &crate::space::Placement, f32)>, ()> {
         for slot in &mut self.slots {
             let (_, shape) = place(slot, entity, carried, inputs, problems)?;
             slot.placement
@@ -257,9 +258,16 @@ impl StackState {
             return Ok(());
         };
         let mesh = meshes.get_mut(into).ok_or(())?;
-        self.run(&plan, state, false, mesh)
-            .map(|_| ())
-            .map_err(|p| problems.raise(entity, p))
+        match self.run(&plan, state, false, mesh) {
+            Ok(_) => {
+                problems.clear(entity, ProblemKind::DeformFailed);
+                Ok(())
+            }
+            Err(p) => {
+                problems.raise(entity, p);
+                Err(())
+            }
+        }
     }
 }
 
@@ -273,181 +281,4 @@ fn additive_positions(rest: &[Vec3], slots: &[Slot], out: &mut Vec<Vec3>) {
             .with_min_len(4096)
             .for_each(|(p, dp)| *p += *dp);
     }
-}
-
-/// Places one layer of mesh `entity` in its lattice: (placed anew, the lattice's shape).
-pub(super) fn place<'a>(
-    slot: &mut Slot,
-    entity: Entity,
-    carried: bool,
-    inputs: &'a StackInputs,
-    problems: &mut FfdProblems,
-) -> Result<(bool, &'a LatticeShape), ()> {
-    let Ok((ls, lattice_transform)) = inputs.lattices.get(slot.lattice) else {
-        // Said on the layer (an FfdTarget's lattice is checked when it binds).
-        if let Some(layer) = slot.layer {
-            problems.raise(
-                layer,
-                Problem::NotALattice {
-                    lattice: slot.lattice,
-                },
-            );
-        }
-        return Err(());
-    };
-    if let Some(layer) = slot.layer {
-        problems.clear(layer, ProblemKind::NotALattice);
-    }
-    let shape = ls.shape.as_ref().ok_or(())?;
-    let carried = carried || lattice_transform.is_changed();
-    let anew = Placement::place(
-        &mut slot.placement,
-        shape,
-        carried,
-        &inputs.spaces,
-        entity,
-        slot.lattice,
-        problems,
-    )
-    .ok_or(())?;
-    Ok((anew, shape))
-}
-
-/// Evaluates layer `slot` on its input: the rest shape (first or additive layer) or the
-/// previous layer's output and Jacobian.
-fn evaluate(
-    slot: &mut Slot,
-    shape: &LatticeShape,
-    rest: &[Vec3],
-    input: Option<(&[Vec3], &[Mat3])>,
-    own_mask: Option<&MaskState>,
-    additive: bool,
-) -> Result<(), Problem> {
-    let n = rest.len();
-    let placement = slot.placement.as_mut().expect("placed");
-    placement.refresh(shape);
-    let share = slot.strength * placement.blend();
-    let points = input.map_or(rest, |(p, _)| p);
-    let (weights, gradients) = weights_of(&slot.mask, own_mask);
-    // Vertices the layer leaves alone (m = 0, ∇m = 0) are not evaluated: where they are
-    // most of the mesh, only the others are bound (a change of that set binds anew).
-    let idle = |i: usize| {
-        weights.is_some_and(|m| m[i] == 0.0) && gradients.is_none_or(|g| g[i] == Vec3::ZERO)
-    };
-    let active: Option<Vec<u32>> = weights.and_then(|_| {
-        let a: Vec<u32> = (0..n).filter(|i| !idle(*i)).map(|i| i as u32).collect();
-        (a.len() * 2 < n).then_some(a)
-    });
-    if slot.bound_subset != active {
-        placement.unbind();
-        slot.bound_subset = active.clone();
-    }
-    // The slot's own buffers, reused from frame to frame.
-    let (mut f, mut jac) = (
-        std::mem::take(&mut slot.positions),
-        std::mem::take(&mut slot.jacobians),
-    );
-    f.resize(n, Vec3::ZERO);
-    jac.resize(n, Mat3::ZERO);
-    match &active {
-        None => {
-            let (binding, lattice) = placement.bound(points).map_err(Problem::Unbindable)?;
-            let mut targets = DeformTargets::positions(&mut f);
-            targets.jacobians = Some(&mut jac);
-            binding
-                .deform(lattice, targets)
-                .map_err(Problem::DeformFailed)?;
-        }
-        Some(a) => {
-            let some: Vec<Vec3> = a.iter().map(|i| points[*i as usize]).collect();
-            let (binding, lattice) = placement.bound(&some).map_err(Problem::Unbindable)?;
-            let (mut fs, mut js) = (vec![Vec3::ZERO; a.len()], vec![Mat3::ZERO; a.len()]);
-            let mut targets = DeformTargets::positions(&mut fs);
-            targets.jacobians = Some(&mut js);
-            binding
-                .deform(lattice, targets)
-                .map_err(Problem::DeformFailed)?;
-            // The others as if unmoved: d = 0 and J = I make them pass through below.
-            f.copy_from_slice(points);
-            jac.fill(Mat3::IDENTITY);
-            for (k, i) in a.iter().enumerate() {
-                (f[*i as usize], jac[*i as usize]) = (fs[k], js[k]);
-            }
-        }
-    }
-    // The whole of an unmasked layer (w = 1, ∇w = 0): X + 1·(F − X) is F and I + 1·(J −
-    // I) is J, so a sequential layer's output is (F, J·dY/dX) without the weighting's
-    // arithmetic (and its rounding); an additive one still takes its share below.
-    if weights.is_none() && share == 1.0 && !additive {
-        if let Some((_, upstream)) = input {
-            jac.par_iter_mut()
-                .zip(upstream)
-                .with_min_len(4096)
-                .for_each(|(j, up)| *j *= *up);
-        }
-        slot.positions = f;
-        slot.jacobians = jac;
-        return Ok(());
-    }
-    // Per vertex, on all cores.
-    f.par_iter_mut()
-        .zip(jac.par_iter_mut())
-        .enumerate()
-        .with_min_len(4096)
-        .for_each(|(i, (f, jac))| {
-            let w = share * weights.map_or(1.0, |m| m[i]);
-            let grad = gradients.map_or(Vec3::ZERO, |g| g[i] * share);
-            let y = points[i];
-            (*f, *jac) = match (additive, input) {
-                // Additive: the layer's share of displacement and of J − I.
-                (true, _) => ffd_core::weighted_displacement(y, *f, *jac, w, grad),
-                // Sequential after another layer: chained onto dY_(k−1)/dX.
-                (false, Some((_, upstream))) => {
-                    ffd_core::weighted_after(y, *f, *jac, upstream[i], w, grad)
-                }
-                // The first layer of a sequential stack.
-                (false, None) => ffd_core::weighted(y, *f, *jac, w, grad),
-            };
-        });
-    slot.positions = f;
-    slot.jacobians = jac;
-    Ok(())
-}
-
-/// Brings a layer entity's mask up to date; true when its weights changed.
-fn layer_mask(
-    layer: Entity,
-    mesh: Entity,
-    slot: &mut Slot,
-    inputs: &StackInputs,
-    state: &FfdMeshState,
-    meshes: &Assets<Mesh>,
-) -> Result<bool, mask::MaskError> {
-    let (masks, moved, spaces) = (&inputs.masks, &inputs.moved, &inputs.spaces);
-    let Ok(mask) = masks.get(layer) else {
-        return Ok(slot.mask.take().is_some());
-    };
-    let spatial = MaskState::is_spatial(mask);
-    let same = slot.mask.as_ref().is_some_and(|m| m.key.0 == *mask);
-    if same && !(spatial && (moved.contains(layer) || moved.contains(mesh))) {
-        return Ok(false);
-    }
-    let mesh_to_mask = if spatial {
-        spaces.mesh_to_lattice(mesh, layer)
-    } else {
-        Affine3A::IDENTITY
-    };
-    if same && slot.mask.as_ref().is_some_and(|m| m.key.1 == mesh_to_mask) {
-        return Ok(false);
-    }
-    let Some(source) = meshes.get(&state.source) else {
-        return Ok(false);
-    };
-    let (weights, gradients) = mask::evaluate(mask, mesh_to_mask, &state.rest.positions, source)?;
-    slot.mask = Some(LayerMask {
-        key: (*mask, mesh_to_mask),
-        weights,
-        gradients,
-    });
-    Ok(true)
 }

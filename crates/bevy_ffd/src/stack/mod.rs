@@ -31,6 +31,7 @@ use crate::{FfdCompose, FfdLayer, FfdMask, FfdStack, FfdTarget};
 
 mod drag;
 mod eval;
+mod slot;
 pub(crate) use eval::{Plan, StackInputs};
 
 /// A mesh deformed by a stack of layers: what each layer last computed.
