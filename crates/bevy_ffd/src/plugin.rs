@@ -74,17 +74,16 @@ impl FfdPlugin {
 
 impl Plugin for FfdPlugin {
     fn build(&self, app: &mut App) {
-        app.add_plugins((
-            FfdCorePlugin {
-                settings: self.settings.clone(),
-            },
-            crate::FfdSpringPlugin,
-            crate::FfdVolumePlugin,
-            crate::FfdPosePlugin,
-            crate::FfdSurfaceDragPlugin,
-            crate::FfdBlenderPlugin,
-            crate::FfdSkinningPlugin,
-        ));
+        // The one plugin list is `FfdPlugins`'s: this is it with these settings, less the
+        // gizmo and GPU plugins.
+        let group = FfdPlugins.build().set(FfdCorePlugin {
+            settings: self.settings.clone(),
+        });
+        #[cfg(feature = "draw")]
+        let group = group.disable::<crate::FfdGizmoPlugin>();
+        #[cfg(feature = "gpu")]
+        let group = group.disable::<crate::FfdGpuPlugin>();
+        app.add_plugins(group);
     }
 }
 
