@@ -1,6 +1,7 @@
 //! [`FfdCpuTime`]: the CPU time the plugin's systems take, measured by each system around
 //! its own work (so it holds neither the scheduler's time nor other systems').
 
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use bevy::prelude::*;
@@ -15,19 +16,21 @@ pub struct FfdCpuTime {
     pub last_frame: Duration,
 }
 
-/// Time accumulated in the frame under way.
+/// Time accumulated in the frame under way, in nanoseconds. Atomic, so that the systems
+/// timing themselves read it as `Res` and the scheduler may run them side by side (a
+/// `ResMut` would serialise every system of the plugin).
 #[derive(Resource, Default)]
-pub(crate) struct Clock(Duration);
+pub(crate) struct Clock(AtomicU64);
 
 /// Adds the time until it is dropped to the frame's clock.
 pub(crate) struct Timed<'a> {
-    clock: &'a mut Clock,
+    clock: &'a Clock,
     start: Instant,
 }
 
 impl Clock {
     /// Starts timing a system: keep the guard until the system returns.
-    pub(crate) fn start(&mut self) -> Timed<'_> {
+    pub(crate) fn start(&self) -> Timed<'_> {
         Timed {
             clock: self,
             start: Instant::now(),
@@ -37,12 +40,13 @@ impl Clock {
 
 impl Drop for Timed<'_> {
     fn drop(&mut self) {
-        self.clock.0 += self.start.elapsed();
+        let nanos = u64::try_from(self.start.elapsed().as_nanos()).unwrap_or(u64::MAX);
+        self.clock.0.fetch_add(nanos, Ordering::Relaxed);
     }
 }
 
 /// In `First`: publishes the frame that just ended.
-pub(crate) fn publish(mut clock: ResMut<Clock>, mut out: ResMut<FfdCpuTime>) {
-    let last_frame = std::mem::take(&mut clock.0);
+pub(crate) fn publish(clock: Res<Clock>, mut out: ResMut<FfdCpuTime>) {
+    let last_frame = Duration::from_nanos(clock.0.swap(0, Ordering::Relaxed));
     out.set_if_neq(FfdCpuTime { last_frame });
 }

@@ -85,7 +85,7 @@ pub(crate) fn layout_lattices(
     meshes: Query<(&FfdMeshState, &GlobalTransform, Option<&StackState>)>,
     mut points: Query<(&FfdControlPoint, &mut Transform, &mut FfdWeight)>,
     mut problems: ResMut<FfdProblems>,
-    mut clock: ResMut<crate::clock::Clock>,
+    clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
     for (entity, settings, mut state, children, lattice_to_world) in &mut lattices {

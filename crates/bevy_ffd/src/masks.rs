@@ -24,7 +24,7 @@ pub(crate) fn update_masks(
     meshes: Res<Assets<Mesh>>,
     spaces: Spaces,
     mut problems: ResMut<FfdProblems>,
-    mut clock: ResMut<crate::clock::Clock>,
+    clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
     // A world without masks (a crowd of plain lattices) looks at no mesh.

@@ -153,7 +153,7 @@ fn simulate_springs(
         &mut FfdSpring,
         Ref<GlobalTransform>,
     )>,
-    mut clock: ResMut<crate::clock::Clock>,
+    clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
     for (entity, settings, mut state, mut spring, transform) in &mut lattices {

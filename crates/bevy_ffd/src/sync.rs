@@ -64,7 +64,7 @@ pub(crate) fn sync_control_points(
     mut added: ResMut<PointsAdded>,
     mut problems: ResMut<FfdProblems>,
     (mut moves, mut taken): (Local<Vec<PointChange>>, Local<Vec<(usize, Vec3)>>),
-    mut clock: ResMut<crate::clock::Clock>,
+    clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
     moves.clear();

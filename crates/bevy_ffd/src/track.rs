@@ -92,7 +92,7 @@ pub(crate) fn track_targets(
     mut events: MessageReader<AssetEvent<Mesh>>,
     mut pending: ResMut<Pending>,
     mut problems: ResMut<FfdProblems>,
-    mut clock: ResMut<crate::clock::Clock>,
+    clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
     // Taken every frame, so the lists never grow, even without mesh assets.

@@ -113,7 +113,7 @@ fn keep_volume(
     )>,
     meshes: Option<Res<Assets<Mesh>>>,
     mut problems: ResMut<FfdProblems>,
-    mut clock: ResMut<crate::clock::Clock>,
+    clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
     let Some(meshes) = meshes else {

@@ -87,7 +87,7 @@ pub(crate) fn deform_meshes(
     mut problems: ResMut<FfdProblems>,
     mut stats: ResMut<FfdStats>,
     mut diagnostics: Diagnostics,
-    mut clock: ResMut<crate::clock::Clock>,
+    clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
     let Some(mut meshes) = meshes else {

@@ -77,7 +77,7 @@ pub(crate) fn refresh_pick_meshes(
     mut meshes: ResMut<Assets<Mesh>>,
     mut commands: Commands,
     mut problems: ResMut<FfdProblems>,
-    mut clock: ResMut<crate::clock::Clock>,
+    clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
     let rays = rays.as_deref().map(|r| &r.map);

@@ -147,7 +147,7 @@ fn follow_base_materials(
     targets: Query<&GpuTarget>,
     std_materials: Res<Assets<StandardMaterial>>,
     mut materials: ResMut<Assets<FfdMaterial>>,
-    mut clock: ResMut<crate::clock::Clock>,
+    clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
     let modified: Vec<AssetId<StandardMaterial>> = events

@@ -43,7 +43,7 @@ pub(super) fn follow_skinning(
     >,
     modes: MeshSetting<FfdSkinning>,
     mut materials: ResMut<Assets<FfdMaterial>>,
-    mut clock: ResMut<crate::clock::Clock>,
+    clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
     for entity in &left {

@@ -72,7 +72,7 @@ pub(super) fn switch_devices(
     mut assets: SwitchAssets,
     no_storage: Option<Res<NoStorageInVertex>>,
     mut problems: ResMut<FfdProblems>,
-    mut clock: ResMut<crate::clock::Clock>,
+    clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
     // A layer's mask concerns the mesh the layer deforms.

@@ -180,7 +180,7 @@ pub(super) fn upload_lattices(
     mut sinks: Sinks,
     mut problems: ResMut<FfdProblems>,
     mut settled: Local<bool>,
-    mut clock: ResMut<crate::clock::Clock>,
+    clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
     if !sinks.uploads.0.is_empty() {

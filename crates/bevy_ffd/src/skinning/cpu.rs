@@ -106,7 +106,7 @@ pub(crate) fn skin_on_cpu(
     rigid: Option<Res<RigidSkin>>,
     meshes: Option<ResMut<Assets<Mesh>>>,
     mut problems: ResMut<FfdProblems>,
-    mut clock: ResMut<crate::clock::Clock>,
+    clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
     let (Some(mut bindposes), Some(mut meshes)) = (bindposes, meshes) else {

@@ -98,7 +98,7 @@ pub(crate) fn follow_lattices(
     // Everything but sockets: the lattices (read) and what the sockets carry (written).
     mut below: Query<(&Transform, &mut GlobalTransform, Option<&Children>), Without<FfdSocket>>,
     mut problems: ResMut<FfdProblems>,
-    mut clock: ResMut<crate::clock::Clock>,
+    clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
     let mut scale_changed: Vec<Entity> = scale_removed.read().collect();

@@ -266,7 +266,7 @@ pub(crate) fn sync_stacks(
     (any_stack, any_state): (Query<(), With<FfdStack>>, Query<(), With<StackState>>),
     mut news: StackNews,
     mut problems: ResMut<FfdProblems>,
-    mut clock: ResMut<crate::clock::Clock>,
+    clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
     // Without layers anywhere (the common case), or without a change to any of them (a
