@@ -18,7 +18,7 @@ use bevy::prelude::*;
 use bevy_egui::{EguiContexts, EguiPlugin, EguiPrimaryContextPass, egui};
 use bevy_ffd::prelude::*;
 use bevy_ffd::{FfdCpuTime, FfdMeshState, FfdStats};
-use bevy_ffd_examples::demo::cli::{or_usage, positive};
+use bevy_ffd_examples::demo::cli::{or_usage, positive, shared_flag, window};
 use bevy_ffd_examples::demo::startup::shoot_and_exit;
 
 const USAGE: &str =
@@ -58,11 +58,7 @@ fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
             "--hero" => out.hero = Some(number("--hero")?),
             "--frames" => out.frames = number("--frames")? as u32,
             "--cpu" => out.gpu = false,
-            "--screenshot" => {
-                out.screenshot = Some(it.next().ok_or("--screenshot needs a value")?.into())
-            }
-            "-h" | "--help" => return Err(String::new()),
-            other => return Err(format!("unknown flag {other:?}")),
+            other => shared_flag(other, &mut it, &mut out.screenshot)?,
         }
     }
     Ok(out)
@@ -74,27 +70,20 @@ fn main() -> AppExit {
         Err(exit) => return exit,
     };
     let mut app = App::new();
-    app.add_plugins(DefaultPlugins.set(WindowPlugin {
-        primary_window: Some(Window {
-            title: "bevy_ffd: a crowd of lattices".into(),
-            resolution: bevy::window::WindowResolution::new(1280, 720),
-            ..default()
-        }),
-        ..default()
-    }))
-    .add_plugins((
-        EguiPlugin::default(),
-        FrameTimeDiagnosticsPlugin::default(),
-        FfdPlugin::default(),
-        FfdGpuPlugin,
-    ))
-    .insert_resource(ClearColor(Color::srgb(0.11, 0.12, 0.14)))
-    .insert_resource(args.clone())
-    .init_resource::<PluginTime>()
-    .add_systems(Startup, setup)
-    .add_systems(Update, wobble)
-    .add_systems(EguiPrimaryContextPass, panel)
-    .add_systems(Update, smooth_cpu_time);
+    app.add_plugins(DefaultPlugins.set(window("bevy_ffd: a crowd of lattices")))
+        .add_plugins((
+            EguiPlugin::default(),
+            FrameTimeDiagnosticsPlugin::default(),
+            FfdPlugin::default(),
+            FfdGpuPlugin,
+        ))
+        .insert_resource(ClearColor(Color::srgb(0.11, 0.12, 0.14)))
+        .insert_resource(args.clone())
+        .init_resource::<PluginTime>()
+        .add_systems(Startup, setup)
+        .add_systems(Update, wobble)
+        .add_systems(EguiPrimaryContextPass, panel)
+        .add_systems(Update, smooth_cpu_time);
     if args.screenshot.is_some() {
         app.add_systems(Update, unattended);
     }

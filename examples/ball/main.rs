@@ -14,7 +14,6 @@ use bevy::picking::Pickable;
 use bevy::picking::mesh_picking::MeshPickingPlugin;
 use bevy::picking::mesh_picking::ray_cast::SimplifiedMesh;
 use bevy::prelude::*;
-use bevy::window::WindowResolution;
 use bevy_egui::{EguiPlugin, EguiPrimaryContextPass};
 use bevy_ffd::prelude::*;
 use bevy_ffd_examples::demo::files::FileCommand;
@@ -48,54 +47,47 @@ fn main() -> AppExit {
         }
     };
     let mut app = App::new();
-    app.add_plugins(DefaultPlugins.set(WindowPlugin {
-        primary_window: Some(Window {
-            title: "bevy_ffd: free-form deformation".into(),
-            resolution: WindowResolution::new(1280, 720),
+    app.add_plugins(DefaultPlugins.set(cli::window("bevy_ffd: free-form deformation")))
+        .add_plugins((
+            MeshPickingPlugin,
+            TransformGizmoPlugin,
+            EguiPlugin::default(),
+            bevy::diagnostic::FrameTimeDiagnosticsPlugin::default(),
+            FfdPlugin::default(),
+            FfdGpuPlugin,
+            FfdGizmoPlugin,
+            DemoPlugin,
+        ))
+        .insert_resource(GizmoOptions {
+            gizmo_modes: GizmoMode::all_translate(),
+            // The gizmo's default hotkeys bind R to rotate; R resets here.
+            hotkeys: None,
             ..default()
-        }),
-        ..default()
-    }))
-    .add_plugins((
-        MeshPickingPlugin,
-        TransformGizmoPlugin,
-        EguiPlugin::default(),
-        bevy::diagnostic::FrameTimeDiagnosticsPlugin::default(),
-        FfdPlugin::default(),
-        FfdGpuPlugin,
-        FfdGizmoPlugin,
-        DemoPlugin,
-    ))
-    .insert_resource(GizmoOptions {
-        gizmo_modes: GizmoMode::all_translate(),
-        // The gizmo's default hotkeys bind R to rotate; R resets here.
-        hotkeys: None,
-        ..default()
-    })
-    .insert_resource(ClearColor(Color::srgb(0.11, 0.12, 0.14)))
-    .insert_resource(Panel {
-        gpu: args.gpu,
-        ..default()
-    })
-    .insert_resource(PanelInputs::default())
-    .add_systems(Startup, setup)
-    .add_systems(
-        Update,
-        (
-            (interaction_state, pointer_input)
-                .chain()
-                .before(surface_drag),
-            (frame_opened_model, orbit_camera).chain(),
-            show_points,
-            draw_wireframe,
-            (deform_device, volume_view).chain(),
-        ),
-    )
-    .add_observer(decorate_point)
-    .add_observer(on_select)
-    .add_observer(on_deselect)
-    .add_observer(on_pin)
-    .add_observer(on_unpin);
+        })
+        .insert_resource(ClearColor(Color::srgb(0.11, 0.12, 0.14)))
+        .insert_resource(Panel {
+            gpu: args.gpu,
+            ..default()
+        })
+        .insert_resource(PanelInputs::default())
+        .add_systems(Startup, setup)
+        .add_systems(
+            Update,
+            (
+                (interaction_state, pointer_input)
+                    .chain()
+                    .before(surface_drag),
+                (frame_opened_model, orbit_camera).chain(),
+                show_points,
+                draw_wireframe,
+                (deform_device, volume_view).chain(),
+            ),
+        )
+        .add_observer(decorate_point)
+        .add_observer(on_select)
+        .add_observer(on_deselect)
+        .add_observer(on_pin)
+        .add_observer(on_unpin);
     if let Some(path) = args.screenshot.clone() {
         app.insert_resource(Unattended::new(path, args.frames))
             .add_systems(Update, unattended);

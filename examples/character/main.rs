@@ -20,7 +20,7 @@ use bevy::scene::SceneInstanceReady;
 use bevy::time::TimeUpdateStrategy;
 use bevy_ffd::prelude::*;
 use bevy_ffd::{FfdSkinning, FfdSocketScale};
-use bevy_ffd_examples::demo::cli::{or_usage, positive};
+use bevy_ffd_examples::demo::cli::{or_usage, positive, shared_flag, window};
 use bevy_ffd_examples::demo::startup::shoot_and_exit;
 
 mod head;
@@ -59,11 +59,7 @@ fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
         match flag.as_str() {
             "--gpu" => out.gpu = true,
             "--frames" => out.frames = positive("--frames", it.next())? as u32,
-            "--screenshot" => {
-                out.screenshot = Some(it.next().ok_or("--screenshot needs a value")?.into())
-            }
-            "-h" | "--help" => return Err(String::new()),
-            other => return Err(format!("unknown flag {other:?}")),
+            other => shared_flag(other, &mut it, &mut out.screenshot)?,
         }
     }
     Ok(out)
@@ -75,27 +71,20 @@ fn main() -> AppExit {
         Err(exit) => return exit,
     };
     let mut app = App::new();
-    app.add_plugins(DefaultPlugins.set(WindowPlugin {
-        primary_window: Some(Window {
-            title: "bevy_ffd: a fox with a big head".into(),
-            resolution: bevy::window::WindowResolution::new(1280, 720),
-            ..default()
-        }),
-        ..default()
-    }))
-    .add_plugins((FfdPlugin::default(), FfdGpuPlugin))
-    .insert_resource(ClearColor(Color::srgb(0.55, 0.7, 0.85)))
-    .insert_resource(args.clone())
-    .init_resource::<Jump>()
-    .add_systems(Startup, setup)
-    .add_systems(
-        Update,
-        (
-            rig_fox,
-            grow_head,
-            (start_running, count_frames, jump, squash).chain(),
-        ),
-    );
+    app.add_plugins(DefaultPlugins.set(window("bevy_ffd: a fox with a big head")))
+        .add_plugins((FfdPlugin::default(), FfdGpuPlugin))
+        .insert_resource(ClearColor(Color::srgb(0.55, 0.7, 0.85)))
+        .insert_resource(args.clone())
+        .init_resource::<Jump>()
+        .add_systems(Startup, setup)
+        .add_systems(
+            Update,
+            (
+                rig_fox,
+                grow_head,
+                (start_running, count_frames, jump, squash).chain(),
+            ),
+        );
     if args.screenshot.is_some() {
         app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(
             1.0 / 30.0,

@@ -88,6 +88,37 @@ pub fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
     Ok(out)
 }
 
+/// The window the examples open: `title`, 1280×720 (the size of the guide's pictures and
+/// of the GPU parity check's).
+pub fn window(title: &str) -> bevy::window::WindowPlugin {
+    bevy::window::WindowPlugin {
+        primary_window: Some(bevy::window::Window {
+            title: title.into(),
+            resolution: bevy::window::WindowResolution::new(1280, 720),
+            ..Default::default()
+        }),
+        ..Default::default()
+    }
+}
+
+/// The flags every example takes besides its own, for the last arm of its flag loop:
+/// `--screenshot PATH` (the next argument) into `screenshot`, and `--help` (an empty
+/// error: [`or_usage`] prints the usage); any other flag is refused.
+pub fn shared_flag(
+    flag: &str,
+    rest: &mut impl Iterator<Item = String>,
+    screenshot: &mut Option<std::path::PathBuf>,
+) -> Result<(), String> {
+    match flag {
+        "--screenshot" => {
+            *screenshot = Some(rest.next().ok_or("--screenshot needs a value")?.into());
+            Ok(())
+        }
+        "-h" | "--help" => Err(String::new()),
+        other => Err(format!("unknown flag {other:?}")),
+    }
+}
+
 /// The value after flag `name`: a whole number above 0 (`--frames 60`, `--count 1000`).
 pub fn positive(name: &str, value: Option<String>) -> Result<usize, String> {
     let v = value.ok_or_else(|| format!("{name} needs a value"))?;
