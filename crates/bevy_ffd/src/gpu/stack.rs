@@ -47,12 +47,11 @@ pub(crate) fn gpu_layers(
 /// control points (as of the last [`gpu_layers`]): each layer moves a point between where
 /// its input was (w = 0) and where its lattice takes it (w = 1).
 pub(crate) fn gpu_bounds(stack: &StackState, rest_min: Vec3, rest_max: Vec3) -> (Vec3, Vec3) {
-    // A vertex moves by w·D, 0 ≤ w ≤ strength·1, D within the lattice's displacement
-    // range: between its rest place and max(strength, 1)·D.
+    // A layer's vertices take any share between 0 and strength·blend of it (its mask, or
+    // none: taken as masked, which only widens the box).
     let reach = |p: &crate::space::Placement, strength: f32, lo: Vec3, hi: Vec3| {
-        let (dlo, dhi) = p.lattice().deformed_bounds(lo, hi);
-        let k = strength.max(1.0);
-        (lo.min(lo + (dlo - lo) * k), hi.max(hi + (dhi - hi) * k))
+        let (flo, fhi) = p.lattice().deformed_bounds(lo, hi);
+        shown_bounds(lo, hi, flo, fhi, strength * p.blend(), true)
     };
     let placed = stack.placements();
     match stack.compose() {
@@ -64,6 +63,27 @@ pub(crate) fn gpu_bounds(stack: &StackState, rest_min: Vec3, rest_max: Vec3) -> 
             let (dlo, dhi) = reach(p, s, rest_min, rest_max);
             (lo + (dlo - rest_min), hi + (dhi - rest_max))
         }),
+    }
+}
+
+/// The box of X + w·(F(X) − X) for X in (`lo`, `hi`) and F(X) in (`flo`, `fhi`): for the
+/// share `w` ≥ 0 (past 1, 1 − w < 0 takes the other end of X's box), and with `masked`
+/// for every share between 0 and `w` (the map is affine in the share, so the union of the
+/// boxes at 0, X's own, and at `w`). The one bound of a layer, for one lattice and stacks.
+pub(crate) fn shown_bounds(
+    lo: Vec3,
+    hi: Vec3,
+    flo: Vec3,
+    fhi: Vec3,
+    w: f32,
+    masked: bool,
+) -> (Vec3, Vec3) {
+    let (from_lo, from_hi) = if w <= 1.0 { (lo, hi) } else { (hi, lo) };
+    let (min, max) = (from_lo * (1.0 - w) + flo * w, from_hi * (1.0 - w) + fhi * w);
+    if masked {
+        (min.min(lo), max.max(hi))
+    } else {
+        (min, max)
     }
 }
 

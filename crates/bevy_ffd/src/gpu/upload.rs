@@ -19,7 +19,7 @@ use bevy::render::storage::ShaderStorageBuffer;
 use super::material::FfdMaterial;
 use super::plugin::GpuTarget;
 use super::render::GpuUploads;
-use super::stack::{gpu_bounds, gpu_layers, gpu_mask};
+use super::stack::{gpu_bounds, gpu_layers, gpu_mask, shown_bounds};
 use super::{GpuLattice, GpuLayer, GpuMask, GpuStack};
 use crate::problem::FfdProblems;
 use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape, ShapeChange, laid_out};
@@ -114,15 +114,16 @@ impl Job<'_, '_> {
             })
         };
         let (lo, hi) = local.deformed_bounds(state.rest.min, state.rest.max);
-        // X + b·(F(X) − X) = (1 − b)·X + b·F(X), with X in the rest box and F(X) in (lo, hi);
-        // a mask's m ≤ 1 keeps a vertex between X and that.
-        let (mut min, mut max) = (
-            state.rest.min * (1.0 - blend) + lo * blend,
-            state.rest.max * (1.0 - blend) + hi * blend,
+        // X + b·(F(X) − X), X in the rest box and F(X) in (lo, hi); a mask's m ≤ 1 keeps a
+        // vertex between X and that.
+        let (min, max) = shown_bounds(
+            state.rest.min,
+            state.rest.max,
+            lo,
+            hi,
+            blend,
+            self.mask.is_some(),
         );
-        if self.mask.is_some() {
-            (min, max) = (min.min(state.rest.min), max.max(state.rest.max));
-        }
         self.packed = Some((packed, min, max));
     }
 
