@@ -31,7 +31,7 @@ LAYERS = [
     ("evaluation", ["mesh_io", "stack"]),
     # 4 systems: lattice side, mesh side, attachments
     ("systems", ["track", "sync", "layout", "spring", "volume", "manipulate", "pose",
-                 "masks", "deform", "skinning"]),
+                 "masks", "deform", "skinning", "socket"]),
     # 5 backends and importers
     ("backends", ["gpu", "blender", "gizmo"]),
     # 6 assembly

@@ -139,6 +139,7 @@ pub mod schedule;
 mod settings;
 mod shape;
 mod skinning;
+mod socket;
 mod space;
 mod spring;
 mod stack;
@@ -177,7 +178,8 @@ pub use problem::{
 pub use protocol::{FfdLatticeState, FfdMeshState};
 pub use schedule::{FfdReset, FfdSteps, FfdSystems};
 pub use settings::{FfdSettings, FfdStats};
-pub use skinning::{FfdSkinningPlugin, FfdSocket, FfdSocketScale};
+pub use skinning::FfdSkinningPlugin;
+pub use socket::{FfdSocket, FfdSocketScale, FfdVertexSocket};
 pub use spring::{FfdSpring, FfdSpringPlugin};
 pub use target::{FfdTarget, FfdTargets};
 pub use volume::FfdVolumePlugin;

@@ -166,8 +166,7 @@ impl Placement {
     }
 
     /// The lattice in mesh space, as of the last [`Placement::refresh`] (what the GPU
-    /// path uploads).
-    #[cfg(feature = "gpu")]
+    /// path uploads, and what vertex sockets evaluate).
     pub(crate) fn lattice(&self) -> &Lattice {
         &self.lattice
     }

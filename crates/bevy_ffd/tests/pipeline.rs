@@ -20,7 +20,7 @@ use bevy_ffd::testing::*;
 use bevy_ffd::{
     ATTRIBUTE_FFD_VOLUME_RATIO, FfdColorChannel, FfdCompose, FfdFrame, FfdKeepVolume, FfdLattice,
     FfdLayer, FfdLayerOf, FfdMask, FfdMaskSource, FfdMeshState, FfdProblems, FfdStack, FfdStats,
-    FfdTarget, FfdVolumeRatio, ProblemKind,
+    FfdTarget, FfdVertexSocket, FfdVolumeRatio, ProblemKind,
 };
 use ffd_core::{Frame, Lattice};
 
@@ -633,4 +633,97 @@ fn keep_volume_on_an_inner_sequential_layer_is_refused_on_the_mesh() {
     s.pull(true, UVec3::new(1, 2, 1), Vec3::new(0.0, 0.1, 0.0));
     s.app.update();
     assert!(!s.listed(s.mesh, ProblemKind::VolumeNotLastLayer));
+}
+
+/// An `FfdVertexSocket` rides what the mesh shows at its vertex: the copy's position there
+/// and the rotation of the composed Jacobian (through mask, layers and strengths), with
+/// what it carries drawn there in the same frame; a vertex the mesh lacks is a problem on
+/// the socket, cleared when fixed.
+#[test]
+fn a_vertex_socket_rides_what_the_mesh_shows() {
+    for config in CONFIGS {
+        let mut s = scene(config, false);
+        // A vertex in the mask's fade, where its gradient turns the frame too.
+        let rest = s.state().rest_positions().to_vec();
+        let v = (0..rest.len())
+            .min_by(|a, b| {
+                let d = |i: usize| (sphere_mask(rest[i]).0 - 0.5).abs();
+                d(*a).total_cmp(&d(*b))
+            })
+            .unwrap();
+        let turned = Quat::from_rotation_z(0.4);
+        let socket = s
+            .app
+            .world_mut()
+            .spawn((
+                FfdVertexSocket { vertex: v as u32 },
+                Transform::from_translation(rest[v]).with_rotation(turned),
+                ChildOf(s.mesh),
+            ))
+            .id();
+        let carried = s
+            .app
+            .world_mut()
+            .spawn((Transform::from_xyz(0.0, 0.1, 0.0), ChildOf(socket)))
+            .id();
+        s.app.update();
+        s.bend();
+        let (p, j) = s.predict()[v];
+        let t = *s.app.world().get::<Transform>(socket).unwrap();
+        let copy = read_vec3(s.copy(), Mesh::ATTRIBUTE_POSITION)[v];
+        assert!(
+            t.translation.distance(copy) < 1e-5,
+            "{config:?}: {} vs the copy {copy}",
+            t.translation
+        );
+        assert!(
+            t.translation.distance(p) < 2e-5,
+            "{config:?}: {} vs {p}",
+            t.translation
+        );
+        let r = ffd_core::polar_rotation(j).unwrap() * turned;
+        assert!(
+            t.rotation.angle_between(r) < 1e-3,
+            "{config:?}: rotation off by {}",
+            t.rotation.angle_between(r)
+        );
+        // The carried child is drawn where the socket went, in this frame.
+        let mesh_global = *s.app.world().get::<GlobalTransform>(s.mesh).unwrap();
+        let want = mesh_global
+            .mul_transform(t)
+            .transform_point(Vec3::new(0.0, 0.1, 0.0));
+        let got = s
+            .app
+            .world()
+            .get::<GlobalTransform>(carried)
+            .unwrap()
+            .translation();
+        assert!(
+            got.distance(want) < 1e-5,
+            "{config:?}: carried {got} vs {want}"
+        );
+        // A vertex the mesh lacks: raised, the socket stays; fixed: cleared, and it rides.
+        let n = rest.len() as u32;
+        s.app
+            .world_mut()
+            .get_mut::<FfdVertexSocket>(socket)
+            .unwrap()
+            .vertex = n;
+        s.app.update();
+        assert!(
+            s.listed(socket, ProblemKind::SocketVertexMissing),
+            "{config:?}"
+        );
+        assert_eq!(*s.app.world().get::<Transform>(socket).unwrap(), t);
+        s.app
+            .world_mut()
+            .get_mut::<FfdVertexSocket>(socket)
+            .unwrap()
+            .vertex = v as u32;
+        s.app.update();
+        assert!(
+            !s.listed(socket, ProblemKind::SocketVertexMissing),
+            "{config:?}"
+        );
+    }
 }

@@ -140,6 +140,11 @@ impl std::fmt::Display for Problem {
                 f,
                 "cannot skin the mesh on the CPU: {e}; it is deformed as before skinning"
             ),
+            Self::SocketVertexMissing { vertex, count } => write!(
+                f,
+                "vertex socket: the mesh has {count} vertices, no vertex {vertex}; the socket \
+                 stays where it is"
+            ),
             Self::SocketNotOnLattice { lattice } => write!(
                 f,
                 "FfdSocket names {lattice}, which is not its parent lattice; the socket \

@@ -129,6 +129,14 @@ pub enum Problem {
     /// A mesh to deform after skinning on the CPU cannot be skinned there (on the mesh):
     /// it is drawn as before skinning, or keeps its last pose for a missing joint.
     BadSkin(SkinError),
+    /// An [`FfdVertexSocket`](crate::FfdVertexSocket) names a vertex its mesh does not have
+    /// (on the socket): it stays where it is until fixed.
+    SocketVertexMissing {
+        /// The vertex named.
+        vertex: u32,
+        /// The mesh's vertex count.
+        count: usize,
+    },
     /// An [`FfdSocket`](crate::FfdSocket) that is not a child of the lattice it names,
     /// or names no lattice (on the socket): it stays where it is.
     SocketNotOnLattice {
@@ -202,6 +210,7 @@ pub enum ProblemKind {
     BadSpring,
     SpringClamped,
     BadSkin,
+    SocketVertexMissing,
     SocketNotOnLattice,
 }
 
@@ -237,6 +246,7 @@ impl Problem {
             Self::BadSpring { .. } => K::BadSpring,
             Self::SpringClamped { .. } => K::SpringClamped,
             Self::BadSkin(_) => K::BadSkin,
+            Self::SocketVertexMissing { .. } => K::SocketVertexMissing,
             Self::SocketNotOnLattice { .. } => K::SocketNotOnLattice,
         }
     }

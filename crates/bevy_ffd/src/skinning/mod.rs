@@ -1,6 +1,6 @@
 //! Skinned meshes: whether their lattices act before or after skinning
 //! ([`FfdSkinning`]), the CPU's skinning for after-skinning meshes (`cpu.rs`), and
-//! [`FfdSkinningPlugin`], which schedules it and [`FfdSocket`]s (`socket.rs`).
+//! [`FfdSkinningPlugin`], which schedules it and the sockets (`socket/`).
 //!
 //! Before skinning (the default), a lattice deforms the mesh's bind pose: positions,
 //! normals and tangents of the copy are rewritten in mesh space, and Bevy's skinning
@@ -21,7 +21,6 @@
 //! attributes). On the GPU path the vertex shaders skin first, then deform.
 
 mod cpu;
-mod socket;
 
 pub use crate::problem::SkinError;
 use bevy::prelude::*;
@@ -29,8 +28,8 @@ use bevy::prelude::*;
 use crate::options::FfdSkinning;
 use crate::schedule::{FfdSteps, FfdSystems};
 
+use crate::socket::{self, FfdSocket, FfdSocketScale};
 pub(crate) use cpu::skin_on_cpu;
-pub use socket::{FfdSocket, FfdSocketScale};
 
 /// Skinned meshes and sockets: the CPU's skinning of after-skinning meshes (in
 /// [`FfdSystems::Deform`], before the deformation), and [`FfdSocket`]s following their
@@ -43,15 +42,17 @@ impl Plugin for FfdSkinningPlugin {
         FfdSystems::configure(app);
         app.register_type::<FfdSkinning>()
             .register_type::<FfdSocket>()
+            .register_type::<crate::FfdVertexSocket>()
             .register_type::<FfdSocketScale>()
             .add_systems(
                 PostUpdate,
                 (
                     skin_on_cpu.in_set(FfdSteps::Skin),
-                    socket::follow_lattices.in_set(FfdSystems::Attach),
+                    (socket::follow_lattices, socket::follow_vertices).in_set(FfdSystems::Attach),
                 ),
             )
             .add_observer(cpu::give_back_on_unbind)
-            .add_observer(socket::record_rest);
+            .add_observer(socket::record_rest)
+            .add_observer(socket::record_vertex_rest);
     }
 }

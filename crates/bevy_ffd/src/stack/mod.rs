@@ -31,8 +31,10 @@ use crate::{FfdCompose, FfdLayer, FfdMask, FfdStack, FfdTarget};
 
 mod drag;
 mod eval;
+mod point;
 mod slot;
 pub(crate) use eval::{Plan, StackInputs};
+pub(crate) use point::shown_at;
 
 /// A mesh deformed by a stack of layers: what each layer last computed.
 #[derive(Component)]

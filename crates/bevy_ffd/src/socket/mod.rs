@@ -1,5 +1,7 @@
 //! `FfdSystems::Attach`: sockets, things that ride a lattice's deformation (a hat on a
-//! squashed head, a sword on a bent arm, a light on a bulging wall).
+//! squashed head, a sword on a bent arm, a light on a bulging wall), or what a mesh
+//! shows at one of its vertices ([`FfdVertexSocket`], `vertex.rs`: through its masks and
+//! layers).
 //!
 //! Reads: [`FfdSocket`] (on a child of the lattice), the lattice's shape and
 //! `GlobalTransform`, [`FfdSocketScale`].
@@ -15,10 +17,15 @@
 //! turns the space around X, undistorted. With [`FfdSocketScale`] it also scales by
 //! (det J)^(1/3), the local change of volume.
 
+use bevy::ecs::query::QueryFilter;
 use bevy::prelude::*;
 
 use crate::FfdLatticeState;
+
+mod vertex;
 use crate::problem::{FfdProblems, Problem, ProblemKind};
+pub use vertex::FfdVertexSocket;
+pub(crate) use vertex::{follow_vertices, record_vertex_rest};
 
 /// Makes an entity ride a lattice's deformation: put it on a child of the lattice entity
 /// `lattice`, with `rest` its place in the undeformed lattice (the lattice entity's local
@@ -159,16 +166,23 @@ fn follow(
 ) -> Transform {
     let (p, j) = f.deform_point_with_jacobian(rest);
     let (p, j) = ffd_core::weighted(rest, p, j, blend, Vec3::ZERO);
-    let rotation = ffd_core::polar_rotation(j).map_or(now.rotation, |r| r * at_rest.rotation);
+    ride(p, j, at_rest.rotation, at_rest.scale, scales, now)
+}
+
+/// The transform of something riding a deformation at a point it takes to `p` with
+/// Jacobian `j`: there, turned by the rotation of J = R·S (kept where det J ≤ 0), and
+/// with `scales` scaled by (det J)^(1/3), from its rotation and scale at rest.
+fn ride(p: Vec3, j: Mat3, rotation: Quat, scale: Vec3, scales: bool, now: &Transform) -> Transform {
+    let rotation = ffd_core::polar_rotation(j).map_or(now.rotation, |r| r * rotation);
     let scale = if scales {
         let det = j.determinant();
         if det > 0.0 {
-            at_rest.scale * det.cbrt()
+            scale * det.cbrt()
         } else {
             now.scale
         }
     } else {
-        at_rest.scale
+        scale
     };
     Transform {
         translation: p,
@@ -179,10 +193,10 @@ fn follow(
 
 /// `GlobalTransform`s below a moved entity, from their `Transform`s (what Bevy's
 /// propagation does, for this subtree).
-fn propagate(
+fn propagate<F: QueryFilter>(
     parent: GlobalTransform,
     children: &[Entity],
-    below: &mut Query<(&Transform, &mut GlobalTransform, Option<&Children>), Without<FfdSocket>>,
+    below: &mut Query<(&Transform, &mut GlobalTransform, Option<&Children>), F>,
 ) {
     for child in children {
         let Ok((transform, mut global, grandchildren)) = below.get_mut(*child) else {
