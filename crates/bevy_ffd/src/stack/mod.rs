@@ -273,8 +273,11 @@ pub(crate) fn sync_stacks(
     let _timed = clock.start();
     // Without layers anywhere (the common case), or without a change to any of them (a
     // crowd of layered props at rest), no mesh is looked at.
-    let quiet = !news.any() && states.p1().is_empty();
-    if any_stack.is_empty() && any_state.is_empty() || quiet {
+    // (Checked in this order: a world without layers looks at no change tick either.)
+    if any_stack.is_empty() && any_state.is_empty() {
+        return;
+    }
+    if !news.any() && states.p1().is_empty() {
         return;
     }
     for (entity, mut state, stack) in &mut states.p0() {
