@@ -52,7 +52,7 @@ impl Plugin for FfdSkinningPlugin {
                 ),
             )
             .add_observer(cpu::give_back_on_unbind)
-            .add_observer(socket::record_rest)
-            .add_observer(socket::record_vertex_rest);
+            .add_observer(socket::record_rest::<FfdSocket>)
+            .add_observer(socket::record_rest::<crate::FfdVertexSocket>);
     }
 }

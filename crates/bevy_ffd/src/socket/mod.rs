@@ -25,7 +25,7 @@ use crate::FfdLatticeState;
 mod vertex;
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 pub use vertex::FfdVertexSocket;
-pub(crate) use vertex::{follow_vertices, record_vertex_rest};
+pub(crate) use vertex::follow_vertices;
 
 /// Makes an entity ride a lattice's deformation: put it on a child of the lattice entity
 /// `lattice`, with `rest` its place in the undeformed lattice (the lattice entity's local
@@ -64,7 +64,8 @@ pub struct FfdSocket {
 #[reflect(Component, Default, Debug, Clone, PartialEq)]
 pub struct FfdSocketScale;
 
-/// The rotation and scale a socket had when it was added, and what it shows.
+/// The rotation and scale a socket had when it was added, and (a lattice socket) what it
+/// shows.
 #[derive(Component)]
 pub(crate) struct SocketRest {
     rotation: Quat,
@@ -73,9 +74,10 @@ pub(crate) struct SocketRest {
     shown: Option<u64>,
 }
 
-/// Records a new socket's rest rotation and scale.
-pub(crate) fn record_rest(
-    event: On<Add, FfdSocket>,
+/// Records a new socket's rest rotation and scale (`S`: [`FfdSocket`] or
+/// [`FfdVertexSocket`]).
+pub(crate) fn record_rest<S: Component>(
+    event: On<Add, S>,
     transforms: Query<&Transform>,
     mut commands: Commands,
 ) {

@@ -8,7 +8,7 @@
 
 use bevy::prelude::*;
 
-use super::{FfdSocketScale, propagate, ride};
+use super::{FfdSocketScale, SocketRest, propagate, ride};
 use crate::FfdMeshState;
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::stack::{StackState, shown_at};
@@ -38,32 +38,12 @@ pub struct FfdVertexSocket {
     pub vertex: u32,
 }
 
-/// The rotation and scale a vertex socket had when it was added.
-#[derive(Component)]
-pub(crate) struct VertexSocketRest {
-    rotation: Quat,
-    scale: Vec3,
-}
-
-/// Records a new vertex socket's rest rotation and scale.
-pub(crate) fn record_vertex_rest(
-    event: On<Add, FfdVertexSocket>,
-    transforms: Query<&Transform>,
-    mut commands: Commands,
-) {
-    let t = transforms.get(event.entity).copied().unwrap_or_default();
-    commands.entity(event.entity).try_insert(VertexSocketRest {
-        rotation: t.rotation,
-        scale: t.scale,
-    });
-}
-
 /// Moves the vertex sockets whose mesh was deformed (or whose settings changed).
 pub(crate) fn follow_vertices(
     mut sockets: Query<(
         Entity,
         Ref<FfdVertexSocket>,
-        &VertexSocketRest,
+        &SocketRest,
         &mut Transform,
         &mut GlobalTransform,
         &ChildOf,
