@@ -10,8 +10,10 @@
 //! them from the control points and gives mesh picking a CPU image of them when a ray
 //! reaches them. See the README's "CPU or GPU?" for the trade-offs.
 
-use crate::options::FfdDeformOn;
 use bevy::prelude::*;
+
+/// (Defined with the other per-mesh options; here too, where it always was.)
+pub use crate::options::FfdDeformOn;
 use ffd_core::{Lattice, OutsidePolicy};
 
 #[cfg(feature = "gpu")]
