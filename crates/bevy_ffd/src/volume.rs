@@ -111,6 +111,7 @@ fn keep_volume(
         Option<&VolumeRest>,
         Option<&StackState>,
     )>,
+    kept: Query<(), With<FfdKeepVolume>>,
     meshes: Option<Res<Assets<Mesh>>>,
     mut problems: ResMut<FfdProblems>,
     clock: Res<crate::clock::Clock>,
@@ -152,16 +153,24 @@ fn keep_volume(
                     (p, &rest[..], own.map(|m| m.weights.clone()), None)
                 }
                 None => continue,
-                Some(stack) => match stack.view_of(entity, rest, own) {
-                    None => continue,
-                    Some(Err(())) => {
-                        problems.raise(mesh_entity, Problem::VolumeNotLastLayer);
+                Some(stack) => {
+                    let view = stack.view_of(entity, rest, own);
+                    if view.is_none() {
                         continue;
                     }
-                    Some(Ok(v)) => (v.placement, v.points, v.weights, v.others),
-                },
+                    // The mesh's own condition, whichever of its lattices steps now: an
+                    // inner sequential layer keeps volume.
+                    if stack.inner_lattices().any(|l| kept.contains(l)) {
+                        problems.raise(mesh_entity, Problem::VolumeNotLastLayer);
+                    } else {
+                        problems.clear(mesh_entity, ProblemKind::VolumeNotLastLayer);
+                    }
+                    match view {
+                        Some(Ok(v)) => (v.placement, v.points, v.weights, v.others),
+                        _ => continue,
+                    }
+                }
             };
-            problems.clear(mesh_entity, ProblemKind::VolumeNotLastLayer);
             if !placement.is_for(&layout) {
                 continue; // placed anew in Deform, later this frame
             }

@@ -624,6 +624,13 @@ fn keep_volume_on_an_inner_sequential_layer_is_refused_on_the_mesh() {
     assert!(s.listed(s.mesh, ProblemKind::VolumeNotLastLayer));
     // The user's move stays, and the mesh shows it.
     assert_shows_prediction(&s);
+    // The last layer keeping its volume too does not clear it: the inner one still
+    // cannot (the problem is the mesh's, whichever lattice steps).
+    s.app.world_mut().entity_mut(s.b).insert(FfdKeepVolume);
+    s.pull(false, UVec3::new(1, 2, 1), Vec3::new(0.0, 0.2, 0.0));
+    s.app.update();
+    assert!(s.listed(s.mesh, ProblemKind::VolumeNotLastLayer));
+    s.app.world_mut().entity_mut(s.b).remove::<FfdKeepVolume>();
     // Composed additively, the same lattice keeps the volume: the problem is cleared.
     s.app
         .world_mut()

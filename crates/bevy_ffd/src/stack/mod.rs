@@ -65,6 +65,16 @@ impl StackState {
         self.slots.iter().map(|s| s.lattice)
     }
 
+    /// The lattices of the layers that have layers after them bending their output: all
+    /// but the last of a sequential stack, none of an additive one.
+    pub(crate) fn inner_lattices(&self) -> impl Iterator<Item = Entity> + '_ {
+        let inner = match self.compose {
+            FfdCompose::Sequential => self.slots.len().saturating_sub(1),
+            FfdCompose::Additive => 0,
+        };
+        self.slots[..inner].iter().map(|s| s.lattice)
+    }
+
     /// How the layers compose.
     #[cfg_attr(not(feature = "gpu"), allow(dead_code))]
     pub(crate) fn compose(&self) -> FfdCompose {
@@ -132,7 +142,13 @@ impl StackState {
                     return None;
                 }
                 let mut others = vec![Vec3::ZERO; n];
-                for (_, s) in self.slots.iter().enumerate().filter(|(j, _)| *j != k) {
+                for s in self
+                    .slots
+                    .iter()
+                    .enumerate()
+                    .filter(|(j, _)| *j != k)
+                    .map(|(_, s)| s)
+                {
                     others
                         .iter_mut()
                         .zip(&s.positions)
