@@ -87,7 +87,7 @@ pub(crate) fn follow_vertices(
         if *transform != next {
             *transform = next;
         }
-        let Ok((_, mesh_global, _)) = below.get(mesh).map(|(t, g, c)| (*t, *g, c.is_some())) else {
+        let Ok(mesh_global) = below.get(mesh).map(|(_, g, _)| *g) else {
             continue;
         };
         *global = mesh_global.mul_transform(next);
