@@ -330,9 +330,11 @@ def write_gltf(context, path):
 
 def write(context, path):
     doc, warnings = export_scene(context)
+    # allow_nan=False: a NaN or infinite value (which JSON has no number for, and which
+    # the reader refuses) fails here, at export, before the file is written.
+    text = json.dumps(doc, separators=(",", ":"), allow_nan=False)
     with open(path, "w") as f:
-        json.dump(doc, f, separators=(",", ":"))
-        f.write("\n")
+        f.write(text + "\n")
     return doc, warnings
 
 

@@ -2,7 +2,9 @@
 //! ([`Interpolation`], [`AxisBasis::Blender`](crate::AxisBasis::Blender)) and the Lattice
 //! modifier's stack ([`BlenderScene`], [`BlenderObject::evaluate`],
 //! [`LatticeModifier::apply`]), read from the `.ffd.json` files that
-//! `tools/blender/bevy_ffd_export.py` writes. `tests/blender_scenes.rs` checks them against
+//! `tools/blender/bevy_ffd_export.py` writes (feature `json`: strict JSON, a member given
+//! twice refused, whole counts, numbers finite as f32, unknown members ignored; errors
+//! name the path of the bad value). `tests/blender_scenes.rs` checks them against
 //! Blender 5.0.1's own output on 61 scenes (worst 2.5e-7 of the mesh's diagonal).
 //!
 //! A Blender lattice as an `ffd_core` lattice: two points along u (Linear), one along v
@@ -31,8 +33,10 @@
 //! ```
 
 pub(crate) mod interp;
-mod json;
 mod meshes;
+#[cfg(feature = "json")]
+mod meshes_json;
+#[cfg(feature = "json")]
 mod read;
 mod scene;
 

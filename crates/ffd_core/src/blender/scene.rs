@@ -126,10 +126,11 @@ impl BlenderLattice {
     /// not regular.
     pub fn grid(&self) -> Result<(Vec3, Vec3), FfdError> {
         let n = self.points;
-        let count = (n.x * n.y * n.z) as usize;
+        // Checked before the product: [70000, 70000, 1] overflows u32.
         if n.min_element() == 0 || n.max_element() > crate::MAX_DIVISIONS + 1 {
             return Err(bad(format!("lattice '{}': {n} points per axis", self.name)));
         }
+        let count = (n.x * n.y * n.z) as usize;
         for (what, len) in [("rest", self.rest.len()), ("deformed", self.deformed.len())] {
             if len != count {
                 return Err(bad(format!(
@@ -260,8 +261,8 @@ impl BlenderLattice {
 pub fn outside_points(points: UVec3, deformed: &mut [Vec3]) {
     let n = points;
     assert_eq!(
-        deformed.len(),
-        (n.x * n.y * n.z) as usize,
+        deformed.len() as u64,
+        u64::from(n.x) * u64::from(n.y) * u64::from(n.z),
         "outside_points: point count"
     );
     let index = |p: UVec3| ((p.z * n.y + p.y) * n.x + p.x) as usize;
@@ -389,7 +390,8 @@ impl LatticeAnimation {
     /// The deformed points at `frame`, clamped into the range (`None` if it has no frames).
     pub fn at(&self, frame: i32) -> Option<&[Vec3]> {
         let last = self.frames.len().checked_sub(1)?;
-        let i = (frame - self.frame_start).clamp(0, last as i32) as usize;
+        // In i64: frames at both ends of i32 differ by more than i32 holds.
+        let i = (i64::from(frame) - i64::from(self.frame_start)).clamp(0, last as i64) as usize;
         Some(&self.frames[i])
     }
 }
