@@ -127,13 +127,18 @@ pub struct FfdBlenderLattice {
 
 impl FfdBlenderLattice {
     /// The deformed points at frame position `f` (frames from `frames[0]`, looped over
-    /// the range), linear between the exported whole frames.
+    /// the range), linear between the exported whole frames; frame 0 where `f` is not
+    /// finite.
     pub fn points_at(&self, f: f32) -> Vec<Vec3> {
         let n = self.frames.len();
         if n <= 1 {
             return self.frames.first().cloned().unwrap_or_default();
         }
-        let f = f.rem_euclid(n as f32);
+        let f = if f.is_finite() {
+            f.rem_euclid(n as f32)
+        } else {
+            0.0
+        };
         let (i, t) = (f.floor() as usize % n, f.fract());
         let j = (i + 1).min(n - 1);
         self.frames[i]
@@ -144,8 +149,11 @@ impl FfdBlenderLattice {
     }
 
     /// The frame position (from `frames[0]`) that `seconds` have reached.
+    /// A rate or time that is not finite (or a product that overflows) stands still at
+    /// frame 0 rather than writing NaN into the control points.
     pub fn frame_position(&self) -> f32 {
-        self.seconds * self.fps
+        let f = self.seconds * self.fps;
+        if f.is_finite() { f } else { 0.0 }
     }
 }
 
@@ -175,6 +183,11 @@ pub fn lattice_bundle(
     frame_current: i32,
 ) -> Result<(Transform, FfdLattice, FfdBlenderLattice, Option<String>), ffd_core::FfdError> {
     let (first, spacing) = lattice.grid()?;
+    if !(fps.is_finite() && fps > 0.0) {
+        return Err(ffd_core::FfdError::BlenderScene {
+            problem: format!("{fps} frames per second"),
+        });
+    }
     let n = lattice.points;
     let m = BLENDER_TO_BEVY * lattice.matrix_world * BLENDER_TO_BEVY.inverse();
     let transform = Transform::from_matrix(m);
@@ -213,7 +226,8 @@ pub fn lattice_bundle(
         Some(a) if !a.frames.is_empty() => (
             a.frames.iter().map(|f| convert(f)).collect(),
             a.frame_start as f32,
-            (frame_current - a.frame_start) as f32 / fps,
+            // In i64: a file's frames may be anywhere in i32.
+            (i64::from(frame_current) - i64::from(a.frame_start)) as f32 / fps,
         ),
         _ => (vec![convert(&lattice.deformed)], 0.0, 0.0),
     };
@@ -265,10 +279,12 @@ fn apply_blender_scenes(
                 .filter(|m| names.get(*m).is_ok_and(|(_, mesh)| mesh.is_some()))
                 .collect();
             if !meshes.is_empty() {
-                meshes_of
-                    .entry(name.as_str())
-                    .or_default()
-                    .append(&mut meshes);
+                // A primitive without a material is named after its mesh, which Blender
+                // names after the object: the node's name. It is then met twice (as the
+                // node's child and as itself): keep each entity once.
+                let of = meshes_of.entry(name.as_str()).or_default();
+                meshes.retain(|m| !of.contains(m));
+                of.append(&mut meshes);
             }
         }
         if meshes_of.is_empty() {
@@ -399,14 +415,16 @@ fn play_blender_lattices(
         // The control points appear in the lattice's first layout: wait for all of them.
         let n = player.points;
         let ready = children.iter().filter(|c| points.contains(*c)).count();
-        if ready != (n.x * n.y * n.z) as usize {
+        // In u64: the point counts are public and may be anything.
+        if ready as u64 != u64::from(n.x) * u64::from(n.y) * u64::from(n.z) {
             continue;
         }
         let at = player.points_at(f);
         for &c in children {
             if let Ok((point, mut t)) = points.get_mut(c) {
                 let i = point.index;
-                let b = ((i.z * n.y + i.y) * n.x + i.x) as usize;
+                let b = ((u64::from(i.z) * u64::from(n.y) + u64::from(i.y)) * u64::from(n.x)
+                    + u64::from(i.x)) as usize;
                 if let Some(p) = at.get(b)
                     && t.translation != *p
                 {

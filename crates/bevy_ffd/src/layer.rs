@@ -31,8 +31,11 @@ pub struct FfdLayer {
     #[entities]
     pub lattice: Entity,
     /// How much of the lattice's deformation the mesh takes: 0 none, 1 all of it, above 1
-    /// more (X + s·(F(X) − X) extrapolates, as Blender's modifier strength does);
-    /// negative counts as 0, NaN as 0 with [`Problem::NanStrength`](crate::Problem).
+    /// more (X + s·(F(X) − X) extrapolates, as Blender's modifier strength does), negative
+    /// the other way (as Blender's does too); NaN counts as 0 with
+    /// [`Problem::NanStrength`](crate::Problem). A strength so large that the mesh's
+    /// positions overflow f32 is refused with
+    /// [`Problem::DeformFailed`](crate::Problem) and the mesh keeps its last shape.
     pub strength: f32,
 }
 

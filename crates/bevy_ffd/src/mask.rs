@@ -183,6 +183,8 @@ pub enum FfdColorChannel {
 pub(crate) struct MaskState {
     /// What it was evaluated for: the mask, the entity carrying it, and mesh → mask space.
     pub(crate) key: (FfdMask, Entity, Affine3A),
+    /// The `FfdMeshState::rest_version` it was evaluated on.
+    pub(crate) rest_version: u32,
     /// m per vertex.
     pub(crate) weights: Vec<f32>,
     /// ∇m per vertex, in mesh space (sphere and box masks).
@@ -243,10 +245,17 @@ pub(crate) fn evaluate(
             ))
         }
         FfdMaskSource::Sphere {
-            radius, falloff, ..
+            center,
+            radius,
+            falloff,
         } => {
-            if !(radius >= 0.0 && falloff >= 0.0 && radius.is_finite() && falloff.is_finite()) {
+            // A NaN centre made every weight 1, an infinite one every weight 0.
+            let ok = center.is_finite() && radius >= 0.0 && radius.is_finite();
+            if !(ok && falloff >= 0.0 && falloff.is_finite()) {
                 return Err(MaskError::BadShape);
+            }
+            if !mesh_to_mask.is_finite() {
+                return Err(MaskError::BadTransform);
             }
             Ok(spatial(rest, mesh_to_mask, sign, flip, |q| {
                 mask.source.shape_weight(q)
@@ -259,6 +268,9 @@ pub(crate) fn evaluate(
             let ok = half_extents.cmpge(Vec3::ZERO).all() && half_extents.is_finite();
             if !(ok && falloff >= 0.0 && falloff.is_finite()) {
                 return Err(MaskError::BadShape);
+            }
+            if !mesh_to_mask.is_finite() {
+                return Err(MaskError::BadTransform);
             }
             Ok(spatial(rest, mesh_to_mask, sign, flip, |q| {
                 mask.source.shape_weight(q)

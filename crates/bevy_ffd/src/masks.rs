@@ -47,8 +47,13 @@ pub(crate) fn update_masks(
         };
         let mask = *masks.get(owner).expect("found above");
         let spatial = MaskState::is_spatial(&mask);
-        let key = (mask, owner);
-        let evaluated = state.mask.as_ref().map(|m| (m.key.0, m.key.1));
+        // The source's version too: weights repainted or positions moved in the source
+        // asset are a new mask (and fix a failed one).
+        let key = (mask, owner, state.rest_version);
+        let evaluated = state
+            .mask
+            .as_ref()
+            .map(|m| (m.key.0, m.key.1, m.rest_version));
         let fresh = evaluated != Some(key) && state.mask_failed != Some(key);
         let may_have_moved = spatial && (moved.contains(owner) || moved.contains(entity));
         if !fresh && !may_have_moved {
@@ -87,6 +92,7 @@ pub(crate) fn update_masks(
                 }
                 state.mask = Some(MaskState {
                     key: (mask, owner, mesh_to_mask),
+                    rest_version: state.rest_version,
                     weights,
                     gradients,
                     reset_inactive: active.is_some(),

@@ -292,8 +292,26 @@ fn write_weighted(
     Ok(b.ratios.is_some().then_some(folded))
 }
 
+/// Refuses positions of which one is NaN or infinite (a layer strength so large that the
+/// result overflows f32), before anything is written: the mesh keeps its last shape.
+fn all_finite(positions: &[Vec3]) -> Result<(), Problem> {
+    use rayon::prelude::*;
+    match positions
+        .par_iter()
+        .with_min_len(4096)
+        .position_first(|p| !p.is_finite())
+    {
+        None => Ok(()),
+        Some(index) => Err(Problem::DeformFailed(FfdError::NonFinite {
+            what: "deformed position",
+            index,
+        })),
+    }
+}
+
 /// Writes positions alone (a drag's incremental step; normals wait for the re-sum).
 pub(crate) fn write_positions(positions: &[Vec3], mesh: &mut Mesh) -> Result<(), Problem> {
+    all_finite(positions)?;
     match buffers(mesh, positions.len()).positions {
         Some(out) => {
             out.copy_from_slice(bytemuck::cast_slice(positions));
@@ -314,6 +332,7 @@ pub(crate) fn write_deformed(
 ) -> Result<Option<bool>, Problem> {
     use rayon::prelude::*;
     const MIN: usize = 4096;
+    all_finite(positions)?;
     let b = buffers(mesh, rest.positions.len());
     let Some(out) = b
         .positions

@@ -152,6 +152,7 @@ impl Plugin for FfdCorePlugin {
             .add_observer(track::unbind_on_lattice_removal)
             .add_observer(crate::layer::remove_layers_of_lattice)
             .add_observer(track::unbind_on_stack_removal)
+            .add_observer(track::unbind_on_last_layer_removal)
             .add_observer(track::record_new_lattice)
             .add_observer(sync::record_point_added)
             .add_observer(track::record_reparenting)

@@ -95,6 +95,9 @@ pub struct FfdMeshState {
     pub(crate) source: Handle<Mesh>,
     pub(crate) copy: Handle<Mesh>,
     pub(crate) rest: RestMesh,
+    /// Counts the times `rest` was read from the source (an edited source is read anew):
+    /// part of every mask's key, since painted weights and rest positions come from it.
+    pub(crate) rest_version: u32,
     /// This mesh in its lattice (CPU path, GPU path and picking alike).
     pub(crate) placement: Option<Placement>,
     pub(crate) shown: Shown,
@@ -109,7 +112,7 @@ pub struct FfdMeshState {
     pub(crate) mask: Option<crate::mask::MaskState>,
     /// The mask (and the entity carrying it) that could not be evaluated: the mesh keeps
     /// its shape until it changes.
-    pub(crate) mask_failed: Option<(crate::FfdMask, Entity)>,
+    pub(crate) mask_failed: Option<(crate::FfdMask, Entity, u32)>,
 }
 
 impl FfdMeshState {

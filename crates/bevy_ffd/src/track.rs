@@ -17,7 +17,7 @@ use bevy::prelude::*;
 use crate::mesh_io::{make_copy, read_rest};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, FullCost, RestMesh, Shown};
-use crate::{FfdLattice, FfdLayer, FfdStack, FfdTarget};
+use crate::{FfdLattice, FfdLayer, FfdLayerOf, FfdStack, FfdTarget};
 
 /// Entities whose mesh asset is not loaded yet (or cannot be deformed yet), by asset.
 #[derive(Resource, Default)]
@@ -74,9 +74,12 @@ pub(crate) fn track_targets(
     mut new_lattices: ResMut<NewLattices>,
     new_meshes: Query<Entity, (Changed<Mesh3d>, Without<FfdMeshState>)>,
     mut reparented: ResMut<Reparented>,
-    (targets, layers): (
+    (targets, layers, layers_back): (
         Query<(Entity, Option<&FfdTarget>, Option<&FfdStack>), Roots>,
         Query<&FfdLayer>,
+        // An `FfdLayer` put back on an entity that stayed a layer (its root's `FfdStack`
+        // does not change).
+        Query<&FfdLayerOf, Added<FfdLayer>>,
     ),
     lattices: Query<(), With<FfdLattice>>,
     parents: Query<&ChildOf>,
@@ -152,6 +155,7 @@ pub(crate) fn track_targets(
                 commands.entity(entity).try_insert(Mesh3d(copy.clone()));
                 state.copy = copy;
                 state.rest = rest;
+                state.rest_version = state.rest_version.wrapping_add(1);
                 state.placement = None;
                 state.shown = Shown::Stale;
                 state.full_cost = FullCost::Unknown;
@@ -180,6 +184,7 @@ pub(crate) fn track_targets(
 
     // 3. Roots to scan for meshes to bind.
     let mut roots: HashSet<Entity> = changed_targets.iter().collect();
+    roots.extend(layers_back.iter().map(|of| of.0));
     // Targets that named an entity before it became a lattice (or again one). Scanning
     // every target is rare: only in frames where a lattice appears.
     if !appeared.is_empty() {
@@ -306,6 +311,7 @@ fn bind(commands: &mut Commands, b: Binding) {
                 writes_ratio: false,
                 mask: None,
                 mask_failed: None,
+                rest_version: 0,
             },
             Mesh3d(b.copy),
         ));
@@ -384,6 +390,31 @@ pub(crate) fn unbind_on_stack_removal(
 ) {
     if !targets.contains(event.entity) {
         unbind_below(&mut commands, event.entity, &children, &states);
+    }
+}
+
+/// Ends the bindings below a root whose last `FfdLayer` is removed from an entity that
+/// stays its layer (it keeps `FfdLayerOf`, so the root keeps its `FfdStack` and
+/// [`unbind_on_stack_removal`] does not run), unless the root has an `FfdTarget`.
+pub(crate) fn unbind_on_last_layer_removal(
+    event: On<Remove, FfdLayer>,
+    mut commands: Commands,
+    of: Query<&FfdLayerOf>,
+    roots: Query<&FfdStack, Without<FfdTarget>>,
+    layers: Query<(), With<FfdLayer>>,
+    children: Query<&Children>,
+    states: Query<&FfdMeshState>,
+) {
+    let Ok(root) = of.get(event.entity).map(|o| o.0) else {
+        return;
+    };
+    let Ok(stack) = roots.get(root) else {
+        return;
+    };
+    // (The layer losing it still has it while this observer runs.)
+    let others = stack.layers().iter().filter(|l| **l != event.entity);
+    if !others.into_iter().any(|l| layers.contains(*l)) {
+        unbind_below(&mut commands, root, &children, &states);
     }
 }
 

@@ -32,6 +32,16 @@ fn read(name: &str, ext: &str) -> String {
 /// mesh entity by name.
 fn spawn(name: &str) -> (App, Entity, Vec<(String, Entity)>) {
     let scene = BlenderScene::from_json(&read(name, "ffd.json")).unwrap();
+    spawn_scene(scene, |object| format!("{object}.0"))
+}
+
+/// [`spawn`] for a scene read (or made) already, each primitive named by `primitive` from
+/// its object's name (Bevy names a primitive without a material after its mesh, which
+/// Blender names after the object: the same name as the node).
+fn spawn_scene(
+    scene: BlenderScene,
+    primitive: impl Fn(&str) -> String,
+) -> (App, Entity, Vec<(String, Entity)>) {
     let mut app = headless_app();
     let handle = app
         .world_mut()
@@ -70,7 +80,7 @@ fn spawn(name: &str) -> (App, Entity, Vec<(String, Entity)>) {
         let e = app
             .world_mut()
             .spawn((
-                Name::new(format!("{}.0", object.name)),
+                Name::new(primitive(&object.name)),
                 Mesh3d(mesh),
                 ChildOf(node),
             ))
@@ -243,4 +253,94 @@ fn blender_bases_on_a_lattice_made_in_code() {
         "{}",
         max_distance(&after, &got)
     );
+}
+
+/// Blender's default names (object "Cube", mesh "Cube", no material): the primitive has the
+/// node's name, and was collected twice (as the node's child and as itself), so every layer
+/// was spawned twice and the mesh deformed twice.
+#[test]
+fn a_primitive_named_as_its_node_is_deformed_once() {
+    for name in ["weights", "two_modifiers"] {
+        let scene = BlenderScene::from_json(&read(name, "ffd.json")).unwrap();
+        let layers: usize = scene.objects.iter().map(|o| o.modifiers.len()).sum();
+        let (mut app, _, meshes) = spawn_scene(scene, str::to_owned);
+        let blender = MeshVertices::from_json(&read(name, "blender.json")).unwrap();
+        for (object, mesh) in &meshes {
+            let e = error(&app, *mesh, blender.get(object).unwrap());
+            assert!(e <= 1e-5, "{name} {object}: {e:e}");
+        }
+        let spawned = app
+            .world_mut()
+            .query::<&FfdLayerOf>()
+            .iter(app.world())
+            .count();
+        assert!(
+            spawned <= layers,
+            "{name}: {spawned} layers for {layers} modifiers"
+        );
+    }
+}
+
+/// A negative modifier strength, which Blender applies (the vertices move the other way),
+/// is carried: Bevy's mesh is what `ffd_core::blender` evaluates (strength −0.5 and −1.5).
+#[test]
+fn a_negative_strength_pushes_the_other_way_as_in_blender() {
+    for strength in [-0.5, -1.5] {
+        let mut scene = BlenderScene::from_json(&read("strength_half", "ffd.json")).unwrap();
+        for o in &mut scene.objects {
+            for m in &mut o.modifiers {
+                m.strength = strength;
+            }
+        }
+        let want: Vec<Vec<Vec3>> = scene
+            .objects
+            .iter()
+            .map(|o| o.evaluate().unwrap())
+            .collect();
+        let (app, _, meshes) = spawn_scene(scene.clone(), |o| format!("{o}.0"));
+        for ((object, mesh), want) in meshes.iter().zip(&want) {
+            let rest = &scene
+                .objects
+                .iter()
+                .find(|o| &o.name == object)
+                .unwrap()
+                .vertices;
+            assert!(diagonal_error(rest, want).unwrap() > 1e-3);
+            let e = error(&app, *mesh, want);
+            assert!(e <= 1e-5, "{strength} {object}: {e:e}");
+        }
+    }
+}
+
+/// Frames at the two ends of i32 (once an overflow panic in `Update`) and a rate that is
+/// not a positive number (once NaN in every control point).
+#[test]
+fn extreme_frames_and_bad_rates_neither_panic_nor_write_nan() {
+    use bevy_ffd::blender::lattice_bundle;
+    use ffd_core::blender::LatticeAnimation;
+    let scene = BlenderScene::from_json(&read("shape_keys", "ffd.json")).unwrap();
+    let mut lattice = scene.objects[0].modifiers[0].lattice.clone();
+    let frames = lattice.animation.as_ref().unwrap().frames.clone();
+    lattice.animation = Some(LatticeAnimation {
+        frame_start: i32::MIN,
+        frame_end: i32::MIN + frames.len() as i32 - 1,
+        frames,
+    });
+    let (_, _, player, _) = lattice_bundle(&lattice, 24.0, i32::MAX).unwrap();
+    assert!(player.frame_position().is_finite());
+    assert!(
+        player
+            .points_at(player.frame_position())
+            .iter()
+            .all(|p| p.is_finite())
+    );
+    for fps in [0.0, -24.0, f32::NAN, f32::INFINITY] {
+        let e = lattice_bundle(&lattice, fps, 1).unwrap_err();
+        assert!(e.to_string().contains("frames per second"), "{fps}: {e}");
+    }
+    // A player whose rate is set to NaN in code stands at frame 0.
+    let (_, _, mut player, _) = lattice_bundle(&lattice, 24.0, 1).unwrap();
+    player.fps = f32::NAN;
+    assert_eq!(player.frame_position(), 0.0);
+    assert!(player.points_at(f32::NAN).iter().all(|p| p.is_finite()));
 }

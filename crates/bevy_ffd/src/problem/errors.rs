@@ -19,8 +19,12 @@ pub enum MaskError {
         /// The vertex.
         index: usize,
     },
-    /// A radius, half extent or falloff is negative or not finite.
+    /// A centre is not finite, or a radius, half extent or falloff is negative or not
+    /// finite.
     BadShape,
+    /// The map from the mesh into the mask's entity is not finite: that entity (a sphere
+    /// or box mask's) has a zero scale or a NaN or infinite transform.
+    BadTransform,
 }
 
 impl std::fmt::Display for MaskError {
@@ -41,7 +45,12 @@ impl std::fmt::Display for MaskError {
             }
             Self::BadShape => write!(
                 f,
-                "a radius, half extent or falloff is negative or not finite"
+                "a centre is not finite, or a radius, half extent or falloff is negative or \
+                 not finite"
+            ),
+            Self::BadTransform => write!(
+                f,
+                "the mask's entity has a zero scale or a NaN or infinite transform"
             ),
         }
     }

@@ -150,6 +150,10 @@ impl std::fmt::Display for Problem {
                 "FfdSocket names {lattice}, which is not its parent lattice; the socket \
                  stays where it is"
             ),
+            Self::SocketRestNotFinite { rest } => write!(
+                f,
+                "FfdSocket's rest point {rest} is not finite; the socket stays where it is"
+            ),
             Self::BadSpring { stiffness, damping } => write!(
                 f,
                 "FfdSpring stiffness {stiffness} / damping {damping}: both must be finite \

@@ -143,6 +143,12 @@ pub enum Problem {
         /// The lattice named.
         lattice: Entity,
     },
+    /// An [`FfdSocket`](crate::FfdSocket)'s `rest` is NaN or infinite (on the socket): it
+    /// stays where it is until fixed.
+    SocketRestNotFinite {
+        /// The rest point given.
+        rest: Vec3,
+    },
     /// [`FfdSpring`](crate::FfdSpring) stiffness or damping is NaN, infinite or negative
     /// (on the lattice): the points follow their control points without springs.
     BadSpring {
@@ -212,6 +218,7 @@ pub enum ProblemKind {
     BadSkin,
     SocketVertexMissing,
     SocketNotOnLattice,
+    SocketRestNotFinite,
 }
 
 impl Problem {
@@ -248,6 +255,7 @@ impl Problem {
             Self::BadSkin(_) => K::BadSkin,
             Self::SocketVertexMissing { .. } => K::SocketVertexMissing,
             Self::SocketNotOnLattice { .. } => K::SocketNotOnLattice,
+            Self::SocketRestNotFinite { .. } => K::SocketRestNotFinite,
         }
     }
 }

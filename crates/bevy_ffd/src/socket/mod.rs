@@ -137,6 +137,12 @@ pub(crate) fn follow_lattices(
             continue;
         }
         rest.shown = Some(state.version());
+        if !socket.rest.is_finite() {
+            // Wrote NaN into the socket's Transform; waits for the socket to change.
+            problems.raise(entity, Problem::SocketRestNotFinite { rest: socket.rest });
+            continue;
+        }
+        problems.clear(entity, ProblemKind::SocketRestNotFinite);
         let next = follow(
             socket.rest,
             f,

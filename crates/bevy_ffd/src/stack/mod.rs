@@ -212,12 +212,16 @@ fn weights_of<'a>(
 /// A layer entity's mask: what it was evaluated for, m and ∇m.
 struct LayerMask {
     key: (FfdMask, Affine3A),
+    /// The `FfdMeshState::rest_version` it was evaluated on.
+    rest_version: u32,
     weights: Vec<f32>,
     gradients: Option<Vec<Vec3>>,
 }
 
 /// The layers a mesh whose root is `root` has now: (layer entity, lattice, strength). A
-/// NaN strength counts as 0 and is reported on the layer; a negative one counts as 0.
+/// NaN strength counts as 0 and is reported on the layer; a negative one is carried
+/// (X − |s|·(F − X), as Blender applies a negative modifier strength); one so large that
+/// the result overflows is refused when the result is written (`DeformFailed`).
 fn wanted_layers(
     target: Option<&FfdTarget>,
     stack: Option<&FfdStack>,
@@ -232,8 +236,9 @@ fn wanted_layers(
             0.0
         } else {
             problems.clear(*e, ProblemKind::NanStrength);
-            // Above 1 extrapolates, as Blender's modifier strength does.
-            l.strength.clamp(0.0, f32::MAX)
+            // Above 1 extrapolates and below 0 pushes the other way, as Blender's
+            // modifier strength does.
+            l.strength
         };
         Some((Some(*e), l.lattice, s))
     });

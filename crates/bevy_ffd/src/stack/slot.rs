@@ -167,7 +167,11 @@ pub(super) fn layer_mask(
         return Ok(slot.mask.take().is_some());
     };
     let spatial = MaskState::is_spatial(mask);
-    let same = slot.mask.as_ref().is_some_and(|m| m.key.0 == *mask);
+    // The source's version too (repainted weights, moved rest positions).
+    let same = slot
+        .mask
+        .as_ref()
+        .is_some_and(|m| m.key.0 == *mask && m.rest_version == state.rest_version);
     if same && !(spatial && (moved.contains(layer) || moved.contains(mesh))) {
         return Ok(false);
     }
@@ -185,6 +189,7 @@ pub(super) fn layer_mask(
     let (weights, gradients) = mask::evaluate(mask, mesh_to_mask, &state.rest.positions, source)?;
     slot.mask = Some(LayerMask {
         key: (*mask, mesh_to_mask),
+        rest_version: state.rest_version,
         weights,
         gradients,
     });
