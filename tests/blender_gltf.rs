@@ -27,8 +27,22 @@ fn read(ext: &str) -> String {
 /// Bevy's glTF loader and scenes, headless, with the example's scene spawned; returns
 /// the app and the Suzanne mesh entity once its two layers are on.
 fn load() -> (App, Entity) {
+    let (app, meshes) = load_scene("lattice_scene", 2);
+    (app, meshes[0])
+}
+
+/// Bevy's glTF loader and scenes, headless, with `assets/blender/{name}.glb` spawned and
+/// its `.ffd.json` applied; returns the app and the meshes with layers, once `layers`
+/// layers are on.
+fn load_scene(name: &str, layers: usize) -> (App, Vec<Entity>) {
     let mut app = headless_app_with((
-        GltfPlugin::default().add_custom_vertex_attribute("FFD_WEIGHT", ATTRIBUTE_FFD_WEIGHT),
+        // Every weight slot, as the README registers them (the glTF crate strips the
+        // leading underscore of `_FFD_WEIGHT_k`).
+        bevy_ffd::ATTRIBUTE_FFD_WEIGHTS
+            .iter()
+            .fold(GltfPlugin::default(), |p, a| {
+                p.add_custom_vertex_attribute(a.name, *a)
+            }),
         bevy::scene::ScenePlugin,
     ));
     app.init_asset::<StandardMaterial>()
@@ -43,8 +57,8 @@ fn load() -> (App, Entity) {
     let (scene, ffd) = {
         let assets = app.world().resource::<AssetServer>();
         (
-            assets.load(GltfAssetLabel::Scene(0).from_asset("blender/lattice_scene.glb")),
-            assets.load("blender/lattice_scene.ffd.json"),
+            assets.load(GltfAssetLabel::Scene(0).from_asset(format!("blender/{name}.glb"))),
+            assets.load(format!("blender/{name}.ffd.json")),
         )
     };
     app.world_mut()
@@ -52,9 +66,12 @@ fn load() -> (App, Entity) {
     for _ in 0..2000 {
         app.update();
         let mut q = app.world_mut().query::<&FfdLayerOf>();
-        let layers: Vec<Entity> = q.iter(app.world()).map(|l| l.0).collect();
-        if layers.len() == 2 {
-            return (app, layers[0]);
+        let on: Vec<Entity> = q.iter(app.world()).map(|l| l.0).collect();
+        if on.len() == layers {
+            let mut meshes = on;
+            meshes.sort();
+            meshes.dedup();
+            return (app, meshes);
         }
         std::thread::sleep(std::time::Duration::from_millis(5));
     }
@@ -166,5 +183,93 @@ fn blenders_gltf_export_deforms_as_blender_does() {
         );
         assert!(moved > 0.01, "frame {frame}: Blender moved nothing");
         assert!(worst <= 1e-5, "frame {frame}: {worst:e}");
+    }
+}
+
+/// Linked duplicates (two objects sharing one mesh, Alt+D) masked by different groups
+/// (`tools/blender/make_linked.py`): the one exported mesh carries each object's group in
+/// its own attribute, and each object ends where Blender moved it (the exporter once wrote
+/// both groups into `_FFD_WEIGHT`, so the first object was masked by the second's group).
+#[test]
+fn linked_duplicates_masked_by_different_groups_each_keep_their_group() {
+    let scene = BlenderScene::from_json(
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/assets/blender/linked_duplicates.ffd.json"
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    let blender = MeshVertices::from_json(
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/assets/blender/linked_duplicates.blender.json"
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    let attributes: Vec<Option<String>> = scene
+        .objects
+        .iter()
+        .map(|o| o.modifiers[0].weight_attribute.clone())
+        .collect();
+    assert_eq!(
+        attributes,
+        [Some("_FFD_WEIGHT".into()), Some("_FFD_WEIGHT_1".into())]
+    );
+    let (mut app, meshes) = load_scene("linked_duplicates", 2);
+    assert_eq!(meshes.len(), 2, "one mesh entity per object");
+    let mut names = app.world_mut().query::<&Name>();
+    let mut parents = app.world_mut().query::<&ChildOf>();
+    app.update();
+    for mesh in meshes {
+        // The object's node: the mesh entity's parent (a primitive of the node).
+        let node = parents.get(app.world(), mesh).unwrap().parent();
+        let object = names.get(app.world(), node).unwrap().to_string();
+        let o = scene.objects.iter().find(|o| o.name == object).unwrap();
+        let rest: Vec<Vec3> = o.vertices.iter().map(|v| to_bevy(*v)).collect();
+        let want: Vec<Vec3> = blender
+            .get(&object)
+            .unwrap()
+            .iter()
+            .map(|v| to_bevy(*v))
+            .collect();
+        let got = read_vec3(
+            app.world()
+                .resource::<Assets<Mesh>>()
+                .get(&mesh_handle(&app, mesh))
+                .unwrap(),
+            Mesh::ATTRIBUTE_POSITION,
+        );
+        // Each glTF vertex against Blender's vertex at its rest position (the glTF
+        // exporter splits vertices at UV seams).
+        let source = app
+            .world()
+            .get::<bevy_ffd::FfdMeshState>(mesh)
+            .unwrap()
+            .source()
+            .clone();
+        let gltf_rest = read_vec3(
+            app.world().resource::<Assets<Mesh>>().get(&source).unwrap(),
+            Mesh::ATTRIBUTE_POSITION,
+        );
+        let want_gltf: Vec<Vec3> = gltf_rest
+            .iter()
+            .map(|p| {
+                let i = (0..rest.len())
+                    .min_by(|a, b| {
+                        (rest[*a] - *p)
+                            .length()
+                            .total_cmp(&(rest[*b] - *p).length())
+                    })
+                    .unwrap();
+                want[i]
+            })
+            .collect();
+        let worst = diagonal_error(&got, &want_gltf).unwrap();
+        let moved = diagonal_error(&rest, &want).unwrap();
+        println!("{object}: worst {worst:.1e} of the diagonal (moved up to {moved:.2})");
+        assert!(moved > 0.01, "{object}: Blender moved nothing");
+        assert!(worst <= 1e-5, "{object}: {worst:e}");
     }
 }

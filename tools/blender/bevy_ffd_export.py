@@ -221,23 +221,14 @@ def export_scene(context):
     scene = context.scene
     depsgraph_of = context.evaluated_depsgraph_get
     warnings = []
-    stacks = []
-    for obj in scene.objects:
-        if obj.type != "MESH":
-            continue
-        mods, after = _lattice_modifiers(obj)
-        if not mods:
-            continue
-        if after:
-            names = ", ".join(f"'{m.name}' ({m.type})" for m in after)
-            warnings.append(f"object '{obj.name}': {names} after the Lattice modifiers is not exported")
-        stacks.append((obj, mods))
+    stacks = _stacks(scene, warnings)
+    slots = _weight_slots(stacks)
     lattices = {m.object.name: m.object for _, mods in stacks for m in mods}
     animation = _animations(scene, lattices.values(), depsgraph_of)
     dg = depsgraph_of()
     objects = []
     for obj, mods in stacks:
-        groups = _weight_attributes(obj, mods)
+        groups = _weight_attributes(obj, mods, slots)
         dropped = [m.name for m, (w, a) in zip(mods, groups) if w is not None and a is None]
         if dropped:
             warnings.append(f"object '{obj.name}': more than {len(WEIGHT_ATTRIBUTES)} vertex groups; {dropped} travel in no attribute")
@@ -278,19 +269,48 @@ def export_scene(context):
 WEIGHT_ATTRIBUTES = ("_FFD_WEIGHT", "_FFD_WEIGHT_1", "_FFD_WEIGHT_2", "_FFD_WEIGHT_3")
 
 
-def _weight_attributes(obj, mods):
+def _stacks(scene, warnings):
+    """The mesh objects with Lattice modifiers and their modifiers, in scene order."""
+    stacks = []
+    for obj in scene.objects:
+        if obj.type != "MESH":
+            continue
+        mods, after = _lattice_modifiers(obj)
+        if not mods:
+            continue
+        if after:
+            names = ", ".join(f"'{m.name}' ({m.type})" for m in after)
+            warnings.append(f"object '{obj.name}': {names} after the Lattice modifiers is not exported")
+        stacks.append((obj, mods))
+    return stacks
+
+
+def _weight_slots(stacks):
+    """Per mesh datablock, the distinct weight lists its objects' modifiers use, in the
+    order they first appear (at most four: the attributes `WEIGHT_ATTRIBUTES`). Slots
+    belong to the mesh data, not the object: linked duplicates (Alt+D: objects sharing
+    one mesh) masked by different groups each get their own slot in the one exported mesh
+    (slots given per object once wrote the second object's group over the first's)."""
+    slots = {}
+    for obj, mods in stacks:
+        used = slots.setdefault(obj.data.name, [])
+        for m in mods:
+            w = _vertex_weights(obj, m.vertex_group)
+            if w is not None and w not in used and len(used) < len(WEIGHT_ATTRIBUTES):
+                used.append(w)
+    return slots
+
+
+def _weight_attributes(obj, mods, slots):
     """Per modifier, its vertex group's weights (None without a group) and the attribute
-    they travel in (None without a group, or past the fourth distinct group), each group
-    read once."""
-    names, read = {}, {}
+    they travel in (None without a group, or past the fourth distinct list of weights on
+    this mesh datablock: see `_weight_slots`)."""
+    used = slots.get(obj.data.name, [])
     out = []
     for m in mods:
-        if m.vertex_group not in read:
-            read[m.vertex_group] = _vertex_weights(obj, m.vertex_group)
-        w = read[m.vertex_group]
-        if w is not None and m.vertex_group not in names and len(names) < len(WEIGHT_ATTRIBUTES):
-            names[m.vertex_group] = WEIGHT_ATTRIBUTES[len(names)]
-        out.append((w, names.get(m.vertex_group) if w is not None else None))
+        w = _vertex_weights(obj, m.vertex_group)
+        attribute = WEIGHT_ATTRIBUTES[used.index(w)] if w is not None and w in used else None
+        out.append((w, attribute))
     return out
 
 
@@ -300,11 +320,10 @@ def store_weight_attributes(context):
     exporter writes attributes whose names start with an underscore when "Attributes" is
     ticked). Returns the names of the meshes given any."""
     done = []
-    for obj in context.scene.objects:
-        if obj.type != "MESH":
-            continue
-        mods, _ = _lattice_modifiers(obj)
-        stored = {a: w for w, a in _weight_attributes(obj, mods) if a is not None}
+    stacks = _stacks(context.scene, [])
+    slots = _weight_slots(stacks)
+    for obj, mods in stacks:
+        stored = {a: w for w, a in _weight_attributes(obj, mods, slots) if a is not None}
         for name, w in stored.items():
             attr = obj.data.attributes.get(name) or obj.data.attributes.new(name, "FLOAT", "POINT")
             attr.data.foreach_set("value", w)

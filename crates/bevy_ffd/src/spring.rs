@@ -240,12 +240,18 @@ fn simulate_springs(
             }
         }
         let size = shape.control.frame().size() * to_world.matrix3.determinant().abs().cbrt();
+        // Settled: each point's motion is below 1e-4 of the lattice, its offset and its
+        // velocity's share of it (|v|/ω, ω = √k; ω taken as at least 10, so that soft
+        // springs also come to a stop). A stiff spring's velocity never gets below ω
+        // times f32's resolution of the position (k = 2.4e8: |v| ≈ 1e-3 forever),
+        // so an absolute bound on |v| kept it from ever settling.
+        let fast = k.sqrt().max(10.0);
         let settled = sim
             .x
             .iter()
             .zip(&sim.v)
             .zip(&targets)
-            .all(|((x, v), y)| x.distance(*y) < 1e-4 * size && v.length() < 1e-3 * size);
+            .all(|((x, v), y)| x.distance(*y) < 1e-4 * size && v.length() < 1e-4 * size * fast);
         let finite = sim.x.iter().all(|x| x.is_finite());
         let shape = state.shape.as_mut().expect("checked above");
         if settled || !finite {

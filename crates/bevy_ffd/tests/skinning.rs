@@ -124,12 +124,18 @@ fn before_skinning_the_drawn_vertex_is_r_times_f_of_x_and_joints_write_nothing()
 /// The bar on the CPU path after skinning, with a world-space lattice, one point moved
 /// and joint 1 turned.
 fn after_skinning(app: &mut App) -> (Rig, Entity) {
+    after_skinning_with(app, |_, _| {})
+}
+
+/// [`after_skinning`] with the rig changed by `edit` before it is bound.
+fn after_skinning_with(app: &mut App, edit: impl FnOnce(&mut App, &mut Rig)) -> (Rig, Entity) {
     // The mesh entity's own transform is ignored by skinning, not by the copy's drawing.
-    let rig = rig(
+    let mut rig = rig(
         app,
         Transform::from_xyz(-1.0, 0.5, 2.0).with_rotation(Quat::from_rotation_y(0.6)),
         Transform::from_xyz(0.5, 0.0, 0.0),
     );
+    edit(app, &mut rig);
     let lattice = world_lattice(app);
     app.world_mut().entity_mut(rig.mesh).insert((
         FfdTarget(lattice),
@@ -166,6 +172,34 @@ fn drawn(app: &App, rig: &Rig) -> Vec<Vec3> {
         .iter()
         .map(|p| to_world.transform_point3(*p))
         .collect()
+}
+
+/// Weights that do not sum to 1 are used as they are, as Bevy's blend uses them (all 0:
+/// the world origin; summing to ½: halfway from it), not as if they did (the mesh
+/// entity's origin, off by half the mesh's offset).
+#[test]
+fn after_skinning_on_the_cpu_unnormalised_weights_are_blended_as_bevy_blends_them() {
+    let mut app = headless_app();
+    let (rig, lattice) = after_skinning_with(&mut app, |app, rig| {
+        for (i, w) in rig.weights.iter_mut().enumerate() {
+            match i % 3 {
+                0 => *w = [0.0; 4],
+                1 => *w = [w[0] * 0.5, w[1] * 0.5, 0.0, 0.0],
+                _ => {}
+            }
+        }
+        let weights = rig.weights.clone();
+        app.world_mut()
+            .resource_mut::<Assets<Mesh>>()
+            .get_mut(&rig.source)
+            .unwrap()
+            .insert_attribute(Mesh::ATTRIBUTE_JOINT_WEIGHT, weights);
+    });
+    assert!(!skinned_by_its_skeleton(&app, &rig));
+    assert_drawn_after_skinning(&app, &rig, lattice);
+    // A vertex with no weight is where Bevy draws it: F(world origin).
+    let origin = deform_world(&app, lattice, Vec3::ZERO);
+    assert!(drawn(&app, &rig)[0].distance(origin) < 2e-5);
 }
 
 #[test]

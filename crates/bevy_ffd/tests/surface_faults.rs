@@ -274,3 +274,40 @@ fn a_spatial_mask_with_a_bad_centre_or_place_is_a_bad_mask() {
         let _ = (lattice, rest);
     }
 }
+
+/// Item 11: a spring of stiffness 1e30, clamped (to 2.36e8, damping 6), had not come to
+/// rest after 8 s although damping 6 shrinks its motion by e⁻²⁴ in that time: its
+/// velocity stayed at ω times f32's resolution of the position, above the fixed bound.
+#[test]
+fn a_clamped_stiff_spring_comes_to_rest_as_its_damping_says() {
+    for (k, c) in [(1.0e30, 6.0), (1.0e12, 6.0), (150.0, 6.0)] {
+        let mut app = headless_app();
+        app.insert_resource(bevy::time::TimeUpdateStrategy::ManualDuration(
+            std::time::Duration::from_secs_f32(1.0 / 60.0),
+        ));
+        let source = add_mesh(&mut app, sphere());
+        let lattice = app
+            .world_mut()
+            .spawn((
+                FfdLattice::new(UVec3::splat(2)),
+                FfdSpring::new(k, c),
+                Transform::default(),
+            ))
+            .id();
+        let mesh = app
+            .world_mut()
+            .spawn((Mesh3d(source.clone()), FfdTarget(lattice), ChildOf(lattice)))
+            .id();
+        frames(&mut app, 2);
+        let rest = positions(&app, &source);
+        app.world_mut()
+            .get_mut::<Transform>(lattice)
+            .unwrap()
+            .translation
+            .y += 1.0;
+        frames(&mut app, 480);
+        let spring = app.world().get::<FfdSpring>(lattice).unwrap();
+        assert!(!spring.is_moving(), "k {k}, c {c}: still moving after 8 s");
+        assert_eq!(positions(&app, &mesh_handle(&app, mesh)), rest, "k {k}");
+    }
+}

@@ -163,3 +163,21 @@ fn frames_at_the_ends_of_i32_do_not_overflow() {
     assert_eq!(o.evaluate_at(i32::MAX).unwrap(), last);
     assert_eq!(o.evaluate_at(i32::MIN).unwrap(), o.evaluate_at(1).unwrap());
 }
+
+/// A scene made in code with a NaN or infinite strength or weight (the reader refuses them
+/// in a file) is refused when evaluated, not evaluated to NaN vertices.
+#[test]
+fn non_finite_strengths_and_weights_made_in_code_are_refused_when_evaluated() {
+    let good = BlenderScene::from_json(&read("weights.ffd.json")).unwrap();
+    assert!(good.objects[0].evaluate().is_ok());
+    for bad in [f32::NAN, f32::INFINITY] {
+        let mut scene = good.clone();
+        scene.objects[0].modifiers[0].strength = bad;
+        let e = scene.objects[0].evaluate().unwrap_err();
+        assert!(e.to_string().contains("modifier strength"), "{e}");
+        let mut scene = good.clone();
+        scene.objects[0].modifiers[0].weights.as_mut().unwrap()[5] = bad;
+        let e = scene.objects[0].evaluate().unwrap_err();
+        assert!(e.to_string().contains("vertex-group weight 5"), "{e}");
+    }
+}

@@ -153,6 +153,7 @@ pub(crate) fn skin_on_cpu(
         };
         // L·Jₖ: joint k's bind space → the mesh entity's space, as drawn now.
         let to_mesh = transform.affine().inverse();
+        let origin = to_mesh.translation;
         let mut matrices = Vec::with_capacity(skinned.joints.len());
         for (k, joint) in skinned.joints.iter().enumerate() {
             let (Ok(global), Some(ibm)) = (joints.get(*joint), inverse.get(k)) else {
@@ -176,7 +177,7 @@ pub(crate) fn skin_on_cpu(
                 if skin.last == matrices {
                     continue;
                 }
-                pose(&skin, &matrices, &mut state.rest);
+                pose(&skin, &matrices, origin, &mut state.rest);
                 skin.last = matrices;
             }
             current => {
@@ -209,7 +210,7 @@ pub(crate) fn skin_on_cpu(
                 );
                 copy.insert_attribute(Mesh::ATTRIBUTE_JOINT_WEIGHT, vec![[1.0, 0.0, 0.0, 0.0]; n]);
                 skin.copy = state.copy.id();
-                pose(&skin, &matrices, &mut state.rest);
+                pose(&skin, &matrices, origin, &mut state.rest);
                 skin.last = matrices;
                 let mut e = commands.entity(entity);
                 e.insert(skin).remove::<SkinRefused>();
@@ -265,17 +266,27 @@ fn read_skin(source: &Mesh, bind: &RestMesh, skinned: &SkinnedMesh) -> Result<Cp
     })
 }
 
-/// Bevy's blend at vertex `i`: M = Σ wₖ·Jₖ (weights of 0 skipped: their index may be
-/// anything).
-fn blend(skin: &CpuSkin, matrices: &[Affine3A], i: usize) -> Affine3A {
+/// Bevy's blend at vertex `i` taken into the mesh entity's space: L·(Σ wₖ·Jₖ), from
+/// the premultiplied L·Jₖ (`matrices`) and L's translation (`origin`: the world origin in
+/// mesh space). Σ wₖ·(L·Jₖ) alone is exact only where the weights sum to 1; the weights
+/// are used as they are, as Bevy's `skin_model` does (a vertex whose weights are all 0
+/// is drawn at the world origin, one whose weights sum to ½ halfway to its pose from
+/// there), so L's translation is added for the part 1 − Σ wₖ the sum misses. Weights of 0
+/// are skipped: their index may be anything.
+fn blend(skin: &CpuSkin, matrices: &[Affine3A], origin: Vec3A, i: usize) -> Affine3A {
     let mut m = Mat3A::ZERO;
     let mut t = Vec3A::ZERO;
+    let mut sum = 0.0;
     for (k, w) in skin.joints[i].iter().zip(skin.weights[i]) {
         if w != 0.0 {
             let j = &matrices[usize::from(*k)];
             m += j.matrix3 * w;
             t += j.translation * w;
+            sum += w;
         }
+    }
+    if sum != 1.0 {
+        t += origin * (1.0 - sum);
     }
     Affine3A::from_mat3_translation(m.into(), t.into())
 }
@@ -292,7 +303,7 @@ fn skin_normal(m: Mat3A, n: Vec3) -> Vec3 {
 }
 
 /// The bind pose of `skin` posed by `matrices`, into `out` (its bounds included).
-fn pose(skin: &CpuSkin, matrices: &[Affine3A], out: &mut RestMesh) {
+fn pose(skin: &CpuSkin, matrices: &[Affine3A], origin: Vec3A, out: &mut RestMesh) {
     let bind = &skin.bind;
     let n = bind.positions.len();
     out.positions.resize(n, Vec3::ZERO);
@@ -319,7 +330,7 @@ fn pose(skin: &CpuSkin, matrices: &[Affine3A], out: &mut RestMesh) {
     let skin_chunk = |(c, ((positions, mut normals), mut tangents)): Chunk| {
         for (k, p) in positions.iter_mut().enumerate() {
             let i = c * CHUNK + k;
-            let m = blend(skin, matrices, i);
+            let m = blend(skin, matrices, origin, i);
             *p = m.transform_point3(bind.positions[i]);
             if let (Some(out), Some(rest)) = (normals.as_deref_mut(), &bind.normals) {
                 out[k] = skin_normal(m.matrix3, rest[i]);
@@ -452,9 +463,10 @@ mod tests {
             for attributes in [true, false] {
                 let skin = skin(n, attributes);
                 let mut out = skin.bind.clone();
-                pose(&skin, &matrices, &mut out);
+                let origin = Vec3A::new(0.5, -1.0, 2.0);
+                pose(&skin, &matrices, origin, &mut out);
                 for i in 0..n {
-                    let m = blend(&skin, &matrices, i);
+                    let m = blend(&skin, &matrices, origin, i);
                     assert_eq!(out.positions[i], m.transform_point3(skin.bind.positions[i]));
                     if attributes {
                         let normals = out.normals.as_ref().unwrap();

@@ -308,13 +308,31 @@ impl LatticeModifier {
     ///
     /// # Errors
     /// [`FfdError::BlenderScene`] for a weight count other than the vertex count or a
-    /// singular object matrix; as [`BlenderLattice::lattice_in`] and [`Binding::new`].
+    /// singular object matrix; [`FfdError::NonFinite`] for a strength or group weight
+    /// that is NaN or infinite (a scene made in code: the reader refuses them); as
+    /// [`BlenderLattice::lattice_in`] and [`Binding::new`].
     pub fn apply(
         &self,
         object_matrix: Mat4,
         vertices: &mut [Vec3],
         deformed: Option<&[Vec3]>,
     ) -> Result<(), FfdError> {
+        if !self.strength.is_finite() {
+            return Err(FfdError::NonFinite {
+                what: "modifier strength",
+                index: 0,
+            });
+        }
+        if let Some(index) = self
+            .weights
+            .as_ref()
+            .and_then(|w| w.iter().position(|g| !g.is_finite()))
+        {
+            return Err(FfdError::NonFinite {
+                what: "vertex-group weight",
+                index,
+            });
+        }
         if let Some(w) = &self.weights
             && w.len() != vertices.len()
         {
