@@ -246,6 +246,8 @@ pub fn surface_drag(
             target,
         }],
         pinned: Vec::new(),
+        // What the ball shows: through its mask (the masked preset) and layers.
+        mesh: Some(g.model),
     });
 }
 

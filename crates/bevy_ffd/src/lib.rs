@@ -172,8 +172,8 @@ pub use options::{
 pub use plugin::{FfdCorePlugin, FfdPlugin, FfdPlugins};
 pub use pose::{FfdApplyPose, FfdPose, FfdPoseLoader, FfdPosePlugin};
 pub use problem::{
-    FfdProblem, FfdProblemCleared, FfdProblems, MaskError, PoseError, Problem, ProblemKind,
-    SkinError,
+    DragError, FfdProblem, FfdProblemCleared, FfdProblems, MaskError, PoseError, Problem,
+    ProblemKind, SkinError,
 };
 pub use protocol::{FfdLatticeState, FfdMeshState};
 pub use schedule::{FfdReset, FfdSteps, FfdSystems};

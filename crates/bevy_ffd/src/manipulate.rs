@@ -5,14 +5,17 @@
 //! entities, [`FfdPinned`]. Writes: the control points' `Transform`s only, so the result
 //! goes through `Sync` like any other move: animation, undo and scenes see ordinary
 //! control points. When the lattice has [`FfdKeepVolume`](crate::FfdKeepVolume), it also
-//! leaves the handles for the volume step to hold (see `volume.rs`).
+//! leaves the handles for the volume step to hold (see `volume.rs`). With a mesh named,
+//! it also reads that mesh's `FfdMeshState` and stack, and solves for what the mesh shows
+//! (`stack::reach`).
 
 use bevy::prelude::*;
 
 use crate::control_point::{PointQuery, current_control, write_points};
 use crate::options::FfdPinned;
 use crate::problem::{FfdProblems, Problem, ProblemKind};
-use crate::protocol::{FfdLatticeState, Hold};
+use crate::protocol::{FfdLatticeState, FfdMeshState, Hold};
+use crate::stack::{StackState, reach};
 use crate::{FfdKeepVolume, FfdLattice};
 
 /// [`FfdDragSurface`]. Needs [`FfdCorePlugin`](crate::FfdCorePlugin).
@@ -50,13 +53,23 @@ pub struct FfdHandle {
 ///     entity: lattice,
 ///     handles: vec![FfdHandle { rest: grabbed_rest_world, target: cursor_world }],
 ///     pinned: vec![],
+///     mesh: None,
 /// });
 /// # }
 /// ```
 ///
+/// With `mesh: Some(mesh)` the handles are on what that bound mesh *shows*: each grabbed
+/// point lands on its target through the mesh's mask (the weight of the rest vertex
+/// nearest the handle's rest point), the layer's strength and the mesh's other layers
+/// (an additive stack's other displacements; a sequential stack's later layers, inverted
+/// by Newton's method on their chained Jacobians). Without a mesh, the lattice's own
+/// deformation is meant (as a mesh with one unmasked layer shows it).
+///
 /// Drags compose: dragging again from the result with the same handles equals one drag
 /// to the final targets. A drag that cannot be solved (more handles than free points,
-/// non-finite input, strength 0) is logged once and changes nothing.
+/// non-finite input, strength 0, a mesh the lattice does not deform or whose mask leaves
+/// the point alone: [`Problem::DragOnMesh`](crate::Problem)) is logged once and changes
+/// nothing.
 #[derive(EntityEvent, Clone, Debug, PartialEq)]
 pub struct FfdDragSurface {
     /// The lattice.
@@ -65,6 +78,9 @@ pub struct FfdDragSurface {
     pub handles: Vec<FfdHandle>,
     /// Control points (i, j, k) that must not move, besides those marked [`FfdPinned`].
     pub pinned: Vec<UVec3>,
+    /// The bound mesh whose shown surface the handles are on (see above); `None`: the
+    /// lattice's own deformation.
+    pub mesh: Option<Entity>,
 }
 
 /// Solves an [`FfdDragSurface`].
@@ -78,6 +94,7 @@ fn drag_surface(
         Has<FfdKeepVolume>,
     )>,
     mut points: PointQuery,
+    meshes: Query<(&FfdMeshState, Option<&StackState>)>,
     mut problems: ResMut<FfdProblems>,
 ) {
     let entity = event.event_target();
@@ -93,21 +110,45 @@ fn drag_surface(
         problems.raise(entity, Problem::DragWithoutStrength);
         return;
     }
-    // World → lattice space. With strength s the mesh shows X_rest + s·(X − X_rest), so the
-    // control lattice must put p at X_rest(p) + (q − X_rest(p)) / s.
-    let to_lattice = global.affine().inverse();
-    let mut at_rest = lattice.clone();
-    at_rest.reset();
-    let handles: Vec<(Vec3, Vec3)> = event
-        .handles
-        .iter()
-        .map(|h| {
-            let p = to_lattice.transform_point3(h.rest);
-            let q = to_lattice.transform_point3(h.target);
-            let r = at_rest.deform_point(p);
-            (p, r + (q - r) / strength)
-        })
-        .collect();
+    let handles: Vec<(Vec3, Vec3)> = match event.mesh {
+        None => {
+            // World → lattice space. With strength s the mesh shows X_rest + s·(X − X_rest),
+            // so the control lattice must put p at X_rest(p) + (q − X_rest(p)) / s.
+            let to_lattice = global.affine().inverse();
+            let mut at_rest = lattice.clone();
+            at_rest.reset();
+            event
+                .handles
+                .iter()
+                .map(|h| {
+                    let p = to_lattice.transform_point3(h.rest);
+                    let q = to_lattice.transform_point3(h.target);
+                    let r = at_rest.deform_point(p);
+                    (p, r + (q - r) / strength)
+                })
+                .collect()
+        }
+        Some(mesh) => {
+            let solved = meshes
+                .get(mesh)
+                .map_err(|_| crate::problem::DragError::NotALayer)
+                .and_then(|(state, stack)| {
+                    event
+                        .handles
+                        .iter()
+                        .map(|h| reach(state, stack, entity, global.affine(), h.rest, h.target))
+                        .collect::<Result<Vec<_>, _>>()
+                });
+            match solved {
+                Ok(h) => h,
+                Err(error) => {
+                    problems.raise(entity, Problem::DragOnMesh { mesh, error });
+                    return;
+                }
+            }
+        }
+    };
+    problems.clear(entity, ProblemKind::DragOnMesh);
     if let Err(e) = lattice.drag_points(&handles, &pinned) {
         problems.raise(entity, Problem::DragFailed(e));
         return;

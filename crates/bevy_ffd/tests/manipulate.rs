@@ -83,6 +83,7 @@ fn a_surface_drag_puts_the_grabbed_points_on_their_targets() {
         entity: lattice,
         handles: handles.to_vec(),
         pinned: vec![UVec3::new(3, 3, 3)],
+        mesh: None,
     });
     app.update();
     // The rendered vertices are on their targets (world space).
@@ -129,6 +130,7 @@ fn a_surface_drag_puts_the_grabbed_points_on_their_targets() {
         entity: lattice,
         handles: handles.to_vec(),
         pinned: vec![UVec3::new(9, 0, 0)],
+        mesh: None,
     });
     app.update();
     assert_eq!(
@@ -253,6 +255,7 @@ fn keep_volume_with_a_surface_drag_keeps_both() {
         entity: lattice,
         handles: vec![FfdHandle { rest: grab, target }],
         pinned: vec![],
+        mesh: None,
     });
     app.update();
     let v = volume(&app, mesh);

@@ -18,9 +18,9 @@ use bevy::mesh::{Mesh3d, VertexAttributeValues};
 use bevy::prelude::*;
 use bevy_ffd::testing::*;
 use bevy_ffd::{
-    ATTRIBUTE_FFD_VOLUME_RATIO, FfdColorChannel, FfdCompose, FfdFrame, FfdKeepVolume, FfdLattice,
-    FfdLayer, FfdLayerOf, FfdMask, FfdMaskSource, FfdMeshState, FfdProblems, FfdStack, FfdStats,
-    FfdTarget, FfdVertexSocket, FfdVolumeRatio, ProblemKind,
+    ATTRIBUTE_FFD_VOLUME_RATIO, FfdColorChannel, FfdCompose, FfdDragSurface, FfdFrame, FfdHandle,
+    FfdKeepVolume, FfdLattice, FfdLayer, FfdLayerOf, FfdMask, FfdMaskSource, FfdMeshState,
+    FfdProblems, FfdStack, FfdStats, FfdTarget, FfdVertexSocket, FfdVolumeRatio, ProblemKind,
 };
 use ffd_core::{Frame, Lattice};
 
@@ -733,4 +733,105 @@ fn a_vertex_socket_rides_what_the_mesh_shows() {
             "{config:?}"
         );
     }
+}
+
+/// `FfdDragSurface` with the mesh named puts the grabbed vertex where the mesh *shows* it
+/// on its target, through the mask, strengths and the other layers, whichever layer's
+/// lattice is dragged (the inner layer of a sequential stack is solved through the later
+/// layer, inverted by Newton's method); dragging the lattice alone (no mesh) misses by
+/// the mask and layers' share (3.7e-2 and 1.8e-2 before).
+#[test]
+fn a_surface_drag_lands_where_the_mesh_shows() {
+    for config in CONFIGS {
+        for drag_b in [false, true] {
+            let mut s = scene(config, false);
+            if drag_b && !s.uses_b() {
+                continue;
+            }
+            s.bend();
+            let rest = s.state().rest_positions().to_vec();
+            // A vertex the mask moves about half (in the fade: its weight matters).
+            let v = (0..rest.len())
+                .min_by(|a, b| {
+                    let d = |i: usize| (sphere_mask(rest[i]).0 - 0.6).abs();
+                    d(*a).total_cmp(&d(*b))
+                })
+                .unwrap();
+            let to_world = mesh_transform().compute_affine();
+            let shown = to_world.transform_point3(read_vec3(s.copy(), Mesh::ATTRIBUTE_POSITION)[v]);
+            let target = shown + Vec3::new(0.06, 0.1, -0.04);
+            let lattice = if drag_b { s.b } else { s.a };
+            let handle = FfdHandle {
+                rest: to_world.transform_point3(rest[v]),
+                target,
+            };
+            s.app.world_mut().trigger(FfdDragSurface {
+                entity: lattice,
+                handles: vec![handle],
+                pinned: vec![],
+                mesh: Some(s.mesh),
+            });
+            s.app.update();
+            assert!(!s.listed(lattice, ProblemKind::DragOnMesh), "{config:?}");
+            let now = to_world.transform_point3(read_vec3(s.copy(), Mesh::ATTRIBUTE_POSITION)[v]);
+            assert!(
+                now.distance(target) < 1e-4,
+                "{config:?}, drag B {drag_b}: {} from the target",
+                now.distance(target)
+            );
+        }
+    }
+}
+
+/// A drag through a mesh the lattice does not deform, or at a point its mask leaves
+/// alone, is `DragOnMesh` on the lattice and moves nothing; a good drag clears it.
+#[test]
+fn a_surface_drag_the_mesh_cannot_show_is_refused() {
+    let mut s = scene(Config::Masked, false);
+    s.bend();
+    let rest = s.state().rest_positions().to_vec();
+    let to_world = mesh_transform().compute_affine();
+    let untouched = (0..rest.len())
+        .find(|i| sphere_mask(rest[*i]).0 == 0.0)
+        .unwrap();
+    let before = lattice_state(&s.app, s.a)
+        .control_lattice()
+        .unwrap()
+        .clone();
+    for (lattice, v, error) in [
+        (s.b, 0, bevy_ffd::DragError::NotALayer),
+        (s.a, untouched, bevy_ffd::DragError::Untouched),
+    ] {
+        let at = to_world.transform_point3(rest[v]);
+        s.app.world_mut().trigger(FfdDragSurface {
+            entity: lattice,
+            handles: vec![FfdHandle {
+                rest: at,
+                target: at + Vec3::Y * 0.1,
+            }],
+            pinned: vec![],
+            mesh: Some(s.mesh),
+        });
+        s.app.update();
+        let problem = s
+            .app
+            .world()
+            .resource::<FfdProblems>()
+            .get(lattice, ProblemKind::DragOnMesh)
+            .cloned();
+        assert_eq!(
+            problem,
+            Some(bevy_ffd::Problem::DragOnMesh {
+                mesh: s.mesh,
+                error
+            })
+        );
+    }
+    assert_eq!(
+        lattice_state(&s.app, s.a)
+            .control_lattice()
+            .unwrap()
+            .points(),
+        before.points()
+    );
 }

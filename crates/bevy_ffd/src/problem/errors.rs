@@ -170,3 +170,28 @@ impl std::fmt::Display for SkinError {
         }
     }
 }
+
+/// Why a surface drag through a mesh ([`FfdDragSurface::mesh`](crate::FfdDragSurface))
+/// found no move of the lattice.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DragError {
+    /// The lattice deforms none of the mesh's layers (or the mesh is not placed in it
+    /// yet).
+    NotALayer,
+    /// The mesh's mask, the layer's strength or the lattice's strength leave the grabbed
+    /// point alone (weight 0): no move of this lattice shows there.
+    Untouched,
+    /// The layers after this one (a sequential stack) fold at the point, or take no point
+    /// to the target.
+    Folded,
+}
+
+impl std::fmt::Display for DragError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::NotALayer => "the lattice does not deform it",
+            Self::Untouched => "its mask or strength leaves the grabbed point alone",
+            Self::Folded => "the layers after this lattice fold there or cannot reach the target",
+        })
+    }
+}

@@ -92,6 +92,10 @@ impl std::fmt::Display for Problem {
                     "surface drag refused: {e}; control points left as they are"
                 )
             }
+            Self::DragOnMesh { mesh, error } => write!(
+                f,
+                "surface drag on the mesh {mesh}: {error}; control points left as they are"
+            ),
             Self::OpenMesh => write!(
                 f,
                 "keep volume: the mesh is not closed (some edge does not have exactly one \

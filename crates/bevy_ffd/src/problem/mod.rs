@@ -27,7 +27,7 @@ use ffd_core::FfdError;
 
 mod errors;
 mod message;
-pub use errors::{MaskError, PoseError, SkinError};
+pub use errors::{DragError, MaskError, PoseError, SkinError};
 
 /// Why the plugin skipped something, on the entity it concerns (a mesh, a target root or
 /// a lattice). Each is logged once while it lasts; [`Problem::kind`] says which one it is.
@@ -110,6 +110,14 @@ pub enum Problem {
     DragWithoutStrength,
     /// A surface drag could not be solved (on the lattice).
     DragFailed(FfdError),
+    /// A surface drag on a mesh's surface found no move of the lattice that shows there
+    /// (on the lattice); control points left as they are.
+    DragOnMesh {
+        /// The mesh named by the drag.
+        mesh: Entity,
+        /// Why.
+        error: DragError,
+    },
     /// [`FfdKeepVolume`](crate::FfdKeepVolume) on a mesh that is not closed.
     OpenMesh,
     /// Keep volume failed: nothing free can change the volume (on the lattice).
@@ -207,6 +215,7 @@ pub enum ProblemKind {
     CopyLost,
     DragWithoutStrength,
     DragFailed,
+    DragOnMesh,
     OpenMesh,
     VolumeUnreachable,
     VolumeNotLastLayer,
@@ -244,6 +253,7 @@ impl Problem {
             Self::CopyLost => K::CopyLost,
             Self::DragWithoutStrength => K::DragWithoutStrength,
             Self::DragFailed(_) => K::DragFailed,
+            Self::DragOnMesh { .. } => K::DragOnMesh,
             Self::OpenMesh => K::OpenMesh,
             Self::VolumeUnreachable(_) => K::VolumeUnreachable,
             Self::VolumeNotLastLayer => K::VolumeNotLastLayer,

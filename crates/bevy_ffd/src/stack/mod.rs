@@ -34,7 +34,7 @@ mod eval;
 mod point;
 mod slot;
 pub(crate) use eval::{Plan, StackInputs};
-pub(crate) use point::shown_at;
+pub(crate) use point::{reach, shown_at};
 
 /// A mesh deformed by a stack of layers: what each layer last computed.
 #[derive(Component)]

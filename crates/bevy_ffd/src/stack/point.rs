@@ -3,10 +3,12 @@
 //! and masks as the last deformation left them), with `ffd_core::weighting`: for things
 //! that ride a vertex ([`FfdVertexSocket`](crate::FfdVertexSocket)).
 
+use bevy::math::Affine3A;
 use bevy::prelude::*;
 
 use super::{StackState, weights_of};
 use crate::FfdCompose;
+use crate::problem::DragError;
 use crate::protocol::FfdMeshState;
 
 /// Vertex `v` of the mesh (mesh space) as it shows now, and dX'/dX there; `None` for a
@@ -50,4 +52,150 @@ pub(crate) fn shown_at(
         }
     }
     Some((y, jac))
+}
+
+/// For a handle at world-space rest point `rest` and target `target`, on the weights of
+/// the rest vertex nearest it: the point `p` that `lattice`'s layer evaluates for it, and
+/// the place `r` its deformation F must take `p` to so that the mesh shows the target
+/// there, both in the lattice entity's space (`lattice_to_world`: its `GlobalTransform`).
+/// Derived from what the mesh shows ([`shown_at`]'s formulas, in mesh space):
+/// - one lattice, or an additive stack: X + w·(F(X) − X) + c = q, with c the other
+///   layers' displacements, so r = X + (q − X − c)/w (exact: linear in F's points);
+/// - a sequential stack: Y_k = Y + w·(F(Y) − Y) from the layer's input Y, then the later
+///   layers G must take Y_k to q: Y_k = G⁻¹(q) by Newton's method on the chain of their
+///   weighted Jacobians, and r = Y + (Y_k − Y)/w.
+///
+/// Each later layer's w is its weight at vertex `v`, which does not depend on Y. A
+/// lattice that appears in two layers is solved for its first one.
+pub(crate) fn reach(
+    state: &FfdMeshState,
+    stack: Option<&StackState>,
+    lattice: Entity,
+    lattice_to_world: Affine3A,
+    rest: Vec3,
+    target: Vec3,
+) -> Result<(Vec3, Vec3), DragError> {
+    let own = state.mask.as_ref();
+    // The dragged layer's placement: mesh space → the lattice's space.
+    let placed = match stack {
+        None => state
+            .placement
+            .as_ref()
+            .filter(|_| state.lattice == lattice),
+        Some(stack) => stack
+            .slots
+            .iter()
+            .find(|s| s.lattice == lattice)
+            .and_then(|s| s.placement.as_ref()),
+    };
+    let to_lattice = placed.ok_or(DragError::NotALayer)?.mesh_to_lattice();
+    // World → mesh space through the lattice (also where "mesh space" is the world).
+    let to_mesh = to_lattice.inverse() * lattice_to_world.inverse();
+    let (x, q) = (
+        to_mesh.transform_point3(rest),
+        to_mesh.transform_point3(target),
+    );
+    let v = nearest(&state.rest.positions, x).ok_or(DragError::NotALayer)?;
+    let back = |(p, r): (Vec3, Vec3)| {
+        (
+            to_lattice.transform_point3(p),
+            to_lattice.transform_point3(r),
+        )
+    };
+    let Some(stack) = stack else {
+        let p = state.placement.as_ref().expect("placed above");
+        let w = p.blend() * own.map_or(1.0, |m| m.weights.get(v).copied().unwrap_or(0.0));
+        return along(x, q - x, w).map(|r| back((x, r)));
+    };
+    let k = stack
+        .slots
+        .iter()
+        .position(|s| s.lattice == lattice)
+        .expect("found above");
+    // Each layer's F and its weight at v.
+    let layer = |j: usize| {
+        let slot = &stack.slots[j];
+        let p = slot.placement.as_ref()?;
+        let (weights, _) = weights_of(&slot.mask, slot.layer.is_none().then_some(own).flatten());
+        let w = slot.strength * p.blend() * weights.map_or(Some(1.0), |m| m.get(v).copied())?;
+        Some((p.lattice(), w))
+    };
+    let (_, w) = layer(k).ok_or(DragError::NotALayer)?;
+    match stack.compose {
+        FfdCompose::Additive => {
+            let mut others = Vec3::ZERO;
+            for j in (0..stack.slots.len()).filter(|j| *j != k) {
+                let (f, wj) = layer(j).ok_or(DragError::NotALayer)?;
+                others += (f.deform_point(x) - x) * wj;
+            }
+            along(x, q - x - others, w).map(|r| back((x, r)))
+        }
+        FfdCompose::Sequential => {
+            let mut y = x;
+            for j in 0..k {
+                let (f, wj) = layer(j).ok_or(DragError::NotALayer)?;
+                y += (f.deform_point(y) - y) * wj;
+            }
+            let later: Vec<_> = (k + 1..stack.slots.len())
+                .map(layer)
+                .collect::<Option<_>>()
+                .ok_or(DragError::NotALayer)?;
+            let yk = invert(&later, q)?;
+            along(y, yk - y, w).map(|r| back((y, r)))
+        }
+    }
+}
+
+/// The index of the point of `points` nearest `x`.
+fn nearest(points: &[Vec3], x: Vec3) -> Option<usize> {
+    (0..points.len()).min_by(|a, b| {
+        points[*a]
+            .distance_squared(x)
+            .total_cmp(&points[*b].distance_squared(x))
+    })
+}
+
+/// r = p + d/w: where F must take p so that p + w·(F(p) − p) = p + d.
+fn along(p: Vec3, d: Vec3, w: f32) -> Result<Vec3, DragError> {
+    let r = p + d / w;
+    if w.abs() < 1e-6 || !r.is_finite() {
+        return Err(DragError::Untouched);
+    }
+    Ok(r)
+}
+
+/// The point that `layers` (each Y ↦ Y + w·(F(Y) − Y), in order) take to `q`, by Newton's
+/// method from `q` on the chain's Jacobian I + w·(J − I) ⋯.
+fn invert(layers: &[(&ffd_core::Lattice, f32)], q: Vec3) -> Result<Vec3, DragError> {
+    let apply = |y: Vec3| {
+        let (mut out, mut jac) = (y, Mat3::IDENTITY);
+        for (f, w) in layers {
+            let (fy, j) = f.deform_point_with_jacobian(out);
+            (out, jac) = ffd_core::weighted_after(out, fy, j, jac, *w, Vec3::ZERO);
+        }
+        (out, jac)
+    };
+    let scale = q.abs().max_element().max(1.0);
+    let (mut y, mut best) = (q, (f32::INFINITY, q));
+    for _ in 0..32 {
+        let (g, jac) = apply(y);
+        let miss = (q - g).length();
+        if miss < best.0 {
+            best = (miss, y);
+        }
+        if miss <= 1e-7 * scale {
+            break;
+        }
+        let det = jac.determinant();
+        if det.abs() < 1e-12 || !det.is_finite() {
+            break;
+        }
+        y += jac.inverse() * (q - g);
+    }
+    // f32 stalls a few ulps away: take the best iterate if it is that close.
+    if best.0 <= 1e-5 * scale {
+        Ok(best.1)
+    } else {
+        Err(DragError::Folded)
+    }
 }
