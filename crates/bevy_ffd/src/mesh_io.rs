@@ -295,12 +295,9 @@ fn write_weighted(
 /// Refuses positions of which one is NaN or infinite (a layer strength so large that the
 /// result overflows f32), before anything is written: the mesh keeps its last shape.
 fn all_finite(positions: &[Vec3]) -> Result<(), Problem> {
-    use rayon::prelude::*;
-    match positions
-        .par_iter()
-        .with_min_len(4096)
-        .position_first(|p| !p.is_finite())
-    {
+    // On one thread: a compare per vertex (about 30 µs for 100k); rayon's hand-off cost
+    // more than the scan for the small meshes of a crowd.
+    match positions.iter().position(|p| !p.is_finite()) {
         None => Ok(()),
         Some(index) => Err(Problem::DeformFailed(FfdError::NonFinite {
             what: "deformed position",
