@@ -179,12 +179,59 @@ pub enum FfdColorChannel {
     Alpha,
 }
 
+/// What a mask was evaluated for (or refused for): the one cache key of every evaluated
+/// mask, a mesh's own and a stack layer's.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct MaskKey {
+    /// The mask.
+    pub(crate) mask: FfdMask,
+    /// The entity carrying it.
+    pub(crate) owner: Entity,
+    /// Mesh space → the owner's space (identity for painted masks).
+    pub(crate) mesh_to_mask: Affine3A,
+    /// The `FfdMeshState::rest_version` (painted weights and rest positions) it read.
+    pub(crate) rest_version: u32,
+}
+
+/// The key to evaluate `mask` (on `owner`) for now, or `None` while `current` (the key
+/// last evaluated or refused) still holds: the one rule for when a mask is evaluated
+/// again. Another mask, owner or source version always; for a sphere or box, also a new
+/// place once a `GlobalTransform` of the owner or the mesh changed (`moved`), measured by
+/// `mesh_to_mask` (called only then).
+pub(crate) fn stale_key(
+    current: Option<&MaskKey>,
+    mask: &FfdMask,
+    owner: Entity,
+    rest_version: u32,
+    moved: bool,
+    mesh_to_mask: impl FnOnce() -> Affine3A,
+) -> Option<MaskKey> {
+    let spatial = MaskState::is_spatial(mask);
+    let same = current
+        .is_some_and(|k| k.mask == *mask && k.owner == owner && k.rest_version == rest_version);
+    if same && !(spatial && moved) {
+        return None;
+    }
+    let mesh_to_mask = if spatial {
+        mesh_to_mask()
+    } else {
+        Affine3A::IDENTITY
+    };
+    if same && current.is_some_and(|k| k.mesh_to_mask == mesh_to_mask) {
+        return None;
+    }
+    Some(MaskKey {
+        mask: *mask,
+        owner,
+        mesh_to_mask,
+        rest_version,
+    })
+}
+
 /// A mesh's evaluated mask.
 pub(crate) struct MaskState {
-    /// What it was evaluated for: the mask, the entity carrying it, and mesh → mask space.
-    pub(crate) key: (FfdMask, Entity, Affine3A),
-    /// The `FfdMeshState::rest_version` it was evaluated on.
-    pub(crate) rest_version: u32,
+    /// What it was evaluated for.
+    pub(crate) key: MaskKey,
     /// m per vertex.
     pub(crate) weights: Vec<f32>,
     /// ∇m per vertex, in mesh space (sphere and box masks).
@@ -207,7 +254,7 @@ impl MaskState {
 
     /// The attribute the mask reads, which the deformed copy then goes without.
     pub(crate) fn consumed(&self) -> Option<MeshVertexAttribute> {
-        consumed_by(&self.key.0)
+        consumed_by(&self.key.mask)
     }
 }
 

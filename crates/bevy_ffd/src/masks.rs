@@ -7,10 +7,9 @@
 //! `mask::evaluate`), and marks the mesh stale when they change; a static mask's change
 //! also drops the binding, since only vertices with m > 0 are bound.
 
-use bevy::math::Affine3A;
 use bevy::prelude::*;
 
-use crate::mask::{FfdMask, MaskState, evaluate};
+use crate::mask::{FfdMask, MaskState, evaluate, stale_key};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdMeshState, Shown};
 use crate::space::Spaces;
@@ -47,30 +46,22 @@ pub(crate) fn update_masks(
         };
         let mask = *masks.get(owner).expect("found above");
         let spatial = MaskState::is_spatial(&mask);
-        // The source's version too: weights repainted or positions moved in the source
-        // asset are a new mask (and fix a failed one).
-        let key = (mask, owner, state.rest_version);
-        let evaluated = state
-            .mask
+        // The last attempt: a refused mask is not tried again until its key changes
+        // (weights repainted or positions moved in the source fix it too).
+        let current = state
+            .mask_failed
             .as_ref()
-            .map(|m| (m.key.0, m.key.1, m.rest_version));
-        let fresh = evaluated != Some(key) && state.mask_failed != Some(key);
-        let may_have_moved = spatial && (moved.contains(owner) || moved.contains(entity));
-        if !fresh && !may_have_moved {
-            continue;
-        }
-        let mesh_to_mask = if spatial {
+            .or(state.mask.as_ref().map(|m| &m.key));
+        let moved_now = spatial && (moved.contains(owner) || moved.contains(entity));
+        let Some(key) = stale_key(current, &mask, owner, state.rest_version, moved_now, || {
             spaces.mesh_to_lattice(entity, owner)
-        } else {
-            Affine3A::IDENTITY
-        };
-        if !fresh && state.mask.as_ref().is_some_and(|m| m.key.2 == mesh_to_mask) {
+        }) else {
             continue;
-        }
+        };
         let Some(source) = meshes.get(&state.source) else {
             continue;
         };
-        match evaluate(&mask, mesh_to_mask, &state.rest.positions, source) {
+        match evaluate(&mask, key.mesh_to_mask, &state.rest.positions, source) {
             Ok((weights, gradients)) => {
                 let was_static = state.mask.as_ref().map(|m| m.active.clone());
                 let active = (!spatial && weights.iter().any(|w| *w <= 0.0)).then(|| {
@@ -91,8 +82,7 @@ pub(crate) fn update_masks(
                     drop_binding(&mut state);
                 }
                 state.mask = Some(MaskState {
-                    key: (mask, owner, mesh_to_mask),
-                    rest_version: state.rest_version,
+                    key,
                     weights,
                     gradients,
                     reset_inactive: active.is_some(),

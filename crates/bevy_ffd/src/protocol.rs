@@ -112,7 +112,7 @@ pub struct FfdMeshState {
     pub(crate) mask: Option<crate::mask::MaskState>,
     /// The mask (and the entity carrying it) that could not be evaluated: the mesh keeps
     /// its shape until it changes.
-    pub(crate) mask_failed: Option<(crate::FfdMask, Entity, u32)>,
+    pub(crate) mask_failed: Option<crate::mask::MaskKey>,
 }
 
 impl FfdMeshState {

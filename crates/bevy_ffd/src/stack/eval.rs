@@ -112,7 +112,7 @@ impl StackState {
     pub(crate) fn consumed(&self) -> impl Iterator<Item = MeshVertexAttribute> + '_ {
         self.slots
             .iter()
-            .filter_map(|s| s.mask.as_ref().and_then(|m| mask::consumed_by(&m.key.0)))
+            .filter_map(|s| s.mask.as_ref().and_then(|m| mask::consumed_by(&m.key.mask)))
     }
 
     /// Evaluates what `plan` says into `mesh` (positions, and normals, tangents and det(J)

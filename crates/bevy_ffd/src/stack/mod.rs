@@ -20,14 +20,13 @@
 //! evaluated; additively, only that layer is.
 
 use bevy::ecs::system::SystemParam;
-use bevy::math::Affine3A;
 use bevy::prelude::*;
 
 use crate::mask::MaskState;
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, ShapeVersion, Shown};
 use crate::space::Placement;
-use crate::{FfdCompose, FfdLayer, FfdMask, FfdStack, FfdTarget};
+use crate::{FfdCompose, FfdLayer, FfdStack, FfdTarget};
 
 mod drag;
 mod eval;
@@ -174,6 +173,8 @@ struct Slot {
     placement: Option<Placement>,
     /// The layer entity's mask, evaluated on the rest shape.
     mask: Option<LayerMask>,
+    /// The layer's mask as last refused (and why): not evaluated again until it changes.
+    mask_failed: Option<(crate::mask::MaskKey, crate::mask::MaskError)>,
     /// The lattice version this slot's output is for (`None`: to compute).
     done: Option<ShapeVersion>,
     /// Sequential: Y_k and dY_k/dX. Additive: w_k·(F_k − X) and its Jacobian term.
@@ -211,9 +212,7 @@ fn weights_of<'a>(
 
 /// A layer entity's mask: what it was evaluated for, m and ∇m.
 struct LayerMask {
-    key: (FfdMask, Affine3A),
-    /// The `FfdMeshState::rest_version` it was evaluated on.
-    rest_version: u32,
+    key: crate::mask::MaskKey,
     weights: Vec<f32>,
     gradients: Option<Vec<Vec3>>,
 }
@@ -358,6 +357,7 @@ pub(crate) fn sync_stacks(
                         strength,
                         placement: None,
                         mask: None,
+                        mask_failed: None,
                         done: None,
                         positions: Vec::new(),
                         jacobians: Vec::new(),

@@ -2,7 +2,6 @@
 //! entity's mask up to date, and evaluating it on its input, weighted by its strength and
 //! mask through `ffd_core::weighting`.
 
-use bevy::math::Affine3A;
 use bevy::prelude::*;
 use ffd_core::DeformTargets;
 use rayon::prelude::*;
@@ -164,34 +163,40 @@ pub(super) fn layer_mask(
 ) -> Result<bool, mask::MaskError> {
     let (masks, moved, spaces) = (&inputs.masks, &inputs.moved, &inputs.spaces);
     let Ok(mask) = masks.get(layer) else {
+        slot.mask_failed = None;
         return Ok(slot.mask.take().is_some());
     };
-    let spatial = MaskState::is_spatial(mask);
-    // The source's version too (repainted weights, moved rest positions).
-    let same = slot
-        .mask
-        .as_ref()
-        .is_some_and(|m| m.key.0 == *mask && m.rest_version == state.rest_version);
-    if same && !(spatial && (moved.contains(layer) || moved.contains(mesh))) {
-        return Ok(false);
-    }
-    let mesh_to_mask = if spatial {
-        spaces.mesh_to_lattice(mesh, layer)
-    } else {
-        Affine3A::IDENTITY
+    // The last attempt: a refused mask stays refused (not evaluated again every frame)
+    // until its key changes.
+    let current = match &slot.mask_failed {
+        Some((key, _)) => Some(key),
+        None => slot.mask.as_ref().map(|m| &m.key),
     };
-    if same && slot.mask.as_ref().is_some_and(|m| m.key.1 == mesh_to_mask) {
-        return Ok(false);
-    }
+    let moved_now = moved.contains(layer) || moved.contains(mesh);
+    let Some(key) = mask::stale_key(current, mask, layer, state.rest_version, moved_now, || {
+        spaces.mesh_to_lattice(mesh, layer)
+    }) else {
+        return match &slot.mask_failed {
+            Some((_, e)) => Err(e.clone()),
+            None => Ok(false),
+        };
+    };
     let Some(source) = meshes.get(&state.source) else {
         return Ok(false);
     };
-    let (weights, gradients) = mask::evaluate(mask, mesh_to_mask, &state.rest.positions, source)?;
-    slot.mask = Some(LayerMask {
-        key: (*mask, mesh_to_mask),
-        rest_version: state.rest_version,
-        weights,
-        gradients,
-    });
+    match mask::evaluate(mask, key.mesh_to_mask, &state.rest.positions, source) {
+        Ok((weights, gradients)) => {
+            slot.mask_failed = None;
+            slot.mask = Some(LayerMask {
+                key,
+                weights,
+                gradients,
+            });
+        }
+        Err(e) => {
+            slot.mask_failed = Some((key, e.clone()));
+            return Err(e);
+        }
+    }
     Ok(true)
 }
