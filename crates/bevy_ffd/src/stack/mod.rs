@@ -210,6 +210,57 @@ fn weights_of<'a>(
     }
 }
 
+/// The share of a layer's deformation each vertex takes, w = strength · blend · m, and
+/// ∇w = strength · blend · ∇m: the one place a layer's weight is formed (evaluation,
+/// one vertex, drags), handed to `ffd_core::weighting`.
+#[derive(Clone, Copy)]
+struct Share<'a> {
+    /// strength · blend.
+    scale: f32,
+    weights: Option<&'a [f32]>,
+    gradients: Option<&'a [Vec3]>,
+}
+
+impl<'a> Share<'a> {
+    /// A layer's share: its strength and lattice blend, and its mask (`mask`, the slot's,
+    /// or the mesh's own `own` for the `FfdTarget`'s layer, as [`weights_of`]).
+    fn of(scale: f32, mask: &'a Option<LayerMask>, own: Option<&'a MaskState>) -> Self {
+        let (weights, gradients) = weights_of(mask, own);
+        Self {
+            scale,
+            weights,
+            gradients,
+        }
+    }
+
+    /// Whether a mask weighs the vertices (else every vertex takes `scale`).
+    fn is_masked(&self) -> bool {
+        self.weights.is_some()
+    }
+
+    /// (w, ∇w) at vertex `i` (`None`: the mask has no such vertex).
+    #[inline]
+    fn at(&self, i: usize) -> Option<(f32, Vec3)> {
+        let m = match self.weights {
+            Some(m) => *m.get(i)?,
+            None => 1.0,
+        };
+        let g = self
+            .gradients
+            .and_then(|g| g.get(i))
+            .copied()
+            .unwrap_or(Vec3::ZERO);
+        Some((self.scale * m, g * self.scale))
+    }
+
+    /// Whether vertex `i` is left alone (m = 0 and ∇m = 0).
+    #[inline]
+    fn idle(&self, i: usize) -> bool {
+        self.weights.is_some_and(|m| m[i] == 0.0)
+            && self.gradients.is_none_or(|g| g[i] == Vec3::ZERO)
+    }
+}
+
 /// A layer entity's mask: what it was evaluated for, m and ∇m.
 struct LayerMask {
     key: crate::mask::MaskKey,

@@ -6,7 +6,7 @@
 use bevy::math::Affine3A;
 use bevy::prelude::*;
 
-use super::{StackState, weights_of};
+use super::{Share, StackState};
 use crate::FfdCompose;
 use crate::problem::DragError;
 use crate::protocol::FfdMeshState;
@@ -24,21 +24,14 @@ pub(crate) fn shown_at(
         // One lattice: X + b·m·(F(X) − X).
         let p = state.placement.as_ref()?;
         let (f, j) = p.lattice().deform_point_with_jacobian(x);
-        let b = p.blend();
-        let m = own.map_or(1.0, |m| m.weights[v]);
-        let g = own
-            .and_then(|m| m.gradients.as_ref())
-            .map_or(Vec3::ZERO, |g| g[v]);
-        return Some(ffd_core::weighted(x, f, j, b * m, g * b));
+        let (w, g) = Share::of(p.blend(), &None, own).at(v)?;
+        return Some(ffd_core::weighted(x, f, j, w, g));
     };
     let (mut y, mut jac) = (x, Mat3::IDENTITY);
     for slot in &stack.slots {
         let p = slot.placement.as_ref()?;
-        let (weights, gradients) =
-            weights_of(&slot.mask, slot.layer.is_none().then_some(own).flatten());
-        let share = slot.strength * p.blend();
-        let w = share * weights.map_or(1.0, |m| m[v]);
-        let g = gradients.map_or(Vec3::ZERO, |g| g[v]) * share;
+        let own = slot.layer.is_none().then_some(own).flatten();
+        let (w, g) = Share::of(slot.strength * p.blend(), &slot.mask, own).at(v)?;
         match stack.compose {
             FfdCompose::Sequential => {
                 let (f, j) = p.lattice().deform_point_with_jacobian(y);
@@ -104,7 +97,7 @@ pub(crate) fn reach(
     };
     let Some(stack) = stack else {
         let p = state.placement.as_ref().expect("placed above");
-        let w = p.blend() * own.map_or(1.0, |m| m.weights.get(v).copied().unwrap_or(0.0));
+        let (w, _) = Share::of(p.blend(), &None, own).at(v).unwrap_or_default();
         return along(x, q - x, w).map(|r| back((x, r)));
     };
     let k = stack
@@ -116,8 +109,8 @@ pub(crate) fn reach(
     let layer = |j: usize| {
         let slot = &stack.slots[j];
         let p = slot.placement.as_ref()?;
-        let (weights, _) = weights_of(&slot.mask, slot.layer.is_none().then_some(own).flatten());
-        let w = slot.strength * p.blend() * weights.map_or(Some(1.0), |m| m.get(v).copied())?;
+        let own = slot.layer.is_none().then_some(own).flatten();
+        let (w, _) = Share::of(slot.strength * p.blend(), &slot.mask, own).at(v)?;
         Some((p.lattice(), w))
     };
     let (_, w) = layer(k).ok_or(DragError::NotALayer)?;

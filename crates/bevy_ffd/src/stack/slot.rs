@@ -7,7 +7,7 @@ use ffd_core::DeformTargets;
 use rayon::prelude::*;
 
 use super::eval::StackInputs;
-use super::{LayerMask, Slot, weights_of};
+use super::{LayerMask, Share, Slot};
 use crate::mask::{self, MaskState};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdMeshState, LatticeShape};
@@ -64,18 +64,19 @@ pub(super) fn evaluate(
     let n = rest.len();
     let placement = slot.placement.as_mut().expect("placed");
     placement.refresh(shape);
-    let share = slot.strength * placement.blend();
+    let share = Share::of(slot.strength * placement.blend(), &slot.mask, own_mask);
     let points = input.map_or(rest, |(p, _)| p);
-    let (weights, gradients) = weights_of(&slot.mask, own_mask);
     // Vertices the layer leaves alone (m = 0, ∇m = 0) are not evaluated: where they are
     // most of the mesh, only the others are bound (a change of that set binds anew).
-    let idle = |i: usize| {
-        weights.is_some_and(|m| m[i] == 0.0) && gradients.is_none_or(|g| g[i] == Vec3::ZERO)
-    };
-    let active: Option<Vec<u32>> = weights.and_then(|_| {
-        let a: Vec<u32> = (0..n).filter(|i| !idle(*i)).map(|i| i as u32).collect();
+    let active: Option<Vec<u32>> = if share.is_masked() {
+        let a: Vec<u32> = (0..n)
+            .filter(|i| !share.idle(*i))
+            .map(|i| i as u32)
+            .collect();
         (a.len() * 2 < n).then_some(a)
-    });
+    } else {
+        None
+    };
     if slot.bound_subset != active {
         placement.unbind();
         slot.bound_subset = active.clone();
@@ -116,7 +117,7 @@ pub(super) fn evaluate(
     // The whole of an unmasked layer (w = 1, ∇w = 0): X + 1·(F − X) is F and I + 1·(J −
     // I) is J, so a sequential layer's output is (F, J·dY/dX) without the weighting's
     // arithmetic (and its rounding); an additive one still takes its share below.
-    if weights.is_none() && share == 1.0 && !additive {
+    if !share.is_masked() && share.scale == 1.0 && !additive {
         if let Some((_, upstream)) = input {
             jac.par_iter_mut()
                 .zip(upstream)
@@ -133,8 +134,7 @@ pub(super) fn evaluate(
         .enumerate()
         .with_min_len(4096)
         .for_each(|(i, (f, jac))| {
-            let w = share * weights.map_or(1.0, |m| m[i]);
-            let grad = gradients.map_or(Vec3::ZERO, |g| g[i] * share);
+            let (w, grad) = share.at(i).unwrap_or((0.0, Vec3::ZERO));
             let y = points[i];
             (*f, *jac) = match (additive, input) {
                 // Additive: the layer's share of displacement and of J − I.
