@@ -112,11 +112,25 @@ fn keep_volume(
         Option<&StackState>,
     )>,
     kept: Query<(), With<FfdKeepVolume>>,
+    mut unkept: RemovedComponents<FfdKeepVolume>,
     meshes: Option<Res<Assets<Mesh>>>,
     mut problems: ResMut<FfdProblems>,
     clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
+    // A lattice no longer kept: the meshes it was an inner layer of may be fine now
+    // (decided as below, from the mesh's stack; otherwise only a kept lattice's next
+    // step would clear it).
+    for gone in unkept.read() {
+        for (mesh_entity, _, _, stack) in &bound {
+            if let Some(stack) = stack
+                && stack.lattices().any(|l| l == gone)
+                && !stack.inner_lattices().any(|l| kept.contains(l))
+            {
+                problems.clear(mesh_entity, ProblemKind::VolumeNotLastLayer);
+            }
+        }
+    }
     let Some(meshes) = meshes else {
         return;
     };

@@ -642,6 +642,21 @@ fn keep_volume_on_an_inner_sequential_layer_is_refused_on_the_mesh() {
     assert!(!s.listed(s.mesh, ProblemKind::VolumeNotLastLayer));
 }
 
+/// Removing `FfdKeepVolume` from the inner lattice clears `VolumeNotLastLayer` at once
+/// (it stayed listed until a kept lattice of the mesh stepped again).
+#[test]
+fn volume_not_last_layer_clears_when_the_inner_lattice_stops_keeping_volume() {
+    let mut s = scene(Config::Sequential, false);
+    s.app.world_mut().entity_mut(s.a).insert(FfdKeepVolume);
+    s.app.update();
+    s.pull(true, UVec3::new(1, 2, 1), Vec3::new(0.0, 0.5, 0.0));
+    s.app.update();
+    assert!(s.listed(s.mesh, ProblemKind::VolumeNotLastLayer));
+    s.app.world_mut().entity_mut(s.a).remove::<FfdKeepVolume>();
+    s.app.update();
+    assert!(!s.listed(s.mesh, ProblemKind::VolumeNotLastLayer));
+}
+
 /// An `FfdVertexSocket` rides what the mesh shows at its vertex: the copy's position there
 /// and the rotation of the composed Jacobian (through mask, layers and strengths), with
 /// what it carries drawn there in the same frame; a vertex the mesh lacks is a problem on
