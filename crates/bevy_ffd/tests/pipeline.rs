@@ -354,7 +354,25 @@ fn assert_shows_prediction(s: &Scene) {
         Mesh::ATTRIBUTE_NORMAL,
     );
     let normals = read_vec3(copy, Mesh::ATTRIBUTE_NORMAL);
+    let tangent = |mesh: &Mesh, i: usize| match mesh.attribute(Mesh::ATTRIBUTE_TANGENT) {
+        Some(VertexAttributeValues::Float32x4(t)) => Vec4::from_array(t[i]),
+        other => panic!("tangents: {other:?}"),
+    };
+    let source = s
+        .app
+        .world()
+        .resource::<Assets<Mesh>>()
+        .get(s.state().source())
+        .unwrap();
     for (i, (p, j)) in want.iter().enumerate() {
+        // Tangents go by J (normalised, w kept).
+        let (t0, t) = (tangent(source, i), tangent(copy, i));
+        let want_t = (*j * t0.truncate()).normalize();
+        assert!(
+            t.truncate().distance(want_t) < 2e-4 && t.w == t0.w,
+            "{:?} tangent {i}",
+            s.config
+        );
         assert!(
             got[i].distance(*p) < 2e-5,
             "{:?} vertex {i}: {} vs {p}",

@@ -9,7 +9,7 @@ use bevy::mesh::MeshVertexAttribute;
 use bevy::prelude::*;
 use rayon::prelude::*;
 
-use super::slot::{evaluate, layer_mask, place};
+use super::slot::{evaluate, layer_mask, place, write_last};
 use super::{Slot, StackState, Written, drag};
 use crate::mask;
 use crate::mesh_io::{write_deformed, write_positions};
@@ -158,16 +158,13 @@ impl StackState {
             }
         }
         // The changed layers (sequentially, with every layer after the first of them).
-        for k in first..slots.len() {
+        let n_slots = slots.len();
+        for k in first..n_slots {
             if !(plan.dirty[k] || sequential) {
                 continue;
             }
             let (before, after) = slots.split_at_mut(k);
             let slot = &mut after[0];
-            let input = match (sequential, before.last()) {
-                (true, Some(prev)) => Some((&prev.positions[..], &prev.jacobians[..])),
-                _ => None,
-            };
             if sequential && k > first {
                 // Its input moved: bound anew to it.
                 if let Some(p) = slot.placement.as_mut() {
@@ -176,13 +173,27 @@ impl StackState {
             }
             let own_mask = slot.layer.is_none().then_some(own).flatten();
             let shape = plan.shapes[k];
+            if sequential
+                && k + 1 == n_slots
+                && let Some(prev) = before.last_mut()
+                && let Some(folded) = write_last(prev, slot, shape, state, own_mask, mesh)?
+            {
+                slot.done = Some(shape.version);
+                slot.lagging = false;
+                return Ok((Written::Exact, folded));
+            }
+            let input = match (sequential, before.last()) {
+                (true, Some(prev)) => Some((&prev.positions[..], &prev.jacobians[..])),
+                _ => None,
+            };
             evaluate(
                 slot,
                 shape,
-                &state.rest.positions,
+                state,
                 input,
                 own_mask,
                 !sequential,
+                sequential && k + 2 == n_slots,
             )?;
             slot.done = Some(shape.version);
             slot.lagging = false;

@@ -56,6 +56,7 @@ impl StackState {
             }
             slot.mask = None;
             slot.done = None;
+            slot.upstream = None;
         }
     }
 
@@ -183,6 +184,10 @@ struct Slot {
     /// `positions` were moved by single points' influences since `jacobians` were
     /// summed: re-summed in the first frame the lattice holds still.
     lagging: bool,
+    /// What this layer's output shows as attributes (for the last layer of a sequential
+    /// stack to write onto, `mesh_io::write_last_layer`), with the rest version it was
+    /// made on; dropped whenever the layer is evaluated again.
+    upstream: Option<(u32, crate::mesh_io::Upstream)>,
     /// The vertices the binding holds, when a mask leaves most of the mesh alone.
     bound_subset: Option<Vec<u32>>,
 }
@@ -409,6 +414,7 @@ pub(crate) fn sync_stacks(
                         placement: None,
                         mask: None,
                         mask_failed: None,
+                        upstream: None,
                         done: None,
                         positions: Vec::new(),
                         jacobians: Vec::new(),

@@ -9,6 +9,7 @@ use rayon::prelude::*;
 use super::eval::StackInputs;
 use super::{LayerMask, Share, Slot};
 use crate::mask::{self, MaskState};
+use crate::mesh_io::{Upstream, write_last_layer};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdMeshState, LatticeShape};
 use crate::space::Placement;
@@ -53,15 +54,22 @@ pub(super) fn place<'a>(
 
 /// Evaluates layer `slot` on its input: the rest shape (first or additive layer) or the
 /// previous layer's output and Jacobian.
+///
+/// `feeds_last`: a sequential stack's last layer follows (see [`write_last`]); a first
+/// layer that shows its lattice whole then also has the kernel fill what it shows of the
+/// rest attributes, in the same pass (`mesh_io::Upstream::deform_rest`).
 pub(super) fn evaluate(
     slot: &mut Slot,
     shape: &LatticeShape,
-    rest: &[Vec3],
+    state: &FfdMeshState,
     input: Option<(&[Vec3], &[Mat3])>,
     own_mask: Option<&MaskState>,
     additive: bool,
+    feeds_last: bool,
 ) -> Result<(), Problem> {
+    let rest = &state.rest.positions[..];
     let n = rest.len();
+    slot.upstream = None;
     let placement = slot.placement.as_mut().expect("placed");
     placement.refresh(shape);
     let share = Share::of(slot.strength * placement.blend(), &slot.mask, own_mask);
@@ -88,7 +96,14 @@ pub(super) fn evaluate(
     );
     f.resize(n, Vec3::ZERO);
     jac.resize(n, Mat3::ZERO);
+    let whole = !share.is_masked() && share.scale == 1.0 && !additive;
     match &active {
+        None if whole && feeds_last && input.is_none() => {
+            let (binding, lattice) = placement.bound(points).map_err(Problem::Unbindable)?;
+            let upstream = Upstream::deform_rest(binding, lattice, &state.rest, &mut f, &mut jac)
+                .map_err(Problem::DeformFailed)?;
+            slot.upstream = Some((state.rest_version, upstream));
+        }
         None => {
             let (binding, lattice) = placement.bound(points).map_err(Problem::Unbindable)?;
             let mut targets = DeformTargets::positions(&mut f);
@@ -117,7 +132,7 @@ pub(super) fn evaluate(
     // The whole of an unmasked layer (w = 1, ∇w = 0): X + 1·(F − X) is F and I + 1·(J −
     // I) is J, so a sequential layer's output is (F, J·dY/dX) without the weighting's
     // arithmetic (and its rounding); an additive one still takes its share below.
-    if !share.is_masked() && share.scale == 1.0 && !additive {
+    if whole {
         if let Some((_, upstream)) = input {
             jac.par_iter_mut()
                 .zip(upstream)
@@ -150,6 +165,60 @@ pub(super) fn evaluate(
     slot.positions = f;
     slot.jacobians = jac;
     Ok(())
+}
+
+/// [`evaluate`] and the copy's write in one, for the last layer of a sequential stack
+/// that shows its lattice whole (no mask, strength · blend = 1): the kernel writes its
+/// positions, normals, tangents and det(J) straight into the copy, onto what the layer
+/// before shows (`mesh_io::write_last_layer`), with no per-vertex Jacobian product.
+/// `Ok(None)`: not such a layer (nothing done; evaluate it as any other).
+pub(super) fn write_last(
+    prev: &mut Slot,
+    slot: &mut Slot,
+    shape: &LatticeShape,
+    state: &FfdMeshState,
+    own_mask: Option<&MaskState>,
+    mesh: &mut Mesh,
+) -> Result<Option<Option<bool>>, Problem> {
+    let rest = &state.rest;
+    let n = rest.positions.len();
+    let placement = slot.placement.as_mut().expect("placed");
+    placement.refresh(shape);
+    let share = Share::of(slot.strength * placement.blend(), &slot.mask, own_mask);
+    if share.is_masked()
+        || share.scale != 1.0
+        || prev.positions.len() != n
+        || prev.jacobians.len() != n
+    {
+        return Ok(None);
+    }
+    if slot.bound_subset.take().is_some() {
+        placement.unbind();
+    }
+    slot.upstream = None;
+    if prev
+        .upstream
+        .as_ref()
+        .is_none_or(|(v, _)| *v != state.rest_version)
+    {
+        prev.upstream = Some((state.rest_version, Upstream::of(rest, &prev.jacobians)));
+    }
+    let (_, upstream) = prev.upstream.as_ref().expect("made above");
+    let (binding, lattice) = placement
+        .bound(&prev.positions)
+        .map_err(Problem::Unbindable)?;
+    let folded = write_last_layer(
+        binding,
+        lattice,
+        &prev.positions,
+        upstream,
+        rest,
+        &mut slot.positions,
+        mesh,
+    )?;
+    // (Its Jacobians are not formed: nothing after the last layer reads them.)
+    slot.jacobians.clear();
+    Ok(Some(folded))
 }
 
 /// Brings a layer entity's mask up to date; true when its weights changed.

@@ -10,6 +10,9 @@ use crate::problem::Problem;
 use crate::protocol::RestMesh;
 use crate::{ATTRIBUTE_FFD_VOLUME_RATIO, ATTRIBUTE_FFD_WEIGHTS};
 
+mod stacked;
+pub(crate) use stacked::{Upstream, write_deformed, write_last_layer, write_positions};
+
 /// What [`read_rest`] found: the rest data, and the attributes it will leave alone
 /// ([`Problem::SkippedAttributes`]).
 pub(crate) struct ReadRest {
@@ -290,82 +293,6 @@ fn write_weighted(
         mask.reset_inactive = false;
     }
     Ok(b.ratios.is_some().then_some(folded))
-}
-
-/// Refuses positions of which one is NaN or infinite (a layer strength so large that the
-/// result overflows f32), before anything is written: the mesh keeps its last shape.
-fn all_finite(positions: &[Vec3]) -> Result<(), Problem> {
-    // On one thread: a compare per vertex (about 30 µs for 100k); rayon's hand-off cost
-    // more than the scan for the small meshes of a crowd.
-    match positions.iter().position(|p| !p.is_finite()) {
-        None => Ok(()),
-        Some(index) => Err(Problem::DeformFailed(FfdError::NonFinite {
-            what: "deformed position",
-            index,
-        })),
-    }
-}
-
-/// Writes positions alone (a drag's incremental step; normals wait for the re-sum).
-pub(crate) fn write_positions(positions: &[Vec3], mesh: &mut Mesh) -> Result<(), Problem> {
-    all_finite(positions)?;
-    match buffers(mesh, positions.len()).positions {
-        Some(out) => {
-            out.copy_from_slice(bytemuck::cast_slice(positions));
-            Ok(())
-        }
-        None => Err(Problem::CopyUnwritable),
-    }
-}
-
-/// Writes every vertex from its deformed position and Jacobian (normals by the cofactor,
-/// tangents by J, det(J)), as a stack of layers computed them: [`Buffers::put`] for
-/// every vertex, one attribute at a time on all cores.
-pub(crate) fn write_deformed(
-    rest: &RestMesh,
-    positions: &[Vec3],
-    jacobians: &[Mat3],
-    mesh: &mut Mesh,
-) -> Result<Option<bool>, Problem> {
-    use rayon::prelude::*;
-    const MIN: usize = 4096;
-    all_finite(positions)?;
-    let b = buffers(mesh, rest.positions.len());
-    let Some(out) = b
-        .positions
-        .filter(|_| positions.len() == rest.positions.len())
-    else {
-        return Err(Problem::CopyUnwritable);
-    };
-    out.par_iter_mut()
-        .with_min_len(MIN)
-        .zip(positions)
-        .for_each(|(o, p)| *o = p.to_array());
-    if let (Some(r), Some(out)) = (&rest.normals, b.normals) {
-        out.par_iter_mut()
-            .with_min_len(MIN)
-            .zip(r.par_iter().zip(jacobians))
-            .for_each(|(o, (n, j))| *o = ffd_core::transform_normal(*j, *n).to_array());
-    }
-    if let (Some(r), Some(out)) = (&rest.tangents, b.tangents) {
-        out.par_iter_mut()
-            .with_min_len(MIN)
-            .zip(r.par_iter().zip(jacobians))
-            .for_each(|(o, (t, j))| {
-                let v = t.truncate();
-                *o = (*j * v).try_normalize().unwrap_or(v).extend(t.w).to_array();
-            });
-    }
-    Ok(b.ratios.map(|out| {
-        out.par_iter_mut()
-            .with_min_len(MIN)
-            .zip(jacobians)
-            .map(|(o, j)| {
-                *o = j.determinant();
-                *o <= 0.0
-            })
-            .reduce(|| false, |a, b| a || b)
-    }))
 }
 
 /// Drops from the copy the attributes the mesh's masks consume (of [`ATTRIBUTE_FFD_WEIGHTS`]
