@@ -299,6 +299,23 @@ fn a_spring_beyond_the_stable_limit_stays_bounded_and_settles() {
     }
 }
 
+/// A spring of stiffness 1e30, clamped (to 2.36e8, damping 6), had not come to rest
+/// after 8 s although damping 6 shrinks its motion by e⁻²⁴ in that time: its velocity
+/// stayed at ω times f32's resolution of the position, above the fixed bound (issue
+/// "Faults in the new surfaces", item 11).
+#[test]
+fn a_clamped_stiff_spring_comes_to_rest_as_its_damping_says() {
+    for (k, c) in [(1.0e30, 6.0), (1.0e12, 6.0), (150.0, 6.0)] {
+        let (mut app, lattice, handle, rest) = jumping_spring(FfdSpring::new(k, c));
+        for _ in 0..480 {
+            app.update();
+        }
+        let spring = app.world().get::<FfdSpring>(lattice).unwrap();
+        assert!(!spring.is_moving(), "k {k}, c {c}: still moving after 8 s");
+        assert_eq!(positions(&app, &handle), rest, "k {k}");
+    }
+}
+
 #[test]
 fn a_scene_lattice_with_a_missing_a_duplicated_and_a_stray_point_keeps_the_valid_offsets() {
     let mut app = headless_app();

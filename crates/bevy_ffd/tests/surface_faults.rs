@@ -1,9 +1,8 @@
 //! Faults in layers, masks and sockets under bad input (issue "Faults in the new
-//! surfaces"): each test failed before its fix. A bad value is a typed problem, raised
+//! surfaces"): each test failed before its fix (the spring's is in `faults.rs`). A bad value is a typed problem, raised
 //! once; the mesh (or socket) keeps its last good state; fixing the input recovers it.
 
-use bevy::asset::RenderAssetUsages;
-use bevy::mesh::{Mesh3d, PrimitiveTopology};
+use bevy::mesh::Mesh3d;
 use bevy::prelude::*;
 use bevy_ffd::prelude::*;
 use bevy_ffd::testing::*;
@@ -22,21 +21,10 @@ fn frames(app: &mut App, n: usize) {
     }
 }
 
-/// Points spread over the unit lattice's box, with normals.
+/// Points on the unit sphere with normals (`testing::point_cloud`), and their positions.
 fn point_mesh() -> (Mesh, Vec<Vec3>) {
-    let points: Vec<Vec3> = (0..40)
-        .map(|i| {
-            let f = i as f32 + 0.5;
-            Vec3::new(
-                (f * 0.618).fract(),
-                (f * 0.754).fract(),
-                (f * 0.569).fract(),
-            ) * 1.6
-                - Vec3::splat(0.8)
-        })
-        .collect();
-    let mesh = Mesh::new(PrimitiveTopology::PointList, RenderAssetUsages::default())
-        .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, points.clone());
+    let mesh = point_cloud(40);
+    let points = read_vec3(&mesh, Mesh::ATTRIBUTE_POSITION);
     (mesh, points)
 }
 
@@ -77,8 +65,8 @@ fn shown(app: &App, lattice: Entity, mesh: Entity, rest: &[Vec3], s: f32) -> Vec
 #[test]
 fn a_strength_that_overflows_the_result_is_refused_and_recovers() {
     for bad in [f32::MAX, f32::INFINITY, f32::NEG_INFINITY, -f32::MAX] {
-        // The centre point moved 10: displacements up to 1.25 (1.25·f32::MAX overflows).
-        let (mut app, lattice, mesh, layer, rest) = layered_moved(0.5, Vec3::X * 10.0);
+        // The centre point moved 100: displacements above 1 (so ·f32::MAX overflows).
+        let (mut app, lattice, mesh, layer, rest) = layered_moved(0.5, Vec3::X * 100.0);
         let good = positions(&app, &mesh_handle(&app, mesh));
         assert!(max_distance(&good, &shown(&app, lattice, mesh, &rest, 0.5)) < 1e-5);
         app.world_mut().get_mut::<FfdLayer>(layer).unwrap().strength = bad;
@@ -272,42 +260,5 @@ fn a_spatial_mask_with_a_bad_centre_or_place_is_a_bad_mask() {
             "case {k}: the fixed mask shows nothing"
         );
         let _ = (lattice, rest);
-    }
-}
-
-/// Item 11: a spring of stiffness 1e30, clamped (to 2.36e8, damping 6), had not come to
-/// rest after 8 s although damping 6 shrinks its motion by e⁻²⁴ in that time: its
-/// velocity stayed at ω times f32's resolution of the position, above the fixed bound.
-#[test]
-fn a_clamped_stiff_spring_comes_to_rest_as_its_damping_says() {
-    for (k, c) in [(1.0e30, 6.0), (1.0e12, 6.0), (150.0, 6.0)] {
-        let mut app = headless_app();
-        app.insert_resource(bevy::time::TimeUpdateStrategy::ManualDuration(
-            std::time::Duration::from_secs_f32(1.0 / 60.0),
-        ));
-        let source = add_mesh(&mut app, sphere());
-        let lattice = app
-            .world_mut()
-            .spawn((
-                FfdLattice::new(UVec3::splat(2)),
-                FfdSpring::new(k, c),
-                Transform::default(),
-            ))
-            .id();
-        let mesh = app
-            .world_mut()
-            .spawn((Mesh3d(source.clone()), FfdTarget(lattice), ChildOf(lattice)))
-            .id();
-        frames(&mut app, 2);
-        let rest = positions(&app, &source);
-        app.world_mut()
-            .get_mut::<Transform>(lattice)
-            .unwrap()
-            .translation
-            .y += 1.0;
-        frames(&mut app, 480);
-        let spring = app.world().get::<FfdSpring>(lattice).unwrap();
-        assert!(!spring.is_moving(), "k {k}, c {c}: still moving after 8 s");
-        assert_eq!(positions(&app, &mesh_handle(&app, mesh)), rest, "k {k}");
     }
 }
