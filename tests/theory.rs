@@ -28,11 +28,31 @@ fn bernstein_peak(n: u32) -> f32 {
     bernstein(n, i, i as f32 / n as f32)
 }
 
-/// The quadratic NURBS full circle of the guide (nine points, weights 1 and √2/2, knots
-/// {0,0,0,¼,¼,½,½,¾,¾,1,1,1}) by the literal Cox–de Boor recursion in f64: the largest
-/// |radius − 1| over 1001 parameters, after checking it passes through its four
-/// quarter points.
-fn full_circle_error() -> f64 {
+/// The full circle's speed |C'(t)| at its doubled knot t = ¼, from the left and from the
+/// right (one-sided differences of the literal curve in f64): the same vector from both
+/// sides, although the knot only guarantees C⁰ of the homogeneous curve.
+fn circle_speed_at_a_doubled_knot() -> f64 {
+    let h = 1e-7;
+    let (x0, y0) = full_circle_at(0.25);
+    let (xl, yl) = full_circle_at(0.25 - h);
+    let (xr, yr) = full_circle_at(0.25 + h);
+    let left = ((x0 - xl) / h, (y0 - yl) / h);
+    let right = ((xr - x0) / h, (yr - y0) / h);
+    assert!(
+        (left.0 - right.0).abs() < 1e-5 && (left.1 - right.1).abs() < 1e-5,
+        "left {left:?}, right {right:?}"
+    );
+    let speed = left.0.hypot(left.1);
+    assert!(
+        (speed - 4.0 * std::f64::consts::SQRT_2).abs() < 1e-5,
+        "{speed}"
+    );
+    speed
+}
+
+/// The guide's quadratic NURBS full circle (nine points, weights 1 and √2/2, knots
+/// {0,0,0,¼,¼,½,½,¾,¾,1,1,1}) at `t`, by the literal Cox–de Boor recursion in f64.
+fn full_circle_at(t: f64) -> (f64, f64) {
     use ffd_core::reference::literal::cox_de_boor;
     let knots = [
         0.0, 0.0, 0.0, 0.25, 0.25, 0.5, 0.5, 0.75, 0.75, 1.0, 1.0, 1.0,
@@ -50,14 +70,18 @@ fn full_circle_error() -> f64 {
         (1.0, 0.0),
     ];
     let weights = [1.0, h, 1.0, h, 1.0, h, 1.0, h, 1.0];
-    let at = |t: f64| {
-        let (mut x, mut y, mut w) = (0.0, 0.0, 0.0);
-        for (i, ((px, py), wi)) in points.iter().zip(weights).enumerate() {
-            let b = wi * cox_de_boor(&knots, i, 2, t);
-            (x, y, w) = (x + b * px, y + b * py, w + b);
-        }
-        (x / w, y / w)
-    };
+    let (mut x, mut y, mut w) = (0.0, 0.0, 0.0);
+    for (i, ((px, py), wi)) in points.iter().zip(weights).enumerate() {
+        let b = wi * cox_de_boor(&knots, i, 2, t);
+        (x, y, w) = (x + b * px, y + b * py, w + b);
+    }
+    (x / w, y / w)
+}
+
+/// The full circle's largest |radius − 1| over 1001 parameters, after checking it passes
+/// through its four quarter points.
+fn full_circle_error() -> f64 {
+    let at = full_circle_at;
     for (t, want) in [
         (0.25, (0.0, 1.0)),
         (0.5, (-1.0, 0.0)),
@@ -260,6 +284,10 @@ fn numbers() -> BTreeMap<&'static str, String> {
     put("worked_y", format!("{:.5}", moved.y));
     // §5: the nine-point full circle on doubled interior knots.
     put("full_circle_error", format!("{:.0e}", full_circle_error()));
+    put(
+        "circle_speed_quarter",
+        format!("{:.3}", circle_speed_at_a_doubled_knot()),
+    );
     // §6: det J over the slice.
     let l = scenes::slice_lattice(scenes::BERNSTEIN, None, true);
     let (mut lo, mut hi) = (f32::MAX, f32::MIN);
