@@ -43,7 +43,8 @@ impl StartBasis {
     }
 }
 
-/// B-spline: a cubic lattice of 5 × 5 × 5 cells (6 × 6 × 6 points). NURBS: weight 3 on the top layer of control points.
+/// B-spline: a cubic lattice of 5 × 5 × 5 cells (6 × 6 × 6 points). NURBS: weight 3 on
+/// the top layer of control points.
 pub fn start_basis(
     mut start: ResMut<StartBasis>,
     mut lattices: Query<(&mut FfdLattice, &FfdLatticeState), With<DemoLattice>>,
