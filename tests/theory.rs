@@ -320,6 +320,18 @@ fn numbers() -> BTreeMap<&'static str, String> {
         "grab_pinned_max_move",
         format!("{:.5}", max_move(&rest, &scenes::dragged(true))),
     );
+    // The same drag with the left column pinned instead (pins far from the handle).
+    let mut left_pinned = rest.clone();
+    let left_column: Vec<UVec3> = (0..4)
+        .flat_map(|j| (0..2).map(move |k| UVec3::new(0, j, k)))
+        .collect();
+    left_pinned
+        .drag_points(&[(scenes::GRAB, scenes::GRAB_TARGET)], &left_column)
+        .unwrap();
+    put(
+        "grab_left_pinned_max_move",
+        format!("{:.5}", max_move(&rest, &left_pinned)),
+    );
     // §8: volume.
     let (p, t) = scenes::sphere(scenes::SPHERE_RINGS, scenes::SPHERE_SEGMENTS);
     let v0 = ffd_core::mesh_volume(&p, &t);
@@ -531,7 +543,7 @@ fn one_handle_moves_points_by_their_weight_over_the_sum_of_squares() {
             .distance(scenes::GRAB_TARGET)
             < 1e-5
     );
-    for ijk in scenes::pinned_column() {
+    for ijk in scenes::pinned_near() {
         assert_eq!(pinned.point(ijk), rest.point(ijk));
     }
 }

@@ -352,7 +352,7 @@ fn direct_manipulation(name: &str, pinned: bool) {
         if a.distance(b) > 1e-3 {
             c.arrow(Vec2::new(a.x, a.y), Vec2::new(b.x, b.y), 1.5, RED);
         }
-        if pinned && ijk.x == 0 {
+        if pinned && scenes::pinned_near().contains(&ijk) {
             c.ring(Vec2::new(a.x, a.y), 8.0, BLUE);
         }
     }
@@ -360,7 +360,7 @@ fn direct_manipulation(name: &str, pinned: bool) {
     c.ring(Vec2::new(p.x, p.y), 6.0, BLACK);
     c.arrow(Vec2::new(p.x, p.y), Vec2::new(q.x, q.y), 2.0, BLACK);
     let title = if pinned {
-        "Drag p to q, left column pinned (blue)"
+        "Drag p to q, P31 and P32 pinned (blue)"
     } else {
         "Drag p to q: least-norm control-point moves"
     };

@@ -65,19 +65,23 @@ pub fn local_lattice(basis: AxisBasis) -> Lattice {
 
 /// The direct-manipulation example: the Bernstein slice lattice, a point of a circle
 /// (centre (½, ½), radius 0.3) grabbed at [`GRAB`] and dragged to [`GRAB_TARGET`], with
-/// the left column of control points pinned when `pinned`.
+/// the control points of largest weight there pinned when `pinned` (see [`pinned_near`]).
 pub const GRAB: Vec3 = Vec3::new(0.8, 0.5, 0.5);
 pub const GRAB_TARGET: Vec3 = Vec3::new(1.0, 0.6, 0.5);
 
-pub fn pinned_column() -> Vec<UVec3> {
-    (0..4)
-        .flat_map(|j| (0..2).map(move |k| UVec3::new(0, j, k)))
+/// The pins of the example: P31 and P32 (both layers u), the two points of largest weight
+/// at the grabbed point, so that the others must make up for them (pins far from the
+/// handle, such as the left column, barely change the solution: 0.32798 → 0.32803).
+pub fn pinned_near() -> Vec<UVec3> {
+    [1, 2]
+        .into_iter()
+        .flat_map(|j| (0..2).map(move |k| UVec3::new(3, j, k)))
         .collect()
 }
 
 pub fn dragged(pinned: bool) -> Lattice {
     let mut l = slice_lattice(BERNSTEIN, None, false);
-    let pins = if pinned { pinned_column() } else { Vec::new() };
+    let pins = if pinned { pinned_near() } else { Vec::new() };
     l.drag_points(&[(GRAB, GRAB_TARGET)], &pins).unwrap();
     l
 }
