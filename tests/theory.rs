@@ -320,6 +320,10 @@ fn numbers() -> BTreeMap<&'static str, String> {
         "grab_pinned_max_move",
         format!("{:.5}", max_move(&rest, &scenes::dragged(true))),
     );
+    // §6: the det(J) heat map's colour scale, from the data.
+    let (lo, hi) = scenes::det_range(&scenes::slice_lattice(scenes::BERNSTEIN, None, true));
+    put("det_slice_min", format!("{lo:.2}"));
+    put("det_slice_max", format!("{hi:.2}"));
     // The same drag with the left column pinned instead (pins far from the handle).
     let mut left_pinned = rest.clone();
     let left_column: Vec<UVec3> = (0..4)

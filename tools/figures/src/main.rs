@@ -247,13 +247,19 @@ fn deformed_grid_over(
     c.save(name);
 }
 
-/// The volume view's colours: white at 1, blue below, red above (log2 scale, full at
-/// ×0.59 and ×1.68), black at or below 0.
-fn det_color(det: f32) -> Rgb {
+/// The volume view's colours: white at 1, blue below, red above (log2 scale, full blue at
+/// `lo` and full red at `hi`, the data's range), black at or below 0.
+fn det_color(det: f32, (lo, hi): (f32, f32)) -> Rgb {
     if det <= 0.0 {
         return [0, 0, 0];
     }
-    let t = (det.log2() / 0.75).clamp(-1.0, 1.0);
+    let l = det.log2();
+    let t = if l < 0.0 {
+        -(l / lo.log2().min(-1e-6))
+    } else {
+        l / hi.log2().max(1e-6)
+    }
+    .clamp(-1.0, 1.0);
     if t < 0.0 {
         [(255.0 * (1.0 + t)) as u8, (255.0 * (1.0 + t)) as u8, 255]
     } else {
@@ -279,8 +285,9 @@ fn paint_slice(c: &mut Canvas, lattice: &Lattice, n: u32, color: impl Fn(Vec3) -
 /// det(J) over the slice u = ½ of the rest domain, with a colour bar.
 fn det_heat_map(name: &str, lattice: &Lattice) {
     let mut c = Canvas::new(600, 520, Vec2::splat(0.0), Vec2::splat(1.0)).with_right_margin(80.0);
-    paint_slice(&mut c, lattice, 220, |p| {
-        det_color(lattice.jacobian(p).determinant())
+    let range = scenes::det_range(lattice);
+    paint_slice(&mut c, lattice, scenes::DET_CELLS, |p| {
+        det_color(lattice.jacobian(p).determinant(), range)
     });
     let rest = lattice.rest_point(scenes::PULLED);
     let moved = lattice.point(scenes::PULLED);
@@ -291,8 +298,9 @@ fn det_heat_map(name: &str, lattice: &Lattice) {
         2.0,
         BLACK,
     );
+    // At the arrow: left of its middle (the plot ends close on its right).
     c.label(
-        Vec2::new(rest.x - 0.03, rest.y - 0.04),
+        Vec2::new(0.5 * (rest.x + moved.x) - 0.025, 0.5 * (rest.y + moved.y)),
         "P21: rest → moved",
         13.0,
         Vec2::new(1.0, 0.0),
@@ -309,17 +317,18 @@ fn det_heat_map(name: &str, lattice: &Lattice) {
     let top = c.beside(Vec2::ZERO);
     // The colours are a log2 scale (see `det_color`): so is the bar, with its ticks at
     // their logarithms.
-    let ticks: Vec<(f32, String)> = [0.6f32, 0.7, 0.8, 1.0, 1.25, 1.4, 1.6]
+    let ticks: Vec<(f32, String)> = [range.0, 0.8, 0.9, 1.0, 1.1, 1.25, range.1]
         .iter()
-        .map(|v| (v.log2(), format!("{v}")))
+        .filter(|v| (range.0..=range.1).contains(*v))
+        .map(|v| (v.log2(), format!("{v:.2}")))
         .collect();
     c.colorbar(
         top + Vec2::new(14.0, 28.0),
         top + Vec2::new(30.0, 308.0),
-        (-0.75, 0.75),
+        (range.0.log2(), range.1.log2()),
         &ticks,
         "det J",
-        |l| det_color(l.exp2()),
+        |l| det_color(l.exp2(), range),
     );
     c.save(name);
 }

@@ -146,3 +146,22 @@ pub fn deformed_volume(l: &Lattice, p: &[Vec3], t: &[u32]) -> f32 {
     let moved: Vec<Vec3> = p.iter().map(|x| l.deform_point(*x)).collect();
     ffd_core::mesh_volume(&moved, t)
 }
+
+/// The cells the det(J) heat map paints per axis of the rest slice u = ½.
+pub const DET_CELLS: u32 = 220;
+
+/// The smallest and largest det(J) at the centres of the heat map's cells (the slice
+/// u = ½ of `lattice`'s rest domain, [`DET_CELLS`] per axis): the ends of its colour scale.
+pub fn det_range(lattice: &Lattice) -> (f32, f32) {
+    let f = lattice.frame();
+    let cell = 1.0 / DET_CELLS as f32;
+    let mut range = (f32::INFINITY, f32::NEG_INFINITY);
+    for y in 0..DET_CELLS {
+        for x in 0..DET_CELLS {
+            let stu = Vec3::new((x as f32 + 0.5) * cell, (y as f32 + 0.5) * cell, 0.5);
+            let d = lattice.jacobian(f.world(stu)).determinant();
+            range = (range.0.min(d), range.1.max(d));
+        }
+    }
+    range
+}
