@@ -54,6 +54,17 @@ impl Canvas {
         self
     }
 
+    /// The canvas made as tall as equal scales on both axes need (as many pixels per unit
+    /// in y as in x), its width and margins kept: for plots in space, where a circle must
+    /// stay a circle. Call after setting the margins.
+    pub fn with_equal_aspect(mut self) -> Self {
+        let [ml, mr, mt, mb] = self.margin;
+        let per_unit = (self.w as f32 - ml - mr) / (self.hi.x - self.lo.x);
+        self.h = (mt + mb + per_unit * (self.hi.y - self.lo.y)).round() as u32;
+        self.px = vec![[255; 3]; (self.w * self.h) as usize];
+        self
+    }
+
     /// The plot area's top-right corner plus `offset`, in pixels: where a legend beside
     /// the plot goes.
     pub fn beside(&self, offset: Vec2) -> Vec2 {

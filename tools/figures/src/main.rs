@@ -194,7 +194,7 @@ fn deformed_grid_over(
     weight: Option<f32>,
     moves: bool,
 ) {
-    let mut c = Canvas::new(520, 560, Vec2::splat(-0.2), Vec2::splat(1.3));
+    let mut c = Canvas::new(520, 560, Vec2::splat(-0.2), Vec2::splat(1.3)).with_equal_aspect();
     if moves {
         c = c.with_right_margin(90.0);
         paint_slice(&mut c, lattice, 160, |p| {
@@ -284,7 +284,9 @@ fn paint_slice(c: &mut Canvas, lattice: &Lattice, n: u32, color: impl Fn(Vec3) -
 
 /// det(J) over the slice u = ½ of the rest domain, with a colour bar.
 fn det_heat_map(name: &str, lattice: &Lattice) {
-    let mut c = Canvas::new(600, 520, Vec2::splat(0.0), Vec2::splat(1.0)).with_right_margin(80.0);
+    let mut c = Canvas::new(600, 520, Vec2::splat(0.0), Vec2::splat(1.0))
+        .with_right_margin(80.0)
+        .with_equal_aspect();
     let range = scenes::det_range(lattice);
     paint_slice(&mut c, lattice, scenes::DET_CELLS, |p| {
         det_color(lattice.jacobian(p).determinant(), range)
@@ -338,8 +340,9 @@ fn det_heat_map(name: &str, lattice: &Lattice) {
 fn direct_manipulation(name: &str, pinned: bool) {
     let lattice = scenes::dragged(pinned);
     let rest = scenes::slice_lattice(scenes::BERNSTEIN, None, false);
-    let mut c =
-        Canvas::new(780, 560, Vec2::new(-0.2, -0.2), Vec2::new(1.45, 1.3)).with_right_margin(230.0);
+    let mut c = Canvas::new(780, 560, Vec2::new(-0.2, -0.2), Vec2::new(1.45, 1.3))
+        .with_right_margin(230.0)
+        .with_equal_aspect();
     slice(&mut c, &lattice);
     let circle = |l: &Lattice| -> Vec<Vec2> {
         (0..=200)
