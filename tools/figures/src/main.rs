@@ -201,10 +201,8 @@ fn deformed_grid_over(
             move_color(lattice.deform_point(p).distance(p))
         });
         let top = c.beside(Vec2::ZERO);
-        let ticks: Vec<(f32, String)> = [-8.0f32, -6.0, -4.0, -2.0, -1.0]
-            .iter()
-            .map(|e| (*e, format!("1e{e}")))
-            .collect();
+        // Every decade, evenly spaced on the log scale.
+        let ticks: Vec<(f32, String)> = (-8..=-1).map(|e| (e as f32, format!("1e{e}"))).collect();
         c.colorbar(
             top + Vec2::new(14.0, 28.0),
             top + Vec2::new(30.0, 308.0),
