@@ -91,26 +91,35 @@ fn plot_corner_influence(name: &str) {
         let corner = l.index_of(UVec3::splat(7)).expect("in range");
         let mut r = vec![0.0f64; l.point_count()];
         let pts: Vec<Vec2> = (0..=400)
-            .map(|k| {
+            .filter_map(|k| {
                 let s = k as f32 / 400.0;
                 // Lifting the corner by 1 lifts (s, s, s) by its weight there, R_corner, which
                 // `influence` gives in f64 (an f32 difference of positions would lose it).
                 l.influence(Vec3::splat(s), &mut r)
                     .expect("one entry per point");
                 let lift = r[corner];
-                // Exact zeros on the floor.
-                let y = if lift > 0.0 {
-                    (lift.log10() as f32).max(floor)
+                // The B-spline's exact zeros on the floor; a non-zero lift below the plot
+                // is left out (the curve leaves through the bottom edge), and so is
+                // Bernstein's one zero, at s = 0 itself, so that no line joins it.
+                if lift <= 0.0 {
+                    (basis != AxisBasis::Bernstein).then_some(Vec2::new(s, floor))
                 } else {
-                    floor
-                };
-                Vec2::new(s, y)
+                    let y = lift.log10() as f32;
+                    (y > floor + 0.5).then_some(Vec2::new(s, y))
+                }
             })
             .collect();
         c.polyline(&pts, 2.5, color);
     }
-    for s in [0.5, 0.9] {
+    for (s, what) in [(0.5, "s = 0.5: the centre"), (0.9, "s = 0.9")] {
         c.dashed(Vec2::new(s, floor), Vec2::new(s, 1.0), 1.0, GREY);
+        c.label(
+            Vec2::new(s - 0.01, -20.0),
+            what,
+            12.0,
+            Vec2::new(1.0, 0.0),
+            GREY,
+        );
     }
     c.axes(
         &TICKS,
@@ -124,7 +133,7 @@ fn plot_corner_influence(name: &str) {
         at,
         &[
             ("Bernstein, degree 7".into(), BLUE),
-            ("cubic B-spline (0 on the floor)".into(), RED),
+            ("cubic B-spline (exact 0: on the floor)".into(), RED),
         ],
     );
     c.save(name);
