@@ -17,7 +17,7 @@ const ORANGE: Rgb = [255, 127, 14];
 /// the knots.
 fn plot_basis(name: &str, basis: AxisBasis, divisions: u32, title: &str) {
     let mut c =
-        Canvas::new(700, 360, Vec2::new(0.0, 0.0), Vec2::new(1.0, 1.05)).with_right_margin(90.0);
+        Canvas::new(700, 380, Vec2::new(0.0, -0.14), Vec2::new(1.0, 1.05)).with_right_margin(90.0);
     let spline = matches!(basis, AxisBasis::BSpline { .. });
     c.grid(&TICKS, &[0.25, 0.5, 0.75, 1.0]);
     let n = divisions as usize + 1;
@@ -37,12 +37,13 @@ fn plot_basis(name: &str, basis: AxisBasis, divisions: u32, title: &str) {
         let f = if spline { "N" } else { "B" };
         legend.push((format!("{f}{i}"), color));
     }
-    // Rest parameters: i/l (Bernstein) or the Greville abscissae (B-splines), raised
-    // above the axis where knot bars would hide them.
-    let raised = if spline { 0.15 } else { 0.0 };
+    // Rest parameters: i/l (Bernstein) or the Greville abscissae (B-splines), on a row of
+    // their own below the axis (on the curves they would read as data points).
+    let row = -0.08;
+    c.line(Vec2::new(0.0, 0.0), Vec2::new(1.0, 0.0), 1.0, BLACK);
     for i in 0..n {
         let x = basis.rest_parameter(divisions, i as u32);
-        c.ring(Vec2::new(x, raised), 4.5, BLACK);
+        c.ring(Vec2::new(x, row), 4.5, BLACK);
     }
     if spline {
         // Knots: a tick up from the axis, with the multiplicity at the clamped ends.
@@ -56,11 +57,13 @@ fn plot_basis(name: &str, basis: AxisBasis, divisions: u32, title: &str) {
             let px = c.to_px(Vec2::new(t, 0.0));
             c.line_px(px, px - Vec2::new(0.0, 14.0), 3.0, BLACK);
             if mult > 1 {
+                // Beside the bar, on the inner side (clear of the end rings below).
+                let inward = if t < 0.5 { 6.0 } else { -6.0 };
                 c.text(
-                    px - Vec2::new(0.0, 16.0),
+                    px + Vec2::new(inward, -4.0),
                     &format!("×{mult}"),
                     13.0,
-                    Vec2::new(0.5, 1.0),
+                    Vec2::new(if t < 0.5 { 0.0 } else { 1.0 }, 1.0),
                     BLACK,
                 );
             }
