@@ -551,3 +551,74 @@ fn one_handle_moves_points_by_their_weight_over_the_sum_of_squares() {
         assert_eq!(pinned.point(ijk), rest.point(ijk));
     }
 }
+
+/// The conics figure's three curves are the conics their middle weights say: the implicit
+/// conic ax² + bxy + cy² + dx + ey + f = 0 through five points of each (its coefficients
+/// the signed 5 × 5 minors of the points' monomials, in f64) has a discriminant b² − 4ac
+/// below 0 for w < 1 (ellipse), 0 for w = 1 (parabola), above 0 for w > 1 (hyperbola); a
+/// sixth point lies on it.
+#[test]
+fn the_conic_figures_weights_give_an_ellipse_a_parabola_and_a_hyperbola() {
+    fn det(mut m: Vec<Vec<f64>>) -> f64 {
+        let n = m.len();
+        let mut d = 1.0;
+        for c in 0..n {
+            let p = (c..n)
+                .max_by(|a, b| m[*a][c].abs().total_cmp(&m[*b][c].abs()))
+                .unwrap();
+            if m[p][c] == 0.0 {
+                return 0.0;
+            }
+            if p != c {
+                m.swap(p, c);
+                d = -d;
+            }
+            d *= m[c][c];
+            for r in c + 1..n {
+                let f = m[r][c] / m[c][c];
+                for k in c..n {
+                    m[r][k] -= f * m[c][k];
+                }
+            }
+        }
+        d
+    }
+    let monomials = |x: f64, y: f64| [x * x, x * y, y * y, x, y, 1.0];
+    for w in scenes::CONIC_WEIGHTS {
+        let pts: Vec<[f64; 6]> = [0.1, 0.3, 0.5, 0.7, 0.9]
+            .iter()
+            .map(|t| {
+                let q = scenes::conic_point(scenes::CONIC_POLYGON, w, *t).as_dvec2();
+                monomials(q.x, q.y)
+            })
+            .collect();
+        // Coefficient j: (−1)^j times the minor without column j.
+        let coef: Vec<f64> = (0..6)
+            .map(|j| {
+                let minor: Vec<Vec<f64>> = pts
+                    .iter()
+                    .map(|r| (0..6).filter(|k| *k != j).map(|k| r[k]).collect())
+                    .collect();
+                if j % 2 == 0 { det(minor) } else { -det(minor) }
+            })
+            .collect();
+        let scale = coef.iter().fold(0.0f64, |a, c| a.max(c.abs()));
+        let [a, b, c] = [coef[0], coef[1], coef[2]].map(|v| v / scale);
+        let disc = b * b - 4.0 * a * c;
+        let on = scenes::conic_point(scenes::CONIC_POLYGON, w, 0.42).as_dvec2();
+        let residual: f64 = monomials(on.x, on.y)
+            .iter()
+            .zip(&coef)
+            .map(|(m, k)| m * k / scale)
+            .sum();
+        assert!(
+            residual.abs() < 1e-5,
+            "w = {w}: a sixth point is off by {residual}"
+        );
+        match w {
+            w if w < 1.0 => assert!(disc < -1e-3, "w = {w}: {disc}"),
+            w if w == 1.0 => assert!(disc.abs() < 1e-5, "w = {w}: {disc}"),
+            _ => assert!(disc > 1e-3, "w = {w}: {disc}"),
+        }
+    }
+}

@@ -8,6 +8,8 @@ use ffd_figures::canvas::{BLACK, Canvas, GREY, PALETTE, Rgb};
 use ffd_figures::scenes;
 use glam::{UVec3, Vec2, Vec3};
 
+mod conics;
+
 const TICKS: [f32; 6] = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0];
 const BLUE: Rgb = [31, 119, 180];
 const RED: Rgb = [214, 39, 40];
@@ -470,6 +472,7 @@ fn main() {
         "Cubic B-spline, 8 functions (bars: knots; rings: Greville)",
     );
     plot_corner_influence("corner_influence_7");
+    conics::plot_conics("conics");
     deformed_grid(
         "grid_bernstein",
         &scenes::slice_lattice(scenes::BERNSTEIN, None, true),

@@ -2,7 +2,7 @@
 //! and the checks of the numbers the guide quotes (`tests/theory.rs`): one source for both.
 
 use ffd_core::{AxisBasis, Frame, Lattice};
-use glam::{UVec3, Vec3};
+use glam::{UVec3, Vec2, Vec3};
 
 /// The unit cube with `divisions` on every axis and one basis.
 pub fn cube(divisions: u32, basis: AxisBasis) -> Lattice {
@@ -164,4 +164,22 @@ pub fn det_range(lattice: &Lattice) -> (f32, f32) {
         }
     }
     range
+}
+
+/// The conics example: one control polygon, end weights 1, the middle weight `w` of
+/// [`CONIC_WEIGHTS`]: an ellipse arc (w < 1), a parabola (w = 1), a hyperbola arc (w > 1).
+pub const CONIC_POLYGON: [Vec2; 3] = [
+    Vec2::new(0.0, 0.0),
+    Vec2::new(0.5, 1.0),
+    Vec2::new(1.0, 0.0),
+];
+
+/// The middle weights the conics figure draws.
+pub const CONIC_WEIGHTS: [f32; 3] = [0.5, 1.0, 2.0];
+
+/// The rational quadratic Bézier curve on `p` with weights (1, w, 1) at `t`:
+/// (B₀P₀ + w·B₁P₁ + B₂P₂) / (B₀ + w·B₁ + B₂), Bᵢ the quadratic Bernstein polynomials.
+pub fn conic_point(p: [Vec2; 3], w: f32, t: f32) -> Vec2 {
+    let b = [(1.0 - t) * (1.0 - t), 2.0 * t * (1.0 - t) * w, t * t];
+    (p[0] * b[0] + p[1] * b[1] + p[2] * b[2]) / (b[0] + b[1] + b[2])
 }
