@@ -140,6 +140,24 @@ impl Buffers<'_> {
     }
 }
 
+/// The copy's normal and tangent buffers as the kernel's targets, each with the attribute
+/// it is transformed from (the rest mesh's, or what earlier layers show); `None` where
+/// either side is missing.
+fn attribute_targets<'a>(
+    normals_in: Option<&'a [Vec3]>,
+    tangents_in: Option<&'a [Vec4]>,
+    normals_out: Option<&'a mut Vec<[f32; 3]>>,
+    tangents_out: Option<&'a mut Vec<[f32; 4]>>,
+) -> (
+    Option<(&'a [Vec3], &'a mut [Vec3])>,
+    Option<(&'a [Vec4], &'a mut [Vec4])>,
+) {
+    (
+        normals_in.zip(normals_out.map(|v| bytemuck::cast_slice_mut(v.as_mut_slice()))),
+        tangents_in.zip(tangents_out.map(|v| bytemuck::cast_slice_mut(v.as_mut_slice()))),
+    )
+}
+
 fn buffers(mesh: &mut Mesh, n: usize) -> Buffers<'_> {
     let mut out = Buffers {
         positions: None,
@@ -218,13 +236,11 @@ pub(crate) fn write_full(
     let Some(positions) = b.positions else {
         return Err(Problem::CopyUnwritable);
     };
-    let normals = rest.normals.as_deref().zip(
-        b.normals
-            .map(|v| bytemuck::cast_slice_mut::<_, Vec3>(v.as_mut_slice())),
-    );
-    let tangents = rest.tangents.as_deref().zip(
-        b.tangents
-            .map(|v| bytemuck::cast_slice_mut::<_, Vec4>(v.as_mut_slice())),
+    let (normals, tangents) = attribute_targets(
+        rest.normals.as_deref(),
+        rest.tangents.as_deref(),
+        b.normals,
+        b.tangents,
     );
     binding
         .deform(

@@ -6,7 +6,7 @@
 use bevy::prelude::*;
 use ffd_core::{Binding, DeformTargets, FfdError, Lattice};
 
-use super::buffers;
+use super::{attribute_targets, buffers};
 use crate::problem::Problem;
 use crate::protocol::RestMesh;
 
@@ -185,13 +185,11 @@ pub(crate) fn write_last_layer(
         return Err(Problem::CopyUnwritable);
     };
     positions.resize(n, Vec3::ZERO);
-    let normals = upstream.normals.as_deref().zip(
-        b.normals
-            .map(|v| bytemuck::cast_slice_mut::<_, Vec3>(v.as_mut_slice())),
-    );
-    let tangents = upstream.tangents.as_deref().zip(
-        b.tangents
-            .map(|v| bytemuck::cast_slice_mut::<_, Vec4>(v.as_mut_slice())),
+    let (normals, tangents) = attribute_targets(
+        upstream.normals.as_deref(),
+        upstream.tangents.as_deref(),
+        b.normals,
+        b.tangents,
     );
     let mut ratios = b.ratios;
     binding
