@@ -114,6 +114,29 @@ fn worked_trilinear() -> (f32, Vec3) {
     ((moved - x).x / delta.x, moved)
 }
 
+/// §9: the B-spline example: the unit cube, a quadratic clamped B-spline with 4 points
+/// along s (knots {0,0,0,½,1,1,1}), linear along t and u; the three basis functions
+/// non-zero at s = 0.3, and where (0.3, 0.5, 0.75) goes when P211 moves by (0, 0, 0.4).
+fn worked_bspline() -> ([f32; 3], Vec3) {
+    let basis = AxisBasis::BSpline { degree: 2 };
+    let mut n = [0.0; 4];
+    basis.evaluate(3, 0.3, &mut n, None);
+    assert_eq!(n[3], 0.0, "N3 vanishes on the first span");
+    let f = Frame::from_aabb(Vec3::ZERO, Vec3::ONE).unwrap();
+    let mut l = Lattice::with_bases(
+        f,
+        UVec3::new(3, 1, 1),
+        [basis, AxisBasis::Bernstein, AxisBasis::Bernstein],
+    )
+    .unwrap();
+    let p = UVec3::new(2, 1, 1);
+    l.set_point(p, l.point(p) + Vec3::new(0.0, 0.0, 0.4));
+    (
+        [n[0], n[1], n[2]],
+        l.deform_point(Vec3::new(0.3, 0.5, 0.75)),
+    )
+}
+
 fn angle_deg(a: Vec3, b: Vec3) -> f32 {
     a.angle_between(b).to_degrees()
 }
@@ -282,6 +305,12 @@ fn numbers() -> BTreeMap<&'static str, String> {
     put("worked_weight", format!("{weight:.5}"));
     put("worked_x", format!("{:.5}", moved.x));
     put("worked_y", format!("{:.5}", moved.y));
+    // §9: the quadratic B-spline example worked by hand.
+    let ([n0, n1, n2], moved) = worked_bspline();
+    put("bspline_n0", format!("{n0:.2}"));
+    put("bspline_n1", format!("{n1:.2}"));
+    put("bspline_n2", format!("{n2:.2}"));
+    put("bspline_worked_z", format!("{:.4}", moved.z));
     // §5: the nine-point full circle on doubled interior knots.
     put("full_circle_error", format!("{:.0e}", full_circle_error()));
     put(
