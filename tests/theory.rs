@@ -305,6 +305,25 @@ fn numbers() -> BTreeMap<&'static str, String> {
     put("worked_weight", format!("{weight:.5}"));
     put("worked_x", format!("{:.5}", moved.x));
     put("worked_y", format!("{:.5}", moved.y));
+    // §4: how far a cubic B-spline axis on 6 points moves at rest if its rest points
+    // stay at i/l: max |Σ (i/l) N_i(s) − s| over s (the demo's B-spline lattice).
+    let jump = {
+        let (basis, l) = (AxisBasis::CUBIC_BSPLINE, startup::BSPLINE_DIVISIONS);
+        let mut n = vec![0.0; l as usize + 1];
+        (0..=2000)
+            .map(|k| {
+                let s = k as f32 / 2000.0;
+                basis.evaluate(l, s, &mut n, None);
+                let at: f32 = n
+                    .iter()
+                    .enumerate()
+                    .map(|(i, b)| i as f32 / l as f32 * b)
+                    .sum();
+                (at - s).abs()
+            })
+            .fold(0.0, f32::max)
+    };
+    put("greville_jump", format!("{jump:.3}"));
     // §9: the quadratic B-spline example worked by hand.
     let ([n0, n1, n2], moved) = worked_bspline();
     put("bspline_n0", format!("{n0:.2}"));
