@@ -69,19 +69,19 @@ pub(crate) fn reach(
     target: Vec3,
 ) -> Result<(Vec3, Vec3), DragError> {
     let own = state.mask.as_ref();
-    // The dragged layer's placement: mesh space → the lattice's space.
-    let placed = match stack {
-        None => state
+    // The dragged layer (its index in the stack) and its placement: mesh space → the
+    // lattice's space.
+    let k = stack.map(|s| s.slots.iter().position(|s| s.lattice == lattice));
+    let placed = match (stack, k) {
+        (None, _) => state
             .placement
             .as_ref()
             .filter(|_| state.lattice == lattice),
-        Some(stack) => stack
-            .slots
-            .iter()
-            .find(|s| s.lattice == lattice)
-            .and_then(|s| s.placement.as_ref()),
+        (Some(stack), Some(Some(k))) => stack.slots[k].placement.as_ref(),
+        (Some(_), _) => None,
     };
-    let to_lattice = placed.ok_or(DragError::NotALayer)?.mesh_to_lattice();
+    let placed = placed.ok_or(DragError::NotALayer)?;
+    let to_lattice = placed.mesh_to_lattice();
     // World → mesh space through the lattice (also where "mesh space" is the world).
     let to_mesh = to_lattice.inverse() * lattice_to_world.inverse();
     let (x, q) = (
@@ -95,16 +95,13 @@ pub(crate) fn reach(
             to_lattice.transform_point3(r),
         )
     };
-    let Some(stack) = stack else {
-        let p = state.placement.as_ref().expect("placed above");
-        let (w, _) = Share::of(p.blend(), &None, own).at(v).unwrap_or_default();
+    let (Some(stack), Some(Some(k))) = (stack, k) else {
+        // One lattice (a stack's lattice without a layer was refused above).
+        let (w, _) = Share::of(placed.blend(), &None, own)
+            .at(v)
+            .unwrap_or_default();
         return along(x, q - x, w).map(|r| back((x, r)));
     };
-    let k = stack
-        .slots
-        .iter()
-        .position(|s| s.lattice == lattice)
-        .expect("found above");
     // Each layer's F and its weight at v.
     let layer = |j: usize| {
         let slot = &stack.slots[j];
