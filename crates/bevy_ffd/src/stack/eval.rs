@@ -159,6 +159,12 @@ impl StackState {
         }
         // The changed layers (sequentially, with every layer after the first of them).
         let n_slots = slots.len();
+        // Whether the last layer may be written straight onto what the one before shows
+        // (`write_last` also checks the lattice's blend): only then does that one fill
+        // those attributes (no kernel work for a masked last layer).
+        let last_whole = slots.last().is_some_and(|s| {
+            s.mask.is_none() && (s.layer.is_some() || own.is_none()) && s.strength == 1.0
+        });
         for k in first..n_slots {
             if !(plan.dirty[k] || sequential) {
                 continue;
@@ -193,7 +199,7 @@ impl StackState {
                 input,
                 own_mask,
                 !sequential,
-                sequential && k + 2 == n_slots,
+                sequential && k + 2 == n_slots && last_whole,
             )?;
             slot.done = Some(shape.version);
             slot.lagging = false;
