@@ -82,14 +82,78 @@ pub enum FfdCompose {
     Additive,
 }
 
-/// Despawning a lattice (or removing its `FfdLattice`) removes the layers naming it.
+/// The lattice a layer reads, as a relationship (kept from [`FfdLayer::lattice`] by
+/// [`link_layer`] and [`follow_layer_lattices`]), so that a lattice knows its layers
+/// ([`LatticeLayers`]) without a scan of every layer.
+#[derive(Component, Debug, PartialEq, Eq)]
+#[relationship(relationship_target = LatticeLayers)]
+pub(crate) struct LayerLattice(pub(crate) Entity);
+
+/// The layers reading a lattice (on the lattice entity).
+#[derive(Component, Debug, Default)]
+#[relationship_target(relationship = LayerLattice)]
+pub(crate) struct LatticeLayers(Vec<Entity>);
+
+/// Links a layer to the lattice its `FfdLayer` names, when that entity exists (a layer
+/// naming nothing gets `Problem::NotALattice` from the stack, not a relationship warning).
+fn link(commands: &mut Commands, layer: Entity, lattice: Entity, exists: bool) {
+    if exists && lattice != layer {
+        commands.entity(layer).try_insert(LayerLattice(lattice));
+    } else {
+        commands.entity(layer).try_remove::<LayerLattice>();
+    }
+}
+
+/// An `FfdLayer` inserted (or replaced): its link follows.
+pub(crate) fn link_layer(
+    event: On<Insert, FfdLayer>,
+    mut commands: Commands,
+    layers: Query<&FfdLayer>,
+    entities: Query<()>,
+) {
+    if let Ok(layer) = layers.get(event.entity) {
+        let exists = entities.contains(layer.lattice);
+        link(&mut commands, event.entity, layer.lattice, exists);
+    }
+}
+
+/// An `FfdLayer` removed: so is its link.
+pub(crate) fn unlink_layer(event: On<Remove, FfdLayer>, mut commands: Commands) {
+    commands.entity(event.entity).try_remove::<LayerLattice>();
+}
+
+/// `FfdSystems::Track`: a layer whose `FfdLayer::lattice` was changed in place follows
+/// with its link (only changed layers are looked at).
+pub(crate) fn follow_layer_lattices(
+    mut commands: Commands,
+    layers: Query<(Entity, &FfdLayer, Option<&LayerLattice>), Changed<FfdLayer>>,
+    entities: Query<()>,
+) {
+    for (entity, layer, link_now) in &layers {
+        if link_now.map(|l| l.0) != Some(layer.lattice) {
+            link(
+                &mut commands,
+                entity,
+                layer.lattice,
+                entities.contains(layer.lattice),
+            );
+        }
+    }
+}
+
+/// Despawning a lattice (or removing its `FfdLattice`) removes the layers naming it (found
+/// through [`LatticeLayers`]; a layer whose lattice changed this frame is checked by name).
 pub(crate) fn remove_layers_of_lattice(
     event: On<Remove, FfdLattice>,
     mut commands: Commands,
-    layers: Query<(Entity, &FfdLayer)>,
+    lattices: Query<&LatticeLayers>,
+    layers: Query<&FfdLayer>,
 ) {
-    for (entity, layer) in &layers {
-        if layer.lattice == event.entity {
+    let Ok(of) = lattices.get(event.entity) else {
+        return;
+    };
+    for entity in of.iter() {
+        if layers.get(entity).is_ok_and(|l| l.lattice == event.entity) {
             commands.entity(entity).try_despawn();
         }
     }

@@ -228,7 +228,67 @@ pub(crate) fn stale_key(
     })
 }
 
-/// A mesh's evaluated mask.
+/// The one rule for which vertices a masked layer binds (and deforms): those the mask
+/// reaches (m ≠ 0 or ∇m ≠ 0; the others show X exactly, with J = I), as a list, or `None`
+/// for all of them. A painted mask binds only those whenever it leaves any out: its set
+/// changes only when it is repainted. A sphere or box only when it reaches fewer than half
+/// the mesh: its set changes whenever it moves, and each change binds anew (about the cost
+/// of one deformation), which pays only where most of the mesh is left out.
+pub(crate) fn reached(
+    mask: &FfdMask,
+    weights: &[f32],
+    gradients: Option<&[Vec3]>,
+) -> Option<Vec<u32>> {
+    let idle = |i: usize| weights[i] == 0.0 && gradients.is_none_or(|g| g[i] == Vec3::ZERO);
+    let reached: Vec<u32> = (0..weights.len())
+        .filter(|i| !idle(*i))
+        .map(|i| i as u32)
+        .collect();
+    let worth = if MaskState::is_spatial(mask) {
+        reached.len() * 2 < weights.len()
+    } else {
+        reached.len() < weights.len()
+    };
+    worth.then_some(reached)
+}
+
+/// What [`refresh`] found.
+pub(crate) enum Refreshed {
+    /// The last evaluation (or refusal) still holds.
+    Kept,
+    /// Evaluated anew.
+    New(MaskState),
+    /// Refused now, for this key (kept refused until the key changes).
+    Refused(MaskKey, MaskError),
+}
+
+/// The one cache of evaluated masks, a mesh's own and a stack layer's: `mask` (on
+/// `owner`) evaluated again on `rest` only when [`stale_key`] says so against `current`
+/// (the key last evaluated or refused), from `source` (not loaded: kept for now).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn refresh(
+    current: Option<&MaskKey>,
+    mask: &FfdMask,
+    owner: Entity,
+    rest_version: u32,
+    moved: bool,
+    mesh_to_mask: impl FnOnce() -> Affine3A,
+    source: Option<&Mesh>,
+    rest: &[Vec3],
+) -> Refreshed {
+    let Some(key) = stale_key(current, mask, owner, rest_version, moved, mesh_to_mask) else {
+        return Refreshed::Kept;
+    };
+    let Some(source) = source else {
+        return Refreshed::Kept;
+    };
+    match evaluate(mask, key.mesh_to_mask, rest, source) {
+        Ok((weights, gradients)) => Refreshed::New(MaskState::new(key, weights, gradients, rest)),
+        Err(e) => Refreshed::Refused(key, e),
+    }
+}
+
+/// An evaluated mask: a mesh's own (`FfdMeshState::mask`) or a stack layer's.
 pub(crate) struct MaskState {
     /// What it was evaluated for.
     pub(crate) key: MaskKey,
@@ -236,7 +296,7 @@ pub(crate) struct MaskState {
     pub(crate) weights: Vec<f32>,
     /// ∇m per vertex, in mesh space (sphere and box masks).
     pub(crate) gradients: Option<Vec<Vec3>>,
-    /// The vertices with m > 0 when a painted mask leaves some out: only they are bound.
+    /// The vertices it reaches, when only they are bound ([`reached`]).
     pub(crate) active: Option<Vec<u32>>,
     /// Their rest positions.
     pub(crate) active_positions: Vec<Vec3>,
@@ -245,6 +305,29 @@ pub(crate) struct MaskState {
 }
 
 impl MaskState {
+    /// The mask evaluated for `key` on the rest shape `rest`: its weights and gradients,
+    /// and the vertices it binds by the one rule, [`reached`].
+    pub(crate) fn new(
+        key: MaskKey,
+        weights: Vec<f32>,
+        gradients: Option<Vec<Vec3>>,
+        rest: &[Vec3],
+    ) -> Self {
+        let active = reached(&key.mask, &weights, gradients.as_deref());
+        let active_positions = active
+            .as_ref()
+            .map(|a| a.iter().map(|i| rest[*i as usize]).collect())
+            .unwrap_or_default();
+        Self {
+            key,
+            weights,
+            gradients,
+            reset_inactive: active.is_some(),
+            active,
+            active_positions,
+        }
+    }
+
     pub(crate) fn is_spatial(mask: &FfdMask) -> bool {
         matches!(
             mask.source,

@@ -5,11 +5,12 @@
 //! entity in mesh space.
 //! Writes: `FfdMeshState::mask` (a weight m and, for spatial masks, ∇m per vertex, by
 //! `mask::evaluate`), and marks the mesh stale when they change; a static mask's change
-//! also drops the binding, since only vertices with m > 0 are bound.
+//! also drops the binding when the vertices it reaches changed (only they are bound:
+//! `mask::reached`).
 
 use bevy::prelude::*;
 
-use crate::mask::{FfdMask, MaskState, evaluate, stale_key};
+use crate::mask::{FfdMask, Refreshed, refresh};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdMeshState, Shown};
 use crate::space::Spaces;
@@ -45,55 +46,36 @@ pub(crate) fn update_masks(
             continue;
         };
         let mask = *masks.get(owner).expect("found above");
-        let spatial = MaskState::is_spatial(&mask);
-        // The last attempt: a refused mask is not tried again until its key changes
-        // (weights repainted or positions moved in the source fix it too).
+        // (A refused mask is not tried again until its key changes: weights repainted or
+        // positions moved in the source fix it too.)
         let current = state
             .mask_failed
             .as_ref()
             .or(state.mask.as_ref().map(|m| &m.key));
-        let moved_now = spatial && (moved.contains(owner) || moved.contains(entity));
-        let Some(key) = stale_key(current, &mask, owner, state.rest_version, moved_now, || {
-            spaces.mesh_to_lattice(entity, owner)
-        }) else {
-            continue;
-        };
-        let Some(source) = meshes.get(&state.source) else {
-            continue;
-        };
-        match evaluate(&mask, key.mesh_to_mask, &state.rest.positions, source) {
-            Ok((weights, gradients)) => {
-                let was_static = state.mask.as_ref().map(|m| m.active.clone());
-                let active = (!spatial && weights.iter().any(|w| *w <= 0.0)).then(|| {
-                    (0..weights.len() as u32)
-                        .filter(|i| weights[*i as usize] > 0.0)
-                        .collect::<Vec<u32>>()
-                });
-                let active_positions = active
-                    .as_ref()
-                    .map(|a| {
-                        a.iter()
-                            .map(|i| state.rest.positions[*i as usize])
-                            .collect()
-                    })
-                    .unwrap_or_default();
+        let moved_now = moved.contains(owner) || moved.contains(entity);
+        let refreshed = refresh(
+            current,
+            &mask,
+            owner,
+            state.rest_version,
+            moved_now,
+            || spaces.mesh_to_lattice(entity, owner),
+            meshes.get(&state.source),
+            &state.rest.positions,
+        );
+        match refreshed {
+            Refreshed::Kept => {}
+            Refreshed::New(new) => {
                 // The bound set changes unless both old and new bind every vertex alike.
-                if was_static != Some(active.clone()) {
+                if state.mask.as_ref().map(|m| &m.active) != Some(&new.active) {
                     drop_binding(&mut state);
                 }
-                state.mask = Some(MaskState {
-                    key,
-                    weights,
-                    gradients,
-                    reset_inactive: active.is_some(),
-                    active,
-                    active_positions,
-                });
+                state.mask = Some(new);
                 state.mask_failed = None;
                 state.shown = Shown::Stale;
                 problems.clear(entity, ProblemKind::BadMask);
             }
-            Err(e) => {
+            Refreshed::Refused(key, e) => {
                 // Kept (and the mesh left as it is) until the mask changes.
                 state.mask_failed = Some(key);
                 problems.raise(entity, Problem::BadMask(e));

@@ -136,6 +136,7 @@ impl Plugin for FfdCorePlugin {
                 PostUpdate,
                 (
                     (
+                        crate::layer::follow_layer_lattices,
                         track::track_targets,
                         crate::stack::sync_stacks,
                         problem::forget_despawned,
@@ -151,6 +152,8 @@ impl Plugin for FfdCorePlugin {
             .add_observer(track::unbind_on_replace)
             .add_observer(track::unbind_on_lattice_removal)
             .add_observer(crate::layer::remove_layers_of_lattice)
+            .add_observer(crate::layer::link_layer)
+            .add_observer(crate::layer::unlink_layer)
             .add_observer(track::unbind_on_stack_removal)
             .add_observer(track::unbind_on_last_layer_removal)
             .add_observer(track::record_new_lattice)

@@ -342,6 +342,33 @@ fn despawning_a_lattice_removes_its_layers() {
 }
 
 #[test]
+fn a_layer_repointed_in_place_goes_with_its_new_lattice_only() {
+    let Stacked {
+        mut app,
+        squash,
+        bulge,
+        mesh,
+        layers: [a, b],
+        ..
+    } = stacked();
+    // Layer a now reads the bulge, changed through `&mut FfdLayer` (no re-insert).
+    app.world_mut().get_mut::<FfdLayer>(a).unwrap().lattice = bulge;
+    app.update();
+    // Its old lattice goes: nothing names it any more, both layers stay.
+    app.world_mut().entity_mut(squash).despawn();
+    app.update();
+    assert!(
+        app.world().get_entity(a).is_ok(),
+        "a no longer names the squash"
+    );
+    assert_eq!(app.world().get::<FfdStack>(mesh).unwrap().layers(), &[a, b]);
+    // Its new lattice goes: both layers naming it go with it.
+    app.world_mut().entity_mut(bulge).despawn();
+    app.update();
+    assert!(app.world().get_entity(a).is_err() && app.world().get_entity(b).is_err());
+}
+
+#[test]
 fn a_bad_layer_is_reported_on_the_layer() {
     let mut app = headless_app();
     let (squash, bulge) = lattices(&mut app);

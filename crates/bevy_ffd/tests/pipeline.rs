@@ -505,7 +505,24 @@ fn stats_count_and_idle_frames_write_nothing() {
         let stats = s.app.world().resource::<FfdStats>().clone();
         assert_eq!(stats.meshes_bound, 1, "{config:?}");
         assert_eq!(stats.meshes_deformed, 1, "{config:?}");
-        assert_eq!(stats.vertices_deformed, n, "{config:?}");
+        // A sphere mask on one lattice binds and rewrites only the vertices it reaches
+        // (m or ∇m not 0) when they are fewer than half the mesh (`mask::reached`);
+        // every other configuration rewrites the whole copy.
+        let reached = s
+            .state()
+            .rest_positions()
+            .iter()
+            .filter(|x| sphere_mask(**x) != (0.0, Vec3::ZERO))
+            .count();
+        let rewritten = match config {
+            Config::Masked if reached * 2 < n => reached,
+            _ => n,
+        };
+        assert!(
+            config != Config::Masked || rewritten < n,
+            "the mask leaves most out"
+        );
+        assert_eq!(stats.vertices_deformed, rewritten, "{config:?}");
         for _ in 0..3 {
             s.app.update();
         }

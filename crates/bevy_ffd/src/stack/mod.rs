@@ -173,7 +173,7 @@ struct Slot {
     strength: f32,
     placement: Option<Placement>,
     /// The layer entity's mask, evaluated on the rest shape.
-    mask: Option<LayerMask>,
+    mask: Option<MaskState>,
     /// The layer's mask as last refused (and why): not evaluated again until it changes.
     mask_failed: Option<(crate::mask::MaskKey, crate::mask::MaskError)>,
     /// The lattice version this slot's output is for (`None`: to compute).
@@ -205,7 +205,7 @@ pub(crate) enum Written {
 /// the `FfdTarget`'s layer the mesh's own (`own`); none without a mask. (Of the field, not
 /// the slot, so the slot's buffers stay writable.)
 fn weights_of<'a>(
-    mask: &'a Option<LayerMask>,
+    mask: &'a Option<MaskState>,
     own: Option<&'a MaskState>,
 ) -> (Option<&'a [f32]>, Option<&'a [Vec3]>) {
     match (mask, own) {
@@ -229,7 +229,7 @@ struct Share<'a> {
 impl<'a> Share<'a> {
     /// A layer's share: its strength and lattice blend, and its mask (`mask`, the slot's,
     /// or the mesh's own `own` for the `FfdTarget`'s layer, as [`weights_of`]).
-    fn of(scale: f32, mask: &'a Option<LayerMask>, own: Option<&'a MaskState>) -> Self {
+    fn of(scale: f32, mask: &'a Option<MaskState>, own: Option<&'a MaskState>) -> Self {
         let (weights, gradients) = weights_of(mask, own);
         Self {
             scale,
@@ -257,20 +257,6 @@ impl<'a> Share<'a> {
             .unwrap_or(Vec3::ZERO);
         Some((self.scale * m, g * self.scale))
     }
-
-    /// Whether vertex `i` is left alone (m = 0 and ∇m = 0).
-    #[inline]
-    fn idle(&self, i: usize) -> bool {
-        self.weights.is_some_and(|m| m[i] == 0.0)
-            && self.gradients.is_none_or(|g| g[i] == Vec3::ZERO)
-    }
-}
-
-/// A layer entity's mask: what it was evaluated for, m and ∇m.
-struct LayerMask {
-    key: crate::mask::MaskKey,
-    weights: Vec<f32>,
-    gradients: Option<Vec<Vec3>>,
 }
 
 /// The layers a mesh whose root is `root` has now: (layer entity, lattice, strength). A

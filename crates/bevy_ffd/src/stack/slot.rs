@@ -7,8 +7,8 @@ use ffd_core::DeformTargets;
 use rayon::prelude::*;
 
 use super::eval::StackInputs;
-use super::{LayerMask, Share, Slot};
-use crate::mask::{self, MaskState};
+use super::{Share, Slot};
+use crate::mask::{self, MaskState, Refreshed};
 use crate::mesh_io::{Upstream, write_last_layer};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdMeshState, LatticeShape};
@@ -74,17 +74,11 @@ pub(super) fn evaluate(
     placement.refresh(shape);
     let share = Share::of(slot.strength * placement.blend(), &slot.mask, own_mask);
     let points = input.map_or(rest, |(p, _)| p);
-    // Vertices the layer leaves alone (m = 0, ∇m = 0) are not evaluated: where they are
-    // most of the mesh, only the others are bound (a change of that set binds anew).
-    let active: Option<Vec<u32>> = if share.is_masked() {
-        let a: Vec<u32> = (0..n)
-            .filter(|i| !share.idle(*i))
-            .map(|i| i as u32)
-            .collect();
-        (a.len() * 2 < n).then_some(a)
-    } else {
-        None
-    };
+    // Vertices the layer leaves alone (m = 0, ∇m = 0) are not evaluated: only those its
+    // mask reaches are bound, by the one rule (`mask::reached`; a change of that set binds
+    // anew).
+    let mask = slot.mask.as_ref().or(own_mask);
+    let active = mask.and_then(|m| m.active.clone());
     if slot.bound_subset != active {
         placement.unbind();
         slot.bound_subset = active.clone();
@@ -113,8 +107,17 @@ pub(super) fn evaluate(
                 .map_err(Problem::DeformFailed)?;
         }
         Some(a) => {
-            let some: Vec<Vec3> = a.iter().map(|i| points[*i as usize]).collect();
-            let (binding, lattice) = placement.bound(&some).map_err(Problem::Unbindable)?;
+            // On the rest shape, the mask holds the points it reaches; on an earlier
+            // layer's output they are gathered from it.
+            let gathered: Vec<Vec3>;
+            let some = match input {
+                None => &mask.expect("a subset comes from a mask").active_positions,
+                Some(_) => {
+                    gathered = a.iter().map(|i| points[*i as usize]).collect();
+                    &gathered
+                }
+            };
+            let (binding, lattice) = placement.bound(some).map_err(Problem::Unbindable)?;
             let (mut fs, mut js) = (vec![Vec3::ZERO; a.len()], vec![Mat3::ZERO; a.len()]);
             let mut targets = DeformTargets::positions(&mut fs);
             targets.jacobians = Some(&mut js);
@@ -221,7 +224,8 @@ pub(super) fn write_last(
     Ok(Some(folded))
 }
 
-/// Brings a layer entity's mask up to date; true when its weights changed.
+/// Brings a layer entity's mask up to date (`mask::refresh`, the cache a mesh's own mask
+/// has too); true when its weights changed.
 pub(super) fn layer_mask(
     layer: Entity,
     mesh: Entity,
@@ -235,37 +239,33 @@ pub(super) fn layer_mask(
         slot.mask_failed = None;
         return Ok(slot.mask.take().is_some());
     };
-    // The last attempt: a refused mask stays refused (not evaluated again every frame)
-    // until its key changes.
     let current = match &slot.mask_failed {
         Some((key, _)) => Some(key),
         None => slot.mask.as_ref().map(|m| &m.key),
     };
-    let moved_now = moved.contains(layer) || moved.contains(mesh);
-    let Some(key) = mask::stale_key(current, mask, layer, state.rest_version, moved_now, || {
-        spaces.mesh_to_lattice(mesh, layer)
-    }) else {
-        return match &slot.mask_failed {
+    let refreshed = mask::refresh(
+        current,
+        mask,
+        layer,
+        state.rest_version,
+        moved.contains(layer) || moved.contains(mesh),
+        || spaces.mesh_to_lattice(mesh, layer),
+        meshes.get(&state.source),
+        &state.rest.positions,
+    );
+    match refreshed {
+        Refreshed::Kept => match &slot.mask_failed {
             Some((_, e)) => Err(e.clone()),
             None => Ok(false),
-        };
-    };
-    let Some(source) = meshes.get(&state.source) else {
-        return Ok(false);
-    };
-    match mask::evaluate(mask, key.mesh_to_mask, &state.rest.positions, source) {
-        Ok((weights, gradients)) => {
+        },
+        Refreshed::New(new) => {
             slot.mask_failed = None;
-            slot.mask = Some(LayerMask {
-                key,
-                weights,
-                gradients,
-            });
+            slot.mask = Some(new);
+            Ok(true)
         }
-        Err(e) => {
+        Refreshed::Refused(key, e) => {
             slot.mask_failed = Some((key, e.clone()));
-            return Err(e);
+            Err(e)
         }
     }
-    Ok(true)
 }
