@@ -4,7 +4,7 @@
 //! mesh's weight or colour attribute, and for a sphere or box mask the place of the mask's
 //! entity in mesh space.
 //! Writes: `FfdMeshState::mask` (a weight m and, for spatial masks, ∇m per vertex, by
-//! `mask::evaluate`), and marks the mesh stale when they change; a static mask's change
+//! `mask::refresh`), and marks the mesh stale when they change; a static mask's change
 //! also drops the binding when the vertices it reaches changed (only they are bound:
 //! `mask::reached`).
 

@@ -16,13 +16,16 @@
 use bevy::math::Affine3A;
 use bevy::mesh::{Mesh3d, VertexAttributeValues};
 use bevy::prelude::*;
+use bevy::time::TimeUpdateStrategy;
 use bevy_ffd::testing::*;
 use bevy_ffd::{
     ATTRIBUTE_FFD_VOLUME_RATIO, FfdColorChannel, FfdCompose, FfdDragSurface, FfdFrame, FfdHandle,
     FfdKeepVolume, FfdLattice, FfdLayer, FfdLayerOf, FfdMask, FfdMaskSource, FfdMeshState,
     FfdProblems, FfdStack, FfdStats, FfdTarget, FfdVertexSocket, FfdVolumeRatio, ProblemKind,
 };
+use bevy_ffd::{FfdApplyPose, FfdPose, FfdSpring};
 use ffd_core::{Frame, Lattice};
+use std::time::Duration;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Config {
@@ -230,6 +233,11 @@ impl Scene {
     /// Each rest vertex's predicted position and Jacobian (mesh space).
     fn predict(&self) -> Vec<(Vec3, Mat3)> {
         let a = Layer::new(A_ORIGIN, A_SIZE, A_DIVISIONS, &self.moves_a, a_transform());
+        self.predict_with(a)
+    }
+
+    /// [`Scene::predict`] with lattice A given (B rebuilt from its moves).
+    fn predict_with(&self, a: Layer) -> Vec<(Vec3, Mat3)> {
         let b = Layer::new(B_ORIGIN, B_SIZE, B_DIVISIONS, &self.moves_b, b_transform());
         let rest = self.state().rest_positions().to_vec();
         rest.iter()
@@ -320,6 +328,11 @@ impl Layer {
             let p = lattice.point(*ijk) + *delta;
             lattice.set_point(*ijk, p);
         }
+        Self::of(lattice, at)
+    }
+
+    /// `lattice` (in the space of its entity, placed at `at`).
+    fn of(lattice: Lattice, at: Transform) -> Self {
         let to_lattice = at.compute_affine().inverse() * mesh_transform().compute_affine();
         Self {
             lattice,
@@ -342,7 +355,11 @@ impl Layer {
 
 /// The copy shows the prediction: positions, and normals by the cofactor of J.
 fn assert_shows_prediction(s: &Scene) {
-    let want = s.predict();
+    assert_shows(s, &s.predict());
+}
+
+/// The copy shows `want` (each rest vertex's position and Jacobian, mesh space).
+fn assert_shows(s: &Scene, want: &[(Vec3, Mat3)]) {
     let copy = s.copy();
     let got = read_vec3(copy, Mesh::ATTRIBUTE_POSITION);
     let rest_normals = read_vec3(
@@ -382,6 +399,59 @@ fn assert_shows_prediction(s: &Scene) {
         // cof(J)·n = det(J)·J⁻ᵀ·n.
         let n = (j.inverse().transpose() * rest_normals[i] * j.determinant()).normalize();
         assert!(normals[i].distance(n) < 2e-4, "{:?} normal {i}", s.config);
+    }
+}
+
+/// A pose applied to A (`FfdApplyPose`, made by hand with `FfdPose::capture` of A's rest
+/// lattice with two points moved) replaces A's moves, in every configuration.
+#[test]
+fn a_pose_drives_every_configuration() {
+    for config in CONFIGS {
+        let mut s = scene(config, false);
+        s.bend();
+        let moves: Moves = vec![
+            (UVec3::new(0, 2, 1), Vec3::new(0.2, 0.1, 0.0)),
+            (UVec3::new(2, 0, 0), Vec3::new(-0.1, 0.3, 0.2)),
+        ];
+        let by_hand = Layer::new(A_ORIGIN, A_SIZE, A_DIVISIONS, &moves, a_transform());
+        let pose = FfdPose::capture(&by_hand.lattice);
+        s.app
+            .world_mut()
+            .trigger(FfdApplyPose { entity: s.a, pose });
+        s.moves_a = moves;
+        s.app.update();
+        assert_shows_prediction(&s);
+    }
+}
+
+/// Springs on A (`FfdSpring`): while they swing, every configuration shows the lattice
+/// the springs give (`FfdLatticeState::lattice`, not the control points); once settled,
+/// the control points.
+#[test]
+fn springs_drive_every_configuration() {
+    for config in CONFIGS {
+        let mut s = scene(config, false);
+        s.app
+            .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_millis(
+                16,
+            )));
+        s.app
+            .world_mut()
+            .entity_mut(s.a)
+            .insert(FfdSpring::default());
+        s.app.update();
+        s.bend();
+        let swinging = lattice_state(&s.app, s.a).lattice().unwrap().clone();
+        let control = Layer::new(A_ORIGIN, A_SIZE, A_DIVISIONS, &s.moves_a, a_transform());
+        let lag = (0..swinging.points().len())
+            .map(|i| swinging.points()[i].distance(control.lattice.points()[i]))
+            .fold(0.0, f32::max);
+        assert!(lag > 1e-2, "{config:?}: the springs lag ({lag})");
+        assert_shows(&s, &s.predict_with(Layer::of(swinging, a_transform())));
+        for _ in 0..900 {
+            s.app.update();
+        }
+        assert_shows_prediction(&s);
     }
 }
 
