@@ -36,6 +36,9 @@ pub(crate) struct Placement {
     /// The rest vertices bound to `lattice`'s layout, or why they cannot be: made once
     /// per placement (a mesh that cannot be bound is not tried again every frame).
     binding: Option<Result<Binding, FfdError>>,
+    /// The points bound are the same vertices, moved: bound again on next use
+    /// (`Binding::rebind`).
+    moved: bool,
 }
 
 impl Placement {
@@ -102,6 +105,7 @@ impl Placement {
             mesh_to_lattice,
             in_world,
             binding: None,
+            moved: false,
         });
         Ok(true)
     }
@@ -174,12 +178,26 @@ impl Placement {
     /// Forgets the binding (the set of vertices to bind changed).
     pub(crate) fn unbind(&mut self) {
         self.binding = None;
+        self.moved = false;
     }
 
-    /// The binding of `rest` (the mesh's rest positions) and the mesh-space lattice;
-    /// the binding is made on the first call after the placement.
+    /// The vertices bound moved (a layer's input, the output of the layer before): the
+    /// next [`Placement::bound`] binds them again, in place where it can.
+    pub(crate) fn points_moved(&mut self) {
+        self.moved = true;
+    }
+
+    /// The binding of `rest` (the mesh's rest positions, or a layer's input) and the
+    /// mesh-space lattice; the binding is made on the first call after the placement, and
+    /// again after [`Placement::points_moved`].
     pub(crate) fn bound(&mut self, rest: &[Vec3]) -> Result<(&Binding, &Lattice), FfdError> {
         let lattice = &self.lattice;
+        if std::mem::take(&mut self.moved) {
+            self.binding = match self.binding.take() {
+                Some(Ok(mut b)) => Some(b.rebind(lattice, rest).map(|()| b)),
+                _ => None,
+            };
+        }
         let binding = &*self
             .binding
             .get_or_insert_with(|| Binding::new(lattice, rest));

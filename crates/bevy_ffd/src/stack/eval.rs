@@ -172,9 +172,10 @@ impl StackState {
             let (before, after) = slots.split_at_mut(k);
             let slot = &mut after[0];
             if sequential && k > first {
-                // Its input moved: bound anew to it.
+                // Its input moved: bound to it again (in place where the points keep
+                // their cells, `Binding::rebind`).
                 if let Some(p) = slot.placement.as_mut() {
-                    p.unbind();
+                    p.points_moved();
                 }
             }
             let own_mask = slot.layer.is_none().then_some(own).flatten();

@@ -188,6 +188,60 @@ impl Binding {
         })
     }
 
+    /// Binds `points` in place of the points bound before: the same result as
+    /// [`Binding::new`]`(lattice, points)`, bit for bit, made in place when there are as
+    /// many points, for the same layout, each in the cell its predecessor was in (then
+    /// the sort by cell and the chunks of the old binding hold as they are, and only the
+    /// coordinates of eq. 1 are computed again, with no allocation); otherwise bound
+    /// anew. For points that move a little from frame to frame: a layer deforming the
+    /// output of a layer before it.
+    ///
+    /// # Errors
+    /// As [`Binding::new`]; the binding is then left as it was.
+    pub fn rebind(&mut self, lattice: &Lattice, points: &[Vec3]) -> Result<(), FfdError> {
+        if points.len() != self.len || !self.fits(lattice) {
+            *self = Self::new(lattice, points)?;
+            return Ok(());
+        }
+        let frame = *lattice.frame();
+        let bases = lattice.bases();
+        let d = lattice.divisions();
+        let single = [0, 1, 2].iter().all(|a| bases[*a].span_count(d[*a]) == 1);
+        let cell = |stu: [f32; 3]| [0, 1, 2].map(|a| bases[a].cell(d[a], stu[a]));
+        let source = |k: usize| self.order.as_ref().map_or(k, |o| o[k] as usize);
+        // Eq. (1) inverted for every point, checked before anything is written.
+        for k in 0..self.len {
+            let p = points[source(k)];
+            if !p.is_finite() {
+                return Err(FfdError::NonFinite {
+                    what: "point",
+                    index: source(k),
+                });
+            }
+            if !single {
+                let old = [self.stu[0][k], self.stu[1][k], self.stu[2][k]];
+                if cell(frame.local(p).to_array()) != cell(old) {
+                    *self = Self::new(lattice, points)?;
+                    return Ok(());
+                }
+            }
+        }
+        for k in 0..self.len {
+            let p = points[source(k)];
+            let stu = frame.local(p);
+            for a in 0..3 {
+                self.stu[a][k] = stu[a];
+                self.rest[a][k] = p[a];
+            }
+        }
+        // The padding: copies of the last point, as `new` makes it.
+        for v in self.stu.iter_mut().chain(&mut self.rest) {
+            let last = if self.len > 0 { v[self.len - 1] } else { 0.0 };
+            v[self.len..].fill(last);
+        }
+        Ok(())
+    }
+
     /// Number of bound points.
     #[inline]
     pub fn len(&self) -> usize {
