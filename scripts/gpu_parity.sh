@@ -87,18 +87,23 @@ for case in "twist bernstein" "paper bernstein" "bend bspline" "bulge nurbs" "la
   judge "$preset/$basis"
 done
 
-# The character, after skinning on both paths, 30 frames after it appears (mid-jump).
-for path in cpu gpu; do
-  flag=()
-  [ "$path" = gpu ] && flag=(--gpu)
-  # (The fox is loaded from assets/: the binary runs outside cargo.)
-  if ! BEVY_ASSET_ROOT="$PWD" WGPU_BACKEND=vulkan xvfb-run -a -s "-screen 0 1280x720x24" \
-    "$character" --screenshot "$out/$path-view.png" --frames 30 "${flag[@]}" \
-    >"$out/$path.log" 2>&1; then
-    echo "gpu_parity: the $path run of the character failed:"
-    tail -n 20 "$out/$path.log"
-    exit 1
-  fi
+# The character, after skinning on both paths, 30 frames after it appears (mid-jump);
+# then with its big head masked by a painted vertex group (`--masked`: the head joint's
+# skin weights, evaluated on the CPU and read by the vertex shaders as a vertex attribute).
+for variant in plain masked; do
+  for path in cpu gpu; do
+    flag=()
+    [ "$path" = gpu ] && flag+=(--gpu)
+    [ "$variant" = masked ] && flag+=(--masked)
+    # (The fox is loaded from assets/: the binary runs outside cargo.)
+    if ! BEVY_ASSET_ROOT="$PWD" WGPU_BACKEND=vulkan xvfb-run -a -s "-screen 0 1280x720x24" \
+      "$character" --screenshot "$out/$path-view.png" --frames 30 "${flag[@]}" \
+      >"$out/$path.log" 2>&1; then
+      echo "gpu_parity: the $path run of the $variant character failed:"
+      tail -n 20 "$out/$path.log"
+      exit 1
+    fi
+  done
+  judge "character/after skinning ($variant)"
 done
-judge "character/after skinning"
 exit $status

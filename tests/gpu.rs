@@ -22,7 +22,9 @@ use bevy_ffd::testing::{
     max_distance, mesh_handle, mesh_to_lattice, move_point, posed, positions, predicted,
     predicted_normals, rig, sphere, world_lattice,
 };
-use bevy_ffd::{FfdCompose, FfdMeshState, FfdProblems, FfdSkinning, Problem, ProblemKind};
+use bevy_ffd::{
+    FfdColorChannel, FfdCompose, FfdMeshState, FfdProblems, FfdSkinning, Problem, ProblemKind,
+};
 
 #[path = "support/compute.rs"]
 mod compute;
@@ -720,24 +722,9 @@ fn an_additive_stack_with_masks_on_the_gpu_gives_the_cpu_paths_mesh() {
 }
 
 #[test]
-fn painted_masks_and_a_fifth_layer_keep_a_mesh_on_the_cpu() {
+fn a_fifth_layer_keeps_a_mesh_on_the_cpu() {
     let mut app = app();
     let (lattice, mesh, _) = scene(&mut app, Transform::default());
-    app.world_mut()
-        .entity_mut(mesh)
-        .insert(FfdMask::new(FfdMaskSource::Attribute));
-    app.update();
-    let problems = app.world().resource::<FfdProblems>();
-    assert!(matches!(
-        problems.get(mesh, ProblemKind::NotOnGpu),
-        Some(Problem::NotOnGpu(GpuRefusal::Masked))
-    ));
-    assert!(
-        app.world()
-            .get::<MeshMaterial3d<FfdMaterial>>(mesh)
-            .is_none()
-    );
-    // A sphere instead: on the GPU.
     app.world_mut()
         .entity_mut(mesh)
         .insert(FfdMask::new(FfdMaskSource::Sphere {
@@ -885,4 +872,245 @@ fn before_skinning_the_shader_deforms_the_bind_pose_in_mesh_space() {
     let (worst, worst_n) = worst_against(&gpu, &want, &want_n);
     println!("before skinning, shader vs ffd_core: position {worst:.1e}, normal {worst_n:.1e}");
     assert!(worst < 1e-5 && worst_n < 1e-4, "{worst} {worst_n}");
+}
+
+/// Painted masks stay on the GPU: a vertex-group weight (`FfdMaskSource::Attribute`) on
+/// the mesh's `FfdTarget` and a colour channel on a second layer (sequential, then
+/// additive). The copy carries the weights the CPU evaluates (`ATTRIBUTE_FFD_PAINTED`,
+/// one channel per layer) and goes without the colour its mask consumes; the shader on
+/// the plugin's buffers and those weights, the picking image and the CPU path switched
+/// to all give the same mesh, inside the plugin's bounds.
+#[test]
+fn painted_masks_on_the_gpu_give_the_cpu_paths_mesh() {
+    for compose in [FfdCompose::Sequential, FfdCompose::Additive] {
+        painted_on_the_gpu(compose);
+    }
+}
+
+fn painted_on_the_gpu(compose: FfdCompose) {
+    let mut app = app();
+    let (lattice, mesh, source) = scene(&mut app, skewed());
+    let n_rest = compute::normal().to_array();
+    let mut meshes = app.world_mut().resource_mut::<Assets<Mesh>>();
+    let m = meshes.get_mut(&source).unwrap();
+    let count = m.count_vertices();
+    m.insert_attribute(Mesh::ATTRIBUTE_NORMAL, vec![n_rest; count]);
+    // Weights that vary over the mesh (and repeat at seams, as a painted group does).
+    let rest = bevy_ffd::testing::read_vec3(m, Mesh::ATTRIBUTE_POSITION);
+    let group: Vec<f32> = rest.iter().map(|p| (p.y + 0.5).clamp(0.0, 1.0)).collect();
+    let colours: Vec<[f32; 4]> = rest
+        .iter()
+        .map(|p| [0.2, (p.x * 0.8 + 0.5).clamp(0.0, 1.0), 0.3, 1.0])
+        .collect();
+    m.insert_attribute(bevy_ffd::ATTRIBUTE_FFD_WEIGHT, group.clone());
+    m.insert_attribute(Mesh::ATTRIBUTE_COLOR, colours.clone());
+    let bulge = app
+        .world_mut()
+        .spawn((
+            FfdLattice::new(UVec3::splat(2)),
+            Transform::from_xyz(0.6, -0.8, 2.1),
+        ))
+        .id();
+    app.world_mut().entity_mut(mesh).insert((
+        compose,
+        FfdCpuImage,
+        FfdMask::new(FfdMaskSource::Attribute),
+    ));
+    app.world_mut().spawn((
+        FfdLayer::new(bulge),
+        FfdLayerOf(mesh),
+        FfdMask {
+            source: FfdMaskSource::VertexColor(FfdColorChannel::Green),
+            invert: true,
+        },
+    ));
+    app.update();
+    app.update();
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(3, 3, 3),
+        Vec3::new(0.4, 0.6, -0.2),
+    );
+    move_point(
+        &mut app,
+        bulge,
+        UVec3::new(2, 2, 1),
+        Vec3::new(0.3, 0.5, 0.1),
+    );
+    app.update();
+    app.update();
+    assert!(
+        app.world()
+            .get::<MeshMaterial3d<FfdMaterial>>(mesh)
+            .is_some(),
+        "{compose:?} on the GPU: {:?}",
+        app.world()
+            .resource::<FfdProblems>()
+            .of(mesh)
+            .collect::<Vec<_>>()
+    );
+    // The copy: the weights as the CPU reads them (no seam here splits a weight), the
+    // colour gone (its mask consumes it), the group's attribute kept (FFD_WEIGHT is
+    // consumed too).
+    let copy_handle = mesh_handle(&app, mesh);
+    let copy = app
+        .world()
+        .resource::<Assets<Mesh>>()
+        .get(&copy_handle)
+        .unwrap()
+        .clone();
+    assert!(
+        copy.attribute(Mesh::ATTRIBUTE_COLOR).is_none(),
+        "the colour is consumed"
+    );
+    assert!(
+        copy.attribute(bevy_ffd::ATTRIBUTE_FFD_WEIGHT).is_none(),
+        "the group is consumed"
+    );
+    let painted = match copy.attribute(bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED) {
+        Some(bevy::mesh::VertexAttributeValues::Float32x4(w)) => w.clone(),
+        other => panic!("painted weights: {other:?}"),
+    };
+    let seam_averaged = |values: &[f32], i: usize| {
+        let same: Vec<f32> = (0..rest.len())
+            .filter(|j| rest[*j] == rest[i])
+            .map(|j| values[j])
+            .collect();
+        same.iter().sum::<f32>() / same.len() as f32
+    };
+    let green: Vec<f32> = colours.iter().map(|c| c[1]).collect();
+    for i in 0..rest.len() {
+        assert!(
+            (painted[i][0] - seam_averaged(&group, i)).abs() < 1e-6,
+            "group at {i}"
+        );
+        assert!(
+            (painted[i][1] - (1.0 - seam_averaged(&green, i))).abs() < 1e-6,
+            "inverted green at {i}"
+        );
+        assert_eq!([painted[i][2], painted[i][3]], [1.0, 1.0]);
+    }
+    let (material, uniform, control) = shader_inputs(&app, mesh);
+    let image = {
+        let h = &app.world().get::<SimplifiedMesh>(mesh).unwrap().0;
+        let m = app.world().resource::<Assets<Mesh>>().get(h).unwrap();
+        bevy_ffd::testing::read_vec3(m, Mesh::ATTRIBUTE_POSITION)
+    };
+    let aabb = *app.world().get::<Aabb>(mesh).unwrap();
+    let gpu = compute::run_painted(
+        material.extension.terms,
+        &uniform,
+        &control,
+        &rest,
+        &painted,
+    );
+    app.world_mut().entity_mut(lattice).insert(FfdDeformOn::Cpu);
+    app.update();
+    let cpu_copy = mesh_handle(&app, mesh);
+    let cpu = positions(&app, &cpu_copy);
+    let cpu_n = bevy_ffd::testing::normals(&app, &cpu_copy);
+    let back = app
+        .world()
+        .resource::<Assets<Mesh>>()
+        .get(&cpu_copy)
+        .unwrap();
+    assert!(
+        back.attribute(bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED)
+            .is_none(),
+        "back on the CPU, the copy goes without the weights"
+    );
+    assert!(max_distance(&cpu, &rest) > 0.05, "the stack bends it");
+    assert!(
+        max_distance(&image, &cpu) < 1e-5,
+        "{compose:?}: the picking image"
+    );
+    for p in &cpu {
+        let (lo, hi) = (aabb.min(), aabb.max());
+        assert!(
+            p.cmpge(Vec3::from(lo) - 1e-5).all() && p.cmple(Vec3::from(hi) + 1e-5).all(),
+            "{p} outside the bounds"
+        );
+    }
+    let Some(gpu) = gpu else {
+        compute::skipped("gpu::painted_masks_on_the_gpu_give_the_cpu_paths_mesh");
+        return;
+    };
+    let (worst, worst_n) = worst_against(&gpu, &cpu, &cpu_n);
+    println!(
+        "painted masks ({compose:?}) on the GPU vs the CPU path: position {worst:.1e}, normal {worst_n:.1e}"
+    );
+    assert!(worst < 1e-5 && worst_n < 1e-4, "{worst} {worst_n}");
+}
+
+/// A painted mask on one lattice (no layers) stays on the GPU too, and its picking image
+/// is the CPU path's mesh.
+#[test]
+fn a_painted_mask_on_one_lattice_stays_on_the_gpu() {
+    let mut app = app();
+    let (lattice, mesh, source) = scene(&mut app, skewed());
+    let mut meshes = app.world_mut().resource_mut::<Assets<Mesh>>();
+    let m = meshes.get_mut(&source).unwrap();
+    let rest = bevy_ffd::testing::read_vec3(m, Mesh::ATTRIBUTE_POSITION);
+    // Half the mesh left out: only the other half is bound.
+    let group: Vec<f32> = rest.iter().map(|p| (p.y * 2.0).clamp(0.0, 1.0)).collect();
+    m.insert_attribute(bevy_ffd::ATTRIBUTE_FFD_WEIGHT, group);
+    app.world_mut()
+        .entity_mut(mesh)
+        .insert((FfdCpuImage, FfdMask::new(FfdMaskSource::Attribute)));
+    app.update();
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(3, 3, 3),
+        Vec3::new(0.4, 0.6, -0.2),
+    );
+    app.update();
+    app.update();
+    assert!(
+        app.world()
+            .get::<MeshMaterial3d<FfdMaterial>>(mesh)
+            .is_some()
+    );
+    assert!(
+        app.world()
+            .resource::<FfdProblems>()
+            .get(mesh, ProblemKind::NotOnGpu)
+            .is_none()
+    );
+    let (material, uniform, control) = shader_inputs(&app, mesh);
+    let copy = app
+        .world()
+        .resource::<Assets<Mesh>>()
+        .get(&mesh_handle(&app, mesh))
+        .unwrap();
+    let painted = match copy.attribute(bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED) {
+        Some(bevy::mesh::VertexAttributeValues::Float32x4(w)) => w.clone(),
+        other => panic!("painted weights: {other:?}"),
+    };
+    let image = {
+        let h = &app.world().get::<SimplifiedMesh>(mesh).unwrap().0;
+        let m = app.world().resource::<Assets<Mesh>>().get(h).unwrap();
+        bevy_ffd::testing::read_vec3(m, Mesh::ATTRIBUTE_POSITION)
+    };
+    let gpu = compute::run_painted(
+        material.extension.terms,
+        &uniform,
+        &control,
+        &rest,
+        &painted,
+    );
+    app.world_mut().entity_mut(lattice).insert(FfdDeformOn::Cpu);
+    app.update();
+    let cpu = positions(&app, &mesh_handle(&app, mesh));
+    assert!(max_distance(&cpu, &rest) > 0.05);
+    assert!(max_distance(&image, &cpu) < 1e-5, "the picking image");
+    if let Some(gpu) = gpu {
+        let got: Vec<Vec3> = (0..rest.len())
+            .map(|i| Vec3::new(gpu[3 * i][0], gpu[3 * i][1], gpu[3 * i][2]))
+            .collect();
+        assert!(max_distance(&got, &cpu) < 1e-5, "the shader");
+    } else {
+        compute::skipped("gpu::a_painted_mask_on_one_lattice_stays_on_the_gpu");
+    }
 }

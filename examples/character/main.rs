@@ -35,15 +35,18 @@ const HEAD_JOINT: &str = "b_Head_05";
 const JUMP_SECONDS: f32 = 0.8;
 const UNATTENDED_JUMP_AT: u32 = 20;
 
-const USAGE: &str = "usage: character [--gpu] [--screenshot PATH] [--frames N]
+const USAGE: &str = "usage: character [--gpu] [--masked] [--screenshot PATH] [--frames N]
 
   --gpu              deform after skinning in the vertex shaders (default: the CPU path)
+  --masked           the big head masked by a painted vertex group, as a character from
+                     Blender carries one: it fades across the head, left to right
   --screenshot PATH  render, save a PNG screenshot to PATH and exit (fixed time step)
   --frames N         frames after the fox appears before the screenshot (default 40)";
 
 #[derive(Resource, Clone, Debug)]
 struct Args {
     gpu: bool,
+    masked: bool,
     screenshot: Option<std::path::PathBuf>,
     frames: u32,
 }
@@ -51,6 +54,7 @@ struct Args {
 fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
     let mut out = Args {
         gpu: false,
+        masked: false,
         screenshot: None,
         frames: 40,
     };
@@ -58,6 +62,7 @@ fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
     while let Some(flag) = it.next() {
         match flag.as_str() {
             "--gpu" => out.gpu = true,
+            "--masked" => out.masked = true,
             "--frames" => out.frames = positive("--frames", it.next())? as u32,
             other => shared_flag(other, &mut it, &mut out.screenshot)?,
         }
@@ -281,7 +286,19 @@ fn rig_fox(
                 ChildOf(fox),
             ))
             .id();
-        commands.spawn((FfdLayer::new(head_lattice), FfdLayerOf(mesh_entity)));
+        let head_layer = commands
+            .spawn((FfdLayer::new(head_lattice), FfdLayerOf(mesh_entity)))
+            .id();
+        if args.masked
+            && let Some(group) = meshes.get(&mesh.0).and_then(|m| joint_group(m, k))
+            && let Some(m) = meshes.get_mut(&mesh.0)
+        {
+            // A vertex group as Blender exports it (`_FFD_WEIGHT`), painted by hand.
+            m.insert_attribute(bevy_ffd::ATTRIBUTE_FFD_WEIGHT, group);
+            commands
+                .entity(head_layer)
+                .insert(FfdMask::new(FfdMaskSource::Attribute));
+        }
         commands.spawn((FfdLayer::new(body), FfdLayerOf(mesh_entity)));
         let device = if args.gpu {
             FfdDeformOn::Gpu
@@ -322,6 +339,39 @@ fn rig_fox(
             ChildOf(socket),
         ));
     }
+}
+
+/// A vertex group as an artist paints one: full on the head's left side, fading to none
+/// across it (the fox's x, in its bind pose, runs across it), times each vertex's skin
+/// weight on the head joint `joint` (0 off the head).
+fn joint_group(mesh: &Mesh, joint: usize) -> Option<Vec<f32>> {
+    use bevy::mesh::VertexAttributeValues as V;
+    let weights = match mesh.attribute(Mesh::ATTRIBUTE_JOINT_WEIGHT)? {
+        V::Float32x4(w) => w,
+        _ => return None,
+    };
+    let indices: Vec<[u32; 4]> = match mesh.attribute(Mesh::ATTRIBUTE_JOINT_INDEX)? {
+        V::Uint16x4(i) => i.iter().map(|i| i.map(u32::from)).collect(),
+        _ => return None,
+    };
+    let positions = match mesh.attribute(Mesh::ATTRIBUTE_POSITION)? {
+        V::Float32x3(p) => p,
+        _ => return None,
+    };
+    Some(
+        weights
+            .iter()
+            .zip(&indices)
+            .zip(positions)
+            .map(|((w, i), p)| {
+                let on_head: f32 = (0..4)
+                    .filter(|c| i[*c] as usize == joint)
+                    .map(|c| w[c])
+                    .sum();
+                on_head * (0.5 + p[0] / 16.0).clamp(0.0, 1.0)
+            })
+            .collect(),
+    )
 }
 
 fn count_frames(

@@ -11,6 +11,7 @@ use bevy_ffd::gpu::{FFD_WGSL, MATERIAL_BINDINGS_WGSL};
 const ENTRY: &str = r#"
 @group(0) @binding(0) var<storage, read> points: array<vec4<f32>>;
 @group(0) @binding(1) var<storage, read_write> result: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> painted: array<vec4<f32>>;
 
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) id: vec3<u32>) {
@@ -18,7 +19,7 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     if i >= arrayLength(&points) {
         return;
     }
-    let p = ffd_deform_stack(points[i].xyz);
+    let p = ffd_deform_stack(points[i].xyz, painted[i]);
     result[3u * i] = vec4(p.position, determinant(p.jacobian));
     result[3u * i + 1u] = vec4(ffd_normal(p.jacobian, normalize(vec3(1.0, 2.0, 3.0))), 0.0);
     result[3u * i + 2u] = ffd_tangent(p.jacobian, vec4(normalize(vec3(-2.0, 1.0, 0.5)), -1.0));
@@ -54,6 +55,24 @@ pub fn source(terms: u32) -> String {
 /// vec4 per control point), with arrays of `terms` entries: three vec4s per point (see
 /// `ENTRY`). `None` without a Vulkan adapter.
 pub fn run(terms: u32, lattice: &[u8], control: &[u8], points: &[Vec3]) -> Option<Vec<[f32; 4]>> {
+    run_painted(
+        terms,
+        lattice,
+        control,
+        points,
+        &vec![[1.0; 4]; points.len()],
+    )
+}
+
+/// [`run`] with each point's painted mask weights (`ATTRIBUTE_FFD_PAINTED`: layer k's in
+/// channel k), as the vertex shaders read them.
+pub fn run_painted(
+    terms: u32,
+    lattice: &[u8],
+    control: &[u8],
+    points: &[Vec3],
+    weights: &[[f32; 4]],
+) -> Option<Vec<[f32; 4]>> {
     use wgpu::util::DeviceExt;
     let instance = wgpu::Instance::new(&wgpu::InstanceDescriptor {
         backends: wgpu::Backends::VULKAN,
@@ -77,6 +96,7 @@ pub fn run(terms: u32, lattice: &[u8], control: &[u8], points: &[Vec3]) -> Optio
     let control = buffer(control, wgpu::BufferUsages::STORAGE);
     let pts: Vec<[f32; 4]> = points.iter().map(|p| p.extend(1.0).to_array()).collect();
     let input = buffer(bytemuck::cast_slice(&pts), wgpu::BufferUsages::STORAGE);
+    let painted = buffer(bytemuck::cast_slice(weights), wgpu::BufferUsages::STORAGE);
     let size = (points.len() * 3 * 16) as u64;
     let output = device.create_buffer(&wgpu::BufferDescriptor {
         label: None,
@@ -108,6 +128,7 @@ pub fn run(terms: u32, lattice: &[u8], control: &[u8], points: &[Vec3]) -> Optio
         entries: &[
             entry(0, &input),
             entry(1, &output),
+            entry(2, &painted),
             entry(100, &lattice),
             entry(101, &control),
         ],

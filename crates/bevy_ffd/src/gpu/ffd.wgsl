@@ -297,7 +297,9 @@ fn ffd_tangent(jacobian: mat3x3<f32>, t: vec4<f32>) -> vec4<f32> {
 // A mask's weight m at rest position x (mesh space) and ∇m: 1 inside a sphere or box in
 // the mask's space, fading to 0 over its falloff (as bevy_ffd::FfdMaskSource).
 struct FfdMask {
-    // x: 0 none, 1 sphere, 2 box; y: 1 if inverted.
+    // x: 0 none, 1 sphere, 2 box, 3 painted (m is the layer's channel of the vertex's
+    // painted weights, as the CPU evaluated them: inverted and averaged at seams; ∇m = 0);
+    // y: 1 if inverted.
     kind: vec4<u32>,
     // Mesh space → mask space: q = axes·x + origin.
     axes: mat3x3<f32>,
@@ -322,10 +324,13 @@ struct FfdStack {
     layers: array<FfdLayer>,
 }
 
-// (m, ∇m) of `mask` at x.
-fn ffd_mask(mask: FfdMask, x: vec3<f32>) -> vec4<f32> {
+// (m, ∇m) of `mask` at x, for a vertex whose painted weight for this layer is `painted`.
+fn ffd_mask(mask: FfdMask, x: vec3<f32>, painted: f32) -> vec4<f32> {
     if mask.kind.x == 0u {
         return vec4(1.0, 0.0, 0.0, 0.0);
+    }
+    if mask.kind.x == 3u {
+        return vec4(painted, 0.0, 0.0, 0.0);
     }
     let q = mask.axes * x + mask.origin.xyz;
     var w = vec2(1.0, 0.0);
@@ -356,8 +361,10 @@ fn ffd_mask(mask: FfdMask, x: vec3<f32>) -> vec4<f32> {
 // The whole stack at rest position x, with the Jacobian of the chain: sequential,
 // Y_k = Y + w·(F_k(Y) − Y) with w = s·m(x) and dY_k/dx = (I + w·(J_k − I))·dY/dx +
 // (F_k(Y) − Y) ⊗ s∇m; additive, x + Σ w·(F_k(x) − x) with J = I + Σ (w·(J_k − I) + (F_k − x) ⊗ s∇m).
-// As bevy_ffd's CPU path (stack.rs).
-fn ffd_deform_stack(x: vec3<f32>) -> FfdPoint {
+// As bevy_ffd's CPU path (stack.rs). `painted`: the vertex's painted weights, layer k's
+// in channel k (read only by layers with a painted mask; the vertex attribute
+// bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED, or vec4(1.0) without it).
+fn ffd_deform_stack(x: vec3<f32>, painted: vec4<f32>) -> FfdPoint {
     let identity = mat3x3<f32>(vec3(1.0, 0.0, 0.0), vec3(0.0, 1.0, 0.0), vec3(0.0, 0.0, 1.0));
     let additive = ffd_stack.header.y == 1u;
     var y = x;
@@ -371,7 +378,7 @@ fn ffd_deform_stack(x: vec3<f32>) -> FfdPoint {
             input = x;
         }
         let s = layer.strength.x;
-        let m = ffd_mask(layer.mask, x);
+        let m = ffd_mask(layer.mask, x, painted[min(k, 3u)]);
         let w = s * m.x;
         let g = m.yzw * s;
         if w == 0.0 && all(g == vec3(0.0)) {

@@ -29,8 +29,13 @@ struct FfdWorldVertex {
     jacobian: mat3x3<f32>,
 }
 
-// The deformed vertex drawn with `world_from_local` (see above).
-fn ffd_world_vertex_with(world_from_local: mat4x4<f32>, position: vec3<f32>) -> FfdWorldVertex {
+// The deformed vertex drawn with `world_from_local` (see above); `painted`: its painted
+// mask weights (`ffd_deform_stack`).
+fn ffd_world_vertex_with(
+    world_from_local: mat4x4<f32>,
+    position: vec3<f32>,
+    painted: vec4<f32>
+) -> FfdWorldVertex {
     var v: FfdWorldVertex;
     v.world_from_local = world_from_local;
 #ifdef FFD_AFTER_SKINNING
@@ -38,11 +43,11 @@ fn ffd_world_vertex_with(world_from_local: mat4x4<f32>, position: vec3<f32>) -> 
         world_from_local,
         vec4<f32>(position, 1.0)
     );
-    let deformed = ffd_deform_stack(posed.xyz);
+    let deformed = ffd_deform_stack(posed.xyz, painted);
     v.local_position = position;
     v.world_position = vec4<f32>(deformed.position, 1.0);
 #else
-    let deformed = ffd_deform_stack(position);
+    let deformed = ffd_deform_stack(position, painted);
     v.local_position = deformed.position;
     v.world_position = mesh_functions::mesh_position_local_to_world(
         world_from_local,
@@ -54,8 +59,12 @@ fn ffd_world_vertex_with(world_from_local: mat4x4<f32>, position: vec3<f32>) -> 
 }
 
 // The deformed vertex of an unskinned mesh, drawn with its model matrix.
-fn ffd_world_vertex(position: vec3<f32>, instance_index: u32) -> FfdWorldVertex {
-    return ffd_world_vertex_with(mesh_functions::get_world_from_local(instance_index), position);
+fn ffd_world_vertex(position: vec3<f32>, painted: vec4<f32>, instance_index: u32) -> FfdWorldVertex {
+    return ffd_world_vertex_with(
+        mesh_functions::get_world_from_local(instance_index),
+        position,
+        painted
+    );
 }
 
 fn ffd_world_normal(v: FfdWorldVertex, normal: vec3<f32>, instance_index: u32) -> vec3<f32> {

@@ -10,6 +10,7 @@
 //! them from the control points and gives mesh picking a CPU image of them when a ray
 //! reaches them. See the README's "CPU or GPU?" for the trade-offs.
 
+use bevy::mesh::{MeshVertexAttribute, VertexFormat};
 use bevy::prelude::*;
 
 /// (Defined with the other per-mesh options; here too, where it always was.)
@@ -19,6 +20,8 @@ use ffd_core::{Lattice, OutsidePolicy};
 #[cfg(feature = "gpu")]
 mod material;
 mod pack;
+#[cfg(feature = "gpu")]
+mod painted;
 #[cfg(feature = "gpu")]
 mod pick;
 #[cfg(feature = "gpu")]
@@ -65,7 +68,7 @@ pub(crate) fn report_no_gpu_path(
 }
 
 /// The WGSL functions `ffd_deform(lattice, x) -> FfdPoint` (position and Jacobian),
-/// `ffd_deform_stack(x)` (a mesh's layers, with their strengths and sphere or box masks,
+/// `ffd_deform_stack(x, painted)` (a mesh's layers, with their strengths and masks,
 /// composed as the CPU path composes them) and `ffd_normal(jacobian, n)` (the cofactor
 /// transform), with the `FfdLattice` and `FfdStack` structs. The including shader
 /// declares `ffd_stack: FfdStack` and `ffd_control: array<vec4<f32>>` as storage buffers.
@@ -77,6 +80,20 @@ pub const FFD_WGSL: &str = include_str!("ffd.wgsl");
 /// [`GpuLattice::terms`]), with the module's `#define_import_path bevy_ffd::deform`.
 /// Prepended to `FFD_WGSL`, they make the module the vertex shaders import.
 pub const MATERIAL_BINDINGS_WGSL: &str = include_str!("bindings.wgsl");
+
+/// The painted mask weights of a GPU mesh's layers, one channel per layer (layer k's m in
+/// channel k, 1 for a layer without a painted mask): the plugin evaluates painted masks
+/// ([`FfdMaskSource::Attribute`](crate::FfdMaskSource), `WeightSlot`, `VertexColor`) on
+/// the CPU exactly as the CPU path does (inverted, averaged at seams) and writes them into
+/// the GPU mesh's copy when they change; the vertex shaders read them at location 12
+/// (`FFD_PAINTED`). A game must not use location 12 for an attribute of its own on such a
+/// mesh.
+pub const ATTRIBUTE_FFD_PAINTED: MeshVertexAttribute =
+    MeshVertexAttribute::new("FFD_PAINTED", 0x0ffd_0020, VertexFormat::Float32x4);
+
+/// The shader location of [`ATTRIBUTE_FFD_PAINTED`].
+#[cfg(feature = "gpu")]
+pub(crate) const PAINTED_LOCATION: u32 = 12;
 
 /// The size of [`FFD_WGSL`]'s `FfdLattice` struct, [`GpuLattice::uniform`].
 pub const GPU_LATTICE_BYTES: usize = 224;

@@ -12,11 +12,13 @@ const LAYER_BYTES: usize = super::GPU_LATTICE_BYTES + 112 + 16;
 /// Where `FfdLattice::spans.w` (the first control point's index) sits in a lattice.
 const CONTROL_OFFSET_AT: usize = 156;
 
-/// A spatial mask as the shader evaluates it: a sphere or a box in the space that
-/// `mesh_to_mask` takes mesh space to.
+/// A mask as the shader evaluates it: a sphere or a box in the space that
+/// `mesh_to_mask` takes mesh space to, or a painted mask, whose weights the shader reads
+/// from the vertex ([`ATTRIBUTE_FFD_PAINTED`](super::ATTRIBUTE_FFD_PAINTED)).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GpuMask {
-    /// [`FfdMaskSource::Sphere`] or [`FfdMaskSource::Box`] (others are not read here).
+    /// [`FfdMaskSource::Sphere`] or [`FfdMaskSource::Box`]; any painted source packs as
+    /// "painted" (its weights, already inverted, come with the vertex).
     pub source: FfdMaskSource,
     /// 1 − m instead of m.
     pub invert: bool,
@@ -105,9 +107,11 @@ impl GpuStack {
                     half_extents,
                     falloff,
                 }) => (2, half_extents.extend(0.0), falloff),
-                _ => (0, Vec4::ZERO, 0.0),
+                Some(_) => (3, Vec4::ZERO, 0.0),
+                None => (0, Vec4::ZERO, 0.0),
             };
-            let invert = layer.mask.is_some_and(|m| m.invert);
+            // (A painted mask's weights are inverted where they are evaluated.)
+            let invert = layer.mask.is_some_and(|m| m.invert) && kind != 3;
             words(&mut u, [kind, u32::from(invert), 0, 0]);
             let to_mask = layer.mask.map_or(Affine3A::IDENTITY, |m| m.mesh_to_mask);
             let axes = Mat3::from(to_mask.matrix3);

@@ -134,26 +134,37 @@ pub(crate) fn refresh_pick_meshes(
         let Some(placement) = state.placement.as_mut() else {
             continue;
         };
-        // The placement's lattice is as the last upload left it: at `version`.
-        let (binding, lattice) = match placement.bound(&state.rest.positions) {
+        // The placement's lattice is as the last upload left it: at `version`. Bound as
+        // the CPU path binds it: a mask that leaves vertices out binds only the others
+        // (`mask::reached`), which stay at rest.
+        let mask = state.mask.as_ref();
+        let active = mask.and_then(|m| m.active.as_deref());
+        let bound = match (mask, active) {
+            (Some(m), Some(_)) => &m.active_positions,
+            _ => &state.rest.positions,
+        };
+        let (binding, lattice) = match placement.bound(bound) {
             Ok(bound) => bound,
             Err(e) => {
                 problems.raise(entity, Problem::Unbindable(e.clone()));
                 continue;
             }
         };
-        let mut positions = vec![Vec3::ZERO; binding.len()];
-        if binding.deform_positions(lattice, &mut positions).is_err() {
+        let mut deformed = vec![Vec3::ZERO; binding.len()];
+        if binding.deform_positions(lattice, &mut deformed).is_err() {
             continue;
         }
         let blend = placement.blend();
-        // A sphere or box mask: its weights (kept up to date for every mesh).
-        let weights = state.mask.as_ref().map(|m| &m.weights);
-        if blend != 1.0 || weights.is_some() {
-            for (i, (p, x)) in positions.iter_mut().zip(&state.rest.positions).enumerate() {
-                let m = weights.map_or(1.0, |w| w[i]);
-                *p = ffd_core::weighted_point(*x, *p, blend * m);
-            }
+        let mut positions = state.rest.positions.clone();
+        for (k, f) in deformed.iter().enumerate() {
+            let i = active.map_or(k, |a| a[k] as usize);
+            // The mask's weights (any mask: kept up to date for every mesh).
+            let m = mask.map_or(1.0, |m| m.weights[i]);
+            positions[i] = if blend != 1.0 || mask.is_some() {
+                ffd_core::weighted_point(state.rest.positions[i], *f, blend * m)
+            } else {
+                *f
+            };
         }
         // The picking image is the plugin's own (MAIN_WORLD), so this cannot fail.
         let _ = mesh.try_insert_attribute(

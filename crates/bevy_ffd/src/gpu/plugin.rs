@@ -139,6 +139,8 @@ pub(crate) struct GpuTarget {
     /// in the frame of a new buffer may still bind the old one.)
     pub(super) rebind: bool,
     pub(super) pick: PickMesh,
+    /// What the copy's painted weights were written from (`painted.rs`).
+    pub(super) painted: Option<super::painted::Written>,
 }
 
 /// Keeps each GPU mesh's material in step with the `StandardMaterial` it was made from.

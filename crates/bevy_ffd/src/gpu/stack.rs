@@ -5,10 +5,10 @@
 use bevy::prelude::*;
 
 use super::{GpuLattice, GpuLayer, GpuMask};
+use crate::FfdCompose;
 use crate::mask::MaskState;
 use crate::problem::FfdProblems;
 use crate::stack::{StackInputs, StackState};
-use crate::{FfdCompose, FfdMask};
 
 /// The most layers the vertex shaders take; a mesh with more stays on the CPU.
 pub(crate) const MAX_GPU_LAYERS: usize = 4;
@@ -87,21 +87,21 @@ pub(crate) fn shown_bounds(
     }
 }
 
-/// The sphere or box mask on the first of `owners` that has one, in mesh `entity`'s
-/// space; `None` without one (painted masks never reach here: such meshes stay on the
-/// CPU).
+/// The mask on the first of `owners` that has one, in mesh `entity`'s space; `None`
+/// without one. A painted mask's weights reach the shader with the vertex
+/// (`painted.rs`).
 pub(crate) fn gpu_mask(entity: Entity, owners: &[Entity], inputs: &StackInputs) -> Option<GpuMask> {
     let (owner, mask) = owners
         .iter()
         .find_map(|o| inputs.masks.get(*o).ok().map(|m| (*o, *m)))?;
-    MaskState::is_spatial(&mask).then(|| GpuMask {
+    let mesh_to_mask = if MaskState::is_spatial(&mask) {
+        inputs.spaces.mesh_to_lattice(entity, owner)
+    } else {
+        bevy::math::Affine3A::IDENTITY
+    };
+    Some(GpuMask {
         source: mask.source,
         invert: mask.invert,
-        mesh_to_mask: inputs.spaces.mesh_to_lattice(entity, owner),
+        mesh_to_mask,
     })
-}
-
-/// True if `mask` is one the shaders read (sphere or box).
-pub(crate) fn on_gpu(mask: &FfdMask) -> bool {
-    MaskState::is_spatial(mask)
 }

@@ -16,7 +16,7 @@ use bevy::render::storage::ShaderStorageBuffer;
 use super::material::{FfdExtension, FfdMaterial};
 use super::pick::PickMesh;
 use super::plugin::{GpuTarget, NoStorageInVertex};
-use super::stack::{MAX_GPU_LAYERS, on_gpu};
+use super::stack::MAX_GPU_LAYERS;
 use crate::mesh_io::make_copy;
 use crate::options::OnGpu;
 use crate::options::{FfdDeformOn, MeshSetting};
@@ -136,24 +136,18 @@ pub(super) fn switch_devices(
 /// What says whether a mesh's layers and masks fit the vertex shaders.
 #[derive(SystemParam)]
 pub(super) struct Layered<'w, 's> {
-    masks: Query<'w, 's, &'static FfdMask>,
     stacks: Query<'w, 's, &'static FfdStack>,
     targets: Query<'w, 's, (), With<FfdTarget>>,
 }
 
 impl Layered<'_, '_> {
     /// Why mesh `entity` (bound through `root`) stays on the CPU, if it must: more
-    /// layers than the shaders take, or a painted mask (which they do not read).
-    fn refusal(&self, entity: Entity, root: Entity) -> Option<GpuRefusal> {
+    /// layers than the shaders take. (Every mask runs there: sphere and box in the
+    /// shaders, painted weights with the vertex.)
+    fn refusal(&self, _entity: Entity, root: Entity) -> Option<GpuRefusal> {
         let layers = self.stacks.get(root).map_or(&[][..], |s| s.layers());
-        if usize::from(self.targets.contains(root)) + layers.len() > MAX_GPU_LAYERS {
-            return Some(GpuRefusal::TooManyLayers);
-        }
-        let painted = [entity, root]
-            .iter()
-            .chain(layers)
-            .any(|e| self.masks.get(*e).is_ok_and(|m| !on_gpu(m)));
-        painted.then_some(GpuRefusal::Masked)
+        (usize::from(self.targets.contains(root)) + layers.len() > MAX_GPU_LAYERS)
+            .then_some(GpuRefusal::TooManyLayers)
     }
 }
 
@@ -225,6 +219,7 @@ fn hand_to_gpu(
                 buffer_sizes: (0, 0),
                 rebind: false,
                 pick: PickMesh::default(),
+                painted: None,
             },
         ));
     Ok(())
@@ -272,6 +267,11 @@ fn return_to_cpu(commands: &mut Commands, entity: Entity, base: Handle<StandardM
             MeshMaterial3d<FfdMaterial>,
         )>()
         .insert(MeshMaterial3d(base));
+        // The CPU path writes the masks' share itself: the copy goes without the weights.
+        let copy = e.get::<FfdMeshState>().map(|s| s.copy.clone());
+        if let Some(copy) = copy {
+            super::painted::forget(&mut world.resource_mut::<Assets<Mesh>>(), &copy);
+        }
     });
 }
 

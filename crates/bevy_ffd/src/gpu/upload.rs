@@ -62,6 +62,8 @@ pub(super) struct Sinks<'w> {
     buffers: ResMut<'w, Assets<ShaderStorageBuffer>>,
     materials: ResMut<'w, Assets<FfdMaterial>>,
     uploads: ResMut<'w, GpuUploads>,
+    /// For painted masks' weights in the copies (`painted.rs`).
+    meshes: ResMut<'w, Assets<Mesh>>,
 }
 
 /// A single-lattice (or masked) mesh to upload, and what packing gave.
@@ -215,6 +217,16 @@ pub(super) fn upload_lattices(
             };
             let packed = GpuStack::new(&layers, additive);
             let (lo, hi) = gpu_bounds(&stack, state.rest.min, state.rest.max);
+            let own_painted = own_mask_painted(entity, state.root, &inputs);
+            let painted = stack.painted_masks(
+                entity,
+                &state,
+                own_painted,
+                &inputs,
+                &sinks.meshes,
+                &mut problems,
+            );
+            super::painted::sync(&painted, &state, &mut gpu.painted, &mut sinks.meshes);
             let gpu = &mut *gpu;
             if gpu.packed.as_ref() != Some(&packed) {
                 gpu.packed = Some(packed.clone());
@@ -254,6 +266,9 @@ pub(super) fn upload_lattices(
         let mask = any_masks
             .then(|| gpu_mask(entity, &[entity, state.root], &inputs))
             .flatten();
+        let own_painted =
+            vec![own_mask_painted(entity, state.root, &inputs).then_some(state.mask.as_ref())];
+        super::painted::sync(&own_painted, &state, &mut gpu.painted, &mut sinks.meshes);
         if mask.is_none() && gpu.packed.is_none() && gpu.uploaded == Some(shape.version) {
             if gpu.rebind {
                 gpu.rebind = false;
@@ -286,6 +301,14 @@ pub(super) fn upload_lattices(
     *settled = all_done;
 }
 
+/// Whether the mask on mesh `entity` (or its root `root`) is a painted one.
+fn own_mask_painted(entity: Entity, root: Entity, inputs: &StackInputs) -> bool {
+    [entity, root]
+        .iter()
+        .find_map(|e| inputs.masks.get(*e).ok())
+        .is_some_and(|m| !crate::mask::MaskState::is_spatial(m))
+}
+
 /// Writes `packed` into the mesh's two buffers (into the renderer's own when the sizes
 /// did not change, see `render`), and the material's `terms`.
 fn upload(gpu: &mut GpuTarget, packed: GpuStack, sinks: &mut Sinks) {
@@ -293,6 +316,7 @@ fn upload(gpu: &mut GpuTarget, packed: GpuStack, sinks: &mut Sinks) {
         buffers,
         materials,
         uploads,
+        ..
     } = sinks;
     let control = bytemuck::cast_slice(&packed.control).to_vec();
     let sizes = (packed.uniform.len(), control.len());

@@ -14,15 +14,28 @@
 }
 
 @vertex
-fn vertex(vertex: Vertex) -> VertexOutput {
+fn vertex(
+    vertex: Vertex,
+#ifdef FFD_PAINTED
+    // The painted mask weights of the mesh's layers (bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED,
+    // at the location FfdExtension::specialize gives it).
+    @location(12) ffd_painted: vec4<f32>,
+#endif
+) -> VertexOutput {
     var out: VertexOutput;
+#ifdef FFD_PAINTED
+    let painted = ffd_painted;
+#else
+    let painted = vec4(1.0);
+#endif
 #ifdef SKINNED
     let v = ffd_world_vertex_with(
         skinning::skin_model(vertex.joint_indices, vertex.joint_weights, vertex.instance_index),
-        vertex.position
+        vertex.position,
+        painted
     );
 #else
-    let v = ffd_world_vertex(vertex.position, vertex.instance_index);
+    let v = ffd_world_vertex(vertex.position, painted, vertex.instance_index);
 #endif
 
 #ifdef VERTEX_NORMALS

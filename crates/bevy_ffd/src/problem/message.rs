@@ -130,11 +130,6 @@ impl std::fmt::Display for Problem {
                 f,
                 "meshes with morph targets are deformed on the CPU only; this one stays there"
             ),
-            Self::NotOnGpu(GpuRefusal::Masked) => write!(
-                f,
-                "painted masks (FfdMaskSource::Attribute, WeightSlot, VertexColor) are read on the CPU \
-                 only; this mesh stays there (sphere and box masks run on the GPU)"
-            ),
             Self::NotOnGpu(GpuRefusal::TooManyLayers) => write!(
                 f,
                 "the vertex shaders take up to 4 layers; this mesh has more and stays on the CPU"

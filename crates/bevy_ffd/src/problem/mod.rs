@@ -184,10 +184,6 @@ pub enum GpuRefusal {
     NoStandardMaterial,
     /// Morphed meshes are deformed on the CPU only (skinned ones run on the GPU).
     Animated,
-    /// Meshes with a painted mask ([`FfdMaskSource::Attribute`](crate::FfdMaskSource) or
-    /// `VertexColor`, on the mesh or a layer) are deformed on the CPU only; sphere and box
-    /// masks run in the shaders.
-    Masked,
     /// More than 4 layers (an `FfdTarget` counts as one): deformed on the CPU.
     TooManyLayers,
 }

@@ -260,6 +260,48 @@ impl StackState {
             .collect())
     }
 
+    /// Each layer's painted mask, for the GPU path (`gpu/painted.rs`; sphere and box
+    /// masks, which the shaders evaluate, are `None`), brought up to date by the one
+    /// cache: a layer entity's own, and for the `FfdTarget`'s layer the mesh's
+    /// (`state.mask`, painted when `own_painted`). A refused mask keeps its last weights
+    /// and is reported on the mesh, as [`StackState::prepare`] reports it.
+    #[cfg(feature = "gpu")]
+    pub(crate) fn painted_masks<'a>(
+        &'a mut self,
+        entity: Entity,
+        state: &'a FfdMeshState,
+        own_painted: bool,
+        inputs: &StackInputs,
+        meshes: &Assets<Mesh>,
+        problems: &mut FfdProblems,
+    ) -> Vec<Option<Option<&'a mask::MaskState>>> {
+        let painted = |e: Entity| {
+            inputs
+                .masks
+                .get(e)
+                .is_ok_and(|m| !mask::MaskState::is_spatial(m))
+        };
+        let mut refused = false;
+        for slot in &mut self.slots {
+            if let Some(layer) = slot.layer.filter(|l| painted(*l))
+                && let Err(e) = layer_mask(layer, entity, slot, inputs, state, meshes)
+            {
+                problems.raise(entity, Problem::BadMask(e));
+                refused = true;
+            }
+        }
+        if !refused && state.mask_failed.is_none() {
+            problems.clear(entity, ProblemKind::BadMask);
+        }
+        self.slots
+            .iter()
+            .map(|slot| match slot.layer {
+                Some(layer) => painted(layer).then_some(slot.mask.as_ref()),
+                None => own_painted.then_some(state.mask.as_ref()),
+            })
+            .collect()
+    }
+
     /// [`StackState::prepare`] and [`StackState::run`] (in full) into `into`: the
     /// GPU path's picking image, evaluated as the CPU path evaluates the copy.
     #[cfg(feature = "gpu")]

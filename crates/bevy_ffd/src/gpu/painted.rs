@@ -1,0 +1,79 @@
+//! Painted masks on the GPU path. The shaders evaluate sphere and box masks themselves;
+//! a painted mask's weights (a vertex group, a weight slot, a colour channel) are
+//! evaluated on the CPU by the one cache the CPU path uses (`mask::refresh`: inverted,
+//! clamped, averaged at seams) and reach the shaders with the vertex: written into the
+//! GPU mesh's copy as [`ATTRIBUTE_FFD_PAINTED`], one channel per layer, only when they
+//! change. The attributes those masks consume leave the copy, as on the CPU path (a
+//! colour mask does not tint the mesh).
+//!
+//! Reads: the mesh's own evaluated mask and its layers' (`StackState::painted_masks`).
+//! Writes: the copy's `FFD_PAINTED` and consumed attributes, `GpuTarget::painted`.
+
+use bevy::prelude::*;
+
+use super::ATTRIBUTE_FFD_PAINTED;
+use crate::mask::{MaskKey, MaskState};
+use crate::mesh_io::sync_mask_attributes;
+use crate::protocol::FfdMeshState;
+
+/// Per layer: `None` without a painted mask (m = 1 in its channel), `Some(None)` for a
+/// painted mask not evaluated (yet, or refused: m = 0, the layer shows nothing, as the
+/// CPU path leaves the mesh), `Some(Some(mask))` its weights.
+pub(crate) type PaintedLayers<'a> = Vec<Option<Option<&'a MaskState>>>;
+
+/// What a copy's `FFD_PAINTED` was written from: per layer, as [`PaintedLayers`], the
+/// keys of the masks.
+pub(super) type Written = Vec<Option<Option<MaskKey>>>;
+
+/// Brings the copy of `state`'s mesh in step with `layers`, if `written` says it is not.
+pub(super) fn sync(
+    layers: &PaintedLayers,
+    state: &FfdMeshState,
+    written: &mut Option<Written>,
+    meshes: &mut Assets<Mesh>,
+) {
+    let key: Written = layers.iter().map(|l| l.map(|m| m.map(|m| m.key))).collect();
+    if written.as_ref() == Some(&key) {
+        return;
+    }
+    let consumed: Vec<_> = layers
+        .iter()
+        .flatten()
+        .flatten()
+        .filter_map(|m| m.consumed())
+        .collect();
+    // (A copy the renderer took cannot be written: it keeps its attributes.)
+    let _ = sync_mask_attributes(meshes, &state.source, &state.copy, &consumed);
+    if key.iter().all(Option::is_none) {
+        forget(meshes, &state.copy);
+    } else {
+        let n = state.rest.positions.len();
+        let weights: Vec<[f32; 4]> = (0..n)
+            .map(|i| {
+                let mut w = [1.0; 4];
+                for (k, layer) in layers.iter().enumerate().take(4) {
+                    if let Some(mask) = layer {
+                        w[k] = mask.and_then(|m| m.weights.get(i).copied()).unwrap_or(0.0);
+                    }
+                }
+                w
+            })
+            .collect();
+        if let Some(mesh) = meshes.get_mut(&state.copy) {
+            let _ = mesh.try_insert_attribute(ATTRIBUTE_FFD_PAINTED, weights);
+        }
+    }
+    *written = Some(key);
+}
+
+/// Takes the painted weights out of `copy` (a mesh back on the CPU path, or without
+/// painted masks any more); touches the copy only when it has them.
+pub(super) fn forget(meshes: &mut Assets<Mesh>, copy: &Handle<Mesh>) {
+    let has = meshes.get(copy).is_some_and(|m| {
+        m.try_contains_attribute(ATTRIBUTE_FFD_PAINTED)
+            .unwrap_or(false)
+    });
+    if has && let Some(mesh) = meshes.get_mut(copy) {
+        let _ = mesh.try_remove_attribute(ATTRIBUTE_FFD_PAINTED);
+    }
+}
