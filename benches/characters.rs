@@ -140,8 +140,10 @@ fn run(app: &mut App, joints: &[Entity], frame: &mut f32) {
 }
 
 /// A headless app that loads glTF scenes and plays clips, with `count` foxes running,
-/// each with a 3×3×3 lattice on its head joint, deformed after skinning `on`.
-fn foxes(count: usize, on: FfdDeformOn) -> App {
+/// each with a 3×3×3 lattice on its head joint, deformed after skinning `on`; with
+/// `masked`, under a painted vertex group (`FfdMaskSource::Attribute`: the head joint's
+/// skin weights, written into the fox's mesh as Blender would export them).
+fn foxes(count: usize, on: FfdDeformOn, masked: bool) -> App {
     let mut app = headless_app_with((
         FfdGpuPlugin,
         bevy::image::ImagePlugin::default(),
@@ -241,6 +243,26 @@ fn foxes(count: usize, on: FfdDeformOn) -> App {
             FfdSkinning::AfterSkinning,
             on,
         ));
+        if masked {
+            let k = joints
+                .iter()
+                .position(|j| {
+                    app.world()
+                        .get::<Name>(*j)
+                        .is_some_and(|n| n.as_str() == "b_Head_05")
+                })
+                .unwrap();
+            let handle = app.world().get::<Mesh3d>(mesh).unwrap().0.clone();
+            let mut meshes = app.world_mut().resource_mut::<Assets<Mesh>>();
+            let source = meshes.get_mut(&handle).unwrap();
+            if !source.contains_attribute(bevy_ffd::ATTRIBUTE_FFD_WEIGHT) {
+                let group = head_group(source, k);
+                source.insert_attribute(bevy_ffd::ATTRIBUTE_FFD_WEIGHT, group);
+            }
+            app.world_mut()
+                .entity_mut(mesh)
+                .insert(FfdMask::new(FfdMaskSource::Attribute));
+        }
     }
     let mut players = app.world_mut().query::<(Entity, &mut AnimationPlayer)>();
     let players: Vec<Entity> = players
@@ -261,13 +283,34 @@ fn foxes(count: usize, on: FfdDeformOn) -> App {
     app
 }
 
+/// Each vertex's skin weight on joint `joint` (a vertex group).
+fn head_group(mesh: &Mesh, joint: usize) -> Vec<f32> {
+    use bevy::mesh::VertexAttributeValues as V;
+    let (Some(V::Float32x4(w)), Some(V::Uint16x4(i))) = (
+        mesh.attribute(Mesh::ATTRIBUTE_JOINT_WEIGHT),
+        mesh.attribute(Mesh::ATTRIBUTE_JOINT_INDEX),
+    ) else {
+        panic!("the fox is skinned");
+    };
+    w.iter()
+        .zip(i)
+        .map(|(w, i)| {
+            (0..4)
+                .filter(|c| i[*c] as usize == joint)
+                .map(|c| w[c])
+                .sum()
+        })
+        .collect()
+}
+
 fn fox(c: &mut Criterion) {
     let mut g = c.benchmark_group("characters/fox");
-    for (name, count, on) in [
-        ("after_skinning/gpu", 100, FfdDeformOn::Gpu),
-        ("after_skinning/cpu", 1, FfdDeformOn::Cpu),
+    for (name, count, on, masked) in [
+        ("after_skinning/gpu", 100, FfdDeformOn::Gpu, false),
+        ("after_skinning_masked/gpu", 100, FfdDeformOn::Gpu, true),
+        ("after_skinning/cpu", 1, FfdDeformOn::Cpu, false),
     ] {
-        let mut app = foxes(count, on);
+        let mut app = foxes(count, on, masked);
         g.throughput(Throughput::Elements((count * 1728) as u64));
         g.bench_function(BenchmarkId::new(format!("{name}/frame"), count), |b| {
             b.iter(|| app.update())
