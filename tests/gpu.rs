@@ -29,6 +29,28 @@ use bevy_ffd::{
 #[path = "support/compute.rs"]
 mod compute;
 
+/// A copy's painted weights as `compute::run_painted` takes them: two vec4 a vertex, from
+/// `ATTRIBUTE_FFD_PAINTED` and `ATTRIBUTE_FFD_PAINTED_HIGH` (1 where the copy has none).
+fn painted_of(copy: &Mesh) -> Vec<[f32; 4]> {
+    let read = |a: bevy::mesh::MeshVertexAttribute| match copy.attribute(a) {
+        Some(bevy::mesh::VertexAttributeValues::Float32x4(w)) => Some(w.clone()),
+        _ => None,
+    };
+    let n = copy.count_vertices();
+    let (low, high) = (
+        read(bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED),
+        read(bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED_HIGH),
+    );
+    (0..n)
+        .flat_map(|i| {
+            [
+                low.as_ref().map_or([1.0; 4], |w| w[i]),
+                high.as_ref().map_or([1.0; 4], |w| w[i]),
+            ]
+        })
+        .collect()
+}
+
 const RED: Color = Color::srgb(0.9, 0.1, 0.1);
 
 /// A headless app with the GPU plugin (no renderer: everything but the drawing).
@@ -721,17 +743,123 @@ fn an_additive_stack_with_masks_on_the_gpu_gives_the_cpu_paths_mesh() {
     stack_on_the_gpu(FfdCompose::Additive, 0.6);
 }
 
+/// Eight layers run on the GPU (the target and seven `FfdLayer`s, each at 0.7, two of them
+/// under painted weight slots: one in `ATTRIBUTE_FFD_PAINTED`, one in its `_HIGH` half):
+/// the shader on the plugin's buffers and the copy's weights gives the CPU path's mesh.
+/// A ninth layer keeps the mesh on the CPU.
 #[test]
-fn a_fifth_layer_keeps_a_mesh_on_the_cpu() {
+fn eight_layers_on_the_gpu_and_a_ninth_keeps_a_mesh_on_the_cpu() {
     let mut app = app();
-    let (lattice, mesh, _) = scene(&mut app, Transform::default());
-    app.world_mut()
-        .entity_mut(mesh)
-        .insert(FfdMask::new(FfdMaskSource::Sphere {
-            center: Vec3::ZERO,
-            radius: 0.5,
-            falloff: 0.2,
-        }));
+    let (lattice, mesh, source) = scene(&mut app, skewed());
+    let normal = compute::normal().to_array();
+    let mut meshes = app.world_mut().resource_mut::<Assets<Mesh>>();
+    let m = meshes.get_mut(&source).unwrap();
+    let count = m.count_vertices();
+    m.insert_attribute(Mesh::ATTRIBUTE_NORMAL, vec![normal; count]);
+    let rest = bevy_ffd::testing::read_vec3(m, Mesh::ATTRIBUTE_POSITION);
+    let slot = |f: fn(Vec3) -> f32| {
+        rest.iter()
+            .map(|p| f(*p).clamp(0.0, 1.0))
+            .collect::<Vec<f32>>()
+    };
+    m.insert_attribute(bevy_ffd::ATTRIBUTE_FFD_WEIGHTS[1], slot(|p| p.x + 0.5));
+    m.insert_attribute(bevy_ffd::ATTRIBUTE_FFD_WEIGHTS[2], slot(|p| 0.5 - p.z));
+    app.world_mut().entity_mut(mesh).insert(FfdCpuImage);
+    let mut lattices = vec![lattice];
+    for k in 1..8 {
+        let l = app
+            .world_mut()
+            .spawn((
+                FfdLattice::new(UVec3::splat(2)),
+                Transform::from_xyz(0.5 + 0.02 * k as f32, -1.0, 2.0),
+            ))
+            .id();
+        let mut layer = app.world_mut().spawn((
+            FfdLayer {
+                lattice: l,
+                strength: 0.7,
+            },
+            FfdLayerOf(mesh),
+        ));
+        match k {
+            1 => layer.insert(FfdMask::new(FfdMaskSource::WeightSlot(1))),
+            6 => layer.insert(FfdMask::new(FfdMaskSource::WeightSlot(2))),
+            _ => &mut layer,
+        };
+        lattices.push(l);
+    }
+    app.update();
+    app.update();
+    for (k, l) in lattices.iter().enumerate() {
+        let ijk = UVec3::new(k as u32 % 3, 2, (k as u32 + 1) % 3).min(UVec3::splat(2));
+        move_point(
+            &mut app,
+            *l,
+            ijk,
+            Vec3::new(0.05, 0.08, -0.04) * (1.0 + k as f32 * 0.1),
+        );
+    }
+    app.update();
+    app.update();
+    assert!(
+        app.world()
+            .get::<MeshMaterial3d<FfdMaterial>>(mesh)
+            .is_some(),
+        "eight layers on the GPU: {:?}",
+        app.world()
+            .resource::<FfdProblems>()
+            .of(mesh)
+            .collect::<Vec<_>>()
+    );
+    let copy = app
+        .world()
+        .resource::<Assets<Mesh>>()
+        .get(&mesh_handle(&app, mesh))
+        .unwrap()
+        .clone();
+    assert!(
+        copy.attribute(bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED_HIGH)
+            .is_some()
+    );
+    let painted = painted_of(&copy);
+    // Layer 1 in channel 1 of the low half, layer 6 in channel 2 of the high half.
+    for (i, p) in rest.iter().enumerate() {
+        let (low, high) = (painted[2 * i], painted[2 * i + 1]);
+        assert_eq!(
+            [low[0], low[2], low[3], high[0], high[1], high[3]],
+            [1.0; 6]
+        );
+        assert!((low[1] - (p.x + 0.5).clamp(0.0, 1.0)).abs() < 1e-6);
+        assert!((high[2] - (0.5 - p.z).clamp(0.0, 1.0)).abs() < 1e-6);
+    }
+    let (material, uniform, control) = shader_inputs(&app, mesh);
+    let gpu = compute::run_painted(
+        material.extension.terms,
+        &uniform,
+        &control,
+        &rest,
+        &painted,
+    );
+    app.world_mut().entity_mut(lattice).insert(FfdDeformOn::Cpu);
+    app.update();
+    let cpu_copy = mesh_handle(&app, mesh);
+    let cpu = positions(&app, &cpu_copy);
+    let cpu_n = bevy_ffd::testing::normals(&app, &cpu_copy);
+    assert!(max_distance(&cpu, &rest) > 0.05, "the layers bend it");
+    match gpu {
+        Some(gpu) => {
+            let (worst, worst_n) = worst_against(&gpu, &cpu, &cpu_n);
+            println!(
+                "eight layers on the GPU vs the CPU path: position {worst:.1e}, normal {worst_n:.1e}"
+            );
+            assert!(worst < 1e-5 && worst_n < 1e-4, "{worst} {worst_n}");
+        }
+        None => {
+            compute::skipped("gpu::eight_layers_on_the_gpu_and_a_ninth_keeps_a_mesh_on_the_cpu")
+        }
+    }
+    // Back to the GPU, and a ninth layer: one too many.
+    app.world_mut().entity_mut(lattice).insert(FfdDeformOn::Gpu);
     app.update();
     app.update();
     assert!(
@@ -739,11 +867,8 @@ fn a_fifth_layer_keeps_a_mesh_on_the_cpu() {
             .get::<MeshMaterial3d<FfdMaterial>>(mesh)
             .is_some()
     );
-    // The target and four layers: five, one too many.
-    for _ in 0..4 {
-        app.world_mut()
-            .spawn((FfdLayer::new(lattice), FfdLayerOf(mesh)));
-    }
+    app.world_mut()
+        .spawn((FfdLayer::new(lattice), FfdLayerOf(mesh)));
     app.update();
     app.update();
     let problems = app.world().resource::<FfdProblems>();
@@ -1003,7 +1128,7 @@ fn painted_on_the_gpu(compose: FfdCompose) {
         &uniform,
         &control,
         &rest,
-        &painted,
+        &painted_of(&copy),
     );
     app.world_mut().entity_mut(lattice).insert(FfdDeformOn::Cpu);
     app.update();
@@ -1084,10 +1209,15 @@ fn a_painted_mask_on_one_lattice_stays_on_the_gpu() {
         .resource::<Assets<Mesh>>()
         .get(&mesh_handle(&app, mesh))
         .unwrap();
-    let painted = match copy.attribute(bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED) {
-        Some(bevy::mesh::VertexAttributeValues::Float32x4(w)) => w.clone(),
-        other => panic!("painted weights: {other:?}"),
-    };
+    assert!(
+        copy.attribute(bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED)
+            .is_some()
+    );
+    assert!(
+        copy.attribute(bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED_HIGH)
+            .is_none()
+    );
+    let painted = painted_of(copy);
     let image = {
         let h = &app.world().get::<SimplifiedMesh>(mesh).unwrap().0;
         let m = app.world().resource::<Assets<Mesh>>().get(h).unwrap();

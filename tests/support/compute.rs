@@ -19,7 +19,7 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     if i >= arrayLength(&points) {
         return;
     }
-    let p = ffd_deform_stack(points[i].xyz, painted[i]);
+    let p = ffd_deform_stack(points[i].xyz, array(painted[2u * i], painted[2u * i + 1u]));
     result[3u * i] = vec4(p.position, determinant(p.jacobian));
     result[3u * i + 1u] = vec4(ffd_normal(p.jacobian, normalize(vec3(1.0, 2.0, 3.0))), 0.0);
     result[3u * i + 2u] = ffd_tangent(p.jacobian, vec4(normalize(vec3(-2.0, 1.0, 0.5)), -1.0));
@@ -60,12 +60,13 @@ pub fn run(terms: u32, lattice: &[u8], control: &[u8], points: &[Vec3]) -> Optio
         lattice,
         control,
         points,
-        &vec![[1.0; 4]; points.len()],
+        &vec![[1.0; 4]; 2 * points.len()],
     )
 }
 
-/// [`run`] with each point's painted mask weights (`ATTRIBUTE_FFD_PAINTED`: layer k's in
-/// channel k), as the vertex shaders read them.
+/// [`run`] with each point's painted mask weights, two vec4 a point
+/// (`ATTRIBUTE_FFD_PAINTED` and `ATTRIBUTE_FFD_PAINTED_HIGH`: layer k's in channel k % 4
+/// of the point's entry k / 4), as the vertex shaders read them.
 pub fn run_painted(
     terms: u32,
     lattice: &[u8],

@@ -362,9 +362,12 @@ fn ffd_mask(mask: FfdMask, x: vec3<f32>, painted: f32) -> vec4<f32> {
 // Y_k = Y + w·(F_k(Y) − Y) with w = s·m(x) and dY_k/dx = (I + w·(J_k − I))·dY/dx +
 // (F_k(Y) − Y) ⊗ s∇m; additive, x + Σ w·(F_k(x) − x) with J = I + Σ (w·(J_k − I) + (F_k − x) ⊗ s∇m).
 // As bevy_ffd's CPU path (stack.rs). `painted`: the vertex's painted weights, layer k's
-// in channel k (read only by layers with a painted mask; the vertex attribute
-// bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED, or vec4(1.0) without it).
-fn ffd_deform_stack(x: vec3<f32>, painted: vec4<f32>) -> FfdPoint {
+// in channel k % 4 of entry k / 4 (read only by layers with a painted mask; the vertex
+// attributes bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED and ATTRIBUTE_FFD_PAINTED_HIGH, or 1
+// without them).
+fn ffd_deform_stack(x: vec3<f32>, painted: array<vec4<f32>, 2>) -> FfdPoint {
+    // (A local copy: a value array is indexed by constants only.)
+    var weights = painted;
     let identity = mat3x3<f32>(vec3(1.0, 0.0, 0.0), vec3(0.0, 1.0, 0.0), vec3(0.0, 0.0, 1.0));
     let additive = ffd_stack.header.y == 1u;
     var y = x;
@@ -378,7 +381,7 @@ fn ffd_deform_stack(x: vec3<f32>, painted: vec4<f32>) -> FfdPoint {
             input = x;
         }
         let s = layer.strength.x;
-        let m = ffd_mask(layer.mask, x, painted[min(k, 3u)]);
+        let m = ffd_mask(layer.mask, x, weights[min(k / 4u, 1u)][k % 4u]);
         let w = s * m.x;
         let g = m.yzw * s;
         if w == 0.0 && all(g == vec3(0.0)) {

@@ -99,12 +99,15 @@ impl MaterialExtension for FfdExtension {
         // at `PAINTED_LOCATION` from the mesh's one vertex buffer, beside what Bevy's own
         // pipeline reads. (Pipelines are specialised per vertex layout, so no key is
         // needed for it.)
-        let painted = super::ATTRIBUTE_FFD_PAINTED.at_shader_location(super::PAINTED_LOCATION);
-        if let Ok(extra) = layout.0.get_layout(&[painted])
-            && let Some(buffer) = descriptor.vertex.buffers.first_mut()
-        {
-            buffer.attributes.extend(extra.attributes);
-            descriptor.vertex.shader_defs.push("FFD_PAINTED".into());
+        for (attribute, location, def) in super::PAINTED_ATTRIBUTES {
+            if let Ok(extra) = layout
+                .0
+                .get_layout(&[attribute.at_shader_location(location)])
+                && let Some(buffer) = descriptor.vertex.buffers.first_mut()
+            {
+                buffer.attributes.extend(extra.attributes);
+                descriptor.vertex.shader_defs.push(def.into());
+            }
         }
         // The forward, prepass and shadow pipelines all import bevy_ffd::deform.
         descriptor.vertex.shader_defs.push(ShaderDefVal::UInt(

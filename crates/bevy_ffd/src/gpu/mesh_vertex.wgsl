@@ -34,7 +34,7 @@ struct FfdWorldVertex {
 fn ffd_world_vertex_with(
     world_from_local: mat4x4<f32>,
     position: vec3<f32>,
-    painted: vec4<f32>
+    painted: array<vec4<f32>, 2>
 ) -> FfdWorldVertex {
     var v: FfdWorldVertex;
     v.world_from_local = world_from_local;
@@ -59,7 +59,11 @@ fn ffd_world_vertex_with(
 }
 
 // The deformed vertex of an unskinned mesh, drawn with its model matrix.
-fn ffd_world_vertex(position: vec3<f32>, painted: vec4<f32>, instance_index: u32) -> FfdWorldVertex {
+fn ffd_world_vertex(
+    position: vec3<f32>,
+    painted: array<vec4<f32>, 2>,
+    instance_index: u32
+) -> FfdWorldVertex {
     return ffd_world_vertex_with(
         mesh_functions::get_world_from_local(instance_index),
         position,

@@ -86,14 +86,23 @@ pub const MATERIAL_BINDINGS_WGSL: &str = include_str!("bindings.wgsl");
 /// ([`FfdMaskSource::Attribute`](crate::FfdMaskSource), `WeightSlot`, `VertexColor`) on
 /// the CPU exactly as the CPU path does (inverted, averaged at seams) and writes them into
 /// the GPU mesh's copy when they change; the vertex shaders read them at location 12
-/// (`FFD_PAINTED`). A game must not use location 12 for an attribute of its own on such a
-/// mesh.
+/// (`FFD_PAINTED`). A game must not use locations 12 and 13 for attributes of its own on
+/// such a mesh.
 pub const ATTRIBUTE_FFD_PAINTED: MeshVertexAttribute =
     MeshVertexAttribute::new("FFD_PAINTED", 0x0ffd_0020, VertexFormat::Float32x4);
 
-/// The shader location of [`ATTRIBUTE_FFD_PAINTED`].
+/// [`ATTRIBUTE_FFD_PAINTED`] for layers 4 to 7 (layer k's m in channel k − 4), in the
+/// copies of meshes with a painted mask on one of those layers, at location 13.
+pub const ATTRIBUTE_FFD_PAINTED_HIGH: MeshVertexAttribute =
+    MeshVertexAttribute::new("FFD_PAINTED_HIGH", 0x0ffd_0021, VertexFormat::Float32x4);
+
+/// The shader locations of [`ATTRIBUTE_FFD_PAINTED`] and [`ATTRIBUTE_FFD_PAINTED_HIGH`],
+/// with the shader defs that read them.
 #[cfg(feature = "gpu")]
-pub(crate) const PAINTED_LOCATION: u32 = 12;
+pub(crate) const PAINTED_ATTRIBUTES: [(MeshVertexAttribute, u32, &str); 2] = [
+    (ATTRIBUTE_FFD_PAINTED, 12, "FFD_PAINTED"),
+    (ATTRIBUTE_FFD_PAINTED_HIGH, 13, "FFD_PAINTED_HIGH"),
+];
 
 /// The size of [`FFD_WGSL`]'s `FfdLattice` struct, [`GpuLattice::uniform`].
 pub const GPU_LATTICE_BYTES: usize = 224;

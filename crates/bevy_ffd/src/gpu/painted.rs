@@ -2,7 +2,8 @@
 //! a painted mask's weights (a vertex group, a weight slot, a colour channel) are
 //! evaluated on the CPU by the one cache the CPU path uses (`mask::refresh`: inverted,
 //! clamped, averaged at seams) and reach the shaders with the vertex: written into the
-//! GPU mesh's copy as [`ATTRIBUTE_FFD_PAINTED`], one channel per layer, only when they
+//! GPU mesh's copy as [`ATTRIBUTE_FFD_PAINTED`] (and `_HIGH` for layers 4-7), one channel
+//! per layer, only when they
 //! change. The attributes those masks consume leave the copy, as on the CPU path (a
 //! colour mask does not tint the mesh).
 //!
@@ -11,7 +12,9 @@
 
 use bevy::prelude::*;
 
-use super::ATTRIBUTE_FFD_PAINTED;
+use bevy::mesh::MeshVertexAttribute;
+
+use super::{ATTRIBUTE_FFD_PAINTED, ATTRIBUTE_FFD_PAINTED_HIGH};
 use crate::mask::{MaskKey, MaskState};
 use crate::mesh_io::sync_mask_attributes;
 use crate::protocol::FfdMeshState;
@@ -44,14 +47,21 @@ pub(super) fn sync(
         .collect();
     // (A copy the renderer took cannot be written: it keeps its attributes.)
     let _ = sync_mask_attributes(meshes, &state.source, &state.copy, &consumed);
-    if key.iter().all(Option::is_none) {
-        forget(meshes, &state.copy);
-    } else {
-        let n = state.rest.positions.len();
+    let n = state.rest.positions.len();
+    // Layers 0-3 and, where one of them is painted, 4-7.
+    for (half, attribute) in [ATTRIBUTE_FFD_PAINTED, ATTRIBUTE_FFD_PAINTED_HIGH]
+        .into_iter()
+        .enumerate()
+    {
+        let layers = layers.iter().skip(4 * half).take(4);
+        if layers.clone().all(Option::is_none) {
+            forget(meshes, &state.copy, attribute);
+            continue;
+        }
         let weights: Vec<[f32; 4]> = (0..n)
             .map(|i| {
                 let mut w = [1.0; 4];
-                for (k, layer) in layers.iter().enumerate().take(4) {
+                for (k, layer) in layers.clone().enumerate() {
                     if let Some(mask) = layer {
                         w[k] = mask.and_then(|m| m.weights.get(i).copied()).unwrap_or(0.0);
                     }
@@ -60,20 +70,30 @@ pub(super) fn sync(
             })
             .collect();
         if let Some(mesh) = meshes.get_mut(&state.copy) {
-            let _ = mesh.try_insert_attribute(ATTRIBUTE_FFD_PAINTED, weights);
+            let _ = mesh.try_insert_attribute(attribute, weights);
         }
     }
     *written = Some(key);
 }
 
 /// Takes the painted weights out of `copy` (a mesh back on the CPU path, or without
-/// painted masks any more); touches the copy only when it has them.
-pub(super) fn forget(meshes: &mut Assets<Mesh>, copy: &Handle<Mesh>) {
-    let has = meshes.get(copy).is_some_and(|m| {
-        m.try_contains_attribute(ATTRIBUTE_FFD_PAINTED)
-            .unwrap_or(false)
-    });
-    if has && let Some(mesh) = meshes.get_mut(copy) {
-        let _ = mesh.try_remove_attribute(ATTRIBUTE_FFD_PAINTED);
+/// painted masks any more): `attribute`, or both with `None`; touches the copy only when
+/// it has them.
+pub(super) fn forget(
+    meshes: &mut Assets<Mesh>,
+    copy: &Handle<Mesh>,
+    attribute: impl Into<Option<MeshVertexAttribute>>,
+) {
+    let which: Vec<MeshVertexAttribute> = match attribute.into() {
+        Some(a) => vec![a],
+        None => vec![ATTRIBUTE_FFD_PAINTED, ATTRIBUTE_FFD_PAINTED_HIGH],
+    };
+    for a in which {
+        let has = meshes
+            .get(copy)
+            .is_some_and(|m| m.try_contains_attribute(a.id).unwrap_or(false));
+        if has && let Some(mesh) = meshes.get_mut(copy) {
+            let _ = mesh.try_remove_attribute(a.id);
+        }
     }
 }

@@ -24,15 +24,21 @@ fn vertex(
     vertex: Vertex,
 #ifdef FFD_PAINTED
     // The painted mask weights of the mesh's layers (bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED,
-    // at the location FfdExtension::specialize gives it).
+    // layers 0-3, and ATTRIBUTE_FFD_PAINTED_HIGH, layers 4-7, at the locations
+    // FfdExtension::specialize gives them).
     @location(12) ffd_painted: vec4<f32>,
+#endif
+#ifdef FFD_PAINTED_HIGH
+    @location(13) ffd_painted_high: vec4<f32>,
 #endif
 ) -> VertexOutput {
     var out: VertexOutput;
+    var painted = array<vec4<f32>, 2>(vec4(1.0), vec4(1.0));
 #ifdef FFD_PAINTED
-    let painted = ffd_painted;
-#else
-    let painted = vec4(1.0);
+    painted[0] = ffd_painted;
+#endif
+#ifdef FFD_PAINTED_HIGH
+    painted[1] = ffd_painted_high;
 #endif
 #ifdef SKINNED
     let v = ffd_world_vertex_with(

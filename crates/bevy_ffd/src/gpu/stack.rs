@@ -11,7 +11,7 @@ use crate::problem::FfdProblems;
 use crate::stack::{StackInputs, StackState};
 
 /// The most layers the vertex shaders take; a mesh with more stays on the CPU.
-pub(crate) const MAX_GPU_LAYERS: usize = 4;
+pub(crate) const MAX_GPU_LAYERS: usize = 8;
 
 /// Every layer of mesh `entity` (whose `FfdTarget`/`FfdStack` root is `root`) placed and
 /// packed for the shaders, and whether they add up. Err as for `StackState::prepare`.

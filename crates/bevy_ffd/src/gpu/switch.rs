@@ -270,7 +270,7 @@ fn return_to_cpu(commands: &mut Commands, entity: Entity, base: Handle<StandardM
         // The CPU path writes the masks' share itself: the copy goes without the weights.
         let copy = e.get::<FfdMeshState>().map(|s| s.copy.clone());
         if let Some(copy) = copy {
-            super::painted::forget(&mut world.resource_mut::<Assets<Mesh>>(), &copy);
+            super::painted::forget(&mut world.resource_mut::<Assets<Mesh>>(), &copy, None);
         }
     });
 }

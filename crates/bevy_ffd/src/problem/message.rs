@@ -132,7 +132,7 @@ impl std::fmt::Display for Problem {
             ),
             Self::NotOnGpu(GpuRefusal::TooManyLayers) => write!(
                 f,
-                "the vertex shaders take up to 4 layers; this mesh has more and stays on the CPU"
+                "the vertex shaders take up to 8 layers; this mesh has more and stays on the CPU"
             ),
             Self::BadPose(e) => write!(f, "{e}; pose not applied"),
             Self::BadSkin(e) => write!(

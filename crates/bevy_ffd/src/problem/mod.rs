@@ -184,7 +184,7 @@ pub enum GpuRefusal {
     NoStandardMaterial,
     /// Morphed meshes are deformed on the CPU only (skinned ones run on the GPU).
     Animated,
-    /// More than 4 layers (an `FfdTarget` counts as one): deformed on the CPU.
+    /// More than 8 layers (an `FfdTarget` counts as one): deformed on the CPU.
     TooManyLayers,
 }
 
