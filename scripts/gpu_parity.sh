@@ -69,12 +69,16 @@ judge() {
   case "$verdict" in *"TOO DIFFERENT"*) status=1 ;; esac
 }
 
-for case in "twist bernstein" "paper bernstein" "bend bspline" "bulge nurbs" "layers bernstein"; do
+# (The last case draws with depth and motion-vector prepasses: the prepass shader's
+# motion-vector branch, which deforms by the previous frame's lattice too.)
+for case in "twist bernstein" "paper bernstein" "bend bspline" "bulge nurbs" "layers bernstein" \
+  "twist bernstein --prepass"; do
   set -- $case
-  preset="$1" basis="$2"
+  preset="$1" basis="$2" extra="${3:-}"
   for path in cpu gpu; do
     flag=()
     [ "$path" = gpu ] && flag=(--gpu)
+    [ -n "$extra" ] && flag+=("$extra")
     if ! WGPU_BACKEND=vulkan xvfb-run -a -s "-screen 0 1280x720x24" \
       "$ball" --screenshot "$out/$path.png" --frames 30 --preset "$preset" --basis "$basis" \
       "${flag[@]}" >"$out/$path.log" 2>&1; then
@@ -84,7 +88,7 @@ for case in "twist bernstein" "paper bernstein" "bend bspline" "bulge nurbs" "la
     fi
     convert "$out/$path.png" -crop "$view" +repage "$out/$path-view.png"
   done
-  judge "$preset/$basis"
+  judge "$preset/$basis${extra:+ $extra}"
 done
 
 # The character, after skinning on both paths, 30 frames after it appears (mid-jump);

@@ -167,7 +167,8 @@ fn the_buffers_hold_the_lattice_in_mesh_space() {
     let control: &[[f32; 4]] = bytemuck::cast_slice(&control);
     let to_mesh: Affine3A = mesh_to_lattice(&app, lattice, mesh).inverse();
     // P − P_rest of the moved point (flat index (i·4 + j)·4 + k), seen from mesh space;
-    // every other point at rest.
+    // every other point at rest. Then the previous frame's net: all at rest.
+    assert_eq!(control.len(), 2 * 64);
     let moved = (4 + 2) * 4 + 3;
     let want = to_mesh.transform_vector3(delta);
     for (i, c) in control.iter().enumerate() {
@@ -188,9 +189,10 @@ fn the_buffers_hold_the_lattice_in_mesh_space() {
         .unwrap()
         .frame()
         .origin();
-    // The stack's header (one layer, sequential), then the layer's lattice.
+    // The stack's header (one layer, sequential, the previous net 64 points on), then the
+    // layer's lattice.
     let header: &[u32] = bytemuck::cast_slice(&uniform[..16]);
-    assert_eq!(header, [1, 0, 0, 0]);
+    assert_eq!(header, [1, 0, 64, 0]);
     let origin: &[f32] = bytemuck::cast_slice(&uniform[16..28]);
     let want_origin = to_mesh.transform_point3(origin_lattice);
     assert!(Vec3::from_slice(origin).distance(want_origin) < 1e-5);
@@ -543,7 +545,8 @@ fn new_divisions_give_buffers_of_the_new_size() {
     let divisions: &[u32] = bytemuck::cast_slice(&uniform[128..144]);
     assert_eq!(divisions, [1, 2, 3, 0]);
     let control: &[[f32; 4]] = bytemuck::cast_slice(&control);
-    assert_eq!(control.len(), 2 * 3 * 4);
+    // This frame's net, then the previous frame's.
+    assert_eq!(control.len(), 2 * (2 * 3 * 4));
     let moved = control[(3 + 2) * 4 + 3];
     assert!(Vec3::new(moved[0], moved[1], moved[2]).distance(delta) < 1e-6);
 }
@@ -1243,4 +1246,97 @@ fn a_painted_mask_on_one_lattice_stays_on_the_gpu() {
     } else {
         compute::skipped("gpu::a_painted_mask_on_one_lattice_stays_on_the_gpu");
     }
+}
+
+/// Motion vectors see the lattice move: the prepass deforms each vertex by the previous
+/// frame's lattices as well (`ffd_deform_stack_previous`, the control buffer's second
+/// half). Two frames with a point moved in each: the previous evaluation gives the mesh
+/// as ffd_core predicts it a frame before, the current one as now (their difference is
+/// the lattice's own motion); a frame without a move settles them (no motion left).
+#[test]
+fn motion_vectors_see_the_lattice_move() {
+    let mut app = app();
+    let (lattice, mesh, source) = scene(&mut app, skewed());
+    let rest = positions(&app, &source);
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(3, 3, 3),
+        Vec3::new(0.4, 0.6, -0.2),
+    );
+    app.update();
+    let before = predicted(&app, lattice, mesh, &rest);
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(0, 1, 2),
+        Vec3::new(-0.3, 0.1, 0.2),
+    );
+    app.update();
+    let now = predicted(&app, lattice, mesh, &rest);
+    assert!(max_distance(&before, &now) > 0.05, "the lattice moved");
+    let (material, uniform, control) = shader_inputs(&app, mesh);
+    let terms = material.extension.terms;
+    let (Some(current), Some(previous)) = (
+        compute::run(terms, &uniform, &control, &rest),
+        compute::run_previous(terms, &uniform, &control, &rest),
+    ) else {
+        compute::skipped("gpu::motion_vectors_see_the_lattice_move");
+        return;
+    };
+    let at = |gpu: &[[f32; 4]]| -> Vec<Vec3> {
+        (0..rest.len())
+            .map(|i| Vec3::new(gpu[3 * i][0], gpu[3 * i][1], gpu[3 * i][2]))
+            .collect()
+    };
+    assert!(max_distance(&at(&current), &now) < 1e-5, "this frame");
+    assert!(
+        max_distance(&at(&previous), &before) < 1e-5,
+        "the frame before"
+    );
+    // A frame without a move: the previous frame's lattice is this one's.
+    app.update();
+    let (_, uniform, control) = shader_inputs(&app, mesh);
+    let settled = compute::run_previous(terms, &uniform, &control, &rest).unwrap();
+    assert!(max_distance(&at(&settled), &now) < 1e-5, "settled");
+    // And a layered, masked mesh carries its previous nets too.
+    let bulge = app
+        .world_mut()
+        .spawn((
+            FfdLattice::new(UVec3::splat(2)),
+            Transform::from_xyz(0.6, -0.8, 2.1),
+        ))
+        .id();
+    app.world_mut().spawn((
+        FfdLayer::new(bulge),
+        FfdLayerOf(mesh),
+        FfdMask::new(FfdMaskSource::Sphere {
+            center: Vec3::new(0.6, -0.8, 2.1),
+            radius: 0.4,
+            falloff: 0.6,
+        }),
+    ));
+    app.update();
+    app.update();
+    let (_, uniform, control) = shader_inputs(&app, mesh);
+    let first = compute::run(terms, &uniform, &control, &rest).unwrap();
+    move_point(
+        &mut app,
+        bulge,
+        UVec3::new(2, 2, 1),
+        Vec3::new(0.3, 0.5, 0.1),
+    );
+    app.update();
+    let (material, uniform, control) = shader_inputs(&app, mesh);
+    let terms = material.extension.terms;
+    let previous = compute::run_previous(terms, &uniform, &control, &rest).unwrap();
+    let current = compute::run(terms, &uniform, &control, &rest).unwrap();
+    assert!(
+        max_distance(&at(&previous), &at(&first)) < 1e-6,
+        "the stack a frame before"
+    );
+    assert!(
+        max_distance(&at(&current), &at(&first)) > 1e-3,
+        "the stack moved"
+    );
 }

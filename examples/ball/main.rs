@@ -113,7 +113,21 @@ fn main() -> AppExit {
         app.insert_resource(StartBasis::new(basis))
             .add_systems(Update, start_basis);
     }
+    if args.prepass {
+        app.add_systems(PostStartup, with_prepasses);
+    }
     app.run()
+}
+
+/// `--prepass`: the depth and motion-vector prepasses TAA and motion blur read, so that
+/// the GPU path's prepass shader (the lattice's own motion included) runs.
+fn with_prepasses(mut commands: Commands, cameras: Query<Entity, With<Camera3d>>) {
+    use bevy::core_pipeline::prepass::{DepthPrepass, MotionVectorPrepass};
+    for camera in &cameras {
+        commands
+            .entity(camera)
+            .insert((DepthPrepass, MotionVectorPrepass));
+    }
 }
 
 /// Materials and meshes shared by the control points.

@@ -149,6 +149,10 @@ fn setup(
     commands.spawn((
         Camera3d::default(),
         Transform::from_xyz(1.6, 1.1, 2.2).looking_at(Vec3::new(0.0, 0.55, 0.0), Vec3::Y),
+        // The prepasses TAA and motion blur read: on the GPU path, the plugin's prepass
+        // shader deforms them (after skinning, by the previous pose and lattice).
+        bevy::core_pipeline::prepass::DepthPrepass,
+        bevy::core_pipeline::prepass::MotionVectorPrepass,
     ));
     commands.spawn((
         Mesh3d(meshes.add(Plane3d::default().mesh().size(20.0, 20.0))),

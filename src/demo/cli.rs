@@ -19,6 +19,9 @@ pub struct Args {
     pub open: Option<std::path::PathBuf>,
     /// Draw the 3D view alone, without the panel (for pictures).
     pub no_panel: bool,
+    /// Depth and motion-vector prepasses on the camera (what TAA and motion blur read):
+    /// on the GPU path, the plugin's prepass shader deforms them.
+    pub prepass: bool,
 }
 
 /// `--basis`: the same preset under different bases, for side-by-side pictures.
@@ -36,6 +39,7 @@ pub enum BasisChoice {
 pub const USAGE: &str =
     "usage: ball [--screenshot PATH] [--frames N] [--preset twist|taper|bend|bulge|paper]
             [--basis bernstein|bspline|nurbs] [--gpu] [--open FILE.obj] [--no-panel]
+            [--prepass]
 
   --screenshot PATH  render, save a PNG screenshot to PATH and exit
   --frames N         frames to render before the screenshot (default 90)
@@ -43,7 +47,8 @@ pub const USAGE: &str =
   --basis NAME       start with Bernstein (4x4x4), cubic B-spline (6x6x6) or NURBS weights
   --gpu              deform in the vertex shader instead of on the CPU
   --open FILE.obj    open this model instead of the ball (as the panel's Open OBJ)
-  --no-panel         the 3D view alone, without the panel (for pictures)";
+  --no-panel         the 3D view alone, without the panel (for pictures)
+  --prepass          depth and motion-vector prepasses on the camera (as TAA needs)";
 
 /// Parses flags (without the program name). `Err` carries the message to print before
 /// [`USAGE`]; `--help` gives `Err` with an empty message.
@@ -81,6 +86,7 @@ pub fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
             "--gpu" => out.gpu = true,
             "--open" => out.open = Some(value("--open")?.into()),
             "--no-panel" => out.no_panel = true,
+            "--prepass" => out.prepass = true,
             "-h" | "--help" => return Err(String::new()),
             other => return Err(format!("unknown flag {other:?}")),
         }

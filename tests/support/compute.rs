@@ -24,6 +24,19 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     result[3u * i + 1u] = vec4(ffd_normal(p.jacobian, normalize(vec3(1.0, 2.0, 3.0))), 0.0);
     result[3u * i + 2u] = ffd_tangent(p.jacobian, vec4(normalize(vec3(-2.0, 1.0, 0.5)), -1.0));
 }
+
+// The same with the previous frame's lattices (`ffd_deform_stack_previous`).
+@compute @workgroup_size(64)
+fn previous(@builtin(global_invocation_id) id: vec3<u32>) {
+    let i = id.x;
+    if i >= arrayLength(&points) {
+        return;
+    }
+    let p = ffd_deform_stack_previous(points[i].xyz, array(painted[2u * i], painted[2u * i + 1u]));
+    result[3u * i] = vec4(p.position, determinant(p.jacobian));
+    result[3u * i + 1u] = vec4(ffd_normal(p.jacobian, normalize(vec3(1.0, 2.0, 3.0))), 0.0);
+    result[3u * i + 2u] = ffd_tangent(p.jacobian, vec4(normalize(vec3(-2.0, 1.0, 0.5)), -1.0));
+}
 "#;
 
 /// The rest normal the entry point transforms.
@@ -68,6 +81,30 @@ pub fn run(terms: u32, lattice: &[u8], control: &[u8], points: &[Vec3]) -> Optio
 /// (`ATTRIBUTE_FFD_PAINTED` and `ATTRIBUTE_FFD_PAINTED_HIGH`: layer k's in channel k % 4
 /// of the point's entry k / 4), as the vertex shaders read them.
 pub fn run_painted(
+    terms: u32,
+    lattice: &[u8],
+    control: &[u8],
+    points: &[Vec3],
+    weights: &[[f32; 4]],
+) -> Option<Vec<[f32; 4]>> {
+    run_entry("main", terms, lattice, control, points, weights)
+}
+
+/// [`run`] with the previous frame's lattices (the control buffer's second half), as
+/// the motion-vector prepass deforms.
+#[allow(dead_code)] // tests/gpu.rs uses it, tests/wgsl.rs does not
+pub fn run_previous(
+    terms: u32,
+    lattice: &[u8],
+    control: &[u8],
+    points: &[Vec3],
+) -> Option<Vec<[f32; 4]>> {
+    let weights = vec![[1.0; 4]; 2 * points.len()];
+    run_entry("previous", terms, lattice, control, points, &weights)
+}
+
+fn run_entry(
+    entry_point: &str,
     terms: u32,
     lattice: &[u8],
     control: &[u8],
@@ -119,7 +156,7 @@ pub fn run_painted(
         label: None,
         layout: None,
         module: &module,
-        entry_point: Some("main"),
+        entry_point: Some(entry_point),
         compilation_options: Default::default(),
         cache: None,
     });

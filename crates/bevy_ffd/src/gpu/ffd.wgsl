@@ -15,6 +15,10 @@
 // so a cubic lattice's shader keeps 4 entries an axis, not 65. `bevy_ffd::gpu::GpuLattice` packs both from an `ffd_core::Lattice`,
 // and `tests/wgsl.rs` checks this file against ffd_core point by point.
 
+// Added to every control point's index: 0 for this frame's lattices, the stack's
+// header.z while `ffd_deform_stack_previous` evaluates the previous frame's.
+var<private> ffd_previous: u32 = 0u;
+
 struct FfdLattice {
     // X0 of eq. (1).
     origin: vec4<f32>,
@@ -189,7 +193,7 @@ fn ffd_deform(lattice: FfdLattice, x: vec3<f32>) -> FfdPoint {
     let bs = ffd_any_axis(kinds % 5u, lattice.degrees.x, lattice.spans.x, c.x);
     let bt = ffd_any_axis((kinds / 5u) % 5u, lattice.degrees.y, lattice.spans.y, c.y);
     let bu = ffd_any_axis(kinds / 25u, lattice.degrees.z, lattice.spans.z, c.z);
-    let base = lattice.spans.w;
+    let base = lattice.spans.w + ffd_previous;
     let stride_j = lattice.divisions.z + 1u;
     let stride_i = (lattice.divisions.y + 1u) * stride_j;
     // Σ B·Q and its partial derivatives along s, t, u.
@@ -318,7 +322,9 @@ struct FfdLayer {
     strength: vec4<f32>,
 }
 
-// A mesh's layers: header.x of them, header.y = 1 for FfdCompose::Additive.
+// A mesh's layers: header.x of them, header.y = 1 for FfdCompose::Additive; header.z:
+// where the previous frame's control points start in `ffd_control` (each lattice's at
+// its own start + header.z; 0: the same as this frame's), for motion vectors.
 struct FfdStack {
     header: vec4<u32>,
     layers: array<FfdLayer>,
@@ -409,4 +415,13 @@ fn ffd_deform_stack(x: vec3<f32>, painted: array<vec4<f32>, 2>) -> FfdPoint {
         out.jacobian = jac;
     }
     return out;
+}
+
+// `ffd_deform_stack` with the previous frame's control points (the position a vertex had
+// in the last frame, for motion vectors): the lattice's own motion, besides the mesh's.
+fn ffd_deform_stack_previous(x: vec3<f32>, painted: array<vec4<f32>, 2>) -> FfdPoint {
+    ffd_previous = ffd_stack.header.z;
+    let p = ffd_deform_stack(x, painted);
+    ffd_previous = 0u;
+    return p;
 }

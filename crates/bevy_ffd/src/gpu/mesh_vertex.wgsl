@@ -21,10 +21,6 @@
 
 struct FfdWorldVertex {
     world_from_local: mat4x4<f32>,
-    // The position motion vectors take through the previous frame's matrix: the
-    // deformed position in mesh space, or after skinning the rest one (the prepass
-    // skins it with the previous joints, then deforms it).
-    local_position: vec3<f32>,
     world_position: vec4<f32>,
     jacobian: mat3x3<f32>,
 }
@@ -44,11 +40,9 @@ fn ffd_world_vertex_with(
         vec4<f32>(position, 1.0)
     );
     let deformed = ffd_deform_stack(posed.xyz, painted);
-    v.local_position = position;
     v.world_position = vec4<f32>(deformed.position, 1.0);
 #else
     let deformed = ffd_deform_stack(position, painted);
-    v.local_position = deformed.position;
     v.world_position = mesh_functions::mesh_position_local_to_world(
         world_from_local,
         vec4<f32>(deformed.position, 1.0)

@@ -2,10 +2,10 @@
 // motion-vector prepasses, and shadow maps): Bevy's prepass vertex shader
 // (bevy_pbr/prepass/prepass.wgsl) with the same deformed vertex as vertex.wgsl
 // (bevy_ffd::mesh_vertex), so shadows
-// and depth match the lit surface exactly. Motion vectors see the mesh's and the
-// skeleton's motion (the previous joints), not the lattice's (the previous frame's
-// lattice is not kept): after skinning, the previous pose is deformed by this frame's
-// lattice.
+// and depth match the lit surface exactly. Motion vectors see the mesh's, the
+// skeleton's (the previous joints) and the lattice's own motion: the previous position
+// is the rest vertex deformed by the previous frame's lattices (kept after this frame's
+// in the control buffer, `ffd_deform_stack_previous`), posed by the previous matrices.
 #import bevy_pbr::{
     mesh_functions,
     skinning,
@@ -15,8 +15,8 @@
 #import bevy_ffd::mesh_vertex::{
     ffd_world_vertex, ffd_world_vertex_with, ffd_world_normal, ffd_world_tangent
 }
-#ifdef FFD_AFTER_SKINNING
-#import bevy_ffd::deform::ffd_deform_stack
+#ifdef MOTION_VECTOR_PREPASS
+#import bevy_ffd::deform::ffd_deform_stack_previous
 #endif
 
 @vertex
@@ -92,14 +92,21 @@ fn vertex(
     let previous_world_from_local =
         mesh_functions::get_previous_world_from_local(vertex.instance_index);
 #endif
+#ifdef FFD_AFTER_SKINNING
+    // Posed by the previous joints, then deformed by the previous (world-space) lattices.
+    let previous_posed = mesh_functions::mesh_position_local_to_world(
+        previous_world_from_local,
+        vec4<f32>(vertex.position, 1.0)
+    );
+    out.previous_world_position = vec4<f32>(
+        ffd_deform_stack_previous(previous_posed.xyz, painted).position,
+        1.0
+    );
+#else
+    // Deformed by the previous lattices, then posed or placed by the previous matrices.
     out.previous_world_position = mesh_functions::mesh_position_local_to_world(
         previous_world_from_local,
-        vec4<f32>(v.local_position, 1.0)
-    );
-#ifdef FFD_AFTER_SKINNING
-    out.previous_world_position = vec4<f32>(
-        ffd_deform_stack(out.previous_world_position.xyz, painted).position,
-        1.0
+        vec4<f32>(ffd_deform_stack_previous(vertex.position, painted).position, 1.0)
     );
 #endif
 #endif

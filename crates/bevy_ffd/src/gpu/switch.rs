@@ -220,6 +220,9 @@ fn hand_to_gpu(
                 rebind: false,
                 pick: PickMesh::default(),
                 painted: None,
+                shown: None,
+                moving: false,
+                fresh: false,
             },
         ));
     Ok(())

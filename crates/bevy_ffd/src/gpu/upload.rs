@@ -298,6 +298,15 @@ pub(super) fn upload_lattices(
         job.pack();
         all_done &= job.finish(&mut sinks, &mut commands);
     }
+    // Meshes whose lattice stopped: their previous frame's net is this one's now.
+    for (_, _, mut gpu, ..) in &mut targets {
+        if gpu.fresh || gpu.moving {
+            let gpu = &mut *gpu;
+            settle(gpu, &mut sinks);
+            // Uploaded with another net this frame: to settle in the next.
+            all_done &= !gpu.moving;
+        }
+    }
     *settled = all_done;
 }
 
@@ -318,11 +327,16 @@ fn upload(gpu: &mut GpuTarget, packed: GpuStack, sinks: &mut Sinks) {
         uploads,
         ..
     } = sinks;
-    let control = bytemuck::cast_slice(&packed.control).to_vec();
-    let sizes = (packed.uniform.len(), control.len());
+    let mut uniform = packed.uniform;
+    let net = with_previous(gpu, packed.control);
+    // The header's z: where the previous frame's net starts (`ffd.wgsl`'s `FfdStack`).
+    let half = (net.len() / 2) as u32;
+    uniform[8..12].copy_from_slice(&half.to_le_bytes());
+    let control = bytemuck::cast_slice(&net).to_vec();
+    let sizes = (uniform.len(), control.len());
     let terms = packed.terms;
     for (handle, bytes) in [
-        (&gpu.lattice_buffer, packed.uniform),
+        (&gpu.lattice_buffer, uniform),
         (&gpu.control_buffer, control),
     ] {
         let same_size = sizes == gpu.buffer_sizes;
@@ -368,10 +382,54 @@ fn upload(gpu: &mut GpuTarget, packed: GpuStack, sinks: &mut Sinks) {
 /// `render`): after a one-point move, the only buffer that changed. False (nothing
 /// written) for a net of another size than the buffer's, which such a move never makes.
 fn upload_control(gpu: &mut GpuTarget, control: &[[f32; 4]], sinks: &mut Sinks) -> bool {
-    let bytes: &[u8] = bytemuck::cast_slice(control);
-    if bytes.len() != gpu.buffer_sizes.1 {
+    if 2 * std::mem::size_of_val(control) != gpu.buffer_sizes.1 {
         return false;
     }
+    let net = with_previous(gpu, control.to_vec());
+    write_control(gpu, &net, sinks);
+    gpu.serial += 1;
+    true
+}
+
+/// `current` followed by the net last uploaded as current (the previous frame's; the
+/// same again when there is none of that size), and `current` kept as the one shown.
+fn with_previous(gpu: &mut GpuTarget, current: Vec<[f32; 4]>) -> Vec<[f32; 4]> {
+    let previous = gpu
+        .shown
+        .take()
+        .filter(|p| p.len() == current.len())
+        .unwrap_or_else(|| current.clone());
+    gpu.moving = previous != current;
+    gpu.fresh = true;
+    let mut net = current.clone();
+    net.extend_from_slice(&previous);
+    gpu.shown = Some(current);
+    net
+}
+
+/// A GPU mesh uploaded in an earlier frame but not in this one, whose buffer still holds
+/// another net as the previous frame's: its lattice stopped, so the net it shows is now
+/// the previous frame's too (motion vectors fall to nothing). The picking image is not
+/// behind: the positions did not change.
+fn settle(gpu: &mut GpuTarget, sinks: &mut Sinks) {
+    if std::mem::take(&mut gpu.fresh) || !gpu.moving {
+        return;
+    }
+    let Some(current) = gpu.shown.clone() else {
+        return;
+    };
+    let mut net = current.clone();
+    net.extend_from_slice(&current);
+    if std::mem::size_of_val(&net[..]) == gpu.buffer_sizes.1 {
+        write_control(gpu, &net, sinks);
+    }
+    gpu.moving = false;
+}
+
+/// Writes `net` (this frame's and the previous frame's) into the control buffer, into the
+/// renderer's own (its size is the buffer's).
+fn write_control(gpu: &GpuTarget, net: &[[f32; 4]], sinks: &mut Sinks) {
+    let bytes: &[u8] = bytemuck::cast_slice(net);
     sinks
         .uploads
         .0
@@ -382,8 +440,6 @@ fn upload_control(gpu: &mut GpuTarget, control: &[[f32; 4]], sinks: &mut Sinks) 
             data => *data = Some(bytes.to_vec()),
         }
     }
-    gpu.serial += 1;
-    true
 }
 
 /// Sets (or adds) the mesh's `Aabb`.
