@@ -167,8 +167,8 @@ fn the_buffers_hold_the_lattice_in_mesh_space() {
     let control: &[[f32; 4]] = bytemuck::cast_slice(&control);
     let to_mesh: Affine3A = mesh_to_lattice(&app, lattice, mesh).inverse();
     // P − P_rest of the moved point (flat index (i·4 + j)·4 + k), seen from mesh space;
-    // every other point at rest. Then the previous frame's net: all at rest.
-    assert_eq!(control.len(), 2 * 64);
+    // every other point at rest. (No camera draws motion vectors: no previous net.)
+    assert_eq!(control.len(), 64);
     let moved = (4 + 2) * 4 + 3;
     let want = to_mesh.transform_vector3(delta);
     for (i, c) in control.iter().enumerate() {
@@ -189,10 +189,10 @@ fn the_buffers_hold_the_lattice_in_mesh_space() {
         .unwrap()
         .frame()
         .origin();
-    // The stack's header (one layer, sequential, the previous net 64 points on), then the
-    // layer's lattice.
+    // The stack's header (one layer, sequential, no previous net), then the layer's
+    // lattice.
     let header: &[u32] = bytemuck::cast_slice(&uniform[..16]);
-    assert_eq!(header, [1, 0, 64, 0]);
+    assert_eq!(header, [1, 0, 0, 0]);
     let origin: &[f32] = bytemuck::cast_slice(&uniform[16..28]);
     let want_origin = to_mesh.transform_point3(origin_lattice);
     assert!(Vec3::from_slice(origin).distance(want_origin) < 1e-5);
@@ -545,8 +545,7 @@ fn new_divisions_give_buffers_of_the_new_size() {
     let divisions: &[u32] = bytemuck::cast_slice(&uniform[128..144]);
     assert_eq!(divisions, [1, 2, 3, 0]);
     let control: &[[f32; 4]] = bytemuck::cast_slice(&control);
-    // This frame's net, then the previous frame's.
-    assert_eq!(control.len(), 2 * (2 * 3 * 4));
+    assert_eq!(control.len(), 2 * 3 * 4);
     let moved = control[(3 + 2) * 4 + 3];
     assert!(Vec3::new(moved[0], moved[1], moved[2]).distance(delta) < 1e-6);
 }
@@ -1250,12 +1249,15 @@ fn a_painted_mask_on_one_lattice_stays_on_the_gpu() {
 
 /// Motion vectors see the lattice move: the prepass deforms each vertex by the previous
 /// frame's lattices as well (`ffd_deform_stack_previous`, the control buffer's second
-/// half). Two frames with a point moved in each: the previous evaluation gives the mesh
+/// half, kept while a camera draws motion vectors). Two frames with a point moved in each: the previous evaluation gives the mesh
 /// as ffd_core predicts it a frame before, the current one as now (their difference is
 /// the lattice's own motion); a frame without a move settles them (no motion left).
 #[test]
 fn motion_vectors_see_the_lattice_move() {
     let mut app = app();
+    // A camera that draws motion vectors: only then are previous nets kept.
+    app.world_mut()
+        .spawn(bevy::core_pipeline::prepass::MotionVectorPrepass);
     let (lattice, mesh, source) = scene(&mut app, skewed());
     let rest = positions(&app, &source);
     move_point(

@@ -141,9 +141,6 @@ pub(crate) struct GpuTarget {
     pub(super) pick: PickMesh,
     /// What the copy's painted weights were written from (`painted.rs`).
     pub(super) painted: Option<super::painted::Written>,
-    /// The control net last uploaded as this frame's: the next upload keeps it after
-    /// its own, as the previous frame's (motion vectors).
-    pub(super) shown: Option<Vec<[f32; 4]>>,
     /// The buffer holds another net as the previous frame's than as this one's: a frame
     /// without an upload writes this one's there (the lattice has stopped).
     pub(super) moving: bool,

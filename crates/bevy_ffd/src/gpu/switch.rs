@@ -220,7 +220,6 @@ fn hand_to_gpu(
                 rebind: false,
                 pick: PickMesh::default(),
                 painted: None,
-                shown: None,
                 moving: false,
                 fresh: false,
             },

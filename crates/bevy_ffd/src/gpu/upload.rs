@@ -12,6 +12,7 @@
 //! one thread and freed on another cost the allocator more than the split saves.)
 
 use bevy::camera::primitives::Aabb;
+use bevy::core_pipeline::prepass::MotionVectorPrepass;
 use bevy::ecs::system::SystemParam;
 use bevy::prelude::*;
 use bevy::render::storage::ShaderStorageBuffer;
@@ -58,12 +59,22 @@ type GpuMeshes = Query<
 
 /// Where the uploads go.
 #[derive(SystemParam)]
-pub(super) struct Sinks<'w> {
+pub(super) struct Sinks<'w, 's> {
     buffers: ResMut<'w, Assets<ShaderStorageBuffer>>,
     materials: ResMut<'w, Assets<FfdMaterial>>,
     uploads: ResMut<'w, GpuUploads>,
     /// For painted masks' weights in the copies (`painted.rs`).
     meshes: ResMut<'w, Assets<Mesh>>,
+    /// Cameras that draw motion vectors: only with one do the control buffers keep the
+    /// previous frame's nets (twice the bytes a move uploads).
+    motion_cameras: Query<'w, 's, (), With<MotionVectorPrepass>>,
+}
+
+impl Sinks<'_, '_> {
+    /// Whether the control buffers keep the previous frame's nets.
+    fn motion(&self) -> bool {
+        !self.motion_cameras.is_empty()
+    }
 }
 
 /// A single-lattice (or masked) mesh to upload, and what packing gave.
@@ -171,7 +182,7 @@ impl Job<'_, '_> {
 /// bounds the mesh.
 pub(super) fn upload_lattices(
     mut commands: Commands,
-    mut targets: ParamSet<(GpuMeshes, ChangedGpuMeshes)>,
+    mut targets: ParamSet<(GpuMeshes, ChangedGpuMeshes, Query<&mut GpuTarget>)>,
     changed_lattices: Query<
         (),
         (
@@ -199,8 +210,8 @@ pub(super) fn upload_lattices(
     // Stays true while every mesh looked at is a single, unmasked lattice uploaded as
     // it is now, and no material waits to be prepared again.
     let mut all_done = !any_masks;
-    let mut targets = targets.p0();
-    for (entity, mut state, mut gpu, transform, aabb, stack) in &mut targets {
+    let mut meshes = targets.p0();
+    for (entity, mut state, mut gpu, transform, aabb, stack) in &mut meshes {
         let (lattices, spaces) = (&inputs.lattices, &inputs.spaces);
         if let Some(mut stack) = stack {
             all_done = false;
@@ -299,7 +310,7 @@ pub(super) fn upload_lattices(
         all_done &= job.finish(&mut sinks, &mut commands);
     }
     // Meshes whose lattice stopped: their previous frame's net is this one's now.
-    for (_, _, mut gpu, ..) in &mut targets {
+    for mut gpu in &mut targets.p2() {
         if gpu.fresh || gpu.moving {
             let gpu = &mut *gpu;
             settle(gpu, &mut sinks);
@@ -321,6 +332,7 @@ fn own_mask_painted(entity: Entity, root: Entity, inputs: &StackInputs) -> bool 
 /// Writes `packed` into the mesh's two buffers (into the renderer's own when the sizes
 /// did not change, see `render`), and the material's `terms`.
 fn upload(gpu: &mut GpuTarget, packed: GpuStack, sinks: &mut Sinks) {
+    let sinks_motion = sinks.motion();
     let Sinks {
         buffers,
         materials,
@@ -328,11 +340,16 @@ fn upload(gpu: &mut GpuTarget, packed: GpuStack, sinks: &mut Sinks) {
         ..
     } = sinks;
     let mut uniform = packed.uniform;
-    let net = with_previous(gpu, packed.control);
-    // The header's z: where the previous frame's net starts (`ffd.wgsl`'s `FfdStack`).
-    let half = (net.len() / 2) as u32;
-    uniform[8..12].copy_from_slice(&half.to_le_bytes());
-    let control = bytemuck::cast_slice(&net).to_vec();
+    let control = if sinks_motion {
+        // The header's z: where the previous frame's net starts (`ffd.wgsl`'s `FfdStack`).
+        let half = packed.control.len() as u32;
+        uniform[8..12].copy_from_slice(&half.to_le_bytes());
+        with_previous(gpu, buffers, &packed.control)
+    } else {
+        // (z = 0: the previous frame's net is this one's.)
+        gpu.moving = false;
+        bytemuck::cast_slice(&packed.control).to_vec()
+    };
     let sizes = (uniform.len(), control.len());
     let terms = packed.terms;
     for (handle, bytes) in [
@@ -379,32 +396,56 @@ fn upload(gpu: &mut GpuTarget, packed: GpuStack, sinks: &mut Sinks) {
 }
 
 /// Writes a control net into the mesh's control buffer (into the renderer's own, see
-/// `render`): after a one-point move, the only buffer that changed. False (nothing
-/// written) for a net of another size than the buffer's, which such a move never makes.
+/// `render`), the previous frame's kept after it: after a one-point move, the only
+/// buffer that changed. False (nothing written) for a net of another size than the
+/// buffer's, which such a move never makes.
 fn upload_control(gpu: &mut GpuTarget, control: &[[f32; 4]], sinks: &mut Sinks) -> bool {
-    if 2 * std::mem::size_of_val(control) != gpu.buffer_sizes.1 {
+    let now: &[u8] = bytemuck::cast_slice(control);
+    let halves = if sinks.motion() { 2 } else { 1 };
+    if halves * now.len() != gpu.buffer_sizes.1 {
         return false;
     }
-    let net = with_previous(gpu, control.to_vec());
-    write_control(gpu, &net, sinks);
+    // In place: the net held as this frame's moves to the previous frame's half.
+    let Some(data) = sinks
+        .buffers
+        .get_mut_untracked(&gpu.control_buffer)
+        .and_then(|b| b.data.as_mut())
+        .filter(|d| d.len() == halves * now.len())
+    else {
+        return false;
+    };
+    if halves == 2 {
+        data.copy_within(..now.len(), now.len());
+    }
+    data[..now.len()].copy_from_slice(now);
+    sinks
+        .uploads
+        .0
+        .push((gpu.control_buffer.id(), data.clone()));
+    (gpu.moving, gpu.fresh) = (halves == 2, true);
     gpu.serial += 1;
     true
 }
 
-/// `current` followed by the net last uploaded as current (the previous frame's; the
-/// same again when there is none of that size), and `current` kept as the one shown.
-fn with_previous(gpu: &mut GpuTarget, current: Vec<[f32; 4]>) -> Vec<[f32; 4]> {
-    let previous = gpu
-        .shown
-        .take()
-        .filter(|p| p.len() == current.len())
-        .unwrap_or_else(|| current.clone());
-    gpu.moving = previous != current;
+/// The control buffer's new bytes: `current`, then the net this buffer held as current
+/// (the previous frame's; `current` again when it held none of that size). Sets
+/// `moving` (the two differ) and `fresh`.
+fn with_previous(
+    gpu: &mut GpuTarget,
+    buffers: &Assets<ShaderStorageBuffer>,
+    current: &[[f32; 4]],
+) -> Vec<u8> {
+    let now: &[u8] = bytemuck::cast_slice(current);
+    let held = buffers
+        .get(&gpu.control_buffer)
+        .and_then(|b| b.data.as_deref())
+        .filter(|d| d.len() == 2 * now.len());
+    let mut bytes = Vec::with_capacity(2 * now.len());
+    bytes.extend_from_slice(now);
+    bytes.extend_from_slice(held.map_or(now, |d| &d[..now.len()]));
+    gpu.moving = bytes[..now.len()] != bytes[now.len()..];
     gpu.fresh = true;
-    let mut net = current.clone();
-    net.extend_from_slice(&previous);
-    gpu.shown = Some(current);
-    net
+    bytes
 }
 
 /// A GPU mesh uploaded in an earlier frame but not in this one, whose buffer still holds
@@ -415,31 +456,21 @@ fn settle(gpu: &mut GpuTarget, sinks: &mut Sinks) {
     if std::mem::take(&mut gpu.fresh) || !gpu.moving {
         return;
     }
-    let Some(current) = gpu.shown.clone() else {
+    gpu.moving = false;
+    let Some(data) = sinks
+        .buffers
+        .get_mut_untracked(&gpu.control_buffer)
+        .and_then(|b| b.data.as_mut())
+        .filter(|d| d.len() == gpu.buffer_sizes.1)
+    else {
         return;
     };
-    let mut net = current.clone();
-    net.extend_from_slice(&current);
-    if std::mem::size_of_val(&net[..]) == gpu.buffer_sizes.1 {
-        write_control(gpu, &net, sinks);
-    }
-    gpu.moving = false;
-}
-
-/// Writes `net` (this frame's and the previous frame's) into the control buffer, into the
-/// renderer's own (its size is the buffer's).
-fn write_control(gpu: &GpuTarget, net: &[[f32; 4]], sinks: &mut Sinks) {
-    let bytes: &[u8] = bytemuck::cast_slice(net);
+    let half = data.len() / 2;
+    data.copy_within(..half, half);
     sinks
         .uploads
         .0
-        .push((gpu.control_buffer.id(), bytes.to_vec()));
-    if let Some(b) = sinks.buffers.get_mut_untracked(&gpu.control_buffer) {
-        match &mut b.data {
-            Some(data) if data.len() == bytes.len() => data.copy_from_slice(bytes),
-            data => *data = Some(bytes.to_vec()),
-        }
-    }
+        .push((gpu.control_buffer.id(), data.clone()));
 }
 
 /// Sets (or adds) the mesh's `Aabb`.
