@@ -123,6 +123,60 @@ fn worst_against(gpu: &[[f32; 4]], want: &[Vec3], want_n: &[Vec3]) -> (f32, f32)
     (worst, worst_n)
 }
 
+/// The GPU path against the CPU path for `mesh` (on the GPU, with `FfdCpuImage`, its
+/// source's normals all `compute::normal()`): the shader on the plugin's buffers and the
+/// copy's painted weights, the picking image, and the CPU path switched to (through
+/// `lattice`) all give the same mesh, inside the plugin's bounds; the mesh is bent. The
+/// CPU path's copy, for what a test checks beside. `what` names the case.
+fn gpu_agrees_with_cpu(
+    app: &mut App,
+    lattice: Entity,
+    mesh: Entity,
+    rest: &[Vec3],
+    what: &str,
+) -> Handle<Mesh> {
+    let (material, uniform, control) = shader_inputs(app, mesh);
+    let painted = {
+        let copy = mesh_handle(app, mesh);
+        painted_of(app.world().resource::<Assets<Mesh>>().get(&copy).unwrap())
+    };
+    let image = {
+        let h = &app.world().get::<SimplifiedMesh>(mesh).unwrap().0;
+        let m = app.world().resource::<Assets<Mesh>>().get(h).unwrap();
+        bevy_ffd::testing::read_vec3(m, Mesh::ATTRIBUTE_POSITION)
+    };
+    let aabb = *app.world().get::<Aabb>(mesh).unwrap();
+    let gpu = compute::run_painted(material.extension.terms, &uniform, &control, rest, &painted);
+    // The CPU path, switched to, writes the mesh into its copy.
+    app.world_mut().entity_mut(lattice).insert(FfdDeformOn::Cpu);
+    app.update();
+    let copy = mesh_handle(app, mesh);
+    let cpu = positions(app, &copy);
+    let cpu_n = bevy_ffd::testing::normals(app, &copy);
+    assert!(max_distance(&cpu, rest) > 0.05, "{what}: bent");
+    assert!(
+        max_distance(&image, &cpu) < 1e-5,
+        "{what}: the picking image"
+    );
+    for p in &cpu {
+        let (lo, hi) = (aabb.min(), aabb.max());
+        assert!(
+            p.cmpge(Vec3::from(lo) - 1e-5).all() && p.cmple(Vec3::from(hi) + 1e-5).all(),
+            "{what}: {p} outside the bounds"
+        );
+    }
+    let Some(gpu) = gpu else {
+        compute::skipped(&format!("gpu::{what}"));
+        return copy;
+    };
+    // The entry point transforms one normal, the one the source's normals were all set
+    // to: the copy's normals are the CPU's cofactor of the chain's Jacobian applied to it.
+    let (worst, worst_n) = worst_against(&gpu, &cpu, &cpu_n);
+    println!("{what} on the GPU vs the CPU path: position {worst:.1e}, normal {worst_n:.1e}");
+    assert!(worst < 1e-5 && worst_n < 1e-4, "{what}: {worst} {worst_n}");
+    copy
+}
+
 /// A transform with rotation and non-uniform scale, so mesh space ≠ lattice space.
 fn skewed() -> Transform {
     Transform::from_xyz(0.2, 0.1, -0.3)
@@ -685,47 +739,14 @@ fn stack_on_the_gpu(compose: FfdCompose, strength: f32) {
             .of(mesh)
             .collect::<Vec<_>>()
     );
-    let (material, uniform, control) = shader_inputs(&app, mesh);
     let rest = positions(&app, &source);
-    let image = {
-        let h = &app.world().get::<SimplifiedMesh>(mesh).unwrap().0;
-        let m = app.world().resource::<Assets<Mesh>>().get(h).unwrap();
-        bevy_ffd::testing::read_vec3(m, Mesh::ATTRIBUTE_POSITION)
-    };
-    let aabb = *app.world().get::<Aabb>(mesh).unwrap();
-    let gpu = compute::run(material.extension.terms, &uniform, &control, &rest);
-    // The CPU path, switched to, writes the mesh into its copy.
-    app.world_mut().entity_mut(lattice).insert(FfdDeformOn::Cpu);
-    app.update();
-    let copy = mesh_handle(&app, mesh);
-    let cpu = positions(&app, &copy);
-    let cpu_n = bevy_ffd::testing::normals(&app, &copy);
-    assert!(
-        bevy_ffd::testing::max_distance(&cpu, &rest) > 0.05,
-        "the stack bends it"
+    gpu_agrees_with_cpu(
+        &mut app,
+        lattice,
+        mesh,
+        &rest,
+        &format!("a stack ({compose:?}, strength {strength})"),
     );
-    assert!(
-        bevy_ffd::testing::max_distance(&image, &cpu) < 1e-5,
-        "the picking image"
-    );
-    for p in &cpu {
-        let (lo, hi) = (aabb.min(), aabb.max());
-        assert!(
-            p.cmpge(Vec3::from(lo) - 1e-5).all() && p.cmple(Vec3::from(hi) + 1e-5).all(),
-            "{p} outside the bounds"
-        );
-    }
-    let Some(gpu) = gpu else {
-        compute::skipped("gpu::a_stack_with_masks_on_the_gpu");
-        return;
-    };
-    // The entry point transforms one normal, the one the source's normals were all set
-    // to: the copy's normals are the CPU's cofactor of the chain's Jacobian applied to it.
-    let (worst, worst_n) = worst_against(&gpu, &cpu, &cpu_n);
-    println!(
-        "stack ({compose:?}) on the GPU vs the CPU path: position {worst:.1e}, normal {worst_n:.1e}"
-    );
-    assert!(worst < 1e-5 && worst_n < 1e-4, "{worst} {worst_n}");
 }
 
 #[test]
@@ -834,32 +855,7 @@ fn eight_layers_on_the_gpu_and_a_ninth_keeps_a_mesh_on_the_cpu() {
         assert!((low[1] - (p.x + 0.5).clamp(0.0, 1.0)).abs() < 1e-6);
         assert!((high[2] - (0.5 - p.z).clamp(0.0, 1.0)).abs() < 1e-6);
     }
-    let (material, uniform, control) = shader_inputs(&app, mesh);
-    let gpu = compute::run_painted(
-        material.extension.terms,
-        &uniform,
-        &control,
-        &rest,
-        &painted,
-    );
-    app.world_mut().entity_mut(lattice).insert(FfdDeformOn::Cpu);
-    app.update();
-    let cpu_copy = mesh_handle(&app, mesh);
-    let cpu = positions(&app, &cpu_copy);
-    let cpu_n = bevy_ffd::testing::normals(&app, &cpu_copy);
-    assert!(max_distance(&cpu, &rest) > 0.05, "the layers bend it");
-    match gpu {
-        Some(gpu) => {
-            let (worst, worst_n) = worst_against(&gpu, &cpu, &cpu_n);
-            println!(
-                "eight layers on the GPU vs the CPU path: position {worst:.1e}, normal {worst_n:.1e}"
-            );
-            assert!(worst < 1e-5 && worst_n < 1e-4, "{worst} {worst_n}");
-        }
-        None => {
-            compute::skipped("gpu::eight_layers_on_the_gpu_and_a_ninth_keeps_a_mesh_on_the_cpu")
-        }
-    }
+    gpu_agrees_with_cpu(&mut app, lattice, mesh, &rest, "eight layers");
     // Back to the GPU, and a ninth layer: one too many.
     app.world_mut().entity_mut(lattice).insert(FfdDeformOn::Gpu);
     app.update();
@@ -1118,25 +1114,8 @@ fn painted_on_the_gpu(compose: FfdCompose) {
         );
         assert_eq!([painted[i][2], painted[i][3]], [1.0, 1.0]);
     }
-    let (material, uniform, control) = shader_inputs(&app, mesh);
-    let image = {
-        let h = &app.world().get::<SimplifiedMesh>(mesh).unwrap().0;
-        let m = app.world().resource::<Assets<Mesh>>().get(h).unwrap();
-        bevy_ffd::testing::read_vec3(m, Mesh::ATTRIBUTE_POSITION)
-    };
-    let aabb = *app.world().get::<Aabb>(mesh).unwrap();
-    let gpu = compute::run_painted(
-        material.extension.terms,
-        &uniform,
-        &control,
-        &rest,
-        &painted_of(&copy),
-    );
-    app.world_mut().entity_mut(lattice).insert(FfdDeformOn::Cpu);
-    app.update();
-    let cpu_copy = mesh_handle(&app, mesh);
-    let cpu = positions(&app, &cpu_copy);
-    let cpu_n = bevy_ffd::testing::normals(&app, &cpu_copy);
+    let what = format!("painted masks ({compose:?})");
+    let cpu_copy = gpu_agrees_with_cpu(&mut app, lattice, mesh, &rest, &what);
     let back = app
         .world()
         .resource::<Assets<Mesh>>()
@@ -1147,27 +1126,6 @@ fn painted_on_the_gpu(compose: FfdCompose) {
             .is_none(),
         "back on the CPU, the copy goes without the weights"
     );
-    assert!(max_distance(&cpu, &rest) > 0.05, "the stack bends it");
-    assert!(
-        max_distance(&image, &cpu) < 1e-5,
-        "{compose:?}: the picking image"
-    );
-    for p in &cpu {
-        let (lo, hi) = (aabb.min(), aabb.max());
-        assert!(
-            p.cmpge(Vec3::from(lo) - 1e-5).all() && p.cmple(Vec3::from(hi) + 1e-5).all(),
-            "{p} outside the bounds"
-        );
-    }
-    let Some(gpu) = gpu else {
-        compute::skipped("gpu::painted_masks_on_the_gpu_give_the_cpu_paths_mesh");
-        return;
-    };
-    let (worst, worst_n) = worst_against(&gpu, &cpu, &cpu_n);
-    println!(
-        "painted masks ({compose:?}) on the GPU vs the CPU path: position {worst:.1e}, normal {worst_n:.1e}"
-    );
-    assert!(worst < 1e-5 && worst_n < 1e-4, "{worst} {worst_n}");
 }
 
 /// A painted mask on one lattice (no layers) stays on the GPU too, and its picking image
@@ -1178,6 +1136,11 @@ fn a_painted_mask_on_one_lattice_stays_on_the_gpu() {
     let (lattice, mesh, source) = scene(&mut app, skewed());
     let mut meshes = app.world_mut().resource_mut::<Assets<Mesh>>();
     let m = meshes.get_mut(&source).unwrap();
+    let count = m.count_vertices();
+    m.insert_attribute(
+        Mesh::ATTRIBUTE_NORMAL,
+        vec![compute::normal().to_array(); count],
+    );
     let rest = bevy_ffd::testing::read_vec3(m, Mesh::ATTRIBUTE_POSITION);
     // Half the mesh left out: only the other half is bound.
     let group: Vec<f32> = rest.iter().map(|p| (p.y * 2.0).clamp(0.0, 1.0)).collect();
@@ -1205,7 +1168,6 @@ fn a_painted_mask_on_one_lattice_stays_on_the_gpu() {
             .get(mesh, ProblemKind::NotOnGpu)
             .is_none()
     );
-    let (material, uniform, control) = shader_inputs(&app, mesh);
     let copy = app
         .world()
         .resource::<Assets<Mesh>>()
@@ -1219,32 +1181,13 @@ fn a_painted_mask_on_one_lattice_stays_on_the_gpu() {
         copy.attribute(bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED_HIGH)
             .is_none()
     );
-    let painted = painted_of(copy);
-    let image = {
-        let h = &app.world().get::<SimplifiedMesh>(mesh).unwrap().0;
-        let m = app.world().resource::<Assets<Mesh>>().get(h).unwrap();
-        bevy_ffd::testing::read_vec3(m, Mesh::ATTRIBUTE_POSITION)
-    };
-    let gpu = compute::run_painted(
-        material.extension.terms,
-        &uniform,
-        &control,
+    gpu_agrees_with_cpu(
+        &mut app,
+        lattice,
+        mesh,
         &rest,
-        &painted,
+        "a painted mask on one lattice",
     );
-    app.world_mut().entity_mut(lattice).insert(FfdDeformOn::Cpu);
-    app.update();
-    let cpu = positions(&app, &mesh_handle(&app, mesh));
-    assert!(max_distance(&cpu, &rest) > 0.05);
-    assert!(max_distance(&image, &cpu) < 1e-5, "the picking image");
-    if let Some(gpu) = gpu {
-        let got: Vec<Vec3> = (0..rest.len())
-            .map(|i| Vec3::new(gpu[3 * i][0], gpu[3 * i][1], gpu[3 * i][2]))
-            .collect();
-        assert!(max_distance(&got, &cpu) < 1e-5, "the shader");
-    } else {
-        compute::skipped("gpu::a_painted_mask_on_one_lattice_stays_on_the_gpu");
-    }
 }
 
 /// Motion vectors see the lattice move: the prepass deforms each vertex by the previous

@@ -13,29 +13,29 @@ const ENTRY: &str = r#"
 @group(0) @binding(1) var<storage, read_write> result: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> painted: array<vec4<f32>>;
 
-@compute @workgroup_size(64)
-fn main(@builtin(global_invocation_id) id: vec3<u32>) {
-    let i = id.x;
-    if i >= arrayLength(&points) {
-        return;
-    }
-    let p = ffd_deform_stack(points[i].xyz, array(painted[2u * i], painted[2u * i + 1u]));
+// Point i's three results: the deformed position with det(J), the normal, the tangent.
+fn put(i: u32, p: FfdPoint) {
     result[3u * i] = vec4(p.position, determinant(p.jacobian));
     result[3u * i + 1u] = vec4(ffd_normal(p.jacobian, normalize(vec3(1.0, 2.0, 3.0))), 0.0);
     result[3u * i + 2u] = ffd_tangent(p.jacobian, vec4(normalize(vec3(-2.0, 1.0, 0.5)), -1.0));
+}
+
+@compute @workgroup_size(64)
+fn main(@builtin(global_invocation_id) id: vec3<u32>) {
+    let i = id.x;
+    if i < arrayLength(&points) {
+        put(i, ffd_deform_stack(points[i].xyz, array(painted[2u * i], painted[2u * i + 1u])));
+    }
 }
 
 // The same with the previous frame's lattices (`ffd_deform_stack_previous`).
 @compute @workgroup_size(64)
 fn previous(@builtin(global_invocation_id) id: vec3<u32>) {
     let i = id.x;
-    if i >= arrayLength(&points) {
-        return;
+    if i < arrayLength(&points) {
+        let weights = array(painted[2u * i], painted[2u * i + 1u]);
+        put(i, ffd_deform_stack_previous(points[i].xyz, weights));
     }
-    let p = ffd_deform_stack_previous(points[i].xyz, array(painted[2u * i], painted[2u * i + 1u]));
-    result[3u * i] = vec4(p.position, determinant(p.jacobian));
-    result[3u * i + 1u] = vec4(ffd_normal(p.jacobian, normalize(vec3(1.0, 2.0, 3.0))), 0.0);
-    result[3u * i + 2u] = ffd_tangent(p.jacobian, vec4(normalize(vec3(-2.0, 1.0, 0.5)), -1.0));
 }
 "#;
 
