@@ -1285,3 +1285,58 @@ fn motion_vectors_see_the_lattice_move() {
         "the stack moved"
     );
 }
+
+/// A painted mask taken off a GPU mesh, the last mask in the world: the copy gets back the
+/// colour the mask consumed and goes without the painted weights.
+#[test]
+fn a_painted_mask_taken_off_gives_the_copy_its_attributes_back() {
+    let mut app = app();
+    let (_, mesh, source) = scene(&mut app, Transform::default());
+    let mut meshes = app.world_mut().resource_mut::<Assets<Mesh>>();
+    let m = meshes.get_mut(&source).unwrap();
+    let count = m.count_vertices();
+    m.insert_attribute(Mesh::ATTRIBUTE_COLOR, vec![[0.2, 0.7, 0.3, 1.0]; count]);
+    app.world_mut()
+        .entity_mut(mesh)
+        .insert(FfdMask::new(FfdMaskSource::VertexColor(
+            FfdColorChannel::Green,
+        )));
+    app.update();
+    app.update();
+    let copy = |app: &App| {
+        let handle = mesh_handle(app, mesh);
+        app.world()
+            .resource::<Assets<Mesh>>()
+            .get(&handle)
+            .unwrap()
+            .clone()
+    };
+    assert!(
+        app.world()
+            .get::<MeshMaterial3d<FfdMaterial>>(mesh)
+            .is_some()
+    );
+    assert!(copy(&app).attribute(Mesh::ATTRIBUTE_COLOR).is_none());
+    assert!(
+        copy(&app)
+            .attribute(bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED)
+            .is_some()
+    );
+    app.world_mut().entity_mut(mesh).remove::<FfdMask>();
+    app.update();
+    app.update();
+    assert!(
+        app.world()
+            .get::<MeshMaterial3d<FfdMaterial>>(mesh)
+            .is_some()
+    );
+    assert!(
+        copy(&app).attribute(Mesh::ATTRIBUTE_COLOR).is_some(),
+        "the colour is back"
+    );
+    assert!(
+        copy(&app)
+            .attribute(bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED)
+            .is_none()
+    );
+}

@@ -277,9 +277,16 @@ pub(super) fn upload_lattices(
         let mask = any_masks
             .then(|| gpu_mask(entity, &[entity, state.root], &inputs))
             .flatten();
-        let own_painted =
-            vec![own_mask_painted(entity, state.root, &inputs).then_some(state.mask.as_ref())];
-        super::painted::sync(&own_painted, &state, &mut gpu.painted, &mut sinks.meshes);
+        // (Looked at where a mask is, or its weights were written: a crowd without masks
+        // pays nothing here.)
+        let was_painted = gpu
+            .painted
+            .as_ref()
+            .is_some_and(|k| k.iter().any(Option::is_some));
+        if any_masks || was_painted {
+            let own = own_mask_painted(entity, state.root, &inputs).then_some(state.mask.as_ref());
+            super::painted::sync(&vec![own], &state, &mut gpu.painted, &mut sinks.meshes);
+        }
         if mask.is_none() && gpu.packed.is_none() && gpu.uploaded == Some(shape.version) {
             if gpu.rebind {
                 gpu.rebind = false;
