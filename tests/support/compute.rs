@@ -68,13 +68,12 @@ pub fn source(terms: u32) -> String {
 /// vec4 per control point), with arrays of `terms` entries: three vec4s per point (see
 /// `ENTRY`). `None` without a Vulkan adapter.
 pub fn run(terms: u32, lattice: &[u8], control: &[u8], points: &[Vec3]) -> Option<Vec<[f32; 4]>> {
-    run_painted(
-        terms,
-        lattice,
-        control,
-        points,
-        &vec![[1.0; 4]; 2 * points.len()],
-    )
+    run_painted(terms, lattice, control, points, &unpainted(points.len()))
+}
+
+/// Painted weights of 1 for `n` points (what a mesh without painted masks reads).
+fn unpainted(n: usize) -> Vec<[f32; 4]> {
+    vec![[1.0; 4]; 2 * n]
 }
 
 /// [`run`] with each point's painted mask weights, two vec4 a point
@@ -99,8 +98,14 @@ pub fn run_previous(
     control: &[u8],
     points: &[Vec3],
 ) -> Option<Vec<[f32; 4]>> {
-    let weights = vec![[1.0; 4]; 2 * points.len()];
-    run_entry("previous", terms, lattice, control, points, &weights)
+    run_entry(
+        "previous",
+        terms,
+        lattice,
+        control,
+        points,
+        &unpainted(points.len()),
+    )
 }
 
 fn run_entry(

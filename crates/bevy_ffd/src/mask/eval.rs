@@ -204,29 +204,32 @@ fn evaluate(
                 None,
             ))
         }
-        FfdMaskSource::Sphere {
-            center,
-            radius,
-            falloff,
-        } => {
-            // A NaN centre made every weight 1, an infinite one every weight 0.
-            let ok = center.is_finite() && radius >= 0.0 && radius.is_finite();
-            if !(ok && falloff >= 0.0 && falloff.is_finite()) {
-                return Err(MaskError::BadShape);
-            }
-            if !mesh_to_mask.is_finite() {
-                return Err(MaskError::BadTransform);
-            }
-            Ok(spatial(rest, mesh_to_mask, sign, flip, |q| {
-                mask.source.shape_weight(q)
-            }))
-        }
-        FfdMaskSource::Box {
-            half_extents,
-            falloff,
-        } => {
-            let ok = half_extents.cmpge(Vec3::ZERO).all() && half_extents.is_finite();
-            if !(ok && falloff >= 0.0 && falloff.is_finite()) {
+        FfdMaskSource::Sphere { .. } | FfdMaskSource::Box { .. } => {
+            let shape_ok = match mask.source {
+                // A NaN centre made every weight 1, an infinite one every weight 0.
+                FfdMaskSource::Sphere {
+                    center,
+                    radius,
+                    falloff,
+                } => {
+                    center.is_finite()
+                        && radius >= 0.0
+                        && radius.is_finite()
+                        && falloff >= 0.0
+                        && falloff.is_finite()
+                }
+                FfdMaskSource::Box {
+                    half_extents,
+                    falloff,
+                } => {
+                    half_extents.cmpge(Vec3::ZERO).all()
+                        && half_extents.is_finite()
+                        && falloff >= 0.0
+                        && falloff.is_finite()
+                }
+                _ => unreachable!("matched above"),
+            };
+            if !shape_ok {
                 return Err(MaskError::BadShape);
             }
             if !mesh_to_mask.is_finite() {
