@@ -472,24 +472,52 @@ fn volume_ratio_is_the_det_of_the_composed_jacobian() {
         let mut s = scene(config, false);
         s.app.world_mut().entity_mut(s.mesh).insert(FfdVolumeRatio);
         s.bend();
-        let got = s.ratios();
-        let want = s.predict();
-        assert_eq!(got.len(), want.len(), "{config:?}: no det(J) attribute");
-        let mut spread = (f32::MAX, f32::MIN);
-        for (r, (_, j)) in got.iter().zip(&want) {
-            let det = j.determinant();
-            assert!(
-                (det - r).abs() < 2e-4 * det.abs().max(1.0),
-                "{config:?}: {det} vs {r}"
-            );
-            spread = (spread.0.min(det), spread.1.max(det));
-        }
-        assert!(
-            spread.1 - spread.0 > 0.05,
-            "{config:?}: the bend changes volume"
-        );
+        assert_ratios_are_dets(&s);
         assert!(!s.state().is_folded(), "{config:?}");
     }
+}
+
+/// `FfdVolumeRatio` put on a mesh whose stack was evaluated without it, then a frame in
+/// which only B moves (a sequential stack's last layer, written onto what the first shows,
+/// which had left det J out): the ratios are still det of the composed Jacobian.
+#[test]
+fn volume_ratio_added_later_is_the_det_of_the_composed_jacobian() {
+    for config in CONFIGS {
+        let mut s = scene(config, false);
+        s.bend();
+        assert!(s.ratios().is_empty(), "{config:?}");
+        s.app.world_mut().entity_mut(s.mesh).insert(FfdVolumeRatio);
+        s.app.update();
+        s.pull(false, UVec3::new(1, 2, 0), Vec3::new(0.2, 0.1, 0.0));
+        assert_ratios_are_dets(&s);
+        // And again, the first layer now evaluated with them.
+        s.pull(true, UVec3::new(0, 1, 2), Vec3::new(0.0, 0.2, -0.1));
+        s.pull(false, UVec3::new(0, 1, 1), Vec3::new(-0.1, 0.0, 0.2));
+        assert_ratios_are_dets(&s);
+        assert_shows_prediction(&s);
+    }
+}
+
+/// The copy's det(J) attribute is det of the predicted composed Jacobian, which the bend
+/// spreads.
+fn assert_ratios_are_dets(s: &Scene) {
+    let config = s.config;
+    let got = s.ratios();
+    let want = s.predict();
+    assert_eq!(got.len(), want.len(), "{config:?}: no det(J) attribute");
+    let mut spread = (f32::MAX, f32::MIN);
+    for (r, (_, j)) in got.iter().zip(&want) {
+        let det = j.determinant();
+        assert!(
+            (det - r).abs() < 2e-4 * det.abs().max(1.0),
+            "{config:?}: {det} vs {r}"
+        );
+        spread = (spread.0.min(det), spread.1.max(det));
+    }
+    assert!(
+        spread.1 - spread.0 > 0.05,
+        "{config:?}: the bend changes volume"
+    );
 }
 
 /// A fold (det J ≤ 0) sets `is_folded` and raises `Folded` on the lattice that folds;

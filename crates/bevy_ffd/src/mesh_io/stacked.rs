@@ -94,32 +94,39 @@ pub(crate) fn write_deformed(
 pub(crate) struct Upstream {
     normals: Option<Vec<Vec3>>,
     tangents: Option<Vec<Vec4>>,
-    dets: Vec<f32>,
+    /// `None`: left out, for a copy without the det(J) attribute.
+    dets: Option<Vec<f32>>,
 }
 
 impl Upstream {
     /// A first layer's, filled by the kernel in the pass that deforms the rest shape
-    /// (`binding` bound to it): F's positions and Jacobians into `positions` and
-    /// `jacobians`, and what F shows of the rest attributes into the result.
+    /// (`binding` bound to it): F's positions into `positions`, and what F shows of the
+    /// rest attributes into `self`, whose buffers are reused (det J only where `ratios`:
+    /// the copy writes them, `FfdMeshState::writes_ratio`). F's Jacobians are not
+    /// stored: a last layer written onto this reads only what it shows (the stack forms
+    /// them again only if it comes to need them, `StackState::run`).
     pub(crate) fn deform_rest(
+        reuse: Option<Self>,
         binding: &Binding,
         lattice: &Lattice,
         rest: &RestMesh,
         positions: &mut [Vec3],
-        jacobians: &mut [Mat3],
+        ratios: bool,
     ) -> Result<Self, FfdError> {
         let n = rest.positions.len();
-        let mut normals = rest.normals.as_ref().map(|_| vec![Vec3::ZERO; n]);
-        let mut tangents = rest.tangents.as_ref().map(|_| vec![Vec4::ZERO; n]);
-        let mut dets = vec![0.0; n];
+        let (normals, tangents, dets) =
+            reuse.map_or((None, None, None), |u| (u.normals, u.tangents, u.dets));
+        let mut normals = sized(normals, rest.normals.is_some(), n, Vec3::ZERO);
+        let mut tangents = sized(tangents, rest.tangents.is_some(), n, Vec4::ZERO);
+        let mut dets = sized(dets, ratios, n, 0.0);
         binding.deform(
             lattice,
             DeformTargets {
                 positions,
                 normals: rest.normals.as_deref().zip(normals.as_deref_mut()),
                 tangents: rest.tangents.as_deref().zip(tangents.as_deref_mut()),
-                volume_ratios: Some(&mut dets),
-                jacobians: Some(jacobians),
+                volume_ratios: dets.as_deref_mut(),
+                jacobians: None,
             },
         )?;
         Ok(Self {
@@ -127,6 +134,12 @@ impl Upstream {
             tangents,
             dets,
         })
+    }
+
+    /// Whether it can be written onto a copy that does (`ratios`) or does not write det
+    /// J.
+    pub(crate) fn serves(&self, ratios: bool) -> bool {
+        !ratios || self.dets.is_some()
     }
 
     /// From the composed Jacobians of the layers so far, and the rest attributes.
@@ -150,17 +163,28 @@ impl Upstream {
                 })
                 .collect()
         });
-        let dets = jacobians
-            .par_iter()
-            .with_min_len(MIN)
-            .map(Mat3::determinant)
-            .collect();
+        let dets = Some(
+            jacobians
+                .par_iter()
+                .with_min_len(MIN)
+                .map(Mat3::determinant)
+                .collect(),
+        );
         Self {
             normals,
             tangents,
             dets,
         }
     }
+}
+
+/// `v` (or a new vector) holding `n` elements, where `wanted`.
+fn sized<T: Copy>(v: Option<Vec<T>>, wanted: bool, n: usize, zero: T) -> Option<Vec<T>> {
+    wanted.then(|| {
+        let mut v = v.unwrap_or_default();
+        v.resize(n, zero);
+        v
+    })
 }
 
 /// A sequential stack's last layer, unmasked and at full share (its output is F(Y)), bound
@@ -205,9 +229,10 @@ pub(crate) fn write_last_layer(
         )
         .map_err(Problem::DeformFailed)?;
     out.copy_from_slice(bytemuck::cast_slice(positions));
+    let dets = upstream.dets.as_deref().unwrap_or_default();
     Ok(ratios.map(|r| {
         let mut folded = false;
-        for (r, d) in r.iter_mut().zip(&upstream.dets) {
+        for (r, d) in r.iter_mut().zip(dets) {
             *r *= *d;
             folded |= *r <= 0.0;
         }

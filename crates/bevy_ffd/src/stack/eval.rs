@@ -189,6 +189,25 @@ impl StackState {
                 slot.lagging = false;
                 return Ok((Written::Exact, folded));
             }
+            if sequential
+                && let Some((prev, earlier)) = before.split_last_mut()
+                && prev.jacobians.len() != n
+            {
+                // The layer before left its Jacobians out for a last layer written onto
+                // what it shows (`slot::write_last`), which this one no longer is: formed
+                // now, on its unchanged input.
+                let input = earlier.last().map(|e| (&e.positions[..], &e.jacobians[..]));
+                let own_prev = prev.layer.is_none().then_some(own).flatten();
+                evaluate(
+                    prev,
+                    plan.shapes[k - 1],
+                    state,
+                    input,
+                    own_prev,
+                    false,
+                    None,
+                )?;
+            }
             let input = match (sequential, before.last()) {
                 (true, Some(prev)) => Some((&prev.positions[..], &prev.jacobians[..])),
                 _ => None,
@@ -200,7 +219,7 @@ impl StackState {
                 input,
                 own_mask,
                 !sequential,
-                sequential && k + 2 == n_slots && last_whole,
+                (sequential && k + 2 == n_slots && last_whole).then_some(state.writes_ratio),
             )?;
             slot.done = Some(shape.version);
             slot.lagging = false;

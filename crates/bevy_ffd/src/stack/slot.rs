@@ -55,9 +55,11 @@ pub(super) fn place<'a>(
 /// Evaluates layer `slot` on its input: the rest shape (first or additive layer) or the
 /// previous layer's output and Jacobian.
 ///
-/// `feeds_last`: a sequential stack's last layer follows (see [`write_last`]); a first
-/// layer that shows its lattice whole then also has the kernel fill what it shows of the
-/// rest attributes, in the same pass (`mesh_io::Upstream::deform_rest`).
+/// `feeds_last`: `Some(ratios)` where a sequential stack's last layer follows (see
+/// [`write_last`]; `ratios`: the copy writes det J); a first layer that shows its lattice
+/// whole then has the kernel fill what it shows of the rest attributes in the same pass
+/// instead of its Jacobians (`mesh_io::Upstream::deform_rest`: `slot.jacobians` is left
+/// empty).
 pub(super) fn evaluate(
     slot: &mut Slot,
     shape: &LatticeShape,
@@ -65,11 +67,11 @@ pub(super) fn evaluate(
     input: Option<(&[Vec3], &[Mat3])>,
     own_mask: Option<&MaskState>,
     additive: bool,
-    feeds_last: bool,
+    feeds_last: Option<bool>,
 ) -> Result<(), Problem> {
     let rest = &state.rest.positions[..];
     let n = rest.len();
-    slot.upstream = None;
+    let reuse = slot.upstream.take().map(|(_, u)| u);
     let placement = slot.placement.as_mut().expect("placed");
     placement.refresh(shape);
     let share = Share::of(slot.strength * placement.blend(), &slot.mask, own_mask);
@@ -89,13 +91,22 @@ pub(super) fn evaluate(
         std::mem::take(&mut slot.jacobians),
     );
     f.resize(n, Vec3::ZERO);
-    jac.resize(n, Mat3::ZERO);
-    let whole = !share.is_masked() && share.scale == 1.0 && !additive;
+    // (Every element of both is written below: resizing fills only what is new.)
+    let whole = whole_of(&share, additive);
+    let feeds_last_whole = whole && active.is_none() && feeds_last.is_some() && input.is_none();
+    if feeds_last_whole {
+        jac.clear();
+    } else {
+        jac.resize(n, Mat3::ZERO);
+    }
     match &active {
-        None if whole && feeds_last && input.is_none() => {
+        None if feeds_last_whole => {
             let (binding, lattice) = placement.bound(points).map_err(Problem::Unbindable)?;
-            let upstream = Upstream::deform_rest(binding, lattice, &state.rest, &mut f, &mut jac)
-                .map_err(Problem::DeformFailed)?;
+            let ratios = feeds_last == Some(true);
+            let upstream =
+                Upstream::deform_rest(reuse, binding, lattice, &state.rest, &mut f, ratios)
+                    .map_err(Problem::DeformFailed)?;
+            // (Its Jacobians are left out, `jac` empty: `Upstream::deform_rest`.)
             slot.upstream = Some((state.rest_version, upstream));
         }
         None => {
@@ -170,6 +181,12 @@ pub(super) fn evaluate(
     Ok(())
 }
 
+/// Whether a layer with `share` shows its lattice whole: a sequential one, unmasked, at
+/// full strength and blend (X + 1·(F − X) = F).
+fn whole_of(share: &Share, additive: bool) -> bool {
+    !share.is_masked() && share.scale == 1.0 && !additive
+}
+
 /// [`evaluate`] and the copy's write in one, for the last layer of a sequential stack
 /// that shows its lattice whole (no mask, strength · blend = 1): the kernel writes its
 /// positions, normals, tangents and det(J) straight into the copy, onto what the layer
@@ -188,10 +205,15 @@ pub(super) fn write_last(
     let placement = slot.placement.as_mut().expect("placed");
     placement.refresh(shape);
     let share = Share::of(slot.strength * placement.blend(), &slot.mask, own_mask);
+    let ratios = state.writes_ratio;
+    let upstream_kept = prev
+        .upstream
+        .as_ref()
+        .is_some_and(|(v, u)| *v == state.rest_version && u.serves(ratios));
     if share.is_masked()
         || share.scale != 1.0
         || prev.positions.len() != n
-        || prev.jacobians.len() != n
+        || !(upstream_kept || prev.jacobians.len() == n)
     {
         return Ok(None);
     }
@@ -199,11 +221,7 @@ pub(super) fn write_last(
         placement.unbind();
     }
     slot.upstream = None;
-    if prev
-        .upstream
-        .as_ref()
-        .is_none_or(|(v, _)| *v != state.rest_version)
-    {
+    if !upstream_kept {
         prev.upstream = Some((state.rest_version, Upstream::of(rest, &prev.jacobians)));
     }
     let (_, upstream) = prev.upstream.as_ref().expect("made above");
