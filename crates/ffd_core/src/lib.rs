@@ -77,6 +77,7 @@ mod polar;
 mod recurrence;
 pub mod reference;
 mod resample;
+pub mod soft;
 mod volume;
 pub mod weighting;
 

@@ -1,0 +1,200 @@
+//! One time step of a soft lattice: steps 1–7 of the module docs, in that order.
+//!
+//! Reads the particles, the rest shape and each region's last rotation; writes the
+//! particles, the rotations and (with plasticity) the rest shape.
+
+use glam::{Mat3, Vec3};
+
+use super::rotation::extract_rotation;
+use super::{SoftError, SoftLattice};
+
+/// Turns of the rotation search per region and step: started at the last step's answer,
+/// a few are usually enough (the search stops once aligned).
+const ROTATION_TURNS: u32 = 4;
+
+impl SoftLattice {
+    /// Advances the body by `h` seconds under the acceleration `a` (gravity, say), then
+    /// lets `contact(i, &mut xᵢ, &mut vᵢ)` push each particle out of whatever it touches.
+    ///
+    /// # Errors
+    /// [`SoftError::BadStep`] for an `h` that is not finite and positive (nothing moves).
+    pub fn step(
+        &mut self,
+        h: f32,
+        a: Vec3,
+        mut contact: impl FnMut(usize, &mut Vec3, &mut Vec3),
+    ) -> Result<(), SoftError> {
+        if !(h > 0.0 && h.is_finite()) {
+            return Err(SoftError::BadStep(h));
+        }
+        self.match_regions();
+        // 4. Toward the goals: Δvᵢ = k (gᵢ − xᵢ)/h, whose net momentum is 0 (module
+        // docs): what f32 rounding leaves of it is taken out, so that far from the origin
+        // too a free body keeps its momentum. Then the acceleration.
+        let k = self.settings.stiffness;
+        let (centre, inverse_inertia) = self.centre_and_inverse_inertia();
+        let (mut net, mut torque) = (Vec3::ZERO, Vec3::ZERO);
+        for i in 0..self.positions.len() {
+            let dv = (self.goals[i] - self.positions[i]) * (k / h);
+            self.goals[i] = dv;
+            net += dv * self.masses[i];
+            torque += (self.positions[i] - centre).cross(dv) * self.masses[i];
+        }
+        let (dv_net, dw_net) = (net / self.mass(), inverse_inertia * torque);
+        for i in 0..self.positions.len() {
+            let r = self.positions[i] - centre;
+            self.velocities[i] += self.goals[i] - dv_net - dw_net.cross(r) + a * h;
+        }
+        // 5. Damping of what is not the body's rigid motion.
+        let fraction = (self.settings.damping * h).min(1.0);
+        if fraction > 0.0 {
+            let (centre, velocity, omega) = self.rigid_motion();
+            for (x, v) in self.positions.iter().zip(self.velocities.iter_mut()) {
+                let rigid = velocity + omega.cross(*x - centre);
+                *v -= (*v - rigid) * fraction;
+            }
+        }
+        // 7. Plasticity, on the elastic displacements of the step's start.
+        if let Some(p) = self.settings.plasticity {
+            let s = self.spacing;
+            let (limit, max, rate) = (p.yield_strain * s, p.max * s, (p.creep * h).min(1.0));
+            for i in 0..self.rest.len() {
+                let d = self.unrotated[i] - self.rest[i];
+                let len = d.length();
+                if len > limit && rate > 0.0 {
+                    let moved = self.rest[i] + d * (rate * (1.0 - limit / len));
+                    let from = moved - self.original[i];
+                    self.rest[i] = self.original[i] + from.clamp_length_max(max);
+                }
+            }
+        }
+        // 6. Move, then the contacts.
+        for (i, (x, v)) in self
+            .positions
+            .iter_mut()
+            .zip(self.velocities.iter_mut())
+            .enumerate()
+        {
+            *x += *v * h;
+            contact(i, x, v);
+        }
+        Ok(())
+    }
+
+    /// Steps 1–3 (and 7's sums): each particle's goal gᵢ into `goals` and, with
+    /// plasticity, where its regions see it at rest into `unrotated`.
+    fn match_regions(&mut self) {
+        self.goals.fill(Vec3::ZERO);
+        self.unrotated.fill(Vec3::ZERO);
+        let plastic = self.settings.plasticity.is_some();
+        for r in 0..self.rotations.len() {
+            let members = &self.members[self.starts[r] as usize..self.starts[r + 1] as usize];
+            // 1. The region's centres, now and at rest.
+            let (mut mass, mut c, mut c_rest) = (0.0f32, Vec3::ZERO, Vec3::ZERO);
+            for &i in members {
+                let (i, m) = (i as usize, self.shares[i as usize]);
+                mass += m;
+                c += self.positions[i] * m;
+                c_rest += self.rest[i] * m;
+            }
+            c /= mass;
+            c_rest /= mass;
+            // 2. A = Σ m̃ (x − c)(x̄ − c̄)ᵀ and its rotation.
+            let mut a_pq = Mat3::ZERO;
+            for &i in members {
+                let (i, m) = (i as usize, self.shares[i as usize]);
+                let p = (self.positions[i] - c) * m;
+                let q = self.rest[i] - c_rest;
+                a_pq += Mat3::from_cols(p * q.x, p * q.y, p * q.z);
+            }
+            let q = extract_rotation(a_pq, self.rotations[r], ROTATION_TURNS);
+            self.rotations[r] = q;
+            let rot = Mat3::from_quat(q);
+            // 3. (and 7.) Each member's goal, and where the region sees it at rest.
+            for &i in members {
+                let i = i as usize;
+                self.goals[i] += rot * (self.rest[i] - c_rest) + c;
+                if plastic {
+                    self.unrotated[i] += rot.transpose() * (self.positions[i] - c) + c_rest;
+                }
+            }
+        }
+        // The means over each particle's Nᵢ regions.
+        for i in 0..self.positions.len() {
+            let n = self.counts[i] as f32;
+            self.goals[i] /= n;
+            self.unrotated[i] /= n;
+        }
+    }
+
+    /// The body's rigid motion: centre of mass C, its velocity V and the angular velocity
+    /// ω = I⁻¹L about C (0 where the inertia tensor is singular: points on a line).
+    pub fn rigid_motion(&self) -> (Vec3, Vec3, Vec3) {
+        let (centre, inverse_inertia) = self.centre_and_inverse_inertia();
+        let velocity = self.linear_momentum() / self.mass();
+        let mut l = Vec3::ZERO;
+        for ((x, v), m) in self
+            .positions
+            .iter()
+            .zip(&self.velocities)
+            .zip(&self.masses)
+        {
+            l += (*x - centre).cross(*v - velocity) * *m;
+        }
+        (centre, velocity, inverse_inertia * l)
+    }
+
+    /// C and I⁻¹ about it, I = Σ m (|r|² 1 − r rᵀ) (the zero matrix where I is singular).
+    fn centre_and_inverse_inertia(&self) -> (Vec3, Mat3) {
+        let centre = self.centre_of_mass();
+        let mut inertia = Mat3::ZERO;
+        for (x, m) in self.positions.iter().zip(&self.masses) {
+            let r = *x - centre;
+            inertia += (Mat3::IDENTITY * r.length_squared()
+                - Mat3::from_cols(r * r.x, r * r.y, r * r.z))
+                * *m;
+        }
+        let det = inertia.determinant();
+        let scale = inertia.x_axis.x + inertia.y_axis.y + inertia.z_axis.z;
+        if det.abs() > 1e-9 * scale * scale * scale {
+            (centre, inertia.inverse())
+        } else {
+            (centre, Mat3::ZERO)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::soft::SoftSettings;
+    use glam::UVec3;
+
+    /// The goals alone (before the clean-up of step 4) carry no net momentum or torque on
+    /// a deformed body: what the mass shares m̃ᵢ = mᵢ/Nᵢ are for.
+    #[test]
+    fn the_goals_have_no_net_momentum() {
+        let rest: Vec<Vec3> = (0..27)
+            .map(|i| Vec3::new((i % 3) as f32, (i / 3 % 3) as f32, (i / 9) as f32))
+            .collect();
+        let masses: Vec<f32> = (0..27).map(|i| 1.0 + (i % 4) as f32).collect();
+        let mut b =
+            SoftLattice::new(UVec3::splat(3), rest, masses, SoftSettings::default()).unwrap();
+        for (i, p) in b.positions_mut().iter_mut().enumerate() {
+            *p += Vec3::new((i % 5) as f32, (i % 3) as f32, (i % 7) as f32) * 0.05;
+        }
+        // (The rotations, searched a few turns a step from the last answer, converged.)
+        for _ in 0..50 {
+            b.match_regions();
+        }
+        let (net, torque, scale) = (0..27).fold((Vec3::ZERO, Vec3::ZERO, 0.0), |(n, t, s), i| {
+            let d = (b.goals[i] - b.positions[i]) * b.masses[i];
+            (n + d, t + b.positions[i].cross(d), s + d.length())
+        });
+        assert!(scale > 1.0, "{scale}");
+        assert!(
+            net.length() < 1e-5 * scale && torque.length() < 1e-4 * scale,
+            "{net} {torque}"
+        );
+    }
+}
