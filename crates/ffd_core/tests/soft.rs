@@ -310,52 +310,6 @@ fn bad_input_is_refused_with_what_is_wrong() {
     let ok = SoftSettings::default();
     let make =
         |rest: Vec<Vec3>, masses: Vec<f32>, s| SoftLattice::new(UVec3::splat(2), rest, masses, s);
-    assert!(matches!(
-        make(
-            rest.clone(),
-            vec![1.0; n],
-            SoftSettings {
-                stiffness: f32::NAN,
-                ..ok
-            }
-        ),
-        Err(SoftError::BadSetting {
-            what: "stiffness",
-            ..
-        })
-    ));
-    assert!(matches!(
-        make(
-            rest.clone(),
-            vec![1.0; n],
-            SoftSettings {
-                stiffness: 1.5,
-                ..ok
-            }
-        ),
-        Err(SoftError::BadSetting {
-            what: "stiffness",
-            ..
-        })
-    ));
-    assert!(matches!(
-        make(
-            rest.clone(),
-            vec![1.0; n],
-            SoftSettings {
-                damping: -1.0,
-                ..ok
-            }
-        ),
-        Err(SoftError::BadSetting {
-            what: "damping",
-            ..
-        })
-    ));
-    assert!(matches!(
-        make(rest.clone(), vec![1.0; n], SoftSettings { region: 0, ..ok }),
-        Err(SoftError::BadSetting { what: "region", .. })
-    ));
     let plastic = |yield_strain, creep, max| SoftSettings {
         plasticity: Some(Plasticity {
             yield_strain,
@@ -364,20 +318,38 @@ fn bad_input_is_refused_with_what_is_wrong() {
         }),
         ..ok
     };
-    assert!(matches!(
-        make(rest.clone(), vec![1.0; n], plastic(0.1, -2.0, 0.5)),
-        Err(SoftError::BadSetting {
-            what: "plasticity.creep",
-            ..
-        })
-    ));
-    assert!(matches!(
-        make(rest.clone(), vec![1.0; n], plastic(0.1, 1.0, f32::INFINITY)),
-        Err(SoftError::BadSetting {
-            what: "plasticity.max",
-            ..
-        })
-    ));
+    for (settings, named) in [
+        (
+            SoftSettings {
+                stiffness: f32::NAN,
+                ..ok
+            },
+            "stiffness",
+        ),
+        (
+            SoftSettings {
+                stiffness: 1.5,
+                ..ok
+            },
+            "stiffness",
+        ),
+        (
+            SoftSettings {
+                damping: -1.0,
+                ..ok
+            },
+            "damping",
+        ),
+        (SoftSettings { region: 0, ..ok }, "region"),
+        (plastic(-0.1, 1.0, 0.5), "plasticity.yield_strain"),
+        (plastic(0.1, -2.0, 0.5), "plasticity.creep"),
+        (plastic(0.1, 1.0, f32::INFINITY), "plasticity.max"),
+    ] {
+        match make(rest.clone(), vec![1.0; n], settings) {
+            Err(SoftError::BadSetting { what, .. }) => assert_eq!(what, named),
+            other => panic!("{settings:?}: {other:?}"),
+        }
+    }
     let mut masses = vec![1.0; n];
     masses[3] = 0.0;
     assert_eq!(
