@@ -210,8 +210,7 @@ pub(super) fn write_last(
         .upstream
         .as_ref()
         .is_some_and(|(v, u)| *v == state.rest_version && u.serves(ratios));
-    if share.is_masked()
-        || share.scale != 1.0
+    if !whole_of(&share, false)
         || prev.positions.len() != n
         || !(upstream_kept || prev.jacobians.len() == n)
     {
