@@ -411,3 +411,56 @@ fn an_impulse_gives_its_momentum_by_the_weights() {
     assert_eq!(b.velocities()[0], j * 0.5);
     assert_eq!(b.velocities()[7], Vec3::ZERO);
 }
+
+/// In a rigid body's frame: after a hit on one corner and `remove_rigid_motion`, no
+/// momentum or angular momentum is left, and what is left is the hit corner moving
+/// against the rest (the squash), by J·w/m − J/M at that corner, exactly predicted.
+#[test]
+fn removing_the_rigid_motion_leaves_the_squash() {
+    let mut b = body(3, SoftSettings::default());
+    let j = Vec3::new(0.0, 2.7, 0.0);
+    b.apply_impulse(&[(0, 1.0)], j);
+    b.remove_rigid_motion();
+    assert!(
+        b.linear_momentum().length() < 1e-5,
+        "{}",
+        b.linear_momentum()
+    );
+    let c = b.centre_of_mass();
+    let l = b
+        .positions()
+        .iter()
+        .zip(b.velocities())
+        .fold(Vec3::ZERO, |s, (x, v)| s + (*x - c).cross(*v));
+    assert!(l.length() < 1e-5, "{l}");
+    // Point 0 is the corner (0, 0, 0): it moves against the others.
+    let (v0, others) = (b.velocities()[0], b.velocities()[13]);
+    assert!(v0.y > 2.0 && (v0 - others).y > 2.0, "{v0} {others}");
+}
+
+/// Points are in `Lattice::points` order, k fastest: on a 2×3×5 lattice the regions of
+/// half-width 1 hold exactly the index-space neighbours of that order (a wrong order
+/// would pair points that are far apart, and a pulled corner would drag the far side).
+#[test]
+fn points_are_in_the_lattices_order() {
+    let dims = UVec3::new(2, 3, 5);
+    let lattice = ffd_core::Lattice::new(
+        ffd_core::Frame::from_aabb(Vec3::ZERO, Vec3::new(1.0, 2.0, 4.0)).unwrap(),
+        dims - UVec3::ONE,
+    )
+    .unwrap();
+    let rest = lattice.points().to_vec();
+    let mut b =
+        SoftLattice::new(dims, rest.clone(), vec![1.0; 30], SoftSettings::default()).unwrap();
+    // The rest spacing is the lattice's (1 along every axis), which only the right order
+    // gives (the wrong one measures neighbours across rows).
+    assert!((b.spacing() - 1.0).abs() < 1e-6, "{}", b.spacing());
+    // Pull the corner (0, 0, 0) and step once: the far corner (1, 2, 4) shares no region
+    // with it, so it only takes the body's rigid share (damping leaves rigid motion be):
+    // a hundred-thousandth of the corner's speed here.
+    b.positions_mut()[0] -= Vec3::splat(0.3);
+    b.step(H, Vec3::ZERO, |_, _, _| {}).unwrap();
+    let far = lattice.index_of(UVec3::new(1, 2, 4)).unwrap();
+    let (corner, far) = (b.velocities()[0].length(), b.velocities()[far].length());
+    assert!(corner > 1.0 && far < 1e-3 * corner, "{corner} {far}");
+}

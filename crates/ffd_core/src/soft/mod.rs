@@ -95,8 +95,8 @@ pub struct SoftLattice {
 }
 
 impl SoftLattice {
-    /// A soft body of `dims` points per axis (index i + dims.x·(j + dims.y·k), the order of
-    /// [`crate::Lattice::points`]) at rest at `rest`, with `masses`, at rest (zero
+    /// A soft body of `dims` points per axis (flat index (i·dims.y + j)·dims.z + k, the
+    /// order of [`crate::Lattice::points`]) at rest at `rest`, with `masses`, at rest (zero
     /// velocity).
     ///
     /// # Errors
@@ -306,11 +306,11 @@ impl SoftLattice {
 
 /// The mean distance between rest points that are neighbours along an axis.
 fn mean_spacing(dims: UVec3, rest: &[Vec3]) -> f32 {
-    let index = |i: u32, j: u32, k: u32| (i + dims.x * (j + dims.y * k)) as usize;
+    let index = |i: u32, j: u32, k: u32| ((i * dims.y + j) * dims.z + k) as usize;
     let (mut sum, mut count) = (0.0f64, 0u32);
-    for k in 0..dims.z {
+    for i in 0..dims.x {
         for j in 0..dims.y {
-            for i in 0..dims.x {
+            for k in 0..dims.z {
                 let p = rest[index(i, j, k)];
                 for (next, ok) in [
                     ((i + 1, j, k), i + 1 < dims.x),
@@ -335,15 +335,16 @@ fn mean_spacing(dims: UVec3, rest: &[Vec3]) -> f32 {
 /// Region r: the points within `w` index steps of point r along every axis, as ranges
 /// of one member list.
 fn regions(dims: UVec3, w: u32) -> (Vec<u32>, Vec<u32>) {
-    let index = |i: u32, j: u32, k: u32| i + dims.x * (j + dims.y * k);
+    let index = |i: u32, j: u32, k: u32| (i * dims.y + j) * dims.z + k;
     let span = |c: u32, n: u32| c.saturating_sub(w)..=(c + w).min(n - 1);
     let (mut starts, mut members) = (vec![0u32], Vec::new());
-    for k in 0..dims.z {
+    // Points (and so regions) in flat-index order: k fastest.
+    for i in 0..dims.x {
         for j in 0..dims.y {
-            for i in 0..dims.x {
-                for c in span(k, dims.z) {
+            for k in 0..dims.z {
+                for a in span(i, dims.x) {
                     for b in span(j, dims.y) {
-                        for a in span(i, dims.x) {
+                        for c in span(k, dims.z) {
                             members.push(index(a, b, c));
                         }
                     }

@@ -144,6 +144,20 @@ impl SoftLattice {
         (centre, velocity, inverse_inertia * l)
     }
 
+    /// Takes the body's rigid motion out of its velocities: vᵢ −= V + ω × (xᵢ − C), so
+    /// that its linear momentum and its angular momentum about C become 0 (to rounding).
+    ///
+    /// For a body stepped in the frame of a rigid body that another simulation moves (a
+    /// physics engine's): that one carries the motion as a whole, this one only the
+    /// deformation. An impulse that [`SoftLattice::apply_impulse`] gave the side that was
+    /// hit then squashes the body instead of pushing it twice.
+    pub fn remove_rigid_motion(&mut self) {
+        let (centre, velocity, omega) = self.rigid_motion();
+        for (x, v) in self.positions.iter().zip(self.velocities.iter_mut()) {
+            *v -= velocity + omega.cross(*x - centre);
+        }
+    }
+
     /// C and I⁻¹ about it, I = Σ m (|r|² 1 − r rᵀ) (the zero matrix where I is singular).
     fn centre_and_inverse_inertia(&self) -> (Vec3, Mat3) {
         let centre = self.centre_of_mass();
