@@ -30,10 +30,10 @@ LAYERS = [
     # 3 evaluation: mesh reads and writes, a stack's evaluation
     ("evaluation", ["mesh_io", "stack"]),
     # 4 systems: lattice side, mesh side, attachments
-    ("systems", ["track", "sync", "layout", "spring", "volume", "manipulate", "pose",
+    ("systems", ["track", "sync", "layout", "spring", "soft", "volume", "manipulate", "pose",
                  "masks", "deform", "skinning", "socket"]),
     # 5 backends and importers
-    ("backends", ["gpu", "blender", "gizmo"]),
+    ("backends", ["gpu", "blender", "gizmo", "physics"]),
     # 6 assembly
     ("assembly", ["plugin", "testing", "lib"]),
 ]

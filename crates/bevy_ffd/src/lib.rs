@@ -99,8 +99,8 @@
 //! | 1 components | `lattice`, `target`, `layer`, `mask`, `options` | what a game puts on entities; a mask's pure evaluation |
 //! | 2 state | `shape`, `space`, `protocol`, `control_point` | a lattice's versioned shape, a mesh's placement, a mesh's state, the control-point entities |
 //! | 3 evaluation | `mesh_io`, `stack` | mesh reads and writes; placing, masking and composing a mesh's layers |
-//! | 4 systems | `track`, `sync`, `layout`, `spring`, `volume`, `manipulate`, `pose`, `masks`, `deform`, `skinning` | one system set step each |
-//! | 5 backends | `gpu`, `blender`, `gizmo` | the GPU path, Blender scenes, drawing |
+//! | 4 systems | `track`, `sync`, `layout`, `spring`, `soft`, `volume`, `manipulate`, `pose`, `masks`, `deform`, `skinning` | one system set step each |
+//! | 5 backends | `gpu`, `blender`, `gizmo`, `physics` | the GPU path, Blender scenes, drawing, avian physics |
 //! | 6 assembly | `plugin`, `testing` | the plugins, test support |
 //!
 //! Systems are ordered only through the sets of [`schedule`] ([`FfdSystems`],
@@ -131,6 +131,8 @@ mod mask;
 mod masks;
 mod mesh_io;
 mod options;
+#[cfg(feature = "physics")]
+mod physics;
 mod plugin;
 mod pose;
 pub mod problem;
@@ -140,6 +142,7 @@ mod settings;
 mod shape;
 mod skinning;
 mod socket;
+mod soft;
 mod space;
 mod spring;
 mod stack;
@@ -152,6 +155,8 @@ mod text_asset;
 mod track;
 mod volume;
 
+#[cfg(feature = "physics")]
+pub use avian3d;
 pub use blender::{FfdBlenderPlugin, FfdBlenderScene, FfdFromBlender};
 pub use clock::FfdCpuTime;
 pub use control_point::{FfdControlPoint, FfdWeight};
@@ -169,6 +174,8 @@ pub use mask::{
 pub use options::{
     ATTRIBUTE_FFD_VOLUME_RATIO, FfdDeformOn, FfdKeepVolume, FfdPinned, FfdSkinning, FfdVolumeRatio,
 };
+#[cfg(feature = "physics")]
+pub use physics::{CONTACT_SKIN, FfdPhysicsPlugin, HULL_EVERY, HULL_TOLERANCE};
 pub use plugin::{FfdCorePlugin, FfdPlugin, FfdPlugins};
 pub use pose::{FfdApplyPose, FfdPose, FfdPoseLoader, FfdPosePlugin};
 pub use problem::{
@@ -176,10 +183,11 @@ pub use problem::{
     ProblemKind, SkinError,
 };
 pub use protocol::{FfdLatticeState, FfdMeshState};
-pub use schedule::{FfdReset, FfdSteps, FfdSystems};
+pub use schedule::{FfdReset, FfdSoftSystems, FfdSteps, FfdSystems};
 pub use settings::{FfdSettings, FfdStats};
 pub use skinning::FfdSkinningPlugin;
 pub use socket::{FfdSocket, FfdSocketScale, FfdVertexSocket};
+pub use soft::{FfdSoftBody, FfdSoftPlugin};
 pub use spring::{FfdSpring, FfdSpringPlugin};
 pub use target::{FfdTarget, FfdTargets};
 pub use volume::FfdVolumePlugin;

@@ -45,6 +45,7 @@ impl PluginGroup for FfdPlugins {
         let group = PluginGroupBuilder::start::<Self>()
             .add(FfdCorePlugin::default())
             .add(crate::FfdSpringPlugin)
+            .add(crate::FfdSoftPlugin)
             .add(crate::FfdVolumePlugin)
             .add(crate::FfdPosePlugin)
             .add(crate::FfdSurfaceDragPlugin)

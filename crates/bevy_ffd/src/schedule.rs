@@ -22,7 +22,8 @@ pub enum FfdSystems {
     /// Places lattices and spawns or moves their control points (after `Sync`, so that a
     /// refit or a change of divisions carries this frame's moves along).
     Layout,
-    /// Steps [`FfdSpring`](crate::FfdSpring)s.
+    /// Steps [`FfdSpring`](crate::FfdSpring)s and shows what the fixed steps of
+    /// [`FfdSoftBody`](crate::FfdSoftBody)s left ([`FfdSoftSystems`]).
     Simulate,
     /// Rewrites the deformed meshes (skinning after-skinning meshes on the CPU first).
     Deform,
@@ -85,6 +86,33 @@ impl FfdSystems {
                 .chain()
                 .after(TransformSystems::Propagate)
                 .before(AssetEventSystems),
+        );
+    }
+}
+
+/// The fixed steps of soft lattices ([`FfdSoftBody`](crate::FfdSoftBody)), chained in this
+/// order in `FixedPostUpdate` (after avian's `PhysicsSystems::StepSimulation` with
+/// `FfdPhysicsPlugin`), so that a body is stepped once per physics step, the same number
+/// of times whatever the frame rate. What they leave is shown in
+/// [`FfdSystems::Simulate`].
+#[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum FfdSoftSystems {
+    /// Contacts become hits on the bodies (`FfdPhysicsPlugin`; a game's own hits too).
+    Hits,
+    /// The bodies take their hits and advance one fixed step.
+    Step,
+    /// Points pushed out of the colliders they sank into (`FfdPhysicsPlugin`).
+    KeepOut,
+    /// The bodies' colliders follow their shapes (`FfdPhysicsPlugin`).
+    Collider,
+}
+
+impl FfdSoftSystems {
+    /// Chains the sets in `FixedPostUpdate` (configuring twice is harmless).
+    pub(crate) fn configure(app: &mut App) {
+        app.configure_sets(
+            FixedPostUpdate,
+            (Self::Hits, Self::Step, Self::KeepOut, Self::Collider).chain(),
         );
     }
 }

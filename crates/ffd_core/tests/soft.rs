@@ -414,10 +414,17 @@ fn an_impulse_gives_its_momentum_by_the_weights() {
 
 /// In a rigid body's frame: after a hit on one corner and `remove_rigid_motion`, no
 /// momentum or angular momentum is left, and what is left is the hit corner moving
-/// against the rest (the squash), by J·w/m − J/M at that corner, exactly predicted.
+/// against the rest (the squash); points moved as a whole go back onto the rest shape's
+/// centre of mass.
 #[test]
 fn removing_the_rigid_motion_leaves_the_squash() {
     let mut b = body(3, SoftSettings::default());
+    let c0 = b.centre_of_mass();
+    let turn = Quat::from_rotation_y(0.05);
+    for x in b.positions_mut() {
+        *x = turn * (*x - c0) + c0 + Vec3::new(0.1, -0.2, 0.05);
+    }
+    b.positions_mut()[5] += turn * Vec3::X * 0.3;
     let j = Vec3::new(0.0, 2.7, 0.0);
     b.apply_impulse(&[(0, 1.0)], j);
     b.remove_rigid_motion();
@@ -436,6 +443,13 @@ fn removing_the_rigid_motion_leaves_the_squash() {
     // Point 0 is the corner (0, 0, 0): it moves against the others.
     let (v0, others) = (b.velocities()[0], b.velocities()[13]);
     assert!(v0.y > 2.0 && (v0 - others).y > 2.0, "{v0} {others}");
+    assert!(b.centre_of_mass().distance(c0) < 1e-6);
+    // The whole was moved and turned back; point 5 keeps (nearly: it pulls the best fit
+    // its way a little) its own offset from the others, turned back too.
+    let d = b.positions()[5] - b.positions()[4] - (b.rest()[5] - b.rest()[4]);
+    assert!(d.distance(Vec3::X * 0.3) < 0.02, "{d}");
+    let far = b.positions()[26] - b.rest()[26];
+    assert!(far.length() < 0.02, "{far}");
 }
 
 /// Points are in `Lattice::points` order, k fastest: on a 2×3×5 lattice the regions of

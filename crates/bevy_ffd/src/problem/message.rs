@@ -163,6 +163,10 @@ impl std::fmt::Display for Problem {
                 "FfdSpring beyond the stable range of its 1/240 s steps; simulated with \
                  stiffness {stiffness} and damping {damping}"
             ),
+            Self::BadSoftBody(e) => write!(
+                f,
+                "FfdSoftBody: {e}; the lattice shows its control points unsimulated"
+            ),
         }
     }
 }

@@ -173,6 +173,9 @@ pub enum Problem {
         /// The damping used.
         damping: f32,
     },
+    /// An [`FfdSoftBody`](crate::FfdSoftBody)'s settings or mass are refused (on the
+    /// lattice): it stops and shows its control points as they are, until fixed.
+    BadSoftBody(ffd_core::soft::SoftError),
 }
 
 /// Why a mesh that asks for the GPU path stays on the CPU.
@@ -220,6 +223,7 @@ pub enum ProblemKind {
     BadPose,
     BadSpring,
     SpringClamped,
+    BadSoftBody,
     BadSkin,
     SocketVertexMissing,
     SocketNotOnLattice,
@@ -258,6 +262,7 @@ impl Problem {
             Self::BadPose(_) => K::BadPose,
             Self::BadSpring { .. } => K::BadSpring,
             Self::SpringClamped { .. } => K::SpringClamped,
+            Self::BadSoftBody(_) => K::BadSoftBody,
             Self::BadSkin(_) => K::BadSkin,
             Self::SocketVertexMissing { .. } => K::SocketVertexMissing,
             Self::SocketNotOnLattice { .. } => K::SocketNotOnLattice,

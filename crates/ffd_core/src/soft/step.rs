@@ -144,17 +144,44 @@ impl SoftLattice {
         (centre, velocity, inverse_inertia * l)
     }
 
-    /// Takes the body's rigid motion out of its velocities: vᵢ −= V + ω × (xᵢ − C), so
-    /// that its linear momentum and its angular momentum about C become 0 (to rounding).
+    /// Holds the body in the frame it is stepped in: takes its rigid motion out of its
+    /// velocities, vᵢ −= V + ω × (xᵢ − C), so that its linear momentum and its angular
+    /// momentum about C become 0 (to rounding), and puts it back where its rest shape is as
+    /// a whole: xᵢ ← C̄ + Rᵀ(xᵢ − C) (vᵢ ← Rᵀvᵢ), with C̄ the rest shape's centre of mass and
+    /// R the rotation that best aligns the rest shape with the points (the whole body as
+    /// one region of steps 1–2).
     ///
     /// For a body stepped in the frame of a rigid body that another simulation moves (a
     /// physics engine's): that one carries the motion as a whole, this one only the
     /// deformation. An impulse that [`SoftLattice::apply_impulse`] gave the side that was
-    /// hit then squashes the body instead of pushing it twice.
+    /// hit then squashes the body instead of pushing it twice, and points pushed out of a
+    /// floor deform the body instead of lifting or tilting it off its rigid body.
     pub fn remove_rigid_motion(&mut self) {
         let (centre, velocity, omega) = self.rigid_motion();
         for (x, v) in self.positions.iter().zip(self.velocities.iter_mut()) {
             *v -= velocity + omega.cross(*x - centre);
+        }
+        let rest = self
+            .rest
+            .iter()
+            .zip(&self.masses)
+            .fold(glam::DVec3::ZERO, |s, (x, m)| {
+                s + x.as_dvec3() * f64::from(*m)
+            });
+        let rest = (rest / f64::from(self.mass())).as_vec3();
+        let mut a = Mat3::ZERO;
+        for ((x, r), m) in self.positions.iter().zip(&self.rest).zip(&self.masses) {
+            let p = (*x - centre) * *m;
+            let q = *r - rest;
+            a += Mat3::from_cols(p * q.x, p * q.y, p * q.z);
+        }
+        // Held every step, the body has turned by at most one step's worth: the search
+        // starts at no turn.
+        let turn = extract_rotation(a, glam::Quat::IDENTITY, ROTATION_TURNS);
+        let back = Mat3::from_quat(turn.inverse());
+        for (x, v) in self.positions.iter_mut().zip(self.velocities.iter_mut()) {
+            *x = rest + back * (*x - centre);
+            *v = back * *v;
         }
     }
 

@@ -1,0 +1,233 @@
+//! Soft lattices in avian3d (`FfdPhysicsPlugin`), headless under `MinimalPlugins`, one
+//! fixed step per frame: a body dropped on a floor lands, squashes, comes to rest on it
+//! and sleeps; in free flight the points keep their momentum; the squash grows with the
+//! impact speed, a soft landing leaves no dent and a hard one a dent that stays; two runs
+//! are identical; a sleeping body publishes nothing.
+#![cfg(feature = "physics")]
+
+use std::time::Duration;
+
+use bevy::prelude::*;
+use bevy::time::TimeUpdateStrategy;
+use bevy_ffd::avian3d::prelude::*;
+use bevy_ffd::ffd_core::soft::Plasticity;
+use bevy_ffd::prelude::*;
+use bevy_ffd::testing::*;
+use bevy_ffd::{FfdPhysicsPlugin, FfdSoftBody};
+
+/// 64 Hz: one frame is one fixed step.
+const H: f32 = 1.0 / 64.0;
+
+fn app() -> App {
+    let mut app = headless_app_with((PhysicsPlugins::default(), FfdPhysicsPlugin));
+    app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_nanos(
+        15_625_000,
+    )));
+    app
+}
+
+/// A floor (the plane y = 0) and a soft sphere (a 4×4×4-point lattice around a unit
+/// sphere, the mesh its child) with its centre at `height`, falling at `speed`.
+fn drop(app: &mut App, body: FfdSoftBody, height: f32, speed: f32) -> (Entity, Entity) {
+    app.world_mut()
+        .spawn((RigidBody::Static, Collider::half_space(Vec3::Y)));
+    let source = add_mesh(app, sphere());
+    let lattice = app
+        .world_mut()
+        .spawn((
+            FfdLattice::new(UVec3::splat(3)).with_frame(FfdFrame::Fit { padding: 0.0 }),
+            body,
+            Transform::from_xyz(0.0, height, 0.0),
+            LinearVelocity(Vec3::new(0.0, -speed, 0.0)),
+        ))
+        .id();
+    let mesh = app
+        .world_mut()
+        .spawn((Mesh3d(source), FfdTarget(lattice), ChildOf(lattice)))
+        .id();
+    app.update();
+    app.update();
+    (lattice, mesh)
+}
+
+fn body(app: &App, lattice: Entity) -> &FfdSoftBody {
+    app.world().get::<FfdSoftBody>(lattice).unwrap()
+}
+
+/// The points the lattice shows, in world space.
+fn world_points(app: &App, lattice: Entity) -> Vec<Vec3> {
+    let to_world = app
+        .world()
+        .get::<GlobalTransform>(lattice)
+        .unwrap()
+        .affine();
+    lattice_state(app, lattice)
+        .lattice()
+        .unwrap()
+        .points()
+        .iter()
+        .map(|p| to_world.transform_point3(*p))
+        .collect()
+}
+
+/// The deformed mesh's vertices in world space.
+fn world_vertices(app: &App, mesh: Entity) -> Vec<Vec3> {
+    let to_world = app.world().get::<GlobalTransform>(mesh).unwrap().affine();
+    positions(app, &mesh_handle(app, mesh))
+        .iter()
+        .map(|p| to_world.transform_point3(*p))
+        .collect()
+}
+
+/// The shown lattice's height over its rest height (1 at rest, < 1 squashed), in its
+/// own frame.
+fn squash(app: &App, lattice: Entity) -> f32 {
+    let l = lattice_state(app, lattice).lattice().unwrap();
+    let (lo, hi) = l.points().iter().fold((f32::MAX, f32::MIN), |(lo, hi), p| {
+        (lo.min(p.y), hi.max(p.y))
+    });
+    (hi - lo) / 2.0
+}
+
+fn lowest(points: &[Vec3]) -> f32 {
+    points.iter().map(|p| p.y).fold(f32::MAX, f32::min)
+}
+
+/// Dropped from 1 m above its resting height: lands, squashes, rests on the floor (no
+/// control point and no vertex more than 2 cm below it at any time), sleeps within 6 s.
+#[test]
+fn a_dropped_body_lands_squashes_rests_and_sleeps() {
+    let mut app = app();
+    let (lattice, mesh) = drop(&mut app, FfdSoftBody::default(), 2.0, 0.0);
+    let (mut least, mut deepest, mut asleep_at) = (1.0f32, 0.0f32, None);
+    for frame in 0..64 * 8 {
+        app.update();
+        least = least.min(squash(&app, lattice));
+        deepest = deepest
+            .max(-lowest(&world_points(&app, lattice)))
+            .max(-lowest(&world_vertices(&app, mesh)));
+        if asleep_at.is_none() && app.world().get::<Sleeping>(lattice).is_some() {
+            asleep_at = Some(frame);
+        }
+    }
+    eprintln!(
+        "DROP least {least} deepest {deepest} asleep {asleep_at:?} bottom {}",
+        lowest(&world_vertices(&app, mesh))
+    );
+    assert!(least < 0.97, "it squashed on landing: {least}");
+    assert!(deepest < 0.02, "sank {deepest} below the floor");
+    let asleep_at = asleep_at.expect("asleep within 8 s");
+    assert!(asleep_at < 64 * 6, "asleep after {asleep_at} frames");
+    assert!(body(&app, lattice).is_asleep());
+    // At rest on the floor: the lowest vertex within 2 cm of it.
+    let bottom = lowest(&world_vertices(&app, mesh));
+    assert!(bottom.abs() < 0.02, "{bottom}");
+    // Asleep, it publishes nothing and its collider stays.
+    let version = lattice_state(&app, lattice).version();
+    for _ in 0..30 {
+        app.update();
+    }
+    assert_eq!(lattice_state(&app, lattice).version(), version);
+}
+
+/// In free flight (no gravity, no contact), spinning and wobbling after a hit, the
+/// points' linear and angular momentum (world space, velocities by finite differences of
+/// the shown points) stay what they were.
+#[test]
+fn free_flight_keeps_the_points_momentum() {
+    let mut app = app();
+    app.insert_resource(Gravity(Vec3::ZERO));
+    let (lattice, _) = drop(&mut app, FfdSoftBody::new(0.3, 0.5), 10.0, 0.0);
+    app.world_mut().entity_mut(lattice).insert((
+        LinearVelocity(Vec3::new(1.0, 0.5, -0.3)),
+        AngularVelocity(Vec3::new(0.2, 1.0, 0.4)),
+    ));
+    app.world_mut()
+        .get_mut::<FfdSoftBody>(lattice)
+        .unwrap()
+        .hit(Vec3::new(0.0, 11.0, 0.0), Vec3::new(0.3, -0.4, 0.0));
+    let m = 1.0 / 64.0;
+    let momentum = |a: &[Vec3], b: &[Vec3]| {
+        a.iter()
+            .zip(b)
+            .fold((Vec3::ZERO, Vec3::ZERO), |(p, l), (x0, x1)| {
+                let (v, x) = ((*x1 - *x0) / H, (*x0 + *x1) * 0.5);
+                (p + v * m, l + x.cross(v) * m)
+            })
+    };
+    app.update();
+    let mut before = world_points(&app, lattice);
+    app.update();
+    let mut now = world_points(&app, lattice);
+    let (p0, l0) = momentum(&before, &now);
+    let (mut worst_p, mut worst_l) = (0.0f32, 0.0f32);
+    for _ in 0..128 {
+        app.update();
+        (before, now) = (now, world_points(&app, lattice));
+        let (p, l) = momentum(&before, &now);
+        worst_p = worst_p.max(p.distance(p0));
+        worst_l = worst_l.max(l.distance(l0));
+    }
+    assert!(body(&app, lattice).simulation().unwrap().kinetic_energy() > 0.0);
+    // (Measured: 1e-5 of 1.16 and 0.036 of 10.0.)
+    assert!(worst_p < 1e-3 * p0.length(), "{worst_p} of {p0}");
+    assert!(worst_l < 0.01 * l0.length(), "{worst_l} of {l0}");
+}
+
+/// The landing's squash grows with the impact speed; a tin can (stiff, plastic) keeps no
+/// dent from a soft landing and a dent that stays from a hard one.
+#[test]
+fn harder_landings_squash_more_and_dent_past_the_yield() {
+    let can = FfdSoftBody::new(0.6, 6.0).with_plasticity(Plasticity {
+        yield_strain: 0.08,
+        creep: 60.0,
+        max: 0.5,
+    });
+    let mut squashes = Vec::new();
+    for speed in [1.0, 3.0, 6.0, 12.0] {
+        let mut app = app();
+        let (lattice, _) = drop(&mut app, can.clone(), 1.1, speed);
+        let mut least = 1.0f32;
+        for _ in 0..64 * 5 {
+            app.update();
+            least = least.min(squash(&app, lattice));
+        }
+        squashes.push(1.0 - least);
+        let dent = body(&app, lattice).dent();
+        eprintln!(
+            "LAND speed {speed} squash {} dent {dent} asleep {}",
+            1.0 - least,
+            body(&app, lattice).is_asleep()
+        );
+        if speed <= 1.0 {
+            assert_eq!(dent, 0.0, "a soft landing leaves no dent");
+        }
+        if speed >= 12.0 {
+            assert!(
+                dent > 0.1 && dent <= 0.5 * 2.0 / 3.0 + 1e-4,
+                "a hard landing dents: {dent}"
+            );
+            for _ in 0..64 {
+                app.update();
+            }
+            assert_eq!(body(&app, lattice).dent(), dent, "the dent stays");
+        }
+    }
+    assert!(squashes.windows(2).all(|w| w[1] > w[0]), "{squashes:?}");
+}
+
+/// Two runs of 1,000 steps from the same inputs end bit for bit alike.
+#[test]
+fn runs_repeat_exactly() {
+    let run = || {
+        let mut app = app();
+        let (lattice, _) = drop(&mut app, FfdSoftBody::new(0.4, 1.0), 3.0, 2.0);
+        for _ in 0..1000 {
+            app.update();
+        }
+        let sim = body(&app, lattice).simulation().unwrap().clone();
+        let at = *app.world().get::<Position>(lattice).unwrap();
+        (sim.positions().to_vec(), sim.velocities().to_vec(), at)
+    };
+    assert_eq!(run(), run());
+}
