@@ -26,6 +26,7 @@
 //!   spacings since it was made, at most every [`HULL_EVERY`] steps (never while asleep). A collider the lattice had
 //!   before it was made soft is the game's and is left alone.
 
+use avian3d::dynamics::solver::islands::WakeBody;
 use avian3d::prelude::*;
 use bevy::math::Affine3A;
 use bevy::prelude::*;
@@ -41,8 +42,8 @@ use crate::soft::{CALM_STEPS, FfdSoftBody, Sim};
 /// error and does nothing.
 ///
 /// ```no_run
-/// use avian3d::prelude::*;
 /// use bevy::prelude::*;
+/// use bevy_ffd::avian3d::prelude::*;
 /// use bevy_ffd::prelude::*;
 /// use bevy_ffd::{FfdPhysicsPlugin, FfdSoftBody};
 ///
@@ -75,7 +76,9 @@ impl Plugin for FfdPhysicsPlugin {
     fn build(&self, app: &mut App) {
         crate::FfdSystems::configure(app);
         FfdSoftSystems::configure(app);
-        app.add_observer(make_rigid_body);
+        app.add_observer(make_rigid_body)
+            .add_observer(fall_asleep)
+            .add_observer(wake_up);
     }
 
     fn finish(&self, app: &mut App) {
@@ -93,7 +96,7 @@ impl Plugin for FfdPhysicsPlugin {
         .add_systems(
             FixedPostUpdate,
             (
-                meet_contacts.in_set(FfdSoftSystems::Hits),
+                (wake_hit_bodies, meet_contacts).in_set(FfdSoftSystems::Hits),
                 keep_points_out.in_set(FfdSoftSystems::KeepOut),
                 follow_shapes.in_set(FfdSoftSystems::Collider),
             ),
@@ -114,15 +117,24 @@ pub(crate) struct FfdSoftPhysics {
 }
 
 /// A lattice made soft becomes a dynamic rigid body with the body's mass (what the game
-/// gave it already stays).
+/// gave it already stays); the body then sleeps when avian says.
 fn make_rigid_body(
-    event: On<Add, FfdSoftBody>,
-    bodies: Query<(&FfdSoftBody, Has<RigidBody>, Has<Collider>, Has<Mass>)>,
+    event: On<Insert, FfdSoftBody>,
+    mut bodies: Query<(
+        &mut FfdSoftBody,
+        Has<RigidBody>,
+        Has<Collider>,
+        Has<Mass>,
+        Has<Sleeping>,
+        Has<FfdSoftPhysics>,
+    )>,
     mut commands: Commands,
 ) {
-    let Ok((body, rigid, collider, mass)) = bodies.get(event.entity) else {
+    let Ok((mut body, rigid, collider, mass, sleeping, known)) = bodies.get_mut(event.entity)
+    else {
         return;
     };
+    body.physics_asleep = Some(sleeping);
     let mut entity = commands.entity(event.entity);
     if !rigid {
         entity.insert(RigidBody::Dynamic);
@@ -130,10 +142,46 @@ fn make_rigid_body(
     if !mass && body.mass.is_finite() && body.mass > 0.0 {
         entity.insert(Mass(body.mass));
     }
-    entity.insert(FfdSoftPhysics {
-        manages_collider: !collider,
-        ..default()
-    });
+    if !known {
+        entity.insert(FfdSoftPhysics {
+            manages_collider: !collider,
+            ..default()
+        });
+    }
+}
+
+/// avian put a soft body to sleep: it settles into its rest shape (calm, or avian would
+/// have been kept from it) and is not stepped.
+fn fall_asleep(
+    event: On<Add, Sleeping>,
+    mut bodies: Query<(&mut FfdSoftBody, &mut FfdSoftPhysics)>,
+) {
+    if let Ok((mut body, mut physics)) = bodies.get_mut(event.entity) {
+        body.physics_asleep = Some(true);
+        if let Some(sim) = body.sim.as_mut() {
+            sim.settle();
+        }
+        physics.touching.clear();
+    }
+}
+
+/// avian woke a soft body: it is stepped again.
+fn wake_up(event: On<Remove, Sleeping>, mut bodies: Query<&mut FfdSoftBody>) {
+    if let Ok(mut body) = bodies.get_mut(event.entity) {
+        body.physics_asleep = Some(false);
+    }
+}
+
+/// A game's hit on a body avian has asleep wakes it (the hit waits until then).
+fn wake_hit_bodies(
+    bodies: Query<(Entity, &FfdSoftBody), (With<Sleeping>, Changed<FfdSoftBody>)>,
+    mut commands: Commands,
+) {
+    for (entity, body) in &bodies {
+        if !body.hits.is_empty() {
+            commands.queue(WakeBody(entity));
+        }
+    }
 }
 
 /// The lattice's frame as avian has it now (its `Transform`'s scale, avian's pose).
@@ -153,17 +201,19 @@ fn frame(position: &Position, rotation: &Rotation, transform: &Transform) -> Aff
 /// leave the face's other points untouched.
 fn meet_contacts(
     collisions: Collisions,
-    mut bodies: Query<(
-        Entity,
-        &mut FfdSoftBody,
-        &mut FfdSoftPhysics,
-        &FfdLatticeState,
-        (&Position, &Rotation, &Transform),
-        Has<Sleeping>,
-        Option<&mut SleepTimer>,
-        Option<&mut Mass>,
-        Option<&GravityScale>,
-    )>,
+    mut bodies: Query<
+        (
+            Entity,
+            &mut FfdSoftBody,
+            &mut FfdSoftPhysics,
+            &FfdLatticeState,
+            (&Position, &Rotation, &Transform),
+            Option<&mut SleepTimer>,
+            Option<&mut Mass>,
+            Option<&GravityScale>,
+        ),
+        Without<Sleeping>,
+    >,
     colliders: Query<(&Collider, &Position, &Rotation)>,
     gravity: Res<Gravity>,
     time: Res<Time>,
@@ -171,22 +221,7 @@ fn meet_contacts(
 ) {
     let _timed = clock.start();
     let h = time.delta_secs();
-    for (entity, mut body, mut physics, state, pose, sleeping, timer, mass, scale) in &mut bodies {
-        if body.physics_asleep != Some(sleeping) {
-            let body = body.bypass_change_detection();
-            body.physics_asleep = Some(sleeping);
-            // Fallen asleep (calm, or avian would have been kept from it): exactly its rest
-            // shape, as a body without physics settles.
-            if sleeping && let Some(sim) = body.sim.as_mut() {
-                sim.settle();
-            }
-        }
-        if sleeping {
-            if !physics.touching.is_empty() {
-                physics.touching.clear();
-            }
-            continue;
-        }
+    for (entity, mut body, mut physics, state, pose, timer, mass, scale) in &mut bodies {
         if let Some(mut mass) = mass
             && mass.0 != body.mass
             && body.mass.is_finite()
@@ -262,12 +297,15 @@ fn meet_contacts(
 
 /// Points that sank into a collider the body touches go back out onto its surface.
 fn keep_points_out(
-    mut bodies: Query<(
-        &mut FfdSoftBody,
-        &FfdSoftPhysics,
-        &FfdLatticeState,
-        (&Position, &Rotation, &Transform),
-    )>,
+    mut bodies: Query<
+        (
+            &mut FfdSoftBody,
+            &FfdSoftPhysics,
+            &FfdLatticeState,
+            (&Position, &Rotation, &Transform),
+        ),
+        Without<Sleeping>,
+    >,
     colliders: Query<(&Collider, &Position, &Rotation)>,
     clock: Res<crate::clock::Clock>,
 ) {
@@ -313,13 +351,16 @@ fn keep_points_out(
 
 /// The plugin's colliders follow their bodies' rest shapes (the dents).
 fn follow_shapes(
-    mut bodies: Query<(
-        Entity,
-        &FfdSoftBody,
-        &mut FfdSoftPhysics,
-        &FfdLatticeState,
-        Option<&mut Collider>,
-    )>,
+    mut bodies: Query<
+        (
+            Entity,
+            &FfdSoftBody,
+            &mut FfdSoftPhysics,
+            &FfdLatticeState,
+            Option<&mut Collider>,
+        ),
+        Without<Sleeping>,
+    >,
     mut commands: Commands,
     clock: Res<crate::clock::Clock>,
 ) {

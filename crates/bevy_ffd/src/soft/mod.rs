@@ -141,6 +141,13 @@ pub(crate) struct Sim {
     pub(crate) asleep: bool,
 }
 
+/// On a soft body that sleeps: the systems that step and show bodies pass it over without
+/// looking at it (they filter it out by archetype), so a thousand sleeping bodies cost
+/// nothing; a hit, new settings or a moved control point still reach it (they change the
+/// body or its lattice, which the filters let through).
+#[derive(Component)]
+pub(crate) struct Dormant;
+
 /// Below this speed, in rest spacings per second, a point is calm. Calm for
 /// [`CALM_STEPS`] steps, a body sleeps (in avian: may sleep).
 pub(crate) const CALM_SPEED: f32 = 0.02;
@@ -266,7 +273,14 @@ impl Sim {
 
 /// Publishes the points of every body that a fixed step moved since it was last shown.
 fn show_soft_bodies(
-    mut bodies: Query<(&FfdLattice, &mut FfdLatticeState, &mut FfdSoftBody)>,
+    mut bodies: Query<
+        (&FfdLattice, &mut FfdLatticeState, &mut FfdSoftBody),
+        Or<(
+            Without<Dormant>,
+            Changed<FfdSoftBody>,
+            Changed<FfdLatticeState>,
+        )>,
+    >,
     clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();

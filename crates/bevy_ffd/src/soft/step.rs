@@ -5,21 +5,34 @@
 //! the basis weights a hit is shared by) and `GlobalTransform` (hits in world space), the
 //! body's settings, mass and hits, `Time` (the fixed step).
 //! Writes: the body's simulation (made, made again for a new layout or mass, stepped, put
-//! to sleep), [`Problem::BadSoftBody`] raised and cleared.
+//! to sleep), [`Dormant`] on sleeping bodies, [`Problem::BadSoftBody`] raised and cleared.
 
 use bevy::prelude::*;
+use bevy::utils::Parallel;
 use ffd_core::soft::{SoftError, SoftLattice};
 use ffd_core::{Lattice, Layout};
 
-use super::{CALM_SPEED, CALM_STEPS, FfdSoftBody, Sim};
+use super::{CALM_SPEED, CALM_STEPS, Dormant, FfdSoftBody, Sim};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::FfdLatticeState;
 
-/// Advances every soft body that is awake (or was hit) by one fixed step.
+/// Advances every soft body that is awake (or was hit) by one fixed step, the bodies side
+/// by side on all cores (each is its own).
 pub(crate) fn step_soft_bodies(
     time: Res<Time>,
     mut problems: ResMut<FfdProblems>,
-    mut bodies: Query<(Entity, &FfdLatticeState, &mut FfdSoftBody, &GlobalTransform)>,
+    mut bodies: Query<
+        (
+            Entity,
+            &FfdLatticeState,
+            &mut FfdSoftBody,
+            &GlobalTransform,
+            Has<Dormant>,
+        ),
+        Or<(Without<Dormant>, Changed<FfdSoftBody>)>,
+    >,
+    mut news: Local<Parallel<Vec<(Entity, News)>>>,
+    mut commands: Commands,
     clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
@@ -27,64 +40,98 @@ pub(crate) fn step_soft_bodies(
     if !(h > 0.0 && h.is_finite()) {
         return;
     }
-    let (mut influence, mut weights) = (Vec::new(), Vec::new());
-    for (entity, state, mut body, transform) in &mut bodies {
-        let Some(control) = state.shape.as_ref().map(|s| &s.control) else {
-            continue;
-        };
-        // Asleep with nothing new: the common case, read without marking the body changed.
-        let quiet = |b: &FfdSoftBody| {
-            b.hits.is_empty()
-                && b.sim
-                    .as_ref()
-                    .is_some_and(|s| b.is_asleep() && up_to_date(s, b, control))
-        };
-        if quiet(&body) || body.refused == Some((body.settings(), body.mass)) {
-            continue;
-        }
-        let body = &mut *body;
-        let made = prepare(body, control);
-        if let Err(e) = made {
-            problems.raise(entity, Problem::BadSoftBody(e));
-            body.refused = Some((body.settings(), body.mass));
-            body.hits.clear();
-            // Shown as its control points until fixed.
-            if let Some(sim) = body.sim.as_mut() {
-                sim.body.reset();
-                sim.steps += 1;
-                sim.asleep = true;
+    bodies.par_iter_mut().for_each_init(
+        || (Vec::new(), Vec::new()),
+        |(influence, weights), (entity, state, mut body, transform, dormant)| {
+            let Some(control) = state.shape.as_ref().map(|s| &s.control) else {
+                return;
+            };
+            let tell = |news: &Parallel<Vec<_>>, asleep: bool| {
+                if asleep != dormant {
+                    news.scope(|n| n.push((entity, News::Asleep(asleep))));
+                }
+            };
+            // Asleep with nothing new: the common case, read without marking the body
+            // changed.
+            let quiet = |b: &FfdSoftBody| {
+                b.hits.is_empty()
+                    && b.sim
+                        .as_ref()
+                        .is_some_and(|s| b.is_asleep() && up_to_date(s, b, control))
+            };
+            if quiet(&body) || body.refused == Some((body.settings(), body.mass)) {
+                tell(&news, body.is_asleep());
+                return;
             }
-            continue;
-        }
-        // Cleared when the refused settings were fixed, or the body replaced by a good one.
-        if body.refused.take().is_some() || made == Ok(true) {
-            problems.clear(entity, ProblemKind::BadSoftBody);
-        }
-        let FfdSoftBody {
-            hits,
-            sim,
-            physics_asleep,
-            ..
-        } = body;
-        let held = *physics_asleep == Some(true);
-        let sim = sim.as_mut().expect("made by prepare");
-        let to_lattice = transform.affine().inverse();
-        for hit in hits.drain(..) {
-            let hit = hit.to_lattice(&to_lattice);
-            if !(hit.point.is_finite() && hit.impulse.is_finite()) || held {
-                continue;
+            let body = &mut *body;
+            let made = prepare(body, control);
+            if let Err(e) = made {
+                news.scope(|n| n.push((entity, News::Refused(e))));
+                body.refused = Some((body.settings(), body.mass));
+                body.hits.clear();
+                // Shown as its control points until fixed.
+                if let Some(sim) = body.sim.as_mut() {
+                    sim.body.reset();
+                    sim.steps += 1;
+                    sim.asleep = true;
+                }
+                return;
             }
-            share(control, hit.point, &mut influence, &mut weights);
-            sim.body.apply_impulse(&weights, hit.impulse);
-            // Awake; calm again once the hit's motion died down (a body resting on the
-            // ground is hit by its weight every step).
-            sim.asleep = false;
+            // Cleared when the refused settings were fixed, or the body replaced by a good
+            // one.
+            if body.refused.take().is_some() || made == Ok(true) {
+                news.scope(|n| n.push((entity, News::Fixed)));
+            }
+            let FfdSoftBody {
+                hits,
+                sim,
+                physics_asleep,
+                ..
+            } = body;
+            let held = *physics_asleep == Some(true);
+            let sim = sim.as_mut().expect("made by prepare");
+            let to_lattice = transform.affine().inverse();
+            // Held asleep by avian, the hits wait (the physics plugin wakes the body).
+            let taken = if held { 0 } else { hits.len() };
+            for hit in hits.drain(..taken) {
+                let hit = hit.to_lattice(&to_lattice);
+                if !(hit.point.is_finite() && hit.impulse.is_finite()) {
+                    continue;
+                }
+                share(control, hit.point, influence, weights);
+                sim.body.apply_impulse(weights, hit.impulse);
+                // Awake; calm again once the hit's motion died down.
+                sim.asleep = false;
+            }
+            if !(held || (sim.asleep && physics_asleep.is_none())) {
+                step(sim, h, physics_asleep.is_none());
+            }
+            tell(&news, held || (sim.asleep && physics_asleep.is_none()));
+        },
+    );
+    // In entity order, whichever thread found them.
+    let mut found: Vec<_> = news.drain().collect();
+    found.sort_by_key(|(e, _)| *e);
+    for (entity, news) in found {
+        match news {
+            News::Refused(e) => problems.raise(entity, Problem::BadSoftBody(e)),
+            News::Fixed => problems.clear(entity, ProblemKind::BadSoftBody),
+            News::Asleep(true) => {
+                commands.entity(entity).try_insert(Dormant);
+            }
+            News::Asleep(false) => {
+                commands.entity(entity).try_remove::<Dormant>();
+            }
         }
-        if held || (sim.asleep && physics_asleep.is_none()) {
-            continue;
-        }
-        step(sim, h, physics_asleep.is_none());
     }
+}
+
+/// What a body's step found that the world must hear of (after the parallel pass).
+pub(crate) enum News {
+    Refused(SoftError),
+    Fixed,
+    /// It fell asleep (true) or woke (false): [`Dormant`] goes on or comes off.
+    Asleep(bool),
 }
 
 /// True if the simulation was made for this lattice's layout and the body's mass, and

@@ -5,7 +5,7 @@
 
 use glam::{Mat3, Vec3};
 
-use super::rotation::extract_rotation;
+use super::rotation::{ALIGNED, extract_rotation};
 use super::{SoftError, SoftLattice};
 
 /// Turns of the rotation search per region and step: started at the last step's answer,
@@ -27,7 +27,7 @@ impl SoftLattice {
         if !(h > 0.0 && h.is_finite()) {
             return Err(SoftError::BadStep(h));
         }
-        self.match_regions();
+        self.match_regions(ALIGNED);
         // 4. Toward the goals: Δvᵢ = k (gᵢ − xᵢ)/h, whose net momentum is 0 (module
         // docs): what f32 rounding leaves of it is taken out, so that far from the origin
         // too a free body keeps its momentum. Then the acceleration.
@@ -82,8 +82,9 @@ impl SoftLattice {
     }
 
     /// Steps 1–3 (and 7's sums): each particle's goal gᵢ into `goals` and, with
-    /// plasticity, where its regions see it at rest into `unrotated`.
-    fn match_regions(&mut self) {
+    /// plasticity, where its regions see it at rest into `unrotated`; rotations searched
+    /// until a turn is below `aligned` radians.
+    fn match_regions(&mut self, aligned: f32) {
         self.goals.fill(Vec3::ZERO);
         self.unrotated.fill(Vec3::ZERO);
         let plastic = self.settings.plasticity.is_some();
@@ -107,7 +108,7 @@ impl SoftLattice {
                 let q = self.rest[i] - c_rest;
                 a_pq += Mat3::from_cols(p * q.x, p * q.y, p * q.z);
             }
-            let q = extract_rotation(a_pq, self.rotations[r], ROTATION_TURNS);
+            let q = extract_rotation(a_pq, self.rotations[r], ROTATION_TURNS, aligned);
             self.rotations[r] = q;
             let rot = Mat3::from_quat(q);
             // 3. (and 7.) Each member's goal, and where the region sees it at rest.
@@ -177,7 +178,7 @@ impl SoftLattice {
         }
         // Held every step, the body has turned by at most one step's worth: the search
         // starts at no turn.
-        let turn = extract_rotation(a, glam::Quat::IDENTITY, ROTATION_TURNS);
+        let turn = extract_rotation(a, glam::Quat::IDENTITY, ROTATION_TURNS, ALIGNED);
         let back = Mat3::from_quat(turn.inverse());
         for (x, v) in self.positions.iter_mut().zip(self.velocities.iter_mut()) {
             *x = rest + back * (*x - centre);
@@ -226,7 +227,7 @@ mod tests {
         }
         // (The rotations, searched a few turns a step from the last answer, converged.)
         for _ in 0..50 {
-            b.match_regions();
+            b.match_regions(1e-6);
         }
         let (net, torque, scale) = (0..27).fold((Vec3::ZERO, Vec3::ZERO, 0.0), |(n, t, s), i| {
             let d = (b.goals[i] - b.positions[i]) * b.masses[i];
