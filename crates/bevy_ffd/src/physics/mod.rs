@@ -109,6 +109,8 @@ impl Plugin for FfdPhysicsPlugin {
 pub(crate) struct FfdSoftPhysics {
     /// The collider is the plugin's (the lattice had none when it was made soft).
     manages_collider: bool,
+    /// `RigidBody::Dynamic` comes with the first collider.
+    add_rigid_body: bool,
     /// The colliders touching it in the last step.
     touching: Vec<Entity>,
     /// The points (lattice space) its collider was last made from, and steps since.
@@ -117,7 +119,9 @@ pub(crate) struct FfdSoftPhysics {
 }
 
 /// A lattice made soft becomes a dynamic rigid body with the body's mass (what the game
-/// gave it already stays); the body then sleeps when avian says.
+/// gave it already stays); the body then sleeps when avian says. Without a collider of the
+/// game's, the rigid body comes with the plugin's first collider (avian warns of a dynamic
+/// body without one).
 fn make_rigid_body(
     event: On<Insert, FfdSoftBody>,
     mut bodies: Query<(
@@ -136,7 +140,7 @@ fn make_rigid_body(
     };
     body.physics_asleep = Some(sleeping);
     let mut entity = commands.entity(event.entity);
-    if !rigid {
+    if !rigid && collider {
         entity.insert(RigidBody::Dynamic);
     }
     if !mass && body.mass.is_finite() && body.mass > 0.0 {
@@ -145,6 +149,7 @@ fn make_rigid_body(
     if !known {
         entity.insert(FfdSoftPhysics {
             manages_collider: !collider,
+            add_rigid_body: !rigid && !collider,
             ..default()
         });
     }
@@ -397,6 +402,9 @@ fn follow_shapes(
             None => {
                 commands.entity(entity).insert(hull);
             }
+        }
+        if std::mem::take(&mut physics.add_rigid_body) {
+            commands.entity(entity).insert(RigidBody::Dynamic);
         }
         (physics.hull, physics.age) = (points, 0);
     }
