@@ -244,3 +244,41 @@ fn runs_repeat_exactly_and_reset_takes_the_dents() {
     assert_eq!(body(&app, lattice).dent(), 0.0);
     assert!(max_distance(&positions(&app, &mesh_handle(&app, mesh)), &rest) < 1e-5);
 }
+
+/// A soft lattice deforms a mesh it is a layer of (over an `FfdTarget` lattice at rest)
+/// exactly as it deforms a mesh bound to it alone: the body only changes the shape its
+/// lattice shows, which every configuration reads.
+#[test]
+fn a_soft_layer_deforms_as_a_soft_lattice_does() {
+    let mut app = app();
+    let (lattice, alone, rest) = soft_sphere(&mut app, FfdSoftBody::new(0.3, 1.0));
+    let source = add_mesh(&mut app, sphere());
+    let under = app.world_mut().spawn(FfdLattice::new(UVec3::splat(2))).id();
+    let layered = app
+        .world_mut()
+        .spawn((Mesh3d(source), FfdTarget(under)))
+        .id();
+    app.world_mut().spawn((
+        bevy_ffd::FfdLayer::new(lattice),
+        bevy_ffd::FfdLayerOf(layered),
+    ));
+    app.update();
+    app.update();
+    hit(
+        &mut app,
+        lattice,
+        Vec3::new(0.3, 1.0, 0.0),
+        Vec3::new(0.0, -0.6, 0.2),
+    );
+    let mut moved = 0.0f32;
+    for _ in 0..12 {
+        app.update();
+        let (a, b) = (
+            positions(&app, &mesh_handle(&app, alone)),
+            positions(&app, &mesh_handle(&app, layered)),
+        );
+        assert!(max_distance(&a, &b) < 1e-5, "{}", max_distance(&a, &b));
+        moved = moved.max(max_distance(&a, &rest));
+    }
+    assert!(moved > 0.05, "the hit deformed both: {moved}");
+}
