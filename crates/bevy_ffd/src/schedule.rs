@@ -91,7 +91,7 @@ impl FfdSystems {
 }
 
 /// The fixed steps of soft lattices ([`FfdSoftBody`](crate::FfdSoftBody)), chained in this
-/// order in `FixedPostUpdate` (after avian's `PhysicsSystems::StepSimulation` with
+/// order in `FixedPostUpdate` (after avian's whole step, `PhysicsSystems::Last`, with
 /// `FfdPhysicsPlugin`), so that a body is stepped once per physics step, the same number
 /// of times whatever the frame rate. What they leave is shown in
 /// [`FfdSystems::Simulate`].
