@@ -1,8 +1,8 @@
 //! Soft lattices in avian3d: jelly props dropped onto steps land, squash, wobble and
 //! settle, then sleep; a tin can on the floor dents when a ball hits it hard and only
 //! wobbles when it hits softly. Left click throws a hard ball where you point, right click
-//! a soft one; `R` drops the jellies again and mends the can. The panel shows the frame
-//! time, the FFD plugin's CPU time and how many bodies are awake.
+//! a soft one; `R` drops the jellies again and stands the can up, mended. The panel shows
+//! the frame time, the FFD plugin's CPU time and how many bodies are awake.
 //!
 //! ```text
 //! cargo run --release --example jelly
@@ -308,11 +308,20 @@ fn throw(commands: &mut Commands, looks: &Looks, from: Vec3, direction: Vec3, sp
     ));
 }
 
-/// `R`: the jellies start again from above the steps, the can is mended, the balls go.
+/// `R`: the jellies start again from above the steps, the can stands mended where it
+/// stood, the balls go.
 fn reset_on_r(
     keys: Res<ButtonInput<KeyCode>>,
-    mut jellies: Query<(Entity, &Jelly, &mut Transform, &mut LinearVelocity)>,
-    cans: Query<Entity, With<Can>>,
+    mut jellies: Query<(Entity, &Jelly, &mut Transform, &mut LinearVelocity), Without<Can>>,
+    mut cans: Query<
+        (
+            Entity,
+            &mut Transform,
+            &mut LinearVelocity,
+            &mut AngularVelocity,
+        ),
+        (With<Can>, Without<Jelly>),
+    >,
     balls: Query<Entity, With<Ball>>,
     mut commands: Commands,
 ) {
@@ -324,7 +333,9 @@ fn reset_on_r(
         velocity.0 = Vec3::ZERO;
         commands.trigger(FfdReset { entity });
     }
-    for entity in &cans {
+    for (entity, mut transform, mut velocity, mut spin) in &mut cans {
+        *transform = Transform::from_translation(CAN_AT);
+        (velocity.0, spin.0) = (Vec3::ZERO, Vec3::ZERO);
         commands.trigger(FfdReset { entity });
     }
     for ball in &balls {
@@ -369,7 +380,7 @@ fn panel(
             ui.separator();
             ui.label(format!("left click: a hard throw ({HARD} m/s)"));
             ui.label(format!("right click: a soft throw ({SOFT} m/s)"));
-            ui.label("R: drop the jellies again, mend the can");
+            ui.label("R: drop the jellies again, stand the can up mended");
         });
     Ok(())
 }
