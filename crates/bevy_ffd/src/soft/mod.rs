@@ -102,25 +102,20 @@ pub struct FfdSoftBody {
     pub(crate) refused: Option<(SoftSettings, f32)>,
 }
 
-/// A hit not yet taken: a point and an impulse (momentum), in world or lattice space.
+/// A hit not yet taken: a world-space point and impulse (momentum).
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Hit {
     pub(crate) point: Vec3,
     pub(crate) impulse: Vec3,
-    pub(crate) in_world: bool,
 }
 
 impl Hit {
     /// The hit in the lattice's space, given the map from world to lattice space: the
     /// point mapped, the impulse by the linear part (a velocity change is a vector).
     pub(crate) fn to_lattice(self, to_lattice: &Affine3A) -> Hit {
-        if !self.in_world {
-            return self;
-        }
         Hit {
             point: to_lattice.transform_point3(self.point),
             impulse: to_lattice.matrix3 * self.impulse,
-            in_world: false,
         }
     }
 }
@@ -205,11 +200,7 @@ impl FfdSoftBody {
     /// basis weight at that point (the weights that move the surface there), so the side
     /// hit gives most. Wakes the body.
     pub fn hit(&mut self, point: Vec3, impulse: Vec3) {
-        self.hits.push(Hit {
-            point,
-            impulse,
-            in_world: true,
-        });
+        self.hits.push(Hit { point, impulse });
     }
 
     /// True while the body sleeps (and before its first step). With `FfdPhysicsPlugin`,
