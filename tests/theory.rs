@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 use bevy::math::{UVec3, Vec3};
 use bevy_ffd_examples::demo::startup;
 use ffd_core::{AxisBasis, Frame, Lattice, bernstein};
-use ffd_figures::scenes;
+use ffd_figures::{curves, scenes};
 
 const GUIDE: &str = include_str!("../docs/theory.md");
 
@@ -102,7 +102,7 @@ fn full_circle_error() -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// §9: the unit cube with l = m = n = 1, P111 moved by (0.2, 0.4, 0): the weight of P111
+/// §12: the unit cube with l = m = n = 1, P111 moved by (0.2, 0.4, 0): the weight of P111
 /// at (0.5, 0.25, 0.75) (its displacement over Δ) and where that vertex goes.
 fn worked_trilinear() -> (f32, Vec3) {
     let mut l = Lattice::from_aabb(Vec3::ZERO, Vec3::ONE, UVec3::ONE).unwrap();
@@ -114,7 +114,7 @@ fn worked_trilinear() -> (f32, Vec3) {
     ((moved - x).x / delta.x, moved)
 }
 
-/// §9: the B-spline example: the unit cube, a quadratic clamped B-spline with 4 points
+/// §12: the B-spline example: the unit cube, a quadratic clamped B-spline with 4 points
 /// along s (knots {0,0,0,½,1,1,1}), linear along t and u; the three basis functions
 /// non-zero at s = 0.3, and where (0.3, 0.5, 0.75) goes when P211 moves by (0, 0, 0.4).
 fn worked_bspline() -> ([f32; 3], Vec3) {
@@ -150,17 +150,32 @@ fn max_move(a: &Lattice, b: &Lattice) -> f32 {
         .fold(0.0, f32::max)
 }
 
-/// The demo's `bend` preset on a lattice around the ball (as the demo fits it): the
+/// The demo's `bend` preset on a lattice around the ball (as the demo fits it, with the
+/// demo's own preset and, for `--basis nurbs`, the demo's weight on the top layer): the
 /// largest distance between a control point and the image of its rest position, i.e. how
 /// far the deformed object lags behind its control net.
-fn bend_gap(divisions: u32, basis: AxisBasis) -> f32 {
+fn bend_gap(divisions: u32, basis: AxisBasis, top_weight: Option<f32>) -> f32 {
+    let l = demo_bend(divisions, basis, top_weight);
+    (0..l.point_count())
+        .map(|i| l.deform_point(l.rest_points()[i]).distance(l.points()[i]))
+        .fold(0.0, f32::max)
+}
+
+/// The demo's bend, from the demo's own code (`Preset::Bend`).
+fn demo_bend(divisions: u32, basis: AxisBasis, top_weight: Option<f32>) -> Lattice {
     let f = Frame::from_aabb_padded(Vec3::splat(-1.0), Vec3::splat(1.0), 0.08).unwrap();
     let mut l = Lattice::with_bases(f, UVec3::splat(divisions), [basis; 3]).unwrap();
     let targets = bevy_ffd_examples::demo::presets::Preset::Bend.targets(&l);
     l.points_mut().copy_from_slice(&targets);
-    (0..l.point_count())
-        .map(|i| l.deform_point(l.rest_points()[i]).distance(l.points()[i]))
-        .fold(0.0, f32::max)
+    if let Some(w) = top_weight {
+        for a in 0..l.point_count() {
+            let ijk = l.ijk_of(a);
+            if ijk.y == divisions {
+                l.set_weight(ijk, w).unwrap();
+            }
+        }
+    }
+    l
 }
 
 /// Every quoted number, by marker name, formatted as the guide prints it.
@@ -169,7 +184,7 @@ fn numbers() -> BTreeMap<&'static str, String> {
     let mut put = |name: &'static str, text: String| {
         assert!(n.insert(name, text).is_none(), "{name} twice");
     };
-    // §1: one control point's weight is its influence field.
+    // §6: one control point's weight is its influence field.
     put(
         "lift_centre",
         format!("{:.6}", corner_lift(3, AxisBasis::Bernstein, 0.5)),
@@ -178,10 +193,10 @@ fn numbers() -> BTreeMap<&'static str, String> {
         "lift_near",
         format!("{:.4}", corner_lift(3, AxisBasis::Bernstein, 0.9)),
     );
-    // §2: peak influence per axis.
+    // §1: peak influence per axis.
     put("peak_3", format!("{:.2}", bernstein_peak(3)));
     put("peak_20", format!("{:.2}", bernstein_peak(20)));
-    // §4: locality at equal divisions (l = m = n = 7).
+    // §7: locality at equal divisions (l = m = n = 7).
     put(
         "lift7_bern_centre",
         format!("{:.1e}", corner_lift(7, AxisBasis::Bernstein, 0.5)),
@@ -211,7 +226,7 @@ fn numbers() -> BTreeMap<&'static str, String> {
         "local_spline_far",
         format!("{}", local(AxisBasis::CUBIC_BSPLINE)),
     );
-    // §5: weights.
+    // §7: weights.
     let x = Vec3::splat(0.5);
     let shift = |bases, w, pulled| scenes::slice_lattice(bases, w, pulled).deform_point(x) - x;
     // The heavy point's two copies (k = 0, 1) weigh the same at u = ½: their midpoint.
@@ -241,19 +256,19 @@ fn numbers() -> BTreeMap<&'static str, String> {
             shift(scenes::QUADRATIC, Some(scenes::SLICE_WEIGHT), false).length()
         ),
     );
-    // §5: the demo's bend: how far the deformed rest grid stays from its control net.
+    // §7: the demo's bend: how far the deformed rest grid stays from its control net.
     put(
         "bend_gap_bernstein",
         format!(
             "{:.3}",
-            bend_gap(startup::BERNSTEIN_DIVISIONS, AxisBasis::Bernstein)
+            bend_gap(startup::BERNSTEIN_DIVISIONS, AxisBasis::Bernstein, None)
         ),
     );
     put(
         "bend_gap_bspline",
         format!(
             "{:.3}",
-            bend_gap(startup::BSPLINE_DIVISIONS, AxisBasis::CUBIC_BSPLINE)
+            bend_gap(startup::BSPLINE_DIVISIONS, AxisBasis::CUBIC_BSPLINE, None)
         ),
     );
     // The same count of points (6 × 6 × 6) with Bernstein: one thing changed at a time.
@@ -261,9 +276,24 @@ fn numbers() -> BTreeMap<&'static str, String> {
         "bend_gap_bernstein6",
         format!(
             "{:.3}",
-            bend_gap(startup::BSPLINE_DIVISIONS, AxisBasis::Bernstein)
+            bend_gap(startup::BSPLINE_DIVISIONS, AxisBasis::Bernstein, None)
         ),
     );
+    put(
+        "bend_gap_nurbs",
+        format!(
+            "{:.3}",
+            bend_gap(
+                startup::BERNSTEIN_DIVISIONS,
+                AxisBasis::Bernstein,
+                Some(startup::NURBS_TOP_WEIGHT)
+            )
+        ),
+    );
+    // §2: the de Casteljau figure's point C(0.4).
+    let c = casteljau_point();
+    put("casteljau_x", format!("{:.4}", c.x));
+    put("casteljau_y", format!("{:.4}", c.y));
     // The scene inputs the prose quotes, from the code that uses them.
     put("pull_x", format!("{}", scenes::PULL.x));
     put("pull_y", format!("{}", scenes::PULL.y));
@@ -300,12 +330,12 @@ fn numbers() -> BTreeMap<&'static str, String> {
     };
     put("tested_bernstein_degrees", tested("for n in 1..="));
     put("tested_bspline_degrees", tested("for p in 1..="));
-    // §9: the trilinear example worked by hand.
+    // §12: the trilinear example worked by hand.
     let (weight, moved) = worked_trilinear();
     put("worked_weight", format!("{weight:.5}"));
     put("worked_x", format!("{:.5}", moved.x));
     put("worked_y", format!("{:.5}", moved.y));
-    // §4: how far a cubic B-spline axis on 6 points moves at rest if its rest points
+    // §8: how far a cubic B-spline axis on 6 points moves at rest if its rest points
     // stay at i/l: max |Σ (i/l) N_i(s) − s| over s (the demo's B-spline lattice).
     let jump = {
         let (basis, l) = (AxisBasis::CUBIC_BSPLINE, startup::BSPLINE_DIVISIONS);
@@ -324,19 +354,19 @@ fn numbers() -> BTreeMap<&'static str, String> {
             .fold(0.0, f32::max)
     };
     put("greville_jump", format!("{jump:.3}"));
-    // §9: the quadratic B-spline example worked by hand.
+    // §12: the quadratic B-spline example worked by hand.
     let ([n0, n1, n2], moved) = worked_bspline();
     put("bspline_n0", format!("{n0:.2}"));
     put("bspline_n1", format!("{n1:.2}"));
     put("bspline_n2", format!("{n2:.2}"));
     put("bspline_worked_z", format!("{:.4}", moved.z));
-    // §5: the nine-point full circle on doubled interior knots.
+    // §4: the nine-point full circle on doubled interior knots.
     put("full_circle_error", format!("{:.0e}", full_circle_error()));
     put(
         "circle_speed_quarter",
         format!("{:.3}", circle_speed_at_a_doubled_knot()),
     );
-    // §6: det J over the slice.
+    // §9: det J over the slice.
     let l = scenes::slice_lattice(scenes::BERNSTEIN, None, true);
     let (mut lo, mut hi) = (f32::MAX, f32::MIN);
     for y in 0..=50 {
@@ -350,7 +380,7 @@ fn numbers() -> BTreeMap<&'static str, String> {
     }
     put("det_lo", format!("{lo:.2}"));
     put("det_hi", format!("{hi:.2}"));
-    // §7: direct manipulation.
+    // §10: direct manipulation.
     let rest = scenes::slice_lattice(scenes::BERNSTEIN, None, false);
     let mut r = vec![0.0f64; rest.point_count()];
     rest.influence(scenes::GRAB, &mut r).unwrap();
@@ -368,7 +398,7 @@ fn numbers() -> BTreeMap<&'static str, String> {
         "grab_pinned_max_move",
         format!("{:.5}", max_move(&rest, &scenes::dragged(true))),
     );
-    // §6: the det(J) heat map's colour scale, from the data.
+    // §9: the det(J) heat map's colour scale, from the data.
     let (lo, hi) = scenes::det_range(&scenes::slice_lattice(scenes::BERNSTEIN, None, true));
     put("det_slice_min", format!("{lo:.2}"));
     put("det_slice_max", format!("{hi:.2}"));
@@ -384,7 +414,7 @@ fn numbers() -> BTreeMap<&'static str, String> {
         "grab_left_pinned_max_move",
         format!("{:.5}", max_move(&rest, &left_pinned)),
     );
-    // §8: volume.
+    // §11: volume.
     let (p, t) = scenes::sphere(scenes::SPHERE_RINGS, scenes::SPHERE_SEGMENTS);
     let v0 = ffd_core::mesh_volume(&p, &t);
     put("sphere_volume", format!("{v0:.4}"));
@@ -412,6 +442,22 @@ fn numbers() -> BTreeMap<&'static str, String> {
         format!("{:.4}", max_move(&before, &bulged)),
     );
     n
+}
+
+/// The de Casteljau figure's C(0.4), checked against the Bernstein sum Σ Bᵢ³(t) Pᵢ.
+fn casteljau_point() -> bevy::math::Vec2 {
+    let t = curves::CASTELJAU_T;
+    let levels = curves::casteljau(&curves::BEZIER_POLYGON, t);
+    let point = levels[levels.len() - 1][0];
+    let sum: bevy::math::Vec2 = (0..4)
+        .map(|i| curves::BEZIER_POLYGON[i] * bernstein(3, i as u32, t))
+        .sum();
+    assert!(point.distance(sum) < 1e-6, "{point} vs {sum}");
+    assert_eq!(
+        levels.iter().map(Vec::len).collect::<Vec<_>>(),
+        [4, 3, 2, 1]
+    );
+    point
 }
 
 /// The markers in the guide with the text that follows each (up to a space or a
@@ -463,7 +509,7 @@ fn print_numbers() {
     }
 }
 
-/// §1: the undeformed lattice is the identity to the bit (the plugin computes
+/// §6: the undeformed lattice is the identity to the bit (the plugin computes
 /// X + Σ w (P − P_rest)), with equal weights; unequal weights move space by themselves.
 #[test]
 fn rest_is_the_identity_only_with_equal_weights() {
@@ -475,7 +521,7 @@ fn rest_is_the_identity_only_with_equal_weights() {
     assert!(w.deform_point(Vec3::splat(0.5)).distance(Vec3::splat(0.5)) > 0.05);
 }
 
-/// §4: with B-splines the pulled point of the locality example moves nothing far away,
+/// §7: with B-splines the pulled point of the locality example moves nothing far away,
 /// exactly.
 #[test]
 fn cubic_bspline_support_is_local() {
@@ -489,7 +535,7 @@ fn cubic_bspline_support_is_local() {
     }
 }
 
-/// §5: weights 1, cos(θ/2), 1 on a quadratic make an exact circular arc of angle θ.
+/// §4: weights 1, cos(θ/2), 1 on a quadratic make an exact circular arc of angle θ.
 #[test]
 fn a_rational_quadratic_is_a_circular_arc() {
     // P0 = (1, 0), P2 at angle θ, P1 where the end tangents meet; weights 1, cos θ/2, 1.
@@ -541,7 +587,7 @@ fn a_rational_quadratic_is_a_circular_arc() {
     }
 }
 
-/// §7: one handle's least-norm solution is ΔP_a = R_a Δ / Σ R², and the grabbed point
+/// §10: one handle's least-norm solution is ΔP_a = ρ_a Δ / Σ ρ², and the grabbed point
 /// lands on its target.
 #[test]
 fn one_handle_moves_points_by_their_weight_over_the_sum_of_squares() {
@@ -669,4 +715,100 @@ fn the_conic_figures_weights_give_an_ellipse_a_parabola_and_a_hyperbola() {
             _ => assert!(disc > 1e-3, "w = {w}: {disc}"),
         }
     }
+}
+
+/// §7's side views draw the bend the figures crate writes out: it is the demo's own
+/// preset, point for point, and the demo's NURBS weight on the same layer.
+#[test]
+fn the_figures_bend_is_the_demos() {
+    for (divisions, basis, weight) in [
+        (startup::BERNSTEIN_DIVISIONS, AxisBasis::Bernstein, None),
+        (startup::BSPLINE_DIVISIONS, AxisBasis::CUBIC_BSPLINE, None),
+        (
+            startup::BERNSTEIN_DIVISIONS,
+            AxisBasis::Bernstein,
+            Some(startup::NURBS_TOP_WEIGHT),
+        ),
+    ] {
+        let figure = scenes::bend_lattice(divisions, basis, weight);
+        let demo = demo_bend(divisions, basis, weight);
+        for a in 0..demo.point_count() {
+            assert!(
+                figure.points()[a].distance(demo.points()[a]) < 1e-6,
+                "point {a}: figure {} vs demo {}",
+                figure.points()[a],
+                demo.points()[a]
+            );
+            assert_eq!(
+                figure.weights().map(|w| w[a]),
+                demo.weights().map(|w| w[a]),
+                "weight of {a}"
+            );
+        }
+        let (_, gap) = scenes::largest_gap(&figure);
+        assert!((gap - bend_gap(divisions, basis, weight)).abs() < 1e-6);
+    }
+}
+
+/// §3: knot insertion cuts the clamped cubic into Bézier pieces: each span, evaluated by
+/// de Casteljau on its piece's net, is the B-spline curve (evaluated with `ffd_core`'s
+/// basis) on that span; and each insertion leaves the curve unchanged.
+#[test]
+fn each_span_of_a_bspline_is_a_bezier_curve() {
+    use bevy::math::DVec2;
+    let points = curves::SPLINE_POLYGON;
+    let p = curves::SPLINE_DEGREE;
+    let pieces = curves::bezier_pieces(&points, p);
+    let mut knots = curves::spline_knots(points.len(), p);
+    knots.dedup();
+    assert_eq!(pieces.len(), knots.len() - 1, "one piece per span");
+    for (net, w) in pieces.iter().zip(knots.windows(2)) {
+        assert_eq!(net.len(), p as usize + 1);
+        for n in 0..=20 {
+            let u = n as f32 / 20.0;
+            let levels = curves::casteljau(net, u);
+            let bezier = levels[levels.len() - 1][0];
+            let spline = curves::spline_point(&points, p, w[0] + (w[1] - w[0]) * u);
+            assert!(bezier.distance(spline) < 1e-5, "{bezier} vs {spline}");
+        }
+    }
+    // One insertion at t = 0.3: one point more, the same curve.
+    let mut k: Vec<f64> = curves::spline_knots(points.len(), p)
+        .into_iter()
+        .map(f64::from)
+        .collect();
+    let mut q: Vec<DVec2> = points.iter().map(|v| v.as_dvec2()).collect();
+    curves::insert_knot(&mut k, &mut q, p as usize, 0.3);
+    assert_eq!(q.len(), points.len() + 1);
+    for n in 0..=40 {
+        let t = n as f64 / 40.0;
+        let inserted: DVec2 = (0..q.len())
+            .map(|i| q[i] * ffd_core::reference::literal::cox_de_boor(&k, i, p as usize, t))
+            .sum();
+        let before = curves::spline_point(&points, p, t as f32);
+        assert!(
+            inserted.as_vec2().distance(before) < 1e-5,
+            "t = {t}: {inserted} vs {before}"
+        );
+    }
+}
+
+/// §3: the uniform cubic's matrix form gives the four basis functions of one span of
+/// Cox–de Boor on unit-spaced knots, exactly.
+#[test]
+fn the_uniform_cubic_in_matrix_form_is_cox_de_boor() {
+    let knots: Vec<f64> = (0..=7).map(f64::from).collect();
+    for n in 0..=10 {
+        let u = n as f64 / 10.0 * 0.999;
+        let w = curves::uniform_cubic_weights(u);
+        for (i, wi) in w.iter().enumerate() {
+            // On [t₃, t₄) = [3, 4) the non-zero functions are N₀ … N₃.
+            let n = ffd_core::reference::literal::cox_de_boor(&knots, i, 3, 3.0 + u);
+            assert!((n - wi).abs() < 1e-12, "u = {u}, i = {i}: {n} vs {wi}");
+        }
+    }
+    assert_eq!(
+        curves::uniform_cubic_weights(0.0),
+        [1.0 / 6.0, 4.0 / 6.0, 1.0 / 6.0, 0.0]
+    );
 }

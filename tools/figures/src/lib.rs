@@ -3,4 +3,5 @@
 //! numbers the guide quotes (`tests/theory.rs`).
 
 pub mod canvas;
+pub mod curves;
 pub mod scenes;

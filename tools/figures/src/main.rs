@@ -8,7 +8,9 @@ use ffd_figures::canvas::{BLACK, Canvas, GREY, PALETTE, Rgb};
 use ffd_figures::scenes;
 use glam::{UVec3, Vec2, Vec3};
 
+mod bend_plots;
 mod conics;
+mod curve_plots;
 
 const TICKS: [f32; 6] = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0];
 const BLUE: Rgb = [31, 119, 180];
@@ -384,9 +386,9 @@ fn direct_manipulation(name: &str, pinned: bool) {
     c.ring(Vec2::new(p.x, p.y), 6.0, BLACK);
     c.arrow(Vec2::new(p.x, p.y), Vec2::new(q.x, q.y), 2.0, BLACK);
     let title = if pinned {
-        "Drag p to q, P31 and P32 pinned (blue)"
+        "Drag X to Y, P31 and P32 pinned (blue)"
     } else {
-        "Drag p to q: least-norm control-point moves"
+        "Drag X to Y: least-norm control-point moves"
     };
     let ticks = [0.0, 0.25, 0.5, 0.75, 1.0];
     c.axes(&ticks, &ticks, "x", "y", title);
@@ -395,7 +397,7 @@ fn direct_manipulation(name: &str, pinned: bool) {
     let mut entries = vec![
         ("object at rest".into(), ORANGE),
         ("object deformed".into(), [44, 160, 44]),
-        ("p → q (grabbed point)".into(), BLACK),
+        ("X → Y (grabbed point)".into(), BLACK),
         ("control-point moves".into(), RED),
         ("control net (deformed)".into(), GREY),
         ("image of a regular grid".into(), [120, 170, 215]),
@@ -472,6 +474,9 @@ fn main() {
         "Cubic B-spline, 8 functions (bars: knots; rings: Greville)",
     );
     plot_corner_influence("corner_influence_7");
+    curve_plots::plot_casteljau("bezier_casteljau");
+    curve_plots::plot_bspline_curve("bspline_curve");
+    bend_plots::plot_bend_sides();
     conics::plot_conics("conics");
     deformed_grid(
         "grid_bernstein",

@@ -183,3 +183,44 @@ pub fn conic_point(p: [Vec2; 3], w: f32, t: f32) -> Vec2 {
     let b = [(1.0 - t) * (1.0 - t), 2.0 * t * (1.0 - t) * w, t * t];
     (p[0] * b[0] + p[1] * b[1] + p[2] * b[2]) / (b[0] + b[1] + b[2])
 }
+
+/// The demo's ball is the unit sphere; its lattice is fitted around the ball's box with
+/// this padding (a fraction of the box's size on each side), as the demo does.
+pub const BALL_PADDING: f32 = 0.08;
+
+/// The demo's `bend` preset, written out (`tests/theory.rs` checks it against the demo's
+/// own `Preset::Bend`): on the lattice around the ball, the control point with rest
+/// parameters (s, t, u) moves by 0.9 |T| (s − ½)² along T/|T| and by −0.1 (s − ½) S. With
+/// `top_weight`, the top layer (j = m) gets that NURBS weight (the demo's `--basis nurbs`).
+pub fn bend_lattice(divisions: u32, basis: AxisBasis, top_weight: Option<f32>) -> Lattice {
+    let f = Frame::from_aabb_padded(Vec3::splat(-1.0), Vec3::splat(1.0), BALL_PADDING).unwrap();
+    let mut l = Lattice::with_bases(f, UVec3::splat(divisions), [basis; 3]).unwrap();
+    let axes = f.axes();
+    for a in 0..l.point_count() {
+        let ijk = l.ijk_of(a);
+        let rest = l.rest_point(ijk);
+        let x = f.local(rest).x - 0.5;
+        let up = axes.y_axis.normalize();
+        l.set_point(
+            ijk,
+            rest + up * (0.9 * axes.y_axis.length() * x * x) - axes.x_axis * 0.1 * x,
+        );
+        if let (Some(w), true) = (top_weight, ijk.y == divisions) {
+            l.set_weight(ijk, w).unwrap();
+        }
+    }
+    l
+}
+
+/// How far a deformed lattice's object lags behind its control net: the control point
+/// farthest from the image of its own rest position, and that distance.
+pub fn largest_gap(l: &Lattice) -> (usize, f32) {
+    (0..l.point_count())
+        .map(|a| {
+            (
+                a,
+                l.deform_point(l.rest_points()[a]).distance(l.points()[a]),
+            )
+        })
+        .fold((0, 0.0), |best, x| if x.1 > best.1 { x } else { best })
+}
