@@ -79,6 +79,7 @@ fn main() -> AppExit {
                     .before(surface_drag),
                 (frame_opened_model, orbit_camera).chain(),
                 show_points,
+                show_weights,
                 draw_wireframe,
                 (deform_device, volume_view).chain(),
             ),
@@ -137,6 +138,23 @@ struct PointLook {
     red: Handle<StandardMaterial>,
     selected: Handle<StandardMaterial>,
     pinned: Handle<StandardMaterial>,
+    /// A point whose NURBS weight is not 1 (so that a weighted layer shows: the
+    /// `--basis nurbs` shot of docs/theory.md).
+    weighted: Handle<StandardMaterial>,
+}
+
+impl PointLook {
+    /// The colour of a point that is not selected: blue if pinned, purple if weighted,
+    /// red otherwise.
+    fn at_rest(&self, pinned: bool, weight: Option<&FfdWeight>) -> Handle<StandardMaterial> {
+        if pinned {
+            self.pinned.clone()
+        } else if weight.is_some_and(|w| w.0 != 1.0) {
+            self.weighted.clone()
+        } else {
+            self.red.clone()
+        }
+    }
 }
 
 /// The ball's materials: checkered, and plain white for the volume view's vertex colours.
@@ -210,6 +228,11 @@ fn setup(
         }),
         pinned: materials.add(StandardMaterial {
             base_color: Color::srgb(0.15, 0.45, 1.0),
+            unlit: true,
+            ..default()
+        }),
+        weighted: materials.add(StandardMaterial {
+            base_color: Color::srgb(0.72, 0.35, 0.95),
             unlit: true,
             ..default()
         }),
@@ -319,15 +342,15 @@ fn on_deselect(
     look: Res<PointLook>,
     proxies: Query<(Entity, &GizmoProxy)>,
     pinned: Query<(), With<FfdPinned>>,
+    weights: Query<&FfdWeight>,
     mut commands: Commands,
 ) {
-    let color = if pinned.contains(remove.entity) {
-        &look.pinned
-    } else {
-        &look.red
-    };
+    let color = look.at_rest(
+        pinned.contains(remove.entity),
+        weights.get(remove.entity).ok(),
+    );
     if let Ok(mut e) = commands.get_entity(remove.entity) {
-        e.try_insert(MeshMaterial3d(color.clone()));
+        e.try_insert(MeshMaterial3d(color));
     }
     for (proxy, p) in &proxies {
         if p.point == remove.entity {
@@ -336,7 +359,7 @@ fn on_deselect(
     }
 }
 
-/// Pinned points are blue (unless selected, which shows yellow).
+/// Pinned points are blue (unless selected, which shows yellow; weighted ones purple).
 fn on_pin(
     add: On<Add, FfdPinned>,
     look: Res<PointLook>,
@@ -354,12 +377,29 @@ fn on_unpin(
     remove: On<Remove, FfdPinned>,
     look: Res<PointLook>,
     selected: Query<(), With<Selected>>,
+    weights: Query<&FfdWeight>,
     mut commands: Commands,
 ) {
     if !selected.contains(remove.entity)
         && let Ok(mut e) = commands.get_entity(remove.entity)
     {
-        e.try_insert(MeshMaterial3d(look.red.clone()));
+        e.try_insert(MeshMaterial3d(
+            look.at_rest(false, weights.get(remove.entity).ok()),
+        ));
+    }
+}
+
+/// Points whose NURBS weight changed (the panel, `--basis nurbs`, a loaded pose) take the
+/// colour that says so, unless selected (yellow wins).
+fn show_weights(
+    look: Res<PointLook>,
+    points: Query<(Entity, &FfdWeight, Has<FfdPinned>), (Changed<FfdWeight>, Without<Selected>)>,
+    mut commands: Commands,
+) {
+    for (point, weight, pinned) in &points {
+        commands
+            .entity(point)
+            .try_insert(MeshMaterial3d(look.at_rest(pinned, Some(weight))));
     }
 }
 
