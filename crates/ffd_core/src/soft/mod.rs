@@ -31,6 +31,11 @@
 //!    by min(1, creep·h)·(1 − yield·s/|dᵢ|)·dᵢ, and never more than max·s from where it
 //!    started.
 //!
+//! Every sum over a region, and every sum over the regions that hold a particle, is a box
+//! sum (FastLSM's separable sums: three one-axis window sums; `boxsum.rs`), so a step
+//! costs O(points) whatever the region size; `literal.rs` does steps 1–3 region by region,
+//! as written here, and the tests compare the two.
+//!
 //! Momentum, step 4: Σᵢ mᵢ (gᵢ − xᵢ) = Σ_r Σᵢ∈r m̃ᵢ (R_r(x̄ᵢ − c̄_r) + c_r − xᵢ) = 0, each
 //! region's goals having its own centre; and Σᵢ mᵢ xᵢ × (gᵢ − xᵢ) = 0, since for the
 //! rotation of A_r = R_r S_r (S_r symmetric) Σᵢ∈r m̃ᵢ (xᵢ − c_r) × R_r(x̄ᵢ − c̄_r) is the axial
@@ -59,6 +64,9 @@
 //! # Ok::<(), ffd_core::soft::SoftError>(())
 //! ```
 
+mod boxsum;
+#[cfg(test)]
+mod literal;
 mod rotation;
 mod settings;
 mod step;
@@ -81,17 +89,20 @@ pub struct SoftLattice {
     /// The rest shape it was made with.
     original: Vec<Vec3>,
     spacing: f32,
-    /// Regions, as ranges of `members` (`starts[r]..starts[r + 1]`).
-    starts: Vec<u32>,
-    members: Vec<u32>,
-    /// m̃ᵢ = mᵢ / Nᵢ and Nᵢ.
+    /// m̃ᵢ = mᵢ / Nᵢ and Nᵢ (region r is the box around point r: one region per point).
     shares: Vec<f32>,
     counts: Vec<u32>,
+    /// M_r = Σᵢ∈r m̃ᵢ.
+    region_masses: Vec<f32>,
     /// Each region's last rotation (where its next search starts).
     rotations: Vec<Quat>,
-    /// Per-step sums (Σ_r goals, Σ_r unrotated places), kept to reuse their memory.
+    /// Per-step results (goals, unrotated places) and the box sums' working memory,
+    /// kept to reuse their memory.
     goals: Vec<Vec3>,
     unrotated: Vec<Vec3>,
+    point_sums: Vec<f32>,
+    region_sums: Vec<f32>,
+    scratch: Vec<f32>,
 }
 
 impl SoftLattice {
@@ -133,16 +144,7 @@ impl SoftLattice {
         if !(spacing > 0.0 && spacing.is_finite()) {
             return Err(SoftError::BadRest { index: 0 });
         }
-        let (starts, members) = regions(dims, settings.region);
-        let mut counts = vec![0u32; n];
-        for m in &members {
-            counts[*m as usize] += 1;
-        }
-        let shares = masses
-            .iter()
-            .zip(&counts)
-            .map(|(m, c)| m / *c as f32)
-            .collect();
+        let (counts, shares, region_masses) = mass_shares(dims, settings.region, &masses);
         Ok(Self {
             settings,
             dims,
@@ -152,13 +154,15 @@ impl SoftLattice {
             original: rest.clone(),
             rest,
             spacing,
-            rotations: vec![Quat::IDENTITY; starts.len() - 1],
-            starts,
-            members,
+            rotations: vec![Quat::IDENTITY; n],
             shares,
             counts,
+            region_masses,
             goals: vec![Vec3::ZERO; n],
             unrotated: vec![Vec3::ZERO; n],
+            point_sums: Vec::new(),
+            region_sums: Vec::new(),
+            scratch: Vec::new(),
         })
     }
 
@@ -169,16 +173,9 @@ impl SoftLattice {
     pub fn set_settings(&mut self, settings: SoftSettings) -> Result<(), SoftError> {
         check(&settings)?;
         if settings.region != self.settings.region {
-            let (starts, members) = regions(self.dims, settings.region);
-            self.counts.fill(0);
-            for m in &members {
-                self.counts[*m as usize] += 1;
-            }
-            for ((s, m), c) in self.shares.iter_mut().zip(&self.masses).zip(&self.counts) {
-                *s = m / *c as f32;
-            }
-            self.rotations = vec![Quat::IDENTITY; starts.len() - 1];
-            (self.starts, self.members) = (starts, members);
+            (self.counts, self.shares, self.region_masses) =
+                mass_shares(self.dims, settings.region, &self.masses);
+            self.rotations.fill(Quat::IDENTITY);
         }
         self.settings = settings;
         Ok(())
@@ -261,14 +258,7 @@ impl SoftLattice {
 
     /// The centre of mass C = Σ mᵢ xᵢ / Σ mᵢ.
     pub fn centre_of_mass(&self) -> Vec3 {
-        let sum = self
-            .positions
-            .iter()
-            .zip(&self.masses)
-            .fold(glam::DVec3::ZERO, |s, (x, m)| {
-                s + x.as_dvec3() * f64::from(*m)
-            });
-        (sum / f64::from(self.mass())).as_vec3()
+        centre_of(&self.positions, &self.masses)
     }
 
     /// Linear momentum Σ mᵢ vᵢ.
@@ -332,26 +322,27 @@ fn mean_spacing(dims: UVec3, rest: &[Vec3]) -> f32 {
     }
 }
 
-/// Region r: the points within `w` index steps of point r along every axis, as ranges
-/// of one member list.
-fn regions(dims: UVec3, w: u32) -> (Vec<u32>, Vec<u32>) {
-    let index = |i: u32, j: u32, k: u32| (i * dims.y + j) * dims.z + k;
-    let span = |c: u32, n: u32| c.saturating_sub(w)..=(c + w).min(n - 1);
-    let (mut starts, mut members) = (vec![0u32], Vec::new());
-    // Points (and so regions) in flat-index order: k fastest.
-    for i in 0..dims.x {
-        for j in 0..dims.y {
-            for k in 0..dims.z {
-                for a in span(i, dims.x) {
-                    for b in span(j, dims.y) {
-                        for c in span(k, dims.z) {
-                            members.push(index(a, b, c));
-                        }
-                    }
-                }
-                starts.push(members.len() as u32);
-            }
-        }
-    }
-    (starts, members)
+/// Nᵢ (how many regions of half-width `w` hold particle i), the shares m̃ᵢ = mᵢ/Nᵢ and
+/// the regions' masses M_r = Σᵢ∈r m̃ᵢ.
+fn mass_shares(dims: UVec3, w: u32, masses: &[f32]) -> (Vec<u32>, Vec<f32>, Vec<f32>) {
+    let counts = boxsum::box_counts(dims, w);
+    let shares: Vec<f32> = masses
+        .iter()
+        .zip(&counts)
+        .map(|(m, c)| m / *c as f32)
+        .collect();
+    let mut region_masses = shares.clone();
+    boxsum::box_sums(dims, w, 1, &mut region_masses, &mut Vec::new());
+    (counts, shares, region_masses)
+}
+
+/// Σ mᵢ pᵢ / Σ mᵢ, summed in f64.
+fn centre_of(points: &[Vec3], masses: &[f32]) -> Vec3 {
+    let (sum, mass) = points
+        .iter()
+        .zip(masses)
+        .fold((glam::DVec3::ZERO, 0.0f64), |(s, total), (x, m)| {
+            (s + x.as_dvec3() * f64::from(*m), total + f64::from(*m))
+        });
+    (sum / mass).as_vec3()
 }

@@ -5,12 +5,19 @@
 
 use glam::{Mat3, Vec3};
 
+use super::boxsum::box_sums;
 use super::rotation::{ALIGNED, extract_rotation};
 use super::{SoftError, SoftLattice};
 
 /// Turns of the rotation search per region and step: started at the last step's answer,
 /// a few are usually enough (the search stops once aligned).
-const ROTATION_TURNS: u32 = 4;
+pub(super) const ROTATION_TURNS: u32 = 4;
+/// Numbers per particle in the first box sums: m̃ x′ (3), m̃ x̄′ (3), m̃ x′ x̄′ᵀ (9).
+const POINT_SUMS: usize = 15;
+/// Numbers per region in the second: R_r (9), R_r c̄′_r (3), c′_r (3).
+const REGION_SUMS: usize = 15;
+/// With plasticity also R_rᵀ c′_r (3) and c̄′_r (3).
+const PLASTIC_REGION_SUMS: usize = 21;
 
 impl SoftLattice {
     /// Advances the body by `h` seconds under the acceleration `a` (gravity, say), then
@@ -27,12 +34,12 @@ impl SoftLattice {
         if !(h > 0.0 && h.is_finite()) {
             return Err(SoftError::BadStep(h));
         }
-        self.match_regions(ALIGNED);
+        let (centre, inverse_inertia) = self.centre_and_inverse_inertia();
+        self.match_regions(ALIGNED, centre);
         // 4. Toward the goals: Δvᵢ = k (gᵢ − xᵢ)/h, whose net momentum is 0 (module
         // docs): what f32 rounding leaves of it is taken out, so that far from the origin
         // too a free body keeps its momentum. Then the acceleration.
         let k = self.settings.stiffness;
-        let (centre, inverse_inertia) = self.centre_and_inverse_inertia();
         let (mut net, mut torque) = (Vec3::ZERO, Vec3::ZERO);
         for i in 0..self.positions.len() {
             let dv = (self.goals[i] - self.positions[i]) * (k / h);
@@ -48,7 +55,8 @@ impl SoftLattice {
         // 5. Damping of what is not the body's rigid motion.
         let fraction = (self.settings.damping * h).min(1.0);
         if fraction > 0.0 {
-            let (centre, velocity, omega) = self.rigid_motion();
+            // (The positions have not moved since C and I⁻¹ were found.)
+            let (velocity, omega) = self.rigid_velocities(centre, inverse_inertia);
             for (x, v) in self.positions.iter().zip(self.velocities.iter_mut()) {
                 let rigid = velocity + omega.cross(*x - centre);
                 *v -= (*v - rigid) * fraction;
@@ -83,48 +91,79 @@ impl SoftLattice {
 
     /// Steps 1–3 (and 7's sums): each particle's goal gᵢ into `goals` and, with
     /// plasticity, where its regions see it at rest into `unrotated`; rotations searched
-    /// until a turn is below `aligned` radians.
-    fn match_regions(&mut self, aligned: f32) {
-        self.goals.fill(Vec3::ZERO);
-        self.unrotated.fill(Vec3::ZERO);
+    /// until a turn is below `aligned` radians. `centre` is the body's centre of mass C.
+    ///
+    /// Every sum over a region is a box sum (`boxsum.rs`, FastLSM's separable sums): the
+    /// region's centres from Σ m̃ x and Σ m̃ x̄, and A_r = Σ m̃ (x − c)(x̄ − c̄)ᵀ as
+    /// Σ m̃ x x̄ᵀ − M_r c c̄ᵀ; then the sums over the regions that hold a particle, of R_r,
+    /// R_r c̄_r and c_r, give its goal (1/Nᵢ)[(Σ R_r) x̄ᵢ − Σ R_r c̄_r + Σ c_r], and likewise
+    /// its unrotated place. Positions are taken about C and the rest shape about its own
+    /// centre C̄ (the primes below), so that the difference in A_r loses nothing to a body
+    /// far from the origin. `literal.rs` is the same step region by region, as the module
+    /// docs write it; the tests compare the two.
+    pub(super) fn match_regions(&mut self, aligned: f32, centre: Vec3) {
+        let n = self.positions.len();
+        let w = self.settings.region;
+        let rest_centre = super::centre_of(&self.rest, &self.masses);
+        // 1.–2., the sums: m̃ x′, m̃ x̄′ and m̃ x′ x̄′ᵀ (by columns) per particle, summed
+        // over each region.
+        let sums = &mut self.point_sums;
+        sums.resize(n * POINT_SUMS, 0.0);
+        for i in 0..n {
+            let m = self.shares[i];
+            let (x, q) = ((self.positions[i] - centre) * m, self.rest[i] - rest_centre);
+            let row = &mut sums[i * POINT_SUMS..(i + 1) * POINT_SUMS];
+            x.write_to_slice(&mut row[0..3]);
+            (q * m).write_to_slice(&mut row[3..6]);
+            Mat3::from_cols(x * q.x, x * q.y, x * q.z).write_cols_to_slice(&mut row[6..15]);
+        }
+        box_sums(self.dims, w, POINT_SUMS, sums, &mut self.scratch);
+        // 1.–2., each region: c′_r, c̄′_r, A_r and its rotation; then what its members
+        // need of it: R_r, R_r c̄′_r, c′_r (and for plasticity R_rᵀ c′_r, c̄′_r).
         let plastic = self.settings.plasticity.is_some();
-        for r in 0..self.rotations.len() {
-            let members = &self.members[self.starts[r] as usize..self.starts[r + 1] as usize];
-            // 1. The region's centres, now and at rest.
-            let (mut mass, mut c, mut c_rest) = (0.0f32, Vec3::ZERO, Vec3::ZERO);
-            for &i in members {
-                let (i, m) = (i as usize, self.shares[i as usize]);
-                mass += m;
-                c += self.positions[i] * m;
-                c_rest += self.rest[i] * m;
-            }
-            c /= mass;
-            c_rest /= mass;
-            // 2. A = Σ m̃ (x − c)(x̄ − c̄)ᵀ and its rotation.
-            let mut a_pq = Mat3::ZERO;
-            for &i in members {
-                let (i, m) = (i as usize, self.shares[i as usize]);
-                let p = (self.positions[i] - c) * m;
-                let q = self.rest[i] - c_rest;
-                a_pq += Mat3::from_cols(p * q.x, p * q.y, p * q.z);
-            }
+        let stride = if plastic {
+            PLASTIC_REGION_SUMS
+        } else {
+            REGION_SUMS
+        };
+        let regions = &mut self.region_sums;
+        regions.resize(n * stride, 0.0);
+        for r in 0..n {
+            let row = &sums[r * POINT_SUMS..(r + 1) * POINT_SUMS];
+            let mass = self.region_masses[r];
+            let (c, c_rest) = (Vec3::from_slice(&row[0..3]), Vec3::from_slice(&row[3..6]));
+            let (c, c_rest) = (c / mass, c_rest / mass);
+            let s = c * mass;
+            let a_pq = Mat3::from_cols_slice(&row[6..15])
+                - Mat3::from_cols(s * c_rest.x, s * c_rest.y, s * c_rest.z);
             let q = extract_rotation(a_pq, self.rotations[r], ROTATION_TURNS, aligned);
             self.rotations[r] = q;
             let rot = Mat3::from_quat(q);
-            // 3. (and 7.) Each member's goal, and where the region sees it at rest.
-            for &i in members {
-                let i = i as usize;
-                self.goals[i] += rot * (self.rest[i] - c_rest) + c;
-                if plastic {
-                    self.unrotated[i] += rot.transpose() * (self.positions[i] - c) + c_rest;
-                }
+            let out = &mut regions[r * stride..(r + 1) * stride];
+            rot.write_cols_to_slice(&mut out[0..9]);
+            (rot * c_rest).write_to_slice(&mut out[9..12]);
+            c.write_to_slice(&mut out[12..15]);
+            if plastic {
+                (rot.transpose() * c).write_to_slice(&mut out[15..18]);
+                c_rest.write_to_slice(&mut out[18..21]);
             }
         }
-        // The means over each particle's Nᵢ regions.
-        for i in 0..self.positions.len() {
-            let n = self.counts[i] as f32;
-            self.goals[i] /= n;
-            self.unrotated[i] /= n;
+        box_sums(self.dims, w, stride, regions, &mut self.scratch);
+        // 3. (and 7.) Each particle's goal, the mean over its Nᵢ regions, and where they
+        // see it at rest.
+        for i in 0..n {
+            let row = &regions[i * stride..(i + 1) * stride];
+            let turn = Mat3::from_cols_slice(&row[0..9]);
+            let share = 1.0 / self.counts[i] as f32;
+            let q = self.rest[i] - rest_centre;
+            let sum = turn * q - Vec3::from_slice(&row[9..12]) + Vec3::from_slice(&row[12..15]);
+            self.goals[i] = sum * share + centre;
+            if plastic {
+                let x = self.positions[i] - centre;
+                let sum = turn.transpose() * x - Vec3::from_slice(&row[15..18])
+                    + Vec3::from_slice(&row[18..21]);
+                self.unrotated[i] = sum * share + rest_centre;
+            }
         }
     }
 
@@ -132,6 +171,12 @@ impl SoftLattice {
     /// ω = I⁻¹L about C (0 where the inertia tensor is singular: points on a line).
     pub fn rigid_motion(&self) -> (Vec3, Vec3, Vec3) {
         let (centre, inverse_inertia) = self.centre_and_inverse_inertia();
+        let (velocity, omega) = self.rigid_velocities(centre, inverse_inertia);
+        (centre, velocity, omega)
+    }
+
+    /// V and ω = I⁻¹L about `centre` (C), given I⁻¹ about it.
+    fn rigid_velocities(&self, centre: Vec3, inverse_inertia: Mat3) -> (Vec3, Vec3) {
         let velocity = self.linear_momentum() / self.mass();
         let mut l = Vec3::ZERO;
         for ((x, v), m) in self
@@ -142,7 +187,7 @@ impl SoftLattice {
         {
             l += (*x - centre).cross(*v - velocity) * *m;
         }
-        (centre, velocity, inverse_inertia * l)
+        (velocity, inverse_inertia * l)
     }
 
     /// Holds the body in the frame it is stepped in: takes its rigid motion out of its
@@ -227,7 +272,8 @@ mod tests {
         }
         // (The rotations, searched a few turns a step from the last answer, converged.)
         for _ in 0..50 {
-            b.match_regions(1e-6);
+            let centre = b.centre_of_mass();
+            b.match_regions(1e-6, centre);
         }
         let (net, torque, scale) = (0..27).fold((Vec3::ZERO, Vec3::ZERO, 0.0), |(n, t, s), i| {
             let d = (b.goals[i] - b.positions[i]) * b.masses[i];
