@@ -23,7 +23,7 @@ use bevy_ffd::{
     FfdKeepVolume, FfdLattice, FfdLayer, FfdLayerOf, FfdMask, FfdMaskSource, FfdMeshState,
     FfdProblems, FfdStack, FfdStats, FfdTarget, FfdVertexSocket, FfdVolumeRatio, ProblemKind,
 };
-use bevy_ffd::{FfdApplyPose, FfdPose, FfdSpring};
+use bevy_ffd::{FfdApplyPose, FfdPose, FfdSoftBody, FfdSpring};
 use ffd_core::{Frame, Lattice};
 use std::time::Duration;
 
@@ -451,6 +451,57 @@ fn springs_drive_every_configuration() {
         for _ in 0..900 {
             s.app.update();
         }
+        assert_shows_prediction(&s);
+    }
+}
+
+/// A soft body on A (`FfdSoftBody`, hit on its top): while it wobbles, every
+/// configuration shows A's control points plus the body's displacements xᵢ − x̄ᵢ⁰ (read
+/// from `FfdSoftBody::simulation`, added here to A rebuilt by hand); once it sleeps, the
+/// control points alone.
+#[test]
+fn soft_bodies_drive_every_configuration() {
+    for config in CONFIGS {
+        let mut s = scene(config, false);
+        // One fixed step a frame.
+        s.app
+            .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_nanos(
+                15_625_000,
+            )));
+        s.app
+            .world_mut()
+            .entity_mut(s.a)
+            .insert(FfdSoftBody::new(0.3, 1.0));
+        s.app.update();
+        s.bend();
+        let top = a_transform().transform_point(Vec3::new(0.5, 1.0, 0.0));
+        let push = a_transform().rotation * Vec3::new(0.0, -0.6, 0.2);
+        s.app
+            .world_mut()
+            .get_mut::<FfdSoftBody>(s.a)
+            .unwrap()
+            .hit(top, push);
+        let mut wobble = 0.0f32;
+        for _ in 0..6 {
+            s.app.update();
+            let body = s.app.world().get::<FfdSoftBody>(s.a).unwrap();
+            let sim = body.simulation().unwrap();
+            let mut shown =
+                Layer::new(A_ORIGIN, A_SIZE, A_DIVISIONS, &s.moves_a, a_transform()).lattice;
+            for (i, (x, rest)) in sim.positions().iter().zip(sim.original_rest()).enumerate() {
+                let ijk = shown.ijk_of(i);
+                shown.set_point(ijk, shown.point(ijk) + (*x - *rest));
+                wobble = wobble.max(x.distance(*rest));
+            }
+            assert_shows(&s, &s.predict_with(Layer::of(shown, a_transform())));
+        }
+        assert!(wobble > 1e-2, "{config:?}: the hit deformed A ({wobble})");
+        let asleep = (0..2000).any(|_| {
+            s.app.update();
+            s.app.world().get::<FfdSoftBody>(s.a).unwrap().is_asleep()
+        });
+        assert!(asleep, "{config:?}: the body settles and sleeps");
+        s.app.update();
         assert_shows_prediction(&s);
     }
 }
