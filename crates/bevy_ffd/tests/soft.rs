@@ -282,3 +282,111 @@ fn a_soft_layer_deforms_as_a_soft_lattice_does() {
     }
     assert!(moved > 0.05, "the hit deformed both: {moved}");
 }
+
+/// The lattice a soft body shows, rebuilt here: its control lattice (the points where
+/// their entities are) plus the body's displacements xᵢ − x̄ᵢ⁰; and how far it wobbles.
+fn shown_by_hand(app: &App, lattice: Entity) -> (bevy_ffd::ffd_core::Lattice, f32) {
+    let mut shown = lattice_state(app, lattice)
+        .control_lattice()
+        .unwrap()
+        .clone();
+    let sim = body(app, lattice).simulation().unwrap();
+    let mut wobble = 0.0f32;
+    for (i, (x, rest)) in sim.positions().iter().zip(sim.original_rest()).enumerate() {
+        let ijk = shown.ijk_of(i);
+        shown.set_point(ijk, shown.point(ijk) + (*x - *rest));
+        wobble = wobble.max(x.distance(*rest));
+    }
+    (shown, wobble)
+}
+
+/// A soft lattice on a skinned mesh (the two-joint bar of `testing::rig`, one joint
+/// turned): before skinning (the lattice in bind space) the copy is F(X) with F the lattice
+/// the body shows, rebuilt by hand; after skinning (a world lattice, the CPU path) the
+/// drawn vertex is F of the literally skinned vertex. Every frame while it wobbles.
+#[test]
+fn a_soft_lattice_deforms_skinned_meshes_before_and_after_skinning() {
+    use bevy::math::Affine3A;
+    for after in [false, true] {
+        let mut app = app();
+        let rig = if after {
+            rig(
+                &mut app,
+                Transform::from_xyz(-1.0, 0.5, 2.0).with_rotation(Quat::from_rotation_y(0.6)),
+                Transform::from_xyz(0.5, 0.0, 0.0),
+            )
+        } else {
+            rig(
+                &mut app,
+                Transform::from_xyz(4.0, 0.0, 0.0),
+                Transform::from_xyz(4.0, 0.0, 0.0),
+            )
+        };
+        let lattice = if after {
+            world_lattice(&mut app)
+        } else {
+            bind_space_lattice(&mut app, &rig)
+        };
+        let mut target = app.world_mut().entity_mut(rig.mesh);
+        target.insert(FfdTarget(lattice));
+        if after {
+            target.insert((FfdSkinning::AfterSkinning, FfdDeformOn::Cpu));
+        }
+        app.world_mut()
+            .entity_mut(lattice)
+            .insert(FfdSoftBody::new(0.3, 1.0));
+        app.update();
+        move_point(
+            &mut app,
+            lattice,
+            UVec3::new(2, 2, 1),
+            Vec3::new(0.2, 0.1, -0.1),
+        );
+        app.world_mut()
+            .get_mut::<Transform>(rig.joints[1])
+            .unwrap()
+            .rotation = Quat::from_rotation_z(0.5);
+        app.update();
+        let to_world =
+            |app: &App, e: Entity| app.world().get::<GlobalTransform>(e).unwrap().affine();
+        let top = to_world(&app, lattice).transform_point3(Vec3::new(0.2, 0.5, 0.0));
+        hit(&mut app, lattice, top, Vec3::new(0.1, -0.5, 0.2));
+        let mut wobble = 0.0f32;
+        for _ in 0..8 {
+            app.update();
+            let (f, w) = shown_by_hand(&app, lattice);
+            wobble = wobble.max(w);
+            let copy = positions(&app, &mesh_handle(&app, rig.mesh));
+            let (expected, drawn): (Vec<Vec3>, Vec<Vec3>) = if after {
+                // Drawn where the mesh entity is: F(Σ wₖ Mₖ X) in the world.
+                let l: Affine3A = to_world(&app, lattice);
+                let m = to_world(&app, rig.mesh);
+                let expected = posed(&app, &rig)
+                    .iter()
+                    .map(|x| l.transform_point3(f.deform_point(l.inverse().transform_point3(*x))))
+                    .collect();
+                (
+                    expected,
+                    copy.iter().map(|p| m.transform_point3(*p)).collect(),
+                )
+            } else {
+                // The copy in bind space: F(X), for Bevy's skinning to pose.
+                let to_lattice = mesh_to_lattice(&app, lattice, rig.mesh);
+                let expected = positions(&app, &rig.source)
+                    .iter()
+                    .map(|x| {
+                        let y = f.deform_point(to_lattice.transform_point3(*x));
+                        to_lattice.inverse().transform_point3(y)
+                    })
+                    .collect();
+                (expected, copy)
+            };
+            let d = max_distance(&drawn, &expected);
+            assert!(d < 2e-5, "after skinning: {after}: off by {d}");
+        }
+        assert!(
+            wobble > 1e-2,
+            "after skinning: {after}: the hit deformed it ({wobble})"
+        );
+    }
+}
