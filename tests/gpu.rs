@@ -1340,3 +1340,72 @@ fn a_painted_mask_taken_off_gives_the_copy_its_attributes_back() {
             .is_none()
     );
 }
+
+/// A soft lattice on the GPU path: a few steps after a hit, the shader on the plugin's
+/// buffers gives the mesh of the lattice the body shows (its control lattice plus the
+/// body's displacements xᵢ − x̄ᵢ⁰, rebuilt here from `FfdSoftBody::simulation`), positions
+/// and normals.
+#[test]
+fn a_soft_lattice_on_the_gpu_gives_the_mesh_it_shows() {
+    use bevy::time::TimeUpdateStrategy;
+    use bevy_ffd::FfdSoftBody;
+    let mut app = app();
+    // One fixed step a frame.
+    app.insert_resource(TimeUpdateStrategy::ManualDuration(
+        std::time::Duration::from_nanos(15_625_000),
+    ));
+    let (lattice, mesh, source) = scene(&mut app, skewed());
+    app.world_mut()
+        .entity_mut(lattice)
+        .insert(FfdSoftBody::new(0.3, 1.0));
+    app.update();
+    let top = app
+        .world()
+        .get::<GlobalTransform>(lattice)
+        .unwrap()
+        .transform_point(Vec3::new(0.3, 1.0, 0.0));
+    app.world_mut()
+        .get_mut::<FfdSoftBody>(lattice)
+        .unwrap()
+        .hit(top, Vec3::new(0.1, -0.8, 0.2));
+    for _ in 0..4 {
+        app.update();
+    }
+    let mut shown = lattice_state(&app, lattice)
+        .control_lattice()
+        .unwrap()
+        .clone();
+    let sim = app
+        .world()
+        .get::<FfdSoftBody>(lattice)
+        .unwrap()
+        .simulation()
+        .unwrap();
+    for (i, (x, rest)) in sim.positions().iter().zip(sim.original_rest()).enumerate() {
+        let ijk = shown.ijk_of(i);
+        shown.set_point(ijk, shown.point(ijk) + (*x - *rest));
+    }
+    let rest = positions(&app, &source);
+    let to_lattice = mesh_to_lattice(&app, lattice, mesh);
+    let a = Mat3::from(to_lattice.matrix3);
+    let (want, want_n): (Vec<Vec3>, Vec<Vec3>) = rest
+        .iter()
+        .map(|x| {
+            let (f, j) = shown.deform_point_with_jacobian(to_lattice.transform_point3(*x));
+            let j = a.inverse() * j * a;
+            (
+                to_lattice.inverse().transform_point3(f),
+                ffd_core::transform_normal(j, compute::normal()).normalize(),
+            )
+        })
+        .unzip();
+    assert!(max_distance(&want, &rest) > 0.02, "the hit deformed it");
+    let (material, uniform, control) = shader_inputs(&app, mesh);
+    let Some(gpu) = compute::run(material.extension.terms, &uniform, &control, &rest) else {
+        compute::skipped("gpu::a_soft_lattice_on_the_gpu_gives_the_mesh_it_shows");
+        return;
+    };
+    let (worst, worst_n) = worst_against(&gpu, &want, &want_n);
+    println!("a soft lattice on the GPU vs by hand: position {worst:.1e}, normal {worst_n:.1e}");
+    assert!(worst < 1e-5 && worst_n < 1e-4, "{worst} {worst_n}");
+}
