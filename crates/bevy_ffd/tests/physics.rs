@@ -237,3 +237,87 @@ fn runs_repeat_exactly() {
     };
     assert_eq!(run(), run());
 }
+
+/// The shown lattice's shear along x in its own frame: how far its top layer runs ahead
+/// of its bottom layer, each layer's mean offset from the control points.
+fn shear_x(app: &App, lattice: Entity) -> f32 {
+    let state = lattice_state(app, lattice);
+    let (shown, control) = (state.lattice().unwrap(), state.control_lattice().unwrap());
+    let top = shown.point_dims().y - 1;
+    let (mut sum, mut count) = ([0.0f32; 2], [0u32; 2]);
+    for i in 0..shown.point_count() {
+        let j = shown.ijk_of(i).y;
+        let layer = if j == 0 {
+            0
+        } else if j == top {
+            1
+        } else {
+            continue;
+        };
+        sum[layer] += shown.points()[i].x - control.points()[i].x;
+        count[layer] += 1;
+    }
+    sum[1] / count[1] as f32 - sum[0] / count[0] as f32
+}
+
+/// Set sliding along +x on the floor, a body with friction shears: while it slides its
+/// top runs ahead of its bottom, as friction holds the bottom back (and once it stops,
+/// the top swings back, as a jelly's does); without friction it slides unsheared. Either
+/// way it stays on the floor, and with friction it stops, unsheared, and sleeps.
+#[test]
+fn friction_shears_a_sliding_body() {
+    let mut sheared = [0.0f32; 2];
+    for (case, mu) in [0.8f32, 0.0].into_iter().enumerate() {
+        let mut app = app();
+        let (lattice, mesh) = drop(&mut app, FfdSoftBody::default(), 1.01, 0.0);
+        app.world_mut()
+            .entity_mut(lattice)
+            .insert((LinearVelocity(Vec3::new(3.0, 0.0, 0.0)), Friction::new(mu)));
+        let floor = app
+            .world_mut()
+            .query_filtered::<Entity, With<RigidBody>>()
+            .iter(app.world())
+            .find(|e| *e != lattice)
+            .unwrap();
+        app.world_mut().entity_mut(floor).insert(Friction::new(mu));
+        let mut deepest = 0.0f32;
+        for _ in 0..64 * 2 {
+            app.update();
+            let shear = shear_x(&app, lattice);
+            let speed = app.world().get::<LinearVelocity>(lattice).unwrap().0.x;
+            if speed > 0.5 {
+                sheared[case] = sheared[case].max(shear.abs());
+                assert!(shear > -1e-4, "μ = {mu}: sheared backwards while sliding");
+            }
+            deepest = deepest.max(-lowest(&world_vertices(&app, mesh)));
+        }
+        assert!(deepest < 1e-3, "μ = {mu}: sank {deepest}");
+        if mu > 0.0 {
+            let speed = app
+                .world()
+                .get::<LinearVelocity>(lattice)
+                .unwrap()
+                .0
+                .length();
+            assert!(speed < 0.05, "it stopped sliding: {speed}");
+            let asleep = (0..64 * 6).any(|_| {
+                app.update();
+                app.world().get::<Sleeping>(lattice).is_some()
+            });
+            assert!(asleep, "it sleeps");
+            assert!(shear_x(&app, lattice).abs() < 1e-4, "unsheared at rest");
+        }
+    }
+    // (Measured: 0.0105 of the lattice's height of 2 with μ = 0.8, about μg = 7.8 m/s² of
+    // deceleration.)
+    println!(
+        "shear: with friction {:.4}, without {:.4}",
+        sheared[0], sheared[1]
+    );
+    assert!(sheared[0] > 0.005, "friction sheared it: {}", sheared[0]);
+    assert!(
+        sheared[1] < 0.1 * sheared[0],
+        "without friction: {}",
+        sheared[1]
+    );
+}

@@ -14,9 +14,10 @@
 //!
 //! Each fixed step, after avian's ([`FfdSoftSystems`]):
 //! - `Hits` reads: avian's touching contacts on the lattice's collider and their impulses,
-//!   the colliders touched, `Position`, `Rotation`, `Sleeping`; writes: the velocities of
-//!   the points within [`CONTACT_SKIN`] spacings of what the body touches (they take the
-//!   body's change of velocity: see `meet_contacts`), whether avian has the body asleep,
+//!   the colliders touched, `Position`, `Rotation`, `LinearVelocity` (what friction did to
+//!   it in the step), `Sleeping`; writes: the velocities of the points within
+//!   [`CONTACT_SKIN`] spacings of what the body touches (they take the body's change of
+//!   velocity, along the contact and across it: see `meet_contacts`), whether avian has the body asleep,
 //!   its `SleepTimer` (held at 0 while the body wobbles, so avian does not put a wobbling
 //!   body to sleep), `Mass` (kept equal to [`FfdSoftBody::mass`]).
 //! - `KeepOut` reads: the colliders touched; writes: the body's points that sank into
@@ -116,6 +117,8 @@ pub(crate) struct FfdSoftPhysics {
     /// The points (lattice space) its collider was last made from, and steps since.
     hull: Vec<Vec3>,
     age: u32,
+    /// The rigid body's linear velocity after the last step it met its contacts in.
+    velocity: Option<Vec3>,
 }
 
 /// A lattice made soft becomes a dynamic rigid body with the body's mass (what the game
@@ -196,8 +199,9 @@ fn frame(position: &Position, rotation: &Rotation, transform: &Transform) -> Aff
 
 /// Each awake body meets its contacts: the points that touch what it touches take the
 /// change of velocity avian's contact impulses gave the body as a whole (less what only
-/// held it up against gravity); the others keep moving (in the body's frame: against it),
-/// so the body squashes against what stopped it.
+/// held it up against gravity), and what friction took of its slide; the others keep
+/// moving (in the body's frame: against it), so the body squashes against what stopped
+/// it, and a sliding body's top runs ahead of its bottom.
 ///
 /// Why not each impulse at its contact point by the basis weights, as
 /// [`FfdSoftBody::hit`] shares a game's hits: avian's impulse is the one that stops the
@@ -212,7 +216,7 @@ fn meet_contacts(
             &mut FfdSoftBody,
             &mut FfdSoftPhysics,
             &FfdLatticeState,
-            (&Position, &Rotation, &Transform),
+            (&Position, &Rotation, &Transform, Option<&LinearVelocity>),
             Option<&mut SleepTimer>,
             Option<&mut Mass>,
             Option<&GravityScale>,
@@ -242,6 +246,8 @@ fn meet_contacts(
         }
         let physics = &mut *physics;
         physics.touching.clear();
+        let velocity = pose.3.map(|v| v.0);
+        let before = std::mem::replace(&mut physics.velocity, velocity);
         let (mut impulse, mut closing) = (Vec3::ZERO, 0.0f32);
         for pair in collisions.collisions_with(entity) {
             // The impulse on the first collider is along −normal, on the second along it.
@@ -272,12 +278,18 @@ fn meet_contacts(
         let along = impulse.normalize_or_zero();
         let g = gravity.0 * scale.map_or(1.0, |s| s.0);
         let impact = (impulse.length() / sim.mass + g.dot(along) * h).min(closing);
-        if !(impact > 0.0 && impact.is_finite()) {
+        let impact = if impact > 0.0 && impact.is_finite() {
+            impact
+        } else {
+            0.0
+        };
+        let slide = friction(before, velocity, along, g * h);
+        if impact == 0.0 && slide == Vec3::ZERO {
             continue;
         }
         let to_world = frame(pose.0, pose.1, pose.2);
         let to_lattice = to_world.inverse();
-        let change = to_lattice.matrix3 * (along * impact);
+        let change = to_lattice.matrix3 * (along * impact + slide);
         let scale = to_world.matrix3.determinant().abs().cbrt();
         let skin = CONTACT_SKIN * sim.body.spacing() * scale;
         let shown = sim.shown_points(control);
@@ -297,6 +309,37 @@ fn meet_contacts(
                 sim.asleep = false;
             }
         }
+    }
+}
+
+/// What friction did to a body sliding on what it touches, from its linear velocity before
+/// and after the step (`gravity_step`: g·h): the change of velocity along the surface
+/// (across `normal`), gravity's share taken out, and never more than the slide it had
+/// (friction slows a slide; it never reverses one, and a game's throw of a resting body
+/// is no friction). Zero without both velocities or a normal.
+///
+/// Why from the velocities and not from avian's friction impulses: avian gives those in a
+/// tangent basis of its own solver's; the change of velocity is what they did in all, in
+/// world space, whatever the basis.
+fn friction(before: Option<Vec3>, after: Option<Vec3>, normal: Vec3, gravity_step: Vec3) -> Vec3 {
+    let (Some(before), Some(after)) = (before, after) else {
+        return Vec3::ZERO;
+    };
+    if normal == Vec3::ZERO {
+        return Vec3::ZERO;
+    }
+    let across = |v: Vec3| v - normal * v.dot(normal);
+    let change = across(after - before - gravity_step);
+    let slide = across(before);
+    // Only what opposes the slide.
+    let opposing = change
+        .dot(-slide.normalize_or_zero())
+        .clamp(0.0, slide.length());
+    let result = -slide.normalize_or_zero() * opposing;
+    if result.is_finite() {
+        result
+    } else {
+        Vec3::ZERO
     }
 }
 
