@@ -1,13 +1,17 @@
 //! `FfdSystems::Sync`: control-point entities into their lattice.
 //!
 //! Reads: the `Transform` (translation, lattice space) and `FfdWeight` of control points
-//! that changed this frame, and of their siblings.
+//! that changed this frame, and of their siblings; which lattices Bevy's transform pass
+//! marked (`TransformTreeChanged`) and whether it marked this frame.
 //! Writes: `LatticeShape::control` and a new version with its `ShapeChange`.
 //!
 //! Also here: the [`FfdReset`](crate::FfdReset) observer, which puts points back at
 //! rest and respawns despawned ones.
 
 use bevy::prelude::*;
+use bevy::reflect::Struct;
+use bevy::transform::StaticTransformOptimizations;
+use bevy::transform::components::TransformTreeChanged;
 
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, Hold, LatticeShape, ShapeChange};
@@ -48,17 +52,52 @@ type Lattices<'w, 's> = Query<
     ),
 >;
 
+/// The control points whose `Transform` or `FfdWeight` changed (the scan of every point).
+type ChangedPoints<'w, 's> = Query<
+    'w,
+    's,
+    (
+        &'static ChildOf,
+        &'static FfdControlPoint,
+        &'static Transform,
+        &'static FfdWeight,
+    ),
+    Or<(Changed<Transform>, Changed<FfdWeight>)>,
+>;
+
+/// The control points whose `FfdWeight` changed.
+type ChangedWeights<'w, 's> = Query<
+    'w,
+    's,
+    (
+        &'static ChildOf,
+        &'static FfdControlPoint,
+        &'static Transform,
+        &'static FfdWeight,
+    ),
+    Changed<FfdWeight>,
+>;
+
 /// Reads moved control points (and weights) into their lattice.
 ///
-/// The points come from one scan of the changed ones, grouped by lattice; a lattice
-/// takes them in place (the few points that moved, not all of its children), unless it
-/// needs its points read again as a whole (see [`sync_all_points`]).
+/// Which points moved: where Bevy's transform pass marked the trees that changed this
+/// frame (`mark_dirty_trees`, which runs before `FfdSystems::Sync`, marks every ancestor of
+/// a changed `Transform` with `TransformTreeChanged`), only the children of the marked
+/// lattices are compared with the points they hold, and weights come from a scan of the
+/// changed `FfdWeight`s: an idle frame then looks at each lattice once and at each point's
+/// weight only (`cargo bench -p bevy_ffd --bench soft`, 1,000 idle 4×4×4 lattices:
+/// 48–63 µs against 64–95 µs for the scan of every point; the weights' scan is most of
+/// what is left: Bevy 0.18 has no hook on a component's mutation). Where Bevy did not mark (its
+/// `StaticTransformOptimizations` off, as it turns itself off when most of a world moves),
+/// one scan of every changed point. Either way the points are grouped by lattice, and a
+/// lattice takes them in place (the few points that moved, not all of its children),
+/// unless it needs its points read again as a whole (see [`sync_all_points`]).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn sync_control_points(
     mut lattices: Lattices,
-    changed: Query<
-        (&ChildOf, &FfdControlPoint, &Transform, &FfdWeight),
-        Or<(Changed<Transform>, Changed<FfdWeight>)>,
-    >,
+    marked: Query<(Entity, Ref<TransformTreeChanged>), With<FfdLattice>>,
+    marking: Option<Res<StaticTransformOptimizations>>,
+    (changed, changed_weights): (ChangedPoints, ChangedWeights),
     points: Query<(Entity, &FfdControlPoint, &Transform, &FfdWeight)>,
     mut removed: RemovedComponents<FfdControlPoint>,
     mut added: ResMut<PointsAdded>,
@@ -68,12 +107,34 @@ pub(crate) fn sync_control_points(
 ) {
     let _timed = clock.start();
     moves.clear();
-    moves.extend(changed.iter().map(|(parent, cp, t, w)| PointChange {
-        lattice: parent.parent(),
-        index: cp.index,
-        translation: t.translation,
-        weight: w.0,
-    }));
+    let change =
+        |(parent, cp, t, w): (&ChildOf, &FfdControlPoint, &Transform, &FfdWeight)| PointChange {
+            lattice: parent.parent(),
+            index: cp.index,
+            translation: t.translation,
+            weight: w.0,
+        };
+    if marking.is_some_and(|m| trees_marked(&m)) {
+        for (entity, tree) in &marked {
+            if tree.is_changed()
+                && let Ok((_, _, state, children, _, _)) = lattices.get(entity)
+            {
+                // A refused point is read again when anything of its tree changes (its
+                // lattice holds the last good value, which a fix may give back).
+                let all = problems.get(entity, ProblemKind::BadControlPoint).is_some();
+                moved_children(entity, state, children, &points, all, &mut moves);
+            }
+        }
+        // (A marked lattice's weights were compared with its points above.)
+        moves.extend(
+            changed_weights
+                .iter()
+                .map(change)
+                .filter(|m| !marked.get(m.lattice).is_ok_and(|(_, t)| t.is_changed())),
+        );
+    } else {
+        moves.extend(changed.iter().map(change));
+    }
     // Points despawned or (re)spawned: count them again (to raise or clear
     // `MissingControlPoints`).
     let spawned = added.0 && std::mem::take(&mut added.0);
@@ -111,6 +172,53 @@ pub(crate) fn sync_control_points(
                 &points,
                 &mut problems,
             );
+        }
+    }
+}
+
+/// Whether Bevy's transform pass marked this frame's changed trees
+/// (`StaticTransformOptimizations`'s private `enabled`, read by reflection; unknown, as
+/// if it had not).
+fn trees_marked(marking: &StaticTransformOptimizations) -> bool {
+    marking
+        .field("enabled")
+        .and_then(|f| f.try_downcast_ref::<bool>())
+        .copied()
+        .unwrap_or(false)
+}
+
+/// The children of a marked lattice whose translation or weight is not what the lattice
+/// holds (compared by value: a point moved after Bevy's pass of one frame is marked in
+/// the next, and found then); with `all`, every child.
+fn moved_children(
+    lattice: Entity,
+    state: &FfdLatticeState,
+    children: Option<&Children>,
+    points: &Query<(Entity, &FfdControlPoint, &Transform, &FfdWeight)>,
+    all: bool,
+    moves: &mut Vec<PointChange>,
+) {
+    let Some(control) = state.control_lattice() else {
+        return;
+    };
+    // A Blender lattice takes no weights: its points' `FfdWeight`s are not compared.
+    let weights = control.takes_weights();
+    for (_, point, t, w) in children
+        .into_iter()
+        .flatten()
+        .filter_map(|c| points.get(*c).ok())
+    {
+        let Some(i) = control.index_of(point.index) else {
+            continue;
+        };
+        let held = control.weights().map_or(1.0, |ws| ws[i]);
+        if all || control.points()[i] != t.translation || (weights && held != w.0) {
+            moves.push(PointChange {
+                lattice,
+                index: point.index,
+                translation: t.translation,
+                weight: w.0,
+            });
         }
     }
 }

@@ -1,0 +1,156 @@
+//! How `FfdSystems::Sync` finds the control points that moved: from the trees Bevy's
+//! transform pass marked (`StaticTransformOptimizations` on), from a scan of every
+//! changed point (off), or either as Bevy decides frame by frame (its default threshold).
+//! In every mode a move, a weight, a refused point and its fix, and a move made late in
+//! the frame all reach the mesh, as `ffd_core` predicts it.
+
+use bevy::prelude::*;
+use bevy::transform::{StaticTransformOptimizations, TransformSystems};
+use bevy_ffd::prelude::*;
+use bevy_ffd::testing::*;
+use bevy_ffd::{FfdMeshState, FfdSystems, ProblemKind};
+
+/// The three ways Bevy can mark.
+fn modes() -> [(&'static str, StaticTransformOptimizations); 3] {
+    [
+        ("marks on", StaticTransformOptimizations::enabled()),
+        ("marks off", StaticTransformOptimizations::disabled()),
+        ("Bevy's default", StaticTransformOptimizations::default()),
+    ]
+}
+
+/// A sphere bound to a 4×4×4-point lattice, with `mode`.
+fn scene(mode: StaticTransformOptimizations) -> (App, Entity, Entity) {
+    let mut app = headless_app();
+    app.insert_resource(mode);
+    let (lattice, mesh, _) = bound_sphere(&mut app, FfdLattice::new(UVec3::splat(3)));
+    app.update();
+    (app, lattice, mesh)
+}
+
+/// How far the copy is from what `ffd_core` predicts for the lattice's control points.
+fn off(app: &App, lattice: Entity, mesh: Entity) -> f32 {
+    let state = app.world().get::<FfdMeshState>(mesh).unwrap();
+    let want = predicted(app, lattice, mesh, state.rest_positions());
+    max_distance(&positions(app, state.deformed()), &want)
+}
+
+/// The lattice's control point `ijk` where the plugin holds it.
+fn held(app: &App, lattice: Entity, ijk: UVec3) -> Vec3 {
+    lattice_state(app, lattice)
+        .control_lattice()
+        .unwrap()
+        .point(ijk)
+}
+
+#[test]
+fn moves_weights_and_fixes_reach_the_mesh_in_the_same_frame_in_every_mode() {
+    for (name, mode) in modes() {
+        let (mut app, lattice, mesh) = scene(mode);
+        // One point.
+        let cp = control_point(&mut app, lattice, UVec3::new(3, 2, 1));
+        let to = app.world().get::<Transform>(cp).unwrap().translation + Vec3::new(0.3, -0.2, 0.1);
+        app.world_mut()
+            .get_mut::<Transform>(cp)
+            .unwrap()
+            .translation = to;
+        app.update();
+        assert_eq!(held(&app, lattice, UVec3::new(3, 2, 1)), to, "{name}");
+        assert!(off(&app, lattice, mesh) < 1e-5, "{name}: a move");
+        // Most points at once (Bevy's default turns its marks off for such a frame).
+        let mut moved = 0;
+        for i in 0..4 {
+            for j in 0..4 {
+                for k in 0..3 {
+                    let p = control_point(&mut app, lattice, UVec3::new(i, j, k));
+                    app.world_mut()
+                        .get_mut::<Transform>(p)
+                        .unwrap()
+                        .translation
+                        .y += 0.05;
+                    moved += 1;
+                }
+            }
+        }
+        app.update();
+        assert_eq!(moved, 48);
+        assert!(off(&app, lattice, mesh) < 1e-5, "{name}: most points");
+        // A weight.
+        let w = control_point(&mut app, lattice, UVec3::new(1, 1, 1));
+        app.world_mut().get_mut::<FfdWeight>(w).unwrap().0 = 3.0;
+        app.update();
+        let weights = lattice_state(&app, lattice)
+            .control_lattice()
+            .unwrap()
+            .weights()
+            .map(<[f32]>::to_vec);
+        assert!(
+            weights.is_some_and(|w| w.contains(&3.0)),
+            "{name}: the weight"
+        );
+        assert!(off(&app, lattice, mesh) < 1e-5, "{name}: a weight");
+        // A refused point, then its fix back to the value the lattice held.
+        let before = app.world().get::<Transform>(cp).unwrap().translation;
+        app.world_mut()
+            .get_mut::<Transform>(cp)
+            .unwrap()
+            .translation
+            .x = f32::NAN;
+        app.update();
+        let problems = app.world().resource::<bevy_ffd::FfdProblems>();
+        assert!(
+            problems
+                .get(lattice, ProblemKind::BadControlPoint)
+                .is_some(),
+            "{name}"
+        );
+        app.world_mut()
+            .get_mut::<Transform>(cp)
+            .unwrap()
+            .translation = before;
+        app.update();
+        let problems = app.world().resource::<bevy_ffd::FfdProblems>();
+        assert!(
+            problems
+                .get(lattice, ProblemKind::BadControlPoint)
+                .is_none(),
+            "{name}: fixed"
+        );
+        assert!(off(&app, lattice, mesh) < 1e-5, "{name}: after the fix");
+    }
+}
+
+/// A point moved after Bevy's transform pass and before `FfdSystems::Sync` (a system of
+/// the game's in `PostUpdate`): with Bevy's marks, its tree is marked in the next frame's
+/// pass and the move is read then; without, in the same frame. Never lost.
+#[test]
+fn a_move_after_bevys_transform_pass_is_read_at_most_a_frame_late() {
+    #[derive(Resource)]
+    struct Late(Entity, Vec3);
+    for (name, mode) in modes() {
+        // (Bevy's default marks in a world this still.)
+        let marks = name != "marks off";
+        let (mut app, lattice, mesh) = scene(mode);
+        let cp = control_point(&mut app, lattice, UVec3::new(0, 3, 2));
+        let to = app.world().get::<Transform>(cp).unwrap().translation + Vec3::new(-0.2, 0.3, 0.0);
+        app.insert_resource(Late(cp, to));
+        app.add_systems(
+            PostUpdate,
+            (|late: Res<Late>, mut q: Query<&mut Transform>, mut done: Local<bool>| {
+                if !std::mem::replace(&mut *done, true) {
+                    q.get_mut(late.0).unwrap().translation = late.1;
+                }
+            })
+            .after(TransformSystems::Propagate)
+            .before(FfdSystems::Sync),
+        );
+        app.update();
+        let first = held(&app, lattice, UVec3::new(0, 3, 2));
+        app.update();
+        assert_eq!(held(&app, lattice, UVec3::new(0, 3, 2)), to, "{name}: read");
+        assert!(off(&app, lattice, mesh) < 1e-5, "{name}");
+        if !marks {
+            assert_eq!(first, to, "{name}: without marks, in the same frame");
+        }
+    }
+}
