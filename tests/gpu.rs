@@ -1371,20 +1371,11 @@ fn a_soft_lattice_on_the_gpu_gives_the_mesh_it_shows() {
     for _ in 0..4 {
         app.update();
     }
-    let mut shown = lattice_state(&app, lattice)
+    let control = lattice_state(&app, lattice)
         .control_lattice()
         .unwrap()
         .clone();
-    let sim = app
-        .world()
-        .get::<FfdSoftBody>(lattice)
-        .unwrap()
-        .simulation()
-        .unwrap();
-    for (i, (x, rest)) in sim.positions().iter().zip(sim.original_rest()).enumerate() {
-        let ijk = shown.ijk_of(i);
-        shown.set_point(ijk, shown.point(ijk) + (*x - *rest));
-    }
+    let (shown, _) = bevy_ffd::testing::with_soft_displacements(&app, lattice, control);
     let rest = positions(&app, &source);
     let to_lattice = mesh_to_lattice(&app, lattice, mesh);
     let a = Mat3::from(to_lattice.matrix3);

@@ -52,31 +52,22 @@ type Lattices<'w, 's> = Query<
     ),
 >;
 
+/// Control points (their lattice, index, place and weight) that pass `F`.
+type PointsWhere<'w, 's, F> = Query<
+    'w,
+    's,
+    (
+        &'static ChildOf,
+        &'static FfdControlPoint,
+        &'static Transform,
+        &'static FfdWeight,
+    ),
+    F,
+>;
 /// The control points whose `Transform` or `FfdWeight` changed (the scan of every point).
-type ChangedPoints<'w, 's> = Query<
-    'w,
-    's,
-    (
-        &'static ChildOf,
-        &'static FfdControlPoint,
-        &'static Transform,
-        &'static FfdWeight,
-    ),
-    Or<(Changed<Transform>, Changed<FfdWeight>)>,
->;
-
+type ChangedPoints<'w, 's> = PointsWhere<'w, 's, Or<(Changed<Transform>, Changed<FfdWeight>)>>;
 /// The control points whose `FfdWeight` changed.
-type ChangedWeights<'w, 's> = Query<
-    'w,
-    's,
-    (
-        &'static ChildOf,
-        &'static FfdControlPoint,
-        &'static Transform,
-        &'static FfdWeight,
-    ),
-    Changed<FfdWeight>,
->;
+type ChangedWeights<'w, 's> = PointsWhere<'w, 's, Changed<FfdWeight>>;
 
 /// Reads moved control points (and weights) into their lattice.
 ///

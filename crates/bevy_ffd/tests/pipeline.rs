@@ -484,15 +484,9 @@ fn soft_bodies_drive_every_configuration() {
         let mut wobble = 0.0f32;
         for _ in 0..6 {
             s.app.update();
-            let body = s.app.world().get::<FfdSoftBody>(s.a).unwrap();
-            let sim = body.simulation().unwrap();
-            let mut shown =
-                Layer::new(A_ORIGIN, A_SIZE, A_DIVISIONS, &s.moves_a, a_transform()).lattice;
-            for (i, (x, rest)) in sim.positions().iter().zip(sim.original_rest()).enumerate() {
-                let ijk = shown.ijk_of(i);
-                shown.set_point(ijk, shown.point(ijk) + (*x - *rest));
-                wobble = wobble.max(x.distance(*rest));
-            }
+            let by_hand = Layer::new(A_ORIGIN, A_SIZE, A_DIVISIONS, &s.moves_a, a_transform());
+            let (shown, w) = with_soft_displacements(&s.app, s.a, by_hand.lattice);
+            wobble = wobble.max(w);
             assert_shows(&s, &s.predict_with(Layer::of(shown, a_transform())));
         }
         assert!(wobble > 1e-2, "{config:?}: the hit deformed A ({wobble})");

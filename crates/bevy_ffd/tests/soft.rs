@@ -283,23 +283,6 @@ fn a_soft_layer_deforms_as_a_soft_lattice_does() {
     assert!(moved > 0.05, "the hit deformed both: {moved}");
 }
 
-/// The lattice a soft body shows, rebuilt here: its control lattice (the points where
-/// their entities are) plus the body's displacements xᵢ − x̄ᵢ⁰; and how far it wobbles.
-fn shown_by_hand(app: &App, lattice: Entity) -> (bevy_ffd::ffd_core::Lattice, f32) {
-    let mut shown = lattice_state(app, lattice)
-        .control_lattice()
-        .unwrap()
-        .clone();
-    let sim = body(app, lattice).simulation().unwrap();
-    let mut wobble = 0.0f32;
-    for (i, (x, rest)) in sim.positions().iter().zip(sim.original_rest()).enumerate() {
-        let ijk = shown.ijk_of(i);
-        shown.set_point(ijk, shown.point(ijk) + (*x - *rest));
-        wobble = wobble.max(x.distance(*rest));
-    }
-    (shown, wobble)
-}
-
 /// A soft lattice on a skinned mesh (the two-joint bar of `testing::rig`, one joint
 /// turned): before skinning (the lattice in bind space) the copy is F(X) with F the lattice
 /// the body shows, rebuilt by hand; after skinning (a world lattice, the CPU path) the
@@ -354,7 +337,11 @@ fn a_soft_lattice_deforms_skinned_meshes_before_and_after_skinning() {
         let mut wobble = 0.0f32;
         for _ in 0..8 {
             app.update();
-            let (f, w) = shown_by_hand(&app, lattice);
+            let control = lattice_state(&app, lattice)
+                .control_lattice()
+                .unwrap()
+                .clone();
+            let (f, w) = with_soft_displacements(&app, lattice, control);
             wobble = wobble.max(w);
             let copy = positions(&app, &mesh_handle(&app, rig.mesh));
             let (expected, drawn): (Vec<Vec3>, Vec<Vec3>) = if after {

@@ -191,6 +191,25 @@ pub fn predicted_normals(
         })
         .collect()
 }
+/// `base` (the lattice's control points, as the test has them) with the displacements
+/// xᵢ − x̄ᵢ⁰ of the soft body on `lattice` added: the lattice a soft body shows, rebuilt
+/// by hand from `FfdSoftBody::simulation`; and the largest displacement (how far it
+/// wobbles).
+pub fn with_soft_displacements(
+    app: &App,
+    lattice: Entity,
+    mut base: ffd_core::Lattice,
+) -> (ffd_core::Lattice, f32) {
+    let body = app.world().get::<crate::FfdSoftBody>(lattice).unwrap();
+    let sim = body.simulation().unwrap();
+    let mut wobble = 0.0f32;
+    for (i, (x, rest)) in sim.positions().iter().zip(sim.original_rest()).enumerate() {
+        let ijk = base.ijk_of(i);
+        base.set_point(ijk, base.point(ijk) + (*x - *rest));
+        wobble = wobble.max(x.distance(*rest));
+    }
+    (base, wobble)
+}
 
 /// The largest distance between corresponding points.
 pub fn max_distance(a: &[Vec3], b: &[Vec3]) -> f32 {
