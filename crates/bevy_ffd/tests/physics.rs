@@ -238,9 +238,10 @@ fn runs_repeat_exactly() {
     assert_eq!(run(), run());
 }
 
-/// The shown lattice's shear along x in its own frame: how far its top layer runs ahead
-/// of its bottom layer, each layer's mean offset from the control points.
-fn shear_x(app: &App, lattice: Entity) -> f32 {
+/// The mean of `measure(shown point, control point)` over the shown lattice's top layer
+/// less its mean over the bottom layer, in the lattice's own frame (points where it
+/// gives `None` left out).
+fn top_less_bottom(app: &App, lattice: Entity, measure: impl Fn(Vec3, Vec3) -> Option<f32>) -> f32 {
     let state = lattice_state(app, lattice);
     let (shown, control) = (state.lattice().unwrap(), state.control_lattice().unwrap());
     let top = shown.point_dims().y - 1;
@@ -254,10 +255,27 @@ fn shear_x(app: &App, lattice: Entity) -> f32 {
         } else {
             continue;
         };
-        sum[layer] += shown.points()[i].x - control.points()[i].x;
-        count[layer] += 1;
+        if let Some(m) = measure(shown.points()[i], control.points()[i]) {
+            sum[layer] += m;
+            count[layer] += 1;
+        }
     }
     sum[1] / count[1] as f32 - sum[0] / count[0] as f32
+}
+
+/// The shear along x: how far the top layer runs ahead of the bottom one.
+fn shear_x(app: &App, lattice: Entity) -> f32 {
+    top_less_bottom(app, lattice, |p, q| Some(p.x - q.x))
+}
+
+/// The twist about the up axis: how far (radians, over the points off the axis) the top
+/// layer is turned ahead of the bottom one about +y.
+fn twist_y(app: &App, lattice: Entity) -> f32 {
+    top_less_bottom(app, lattice, |p, q| {
+        let (a, b) = (Vec2::new(p.x, p.z), Vec2::new(q.x, q.z));
+        // In the (x, z) plane a turn about +y is clockwise (x → −z).
+        (b.length() > 1e-3).then(|| -b.angle_to(a))
+    })
 }
 
 /// Set sliding along +x on the floor, a body with friction shears: while it slides its
@@ -319,5 +337,67 @@ fn friction_shears_a_sliding_body() {
         sheared[1] < 0.1 * sheared[0],
         "without friction: {}",
         sheared[1]
+    );
+}
+
+/// Set spinning about the vertical on the floor, a body with friction twists: while it
+/// spins its top turns ahead of its bottom, as friction holds the bottom back; without
+/// friction it spins untwisted. With friction it stops, untwisted, and sleeps.
+#[test]
+fn friction_twists_a_spinning_body() {
+    let mut twisted = [0.0f32; 2];
+    for (case, mu) in [0.8f32, 0.0].into_iter().enumerate() {
+        let mut app = app();
+        let (lattice, mesh) = drop(&mut app, FfdSoftBody::default(), 1.01, 0.0);
+        app.world_mut()
+            .entity_mut(lattice)
+            .insert((AngularVelocity(Vec3::new(0.0, 4.0, 0.0)), Friction::new(mu)));
+        let floor = app
+            .world_mut()
+            .query_filtered::<Entity, With<RigidBody>>()
+            .iter(app.world())
+            .find(|e| *e != lattice)
+            .unwrap();
+        app.world_mut().entity_mut(floor).insert(Friction::new(mu));
+        let mut deepest = 0.0f32;
+        for _ in 0..64 * 2 {
+            app.update();
+            let twist = twist_y(&app, lattice);
+            let spin = app.world().get::<AngularVelocity>(lattice).unwrap().0.y;
+            if spin > 1.0 {
+                twisted[case] = twisted[case].max(twist.abs());
+                assert!(
+                    twist > -1e-4,
+                    "μ = {mu}: twisted backwards while spinning ({twist})"
+                );
+            }
+            deepest = deepest.max(-lowest(&world_vertices(&app, mesh)));
+        }
+        assert!(deepest < 1e-3, "μ = {mu}: sank {deepest}");
+        if mu > 0.0 {
+            let spin = app
+                .world()
+                .get::<AngularVelocity>(lattice)
+                .unwrap()
+                .0
+                .length();
+            assert!(spin < 0.05, "it stopped spinning: {spin}");
+            let asleep = (0..64 * 6).any(|_| {
+                app.update();
+                app.world().get::<Sleeping>(lattice).is_some()
+            });
+            assert!(asleep, "it sleeps");
+            assert!(twist_y(&app, lattice).abs() < 1e-4, "untwisted at rest");
+        }
+    }
+    println!(
+        "twist: with friction {:.4} rad, without {:.4}",
+        twisted[0], twisted[1]
+    );
+    assert!(twisted[0] > 0.002, "friction twisted it: {}", twisted[0]);
+    assert!(
+        twisted[1] < 0.1 * twisted[0],
+        "without friction: {}",
+        twisted[1]
     );
 }

@@ -14,8 +14,9 @@
 //!
 //! Each fixed step, after avian's ([`FfdSoftSystems`]):
 //! - `Hits` reads: avian's touching contacts on the lattice's collider and their impulses,
-//!   the colliders touched, `Position`, `Rotation`, `LinearVelocity` (what friction did to
-//!   it in the step), `Sleeping`; writes: the velocities of the points within
+//!   the colliders touched, `Position`, `Rotation`, `LinearVelocity` and
+//!   `AngularVelocity` (what friction did to it in the step), `ComputedCenterOfMass`,
+//!   `Sleeping`; writes: the velocities of the points within
 //!   [`CONTACT_SKIN`] spacings of what the body touches (they take the body's change of
 //!   velocity, along the contact and across it: see `meet_contacts`), whether avian has the body asleep,
 //!   its `SleepTimer` (held at 0 while the body wobbles, so avian does not put a wobbling
@@ -117,8 +118,10 @@ pub(crate) struct FfdSoftPhysics {
     /// The points (lattice space) its collider was last made from, and steps since.
     hull: Vec<Vec3>,
     age: u32,
-    /// The rigid body's linear velocity after the last step it met its contacts in.
+    /// The rigid body's linear and angular velocity after the last step it met its
+    /// contacts in.
     velocity: Option<Vec3>,
+    spin: Option<Vec3>,
 }
 
 /// A lattice made soft becomes a dynamic rigid body with the body's mass (what the game
@@ -199,9 +202,10 @@ fn frame(position: &Position, rotation: &Rotation, transform: &Transform) -> Aff
 
 /// Each awake body meets its contacts: the points that touch what it touches take the
 /// change of velocity avian's contact impulses gave the body as a whole (less what only
-/// held it up against gravity), and what friction took of its slide; the others keep
-/// moving (in the body's frame: against it), so the body squashes against what stopped
-/// it, and a sliding body's top runs ahead of its bottom.
+/// held it up against gravity), and what friction took of its slide and of its spin about
+/// the contact's normal; the others keep moving (in the body's frame: against it), so the
+/// body squashes against what stopped it, a sliding body's top runs ahead of its bottom,
+/// and a spinning one's top turns ahead of its bottom.
 ///
 /// Why not each impulse at its contact point by the basis weights, as
 /// [`FfdSoftBody::hit`] shares a game's hits: avian's impulse is the one that stops the
@@ -217,6 +221,7 @@ fn meet_contacts(
             &mut FfdSoftPhysics,
             &FfdLatticeState,
             (&Position, &Rotation, &Transform, Option<&LinearVelocity>),
+            (Option<&AngularVelocity>, Option<&ComputedCenterOfMass>),
             Option<&mut SleepTimer>,
             Option<&mut Mass>,
             Option<&GravityScale>,
@@ -230,7 +235,9 @@ fn meet_contacts(
 ) {
     let _timed = clock.start();
     let h = time.delta_secs();
-    for (entity, mut body, mut physics, state, pose, timer, mass, scale) in &mut bodies {
+    for (entity, mut body, mut physics, state, pose, (spin, centre), timer, mass, scale) in
+        &mut bodies
+    {
         if let Some(mut mass) = mass
             && mass.0 != body.mass
             && body.mass.is_finite()
@@ -248,6 +255,8 @@ fn meet_contacts(
         physics.touching.clear();
         let velocity = pose.3.map(|v| v.0);
         let before = std::mem::replace(&mut physics.velocity, velocity);
+        let spin = spin.map(|w| w.0);
+        let spun = std::mem::replace(&mut physics.spin, spin);
         let (mut impulse, mut closing) = (Vec3::ZERO, 0.0f32);
         for pair in collisions.collisions_with(entity) {
             // The impulse on the first collider is along −normal, on the second along it.
@@ -284,12 +293,16 @@ fn meet_contacts(
             0.0
         };
         let slide = friction(before, velocity, along, g * h);
-        if impact == 0.0 && slide == Vec3::ZERO {
+        let twist = friction_twist(spun, spin, along);
+        if impact == 0.0 && slide == Vec3::ZERO && twist == Vec3::ZERO {
             continue;
         }
         let to_world = frame(pose.0, pose.1, pose.2);
         let to_lattice = to_world.inverse();
         let change = to_lattice.matrix3 * (along * impact + slide);
+        // The twist turns about the body's centre of mass (avian's: its offset from
+        // `Position`, turned by `Rotation`), in the world.
+        let pivot = pose.0.0 + pose.1.0 * centre.map_or(Vec3::ZERO, |c| c.0);
         let scale = to_world.matrix3.determinant().abs().cbrt();
         let skin = CONTACT_SKIN * sim.body.spacing() * scale;
         let shown = sim.shown_points(control);
@@ -305,7 +318,8 @@ fn meet_contacts(
                 })
                 .fold(f32::INFINITY, f32::min);
             if gap < skin {
-                sim.body.velocities_mut()[i] += change * (1.0 - gap / skin);
+                let turn = to_lattice.matrix3 * twist.cross(world - pivot);
+                sim.body.velocities_mut()[i] += (change + turn) * (1.0 - gap / skin);
                 sim.asleep = false;
             }
         }
@@ -336,6 +350,27 @@ fn friction(before: Option<Vec3>, after: Option<Vec3>, normal: Vec3, gravity_ste
         .dot(-slide.normalize_or_zero())
         .clamp(0.0, slide.length());
     let result = -slide.normalize_or_zero() * opposing;
+    if result.is_finite() {
+        result
+    } else {
+        Vec3::ZERO
+    }
+}
+
+/// What friction did to a body spinning on what it touches, about the contact `normal`,
+/// from its angular velocity before and after the step: the change of its spin about the
+/// normal, only where it slows that spin and never more than the spin (turns about other
+/// axes, a landing's tipping, are avian's alone). Zero without both or a normal.
+fn friction_twist(before: Option<Vec3>, after: Option<Vec3>, normal: Vec3) -> Vec3 {
+    let (Some(before), Some(after)) = (before, after) else {
+        return Vec3::ZERO;
+    };
+    let spin = before.dot(normal);
+    if normal == Vec3::ZERO || spin == 0.0 {
+        return Vec3::ZERO;
+    }
+    let slowed = (-(after - before).dot(normal) * spin.signum()).clamp(0.0, spin.abs());
+    let result = normal * (-spin.signum() * slowed);
     if result.is_finite() {
         result
     } else {
