@@ -93,7 +93,11 @@ pub(crate) fn sync_control_points(
     mut removed: RemovedComponents<FfdControlPoint>,
     mut added: ResMut<PointsAdded>,
     mut problems: ResMut<FfdProblems>,
-    (mut moves, mut taken): (Local<Vec<PointChange>>, Local<Vec<(usize, Vec3)>>),
+    (mut moves, mut taken, mut marked_before): (
+        Local<Vec<PointChange>>,
+        Local<Vec<(usize, Vec3)>>,
+        Local<bool>,
+    ),
     clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
@@ -105,7 +109,20 @@ pub(crate) fn sync_control_points(
             translation: t.translation,
             weight: w.0,
         };
-    if marking.is_some_and(|m| trees_marked(&m)) {
+    let marks = marking.is_some_and(|m| trees_marked(&m));
+    // The first frame without marks after frames with: a point moved after Bevy's pass in
+    // the last frame is neither marked (that pass did not run its marks this frame) nor
+    // newer than this system's last run; compare every lattice once.
+    let compare_all = !marks && *marked_before;
+    *marked_before = marks;
+    if compare_all {
+        for (entity, _) in &marked {
+            if let Ok((_, _, state, children, _, _)) = lattices.get(entity) {
+                moved_children(entity, state, children, &points, false, &mut moves);
+            }
+        }
+    }
+    if marks {
         for (entity, tree) in &marked {
             if tree.is_changed()
                 && let Ok((_, _, state, children, _, _)) = lattices.get(entity)

@@ -154,3 +154,34 @@ fn a_move_after_bevys_transform_pass_is_read_at_most_a_frame_late() {
         }
     }
 }
+
+/// A move made after Bevy's pass in a frame with marks, and Bevy stops marking the next
+/// frame (as its default does when most of a world starts moving): the move is not lost.
+#[test]
+fn a_late_move_survives_bevy_turning_its_marks_off() {
+    #[derive(Resource)]
+    struct Late(Entity, Vec3);
+    let (mut app, lattice, mesh) = scene(StaticTransformOptimizations::enabled());
+    let cp = control_point(&mut app, lattice, UVec3::new(2, 1, 3));
+    let to = app.world().get::<Transform>(cp).unwrap().translation + Vec3::new(0.1, 0.2, -0.3);
+    app.insert_resource(Late(cp, to));
+    app.add_systems(
+        PostUpdate,
+        (|late: Res<Late>, mut q: Query<&mut Transform>, mut done: Local<bool>| {
+            if !std::mem::replace(&mut *done, true) {
+                q.get_mut(late.0).unwrap().translation = late.1;
+            }
+        })
+        .after(TransformSystems::Propagate)
+        .before(FfdSystems::Sync),
+    );
+    app.update();
+    app.insert_resource(StaticTransformOptimizations::disabled());
+    app.update();
+    assert_eq!(
+        held(&app, lattice, UVec3::new(2, 1, 3)),
+        to,
+        "read after the switch"
+    );
+    assert!(off(&app, lattice, mesh) < 1e-5);
+}
