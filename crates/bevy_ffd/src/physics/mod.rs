@@ -14,13 +14,13 @@
 //!
 //! Each fixed step, after avian's ([`FfdSoftSystems`]):
 //! - `Hits` reads: avian's touching contacts on the lattice's collider and their impulses,
-//!   the colliders touched, `Position`, `Rotation`, `LinearVelocity` and
-//!   `AngularVelocity` (what friction did to it in the step), `ComputedCenterOfMass`,
-//!   `Sleeping`; writes: the velocities of the points within
-//!   [`CONTACT_SKIN`] spacings of what the body touches (they take the body's change of
-//!   velocity, along the contact and across it: see `meet_contacts`), whether avian has the body asleep,
-//!   its `SleepTimer` (held at 0 while the body wobbles, so avian does not put a wobbling
-//!   body to sleep), `Mass` (kept equal to [`FfdSoftBody::mass`]).
+//!   the colliders touched, `Position`, `Rotation`, `LinearVelocity` and `AngularVelocity`
+//!   (what friction did to it in the step), `ComputedCenterOfMass`, `Sleeping`; writes:
+//!   the velocities of the points within [`CONTACT_SKIN`] spacings of what the body
+//!   touches (they take the body's change of velocity, along the contact and across it:
+//!   see `meet_contacts`), whether avian has the body asleep, its `SleepTimer` (held at 0
+//!   while the body wobbles, so avian does not put a wobbling body to sleep), `Mass` (kept
+//!   equal to [`FfdSoftBody::mass`]).
 //! - `KeepOut` reads: the colliders touched; writes: the body's points that sank into
 //!   one, moved out onto its surface, with the velocity into it taken away.
 //! - `Collider` reads: the body's rest shape (its dents); writes: the lattice's
