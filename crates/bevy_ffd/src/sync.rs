@@ -78,9 +78,9 @@ type ChangedWeights<'w, 's> = PointsWhere<'w, 's, Changed<FfdWeight>>;
 /// changed `FfdWeight`s: an idle frame then looks at each lattice once and at each point's
 /// weight only (`cargo bench -p bevy_ffd --bench soft`, 1,000 idle 4×4×4 lattices:
 /// 48–63 µs against 64–95 µs for the scan of every point; the weights' scan is most of
-/// what is left: Bevy 0.18 has no hook on a component's mutation). Where Bevy did not mark (its
-/// `StaticTransformOptimizations` off, as it turns itself off when most of a world moves),
-/// one scan of every changed point. Either way the points are grouped by lattice, and a
+/// what is left: Bevy 0.18 has no hook on a component's mutation). Where Bevy did not
+/// mark (its `StaticTransformOptimizations` off, as it turns itself off when most of a
+/// world moves), one scan of every changed point. Either way the points are grouped by lattice, and a
 /// lattice takes them in place (the few points that moved, not all of its children),
 /// unless it needs its points read again as a whole (see [`sync_all_points`]).
 #[allow(clippy::too_many_arguments)]

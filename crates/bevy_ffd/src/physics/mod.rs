@@ -25,8 +25,8 @@
 //!   one, moved out onto its surface, with the velocity into it taken away.
 //! - `Collider` reads: the body's rest shape (its dents); writes: the lattice's
 //!   `Collider`, made again once a point of it moved by more than [`HULL_TOLERANCE`]
-//!   spacings since it was made, at most every [`HULL_EVERY`] steps (never while asleep). A collider the lattice had
-//!   before it was made soft is the game's and is left alone.
+//!   spacings since it was made, at most every [`HULL_EVERY`] steps (never while asleep).
+//!   A collider the lattice had before it was made soft is the game's and is left alone.
 
 use avian3d::dynamics::solver::islands::WakeBody;
 use avian3d::prelude::*;
