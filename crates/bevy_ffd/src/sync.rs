@@ -76,9 +76,10 @@ type ChangedWeights<'w, 's> = PointsWhere<'w, 's, Changed<FfdWeight>>;
 /// a changed `Transform` with `TransformTreeChanged`), only the children of the marked
 /// lattices are compared with the points they hold, and weights come from a scan of the
 /// changed `FfdWeight`s: an idle frame then looks at each lattice once and at each point's
-/// weight only (`cargo bench -p bevy_ffd --bench soft`, 1,000 idle 4×4×4 lattices:
-/// 48–63 µs against 64–95 µs for the scan of every point; the weights' scan is most of
-/// what is left: Bevy 0.18 has no hook on a component's mutation). Where Bevy did not
+/// weight only, on all cores (`cargo bench -p bevy_ffd --bench soft`, 1,000 idle 4×4×4
+/// lattices: 27–48 µs against 81–97 µs for the scan of every point on one core; the
+/// weights' scan is most of what is left: Bevy 0.18 has no hook on a component's
+/// mutation). Where Bevy did not
 /// mark (its `StaticTransformOptimizations` off, as it turns itself off when most of a
 /// world moves), one scan of every changed point. Either way the points are grouped by lattice, and a
 /// lattice takes them in place (the few points that moved, not all of its children),
@@ -93,10 +94,11 @@ pub(crate) fn sync_control_points(
     mut removed: RemovedComponents<FfdControlPoint>,
     mut added: ResMut<PointsAdded>,
     mut problems: ResMut<FfdProblems>,
-    (mut moves, mut taken, mut marked_before): (
+    (mut moves, mut taken, mut marked_before, mut weighed): (
         Local<Vec<PointChange>>,
         Local<Vec<(usize, Vec3)>>,
         Local<bool>,
+        Local<bevy::utils::Parallel<Vec<PointChange>>>,
     ),
     clock: Res<crate::clock::Clock>,
 ) {
@@ -133,13 +135,28 @@ pub(crate) fn sync_control_points(
                 moved_children(entity, state, children, &points, all, &mut moves);
             }
         }
-        // (A marked lattice's weights were compared with its points above.)
-        moves.extend(
-            changed_weights
-                .iter()
-                .map(change)
-                .filter(|m| !marked.get(m.lattice).is_ok_and(|(_, t)| t.is_changed())),
+        // (A marked lattice's weights were compared with its points above.) On all cores:
+        // this is most of an idle frame.
+        changed_weights.par_iter().for_each_init(
+            || weighed.borrow_local_mut(),
+            |found, item| {
+                let m = change(item);
+                if !marked.get(m.lattice).is_ok_and(|(_, t)| t.is_changed()) {
+                    found.push(m);
+                }
+            },
         );
+        // In an order that does not depend on how the threads met them.
+        let first = moves.len();
+        weighed.drain_into(&mut moves);
+        moves[first..].sort_by_key(|m| {
+            (
+                m.lattice,
+                m.index.to_array(),
+                m.translation.to_array().map(f32::to_bits),
+                m.weight.to_bits(),
+            )
+        });
     } else {
         moves.extend(changed.iter().map(change));
     }
