@@ -278,66 +278,71 @@ fn twist_y(app: &App, lattice: Entity) -> f32 {
     })
 }
 
+/// A body set moving on the floor (`motion` inserted on it) with friction `mu` on it and
+/// on the floor, for two seconds: the largest `measure` while `moving` says it still moves
+/// (never negative then: the deformation trails the way friction holds it back), and no
+/// vertex below the floor. With friction it then has stopped; it sleeps, and `measure` is
+/// 0 at rest.
+fn deformed_by_friction(
+    mu: f32,
+    motion: impl Bundle,
+    measure: fn(&App, Entity) -> f32,
+    moving: fn(&App, Entity) -> bool,
+) -> f32 {
+    let mut app = app();
+    let (lattice, mesh) = drop(&mut app, FfdSoftBody::default(), 1.01, 0.0);
+    app.world_mut()
+        .entity_mut(lattice)
+        .insert((motion, Friction::new(mu)));
+    let floor = app
+        .world_mut()
+        .query_filtered::<Entity, With<RigidBody>>()
+        .iter(app.world())
+        .find(|e| *e != lattice)
+        .unwrap();
+    app.world_mut().entity_mut(floor).insert(Friction::new(mu));
+    let (mut most, mut deepest) = (0.0f32, 0.0f32);
+    for _ in 0..64 * 2 {
+        app.update();
+        let m = measure(&app, lattice);
+        if moving(&app, lattice) {
+            most = most.max(m.abs());
+            assert!(m > -1e-4, "μ = {mu}: deformed backwards while moving ({m})");
+        }
+        deepest = deepest.max(-lowest(&world_vertices(&app, mesh)));
+    }
+    assert!(deepest < 1e-3, "μ = {mu}: sank {deepest}");
+    if mu > 0.0 {
+        let still = |app: &App| {
+            let w = app.world();
+            w.get::<LinearVelocity>(lattice).unwrap().0.length()
+                + w.get::<AngularVelocity>(lattice).unwrap().0.length()
+        };
+        assert!(still(&app) < 0.05, "it stopped: {}", still(&app));
+        let asleep = (0..64 * 6).any(|_| {
+            app.update();
+            app.world().get::<Sleeping>(lattice).is_some()
+        });
+        assert!(asleep, "it sleeps");
+        assert!(measure(&app, lattice).abs() < 1e-4, "undeformed at rest");
+    }
+    most
+}
+
 /// Set sliding along +x on the floor, a body with friction shears: while it slides its
 /// top runs ahead of its bottom, as friction holds the bottom back (and once it stops,
 /// the top swings back, as a jelly's does); without friction it slides unsheared. Either
 /// way it stays on the floor, and with friction it stops, unsheared, and sleeps.
 #[test]
 fn friction_shears_a_sliding_body() {
-    let mut sheared = [0.0f32; 2];
-    for (case, mu) in [0.8f32, 0.0].into_iter().enumerate() {
-        let mut app = app();
-        let (lattice, mesh) = drop(&mut app, FfdSoftBody::default(), 1.01, 0.0);
-        app.world_mut()
-            .entity_mut(lattice)
-            .insert((LinearVelocity(Vec3::new(3.0, 0.0, 0.0)), Friction::new(mu)));
-        let floor = app
-            .world_mut()
-            .query_filtered::<Entity, With<RigidBody>>()
-            .iter(app.world())
-            .find(|e| *e != lattice)
-            .unwrap();
-        app.world_mut().entity_mut(floor).insert(Friction::new(mu));
-        let mut deepest = 0.0f32;
-        for _ in 0..64 * 2 {
-            app.update();
-            let shear = shear_x(&app, lattice);
-            let speed = app.world().get::<LinearVelocity>(lattice).unwrap().0.x;
-            if speed > 0.5 {
-                sheared[case] = sheared[case].max(shear.abs());
-                assert!(shear > -1e-4, "μ = {mu}: sheared backwards while sliding");
-            }
-            deepest = deepest.max(-lowest(&world_vertices(&app, mesh)));
-        }
-        assert!(deepest < 1e-3, "μ = {mu}: sank {deepest}");
-        if mu > 0.0 {
-            let speed = app
-                .world()
-                .get::<LinearVelocity>(lattice)
-                .unwrap()
-                .0
-                .length();
-            assert!(speed < 0.05, "it stopped sliding: {speed}");
-            let asleep = (0..64 * 6).any(|_| {
-                app.update();
-                app.world().get::<Sleeping>(lattice).is_some()
-            });
-            assert!(asleep, "it sleeps");
-            assert!(shear_x(&app, lattice).abs() < 1e-4, "unsheared at rest");
-        }
-    }
+    let slide = || LinearVelocity(Vec3::new(3.0, 0.0, 0.0));
+    let sliding = |app: &App, e: Entity| app.world().get::<LinearVelocity>(e).unwrap().0.x > 0.5;
+    let [with, without] = [0.8, 0.0].map(|mu| deformed_by_friction(mu, slide(), shear_x, sliding));
     // (Measured: 0.0105 of the lattice's height of 2 with μ = 0.8, about μg = 7.8 m/s² of
     // deceleration.)
-    println!(
-        "shear: with friction {:.4}, without {:.4}",
-        sheared[0], sheared[1]
-    );
-    assert!(sheared[0] > 0.005, "friction sheared it: {}", sheared[0]);
-    assert!(
-        sheared[1] < 0.1 * sheared[0],
-        "without friction: {}",
-        sheared[1]
-    );
+    println!("shear: with friction {with:.4}, without {without:.4}");
+    assert!(with > 0.005, "friction sheared it: {with}");
+    assert!(without < 0.1 * with, "without friction: {without}");
 }
 
 /// Set spinning about the vertical on the floor, a body with friction twists: while it
@@ -345,59 +350,11 @@ fn friction_shears_a_sliding_body() {
 /// friction it spins untwisted. With friction it stops, untwisted, and sleeps.
 #[test]
 fn friction_twists_a_spinning_body() {
-    let mut twisted = [0.0f32; 2];
-    for (case, mu) in [0.8f32, 0.0].into_iter().enumerate() {
-        let mut app = app();
-        let (lattice, mesh) = drop(&mut app, FfdSoftBody::default(), 1.01, 0.0);
-        app.world_mut()
-            .entity_mut(lattice)
-            .insert((AngularVelocity(Vec3::new(0.0, 4.0, 0.0)), Friction::new(mu)));
-        let floor = app
-            .world_mut()
-            .query_filtered::<Entity, With<RigidBody>>()
-            .iter(app.world())
-            .find(|e| *e != lattice)
-            .unwrap();
-        app.world_mut().entity_mut(floor).insert(Friction::new(mu));
-        let mut deepest = 0.0f32;
-        for _ in 0..64 * 2 {
-            app.update();
-            let twist = twist_y(&app, lattice);
-            let spin = app.world().get::<AngularVelocity>(lattice).unwrap().0.y;
-            if spin > 1.0 {
-                twisted[case] = twisted[case].max(twist.abs());
-                assert!(
-                    twist > -1e-4,
-                    "μ = {mu}: twisted backwards while spinning ({twist})"
-                );
-            }
-            deepest = deepest.max(-lowest(&world_vertices(&app, mesh)));
-        }
-        assert!(deepest < 1e-3, "μ = {mu}: sank {deepest}");
-        if mu > 0.0 {
-            let spin = app
-                .world()
-                .get::<AngularVelocity>(lattice)
-                .unwrap()
-                .0
-                .length();
-            assert!(spin < 0.05, "it stopped spinning: {spin}");
-            let asleep = (0..64 * 6).any(|_| {
-                app.update();
-                app.world().get::<Sleeping>(lattice).is_some()
-            });
-            assert!(asleep, "it sleeps");
-            assert!(twist_y(&app, lattice).abs() < 1e-4, "untwisted at rest");
-        }
-    }
-    println!(
-        "twist: with friction {:.4} rad, without {:.4}",
-        twisted[0], twisted[1]
-    );
-    assert!(twisted[0] > 0.002, "friction twisted it: {}", twisted[0]);
-    assert!(
-        twisted[1] < 0.1 * twisted[0],
-        "without friction: {}",
-        twisted[1]
-    );
+    let spin = || AngularVelocity(Vec3::new(0.0, 4.0, 0.0));
+    let spinning = |app: &App, e: Entity| app.world().get::<AngularVelocity>(e).unwrap().0.y > 1.0;
+    let [with, without] = [0.8, 0.0].map(|mu| deformed_by_friction(mu, spin(), twist_y, spinning));
+    // (Measured: 0.056 rad with μ = 0.8.)
+    println!("twist: with friction {with:.4} rad, without {without:.4}");
+    assert!(with > 0.002, "friction twisted it: {with}");
+    assert!(without < 0.1 * with, "without friction: {without}");
 }

@@ -120,30 +120,33 @@ fn moves_weights_and_fixes_reach_the_mesh_in_the_same_frame_in_every_mode() {
     }
 }
 
+/// Moves control point `point` to `to` once, in `PostUpdate` after Bevy's transform pass
+/// and before `FfdSystems::Sync` (as a system of a game's could).
+fn move_late(app: &mut App, point: Entity, to: Vec3) {
+    app.add_systems(
+        PostUpdate,
+        (move |mut q: Query<&mut Transform>, mut done: Local<bool>| {
+            if !std::mem::replace(&mut *done, true) {
+                q.get_mut(point).unwrap().translation = to;
+            }
+        })
+        .after(TransformSystems::Propagate)
+        .before(FfdSystems::Sync),
+    );
+}
+
 /// A point moved after Bevy's transform pass and before `FfdSystems::Sync` (a system of
 /// the game's in `PostUpdate`): with Bevy's marks, its tree is marked in the next frame's
 /// pass and the move is read then; without, in the same frame. Never lost.
 #[test]
 fn a_move_after_bevys_transform_pass_is_read_at_most_a_frame_late() {
-    #[derive(Resource)]
-    struct Late(Entity, Vec3);
     for (name, mode) in modes() {
         // (Bevy's default marks in a world this still.)
         let marks = name != "marks off";
         let (mut app, lattice, mesh) = scene(mode);
         let cp = control_point(&mut app, lattice, UVec3::new(0, 3, 2));
         let to = app.world().get::<Transform>(cp).unwrap().translation + Vec3::new(-0.2, 0.3, 0.0);
-        app.insert_resource(Late(cp, to));
-        app.add_systems(
-            PostUpdate,
-            (|late: Res<Late>, mut q: Query<&mut Transform>, mut done: Local<bool>| {
-                if !std::mem::replace(&mut *done, true) {
-                    q.get_mut(late.0).unwrap().translation = late.1;
-                }
-            })
-            .after(TransformSystems::Propagate)
-            .before(FfdSystems::Sync),
-        );
+        move_late(&mut app, cp, to);
         app.update();
         let first = held(&app, lattice, UVec3::new(0, 3, 2));
         app.update();
@@ -159,22 +162,10 @@ fn a_move_after_bevys_transform_pass_is_read_at_most_a_frame_late() {
 /// frame (as its default does when most of a world starts moving): the move is not lost.
 #[test]
 fn a_late_move_survives_bevy_turning_its_marks_off() {
-    #[derive(Resource)]
-    struct Late(Entity, Vec3);
     let (mut app, lattice, mesh) = scene(StaticTransformOptimizations::enabled());
     let cp = control_point(&mut app, lattice, UVec3::new(2, 1, 3));
     let to = app.world().get::<Transform>(cp).unwrap().translation + Vec3::new(0.1, 0.2, -0.3);
-    app.insert_resource(Late(cp, to));
-    app.add_systems(
-        PostUpdate,
-        (|late: Res<Late>, mut q: Query<&mut Transform>, mut done: Local<bool>| {
-            if !std::mem::replace(&mut *done, true) {
-                q.get_mut(late.0).unwrap().translation = late.1;
-            }
-        })
-        .after(TransformSystems::Propagate)
-        .before(FfdSystems::Sync),
-    );
+    move_late(&mut app, cp, to);
     app.update();
     app.insert_resource(StaticTransformOptimizations::disabled());
     app.update();
