@@ -207,14 +207,7 @@ impl SoftLattice {
         for (x, v) in self.positions.iter().zip(self.velocities.iter_mut()) {
             *v -= velocity + omega.cross(*x - centre);
         }
-        let rest = self
-            .rest
-            .iter()
-            .zip(&self.masses)
-            .fold(glam::DVec3::ZERO, |s, (x, m)| {
-                s + x.as_dvec3() * f64::from(*m)
-            });
-        let rest = (rest / f64::from(self.mass())).as_vec3();
+        let rest = super::centre_of(&self.rest, &self.masses);
         let mut a = Mat3::ZERO;
         for ((x, r), m) in self.positions.iter().zip(&self.rest).zip(&self.masses) {
             let p = (*x - centre) * *m;
