@@ -14,6 +14,7 @@ use ffd_core::{AxisBasis, Frame, Lattice};
 use crate::control_point::spawn_points;
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape, ShapeChange};
+use crate::schedule::any_changed;
 use crate::stack::StackState;
 use crate::{FfdControlPoint, FfdFrame, FfdLattice, FfdOutside, FfdWeight};
 
@@ -81,14 +82,23 @@ type NeedsLook = Or<(Changed<FfdLattice>, Changed<FfdLatticeState>)>;
 /// when the frame, divisions or bases change (keeping the current shape).
 pub(crate) fn layout_lattices(
     mut commands: Commands,
-    mut lattices: Query<LatticeEntity, NeedsLook>,
+    mut lattices: ParamSet<(
+        Query<LatticeEntity, NeedsLook>,
+        Query<(Ref<FfdLattice>, Ref<FfdLatticeState>)>,
+    )>,
     meshes: Query<(&FfdMeshState, &GlobalTransform, Option<&StackState>)>,
     mut points: Query<(&FfdControlPoint, &mut Transform, &mut FfdWeight)>,
     mut problems: ResMut<FfdProblems>,
     clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
-    for (entity, settings, mut state, children, lattice_to_world) in &mut lattices {
+    // (An idle frame asks with a fold, `any_changed`: the filter tests lattice by lattice.)
+    let needs_look =
+        |(l, s): (Ref<FfdLattice>, Ref<FfdLatticeState>)| l.is_changed() | s.is_changed();
+    if !any_changed(lattices.p1().iter().map(needs_look)) {
+        return;
+    }
+    for (entity, settings, mut state, children, lattice_to_world) in &mut lattices.p0() {
         let first = state.shape.is_none();
         let fitting = matches!(settings.frame, FfdFrame::Fit { .. });
         let refit = state.refit && fitting;

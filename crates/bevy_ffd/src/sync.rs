@@ -15,6 +15,7 @@ use bevy::transform::components::TransformTreeChanged;
 
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, Hold, LatticeShape, ShapeChange};
+use crate::schedule::any_changed;
 use crate::{FfdControlPoint, FfdKeepVolume, FfdLattice, FfdWeight};
 
 /// Set when control points were spawned since the last `Sync` (by an observer, so that
@@ -68,6 +69,8 @@ type PointsWhere<'w, 's, F> = Query<
 type ChangedPoints<'w, 's> = PointsWhere<'w, 's, Or<(Changed<Transform>, Changed<FfdWeight>)>>;
 /// The control points whose `FfdWeight` changed.
 type ChangedWeights<'w, 's> = PointsWhere<'w, 's, Changed<FfdWeight>>;
+/// Every control point's `FfdWeight`, for their change ticks alone.
+type Weights<'w, 's> = Query<'w, 's, Ref<'static, FfdWeight>, With<FfdControlPoint>>;
 
 /// Reads moved control points (and weights) into their lattice.
 ///
@@ -75,21 +78,21 @@ type ChangedWeights<'w, 's> = PointsWhere<'w, 's, Changed<FfdWeight>>;
 /// frame (`mark_dirty_trees`, which runs before `FfdSystems::Sync`, marks every ancestor of
 /// a changed `Transform` with `TransformTreeChanged`), only the children of the marked
 /// lattices are compared with the points they hold, and weights come from a scan of the
-/// changed `FfdWeight`s: an idle frame then looks at each lattice once and at each point's
-/// weight only, on all cores (`cargo bench -p bevy_ffd --bench soft`, 1,000 idle 4×4×4
-/// lattices: 27–48 µs against 81–97 µs for the scan of every point on one core; the
-/// weights' scan is most of what is left: Bevy 0.18 has no hook on a component's
-/// mutation). Where Bevy did not
-/// mark (its `StaticTransformOptimizations` off, as it turns itself off when most of a
-/// world moves), one scan of every changed point. Either way the points are grouped by lattice, and a
-/// lattice takes them in place (the few points that moved, not all of its children),
-/// unless it needs its points read again as a whole (see [`sync_all_points`]).
+/// changed `FfdWeight`s, made only where a fold over every weight's change tick found one
+/// ([`any_changed`]): an idle frame then looks at each lattice once and at each point's
+/// weight tick only (Bevy 0.18 has no hook on a component's mutation, so that tick is
+/// the one thing left per point). Where Bevy did not mark (its
+/// `StaticTransformOptimizations` off, as it turns itself off when most of a world
+/// moves), one scan of every changed point. Either way the points are grouped by
+/// lattice, and a lattice takes them in place (the few points that moved, not all of
+/// its children), unless it needs its points read again as a whole (see
+/// [`sync_all_points`]).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn sync_control_points(
     mut lattices: Lattices,
     marked: Query<(Entity, Ref<TransformTreeChanged>), With<FfdLattice>>,
     marking: Option<Res<StaticTransformOptimizations>>,
-    (changed, changed_weights): (ChangedPoints, ChangedWeights),
+    (changed, changed_weights, weights): (ChangedPoints, ChangedWeights, Weights),
     points: Query<(Entity, &FfdControlPoint, &Transform, &FfdWeight)>,
     mut removed: RemovedComponents<FfdControlPoint>,
     mut added: ResMut<PointsAdded>,
@@ -125,7 +128,8 @@ pub(crate) fn sync_control_points(
         }
     }
     if marks {
-        for (entity, tree) in &marked {
+        let trees_changed = any_changed(marked.iter().map(|(_, tree)| tree.is_changed()));
+        for (entity, tree) in marked.iter().filter(|_| trees_changed) {
             if tree.is_changed()
                 && let Ok((_, _, state, children, _, _)) = lattices.get(entity)
             {
@@ -135,17 +139,19 @@ pub(crate) fn sync_control_points(
                 moved_children(entity, state, children, &points, all, &mut moves);
             }
         }
-        // (A marked lattice's weights were compared with its points above.) On all cores:
-        // this is most of an idle frame.
-        changed_weights.par_iter().for_each_init(
-            || weighed.borrow_local_mut(),
-            |found, item| {
-                let m = change(item);
-                if !marked.get(m.lattice).is_ok_and(|(_, t)| t.is_changed()) {
-                    found.push(m);
-                }
-            },
-        );
+        // (A marked lattice's weights were compared with its points above.) Whether any
+        // weight changed, first (`any_changed`); only then which, on all cores.
+        if any_changed(weights.iter().map(|w| w.is_changed())) {
+            changed_weights.par_iter().for_each_init(
+                || weighed.borrow_local_mut(),
+                |found, item| {
+                    let m = change(item);
+                    if !marked.get(m.lattice).is_ok_and(|(_, t)| t.is_changed()) {
+                        found.push(m);
+                    }
+                },
+            );
+        }
         // In an order that does not depend on how the threads met them.
         let first = moves.len();
         weighed.drain_into(&mut moves);

@@ -17,6 +17,7 @@ use bevy::prelude::*;
 use crate::mesh_io::{make_copy, read_rest};
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, FullCost, RestMesh, Shown};
+use crate::schedule::any_changed;
 use crate::{FfdLattice, FfdLayer, FfdLayerOf, FfdStack, FfdTarget};
 
 /// Entities whose mesh asset is not loaded yet (or cannot be deformed yet), by asset.
@@ -70,7 +71,10 @@ pub(crate) fn record_orphaning(
 /// Mesh entities to consider, found from what changed this frame.
 pub(crate) fn track_targets(
     mut commands: Commands,
-    changed_targets: Query<Entity, Or<(Changed<FfdTarget>, Changed<FfdStack>)>>,
+    (changed_targets, target_ticks): (
+        Query<Entity, Or<(Changed<FfdTarget>, Changed<FfdStack>)>>,
+        (Query<Ref<FfdTarget>>, Query<Ref<FfdStack>>),
+    ),
     mut new_lattices: ResMut<NewLattices>,
     new_meshes: Query<Entity, (Changed<Mesh3d>, Without<FfdMeshState>)>,
     mut reparented: ResMut<Reparented>,
@@ -87,9 +91,9 @@ pub(crate) fn track_targets(
     // Control points (and the markers games draw them with) are never deformed, even
     // where a lattice sits inside a target's hierarchy.
     unbound: Query<&Mesh3d, (Without<FfdMeshState>, Without<crate::FfdControlPoint>)>,
-    (mut bound, replaced_handles): (
+    (mut bound, handles): (
         Query<(Entity, &mut FfdMeshState, Ref<Mesh3d>)>,
-        Query<(), (Changed<Mesh3d>, With<FfdMeshState>)>,
+        Query<Ref<Mesh3d>, With<FfdMeshState>>,
     ),
     meshes: Option<ResMut<Assets<Mesh>>>,
     mut events: MessageReader<AssetEvent<Mesh>>,
@@ -140,7 +144,9 @@ pub(crate) fn track_targets(
 
     // 1. Bound meshes whose handle was replaced or whose source asset was edited (all
     //    looked at only in frames with an edited mesh asset).
-    let look = !modified.is_empty() || !replaced_handles.is_empty();
+    // (Asked with folds, `any_changed`, here and in 3.: an idle frame's filters would test
+    // mesh by mesh.)
+    let look = !modified.is_empty() || any_changed(handles.iter().map(|h| h.is_changed()));
     for (entity, mut state, mesh3d) in look.then(|| bound.iter_mut()).into_iter().flatten() {
         let replaced = mesh3d.is_changed() && mesh3d.0 != state.copy;
         if replaced {
@@ -183,7 +189,13 @@ pub(crate) fn track_targets(
     }
 
     // 3. Roots to scan for meshes to bind.
-    let mut roots: HashSet<Entity> = changed_targets.iter().collect();
+    let mut roots: HashSet<Entity> = HashSet::new();
+    let (target_ticks, stack_ticks) = &target_ticks;
+    if any_changed(target_ticks.iter().map(|t| t.is_changed()))
+        || any_changed(stack_ticks.iter().map(|s| s.is_changed()))
+    {
+        roots.extend(changed_targets.iter());
+    }
     roots.extend(layers_back.iter().map(|of| of.0));
     // Targets that named an entity before it became a lattice (or again one). Scanning
     // every target is rare: only in frames where a lattice appears.

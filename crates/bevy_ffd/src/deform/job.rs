@@ -12,54 +12,32 @@ use crate::mask::MaskState;
 use crate::mesh_io::{add_influence, set_volume_ratio_attribute, write_full};
 use crate::problem::Problem;
 use crate::protocol::{FfdLatticeState, FfdMeshState, RestMesh, ShapeVersion};
+use crate::schedule::any_changed;
 use crate::stack::{Plan, StackState, Written};
 use crate::{FfdLayer, FfdMask, FfdStack, FfdVolumeRatio};
 
-/// Meshes that moved or whose state changed (bound, masked, switched path, copy
-/// replaced, layers changed) since the last frame.
-pub(super) type ChangedMeshes = Query<
-    'static,
-    'static,
-    (),
-    (
-        With<FfdMeshState>,
-        Or<(
-            Changed<FfdMeshState>,
-            Changed<GlobalTransform>,
-            Changed<StackState>,
-        )>,
-    ),
->;
+/// A bound mesh's change ticks: whether it moved or its state changed (bound, masked,
+/// switched path, copy replaced, layers changed) since the last frame is part of
+/// [`News::any`] (a fold over every mesh's).
+pub(super) type MeshTicks<'w, 's> = (
+    Query<'w, 's, (Ref<'static, FfdMeshState>, Ref<'static, GlobalTransform>)>,
+    Query<'w, 's, Ref<'static, StackState>>,
+);
 
-/// With [`ChangedMeshes`], what can put a mesh that shows its lattice exactly behind it: a lattice published a
+/// With [`MeshTicks`], what can put a mesh that shows its lattice exactly behind it: a lattice published a
 /// version or moved, a mask or a volume-ratio request came or went, a layer's strength,
 /// mask or place changed, a mesh was unbound.
 #[derive(SystemParam)]
 pub(crate) struct News<'w, 's> {
-    lattices: Query<
-        'w,
-        's,
-        (),
-        (
-            With<FfdLatticeState>,
-            Or<(Changed<FfdLatticeState>, Changed<GlobalTransform>)>,
-        ),
-    >,
+    /// (Every lattice's change ticks, folded: `any_changed`.)
+    lattices: Query<'w, 's, (Ref<'static, FfdLatticeState>, Ref<'static, GlobalTransform>)>,
     masks: Query<'w, 's, (), Added<FfdMask>>,
     /// (A layer entity's strength, mask, or place for a sphere or box mask.)
-    layers: Query<
-        'w,
-        's,
-        (),
-        (
-            With<FfdLayer>,
-            Or<(
-                Changed<FfdLayer>,
-                Changed<FfdMask>,
-                Changed<GlobalTransform>,
-            )>,
-        ),
-    >,
+    layers: (
+        Query<'w, 's, Ref<'static, FfdLayer>>,
+        Query<'w, 's, Ref<'static, FfdMask>, With<FfdLayer>>,
+        Query<'w, 's, Ref<'static, GlobalTransform>, With<FfdLayer>>,
+    ),
     masks_gone: RemovedComponents<'w, 's, FfdMask>,
     stacks: Query<'w, 's, (), Changed<FfdStack>>,
     ratios: Query<'w, 's, (), Added<FfdVolumeRatio>>,
@@ -69,15 +47,28 @@ pub(crate) struct News<'w, 's> {
 }
 
 impl News<'_, '_> {
-    /// Anything since the last frame (a scan of the lattices' and meshes' change ticks).
-    pub(super) fn any(&mut self) -> bool {
+    /// Anything since the last frame, `meshes` included (folds over the lattices' and
+    /// meshes' change ticks, `any_changed`).
+    pub(super) fn any(&mut self, (meshes, stacks): &MeshTicks) -> bool {
         let gone = self.ratios_gone.read().count() > 0;
         let gone = self.unbound.read().count() > 0 || gone;
         let gone = self.masks_gone.read().count() > 0 || gone;
-        gone || !self.lattices.is_empty()
+        let (layers, layer_masks, layer_places) = &self.layers;
+        gone || any_changed(
+            meshes
+                .iter()
+                .map(|(s, at)| s.is_changed() | at.is_changed()),
+        ) || any_changed(stacks.iter().map(|s| s.is_changed()))
+            || any_changed(
+                self.lattices
+                    .iter()
+                    .map(|(s, at)| s.is_changed() | at.is_changed()),
+            )
             || !self.masks.is_empty()
             || !self.ratios.is_empty()
-            || !self.layers.is_empty()
+            || any_changed(layers.iter().map(|l| l.is_changed()))
+            || any_changed(layer_masks.iter().map(|m| m.is_changed()))
+            || any_changed(layer_places.iter().map(|at| at.is_changed()))
             || !self.stacks.is_empty()
     }
 }

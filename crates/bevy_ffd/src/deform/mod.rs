@@ -36,7 +36,7 @@ use bevy::mesh::Mesh3d;
 use bevy::prelude::*;
 use rayon::prelude::*;
 
-use job::{ChangedMeshes, Job, News, Outcome, PARALLEL_VERTICES, Work, bound_positions};
+use job::{Job, MeshTicks, News, Outcome, PARALLEL_VERTICES, Work, bound_positions};
 
 use crate::mask::MaskState;
 use crate::mesh_io::{make_copy, sync_mask_attributes};
@@ -74,7 +74,7 @@ pub(crate) fn deform_meshes(
             ),
             OnCpu,
         >,
-        ChangedMeshes,
+        MeshTicks<'static, 'static>,
     )>,
     inputs: StackInputs,
     ratio_roots: Query<(), With<FfdVolumeRatio>>,
@@ -99,7 +99,7 @@ pub(crate) fn deform_meshes(
     let removed = asset_events
         .read()
         .any(|e| matches!(e, AssetEvent::Removed { .. }));
-    if *settled && !removed && targets.p1().is_empty() && !news.any() {
+    if *settled && !removed && !news.any(&targets.p1()) {
         return;
     }
     let start = Instant::now();

@@ -25,6 +25,7 @@ use bevy::prelude::*;
 use crate::mask::MaskState;
 use crate::problem::{FfdProblems, Problem, ProblemKind};
 use crate::protocol::{FfdLatticeState, FfdMeshState, ShapeVersion, Shown};
+use crate::schedule::any_changed;
 use crate::space::Placement;
 use crate::{FfdCompose, FfdLayer, FfdStack, FfdTarget};
 
@@ -217,17 +218,13 @@ fn wanted_layers(
 /// or went (a mesh bound anew is `Added<FfdMeshState>`, beside).
 #[derive(SystemParam)]
 pub(crate) struct StackNews<'w, 's> {
-    changed: Query<
-        'w,
-        's,
-        (),
-        Or<(
-            Changed<FfdStack>,
-            Changed<FfdLayer>,
-            Changed<FfdTarget>,
-            Changed<FfdCompose>,
-        )>,
-    >,
+    /// (Their change ticks, one query each, folded: `any_changed`.)
+    changed: (
+        Query<'w, 's, Ref<'static, FfdStack>>,
+        Query<'w, 's, Ref<'static, FfdLayer>>,
+        Query<'w, 's, Ref<'static, FfdTarget>>,
+        Query<'w, 's, Ref<'static, FfdCompose>>,
+    ),
     layers_gone: RemovedComponents<'w, 's, FfdLayer>,
     compose_gone: RemovedComponents<'w, 's, FfdCompose>,
     targets_gone: RemovedComponents<'w, 's, FfdTarget>,
@@ -238,7 +235,11 @@ impl StackNews<'_, '_> {
         let gone = self.layers_gone.read().count() > 0;
         let gone = self.compose_gone.read().count() > 0 || gone;
         let gone = self.targets_gone.read().count() > 0 || gone;
-        gone || !self.changed.is_empty()
+        let (stacks, layers, targets, compose) = &self.changed;
+        gone || any_changed(stacks.iter().map(|c| c.is_changed()))
+            || any_changed(layers.iter().map(|c| c.is_changed()))
+            || any_changed(targets.iter().map(|c| c.is_changed()))
+            || any_changed(compose.iter().map(|c| c.is_changed()))
     }
 }
 
@@ -249,7 +250,7 @@ pub(crate) fn sync_stacks(
     mut commands: Commands,
     mut states: ParamSet<(
         Query<(Entity, &mut FfdMeshState, Option<&mut StackState>)>,
-        Query<(), Added<FfdMeshState>>,
+        Query<Ref<FfdMeshState>>,
     )>,
     roots: Query<(Option<&FfdTarget>, Option<&FfdStack>, Option<&FfdCompose>)>,
     layers: Query<&FfdLayer>,
@@ -266,7 +267,7 @@ pub(crate) fn sync_stacks(
     if any_stack.is_empty() && any_state.is_empty() {
         return;
     }
-    if !news.any() && states.p1().is_empty() {
+    if !news.any() && !any_changed(states.p1().iter().map(|s| s.is_added())) {
         return;
     }
     for (entity, mut state, stack) in &mut states.p0() {
