@@ -128,15 +128,16 @@ pub(crate) fn sync_control_points(
         }
     }
     if marks {
-        let trees_changed = any_changed(marked.iter().map(|(_, tree)| tree.is_changed()));
-        for (entity, tree) in marked.iter().filter(|_| trees_changed) {
-            if tree.is_changed()
-                && let Ok((_, _, state, children, _, _)) = lattices.get(entity)
-            {
-                // A refused point is read again when anything of its tree changes (its
-                // lattice holds the last good value, which a fix may give back).
-                let all = problems.get(entity, ProblemKind::BadControlPoint).is_some();
-                moved_children(entity, state, children, &points, all, &mut moves);
+        if any_changed(marked.iter().map(|(_, tree)| tree.is_changed())) {
+            for (entity, tree) in &marked {
+                if tree.is_changed()
+                    && let Ok((_, _, state, children, _, _)) = lattices.get(entity)
+                {
+                    // A refused point is read again when anything of its tree changes
+                    // (its lattice holds the last good value, which a fix may give back).
+                    let all = problems.get(entity, ProblemKind::BadControlPoint).is_some();
+                    moved_children(entity, state, children, &points, all, &mut moves);
+                }
             }
         }
         // (A marked lattice's weights were compared with its points above.) Whether any

@@ -71,7 +71,7 @@ pub(crate) fn record_orphaning(
 /// Mesh entities to consider, found from what changed this frame.
 pub(crate) fn track_targets(
     mut commands: Commands,
-    (changed_targets, target_ticks): (
+    (changed_targets, (target_ticks, stack_ticks)): (
         Query<Entity, Or<(Changed<FfdTarget>, Changed<FfdStack>)>>,
         (Query<Ref<FfdTarget>>, Query<Ref<FfdStack>>),
     ),
@@ -190,7 +190,6 @@ pub(crate) fn track_targets(
 
     // 3. Roots to scan for meshes to bind.
     let mut roots: HashSet<Entity> = HashSet::new();
-    let (target_ticks, stack_ticks) = &target_ticks;
     if any_changed(target_ticks.iter().map(|t| t.is_changed()))
         || any_changed(stack_ticks.iter().map(|s| s.is_changed()))
     {
