@@ -207,37 +207,52 @@ impl Binding {
         let bases = lattice.bases();
         let d = lattice.divisions();
         let single = [0, 1, 2].iter().all(|a| bases[*a].span_count(d[*a]) == 1);
-        let cell = |stu: [f32; 3]| [0, 1, 2].map(|a| bases[a].cell(d[a], stu[a]));
-        let source = |k: usize| self.order.as_ref().map_or(k, |o| o[k] as usize);
+        let n = self.len;
         // Eq. (1) inverted for every point, checked before anything is written.
-        for k in 0..self.len {
-            let p = points[source(k)];
-            if !p.is_finite() {
-                return Err(FfdError::NonFinite {
-                    what: "point",
-                    index: source(k),
-                });
-            }
-            if !single {
+        if let Some(index) = points.iter().position(|p| !p.is_finite()) {
+            return Err(FfdError::NonFinite {
+                what: "point",
+                index,
+            });
+        }
+        if !single {
+            let cell = |stu: [f32; 3]| [0, 1, 2].map(|a| bases[a].cell(d[a], stu[a]));
+            let source = |k: usize| self.order.as_ref().map_or(k, |o| o[k] as usize);
+            for k in 0..n {
                 let old = [self.stu[0][k], self.stu[1][k], self.stu[2][k]];
-                if cell(frame.local(p).to_array()) != cell(old) {
+                if cell(frame.local(points[source(k)]).to_array()) != cell(old) {
                     *self = Self::new(lattice, points)?;
                     return Ok(());
                 }
             }
         }
-        for k in 0..self.len {
-            let p = points[source(k)];
-            let stu = frame.local(p);
-            for a in 0..3 {
-                self.stu[a][k] = stu[a];
-                self.rest[a][k] = p[a];
+        match &self.order {
+            // In the caller's order: one stream at a time over plain slices, which the
+            // compiler vectorises (a layer's input is rebound every frame it moves).
+            None => {
+                for a in 0..3 {
+                    frame.local_axis(a, &points[..n], &mut self.stu[a][..n]);
+                    for (r, p) in self.rest[a][..n].iter_mut().zip(points) {
+                        *r = p[a];
+                    }
+                }
+            }
+            // Sorted by cell: point by point in the bound order.
+            Some(order) => {
+                for (k, o) in order[..n].iter().enumerate() {
+                    let p = points[*o as usize];
+                    let stu = frame.local(p);
+                    for a in 0..3 {
+                        self.stu[a][k] = stu[a];
+                        self.rest[a][k] = p[a];
+                    }
+                }
             }
         }
         // The padding: copies of the last point, as `new` makes it.
         for v in self.stu.iter_mut().chain(&mut self.rest) {
-            let last = if self.len > 0 { v[self.len - 1] } else { 0.0 };
-            v[self.len..].fill(last);
+            let last = if n > 0 { v[n - 1] } else { 0.0 };
+            v[n..].fill(last);
         }
         Ok(())
     }
