@@ -4,6 +4,11 @@
 //! B-spline cells go) and, at 1M points, the vertices of a UV sphere in their natural
 //! mesh order (`positions_mesh/…`).
 //!
+//! `small_batch/…`: a 325-point batch (a crowd prop's mesh) with normals, Bernstein
+//! 4×4×4, deformed again after one control point moved (a drag: the plan of the last
+//! deformation updated in place), after nothing moved, and after every point moved
+//! (the plan made anew): what a frame costs per mesh beyond the sums.
+//!
 //! `cargo bench -p ffd_core`; filter with e.g. `cargo bench -p ffd_core -- 1000000`.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
@@ -259,12 +264,55 @@ fn bench(c: &mut Criterion) {
     }
 }
 
+fn small_batch(c: &mut Criterion) {
+    let (pts, rest_n) = cloud(325);
+    let mut lat = lattice(4, [AxisBasis::Bernstein; 3]);
+    let binding = Binding::new(&lat, &pts).unwrap();
+    let (mut out, mut normals) = (vec![Vec3::ZERO; pts.len()], vec![Vec3::ZERO; pts.len()]);
+    let mut g = c.benchmark_group("small_batch/bernstein_4x4x4/325");
+    g.throughput(Throughput::Elements(pts.len() as u64));
+    let mut step = 0u32;
+    // Back and forth between two places (never back at rest, which makes the plan anew).
+    let mut wiggle = |lat: &mut Lattice, all: bool| {
+        step += 1;
+        let d = Vec3::Y * if step.is_multiple_of(2) { -1e-3 } else { 1e-3 };
+        let points = lat.points_mut();
+        let moved = if all {
+            &mut points[..]
+        } else {
+            &mut points[21..22]
+        };
+        for p in moved {
+            *p += d;
+        }
+    };
+    lat.points_mut()[21] += Vec3::Y * 2e-3;
+    for (name, all) in [
+        ("one_point_moved", Some(false)),
+        ("unchanged", None),
+        ("every_point_moved", Some(true)),
+    ] {
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                if let Some(all) = all {
+                    wiggle(&mut lat, all);
+                }
+                let mut t = DeformTargets::positions(&mut out);
+                t.normals = Some((&rest_n, &mut normals));
+                binding.deform(&lat, t).unwrap();
+                black_box(&out);
+            })
+        });
+    }
+    g.finish();
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default()
         .sample_size(10)
         .warm_up_time(Duration::from_millis(300))
         .measurement_time(Duration::from_secs(1));
-    targets = single_points, bench
+    targets = single_points, bench, small_batch
 }
 criterion_main!(benches);

@@ -8,8 +8,10 @@ use glam::{Mat3, Vec3, Vec4};
 use crate::kernel::{LANES, Plan};
 use crate::{FfdError, Lattice, Layout};
 
+mod kept;
 mod layout;
 mod run;
+use kept::KeptPlan;
 use layout::{Cells, mixes_cells};
 use run::Io;
 
@@ -35,7 +37,12 @@ const TASK_POINTS: usize = 16 * 1024;
 /// control points are: moving control points needs no re-bind. It costs 24 bytes per
 /// point, plus 4 for the sort order when points were reordered by cell, plus 12 per chunk
 /// of up to sixteen points and 12 per cell summed in power form, plus one chunk of
-/// padding ([`Binding::heap_bytes`]).
+/// padding ([`Binding::heap_bytes`]); and, once it has deformed, the lattice as its last
+/// deformation flattened it (its control net, and the cells its points use in power form:
+/// 12 bytes per control point and per coefficient, 64 coefficients per cubic cell), kept
+/// so that the next deformation of the same lattice, or of the lattice with one control
+/// point moved, does not flatten it again (a one-point move updates it in place:
+/// eq. (3) is linear in the control points).
 #[derive(Debug, Clone)]
 pub struct Binding {
     /// The layout the points were bound to (shared with the lattice).
@@ -59,6 +66,8 @@ pub struct Binding {
     power_cells: Vec<[u32; 3]>,
     /// Each chunk's index in `power_cells`, or `u32::MAX`.
     chunk_slots: Vec<u32>,
+    /// The plan of the last deformation, for the next one (`kept.rs`).
+    kept: KeptPlan,
 }
 
 /// Where [`Binding::deform`] reads rest attributes and writes deformed ones. Every slice
@@ -185,6 +194,7 @@ impl Binding {
             cells_per_lane,
             power_cells,
             chunk_slots,
+            kept: KeptPlan::default(),
         })
     }
 
@@ -270,7 +280,8 @@ impl Binding {
     }
 
     /// Heap memory held, in bytes (what its buffers have allocated, spare capacity
-    /// included; `tests/allocation.rs` checks it against a counting allocator).
+    /// included, and the plan kept from its last deformation; `tests/allocation.rs`
+    /// checks it against a counting allocator).
     pub fn heap_bytes(&self) -> usize {
         let f = std::mem::size_of::<f32>();
         let axes: usize = self.stu.iter().chain(&self.rest).map(Vec::capacity).sum();
@@ -280,6 +291,7 @@ impl Binding {
             + self.chunk_cells.capacity() * 4
             + self.power_cells.capacity() * 12
             + self.chunk_slots.capacity() * 4
+            + self.kept.heap_bytes()
     }
 
     /// True if this binding was made for `lattice`'s frame, divisions and bases: its
@@ -342,11 +354,11 @@ impl Binding {
         if let Some(out) = &targets.jacobians {
             check("jacobians", out.len())?;
         }
-        let mut plan = self.plan(lattice);
-        plan.set_power_cells(&self.power_cells);
         let derivs = targets.needs_jacobian();
         let io = Io::new(targets);
-        self.for_each_task(|range| self.run(&plan, &io, range, derivs));
+        self.with_plan(lattice, |plan| {
+            self.for_each_task(|range| self.run(plan, &io, range, derivs));
+        });
         Ok(())
     }
 
@@ -392,24 +404,34 @@ impl Binding {
                 ijk: ijk.to_array(),
             });
         }
-        let plan = self.plan(lattice);
-        if plan.is_rational() {
+        if lattice
+            .weights()
+            .is_some_and(|w| w.iter().any(|&x| x != w[0]))
+        {
             return Err(FfdError::RationalLattice);
         }
         let ijk = [ijk.x as usize, ijk.y as usize, ijk.z as usize];
         let io = Io::new(DeformTargets::positions(positions));
-        self.for_each_task(|range| self.add_influence(&plan, &io, range, ijk, delta));
+        self.with_plan(lattice, |plan| {
+            self.for_each_task(|range| self.add_influence(plan, &io, range, ijk, delta));
+        });
         Ok(())
     }
 
-    /// `lattice` as the kernel reads it, with the rows along u this binding's chunks
-    /// need where they mix cells.
-    fn plan(&self, lattice: &Lattice) -> Plan {
-        let mut plan = lattice.plan();
-        if self.cells_per_lane {
-            plan.set_cells_per_lane();
-        }
-        plan
+    /// Runs `f` with `lattice` as the kernel reads it: with the rows along u this
+    /// binding's chunks need where they mix cells, and its cells in power form; the plan
+    /// of the last deformation, brought up to date in place where `lattice` is the same
+    /// or one point moved (`kept.rs`), else made anew.
+    fn with_plan<R>(&self, lattice: &Lattice, f: impl FnOnce(&Plan) -> R) -> R {
+        let make = || {
+            let mut plan = lattice.plan();
+            if self.cells_per_lane {
+                plan.set_cells_per_lane();
+            }
+            plan.set_power_cells(&self.power_cells);
+            plan
+        };
+        self.kept.with(lattice, &self.power_cells, make, f)
     }
 
     /// Runs `f` over ranges of chunks: on all cores for large bindings.

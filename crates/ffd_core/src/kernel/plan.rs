@@ -274,6 +274,12 @@ impl Plan {
         }
     }
 
+    /// The layout it was made on.
+    #[inline]
+    pub(crate) fn layout(&self) -> &Arc<Layout> {
+        &self.layout
+    }
+
     #[inline]
     pub(crate) fn axes(&self) -> &[AxisPlan; 3] {
         self.layout.axes()
@@ -302,6 +308,58 @@ impl Plan {
         if let Some(p) = &mut self.power.1 {
             p.set_cells(axes, bspline, &self.homogeneous, strides, cells);
         }
+    }
+
+    /// Control point `index` (flat, i·stride_i + j·stride_j + k) now has displacement
+    /// `displacement` from its rest point: the net, its rows along u and the power form
+    /// on `cells` (the cells [`Plan::set_power_cells`] was given) updated in place, as
+    /// eq. (3) is linear in the control points. The net's entry is exactly what
+    /// [`Plan::new`] makes; the power form is within about an ulp per update of a rebuilt
+    /// one ([`PowerForm::add_entry`]). False, with nothing changed, for a plan that
+    /// cannot be updated so (rational, or a Blender axis's net, where one point fills
+    /// several entries): make it anew.
+    pub(crate) fn move_point(
+        &mut self,
+        index: usize,
+        displacement: [f32; 3],
+        cells: &[[u32; 3]],
+    ) -> bool {
+        if self.is_rational() || self.layout.net_points().is_some() {
+            return false;
+        }
+        let old = std::mem::replace(&mut self.displacements[index], displacement);
+        let n1 = self.stride_j;
+        if let Some(rows) = &mut self.per_lane {
+            let row = &mut rows.displacements[index / n1].0;
+            for (c, d) in displacement.iter().enumerate() {
+                row[c][index % n1] = *d;
+            }
+        }
+        if let Some(p) = &mut self.power.0 {
+            let axes = [0, 1, 2].map(|a| &self.layout.axes()[a].in_powers);
+            let bspline = [0, 1, 2].map(|a| self.layout.axes()[a].basis != AxisBasis::Bernstein);
+            let ijk = [
+                index / self.stride_i,
+                (index % self.stride_i) / n1,
+                index % n1,
+            ];
+            let delta = std::array::from_fn(|c| f64::from(displacement[c]) - f64::from(old[c]));
+            p.add_entry(axes, bspline, cells, ijk, delta);
+        }
+        true
+    }
+
+    /// Heap bytes held (the layout, shared, not counted).
+    pub(crate) fn heap_bytes(&self) -> usize {
+        let rows = self.per_lane.as_ref().map_or(0, |r| {
+            r.displacements.capacity() * std::mem::size_of::<CacheAligned<[Lane; 3]>>()
+                + r.homogeneous.capacity() * std::mem::size_of::<CacheAligned<[Lane; 4]>>()
+        });
+        self.displacements.capacity() * 12
+            + self.homogeneous.capacity() * 16
+            + self.power.0.as_ref().map_or(0, PowerForm::heap_bytes)
+            + self.power.1.as_ref().map_or(0, PowerForm::heap_bytes)
+            + rows
     }
 
     /// True if chunks may hold points of different cells along u: a B-spline axis of at

@@ -128,6 +128,55 @@ impl<const COORDS: usize> PowerForm<COORDS> {
         chunks.zip(cells).for_each(|c| convert(&mut work, c));
     }
 
+    /// Control-net entry `ijk` changed by `delta` (ΔQ): the cells of `cells` (as given to
+    /// [`PowerForm::set_cells`]) that it reaches are updated in place. A is linear in Q,
+    /// so A_abc += M_ia M'_jb M''_kc ΔQ, with (i, j, k) the entry's index within the cell;
+    /// each sum in f64, rounded to f32 once per update (a rebuilt form rounds once in
+    /// all, so they differ by about an ulp of A per update).
+    pub(crate) fn add_entry(
+        &mut self,
+        axes: [&AxisInPowers; 3],
+        bspline: [bool; 3],
+        cells: &[[u32; 3]],
+        ijk: [usize; 3],
+        delta: [f64; COORDS],
+    ) {
+        let len = self.degrees.map(|d| d + 1);
+        let strides = [len[1] * len[2], len[2]];
+        for (slot, cell) in cells.iter().enumerate() {
+            // The entry's index within the cell along each axis (a cell starts at control
+            // point c on B-spline axes, 0 on Bernstein ones), if it is in the cell.
+            let mut r = [0; 3];
+            let inside = (0..3).all(|a| {
+                let first = if bspline[a] { cell[a] as usize } else { 0 };
+                r[a] = ijk[a].wrapping_sub(first);
+                r[a] < len[a]
+            });
+            if !inside {
+                continue;
+            }
+            let [mi, mj, mk] = [0, 1, 2].map(|a| &axes[a][cell[a] as usize][r[a]]);
+            let out = &mut self.coefficients[slot * self.per_cell..][..self.per_cell];
+            for a in 0..len[0] {
+                for b in 0..len[1] {
+                    let ab = mi[a] * mj[b];
+                    for c in 0..len[2] {
+                        let w = ab * mk[c];
+                        let o = &mut out[a * strides[0] + b * strides[1] + c];
+                        for (o, d) in o.iter_mut().zip(delta) {
+                            *o = (f64::from(*o) + w * d) as f32;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Heap bytes held.
+    pub(crate) fn heap_bytes(&self) -> usize {
+        self.coefficients.capacity() * COORDS * 4
+    }
+
     /// The coefficients of slot `slot`, if there is one.
     #[inline(always)]
     pub(crate) fn cell(&self, slot: u32) -> Option<&[[f32; COORDS]]> {
