@@ -7,11 +7,11 @@
 //! the in-place limit) stay within rounding.
 
 use ffd_core::blender::Interpolation;
-use ffd_core::{AxisBasis, Binding, DeformTargets, Lattice};
+use ffd_core::{AxisBasis, Binding, Lattice};
 use glam::{Mat3, UVec3, Vec3};
 
 mod support;
-use support::{Rng, cloud, skewed};
+use support::{Rng, binding_cases, cloud, outputs, skewed};
 
 fn lattices() -> Vec<(&'static str, Lattice)> {
     let with = |bases: [AxisBasis; 3], d: UVec3| Lattice::with_bases(skewed(), d, bases).unwrap();
@@ -20,8 +20,12 @@ fn lattices() -> Vec<(&'static str, Lattice)> {
         .map(|i| 1.0 + (i % 3) as f32 * 0.5)
         .collect();
     rational.set_weights(Some(w)).unwrap();
-    vec![
-        // One cell in power form (cubic).
+    let mut cases: Vec<_> = binding_cases()
+        .into_iter()
+        .map(|(name, bases, d)| (name, with(bases, d)))
+        .collect();
+    cases.extend([
+        // Cubic along every axis: the power form at its busiest.
         (
             "Bézier 3x3x3",
             with([AxisBasis::Bernstein; 3], UVec3::splat(3)),
@@ -30,22 +34,6 @@ fn lattices() -> Vec<(&'static str, Lattice)> {
         (
             "Bézier 7x2x3",
             with([AxisBasis::Bernstein; 3], UVec3::new(7, 2, 3)),
-        ),
-        // Many cells, some chunks mixing cells along u where AVX-512 is there.
-        (
-            "cubic B-spline",
-            with([AxisBasis::CUBIC_BSPLINE; 3], UVec3::new(6, 5, 7)),
-        ),
-        (
-            "mixed",
-            with(
-                [
-                    AxisBasis::BSpline { degree: 2 },
-                    AxisBasis::Bernstein,
-                    AxisBasis::BSpline { degree: 1 },
-                ],
-                UVec3::new(4, 3, 5),
-            ),
         ),
         // Made anew on every move (rational; Blender's net, one point in several entries).
         ("rational", rational),
@@ -56,15 +44,8 @@ fn lattices() -> Vec<(&'static str, Lattice)> {
                 UVec3::new(3, 2, 4),
             ),
         ),
-    ]
-}
-
-fn outputs(b: &Binding, l: &Lattice) -> (Vec<Vec3>, Vec<Mat3>) {
-    let (mut p, mut j) = (vec![Vec3::ZERO; b.len()], vec![Mat3::ZERO; b.len()]);
-    let mut t = DeformTargets::positions(&mut p);
-    t.jacobians = Some(&mut j);
-    b.deform(l, t).unwrap();
-    (p, j)
+    ]);
+    cases
 }
 
 /// The kept binding's result and a fresh clone's, within `tol` (0: bit for bit).

@@ -3,11 +3,11 @@
 //! points stay in their cells (in place) or cross cells (bound anew); a bad point is
 //! refused and leaves the binding as it was.
 
-use ffd_core::{AxisBasis, Binding, DeformTargets, Lattice};
+use ffd_core::{AxisBasis, Binding, Lattice};
 use glam::{Mat3, UVec3, Vec3};
 
 mod support;
-use support::{Rng, cloud, skewed};
+use support::{Rng, binding_cases, cloud, outputs, skewed};
 
 fn deformed(bases: [AxisBasis; 3], divisions: UVec3) -> Lattice {
     let frame = skewed();
@@ -22,14 +22,6 @@ fn deformed(bases: [AxisBasis; 3], divisions: UVec3) -> Lattice {
 /// The points of the unit cloud in the lattice's frame.
 fn points(l: &Lattice, n: usize) -> Vec<Vec3> {
     cloud(n).iter().map(|u| l.frame().world(*u)).collect()
-}
-
-fn outputs(b: &Binding, l: &Lattice) -> (Vec<Vec3>, Vec<Mat3>) {
-    let (mut p, mut j) = (vec![Vec3::ZERO; b.len()], vec![Mat3::ZERO; b.len()]);
-    let mut t = DeformTargets::positions(&mut p);
-    t.jacobians = Some(&mut j);
-    b.deform(l, t).unwrap();
-    (p, j)
 }
 
 fn same(a: &(Vec<Vec3>, Vec<Mat3>), b: &(Vec<Vec3>, Vec<Mat3>), what: &str) {
@@ -51,27 +43,7 @@ fn same(a: &(Vec<Vec3>, Vec<Mat3>), b: &(Vec<Vec3>, Vec<Mat3>), what: &str) {
 
 #[test]
 fn rebinding_equals_binding_anew_in_and_across_cells() {
-    let lattices = [
-        (
-            "Bézier",
-            deformed([AxisBasis::Bernstein; 3], UVec3::new(3, 2, 4)),
-        ),
-        (
-            "cubic B-spline",
-            deformed([AxisBasis::BSpline { degree: 3 }; 3], UVec3::new(6, 5, 7)),
-        ),
-        (
-            "mixed",
-            deformed(
-                [
-                    AxisBasis::BSpline { degree: 2 },
-                    AxisBasis::Bernstein,
-                    AxisBasis::BSpline { degree: 1 },
-                ],
-                UVec3::new(4, 3, 5),
-            ),
-        ),
-    ];
+    let lattices = binding_cases().map(|(name, bases, d)| (name, deformed(bases, d)));
     for (name, l) in &lattices {
         for n in [1, 15, 16, 17, 1000] {
             let before = points(l, n);

@@ -110,3 +110,37 @@ pub fn skewed() -> ffd_core::Frame {
     )
     .unwrap()
 }
+
+/// The bases a binding lays out differently, each with its divisions: a Bézier box (one
+/// cell, in power form), a cubic B-spline of many cells (mixed along u where AVX-512 is
+/// there), and a mix of degrees and bases per axis.
+pub fn binding_cases() -> [(&'static str, [ffd_core::AxisBasis; 3], glam::UVec3); 3] {
+    use ffd_core::AxisBasis;
+    use glam::UVec3;
+    [
+        ("Bézier", [AxisBasis::Bernstein; 3], UVec3::new(3, 2, 4)),
+        (
+            "cubic B-spline",
+            [AxisBasis::CUBIC_BSPLINE; 3],
+            UVec3::new(6, 5, 7),
+        ),
+        (
+            "mixed",
+            [
+                AxisBasis::BSpline { degree: 2 },
+                AxisBasis::Bernstein,
+                AxisBasis::BSpline { degree: 1 },
+            ],
+            UVec3::new(4, 3, 5),
+        ),
+    ]
+}
+
+/// A binding's deformed positions and Jacobians on `l`.
+pub fn outputs(b: &ffd_core::Binding, l: &ffd_core::Lattice) -> (Vec<Vec3>, Vec<glam::Mat3>) {
+    let (mut p, mut j) = (vec![Vec3::ZERO; b.len()], vec![glam::Mat3::ZERO; b.len()]);
+    let mut t = ffd_core::DeformTargets::positions(&mut p);
+    t.jacobians = Some(&mut j);
+    b.deform(l, t).unwrap();
+    (p, j)
+}
