@@ -69,36 +69,23 @@ impl KeptPlan {
             // Another thread is deforming this binding now.
             Err(TryLockError::WouldBlock) => return f(&make()),
         };
-        match kept.as_mut() {
-            Some(k) => {
-                if !k.follow(lattice, cells) {
-                    // Made anew in the buffers kept (a lattice whose every point moves
-                    // each frame allocates nothing more).
-                    k.plan = make();
-                    k.points.clear();
-                    k.points.extend_from_slice(lattice.points());
-                    match (lattice.weights(), &mut k.weights) {
-                        (Some(w), Some(kept)) => {
-                            kept.clear();
-                            kept.extend_from_slice(w);
-                        }
-                        (w, kept) => *kept = w.map(<[f32]>::to_vec),
-                    }
-                    (k.outside, k.distance_axes) =
-                        (lattice.outside_policy(), lattice.distance_axes());
-                    k.in_place = 0;
+        if !kept.as_mut().is_some_and(|k| k.follow(lattice, cells)) {
+            let plan = make();
+            let k = match kept.as_mut() {
+                Some(k) => {
+                    k.plan = plan;
+                    k
                 }
-            }
-            None => {
-                *kept = Some(Box::new(Kept {
-                    plan: make(),
-                    points: lattice.points().to_vec(),
-                    weights: lattice.weights().map(<[f32]>::to_vec),
-                    outside: lattice.outside_policy(),
-                    distance_axes: lattice.distance_axes(),
+                None => kept.insert(Box::new(Kept {
+                    plan,
+                    points: Vec::new(),
+                    weights: None,
+                    outside: OutsidePolicy::default(),
+                    distance_axes: Mat3::IDENTITY,
                     in_place: 0,
-                }));
-            }
+                })),
+            };
+            k.made_from(lattice);
         }
         f(&kept.as_ref().expect("kept above").plan)
     }
@@ -116,6 +103,23 @@ impl KeptPlan {
 }
 
 impl Kept {
+    /// Notes what a plan just made was made from (in the buffers it has: a lattice whose
+    /// every point moves each frame allocates nothing more).
+    fn made_from(&mut self, lattice: &Lattice) {
+        self.points.clear();
+        self.points.extend_from_slice(lattice.points());
+        match (lattice.weights(), &mut self.weights) {
+            (Some(w), Some(kept)) => {
+                kept.clear();
+                kept.extend_from_slice(w);
+            }
+            (w, kept) => *kept = w.map(<[f32]>::to_vec),
+        }
+        self.outside = lattice.outside_policy();
+        self.distance_axes = lattice.distance_axes();
+        self.in_place = 0;
+    }
+
     /// Brings the plan up to `lattice` if it is the same lattice or has one point moved
     /// (false: make it anew).
     fn follow(&mut self, lattice: &Lattice, cells: &[[u32; 3]]) -> bool {

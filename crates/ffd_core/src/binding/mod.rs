@@ -404,18 +404,15 @@ impl Binding {
                 ijk: ijk.to_array(),
             });
         }
-        if lattice
-            .weights()
-            .is_some_and(|w| w.iter().any(|&x| x != w[0]))
-        {
-            return Err(FfdError::RationalLattice);
-        }
         let ijk = [ijk.x as usize, ijk.y as usize, ijk.z as usize];
         let io = Io::new(DeformTargets::positions(positions));
         self.with_plan(lattice, |plan| {
+            if plan.is_rational() {
+                return Err(FfdError::RationalLattice);
+            }
             self.for_each_task(|range| self.add_influence(plan, &io, range, ijk, delta));
-        });
-        Ok(())
+            Ok(())
+        })
     }
 
     /// Runs `f` with `lattice` as the kernel reads it: with the rows along u this
