@@ -52,10 +52,8 @@ fn lattices() -> Vec<(&'static str, Lattice)> {
 fn agree(kept: &Binding, l: &Lattice, tol: f32, what: &str) {
     let (p, j) = outputs(kept, l);
     let (q, k) = outputs(&kept.clone(), l);
+    let bits = |m: &Mat3| m.to_cols_array().map(f32::to_bits);
     for i in 0..p.len() {
-        let dp = (p[i] - q[i]).abs().max_element();
-        let dj = (j[i] - k[i]).abs_diff_eq(Mat3::ZERO, 0.0);
-        let scale = q[i].abs().max_element().max(1.0);
         if tol == 0.0 {
             assert!(
                 p[i].to_array().map(f32::to_bits) == q[i].to_array().map(f32::to_bits),
@@ -63,17 +61,13 @@ fn agree(kept: &Binding, l: &Lattice, tol: f32, what: &str) {
                 p[i],
                 q[i]
             );
-            assert!(dj || j[i] == k[i], "{what}: Jacobian {i}");
+            assert!(bits(&j[i]) == bits(&k[i]), "{what}: Jacobian {i}");
         } else {
+            let dp = (p[i] - q[i]).abs().max_element();
+            let scale = q[i].abs().max_element().max(1.0);
             assert!(dp <= tol * scale, "{what}: point {i} off by {dp}");
-            let dj = (j[i] - k[i])
-                .to_cols_array()
-                .iter()
-                .fold(0f32, |m, x| m.max(x.abs()));
-            let jscale = k[i]
-                .to_cols_array()
-                .iter()
-                .fold(1f32, |m, x| m.max(x.abs()));
+            let largest = |m: Mat3| m.to_cols_array().iter().fold(0f32, |a, x| a.max(x.abs()));
+            let (dj, jscale) = (largest(j[i] - k[i]), largest(k[i]).max(1.0));
             assert!(
                 dj <= 10.0 * tol * jscale,
                 "{what}: Jacobian {i} off by {dj}"
