@@ -276,7 +276,7 @@ fn shader_on_the_plugins_buffers(weighted_half: bool) {
     );
     if weighted_half {
         let cp = control_point(&mut app, lattice, UVec3::new(2, 0, 1));
-        app.world_mut().get_mut::<FfdWeight>(cp).unwrap().0 = 4.0;
+        app.world_mut().entity_mut(cp).insert(FfdWeight(4.0));
         app.world_mut()
             .get_mut::<FfdLattice>(lattice)
             .unwrap()

@@ -80,7 +80,7 @@ pub struct PanelParams<'w, 's> {
     panel: ResMut<'w, Panel>,
     inputs: ResMut<'w, PanelInputs>,
     lattices: Query<'w, 's, DemoLatticeItem, With<DemoLattice>>,
-    weights: Query<'w, 's, &'static mut FfdWeight, With<Selected>>,
+    weights: Query<'w, 's, (Entity, &'static FfdWeight), With<Selected>>,
     models: Query<'w, 's, Option<&'static FfdMeshState>, With<DemoModel>>,
     player: ResMut<'w, PresetPlayer>,
     demo: MessageWriter<'w, DemoCommand>,
@@ -230,14 +230,14 @@ fn basis_section(ui: &mut egui::Ui, p: &mut PanelParams) {
             "NURBS: {heavy} points weighted, weights {lo:.2} to {hi:.2} (rational)"
         ));
     }
-    let mut w: Vec<_> = p.weights.iter_mut().collect();
-    if let Some(first) = w.first() {
+    if let Some((_, first)) = p.weights.iter().next() {
         let mut v = first.0;
         let slider = egui::Slider::new(&mut v, 0.1..=5.0).logarithmic(true);
         ui.add(slider.text("NURBS weight (selected)"));
         if v != first.0 {
-            for wi in &mut w {
-                wi.0 = v;
+            // (`FfdWeight` is immutable: a new one is inserted.)
+            for (e, _) in &p.weights {
+                p.commands.entity(e).insert(FfdWeight(v));
             }
         }
     } else {

@@ -48,7 +48,8 @@ impl StartBasis {
 pub fn start_basis(
     mut start: ResMut<StartBasis>,
     mut lattices: Query<(&mut FfdLattice, &FfdLatticeState), With<DemoLattice>>,
-    mut weights: Query<(&FfdControlPoint, &mut FfdWeight)>,
+    points: Query<(Entity, &FfdControlPoint)>,
+    mut commands: Commands,
 ) {
     let Ok((mut lattice, state)) = lattices.single_mut() else {
         return;
@@ -67,9 +68,9 @@ pub fn start_basis(
     if start.step == BasisStep::WaitingForPoints && state.control_lattice().is_some() {
         let top = lattice.divisions.y;
         let mut any = false;
-        for (p, mut w) in &mut weights {
+        for (e, p) in &points {
             if p.index.y == top {
-                w.0 = NURBS_TOP_WEIGHT;
+                commands.entity(e).insert(FfdWeight(NURBS_TOP_WEIGHT));
                 any = true;
             }
         }

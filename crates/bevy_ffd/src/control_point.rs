@@ -35,7 +35,23 @@ impl FfdControlPoint {
 /// The NURBS weight of a control point (default 1). A lattice with unequal weights is
 /// rational: X = Σ w·B·P / Σ w·B, and a heavier point pulls the volume towards itself
 /// (even before any point moves).
+///
+/// **Immutable:** set a weight by inserting a new one,
+/// `commands.entity(point).insert(FfdWeight(2.0))` (a scene, a pose and Bevy's
+/// inspectors do the same). Bevy 0.18 tells nobody when a mutable component is written
+/// in place, so finding a changed weight would mean looking at every point's change tick
+/// every frame; an inserted one is reported by an observer, so an idle frame looks at no
+/// point at all.
+///
+/// ```
+/// # use bevy::prelude::*;
+/// # use bevy_ffd::FfdWeight;
+/// fn heavier(mut commands: Commands, point: Entity) {
+///     commands.entity(point).insert(FfdWeight(2.0));
+/// }
+/// ```
 #[derive(Component, Reflect, Clone, Copy, Debug, PartialEq)]
+#[component(immutable)]
 #[reflect(Component, Default, Debug, Clone, PartialEq)]
 pub struct FfdWeight(pub f32);
 

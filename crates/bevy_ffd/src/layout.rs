@@ -87,7 +87,7 @@ pub(crate) fn layout_lattices(
         Query<(Ref<FfdLattice>, Ref<FfdLatticeState>)>,
     )>,
     meshes: Query<(&FfdMeshState, &GlobalTransform, Option<&StackState>)>,
-    mut points: Query<(&FfdControlPoint, &mut Transform, &mut FfdWeight)>,
+    mut points: Query<(&FfdControlPoint, &mut Transform, &FfdWeight)>,
     mut problems: ResMut<FfdProblems>,
     clock: Res<crate::clock::Clock>,
 ) {
@@ -217,9 +217,13 @@ pub(crate) fn layout_lattices(
             }
         } else if complete && old.is_some_and(|o| o.divisions() == new.divisions()) {
             for &(c, i) in &existing {
-                if let Ok((_, mut t, mut w)) = points.get_mut(c) {
+                if let Ok((_, mut t, w)) = points.get_mut(c) {
                     t.translation = new.points()[i];
-                    w.0 = new.weights().map_or(1.0, |ws| ws[i]);
+                    // (Immutable: a new weight is inserted, applied before `Deform`.)
+                    let weight = new.weights().map_or(1.0, |ws| ws[i]);
+                    if w.0 != weight {
+                        commands.entity(c).insert(FfdWeight(weight));
+                    }
                 }
             }
         } else {

@@ -105,6 +105,7 @@ impl Plugin for FfdCorePlugin {
             .init_resource::<track::Reparented>()
             .init_resource::<track::NewLattices>()
             .init_resource::<sync::PointsAdded>()
+            .init_resource::<sync::WeightsSet>()
             .init_resource::<FfdStats>()
             .init_resource::<FfdCpuTime>()
             .init_resource::<clock::Clock>()
@@ -159,6 +160,7 @@ impl Plugin for FfdCorePlugin {
             .add_observer(track::unbind_on_last_layer_removal)
             .add_observer(track::record_new_lattice)
             .add_observer(sync::record_point_added)
+            .add_observer(sync::record_weight_set)
             .add_observer(track::record_reparenting)
             .add_observer(track::record_orphaning)
             .add_observer(sync::reset_lattice);

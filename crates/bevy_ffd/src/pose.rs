@@ -213,8 +213,9 @@ pub struct FfdApplyPose {
 fn apply_pose(
     event: On<FfdApplyPose>,
     lattices: Query<(&FfdLatticeState, Option<&Children>)>,
-    mut points: Query<(&FfdControlPoint, &mut Transform, &mut FfdWeight)>,
+    mut points: Query<(&FfdControlPoint, &mut Transform, &FfdWeight)>,
     mut problems: ResMut<FfdProblems>,
+    mut commands: Commands,
 ) {
     let Ok((state, children)) = lattices.get(event.entity) else {
         return;
@@ -237,7 +238,7 @@ fn apply_pose(
     };
     problems.clear(event.entity, ProblemKind::BadPose);
     for &c in children.into_iter().flatten() {
-        if let Ok((point, mut t, mut w)) = points.get_mut(c)
+        if let Ok((point, mut t, w)) = points.get_mut(c)
             && let Some(i) = control.index_of(point.index)
         {
             if t.translation != positions[i] {
@@ -245,7 +246,8 @@ fn apply_pose(
             }
             let weight = event.pose.weights.as_ref().map_or(1.0, |ws| ws[i]);
             if w.0 != weight {
-                w.0 = weight;
+                // (Immutable: inserted, which `Sync` is told of.)
+                commands.entity(c).insert(FfdWeight(weight));
             }
         }
     }

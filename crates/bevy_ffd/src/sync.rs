@@ -2,7 +2,8 @@
 //!
 //! Reads: the `Transform` (translation, lattice space) and `FfdWeight` of control points
 //! that changed this frame, and of their siblings; which lattices Bevy's transform pass
-//! marked (`TransformTreeChanged`) and whether it marked this frame.
+//! marked (`TransformTreeChanged`) and whether it marked this frame; the points whose
+//! weight was replaced ([`WeightsSet`], from an observer).
 //! Writes: `LatticeShape::control` and a new version with its `ShapeChange`.
 //!
 //! Also here: the [`FfdReset`](crate::FfdReset) observer, which puts points back at
@@ -28,6 +29,17 @@ pub(crate) fn record_point_added(_: On<Add, FfdControlPoint>, mut added: ResMut<
     if !added.0 {
         added.0 = true;
     }
+}
+
+/// Control points whose `FfdWeight` was replaced since the last `Sync` (by an observer:
+/// the weight is immutable, so every change is an insert that Bevy reports, and an idle
+/// frame looks at no point's weight). Despawned points are listed too, and passed over.
+#[derive(Resource, Default)]
+pub(crate) struct WeightsSet(Vec<Entity>);
+
+/// Records a control point whose weight is being replaced (or removed).
+pub(crate) fn record_weight_set(set: On<Replace, FfdWeight>, mut weights: ResMut<WeightsSet>) {
+    weights.0.push(set.entity);
 }
 
 /// A control point that changed this frame (`Transform` or `FfdWeight`).
@@ -67,21 +79,16 @@ type PointsWhere<'w, 's, F> = Query<
 >;
 /// The control points whose `Transform` or `FfdWeight` changed (the scan of every point).
 type ChangedPoints<'w, 's> = PointsWhere<'w, 's, Or<(Changed<Transform>, Changed<FfdWeight>)>>;
-/// The control points whose `FfdWeight` changed.
-type ChangedWeights<'w, 's> = PointsWhere<'w, 's, Changed<FfdWeight>>;
-/// Every control point's `FfdWeight`, for their change ticks alone.
-type Weights<'w, 's> = Query<'w, 's, Ref<'static, FfdWeight>, With<FfdControlPoint>>;
 
 /// Reads moved control points (and weights) into their lattice.
 ///
 /// Which points moved: where Bevy's transform pass marked the trees that changed this
 /// frame (`mark_dirty_trees`, which runs before `FfdSystems::Sync`, marks every ancestor of
 /// a changed `Transform` with `TransformTreeChanged`), only the children of the marked
-/// lattices are compared with the points they hold, and weights come from a scan of the
-/// changed `FfdWeight`s, made only where a fold over every weight's change tick found one
-/// ([`any_changed`]): an idle frame then looks at each lattice once and at each point's
-/// weight tick only (Bevy 0.18 has no hook on a component's mutation, so that tick is
-/// the one thing left per point). Where Bevy did not mark (its
+/// lattices are compared with the points they hold, and weights come from the points an
+/// observer saw given a new `FfdWeight` ([`WeightsSet`]; the component is immutable, so
+/// no weight changes unseen): an idle frame looks at each lattice's mark once and at no
+/// point. Where Bevy did not mark (its
 /// `StaticTransformOptimizations` off, as it turns itself off when most of a world
 /// moves), one scan of every changed point. Either way the points are grouped by
 /// lattice, and a lattice takes them in place (the few points that moved, not all of
@@ -92,16 +99,15 @@ pub(crate) fn sync_control_points(
     mut lattices: Lattices,
     marked: Query<(Entity, Ref<TransformTreeChanged>), With<FfdLattice>>,
     marking: Option<Res<StaticTransformOptimizations>>,
-    (changed, changed_weights, weights): (ChangedPoints, ChangedWeights, Weights),
+    (changed, weighted): (ChangedPoints, PointsWhere<()>),
     points: Query<(Entity, &FfdControlPoint, &Transform, &FfdWeight)>,
     mut removed: RemovedComponents<FfdControlPoint>,
-    mut added: ResMut<PointsAdded>,
+    (mut added, mut weights_set): (ResMut<PointsAdded>, ResMut<WeightsSet>),
     mut problems: ResMut<FfdProblems>,
-    (mut moves, mut taken, mut marked_before, mut weighed): (
+    (mut moves, mut taken, mut marked_before): (
         Local<Vec<PointChange>>,
         Local<Vec<(usize, Vec3)>>,
         Local<bool>,
-        Local<bevy::utils::Parallel<Vec<PointChange>>>,
     ),
     clock: Res<crate::clock::Clock>,
 ) {
@@ -140,32 +146,24 @@ pub(crate) fn sync_control_points(
                 }
             }
         }
-        // (A marked lattice's weights were compared with its points above.) Whether any
-        // weight changed, first (`any_changed`); only then which, on all cores.
-        if any_changed(weights.iter().map(|w| w.is_changed())) {
-            changed_weights.par_iter().for_each_init(
-                || weighed.borrow_local_mut(),
-                |found, item| {
-                    let m = change(item);
-                    if !marked.get(m.lattice).is_ok_and(|(_, t)| t.is_changed()) {
-                        found.push(m);
-                    }
-                },
-            );
+        // The points given a new weight (a marked lattice's weights were compared with
+        // its points above), each once, in entity order.
+        if !weights_set.0.is_empty() {
+            let set = &mut weights_set.0;
+            set.sort_unstable();
+            set.dedup();
+            for m in set.iter().filter_map(|p| weighted.get(*p).ok()).map(change) {
+                if !marked.get(m.lattice).is_ok_and(|(_, t)| t.is_changed()) {
+                    moves.push(m);
+                }
+            }
         }
-        // In an order that does not depend on how the threads met them.
-        let first = moves.len();
-        weighed.drain_into(&mut moves);
-        moves[first..].sort_by_key(|m| {
-            (
-                m.lattice,
-                m.index.to_array(),
-                m.translation.to_array().map(f32::to_bits),
-                m.weight.to_bits(),
-            )
-        });
     } else {
+        // (This scan sees the new weights too.)
         moves.extend(changed.iter().map(change));
+    }
+    if !weights_set.0.is_empty() {
+        weights_set.0.clear();
     }
     // Points despawned or (re)spawned: count them again (to raise or clear
     // `MissingControlPoints`).

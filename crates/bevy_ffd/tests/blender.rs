@@ -211,7 +211,7 @@ fn blender_bases_on_a_lattice_made_in_code() {
         .with_basis(FfdBasis::Blender(FfdInterpolation::Cardinal));
     let (lattice, mesh, source) = bound_sphere(&mut app, settings);
     let weighted = control_point(&mut app, lattice, UVec3::new(0, 1, 0));
-    app.world_mut().get_mut::<FfdWeight>(weighted).unwrap().0 = 2.0;
+    app.world_mut().entity_mut(weighted).insert(FfdWeight(2.0));
     move_point(
         &mut app,
         lattice,

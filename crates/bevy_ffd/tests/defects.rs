@@ -290,7 +290,7 @@ fn entity_transform_frames_weights_outside_policies_and_bsplines_match_ffd_core(
         assert_predicted(&app, lattice, e, &source);
         // A NURBS weight: the rational map.
         let cp = control_point(&mut app, lattice, UVec3::new(1, 1, 1));
-        app.world_mut().get_mut::<FfdWeight>(cp).unwrap().0 = 4.0;
+        app.world_mut().entity_mut(cp).insert(FfdWeight(4.0));
         app.update();
         assert_predicted(&app, lattice, e, &source);
         assert!(

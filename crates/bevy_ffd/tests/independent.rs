@@ -124,7 +124,7 @@ fn plugin_lattice(weight: Option<f32>, strength: f32) -> (App, Entity, Handle<Me
     );
     if let Some(w) = weight {
         let cp = control_point(&mut app, lattice, UVec3::new(2, 0, 1));
-        app.world_mut().get_mut::<FfdWeight>(cp).unwrap().0 = w;
+        app.world_mut().entity_mut(cp).insert(FfdWeight(w));
     }
     app.update();
     let rest = positions(&app, &source);

@@ -88,7 +88,7 @@ fn a_deformed_lattice_round_trips_through_a_dynamic_scene() {
         Vec3::new(0.4, 0.3, 0.0),
     );
     let cp = control_point(&mut app, lattice, UVec3::new(1, 1, 1));
-    app.world_mut().get_mut::<FfdWeight>(cp).unwrap().0 = 2.5;
+    app.world_mut().entity_mut(cp).insert(FfdWeight(2.5));
     app.update();
     let deformed = positions(&app, &mesh_handle(&app, mesh));
 

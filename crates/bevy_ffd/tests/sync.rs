@@ -77,7 +77,7 @@ fn moves_weights_and_fixes_reach_the_mesh_in_the_same_frame_in_every_mode() {
         assert!(off(&app, lattice, mesh) < 1e-5, "{name}: most points");
         // A weight.
         let w = control_point(&mut app, lattice, UVec3::new(1, 1, 1));
-        app.world_mut().get_mut::<FfdWeight>(w).unwrap().0 = 3.0;
+        app.world_mut().entity_mut(w).insert(FfdWeight(3.0));
         app.update();
         let weights = lattice_state(&app, lattice)
             .control_lattice()
@@ -175,4 +175,83 @@ fn a_late_move_survives_bevy_turning_its_marks_off() {
         "read after the switch"
     );
     assert!(off(&app, lattice, mesh) < 1e-5);
+}
+
+/// Inserts `FfdWeight(w)` on `point` once, in `Last` (after the plugin's systems, as a
+/// game's late system could).
+fn weigh_late(app: &mut App, point: Entity, w: f32) {
+    app.add_systems(
+        Last,
+        move |mut commands: Commands, mut done: Local<bool>| {
+            if !std::mem::replace(&mut *done, true) {
+                commands.entity(point).insert(FfdWeight(w));
+            }
+        },
+    );
+}
+
+/// The lattice's NURBS weights where the plugin holds them (`None`: polynomial).
+fn held_weights(app: &App, lattice: Entity) -> Option<Vec<f32>> {
+    lattice_state(app, lattice)
+        .control_lattice()
+        .unwrap()
+        .weights()
+        .map(<[f32]>::to_vec)
+}
+
+/// `FfdWeight` is immutable: a new weight is an insert, which the plugin is told of. In
+/// every mode: a weight inserted after the plugin's systems is read in the next frame; a
+/// weight inserted again with the value it has rewrites nothing; a weight put back to 1
+/// makes the lattice polynomial again; a point whose weight changed and which is then
+/// despawned in the same frame is passed over; each time the mesh is what `ffd_core`
+/// predicts.
+#[test]
+fn a_new_weight_is_read_once_wherever_in_the_frame_it_is_inserted() {
+    for (name, mode) in modes() {
+        let (mut app, lattice, mesh) = scene(mode);
+        let ijk = UVec3::new(1, 2, 1);
+        let p = control_point(&mut app, lattice, ijk);
+        let index = lattice_state(&app, lattice)
+            .control_lattice()
+            .unwrap()
+            .index_of(ijk)
+            .unwrap();
+        weigh_late(&mut app, p, 2.5);
+        app.update();
+        assert_eq!(held_weights(&app, lattice), None, "{name}: not yet read");
+        app.update();
+        let w = held_weights(&app, lattice).expect("rational now");
+        assert_eq!(w[index], 2.5, "{name}");
+        assert_eq!(w.iter().filter(|w| **w != 1.0).count(), 1, "{name}");
+        assert!(off(&app, lattice, mesh) < 1e-5, "{name}: the weight");
+        // The same value again: nothing to rewrite.
+        for _ in 0..2 {
+            app.update();
+        }
+        let uploads = app.world().resource::<ModifiedMeshes>().0;
+        app.world_mut().entity_mut(p).insert(FfdWeight(2.5));
+        app.update();
+        assert_eq!(
+            app.world().resource::<ModifiedMeshes>().0,
+            uploads,
+            "{name}: the same weight"
+        );
+        // Back to 1: polynomial again, and the mesh at rest.
+        app.world_mut().entity_mut(p).insert(FfdWeight(1.0));
+        app.update();
+        assert_eq!(held_weights(&app, lattice), None, "{name}: back to 1");
+        assert!(off(&app, lattice, mesh) < 1e-5, "{name}: back to 1");
+        // Weighed and despawned in one frame: passed over (and counted as missing).
+        app.world_mut().entity_mut(p).insert(FfdWeight(4.0));
+        app.world_mut().entity_mut(p).despawn();
+        app.update();
+        let problems = app.world().resource::<bevy_ffd::FfdProblems>();
+        assert!(
+            problems
+                .get(lattice, ProblemKind::MissingControlPoints)
+                .is_some(),
+            "{name}: despawned"
+        );
+        assert!(off(&app, lattice, mesh) < 1e-5, "{name}: despawned");
+    }
 }
