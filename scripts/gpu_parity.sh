@@ -69,16 +69,19 @@ judge() {
   case "$verdict" in *"TOO DIFFERENT"*) status=1 ;; esac
 }
 
-# (The last case draws with depth and motion-vector prepasses: the prepass shader's
-# motion-vector branch, which deforms by the previous frame's lattice too.)
+# (The `--prepass` case draws with depth and motion-vector prepasses: the prepass
+# shader's motion-vector branch, which deforms by the previous frame's lattice too. The
+# `--morph` cases give the ball a morph target: Bevy's shader adds it to the CPU path's
+# copy, the plugin's to the GPU path's rest vertex, F(X) + Δ on both.)
 for case in "twist bernstein" "paper bernstein" "bend bspline" "bulge nurbs" "layers bernstein" \
-  "twist bernstein --prepass"; do
+  "twist bernstein --prepass" "twist bernstein --morph --prepass" "bend bspline --morph"; do
   set -- $case
-  preset="$1" basis="$2" extra="${3:-}"
+  preset="$1" basis="$2" extra="${*:3}"
   for path in cpu gpu; do
     flag=()
     [ "$path" = gpu ] && flag=(--gpu)
-    [ -n "$extra" ] && flag+=("$extra")
+    # (Word-split on purpose: the extra flags.)
+    [ -n "$extra" ] && flag+=($extra)
     if ! WGPU_BACKEND=vulkan xvfb-run -a -s "-screen 0 1280x720x24" \
       "$ball" --screenshot "$out/$path.png" --frames 30 --preset "$preset" --basis "$basis" \
       "${flag[@]}" >"$out/$path.log" 2>&1; then

@@ -1,13 +1,13 @@
 //! Skinned meshes with morph targets: what a lattice does to them, on each path. Bevy adds
 //! morph deltas in its vertex shader, before skinning, to the vertex buffer it is given;
 //! the plugin decides (README, "Characters") that before skinning they are added unbent
-//! to the deformed copy (F(X) + Δ), and that such meshes are deformed before skinning,
-//! on the CPU path, whatever else they ask for (the CPU does not add morphs, the shaders
-//! do not morph).
+//! to the deformed copy (F(X) + Δ). On the CPU path such meshes are deformed before
+//! skinning whatever they ask for (the CPU does not add morphs); the GPU path's shaders
+//! add them as Bevy's do, before skinning and after (there to the bind pose, which is
+//! then skinned and deformed: F(skin(X + Δ))).
 
 use bevy::prelude::*;
 use bevy_ffd::prelude::*;
-use bevy_ffd::problem::GpuRefusal;
 use bevy_ffd::testing::{
     bind_space_lattice, headless_app_with, max_distance, mesh_handle, move_point, positions,
     predicted, rig,
@@ -80,14 +80,49 @@ fn after_skinning_a_morphed_mesh_is_refused_on_the_cpu_and_deformed_before() {
     deformed_before_skinning(&app, mesh, lattice, &source);
 }
 
-#[test]
-fn a_morphed_mesh_stays_on_the_cpu_path() {
-    let mut app = headless_app_with(FfdGpuPlugin);
-    let (mesh, lattice, source) = morphed(&mut app, FfdSkinning::BeforeSkinning, FfdDeformOn::Gpu);
+/// `mesh` is on the GPU path (no `NotOnGpu`): its `FfdMaterial`.
+fn on_the_gpu(app: &App, mesh: Entity) -> &FfdMaterial {
     let problems = app.world().resource::<FfdProblems>();
-    assert_eq!(
-        problems.get(mesh, ProblemKind::NotOnGpu),
-        Some(&Problem::NotOnGpu(GpuRefusal::Animated))
+    assert_eq!(problems.get(mesh, ProblemKind::NotOnGpu), None);
+    let material = &app
+        .world()
+        .get::<MeshMaterial3d<FfdMaterial>>(mesh)
+        .unwrap()
+        .0;
+    app.world()
+        .resource::<Assets<FfdMaterial>>()
+        .get(material)
+        .unwrap()
+}
+
+/// The GPU path takes a morphed mesh: the vertex shaders add its morphs (F(X) + Δ before
+/// skinning, as Bevy adds them to the CPU path's copy; `scripts/gpu_parity.sh` compares
+/// the two pictures). It draws its copy at rest, which keeps the source's morph targets.
+#[test]
+fn a_morphed_mesh_is_deformed_on_the_gpu() {
+    let mut app = headless_app_with(FfdGpuPlugin);
+    let (mesh, _, source) = morphed(&mut app, FfdSkinning::BeforeSkinning, FfdDeformOn::Gpu);
+    assert!(!on_the_gpu(&app, mesh).extension.after_skinning);
+    let copy = mesh_handle(&app, mesh);
+    let meshes = app.world().resource::<Assets<Mesh>>();
+    let (copy_mesh, source_mesh) = (meshes.get(&copy).unwrap(), meshes.get(&source).unwrap());
+    assert_eq!(copy_mesh.morph_targets(), source_mesh.morph_targets());
+    assert_eq!(positions(&app, &copy), positions(&app, &source));
+}
+
+/// After skinning, the GPU path keeps a morphed mesh too (no `SkinError::Morphed`: that
+/// is the CPU's skinning), with the after-skinning shaders, and leaves it unculled.
+#[test]
+fn after_skinning_a_morphed_mesh_stays_on_the_gpu() {
+    let mut app = headless_app_with(FfdGpuPlugin);
+    let (mesh, _, _) = morphed(&mut app, FfdSkinning::AfterSkinning, FfdDeformOn::Gpu);
+    assert!(on_the_gpu(&app, mesh).extension.after_skinning);
+    let problems = app.world().resource::<FfdProblems>();
+    assert_eq!(problems.get(mesh, ProblemKind::BadSkin), None);
+    // Unculled: the morphs' offsets (a texture) leave the joints' bind-pose boxes.
+    assert!(
+        app.world()
+            .get::<bevy::camera::visibility::NoFrustumCulling>(mesh)
+            .is_some()
     );
-    deformed_before_skinning(&app, mesh, lattice, &source);
 }

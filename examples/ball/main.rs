@@ -19,7 +19,7 @@ use bevy_ffd::prelude::*;
 use bevy_ffd_examples::demo::files::FileCommand;
 use bevy_ffd_examples::demo::proxy::{GizmoProxy, ProxiedPoints, point_world_position};
 use bevy_ffd_examples::demo::startup::{
-    BERNSTEIN_DIVISIONS, StartBasis, Unattended, start_basis, unattended,
+    BERNSTEIN_DIVISIONS, StartBasis, Unattended, start_basis, unattended, with_morph,
 };
 use bevy_ffd_examples::demo::surface::{SurfacePointer, surface_drag};
 use bevy_ffd_examples::demo::view::{FrameRequest, distance_to_show};
@@ -116,6 +116,9 @@ fn main() -> AppExit {
     }
     if args.prepass {
         app.add_systems(PostStartup, with_prepasses);
+    }
+    if args.morph {
+        app.add_systems(PostStartup, with_morph);
     }
     app.run()
 }

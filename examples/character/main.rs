@@ -14,6 +14,7 @@
 
 use std::time::Duration;
 
+use bevy::mesh::morph::MeshMorphWeights;
 use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
 use bevy::prelude::*;
 use bevy::scene::SceneInstanceReady;
@@ -21,7 +22,7 @@ use bevy::time::TimeUpdateStrategy;
 use bevy_ffd::prelude::*;
 use bevy_ffd::{FfdSkinning, FfdSocketScale};
 use bevy_ffd_examples::demo::cli::{or_usage, positive, shared_flag, window};
-use bevy_ffd_examples::demo::startup::shoot_and_exit;
+use bevy_ffd_examples::demo::startup::{MORPH_WEIGHT, shoot_and_exit, squash_morph};
 
 mod head;
 
@@ -35,11 +36,14 @@ const HEAD_JOINT: &str = "b_Head_05";
 const JUMP_SECONDS: f32 = 0.8;
 const UNATTENDED_JUMP_AT: u32 = 20;
 
-const USAGE: &str = "usage: character [--gpu] [--masked] [--screenshot PATH] [--frames N]
+const USAGE: &str = "usage: character [--gpu] [--masked] [--morph] [--screenshot PATH] [--frames N]
 
   --gpu              deform after skinning in the vertex shaders (default: the CPU path)
   --masked           the big head masked by a painted vertex group, as a character from
                      Blender carries one: it fades across the head, left to right
+  --morph            a morph target on the fox (a squash, weight 0.8): on the GPU path
+                     added in the bind pose, then skinned and deformed; on the CPU path
+                     refused after skinning (deformed before skinning, with a warning)
   --screenshot PATH  render, save a PNG screenshot to PATH and exit (fixed time step)
   --frames N         frames after the fox appears before the screenshot (default 40)";
 
@@ -47,6 +51,7 @@ const USAGE: &str = "usage: character [--gpu] [--masked] [--screenshot PATH] [--
 struct Args {
     gpu: bool,
     masked: bool,
+    morph: bool,
     screenshot: Option<std::path::PathBuf>,
     frames: u32,
 }
@@ -55,6 +60,7 @@ fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
     let mut out = Args {
         gpu: false,
         masked: false,
+        morph: false,
         screenshot: None,
         frames: 40,
     };
@@ -63,6 +69,7 @@ fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
         match flag.as_str() {
             "--gpu" => out.gpu = true,
             "--masked" => out.masked = true,
+            "--morph" => out.morph = true,
             "--frames" => out.frames = positive("--frames", it.next())? as u32,
             other => shared_flag(other, &mut it, &mut out.screenshot)?,
         }
@@ -240,6 +247,7 @@ fn rig_fox(
     bindposes: Res<Assets<SkinnedMeshInverseBindposes>>,
     mut meshes: ResMut<Assets<Mesh>>,
     mut materials: ResMut<Assets<StandardMaterial>>,
+    mut images: ResMut<Assets<Image>>,
     args: Res<Args>,
 ) {
     for (mesh_entity, skin, mesh) in &new_meshes {
@@ -304,6 +312,14 @@ fn rig_fox(
                 .insert(FfdMask::new(FfdMaskSource::Attribute));
         }
         commands.spawn((FfdLayer::new(body), FfdLayerOf(mesh_entity)));
+        if args.morph
+            && let Some(target) = meshes.get(&mesh.0).and_then(squash_morph)
+            && let Some(m) = meshes.get_mut(&mesh.0)
+            && let Ok(weights) = MeshMorphWeights::new(vec![MORPH_WEIGHT])
+        {
+            m.set_morph_targets(images.add(target.0));
+            commands.entity(mesh_entity).insert(weights);
+        }
         let device = if args.gpu {
             FfdDeformOn::Gpu
         } else {

@@ -22,6 +22,9 @@ pub struct Args {
     /// Depth and motion-vector prepasses on the camera (what TAA and motion blur read):
     /// on the GPU path, the plugin's prepass shader deforms them.
     pub prepass: bool,
+    /// A morph target on the ball (a squash, at weight 0.8), so both paths draw a morphed
+    /// mesh: the lattice's F(X) with the morph's offsets added unbent.
+    pub morph: bool,
 }
 
 /// `--basis`: the same preset under different bases, for side-by-side pictures.
@@ -39,7 +42,7 @@ pub enum BasisChoice {
 pub const USAGE: &str =
     "usage: ball [--screenshot PATH] [--frames N] [--preset twist|taper|bend|bulge|paper]
             [--basis bernstein|bspline|nurbs] [--gpu] [--open FILE.obj] [--no-panel]
-            [--prepass]
+            [--prepass] [--morph]
 
   --screenshot PATH  render, save a PNG screenshot to PATH and exit
   --frames N         frames to render before the screenshot (default 90)
@@ -48,7 +51,8 @@ pub const USAGE: &str =
   --gpu              deform in the vertex shader instead of on the CPU
   --open FILE.obj    open this model instead of the ball (as the panel's Open OBJ)
   --no-panel         the 3D view alone, without the panel (for pictures)
-  --prepass          depth and motion-vector prepasses on the camera (as TAA needs)";
+  --prepass          depth and motion-vector prepasses on the camera (as TAA needs)
+  --morph            give the ball a morph target (a squash) at weight 0.8";
 
 /// Parses flags (without the program name). `Err` carries the message to print before
 /// [`USAGE`]; `--help` gives `Err` with an empty message.
@@ -87,6 +91,7 @@ pub fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
             "--open" => out.open = Some(value("--open")?.into()),
             "--no-panel" => out.no_panel = true,
             "--prepass" => out.prepass = true,
+            "--morph" => out.morph = true,
             "-h" | "--help" => return Err(String::new()),
             other => return Err(format!("unknown flag {other:?}")),
         }
@@ -175,6 +180,7 @@ mod tests {
         assert_eq!(o.open.unwrap().to_str(), Some("models/suzanne.obj"));
         assert!(!a.gpu);
         assert!(args("--gpu --preset twist").unwrap().gpu);
+        assert!(args("--morph").unwrap().morph && !a.morph);
     }
 
     #[test]

@@ -140,3 +140,55 @@ pub fn shoot_and_exit(
         }
     }
 }
+
+/// `--morph`: the weight the ball's one morph target is drawn at.
+pub const MORPH_WEIGHT: f32 = 0.8;
+
+/// A morph target that squashes `mesh` (positions scaled by (1.2, 0.7, 1.2) about the
+/// origin, normals as that map takes them, tangents unchanged), as the offsets Bevy's
+/// morph targets hold: Δ = A·X − X and Δn = normalize(A⁻ᵀ·n) − n. `None` for a mesh
+/// without positions and normals, or one Bevy cannot give morph targets.
+pub fn squash_morph(mesh: &Mesh) -> Option<bevy::mesh::morph::MorphTargetImage> {
+    use bevy::mesh::VertexAttributeValues::Float32x3;
+    use bevy::mesh::morph::{MorphAttributes, MorphTargetImage};
+    let scale = Vec3::new(1.2, 0.7, 1.2);
+    let (Some(Float32x3(positions)), Some(Float32x3(normals))) = (
+        mesh.attribute(Mesh::ATTRIBUTE_POSITION),
+        mesh.attribute(Mesh::ATTRIBUTE_NORMAL),
+    ) else {
+        return None;
+    };
+    let offsets: Vec<MorphAttributes> = positions
+        .iter()
+        .zip(normals)
+        .map(|(p, n)| {
+            let (p, n) = (Vec3::from(*p), Vec3::from(*n));
+            MorphAttributes::new(p * scale - p, (n / scale).normalize_or(n) - n, Vec3::ZERO)
+        })
+        .collect();
+    let usage = bevy::asset::RenderAssetUsages::default();
+    MorphTargetImage::new([offsets.into_iter()].into_iter(), positions.len(), usage).ok()
+}
+
+/// `--morph`: gives the demo's model the [`squash_morph`] target at [`MORPH_WEIGHT`]
+/// (before the plugin binds it, so its copy has the target too).
+pub fn with_morph(
+    mut commands: Commands,
+    models: Query<(Entity, &Mesh3d), With<super::DemoModel>>,
+    mut meshes: ResMut<Assets<Mesh>>,
+    mut images: ResMut<Assets<Image>>,
+) {
+    for (entity, mesh) in &models {
+        let Some(target) = meshes.get(&mesh.0).and_then(squash_morph) else {
+            warn!("--morph: the model has no positions and normals to squash");
+            continue;
+        };
+        let image = images.add(target.0);
+        if let Some(mesh) = meshes.get_mut(&mesh.0) {
+            mesh.set_morph_targets(image);
+        }
+        if let Ok(weights) = bevy::mesh::morph::MeshMorphWeights::new(vec![MORPH_WEIGHT]) {
+            commands.entity(entity).insert(weights);
+        }
+    }
+}

@@ -11,43 +11,117 @@
 // skinned meshes only) the lattice is uploaded in world space and deforms the posed
 // vertex, with the normal skinned first (Bevy's skin_normals) and then taken through
 // cof(J), the tangent likewise through J.
+//
+// Morph targets (MORPH_TARGETS): their offsets Δ = Σ wₖ·Δₖ (Bevy's morph_vertex) are read
+// once per vertex into `FfdWorldVertex::offsets`. Before skinning they are added to the
+// deformed vertex, unbent: F(X) + Δ, cof(J)·n + Δn, J·t + Δt, exactly what Bevy's own
+// shader adds to the CPU path's copy (which holds F(X)). After skinning they are added
+// to the bind pose first, as Bevy's shader does, and the lattice deforms what that
+// poses: F(skin(X + Δ)). (The CPU path cannot skin morphs: there, after skinning is
+// refused for a morphed mesh, `SkinError::Morphed`.)
 #define_import_path bevy_ffd::mesh_vertex
 
 #import bevy_pbr::mesh_functions
 #ifdef SKINNED
 #import bevy_pbr::skinning
 #endif
-#import bevy_ffd::deform::{ffd_deform_stack, ffd_normal, ffd_tangent}
+#ifdef MORPH_TARGETS
+#import bevy_pbr::{mesh_bindings::mesh, morph}
+#endif
+#import bevy_ffd::deform::{
+    FfdPoint, ffd_deform_stack, ffd_deform_stack_previous, ffd_normal, ffd_tangent
+}
+
+// What a vertex's morph targets add to it: Σ wₖ·Δₖ for its position, normal and tangent
+// (zero without morph targets).
+struct FfdMorph {
+    position: vec3<f32>,
+    normal: vec3<f32>,
+    tangent: vec3<f32>,
+}
+
+// The morph offsets of vertex `index` (the builtin vertex index) of the mesh drawn by
+// `instance_index`, with this frame's weights, or the previous frame's where `previous`
+// (and Bevy keeps them: HAS_PREVIOUS_MORPH). Bevy's morph_vertex, one owner for both
+// shaders.
+fn ffd_morph(index: u32, instance_index: u32, previous: bool) -> FfdMorph {
+    var m = FfdMorph(vec3(0.0), vec3(0.0), vec3(0.0));
+#ifdef MORPH_TARGETS
+    // The index within this mesh (its vertices sit in a slab shared with other meshes).
+    let i = index - mesh[instance_index].first_vertex_index;
+    for (var k = 0u; k < morph::layer_count(); k++) {
+        var w = morph::weight_at(k);
+#ifdef HAS_PREVIOUS_MORPH
+        if previous {
+            w = morph::prev_weight_at(k);
+        }
+#endif
+        if w == 0.0 {
+            continue;
+        }
+        m.position += w * morph::morph(i, morph::position_offset, k);
+        m.normal += w * morph::morph(i, morph::normal_offset, k);
+        m.tangent += w * morph::morph(i, morph::tangent_offset, k);
+    }
+#endif
+    return m;
+}
 
 struct FfdWorldVertex {
     world_from_local: mat4x4<f32>,
     world_position: vec4<f32>,
     jacobian: mat3x3<f32>,
+    offsets: FfdMorph,
+}
+
+// The stack at x, with this frame's lattices or the previous frame's.
+fn ffd_stack_at(x: vec3<f32>, painted: array<vec4<f32>, 2>, previous: bool) -> FfdPoint {
+    if previous {
+        return ffd_deform_stack_previous(x, painted);
+    }
+    return ffd_deform_stack(x, painted);
+}
+
+// The rest vertex `position` with its morph offset `offset`, deformed by the stack and
+// drawn with `world_from_local` (see above); `painted`: its painted mask weights
+// (`ffd_deform_stack`). `previous`: by the previous frame's lattices (motion vectors).
+fn ffd_world_position(
+    world_from_local: mat4x4<f32>,
+    position: vec3<f32>,
+    offset: vec3<f32>,
+    painted: array<vec4<f32>, 2>,
+    previous: bool
+) -> FfdPoint {
+#ifdef FFD_AFTER_SKINNING
+    let posed = mesh_functions::mesh_position_local_to_world(
+        world_from_local,
+        vec4<f32>(position + offset, 1.0)
+    );
+    var deformed = ffd_stack_at(posed.xyz, painted, previous);
+#else
+    var deformed = ffd_stack_at(position, painted, previous);
+    deformed.position = mesh_functions::mesh_position_local_to_world(
+        world_from_local,
+        vec4<f32>(deformed.position + offset, 1.0)
+    ).xyz;
+#endif
+    return deformed;
 }
 
 // The deformed vertex drawn with `world_from_local` (see above); `painted`: its painted
-// mask weights (`ffd_deform_stack`).
+// mask weights (`ffd_deform_stack`); `offsets`: its morph offsets (`ffd_morph`).
 fn ffd_world_vertex_with(
     world_from_local: mat4x4<f32>,
     position: vec3<f32>,
+    offsets: FfdMorph,
     painted: array<vec4<f32>, 2>
 ) -> FfdWorldVertex {
     var v: FfdWorldVertex;
     v.world_from_local = world_from_local;
-#ifdef FFD_AFTER_SKINNING
-    let posed = mesh_functions::mesh_position_local_to_world(
-        world_from_local,
-        vec4<f32>(position, 1.0)
-    );
-    let deformed = ffd_deform_stack(posed.xyz, painted);
+    v.offsets = offsets;
+    let deformed =
+        ffd_world_position(world_from_local, position, offsets.position, painted, false);
     v.world_position = vec4<f32>(deformed.position, 1.0);
-#else
-    let deformed = ffd_deform_stack(position, painted);
-    v.world_position = mesh_functions::mesh_position_local_to_world(
-        world_from_local,
-        vec4<f32>(deformed.position, 1.0)
-    );
-#endif
     v.jacobian = deformed.jacobian;
     return v;
 }
@@ -55,12 +129,14 @@ fn ffd_world_vertex_with(
 // The deformed vertex of an unskinned mesh, drawn with its model matrix.
 fn ffd_world_vertex(
     position: vec3<f32>,
+    offsets: FfdMorph,
     painted: array<vec4<f32>, 2>,
     instance_index: u32
 ) -> FfdWorldVertex {
     return ffd_world_vertex_with(
         mesh_functions::get_world_from_local(instance_index),
         position,
+        offsets,
         painted
     );
 }
@@ -68,28 +144,39 @@ fn ffd_world_vertex(
 fn ffd_world_normal(v: FfdWorldVertex, normal: vec3<f32>, instance_index: u32) -> vec3<f32> {
 #ifdef SKINNED
 #ifdef FFD_AFTER_SKINNING
-    return ffd_normal(v.jacobian, skinning::skin_normals(v.world_from_local, normal));
+    return ffd_normal(
+        v.jacobian,
+        skinning::skin_normals(v.world_from_local, normal + v.offsets.normal)
+    );
 #else
-    return skinning::skin_normals(v.world_from_local, ffd_normal(v.jacobian, normal));
+    return skinning::skin_normals(
+        v.world_from_local,
+        ffd_normal(v.jacobian, normal) + v.offsets.normal
+    );
 #endif
 #else
     return mesh_functions::mesh_normal_local_to_world(
-        ffd_normal(v.jacobian, normal),
+        ffd_normal(v.jacobian, normal) + v.offsets.normal,
         instance_index
     );
 #endif
 }
 
 fn ffd_world_tangent(v: FfdWorldVertex, tangent: vec4<f32>, instance_index: u32) -> vec4<f32> {
+    let dt = vec4<f32>(v.offsets.tangent, 0.0);
 #ifdef FFD_AFTER_SKINNING
     return ffd_tangent(
         v.jacobian,
-        mesh_functions::mesh_tangent_local_to_world(v.world_from_local, tangent, instance_index)
+        mesh_functions::mesh_tangent_local_to_world(
+            v.world_from_local,
+            tangent + dt,
+            instance_index
+        )
     );
 #else
     return mesh_functions::mesh_tangent_local_to_world(
         v.world_from_local,
-        ffd_tangent(v.jacobian, tangent),
+        ffd_tangent(v.jacobian, tangent) + dt,
         instance_index
     );
 #endif

@@ -1,11 +1,12 @@
 // The prepass vertex shader of bevy_ffd's StandardMaterial extension (depth, normal and
 // motion-vector prepasses, and shadow maps): Bevy's prepass vertex shader
 // (bevy_pbr/prepass/prepass.wgsl) with the same deformed vertex as vertex.wgsl
-// (bevy_ffd::mesh_vertex), so shadows
-// and depth match the lit surface exactly. Motion vectors see the mesh's, the
-// skeleton's (the previous joints) and the lattice's own motion: the previous position
-// is the rest vertex deformed by the previous frame's lattices (kept after this frame's
-// in the control buffer, `ffd_deform_stack_previous`), posed by the previous matrices.
+// (bevy_ffd::mesh_vertex), so shadows and depth match the lit surface exactly. Motion
+// vectors see the mesh's, the skeleton's (the previous joints), the morphs' (the
+// previous weights) and the lattice's own motion: the previous position is the rest
+// vertex deformed by the previous frame's lattices (kept after this frame's in the
+// control buffer, `ffd_deform_stack_previous`), with the previous morph offsets, posed
+// by the previous matrices.
 #import bevy_pbr::{
     mesh_functions,
     skinning,
@@ -13,11 +14,9 @@
     view_transformations::position_world_to_clip,
 }
 #import bevy_ffd::mesh_vertex::{
-    ffd_world_vertex, ffd_world_vertex_with, ffd_world_normal, ffd_world_tangent
+    ffd_morph, ffd_world_position, ffd_world_vertex, ffd_world_vertex_with, ffd_world_normal,
+    ffd_world_tangent
 }
-#ifdef MOTION_VECTOR_PREPASS
-#import bevy_ffd::deform::ffd_deform_stack_previous
-#endif
 
 @vertex
 fn vertex(
@@ -40,14 +39,21 @@ fn vertex(
 #ifdef FFD_PAINTED_HIGH
     painted[1] = ffd_painted_high;
 #endif
+    // (`vertex.index` exists only with morph targets; without, the offsets are zero.)
+#ifdef MORPH_TARGETS
+    let offsets = ffd_morph(vertex.index, vertex.instance_index, false);
+#else
+    let offsets = ffd_morph(0u, vertex.instance_index, false);
+#endif
 #ifdef SKINNED
     let v = ffd_world_vertex_with(
         skinning::skin_model(vertex.joint_indices, vertex.joint_weights, vertex.instance_index),
         vertex.position,
+        offsets,
         painted
     );
 #else
-    let v = ffd_world_vertex(vertex.position, painted, vertex.instance_index);
+    let v = ffd_world_vertex(vertex.position, offsets, painted, vertex.instance_index);
 #endif
 
     out.world_position = v.world_position;
@@ -92,23 +98,23 @@ fn vertex(
     let previous_world_from_local =
         mesh_functions::get_previous_world_from_local(vertex.instance_index);
 #endif
-#ifdef FFD_AFTER_SKINNING
-    // Posed by the previous joints, then deformed by the previous (world-space) lattices.
-    let previous_posed = mesh_functions::mesh_position_local_to_world(
-        previous_world_from_local,
-        vec4<f32>(vertex.position, 1.0)
-    );
+    // The previous frame's morph offsets, posed or placed by the previous matrices and
+    // deformed by the previous lattices, in the order this frame's are (mesh_vertex.wgsl).
+#ifdef MORPH_TARGETS
+    let previous_offsets = ffd_morph(vertex.index, vertex.instance_index, true);
+#else
+    let previous_offsets = offsets;
+#endif
     out.previous_world_position = vec4<f32>(
-        ffd_deform_stack_previous(previous_posed.xyz, painted).position,
+        ffd_world_position(
+            previous_world_from_local,
+            vertex.position,
+            previous_offsets.position,
+            painted,
+            true
+        ).position,
         1.0
     );
-#else
-    // Deformed by the previous lattices, then posed or placed by the previous matrices.
-    out.previous_world_position = mesh_functions::mesh_position_local_to_world(
-        previous_world_from_local,
-        vec4<f32>(ffd_deform_stack_previous(vertex.position, painted).position, 1.0)
-    );
-#endif
 #endif
 
 #ifdef VERTEX_OUTPUT_INSTANCE_INDEX

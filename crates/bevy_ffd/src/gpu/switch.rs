@@ -173,15 +173,6 @@ fn hand_to_gpu(
     let Some(base_material) = assets.std_materials.get(&base).cloned() else {
         return Err(Refused::Loading);
     };
-    // The vertex shaders skin (before or after the lattice), but do not add morph
-    // targets. (Fallible accessor: a source the renderer has taken reads as unmorphed.)
-    let morphed = assets
-        .meshes
-        .get(&state.source)
-        .is_some_and(|m| m.try_has_morph_targets().unwrap_or(false));
-    if morphed {
-        return Err(Refused::Because(GpuRefusal::Animated));
-    }
     // The GPU deforms the rest shape: put the copy back at rest.
     if state.shown != Shown::Stale
         && let Some(source) = assets.meshes.get(&state.source).map(make_copy)

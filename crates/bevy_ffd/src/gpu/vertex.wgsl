@@ -1,8 +1,8 @@
 // The forward vertex shader of bevy_ffd's StandardMaterial extension: Bevy's mesh vertex
 // shader (bevy_pbr/render/mesh.wgsl) with the rest vertex deformed by the lattice
 // (bevy_ffd::mesh_vertex, shared with prepass.wgsl), skinned as Bevy's shader skins it
-// (before or after the lattice, see mesh_vertex.wgsl). Morphed meshes stay on the CPU
-// path (FfdGpuPlugin does not hand them over), so morphs are not handled here.
+// (before or after the lattice, see mesh_vertex.wgsl), with its morph targets added as
+// mesh_vertex.wgsl says.
 #import bevy_pbr::{
     mesh_functions,
     skinning,
@@ -10,7 +10,7 @@
     view_transformations::position_world_to_clip,
 }
 #import bevy_ffd::mesh_vertex::{
-    ffd_world_vertex, ffd_world_vertex_with, ffd_world_normal, ffd_world_tangent
+    ffd_morph, ffd_world_vertex, ffd_world_vertex_with, ffd_world_normal, ffd_world_tangent
 }
 
 @vertex
@@ -34,14 +34,21 @@ fn vertex(
 #ifdef FFD_PAINTED_HIGH
     painted[1] = ffd_painted_high;
 #endif
+    // (`vertex.index` exists only with morph targets; without, the offsets are zero.)
+#ifdef MORPH_TARGETS
+    let offsets = ffd_morph(vertex.index, vertex.instance_index, false);
+#else
+    let offsets = ffd_morph(0u, vertex.instance_index, false);
+#endif
 #ifdef SKINNED
     let v = ffd_world_vertex_with(
         skinning::skin_model(vertex.joint_indices, vertex.joint_weights, vertex.instance_index),
         vertex.position,
+        offsets,
         painted
     );
 #else
-    let v = ffd_world_vertex(vertex.position, painted, vertex.instance_index);
+    let v = ffd_world_vertex(vertex.position, offsets, painted, vertex.instance_index);
 #endif
 
 #ifdef VERTEX_NORMALS

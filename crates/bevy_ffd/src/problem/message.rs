@@ -126,10 +126,6 @@ impl std::fmt::Display for Problem {
                 "FfdDeformOn::Gpu needs a MeshMaterial3d<StandardMaterial> on the mesh; it \
                  stays on the CPU"
             ),
-            Self::NotOnGpu(GpuRefusal::Animated) => write!(
-                f,
-                "meshes with morph targets are deformed on the CPU only; this one stays there"
-            ),
             Self::NotOnGpu(GpuRefusal::TooManyLayers) => write!(
                 f,
                 "the vertex shaders take up to 8 layers; this mesh has more and stays on the CPU"

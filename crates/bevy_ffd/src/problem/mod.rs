@@ -185,8 +185,6 @@ pub enum GpuRefusal {
     NoGpuPlugin,
     /// The mesh has no `MeshMaterial3d<StandardMaterial>`.
     NoStandardMaterial,
-    /// Morphed meshes are deformed on the CPU only (skinned ones run on the GPU).
-    Animated,
     /// More than 8 layers (an `FfdTarget` counts as one): deformed on the CPU.
     TooManyLayers,
 }
