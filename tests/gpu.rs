@@ -916,9 +916,9 @@ fn skinned_on_gpu(app: &mut App, skinning: FfdSkinning) -> (Rig, Entity) {
 fn after_skinning_the_shader_deforms_the_posed_vertex_in_world_space() {
     let mut app = app();
     let (rig, lattice) = skinned_on_gpu(&mut app, FfdSkinning::AfterSkinning);
-    // Drawn skinned, unculled, with the after-skinning shaders.
+    // Drawn skinned, with the after-skinning shaders, culled by a box from its joints.
     assert!(app.world().get::<SkinnedMesh>(rig.mesh).is_some());
-    assert!(app.world().get::<NoFrustumCulling>(rig.mesh).is_some());
+    assert!(app.world().get::<NoFrustumCulling>(rig.mesh).is_none());
     let (material, uniform, control) = shader_inputs(&app, rig.mesh);
     assert!(material.extension.after_skinning);
     // The shader gets the posed vertex Σ wₖJₖ·X (Bevy's skin_model) and must give
@@ -973,6 +973,83 @@ fn after_skinning_the_shader_deforms_the_posed_vertex_in_world_space() {
         assert!(got.distance(drawn) < 1e-5, "vertex {i}: {got} vs {drawn}");
     }
     assert!(app.world().get::<NoFrustumCulling>(rig.mesh).is_none());
+}
+
+/// Every vertex an after-skinning GPU mesh draws, F(skin(X)) (posed by `testing::posed`,
+/// deformed by `ffd_core` where the lattice is), is inside its `Aabb` (in the mesh's
+/// space, where Bevy culls it); and how much bigger than those vertices' own box it is,
+/// per axis.
+fn drawn_inside_the_bounds(app: &App, rig: &Rig, lattice: Entity, what: &str) -> Vec3 {
+    let aabb = *app.world().get::<Aabb>(rig.mesh).unwrap();
+    let to_mesh = app
+        .world()
+        .get::<GlobalTransform>(rig.mesh)
+        .unwrap()
+        .affine()
+        .inverse();
+    let drawn: Vec<Vec3> = posed(app, rig)
+        .iter()
+        .map(|p| to_mesh.transform_point3(deform_world(app, lattice, *p)))
+        .collect();
+    let (lo, hi) = (Vec3::from(aabb.min()), Vec3::from(aabb.max()));
+    for p in &drawn {
+        assert!(
+            p.cmpge(lo - 1e-5).all() && p.cmple(hi + 1e-5).all(),
+            "{what}: {p} outside {lo}..{hi}"
+        );
+    }
+    let (dlo, dhi) = drawn
+        .iter()
+        .fold((Vec3::MAX, Vec3::MIN), |(a, b), p| (a.min(*p), b.max(*p)));
+    (hi - lo) / (dhi - dlo).max(Vec3::splat(1e-3))
+}
+
+/// After skinning, the GPU path bounds the mesh from its joints: each joint's bind-pose
+/// box of the vertices it weighs, posed, widened by the lattice. The box follows the
+/// joints (a pose with the lattice unchanged) and the lattice; weights that Bevy's blend
+/// does not keep between the joints (summing past 1) leave the mesh unculled, and fixed,
+/// bounded again.
+#[test]
+fn after_skinning_the_bounds_follow_the_joints_and_the_lattice() {
+    let mut app = app();
+    let (rig, lattice) = skinned_on_gpu(&mut app, FfdSkinning::AfterSkinning);
+    let slack = drawn_inside_the_bounds(&app, &rig, lattice, "posed");
+    println!("the box against the drawn vertices' own: {slack}");
+    assert!(slack.max_element() < 3.0, "not much bigger: {slack}");
+    // A new pose, the lattice as it was.
+    app.world_mut()
+        .get_mut::<Transform>(rig.joints[1])
+        .unwrap()
+        .rotation = Quat::from_axis_angle(Vec3::new(-0.4, 0.1, 1.0).normalize(), -1.1);
+    app.update();
+    drawn_inside_the_bounds(&app, &rig, lattice, "posed again");
+    // The lattice pulled far out.
+    move_point(
+        &mut app,
+        lattice,
+        UVec3::new(2, 2, 2),
+        Vec3::new(1.5, 2.0, -1.0),
+    );
+    app.update();
+    drawn_inside_the_bounds(&app, &rig, lattice, "pulled");
+    assert!(app.world().get::<NoFrustumCulling>(rig.mesh).is_none());
+
+    // Weights summing to 2: unbounded, so unculled; back to 1: bounded again.
+    let set_weights = |app: &mut App, scale: f32| {
+        let mut meshes = app.world_mut().resource_mut::<Assets<Mesh>>();
+        let mesh = meshes.get_mut(&rig.source).unwrap();
+        let w: Vec<[f32; 4]> = rig.weights.iter().map(|w| w.map(|x| x * scale)).collect();
+        mesh.insert_attribute(Mesh::ATTRIBUTE_JOINT_WEIGHT, w);
+    };
+    set_weights(&mut app, 2.0);
+    app.update();
+    app.update();
+    assert!(app.world().get::<NoFrustumCulling>(rig.mesh).is_some());
+    set_weights(&mut app, 1.0);
+    app.update();
+    app.update();
+    assert!(app.world().get::<NoFrustumCulling>(rig.mesh).is_none());
+    drawn_inside_the_bounds(&app, &rig, lattice, "fixed");
 }
 
 #[test]

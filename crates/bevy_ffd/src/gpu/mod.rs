@@ -29,6 +29,8 @@ mod plugin;
 #[cfg(feature = "gpu")]
 mod render;
 #[cfg(feature = "gpu")]
+mod skin_bounds;
+#[cfg(feature = "gpu")]
 mod skinned;
 #[cfg(feature = "gpu")]
 mod stack;

@@ -75,7 +75,14 @@ impl Plugin for FfdGpuPlugin {
                         // (Before `FfdSteps::Skin`: a mesh handed to the GPU is not
                         // skinned on the CPU first.)
                         .in_set(FfdGpuSystems::Switch),
-                    (follow_base_materials, super::upload::upload_lattices)
+                    (
+                        follow_base_materials,
+                        (
+                            super::upload::upload_lattices,
+                            super::skin_bounds::bound_after_skinning,
+                        )
+                            .chain(),
+                    )
                         .in_set(FfdGpuSystems::Upload),
                 ),
             )

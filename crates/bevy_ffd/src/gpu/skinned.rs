@@ -4,12 +4,10 @@
 //! Reads: [`FfdSkinning`](crate::FfdSkinning) (on the mesh, its root, layers or
 //! lattices) of GPU meshes with a `SkinnedMesh`.
 //! Writes: on a change, the mesh's `DeformsInWorld` marker (its lattices are placed from
-//! the world: the shaders deform the posed vertex) and `NoFrustumCulling` (Bevy bounds a
-//! skinned mesh by its bind pose, and a posed, deformed one can be anywhere the skeleton
-//! and the lattice take it), its material's `after_skinning` (the shaders' defs); the
-//! placements follow the marker (`space::Placement::update`).
+//! the world: the shaders deform the posed vertex; `skin_bounds.rs` then bounds it from
+//! its joints), its material's `after_skinning` (the shaders' defs); the placements
+//! follow the marker (`space::Placement::update`).
 
-use bevy::camera::visibility::NoFrustumCulling;
 use bevy::mesh::skinning::SkinnedMesh;
 use bevy::prelude::*;
 
@@ -47,9 +45,7 @@ pub(super) fn follow_skinning(
 ) {
     let _timed = clock.start();
     for entity in &left {
-        commands
-            .entity(entity)
-            .remove::<(DeformsInWorld, NoFrustumCulling)>();
+        commands.entity(entity).remove::<DeformsInWorld>();
     }
     for (entity, state, mut gpu, in_world, material) in &mut meshes {
         let mode = modes.of(entity, state.root, state.lattice);
@@ -68,13 +64,9 @@ pub(super) fn follow_skinning(
             continue;
         }
         if after {
-            commands
-                .entity(entity)
-                .insert((DeformsInWorld, NoFrustumCulling));
+            commands.entity(entity).insert(DeformsInWorld);
         } else {
-            commands
-                .entity(entity)
-                .remove::<(DeformsInWorld, NoFrustumCulling)>();
+            commands.entity(entity).remove::<DeformsInWorld>();
         }
         // Placed anew from the other space (`Placement::update` sees the marker change)
         // and uploaded.

@@ -8,6 +8,7 @@ use super::{GpuLattice, GpuLayer, GpuMask};
 use crate::FfdCompose;
 use crate::mask::MaskState;
 use crate::problem::FfdProblems;
+use crate::space::Placement;
 use crate::stack::{StackInputs, StackState};
 
 /// The most layers the vertex shaders take; a mesh with more stays on the CPU.
@@ -49,10 +50,7 @@ pub(crate) fn gpu_layers(
 pub(crate) fn gpu_bounds(stack: &StackState, rest_min: Vec3, rest_max: Vec3) -> (Vec3, Vec3) {
     // A layer's vertices take any share between 0 and strength·blend of it (its mask, or
     // none: taken as masked, which only widens the box).
-    let reach = |p: &crate::space::Placement, strength: f32, lo: Vec3, hi: Vec3| {
-        let (flo, fhi) = p.lattice().deformed_bounds(lo, hi);
-        shown_bounds(lo, hi, flo, fhi, strength * p.blend(), true)
-    };
+    let reach = |p: &Placement, s: f32, lo: Vec3, hi: Vec3| placed_bounds(p, s, lo, hi, true);
     let placed = stack.placements();
     match stack.compose() {
         FfdCompose::Sequential => {
@@ -64,6 +62,20 @@ pub(crate) fn gpu_bounds(stack: &StackState, rest_min: Vec3, rest_max: Vec3) -> 
             (lo + (dlo - rest_min), hi + (dhi - rest_max))
         }),
     }
+}
+
+/// The box of what one placed lattice `p` shows of the box (`lo`, `hi`) at `strength`
+/// (times the placement's falloff blend): F's reach over the box (`deformed_bounds`), then
+/// [`shown_bounds`]; `masked` as there.
+pub(crate) fn placed_bounds(
+    p: &Placement,
+    strength: f32,
+    lo: Vec3,
+    hi: Vec3,
+    masked: bool,
+) -> (Vec3, Vec3) {
+    let (flo, fhi) = p.lattice().deformed_bounds(lo, hi);
+    shown_bounds(lo, hi, flo, fhi, strength * p.blend(), masked)
 }
 
 /// The box of X + w·(F(X) − X) for X in (`lo`, `hi`) and F(X) in (`flo`, `fhi`): for the

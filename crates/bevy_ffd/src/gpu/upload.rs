@@ -3,7 +3,8 @@
 //! Reads: each GPU mesh's lattice (`LatticeShape`), its place in it, its layers and
 //! sphere or box masks.
 //! Writes: the mesh's two storage buffers (and [`GpuUploads`], the writes the render
-//! world applies to its own buffers), its material's `terms`, its `Aabb`,
+//! world applies to its own buffers), its material's `terms`, its `Aabb` (unless it is
+//! deformed after skinning: `skin_bounds.rs`),
 //! `GpuTarget::{uploaded, packed, serial}`.
 //!
 //! A mesh is looked at only when something it reads changed. (Packing on all cores was
@@ -20,8 +21,9 @@ use bevy::render::storage::ShaderStorageBuffer;
 use super::material::FfdMaterial;
 use super::plugin::GpuTarget;
 use super::render::GpuUploads;
-use super::stack::{gpu_bounds, gpu_layers, gpu_mask, shown_bounds};
+use super::stack::{gpu_bounds, gpu_layers, gpu_mask, placed_bounds};
 use super::{GpuLattice, GpuLayer, GpuMask, GpuStack};
+use crate::options::DeformsInWorld;
 use crate::problem::FfdProblems;
 use crate::protocol::{FfdLatticeState, FfdMeshState, LatticeShape, ShapeChange, laid_out};
 use crate::space::Placement;
@@ -54,6 +56,8 @@ type GpuMeshes = Query<
         Ref<'static, GlobalTransform>,
         Option<&'static mut Aabb>,
         Option<&'static mut StackState>,
+        // (Bounded by `skin_bounds`, from its joints.)
+        Has<DeformsInWorld>,
     ),
 >;
 
@@ -84,6 +88,8 @@ struct Job<'w, 'a> {
     state: Mut<'w, FfdMeshState>,
     gpu: Mut<'w, GpuTarget>,
     aabb: Option<Mut<'w, Aabb>>,
+    /// Whether this upload bounds the mesh (not one deformed after skinning).
+    bounds: bool,
     mask: Option<GpuMask>,
     /// One point moved since the last upload, nothing else: only the control net is
     /// packed and written (the uniform is as it was).
@@ -126,15 +132,13 @@ impl Job<'_, '_> {
                 ),
             })
         };
-        let (lo, hi) = local.deformed_bounds(state.rest.min, state.rest.max);
-        // X + b·(F(X) − X), X in the rest box and F(X) in (lo, hi); a mask's m ≤ 1 keeps a
-        // vertex between X and that.
-        let (min, max) = shown_bounds(
+        // X + b·(F(X) − X), X in the rest box; a mask's m ≤ 1 keeps a vertex between X
+        // and that.
+        let (min, max) = placed_bounds(
+            placement,
+            1.0,
             state.rest.min,
             state.rest.max,
-            lo,
-            hi,
-            blend,
             self.mask.is_some(),
         );
         self.packed = Some((packed, min, max));
@@ -148,10 +152,12 @@ impl Job<'_, '_> {
             shape,
             mut gpu,
             aabb,
+            bounds,
             mask,
             packed,
             ..
         } = self;
+        let aabb = bounds.then_some(aabb);
         let Some((packed, min, max)) = packed else {
             return false;
         };
@@ -211,7 +217,7 @@ pub(super) fn upload_lattices(
     // it is now, and no material waits to be prepared again.
     let mut all_done = !any_masks;
     let mut meshes = targets.p0();
-    for (entity, mut state, mut gpu, transform, aabb, stack) in &mut meshes {
+    for (entity, mut state, mut gpu, transform, aabb, stack, in_world) in &mut meshes {
         let (lattices, spaces) = (&inputs.lattices, &inputs.spaces);
         if let Some(mut stack) = stack {
             all_done = false;
@@ -242,7 +248,7 @@ pub(super) fn upload_lattices(
             if gpu.packed.as_ref() != Some(&packed) {
                 gpu.packed = Some(packed.clone());
                 upload(gpu, packed, &mut sinks);
-                set_bounds(&mut commands, entity, aabb, lo, hi);
+                set_bounds(&mut commands, entity, (!in_world).then_some(aabb), lo, hi);
             } else if gpu.rebind {
                 gpu.rebind = false;
                 mark_changed(&mut sinks.materials, &gpu.material);
@@ -309,6 +315,7 @@ pub(super) fn upload_lattices(
             state,
             gpu,
             aabb,
+            bounds: !in_world,
             mask,
             only_control,
             packed: None,
@@ -480,18 +487,20 @@ fn settle(gpu: &mut GpuTarget, sinks: &mut Sinks) {
         .push((gpu.control_buffer.id(), data.clone()));
 }
 
-/// Sets (or adds) the mesh's `Aabb`.
+/// Sets (or adds) the mesh's `Aabb` (`aabb`: the one it has), unless `aabb` is `None`:
+/// another system bounds it.
 fn set_bounds(
     commands: &mut Commands,
     entity: Entity,
-    aabb: Option<Mut<Aabb>>,
+    aabb: Option<Option<Mut<Aabb>>>,
     min: Vec3,
     max: Vec3,
 ) {
     let bounds = Aabb::from_min_max(min, max);
     match aabb {
-        Some(mut aabb) => *aabb = bounds,
-        None => {
+        None => {}
+        Some(Some(mut aabb)) => *aabb = bounds,
+        Some(None) => {
             commands.entity(entity).try_insert(bounds);
         }
     }
