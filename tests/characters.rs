@@ -111,7 +111,7 @@ fn a_morphed_mesh_is_deformed_on_the_gpu() {
 }
 
 /// After skinning, the GPU path keeps a morphed mesh too (no `SkinError::Morphed`: that
-/// is the CPU's skinning), with the after-skinning shaders, and leaves it unculled.
+/// is the CPU's skinning), with the after-skinning shaders.
 #[test]
 fn after_skinning_a_morphed_mesh_stays_on_the_gpu() {
     let mut app = headless_app_with(FfdGpuPlugin);
@@ -119,7 +119,8 @@ fn after_skinning_a_morphed_mesh_stays_on_the_gpu() {
     assert!(on_the_gpu(&app, mesh).extension.after_skinning);
     let problems = app.world().resource::<FfdProblems>();
     assert_eq!(problems.get(mesh, ProblemKind::BadSkin), None);
-    // Unculled: the morphs' offsets (a texture) leave the joints' bind-pose boxes.
+    // Unculled: its morph image (a default handle here) holds no offsets to bound it by
+    // (`tests/gpu.rs` bounds a mesh whose image does).
     assert!(
         app.world()
             .get::<bevy::camera::visibility::NoFrustumCulling>(mesh)

@@ -4,11 +4,13 @@
 //! adapter exists (for skinned meshes: on the posed vertices Bevy's `skin_model` gives
 //! it, after skinning); `scripts/gpu_parity.sh` compares rendered pictures.
 
+use bevy::asset::RenderAssetUsages;
 use bevy::camera::primitives::{Aabb, MeshAabb};
 use bevy::camera::visibility::NoFrustumCulling;
 use bevy::ecs::system::RunSystemOnce;
 use bevy::math::Affine3A;
 use bevy::mesh::Mesh3d;
+use bevy::mesh::morph::{MeshMorphWeights, MorphAttributes, MorphTargetImage};
 use bevy::mesh::skinning::SkinnedMesh;
 use bevy::picking::backend::ray::{RayId, RayMap};
 use bevy::picking::mesh_picking::ray_cast::{MeshRayCast, MeshRayCastSettings, SimplifiedMesh};
@@ -18,9 +20,9 @@ use bevy::render::storage::ShaderStorageBuffer;
 use bevy_ffd::prelude::*;
 use bevy_ffd::problem::GpuRefusal;
 use bevy_ffd::testing::{
-    ModifiedMeshes, Rig, control_point, deform_world, headless_app_with, lattice_state,
-    max_distance, mesh_handle, mesh_to_lattice, move_point, posed, positions, predicted,
-    predicted_normals, rig, sphere, world_lattice,
+    ModifiedMeshes, Rig, control_point, deform_world, headless_app_with, joint_matrices,
+    lattice_state, max_distance, mesh_handle, mesh_to_lattice, move_point, posed, positions,
+    predicted, predicted_normals, rig, skin, sphere, world_lattice,
 };
 use bevy_ffd::{
     FfdColorChannel, FfdCompose, FfdMeshState, FfdProblems, FfdSkinning, Problem, ProblemKind,
@@ -975,11 +977,17 @@ fn after_skinning_the_shader_deforms_the_posed_vertex_in_world_space() {
     assert!(app.world().get::<NoFrustumCulling>(rig.mesh).is_none());
 }
 
-/// Every vertex an after-skinning GPU mesh draws, F(skin(X)) (posed by `testing::posed`,
-/// deformed by `ffd_core` where the lattice is), is inside its `Aabb` (in the mesh's
-/// space, where Bevy culls it); and how much bigger than those vertices' own box it is,
-/// per axis.
-fn drawn_inside_the_bounds(app: &App, rig: &Rig, lattice: Entity, what: &str) -> Vec3 {
+/// Every vertex an after-skinning GPU mesh draws, F(skin(X)) for X in `bind` (the bind
+/// pose, morphed or not; skinned by `testing::skin`, deformed by `ffd_core` where the
+/// lattice is), is inside its `Aabb` (in the mesh's space, where Bevy culls it); and how
+/// much bigger than those vertices' own box it is, per axis.
+fn drawn_inside_the_bounds(
+    app: &App,
+    rig: &Rig,
+    lattice: Entity,
+    bind: &[Vec3],
+    what: &str,
+) -> Vec3 {
     let aabb = *app.world().get::<Aabb>(rig.mesh).unwrap();
     let to_mesh = app
         .world()
@@ -987,9 +995,11 @@ fn drawn_inside_the_bounds(app: &App, rig: &Rig, lattice: Entity, what: &str) ->
         .unwrap()
         .affine()
         .inverse();
-    let drawn: Vec<Vec3> = posed(app, rig)
+    let joints = joint_matrices(app, rig);
+    let drawn: Vec<Vec3> = bind
         .iter()
-        .map(|p| to_mesh.transform_point3(deform_world(app, lattice, *p)))
+        .zip(&rig.weights)
+        .map(|(x, w)| to_mesh.transform_point3(deform_world(app, lattice, skin(&joints, *w, *x))))
         .collect();
     let (lo, hi) = (Vec3::from(aabb.min()), Vec3::from(aabb.max()));
     for p in &drawn {
@@ -1013,7 +1023,8 @@ fn drawn_inside_the_bounds(app: &App, rig: &Rig, lattice: Entity, what: &str) ->
 fn after_skinning_the_bounds_follow_the_joints_and_the_lattice() {
     let mut app = app();
     let (rig, lattice) = skinned_on_gpu(&mut app, FfdSkinning::AfterSkinning);
-    let slack = drawn_inside_the_bounds(&app, &rig, lattice, "posed");
+    let bind = positions(&app, &rig.source);
+    let slack = drawn_inside_the_bounds(&app, &rig, lattice, &bind, "posed");
     println!("the box against the drawn vertices' own: {slack}");
     assert!(slack.max_element() < 3.0, "not much bigger: {slack}");
     // A new pose, the lattice as it was.
@@ -1022,7 +1033,7 @@ fn after_skinning_the_bounds_follow_the_joints_and_the_lattice() {
         .unwrap()
         .rotation = Quat::from_axis_angle(Vec3::new(-0.4, 0.1, 1.0).normalize(), -1.1);
     app.update();
-    drawn_inside_the_bounds(&app, &rig, lattice, "posed again");
+    drawn_inside_the_bounds(&app, &rig, lattice, &bind, "posed again");
     // The lattice pulled far out.
     move_point(
         &mut app,
@@ -1031,7 +1042,7 @@ fn after_skinning_the_bounds_follow_the_joints_and_the_lattice() {
         Vec3::new(1.5, 2.0, -1.0),
     );
     app.update();
-    drawn_inside_the_bounds(&app, &rig, lattice, "pulled");
+    drawn_inside_the_bounds(&app, &rig, lattice, &bind, "pulled");
     assert!(app.world().get::<NoFrustumCulling>(rig.mesh).is_none());
 
     // Weights summing to 2: unbounded, so unculled; back to 1: bounded again.
@@ -1049,7 +1060,56 @@ fn after_skinning_the_bounds_follow_the_joints_and_the_lattice() {
     app.update();
     app.update();
     assert!(app.world().get::<NoFrustumCulling>(rig.mesh).is_none());
-    drawn_inside_the_bounds(&app, &rig, lattice, "fixed");
+    drawn_inside_the_bounds(&app, &rig, lattice, &bind, "fixed");
+}
+
+/// After skinning, a morphed mesh is bounded with its morphs: every vertex it draws,
+/// F(skin(X + Σ wₜΔₜ)), inside its box through weights that grow, turn negative and
+/// vanish, each frame's box from that frame's weights.
+#[test]
+fn after_skinning_a_morphed_mesh_is_bounded_with_its_morphs() {
+    let mut app = app();
+    let (rig, lattice) = skinned_on_gpu(&mut app, FfdSkinning::AfterSkinning);
+    let rest = positions(&app, &rig.source);
+    // Two targets: a swelling that varies from vertex to vertex, and a shift.
+    let targets: [Vec<Vec3>; 2] = [
+        rest.iter()
+            .map(|x| Vec3::new(0.6 * x.x, 0.4 * x.y, -0.5 * x.z))
+            .collect(),
+        vec![Vec3::new(0.0, 0.0, 0.8); rest.len()],
+    ];
+    let image = MorphTargetImage::new(
+        targets.iter().map(|t| {
+            t.iter().map(|d| MorphAttributes {
+                position: *d,
+                ..default()
+            })
+        }),
+        rest.len(),
+        RenderAssetUsages::default(),
+    )
+    .unwrap();
+    let image = app.world_mut().resource_mut::<Assets<Image>>().add(image.0);
+    app.world_mut()
+        .resource_mut::<Assets<Mesh>>()
+        .get_mut(&rig.source)
+        .unwrap()
+        .set_morph_targets(image);
+    for weights in [[0.8, 0.0], [1.5, -1.0], [-0.7, 0.4], [0.0, 0.0]] {
+        app.world_mut()
+            .entity_mut(rig.mesh)
+            .insert(MeshMorphWeights::new(weights.to_vec()).unwrap());
+        app.update();
+        app.update();
+        assert!(app.world().get::<NoFrustumCulling>(rig.mesh).is_none());
+        let morphed: Vec<Vec3> = rest
+            .iter()
+            .enumerate()
+            .map(|(v, x)| *x + weights[0] * targets[0][v] + weights[1] * targets[1][v])
+            .collect();
+        let what = format!("weights {weights:?}");
+        drawn_inside_the_bounds(&app, &rig, lattice, &morphed, &what);
+    }
 }
 
 #[test]

@@ -51,14 +51,27 @@ pub enum FfdGpuSystems {
     Pick,
 }
 
+/// Registers the asset type `A` unless an earlier plugin did (`init_asset` replaces the
+/// collection, which would drop what that plugin put in it, such as Bevy's default
+/// material and image). A plugin added later (`PbrPlugin`, `ImagePlugin`) replaces this
+/// empty one.
+fn init_asset_once<A: Asset>(app: &mut App) {
+    if !app.world().contains_resource::<Assets<A>>() {
+        app.init_asset::<A>();
+    }
+}
+
 impl Plugin for FfdGpuPlugin {
     fn build(&self, app: &mut App) {
+        // What the GPU path reads and writes, also in apps without Bevy's renderer
+        // (headless tests): storage buffers, the base materials, morph images.
+        init_asset_once::<ShaderStorageBuffer>(app);
+        init_asset_once::<StandardMaterial>(app);
+        init_asset_once::<Image>(app);
         app.init_resource::<GpuUploads>()
             .init_resource::<NewMeshStates>()
             .register_type::<FfdDeformOn>()
             .register_type::<super::FfdCpuImage>()
-            .init_asset::<ShaderStorageBuffer>()
-            .init_asset::<StandardMaterial>()
             .configure_sets(PostUpdate, FfdGpuSystems::Switch.in_set(FfdSteps::Route))
             .configure_sets(PostUpdate, FfdGpuSystems::Upload.in_set(FfdSteps::Write))
             .configure_sets(

@@ -1,26 +1,34 @@
 //! `FfdGpuSystems::Upload`, after the uploads: the culling box of GPU meshes deformed
 //! after skinning.
 //!
-//! Reads: each such mesh's source (its bind pose and joint weights, once per source and
-//! again after an edit, `AssetEvent::Modified`), its
-//! joints' `GlobalTransform`s and inverse bind poses, its lattices as placed in the world
-//! (`FfdMeshState`'s placement or its `StackState`), its own `GlobalTransform`.
+//! Reads: each such mesh's source (its bind pose, joint weights and morph targets' image,
+//! once per source and again after an edit, `AssetEvent::Modified`), its morph weights
+//! (`MeshMorphWeights`), its joints' `GlobalTransform`s and inverse bind poses, its
+//! lattices as placed in the world (`FfdMeshState`'s placement or its `StackState`), its
+//! own `GlobalTransform`.
 //! Writes: its `Aabb` (when it changed), its [`JointBoxes`], and `NoFrustumCulling` while
-//! it cannot be bounded (weights Bevy's blend does not keep in the joints' hull, morph
-//! targets, a joint missing, a lattice not laid out yet).
+//! it cannot be bounded (weights Bevy's blend does not keep in the joints' hull, a morph
+//! image whose data the main world does not hold, a joint missing, a lattice not laid
+//! out yet).
 //!
 //! Bevy bounds a skinned mesh by its bind pose, and the shaders draw F(skin(X)): the
 //! posed vertex where the lattice takes it. The box: each joint's vertices' bind-pose box
 //! (those it weighs), taken by that joint's matrix (`GlobalTransform` × inverse bind
 //! pose); their union holds every posed vertex, since Bevy's blend Σ wₖMₖ·X with weights
 //! ≥ 0 that sum to 1 is a convex combination of the Mₖ·X (weights that sum to s < 1 blend
-//! toward the world origin, which the box then takes in). The lattices then widen it as
-//! for any GPU mesh (`stack::placed_bounds`), and it is taken into the mesh's own space.
+//! toward the world origin, which the box then takes in). Morph targets move a vertex to
+//! X + Σ wₜΔₜ before it is skinned (`mesh_vertex.wgsl`): each joint's box keeps, per
+//! target, the box of the offsets Δₜ of its vertices, and is widened by Σ wₜ·(that box)
+//! with this frame's weights (a Minkowski sum of boxes, which holds every morphed
+//! vertex), before it is posed. The lattices then widen it as for any GPU mesh
+//! (`stack::placed_bounds`), and it is taken into the mesh's own space.
 
+use bevy::asset::UntypedAssetId;
 use bevy::camera::primitives::Aabb;
 use bevy::camera::visibility::NoFrustumCulling;
 use bevy::math::Affine3A;
 use bevy::mesh::VertexAttributeValues;
+use bevy::mesh::morph::MeshMorphWeights;
 use bevy::mesh::skinning::{SkinnedMesh, SkinnedMeshInverseBindposes};
 use bevy::platform::collections::HashSet;
 use bevy::prelude::*;
@@ -35,13 +43,27 @@ use crate::stack::StackState;
 /// exporters write them to 8-bit or 16-bit precision).
 const WEIGHT_SUM_SLACK: f32 = 2e-3;
 
+/// One joint's share of a skinned mesh, in the mesh's bind space.
+#[derive(Debug, Clone, PartialEq)]
+struct JointBox {
+    /// Its index in the skin.
+    joint: usize,
+    /// The box of the vertices it weighs.
+    lo: Vec3,
+    hi: Vec3,
+    /// Per morph target, the box of those vertices' position offsets.
+    morphs: Vec<(Vec3, Vec3)>,
+}
+
 /// The bind-pose boxes of a skinned mesh's joints, read from its source.
 #[derive(Component, Debug, Clone, PartialEq)]
 pub(crate) struct JointBoxes {
     source: AssetId<Mesh>,
-    /// Per joint that weighs a vertex: its index in the skin and its vertices' box in
-    /// the mesh's bind space. `None`: the mesh cannot be bounded this way.
-    boxes: Option<Vec<(usize, Vec3, Vec3)>>,
+    /// The joints that weigh a vertex. `None`: the mesh cannot be bounded this way.
+    boxes: Option<Vec<JointBox>>,
+    /// The source's morph targets' image, and whether it was not loaded yet when read
+    /// (it is read again once it is).
+    morph_image: Option<(AssetId<Image>, bool)>,
     /// Some vertex's weights sum to less than 1: the posed box takes in the origin.
     toward_origin: bool,
     /// `NoFrustumCulling` was put on by this module (and is taken off by it).
@@ -51,18 +73,24 @@ pub(crate) struct JointBoxes {
 impl JointBoxes {
     /// Reads `mesh`'s joint boxes: `boxes` is `None` where a vertex has no joint data, a
     /// negative or non-finite weight, weights summing past 1, or a joint index outside the
-    /// skin's `joints` joints, and for a mesh with morph targets (whose offsets, in a
-    /// texture, move vertices out of the bind pose's boxes).
-    fn read(source: AssetId<Mesh>, mesh: &Mesh, joints: usize) -> Self {
+    /// skin's `joints` joints, and where its morph targets' offsets cannot be read from
+    /// `images` (not loaded yet, or not kept in the main world) or are not finite.
+    fn read(
+        source: AssetId<Mesh>,
+        mesh: &Mesh,
+        joints: usize,
+        images: Option<&Assets<Image>>,
+    ) -> Self {
         let mut out = Self {
             source,
             boxes: None,
+            morph_image: None,
             toward_origin: false,
             unculled: false,
         };
-        if mesh.try_has_morph_targets().unwrap_or(true) {
+        let Ok(morphed) = mesh.try_has_morph_targets() else {
             return out;
-        }
+        };
         let (
             Ok(Some(VertexAttributeValues::Float32x3(positions))),
             Ok(Some(VertexAttributeValues::Uint16x4(indices))),
@@ -75,8 +103,26 @@ impl JointBoxes {
         else {
             return out;
         };
-        let mut boxes: Vec<Option<(Vec3, Vec3)>> = vec![None; joints];
-        for ((p, index), weight) in positions.iter().zip(indices).zip(weights) {
+        let offsets = match morphed.then(|| mesh.try_morph_targets()) {
+            None => MorphOffsets::NONE,
+            Some(Err(_)) => return out,
+            Some(Ok(handle)) => {
+                let image = images.and_then(|i| i.get(handle));
+                out.morph_image = Some((handle.id(), image.is_none()));
+                match image.and_then(|i| MorphOffsets::of(i, positions.len())) {
+                    Some(offsets) => offsets,
+                    None => return out,
+                }
+            }
+        };
+        let empty = JointBox {
+            joint: 0,
+            lo: Vec3::INFINITY,
+            hi: Vec3::NEG_INFINITY,
+            morphs: vec![(Vec3::INFINITY, Vec3::NEG_INFINITY); offsets.targets],
+        };
+        let mut boxes: Vec<Option<JointBox>> = vec![None; joints];
+        for (v, ((p, index), weight)) in positions.iter().zip(indices).zip(weights).enumerate() {
             let p = Vec3::from(*p);
             let sum: f32 = weight.iter().sum();
             if !sum.is_finite() || sum > 1.0 + WEIGHT_SUM_SLACK || weight.iter().any(|w| *w < 0.0) {
@@ -90,32 +136,66 @@ impl JointBoxes {
                 let Some(b) = boxes.get_mut(*k as usize) else {
                     return out;
                 };
-                *b = Some(b.map_or((p, p), |(lo, hi)| (lo.min(p), hi.max(p))));
+                let b = b.get_or_insert_with(|| JointBox {
+                    joint: *k as usize,
+                    ..empty.clone()
+                });
+                (b.lo, b.hi) = (b.lo.min(p), b.hi.max(p));
+                for (t, (lo, hi)) in b.morphs.iter_mut().enumerate() {
+                    let d = offsets.at(t, v);
+                    (*lo, *hi) = (lo.min(d), hi.max(d));
+                }
             }
         }
-        out.boxes = Some(
-            boxes
-                .into_iter()
-                .enumerate()
-                .filter_map(|(k, b)| b.map(|(lo, hi)| (k, lo, hi)))
-                .collect(),
-        );
+        let boxes: Vec<JointBox> = boxes.into_iter().flatten().collect();
+        let finite = |b: &JointBox| {
+            b.morphs
+                .iter()
+                .all(|(lo, hi)| lo.is_finite() && hi.is_finite())
+        };
+        if boxes.iter().all(finite) {
+            out.boxes = Some(boxes);
+        }
         out
+    }
+
+    /// Whether the joint boxes are behind their source: another source, the source or its
+    /// morph image edited (`edited`), or the morph image loaded since.
+    fn behind(
+        &self,
+        source: AssetId<Mesh>,
+        edited: &HashSet<UntypedAssetId>,
+        images: Option<&Assets<Image>>,
+    ) -> bool {
+        self.source != source
+            || edited.contains(&source.untyped())
+            || self.morph_image.is_some_and(|(image, waiting)| {
+                edited.contains(&image.untyped())
+                    || (waiting && images.is_some_and(|i| i.contains(image)))
+            })
     }
 
     /// The box in the world of every vertex as Bevy's blend poses it now; `None` where a
     /// joint or its inverse bind pose is missing.
+    /// `weights`: the mesh's morph weights (Bevy's shader takes those missing as 0).
     fn posed(
         &self,
         skinned: &SkinnedMesh,
         inverse: &SkinnedMeshInverseBindposes,
         joints: &Query<&GlobalTransform>,
+        weights: &[f32],
     ) -> Option<(Vec3, Vec3)> {
         let mut posed: Option<(Vec3, Vec3)> = None;
-        for (k, lo, hi) in self.boxes.as_ref()? {
-            let joint = joints.get(*skinned.joints.get(*k)?).ok()?;
-            let m = joint.affine() * Affine3A::from_mat4(*inverse.get(*k)?);
-            let (a, b) = transformed_box(m, *lo, *hi);
+        for b in self.boxes.as_ref()? {
+            let joint = joints.get(*skinned.joints.get(b.joint)?).ok()?;
+            let m = joint.affine() * Affine3A::from_mat4(*inverse.get(b.joint)?);
+            // X + Σ wₜΔₜ with each Δₜ in its box: in the sum of the boxes wₜ·[lo, hi].
+            let (mut lo, mut hi) = (b.lo, b.hi);
+            for ((dlo, dhi), w) in b.morphs.iter().zip(weights) {
+                let (a, c) = (*dlo * *w, *dhi * *w);
+                (lo, hi) = (lo + a.min(c), hi + a.max(c));
+            }
+            let (a, b) = transformed_box(m, lo, hi);
             posed = Some(posed.map_or((a, b), |(lo, hi)| (lo.min(a), hi.max(b))));
         }
         let (lo, hi) = posed?;
@@ -124,6 +204,55 @@ impl JointBoxes {
         } else {
             (lo, hi)
         })
+    }
+}
+
+/// The position offsets of a mesh's morph targets, as `MorphTargetImage` lays them out:
+/// per target one layer of the image, in it per vertex 9 floats (position, normal and
+/// tangent offsets), the position's first.
+struct MorphOffsets<'a> {
+    targets: usize,
+    /// Floats per layer (the image's width × height).
+    layer: usize,
+    data: &'a [u8],
+}
+
+impl<'a> MorphOffsets<'a> {
+    /// No morph targets.
+    const NONE: MorphOffsets<'static> = MorphOffsets {
+        targets: 0,
+        layer: 0,
+        data: &[],
+    };
+
+    /// The offsets of `vertices` vertices in `image`, if it holds them (its data kept in
+    /// the main world, `R32Float`, a layer big enough for every vertex).
+    fn of(image: &'a Image, vertices: usize) -> Option<Self> {
+        let size = image.texture_descriptor.size;
+        let out = Self {
+            targets: size.depth_or_array_layers as usize,
+            layer: (size.width * size.height) as usize,
+            data: image.data.as_deref()?,
+        };
+        let fits = image.texture_descriptor.format
+            == bevy::render::render_resource::TextureFormat::R32Float
+            && out.layer >= vertices * 9
+            && out.data.len() >= out.targets * out.layer * 4;
+        fits.then_some(out)
+    }
+
+    /// Target `t`'s position offset of vertex `v`.
+    fn at(&self, t: usize, v: usize) -> Vec3 {
+        let float = |i: usize| {
+            let at = (t * self.layer + v * 9 + i) * 4;
+            f32::from_ne_bytes([
+                self.data[at],
+                self.data[at + 1],
+                self.data[at + 2],
+                self.data[at + 3],
+            ])
+        };
+        Vec3::new(float(0), float(1), float(2))
     }
 }
 
@@ -150,6 +279,7 @@ type SkinnedGpuMeshes<'w, 's> = Query<
         Option<&'static mut JointBoxes>,
         Option<&'static mut Aabb>,
         Has<NoFrustumCulling>,
+        Option<&'static MeshMorphWeights>,
     ),
     (With<DeformsInWorld>, With<GpuTarget>),
 >;
@@ -164,17 +294,26 @@ pub(super) fn bound_after_skinning(
     // (Absent from apps without Bevy's mesh plugin, which have no skinned meshes.)
     bindposes: Option<Res<Assets<SkinnedMeshInverseBindposes>>>,
     sources: Res<Assets<Mesh>>,
+    // (Absent from apps without Bevy's image plugin.)
+    images: Option<Res<Assets<Image>>>,
     mut edits: MessageReader<AssetEvent<Mesh>>,
-    mut edited: Local<HashSet<AssetId<Mesh>>>,
+    mut image_edits: MessageReader<AssetEvent<Image>>,
+    mut edited: Local<HashSet<UntypedAssetId>>,
     clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
-    // Sources edited since the last frame: their joint boxes are read again.
+    // Sources and morph images edited since the last frame: their joint boxes are read
+    // again.
     edited.clear();
     edited.extend(edits.read().filter_map(|e| match e {
-        AssetEvent::Modified { id } => Some(*id),
+        AssetEvent::Modified { id } => Some(id.untyped()),
         _ => None,
     }));
+    edited.extend(image_edits.read().filter_map(|e| match e {
+        AssetEvent::Modified { id } => Some(id.untyped()),
+        _ => None,
+    }));
+    let images = images.as_deref();
     for (entity, boxes) in &left {
         let mut e = commands.entity(entity);
         e.try_remove::<JointBoxes>();
@@ -182,10 +321,11 @@ pub(super) fn bound_after_skinning(
             e.try_remove::<NoFrustumCulling>();
         }
     }
-    for (entity, state, skinned, transform, stack, boxes, aabb, no_culling) in &mut meshes {
-        let read = |mesh: &Mesh| JointBoxes::read(state.source.id(), mesh, skinned.joints.len());
+    for (entity, state, skinned, transform, stack, boxes, aabb, no_culling, morph) in &mut meshes {
+        let source = state.source.id();
+        let read = |mesh: &Mesh| JointBoxes::read(source, mesh, skinned.joints.len(), images);
         let mut boxes = match boxes {
-            Some(b) if b.source == state.source.id() && !edited.contains(&b.source) => b,
+            Some(b) if !b.behind(source, &edited, images) => b,
             Some(mut b) => {
                 let Some(mesh) = sources.get(&state.source) else {
                     continue; // loading
@@ -213,7 +353,10 @@ pub(super) fn bound_after_skinning(
         let posed = bindposes
             .as_ref()
             .and_then(|b| b.get(&skinned.inverse_bindposes))
-            .and_then(|inverse| boxes.posed(skinned, inverse, &joints));
+            .and_then(|inverse| {
+                let weights = morph.map_or(&[][..], |m| m.weights());
+                boxes.posed(skinned, inverse, &joints, weights)
+            });
         let shown = posed.and_then(|(lo, hi)| match stack {
             Some(stack) => Some(gpu_bounds(stack, lo, hi)),
             None => state
