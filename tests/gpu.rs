@@ -9,9 +9,9 @@ use bevy::camera::primitives::{Aabb, MeshAabb};
 use bevy::camera::visibility::NoFrustumCulling;
 use bevy::ecs::system::RunSystemOnce;
 use bevy::math::Affine3A;
-use bevy::mesh::Mesh3d;
 use bevy::mesh::morph::{MeshMorphWeights, MorphAttributes, MorphTargetImage};
 use bevy::mesh::skinning::SkinnedMesh;
+use bevy::mesh::{Mesh3d, MeshTag};
 use bevy::picking::backend::ray::{RayId, RayMap};
 use bevy::picking::mesh_picking::ray_cast::{MeshRayCast, MeshRayCastSettings, SimplifiedMesh};
 use bevy::picking::pointer::PointerId;
@@ -100,16 +100,54 @@ fn material_of<M: Material>(app: &App, mesh: Entity) -> &M {
     app.world().resource::<Assets<M>>().get(handle).unwrap()
 }
 
-/// The mesh's `FfdMaterial` and its two buffers' bytes.
-fn shader_inputs(app: &App, mesh: Entity) -> (FfdMaterial, Vec<u8>, Vec<u8>) {
-    let material = material_of::<FfdMaterial>(app, mesh).clone();
+/// The arena's three buffers as the material binds them, and the mesh's row (its
+/// `MeshTag`).
+fn arena_of(app: &App, mesh: Entity) -> compute::Arena {
+    let material = material_of::<FfdMaterial>(app, mesh);
     let buffers = app.world().resource::<Assets<ShaderStorageBuffer>>();
     let bytes = |h: &Handle<ShaderStorageBuffer>| buffers.get(h).unwrap().data.clone().unwrap();
-    let (lattice, control) = (
-        bytes(&material.extension.lattice),
-        bytes(&material.extension.control),
-    );
-    (material, lattice, control)
+    compute::Arena {
+        stacks: bytes(&material.extension.stacks),
+        layers: bytes(&material.extension.layers),
+        control: bytes(&material.extension.control),
+        row: app.world().get::<MeshTag>(mesh).unwrap().0,
+    }
+}
+
+/// The mesh's `FfdMaterial`, and its stack read out of the arena: the stack's header
+/// and its layers' rows (as `GpuStack::uniform`, each layer's first control point
+/// counted from the mesh's range), and its control range (this frame's nets, then the
+/// previous frame's where the header's z says so).
+fn shader_inputs(app: &App, mesh: Entity) -> (FfdMaterial, Vec<u8>, Vec<u8>) {
+    let material = material_of::<FfdMaterial>(app, mesh).clone();
+    let arena = arena_of(app, mesh);
+    let word = |b: &[u8], i: usize| u32::from_le_bytes(b[4 * i..4 * i + 4].try_into().unwrap());
+    let head = &arena.stacks[48 * arena.row as usize..48 * (arena.row as usize + 1)];
+    let (count, previous) = (word(head, 0) as usize, word(head, 2) as usize);
+    let row_bytes = bevy_ffd::gpu::GPU_LAYER_ROW_BYTES;
+    let rows: Vec<&[u8]> = (0..count)
+        .map(|k| {
+            let r = word(head, 4 + k) as usize;
+            &arena.layers[r * row_bytes..(r + 1) * row_bytes]
+        })
+        .collect();
+    // (`FfdLattice`: divisions at byte 128, the first control point's index at 156.)
+    let first = rows.iter().map(|l| word(l, 39)).min().unwrap_or(0);
+    let nets: u32 = rows
+        .iter()
+        .map(|l| (word(l, 32) + 1) * (word(l, 33) + 1) * (word(l, 34) + 1))
+        .sum();
+    let len = if previous > 0 { 2 * nets } else { nets } as usize;
+    let mut uniform = head[..16].to_vec();
+    for l in rows {
+        let mut l = l.to_vec();
+        let rebased = word(&l, 39) - first;
+        l[156..160].copy_from_slice(&rebased.to_le_bytes());
+        uniform.extend(l);
+    }
+    let at = 16 * first as usize;
+    let control = arena.control[at..at + 16 * len].to_vec();
+    (material, uniform, control)
 }
 
 /// The largest distances of the compute entry point's positions and normals (see

@@ -1,5 +1,6 @@
-//! `FFD_WGSL` run point by point in a compute shader, with the lattice bound exactly as
-//! `FfdMaterial` binds it (`MATERIAL_BINDINGS_WGSL`: two storage buffers). Needs a Vulkan
+//! `FFD_WGSL` run point by point in a compute shader, with the lattices bound exactly as
+//! `FfdMaterial` binds them (`MATERIAL_BINDINGS_WGSL`: the arena's three storage
+//! buffers), at a given stack row. Needs a Vulkan
 //! adapter (Mesa's software driver is enough); without one, `run` says so with `None`
 //! and the test calls [`skipped`].
 
@@ -12,6 +13,8 @@ const ENTRY: &str = r#"
 @group(0) @binding(0) var<storage, read> points: array<vec4<f32>>;
 @group(0) @binding(1) var<storage, read_write> result: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> painted: array<vec4<f32>>;
+// The stack row evaluated (a mesh's MeshTag).
+@group(0) @binding(3) var<storage, read> stack_row: array<u32>;
 
 // Point i's three results: the deformed position with det(J), the normal, the tangent.
 fn put(i: u32, p: FfdPoint) {
@@ -24,7 +27,8 @@ fn put(i: u32, p: FfdPoint) {
 fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     let i = id.x;
     if i < arrayLength(&points) {
-        put(i, ffd_deform_stack(points[i].xyz, array(painted[2u * i], painted[2u * i + 1u])));
+        let weights = array(painted[2u * i], painted[2u * i + 1u]);
+        put(i, ffd_deform_stack(stack_row[0], points[i].xyz, weights));
     }
 }
 
@@ -34,7 +38,7 @@ fn previous(@builtin(global_invocation_id) id: vec3<u32>) {
     let i = id.x;
     if i < arrayLength(&points) {
         let weights = array(painted[2u * i], painted[2u * i + 1u]);
-        put(i, ffd_deform_stack_previous(points[i].xyz, weights));
+        put(i, ffd_deform_stack_previous(stack_row[0], points[i].xyz, weights));
     }
 }
 "#;
@@ -60,8 +64,35 @@ pub fn source(terms: u32) -> String {
         .join("\n")
         .replace("#{MATERIAL_BIND_GROUP}", "0")
         .replace("#{FFD_MAX_TERMS}", &terms.to_string());
-    // The entry point's own buffers go in group 0 beside the material's 100 and 101.
+    // The entry point's own buffers go in group 0 beside the material's 100 to 102.
     format!("{bindings}\n{FFD_WGSL}\n{ENTRY}")
+}
+
+/// The arena's three buffers (`FfdExtension::{stacks, layers, control}`) and the stack
+/// row evaluated.
+pub struct Arena {
+    pub stacks: Vec<u8>,
+    pub layers: Vec<u8>,
+    pub control: Vec<u8>,
+    pub row: u32,
+}
+
+impl Arena {
+    /// One stack alone in an arena: `lattice` as `GpuStack::uniform` (its header's z
+    /// kept), its layers in rows 0, 1, ..., its control points from 0 on.
+    pub fn of(lattice: &[u8], control: &[u8]) -> Self {
+        let count = u32::from_le_bytes(lattice[..4].try_into().unwrap());
+        let mut stacks = lattice[..16].to_vec();
+        for k in 0..8u32 {
+            stacks.extend_from_slice(&k.min(count.saturating_sub(1)).to_le_bytes());
+        }
+        Self {
+            stacks,
+            layers: lattice[16..].to_vec(),
+            control: control.to_vec(),
+            row: 0,
+        }
+    }
 }
 
 /// Deforms `points` with the stack in `lattice` (`GpuStack::uniform`) and `control` (one
@@ -69,6 +100,12 @@ pub fn source(terms: u32) -> String {
 /// `ENTRY`). `None` without a Vulkan adapter.
 pub fn run(terms: u32, lattice: &[u8], control: &[u8], points: &[Vec3]) -> Option<Vec<[f32; 4]>> {
     run_painted(terms, lattice, control, points, &unpainted(points.len()))
+}
+
+/// [`run`] on a whole arena, at its `row`.
+#[allow(dead_code)] // tests/gpu.rs uses it, tests/wgsl.rs does not
+pub fn run_arena(terms: u32, arena: &Arena, points: &[Vec3]) -> Option<Vec<[f32; 4]>> {
+    run_entry("main", terms, arena, points, &unpainted(points.len()))
 }
 
 /// Painted weights of 1 for `n` points (what a mesh without painted masks reads).
@@ -86,7 +123,7 @@ pub fn run_painted(
     points: &[Vec3],
     weights: &[[f32; 4]],
 ) -> Option<Vec<[f32; 4]>> {
-    run_entry("main", terms, lattice, control, points, weights)
+    run_entry("main", terms, &Arena::of(lattice, control), points, weights)
 }
 
 /// [`run`] with the previous frame's lattices (the control buffer's second half), as
@@ -101,8 +138,7 @@ pub fn run_previous(
     run_entry(
         "previous",
         terms,
-        lattice,
-        control,
+        &Arena::of(lattice, control),
         points,
         &unpainted(points.len()),
     )
@@ -111,8 +147,7 @@ pub fn run_previous(
 fn run_entry(
     entry_point: &str,
     terms: u32,
-    lattice: &[u8],
-    control: &[u8],
+    arena: &Arena,
     points: &[Vec3],
     weights: &[[f32; 4]],
 ) -> Option<Vec<[f32; 4]>> {
@@ -135,8 +170,10 @@ fn run_entry(
             usage,
         })
     };
-    let lattice = buffer(lattice, wgpu::BufferUsages::STORAGE);
-    let control = buffer(control, wgpu::BufferUsages::STORAGE);
+    let stacks = buffer(&arena.stacks, wgpu::BufferUsages::STORAGE);
+    let layers = buffer(&arena.layers, wgpu::BufferUsages::STORAGE);
+    let control = buffer(&arena.control, wgpu::BufferUsages::STORAGE);
+    let row = buffer(&arena.row.to_le_bytes(), wgpu::BufferUsages::STORAGE);
     let pts: Vec<[f32; 4]> = points.iter().map(|p| p.extend(1.0).to_array()).collect();
     let input = buffer(bytemuck::cast_slice(&pts), wgpu::BufferUsages::STORAGE);
     let painted = buffer(bytemuck::cast_slice(weights), wgpu::BufferUsages::STORAGE);
@@ -172,8 +209,10 @@ fn run_entry(
             entry(0, &input),
             entry(1, &output),
             entry(2, &painted),
-            entry(100, &lattice),
+            entry(3, &row),
+            entry(100, &stacks),
             entry(101, &control),
+            entry(102, &layers),
         ],
     });
     let mut encoder = device.create_command_encoder(&Default::default());

@@ -2,15 +2,17 @@
 // (eq. 1-3, clamped uniform B-spline or Bernstein bases per axis, NURBS weights, the three
 // outside policies), with the exact Jacobian for normals and tangents.
 //
-// A mesh's lattices come as `FfdStack` (its layers, each an `FfdLattice` with a strength
-// and a mask; one layer for a mesh with one lattice) and one vec4 per control point (a
-// storage buffer, each lattice's from its `spans.w` on, flat index (i·(m+1) + j)·(n+1) + k):
+// Every GPU mesh's lattices come in three storage buffers shared by all (the arena,
+// bevy_ffd::gpu's `GpuArena`): the mesh's `FfdStack` row in `ffd_stacks` (found by its
+// `MeshTag`) names its layers' rows in `ffd_layers` (each an `FfdLattice` with a strength
+// and a mask; one layer for a mesh with one lattice), and `ffd_control` holds one vec4 per
+// control point (each lattice's from its `spans.w` on, flat index (i·(m+1) + j)·(n+1) + k):
 // - non-rational: (P − P_rest, 0), and X_ffd = X + Σ B·(P − P_rest), as on the CPU, so a
 //   lattice at rest moves nothing;
 // - rational: (w·P, w) with the weights divided by the largest, and X_ffd = Σ w·B·P / Σ w·B.
 // Strength is applied to the control points before upload. The including shader declares
-// `var<storage, read> ffd_stack: FfdStack` and `var<storage, read> ffd_control:
-// array<vec4<f32>>` (WGSL functions cannot take a runtime-sized array) and `const FFD_MAX_TERMS: u32`, the most basis functions non-zero
+// `var<storage, read> ffd_stacks: array<FfdStack>`, `ffd_layers: array<FfdLayer>` and
+// `ffd_control: array<vec4<f32>>` (WGSL functions cannot take a runtime-sized array) and `const FFD_MAX_TERMS: u32`, the most basis functions non-zero
 // on one axis (degree + 1; 65 covers every lattice): the per-axis arrays are that long,
 // so a cubic lattice's shader keeps 4 entries an axis, not 65. `bevy_ffd::gpu::GpuLattice` packs both from an `ffd_core::Lattice`,
 // and `tests/wgsl.rs` checks this file against ffd_core point by point.
@@ -322,12 +324,14 @@ struct FfdLayer {
     strength: vec4<f32>,
 }
 
-// A mesh's layers: header.x of them, header.y = 1 for FfdCompose::Additive; header.z:
-// where the previous frame's control points start in `ffd_control` (each lattice's at
-// its own start + header.z; 0: the same as this frame's), for motion vectors.
+// A mesh's row in the arena: header.x layers, header.y = 1 for FfdCompose::Additive;
+// header.z: how far after this frame's control points the previous frame's start in
+// `ffd_control` (each lattice's at its own start + header.z; 0: the same as this
+// frame's), for motion vectors; `layers`: the rows of its layers in `ffd_layers`, layer
+// k's in entry k / 4, component k % 4.
 struct FfdStack {
     header: vec4<u32>,
-    layers: array<FfdLayer>,
+    layers: array<vec4<u32>, 2>,
 }
 
 // (m, ∇m) of `mask` at x, for a vertex whose painted weight for this layer is `painted`.
@@ -367,21 +371,23 @@ fn ffd_mask(mask: FfdMask, x: vec3<f32>, painted: f32) -> vec4<f32> {
 // The whole stack at rest position x, with the Jacobian of the chain: sequential,
 // Y_k = Y + w·(F_k(Y) − Y) with w = s·m(x) and dY_k/dx = (I + w·(J_k − I))·dY/dx +
 // (F_k(Y) − Y) ⊗ s∇m; additive, x + Σ w·(F_k(x) − x) with J = I + Σ (w·(J_k − I) + (F_k − x) ⊗ s∇m).
-// As bevy_ffd's CPU path (stack.rs). `painted`: the vertex's painted weights, layer k's
+// As bevy_ffd's CPU path (stack.rs). `stack`: the mesh's row in `ffd_stacks` (its
+// `MeshTag`). `painted`: the vertex's painted weights, layer k's
 // in channel k % 4 of entry k / 4 (read only by layers with a painted mask; the vertex
 // attributes bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED and ATTRIBUTE_FFD_PAINTED_HIGH, or 1
 // without them).
-fn ffd_deform_stack(x: vec3<f32>, painted: array<vec4<f32>, 2>) -> FfdPoint {
+fn ffd_deform_stack(stack: u32, x: vec3<f32>, painted: array<vec4<f32>, 2>) -> FfdPoint {
     // (A local copy: a value array is indexed by constants only.)
     var weights = painted;
     let identity = mat3x3<f32>(vec3(1.0, 0.0, 0.0), vec3(0.0, 1.0, 0.0), vec3(0.0, 0.0, 1.0));
-    let additive = ffd_stack.header.y == 1u;
+    let header = ffd_stacks[stack].header;
+    let additive = header.y == 1u;
     var y = x;
     var jac = identity;
     var sum = vec3(0.0);
     var jsum = mat3x3<f32>(vec3(0.0), vec3(0.0), vec3(0.0));
-    for (var k = 0u; k < ffd_stack.header.x; k++) {
-        let layer = ffd_stack.layers[k];
+    for (var k = 0u; k < header.x; k++) {
+        let layer = ffd_layers[ffd_stacks[stack].layers[k / 4u][k % 4u]];
         var input = y;
         if additive {
             input = x;
@@ -419,9 +425,9 @@ fn ffd_deform_stack(x: vec3<f32>, painted: array<vec4<f32>, 2>) -> FfdPoint {
 
 // `ffd_deform_stack` with the previous frame's control points (the position a vertex had
 // in the last frame, for motion vectors): the lattice's own motion, besides the mesh's.
-fn ffd_deform_stack_previous(x: vec3<f32>, painted: array<vec4<f32>, 2>) -> FfdPoint {
-    ffd_previous = ffd_stack.header.z;
-    let p = ffd_deform_stack(x, painted);
+fn ffd_deform_stack_previous(stack: u32, x: vec3<f32>, painted: array<vec4<f32>, 2>) -> FfdPoint {
+    ffd_previous = ffd_stacks[stack].header.z;
+    let p = ffd_deform_stack(stack, x, painted);
     ffd_previous = 0u;
     return p;
 }

@@ -6,6 +6,7 @@ use bevy::mesh::MeshVertexBufferLayoutRef;
 use bevy::pbr::{
     ExtendedMaterial, MaterialExtension, MaterialExtensionKey, MaterialExtensionPipeline,
 };
+use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
 use bevy::render::render_resource::{
     AsBindGroup, RenderPipelineDescriptor, SpecializedMeshPipelineError,
@@ -13,36 +14,48 @@ use bevy::render::render_resource::{
 use bevy::render::storage::ShaderStorageBuffer;
 use bevy::shader::{ShaderDefVal, ShaderRef};
 
-/// A `StandardMaterial` drawn on a mesh deformed by its lattice in the vertex shader.
-/// [`FfdGpuPlugin`](super::FfdGpuPlugin) makes one per GPU-deformed mesh from the
-/// mesh's own `StandardMaterial`, and keeps its `base` in step with it.
+use bevy::ecs::system::SystemParam;
+
+use super::arena::{ArenaBuffers, GpuArena};
+
+/// A `StandardMaterial` drawn on meshes deformed by their lattices in the vertex shader.
+/// [`FfdGpuPlugin`](super::FfdGpuPlugin) makes one per `StandardMaterial` and shader
+/// variant (`terms`, `after_skinning`) and shares it between every GPU mesh drawn with
+/// them (so that Bevy batches their draws), and keeps its `base` in step with the
+/// `StandardMaterial`.
 pub type FfdMaterial = ExtendedMaterial<StandardMaterial, FfdExtension>;
 
-/// The lattices of one mesh, as the vertex shader reads them: the two buffers of
-/// [`GpuStack`](super::GpuStack), in the mesh's own space, and the length of the
-/// shader's per-axis arrays.
+/// The lattices of every GPU mesh, as the vertex shader reads them: the arena's three
+/// buffers (each mesh's row found by its `MeshTag`; see the README's "CPU or GPU?"), and
+/// the length of the shader's per-axis arrays.
 #[derive(Asset, AsBindGroup, Reflect, Debug, Clone)]
 #[bind_group_data(FfdExtensionKey)]
 pub struct FfdExtension {
-    /// The `FfdStack` struct of `ffd.wgsl` ([`GpuStack::uniform`](super::GpuStack::uniform)).
+    /// `ffd.wgsl`'s `ffd_stacks`: one `FfdStack` row per mesh
+    /// ([`GpuStack::rows`](super::GpuStack::rows), [`GPU_STACK_ROW_BYTES`](super::GPU_STACK_ROW_BYTES)).
     #[storage(100, read_only, visibility(vertex))]
-    pub lattice: Handle<ShaderStorageBuffer>,
-    /// One vec4 per control point.
+    pub stacks: Handle<ShaderStorageBuffer>,
+    /// `ffd_control`: one vec4 per control point.
     #[storage(101, read_only, visibility(vertex))]
     pub control: Handle<ShaderStorageBuffer>,
+    /// `ffd_layers`: one `FfdLayer` row per layer
+    /// ([`GPU_LAYER_ROW_BYTES`](super::GPU_LAYER_ROW_BYTES)).
+    #[storage(102, read_only, visibility(vertex))]
+    pub layers: Handle<ShaderStorageBuffer>,
     /// `FFD_MAX_TERMS` ([`GpuLattice::terms`](super::GpuLattice::terms)): each value is
     /// its own pipeline.
     pub terms: u32,
-    /// The mesh is skinned and its lattices act after skinning (`FFD_AFTER_SKINNING`):
-    /// the buffers hold them in world space.
+    /// The meshes are skinned and their lattices act after skinning
+    /// (`FFD_AFTER_SKINNING`): their rows hold them in world space.
     pub after_skinning: bool,
 }
 
 impl Default for FfdExtension {
     fn default() -> Self {
         Self {
-            lattice: Handle::default(),
+            stacks: Handle::default(),
             control: Handle::default(),
+            layers: Handle::default(),
             terms: 65, // every lattice fits
             after_skinning: false,
         }
@@ -64,6 +77,143 @@ impl From<&FfdExtension> for FfdExtensionKey {
         Self {
             terms: extension.terms,
             after_skinning: extension.after_skinning,
+        }
+    }
+}
+
+/// What a shared [`FfdMaterial`] is made for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub(crate) struct MaterialKey {
+    /// The `StandardMaterial` it draws.
+    pub(crate) base: AssetId<StandardMaterial>,
+    /// [`FfdExtension::terms`].
+    pub(crate) terms: u32,
+    /// [`FfdExtension::after_skinning`].
+    pub(crate) after_skinning: bool,
+}
+
+/// The shared materials, with how many GPU meshes draw each (dropped at none).
+#[derive(Resource, Default)]
+pub(crate) struct SharedMaterials(HashMap<MaterialKey, (Handle<FfdMaterial>, u32)>);
+
+impl SharedMaterials {
+    /// The material for `key` (made from `base`, bound to the arena's `buffers`, where it
+    /// is new), counted as drawn by one more mesh.
+    pub(crate) fn acquire(
+        &mut self,
+        key: MaterialKey,
+        base: &StandardMaterial,
+        buffers: &ArenaBuffers,
+        materials: &mut Assets<FfdMaterial>,
+    ) -> Handle<FfdMaterial> {
+        let (handle, users) = self.0.entry(key).or_insert_with(|| {
+            let material = materials.add(FfdMaterial {
+                base: base.clone(),
+                extension: FfdExtension {
+                    stacks: buffers.stacks.clone(),
+                    control: buffers.control.clone(),
+                    layers: buffers.layers.clone(),
+                    terms: key.terms,
+                    after_skinning: key.after_skinning,
+                },
+            });
+            (material, 0)
+        });
+        *users += 1;
+        handle.clone()
+    }
+
+    /// One mesh fewer draws the material for `key`.
+    pub(crate) fn release(&mut self, key: MaterialKey) {
+        if let Some((_, users)) = self.0.get_mut(&key) {
+            *users -= 1;
+            if *users == 0 {
+                self.0.remove(&key);
+            }
+        }
+    }
+
+    /// A mesh drawn with `held` is to be drawn with the material for `key`: the new
+    /// handle, where it changed (`base` is the `StandardMaterial`, for a new material).
+    pub(crate) fn retarget(
+        &mut self,
+        held: &mut (MaterialKey, Handle<FfdMaterial>),
+        key: MaterialKey,
+        base: &StandardMaterial,
+        buffers: &ArenaBuffers,
+        materials: &mut Assets<FfdMaterial>,
+    ) -> Option<Handle<FfdMaterial>> {
+        if held.0 == key {
+            return None;
+        }
+        let handle = self.acquire(key, base, buffers, materials);
+        self.release(held.0);
+        *held = (key, handle.clone());
+        Some(handle)
+    }
+
+    /// The `StandardMaterial` `id` changed to `base`: so do the materials made from it.
+    pub(crate) fn follow(
+        &self,
+        id: AssetId<StandardMaterial>,
+        base: &StandardMaterial,
+        materials: &mut Assets<FfdMaterial>,
+    ) {
+        for (key, (handle, _)) in &self.0 {
+            if key.base == id
+                && let Some(material) = materials.get_mut(handle)
+            {
+                material.base = base.clone();
+            }
+        }
+    }
+
+    /// Marks every shared material changed, so that the renderer prepares it again (its
+    /// bind group then binds the arena's buffers as they are now): `Assets::get_mut`
+    /// alone queues `AssetEvent::Modified`, which is what prepares a material again.
+    pub(crate) fn rebind_all(&self, materials: &mut Assets<FfdMaterial>) {
+        for (handle, _) in self.0.values() {
+            let _ = materials.get_mut(handle);
+        }
+    }
+}
+
+/// What changing a GPU mesh's shared material needs (and uploads, which write the arena).
+#[derive(SystemParam)]
+pub(crate) struct MaterialAssets<'w> {
+    std_materials: Res<'w, Assets<StandardMaterial>>,
+    pub(crate) materials: ResMut<'w, Assets<FfdMaterial>>,
+    pub(crate) shared: ResMut<'w, SharedMaterials>,
+    pub(crate) arena: ResMut<'w, GpuArena>,
+    pub(crate) buffers: ResMut<'w, Assets<ShaderStorageBuffer>>,
+}
+
+impl MaterialAssets<'_> {
+    /// Draws `entity` (drawn with `held`, made from `base`) with the shared material for
+    /// `key` from now on.
+    pub(crate) fn retarget(
+        &mut self,
+        commands: &mut Commands,
+        entity: Entity,
+        held: &mut (MaterialKey, Handle<FfdMaterial>),
+        base: &Handle<StandardMaterial>,
+        key: MaterialKey,
+    ) {
+        let buffers = self.arena.buffers(&mut self.buffers);
+        let fallback;
+        let base = match self.std_materials.get(base) {
+            Some(base) => base,
+            None => {
+                // (Removed meanwhile: drawn with the default until it comes back.)
+                fallback = StandardMaterial::default();
+                &fallback
+            }
+        };
+        if let Some(material) = self
+            .shared
+            .retarget(held, key, base, &buffers, &mut self.materials)
+        {
+            commands.entity(entity).try_insert(MeshMaterial3d(material));
         }
     }
 }

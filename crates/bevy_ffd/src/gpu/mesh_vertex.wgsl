@@ -67,6 +67,12 @@ fn ffd_morph(index: u32, instance_index: u32, previous: bool) -> FfdMorph {
     return m;
 }
 
+// The mesh's row in the arena: its `MeshTag`, which bevy_ffd gives every GPU mesh (so a
+// game must not tag one itself).
+fn ffd_stack_of(instance_index: u32) -> u32 {
+    return mesh_functions::get_tag(instance_index);
+}
+
 struct FfdWorldVertex {
     world_from_local: mat4x4<f32>,
     world_position: vec4<f32>,
@@ -75,20 +81,26 @@ struct FfdWorldVertex {
 }
 
 // The stack at x, with this frame's lattices or the previous frame's.
-fn ffd_stack_at(x: vec3<f32>, painted: array<vec4<f32>, 2>, previous: bool) -> FfdPoint {
+fn ffd_stack_at(
+    stack: u32,
+    x: vec3<f32>,
+    painted: array<vec4<f32>, 2>,
+    previous: bool
+) -> FfdPoint {
     if previous {
-        return ffd_deform_stack_previous(x, painted);
+        return ffd_deform_stack_previous(stack, x, painted);
     }
-    return ffd_deform_stack(x, painted);
+    return ffd_deform_stack(stack, x, painted);
 }
 
 // The rest vertex `position` with its morph offset `offset`, deformed by the stack and
-// drawn with `world_from_local` (see above); `painted`: its painted mask weights
-// (`ffd_deform_stack`). `previous`: by the previous frame's lattices (motion vectors).
+// drawn with `world_from_local` (see above); `stack` and `painted`: the mesh's stack and
+// the vertex's painted mask weights (`ffd_deform_stack`). `previous`: by the previous frame's lattices (motion vectors).
 fn ffd_world_position(
     world_from_local: mat4x4<f32>,
     position: vec3<f32>,
     offset: vec3<f32>,
+    stack: u32,
     painted: array<vec4<f32>, 2>,
     previous: bool
 ) -> FfdPoint {
@@ -97,9 +109,9 @@ fn ffd_world_position(
         world_from_local,
         vec4<f32>(position + offset, 1.0)
     );
-    var deformed = ffd_stack_at(posed.xyz, painted, previous);
+    var deformed = ffd_stack_at(stack, posed.xyz, painted, previous);
 #else
-    var deformed = ffd_stack_at(position, painted, previous);
+    var deformed = ffd_stack_at(stack, position, painted, previous);
     deformed.position = mesh_functions::mesh_position_local_to_world(
         world_from_local,
         vec4<f32>(deformed.position + offset, 1.0)
@@ -108,19 +120,20 @@ fn ffd_world_position(
     return deformed;
 }
 
-// The deformed vertex drawn with `world_from_local` (see above); `painted`: its painted
-// mask weights (`ffd_deform_stack`); `offsets`: its morph offsets (`ffd_morph`).
+// The deformed vertex drawn with `world_from_local` (see above); `stack` and `painted`:
+// the mesh's stack and the vertex's painted mask weights (`ffd_deform_stack`); `offsets`: its morph offsets (`ffd_morph`).
 fn ffd_world_vertex_with(
     world_from_local: mat4x4<f32>,
     position: vec3<f32>,
     offsets: FfdMorph,
+    stack: u32,
     painted: array<vec4<f32>, 2>
 ) -> FfdWorldVertex {
     var v: FfdWorldVertex;
     v.world_from_local = world_from_local;
     v.offsets = offsets;
     let deformed =
-        ffd_world_position(world_from_local, position, offsets.position, painted, false);
+        ffd_world_position(world_from_local, position, offsets.position, stack, painted, false);
     v.world_position = vec4<f32>(deformed.position, 1.0);
     v.jacobian = deformed.jacobian;
     return v;
@@ -137,6 +150,7 @@ fn ffd_world_vertex(
         mesh_functions::get_world_from_local(instance_index),
         position,
         offsets,
+        ffd_stack_of(instance_index),
         painted
     );
 }

@@ -18,6 +18,8 @@ pub use crate::options::FfdDeformOn;
 use ffd_core::{Lattice, OutsidePolicy};
 
 #[cfg(feature = "gpu")]
+mod arena;
+#[cfg(feature = "gpu")]
 mod material;
 mod pack;
 #[cfg(feature = "gpu")]
@@ -41,7 +43,7 @@ mod upload;
 
 #[cfg(feature = "gpu")]
 pub use material::{FfdExtension, FfdMaterial};
-pub use pack::{GpuLayer, GpuMask, GpuStack};
+pub use pack::{GPU_LAYER_ROW_BYTES, GPU_STACK_ROW_BYTES, GpuLayer, GpuMask, GpuStack};
 #[cfg(feature = "gpu")]
 pub use pick::FfdCpuImage;
 #[cfg(feature = "gpu")]
@@ -70,15 +72,17 @@ pub(crate) fn report_no_gpu_path(
 }
 
 /// The WGSL functions `ffd_deform(lattice, x) -> FfdPoint` (position and Jacobian),
-/// `ffd_deform_stack(x, painted)` (a mesh's layers, with their strengths and masks,
-/// composed as the CPU path composes them) and `ffd_normal(jacobian, n)` (the cofactor
-/// transform), with the `FfdLattice` and `FfdStack` structs. The including shader
-/// declares `ffd_stack: FfdStack` and `ffd_control: array<vec4<f32>>` as storage buffers.
+/// `ffd_deform_stack(stack, x, painted)` (the layers of the mesh in row `stack`, with
+/// their strengths and masks, composed as the CPU path composes them) and
+/// `ffd_normal(jacobian, n)` (the cofactor transform), with the `FfdLattice`, `FfdLayer`
+/// and `FfdStack` structs. The including shader declares `ffd_stacks: array<FfdStack>`,
+/// `ffd_layers: array<FfdLayer>` and `ffd_control: array<vec4<f32>>` as storage buffers
+/// (filled from [`GpuStack::rows`] and [`GpuStack::control`]).
 pub const FFD_WGSL: &str = include_str!("ffd.wgsl");
 
-/// The bindings [`FfdMaterial`](self) declares for [`FFD_WGSL`] (`ffd_stack` at 100,
-/// `ffd_control` at 101, both storage buffers in the material's bind group
-/// `#{MATERIAL_BIND_GROUP}`) and its `FFD_MAX_TERMS` (the shader def `#{FFD_MAX_TERMS}`,
+/// The bindings [`FfdMaterial`](self) declares for [`FFD_WGSL`] (`ffd_stacks` at 100,
+/// `ffd_control` at 101, `ffd_layers` at 102, storage buffers in the material's bind
+/// group `#{MATERIAL_BIND_GROUP}`) and its `FFD_MAX_TERMS` (the shader def `#{FFD_MAX_TERMS}`,
 /// [`GpuLattice::terms`]), with the module's `#define_import_path bevy_ffd::deform`.
 /// Prepended to `FFD_WGSL`, they make the module the vertex shaders import.
 pub const MATERIAL_BINDINGS_WGSL: &str = include_str!("bindings.wgsl");

@@ -12,6 +12,14 @@ const LAYER_BYTES: usize = super::GPU_LATTICE_BYTES + 112 + 16;
 /// Where `FfdLattice::spans.w` (the first control point's index) sits in a lattice.
 const CONTROL_OFFSET_AT: usize = 156;
 
+/// Bytes of one row of the arena's stack table (`ffd.wgsl`'s `FfdStack`): the header
+/// and the rows of up to 8 layers.
+pub const GPU_STACK_ROW_BYTES: usize = 48;
+
+/// Bytes of one row of the arena's layer table (`ffd.wgsl`'s `FfdLayer`: the lattice,
+/// the mask, the strength).
+pub const GPU_LAYER_ROW_BYTES: usize = LAYER_BYTES;
+
 /// A mask as the shader evaluates it: a sphere or a box in the space that
 /// `mesh_to_mask` takes mesh space to, or a painted mask, whose weights the shader reads
 /// from the vertex ([`ATTRIBUTE_FFD_PAINTED`](super::ATTRIBUTE_FFD_PAINTED)).
@@ -52,6 +60,39 @@ impl GpuStack {
     /// The size of [`GpuStack::uniform`] for `layers` layers.
     pub const fn bytes(layers: usize) -> usize {
         16 + layers * LAYER_BYTES
+    }
+
+    /// How many layers it has.
+    pub fn layer_count(&self) -> usize {
+        (self.uniform.len() - 16) / LAYER_BYTES
+    }
+
+    /// The stack as the arena holds it, whose control points start at vec4 `control_at`
+    /// of the control slab: its stack row (the header with `previous`, how far after
+    /// this frame's control points the previous frame's start, and `layer_rows`, where
+    /// its layers' rows are), and its layers' rows, one after the other. Panics unless
+    /// `layer_rows` names one row per layer, at most 8.
+    pub fn rows(&self, layer_rows: &[u32], control_at: u32, previous: u32) -> (Vec<u8>, Vec<u8>) {
+        let count = self.layer_count();
+        assert!(
+            layer_rows.len() == count && count <= 8,
+            "one row per layer, at most 8"
+        );
+        let mut head = Vec::with_capacity(GPU_STACK_ROW_BYTES);
+        head.extend_from_slice(&self.uniform[..8]);
+        head.extend_from_slice(&previous.to_le_bytes());
+        head.extend_from_slice(&0u32.to_le_bytes());
+        for k in 0..8 {
+            let row = layer_rows.get(k).copied().unwrap_or(0);
+            head.extend_from_slice(&row.to_le_bytes());
+        }
+        let mut layers = self.uniform[16..].to_vec();
+        for layer in layers.chunks_exact_mut(LAYER_BYTES) {
+            let at = CONTROL_OFFSET_AT..CONTROL_OFFSET_AT + 4;
+            let first = u32::from_le_bytes(layer[at.clone()].try_into().unwrap_or_default());
+            layer[at].copy_from_slice(&(first + control_at).to_le_bytes());
+        }
+        (head, layers)
     }
 
     /// One lattice at full strength, unmasked: what a mesh with one `FfdTarget` uploads

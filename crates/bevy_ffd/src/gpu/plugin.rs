@@ -3,9 +3,10 @@
 //!
 //! Reads: each GPU mesh's lattice shape and its place in it (as `FfdSystems::Deform`
 //! does); the `StandardMaterial` it was made from.
-//! Writes: per GPU mesh, its [`FfdMaterial`] and two storage buffers (only when the
-//! lattice's version or the mesh's place changed: written into the renderer's buffers,
-//! see `render.rs`), and its `Aabb` (from the control points).
+//! Writes: per GPU mesh, its rows in the arena (`arena.rs`: only when the lattice's
+//! version or the mesh's place changed, written into the renderer's buffers, see
+//! `render.rs`), the shared [`FfdMaterial`] it is drawn with, and its `Aabb` (from the
+//! control points).
 
 use bevy::asset::AssetEvent;
 use bevy::picking::PickingSystems;
@@ -15,7 +16,8 @@ use bevy::render::renderer::RenderDevice;
 use bevy::render::storage::ShaderStorageBuffer;
 
 use super::GpuStack;
-use super::material::{FfdMaterial, add_shaders};
+use super::arena::{GpuArena, Slot};
+use super::material::{FfdMaterial, MaterialKey, SharedMaterials, add_shaders};
 use super::pick::{PickMesh, refresh_pick_meshes};
 use super::render::GpuUploads;
 use super::switch::{NewMeshStates, record_new_state, return_on_unbind, switch_devices};
@@ -27,9 +29,12 @@ use crate::schedule::FfdSteps;
 /// [`FfdPlugin`](crate::FfdPlugin).
 ///
 /// A GPU mesh is drawn with an [`FfdMaterial`] made from its `StandardMaterial` (which
-/// comes back when it returns to the CPU or is unbound); the mesh asset it draws stays
-/// at rest, and a change of the lattice uploads its control points (16 bytes each) and
-/// nothing else. Its `Aabb` is a box around the control points' reach
+/// comes back when it returns to the CPU or is unbound), one shared by every GPU mesh
+/// with that `StandardMaterial` and shader variant; the mesh asset it draws stays at
+/// rest. Every GPU mesh's lattices live in one arena of three storage buffers, where its
+/// row is its `MeshTag` (which the plugin puts on it: a mesh that has a `MeshTag` of
+/// the game's own stays on the CPU, `GpuRefusal::MeshTagTaken`); a change of the lattice
+/// writes its control points (16 bytes each) there and nothing else. Its `Aabb` is a box around the control points' reach
 /// ([`Lattice::deformed_bounds`](ffd_core::Lattice::deformed_bounds)), and ray casts (`MeshRayCast`, `MeshPickingPlugin`)
 /// hit the deformed surface through a `SimplifiedMesh` the plugin deforms on the CPU
 /// only when a picking ray reaches the mesh's box.
@@ -69,6 +74,8 @@ impl Plugin for FfdGpuPlugin {
         init_asset_once::<StandardMaterial>(app);
         init_asset_once::<Image>(app);
         app.init_resource::<GpuUploads>()
+            .init_resource::<GpuArena>()
+            .init_resource::<SharedMaterials>()
             .init_resource::<NewMeshStates>()
             .register_type::<FfdDeformOn>()
             .register_type::<super::FfdCpuImage>()
@@ -101,6 +108,7 @@ impl Plugin for FfdGpuPlugin {
             )
             .add_systems(PreUpdate, refresh_pick_meshes.in_set(FfdGpuSystems::Pick))
             .add_observer(return_on_unbind)
+            .add_observer(free_rows)
             .add_observer(record_new_state);
         if app.get_sub_app(RenderApp).is_some() {
             app.add_plugins(MaterialPlugin::<FfdMaterial>::default());
@@ -120,8 +128,8 @@ impl Plugin for FfdGpuPlugin {
         let Some(device) = render_app.world().get_resource::<RenderDevice>() else {
             return;
         };
-        // The material binds two storage buffers to the vertex stage.
-        if device.limits().max_storage_buffers_per_shader_stage < 2 {
+        // The material binds three storage buffers to the vertex stage.
+        if device.limits().max_storage_buffers_per_shader_stage < 3 {
             warn!(
                 "bevy_ffd: this renderer has no storage buffers in vertex shaders (WebGL2?): \
                  FfdDeformOn::Gpu meshes are deformed on the CPU"
@@ -141,9 +149,10 @@ pub(super) struct NoStorageInVertex;
 pub(crate) struct GpuTarget {
     /// The user's material, put back when the mesh returns to the CPU.
     pub(super) base: Handle<StandardMaterial>,
-    pub(super) material: Handle<FfdMaterial>,
-    pub(super) lattice_buffer: Handle<ShaderStorageBuffer>,
-    pub(super) control_buffer: Handle<ShaderStorageBuffer>,
+    /// The shared material it is drawn with, and what it was made for.
+    pub(super) material: (MaterialKey, Handle<FfdMaterial>),
+    /// Its rows in the arena (given back when the component goes: `free_rows`).
+    pub(super) slot: Slot,
     /// The lattice version last uploaded (from the mesh's `FfdMeshState::placement`).
     pub(super) uploaded: Option<ShapeVersion>,
     /// For a mesh with layers or a mask: the stack last uploaded (uploaded again only
@@ -151,48 +160,44 @@ pub(crate) struct GpuTarget {
     pub(super) packed: Option<GpuStack>,
     /// Uploads so far: what the picking image is compared with.
     pub(super) serial: u64,
-    /// The sizes of the two buffers as the renderer last made them: writes of the same
-    /// sizes go into those buffers, others make new ones.
-    pub(super) buffer_sizes: (usize, usize),
-    /// The buffers were made anew last frame: prepare the material again now. (The
-    /// renderer prepares materials and buffers in no set order, so a material prepared
-    /// in the frame of a new buffer may still bind the old one.)
-    pub(super) rebind: bool,
     pub(super) pick: PickMesh,
     /// What the copy's painted weights were written from (`painted.rs`).
     pub(super) painted: Option<super::painted::Written>,
-    /// The buffer holds another net as the previous frame's than as this one's: a frame
+    /// The arena holds another net as the previous frame's than as this one's: a frame
     /// without an upload writes this one's there (the lattice has stopped).
     pub(super) moving: bool,
     /// Uploaded in this frame (so not settled by [`upload::settle`](super::upload)).
     pub(super) fresh: bool,
 }
 
-/// Keeps each GPU mesh's material in step with the `StandardMaterial` it was made from.
+/// A mesh that leaves the GPU path (or is despawned) gives back its arena rows and its
+/// share of its material.
+pub(super) fn free_rows(
+    event: On<Remove, GpuTarget>,
+    targets: Query<&GpuTarget>,
+    mut arena: ResMut<GpuArena>,
+    mut shared: ResMut<SharedMaterials>,
+) {
+    if let Ok(target) = targets.get(event.entity) {
+        arena.free(&target.slot);
+        shared.release(target.material.0);
+    }
+}
+
+/// Keeps the shared materials in step with the `StandardMaterial`s they were made from.
 fn follow_base_materials(
     mut events: MessageReader<AssetEvent<StandardMaterial>>,
-    targets: Query<&GpuTarget>,
+    shared: Res<SharedMaterials>,
     std_materials: Res<Assets<StandardMaterial>>,
     mut materials: ResMut<Assets<FfdMaterial>>,
     clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
-    let modified: Vec<AssetId<StandardMaterial>> = events
-        .read()
-        .filter_map(|e| match e {
-            AssetEvent::Modified { id } => Some(*id),
-            _ => None,
-        })
-        .collect();
-    if modified.is_empty() {
-        return;
-    }
-    for target in &targets {
-        if modified.contains(&target.base.id())
-            && let Some(base) = std_materials.get(&target.base)
-            && let Some(material) = materials.get_mut(&target.material)
+    for event in events.read() {
+        if let AssetEvent::Modified { id } = event
+            && let Some(base) = std_materials.get(*id)
         {
-            material.base = base.clone();
+            shared.follow(*id, base, &mut materials);
         }
     }
 }

@@ -14,7 +14,7 @@
     view_transformations::position_world_to_clip,
 }
 #import bevy_ffd::mesh_vertex::{
-    ffd_morph, ffd_world_position, ffd_world_vertex, ffd_world_vertex_with, ffd_world_normal,
+    ffd_morph, ffd_stack_of, ffd_world_position, ffd_world_vertex, ffd_world_vertex_with, ffd_world_normal,
     ffd_world_tangent
 }
 
@@ -50,6 +50,7 @@ fn vertex(
         skinning::skin_model(vertex.joint_indices, vertex.joint_weights, vertex.instance_index),
         vertex.position,
         offsets,
+        ffd_stack_of(vertex.instance_index),
         painted
     );
 #else
@@ -110,6 +111,7 @@ fn vertex(
             previous_world_from_local,
             vertex.position,
             previous_offsets.position,
+            ffd_stack_of(vertex.instance_index),
             painted,
             true
         ).position,

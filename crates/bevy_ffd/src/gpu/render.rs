@@ -1,30 +1,41 @@
-//! The render world's half of an upload: new bytes written into the GPU buffers that
-//! already exist, so that neither a buffer nor a material's bind group is made again
-//! when control points move.
+//! The render world's half of an upload: changed byte ranges written into the arena's
+//! GPU buffers (`arena.rs`) where they are, so that neither a buffer nor a material's
+//! bind group is made again when control points move.
 //!
 //! The main world keeps each buffer asset's `data` current without marking it changed
 //! (which would make the renderer create a new buffer and need a new bind group), and
 //! lists the writes in [`GpuUploads`]. Extraction copies the list into the render world,
 //! where [`write_uploads`] queues them, after the assets are prepared and before the
-//! frame is drawn. A buffer whose size changes (new divisions) goes the ordinary way:
-//! the asset is modified and its material prepared again.
+//! frame is drawn. A buffer that grows goes the ordinary way: the asset is modified
+//! (the renderer makes it anew with all its bytes) and the materials prepared again.
 
 use bevy::asset::AssetId;
-use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
 use bevy::render::render_asset::RenderAssets;
 use bevy::render::renderer::RenderQueue;
 use bevy::render::storage::{GpuShaderStorageBuffer, ShaderStorageBuffer};
 use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderSystems};
 
-/// This frame's writes into existing storage buffers (main world), or those still to
-/// be made (render world: kept until the buffer exists).
-#[derive(Resource, Default)]
-pub(crate) struct GpuUploads(pub(crate) Vec<(AssetId<ShaderStorageBuffer>, Vec<u8>)>);
+/// One write into a storage buffer the renderer already has.
+#[derive(Clone, Debug)]
+pub(crate) struct GpuWrite {
+    pub(crate) buffer: AssetId<ShaderStorageBuffer>,
+    /// The size of the buffer it is meant for (a buffer made anew since, of another
+    /// size, came with these bytes).
+    pub(crate) size: usize,
+    /// Where in the buffer `bytes` go.
+    pub(crate) offset: usize,
+    pub(crate) bytes: Vec<u8>,
+}
 
-/// Writes waiting in the render world, newest per buffer.
+/// This frame's writes into existing storage buffers (main world), or those still to
+/// be made (render world: kept until the buffer exists), in the order they are made.
 #[derive(Resource, Default)]
-struct Pending(HashMap<AssetId<ShaderStorageBuffer>, Vec<u8>>);
+pub(crate) struct GpuUploads(pub(crate) Vec<GpuWrite>);
+
+/// Writes waiting in the render world, in order.
+#[derive(Resource, Default)]
+struct Pending(Vec<GpuWrite>);
 
 /// Adds the render-world systems (when there is a render world).
 pub(crate) fn build(app: &mut App) {
@@ -41,9 +52,7 @@ pub(crate) fn build(app: &mut App) {
 
 fn extract_uploads(main: Extract<Res<GpuUploads>>, mut pending: ResMut<Pending>) {
     if main.is_changed() {
-        for (id, bytes) in &main.0 {
-            pending.0.insert(*id, bytes.clone());
-        }
+        pending.0.extend(main.0.iter().cloned());
     }
 }
 
@@ -56,9 +65,9 @@ fn write_uploads(
     if pending.0.is_empty() {
         return;
     }
-    pending.0.retain(|id, bytes| match buffers.get(*id) {
-        Some(gpu) if gpu.buffer.size() == bytes.len() as u64 => {
-            queue.write_buffer(&gpu.buffer, 0, bytes);
+    pending.0.retain(|write| match buffers.get(write.buffer) {
+        Some(gpu) if gpu.buffer.size() == write.size as u64 => {
+            queue.write_buffer(&gpu.buffer, write.offset as u64, &write.bytes);
             false
         }
         // Not prepared yet: try again next frame.

@@ -5,13 +5,14 @@
 //! lattices) of GPU meshes with a `SkinnedMesh`.
 //! Writes: on a change, the mesh's `DeformsInWorld` marker (its lattices are placed from
 //! the world: the shaders deform the posed vertex; `skin_bounds.rs` then bounds it from
-//! its joints), its material's `after_skinning` (the shaders' defs); the placements
+//! its joints), the shared material it is drawn with (`after_skinning`, the shaders'
+//! defs); the placements
 //! follow the marker (`space::Placement::update`).
 
 use bevy::mesh::skinning::SkinnedMesh;
 use bevy::prelude::*;
 
-use super::material::FfdMaterial;
+use super::material::{MaterialAssets, MaterialKey};
 use super::plugin::GpuTarget;
 use crate::FfdSkinning;
 use crate::options::{DeformsInWorld, MeshSetting};
@@ -22,13 +23,7 @@ use crate::protocol::FfdMeshState;
 pub(super) fn follow_skinning(
     mut commands: Commands,
     mut meshes: Query<
-        (
-            Entity,
-            &FfdMeshState,
-            &mut GpuTarget,
-            Has<DeformsInWorld>,
-            Ref<MeshMaterial3d<FfdMaterial>>,
-        ),
+        (Entity, &FfdMeshState, &mut GpuTarget, Has<DeformsInWorld>),
         With<SkinnedMesh>,
     >,
     // Meshes that left the GPU or lost their skin.
@@ -40,25 +35,24 @@ pub(super) fn follow_skinning(
         ),
     >,
     modes: MeshSetting<FfdSkinning>,
-    mut materials: ResMut<Assets<FfdMaterial>>,
+    mut assets: MaterialAssets,
     clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
     for entity in &left {
         commands.entity(entity).remove::<DeformsInWorld>();
     }
-    for (entity, state, mut gpu, in_world, material) in &mut meshes {
+    for (entity, state, mut gpu, in_world) in &mut meshes {
         let mode = modes.of(entity, state.root, state.lattice);
         let after = mode == FfdSkinning::AfterSkinning;
-        // A material made anew by the switch starts before skinning (looked at only when
-        // the entity got one, or the setting changed).
-        if (material.is_changed() || after != in_world)
-            && materials
-                .get(&gpu.material)
-                .is_some_and(|m| m.extension.after_skinning != after)
-            && let Some(m) = materials.get_mut(&gpu.material)
-        {
-            m.extension.after_skinning = after;
+        // (A mesh handed to the GPU starts with the material before skinning.)
+        if gpu.material.0.after_skinning != after {
+            let key = MaterialKey {
+                after_skinning: after,
+                ..gpu.material.0
+            };
+            let gpu = &mut *gpu;
+            assets.retarget(&mut commands, entity, &mut gpu.material, &gpu.base, key);
         }
         if after == in_world {
             continue;

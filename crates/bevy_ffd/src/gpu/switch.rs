@@ -2,18 +2,19 @@
 //!
 //! Reads: [`FfdDeformOn`] on meshes, targets and lattices (a mesh's own setting wins, then
 //! its target's, then its lattice's), newly bound meshes, new `StandardMaterial`s.
-//! Writes: the GPU path's components on the mesh ([`GpuTarget`], its [`FfdMaterial`],
-//! `NoAutoAabb`) or, back on the CPU, its own material; the copy, put back at rest.
+//! Writes: the GPU path's components on the mesh ([`GpuTarget`] with its arena rows, its
+//! shared [`FfdMaterial`], its `MeshTag`, `NoAutoAabb`) or, back on the CPU, its own
+//! material; the copy, put back at rest.
 
-use bevy::asset::RenderAssetUsages;
 use bevy::camera::visibility::NoAutoAabb;
 use bevy::ecs::system::SystemParam;
+use bevy::mesh::MeshTag;
 use bevy::picking::mesh_picking::ray_cast::SimplifiedMesh;
 use bevy::prelude::*;
-use bevy::render::render_resource::BufferUsages;
 use bevy::render::storage::ShaderStorageBuffer;
 
-use super::material::{FfdExtension, FfdMaterial};
+use super::arena::GpuArena;
+use super::material::{FfdMaterial, MaterialKey, SharedMaterials};
 use super::pick::PickMesh;
 use super::plugin::{GpuTarget, NoStorageInVertex};
 use super::stack::MAX_GPU_LAYERS;
@@ -36,11 +37,15 @@ pub(super) fn record_new_state(event: On<Add, FfdMeshState>, mut new: ResMut<New
 
 /// The asset stores a switch writes to.
 #[derive(SystemParam)]
-pub(super) struct SwitchAssets<'w> {
+pub(super) struct SwitchAssets<'w, 's> {
     meshes: ResMut<'w, Assets<Mesh>>,
     std_materials: Res<'w, Assets<StandardMaterial>>,
     materials: ResMut<'w, Assets<FfdMaterial>>,
     buffers: ResMut<'w, Assets<ShaderStorageBuffer>>,
+    arena: ResMut<'w, GpuArena>,
+    shared: ResMut<'w, SharedMaterials>,
+    /// Meshes with a `MeshTag` (the game's, on a mesh not yet on the GPU path).
+    tagged: Query<'w, 's, (), With<MeshTag>>,
 }
 
 /// Hands meshes whose wanted device changed to the GPU or back to the CPU, and gives a
@@ -65,6 +70,8 @@ pub(super) fn switch_devices(
         ),
     >,
     mut new_states: ResMut<NewMeshStates>,
+    // A game's own tag taken off (`GpuRefusal::MeshTagTaken`), or the plugin's.
+    mut untagged: RemovedComponents<MeshTag>,
     // Meshes whose material is still loading: looked at again every frame.
     mut waiting: Local<Vec<Entity>>,
     modes: MeshSetting<FfdDeformOn>,
@@ -88,6 +95,7 @@ pub(super) fn switch_devices(
         )
         .chain(new_stacks.iter())
         .chain(new_materials.iter())
+        .chain(untagged.read())
         .chain(new_states.0.drain(..))
         .chain(waiting.drain(..))
         .collect();
@@ -170,7 +178,10 @@ fn hand_to_gpu(
     let Some(base) = base else {
         return Err(Refused::Because(GpuRefusal::NoStandardMaterial));
     };
-    let Some(base_material) = assets.std_materials.get(&base).cloned() else {
+    if assets.tagged.contains(entity) {
+        return Err(Refused::Because(GpuRefusal::MeshTagTaken));
+    }
+    let Some(base_material) = assets.std_materials.get(&base) else {
         return Err(Refused::Loading);
     };
     // The GPU deforms the rest shape: put the copy back at rest.
@@ -180,35 +191,32 @@ fn hand_to_gpu(
         let _ = assets.meshes.insert(&state.copy, source);
     }
     state.shown = Shown::Stale;
-    // Filled by `upload_lattices` in this frame; never bound empty.
-    let lattice_buffer = assets.buffers.add(new_buffer(super::GpuStack::bytes(1)));
-    let control_buffer = assets.buffers.add(new_buffer(16));
-    let material = assets.materials.add(FfdMaterial {
-        base: base_material,
-        extension: FfdExtension {
-            lattice: lattice_buffer.clone(),
-            control: control_buffer.clone(),
-            terms: 65,             // set by the first upload
-            after_skinning: false, // set by `skinned::follow_skinning`
-        },
-    });
+    // Its stack row (filled by `upload_lattices` in this frame) is its tag for good.
+    let slot = assets.arena.new_slot();
+    let buffers = assets.arena.buffers(&mut assets.buffers);
+    let key = MaterialKey {
+        base: base.id(),
+        terms: 65,             // set by the first upload
+        after_skinning: false, // set by `skinned::follow_skinning`
+    };
+    let material = assets
+        .shared
+        .acquire(key, base_material, &buffers, &mut assets.materials);
     commands
         .entity(entity)
         .remove::<MeshMaterial3d<StandardMaterial>>()
         .insert((
             MeshMaterial3d(material.clone()),
+            MeshTag(slot.stack),
             NoAutoAabb,
             OnGpu,
             GpuTarget {
                 base,
-                material,
-                lattice_buffer,
-                control_buffer,
+                material: (key, material),
+                slot,
                 uploaded: None,
                 packed: None,
                 serial: 0,
-                buffer_sizes: (0, 0),
-                rebind: false,
                 pick: PickMesh::default(),
                 painted: None,
                 moving: false,
@@ -226,24 +234,28 @@ fn adopt_material(
     assets: &mut SwitchAssets,
     commands: &mut Commands,
 ) -> Result<(), Refused> {
-    let Some(base_material) = assets.std_materials.get(&base).cloned() else {
+    let Some(base_material) = assets.std_materials.get(&base) else {
         return Err(Refused::Loading);
     };
-    if let Some(material) = assets.materials.get_mut(&gpu.material) {
-        material.base = base_material;
-    }
+    let key = MaterialKey {
+        base: base.id(),
+        ..gpu.material.0
+    };
+    let buffers = assets.arena.buffers(&mut assets.buffers);
+    let new = assets.shared.retarget(
+        &mut gpu.material,
+        key,
+        base_material,
+        &buffers,
+        &mut assets.materials,
+    );
     gpu.base = base;
-    commands
-        .entity(entity)
-        .remove::<MeshMaterial3d<StandardMaterial>>();
+    let mut e = commands.entity(entity);
+    e.remove::<MeshMaterial3d<StandardMaterial>>();
+    if let Some(material) = new {
+        e.insert(MeshMaterial3d(material));
+    }
     Ok(())
-}
-
-/// A storage buffer of `len` zero bytes that the renderer can also write into (`render`).
-fn new_buffer(len: usize) -> ShaderStorageBuffer {
-    let mut buffer = ShaderStorageBuffer::new(&vec![0; len], RenderAssetUsages::default());
-    buffer.buffer_description.usage |= BufferUsages::COPY_DST;
-    buffer
 }
 
 /// Takes the GPU path's components off `entity` and gives it back its material.
@@ -254,6 +266,7 @@ fn return_to_cpu(commands: &mut Commands, entity: Entity, base: Handle<StandardM
         };
         e.remove::<(
             GpuTarget,
+            MeshTag,
             OnGpu,
             NoAutoAabb,
             SimplifiedMesh,

@@ -2,9 +2,9 @@
 //!
 //! Reads: each GPU mesh's lattice (`LatticeShape`), its place in it, its layers and
 //! sphere or box masks.
-//! Writes: the mesh's two storage buffers (and [`GpuUploads`], the writes the render
-//! world applies to its own buffers), its material's `terms`, its `Aabb` (unless it is
-//! deformed after skinning: `skin_bounds.rs`),
+//! Writes: the mesh's rows in the arena (`arena.rs`, which sends the frame's changed
+//! bytes to the renderer once, at the end), the shared material it is drawn with (its
+//! `terms`), its `Aabb` (unless it is deformed after skinning: `skin_bounds.rs`),
 //! `GpuTarget::{uploaded, packed, serial}`.
 //!
 //! A mesh is looked at only when something it reads changed. (Packing on all cores was
@@ -16,9 +16,9 @@ use bevy::camera::primitives::Aabb;
 use bevy::core_pipeline::prepass::MotionVectorPrepass;
 use bevy::ecs::system::SystemParam;
 use bevy::prelude::*;
-use bevy::render::storage::ShaderStorageBuffer;
 
-use super::material::FfdMaterial;
+use super::arena::GpuArena;
+use super::material::{MaterialAssets, MaterialKey};
 use super::plugin::GpuTarget;
 use super::render::GpuUploads;
 use super::stack::{gpu_bounds, gpu_layers, gpu_mask, placed_bounds};
@@ -64,8 +64,8 @@ type GpuMeshes = Query<
 /// Where the uploads go.
 #[derive(SystemParam)]
 pub(super) struct Sinks<'w, 's> {
-    buffers: ResMut<'w, Assets<ShaderStorageBuffer>>,
-    materials: ResMut<'w, Assets<FfdMaterial>>,
+    /// The arena, and the shared materials a new `terms` draws with.
+    assets: MaterialAssets<'w>,
     uploads: ResMut<'w, GpuUploads>,
     /// For painted masks' weights in the copies (`painted.rs`).
     meshes: ResMut<'w, Assets<Mesh>>,
@@ -133,14 +133,18 @@ impl Job<'_, '_> {
             })
         };
         // X + b·(F(X) − X), X in the rest box; a mask's m ≤ 1 keeps a vertex between X
-        // and that.
-        let (min, max) = placed_bounds(
-            placement,
-            1.0,
-            state.rest.min,
-            state.rest.max,
-            self.mask.is_some(),
-        );
+        // and that. (After skinning, `skin_bounds.rs` bounds the mesh.)
+        let (min, max) = if self.bounds {
+            placed_bounds(
+                placement,
+                1.0,
+                state.rest.min,
+                state.rest.max,
+                self.mask.is_some(),
+            )
+        } else {
+            (Vec3::ZERO, Vec3::ZERO)
+        };
         self.packed = Some((packed, min, max));
     }
 
@@ -170,7 +174,7 @@ impl Job<'_, '_> {
                     return false;
                 }
                 set_bounds(commands, entity, aabb, min, max);
-                return !gpu.rebind;
+                return true;
             }
             Packed::Whole(packed) => packed,
         };
@@ -178,9 +182,9 @@ impl Job<'_, '_> {
             return true;
         }
         gpu.packed = mask.is_some().then(|| packed.clone());
-        upload(gpu, packed, sinks);
+        upload(entity, gpu, packed, sinks, commands);
         set_bounds(commands, entity, aabb, min, max);
-        !gpu.rebind
+        true
     }
 }
 
@@ -247,11 +251,8 @@ pub(super) fn upload_lattices(
             let gpu = &mut *gpu;
             if gpu.packed.as_ref() != Some(&packed) {
                 gpu.packed = Some(packed.clone());
-                upload(gpu, packed, &mut sinks);
+                upload(entity, gpu, packed, &mut sinks, &mut commands);
                 set_bounds(&mut commands, entity, (!in_world).then_some(aabb), lo, hi);
-            } else if gpu.rebind {
-                gpu.rebind = false;
-                mark_changed(&mut sinks.materials, &gpu.material);
             }
             continue;
         }
@@ -294,10 +295,6 @@ pub(super) fn upload_lattices(
             super::painted::sync(&vec![own], &state, &mut gpu.painted, &mut sinks.meshes);
         }
         if mask.is_none() && gpu.packed.is_none() && gpu.uploaded == Some(shape.version) {
-            if gpu.rebind {
-                gpu.rebind = false;
-                mark_changed(&mut sinks.materials, &gpu.material);
-            }
             continue;
         }
         if state.placement.is_none() {
@@ -332,7 +329,11 @@ pub(super) fn upload_lattices(
             all_done &= !gpu.moving;
         }
     }
-    *settled = all_done;
+    let assets = &mut sinks.assets;
+    if assets.arena.flush(&mut assets.buffers, &mut sinks.uploads) {
+        assets.shared.rebind_all(&mut assets.materials);
+    }
+    *settled = all_done && !assets.arena.rebinding();
 }
 
 /// Whether the mask on mesh `entity` (or its root `root`) is a painted one.
@@ -343,116 +344,72 @@ fn own_mask_painted(entity: Entity, root: Entity, inputs: &StackInputs) -> bool 
         .is_some_and(|m| !crate::mask::MaskState::is_spatial(m))
 }
 
-/// Writes `packed` into the mesh's two buffers (into the renderer's own when the sizes
-/// did not change, see `render`), and the material's `terms`.
-fn upload(gpu: &mut GpuTarget, packed: GpuStack, sinks: &mut Sinks) {
-    let sinks_motion = sinks.motion();
-    let Sinks {
-        buffers,
-        materials,
-        uploads,
-        ..
-    } = sinks;
-    let mut uniform = packed.uniform;
-    let control = if sinks_motion {
-        // The header's z: where the previous frame's net starts (`ffd.wgsl`'s `FfdStack`).
+/// Writes `packed` into the mesh's rows in the arena (with the previous frame's nets
+/// after this frame's where motion vectors are drawn), and draws the mesh with the
+/// shared material for its `terms`.
+fn upload(
+    entity: Entity,
+    gpu: &mut GpuTarget,
+    packed: GpuStack,
+    sinks: &mut Sinks,
+    commands: &mut Commands,
+) {
+    let (control, previous) = if sinks.motion() {
+        // The header's z: how far on the previous frame's nets start.
         let half = packed.control.len() as u32;
-        uniform[8..12].copy_from_slice(&half.to_le_bytes());
-        with_previous(gpu, buffers, &packed.control)
+        (
+            with_previous(gpu, &sinks.assets.arena, &packed.control),
+            half,
+        )
     } else {
         // (z = 0: the previous frame's net is this one's.)
         gpu.moving = false;
-        bytemuck::cast_slice(&packed.control).to_vec()
+        (bytemuck::cast_slice(&packed.control).to_vec(), 0)
     };
-    let sizes = (uniform.len(), control.len());
-    let terms = packed.terms;
-    for (handle, bytes) in [
-        (&gpu.lattice_buffer, uniform),
-        (&gpu.control_buffer, control),
-    ] {
-        let same_size = sizes == gpu.buffer_sizes;
-        if same_size
-            && buffers
-                .get(handle)
-                .is_some_and(|b| b.data.as_ref() == Some(&bytes))
-        {
-            // What was last listed (the asset holds it): most moves leave the lattice's
-            // uniform as it was and change a few control points.
-            continue;
-        }
-        // Listed: also supersedes a write still waiting in the render world.
-        uploads.0.push((handle.id(), bytes.clone()));
-        let asset = if same_size {
-            // Same sizes: the renderer writes into its buffers (see `render`).
-            buffers.get_mut_untracked(handle)
-        } else {
-            buffers.get_mut(handle)
-        };
-        if let Some(b) = asset {
-            b.data = Some(bytes);
-        }
-    }
-    if let Some(m) = materials.get(&gpu.material)
-        && m.extension.terms != terms
-        && let Some(m) = materials.get_mut(&gpu.material)
-    {
+    let assets = &mut sinks.assets;
+    assets.arena.put(&mut gpu.slot, &packed, &control, previous);
+    if gpu.material.0.terms != packed.terms {
         // Another pipeline, with arrays as long as this lattice needs.
-        m.extension.terms = terms;
-    }
-    if sizes != gpu.buffer_sizes {
-        // New buffers: the material is prepared again (and once more in the next
-        // frame: see `rebind`).
-        gpu.buffer_sizes = sizes;
-        mark_changed(materials, &gpu.material);
-        gpu.rebind = true;
+        let key = MaterialKey {
+            terms: packed.terms,
+            ..gpu.material.0
+        };
+        assets.retarget(commands, entity, &mut gpu.material, &gpu.base, key);
     }
     gpu.serial += 1;
 }
 
-/// Writes a control net into the mesh's control buffer (into the renderer's own, see
-/// `render`), the previous frame's kept after it: after a one-point move, the only
-/// buffer that changed. False (nothing written) for a net of another size than the
-/// buffer's, which such a move never makes.
+/// Writes a control net into the mesh's control range in the arena, the previous
+/// frame's kept after it: after a one-point move, the only bytes that changed. False
+/// (nothing written) for a net of another size than the range's, which such a move
+/// never makes.
 fn upload_control(gpu: &mut GpuTarget, control: &[[f32; 4]], sinks: &mut Sinks) -> bool {
     let now: &[u8] = bytemuck::cast_slice(control);
     let halves = if sinks.motion() { 2 } else { 1 };
-    if halves * now.len() != gpu.buffer_sizes.1 {
+    let held = sinks.assets.arena.control(&gpu.slot).map(<[u8]>::len);
+    if held != Some(halves * now.len()) {
         return false;
     }
     // In place: the net held as this frame's moves to the previous frame's half.
-    let Some(data) = sinks
-        .buffers
-        .get_mut_untracked(&gpu.control_buffer)
-        .and_then(|b| b.data.as_mut())
-        .filter(|d| d.len() == halves * now.len())
-    else {
+    let Some(data) = sinks.assets.arena.control_mut(&gpu.slot) else {
         return false;
     };
     if halves == 2 {
         data.copy_within(..now.len(), now.len());
     }
     data[..now.len()].copy_from_slice(now);
-    sinks
-        .uploads
-        .0
-        .push((gpu.control_buffer.id(), data.clone()));
     (gpu.moving, gpu.fresh) = (halves == 2, true);
     gpu.serial += 1;
     true
 }
 
-/// The control buffer's new bytes: `current`, then the net this buffer held as current
+/// The control range's new bytes: `current`, then the net the range held as current
 /// (the previous frame's; `current` again when it held none of that size). Sets
 /// `moving` (the two differ) and `fresh`.
-fn with_previous(
-    gpu: &mut GpuTarget,
-    buffers: &Assets<ShaderStorageBuffer>,
-    current: &[[f32; 4]],
-) -> Vec<u8> {
+fn with_previous(gpu: &mut GpuTarget, arena: &GpuArena, current: &[[f32; 4]]) -> Vec<u8> {
     let now: &[u8] = bytemuck::cast_slice(current);
-    let held = buffers
-        .get(&gpu.control_buffer)
-        .and_then(|b| b.data.as_deref())
+    let held = arena
+        .control(&gpu.slot)
         .filter(|d| d.len() == 2 * now.len());
     let mut bytes = Vec::with_capacity(2 * now.len());
     bytes.extend_from_slice(now);
@@ -462,7 +419,7 @@ fn with_previous(
     bytes
 }
 
-/// A GPU mesh uploaded in an earlier frame but not in this one, whose buffer still holds
+/// A GPU mesh uploaded in an earlier frame but not in this one, whose range still holds
 /// another net as the previous frame's: its lattice stopped, so the net it shows is now
 /// the previous frame's too (motion vectors fall to nothing). The picking image is not
 /// behind: the positions did not change.
@@ -471,20 +428,10 @@ fn settle(gpu: &mut GpuTarget, sinks: &mut Sinks) {
         return;
     }
     gpu.moving = false;
-    let Some(data) = sinks
-        .buffers
-        .get_mut_untracked(&gpu.control_buffer)
-        .and_then(|b| b.data.as_mut())
-        .filter(|d| d.len() == gpu.buffer_sizes.1)
-    else {
-        return;
-    };
-    let half = data.len() / 2;
-    data.copy_within(..half, half);
-    sinks
-        .uploads
-        .0
-        .push((gpu.control_buffer.id(), data.clone()));
+    if let Some(data) = sinks.assets.arena.control_mut(&gpu.slot) {
+        let half = data.len() / 2;
+        data.copy_within(..half, half);
+    }
 }
 
 /// Sets (or adds) the mesh's `Aabb` (`aabb`: the one it has), unless `aabb` is `None`:
@@ -504,12 +451,4 @@ fn set_bounds(
             commands.entity(entity).try_insert(bounds);
         }
     }
-}
-
-/// Marks `material` changed, so that the renderer prepares it again (its bind group then
-/// picks up the storage buffers as they are now) although none of its fields changed:
-/// `Assets::get_mut` alone queues `AssetEvent::Modified`, which is what prepares a
-/// material again.
-fn mark_changed(materials: &mut Assets<FfdMaterial>, material: &Handle<FfdMaterial>) {
-    let _ = materials.get_mut(material);
 }

@@ -10,7 +10,7 @@
     view_transformations::position_world_to_clip,
 }
 #import bevy_ffd::mesh_vertex::{
-    ffd_morph, ffd_world_vertex, ffd_world_vertex_with, ffd_world_normal, ffd_world_tangent
+    ffd_morph, ffd_stack_of, ffd_world_vertex, ffd_world_vertex_with, ffd_world_normal, ffd_world_tangent
 }
 
 @vertex
@@ -45,6 +45,7 @@ fn vertex(
         skinning::skin_model(vertex.joint_indices, vertex.joint_weights, vertex.instance_index),
         vertex.position,
         offsets,
+        ffd_stack_of(vertex.instance_index),
         painted
     );
 #else

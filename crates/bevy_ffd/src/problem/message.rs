@@ -130,6 +130,12 @@ impl std::fmt::Display for Problem {
                 f,
                 "the vertex shaders take up to 8 layers; this mesh has more and stays on the CPU"
             ),
+            Self::NotOnGpu(GpuRefusal::MeshTagTaken) => write!(
+                f,
+                "the mesh has a MeshTag of its own, and the GPU path finds a mesh's lattices \
+                 through the MeshTag it gives it; it stays on the CPU (remove the MeshTag to \
+                 deform it on the GPU)"
+            ),
             Self::BadPose(e) => write!(f, "{e}; pose not applied"),
             Self::BadSkin(e) => write!(
                 f,

@@ -187,6 +187,9 @@ pub enum GpuRefusal {
     NoStandardMaterial,
     /// More than 8 layers (an `FfdTarget` counts as one): deformed on the CPU.
     TooManyLayers,
+    /// The mesh has a `MeshTag` of the game's own: the GPU path finds a mesh's lattices
+    /// through the `MeshTag` it puts on the mesh, and overwrites none.
+    MeshTagTaken,
 }
 
 /// Which problem, without its details: the key under which a problem is logged once and
