@@ -13,6 +13,7 @@ use bevy_ffd::testing::{headless_app_with, mesh_handle, move_point, positions, s
 use bevy_ffd::{FfdProblems, Problem, ProblemKind};
 
 #[path = "support/compute.rs"]
+#[allow(dead_code)] // (what tests/arena.rs does not use)
 mod compute;
 
 /// A lattice at `x` on the GPU path with a sphere in it drawn with `material`.
@@ -85,7 +86,7 @@ fn meshes_share_a_material_and_find_their_own_rows() {
     app.update();
     // Each lattice bent its own way.
     for (i, (lattice, _)) in props.iter().enumerate() {
-        let d = 0.1 * (i + 1) as f32;
+        let d = 0.4 + 0.1 * i as f32;
         move_point(&mut app, *lattice, UVec3::new(3, 3, 3), Vec3::new(d, 2.0 * d, -d));
         move_point(&mut app, *lattice, UVec3::new(0, i as u32 % 4, 1), Vec3::new(-d, 0.0, d));
     }
@@ -130,7 +131,9 @@ fn meshes_share_a_material_and_find_their_own_rows() {
             .fold(0.0f32, f32::max);
         assert!(worst < 1e-5, "prop {i}: {worst}");
     }
-    // Back on the CPU: no shared material is left, and no mesh keeps a tag.
+    // Back on the CPU: no mesh keeps a tag, and (once the dropped handles are counted,
+    // in the next frame) no shared material is left.
+    app.update();
     assert_eq!(app.world().resource::<Assets<FfdMaterial>>().len(), 0);
     assert!(props.iter().all(|(_, m)| app.world().get::<MeshTag>(*m).is_none()));
 }
