@@ -9,7 +9,13 @@
 //! cargo run --release --example crowd -- --count 10000    # 10,000 props
 //! cargo run --release --example crowd -- --hero 4000000   # one 4M-vertex mesh
 //! cargo run --release --example crowd -- --screenshot crowd.png --frames 60
+//! cargo run --release --example crowd -- --draws --screenshot c.png --frames 40
 //! ```
+//!
+//! `--draws` prints, from the render world, how many draws each pass makes (Bevy's
+//! binned phases: a multidraw batch set, an instanced batch or an unbatched mesh each
+//! count one): on the GPU path every prop with the same mesh and `StandardMaterial`
+//! shares one `FfdMaterial`, so they batch.
 //!
 //! Frame rates under a software renderer (Xvfb + lavapipe) say nothing about a GPU.
 
@@ -29,7 +35,8 @@ const USAGE: &str =
   --hero VERTICES    one sphere of about VERTICES vertices instead
   --cpu              start with CPU deformation (the panel switches)
   --screenshot PATH  render, save a PNG screenshot to PATH and exit
-  --frames N         frames to render before the screenshot (default 60)";
+  --frames N         frames to render before the screenshot (default 60)
+  --draws            print the draws per pass (render world) at frame 30";
 
 /// What to show.
 #[derive(Resource, Clone, Debug)]
@@ -39,6 +46,7 @@ struct Args {
     gpu: bool,
     screenshot: Option<std::path::PathBuf>,
     frames: u32,
+    draws: bool,
 }
 
 fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
@@ -48,6 +56,7 @@ fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
         gpu: true,
         screenshot: None,
         frames: 60,
+        draws: false,
     };
     let mut it = args.into_iter();
     while let Some(flag) = it.next() {
@@ -58,6 +67,7 @@ fn parse(args: impl IntoIterator<Item = String>) -> Result<Args, String> {
             "--hero" => out.hero = Some(number("--hero")?),
             "--frames" => out.frames = number("--frames")? as u32,
             "--cpu" => out.gpu = false,
+            "--draws" => out.draws = true,
             other => shared_flag(other, &mut it, &mut out.screenshot)?,
         }
     }
@@ -87,7 +97,66 @@ fn main() -> AppExit {
     if args.screenshot.is_some() {
         app.add_systems(Update, unattended);
     }
+    if args.draws {
+        use bevy::render::{Render, RenderApp, RenderSystems};
+        app.add_systems(Update, count_materials);
+        app.sub_app_mut(RenderApp)
+            .add_systems(Render, count_draws.in_set(RenderSystems::Prepare));
+    }
     app.run()
+}
+
+/// Draws in one binned phase: a multidraw batch set, a batch of instances of one mesh,
+/// an unbatched entity, each one.
+fn draws<P: bevy::render::render_phase::BinnedPhaseItem>(
+    phase: &bevy::render::render_phase::BinnedRenderPhase<P>,
+) -> usize {
+    phase.multidrawable_meshes.len()
+        + phase.batchable_meshes.len()
+        + phase
+            .unbatchable_meshes
+            .values()
+            .map(|u| u.entities.len())
+            .sum::<usize>()
+        + phase.non_mesh_items.len()
+}
+
+/// `--draws`: the camera's opaque pass and the shadow passes, at render frame 30.
+fn count_draws(
+    opaque: Res<
+        bevy::render::render_phase::ViewBinnedRenderPhases<bevy::core_pipeline::core_3d::Opaque3d>,
+    >,
+    shadow: Res<bevy::render::render_phase::ViewBinnedRenderPhases<bevy::pbr::Shadow>>,
+    mut frame: Local<u32>,
+) {
+    *frame += 1;
+    if *frame != 30 {
+        return;
+    }
+    let per_view = |v: Vec<usize>| format!("{v:?}");
+    println!(
+        "crowd: draws per pass: opaque {}, shadow {} (per view)",
+        per_view(opaque.values().map(draws).collect()),
+        per_view(shadow.values().map(draws).collect()),
+    );
+}
+
+/// `--draws`: the materials the props are drawn with, at frame 30.
+fn count_materials(
+    gpu: Option<Res<Assets<FfdMaterial>>>,
+    standard: Res<Assets<StandardMaterial>>,
+    props: Query<(), With<FfdTarget>>,
+    mut frame: Local<u32>,
+) {
+    *frame += 1;
+    if *frame == 30 {
+        println!(
+            "crowd: {} props, {} FfdMaterials, {} StandardMaterials",
+            props.iter().count(),
+            gpu.map_or(0, |m| m.len()),
+            standard.len()
+        );
+    }
 }
 
 /// A wobbling lattice and the phase of its swing.

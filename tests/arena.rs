@@ -19,6 +19,16 @@ mod compute;
 /// A lattice at `x` on the GPU path with a sphere in it drawn with `material`.
 fn prop(app: &mut App, x: f32, material: &Handle<StandardMaterial>) -> (Entity, Entity) {
     let source = app.world_mut().resource_mut::<Assets<Mesh>>().add(sphere());
+    prop_of(app, x, material, source)
+}
+
+/// [`prop`] of the mesh `source`.
+fn prop_of(
+    app: &mut App,
+    x: f32,
+    material: &Handle<StandardMaterial>,
+    source: Handle<Mesh>,
+) -> (Entity, Entity) {
     let lattice = app
         .world_mut()
         .spawn((
@@ -47,7 +57,11 @@ fn material(app: &mut App, color: Color) -> Handle<StandardMaterial> {
 }
 
 fn ffd_material(app: &App, mesh: Entity) -> AssetId<FfdMaterial> {
-    app.world().get::<MeshMaterial3d<FfdMaterial>>(mesh).unwrap().0.id()
+    app.world()
+        .get::<MeshMaterial3d<FfdMaterial>>(mesh)
+        .unwrap()
+        .0
+        .id()
 }
 
 fn tag(app: &App, mesh: Entity) -> u32 {
@@ -56,8 +70,16 @@ fn tag(app: &App, mesh: Entity) -> u32 {
 
 /// The arena's buffers as the material binds them, at `mesh`'s row.
 fn arena_at(app: &App, mesh: Entity) -> (u32, compute::Arena) {
-    let handle = &app.world().get::<MeshMaterial3d<FfdMaterial>>(mesh).unwrap().0;
-    let material = app.world().resource::<Assets<FfdMaterial>>().get(handle).unwrap();
+    let handle = &app
+        .world()
+        .get::<MeshMaterial3d<FfdMaterial>>(mesh)
+        .unwrap()
+        .0;
+    let material = app
+        .world()
+        .resource::<Assets<FfdMaterial>>()
+        .get(handle)
+        .unwrap();
     let buffers = app.world().resource::<Assets<ShaderStorageBuffer>>();
     let bytes = |h: &Handle<ShaderStorageBuffer>| buffers.get(h).unwrap().data.clone().unwrap();
     let arena = compute::Arena {
@@ -87,15 +109,29 @@ fn meshes_share_a_material_and_find_their_own_rows() {
     // Each lattice bent its own way.
     for (i, (lattice, _)) in props.iter().enumerate() {
         let d = 0.4 + 0.1 * i as f32;
-        move_point(&mut app, *lattice, UVec3::new(3, 3, 3), Vec3::new(d, 2.0 * d, -d));
-        move_point(&mut app, *lattice, UVec3::new(0, i as u32 % 4, 1), Vec3::new(-d, 0.0, d));
+        move_point(
+            &mut app,
+            *lattice,
+            UVec3::new(3, 3, 3),
+            Vec3::new(d, 2.0 * d, -d),
+        );
+        move_point(
+            &mut app,
+            *lattice,
+            UVec3::new(0, i as u32 % 4, 1),
+            Vec3::new(-d, 0.0, d),
+        );
     }
     app.update();
 
     // One material per StandardMaterial (one variant here), one row per mesh.
     let red_material = ffd_material(&app, props[0].1);
     for (i, (_, mesh)) in props.iter().enumerate() {
-        assert_eq!(ffd_material(&app, *mesh) == red_material, i != 3, "prop {i}");
+        assert_eq!(
+            ffd_material(&app, *mesh) == red_material,
+            i != 3,
+            "prop {i}"
+        );
     }
     assert_eq!(app.world().resource::<Assets<FfdMaterial>>().len(), 2);
     let mut tags: Vec<u32> = props.iter().map(|(_, m)| tag(&app, *m)).collect();
@@ -113,7 +149,9 @@ fn meshes_share_a_material_and_find_their_own_rows() {
         })
         .collect();
     for (lattice, _) in &props {
-        app.world_mut().entity_mut(*lattice).insert(FfdDeformOn::Cpu);
+        app.world_mut()
+            .entity_mut(*lattice)
+            .insert(FfdDeformOn::Cpu);
     }
     app.update();
     for (i, ((_, mesh), gpu)) in props.iter().zip(gpu).enumerate() {
@@ -135,7 +173,11 @@ fn meshes_share_a_material_and_find_their_own_rows() {
     // in the next frame) no shared material is left.
     app.update();
     assert_eq!(app.world().resource::<Assets<FfdMaterial>>().len(), 0);
-    assert!(props.iter().all(|(_, m)| app.world().get::<MeshTag>(*m).is_none()));
+    assert!(
+        props
+            .iter()
+            .all(|(_, m)| app.world().get::<MeshTag>(*m).is_none())
+    );
 }
 
 #[test]
@@ -167,7 +209,11 @@ fn a_mesh_with_a_tag_of_its_own_stays_on_the_cpu_and_keeps_it() {
     app.update();
     app.update();
     assert_eq!(tag(&app, mesh), 77);
-    assert!(app.world().get::<MeshMaterial3d<FfdMaterial>>(mesh).is_none());
+    assert!(
+        app.world()
+            .get::<MeshMaterial3d<FfdMaterial>>(mesh)
+            .is_none()
+    );
     let problem = |app: &App| {
         app.world()
             .resource::<FfdProblems>()
@@ -181,6 +227,62 @@ fn a_mesh_with_a_tag_of_its_own_stays_on_the_cpu_and_keeps_it() {
     // Untagged, it goes to the GPU, and the problem is cleared.
     app.world_mut().entity_mut(mesh).remove::<MeshTag>();
     app.update();
-    assert!(app.world().get::<MeshMaterial3d<FfdMaterial>>(mesh).is_some());
+    assert!(
+        app.world()
+            .get::<MeshMaterial3d<FfdMaterial>>(mesh)
+            .is_some()
+    );
     assert_eq!(problem(&app), None);
+}
+
+/// The mesh assets' count and their vertex bytes.
+fn mesh_assets(app: &App) -> (usize, usize) {
+    let meshes = app.world().resource::<Assets<Mesh>>();
+    let bytes = meshes
+        .iter()
+        .map(|(_, m)| m.count_vertices() * m.get_vertex_size() as usize)
+        .sum();
+    (meshes.len(), bytes)
+}
+
+#[test]
+fn gpu_meshes_draw_the_shared_source_and_hold_no_copy() {
+    let mut app = headless_app_with(FfdGpuPlugin);
+    let red = material(&mut app, Color::srgb(0.9, 0.1, 0.1));
+    let source = app.world_mut().resource_mut::<Assets<Mesh>>().add(sphere());
+    let props: Vec<(Entity, Entity)> = (0..1000)
+        .map(|i| prop_of(&mut app, 3.0 * i as f32, &red, source.clone()))
+        .collect();
+    app.update();
+    app.update();
+    let (count, bytes) = mesh_assets(&app);
+    println!("1,000 GPU props of one mesh: {count} mesh assets, {bytes} vertex bytes");
+    assert_eq!(count, 1, "the source alone");
+    assert!(props.iter().all(|(_, m)| mesh_handle(&app, *m) == source));
+    // Bent on the GPU: the source stays at rest.
+    let rest = positions(&app, &source);
+    move_point(&mut app, props[0].0, UVec3::new(3, 3, 3), Vec3::new(0.5, 1.0, -0.5));
+    app.update();
+    assert_eq!(positions(&app, &source), rest);
+
+    // Back on the CPU, a prop draws a copy of its own, deformed; on the GPU again, the
+    // source, and the copy's vertices go.
+    app.world_mut().entity_mut(props[0].0).insert(FfdDeformOn::Cpu);
+    app.update();
+    let copy = mesh_handle(&app, props[0].1);
+    assert_ne!(copy, source);
+    let bent = positions(&app, &copy);
+    assert!(bent.iter().zip(&rest).any(|(a, b)| a.distance(*b) > 0.05));
+    assert_eq!(mesh_assets(&app).0, 2);
+    app.world_mut().entity_mut(props[0].0).insert(FfdDeformOn::Gpu);
+    app.update();
+    assert_eq!(mesh_handle(&app, props[0].1), source);
+    app.update();
+    assert_eq!(mesh_assets(&app).0, 1);
+    // Unbound, it draws its own mesh again.
+    app.world_mut().entity_mut(props[1].1).remove::<FfdTarget>();
+    app.update();
+    app.update();
+    assert_eq!(mesh_handle(&app, props[1].1), source);
+    assert!(app.world().get::<MeshMaterial3d<StandardMaterial>>(props[1].1).is_some());
 }

@@ -9,6 +9,8 @@
 //! Also here: the [`FfdReset`](crate::FfdReset) observer, which puts points back at
 //! rest and respawns despawned ones.
 
+use bevy::ecs::change_detection::Tick;
+use bevy::ecs::system::SystemChangeTick;
 use bevy::prelude::*;
 use bevy::reflect::Struct;
 use bevy::transform::StaticTransformOptimizations;
@@ -77,8 +79,23 @@ type PointsWhere<'w, 's, F> = Query<
     ),
     F,
 >;
+/// Every control point with its `Transform`'s and `FfdWeight`'s change ticks.
+type TickedPoints<'w, 's> = Query<
+    'w,
+    's,
+    (
+        &'static ChildOf,
+        &'static FfdControlPoint,
+        Ref<'static, Transform>,
+        Ref<'static, FfdWeight>,
+    ),
+>;
 /// The control points whose `Transform` or `FfdWeight` changed (the scan of every point).
 type ChangedPoints<'w, 's> = PointsWhere<'w, 's, Or<(Changed<Transform>, Changed<FfdWeight>)>>;
+
+/// With at least one lattice in this many marked, the changed points are scanned
+/// instead of the marked lattices' children compared.
+const SCAN_SHARE: usize = 8;
 
 /// Reads moved control points (and weights) into their lattice.
 ///
@@ -90,7 +107,8 @@ type ChangedPoints<'w, 's> = PointsWhere<'w, 's, Or<(Changed<Transform>, Changed
 /// no weight changes unseen): an idle frame looks at each lattice's mark once and at no
 /// point. Where Bevy did not mark (its
 /// `StaticTransformOptimizations` off, as it turns itself off when most of a world
-/// moves), one scan of every changed point. Either way the points are grouped by
+/// moves), or marked at least one lattice in [`SCAN_SHARE`], one scan of every changed
+/// point. Either way the points are grouped by
 /// lattice, and a lattice takes them in place (the few points that moved, not all of
 /// its children), unless it needs its points read again as a whole (see
 /// [`sync_all_points`]).
@@ -99,7 +117,8 @@ pub(crate) fn sync_control_points(
     mut lattices: Lattices,
     marked: Query<(Entity, Ref<TransformTreeChanged>), With<FfdLattice>>,
     marking: Option<Res<StaticTransformOptimizations>>,
-    (changed, weighted): (ChangedPoints, PointsWhere<()>),
+    (changed, weighted, ticked): (ChangedPoints, PointsWhere<()>, TickedPoints),
+    (ticks, mut before_last): (SystemChangeTick, Local<Option<Tick>>),
     points: Query<(Entity, &FfdControlPoint, &Transform, &FfdWeight)>,
     mut removed: RemovedComponents<FfdControlPoint>,
     (mut added, mut weights_set): (ResMut<PointsAdded>, ResMut<WeightsSet>),
@@ -133,7 +152,44 @@ pub(crate) fn sync_control_points(
             }
         }
     }
-    if marks {
+    // Many lattices marked (a crowd whose points all swing): one pass over the points'
+    // change ticks, in storage order, costs less than comparing each marked lattice's
+    // children, a scattered read each (measured: 1,000 marked lattices of 27 points, 11 %
+    // of the frame in that comparison). The pass takes the points changed since this
+    // system's run before last: a move after Bevy's pass and before this system in the
+    // last frame (marked only in this frame's pass) is among them. What it reads again
+    // that the lattice already holds, `take_points` passes over (it compares values).
+    let since = before_last
+        .replace(ticks.last_run())
+        .unwrap_or(ticks.last_run());
+    let many = marks && {
+        let lattices_now = marked.iter().len();
+        let marked_now = if any_changed(marked.iter().map(|(_, tree)| tree.is_changed())) {
+            marked.iter().filter(|(_, tree)| tree.is_changed()).count()
+        } else {
+            0
+        };
+        marked_now > 0 && marked_now * SCAN_SHARE >= lattices_now
+    };
+    if many {
+        let this_run = ticks.this_run();
+        let newer = |t: Tick| t.is_newer_than(since, this_run);
+        moves.extend(
+            ticked
+                .iter()
+                .filter(|(_, _, t, w)| newer(t.last_changed()) || newer(w.last_changed()))
+                .map(|(parent, cp, t, w)| change((parent, cp, t.into_inner(), w.into_inner()))),
+        );
+        // A refused point is read again when anything of its tree changes.
+        for (entity, tree) in &marked {
+            if tree.is_changed()
+                && problems.get(entity, ProblemKind::BadControlPoint).is_some()
+                && let Ok((_, _, state, children, _, _)) = lattices.get(entity)
+            {
+                moved_children(entity, state, children, &points, true, &mut moves);
+            }
+        }
+    } else if marks {
         if any_changed(marked.iter().map(|(_, tree)| tree.is_changed())) {
             for (entity, tree) in &marked {
                 if tree.is_changed()

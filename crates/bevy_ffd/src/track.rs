@@ -148,7 +148,8 @@ pub(crate) fn track_targets(
     // mesh by mesh.)
     let look = !modified.is_empty() || any_changed(handles.iter().map(|h| h.is_changed()));
     for (entity, mut state, mesh3d) in look.then(|| bound.iter_mut()).into_iter().flatten() {
-        let replaced = mesh3d.is_changed() && mesh3d.0 != state.copy;
+        // (The GPU path draws the source itself: not a new mesh.)
+        let replaced = mesh3d.is_changed() && mesh3d.0 != state.copy && mesh3d.0 != state.source;
         if replaced {
             // The user's new handle is the source from now on, whatever becomes of it.
             state.source = mesh3d.0.clone();

@@ -7,8 +7,13 @@
 //! change. The attributes those masks consume leave the copy, as on the CPU path (a
 //! colour mask does not tint the mesh).
 //!
+//! Only such a mesh draws a copy of its own: every other GPU mesh draws the shared
+//! source (no per-mesh vertices, and meshes that share a source and a material batch),
+//! its copy's vertices dropped from `Assets<Mesh>` while it is on the GPU path.
+//!
 //! Reads: the mesh's own evaluated mask and its layers' (`StackState::painted_masks`).
-//! Writes: the copy's `FFD_PAINTED` and consumed attributes, `GpuTarget::painted`.
+//! Writes: the copy's `FFD_PAINTED` and consumed attributes (the copy made again, or
+//! dropped, as painted masks come and go), `GpuTarget::painted`.
 
 use bevy::prelude::*;
 
@@ -28,16 +33,33 @@ pub(crate) type PaintedLayers<'a> = Vec<Option<Option<&'a MaskState>>>;
 /// keys of the masks.
 pub(super) type Written = Vec<Option<Option<MaskKey>>>;
 
-/// Brings the copy of `state`'s mesh in step with `layers`, if `written` says it is not.
+/// Brings the copy of `state`'s mesh in step with `layers`, if `written` says it is not:
+/// the mesh to draw from now on where that changes (the copy where a layer has a painted
+/// mask, else the source).
 pub(super) fn sync(
     layers: &PaintedLayers,
     state: &FfdMeshState,
     written: &mut Option<Written>,
     meshes: &mut Assets<Mesh>,
-) {
+) -> Option<Handle<Mesh>> {
     let key: Written = layers.iter().map(|l| l.map(|m| m.map(|m| m.key))).collect();
     if written.as_ref() == Some(&key) {
-        return;
+        return None;
+    }
+    let painted = |k: &Written| k.iter().any(Option::is_some);
+    let (drew_copy, copy) = (written.as_ref().is_some_and(painted), painted(&key));
+    if !copy {
+        *written = Some(key);
+        if drew_copy {
+            let _ = meshes.remove(&state.copy);
+            return Some(state.source.clone());
+        }
+        return None;
+    }
+    if !meshes.contains(&state.copy)
+        && let Some(made) = meshes.get(&state.source).map(crate::mesh_io::make_copy)
+    {
+        let _ = meshes.insert(&state.copy, made);
     }
     let consumed: Vec<_> = layers
         .iter()
@@ -74,6 +96,7 @@ pub(super) fn sync(
         }
     }
     *written = Some(key);
+    (!drew_copy).then(|| state.copy.clone())
 }
 
 /// Takes the painted weights out of `copy` (a mesh back on the CPU path, or without

@@ -184,12 +184,10 @@ fn hand_to_gpu(
     let Some(base_material) = assets.std_materials.get(&base) else {
         return Err(Refused::Loading);
     };
-    // The GPU deforms the rest shape: put the copy back at rest.
-    if state.shown != Shown::Stale
-        && let Some(source) = assets.meshes.get(&state.source).map(make_copy)
-    {
-        let _ = assets.meshes.insert(&state.copy, source);
-    }
+    // The GPU deforms the rest shape: the mesh draws the shared source (meshes that share
+    // it batch), and its copy's vertices go (made again for painted weights, see
+    // `painted.rs`, or when it returns to the CPU).
+    let _ = assets.meshes.remove(&state.copy);
     state.shown = Shown::Stale;
     // Its stack row (filled by `upload_lattices` in this frame) is its tag for good.
     let slot = assets.arena.new_slot();
@@ -207,6 +205,7 @@ fn hand_to_gpu(
         .remove::<MeshMaterial3d<StandardMaterial>>()
         .insert((
             MeshMaterial3d(material.clone()),
+            Mesh3d(state.source.clone()),
             MeshTag(slot.stack),
             NoAutoAabb,
             OnGpu,
@@ -273,11 +272,23 @@ fn return_to_cpu(commands: &mut Commands, entity: Entity, base: Handle<StandardM
             MeshMaterial3d<FfdMaterial>,
         )>()
         .insert(MeshMaterial3d(base));
-        // The CPU path writes the masks' share itself: the copy goes without the weights.
-        let copy = e.get::<FfdMeshState>().map(|s| s.copy.clone());
-        if let Some(copy) = copy {
-            super::painted::forget(&mut world.resource_mut::<Assets<Mesh>>(), &copy, None);
+        // Still bound: drawn with its copy again (made anew where the GPU path dropped
+        // it), which the CPU path rewrites; the masks' share it writes itself, so the
+        // copy goes without the painted weights.
+        let Some((source, copy)) = e
+            .get::<FfdMeshState>()
+            .map(|s| (s.source.clone(), s.copy.clone()))
+        else {
+            return;
+        };
+        e.insert(Mesh3d(copy.clone()));
+        let mut meshes = world.resource_mut::<Assets<Mesh>>();
+        if !meshes.contains(&copy)
+            && let Some(made) = meshes.get(&source).map(make_copy)
+        {
+            let _ = meshes.insert(&copy, made);
         }
+        super::painted::forget(&mut meshes, &copy, None);
     });
 }
 

@@ -247,7 +247,8 @@ pub(super) fn upload_lattices(
                 &sinks.meshes,
                 &mut problems,
             );
-            super::painted::sync(&painted, &state, &mut gpu.painted, &mut sinks.meshes);
+            let drawn = super::painted::sync(&painted, &state, &mut gpu.painted, &mut sinks.meshes);
+            draw(&mut commands, entity, drawn);
             let gpu = &mut *gpu;
             if gpu.packed.as_ref() != Some(&packed) {
                 gpu.packed = Some(packed.clone());
@@ -292,7 +293,9 @@ pub(super) fn upload_lattices(
             .is_some_and(|k| k.iter().any(Option::is_some));
         if any_masks || was_painted {
             let own = own_mask_painted(entity, state.root, &inputs).then_some(state.mask.as_ref());
-            super::painted::sync(&vec![own], &state, &mut gpu.painted, &mut sinks.meshes);
+            let drawn =
+                super::painted::sync(&vec![own], &state, &mut gpu.painted, &mut sinks.meshes);
+            draw(&mut commands, entity, drawn);
         }
         if mask.is_none() && gpu.packed.is_none() && gpu.uploaded == Some(shape.version) {
             continue;
@@ -431,6 +434,13 @@ fn settle(gpu: &mut GpuTarget, sinks: &mut Sinks) {
     if let Some(data) = sinks.assets.arena.control_mut(&gpu.slot) {
         let half = data.len() / 2;
         data.copy_within(..half, half);
+    }
+}
+
+/// Draws `entity` with `mesh` (where that changed).
+fn draw(commands: &mut Commands, entity: Entity, mesh: Option<Handle<Mesh>>) {
+    if let Some(mesh) = mesh {
+        commands.entity(entity).try_insert(Mesh3d(mesh));
     }
 }
 
