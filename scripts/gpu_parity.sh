@@ -5,14 +5,18 @@
 # pixel over the 3D view, shadows included. The panel is left out: its "deform on the
 # GPU" checkbox differs by design.
 #
-#   scripts/gpu_parity.sh [BALL [CHARACTER]]
-#       BALL, CHARACTER: the demo and the character example (default: the debug builds
-#       that `cargo test --workspace` leaves in the target folder)
+#   scripts/gpu_parity.sh [BALL [CHARACTER [CROWD]]]
+#       BALL, CHARACTER, CROWD: the demo, the character and the crowd example (default:
+#       the debug builds that `cargo test --workspace` leaves in the target folder)
 #
 # The character case: Bevy's fox running, mid-jump, with a big-head lattice on its head
 # joint and a squash-and-stretch lattice on its body, both after skinning (CPU path: the
 # plugin skins and deforms an unskinned copy; GPU path: the vertex shaders skin, then
 # deform), and a helmet on a socket; the whole window (it has no panel).
+#
+# Last, batching: the crowd example's GPU props (one mesh, four StandardMaterials) must
+# draw with one draw per material in every pass (Bevy's binned phases, counted in the
+# render world by `crowd --draws`).
 #
 # Prints, per case, the mean and largest per-channel difference (0-255 levels) and the
 # number of pixels that differ at all. Exit 0: every case within the limits below; 1: a
@@ -23,6 +27,7 @@ cd "$(dirname "$0")/.."
 target="${CARGO_TARGET_DIR:-target}"
 ball="${1:-$target/debug/examples/ball}"
 character="${2:-$target/debug/examples/character}"
+crowd="${3:-$target/debug/examples/crowd}"
 # Limits: no visible difference. Measured on lavapipe: mean ≈ 1e-5 levels, 19 to 70
 # pixels of 684,000 differ, by 1 level (7 at one silhouette pixel): rounding in another
 # order of operations.
@@ -40,7 +45,7 @@ if ! ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1; then
   echo "gpu_parity: Mesa's lavapipe Vulkan driver is missing (mesa-vulkan-drivers): skipped"
   exit 77
 fi
-for bin in "$ball" "$character"; do
+for bin in "$ball" "$character" "$crowd"; do
   if [ ! -x "$bin" ]; then
     echo "gpu_parity: no binary at $bin (run cargo test --workspace or cargo build --examples)"
     exit 1
@@ -113,4 +118,23 @@ for variant in plain masked; do
   done
   judge "character/after skinning ($variant)"
 done
+
+# Batching: 64 props on the GPU path share one mesh and four StandardMaterials, so four
+# shared FfdMaterials: each pass draws them in 4 draws, and the ground in one more (the
+# camera's opaque pass, and the directional light's four shadow cascades).
+want="opaque [5], shadow [5, 5, 5, 5]"
+if ! WGPU_BACKEND=vulkan xvfb-run -a -s "-screen 0 1280x720x24" \
+  "$crowd" --draws --count 64 --screenshot "$out/crowd.png" --frames 32 \
+  >"$out/crowd.log" 2>&1; then
+  echo "gpu_parity: the crowd run failed:"
+  tail -n 20 "$out/crowd.log"
+  exit 1
+fi
+got=$(sed -n 's/^crowd: draws per pass: \(.*\) (per view)$/\1/p' "$out/crowd.log")
+if [ "$got" = "$want" ]; then
+  echo "gpu_parity: crowd (64 GPU props, 4 materials): draws per pass $got: ok"
+else
+  echo "gpu_parity: crowd (64 GPU props, 4 materials): draws per pass '$got', want '$want': TOO MANY"
+  status=1
+fi
 exit $status
