@@ -261,20 +261,29 @@ fn gpu_meshes_draw_the_shared_source_and_hold_no_copy() {
     assert!(props.iter().all(|(_, m)| mesh_handle(&app, *m) == source));
     // Bent on the GPU: the source stays at rest.
     let rest = positions(&app, &source);
-    move_point(&mut app, props[0].0, UVec3::new(3, 3, 3), Vec3::new(0.5, 1.0, -0.5));
+    move_point(
+        &mut app,
+        props[0].0,
+        UVec3::new(3, 3, 3),
+        Vec3::new(0.5, 1.0, -0.5),
+    );
     app.update();
     assert_eq!(positions(&app, &source), rest);
 
     // Back on the CPU, a prop draws a copy of its own, deformed; on the GPU again, the
     // source, and the copy's vertices go.
-    app.world_mut().entity_mut(props[0].0).insert(FfdDeformOn::Cpu);
+    app.world_mut()
+        .entity_mut(props[0].0)
+        .insert(FfdDeformOn::Cpu);
     app.update();
     let copy = mesh_handle(&app, props[0].1);
     assert_ne!(copy, source);
     let bent = positions(&app, &copy);
     assert!(bent.iter().zip(&rest).any(|(a, b)| a.distance(*b) > 0.05));
     assert_eq!(mesh_assets(&app).0, 2);
-    app.world_mut().entity_mut(props[0].0).insert(FfdDeformOn::Gpu);
+    app.world_mut()
+        .entity_mut(props[0].0)
+        .insert(FfdDeformOn::Gpu);
     app.update();
     assert_eq!(mesh_handle(&app, props[0].1), source);
     app.update();
@@ -284,5 +293,9 @@ fn gpu_meshes_draw_the_shared_source_and_hold_no_copy() {
     app.update();
     app.update();
     assert_eq!(mesh_handle(&app, props[1].1), source);
-    assert!(app.world().get::<MeshMaterial3d<StandardMaterial>>(props[1].1).is_some());
+    assert!(
+        app.world()
+            .get::<MeshMaterial3d<StandardMaterial>>(props[1].1)
+            .is_some()
+    );
 }

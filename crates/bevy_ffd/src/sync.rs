@@ -162,14 +162,10 @@ pub(crate) fn sync_control_points(
     let since = before_last
         .replace(ticks.last_run())
         .unwrap_or(ticks.last_run());
-    let many = marks && {
-        let lattices_now = marked.iter().len();
-        let marked_now = if any_changed(marked.iter().map(|(_, tree)| tree.is_changed())) {
-            marked.iter().filter(|(_, tree)| tree.is_changed()).count()
-        } else {
-            0
-        };
-        marked_now > 0 && marked_now * SCAN_SHARE >= lattices_now
+    let any_marked = marks && any_changed(marked.iter().map(|(_, tree)| tree.is_changed()));
+    let many = any_marked && {
+        let marked_now = marked.iter().filter(|(_, tree)| tree.is_changed()).count();
+        marked_now * SCAN_SHARE >= marked.iter().len()
     };
     if many {
         let this_run = ticks.this_run();
@@ -190,7 +186,7 @@ pub(crate) fn sync_control_points(
             }
         }
     } else if marks {
-        if any_changed(marked.iter().map(|(_, tree)| tree.is_changed())) {
+        if any_marked {
             for (entity, tree) in &marked {
                 if tree.is_changed()
                     && let Ok((_, _, state, children, _, _)) = lattices.get(entity)
