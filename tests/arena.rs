@@ -259,6 +259,16 @@ fn gpu_meshes_draw_the_shared_source_and_hold_no_copy() {
     println!("1,000 GPU props of one mesh: {count} mesh assets, {bytes} vertex bytes");
     assert_eq!(count, 1, "the source alone");
     assert!(props.iter().all(|(_, m)| mesh_handle(&app, *m) == source));
+    // An edit of the source binds every prop anew, with a new copy: each draws the
+    // source again, and the copies go.
+    let _ = app
+        .world_mut()
+        .resource_mut::<Assets<Mesh>>()
+        .get_mut(&source);
+    app.update();
+    app.update();
+    assert_eq!(mesh_assets(&app).0, 1, "after an edit of the source");
+    assert!(props.iter().all(|(_, m)| mesh_handle(&app, *m) == source));
     // Bent on the GPU: the source stays at rest.
     let rest = positions(&app, &source);
     move_point(

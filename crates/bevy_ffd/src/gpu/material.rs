@@ -189,6 +189,26 @@ pub(crate) struct MaterialAssets<'w> {
 }
 
 impl MaterialAssets<'_> {
+    /// Whether the `StandardMaterial` `base` is loaded.
+    pub(crate) fn has_base(&self, base: &Handle<StandardMaterial>) -> bool {
+        self.std_materials.contains(base)
+    }
+
+    /// The shared material for `key` made from `base` (see [`SharedMaterials::acquire`]),
+    /// counted as drawn by one more mesh; `None` while `base` is loading.
+    pub(crate) fn acquire(
+        &mut self,
+        key: MaterialKey,
+        base: &Handle<StandardMaterial>,
+    ) -> Option<Handle<FfdMaterial>> {
+        let buffers = self.arena.buffers(&mut self.buffers);
+        let base = self.std_materials.get(base)?;
+        Some(
+            self.shared
+                .acquire(key, base, &buffers, &mut self.materials),
+        )
+    }
+
     /// Draws `entity` (drawn with `held`, made from `base`) with the shared material for
     /// `key` from now on.
     pub(crate) fn retarget(

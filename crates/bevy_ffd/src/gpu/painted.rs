@@ -47,7 +47,8 @@ pub(super) fn sync(
         return None;
     }
     let painted = |k: &Written| k.iter().any(Option::is_some);
-    let (drew_copy, copy) = (written.as_ref().is_some_and(painted), painted(&key));
+    // (Not written: what is drawn is not known, and chosen again.)
+    let (drew_copy, copy) = (written.as_ref().is_none_or(painted), painted(&key));
     if !copy {
         *written = Some(key);
         if drew_copy {

@@ -161,8 +161,12 @@ pub(crate) struct GpuTarget {
     /// Uploads so far: what the picking image is compared with.
     pub(super) serial: u64,
     pub(super) pick: PickMesh,
-    /// What the copy's painted weights were written from (`painted.rs`).
+    /// What the copy's painted weights were written from (`painted.rs`); `None` where
+    /// the mesh to draw is to be chosen again.
     pub(super) painted: Option<super::painted::Written>,
+    /// The mesh's `FfdMeshState::rest_version` when that was chosen (an edited source
+    /// comes with a new copy, drawn by the CPU-side bind: chosen again).
+    pub(super) rest: u32,
     /// The arena holds another net as the previous frame's than as this one's: a frame
     /// without an upload writes this one's there (the lattice has stopped).
     pub(super) moving: bool,

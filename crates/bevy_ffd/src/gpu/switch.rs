@@ -4,17 +4,15 @@
 //! its target's, then its lattice's), newly bound meshes, new `StandardMaterial`s.
 //! Writes: the GPU path's components on the mesh ([`GpuTarget`] with its arena rows, its
 //! shared [`FfdMaterial`], its `MeshTag`, `NoAutoAabb`) or, back on the CPU, its own
-//! material; the copy, put back at rest.
+//! material and its copy (made again where the GPU path dropped its vertices).
 
 use bevy::camera::visibility::NoAutoAabb;
 use bevy::ecs::system::SystemParam;
 use bevy::mesh::MeshTag;
 use bevy::picking::mesh_picking::ray_cast::SimplifiedMesh;
 use bevy::prelude::*;
-use bevy::render::storage::ShaderStorageBuffer;
 
-use super::arena::GpuArena;
-use super::material::{FfdMaterial, MaterialKey, SharedMaterials};
+use super::material::{FfdMaterial, MaterialAssets, MaterialKey};
 use super::pick::PickMesh;
 use super::plugin::{GpuTarget, NoStorageInVertex};
 use super::stack::MAX_GPU_LAYERS;
@@ -39,11 +37,8 @@ pub(super) fn record_new_state(event: On<Add, FfdMeshState>, mut new: ResMut<New
 #[derive(SystemParam)]
 pub(super) struct SwitchAssets<'w, 's> {
     meshes: ResMut<'w, Assets<Mesh>>,
-    std_materials: Res<'w, Assets<StandardMaterial>>,
-    materials: ResMut<'w, Assets<FfdMaterial>>,
-    buffers: ResMut<'w, Assets<ShaderStorageBuffer>>,
-    arena: ResMut<'w, GpuArena>,
-    shared: ResMut<'w, SharedMaterials>,
+    /// The arena (a new mesh's row) and the shared materials.
+    materials: MaterialAssets<'w>,
     /// Meshes with a `MeshTag` (the game's, on a mesh not yet on the GPU path).
     tagged: Query<'w, 's, (), With<MeshTag>>,
 }
@@ -181,25 +176,24 @@ fn hand_to_gpu(
     if assets.tagged.contains(entity) {
         return Err(Refused::Because(GpuRefusal::MeshTagTaken));
     }
-    let Some(base_material) = assets.std_materials.get(&base) else {
+    if !assets.materials.has_base(&base) {
         return Err(Refused::Loading);
-    };
+    }
     // The GPU deforms the rest shape: the mesh draws the shared source (meshes that share
     // it batch), and its copy's vertices go (made again for painted weights, see
     // `painted.rs`, or when it returns to the CPU).
     let _ = assets.meshes.remove(&state.copy);
     state.shown = Shown::Stale;
     // Its stack row (filled by `upload_lattices` in this frame) is its tag for good.
-    let slot = assets.arena.new_slot();
-    let buffers = assets.arena.buffers(&mut assets.buffers);
     let key = MaterialKey {
         base: base.id(),
         terms: 65,             // set by the first upload
         after_skinning: false, // set by `skinned::follow_skinning`
     };
-    let material = assets
-        .shared
-        .acquire(key, base_material, &buffers, &mut assets.materials);
+    let Some(material) = assets.materials.acquire(key, &base) else {
+        return Err(Refused::Loading);
+    };
+    let slot = assets.materials.arena.new_slot();
     commands
         .entity(entity)
         .remove::<MeshMaterial3d<StandardMaterial>>()
@@ -218,6 +212,7 @@ fn hand_to_gpu(
                 serial: 0,
                 pick: PickMesh::default(),
                 painted: None,
+                rest: state.rest_version,
                 moving: false,
                 fresh: false,
             },
@@ -233,27 +228,20 @@ fn adopt_material(
     assets: &mut SwitchAssets,
     commands: &mut Commands,
 ) -> Result<(), Refused> {
-    let Some(base_material) = assets.std_materials.get(&base) else {
+    if !assets.materials.has_base(&base) {
         return Err(Refused::Loading);
-    };
+    }
     let key = MaterialKey {
         base: base.id(),
         ..gpu.material.0
     };
-    let buffers = assets.arena.buffers(&mut assets.buffers);
-    let new = assets.shared.retarget(
-        &mut gpu.material,
-        key,
-        base_material,
-        &buffers,
-        &mut assets.materials,
-    );
+    commands
+        .entity(entity)
+        .remove::<MeshMaterial3d<StandardMaterial>>();
+    assets
+        .materials
+        .retarget(commands, entity, &mut gpu.material, &base, key);
     gpu.base = base;
-    let mut e = commands.entity(entity);
-    e.remove::<MeshMaterial3d<StandardMaterial>>();
-    if let Some(material) = new {
-        e.insert(MeshMaterial3d(material));
-    }
     Ok(())
 }
 

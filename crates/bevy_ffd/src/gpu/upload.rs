@@ -223,6 +223,13 @@ pub(super) fn upload_lattices(
     let mut meshes = targets.p0();
     for (entity, mut state, mut gpu, transform, aabb, stack, in_world) in &mut meshes {
         let (lattices, spaces) = (&inputs.lattices, &inputs.spaces);
+        // A new rest shape (an edited source) came with a new copy, drawn: what the mesh
+        // draws is chosen again (`painted.rs`).
+        let new_rest = gpu.rest != state.rest_version;
+        if new_rest {
+            gpu.rest = state.rest_version;
+            gpu.painted = None;
+        }
         if let Some(mut stack) = stack {
             all_done = false;
             // Layers: every slot placed and packed; uploaded when the stack differs.
@@ -291,7 +298,7 @@ pub(super) fn upload_lattices(
             .painted
             .as_ref()
             .is_some_and(|k| k.iter().any(Option::is_some));
-        if any_masks || was_painted {
+        if any_masks || was_painted || new_rest {
             let own = own_mask_painted(entity, state.root, &inputs).then_some(state.mask.as_ref());
             let drawn =
                 super::painted::sync(&vec![own], &state, &mut gpu.painted, &mut sinks.meshes);
