@@ -7,7 +7,8 @@
 //! `small_batch/…`: a 325-point batch (a crowd prop's mesh) with normals, Bernstein
 //! 4×4×4, deformed again after one control point moved (a drag: the plan of the last
 //! deformation updated in place), after nothing moved, and after every point moved
-//! (the plan made anew): what a frame costs per mesh beyond the sums.
+//! (the plan made anew): what a frame costs per mesh beyond the sums; and the same points
+//! moved a little, bound again in place (`Binding::rebind`) beside bound anew.
 //!
 //! `cargo bench -p ffd_core`; filter with e.g. `cargo bench -p ffd_core -- 1000000`.
 
@@ -304,6 +305,28 @@ fn small_batch(c: &mut Criterion) {
             })
         });
     }
+    // The points moved a little (a sequential layer's input after the layer before it
+    // moved): bound again in place, beside bound anew.
+    let mut moved = pts.clone();
+    let mut bound = binding.clone();
+    let mut nudge = |moved: &mut Vec<Vec3>| {
+        step += 1;
+        let d = Vec3::Y * if step.is_multiple_of(2) { -1e-6 } else { 1e-6 };
+        moved.iter_mut().for_each(|p| *p += d);
+    };
+    g.bench_function("points_moved/rebind", |b| {
+        b.iter(|| {
+            nudge(&mut moved);
+            bound.rebind(&lat, &moved).unwrap();
+            black_box(&bound);
+        })
+    });
+    g.bench_function("points_moved/bind_anew", |b| {
+        b.iter(|| {
+            nudge(&mut moved);
+            black_box(Binding::new(&lat, &moved).unwrap());
+        })
+    });
     g.finish();
 }
 

@@ -112,20 +112,6 @@ impl Frame {
         self.inverse * (x - self.origin)
     }
 
-    /// [`Frame::local`] of every point, one coordinate at a time (`axis`: 0 for s, 1 for
-    /// t, 2 for u) into `out`, bit for bit the same (the same products summed in the same
-    /// order), in a loop over plain slices that the compiler vectorises: rebinding a
-    /// layer's moved input every frame.
-    pub(crate) fn local_axis(&self, axis: usize, points: &[Vec3], out: &mut [f32]) {
-        let m = self.inverse;
-        let (cx, cy, cz) = (m.x_axis[axis], m.y_axis[axis], m.z_axis[axis]);
-        let o = self.origin;
-        for (s, p) in out.iter_mut().zip(points) {
-            let v = *p - o;
-            *s = cx * v.x + cy * v.y + cz * v.z;
-        }
-    }
-
     /// The world point at local coordinates (s, t, u): eq. (1), X = X0 + sS + tT + uU.
     #[inline]
     pub fn world(&self, stu: Vec3) -> Vec3 {

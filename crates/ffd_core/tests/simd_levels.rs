@@ -115,6 +115,22 @@ fn every_simd_level_gives_the_same_results() {
             assert_eq!(ffd_core::simd_level(), *level);
             let bound_here = Binding::new(&l, &points).unwrap();
             results.push(run(&l, &bound_here, &normals, &tangents));
+            // Rebound in place (`Binding::rebind`'s SIMD pass at this level) from points
+            // a little off: bit for bit the binding made anew.
+            let off: Vec<Vec3> = points.iter().map(|p| *p + Vec3::splat(1e-6)).collect();
+            let mut rebound = Binding::new(&l, &off).unwrap();
+            rebound.rebind(&l, &points).unwrap();
+            let bits = |o: &Output| {
+                let p = o.positions.iter().flat_map(|p| p.to_array());
+                let j = o.jacobians.iter().flat_map(|j| j.to_cols_array());
+                p.chain(j).map(f32::to_bits).collect::<Vec<_>>()
+            };
+            let again = run(&l, &rebound, &normals, &tangents);
+            let here = results.last().expect("pushed above");
+            assert!(
+                bits(&again) == bits(here),
+                "{divisions} {bases:?} rational={rational} {level:?}: rebound differs"
+            );
             results.push(run(&l, &bound_best, &normals, &tangents));
             runs.extend([(level, "bound with it"), (level, "bound with the best")]);
         }

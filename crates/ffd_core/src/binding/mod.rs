@@ -10,6 +10,7 @@ use crate::{FfdError, Lattice, Layout};
 
 mod kept;
 mod layout;
+mod rebind;
 mod run;
 use kept::KeptPlan;
 use layout::{Cells, mixes_cells};
@@ -196,75 +197,6 @@ impl Binding {
             chunk_slots,
             kept: KeptPlan::default(),
         })
-    }
-
-    /// Binds `points` in place of the points bound before: the same result as
-    /// [`Binding::new`]`(lattice, points)`, bit for bit, made in place when there are as
-    /// many points, for the same layout, each in the cell its predecessor was in (then
-    /// the sort by cell and the chunks of the old binding hold as they are, and only the
-    /// coordinates of eq. 1 are computed again, with no allocation); otherwise bound
-    /// anew. For points that move a little from frame to frame: a layer deforming the
-    /// output of a layer before it.
-    ///
-    /// # Errors
-    /// As [`Binding::new`]; the binding is then left as it was.
-    pub fn rebind(&mut self, lattice: &Lattice, points: &[Vec3]) -> Result<(), FfdError> {
-        if points.len() != self.len || !self.fits(lattice) {
-            *self = Self::new(lattice, points)?;
-            return Ok(());
-        }
-        let frame = *lattice.frame();
-        let bases = lattice.bases();
-        let d = lattice.divisions();
-        let single = [0, 1, 2].iter().all(|a| bases[*a].span_count(d[*a]) == 1);
-        let n = self.len;
-        // Eq. (1) inverted for every point, checked before anything is written.
-        if let Some(index) = points.iter().position(|p| !p.is_finite()) {
-            return Err(FfdError::NonFinite {
-                what: "point",
-                index,
-            });
-        }
-        if !single {
-            let cell = |stu: [f32; 3]| [0, 1, 2].map(|a| bases[a].cell(d[a], stu[a]));
-            let source = |k: usize| self.order.as_ref().map_or(k, |o| o[k] as usize);
-            for k in 0..n {
-                let old = [self.stu[0][k], self.stu[1][k], self.stu[2][k]];
-                if cell(frame.local(points[source(k)]).to_array()) != cell(old) {
-                    *self = Self::new(lattice, points)?;
-                    return Ok(());
-                }
-            }
-        }
-        match &self.order {
-            // In the caller's order: one stream at a time over plain slices, which the
-            // compiler vectorises (a layer's input is rebound every frame it moves).
-            None => {
-                for a in 0..3 {
-                    frame.local_axis(a, &points[..n], &mut self.stu[a][..n]);
-                    for (r, p) in self.rest[a][..n].iter_mut().zip(points) {
-                        *r = p[a];
-                    }
-                }
-            }
-            // Sorted by cell: point by point in the bound order.
-            Some(order) => {
-                for (k, o) in order[..n].iter().enumerate() {
-                    let p = points[*o as usize];
-                    let stu = frame.local(p);
-                    for a in 0..3 {
-                        self.stu[a][k] = stu[a];
-                        self.rest[a][k] = p[a];
-                    }
-                }
-            }
-        }
-        // The padding: copies of the last point, as `new` makes it.
-        for v in self.stu.iter_mut().chain(&mut self.rest) {
-            let last = if n > 0 { v[n - 1] } else { 0.0 };
-            v[n..].fill(last);
-        }
-        Ok(())
     }
 
     /// Number of bound points.
