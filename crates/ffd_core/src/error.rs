@@ -192,3 +192,31 @@ impl fmt::Display for FfdError {
 }
 
 impl std::error::Error for FfdError {}
+
+/// Refuses points of which one is NaN or infinite, naming it as `what` with its index:
+/// first a fold over every coordinate with no early exit, which the compiler vectorises
+/// (|x| < ∞ is false for NaN and ±∞; rayon's hand-off would cost more than the scan for a
+/// crowd's small meshes), the bad point looked for only when there is one. A sequential
+/// layer's input is checked so every frame it moves.
+///
+/// # Errors
+/// [`FfdError::NonFinite`] for the first point that is not finite.
+pub fn all_finite(points: &[glam::Vec3], what: &'static str) -> Result<(), FfdError> {
+    if coordinates(points)
+        .iter()
+        .fold(true, |ok, x| ok & (x.abs() < f32::INFINITY))
+    {
+        return Ok(());
+    }
+    match points.iter().position(|p| !p.is_finite()) {
+        None => Ok(()),
+        Some(index) => Err(FfdError::NonFinite { what, index }),
+    }
+}
+
+/// The points' coordinates as one slice of floats, x0 y0 z0 x1 …
+pub(crate) fn coordinates(points: &[glam::Vec3]) -> &[f32] {
+    // SAFETY: Vec3 is three packed f32s (`#[repr(C)]`, align 4), so `n` of them are 3·n
+    // initialised floats.
+    unsafe { std::slice::from_raw_parts(points.as_ptr().cast(), 3 * points.len()) }
+}

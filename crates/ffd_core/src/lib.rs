@@ -85,7 +85,7 @@ pub use basis::{
     AxisBasis, MAX_BSPLINE_DEGREE, MAX_DIVISIONS, bernstein, bernstein_all, bspline_nonzero,
 };
 pub use binding::{Binding, DeformTargets};
-pub use error::FfdError;
+pub use error::{FfdError, all_finite};
 pub use falloff::falloff;
 pub use frame::Frame;
 pub use kernel::{SimdLevel, set_simd_limit, simd_level};

@@ -13,24 +13,7 @@ use crate::protocol::RestMesh;
 /// Refuses positions of which one is NaN or infinite (a layer strength so large that the
 /// result overflows f32), before anything is written: the mesh keeps its last shape.
 fn all_finite(positions: &[Vec3]) -> Result<(), Problem> {
-    // On one thread, first as a fold over every coordinate without an early exit, which
-    // the compiler vectorises (|x| < ∞ is false for NaN and ±∞; about 0.15 ns a
-    // coordinate, a third of `position`'s), the bad vertex looked for only when there is
-    // one; rayon's hand-off costs more than the scan for the small meshes of a crowd.
-    let coordinates: &[f32] = bytemuck::cast_slice(positions);
-    if coordinates
-        .iter()
-        .fold(true, |ok, x| ok & (x.abs() < f32::INFINITY))
-    {
-        return Ok(());
-    }
-    match positions.iter().position(|p| !p.is_finite()) {
-        None => Ok(()),
-        Some(index) => Err(Problem::DeformFailed(FfdError::NonFinite {
-            what: "deformed position",
-            index,
-        })),
-    }
+    ffd_core::all_finite(positions, "deformed position").map_err(Problem::DeformFailed)
 }
 
 /// Writes positions alone (a drag's incremental step; normals wait for the re-sum).

@@ -7,8 +7,9 @@
 use glam::Vec3;
 
 use super::Binding;
+use crate::error::coordinates;
 use crate::kernel::{self, LANES, Simd};
-use crate::{FfdError, Frame, Lattice};
+use crate::{FfdError, Frame, Lattice, all_finite};
 
 impl Binding {
     /// Binds `points` in place of the points bound before: the same result as
@@ -32,7 +33,7 @@ impl Binding {
         let single = [0, 1, 2].iter().all(|a| bases[*a].span_count(d[*a]) == 1);
         let n = self.len;
         // Eq. (1) inverted for every point, checked before anything is written.
-        all_finite(points)?;
+        all_finite(points, "point")?;
         if !single {
             let cell = |stu: [f32; 3]| [0, 1, 2].map(|a| bases[a].cell(d[a], stu[a]));
             let source = |k: usize| self.order.as_ref().map_or(k, |o| o[k] as usize);
@@ -139,31 +140,4 @@ impl kernel::WithSimd for Local<'_> {
             }
         }
     }
-}
-
-/// Refuses points of which one is NaN or infinite: first a fold over every coordinate with
-/// no early exit, which the compiler vectorises (|x| < ∞ is false for NaN and ±∞), the
-/// bad point looked for only when there is one (a layer's input is checked every frame
-/// it moves).
-fn all_finite(points: &[Vec3]) -> Result<(), FfdError> {
-    if coordinates(points)
-        .iter()
-        .fold(true, |ok, x| ok & (x.abs() < f32::INFINITY))
-    {
-        return Ok(());
-    }
-    match points.iter().position(|p| !p.is_finite()) {
-        None => Ok(()),
-        Some(index) => Err(FfdError::NonFinite {
-            what: "point",
-            index,
-        }),
-    }
-}
-
-/// The points' coordinates as one slice of floats, x0 y0 z0 x1 …
-fn coordinates(points: &[Vec3]) -> &[f32] {
-    // SAFETY: Vec3 is three packed f32s (`#[repr(C)]`, align 4), so `n` of them are 3·n
-    // initialised floats.
-    unsafe { std::slice::from_raw_parts(points.as_ptr().cast(), 3 * points.len()) }
 }
