@@ -1575,3 +1575,143 @@ fn a_soft_lattice_on_the_gpu_gives_the_mesh_it_shows() {
     println!("a soft lattice on the GPU vs by hand: position {worst:.1e}, normal {worst_n:.1e}");
     assert!(worst < 1e-5 && worst_n < 1e-4, "{worst} {worst_n}");
 }
+
+/// After skinning, the picking image is what the shaders draw, in the mesh entity's
+/// space (where Bevy's ray casts place it): F(skin(X + Σ wₜΔₜ)) for every vertex, the
+/// lattice's F where it is in the world (`deform_world`), also with a sphere mask in the
+/// mesh entity's space (X + m·(F − X), m at the posed point). It follows a new pose with
+/// the lattice unchanged, the morph weights and the mask; and a ray down onto a drawn
+/// vertex hits the image there.
+#[test]
+fn after_skinning_the_picking_image_is_the_drawn_mesh() {
+    let mut app = app();
+    let (rig, lattice) = skinned_on_gpu(&mut app, FfdSkinning::AfterSkinning);
+    app.world_mut().entity_mut(rig.mesh).insert(FfdCpuImage);
+    app.update();
+    let bind = positions(&app, &rig.source);
+    // `shown`: a posed point (world) to where it is drawn (world), given the mesh's
+    // world → mesh map.
+    type Shown<'a> = &'a dyn Fn(&App, Vec3, Affine3A) -> Vec3;
+    let check = |app: &App, morphed: &[Vec3], shown: Shown, what: &str| {
+        let image = &app.world().get::<SimplifiedMesh>(rig.mesh).expect(what).0;
+        let to_mesh = app
+            .world()
+            .get::<GlobalTransform>(rig.mesh)
+            .unwrap()
+            .affine()
+            .inverse();
+        let joints = joint_matrices(app, &rig);
+        let want: Vec<Vec3> = morphed
+            .iter()
+            .zip(&rig.weights)
+            .map(|(x, w)| to_mesh.transform_point3(shown(app, skin(&joints, *w, *x), to_mesh)))
+            .collect();
+        let got = positions(app, image);
+        let worst = max_distance(&got, &want);
+        println!("{what}: image vs F(skin(X)) {worst:.1e}");
+        assert!(worst < 2e-5, "{what}: {worst}");
+        // Not the bind pose, nor the bind pose deformed: the posed mesh.
+        assert!(max_distance(&got, &bind) > 0.1, "{what}: posed");
+        want
+    };
+    let one = |app: &App, p: Vec3, _: Affine3A| deform_world(app, lattice, p);
+    check(&app, &bind, &one, "posed");
+    // A new pose, the lattice as it was (no upload): the image follows.
+    app.world_mut()
+        .get_mut::<Transform>(rig.joints[1])
+        .unwrap()
+        .rotation = Quat::from_axis_angle(Vec3::new(-0.4, 0.1, 1.0).normalize(), -1.1);
+    app.update();
+    app.update();
+    let drawn = check(&app, &bind, &one, "posed again");
+
+    // Morphed: the image adds this frame's weights before skinning.
+    let target: Vec<Vec3> = bind
+        .iter()
+        .map(|x| Vec3::new(0.5 * x.x, 0.3, -0.4 * x.z))
+        .collect();
+    let image = MorphTargetImage::new(
+        [target.iter().map(|d| MorphAttributes {
+            position: *d,
+            ..default()
+        })]
+        .into_iter(),
+        bind.len(),
+        RenderAssetUsages::default(),
+    )
+    .unwrap();
+    let image = app.world_mut().resource_mut::<Assets<Image>>().add(image.0);
+    app.world_mut()
+        .resource_mut::<Assets<Mesh>>()
+        .get_mut(&rig.source)
+        .unwrap()
+        .set_morph_targets(image);
+    app.world_mut()
+        .entity_mut(rig.mesh)
+        .insert(MeshMorphWeights::new(vec![0.7]).unwrap());
+    app.update();
+    app.update();
+    let morphed: Vec<Vec3> = bind
+        .iter()
+        .zip(&target)
+        .map(|(x, d)| *x + 0.7 * *d)
+        .collect();
+    check(&app, &morphed, &one, "morphed");
+
+    // A sphere mask on the mesh (in its entity's space) about one end of the posed bar:
+    // weighed at the posed point.
+    let mask = FfdMask::new(FfdMaskSource::Sphere {
+        center: drawn[0],
+        radius: 0.3,
+        falloff: 0.8,
+    });
+    app.world_mut()
+        .entity_mut(rig.mesh)
+        .insert((mask, MeshMorphWeights::new(vec![0.0]).unwrap()));
+    app.update();
+    app.update();
+    assert!(
+        app.world()
+            .get::<MeshMaterial3d<FfdMaterial>>(rig.mesh)
+            .is_some(),
+        "still on the GPU"
+    );
+    let weighed = |app: &App, p: Vec3, to_mesh: Affine3A| {
+        let m = mask.weight_at(to_mesh.transform_point3(p)).unwrap();
+        p + (deform_world(app, lattice, p) - p) * m
+    };
+    let masked = check(&app, &bind, &weighed, "masked");
+    assert!(max_distance(&masked, &drawn) > 1e-2, "the mask changes it");
+
+    // Ray casts test the mesh's `Aabb` first (in the same space): it holds the image.
+    let aabb = *app.world().get::<Aabb>(rig.mesh).unwrap();
+    let (lo, hi) = (Vec3::from(aabb.min()), Vec3::from(aabb.max()));
+    for p in &masked {
+        assert!(
+            p.cmpge(lo - 1e-5).all() && p.cmple(hi + 1e-5).all(),
+            "{p} outside"
+        );
+    }
+
+    // A second layer after the target's (a sequential stack), unmasked: F₂(F₁(x)).
+    app.world_mut().entity_mut(rig.mesh).remove::<FfdMask>();
+    let second = world_lattice(&mut app);
+    app.world_mut()
+        .spawn((FfdLayer::new(second), FfdLayerOf(rig.mesh)));
+    app.update();
+    move_point(
+        &mut app,
+        second,
+        UVec3::new(1, 1, 1),
+        Vec3::new(0.1, -0.2, 0.15),
+    );
+    app.update();
+    app.update();
+    let stacked =
+        |app: &App, p: Vec3, _: Affine3A| deform_world(app, second, deform_world(app, lattice, p));
+    let two = check(&app, &bind, &stacked, "two layers");
+    assert!(
+        max_distance(&two, &drawn) > 1e-2,
+        "the second layer changes it"
+    );
+}

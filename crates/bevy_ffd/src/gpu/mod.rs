@@ -21,11 +21,15 @@ use ffd_core::{Lattice, OutsidePolicy};
 mod arena;
 #[cfg(feature = "gpu")]
 mod material;
+#[cfg(feature = "gpu")]
+mod morph;
 mod pack;
 #[cfg(feature = "gpu")]
 mod painted;
 #[cfg(feature = "gpu")]
 mod pick;
+#[cfg(feature = "gpu")]
+mod pick_posed;
 #[cfg(feature = "gpu")]
 mod plugin;
 #[cfg(feature = "gpu")]

@@ -12,9 +12,9 @@
 //! for tools that read positions (exports, wireframes, physics).
 //!
 //! Skinned meshes: before skinning, the image is the deformed bind pose, which is what
-//! Bevy's ray casts test a skinned mesh against. After skinning there is none (the
-//! deformed mesh is posed on the GPU only; the CPU path, which skins on the CPU, gives
-//! rays and tools the posed, deformed vertices).
+//! Bevy's ray casts test a skinned mesh against. After skinning, it is the posed mesh as
+//! the shaders deform it, taken into the mesh entity's space (`pick_posed.rs`), so rays
+//! hit what is drawn.
 //!
 //! Reads: `RayMap`, each GPU mesh's `Aabb`, `GlobalTransform` and placement (as the
 //! last upload left it). Writes: the `SimplifiedMesh` asset and component, and the
@@ -48,12 +48,40 @@ pub(crate) struct PickMesh {
     mesh: Option<(Handle<Mesh>, AssetId<Mesh>)>,
     /// The upload ([`GpuTarget`]'s serial) its positions show.
     shows: Option<u64>,
+    /// After skinning: the pose and upload its positions show (`pick_posed.rs`).
+    pub(super) posed: Option<super::pick_posed::Posed>,
 }
 
 impl PickMesh {
     /// The mesh was placed anew in its lattice: the image is behind whatever the version.
     pub(super) fn placed_anew(&mut self) {
         self.shows = None;
+        self.posed = None;
+    }
+
+    /// The image of mesh `entity` (made, and worn as its `SimplifiedMesh`, on the first
+    /// call and for a new source); `None` while the source is loading.
+    pub(super) fn image(
+        &mut self,
+        entity: Entity,
+        state: &FfdMeshState,
+        meshes: &mut Assets<Mesh>,
+        commands: &mut Commands,
+    ) -> Option<Handle<Mesh>> {
+        let source = state.source.id();
+        match &self.mesh {
+            Some((h, of)) if *of == source && meshes.contains(h) => Some(h.clone()),
+            _ => {
+                let image = meshes.get(source).map(pick_image)?;
+                let h = meshes.add(image);
+                commands
+                    .entity(entity)
+                    .try_insert(SimplifiedMesh(h.clone()));
+                self.mesh = Some((h.clone(), source));
+                self.posed = None;
+                Some(h)
+            }
+        }
     }
 }
 
@@ -80,9 +108,9 @@ pub(crate) fn refresh_pick_meshes(
     clock: Res<crate::clock::Clock>,
 ) {
     let _timed = clock.start();
-    let rays = rays.as_deref().map(|r| &r.map);
+    let rays = rays.as_deref();
     // No ray and no mesh that wants its image every frame: no image is wanted.
-    if rays.is_none_or(|r| r.is_empty()) && always_wanted.is_empty() {
+    if rays.is_none_or(|r| r.map.is_empty()) && always_wanted.is_empty() {
         return;
     }
     for (entity, mut state, mut gpu, transform, aabb, always, stack) in &mut targets {
@@ -92,30 +120,11 @@ pub(crate) fn refresh_pick_meshes(
         }
         // (Written only past this point: an idle frame marks no GPU mesh changed.)
         let gpu = &mut *gpu;
-        let bounds = Aabb3d::new(aabb.center, aabb.half_extents);
-        let affine = transform.affine();
-        let reached = || {
-            rays.into_iter()
-                .flatten()
-                .any(|(_, ray)| ray_aabb_intersection_3d(*ray, &bounds, &affine).is_some())
-        };
-        if !(always || reached()) {
+        if !(always || reached(rays, aabb, transform)) {
             continue;
         }
-        let source = state.source.id();
-        let handle = match &gpu.pick.mesh {
-            Some((h, of)) if *of == source && meshes.contains(h) => h.clone(),
-            _ => {
-                let Some(image) = meshes.get(source).map(pick_image) else {
-                    continue;
-                };
-                let h = meshes.add(image);
-                commands
-                    .entity(entity)
-                    .try_insert(SimplifiedMesh(h.clone()));
-                gpu.pick.mesh = Some((h.clone(), source));
-                h
-            }
+        let Some(handle) = gpu.pick.image(entity, &state, &mut meshes, &mut commands) else {
+            continue;
         };
         if let Some(mut stack) = stack {
             // The layers evaluated as the CPU path does, into the image.
@@ -166,13 +175,27 @@ pub(crate) fn refresh_pick_meshes(
                 *f
             };
         }
-        // The picking image is the plugin's own (MAIN_WORLD), so this cannot fail.
-        let _ = mesh.try_insert_attribute(
-            Mesh::ATTRIBUTE_POSITION,
-            bytemuck::cast_slice::<Vec3, [f32; 3]>(&positions).to_vec(),
-        );
+        write_positions(mesh, &positions);
         gpu.pick.shows = Some(version);
     }
+}
+
+/// Whether a picking ray reaches `aabb` (a mesh's, in its space) placed by `transform`.
+pub(super) fn reached(rays: Option<&RayMap>, aabb: &Aabb, transform: &GlobalTransform) -> bool {
+    let bounds = Aabb3d::new(aabb.center, aabb.half_extents);
+    let affine = transform.affine();
+    rays.into_iter()
+        .flat_map(|r| &r.map)
+        .any(|(_, ray)| ray_aabb_intersection_3d(*ray, &bounds, &affine).is_some())
+}
+
+/// The image's positions (in the mesh entity's space).
+pub(super) fn write_positions(image: &mut Mesh, positions: &[Vec3]) {
+    // The picking image is the plugin's own (MAIN_WORLD), so this cannot fail.
+    let _ = image.try_insert_attribute(
+        Mesh::ATTRIBUTE_POSITION,
+        bytemuck::cast_slice::<Vec3, [f32; 3]>(positions).to_vec(),
+    );
 }
 
 /// The source's triangles with positions only, kept in the main world.

@@ -106,7 +106,14 @@ impl Plugin for FfdGpuPlugin {
                         .in_set(FfdGpuSystems::Upload),
                 ),
             )
-            .add_systems(PreUpdate, refresh_pick_meshes.in_set(FfdGpuSystems::Pick))
+            .add_systems(
+                PreUpdate,
+                (
+                    refresh_pick_meshes,
+                    super::pick_posed::refresh_posed_pick_meshes,
+                )
+                    .in_set(FfdGpuSystems::Pick),
+            )
             .add_observer(return_on_unbind)
             .add_observer(free_rows)
             .add_observer(record_new_state);

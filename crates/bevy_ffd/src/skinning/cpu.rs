@@ -37,9 +37,8 @@ pub(crate) struct CpuSkin {
     copy: AssetId<Mesh>,
     /// The rest data as read from the source (bind space).
     bind: RestMesh,
-    /// Per vertex, four indices into `SkinnedMesh::joints` and their weights.
-    joints: Vec<[u16; 4]>,
-    weights: Vec<[f32; 4]>,
+    /// Its vertices' joints and weights.
+    skin: JointWeights,
     /// The premultiplied joint matrices L·Jₖ the rest shape was last skinned with.
     last: Vec<Affine3A>,
 }
@@ -53,6 +52,77 @@ pub(crate) struct OwnSkin(SkinnedMesh);
 /// again until the copy is made anew.
 #[derive(Component)]
 pub(crate) struct SkinRefused(AssetId<Mesh>);
+
+/// Per vertex of a skinned mesh, four indices into its `SkinnedMesh::joints` and their
+/// weights, read from the source and checked against the skeleton: what Bevy's blend
+/// poses a vertex with (the CPU path's skinning, and the GPU path's picking image after
+/// skinning, `gpu/pick_posed.rs`).
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct JointWeights {
+    joints: Vec<[u16; 4]>,
+    weights: Vec<[f32; 4]>,
+}
+
+impl JointWeights {
+    /// The joint data of `source`'s `vertices` vertices, for a skeleton of `joint_count`
+    /// joints: `NoJointAttributes` without both attributes (as Bevy's formats) for every
+    /// vertex, `BadJointIndex` for a weighed joint past the skeleton or a weight that is
+    /// not finite.
+    pub(crate) fn read(
+        source: &Mesh,
+        vertices: usize,
+        joint_count: usize,
+    ) -> Result<Self, SkinError> {
+        let joints = match source.try_attribute_option(Mesh::ATTRIBUTE_JOINT_INDEX) {
+            Ok(Some(VertexAttributeValues::Uint16x4(v))) => v.clone(),
+            _ => return Err(SkinError::NoJointAttributes),
+        };
+        let weights = match source.try_attribute_option(Mesh::ATTRIBUTE_JOINT_WEIGHT) {
+            Ok(Some(VertexAttributeValues::Float32x4(v))) => v.clone(),
+            _ => return Err(SkinError::NoJointAttributes),
+        };
+        if joints.len() != vertices || weights.len() != vertices {
+            return Err(SkinError::NoJointAttributes);
+        }
+        for (vertex, (ix, w)) in joints.iter().zip(&weights).enumerate() {
+            // A joint of weight 0 may name anything: its share is nothing.
+            let bad = ix
+                .iter()
+                .zip(w)
+                .any(|(i, w)| *w != 0.0 && usize::from(*i) >= joint_count);
+            if bad || !w.iter().all(|w| w.is_finite()) {
+                return Err(SkinError::BadJointIndex { vertex });
+            }
+        }
+        Ok(Self { joints, weights })
+    }
+
+    /// Bevy's blend at vertex `i`, Σ wₖ·Jₖ from the joint matrices Jₖ (`matrices`),
+    /// taken into a space by a map L whose matrices are premultiplied (L·Jₖ), `origin`
+    /// being L's translation (the world origin there; zero for the world itself).
+    /// Σ wₖ·(L·Jₖ) alone is exact only where the weights sum to 1; the weights are used as
+    /// they are, as Bevy's `skin_model` does (a vertex whose weights are all 0 is drawn at
+    /// the world origin, one whose weights sum to ½ halfway to its pose from there), so
+    /// L's translation is added for the part 1 − Σ wₖ the sum misses. Weights of 0 are
+    /// skipped: their index may be anything.
+    pub(crate) fn blend(&self, matrices: &[Affine3A], origin: Vec3A, i: usize) -> Affine3A {
+        let mut m = Mat3A::ZERO;
+        let mut t = Vec3A::ZERO;
+        let mut sum = 0.0;
+        for (k, w) in self.joints[i].iter().zip(self.weights[i]) {
+            if w != 0.0 {
+                let j = &matrices[usize::from(*k)];
+                m += j.matrix3 * w;
+                t += j.translation * w;
+                sum += w;
+            }
+        }
+        if sum != 1.0 {
+            t += origin * (1.0 - sum);
+        }
+        Affine3A::from_mat3_translation(m.into(), t.into())
+    }
+}
 
 /// One inverse bind pose, the identity: with the mesh entity as its only joint, a
 /// `SkinnedMesh` that Bevy draws exactly as the entity's `GlobalTransform` (J₀ =
@@ -229,66 +299,18 @@ pub(crate) fn skin_on_cpu(
 /// Reads the joint data of `source` (whose rest data is `bind`), checked against its
 /// skeleton.
 fn read_skin(source: &Mesh, bind: &RestMesh, skinned: &SkinnedMesh) -> Result<CpuSkin, SkinError> {
-    let joint_count = skinned.joints.len();
     // (Morph targets are only drawn with the renderer, which brings Bevy's `morph`.)
     #[cfg(feature = "gpu")]
     if source.try_has_morph_targets().unwrap_or(false) {
         return Err(SkinError::Morphed);
     }
-    let indices = match source.try_attribute_option(Mesh::ATTRIBUTE_JOINT_INDEX) {
-        Ok(Some(VertexAttributeValues::Uint16x4(v))) => v.clone(),
-        _ => return Err(SkinError::NoJointAttributes),
-    };
-    let weights = match source.try_attribute_option(Mesh::ATTRIBUTE_JOINT_WEIGHT) {
-        Ok(Some(VertexAttributeValues::Float32x4(v))) => v.clone(),
-        _ => return Err(SkinError::NoJointAttributes),
-    };
-    let n = bind.positions.len();
-    if indices.len() != n || weights.len() != n {
-        return Err(SkinError::NoJointAttributes);
-    }
-    for (vertex, (ix, w)) in indices.iter().zip(&weights).enumerate() {
-        // A joint of weight 0 may name anything: its share is nothing.
-        let bad = ix
-            .iter()
-            .zip(w)
-            .any(|(i, w)| *w != 0.0 && usize::from(*i) >= joint_count);
-        if bad || !w.iter().all(|w| w.is_finite()) {
-            return Err(SkinError::BadJointIndex { vertex });
-        }
-    }
+    let skin = JointWeights::read(source, bind.positions.len(), skinned.joints.len())?;
     Ok(CpuSkin {
         copy: AssetId::default(),
         bind: bind.clone(),
-        joints: indices,
-        weights,
+        skin,
         last: Vec::new(),
     })
-}
-
-/// Bevy's blend at vertex `i` taken into the mesh entity's space: L·(Σ wₖ·Jₖ), from
-/// the premultiplied L·Jₖ (`matrices`) and L's translation (`origin`: the world origin in
-/// mesh space). Σ wₖ·(L·Jₖ) alone is exact only where the weights sum to 1; the weights
-/// are used as they are, as Bevy's `skin_model` does (a vertex whose weights are all 0
-/// is drawn at the world origin, one whose weights sum to ½ halfway to its pose from
-/// there), so L's translation is added for the part 1 − Σ wₖ the sum misses. Weights of 0
-/// are skipped: their index may be anything.
-fn blend(skin: &CpuSkin, matrices: &[Affine3A], origin: Vec3A, i: usize) -> Affine3A {
-    let mut m = Mat3A::ZERO;
-    let mut t = Vec3A::ZERO;
-    let mut sum = 0.0;
-    for (k, w) in skin.joints[i].iter().zip(skin.weights[i]) {
-        if w != 0.0 {
-            let j = &matrices[usize::from(*k)];
-            m += j.matrix3 * w;
-            t += j.translation * w;
-            sum += w;
-        }
-    }
-    if sum != 1.0 {
-        t += origin * (1.0 - sum);
-    }
-    Affine3A::from_mat3_translation(m.into(), t.into())
 }
 
 /// normalize(M^(−T)·n), as `cof(M)·n` with the sign of det M (the same direction); `n`
@@ -330,7 +352,7 @@ fn pose(skin: &CpuSkin, matrices: &[Affine3A], origin: Vec3A, out: &mut RestMesh
     let skin_chunk = |(c, ((positions, mut normals), mut tangents)): Chunk| {
         for (k, p) in positions.iter_mut().enumerate() {
             let i = c * CHUNK + k;
-            let m = blend(skin, matrices, origin, i);
+            let m = skin.skin.blend(matrices, origin, i);
             *p = m.transform_point3(bind.positions[i]);
             if let (Some(out), Some(rest)) = (normals.as_deref_mut(), &bind.normals) {
                 out[k] = skin_normal(m.matrix3, rest[i]);
@@ -390,9 +412,9 @@ fn give_back(
     if let Some(copy) = meshes.get_mut(&state.copy) {
         copy.insert_attribute(
             Mesh::ATTRIBUTE_JOINT_INDEX,
-            VertexAttributeValues::Uint16x4(skin.joints.clone()),
+            VertexAttributeValues::Uint16x4(skin.skin.joints.clone()),
         );
-        copy.insert_attribute(Mesh::ATTRIBUTE_JOINT_WEIGHT, skin.weights.clone());
+        copy.insert_attribute(Mesh::ATTRIBUTE_JOINT_WEIGHT, skin.skin.weights.clone());
     }
     rest_moved(state, stack);
 }
@@ -435,13 +457,15 @@ mod tests {
         };
         CpuSkin {
             copy: AssetId::default(),
-            joints: vec![[0, 1, 0, 0]; n],
-            weights: (0..n)
-                .map(|i| {
-                    let w = (i % 10) as f32 / 9.0;
-                    [1.0 - w, w, 0.0, 0.0]
-                })
-                .collect(),
+            skin: JointWeights {
+                joints: vec![[0, 1, 0, 0]; n],
+                weights: (0..n)
+                    .map(|i| {
+                        let w = (i % 10) as f32 / 9.0;
+                        [1.0 - w, w, 0.0, 0.0]
+                    })
+                    .collect(),
+            },
             bind,
             last: Vec::new(),
         }
@@ -466,7 +490,7 @@ mod tests {
                 let origin = Vec3A::new(0.5, -1.0, 2.0);
                 pose(&skin, &matrices, origin, &mut out);
                 for i in 0..n {
-                    let m = blend(&skin, &matrices, origin, i);
+                    let m = skin.skin.blend(&matrices, origin, i);
                     assert_eq!(out.positions[i], m.transform_point3(skin.bind.positions[i]));
                     if attributes {
                         let normals = out.normals.as_ref().unwrap();

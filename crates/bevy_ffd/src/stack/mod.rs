@@ -91,6 +91,20 @@ impl StackState {
             .iter()
             .filter_map(|s| Some((s.placement.as_ref()?, s.strength)))
     }
+
+    /// The layers in order, for a backend that evaluates them itself (the GPU path's
+    /// picking image after skinning): (the layer entity, `None` for the `FfdTarget`'s;
+    /// its placement, as of the last [`StackState::placed`]; its strength; its layer
+    /// entity's mask as evaluated on the rest shape).
+    #[cfg_attr(not(feature = "gpu"), allow(dead_code))]
+    pub(crate) fn layers(
+        &self,
+    ) -> impl Iterator<Item = (Option<Entity>, Option<&Placement>, f32, Option<&MaskState>)> + '_
+    {
+        self.slots
+            .iter()
+            .map(|s| (s.layer, s.placement.as_ref(), s.strength, s.mask.as_ref()))
+    }
 }
 
 /// One layer as the mesh sees it.
