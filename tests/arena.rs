@@ -9,7 +9,9 @@ use bevy::prelude::*;
 use bevy::render::storage::ShaderStorageBuffer;
 use bevy_ffd::prelude::*;
 use bevy_ffd::problem::GpuRefusal;
-use bevy_ffd::testing::{headless_app_with, mesh_handle, move_point, positions, sphere};
+use bevy_ffd::testing::{
+    headless_app_with, max_distance, mesh_handle, move_point, positions, sphere,
+};
 use bevy_ffd::{FfdProblems, Problem, ProblemKind};
 
 #[path = "support/compute.rs"]
@@ -233,6 +235,57 @@ fn a_mesh_with_a_tag_of_its_own_stays_on_the_cpu_and_keeps_it() {
             .is_some()
     );
     assert_eq!(problem(&app), None);
+}
+
+/// A game that puts its own `MeshTag` on a mesh already on the GPU path (whose tag is its
+/// arena row) keeps that tag: the mesh goes back to the CPU, deformed there, with
+/// `MeshTagTaken`; the tag taken off, it returns to the GPU with a row of its own.
+#[test]
+fn a_tag_put_on_a_gpu_mesh_is_kept_and_the_mesh_goes_to_the_cpu() {
+    let mut app = headless_app_with(FfdGpuPlugin);
+    let red = material(&mut app, Color::srgb(0.9, 0.1, 0.1));
+    let (lattice, mesh) = prop(&mut app, 0.0, &red);
+    let (_, other) = prop(&mut app, 3.0, &red);
+    app.update();
+    app.update();
+    let on_gpu = |app: &App| {
+        app.world()
+            .get::<MeshMaterial3d<FfdMaterial>>(mesh)
+            .is_some()
+    };
+    assert!(on_gpu(&app));
+    // The other mesh's row: the shaders would read its lattices.
+    let row = tag(&app, other);
+    app.world_mut().entity_mut(mesh).insert(MeshTag(row));
+    app.update();
+    app.update();
+    assert_eq!(tag(&app, mesh), row, "the game's tag is kept");
+    assert!(!on_gpu(&app));
+    assert_eq!(
+        app.world()
+            .resource::<FfdProblems>()
+            .get(mesh, ProblemKind::NotOnGpu),
+        Some(&Problem::NotOnGpu(GpuRefusal::MeshTagTaken))
+    );
+    // Deformed on the CPU: its copy follows the lattice.
+    let copy = mesh_handle(&app, mesh);
+    let before = positions(&app, &copy);
+    move_point(&mut app, lattice, UVec3::ONE, Vec3::new(0.0, 0.3, 0.0));
+    app.update();
+    let after = positions(&app, &mesh_handle(&app, mesh));
+    assert!(max_distance(&before, &after) > 1e-3);
+    // Untagged: back on the GPU, its own row again, the problem cleared.
+    app.world_mut().entity_mut(mesh).remove::<MeshTag>();
+    app.update();
+    app.update();
+    assert!(on_gpu(&app));
+    assert_ne!(tag(&app, mesh), tag(&app, other));
+    assert!(
+        app.world()
+            .resource::<FfdProblems>()
+            .get(mesh, ProblemKind::NotOnGpu)
+            .is_none()
+    );
 }
 
 /// The mesh assets' count and their vertex bytes.

@@ -20,7 +20,9 @@ use super::arena::{GpuArena, Slot};
 use super::material::{FfdMaterial, MaterialKey, SharedMaterials, add_shaders};
 use super::pick::{PickMesh, refresh_pick_meshes};
 use super::render::GpuUploads;
-use super::switch::{NewMeshStates, record_new_state, return_on_unbind, switch_devices};
+use super::switch::{
+    NewMeshStates, Retagged, record_new_state, record_retag, return_on_unbind, switch_devices,
+};
 use crate::FfdDeformOn;
 use crate::protocol::ShapeVersion;
 use crate::schedule::FfdSteps;
@@ -77,6 +79,7 @@ impl Plugin for FfdGpuPlugin {
             .init_resource::<GpuArena>()
             .init_resource::<SharedMaterials>()
             .init_resource::<NewMeshStates>()
+            .init_resource::<Retagged>()
             .register_type::<FfdDeformOn>()
             .register_type::<super::FfdCpuImage>()
             .configure_sets(PostUpdate, FfdGpuSystems::Switch.in_set(FfdSteps::Route))
@@ -116,7 +119,8 @@ impl Plugin for FfdGpuPlugin {
             )
             .add_observer(return_on_unbind)
             .add_observer(free_rows)
-            .add_observer(record_new_state);
+            .add_observer(record_new_state)
+            .add_observer(record_retag);
         if app.get_sub_app(RenderApp).is_some() {
             app.add_plugins(MaterialPlugin::<FfdMaterial>::default());
             super::render::build(app);

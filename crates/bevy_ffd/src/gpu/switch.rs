@@ -33,14 +33,35 @@ pub(super) fn record_new_state(event: On<Add, FfdMeshState>, mut new: ResMut<New
     new.0.push(event.entity);
 }
 
+/// GPU meshes that a game gave a `MeshTag` of its own (not their arena row): recorded by
+/// [`record_retag`], sent back to the CPU by the next switch.
+#[derive(Resource, Default)]
+pub(super) struct Retagged(Vec<Entity>);
+
+/// Records a GPU mesh whose `MeshTag` was replaced by another than its row (the shaders
+/// would read another mesh's lattices). An observer, so that no frame looks at every
+/// GPU mesh's tag; the plugin's own tag, inserted with the mesh's `GpuTarget`, is its row.
+pub(super) fn record_retag(
+    event: On<Insert, MeshTag>,
+    targets: Query<(&MeshTag, &GpuTarget)>,
+    mut retagged: ResMut<Retagged>,
+) {
+    if let Ok((tag, gpu)) = targets.get(event.entity)
+        && tag.0 != gpu.slot.stack
+    {
+        retagged.0.push(event.entity);
+    }
+}
+
 /// The asset stores a switch writes to.
 #[derive(SystemParam)]
 pub(super) struct SwitchAssets<'w, 's> {
     meshes: ResMut<'w, Assets<Mesh>>,
     /// The arena (a new mesh's row) and the shared materials.
     materials: MaterialAssets<'w>,
-    /// Meshes with a `MeshTag` (the game's, on a mesh not yet on the GPU path).
-    tagged: Query<'w, 's, (), With<MeshTag>>,
+    /// Meshes' `MeshTag`s (the game's, on a mesh not yet on the GPU path or given to one
+    /// on it; the plugin's, its arena row).
+    tags: Query<'w, 's, &'static MeshTag>,
 }
 
 /// Hands meshes whose wanted device changed to the GPU or back to the CPU, and gives a
@@ -65,6 +86,7 @@ pub(super) fn switch_devices(
         ),
     >,
     mut new_states: ResMut<NewMeshStates>,
+    mut retagged: ResMut<Retagged>,
     // A game's own tag taken off (`GpuRefusal::MeshTagTaken`), or the plugin's.
     mut untagged: RemovedComponents<MeshTag>,
     // Meshes whose material is still loading: looked at again every frame.
@@ -93,16 +115,28 @@ pub(super) fn switch_devices(
         .chain(untagged.read())
         .chain(new_states.0.drain(..))
         .chain(waiting.drain(..))
+        .chain(retagged.0.iter().copied())
         .collect();
     if touched.is_empty() || no_storage.is_some() {
         return; // (no storage: said once, in `finish`)
     }
     touched.sort_unstable();
+    retagged.0.sort_unstable();
     for (entity, mut state, gpu) in &mut states {
         let relevant = [entity, state.root, state.lattice]
             .iter()
             .any(|e| touched.binary_search(e).is_ok());
         if !relevant {
+            continue;
+        }
+        if let Some(gpu) = gpu.as_ref()
+            && retagged.0.binary_search(&entity).is_ok()
+            && assets.tags.get(entity).is_ok_and(|t| t.0 != gpu.slot.stack)
+        {
+            // The game's tag now: kept, and the mesh drawn by the CPU until it goes.
+            state.shown = Shown::Stale;
+            return_to_cpu(&mut commands, entity, gpu.base.clone(), false);
+            problems.raise(entity, Problem::NotOnGpu(GpuRefusal::MeshTagTaken));
             continue;
         }
         let base = standard.get(entity).ok().map(|m| m.0.clone());
@@ -122,7 +156,7 @@ pub(super) fn switch_devices(
             (FfdDeformOn::Cpu, Some(gpu), _) => {
                 // The CPU rewrites the copy in this frame, and Bevy bounds it again.
                 state.shown = Shown::Stale;
-                return_to_cpu(&mut commands, entity, gpu.base.clone());
+                return_to_cpu(&mut commands, entity, gpu.base.clone(), true);
                 Ok(())
             }
             _ => Ok(()),
@@ -134,6 +168,7 @@ pub(super) fn switch_devices(
             Err(Refused::Because(why)) => problems.raise(entity, Problem::NotOnGpu(why)),
         }
     }
+    retagged.0.clear();
 }
 
 /// What says whether a mesh's layers and masks fit the vertex shaders.
@@ -173,7 +208,7 @@ fn hand_to_gpu(
     let Some(base) = base else {
         return Err(Refused::Because(GpuRefusal::NoStandardMaterial));
     };
-    if assets.tagged.contains(entity) {
+    if assets.tags.contains(entity) {
         return Err(Refused::Because(GpuRefusal::MeshTagTaken));
     }
     if !assets.materials.has_base(&base) {
@@ -245,15 +280,23 @@ fn adopt_material(
     Ok(())
 }
 
-/// Takes the GPU path's components off `entity` and gives it back its material.
-fn return_to_cpu(commands: &mut Commands, entity: Entity, base: Handle<StandardMaterial>) {
+/// Takes the GPU path's components off `entity` (its `MeshTag` with them where `untag`:
+/// not where it is the game's now) and gives it back its material.
+fn return_to_cpu(
+    commands: &mut Commands,
+    entity: Entity,
+    base: Handle<StandardMaterial>,
+    untag: bool,
+) {
     commands.queue(move |world: &mut World| {
         let Ok(mut e) = world.get_entity_mut(entity) else {
             return;
         };
+        if untag {
+            e.remove::<MeshTag>();
+        }
         e.remove::<(
             GpuTarget,
-            MeshTag,
             OnGpu,
             NoAutoAabb,
             SimplifiedMesh,
@@ -287,6 +330,6 @@ pub(super) fn return_on_unbind(
     mut commands: Commands,
 ) {
     if let Ok(target) = gpu.get(event.entity) {
-        return_to_cpu(&mut commands, event.entity, target.base.clone());
+        return_to_cpu(&mut commands, event.entity, target.base.clone(), true);
     }
 }
