@@ -82,8 +82,7 @@ fn arena_at(app: &App, mesh: Entity) -> (u32, compute::Arena) {
         .resource::<Assets<FfdMaterial>>()
         .get(handle)
         .unwrap();
-    let buffers = app.world().resource::<Assets<ShaderStorageBuffer>>();
-    let bytes = |h: &Handle<ShaderStorageBuffer>| buffers.get(h).unwrap().data.clone().unwrap();
+    let bytes = |h: &Handle<ShaderStorageBuffer>| bevy_ffd::testing::arena_bytes(app, h);
     let arena = compute::Arena {
         stacks: bytes(&material.extension.stacks),
         layers: bytes(&material.extension.layers),

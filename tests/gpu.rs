@@ -104,8 +104,7 @@ fn material_of<M: Material>(app: &App, mesh: Entity) -> &M {
 /// `MeshTag`).
 fn arena_of(app: &App, mesh: Entity) -> compute::Arena {
     let material = material_of::<FfdMaterial>(app, mesh);
-    let buffers = app.world().resource::<Assets<ShaderStorageBuffer>>();
-    let bytes = |h: &Handle<ShaderStorageBuffer>| buffers.get(h).unwrap().data.clone().unwrap();
+    let bytes = |h: &Handle<ShaderStorageBuffer>| bevy_ffd::testing::arena_bytes(app, h);
     compute::Arena {
         stacks: bytes(&material.extension.stacks),
         layers: bytes(&material.extension.layers),

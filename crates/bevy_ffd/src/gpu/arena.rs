@@ -3,11 +3,12 @@
 //! material batch (as bevy_hanabi keeps every effect in one `BufferTable`).
 //!
 //! Reads: what `upload.rs` packs (a mesh's [`GpuStack`] and its control bytes).
-//! Writes: the three buffers' bytes (kept here while a frame's uploads write them), then
+//! Writes: the three buffers' bytes (held here, the main world's one copy of them), then
 //! once a frame the changed byte ranges, merged, into [`GpuUploads`] (the renderer's
-//! buffers) and into the buffer assets' `data` (unmarked: what the main world reads of
-//! them); a buffer asset anew where it grew (the renderer then makes a new buffer, and
-//! every material is prepared again).
+//! buffers); a buffer asset's `data` only where the buffer is made (at first, and anew
+//! where it grew: the renderer then makes a new buffer, and every material is prepared
+//! again). The assets are for the render world alone (`RenderAssetUsages::RENDER_WORLD`),
+//! so extraction moves those bytes out and the main world does not hold them twice.
 //!
 //! Layout (binding, WGSL type, one row):
 //! - 100 `ffd_stacks: array<FfdStack>`: one row per GPU mesh, [`GPU_STACK_ROW_BYTES`]
@@ -146,17 +147,6 @@ impl Region {
             }
         }
         self.dirty.clear();
-        // The asset's bytes kept current too, unmarked (marking would make a new buffer):
-        // what the main world reads of the GPU's buffers.
-        let held = buffers
-            .get_mut_untracked(handle)
-            .and_then(|b| b.data.as_mut())
-            .filter(|d| d.len() == self.data.len());
-        if let Some(held) = held {
-            for &(a, b) in &runs {
-                held[a..b].copy_from_slice(&self.data[a..b]);
-            }
-        }
         for (a, b) in runs {
             uploads.0.push(GpuWrite {
                 buffer: handle.id(),
@@ -215,9 +205,10 @@ impl Default for GpuArena {
     }
 }
 
-/// A storage buffer holding `bytes` that the renderer can also write into (`render.rs`).
+/// A storage buffer holding `bytes` that the renderer can also write into (`render.rs`),
+/// for the render world alone: extraction takes its bytes out of the main world.
 fn new_buffer(bytes: &[u8]) -> ShaderStorageBuffer {
-    let mut buffer = ShaderStorageBuffer::new(bytes, bevy::asset::RenderAssetUsages::default());
+    let mut buffer = ShaderStorageBuffer::new(bytes, bevy::asset::RenderAssetUsages::RENDER_WORLD);
     buffer.buffer_description.usage |= BufferUsages::COPY_DST;
     buffer
 }
@@ -343,6 +334,21 @@ impl GpuArena {
     pub(crate) fn rebinding(&self) -> bool {
         self.rebind > 0
     }
+
+    /// The bytes the buffer asset `buffer` is made with (what the GPU's buffer holds once
+    /// this frame's writes are sent), if it is one of the arena's.
+    #[cfg(feature = "testing")]
+    pub(crate) fn bytes_of(&self, buffer: &Handle<ShaderStorageBuffer>) -> Option<&[u8]> {
+        let b = self.buffers.as_ref()?;
+        [
+            (&b.stacks, &self.stacks),
+            (&b.layers, &self.layers),
+            (&b.control, &self.control),
+        ]
+        .into_iter()
+        .find(|(h, _)| *h == buffer)
+        .map(|(_, region)| &region.data[..])
+    }
 }
 
 #[cfg(test)]
@@ -381,7 +387,16 @@ mod tests {
             .collect();
         assert_eq!(writes, [(0, 48), (900 * 16, 32)]);
         assert!(uploads.0.iter().all(|w| w.size == 1024 * 16));
+        let first = assets.get(&handle).and_then(|b| b.data.clone()).unwrap();
+        assert_eq!(
+            first,
+            vec![0; 1024 * 16],
+            "the asset's bytes are not copied again"
+        );
+        // Grown: the whole buffer again, as the asset's bytes.
+        r.alloc(2048);
+        assert!(r.flush(&handle, &mut assets, &mut uploads));
         let held = assets.get(&handle).and_then(|b| b.data.clone()).unwrap();
-        assert_eq!(held, r.data, "the asset's bytes follow");
+        assert_eq!(held, r.data);
     }
 }

@@ -45,6 +45,8 @@ mod switch;
 #[cfg(feature = "gpu")]
 mod upload;
 
+#[cfg(all(feature = "gpu", feature = "testing"))]
+pub(crate) use arena::GpuArena;
 #[cfg(feature = "gpu")]
 pub use material::{FfdExtension, FfdMaterial};
 pub use pack::{GPU_LAYER_ROW_BYTES, GPU_STACK_ROW_BYTES, GpuLayer, GpuMask, GpuStack};

@@ -19,6 +19,21 @@ pub use rig::{
 #[derive(Resource, Default, Debug)]
 pub struct ModifiedMeshes(pub usize);
 
+/// The bytes of one of the GPU path's arena buffers as the main world holds them (what
+/// a material's `stacks`, `layers` or `control` handle binds, once this frame's writes
+/// reach the GPU): the buffer assets' own bytes go to the render world.
+#[cfg(feature = "gpu")]
+pub fn arena_bytes(
+    app: &App,
+    buffer: &Handle<bevy::render::storage::ShaderStorageBuffer>,
+) -> Vec<u8> {
+    app.world()
+        .resource::<crate::gpu::GpuArena>()
+        .bytes_of(buffer)
+        .expect("one of the arena's buffers")
+        .to_vec()
+}
+
 /// `MinimalPlugins` + assets + meshes + transforms + [`FfdPlugin`], no window, no GPU;
 /// with `Aabb`s computed as in a full app, and [`ModifiedMeshes`] counting re-uploads.
 pub fn headless_app() -> App {
