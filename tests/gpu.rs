@@ -31,26 +31,31 @@ use bevy_ffd::{
 #[path = "support/compute.rs"]
 mod compute;
 
-/// A copy's painted weights as `compute::run_painted` takes them: two vec4 a vertex, from
-/// `ATTRIBUTE_FFD_PAINTED` and `ATTRIBUTE_FFD_PAINTED_HIGH` (1 where the copy has none).
-fn painted_of(copy: &Mesh) -> Vec<[f32; 4]> {
-    let read = |a: bevy::mesh::MeshVertexAttribute| match copy.attribute(a) {
-        Some(bevy::mesh::VertexAttributeValues::Float32x4(w)) => Some(w.clone()),
-        _ => None,
-    };
-    let n = copy.count_vertices();
-    let (low, high) = (
-        read(bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED),
-        read(bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED_HIGH),
-    );
-    (0..n)
-        .flat_map(|i| {
-            [
-                low.as_ref().map_or([1.0; 4], |w| w[i]),
-                high.as_ref().map_or([1.0; 4], |w| w[i]),
-            ]
+/// A GPU mesh's painted weights as `compute::run_painted` takes them, two vec4 a vertex
+/// for its `n` vertices: read from the arena's weights slab where its stack row's fourth
+/// word says (its start plus one; 0: no painted mask, every weight 1).
+fn painted_of(app: &App, mesh: Entity, n: usize) -> Vec<[f32; 4]> {
+    let material = material_of::<FfdMaterial>(app, mesh);
+    let stacks = bevy_ffd::testing::arena_bytes(app, &material.extension.stacks);
+    let row = app.world().get::<MeshTag>(mesh).unwrap().0 as usize;
+    let word = row * bevy_ffd::gpu::GPU_STACK_ROW_BYTES + 12;
+    let at = u32::from_le_bytes(stacks[word..word + 4].try_into().unwrap()) as usize;
+    if at == 0 {
+        return vec![[1.0; 4]; 2 * n];
+    }
+    let painted = bevy_ffd::testing::arena_bytes(app, &material.extension.painted);
+    painted[(at - 1) * 16..(at - 1 + 2 * n) * 16]
+        .chunks_exact(16)
+        .map(|v| {
+            let f = |k: usize| f32::from_le_bytes(v[4 * k..4 * k + 4].try_into().unwrap());
+            [f(0), f(1), f(2), f(3)]
         })
         .collect()
+}
+
+/// Whether GPU mesh `mesh` draws the mesh `source` (no copy of its own).
+fn draws(app: &App, mesh: Entity, source: &Handle<Mesh>) -> bool {
+    app.world().get::<Mesh3d>(mesh).unwrap().0.id() == source.id()
 }
 
 const RED: Color = Color::srgb(0.9, 0.1, 0.1);
@@ -164,7 +169,7 @@ fn worst_against(gpu: &[[f32; 4]], want: &[Vec3], want_n: &[Vec3]) -> (f32, f32)
 
 /// The GPU path against the CPU path for `mesh` (on the GPU, with `FfdCpuImage`, its
 /// source's normals all `compute::normal()`): the shader on the plugin's buffers and the
-/// copy's painted weights, the picking image, and the CPU path switched to (through
+/// slab's painted weights, the picking image, and the CPU path switched to (through
 /// `lattice`) all give the same mesh, inside the plugin's bounds; the mesh is bent. The
 /// CPU path's copy, for what a test checks beside. `what` names the case.
 fn gpu_agrees_with_cpu(
@@ -175,10 +180,7 @@ fn gpu_agrees_with_cpu(
     what: &str,
 ) -> Handle<Mesh> {
     let (material, uniform, control) = shader_inputs(app, mesh);
-    let painted = {
-        let copy = mesh_handle(app, mesh);
-        painted_of(app.world().resource::<Assets<Mesh>>().get(&copy).unwrap())
-    };
+    let painted = painted_of(app, mesh, rest.len());
     let image = {
         let h = &app.world().get::<SimplifiedMesh>(mesh).unwrap().0;
         let m = app.world().resource::<Assets<Mesh>>().get(h).unwrap();
@@ -806,8 +808,8 @@ fn an_additive_stack_with_masks_on_the_gpu_gives_the_cpu_paths_mesh() {
 }
 
 /// Eight layers run on the GPU (the target and seven `FfdLayer`s, each at 0.7, two of them
-/// under painted weight slots: one in `ATTRIBUTE_FFD_PAINTED`, one in its `_HIGH` half):
-/// the shader on the plugin's buffers and the copy's weights gives the CPU path's mesh.
+/// under painted weight slots: one in the low half of the slab's two vec4, one in the high
+/// half): the shader on the plugin's buffers and the slab's weights gives the CPU path's mesh.
 /// A ninth layer keeps the mesh on the CPU.
 #[test]
 fn eight_layers_on_the_gpu_and_a_ninth_keeps_a_mesh_on_the_cpu() {
@@ -873,17 +875,7 @@ fn eight_layers_on_the_gpu_and_a_ninth_keeps_a_mesh_on_the_cpu() {
             .of(mesh)
             .collect::<Vec<_>>()
     );
-    let copy = app
-        .world()
-        .resource::<Assets<Mesh>>()
-        .get(&mesh_handle(&app, mesh))
-        .unwrap()
-        .clone();
-    assert!(
-        copy.attribute(bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED_HIGH)
-            .is_some()
-    );
-    let painted = painted_of(&copy);
+    let painted = painted_of(&app, mesh, rest.len());
     // Layer 1 in channel 1 of the low half, layer 6 in channel 2 of the high half.
     for (i, p) in rest.iter().enumerate() {
         let (low, high) = (painted[2 * i], painted[2 * i + 1]);
@@ -1173,8 +1165,9 @@ fn before_skinning_the_shader_deforms_the_bind_pose_in_mesh_space() {
 
 /// Painted masks stay on the GPU: a vertex-group weight (`FfdMaskSource::Attribute`) on
 /// the mesh's `FfdTarget` and a colour channel on a second layer (sequential, then
-/// additive). The copy carries the weights the CPU evaluates (`ATTRIBUTE_FFD_PAINTED`,
-/// one channel per layer) and goes without the colour its mask consumes; the shader on
+/// additive). The arena's weights slab holds the weights the CPU evaluates (one channel
+/// per layer), and the copy the mesh draws goes without the colour its mask consumes;
+/// the shader on
 /// the plugin's buffers and those weights, the picking image and the CPU path switched
 /// to all give the same mesh, inside the plugin's bounds.
 #[test]
@@ -1265,10 +1258,10 @@ fn painted_on_the_gpu(compose: FfdCompose) {
         copy.attribute(bevy_ffd::ATTRIBUTE_FFD_WEIGHT).is_none(),
         "the group is consumed"
     );
-    let painted = match copy.attribute(bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED) {
-        Some(bevy::mesh::VertexAttributeValues::Float32x4(w)) => w.clone(),
-        other => panic!("painted weights: {other:?}"),
-    };
+    let painted: Vec<[f32; 4]> = painted_of(&app, mesh, rest.len())
+        .into_iter()
+        .step_by(2)
+        .collect();
     let seam_averaged = |values: &[f32], i: usize| {
         let same: Vec<f32> = (0..rest.len())
             .filter(|j| rest[*j] == rest[i])
@@ -1289,17 +1282,7 @@ fn painted_on_the_gpu(compose: FfdCompose) {
         assert_eq!([painted[i][2], painted[i][3]], [1.0, 1.0]);
     }
     let what = format!("painted masks ({compose:?})");
-    let cpu_copy = gpu_agrees_with_cpu(&mut app, lattice, mesh, &rest, &what);
-    let back = app
-        .world()
-        .resource::<Assets<Mesh>>()
-        .get(&cpu_copy)
-        .unwrap();
-    assert!(
-        back.attribute(bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED)
-            .is_none(),
-        "back on the CPU, the copy goes without the weights"
-    );
+    gpu_agrees_with_cpu(&mut app, lattice, mesh, &rest, &what);
 }
 
 /// A painted mask on one lattice (no layers) stays on the GPU too, and its picking image
@@ -1342,19 +1325,13 @@ fn a_painted_mask_on_one_lattice_stays_on_the_gpu() {
             .get(mesh, ProblemKind::NotOnGpu)
             .is_none()
     );
-    let copy = app
-        .world()
-        .resource::<Assets<Mesh>>()
-        .get(&mesh_handle(&app, mesh))
-        .unwrap();
-    assert!(
-        copy.attribute(bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED)
-            .is_some()
-    );
-    assert!(
-        copy.attribute(bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED_HIGH)
-            .is_none()
-    );
+    // The weights reach the shaders through the arena: the mesh draws the shared source.
+    assert!(draws(&app, mesh, &source), "no copy of its own");
+    let painted = painted_of(&app, mesh, rest.len());
+    for (i, p) in rest.iter().enumerate() {
+        assert_eq!(painted[2 * i][0], (p.y * 2.0).clamp(0.0, 1.0), "vertex {i}");
+        assert_eq!(painted[2 * i + 1], [1.0; 4]);
+    }
     gpu_agrees_with_cpu(
         &mut app,
         lattice,
@@ -1490,12 +1467,11 @@ fn a_painted_mask_taken_off_gives_the_copy_its_attributes_back() {
             .get::<MeshMaterial3d<FfdMaterial>>(mesh)
             .is_some()
     );
+    // (A colour mask consumes the colour: the mesh draws a copy without it.)
+    assert!(!draws(&app, mesh, &source));
     assert!(copy(&app).attribute(Mesh::ATTRIBUTE_COLOR).is_none());
-    assert!(
-        copy(&app)
-            .attribute(bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED)
-            .is_some()
-    );
+    let w = painted_of(&app, mesh, count)[0];
+    assert!((w[0] - 0.7).abs() < 1e-6 && w[1..] == [1.0; 3], "{w:?}");
     app.world_mut().entity_mut(mesh).remove::<FfdMask>();
     app.update();
     app.update();
@@ -1508,11 +1484,8 @@ fn a_painted_mask_taken_off_gives_the_copy_its_attributes_back() {
         copy(&app).attribute(Mesh::ATTRIBUTE_COLOR).is_some(),
         "the colour is back"
     );
-    assert!(
-        copy(&app)
-            .attribute(bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED)
-            .is_none()
-    );
+    assert!(draws(&app, mesh, &source), "the source again");
+    assert_eq!(painted_of(&app, mesh, count), vec![[1.0; 4]; 2 * count]);
 }
 
 /// A soft lattice on the GPU path: a few steps after a hit, the shader on the plugin's

@@ -114,8 +114,8 @@ fn unpainted(n: usize) -> Vec<[f32; 4]> {
 }
 
 /// [`run`] with each point's painted mask weights, two vec4 a point
-/// (`ATTRIBUTE_FFD_PAINTED` and `ATTRIBUTE_FFD_PAINTED_HIGH`: layer k's in channel k % 4
-/// of the point's entry k / 4), as the vertex shaders read them.
+/// (the arena's weights slab: layer k's in channel k % 4 of the point's entry k / 4), as
+/// the vertex shaders read them.
 pub fn run_painted(
     terms: u32,
     lattice: &[u8],

@@ -1,9 +1,9 @@
-//! The arena: every GPU mesh's lattices in three storage buffers that all GPU meshes
+//! The arena: every GPU mesh's lattices in four storage buffers that all GPU meshes
 //! share, so that one bind group serves them all and meshes with the same mesh and
 //! material batch (as bevy_hanabi keeps every effect in one `BufferTable`).
 //!
 //! Reads: what `upload.rs` packs (a mesh's [`GpuStack`] and its control bytes).
-//! Writes: the three buffers' bytes (held here, the main world's one copy of them), then
+//! Writes: the four buffers' bytes (held here, the main world's one copy of them), then
 //! once a frame the changed byte ranges, merged, into [`GpuUploads`] (the renderer's
 //! buffers); a buffer asset's `data` only where the buffer is made (at first, and anew
 //! where it grew: the renderer then makes a new buffer, and every material is prepared
@@ -19,6 +19,10 @@
 //! - 101 `ffd_control: array<vec4<f32>>`: 16 bytes per control point; a mesh's range
 //!   holds its layers' nets one after the other, then (with a motion-vector camera) the
 //!   previous frame's. Ranges come in powers of two of vec4s, each size with its free list.
+//! - 103 `ffd_painted: array<vec4<f32>>`: for a mesh with painted masks, 32 bytes per
+//!   vertex (its layers' weights, layer k's in channel k % 4 of vec4 2i + k / 4 for vertex
+//!   i), in ranges as the control points'; the stack row's fourth word is where the
+//!   mesh's range starts, plus one (0: no painted mask, every weight 1).
 //!
 //! Rows freed by a mesh that leaves go to the free lists; no row moves while in use.
 
@@ -100,7 +104,12 @@ impl Region {
 
     /// Writes `bytes` from unit `start` on (listed only where they differ).
     fn write(&mut self, start: u32, bytes: &[u8]) {
-        let at = start as usize * self.unit;
+        self.write_at(start, 0, bytes);
+    }
+
+    /// Writes `bytes` at byte `offset` of unit `start` (listed only where they differ).
+    fn write_at(&mut self, start: u32, offset: usize, bytes: &[u8]) {
+        let at = start as usize * self.unit + offset;
         let held = &mut self.data[at..at + bytes.len()];
         if held != bytes {
             held.copy_from_slice(bytes);
@@ -168,14 +177,20 @@ pub(crate) struct Slot {
     layers: Vec<u32>,
     /// Its control range: first vec4, vec4s in use.
     control: Option<(u32, u32)>,
+    /// Its painted weights' range, as `control`.
+    painted: Option<(u32, u32)>,
 }
 
-/// The three buffers' handles, as [`FfdExtension`](super::FfdExtension) binds them.
+/// Where in a stack row the painted range's start (plus one) is.
+const PAINTED_WORD: usize = 12;
+
+/// The four buffers' handles, as [`FfdExtension`](super::FfdExtension) binds them.
 #[derive(Clone, Debug)]
 pub(crate) struct ArenaBuffers {
     pub(crate) stacks: Handle<ShaderStorageBuffer>,
     pub(crate) layers: Handle<ShaderStorageBuffer>,
     pub(crate) control: Handle<ShaderStorageBuffer>,
+    pub(crate) painted: Handle<ShaderStorageBuffer>,
 }
 
 /// Every GPU mesh's stack, layers and control points (see the module's docs).
@@ -184,6 +199,7 @@ pub(crate) struct GpuArena {
     stacks: Region,
     layers: Region,
     control: Region,
+    painted: Region,
     /// Made on first use (a renderer's plugins may still replace the asset collection
     /// while plugins are built).
     buffers: Option<ArenaBuffers>,
@@ -199,6 +215,7 @@ impl Default for GpuArena {
             stacks: Region::new(GPU_STACK_ROW_BYTES, 64),
             layers: Region::new(GPU_LAYER_ROW_BYTES, 64),
             control: Region::new(16, 1024),
+            painted: Region::new(16, 64),
             buffers: None,
             rebind: 0,
         }
@@ -221,8 +238,14 @@ impl GpuArena {
                 stacks: assets.add(new_buffer(&self.stacks.data)),
                 layers: assets.add(new_buffer(&self.layers.data)),
                 control: assets.add(new_buffer(&self.control.data)),
+                painted: assets.add(new_buffer(&self.painted.data)),
             });
-            for region in [&mut self.stacks, &mut self.layers, &mut self.control] {
+            for region in [
+                &mut self.stacks,
+                &mut self.layers,
+                &mut self.control,
+                &mut self.painted,
+            ] {
                 (region.grown, region.dirty) = (false, Vec::new());
             }
         }
@@ -235,6 +258,7 @@ impl GpuArena {
             stack: self.stacks.alloc(1),
             layers: Vec::new(),
             control: None,
+            painted: None,
         }
     }
 
@@ -248,6 +272,40 @@ impl GpuArena {
         if let Some((start, len)) = slot.control {
             self.control.release(start, len);
         }
+        if let Some((start, len)) = slot.painted {
+            self.painted.release(start, len);
+        }
+    }
+
+    /// Writes the painted weights of `slot`'s mesh (two vec4 a vertex, see the module's
+    /// docs), or with `None` gives back its range: the shaders then take every weight as
+    /// 1. Its stack row says where they are.
+    pub(crate) fn put_painted(&mut self, slot: &mut Slot, weights: Option<&[[f32; 4]]>) {
+        let at = match weights {
+            None => {
+                if let Some((start, len)) = slot.painted.take() {
+                    self.painted.release(start, len);
+                }
+                0
+            }
+            Some(w) => {
+                let len = w.len() as u32;
+                let start = match slot.painted {
+                    Some((start, held)) if class(held) == class(len) => start,
+                    other => {
+                        if let Some((start, held)) = other {
+                            self.painted.release(start, held);
+                        }
+                        self.painted.alloc(len)
+                    }
+                };
+                slot.painted = Some((start, len));
+                self.painted.write(start, bytemuck::cast_slice(w));
+                start + 1
+            }
+        };
+        self.stacks
+            .write_at(slot.stack, PAINTED_WORD, &at.to_le_bytes());
     }
 
     /// Writes `packed` into `slot`'s rows, with `control`, its control range's bytes
@@ -280,7 +338,9 @@ impl GpuArena {
             }
         };
         slot.control = Some((start, len));
-        let (head, layers) = packed.rows(&slot.layers, start, previous);
+        let (mut head, layers) = packed.rows(&slot.layers, start, previous);
+        let painted = slot.painted.map_or(0, |(start, _)| start + 1);
+        head[PAINTED_WORD..PAINTED_WORD + 4].copy_from_slice(&painted.to_le_bytes());
         self.stacks.write(slot.stack, &head);
         for (row, bytes) in slot
             .layers
@@ -317,6 +377,7 @@ impl GpuArena {
             (&mut self.stacks, &buffers.stacks),
             (&mut self.layers, &buffers.layers),
             (&mut self.control, &buffers.control),
+            (&mut self.painted, &buffers.painted),
         ] {
             grown |= region.flush(handle, assets, uploads);
         }
@@ -344,6 +405,7 @@ impl GpuArena {
             (&b.stacks, &self.stacks),
             (&b.layers, &self.layers),
             (&b.control, &self.control),
+            (&b.painted, &self.painted),
         ]
         .into_iter()
         .find(|(h, _)| *h == buffer)

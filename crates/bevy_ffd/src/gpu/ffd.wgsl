@@ -373,9 +373,9 @@ fn ffd_mask(mask: FfdMask, x: vec3<f32>, painted: f32) -> vec4<f32> {
 // (F_k(Y) − Y) ⊗ s∇m; additive, x + Σ w·(F_k(x) − x) with J = I + Σ (w·(J_k − I) + (F_k − x) ⊗ s∇m).
 // As bevy_ffd's CPU path (stack.rs). `stack`: the mesh's row in `ffd_stacks` (its
 // `MeshTag`). `painted`: the vertex's painted weights, layer k's
-// in channel k % 4 of entry k / 4 (read only by layers with a painted mask; the vertex
-// attributes bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED and ATTRIBUTE_FFD_PAINTED_HIGH, or 1
-// without them).
+// in channel k % 4 of entry k / 4 (read only by layers with a painted mask; the arena's
+// `ffd_painted` slab, or 1 for a mesh without painted masks: mesh_vertex.wgsl's
+// `ffd_painted_of`).
 fn ffd_deform_stack(stack: u32, x: vec3<f32>, painted: array<vec4<f32>, 2>) -> FfdPoint {
     // (A local copy: a value array is indexed by constants only.)
     var weights = painted;

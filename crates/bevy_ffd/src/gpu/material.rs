@@ -25,7 +25,7 @@ use super::arena::{ArenaBuffers, GpuArena};
 /// `StandardMaterial`.
 pub type FfdMaterial = ExtendedMaterial<StandardMaterial, FfdExtension>;
 
-/// The lattices of every GPU mesh, as the vertex shader reads them: the arena's three
+/// The lattices of every GPU mesh, as the vertex shader reads them: the arena's four
 /// buffers (each mesh's row found by its `MeshTag`; see the README's "CPU or GPU?"), and
 /// the length of the shader's per-axis arrays.
 #[derive(Asset, AsBindGroup, Reflect, Debug, Clone)]
@@ -42,6 +42,10 @@ pub struct FfdExtension {
     /// ([`GPU_LAYER_ROW_BYTES`](super::GPU_LAYER_ROW_BYTES)).
     #[storage(102, read_only, visibility(vertex))]
     pub layers: Handle<ShaderStorageBuffer>,
+    /// `ffd_painted`: the painted mask weights of meshes with painted masks, two vec4 a
+    /// vertex (layer k's in channel k % 4 of the (k / 4)-th), where their stack row says.
+    #[storage(103, read_only, visibility(vertex))]
+    pub painted: Handle<ShaderStorageBuffer>,
     /// `FFD_MAX_TERMS` ([`GpuLattice::terms`](super::GpuLattice::terms)): each value is
     /// its own pipeline.
     pub terms: u32,
@@ -56,6 +60,7 @@ impl Default for FfdExtension {
             stacks: Handle::default(),
             control: Handle::default(),
             layers: Handle::default(),
+            painted: Handle::default(),
             terms: 65, // every lattice fits
             after_skinning: false,
         }
@@ -113,6 +118,7 @@ impl SharedMaterials {
                     stacks: buffers.stacks.clone(),
                     control: buffers.control.clone(),
                     layers: buffers.layers.clone(),
+                    painted: buffers.painted.clone(),
                     terms: key.terms,
                     after_skinning: key.after_skinning,
                 },
@@ -262,23 +268,9 @@ impl MaterialExtension for FfdExtension {
     fn specialize(
         _pipeline: &MaterialExtensionPipeline,
         descriptor: &mut RenderPipelineDescriptor,
-        layout: &MeshVertexBufferLayoutRef,
+        _layout: &MeshVertexBufferLayoutRef,
         key: MaterialExtensionKey<Self>,
     ) -> Result<(), SpecializedMeshPipelineError> {
-        // A mesh with painted masks carries their weights (`ATTRIBUTE_FFD_PAINTED`): read
-        // at `PAINTED_LOCATION` from the mesh's one vertex buffer, beside what Bevy's own
-        // pipeline reads. (Pipelines are specialised per vertex layout, so no key is
-        // needed for it.)
-        for (attribute, location, def) in super::PAINTED_ATTRIBUTES {
-            if let Ok(extra) = layout
-                .0
-                .get_layout(&[attribute.at_shader_location(location)])
-                && let Some(buffer) = descriptor.vertex.buffers.first_mut()
-            {
-                buffer.attributes.extend(extra.attributes);
-                descriptor.vertex.shader_defs.push(def.into());
-            }
-        }
         // The forward, prepass and shadow pipelines all import bevy_ffd::deform.
         descriptor.vertex.shader_defs.push(ShaderDefVal::UInt(
             "FFD_MAX_TERMS".into(),

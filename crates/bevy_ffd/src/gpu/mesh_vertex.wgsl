@@ -25,11 +25,13 @@
 #ifdef SKINNED
 #import bevy_pbr::skinning
 #endif
+#import bevy_pbr::mesh_bindings::mesh
 #ifdef MORPH_TARGETS
-#import bevy_pbr::{mesh_bindings::mesh, morph}
+#import bevy_pbr::morph
 #endif
 #import bevy_ffd::deform::{
-    FfdPoint, ffd_deform_stack, ffd_deform_stack_previous, ffd_normal, ffd_tangent
+    FfdPoint, ffd_deform_stack, ffd_deform_stack_previous, ffd_normal, ffd_tangent, ffd_painted,
+    ffd_stacks
 }
 
 // What a vertex's morph targets add to it: Σ wₖ·Δₖ for its position, normal and tangent
@@ -71,6 +73,20 @@ fn ffd_morph(index: u32, instance_index: u32, previous: bool) -> FfdMorph {
 // game must not tag one itself).
 fn ffd_stack_of(instance_index: u32) -> u32 {
     return mesh_functions::get_tag(instance_index);
+}
+
+// The painted mask weights of vertex `index` (the builtin vertex index) of the mesh drawn
+// by `instance_index`: layer k's in channel k % 4 of entry k / 4, from the arena's
+// `ffd_painted` where the mesh's stack row says its range starts (its fourth word, plus
+// one), or 1 for a mesh without painted masks (bevy_ffd::gpu, arena.rs).
+fn ffd_painted_of(index: u32, instance_index: u32) -> array<vec4<f32>, 2> {
+    let at = ffd_stacks[ffd_stack_of(instance_index)].header.w;
+    if at == 0u {
+        return array<vec4<f32>, 2>(vec4(1.0), vec4(1.0));
+    }
+    // The index within this mesh (its vertices sit in a slab shared with other meshes).
+    let i = at - 1u + 2u * (index - mesh[instance_index].first_vertex_index);
+    return array<vec4<f32>, 2>(ffd_painted[i], ffd_painted[i + 1u]);
 }
 
 struct FfdWorldVertex {

@@ -10,7 +10,6 @@
 //! them from the control points and gives mesh picking a CPU image of them when a ray
 //! reaches them. See the README's "CPU or GPU?" for the trade-offs.
 
-use bevy::mesh::{MeshVertexAttribute, VertexFormat};
 use bevy::prelude::*;
 
 /// (Defined with the other per-mesh options; here too, where it always was.)
@@ -87,34 +86,11 @@ pub(crate) fn report_no_gpu_path(
 pub const FFD_WGSL: &str = include_str!("ffd.wgsl");
 
 /// The bindings [`FfdMaterial`](self) declares for [`FFD_WGSL`] (`ffd_stacks` at 100,
-/// `ffd_control` at 101, `ffd_layers` at 102, storage buffers in the material's bind
+/// `ffd_control` at 101, `ffd_layers` at 102, `ffd_painted` at 103, storage buffers in the material's bind
 /// group `#{MATERIAL_BIND_GROUP}`) and its `FFD_MAX_TERMS` (the shader def `#{FFD_MAX_TERMS}`,
 /// [`GpuLattice::terms`]), with the module's `#define_import_path bevy_ffd::deform`.
 /// Prepended to `FFD_WGSL`, they make the module the vertex shaders import.
 pub const MATERIAL_BINDINGS_WGSL: &str = include_str!("bindings.wgsl");
-
-/// The painted mask weights of a GPU mesh's layers, one channel per layer (layer k's m in
-/// channel k, 1 for a layer without a painted mask): the plugin evaluates painted masks
-/// ([`FfdMaskSource::Attribute`](crate::FfdMaskSource), `WeightSlot`, `VertexColor`) on
-/// the CPU exactly as the CPU path does (inverted, averaged at seams) and writes them into
-/// the GPU mesh's copy when they change; the vertex shaders read them at location 12
-/// (`FFD_PAINTED`). A game must not use locations 12 and 13 for attributes of its own on
-/// such a mesh.
-pub const ATTRIBUTE_FFD_PAINTED: MeshVertexAttribute =
-    MeshVertexAttribute::new("FFD_PAINTED", 0x0ffd_0020, VertexFormat::Float32x4);
-
-/// [`ATTRIBUTE_FFD_PAINTED`] for layers 4 to 7 (layer k's m in channel k − 4), in the
-/// copies of meshes with a painted mask on one of those layers, at location 13.
-pub const ATTRIBUTE_FFD_PAINTED_HIGH: MeshVertexAttribute =
-    MeshVertexAttribute::new("FFD_PAINTED_HIGH", 0x0ffd_0021, VertexFormat::Float32x4);
-
-/// The shader locations of [`ATTRIBUTE_FFD_PAINTED`] and [`ATTRIBUTE_FFD_PAINTED_HIGH`],
-/// with the shader defs that read them.
-#[cfg(feature = "gpu")]
-pub(crate) const PAINTED_ATTRIBUTES: [(MeshVertexAttribute, u32, &str); 2] = [
-    (ATTRIBUTE_FFD_PAINTED, 12, "FFD_PAINTED"),
-    (ATTRIBUTE_FFD_PAINTED_HIGH, 13, "FFD_PAINTED_HIGH"),
-];
 
 /// The size of [`FFD_WGSL`]'s `FfdLattice` struct, [`GpuLattice::uniform`].
 pub const GPU_LATTICE_BYTES: usize = 224;

@@ -22,7 +22,7 @@ pub const GPU_LAYER_ROW_BYTES: usize = LAYER_BYTES;
 
 /// A mask as the shader evaluates it: a sphere or a box in the space that
 /// `mesh_to_mask` takes mesh space to, or a painted mask, whose weights the shader reads
-/// from the vertex ([`ATTRIBUTE_FFD_PAINTED`](super::ATTRIBUTE_FFD_PAINTED)).
+/// from the arena's weights slab, `ffd_painted`, by the vertex's index).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GpuMask {
     /// [`FfdMaskSource::Sphere`] or [`FfdMaskSource::Box`]; any painted source packs as

@@ -1,26 +1,25 @@
 //! Painted masks on the GPU path. The shaders evaluate sphere and box masks themselves;
 //! a painted mask's weights (a vertex group, a weight slot, a colour channel) are
 //! evaluated on the CPU by the one cache the CPU path uses (`mask::refresh`: inverted,
-//! clamped, averaged at seams) and reach the shaders with the vertex: written into the
-//! GPU mesh's copy as [`ATTRIBUTE_FFD_PAINTED`] (and `_HIGH` for layers 4-7), one channel
-//! per layer, only when they
-//! change. The attributes those masks consume leave the copy, as on the CPU path (a
-//! colour mask does not tint the mesh).
+//! clamped, averaged at seams) and reach the shaders through the arena's weights slab
+//! (`ffd_painted`, `arena.rs`): two vec4 a vertex, one channel per layer, written only
+//! when they change, found by the vertex's index within its mesh. So a masked mesh draws
+//! the shared source, as every other GPU mesh does (no per-mesh vertices, and masked
+//! meshes that share a source and a material batch).
 //!
-//! Only such a mesh draws a copy of its own: every other GPU mesh draws the shared
-//! source (no per-mesh vertices, and meshes that share a source and a material batch),
-//! its copy's vertices dropped from `Assets<Mesh>` while it is on the GPU path.
+//! The one exception: a vertex-colour mask consumes the colour, which the material would
+//! otherwise show (on the CPU path the copy goes without it, so the mesh is not tinted);
+//! such a mesh draws a copy of its own without that attribute. (Weight attributes are not
+//! read by the material's pipelines: the source can be drawn with them.)
 //!
 //! Reads: the mesh's own evaluated mask and its layers' (`StackState::painted_masks`).
-//! Writes: the copy's `FFD_PAINTED` and consumed attributes (the copy made again, or
-//! dropped, as painted masks come and go), `GpuTarget::painted`.
+//! Writes: the mesh's range of the weights slab, the copy where one is needed (made
+//! again or dropped as colour masks come and go), `GpuTarget::painted`.
 
 use bevy::prelude::*;
 
-use bevy::mesh::MeshVertexAttribute;
-
-use super::{ATTRIBUTE_FFD_PAINTED, ATTRIBUTE_FFD_PAINTED_HIGH};
-use crate::mask::{MaskKey, MaskState};
+use super::arena::{GpuArena, Slot};
+use crate::mask::{MaskKey, MaskState, consumed_by};
 use crate::mesh_io::sync_mask_attributes;
 use crate::protocol::FfdMeshState;
 
@@ -29,16 +28,29 @@ use crate::protocol::FfdMeshState;
 /// CPU path leaves the mesh), `Some(Some(mask))` its weights.
 pub(crate) type PaintedLayers<'a> = Vec<Option<Option<&'a MaskState>>>;
 
-/// What a copy's `FFD_PAINTED` was written from: per layer, as [`PaintedLayers`], the
+/// What a mesh's painted weights were written from: per layer, as [`PaintedLayers`], the
 /// keys of the masks.
 pub(super) type Written = Vec<Option<Option<MaskKey>>>;
 
-/// Brings the copy of `state`'s mesh in step with `layers`, if `written` says it is not:
-/// the mesh to draw from now on where that changes (the copy where a layer has a painted
-/// mask, else the source).
+/// Whether a mesh whose masks are `written` draws a copy: one of them consumes the vertex
+/// colour.
+fn needs_copy(written: &Written) -> bool {
+    written
+        .iter()
+        .flatten()
+        .flatten()
+        .any(|key| consumed_by(&key.mask).is_some_and(|a| a.id == Mesh::ATTRIBUTE_COLOR.id))
+}
+
+/// Brings the weights slab's range of the mesh in `slot` (whose state is `state`) in step
+/// with `layers`, if `written` says it is not; returns the mesh to draw from now on where
+/// that changes (a copy without the vertex colour where a colour mask consumes it, else
+/// the source).
 pub(super) fn sync(
     layers: &PaintedLayers,
     state: &FfdMeshState,
+    slot: &mut Slot,
+    arena: &mut GpuArena,
     written: &mut Option<Written>,
     meshes: &mut Assets<Mesh>,
 ) -> Option<Handle<Mesh>> {
@@ -46,11 +58,26 @@ pub(super) fn sync(
     if written.as_ref() == Some(&key) {
         return None;
     }
-    let painted = |k: &Written| k.iter().any(Option::is_some);
+    // The weights: layer k's in channel k % 4 of vec4 2i + k / 4 (1 for a layer without a
+    // painted mask, 0 for one not evaluated).
+    if key.iter().any(Option::is_some) {
+        let n = state.rest.positions.len();
+        let mut weights = vec![[1.0; 4]; 2 * n];
+        for (k, layer) in layers.iter().enumerate().take(8) {
+            let Some(mask) = layer else { continue };
+            for (i, w) in weights.chunks_exact_mut(2).enumerate() {
+                w[k / 4][k % 4] = mask.and_then(|m| m.weights.get(i).copied()).unwrap_or(0.0);
+            }
+        }
+        arena.put_painted(slot, Some(&weights));
+    } else {
+        arena.put_painted(slot, None);
+    }
     // (Not written: what is drawn is not known, and chosen again.)
-    let (drew_copy, copy) = (written.as_ref().is_none_or(painted), painted(&key));
+    let drew_copy = written.as_ref().is_none_or(needs_copy);
+    let copy = needs_copy(&key);
+    *written = Some(key);
     if !copy {
-        *written = Some(key);
         if drew_copy {
             let _ = meshes.remove(&state.copy);
             return Some(state.source.clone());
@@ -70,54 +97,5 @@ pub(super) fn sync(
         .collect();
     // (A copy the renderer took cannot be written: it keeps its attributes.)
     let _ = sync_mask_attributes(meshes, &state.source, &state.copy, &consumed);
-    let n = state.rest.positions.len();
-    // Layers 0-3 and, where one of them is painted, 4-7.
-    for (half, attribute) in [ATTRIBUTE_FFD_PAINTED, ATTRIBUTE_FFD_PAINTED_HIGH]
-        .into_iter()
-        .enumerate()
-    {
-        let layers = layers.iter().skip(4 * half).take(4);
-        if layers.clone().all(Option::is_none) {
-            forget(meshes, &state.copy, attribute);
-            continue;
-        }
-        let weights: Vec<[f32; 4]> = (0..n)
-            .map(|i| {
-                let mut w = [1.0; 4];
-                for (k, layer) in layers.clone().enumerate() {
-                    if let Some(mask) = layer {
-                        w[k] = mask.and_then(|m| m.weights.get(i).copied()).unwrap_or(0.0);
-                    }
-                }
-                w
-            })
-            .collect();
-        if let Some(mesh) = meshes.get_mut(&state.copy) {
-            let _ = mesh.try_insert_attribute(attribute, weights);
-        }
-    }
-    *written = Some(key);
     (!drew_copy).then(|| state.copy.clone())
-}
-
-/// Takes the painted weights out of `copy` (a mesh back on the CPU path, or without
-/// painted masks any more): `attribute`, or both with `None`; touches the copy only when
-/// it has them.
-pub(super) fn forget(
-    meshes: &mut Assets<Mesh>,
-    copy: &Handle<Mesh>,
-    attribute: impl Into<Option<MeshVertexAttribute>>,
-) {
-    let which: Vec<MeshVertexAttribute> = match attribute.into() {
-        Some(a) => vec![a],
-        None => vec![ATTRIBUTE_FFD_PAINTED, ATTRIBUTE_FFD_PAINTED_HIGH],
-    };
-    for a in which {
-        let has = meshes
-            .get(copy)
-            .is_some_and(|m| m.try_contains_attribute(a.id).unwrap_or(false));
-        if has && let Some(mesh) = meshes.get_mut(copy) {
-            let _ = mesh.try_remove_attribute(a.id);
-        }
-    }
 }

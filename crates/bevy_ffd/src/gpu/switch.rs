@@ -304,8 +304,7 @@ fn return_to_cpu(
         )>()
         .insert(MeshMaterial3d(base));
         // Still bound: drawn with its copy again (made anew where the GPU path dropped
-        // it), which the CPU path rewrites; the masks' share it writes itself, so the
-        // copy goes without the painted weights.
+        // it), which the CPU path rewrites.
         let Some((source, copy)) = e
             .get::<FfdMeshState>()
             .map(|s| (s.source.clone(), s.copy.clone()))
@@ -319,7 +318,6 @@ fn return_to_cpu(
         {
             let _ = meshes.insert(&copy, made);
         }
-        super::painted::forget(&mut meshes, &copy, None);
     });
 }
 

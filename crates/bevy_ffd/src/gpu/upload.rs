@@ -67,7 +67,7 @@ pub(super) struct Sinks<'w, 's> {
     /// The arena, and the shared materials a new `terms` draws with.
     assets: MaterialAssets<'w>,
     uploads: ResMut<'w, GpuUploads>,
-    /// For painted masks' weights in the copies (`painted.rs`).
+    /// For the copies of meshes whose colour a mask consumes (`painted.rs`).
     meshes: ResMut<'w, Assets<Mesh>>,
     /// Cameras that draw motion vectors: only with one do the control buffers keep the
     /// previous frame's nets (twice the bytes a move uploads).
@@ -254,9 +254,16 @@ pub(super) fn upload_lattices(
                 &sinks.meshes,
                 &mut problems,
             );
-            let drawn = super::painted::sync(&painted, &state, &mut gpu.painted, &mut sinks.meshes);
-            draw(&mut commands, entity, drawn);
             let gpu = &mut *gpu;
+            let drawn = super::painted::sync(
+                &painted,
+                &state,
+                &mut gpu.slot,
+                &mut sinks.assets.arena,
+                &mut gpu.painted,
+                &mut sinks.meshes,
+            );
+            draw(&mut commands, entity, drawn);
             if gpu.packed.as_ref() != Some(&packed) {
                 gpu.packed = Some(packed.clone());
                 upload(entity, gpu, packed, &mut sinks, &mut commands);
@@ -300,8 +307,15 @@ pub(super) fn upload_lattices(
             .is_some_and(|k| k.iter().any(Option::is_some));
         if any_masks || was_painted || new_rest {
             let own = own_mask_painted(entity, state.root, &inputs).then_some(state.mask.as_ref());
-            let drawn =
-                super::painted::sync(&vec![own], &state, &mut gpu.painted, &mut sinks.meshes);
+            let g = &mut *gpu;
+            let drawn = super::painted::sync(
+                &vec![own],
+                &state,
+                &mut g.slot,
+                &mut sinks.assets.arena,
+                &mut g.painted,
+                &mut sinks.meshes,
+            );
             draw(&mut commands, entity, drawn);
         }
         if mask.is_none() && gpu.packed.is_none() && gpu.uploaded == Some(shape.version) {

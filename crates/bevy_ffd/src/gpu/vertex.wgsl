@@ -10,36 +10,26 @@
     view_transformations::position_world_to_clip,
 }
 #import bevy_ffd::mesh_vertex::{
-    ffd_morph, ffd_stack_of, ffd_world_vertex, ffd_world_vertex_with, ffd_world_normal, ffd_world_tangent
+    ffd_morph, ffd_painted_of, ffd_stack_of, ffd_world_vertex, ffd_world_vertex_with, ffd_world_normal, ffd_world_tangent
 }
 
 @vertex
 fn vertex(
     vertex: Vertex,
-#ifdef FFD_PAINTED
-    // The painted mask weights of the mesh's layers (bevy_ffd::gpu::ATTRIBUTE_FFD_PAINTED,
-    // layers 0-3, and ATTRIBUTE_FFD_PAINTED_HIGH, layers 4-7, at the locations
-    // FfdExtension::specialize gives them).
-    @location(12) ffd_painted: vec4<f32>,
-#endif
-#ifdef FFD_PAINTED_HIGH
-    @location(13) ffd_painted_high: vec4<f32>,
+    // (Bevy's `Vertex` has the vertex index only with morph targets.)
+#ifndef MORPH_TARGETS
+    @builtin(vertex_index) ffd_vertex_index: u32,
 #endif
 ) -> VertexOutput {
     var out: VertexOutput;
-    var painted = array<vec4<f32>, 2>(vec4(1.0), vec4(1.0));
-#ifdef FFD_PAINTED
-    painted[0] = ffd_painted;
-#endif
-#ifdef FFD_PAINTED_HIGH
-    painted[1] = ffd_painted_high;
-#endif
-    // (`vertex.index` exists only with morph targets; without, the offsets are zero.)
 #ifdef MORPH_TARGETS
-    let offsets = ffd_morph(vertex.index, vertex.instance_index, false);
+    let index = vertex.index;
 #else
-    let offsets = ffd_morph(0u, vertex.instance_index, false);
+    let index = ffd_vertex_index;
 #endif
+    // The vertex's painted mask weights (all 1 for a mesh without painted masks).
+    let painted = ffd_painted_of(index, vertex.instance_index);
+    let offsets = ffd_morph(index, vertex.instance_index, false);
 #ifdef SKINNED
     let v = ffd_world_vertex_with(
         skinning::skin_model(vertex.joint_indices, vertex.joint_weights, vertex.instance_index),

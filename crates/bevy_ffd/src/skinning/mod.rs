@@ -29,7 +29,9 @@ use crate::options::FfdSkinning;
 use crate::schedule::{FfdSteps, FfdSystems};
 
 use crate::socket::{self, FfdSocket, FfdSocketScale};
-pub(crate) use cpu::{JointWeights, skin_on_cpu};
+#[cfg(feature = "gpu")]
+pub(crate) use cpu::JointWeights;
+pub(crate) use cpu::skin_on_cpu;
 
 /// Skinned meshes and sockets: the CPU's skinning of after-skinning meshes (in
 /// [`FfdSystems::Deform`], before the deformation), and [`FfdSocket`]s following their
