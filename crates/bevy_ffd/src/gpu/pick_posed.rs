@@ -55,7 +55,8 @@ pub(crate) struct Posed {
 struct Layer<'a> {
     placement: &'a Placement,
     strength: f32,
-    /// A sphere or box evaluated at the posed point, or painted weights per vertex.
+    /// A sphere or box evaluated at the posed point, or painted weights per vertex
+    /// (`None`: not evaluated, or refused).
     mask: Mask<'a>,
 }
 
@@ -71,7 +72,8 @@ enum Mask<'a> {
 
 impl Mask<'_> {
     /// m at vertex `i`, posed at `x` (as `ffd.wgsl`'s `ffd_mask`; painted weights come
-    /// inverted already, and are 1 where the mesh has none).
+    /// inverted already, and are 0 where the mask was not evaluated, as `painted.rs`
+    /// writes them for the shaders).
     fn at(&self, i: usize, x: Vec3) -> f32 {
         match self {
             Mask::None => 1.0,
@@ -85,7 +87,7 @@ impl Mask<'_> {
                     .unwrap_or((1.0, Vec3::ZERO));
                 if *invert { 1.0 - w } else { w }
             }
-            Mask::Painted(weights) => weights.and_then(|w| w.get(i)).copied().unwrap_or(1.0),
+            Mask::Painted(weights) => weights.and_then(|w| w.get(i)).copied().unwrap_or(0.0),
         }
     }
 }
@@ -192,7 +194,6 @@ pub(crate) fn refresh_posed_pick_meshes(
             ),
             Err(_) => None,
         };
-        let made = shown.is_some();
         if let Some(positions) = shown
             && let Some(handle) = gpu.pick.image(entity, state, &mut meshes, &mut commands)
             && let Some(image) = meshes.get_mut(&handle)
@@ -203,9 +204,10 @@ pub(crate) fn refresh_posed_pick_meshes(
                 .collect();
             write_positions(image, &local);
         }
+        // (Not made, as for a morph image the main world does not hold: the image keeps
+        // its last shape, and is tried again with the next change.)
         gpu.pick.posed = Some(Posed {
-            // (Not made: tried again with the next change.)
-            serial: if made { serial } else { 0 },
+            serial,
             joints: matrices,
             morphs: weights,
             to_mesh,
