@@ -1092,6 +1092,27 @@ fn after_skinning_the_bounds_follow_the_joints_and_the_lattice() {
     drawn_inside_the_bounds(&app, &rig, lattice, &bind, "fixed");
 }
 
+/// Gives the rig's mesh morph targets of these position offsets (one per vertex each).
+fn set_morph_targets(app: &mut App, rig: &Rig, targets: &[Vec<Vec3>]) {
+    let image = MorphTargetImage::new(
+        targets.iter().map(|t| {
+            t.iter().map(|d| MorphAttributes {
+                position: *d,
+                ..default()
+            })
+        }),
+        targets[0].len(),
+        RenderAssetUsages::default(),
+    )
+    .unwrap();
+    let image = app.world_mut().resource_mut::<Assets<Image>>().add(image.0);
+    app.world_mut()
+        .resource_mut::<Assets<Mesh>>()
+        .get_mut(&rig.source)
+        .unwrap()
+        .set_morph_targets(image);
+}
+
 /// After skinning, a morphed mesh is bounded with its morphs: every vertex it draws,
 /// F(skin(X + Σ wₜΔₜ)), inside its box through weights that grow, turn negative and
 /// vanish, each frame's box from that frame's weights.
@@ -1107,23 +1128,7 @@ fn after_skinning_a_morphed_mesh_is_bounded_with_its_morphs() {
             .collect(),
         vec![Vec3::new(0.0, 0.0, 0.8); rest.len()],
     ];
-    let image = MorphTargetImage::new(
-        targets.iter().map(|t| {
-            t.iter().map(|d| MorphAttributes {
-                position: *d,
-                ..default()
-            })
-        }),
-        rest.len(),
-        RenderAssetUsages::default(),
-    )
-    .unwrap();
-    let image = app.world_mut().resource_mut::<Assets<Image>>().add(image.0);
-    app.world_mut()
-        .resource_mut::<Assets<Mesh>>()
-        .get_mut(&rig.source)
-        .unwrap()
-        .set_morph_targets(image);
+    set_morph_targets(&mut app, &rig, &targets);
     for weights in [[0.8, 0.0], [1.5, -1.0], [-0.7, 0.4], [0.0, 0.0]] {
         app.world_mut()
             .entity_mut(rig.mesh)
@@ -1602,22 +1607,7 @@ fn after_skinning_the_picking_image_is_the_drawn_mesh() {
         .iter()
         .map(|x| Vec3::new(0.5 * x.x, 0.3, -0.4 * x.z))
         .collect();
-    let image = MorphTargetImage::new(
-        [target.iter().map(|d| MorphAttributes {
-            position: *d,
-            ..default()
-        })]
-        .into_iter(),
-        bind.len(),
-        RenderAssetUsages::default(),
-    )
-    .unwrap();
-    let image = app.world_mut().resource_mut::<Assets<Image>>().add(image.0);
-    app.world_mut()
-        .resource_mut::<Assets<Mesh>>()
-        .get_mut(&rig.source)
-        .unwrap()
-        .set_morph_targets(image);
+    set_morph_targets(&mut app, &rig, std::slice::from_ref(&target));
     app.world_mut()
         .entity_mut(rig.mesh)
         .insert(MeshMorphWeights::new(vec![0.7]).unwrap());

@@ -88,6 +88,22 @@ impl Region {
         start
     }
 
+    /// The run `held` (first unit, units in use) made to hold `units`: kept where it is of
+    /// the same size class, else given back and another taken; its first unit.
+    fn resize(&mut self, held: &mut Option<(u32, u32)>, units: u32) -> u32 {
+        let start = match *held {
+            Some((start, used)) if class(used) == class(units) => start,
+            other => {
+                if let Some((start, used)) = other {
+                    self.release(start, used);
+                }
+                self.alloc(units)
+            }
+        };
+        *held = Some((start, units));
+        start
+    }
+
     /// Gives back the run of `units` at `start`.
     fn release(&mut self, start: u32, units: u32) {
         let c = class(units);
@@ -289,17 +305,7 @@ impl GpuArena {
                 0
             }
             Some(w) => {
-                let len = w.len() as u32;
-                let start = match slot.painted {
-                    Some((start, held)) if class(held) == class(len) => start,
-                    other => {
-                        if let Some((start, held)) = other {
-                            self.painted.release(start, held);
-                        }
-                        self.painted.alloc(len)
-                    }
-                };
-                slot.painted = Some((start, len));
+                let start = self.painted.resize(&mut slot.painted, w.len() as u32);
                 self.painted.write(start, bytemuck::cast_slice(w));
                 start + 1
             }
@@ -327,17 +333,9 @@ impl GpuArena {
         while slot.layers.len() < count {
             slot.layers.push(self.layers.alloc(1));
         }
-        let len = (control.len() / 16) as u32;
-        let start = match slot.control {
-            Some((start, held)) if class(held) == class(len) => start,
-            other => {
-                if let Some((start, held)) = other {
-                    self.control.release(start, held);
-                }
-                self.control.alloc(len)
-            }
-        };
-        slot.control = Some((start, len));
+        let start = self
+            .control
+            .resize(&mut slot.control, (control.len() / 16) as u32);
         let (mut head, layers) = packed.rows(&slot.layers, start, previous);
         let painted = slot.painted.map_or(0, |(start, _)| start + 1);
         head[PAINTED_WORD..PAINTED_WORD + 4].copy_from_slice(&painted.to_le_bytes());
