@@ -86,9 +86,10 @@ pub(crate) fn report_no_gpu_path(
 pub const FFD_WGSL: &str = include_str!("ffd.wgsl");
 
 /// The bindings [`FfdMaterial`](self) declares for [`FFD_WGSL`] (`ffd_stacks` at 100,
-/// `ffd_control` at 101, `ffd_layers` at 102, `ffd_painted` at 103, storage buffers in the material's bind
-/// group `#{MATERIAL_BIND_GROUP}`) and its `FFD_MAX_TERMS` (the shader def `#{FFD_MAX_TERMS}`,
-/// [`GpuLattice::terms`]), with the module's `#define_import_path bevy_ffd::deform`.
+/// `ffd_control` at 101, `ffd_layers` at 102, `ffd_painted` at 103, storage buffers in
+/// the material's bind group `#{MATERIAL_BIND_GROUP}`) and its `FFD_MAX_TERMS` (the
+/// shader def `#{FFD_MAX_TERMS}`, [`GpuLattice::terms`]), with the module's
+/// `#define_import_path bevy_ffd::deform`.
 /// Prepended to `FFD_WGSL`, they make the module the vertex shaders import.
 pub const MATERIAL_BINDINGS_WGSL: &str = include_str!("bindings.wgsl");
 
