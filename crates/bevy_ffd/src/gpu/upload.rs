@@ -255,15 +255,7 @@ pub(super) fn upload_lattices(
                 &mut problems,
             );
             let gpu = &mut *gpu;
-            let drawn = super::painted::sync(
-                &painted,
-                &state,
-                &mut gpu.slot,
-                &mut sinks.assets.arena,
-                &mut gpu.painted,
-                &mut sinks.meshes,
-            );
-            draw(&mut commands, entity, drawn);
+            sync_painted(&mut commands, entity, gpu, &painted, &state, &mut sinks);
             if gpu.packed.as_ref() != Some(&packed) {
                 gpu.packed = Some(packed.clone());
                 upload(entity, gpu, packed, &mut sinks, &mut commands);
@@ -307,16 +299,14 @@ pub(super) fn upload_lattices(
             .is_some_and(|k| k.iter().any(Option::is_some));
         if any_masks || was_painted || new_rest {
             let own = own_mask_painted(entity, state.root, &inputs).then_some(state.mask.as_ref());
-            let g = &mut *gpu;
-            let drawn = super::painted::sync(
+            sync_painted(
+                &mut commands,
+                entity,
+                &mut gpu,
                 &vec![own],
                 &state,
-                &mut g.slot,
-                &mut sinks.assets.arena,
-                &mut g.painted,
-                &mut sinks.meshes,
+                &mut sinks,
             );
-            draw(&mut commands, entity, drawn);
         }
         if mask.is_none() && gpu.packed.is_none() && gpu.uploaded == Some(shape.version) {
             continue;
@@ -463,6 +453,27 @@ fn draw(commands: &mut Commands, entity: Entity, mesh: Option<Handle<Mesh>>) {
     if let Some(mesh) = mesh {
         commands.entity(entity).try_insert(Mesh3d(mesh));
     }
+}
+
+/// Brings GPU mesh `entity`'s painted weights in step with `layers` (`painted::sync`),
+/// and draws what it says to draw.
+fn sync_painted(
+    commands: &mut Commands,
+    entity: Entity,
+    gpu: &mut GpuTarget,
+    layers: &super::painted::PaintedLayers,
+    state: &FfdMeshState,
+    sinks: &mut Sinks,
+) {
+    let drawn = super::painted::sync(
+        layers,
+        state,
+        &mut gpu.slot,
+        &mut sinks.assets.arena,
+        &mut gpu.painted,
+        &mut sinks.meshes,
+    );
+    draw(commands, entity, drawn);
 }
 
 /// Sets (or adds) the mesh's `Aabb` (`aabb`: the one it has), unless `aabb` is `None`:
